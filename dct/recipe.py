@@ -1,0 +1,453 @@
+"""Pydantic models of a recipe (one YAML file = one experiment) and its strict loader with overrides."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from dct.errors import RecipeError
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+# --------------------------------------------------------------------------- platoon and reward
+class PlatoonConfig(_Section):
+    """The vehicles: linear CAV model (eq. 1), CTHP spacing (eq. 2-3) and limits (Table I)."""
+
+    n_vehicles: int = Field(6, ge=2, le=32, description="vehicles incl. the leader (index 0)")
+    dt_s: float = Field(0.1, gt=0, le=1.0, description="control and simulation step, s")
+    tau_s: float = Field(0.5, gt=0, description="driveline time constant tau, s")
+    headway_s: float = Field(1.0, ge=0, description="constant time headway h, s")
+    standstill_m: float = Field(2.0, ge=0, description="standstill distance d0, m")
+    length_m: float = Field(4.5, gt=0, description="vehicle length l, m")
+    d_safe_m: float = Field(2.0, ge=0, description="safe bumper-to-bumper distance of the reward, m")
+    accel_min_mps2: float = Field(-3.0, lt=0, description="lower bound of command u and acceleration, m/s^2")
+    accel_max_mps2: float = Field(3.0, gt=0, description="upper bound of command u and acceleration, m/s^2")
+    speed_max_mps: float = Field(30.0, gt=0, description="speed limit, m/s")
+    radar: bool = Field(
+        False, description="learning agents also sense the predecessor's gap and speed locally (no channel)"
+    )
+    init_gap_noise_m: float = Field(
+        0.0, ge=0, description="std of a random offset on the initial gaps (training variety), m"
+    )
+
+
+class RewardConfig(_Section):
+    """Weights of the reward (eq. 15-16): r = -(w1 e_p^2 + w2 e_v^2 + w3 jerk + w4 ReLU(d_safe - gap))."""
+
+    w_gap: float = Field(1.0, ge=0, description="w1, weight of the squared spacing error")
+    w_speed: float = Field(1.0, ge=0, description="w2, weight of the squared speed error")
+    w_jerk: float = Field(0.1, ge=0, description="w3, weight of the normalised squared jerk")
+    w_safe: float = Field(10.0, ge=0, description="w4, weight of the safe-distance violation")
+    collision_penalty: float = Field(
+        0.0, ge=0, description="extra one-off penalty at a collision (0 = the paper's reward only)"
+    )
+
+
+# --------------------------------------------------------------------------- leader
+class SyntheticLeaderConfig(_Section):
+    """Seeded stop-and-go profiles for training variety."""
+
+    count: int = Field(8, ge=1, description="how many synthetic profiles to generate")
+    duration_s: float = Field(70.0, gt=0, description="length of each profile, s")
+    mean_speed_mps: float = Field(7.0, gt=0, description="mean cruising speed, m/s")
+    wave_amplitude_mps: float = Field(3.0, ge=0, description="amplitude of the stop-and-go waves, m/s")
+    wave_period_s: tuple[float, float] = Field(
+        (15.0, 40.0), description="range of the wave periods, s (drawn uniformly)"
+    )
+    accel_limit_mps2: float = Field(2.0, gt=0, description="bound on the leader's acceleration, m/s^2")
+
+
+class LeaderConfig(_Section):
+    """Where the uncontrolled leader's speed profile comes from."""
+
+    source: Literal["ngsim", "csv", "synthetic", "mixed"] = Field(
+        "ngsim",
+        description="ngsim: bundled I-80 profiles by name; csv: paths to CSV files; "
+        "synthetic: generated stop-and-go; mixed: profiles plus synthetic ones",
+    )
+    profiles: list[str] = Field(
+        default_factory=lambda: ["i80_0400_veh2139"],
+        description="bundled profile names (see `dct leaders`) or CSV paths; training draws from these",
+    )
+    ngsim_vehicle_id: int | None = Field(
+        None, description="for raw NGSIM trajectory files: which Vehicle_ID to extract"
+    )
+    window_steps: int = Field(600, ge=10, description="episode length in steps (a window of the profile)")
+    random_offset: bool = Field(
+        True, description="training windows start at a random offset into the profile"
+    )
+    synthetic: SyntheticLeaderConfig = Field(default_factory=SyntheticLeaderConfig)
+
+
+# --------------------------------------------------------------------------- simulator
+class SumoConfig(_Section):
+    """Settings of the SUMO backend."""
+
+    background_per_km: float = Field(
+        0.0, ge=0, description="background vehicles per km on each neighbouring lane"
+    )
+    background_speed_mps: float = Field(8.0, gt=0, description="desired speed of background traffic, m/s")
+    background_lanes: int = Field(2, ge=0, le=4, description="neighbouring lanes with background traffic")
+    extra_args: list[str] = Field(default_factory=list, description="extra sumo command-line arguments")
+
+
+class SimConfig(_Section):
+    """Which simulator moves the vehicles and how many platoons run at once."""
+
+    backend: Literal["numpy", "sumo"] = Field("numpy", description="numpy twin or SUMO via libsumo")
+    road_length_m: float = Field(1000.0, gt=0, description="length of the road, m")
+    envs: int = Field(1, ge=1, le=256, description="E: platoons simulated at once (vector env)")
+    sumo: SumoConfig = Field(default_factory=SumoConfig)
+
+
+# --------------------------------------------------------------------------- channel
+class LossConfig(_Section):
+    """Packet loss of the abstract channel or of an impairment layer."""
+
+    kind: Literal["none", "bernoulli", "gilbert-elliott"] = "none"
+    p: float = Field(0.0, ge=0, le=1, description="bernoulli: loss probability per packet")
+    p_good_to_bad: float = Field(0.05, ge=0, le=1, description="gilbert-elliott: P(good -> bad) per step")
+    p_bad_to_good: float = Field(0.3, ge=0, le=1, description="gilbert-elliott: P(bad -> good) per step")
+    loss_good: float = Field(0.0, ge=0, le=1, description="gilbert-elliott: loss probability in good state")
+    loss_bad: float = Field(1.0, ge=0, le=1, description="gilbert-elliott: loss probability in bad state")
+
+
+class DelayConfig(_Section):
+    """Transmission delay of the abstract channel or extra delay of an impairment layer, ms."""
+
+    kind: Literal["none", "constant", "uniform", "exponential"] = "none"
+    ms: float = Field(0.0, ge=0, description="constant: the delay, ms")
+    low_ms: float = Field(0.0, ge=0, description="uniform: lower bound, ms")
+    high_ms: float = Field(0.0, ge=0, description="uniform: upper bound, ms")
+    mean_ms: float = Field(0.0, ge=0, description="exponential: mean, ms")
+
+    @model_validator(mode="after")
+    def _bounds(self) -> DelayConfig:
+        if self.kind == "uniform" and self.high_ms < self.low_ms:
+            raise ValueError("uniform delay needs high_ms >= low_ms")
+        return self
+
+
+class ImpairConfig(_Section):
+    """Extra loss and delay layered on top of the channel model (robustness sweeps)."""
+
+    loss: LossConfig = Field(default_factory=LossConfig)
+    delay: DelayConfig = Field(default_factory=DelayConfig)
+
+
+class AbstractChannelConfig(_Section):
+    """Statistical channel: loss and delay drawn per packet, independent of geometry."""
+
+    loss: LossConfig = Field(default_factory=lambda: LossConfig(kind="bernoulli", p=0.2))
+    delay: DelayConfig = Field(default_factory=lambda: DelayConfig(kind="uniform", low_ms=10, high_ms=100))
+
+
+class Cv2xConfig(_Section):
+    """C-V2X mode-4 link model (3GPP TR 36.885 highway, paper Table I)."""
+
+    tx_power_dbm: float = Field(23.0, description="transmit power, dBm")
+    antenna_gain_db: float = Field(3.0, description="antenna gain at each end, dB")
+    bandwidth_mhz: float = Field(10.0, gt=0, description="channel bandwidth, MHz (50 RBs)")
+    subchannels: int = Field(4, ge=1, description="subchannels per subframe")
+    rbs_per_subchannel: int = Field(10, ge=1, description="resource blocks per subchannel")
+    noise_figure_db: float = Field(9.0, description="receiver noise figure, dB")
+    packet_bytes: int = Field(190, ge=1, description="packet size, bytes")
+    interval_ms: float = Field(100.0, gt=0, description="message transmission interval, ms")
+    pathloss_exponent: float = Field(2.15, gt=0, description="n of PL(d) = A0 + 10 n log10(d/d0)")
+    pathloss_a0_db: float = Field(47.86, description="A0, path loss at d0 = 1 m, dB")
+    shadowing_std_db: float = Field(3.0, ge=0, description="sigma of the log-normal shadowing, dB")
+    shadowing_decorrelation_m: float = Field(25.0, gt=0, description="shadowing decorrelation distance, m")
+    reselection_min: int = Field(5, ge=1, description="SPS reselection counter lower bound")
+    reselection_max: int = Field(15, ge=1, description="SPS reselection counter upper bound")
+    keep_probability: float = Field(0.8, ge=0, le=1, description="probability to keep the reservation")
+    candidate_fraction: float = Field(0.2, gt=0, le=1, description="share of least-used resources to choose from")
+    processing_ms: float = Field(2.0, ge=0, description="processing delay added to each packet, ms")
+    background_per_km: float = Field(0.0, ge=0, description="background transmitters per km per lane (numpy)")
+    background_lanes: int = Field(2, ge=0, le=8, description="neighbouring lanes with background vehicles")
+    background_speed_mps: float = Field(8.0, ge=0, description="speed of background vehicles (numpy), m/s")
+    lane_width_m: float = Field(3.5, gt=0, description="lateral offset between lanes, m")
+
+
+class ChannelConfig(_Section):
+    """The V2V channel every broadcast goes through."""
+
+    model: Literal["ideal", "abstract", "cv2x"] = Field("ideal", description="which channel model")
+    max_age_ms: float = Field(
+        500.0, gt=0, description="a received sample older than this counts as unavailable, ms"
+    )
+    abstract: AbstractChannelConfig = Field(default_factory=AbstractChannelConfig)
+    cv2x: Cv2xConfig = Field(default_factory=Cv2xConfig)
+    impair: ImpairConfig = Field(default_factory=ImpairConfig)
+
+
+# --------------------------------------------------------------------------- algorithms
+class AccConfig(_Section):
+    """ACC: u = k_p e_p + k_v (v_{i-1} - v_i) from local (radar) sensing only."""
+
+    name: Literal["acc"]
+    kp: float = Field(0.2, description="gain on the spacing error, 1/s^2")
+    kv: float = Field(0.6, description="gain on the relative speed, 1/s")
+
+
+class PathCaccConfig(_Section):
+    """PATH CACC (Rajamani): predecessor + leader feed-forward on received data, ACC fallback."""
+
+    name: Literal["path-cacc"]
+    c1: float = Field(0.5, ge=0, le=1, description="weight of the leader in the acceleration feed-forward")
+    xi: float = Field(1.0, gt=0, description="damping ratio of the closed loop")
+    omega_n: float = Field(0.2, gt=0, description="bandwidth of the closed loop, rad/s")
+    max_age_ms: float = Field(300.0, gt=0, description="older received data -> fall back to ACC, ms")
+    fallback: AccConfig = Field(default_factory=lambda: AccConfig(name="acc"))
+
+
+class PloegCaccConfig(_Section):
+    """Ploeg CACC: u = k_p e + k_d de/dt + feed-forward of the predecessor's acceleration, ACC fallback."""
+
+    name: Literal["ploeg-cacc"]
+    kp: float = Field(0.2, description="gain on the spacing error, 1/s^2")
+    kd: float = Field(0.7, description="gain on the spacing-error rate, 1/s")
+    max_age_ms: float = Field(300.0, gt=0, description="older received data -> fall back to ACC, ms")
+    fallback: AccConfig = Field(default_factory=lambda: AccConfig(name="acc"))
+
+
+class DwocConfig(_Section):
+    """DWOC: multi-predecessor linear feedback, weights from link quality, states extrapolated over age."""
+
+    name: Literal["dwoc"]
+    predecessors: int = Field(3, ge=1, description="how many vehicles ahead (incl. leader if reachable)")
+    kp: float = Field(0.2, description="gain on the multi-hop spacing error, 1/s^2")
+    kv: float = Field(0.6, description="gain on the multi-hop speed error, 1/s")
+    ka: float = Field(0.3, description="feed-forward gain on the predecessors' acceleration")
+    age_scale_ms: float = Field(200.0, gt=0, description="weight decays as exp(-age / age_scale)")
+    loss_window_steps: int = Field(10, ge=1, description="window of the recent-loss estimate, steps")
+    hop_decay: float = Field(0.5, gt=0, le=1, description="prior weight factor per extra hop")
+    max_age_ms: float = Field(500.0, gt=0, description="samples older than this get no weight, ms")
+    fallback: AccConfig = Field(default_factory=lambda: AccConfig(name="acc"))
+
+
+class LearnerConfig(_Section):
+    """Network and SAC settings shared by the learning methods (DESIGN section 7)."""
+
+    hidden: int = Field(128, ge=8, description="hidden units per layer")
+    share_actor: bool = Field(True, description="one actor for all agents with an agent-id input")
+    max_neighbours: int = Field(5, ge=1, description="candidate neighbours considered per agent")
+    keys: int = Field(2, ge=1, description="m: number of keys (partners) of the gate")
+    gumbel_tau: float = Field(1.0, gt=0, description="Gumbel-softmax temperature")
+    init_alpha: float = Field(0.2, gt=0, description="initial entropy coefficient")
+    target_entropy_scale: float = Field(1.0, description="target entropy = -scale * action dim")
+    prior_threshold: float = Field(0.5, ge=0, le=1, description="prior score above which j is preferred")
+
+
+class DctMarlConfig(LearnerConfig):
+    """DCT-MARL (paper sec. IV): delay-augmented state, multi-key gate + causal prior network."""
+
+    name: Literal["dct-marl"]
+    causal_temperature: float = Field(1.0, gt=0, description="lambda of the Boltzmann distributions (eq. 23)")
+    causal_grid: int = Field(11, ge=3, description="grid of u_i values for the causal KL")
+    causal_samples: int = Field(8, ge=2, description="samples of pi_j for the marginal (eq. 24)")
+    causal_percentile: float = Field(60.0, ge=0, le=100, description="delta: label 1 above this KL percentile")
+    prior_every_updates: int = Field(10, ge=1, description="train the prior net every this many updates")
+
+
+class DecMarlConfig(LearnerConfig):
+    """DEC-MARL: delay-augmented state, fixed leader + predecessor topology, no gate."""
+
+    name: Literal["dec-marl"]
+
+
+class LebMarlConfig(DctMarlConfig):
+    """LEB-MARL (I2C): causal prior gate, no delay or link-quality features."""
+
+    name: Literal["leb-marl"]  # type: ignore[assignment]
+
+
+class D3pgConfig(LearnerConfig):
+    """D3PG: independent DDPG learners with an acceleration head and a discrete topology head."""
+
+    name: Literal["d3pg"]
+    exploration_std: float = Field(0.3, ge=0, description="Gaussian exploration noise on u, m/s^2")
+
+
+AlgoConfig = Annotated[
+    AccConfig | PathCaccConfig | PloegCaccConfig | DwocConfig | DctMarlConfig | DecMarlConfig | LebMarlConfig
+    | D3pgConfig,
+    Field(discriminator="name"),
+]
+LEARNING_ALGOS = ("dct-marl", "dec-marl", "leb-marl", "d3pg")
+
+
+# --------------------------------------------------------------------------- train / eval / record
+class TrainConfig(_Section):
+    """Training budget and optimiser settings (paper sec. V-A)."""
+
+    total_steps: int = Field(1_000_000, ge=1, description="env steps (per platoon summed over E envs)")
+    gamma: float = Field(0.99, ge=0, lt=1, description="discount factor")
+    lr_actor: float = Field(3.0e-4, gt=0, description="actor learning rate")
+    lr_critic: float = Field(2.5e-4, gt=0, description="critic learning rate")
+    lr_prior: float = Field(1.0e-3, gt=0, description="prior network learning rate")
+    batch_size: int = Field(256, ge=1, description="minibatch size")
+    buffer_size: int = Field(200_000, ge=1, description="replay buffer capacity, transitions")
+    warmup_steps: int = Field(5_000, ge=0, description="random actions before learning starts, env steps")
+    update_every_steps: int = Field(1, ge=1, description="run updates every this many vector-env steps")
+    updates_per_step: float = Field(
+        1.0, gt=0, description="gradient updates per vector-env step (update-to-data ratio times E)"
+    )
+    polyak: float = Field(0.005, gt=0, le=1, description="beta: target <- beta*online + (1-beta)*target")
+    grad_clip: float = Field(10.0, gt=0, description="max gradient norm")
+
+
+class EvalConfig(_Section):
+    """Evaluation set: every profile x every seed is one episode."""
+
+    profiles: list[str] = Field(
+        default_factory=lambda: ["i80_0400_veh2139"], description="bundled names or CSV paths"
+    )
+    seeds: list[int] = Field(default_factory=lambda: [0], description="channel/sim seeds per profile")
+    offset_steps: int = Field(0, ge=0, description="evaluation windows start at this step of the profile")
+
+
+class RecordConfig(_Section):
+    """What goes into log.mcap."""
+
+    every_step: bool = Field(True, description="log every env step (state, delays, drops, adjacency)")
+    checkpoint_every_steps: int = Field(50_000, ge=1, description="attach a checkpoint every this many steps")
+
+
+class Recipe(_Section):
+    """One experiment."""
+
+    name: str = Field(..., pattern=r"^[a-z0-9][a-z0-9_.-]{0,63}$", description="short slug used in run ids")
+    seed: int = Field(0, ge=0, description="root seed of every random stream")
+    platoon: PlatoonConfig = Field(default_factory=PlatoonConfig)
+    reward: RewardConfig = Field(default_factory=RewardConfig)
+    leader: LeaderConfig = Field(default_factory=LeaderConfig)
+    sim: SimConfig = Field(default_factory=SimConfig)
+    channel: ChannelConfig = Field(default_factory=ChannelConfig)
+    algo: AlgoConfig
+    train: TrainConfig = Field(default_factory=TrainConfig)
+    eval: EvalConfig = Field(default_factory=EvalConfig)
+    record: RecordConfig = Field(default_factory=RecordConfig)
+
+    @property
+    def is_learning(self) -> bool:
+        return self.algo.name in LEARNING_ALGOS
+
+    @property
+    def n_agents(self) -> int:
+        return self.platoon.n_vehicles - 1
+
+
+# --------------------------------------------------------------------------- strict YAML
+class _StrictLoader(yaml.SafeLoader):
+    """SafeLoader that refuses duplicate keys and reads `1e-3` as a float (YAML 1.2 style)."""
+
+
+def _construct_mapping(loader: _StrictLoader, node: yaml.MappingNode, deep: bool = False) -> dict:
+    seen: dict[Any, Any] = {}
+    for key_node, value_node in node.value:
+        key = loader.construct_object(key_node, deep=deep)
+        if key in seen:
+            raise RecipeError(f"duplicate key {key!r} at line {key_node.start_mark.line + 1}")
+        seen[key] = loader.construct_object(value_node, deep=deep)
+    return seen
+
+
+_StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
+_StrictLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(
+        r"^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?"
+        r"|[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)"
+        r"|\.[0-9_]+(?:[eE][-+][0-9]+)?"
+        r"|[-+]?\.(?:inf|Inf|INF)|\.(?:nan|NaN|NAN))$"
+    ),
+    list("-+0123456789."),
+)
+
+
+def parse_yaml(text: str, source: str = "<recipe>") -> Any:
+    """Parse YAML strictly; a syntax error or duplicate key becomes a RecipeError naming `source`."""
+    try:
+        return yaml.load(text, Loader=_StrictLoader)  # noqa: S506 - SafeLoader subclass
+    except RecipeError as exc:
+        raise RecipeError(f"{source}: {exc}") from None
+    except yaml.YAMLError as exc:
+        raise RecipeError(f"{source}: not valid YAML: {str(exc).splitlines()[0]}") from None
+
+
+def apply_overrides(data: dict, overrides: list[str] | None) -> dict:
+    """Apply `a.b.c=value` overrides (value parsed as YAML) to a nested dict; returns a new dict."""
+    import copy
+
+    out = copy.deepcopy(data)
+    for item in overrides or []:
+        if "=" not in item:
+            raise RecipeError(f"override {item!r}: expected KEY.PATH=VALUE")
+        path, raw = item.split("=", 1)
+        keys = [k for k in path.strip().split(".") if k]
+        if not keys:
+            raise RecipeError(f"override {item!r}: empty key path")
+        node = out
+        for key in keys[:-1]:
+            child = node.get(key)
+            if child is None:
+                child = node[key] = {}
+            if not isinstance(child, dict):
+                raise RecipeError(f"override {item!r}: {key!r} is not a section")
+            node = child
+        node[keys[-1]] = parse_yaml(raw, source=f"override {path}") if raw.strip() else None
+    return out
+
+
+def _format_validation(exc: ValidationError, source: str) -> str:
+    parts = []
+    for err in exc.errors():
+        loc = ".".join(str(p) for p in err["loc"] if not (isinstance(p, str) and p in _ALGO_TAGS))
+        parts.append(f"{loc or '(top)'}: {err['msg']}")
+    return f"{source}: " + "; ".join(parts)
+
+
+_ALGO_TAGS = {"acc", "path-cacc", "ploeg-cacc", "dwoc", *LEARNING_ALGOS}
+
+
+def recipe_from_dict(data: Any, source: str = "<recipe>") -> Recipe:
+    """Validate a dict into a Recipe; errors name the field path and the reason."""
+    if not isinstance(data, dict):
+        raise RecipeError(f"{source}: a recipe is a mapping of sections, got {type(data).__name__}")
+    try:
+        return Recipe.model_validate(data)
+    except ValidationError as exc:
+        raise RecipeError(_format_validation(exc, source)) from None
+
+
+def load_recipe_dict(path: str | Path, overrides: list[str] | None = None) -> dict:
+    """Read a recipe file into a dict with overrides applied (not yet validated)."""
+    p = Path(path)
+    if not p.is_file():
+        raise RecipeError(f"recipe file not found: {p}")
+    data = parse_yaml(p.read_text(), source=str(p))
+    if not isinstance(data, dict):
+        raise RecipeError(f"{p}: a recipe is a mapping of sections")
+    return apply_overrides(data, overrides)
+
+
+def load_recipe(path: str | Path, overrides: list[str] | None = None) -> Recipe:
+    """Load, override and validate a recipe file."""
+    return recipe_from_dict(load_recipe_dict(path, overrides), source=str(path))
+
+
+def recipe_to_yaml(recipe: Recipe) -> str:
+    """The fully resolved recipe as YAML (every default spelled out)."""
+    return yaml.safe_dump(recipe.model_dump(mode="json"), sort_keys=False)
+
+
+def recipe_schema() -> dict:
+    """JSON Schema of a recipe."""
+    return Recipe.model_json_schema()
