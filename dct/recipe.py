@@ -192,8 +192,8 @@ class AccConfig(_Section):
     """ACC: u = k_p e_p + k_v (v_{i-1} - v_i) from local (radar) sensing only."""
 
     name: Literal["acc"]
-    kp: float = Field(0.2, description="gain on the spacing error, 1/s^2")
-    kv: float = Field(0.6, description="gain on the relative speed, 1/s")
+    kp: float = Field(0.3, description="gain on the spacing error, 1/s^2")
+    kv: float = Field(0.8, description="gain on the relative speed, 1/s")
 
 
 class PathCaccConfig(_Section):
@@ -202,7 +202,7 @@ class PathCaccConfig(_Section):
     name: Literal["path-cacc"]
     c1: float = Field(0.5, ge=0, le=1, description="weight of the leader in the acceleration feed-forward")
     xi: float = Field(1.0, gt=0, description="damping ratio of the closed loop")
-    omega_n: float = Field(0.2, gt=0, description="bandwidth of the closed loop, rad/s")
+    omega_n: float = Field(1.25, gt=0, description="closed-loop bandwidth, rad/s (Plexe: 0.2 Hz)")
     max_age_ms: float = Field(300.0, gt=0, description="older received data -> fall back to ACC, ms")
     fallback: AccConfig = Field(default_factory=lambda: AccConfig(name="acc"))
 
@@ -311,6 +311,9 @@ class EvalConfig(_Section):
     )
     seeds: list[int] = Field(default_factory=lambda: [0], description="channel/sim seeds per profile")
     offset_steps: int = Field(0, ge=0, description="evaluation windows start at this step of the profile")
+    comfort_norm_mps2: float = Field(
+        0.3, gt=0, description="a_norm of the comfort index G_i: largest comfortable change per step, m/s^2"
+    )
 
 
 class RecordConfig(_Section):

@@ -1,0 +1,134 @@
+"""Matplotlib figures (Agg, no pyplot): metric bars, velocity/acceleration traces, reward curves, heatmap."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from dct.analysis.episodes import EpisodeTrace
+from dct.analysis.heatmap import heatmap_png, vehicle_labels
+from dct.analysis.metrics import METRICS, cav_labels
+
+__all__ = [
+    "heatmap_png",
+    "metric_bars_png",
+    "reward_curve_data",
+    "reward_curve_png",
+    "smooth",
+    "traces_png",
+]
+
+DPI = 100
+
+
+def _figure(width_in: float, height_in: float):
+    # A bare Figure with its own Agg canvas: no global backend switch, safe inside any process.
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width_in, height_in), dpi=DPI)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save(fig, path: str | Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path, format="png")
+    return path
+
+
+def metric_bars_png(
+    runs: Sequence[tuple[str, dict]],
+    path: str | Path,
+    metrics: Sequence[str] = ("string_stability", "comfort"),
+) -> Path:
+    """Grouped per-CAV bars (one colour per run, 95 % CI error bars), one panel per metric."""
+    n_cavs = max((len(rm.get("cavs", [])) for _, rm in runs), default=0)
+    fig = _figure(4.2 * len(metrics), 3.2)
+    x = np.arange(n_cavs)
+    width = 0.8 / max(len(runs), 1)
+    for p, name in enumerate(metrics):
+        ax = fig.add_subplot(1, len(metrics), p + 1)
+        for k, (label, rm) in enumerate(runs):
+            cell = rm.get("metrics", {}).get(name, {})
+            mean = np.array([np.nan if v is None else v for v in cell.get("mean", [])], float)
+            ci = np.array([0.0 if v is None else v for v in cell.get("ci95", [])], float)
+            mean = np.pad(mean, (0, n_cavs - mean.size), constant_values=np.nan)
+            ci = np.pad(ci, (0, n_cavs - ci.size))
+            ax.bar(x + (k - (len(runs) - 1) / 2) * width, mean, width, yerr=ci, capsize=2, label=label)
+        spec = METRICS.get(name)
+        ax.set_title(spec.label if spec else name)
+        ax.set_xticks(x, cav_labels(n_cavs))
+        if spec and spec.unit:
+            ax.set_ylabel(spec.unit)
+        ax.grid(axis="y", alpha=0.3)
+        if p == 0:
+            ax.legend(fontsize=7)
+    return _save(fig, path)
+
+
+def traces_png(traces: Sequence[tuple[str, EpisodeTrace]], path: str | Path) -> Path:
+    """Speed and acceleration vs time of one episode per run (rows), one line per vehicle incl. the leader."""
+    fig = _figure(10.0, 2.6 * max(len(traces), 1))
+    for k, (label, tr) in enumerate(traces):
+        names = vehicle_labels(tr.n_vehicles)
+        for c, (field, ylabel) in enumerate(((tr.speed_mps, "speed [m/s]"), (tr.accel_mps2, "accel [m/s²]"))):
+            ax = fig.add_subplot(len(traces), 2, 2 * k + c + 1)
+            for v in range(tr.n_vehicles):
+                ax.plot(
+                    tr.t_s, field[:, v], lw=1.6 if v == 0 else 1.0, ls="--" if v == 0 else "-", label=names[v]
+                )
+            ax.set_ylabel(ylabel)
+            ax.set_title(f"{label}: {'velocity' if c == 0 else 'acceleration'}", fontsize=9)
+            ax.grid(alpha=0.3)
+            if k == len(traces) - 1:
+                ax.set_xlabel("time [s]")
+            if k == 0 and c == 0:
+                ax.legend(fontsize=7, ncol=3)
+    return _save(fig, path)
+
+
+def reward_curve_data(summaries: Sequence[dict]) -> tuple[np.ndarray, np.ndarray]:
+    """/train/episode summaries -> (training env steps, mean return over agents), ordered by env steps."""
+    steps = np.array([s.get("env_steps", 0) for s in summaries], dtype=np.float64)
+    returns = np.array([np.mean(s["returns"]) if s.get("returns") else np.nan for s in summaries], float)
+    order = np.argsort(steps, kind="stable")
+    return steps[order], returns[order]
+
+
+def smooth(y: np.ndarray, window: int) -> np.ndarray:
+    """Trailing moving average over up to `window` points (shorter at the start), NaNs skipped."""
+    ok = ~np.isnan(y)
+    csum = np.concatenate([[0.0], np.cumsum(np.where(ok, y, 0.0))])
+    ccount = np.concatenate([[0], np.cumsum(ok)])
+    hi = np.arange(1, y.size + 1)
+    lo = np.maximum(hi - max(int(window), 1), 0)
+    count = ccount[hi] - ccount[lo]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(count > 0, (csum[hi] - csum[lo]) / np.maximum(count, 1), np.nan)
+
+
+def reward_curve_png(
+    curves: Sequence[tuple[str, Sequence[dict]]], path: str | Path, window: int | None = None
+) -> Path:
+    """Episode return vs training env steps per run: raw points faint, moving average solid."""
+    fig = _figure(6.0, 3.6)
+    ax = fig.add_subplot()
+    for label, summaries in curves:
+        steps, returns = reward_curve_data(summaries)
+        if steps.size == 0:
+            continue
+        w = window or max(1, steps.size // 20)
+        (line,) = ax.plot(steps, smooth(returns, w), lw=1.6, label=label)
+        ax.plot(steps, returns, lw=0.6, alpha=0.25, color=line.get_color())
+    ax.set_xlabel("training env steps")
+    ax.set_ylabel("episode return (mean over agents)")
+    ax.set_title("Average episode reward vs training steps")
+    ax.grid(alpha=0.3)
+    if curves:
+        ax.legend(fontsize=8)
+    return _save(fig, path)

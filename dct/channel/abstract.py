@@ -1,0 +1,88 @@
+"""Statistical channel: per-packet loss (Bernoulli or Gilbert-Elliott) and delay (ms), no geometry."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dct.channel.base import Background, Transmission
+from dct.recipe import AbstractChannelConfig, DelayConfig, LossConfig
+
+
+def off_diagonal(n_envs: int, n_vehicles: int) -> np.ndarray:
+    """(E, N, N) bool, True off the diagonal: the links that can lose or delay a packet."""
+    return np.broadcast_to(~np.eye(n_vehicles, dtype=bool), (n_envs, n_vehicles, n_vehicles))
+
+
+def sample_delay_ms(cfg: DelayConfig, shape: tuple[int, ...], rng: np.random.Generator) -> np.ndarray:
+    """One delay per packet, ms, drawn from the configured distribution (zeros for kind 'none')."""
+    if cfg.kind == "none":
+        return np.zeros(shape)
+    if cfg.kind == "constant":
+        return np.full(shape, float(cfg.ms))
+    if cfg.kind == "uniform":
+        return rng.uniform(cfg.low_ms, cfg.high_ms, size=shape)
+    if cfg.kind == "exponential":
+        return rng.exponential(cfg.mean_ms, size=shape) if cfg.mean_ms > 0 else np.zeros(shape)
+    raise ValueError(f"unknown delay kind {cfg.kind!r}")  # unreachable: the recipe validates kind
+
+
+class LossProcess:
+    """Packet loss per directed link: Bernoulli(p), or a Gilbert-Elliott chain per link stepped once per call.
+
+    The Gilbert-Elliott state starts in its stationary distribution so the loss rate does not drift
+    during an episode; the loss of a packet is drawn from the state the link is in when it is sent,
+    then the chain advances.
+    """
+
+    def __init__(self, cfg: LossConfig):
+        self.cfg = cfg
+        self._bad: np.ndarray | None = None  # (E, N, N) bool, Gilbert-Elliott only
+
+    def reset(self, n_envs: int, n_vehicles: int, rng: np.random.Generator) -> None:
+        self._shape = (n_envs, n_vehicles, n_vehicles)
+        self._links = off_diagonal(n_envs, n_vehicles)
+        if self.cfg.kind == "gilbert-elliott":
+            self._bad = rng.random(self._shape) < self.stationary_bad_probability(self.cfg)
+
+    @staticmethod
+    def stationary_bad_probability(cfg: LossConfig) -> float:
+        """Long-run share of steps a Gilbert-Elliott link spends in the bad state."""
+        total = cfg.p_good_to_bad + cfg.p_bad_to_good
+        return cfg.p_good_to_bad / total if total > 0 else 0.0
+
+    def sample(self, rng: np.random.Generator) -> np.ndarray:
+        """(E, N, N) bool: True where this step's packet is lost (never on the diagonal)."""
+        cfg = self.cfg
+        if cfg.kind == "none":
+            return np.zeros(self._shape, dtype=bool)
+        u = rng.random(self._shape)
+        if cfg.kind == "bernoulli":
+            lost = u < cfg.p
+        else:
+            assert self._bad is not None, "reset() first"
+            lost = u < np.where(self._bad, cfg.loss_bad, cfg.loss_good)
+            flip = rng.random(self._shape) < np.where(self._bad, cfg.p_bad_to_good, cfg.p_good_to_bad)
+            self._bad = self._bad ^ flip
+        return lost & self._links
+
+
+class AbstractChannel:
+    """Loss and delay drawn per packet and directed link, independent of positions."""
+
+    def __init__(self, cfg: AbstractChannelConfig):
+        self.cfg = cfg
+        self._loss = LossProcess(cfg.loss)
+
+    def reset(self, n_envs: int, n_vehicles: int, rng: np.random.Generator) -> None:
+        self._rng = rng
+        self._shape = (n_envs, n_vehicles, n_vehicles)
+        self._links = off_diagonal(n_envs, n_vehicles)
+        self._loss.reset(n_envs, n_vehicles, rng)
+
+    def transmit(
+        self, step: int, position_m: np.ndarray, background: Background | None = None
+    ) -> Transmission:
+        lost = self._loss.sample(self._rng)
+        delay_ms = np.where(self._links, sample_delay_ms(self.cfg.delay, self._shape, self._rng), 0.0)
+        delay_ms[lost] = np.nan
+        return Transmission(delivered=~lost, delay_ms=delay_ms)

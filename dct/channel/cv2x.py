@@ -1,0 +1,177 @@
+"""C-V2X mode-4 link model: positions + shadowing + fading + SPS resources -> SINR -> loss and delay."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dct.channel.base import Background, Transmission
+from dct.channel.cv2x_radio import (
+    dbm_to_mw,
+    half_duplex_blocked,
+    noise_floor_dbm,
+    receive,
+    rx_power_mw,
+    shadowing_step,
+    sinr_db,
+)
+from dct.channel.cv2x_sps import SUBFRAME_MS, Sps
+from dct.errors import DctError, RecipeError
+from dct.recipe import Cv2xConfig
+
+BACKGROUND_WINDOW_M = 1000.0  # numpy background lives on a stretch this long centred on the platoon
+RBS_PER_MHZ = 5  # LTE: 10 MHz = 50 resource blocks
+
+
+def lane_offsets_m(lanes: int, lane_width_m: float) -> np.ndarray:
+    """Lateral offsets of the neighbouring lanes, both sides alternately: +w, -w, +2w, -2w, ..."""
+    k = np.arange(lanes)
+    return lane_width_m * (k // 2 + 1) * np.where(k % 2 == 0, 1.0, -1.0)
+
+
+def wrap_into_window(x_m: np.ndarray, centre_m: np.ndarray, window_m: float) -> np.ndarray:
+    """Positions folded into [centre - window/2, centre + window/2) (a ring road around the platoon)."""
+    half = 0.5 * window_m
+    return centre_m + np.mod(x_m - centre_m + half, window_m) - half
+
+
+class NumpyBackground:
+    """Background transmitters of the numpy backend: a density per km on each neighbouring lane.
+
+    Vehicles start uniformly spread over a window centred on the platoon, drive at a constant speed
+    and wrap around the window, so the density around the platoon stays constant.
+    """
+
+    def __init__(self, cfg: Cv2xConfig, dt_s: float, window_m: float = BACKGROUND_WINDOW_M):
+        self.cfg = cfg
+        self.dt_s = dt_s
+        self.window_m = window_m
+        self.per_lane = int(round(cfg.background_per_km * window_m / 1000.0))
+        self.n_vehicles = self.per_lane * cfg.background_lanes
+
+    def reset(self, centre_m: np.ndarray, rng: np.random.Generator) -> Background:
+        n_envs = centre_m.shape[0]
+        offsets = np.repeat(lane_offsets_m(self.cfg.background_lanes, self.cfg.lane_width_m), self.per_lane)
+        self._x_m = centre_m[:, None] + rng.uniform(-0.5, 0.5, size=(n_envs, self.n_vehicles)) * self.window_m
+        self._y_m = np.broadcast_to(offsets, (n_envs, self.n_vehicles)).copy()
+        self._valid = np.ones((n_envs, self.n_vehicles), dtype=bool)
+        return Background(x_m=self._x_m, y_m=self._y_m, valid=self._valid)
+
+    def step(self, centre_m: np.ndarray) -> Background:
+        moved = self._x_m + self.cfg.background_speed_mps * self.dt_s
+        self._x_m = wrap_into_window(moved, centre_m[:, None], self.window_m)
+        return Background(x_m=self._x_m, y_m=self._y_m, valid=self._valid)
+
+
+class Cv2xChannel:
+    """C-V2X mode 4 (3GPP TR 36.885 highway) over E envs of N platoon vehicles plus background traffic.
+
+    Per step: each transmitter (platoon and background) sends on its SPS resource; the packet from
+    platoon vehicle s reaches platoon vehicle r with probability 1 - PER(SINR) unless r transmits in
+    the same subframe. SINR = signal / (co-channel interference + noise) with path loss, shadowing
+    (symmetric per link, AR(1) in travelled distance) and a Rayleigh power gain per packet and link.
+    Delay = time from the sample instant (start of the interval) to the end of the reserved subframe
+    plus processing. Background comes from `transmit(..., background)` (SUMO) or, when none is given,
+    from a NumpyBackground drawn at the recipe's density.
+    """
+
+    def __init__(self, cfg: Cv2xConfig, dt_s: float, background_window_m: float = BACKGROUND_WINDOW_M):
+        if cfg.subchannels * cfg.rbs_per_subchannel > cfg.bandwidth_mhz * RBS_PER_MHZ:
+            raise RecipeError(
+                f"channel.cv2x: {cfg.subchannels} subchannels x {cfg.rbs_per_subchannel} RBs exceed the "
+                f"{cfg.bandwidth_mhz:g} MHz channel ({cfg.bandwidth_mhz * RBS_PER_MHZ:g} RBs)"
+            )
+        if cfg.reselection_max < cfg.reselection_min:
+            raise RecipeError("channel.cv2x: reselection_max must be >= reselection_min")
+        self.cfg = cfg
+        self.dt_s = dt_s
+        self.noise_dbm = noise_floor_dbm(cfg.rbs_per_subchannel, cfg.noise_figure_db)
+        self._noise_mw = float(dbm_to_mw(self.noise_dbm))
+        self.sps = Sps(cfg)
+        self.numpy_background = NumpyBackground(cfg, dt_s, background_window_m)
+
+    # ------------------------------------------------------------------ episode
+    def reset(self, n_envs: int, n_vehicles: int, rng: np.random.Generator) -> None:
+        self._rng = rng
+        self.n_envs, self.n_vehicles = n_envs, n_vehicles
+        self._scene: Background | None = None  # numpy background, drawn at the first transmit
+        self._prev_x_m: np.ndarray | None = None  # (E, T) transmitter positions of the last step
+        self._idx = np.arange(n_vehicles)
+
+    def _start_scene(self, tx_x_m: np.ndarray, tx_y_m: np.ndarray, active: np.ndarray) -> None:
+        """Fresh channel state for a scene of T transmitters: shadowing and SPS reservations."""
+        self._shadow_db = self.cfg.shadowing_std_db * self._symmetric_normals(tx_x_m.shape[1])
+        self.sps.reset(self.n_envs, tx_x_m.shape[1])
+        self.sps.initial_allocation(active, tx_x_m, tx_y_m, self._rng)
+        self._prev_active = active.copy()
+
+    def _symmetric_normals(self, n_tx: int) -> np.ndarray:
+        """(E, T, N) standard normals whose platoon block [:N, :N] is symmetric (a link is reciprocal)."""
+        n = self.n_vehicles
+        z = self._rng.standard_normal((self.n_envs, n_tx, n))
+        upper = np.triu(z[:, :n, :n], 1)
+        z[:, :n, :n] = upper + upper.transpose(0, 2, 1)
+        return z
+
+    # ------------------------------------------------------------------ step
+    def transmit(
+        self, step: int, position_m: np.ndarray, background: Background | None = None
+    ) -> Transmission:
+        cfg, n, rng = self.cfg, self.n_vehicles, self._rng
+        if position_m.shape != (self.n_envs, n):
+            raise DctError(f"cv2x: positions of shape {position_m.shape}, expected {(self.n_envs, n)}")
+        if background is None:
+            centre_m = position_m.mean(axis=1)
+            if self._scene is None:
+                self._scene = self.numpy_background.reset(centre_m, rng)
+            else:
+                self._scene = self.numpy_background.step(centre_m)
+            background = self._scene
+        tx_x_m = np.concatenate([position_m, background.x_m], axis=1)
+        tx_y_m = np.concatenate([np.zeros_like(position_m), background.y_m], axis=1)
+        active = np.concatenate([np.ones_like(position_m, dtype=bool), background.valid.astype(bool)], axis=1)
+
+        if self._prev_x_m is None or self._prev_x_m.shape != tx_x_m.shape:
+            self._start_scene(tx_x_m, tx_y_m, active)
+        else:
+            self._follow_scene(tx_x_m, tx_y_m, active)
+
+        # Received power of every transmitter at every platoon receiver, (E, T, N).
+        dist_m = np.hypot(tx_x_m[:, :, None] - position_m[:, None, :], tx_y_m[:, :, None])
+        fading = rng.exponential(size=dist_m.shape)
+        rx_mw = rx_power_mw(
+            dist_m, self._shadow_db, fading, cfg.tx_power_dbm, cfg.antenna_gain_db,
+            cfg.pathloss_a0_db, cfg.pathloss_exponent,
+        )
+        rx_mw *= active[:, :, None]
+        rx_mw[:, self._idx, self._idx] = 0.0
+
+        resource = self.sps.resource
+        sinr = sinr_db(rx_mw, resource, active & (resource >= 0), n, self._noise_mw)
+        subframe = self.sps.subframe
+        delivered = receive(sinr, half_duplex_blocked(subframe, n), rng.random(sinr.shape))
+        delivered[:, self._idx, self._idx] = True
+        sent_ms = (subframe[:, :n, None] + 1) * SUBFRAME_MS + cfg.processing_ms  # (E, N, 1)
+        delay_ms = np.where(delivered, sent_ms, np.nan)
+        delay_ms[:, self._idx, self._idx] = 0.0
+        sinr[:, self._idx, self._idx] = np.nan
+
+        self.sps.advance(active, tx_x_m, tx_y_m, rng)
+        self._prev_x_m, self._prev_active = tx_x_m, active
+        return Transmission(delivered=delivered, delay_ms=delay_ms, sinr_db=sinr)
+
+    def _follow_scene(self, tx_x_m: np.ndarray, tx_y_m: np.ndarray, active: np.ndarray) -> None:
+        """Advance shadowing with the distance travelled; vehicles that appeared or left change slots."""
+        n, cfg = self.n_vehicles, self.cfg
+        travelled_m = np.abs(tx_x_m - self._prev_x_m)  # (E, T); a wrap-around jump decorrelates fully
+        link_travel_m = 0.5 * (travelled_m[:, :, None] + travelled_m[:, None, :n])
+        z = self._symmetric_normals(tx_x_m.shape[1])
+        self._shadow_db = shadowing_step(
+            self._shadow_db, link_travel_m, cfg.shadowing_std_db, cfg.shadowing_decorrelation_m, z
+        )
+        appeared = active & ~self._prev_active
+        left = self._prev_active & ~active
+        if appeared.any() or left.any():
+            self.sps.release(left)
+            # A vehicle new to the scene gets an independent shadowing draw (z is independent of the past).
+            self._shadow_db = np.where(appeared[:, :, None], cfg.shadowing_std_db * z, self._shadow_db)
+            self.sps.select(appeared, tx_x_m, tx_y_m, self._rng)

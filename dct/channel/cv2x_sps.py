@@ -1,0 +1,130 @@
+"""C-V2X mode-4 semi-persistent scheduling: reservations, reselection counters, sensing-based choice."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from dct.channel.cv2x_radio import rx_power_mw
+from dct.recipe import Cv2xConfig
+
+SUBFRAME_MS = 1.0  # LTE subframe
+
+
+def draw_counters(size: int | tuple[int, ...], low: int, high: int, rng: np.random.Generator) -> np.ndarray:
+    """Reselection counters, uniform on the integers low..high inclusive."""
+    return rng.integers(low, high + 1, size=size)
+
+
+def choose_by_sensing(energy_mw: np.ndarray, fraction: float, rng: np.random.Generator) -> np.ndarray:
+    """For each row of (R, K) sensed energies, a resource drawn uniformly among the `fraction` least used.
+
+    Ties (typically unused resources at zero energy) are broken at random, so an idle channel yields a
+    uniform choice.
+    """
+    n_rows, n_res = energy_mw.shape
+    n_cand = max(1, math.ceil(fraction * n_res))
+    u = rng.random(energy_mw.shape)
+    # Random tie-break that cannot reorder distinct energies: zeros get -u, positives a 1e-9 relative nudge.
+    key = np.where(energy_mw > 0, energy_mw * (1.0 + 1e-9 * u), -u)
+    least = np.argpartition(key, n_cand - 1, axis=1)[:, :n_cand]
+    return least[np.arange(n_rows), rng.integers(0, n_cand, size=n_rows)]
+
+
+def sensed_energy_mw(
+    x_m: np.ndarray, y_m: np.ndarray, resource: np.ndarray, env: np.ndarray, tx: np.ndarray,
+    n_resources: int, cfg: Cv2xConfig,
+) -> np.ndarray:
+    """(R, K) energy each sensing transmitter (env[i], tx[i]) measures per resource in the last interval.
+
+    x_m, y_m, resource: (E, T) positions and current reservations (-1: none) of all transmitters.
+    The measurement uses mean path loss only: shadowing and fast fading average out over a sensing
+    window, and background-to-background shadowing is not tracked.
+    """
+    n_rows = env.shape[0]
+    dist_m = np.hypot(x_m[env] - x_m[env, tx][:, None], y_m[env] - y_m[env, tx][:, None])  # (R, T)
+    power = rx_power_mw(
+        dist_m, 0.0, 1.0, cfg.tx_power_dbm, cfg.antenna_gain_db, cfg.pathloss_a0_db, cfg.pathloss_exponent
+    )
+    res = resource[env]  # (R, T)
+    heard = res >= 0
+    heard[np.arange(n_rows), tx] = False  # a transmitter does not sense itself
+    flat = (np.arange(n_rows)[:, None] * n_resources + res)[heard]
+    energy = np.bincount(flat, weights=power[heard], minlength=n_rows * n_resources)
+    return energy.reshape(n_rows, n_resources)
+
+
+class Sps:
+    """Reservations of E x T transmitters on a grid of subframes x subchannels repeating every interval.
+
+    `resource` = subframe * subchannels + subchannel, -1 for a slot that does not transmit.
+    After each transmission the counter drops by one; at zero the transmitter keeps its resource with
+    `keep_probability` (fresh counter) or reselects by sensing. Choices made in the same step do not
+    see each other (each senses the reservations of the last interval), which is how concurrent
+    reselections collide in real mode 4.
+    """
+
+    def __init__(self, cfg: Cv2xConfig):
+        self.cfg = cfg
+        self.n_subframes = max(1, int(round(cfg.interval_ms / SUBFRAME_MS)))
+        self.n_subchannels = cfg.subchannels
+        self.n_resources = self.n_subframes * self.n_subchannels
+
+    def reset(self, n_envs: int, n_tx: int) -> None:
+        self.resource = np.full((n_envs, n_tx), -1, dtype=np.int64)
+        self.counter = np.zeros((n_envs, n_tx), dtype=np.int64)
+
+    @property
+    def subframe(self) -> np.ndarray:
+        """(E, T) subframe index 0..n_subframes-1 (-1: not transmitting)."""
+        return np.where(self.resource >= 0, self.resource // self.n_subchannels, -1)
+
+    @property
+    def subchannel(self) -> np.ndarray:
+        return np.where(self.resource >= 0, self.resource % self.n_subchannels, -1)
+
+    def select(self, mask: np.ndarray, x_m: np.ndarray, y_m: np.ndarray, rng: np.random.Generator) -> None:
+        """The transmitters in `mask` (E, T) choose a resource by sensing and draw a fresh counter."""
+        env, tx = np.nonzero(mask)
+        if env.size == 0:
+            return
+        energy = sensed_energy_mw(x_m, y_m, self.resource, env, tx, self.n_resources, self.cfg)
+        self.resource[env, tx] = choose_by_sensing(energy, self.cfg.candidate_fraction, rng)
+        self.counter[env, tx] = draw_counters(env.size, self.cfg.reselection_min, self.cfg.reselection_max, rng)
+
+    def initial_allocation(
+        self, active: np.ndarray, x_m: np.ndarray, y_m: np.ndarray, rng: np.random.Generator, rounds: int = 10
+    ) -> None:
+        """Reservations for a fresh scene: random groups choose one after another by sensing.
+
+        Starting from uniform random choices would leave a collision-heavy scene that SPS needs tens
+        of seconds to sort out; sequential groups approximate its steady state, where a reselecting
+        vehicle sees everyone else's reservation.
+        """
+        self.resource[:] = -1
+        self.counter[:] = 0
+        group = rng.integers(0, rounds, size=active.shape)
+        for g in range(rounds):
+            self.select(active & (group == g), x_m, y_m, rng)
+
+    def release(self, mask: np.ndarray) -> None:
+        """Slots in `mask` stop transmitting (a background vehicle left)."""
+        self.resource[mask] = -1
+        self.counter[mask] = 0
+
+    def advance(self, active: np.ndarray, x_m: np.ndarray, y_m: np.ndarray, rng: np.random.Generator) -> None:
+        """Count one transmission of every active transmitter; keep or reselect the expired ones."""
+        self.counter -= active
+        expired = active & (self.counter <= 0)
+        n_expired = int(expired.sum())
+        if n_expired == 0:
+            return
+        keep = rng.random(n_expired) < self.cfg.keep_probability
+        env, tx = np.nonzero(expired)
+        self.counter[env[keep], tx[keep]] = draw_counters(
+            int(keep.sum()), self.cfg.reselection_min, self.cfg.reselection_max, rng
+        )
+        reselect = np.zeros_like(expired)
+        reselect[env[~keep], tx[~keep]] = True
+        self.select(reselect, x_m, y_m, rng)

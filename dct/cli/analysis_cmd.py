@@ -1,0 +1,60 @@
+"""`dct heatmap` and `dct compare`: figures and tables derived from runs' log.mcap files."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from dct.analysis.compare import compare_table
+from dct.analysis.heatmap import communication_frequency, heatmap_png, render_terminal
+from dct.analysis.metrics import run_metrics
+from dct.analysis.plots import metric_bars_png, traces_png
+from dct.cli.common import RunsDir, console, err_console, runs_dir_default, user_errors
+from dct.loaders import load_traces
+from dct.registry import find_run
+
+
+def heatmap_command(
+    run_id: str = typer.Argument(..., help="run id or unique prefix"),
+    out: Path | None = typer.Option(None, "--out", help="PNG path (default: runs/<id>/figures/heatmap.png)"),
+    runs_dir: RunsDir = None,
+) -> None:
+    """Communication heatmap: how often each receiver used each sender's information (from /comm/adjacency)."""
+    with user_errors():
+        run = find_run(runs_dir or runs_dir_default(), run_id)
+        traces, note = load_traces(run)
+        freq = communication_frequency(traces)
+        path = heatmap_png(freq, out or run.dir / "figures" / "heatmap.png", title=f"Communication heatmap: {run.id}")
+    if note:
+        err_console.print(f"[yellow]{note}[/]")
+    console.print(render_terminal(freq))
+    console.print(f"heatmap -> {path}")
+
+
+def compare_command(
+    run_ids: list[str] = typer.Argument(..., help="two or more run ids or unique prefixes"),
+    out: Path | None = typer.Option(None, "--out", help="folder for bar charts and velocity/acceleration traces"),
+    metric: list[str] | None = typer.Option(None, "--metric", help="metrics to tabulate (repeatable)"),
+    runs_dir: RunsDir = None,
+) -> None:
+    """Per-CAV table (mean ± 95 % CI over episodes, best in bold) like the paper's Tables II/III."""
+    from dct.cli.tables import TABLE_METRICS
+
+    with user_errors():
+        root = runs_dir or runs_dir_default()
+        runs = [find_run(root, rid) for rid in run_ids]
+        loaded = []
+        for run in runs:
+            traces, note = load_traces(run)
+            if note:
+                err_console.print(f"[yellow]{run.id}: {note}[/]")
+            loaded.append((run, traces, run_metrics(traces)))
+        table_rows = [(run.id, m) for run, _, m in loaded]
+        console.print(compare_table(table_rows, tuple(metric or TABLE_METRICS), title="dct compare"))
+        if out:
+            out.mkdir(parents=True, exist_ok=True)
+            metric_bars_png(table_rows, out / "metrics.png")
+            first = [(run.id, traces[0]) for run, traces, _ in loaded if traces]
+            traces_png(first, out / "traces.png")
+            console.print(f"figures -> {out}/metrics.png, {out}/traces.png")

@@ -1,0 +1,67 @@
+"""`dct eval`: evaluate a classical controller from a recipe, or a trained run's checkpoint."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from dct.cli.common import Overrides, RunsDir, console, runs_dir_default, user_errors
+from dct.cli.progress import step_progress
+from dct.cli.tables import metrics_table, read_metrics
+from dct.errors import RecipeError
+from dct.evaluate import evaluate, total_eval_steps
+from dct.recipe import load_recipe, load_recipe_dict, recipe_from_dict
+from dct.registry import find_run
+from dct.validate import check_recipe
+
+
+def eval_command(
+    recipe_file: Path | None = typer.Argument(None, help="recipe of a non-learning controller"),
+    run: str | None = typer.Option(None, "--run", help="evaluate this run (id or unique prefix)"),
+    checkpoint: int | None = typer.Option(None, "--checkpoint", help="checkpoint step (default: the last)"),
+    overrides: Overrides = None,
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar and no table"),
+    runs_dir: RunsDir = None,
+) -> None:
+    """Evaluate every eval profile x seed of a recipe; every step goes to a new eval run's log.mcap.
+
+    With --run, the run's resolved recipe is reused (with --set overrides, e.g.
+    --set 'eval.profiles=[my_leader.csv]'), and a trained run's policy is taken from its checkpoint.
+    """
+    runs_dir = runs_dir or runs_dir_default()
+    with user_errors():
+        if (recipe_file is None) == (run is None):
+            raise RecipeError("give either a RECIPE file or --run ID")
+        parent = None
+        if run is not None:
+            source = find_run(runs_dir, run)
+            parent = source.id
+            data = load_recipe_dict(source.dir / "resolved.yaml", overrides)
+            recipe = recipe_from_dict(data, source=f"run {source.id}")
+            text = (source.dir / "resolved.yaml").read_text()
+        else:
+            recipe = load_recipe(recipe_file, overrides)
+            text = recipe_file.read_text()
+        check_recipe(recipe)
+        controller = build_controller(recipe, runs_dir, parent, checkpoint)
+        with step_progress(f"eval {recipe.name}", total_eval_steps(recipe), quiet) as advance:
+            result = evaluate(recipe, runs_dir, controller, recipe_text=text, parent=parent, progress=advance)
+    if not quiet:
+        console.print(metrics_table(result.id, read_metrics(result)))
+    console.print(f"eval run [bold]{result.id}[/] -> {result.dir}")
+
+
+def build_controller(recipe, runs_dir, parent_id, checkpoint):
+    """A classical controller, or the trained policy of `parent_id` for learning recipes."""
+    if recipe.is_learning:
+        if parent_id is None:
+            raise RecipeError(f"algo {recipe.algo.name} learns: train it first, then `dct eval --run ID`")
+        from dct.agents.policy import load_policy_controller
+
+        return load_policy_controller(find_run(runs_dir, parent_id), recipe, checkpoint)
+    if checkpoint is not None:
+        raise RecipeError("--checkpoint only applies to trained runs")
+    from dct.controllers.base import make_controller
+
+    return make_controller(recipe)

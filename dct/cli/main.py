@@ -1,0 +1,49 @@
+"""The `dct` command: typer app wiring every command group."""
+
+from __future__ import annotations
+
+import typer
+
+from dct.cli import analysis_cmd, eval_cmd, recipe_cmd, runs_cmd
+
+app = typer.Typer(
+    name="dct",
+    help="MARL platoon control over imperfect V2V radio: train, evaluate and compare controllers; "
+    "every step is logged to runs/<id>/log.mcap.",
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    add_completion=False,
+)
+app.add_typer(recipe_cmd.app, name="recipe")
+app.command("eval")(eval_cmd.eval_command)
+app.command("runs")(runs_cmd.runs_command)
+app.command("show")(runs_cmd.show_command)
+app.command("heatmap")(analysis_cmd.heatmap_command)
+app.command("compare")(analysis_cmd.compare_command)
+
+
+@app.command("leaders")
+def leaders_command() -> None:
+    """List the bundled NGSIM I-80 leader profiles."""
+    from rich.table import Table
+
+    from dct.cli.common import console
+    from dct.leaders import bundled_profiles, resolve_profile
+    from dct.recipe import LeaderConfig
+
+    table = Table(title="bundled leader profiles (NGSIM I-80, 0.1 s)")
+    for col in ("name", "duration s", "mean m/s", "min m/s", "max m/s"):
+        table.add_column(col)
+    for name in bundled_profiles():
+        p = resolve_profile(name, LeaderConfig(), 0.1)
+        v = p.speed_mps
+        table.add_row(name, f"{(p.steps - 1) * p.dt_s:.1f}", f"{v.mean():.2f}", f"{v.min():.2f}", f"{v.max():.2f}")
+    console.print(table)
+
+
+def main() -> None:
+    app()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,36 @@
+"""`dct recipe check|schema`: validate a recipe and print it resolved, or print its JSON Schema."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+from rich.syntax import Syntax
+
+from dct.cli.common import Overrides, console, user_errors
+from dct.recipe import load_recipe, recipe_schema, recipe_to_yaml
+from dct.validate import check_recipe
+
+app = typer.Typer(help="Validate recipes and show their schema.", no_args_is_help=True)
+
+
+@app.command("check")
+def check(
+    file: Path = typer.Argument(..., help="recipe YAML file"),
+    overrides: Overrides = None,
+) -> None:
+    """Validate FILE (with --set overrides) and print the resolved recipe, every default spelled out."""
+    with user_errors():
+        recipe = load_recipe(file, overrides)
+        notes = check_recipe(recipe)
+    console.print(Syntax(recipe_to_yaml(recipe), "yaml", theme="ansi_dark", background_color="default"))
+    for note in notes:
+        console.print(f"[dim]{note}[/]")
+    console.print(f"[green]ok[/] {file}")
+
+
+@app.command("schema")
+def schema() -> None:
+    """Print the JSON Schema of a recipe (for editors and tooling)."""
+    typer.echo(json.dumps(recipe_schema(), indent=2))

@@ -1,0 +1,57 @@
+"""`dct runs` and `dct show`: the experiment registry as a table, and one run in detail."""
+
+from __future__ import annotations
+
+import json
+
+import typer
+from rich.table import Table
+
+from dct.cli.common import RunsDir, console, runs_dir_default, user_errors
+from dct.cli.tables import metrics_table, read_metrics
+from dct.registry import find_run, list_runs
+
+STATUS_STYLE = {"done": "green", "running": "cyan", "failed": "red", "interrupted": "yellow", "stale": "magenta"}
+
+
+def runs_command(
+    status: str | None = typer.Option(None, help="only runs with this status (done, running, failed, ...)"),
+    kind: str | None = typer.Option(None, help="only train or eval runs"),
+    recipe: str | None = typer.Option(None, help="only runs of this recipe name"),
+    as_json: bool = typer.Option(False, "--json", help="machine-readable output"),
+    runs_dir: RunsDir = None,
+) -> None:
+    """List runs, newest first."""
+    with user_errors():
+        rows = list_runs(runs_dir or runs_dir_default(), status=status, kind=kind, recipe=recipe)
+    if as_json:
+        typer.echo(json.dumps(rows, indent=2, default=str))
+        return
+    table = Table(title=f"{len(rows)} run(s)")
+    table.add_column("id", no_wrap=True)
+    for col in ("kind", "status", "parent", "created", "seed"):
+        table.add_column(col, overflow="fold")
+    for r in rows:
+        st = r.get("status", "?")
+        table.add_row(
+            r["id"], r.get("kind", ""), f"[{STATUS_STYLE.get(st, 'white')}]{st}[/]", r.get("parent") or "",
+            str(r.get("created", ""))[:19], str(r.get("seed", "")),
+        )
+    console.print(table)
+
+
+def show_command(run_id: str = typer.Argument(..., help="run id or unique prefix"), runs_dir: RunsDir = None) -> None:
+    """One run: its record, files and metrics."""
+    with user_errors():
+        run = find_run(runs_dir or runs_dir_default(), run_id)
+        info = run.info
+    table = Table(show_header=False, title=run.id)
+    for key in ("kind", "status", "parent", "recipe", "seed", "created", "ended", "heartbeat", "git"):
+        if key in info:
+            table.add_row(key, json.dumps(info[key], default=str) if isinstance(info[key], dict) else str(info[key]))
+    files = sorted(p.relative_to(run.dir).as_posix() for p in run.dir.rglob("*") if p.is_file())
+    table.add_row("files", "\n".join(files))
+    console.print(table)
+    metrics = read_metrics(run, required=False)
+    if metrics:
+        console.print(metrics_table(run.id, metrics))

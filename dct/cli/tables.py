@@ -1,0 +1,30 @@
+"""Terminal tables shared by several commands (a run's per-CAV metrics)."""
+
+from __future__ import annotations
+
+import orjson
+
+from dct.analysis.compare import compare_table
+from dct.errors import LogCorrupt
+from dct.registry import Run
+
+TABLE_METRICS = (
+    "string_stability", "comfort", "rms_spacing_error_m", "min_gap_m", "rms_jerk_mps3", "collisions",
+)
+
+
+def read_metrics(run: Run, required: bool = True) -> dict | None:
+    """The run's metrics.json (derived from its log), or None when absent and not required."""
+    path = run.dir / "metrics.json"
+    if not path.is_file():
+        if required:
+            raise LogCorrupt(f"run {run.id} has no metrics.json (was it finished?)")
+        return None
+    return orjson.loads(path.read_bytes())
+
+
+def metrics_table(label: str, metrics: dict):
+    n = metrics.get("episodes", 0)
+    return compare_table(
+        [(label, metrics)], TABLE_METRICS, title=f"{label}: {n} episode(s), mean ± 95 % CI"
+    )

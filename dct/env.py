@@ -1,0 +1,217 @@
+"""PlatoonEnv core: E platoons stepped as stacked arrays (leader profile -> sim -> channel -> observations)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from dct import seeding
+from dct.channel.factory import make_channel
+from dct.channel.mailbox import Mailbox
+from dct.leaders import LeaderProfile
+from dct.platoon.dynamics import desired_gap_m, step_vehicles, tracking_errors
+from dct.platoon.observe import Observation
+from dct.platoon.reward import reward as reward_fn
+from dct.recipe import Recipe
+from dct.record.schemas import StepArrays
+from dct.sim.numpy_backend import make_simulator
+
+START_MARGIN_M = 20.0
+
+
+@dataclass(frozen=True)
+class EpisodeSpec:
+    """What one env drives in its next episode: a leader window and the seed it was drawn with."""
+
+    profile: LeaderProfile
+    offset: int
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class StepResult:
+    obs: Observation
+    final_obs: Observation  # last observation of an episode that ended this step (== obs otherwise)
+    reward: np.ndarray  # (E, N-1) per agent (followers)
+    terminated: np.ndarray  # (E,) collision
+    truncated: np.ndarray  # (E,) window exhausted
+    arrays: StepArrays  # what the recorder logs
+
+
+class VecPlatoonEnv:
+    """A vector env of E platoons sharing one simulator run and one channel model.
+
+    Step t: the controllers' commands (decided on the observation of step t) drive the CAV model; the
+    backend moves the vehicles; every vehicle broadcasts its new state; the mailbox yields the
+    observation of step t+1. The StepArrays of step t+1 carry the state after the step and the
+    delays / drops / adjacency that the decision of step t was based on.
+    """
+
+    def __init__(
+        self, recipe: Recipe, n_envs: int | None = None, seed: int | None = None, first_episode: int = 0
+    ):
+        self.recipe = recipe
+        self.cfg = recipe.platoon
+        self.E = n_envs or recipe.sim.envs
+        self.N = self.cfg.n_vehicles
+        self.T = recipe.leader.window_steps
+        self.seed = recipe.seed if seed is None else seed
+        self.sim = make_simulator(recipe, self.E, self.seed)
+        self.channel = make_channel(recipe.channel, self.cfg.dt_s)
+        self.channel.reset(self.E, self.N, seeding.rng(self.seed, "channel"))
+        self.mailbox = Mailbox(self.E, self.N, 4, self.cfg.dt_s, recipe.channel.max_age_ms)
+        self._init_rng = seeding.rng(self.seed, "sim")
+        self.tick = 0  # global step counter (channel time), monotonic across episodes
+        self.step_in_episode = np.zeros(self.E, dtype=np.int64)
+        self.episode = np.full(self.E, first_episode - 1, dtype=np.int64)
+        self.specs: list[EpisodeSpec | None] = [None] * self.E
+        self.leader_speed = np.zeros((self.E, self.T + 1))
+        self.leader_accel = np.zeros((self.E, self.T + 1))
+        self.speed = np.zeros((self.E, self.N))
+        self.accel = np.zeros((self.E, self.N))
+        self.position = np.zeros((self.E, self.N))
+        self.command = np.zeros((self.E, self.N))
+        # the observation the next decision is taken on, and the drops / SINR of the broadcast behind it
+        self._last_obs: Observation | None = None
+        self._obs_drop = np.zeros((self.E, self.N, self.N), dtype=bool)
+        self._obs_sinr: np.ndarray | None = None
+
+    # ------------------------------------------------------------------ reset
+    def reset(self, specs: list[EpisodeSpec], env_mask: np.ndarray | None = None) -> Observation:
+        """Start new episodes in the envs of env_mask (default: all) from specs (one per env, by index)."""
+        mask = np.ones(self.E, dtype=bool) if env_mask is None else np.asarray(env_mask, dtype=bool)
+        self._place(specs, mask)
+        tx = self._transmit()
+        self.mailbox.post(self.tick, self._samples(), tx)
+        obs = self._observe(tx)
+        self.tick += 1
+        return obs
+
+    def _place(self, specs: list[EpisodeSpec], mask: np.ndarray) -> None:
+        """Put the platoons of `mask` at their desired CTHP gaps, at the leader's initial speed."""
+        cfg = self.cfg
+        for e in np.flatnonzero(mask):
+            spec = specs[e]
+            self.leader_speed[e], self.leader_accel[e] = spec.profile.window(self.T, spec.offset)
+            self.specs[e] = spec
+        v0 = self.leader_speed[:, :1] * np.ones((1, self.N))
+        gaps = desired_gap_m(v0[:, 1:], cfg)
+        if cfg.init_gap_noise_m > 0:
+            noise = self._init_rng.normal(0.0, cfg.init_gap_noise_m, size=gaps.shape)
+            gaps = np.maximum(gaps + noise, cfg.d_safe_m)
+        position = np.zeros((self.E, self.N))
+        position[:, 0] = START_MARGIN_M + (self.N - 1) * cfg.length_m + gaps.sum(axis=1)
+        position[:, 1:] = position[:, :1] - np.cumsum(gaps + cfg.length_m, axis=1)
+        self.position[mask], self.speed[mask] = position[mask], v0[mask]
+        self.accel[mask] = 0.0
+        self.accel[mask, 0] = self.leader_accel[mask, 0]
+        self.command[mask] = 0.0
+        self.step_in_episode[mask] = 0
+        self.episode[mask] += 1
+        self.sim.reset(mask, self.position, self.speed)
+        self.mailbox.reset(mask)
+
+    # ------------------------------------------------------------------ step
+    def step(
+        self, command_mps2: np.ndarray, adjacency: np.ndarray | None = None,
+        next_specs: list[EpisodeSpec] | None = None,
+    ) -> StepResult:
+        """Apply follower commands (E, N-1); adjacency (E, N, N) is what each receiver used for them.
+
+        With next_specs, envs whose episode ended start a new one at once: `obs` is then their first
+        observation and `final_obs` the last one of the finished episode (for bootstrapping).
+        """
+        cfg, E, N = self.cfg, self.E, self.N
+        decided_on, drop_used, sinr_used = self._last_obs, self._obs_drop, self._obs_sinr
+        k = self.step_in_episode
+        rows = np.arange(E)
+        command = np.zeros((E, N))
+        command[:, 1:] = np.clip(command_mps2, cfg.accel_min_mps2, cfg.accel_max_mps2)
+        command[:, 0] = self.leader_accel[rows, k + 1]
+        _, speed_next, accel_next = step_vehicles(self.position, self.speed, self.accel, command, cfg)
+        speed_next[:, 0] = self.leader_speed[rows, k + 1]
+        accel_next[:, 0] = self.leader_accel[rows, k + 1]
+        accel_prev = self.accel
+        position_next, hit = self.sim.step(speed_next)
+        self.position, self.speed, self.accel, self.command = position_next, speed_next, accel_next, command
+        self.step_in_episode = k + 1
+        gap, spacing, speed_err = tracking_errors(position_next, speed_next, cfg)
+        r = reward_fn(spacing, speed_err, accel_prev, accel_next, gap, cfg, self.recipe.reward)
+        r[:, 0] = np.nan
+        if self.recipe.reward.collision_penalty > 0:
+            r[hit, 1:] -= self.recipe.reward.collision_penalty
+        terminated = hit.copy()
+        truncated = (self.step_in_episode >= self.T) & ~terminated
+        adj = np.zeros((E, N, N), dtype=np.int8) if adjacency is None else adjacency.astype(np.int8)
+        arrays = StepArrays(
+            episode=self.episode.copy(),
+            step=self.step_in_episode.copy(),
+            t_s=self.step_in_episode * cfg.dt_s,
+            position_m=position_next,
+            speed_mps=speed_next,
+            accel_mps2=accel_next,
+            command_mps2=command,
+            gap_m=gap,
+            spacing_error_m=spacing,
+            speed_error_mps=speed_err,
+            reward=r,
+            collided=hit,
+            delay_ms=np.where(decided_on.available, decided_on.age_ms, np.nan),
+            dropped=drop_used,
+            adjacency=adj,
+            sinr_db=sinr_used,
+        )
+        tx = self._transmit()
+        self.mailbox.post(self.tick, self._samples(), tx)
+        obs = final_obs = self._observe(tx)
+        done = terminated | truncated
+        if next_specs is not None and done.any():
+            self._place(next_specs, done)
+            # the new episode's first broadcast shares this tick's channel outcome, for the reset envs only
+            only_reset = done[:, None, None]
+            fresh = type(tx)(
+                delivered=tx.delivered & only_reset,
+                delay_ms=np.where(only_reset, tx.delay_ms, np.nan),
+                sinr_db=tx.sinr_db,
+            )
+            self.mailbox.post(self.tick, self._samples(), fresh)
+            obs = self._observe(tx)
+        self.tick += 1
+        return StepResult(
+            obs=obs, final_obs=final_obs, reward=r[:, 1:], terminated=terminated, truncated=truncated,
+            arrays=arrays,
+        )
+
+    def _transmit(self):
+        return self.channel.transmit(self.tick, self.position, self.sim.background())
+
+    def _samples(self) -> np.ndarray:
+        """X_j = {p, v, acc, t} of every vehicle at the current tick, (E, N, 4)."""
+        t_s = np.full((self.E, self.N), self.tick * self.cfg.dt_s)
+        return np.stack([self.position, self.speed, self.accel, t_s], axis=-1)
+
+    def _observe(self, tx) -> Observation:
+        """What every vehicle knows now; remembers the drops / SINR behind it for the next step's log."""
+        held, age_ms, available = self.mailbox.read(self.tick)
+        dropped = ~tx.delivered.astype(bool)
+        dropped[:, np.arange(self.N), np.arange(self.N)] = False
+        self._obs_drop, self._obs_sinr = dropped, tx.sinr_db
+        gap, _, rel_speed = tracking_errors(self.position, self.speed, self.cfg)
+        obs = Observation(
+            step=self.step_in_episode.copy(),
+            position_m=self.position.copy(),
+            speed_mps=self.speed.copy(),
+            accel_mps2=self.accel.copy(),
+            last_command_mps2=self.command.copy(),
+            radar_gap_m=gap,
+            radar_rel_speed_mps=rel_speed,
+            held=held,
+            age_ms=age_ms,
+            available=available,
+        )
+        self._last_obs = obs
+        return obs
+
+    def close(self) -> None:
+        self.sim.close()

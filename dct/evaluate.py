@@ -1,0 +1,170 @@
+"""Evaluation loop: a controller (classical or a trained policy) over the recipe's eval profiles x seeds."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import orjson
+
+from dct import seeding
+from dct.analysis.episodes import EpisodeTrace, episodes_from_messages
+from dct.analysis.metrics import episode_metrics, run_metrics
+from dct.env import EpisodeSpec, VecPlatoonEnv
+from dct.leaders import resolve_profile
+from dct.recipe import Recipe, recipe_to_yaml
+from dct.record.reader import read_run_logs
+from dct.record.schemas import StepArrays
+from dct.record.writer import McapRecorder, NullRecorder
+from dct.registry import Run, create_run
+
+ProgressFn = Callable[[int], None]
+
+
+@dataclass
+class EpisodeAccumulator:
+    """Collects one vector env's StepArrays in memory so each finished episode can be summarised."""
+
+    steps: list[StepArrays] = field(default_factory=list)
+
+    def add(self, arrays: StepArrays) -> None:
+        self.steps.append(arrays)
+
+    def trace(self, e: int, spec: EpisodeSpec, initial: StepArrays | None = None) -> EpisodeTrace:
+        rows = [s for s in self.steps if s.episode[e] == self.steps[-1].episode[e]]
+        pick = lambda name: np.stack([getattr(s, name)[e] for s in rows])  # noqa: E731
+        return EpisodeTrace(
+            env=e,
+            episode=int(rows[-1].episode[e]),
+            profile=spec.profile.name,
+            seed=spec.seed,
+            step=pick("step"),
+            t_s=pick("t_s"),
+            position_m=pick("position_m"),
+            speed_mps=pick("speed_mps"),
+            accel_mps2=pick("accel_mps2"),
+            command_mps2=pick("command_mps2"),
+            gap_m=pick("gap_m"),
+            spacing_error_m=pick("spacing_error_m"),
+            speed_error_mps=pick("speed_error_mps"),
+            reward=pick("reward"),
+            collided=pick("collided"),
+            delay_ms=pick("delay_ms"),
+            dropped=pick("dropped"),
+            adjacency=pick("adjacency"),
+            adjacency_logged=np.ones(len(rows), dtype=bool),
+        )
+
+
+def episode_summary(trace: EpisodeTrace, recipe: Recipe, env_steps: int = 0) -> dict:
+    """The /train/episode message of a finished episode."""
+    returns = np.nansum(trace.reward[:, 1:], axis=0)
+    collisions = int(np.sum(trace.collided))
+    return {
+        "env": trace.env,
+        "episode": trace.episode,
+        "step": int(len(trace.t_s)),
+        "profile": trace.profile or "",
+        "seed": int(trace.seed or 0),
+        "length_steps": int(len(trace.t_s)),
+        "terminated": bool(collisions > 0),
+        "returns": [round(float(x), 6) for x in returns],
+        "collisions": collisions,
+        "metrics": episode_metrics(trace, recipe.platoon.dt_s, recipe.eval.comfort_norm_mps2),
+        "env_steps": env_steps,
+    }
+
+
+def eval_specs(recipe: Recipe) -> dict[int, list[EpisodeSpec]]:
+    """seed -> one EpisodeSpec per eval profile (every profile x seed pair is one episode)."""
+    profiles = [resolve_profile(ref, recipe.leader, recipe.platoon.dt_s) for ref in recipe.eval.profiles]
+    return {
+        seed: [EpisodeSpec(profile=p, offset=recipe.eval.offset_steps, seed=seed) for p in profiles]
+        for seed in recipe.eval.seeds
+    }
+
+
+def run_episodes(
+    recipe: Recipe, controller, recorder, progress: ProgressFn | None = None, time_offset_ns: int = 0
+) -> int:
+    """Drive `controller` over every eval episode, logging each step; returns the last log time (ns)."""
+    dt_ns = int(round(recipe.platoon.dt_s * 1e9))
+    log_ns = time_offset_ns
+    first_episode = 0  # episode numbers stay unique across the seed batches of one run
+    for seed, specs in eval_specs(recipe).items():
+        env = VecPlatoonEnv(
+            recipe, n_envs=len(specs), seed=seeding.stream_seed(recipe.seed, "eval", seed),
+            first_episode=first_episode,
+        )
+        first_episode += 1
+        try:
+            obs = env.reset(specs)
+            controller.reset(env.E, env.N)
+            acc = EpisodeAccumulator()
+            done = np.zeros(env.E, dtype=bool)
+            for _ in range(env.T):
+                command, adjacency = controller.act(obs)
+                result = env.step(command, adjacency)
+                log_ns += dt_ns
+                arrays = _with_active(result.arrays, ~done)
+                recorder.write_step(arrays, log_ns)
+                acc.add(arrays)
+                ended = (result.terminated | result.truncated) & ~done
+                for e in np.flatnonzero(ended):
+                    recorder.write("/train/episode", episode_summary(acc.trace(e, specs[e]), recipe), log_ns)
+                done |= ended
+                obs = result.obs
+                if progress:
+                    progress(int(np.sum(~done | ended)))
+                if done.all():
+                    break
+        finally:
+            env.close()
+    return log_ns
+
+
+def _with_active(arrays: StepArrays, active: np.ndarray) -> StepArrays:
+    from dataclasses import replace
+
+    return replace(arrays, active=active.copy())
+
+
+def total_eval_steps(recipe: Recipe) -> int:
+    return len(recipe.eval.profiles) * len(recipe.eval.seeds) * recipe.leader.window_steps
+
+
+def write_metrics(run: Run, recipe: Recipe) -> dict:
+    """Derive metrics.json from the run's log (the log is the source of truth)."""
+    log = read_run_logs(run.dir)
+    traces = episodes_from_messages(log.messages)
+    metrics = run_metrics(traces, recipe.platoon.dt_s, recipe.eval.comfort_norm_mps2)
+    (run.dir / "metrics.json").write_bytes(orjson.dumps(metrics, option=orjson.OPT_INDENT_2))
+    return metrics
+
+
+def evaluate(
+    recipe: Recipe, runs_dir: Path, controller, *, recipe_text: str | None = None, parent: str | None = None,
+    progress: ProgressFn | None = None, tags: dict | None = None, log: bool = True,
+) -> Run:
+    """A new eval run: every episode logged to runs/<id>/log.mcap, then metrics.json derived from it."""
+    resolved = recipe_to_yaml(recipe)
+    run = create_run(
+        runs_dir, recipe.name, recipe.seed, "eval", recipe_text or resolved, resolved, parent=parent, tags=tags
+    )
+    meta = {k: str(v) for k, v in run.info.items()}
+    recorder = McapRecorder(run.log_path, meta, {"recipe.yaml": resolved.encode()}) if log else NullRecorder()
+    status = "failed"
+    try:
+        run_episodes(recipe, controller, recorder, progress)
+        status = "done"
+    except KeyboardInterrupt:
+        status = "interrupted"
+        raise
+    finally:
+        recorder.close()
+        run.finish(status)
+    if log:
+        write_metrics(run, recipe)
+    return run

@@ -1,0 +1,79 @@
+"""Batched linear CAV model (eq. 1), CTHP spacing (eq. 2-3), multi-hop errors (eq. 4) and limits."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dct.recipe import PlatoonConfig
+
+
+def clip_command(command_mps2: np.ndarray, cfg: PlatoonConfig) -> np.ndarray:
+    return np.clip(command_mps2, cfg.accel_min_mps2, cfg.accel_max_mps2)
+
+
+def step_vehicles(
+    position_m: np.ndarray, speed_mps: np.ndarray, accel_mps2: np.ndarray, command_mps2: np.ndarray,
+    cfg: PlatoonConfig,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One Euler step of eq. 1 for any array shape; position takes the new speed (SUMO's Euler update)."""
+    dt = cfg.dt_s
+    u = clip_command(command_mps2, cfg)
+    speed_next = np.clip(speed_mps + dt * accel_mps2, 0.0, cfg.speed_max_mps)
+    lag = dt / cfg.tau_s
+    accel_next = np.clip((1.0 - lag) * accel_mps2 + lag * u, cfg.accel_min_mps2, cfg.accel_max_mps2)
+    position_next = position_m + dt * speed_next
+    return position_next, speed_next, accel_next
+
+
+def lag_step_response(t_s: np.ndarray, command_mps2: float, cfg: PlatoonConfig) -> np.ndarray:
+    """Closed form of the discrete first-order lag to a step command from rest: u (1 - (1 - dt/tau)^k)."""
+    k = np.round(np.asarray(t_s) / cfg.dt_s)
+    return command_mps2 * (1.0 - (1.0 - cfg.dt_s / cfg.tau_s) ** k)
+
+
+def desired_gap_m(speed_mps: np.ndarray, cfg: PlatoonConfig) -> np.ndarray:
+    """CTHP desired bumper-to-bumper gap d0 + h v (eq. 2)."""
+    return cfg.standstill_m + cfg.headway_s * speed_mps
+
+
+def gaps_m(position_m: np.ndarray, cfg: PlatoonConfig) -> np.ndarray:
+    """Bumper-to-bumper gap to the predecessor, (..., N); NaN for the leader (index 0)."""
+    gap = np.full(position_m.shape, np.nan)
+    gap[..., 1:] = position_m[..., :-1] - position_m[..., 1:] - cfg.length_m
+    return gap
+
+
+def tracking_errors(
+    position_m: np.ndarray, speed_mps: np.ndarray, cfg: PlatoonConfig
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(gap, spacing error gap - (d0 + h v_i), speed error v_{i-1} - v_i), each (..., N), NaN at the leader."""
+    gap = gaps_m(position_m, cfg)
+    spacing = gap - desired_gap_m(speed_mps, cfg)
+    speed_err = np.full(speed_mps.shape, np.nan)
+    speed_err[..., 1:] = speed_mps[..., :-1] - speed_mps[..., 1:]
+    spacing[..., 0] = np.nan
+    return gap, spacing, speed_err
+
+
+def multi_hop_errors(
+    position_m: np.ndarray, speed_mps: np.ndarray, i: int, j: int, cfg: PlatoonConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. 4 for the pair (i, j) with true speeds of every vehicle in between.
+
+    Unlike the paper (which drops d0 and l as uniform), the standstill distance and vehicle length of each
+    hop are kept so that the error is zero when every gap is at its CTHP desired value.
+    """
+    if i == j:
+        zero = np.zeros(position_m.shape[:-1])
+        return zero, zero
+    front, back = (j, i) if j < i else (i, j)
+    between = speed_mps[..., front + 1 : back + 1]
+    desired = (back - front) * (cfg.standstill_m + cfg.length_m) + cfg.headway_s * between.sum(axis=-1)
+    e_p = position_m[..., front] - position_m[..., back] - desired
+    e_v = speed_mps[..., front] - speed_mps[..., back]
+    return e_p, e_v
+
+
+def collided(gap_m: np.ndarray) -> np.ndarray:
+    """A collision is a bumper-to-bumper gap <= 0 of any follower; (..., N) -> (...)."""
+    return np.any(gap_m[..., 1:] <= 0.0, axis=-1)

@@ -1,0 +1,283 @@
+"""Reading dct MCAP logs, finished or not: one sequential scan that stops at the first incomplete record."""
+
+from __future__ import annotations
+
+import gc
+import mmap
+import re
+import struct
+import zlib
+from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from io import BytesIO
+from pathlib import Path
+
+import orjson
+import zstandard
+from mcap.data_stream import ReadDataStream
+from mcap.exceptions import McapError
+from mcap.opcode import Opcode
+from mcap.records import Attachment, Channel, Metadata, Schema
+
+from dct.errors import LogCorrupt
+
+MAGIC = b"\x89MCAP0\r\n"
+_RECORD_HEAD = struct.Struct("<BQ")  # opcode, body length
+_MESSAGE_HEAD = struct.Struct("<HIQ")  # channel id, sequence, log time (publish time follows)
+_MESSAGE_DATA_OFFSET = 2 + 4 + 8 + 8
+_CHUNK_HEAD = struct.Struct("<QQQII")  # start, end, uncompressed size, crc, compression string length
+# What a damaged record can raise while it is parsed; any of them ends the scan like a truncation.
+_DAMAGE = (McapError, struct.error, zstandard.ZstdError, UnicodeDecodeError, orjson.JSONDecodeError, ValueError)
+_SEGMENT = re.compile(r"^log(?:-(\d{3,}))?\.mcap(?:\.partial)?$")
+
+
+@dataclass
+class LogData:
+    """Everything read from one log (or the merged segments of one run)."""
+
+    messages: dict[str, list[tuple[int, dict]]] = field(default_factory=dict)  # topic -> [(log_time_ns, msg)]
+    attachments: dict[str, bytes] = field(default_factory=dict)  # a later attachment of the same name wins
+    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+    schemas: dict[str, dict] = field(default_factory=dict)  # topic -> JSON Schema
+    complete: bool = True
+    recovered: str | None = None  # why and how much was recovered from an unfinished or damaged file
+
+    def topic(self, name: str) -> list[dict]:
+        """The messages of one topic, without their log times."""
+        return [msg for _, msg in self.messages.get(name, [])]
+
+
+class _Scan:
+    """State of one sequential pass over an MCAP file's bytes."""
+
+    def __init__(self, path: Path, topics: Iterable[str] | None):
+        self.path = path
+        self.wanted = None if topics is None else set(topics)
+        self.topic_of: dict[int, str] = {}  # channel id -> topic
+        self.schema_by_id: dict[int, dict] = {}
+        self.schemas: dict[str, dict] = {}
+        self.attachments: dict[str, bytes] = {}
+        self.metadata: dict[str, dict[str, str]] = {}
+        self.n_messages = 0
+        self.n_chunks = 0
+        self.complete = False
+        self.stopped_at: int | None = None  # byte offset of the first incomplete or damaged record
+
+    # -- the records that are not messages are rare: mcap's own parsers are fast enough for them
+    def _schema(self, body: bytes | memoryview) -> None:
+        schema = Schema.read(ReadDataStream(BytesIO(body)))
+        if schema.encoding == "jsonschema":
+            self.schema_by_id[schema.id] = orjson.loads(schema.data)
+
+    def _channel(self, body: bytes | memoryview) -> None:
+        channel = Channel.read(ReadDataStream(BytesIO(body)))
+        self.topic_of[channel.id] = channel.topic
+        if channel.schema_id in self.schema_by_id:
+            self.schemas[channel.topic] = self.schema_by_id[channel.schema_id]
+
+    def _attachment(self, body: memoryview) -> None:
+        if struct.unpack_from("<I", body, len(body) - 4)[0] != zlib.crc32(body[:-4]):
+            raise ValueError("attachment CRC mismatch")
+        attachment = Attachment.read(ReadDataStream(BytesIO(body)))
+        self.attachments[attachment.name] = attachment.data
+
+    def _metadata(self, body: memoryview) -> None:
+        metadata = Metadata.read(ReadDataStream(BytesIO(body)))
+        self.metadata[metadata.name] = metadata.metadata
+
+    def _messages(self, records: bytes | memoryview) -> list[tuple[str, int, memoryview]]:
+        """The wanted messages of a run of records (a chunk's content), parsed fully before any is used."""
+        view = memoryview(records)
+        out: list[tuple[str, int, memoryview]] = []
+        pos, end = 0, len(view)
+        while pos < end:
+            opcode, length = _RECORD_HEAD.unpack_from(view, pos)
+            body = view[pos + 9 : pos + 9 + length]
+            if len(body) != length:
+                raise ValueError("record runs past the end of its chunk")
+            pos += 9 + length
+            if opcode == Opcode.MESSAGE:
+                channel_id, _, log_time_ns = _MESSAGE_HEAD.unpack_from(body)
+                self.n_messages += 1
+                topic = self.topic_of[channel_id]
+                if self.wanted is None or topic in self.wanted:
+                    out.append((topic, log_time_ns, body[_MESSAGE_DATA_OFFSET:]))
+            elif opcode == Opcode.SCHEMA:
+                self._schema(body)
+            elif opcode == Opcode.CHANNEL:
+                self._channel(body)
+        return out
+
+    def _chunk(self, body: memoryview) -> list[tuple[str, int, memoryview]]:
+        _, _, size, crc, name_len = _CHUNK_HEAD.unpack_from(body)
+        compression = bytes(body[32 : 32 + name_len]).decode()
+        (data_len,) = struct.unpack_from("<Q", body, 32 + name_len)
+        data = body[40 + name_len : 40 + name_len + data_len]
+        if compression == "zstd":
+            data = zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
+        elif compression:
+            raise ValueError(f"unsupported chunk compression {compression!r}")
+        if len(data) != size or (crc and zlib.crc32(data) != crc):
+            raise ValueError("chunk CRC or size mismatch")
+        messages = self._messages(data)
+        self.n_chunks += 1
+        return messages
+
+    def batches(self, buf: bytes | mmap.mmap) -> Iterator[list[tuple[str, int, memoryview]]]:
+        """(topic, log_time_ns, JSON bytes) of the wanted messages in file order, a chunk at a time."""
+        view = memoryview(buf)
+        if bytes(view[:8]) != MAGIC:
+            raise LogCorrupt(f"{self.path} is not an MCAP file")
+        pos, end = 8, len(view)
+        while True:
+            if pos + 9 > end:
+                self.stopped_at = pos
+                return
+            opcode, length = _RECORD_HEAD.unpack_from(view, pos)
+            if pos + 9 + length > end:
+                self.stopped_at = pos
+                return
+            body = view[pos + 9 : pos + 9 + length]
+            try:
+                messages: list[tuple[str, int, memoryview]] = []
+                if opcode == Opcode.CHUNK:
+                    messages = self._chunk(body)
+                elif opcode == Opcode.MESSAGE:
+                    messages = self._messages(view[pos : pos + 9 + length])
+                elif opcode == Opcode.SCHEMA:
+                    self._schema(body)
+                elif opcode == Opcode.CHANNEL:
+                    self._channel(body)
+                elif opcode == Opcode.ATTACHMENT:
+                    self._attachment(body)
+                elif opcode == Opcode.METADATA:
+                    self._metadata(body)
+                elif opcode == Opcode.FOOTER:
+                    self.complete = bytes(view[pos + 9 + length : pos + 17 + length]) == MAGIC
+                    if not self.complete:
+                        self.stopped_at = pos
+                    return
+            except (KeyError, *_DAMAGE):
+                self.stopped_at = pos
+                return
+            if messages:
+                yield messages
+            pos += 9 + length
+
+    def recovered(self) -> str | None:
+        if self.complete:
+            return None
+        name = self.path.name
+        how = "unfinished" if name.endswith(".partial") else f"cut short or damaged at byte {self.stopped_at}"
+        return f"{name} is {how}: recovered {self.n_messages} messages in {self.n_chunks} chunks"
+
+
+def _open(path: Path) -> tuple[object, bytes | mmap.mmap]:
+    try:
+        handle = open(path, "rb")  # noqa: SIM115 (closed by the caller)
+    except OSError as exc:
+        raise LogCorrupt(f"cannot open {path}: {exc.strerror}") from None
+    try:
+        return handle, mmap.mmap(handle.fileno(), 0, access=mmap.ACCESS_READ)
+    except ValueError:  # an empty file cannot be mapped
+        return handle, b""
+
+
+def _scan_file(scan: _Scan) -> Iterator[list[tuple[str, int, memoryview]]]:
+    handle, buf = _open(scan.path)
+    with handle:
+        yield from scan.batches(buf)
+
+
+@contextmanager
+def _gc_paused() -> Iterator[None]:
+    """Decoding builds millions of small containers; CPython's cyclic GC would rescan them all
+    again and again (5x slower), and none of them can form a cycle."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
+
+
+def iter_messages(path: str | Path, topics: Iterable[str] | None = None) -> Iterator[tuple[str, int, dict]]:
+    """Stream (topic, log_time_ns, message) of one log without holding it in memory; an unfinished
+    or damaged file ends quietly at its last complete chunk (read_log says how much was recovered)."""
+    for batch in _scan_file(_Scan(Path(path), topics)):
+        for topic, log_time_ns, data in batch:
+            yield topic, log_time_ns, orjson.loads(data)
+
+
+def read_log(path: str | Path, topics: Iterable[str] | None = None) -> LogData:
+    """Read one log (finished, .partial or truncated). `topics` limits which messages are decoded.
+    Raises LogCorrupt when the file is not an MCAP log or holds nothing readable."""
+    scan = _Scan(Path(path), topics)
+    messages: dict[str, list[tuple[int, dict]]] = {}
+    with _gc_paused():
+        for batch in _scan_file(scan):
+            for topic, log_time_ns, data in batch:
+                if topic not in messages:
+                    messages[topic] = []
+                messages[topic].append((log_time_ns, orjson.loads(data)))
+    if not scan.complete and scan.n_messages == 0 and not scan.metadata and not scan.attachments:
+        raise LogCorrupt(f"{scan.path}: nothing readable (it ends at byte {scan.stopped_at})")
+    return LogData(
+        messages=messages,
+        attachments=scan.attachments,
+        metadata=scan.metadata,
+        schemas=scan.schemas,
+        complete=scan.complete,
+        recovered=scan.recovered(),
+    )
+
+
+def segment_number(path: str | Path) -> int | None:
+    """0 for log.mcap, 1 for log-001.mcap ... (finished or .partial); None for any other name."""
+    m = _SEGMENT.match(Path(path).name)
+    return None if m is None else int(m.group(1) or 0)
+
+
+def log_segments(run_dir: str | Path) -> list[Path]:
+    """The log files of a run in order: log.mcap, log-001.mcap, log-002.mcap ..., each possibly .partial."""
+    found = []
+    for p in Path(run_dir).iterdir():
+        number = segment_number(p)
+        if number is not None and p.is_file():
+            found.append((number, p.name.endswith(".partial"), p))
+    return [p for *_, p in sorted(found)]
+
+
+def read_run_logs(run_dir: str | Path, topics: Iterable[str] | None = None) -> LogData:
+    """Every segment of a run merged in order (resumed training writes new segments; a crashed run
+    leaves a trailing .partial). A segment that cannot be read at all is named in `recovered`;
+    LogCorrupt only when no segment yields anything."""
+    run_dir = Path(run_dir)
+    segments = log_segments(run_dir) if run_dir.is_dir() else []
+    if not segments:
+        raise LogCorrupt(f"no log.mcap in {run_dir}")
+    merged = LogData()
+    notes: list[str] = []
+    n_read = 0
+    for seg in segments:
+        try:
+            part = read_log(seg, topics)
+        except LogCorrupt as exc:
+            notes.append(str(exc))
+            merged.complete = False
+            continue
+        n_read += 1
+        for topic, items in part.messages.items():
+            merged.messages.setdefault(topic, []).extend(items)
+        merged.attachments.update(part.attachments)
+        merged.metadata.update(part.metadata)
+        merged.schemas.update(part.schemas)
+        merged.complete &= part.complete
+        if part.recovered:
+            notes.append(part.recovered)
+    if n_read == 0:
+        raise LogCorrupt("; ".join(notes))
+    merged.recovered = "; ".join(notes) or None
+    return merged

@@ -1,0 +1,39 @@
+"""Batched numpy twin of the SUMO backend: Euler position update with the new speed, gap <= 0 collisions."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dct.channel.base import Background
+from dct.platoon.dynamics import collided, gaps_m
+from dct.recipe import PlatoonConfig
+
+
+class NumpySimulator:
+    """E platoons advanced as stacked arrays; the reference the SUMO backend is checked against."""
+
+    def __init__(self, platoon: PlatoonConfig, n_envs: int):
+        self.cfg = platoon
+        self.position_m = np.zeros((n_envs, platoon.n_vehicles))
+
+    def reset(self, env_mask: np.ndarray, position_m: np.ndarray, speed_mps: np.ndarray) -> None:
+        self.position_m[env_mask] = position_m[env_mask]
+
+    def step(self, speed_next_mps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        self.position_m = self.position_m + self.cfg.dt_s * speed_next_mps
+        return self.position_m.copy(), collided(gaps_m(self.position_m, self.cfg))
+
+    def background(self) -> Background | None:
+        return None
+
+    def close(self) -> None:
+        pass
+
+
+def make_simulator(recipe, n_envs: int, seed: int):
+    """The backend the recipe names (SUMO is imported only when asked for)."""
+    if recipe.sim.backend == "sumo":
+        from dct.sim.sumo_backend import SumoSimulator
+
+        return SumoSimulator(recipe, n_envs, seed)
+    return NumpySimulator(recipe.platoon, n_envs)

@@ -1,0 +1,56 @@
+"""Checks of a recipe beyond its schema: profiles exist and are long enough, the platoon fits the road."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dct.errors import LeaderProfileError, RecipeError
+from dct.leaders import LeaderProfile, resolve_profile, training_profiles
+from dct.platoon.dynamics import desired_gap_m
+from dct.recipe import Recipe
+
+START_MARGIN_M = 20.0  # must match dct.env.START_MARGIN_M (kept here to avoid importing the env)
+
+
+def platoon_length_m(recipe: Recipe, speed_mps: float) -> float:
+    """Front of the leader to the rear of the last follower at the desired gaps for `speed_mps`."""
+    p = recipe.platoon
+    return p.n_vehicles * p.length_m + (p.n_vehicles - 1) * float(desired_gap_m(speed_mps, p))
+
+
+def max_travel_m(profile: LeaderProfile, window_steps: int) -> float:
+    """The longest distance the leader covers over any window of the profile."""
+    csum = np.concatenate([[0.0], np.cumsum(profile.speed_mps)])
+    # window from offset o covers speed samples o+1 .. o+window
+    sums = csum[window_steps + 1 :] - csum[1 : len(csum) - window_steps]
+    return float(sums.max() * profile.dt_s)
+
+
+def check_recipe(recipe: Recipe) -> list[str]:
+    """Raise RecipeError on a recipe that cannot run; return informational notes otherwise."""
+    notes: list[str] = []
+    dt, window = recipe.platoon.dt_s, recipe.leader.window_steps
+    try:
+        profiles = [resolve_profile(r, recipe.leader, dt) for r in recipe.eval.profiles]
+        pool = training_profiles(recipe.leader, dt, recipe.seed) if recipe.is_learning else []
+    except LeaderProfileError as exc:
+        raise RecipeError(str(exc)) from None
+    for prof in profiles:
+        if prof.max_offset(window) < recipe.eval.offset_steps:
+            raise RecipeError(
+                f"eval.profiles: {prof.name} has {prof.steps} samples, eval needs "
+                f"{recipe.eval.offset_steps + window + 1} (offset_steps + window_steps + 1)"
+            )
+    if recipe.sim.backend == "sumo":
+        needs = [(p, p.travel_m(window, recipe.eval.offset_steps)) for p in profiles]
+        needs += [(p, max_travel_m(p, window)) for p in pool]
+        for prof, travel in needs:
+            need = START_MARGIN_M + platoon_length_m(recipe, float(prof.speed_mps.max())) + travel
+            if need > recipe.sim.road_length_m:
+                raise RecipeError(
+                    f"sim.road_length_m: leader profile {prof.name} needs a road of at least {need:.0f} m "
+                    f"(travel {travel:.0f} m + platoon and margin), got {recipe.sim.road_length_m:.0f} m"
+                )
+        notes.append(f"road {recipe.sim.road_length_m:.0f} m holds every profile's window")
+    notes.append(f"{len(profiles)} eval profile(s) x {len(recipe.eval.seeds)} seed(s)")
+    return notes

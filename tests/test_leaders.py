@@ -1,0 +1,75 @@
+"""Leader profiles: bundled data, CSV and raw NGSIM loaders, synthetic generator, windows."""
+
+import numpy as np
+import pytest
+
+from dct.errors import LeaderProfileError
+from dct.leaders import (
+    FT_TO_M, bundled_profiles, load_csv, load_ngsim_raw, resolve_profile, synthetic_profiles,
+)
+from dct.recipe import LeaderConfig, SyntheticLeaderConfig
+
+FIXTURE = "tests/fixtures/ngsim_raw_small.csv"
+
+
+def test_six_bundled_profiles_load_with_their_readme_figures():
+    names = bundled_profiles()
+    assert len(names) == 6 and "i80_0400_veh2139" in names
+    p = resolve_profile("i80_0400_veh2139", LeaderConfig(), 0.1)
+    assert p.steps == 681
+    assert p.speed_mps.mean() == pytest.approx(6.22, abs=0.01)
+    assert p.speed_mps.min() == pytest.approx(2.61, abs=0.01)
+
+
+def test_csv_without_accel_derives_it_and_resamples(tmp_path):
+    f = tmp_path / "lead.csv"
+    t = np.arange(0, 10.01, 0.2)
+    f.write_text("t_s,speed_mps\n" + "\n".join(f"{x:.1f},{5 + 0.5 * x:.3f}" for x in t))
+    p = load_csv(f, dt_s=0.1)
+    assert p.steps == 101
+    np.testing.assert_allclose(p.accel_mps2, 0.5, atol=1e-9)
+    assert p.speed_mps[1] == pytest.approx(5.05)
+
+
+def test_csv_errors_are_leader_profile_errors(tmp_path):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("time,v\n0,1\n")
+    with pytest.raises(LeaderProfileError, match="expected columns"):
+        load_csv(bad)
+    with pytest.raises(LeaderProfileError, match="not found"):
+        load_csv(tmp_path / "missing.csv")
+    with pytest.raises(LeaderProfileError, match="raw NGSIM"):
+        load_csv(FIXTURE)
+
+
+def test_raw_ngsim_vehicle_is_extracted_sorted_and_converted_from_feet():
+    p = load_ngsim_raw(FIXTURE, vehicle_id=9)
+    assert p.steps == 31
+    expected = (30.0 + 2.0 * np.sin(np.arange(31) / 5)) * FT_TO_M
+    np.testing.assert_allclose(p.speed_mps, expected, atol=1e-4)
+    with pytest.raises(LeaderProfileError, match="no rows"):
+        load_ngsim_raw(FIXTURE, vehicle_id=99)
+    cfg = LeaderConfig(ngsim_vehicle_id=7)
+    assert resolve_profile(FIXTURE, cfg, 0.1).speed_mps[0] == pytest.approx(20.0 * FT_TO_M, abs=1e-4)
+
+
+def test_synthetic_profiles_are_seeded_bounded_and_distinct():
+    cfg = SyntheticLeaderConfig(count=3, duration_s=80.0, accel_limit_mps2=1.5)
+    a, b, c = synthetic_profiles(cfg, 1), synthetic_profiles(cfg, 1), synthetic_profiles(cfg, 2)
+    np.testing.assert_array_equal(a[0].speed_mps, b[0].speed_mps)
+    assert not np.allclose(a[0].speed_mps, c[0].speed_mps)
+    for p in a:
+        assert p.steps == 801
+        assert np.all(p.speed_mps >= 0)
+        assert np.max(np.abs(np.diff(p.speed_mps))) <= 1.5 * 0.1 + 1e-12
+        assert p.speed_mps.std() > 0.5  # it really goes stop-and-go
+
+
+def test_window_bounds():
+    p = resolve_profile("i80_0400_veh348", LeaderConfig(), 0.1)
+    v, a = p.window(600, 0)
+    assert len(v) == len(a) == 601
+    with pytest.raises(LeaderProfileError, match="needs"):
+        p.window(600, p.max_offset(600) + 1)
+    with pytest.raises(LeaderProfileError, match="neither a bundled"):
+        resolve_profile("nope", LeaderConfig(), 0.1)

@@ -1,0 +1,322 @@
+"""MCAP recorder and reader: schema contract, round trip, tolerant reading of unfinished files."""
+
+from __future__ import annotations
+
+import shutil
+from dataclasses import replace
+from pathlib import Path
+
+import jsonschema
+import numpy as np
+import orjson
+import pytest
+from mcap.reader import make_reader
+
+from dct.errors import DctError, LogCorrupt
+from dct.record.reader import iter_messages, log_segments, read_log, read_run_logs
+from dct.record.schemas import STEP_TOPICS, TOPICS, StepArrays, schema_name, step_messages
+from dct.record.writer import McapRecorder, NullRecorder, encode_step
+
+STEP_NS = 100_000_000  # 0.1 s of simulation time
+
+
+def make_arrays(n_envs: int = 2, n_vehicles: int = 3, seed: int = 0, step: int = 0) -> StepArrays:
+    rng = np.random.default_rng(seed)
+    shape, links = (n_envs, n_vehicles), (n_envs, n_vehicles, n_vehicles)
+
+    def follower_only(a: np.ndarray) -> np.ndarray:
+        a[:, 0] = np.nan  # the leader has no predecessor
+        return a
+
+    delay_ms = rng.uniform(0, 300, links)
+    delay_ms[rng.random(links) < 0.3] = np.nan  # nothing held from that sender
+    sinr_db = rng.normal(10, 5, links)
+    sinr_db[:, np.arange(n_vehicles), np.arange(n_vehicles)] = np.nan  # no link to itself
+    return StepArrays(
+        episode=np.full(n_envs, 3),
+        step=np.full(n_envs, step),
+        t_s=np.full(n_envs, step * 0.1),
+        position_m=rng.uniform(0, 500, shape),
+        speed_mps=rng.uniform(0, 30, shape),
+        accel_mps2=rng.uniform(-3, 3, shape),
+        command_mps2=rng.uniform(-3, 3, shape),
+        gap_m=follower_only(rng.uniform(2, 40, shape)),
+        spacing_error_m=follower_only(rng.normal(0, 2, shape)),
+        speed_error_mps=follower_only(rng.normal(0, 1, shape)),
+        reward=follower_only(-rng.random(shape)),
+        collided=rng.random(n_envs) < 0.5,
+        delay_ms=delay_ms,
+        dropped=rng.random(links) < 0.2,
+        adjacency=(rng.random(links) < 0.4).astype(np.int64),
+        sinr_db=sinr_db,
+    )
+
+
+TRAIN_UPDATE = {"env_steps": 1000, "update": 7, "losses": {"actor": 0.5, "critic": 1.25}, "alpha": 0.2}
+EPISODE = {
+    "env": 1,
+    "episode": 3,
+    "step": 10,
+    "profile": "i80_0400_veh2139",
+    "seed": 0,
+    "length_steps": 10,
+    "terminated": False,
+    "returns": [-1.0, -2.5],
+    "collisions": 0,
+    "metrics": {"string_stability": [0.1, None]},
+}
+
+
+def write_log(path: Path, n_steps: int = 40, chunk_size: int = 1 << 20, **arrays_kw) -> None:
+    with McapRecorder(
+        path, {"id": "run-1", "seed": 0}, {"recipe.yaml": b"name: x\n"}, chunk_size=chunk_size
+    ) as rec:
+        for k in range(n_steps):
+            rec.write_step(make_arrays(step=k, seed=k, **arrays_kw), k * STEP_NS)
+        rec.write("/train/update", TRAIN_UPDATE, n_steps * STEP_NS)
+        rec.write("/train/episode", EPISODE, n_steps * STEP_NS)
+        rec.attach("checkpoint-40.pt", b"\x00weights", n_steps * STEP_NS)
+
+
+def expected_step_messages(n_steps: int, **arrays_kw) -> dict[str, list[dict]]:
+    out: dict[str, list[dict]] = {t: [] for t in STEP_TOPICS}
+    for k in range(n_steps):
+        arrays = make_arrays(step=k, seed=k, **arrays_kw)
+        for e in range(arrays.episode.shape[0]):
+            for topic, msg in step_messages(arrays, e).items():
+                out[topic].append(msg)
+    return out
+
+
+# ----------------------------------------------------------------------------- encoding
+@pytest.mark.parametrize(
+    "tweak",
+    [
+        {},
+        {"sinr_db": None},
+        {"active": np.array([False, True])},
+        {"adjacency": np.zeros((2, 3, 3), dtype=np.int64)},
+        {"position_m": np.array([[1.23456789, -0.0000004, 2.5e-7]] * 2, dtype=np.float32)},
+    ],
+    ids=["full", "no-sinr", "one-env-inactive", "no-edges", "float32"],
+)
+def test_encode_step_is_byte_identical_to_step_messages(tweak: dict) -> None:
+    arrays = replace(make_arrays(), **tweak)
+    active = range(2) if arrays.active is None else np.flatnonzero(arrays.active)
+    expected = [(t, orjson.dumps(m)) for e in active for t, m in step_messages(arrays, e).items()]
+    assert encode_step(arrays) == expected
+
+
+def test_every_message_validates_against_its_registered_schema(tmp_path: Path) -> None:
+    log = tmp_path / "log.mcap"
+    write_log(log, n_steps=5)
+    data = read_log(log)
+    assert set(data.schemas) == set(TOPICS)
+    for topic, items in data.messages.items():
+        validator = jsonschema.Draft202012Validator(data.schemas[topic])
+        for _, msg in items:
+            validator.validate(msg)
+    # The NaNs arrived as nulls, and the schemas would refuse a wrong type.
+    state = data.topic("/platoon/state")[0]
+    assert state["gap_m"][0] is None and all(v is not None for v in state["gap_m"][1:])
+    bad = {**state, "speed_mps": ["fast", 1.0, 2.0]}
+    with pytest.raises(jsonschema.ValidationError):
+        jsonschema.validate(bad, data.schemas["/platoon/state"])
+
+
+def test_official_mcap_reader_sees_dct_schemas_and_every_message(tmp_path: Path) -> None:
+    log = tmp_path / "log.mcap"
+    write_log(log, n_steps=30, chunk_size=4096)
+    with open(log, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        seen = [(schema.name, schema.encoding, channel.topic, channel.message_encoding)
+                for schema, channel, _ in reader.iter_messages()]
+    assert summary.statistics.chunk_count > 5
+    assert {s[2] for s in seen} == set(TOPICS)
+    assert all(name == schema_name(TOPICS[topic]) and enc == "jsonschema" and menc == "json"
+               for name, enc, topic, menc in seen)
+    assert len(seen) == 30 * 2 * 4 + 2
+
+
+# ----------------------------------------------------------------------------- round trip
+def test_round_trip_messages_attachments_metadata(tmp_path: Path) -> None:
+    log = tmp_path / "log.mcap"
+    with McapRecorder(log, {"id": "run-1", "seed": 7, "versions": {"numpy": "2"}},
+                      {"recipe.yaml": b"a: 1\n"}, chunk_size=2048) as rec:
+        assert rec.partial_path.exists() and not log.exists()
+        for k in range(25):
+            rec.write_step(make_arrays(step=k, seed=k), k * STEP_NS)
+        rec.attach("checkpoint-10.pt", b"old", 10 * STEP_NS)
+        rec.attach("checkpoint-10.pt", b"new", 11 * STEP_NS)
+        rec.write("/train/update", TRAIN_UPDATE, 25 * STEP_NS)
+    assert log.exists() and not rec.partial_path.exists()
+
+    data = read_log(log)
+    assert data.complete and data.recovered is None
+    expected = expected_step_messages(25)
+    for topic in STEP_TOPICS:
+        assert [m for _, m in data.messages[topic]] == expected[topic]
+        times = [t for t, _ in data.messages[topic]]
+        assert times == sorted(times) and times[0] == 0 and times[-1] == 24 * STEP_NS
+    assert data.messages["/train/update"] == [(25 * STEP_NS, TRAIN_UPDATE)]
+    assert data.attachments == {"recipe.yaml": b"a: 1\n", "checkpoint-10.pt": b"new"}
+    assert data.metadata == {"run": {"id": "run-1", "seed": "7", "versions": '{"numpy":"2"}'}}
+
+    only = read_log(log, topics=["/comm/adjacency"])
+    assert list(only.messages) == ["/comm/adjacency"]
+    streamed = [(t, msg) for t, _, msg in iter_messages(log, ["/comm/delay"])]
+    assert streamed == [("/comm/delay", m) for m in expected["/comm/delay"]]
+
+
+def test_close_is_idempotent_and_context_manager_finishes_on_error(tmp_path: Path) -> None:
+    log = tmp_path / "log.mcap"
+    with pytest.raises(KeyboardInterrupt), McapRecorder(log, {}) as rec:
+        rec.write_step(make_arrays(), 0)
+        raise KeyboardInterrupt
+    rec.close()
+    assert read_log(log).complete
+    with pytest.raises(DctError, match="closed"):
+        rec.write_step(make_arrays(), STEP_NS)
+
+
+def test_log_time_going_backwards_raises(tmp_path: Path) -> None:
+    with McapRecorder(tmp_path / "log.mcap", {}) as rec:
+        rec.write_step(make_arrays(), 5 * STEP_NS)
+        rec.write_step(make_arrays(), 5 * STEP_NS)  # equal is fine: envs share a step
+        rec.write("/train/update", TRAIN_UPDATE, 0)  # each topic has its own clock
+        with pytest.raises(DctError, match="backwards"):
+            rec.write_step(make_arrays(), 4 * STEP_NS)
+        with pytest.raises(DctError, match="backwards"):
+            rec.write("/platoon/state", step_messages(make_arrays(), 0)["/platoon/state"], STEP_NS)
+        with pytest.raises(DctError, match="unknown topic"):
+            rec.write("/nope", {}, 10 * STEP_NS)
+
+
+def test_recorder_never_clobbers_a_log(tmp_path: Path) -> None:
+    log = tmp_path / "log.mcap"
+    write_log(log, n_steps=1)
+    with pytest.raises(DctError, match="already exists"):
+        McapRecorder(log, {})
+    crashed = tmp_path / "log-001.mcap"
+    (tmp_path / "log-001.mcap.partial").write_bytes(b"left by a crash")
+    with pytest.raises(DctError, match="already exists"):
+        McapRecorder(crashed, {})
+    assert (tmp_path / "log-001.mcap.partial").read_bytes() == b"left by a crash"
+
+
+def test_null_recorder_has_the_same_face() -> None:
+    public = {n for n in dir(McapRecorder) if not n.startswith("_")}
+    assert public <= {n for n in dir(NullRecorder) if not n.startswith("_")}
+    with NullRecorder() as rec:
+        rec.write_step(make_arrays(), 0)
+        rec.write("/train/update", TRAIN_UPDATE, 0)
+        rec.attach("x", b"", 0)
+
+
+# ----------------------------------------------------------------------------- unfinished files
+def _assert_prefix(partial: dict[str, list], full: dict[str, list]) -> int:
+    n = 0
+    for topic, items in partial.items():
+        assert items == full[topic][: len(items)]
+        n += len(items)
+    return n
+
+
+def test_truncated_log_reads_up_to_its_last_complete_chunk(tmp_path: Path) -> None:
+    log = tmp_path / "log.mcap"
+    write_log(log, n_steps=60, chunk_size=2048)
+    full = read_log(log)
+    with open(log, "rb") as f:
+        chunks = sorted(make_reader(f).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset)
+    assert len(chunks) >= 6
+    cut_chunk = chunks[len(chunks) // 2]
+    blob = log.read_bytes()
+    results = []
+    for cut in (cut_chunk.chunk_start_offset, cut_chunk.chunk_start_offset + cut_chunk.chunk_length // 2):
+        cut_path = tmp_path / f"cut-{cut}.mcap"
+        cut_path.write_bytes(blob[:cut])
+        data = read_log(cut_path)
+        assert not data.complete
+        assert data.recovered is not None and f"in {len(chunks) // 2} chunks" in data.recovered
+        assert "cut short or damaged" in data.recovered
+        n = _assert_prefix(data.messages, full.messages)
+        assert 0 < n < sum(len(v) for v in full.messages.values())
+        assert data.attachments["recipe.yaml"] == b"name: x\n" and data.metadata["run"]["id"] == "run-1"
+        results.append(data.messages)
+    assert results[0] == results[1]  # half a chunk adds nothing
+
+
+def test_corrupt_chunk_stops_the_scan(tmp_path: Path) -> None:
+    log = tmp_path / "log.mcap"
+    write_log(log, n_steps=40, chunk_size=2048)
+    with open(log, "rb") as f:
+        chunks = sorted(make_reader(f).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset)
+    blob = bytearray(log.read_bytes())
+    bad = chunks[2]
+    blob[bad.chunk_start_offset + bad.chunk_length - 10] ^= 0xFF  # inside its compressed data
+    damaged = tmp_path / "damaged.mcap"
+    damaged.write_bytes(bytes(blob))
+    data = read_log(damaged)
+    assert not data.complete and "in 2 chunks" in data.recovered
+
+
+def test_partial_file_of_a_live_recorder_is_readable(tmp_path: Path) -> None:
+    log = tmp_path / "log.mcap"
+    chunk_size = 2048
+    rec = McapRecorder(log, {"id": "run-1"}, {"recipe.yaml": b"r"}, chunk_size=chunk_size)
+    n_steps = 50
+    for k in range(n_steps):
+        rec.write_step(make_arrays(step=k, seed=k), k * STEP_NS)
+    crashed = tmp_path / "copy" / "log.mcap.partial"
+    crashed.parent.mkdir()
+    shutil.copyfile(rec.partial_path, crashed)  # what a killed process would leave
+    rec.close()
+
+    data = read_log(crashed)
+    assert not data.complete
+    assert data.recovered.startswith("log.mcap.partial is unfinished: recovered ")
+    n = _assert_prefix(data.messages, expected_step_messages(n_steps))
+    smallest_record = 31 + min(len(b) for _, b in encode_step(make_arrays()))
+    # Only the chunk still being filled is lost: every finished chunk already reached the file.
+    assert n_steps * 8 - chunk_size // smallest_record <= n < n_steps * 8
+    assert data.attachments == {"recipe.yaml": b"r"} and data.metadata == {"run": {"id": "run-1"}}
+
+
+def test_unreadable_files_raise_log_corrupt(tmp_path: Path) -> None:
+    garbage = tmp_path / "log.mcap"
+    garbage.write_bytes(b"not an mcap file at all")
+    with pytest.raises(LogCorrupt, match="not an MCAP file"):
+        read_log(garbage)
+    empty = tmp_path / "empty.mcap"
+    empty.write_bytes(b"")
+    with pytest.raises(LogCorrupt):
+        read_log(empty)
+    with pytest.raises(LogCorrupt):
+        read_log(tmp_path / "missing.mcap")
+    with pytest.raises(LogCorrupt, match="no log.mcap"):
+        read_run_logs(tmp_path / "nothing-here")
+
+
+# ----------------------------------------------------------------------------- run segments
+def test_read_run_logs_merges_segments_in_order(tmp_path: Path) -> None:
+    first, second = tmp_path / "log.mcap", tmp_path / "log-001.mcap"
+    with McapRecorder(first, {"id": "r", "segment": 0}, {"checkpoint-1.pt": b"one"}) as rec:
+        for k in range(3):
+            rec.write_step(make_arrays(step=k, seed=k), k * STEP_NS)
+    with McapRecorder(second, {"id": "r", "segment": 1}, {"checkpoint-1.pt": b"two"}) as rec:
+        for k in range(3, 5):
+            rec.write_step(make_arrays(step=k, seed=k), k * STEP_NS)
+    live = McapRecorder(tmp_path / "log-002.mcap", {"id": "r", "segment": 2}, {"checkpoint-2.pt": b"x"})
+    (tmp_path / "notes.txt").write_text("not a segment")
+    assert [p.name for p in log_segments(tmp_path)] == ["log.mcap", "log-001.mcap", "log-002.mcap.partial"]
+
+    data = read_run_logs(tmp_path)
+    times = [t for t, _ in data.messages["/platoon/state"]]
+    assert times == [k * STEP_NS for k in range(5) for _ in range(2)]
+    assert data.attachments == {"checkpoint-1.pt": b"two", "checkpoint-2.pt": b"x"}
+    assert data.metadata["run"]["segment"] == "2"
+    assert not data.complete and "log-002.mcap.partial is unfinished" in data.recovered
+    live.close()
+    done = read_run_logs(tmp_path)
+    assert done.complete and done.recovered is None
