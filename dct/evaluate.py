@@ -32,6 +32,11 @@ class EpisodeAccumulator:
     def add(self, arrays: StepArrays) -> None:
         self.steps.append(arrays)
 
+    def prune(self, current_episode: np.ndarray) -> None:
+        """Drop steps of episodes every env has finished (training keeps only running episodes)."""
+        while self.steps and np.all(self.steps[0].episode < current_episode):
+            self.steps.pop(0)
+
     def trace(self, e: int, spec: EpisodeSpec, initial: StepArrays | None = None) -> EpisodeTrace:
         rows = [s for s in self.steps if s.episode[e] == self.steps[-1].episode[e]]
         pick = lambda name: np.stack([getattr(s, name)[e] for s in rows])  # noqa: E731

@@ -102,7 +102,7 @@ def expected_step_messages(n_steps: int, **arrays_kw) -> dict[str, list[dict]]:
 )
 def test_encode_step_is_byte_identical_to_step_messages(tweak: dict) -> None:
     arrays = replace(make_arrays(), **tweak)
-    active = range(2) if arrays.active is None else np.flatnonzero(arrays.active)
+    active = range(2) if arrays.active is None else np.flatnonzero(arrays.active).tolist()
     expected = [(t, orjson.dumps(m)) for e in active for t, m in step_messages(arrays, e).items()]
     assert encode_step(arrays) == expected
 
@@ -215,10 +215,11 @@ def test_null_recorder_has_the_same_face() -> None:
 
 
 # ----------------------------------------------------------------------------- unfinished files
-def _assert_prefix(partial: dict[str, list], full: dict[str, list]) -> int:
+def _assert_prefix(partial: dict[str, list[tuple[int, dict]]], full: dict[str, list[dict]]) -> int:
+    """Each topic's recovered messages are the first ones written; returns how many there are."""
     n = 0
     for topic, items in partial.items():
-        assert items == full[topic][: len(items)]
+        assert [m for _, m in items] == full[topic][: len(items)]
         n += len(items)
     return n
 
@@ -226,7 +227,7 @@ def _assert_prefix(partial: dict[str, list], full: dict[str, list]) -> int:
 def test_truncated_log_reads_up_to_its_last_complete_chunk(tmp_path: Path) -> None:
     log = tmp_path / "log.mcap"
     write_log(log, n_steps=60, chunk_size=2048)
-    full = read_log(log)
+    full = {topic: [m for _, m in items] for topic, items in read_log(log).messages.items()}
     with open(log, "rb") as f:
         chunks = sorted(make_reader(f).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset)
     assert len(chunks) >= 6
@@ -240,8 +241,8 @@ def test_truncated_log_reads_up_to_its_last_complete_chunk(tmp_path: Path) -> No
         assert not data.complete
         assert data.recovered is not None and f"in {len(chunks) // 2} chunks" in data.recovered
         assert "cut short or damaged" in data.recovered
-        n = _assert_prefix(data.messages, full.messages)
-        assert 0 < n < sum(len(v) for v in full.messages.values())
+        n = _assert_prefix(data.messages, full)
+        assert 0 < n < sum(len(v) for v in full.values())
         assert data.attachments["recipe.yaml"] == b"name: x\n" and data.metadata["run"]["id"] == "run-1"
         results.append(data.messages)
     assert results[0] == results[1]  # half a chunk adds nothing

@@ -6,9 +6,12 @@ import numpy as np
 
 from dct.channel.base import Background, Transmission
 from dct.channel.cv2x_radio import (
+    cochannel_pairs,
     dbm_to_mw,
     half_duplex_blocked,
+    interference_mw,
     noise_floor_dbm,
+    rayleigh_power_gain,
     receive,
     rx_power_mw,
     shadowing_step,
@@ -70,8 +73,13 @@ class Cv2xChannel:
     the same subframe. SINR = signal / (co-channel interference + noise) with path loss, shadowing
     (symmetric per link, AR(1) in travelled distance) and a Rayleigh power gain per packet and link.
     Delay = time from the sample instant (start of the interval) to the end of the reserved subframe
-    plus processing. Background comes from `transmit(..., background)` (SUMO) or, when none is given,
-    from a NumpyBackground drawn at the recipe's density.
+    plus processing. Background comes from `transmit(..., background)` (SUMO; slot k should stay the
+    same vehicle while valid) or, when none is given, from a NumpyBackground at the recipe's density.
+
+    Only co-channel transmitters interfere, so background -> platoon links are evaluated only when a
+    background vehicle shares a platoon sender's resource. Their shadowing is advanced lazily over
+    the distance travelled since the link was last seen, which is exact for an AR(1) process in
+    distance and keeps the per-step cost at O(E N^2 + interferers) instead of O(E T N).
     """
 
     def __init__(self, cfg: Cv2xConfig, dt_s: float, background_window_m: float = BACKGROUND_WINDOW_M):
@@ -86,6 +94,10 @@ class Cv2xChannel:
         self.dt_s = dt_s
         self.noise_dbm = noise_floor_dbm(cfg.rbs_per_subchannel, cfg.noise_figure_db)
         self._noise_mw = float(dbm_to_mw(self.noise_dbm))
+        self._radio = dict(
+            tx_power_dbm=cfg.tx_power_dbm, antenna_gain_db=cfg.antenna_gain_db,
+            a0_db=cfg.pathloss_a0_db, exponent=cfg.pathloss_exponent,
+        )
         self.sps = Sps(cfg)
         self.numpy_background = NumpyBackground(cfg, dt_s, background_window_m)
 
@@ -99,24 +111,56 @@ class Cv2xChannel:
 
     def _start_scene(self, tx_x_m: np.ndarray, tx_y_m: np.ndarray, active: np.ndarray) -> None:
         """Fresh channel state for a scene of T transmitters: shadowing and SPS reservations."""
-        self._shadow_db = self.cfg.shadowing_std_db * self._symmetric_normals(tx_x_m.shape[1])
-        self.sps.reset(self.n_envs, tx_x_m.shape[1])
-        self.sps.initial_allocation(active, tx_x_m, tx_y_m, self._rng)
-        self._prev_active = active.copy()
-
-    def _symmetric_normals(self, n_tx: int) -> np.ndarray:
-        """(E, T, N) standard normals whose platoon block [:N, :N] is symmetric (a link is reciprocal)."""
+        n_envs, n_tx = tx_x_m.shape
         n = self.n_vehicles
-        z = self._rng.standard_normal((self.n_envs, n_tx, n))
-        upper = np.triu(z[:, :n, :n], 1)
-        z[:, :n, :n] = upper + upper.transpose(0, 2, 1)
-        return z
+        self.shadow_pp_db = self.cfg.shadowing_std_db * self._symmetric_normals()
+        self._odometer_m = np.zeros((n_envs, n_tx))  # distance each transmitter travelled this scene
+        self._shadow_bg_db = np.zeros((n_envs, n_tx - n, n))
+        self._seen_at_m = np.full((n_envs, n_tx - n, n), -np.inf)  # link odometer at its last update
+        self.sps.reset(n_envs, n_tx)
+        self.sps.initial_allocation(active, tx_x_m, tx_y_m, self._rng)
+
+    def _symmetric_normals(self) -> np.ndarray:
+        """(E, N, N) standard normals, symmetric: a platoon link is reciprocal."""
+        upper = np.triu(self._rng.standard_normal((self.n_envs, self.n_vehicles, self.n_vehicles)), 1)
+        return upper + upper.transpose(0, 2, 1)
+
+    def _follow_scene(self, tx_x_m: np.ndarray, tx_y_m: np.ndarray, active: np.ndarray) -> None:
+        """Advance odometers and platoon shadowing; vehicles that appeared or left change slots."""
+        n, cfg = self.n_vehicles, self.cfg
+        travelled_m = np.hypot(tx_x_m - self._prev_x_m, tx_y_m - self._prev_y_m)  # a wrap decorrelates
+        self._odometer_m += travelled_m
+        link_travel_m = 0.5 * (travelled_m[:, :n, None] + travelled_m[:, None, :n])
+        self.shadow_pp_db = shadowing_step(
+            self.shadow_pp_db, link_travel_m, cfg.shadowing_std_db, cfg.shadowing_decorrelation_m,
+            self._symmetric_normals(),
+        )
+        appeared = active & ~self._prev_active
+        left = self._prev_active & ~active
+        if appeared.any() or left.any():
+            self.sps.release(left)
+            self._seen_at_m[appeared[:, n:]] = -np.inf  # a new vehicle: independent shadowing
+            self.sps.select(appeared, tx_x_m, tx_y_m, self._rng)
+
+    def _background_rx_mw(self, env: np.ndarray, b: np.ndarray, tx_x_m, tx_y_m, position_m) -> np.ndarray:
+        """(P, N) power of background transmitters (env, b) (unique pairs) at every platoon receiver."""
+        cfg, n = self.cfg, self.n_vehicles
+        link_odo_m = 0.5 * (self._odometer_m[env, n + b][:, None] + self._odometer_m[env, :n])
+        shadow_db = shadowing_step(
+            self._shadow_bg_db[env, b], link_odo_m - self._seen_at_m[env, b], cfg.shadowing_std_db,
+            cfg.shadowing_decorrelation_m, self._rng.standard_normal(link_odo_m.shape),
+        )
+        self._shadow_bg_db[env, b] = shadow_db
+        self._seen_at_m[env, b] = link_odo_m
+        dist_m = np.hypot(tx_x_m[env, n + b][:, None] - position_m[env], tx_y_m[env, n + b][:, None])
+        fading = rayleigh_power_gain(dist_m.shape, self._rng)
+        return rx_power_mw(dist_m, shadow_db, fading, **self._radio)
 
     # ------------------------------------------------------------------ step
     def transmit(
         self, step: int, position_m: np.ndarray, background: Background | None = None
     ) -> Transmission:
-        cfg, n, rng = self.cfg, self.n_vehicles, self._rng
+        cfg, n, rng, idx = self.cfg, self.n_vehicles, self._rng, self._idx
         if position_m.shape != (self.n_envs, n):
             raise DctError(f"cv2x: positions of shape {position_m.shape}, expected {(self.n_envs, n)}")
         if background is None:
@@ -135,43 +179,35 @@ class Cv2xChannel:
         else:
             self._follow_scene(tx_x_m, tx_y_m, active)
 
-        # Received power of every transmitter at every platoon receiver, (E, T, N).
-        dist_m = np.hypot(tx_x_m[:, :, None] - position_m[:, None, :], tx_y_m[:, :, None])
-        fading = rng.exponential(size=dist_m.shape)
-        rx_mw = rx_power_mw(
-            dist_m, self._shadow_db, fading, cfg.tx_power_dbm, cfg.antenna_gain_db,
-            cfg.pathloss_a0_db, cfg.pathloss_exponent,
-        )
-        rx_mw *= active[:, :, None]
-        rx_mw[:, self._idx, self._idx] = 0.0
+        # Platoon -> platoon signal power, (E, N, N) [sender][receiver].
+        dist_m = np.abs(position_m[:, :, None] - position_m[:, None, :])
+        fading = rayleigh_power_gain(dist_m.shape, rng)
+        signal_mw = rx_power_mw(dist_m, self.shadow_pp_db, fading, **self._radio)
+        signal_mw[:, idx, idx] = 0.0
 
         resource = self.sps.resource
-        sinr = sinr_db(rx_mw, resource, active & (resource >= 0), n, self._noise_mw)
+        interference = 0.0
+        env, sender, k = cochannel_pairs(resource, active & (resource >= 0), n)
+        if env.size:
+            # One power row per interfering transmitter, shared by every sender it collides with.
+            keys, inverse = np.unique(env * tx_x_m.shape[1] + k, return_inverse=True)
+            u_env, u_k = np.divmod(keys, tx_x_m.shape[1])
+            rows = np.empty((keys.size, n))
+            own = u_k < n
+            rows[own] = signal_mw[u_env[own], u_k[own]]
+            if not own.all():
+                rows[~own] = self._background_rx_mw(u_env[~own], u_k[~own] - n, tx_x_m, tx_y_m, position_m)
+            interference = interference_mw(env, sender, rows[inverse], self.n_envs, n)
+        sinr = sinr_db(signal_mw, interference, self._noise_mw)
+
         subframe = self.sps.subframe
         delivered = receive(sinr, half_duplex_blocked(subframe, n), rng.random(sinr.shape))
-        delivered[:, self._idx, self._idx] = True
+        delivered[:, idx, idx] = True
         sent_ms = (subframe[:, :n, None] + 1) * SUBFRAME_MS + cfg.processing_ms  # (E, N, 1)
         delay_ms = np.where(delivered, sent_ms, np.nan)
-        delay_ms[:, self._idx, self._idx] = 0.0
-        sinr[:, self._idx, self._idx] = np.nan
+        delay_ms[:, idx, idx] = 0.0
+        sinr[:, idx, idx] = np.nan
 
         self.sps.advance(active, tx_x_m, tx_y_m, rng)
-        self._prev_x_m, self._prev_active = tx_x_m, active
+        self._prev_x_m, self._prev_y_m, self._prev_active = tx_x_m, tx_y_m, active
         return Transmission(delivered=delivered, delay_ms=delay_ms, sinr_db=sinr)
-
-    def _follow_scene(self, tx_x_m: np.ndarray, tx_y_m: np.ndarray, active: np.ndarray) -> None:
-        """Advance shadowing with the distance travelled; vehicles that appeared or left change slots."""
-        n, cfg = self.n_vehicles, self.cfg
-        travelled_m = np.abs(tx_x_m - self._prev_x_m)  # (E, T); a wrap-around jump decorrelates fully
-        link_travel_m = 0.5 * (travelled_m[:, :, None] + travelled_m[:, None, :n])
-        z = self._symmetric_normals(tx_x_m.shape[1])
-        self._shadow_db = shadowing_step(
-            self._shadow_db, link_travel_m, cfg.shadowing_std_db, cfg.shadowing_decorrelation_m, z
-        )
-        appeared = active & ~self._prev_active
-        left = self._prev_active & ~active
-        if appeared.any() or left.any():
-            self.sps.release(left)
-            # A vehicle new to the scene gets an independent shadowing draw (z is independent of the past).
-            self._shadow_db = np.where(appeared[:, :, None], cfg.shadowing_std_db * z, self._shadow_db)
-            self.sps.select(appeared, tx_x_m, tx_y_m, self._rng)

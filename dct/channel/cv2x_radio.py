@@ -53,37 +53,80 @@ def shadowing_step(
     return a * shadow_db + np.sqrt(1.0 - a * a) * std_db * z
 
 
+def rayleigh_power_gain(shape: int | tuple[int, ...], rng: np.random.Generator) -> np.ndarray:
+    """Rayleigh fading as a power gain: Exp(1), one per packet and link."""
+    return rng.exponential(size=shape)
+
+
+_DB_TO_NEPER = np.log(10.0) / 10.0  # 10^(x/10) = exp(x * this): one exp instead of a power
+
+
 def rx_power_mw(
     distance_m: np.ndarray,
-    shadow_db: np.ndarray,
+    shadow_db: np.ndarray | float,
     fading_gain: np.ndarray | float,
     tx_power_dbm: float = 23.0,
     antenna_gain_db: float = 3.0,
     a0_db: float = 47.86,
     exponent: float = 2.15,
 ) -> np.ndarray:
-    """Received power, mW: Tx power + both antenna gains - path loss - shadowing, times the fading gain."""
-    dbm = tx_power_dbm + 2.0 * antenna_gain_db - path_loss_db(distance_m, a0_db, exponent) - shadow_db
-    return dbm_to_mw(dbm) * fading_gain
+    """Received power, mW: Tx power + both antenna gains - path loss (d0 = 1 m) - shadowing, x fading.
 
-
-def sinr_db(
-    rx_mw: np.ndarray, resource: np.ndarray, active: np.ndarray, n_senders: int, noise_mw: float
-) -> np.ndarray:
-    """SINR of every sender -> receiver link when transmitters share resources.
-
-    rx_mw: (E, T, R) received power of transmitter t at receiver r (mW; 0 for the receiver itself);
-    resource: (E, T) int, the (subframe, subchannel) each transmitter uses; active: (E, T) bool.
-    The first `n_senders` transmitters are the senders of interest; the interference at r for sender s
-    is everything other active transmitters radiate on s's resource. Returns (E, S, R) dB.
+    Computed as exp(ln 10/10 (P - A0 - X) - n ln d), which equals the dB chain of path_loss_db.
     """
-    res_s = resource[:, :n_senders, None]  # (E, S, 1)
-    same = (res_s == resource[:, None, :]) & active[:, None, :]  # (E, S, T)
+    log_d = np.log(np.maximum(distance_m, MIN_DISTANCE_M) / REFERENCE_DISTANCE_M)
+    budget_db = tx_power_dbm + 2.0 * antenna_gain_db - a0_db - np.asarray(shadow_db)
+    return fading_gain * np.exp(_DB_TO_NEPER * budget_db - exponent * log_d)
+
+
+def cochannel_pairs(
+    resource: np.ndarray, active: np.ndarray, n_senders: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(env, sender, interferer) index triples: another active transmitter on a sender's resource.
+
+    resource: (E, T) int (-1: none); the first `n_senders` transmitters are the senders of interest.
+    """
+    same = (resource[:, :n_senders, None] == resource[:, None, :]) & active[:, None, :]  # (E, S, T)
     idx = np.arange(n_senders)
     same[:, idx, idx] = False  # a sender does not interfere with itself
-    interference_mw = np.matmul(same.astype(float), rx_mw)  # (E, S, R)
-    signal_mw = rx_mw[:, :n_senders, :]
-    return mw_to_dbm(signal_mw / (interference_mw + noise_mw))
+    return np.nonzero(same)
+
+
+def interference_mw(
+    env: np.ndarray, sender: np.ndarray, interferer_rx_mw: np.ndarray, n_envs: int, n_senders: int
+) -> np.ndarray:
+    """(E, S, R) interference: the sum, per (env, sender), of its co-channel interferers' rows (P, R)."""
+    n_rx = interferer_rx_mw.shape[-1]
+    flat = (env * n_senders + sender)[:, None] * n_rx + np.arange(n_rx)
+    total = np.bincount(flat.ravel(), weights=interferer_rx_mw.ravel(), minlength=n_envs * n_senders * n_rx)
+    return total.reshape(n_envs, n_senders, n_rx)
+
+
+def sinr_db(signal_mw: np.ndarray, interference: np.ndarray | float, noise_mw: float) -> np.ndarray:
+    """SINR, dB, of signal / (interference + noise), all in mW."""
+    return mw_to_dbm(signal_mw / (interference + noise_mw))
+
+
+def geometry_sinr_db(
+    tx_x_m: np.ndarray, tx_y_m: np.ndarray, resource: np.ndarray, active: np.ndarray, n_rx: int,
+    noise_mw: float, shadow_db: np.ndarray | float = 0.0, fading_gain: np.ndarray | float = 1.0,
+    **radio: float,
+) -> np.ndarray:
+    """Resource-level SINR from explicit positions: (E, N, N) [sender][receiver] for the first `n_rx`.
+
+    tx_x_m, tx_y_m, resource, active: (E, T); receivers are the first n_rx transmitters; shadow_db
+    and fading_gain broadcast against (E, T, n_rx); `radio` are rx_power_mw's keyword arguments.
+    The reference, dense form of what Cv2xChannel computes sparsely.
+    """
+    dist_m = np.hypot(
+        tx_x_m[:, :, None] - tx_x_m[:, None, :n_rx], tx_y_m[:, :, None] - tx_y_m[:, None, :n_rx]
+    )
+    rx_mw = rx_power_mw(dist_m, shadow_db, fading_gain, **radio) * active[:, :, None]
+    idx = np.arange(n_rx)
+    rx_mw[:, idx, idx] = 0.0  # a receiver does not hear itself
+    env, sender, k = cochannel_pairs(resource, active & (resource >= 0), n_rx)
+    interference = interference_mw(env, sender, rx_mw[env, k], tx_x_m.shape[0], n_rx)
+    return sinr_db(rx_mw[:, :n_rx, :], interference, noise_mw)
 
 
 def half_duplex_blocked(subframe: np.ndarray, n: int) -> np.ndarray:
@@ -92,8 +135,6 @@ def half_duplex_blocked(subframe: np.ndarray, n: int) -> np.ndarray:
     return sf[:, :, None] == sf[:, None, :]
 
 
-def receive(
-    sinr: np.ndarray, blocked: np.ndarray, u: np.ndarray
-) -> np.ndarray:
-    """Bernoulli(1 - PER(SINR)) reception given uniforms `u`, nothing where half-duplex blocks it."""
+def receive(sinr: np.ndarray, blocked: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Bernoulli(1 - PER(SINR)) reception given uniforms `u` in [0, 1), nothing where half-duplex blocks."""
     return (u >= per_from_sinr(sinr)) & ~blocked

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import typer
 
-from dct.cli import analysis_cmd, eval_cmd, recipe_cmd, runs_cmd
+from dct.cli import analysis_cmd, eval_cmd, recipe_cmd, runs_cmd, train_cmd
 
 app = typer.Typer(
     name="dct",
@@ -15,6 +15,7 @@ app = typer.Typer(
     add_completion=False,
 )
 app.add_typer(recipe_cmd.app, name="recipe")
+app.command("train")(train_cmd.train_command)
 app.command("eval")(eval_cmd.eval_command)
 app.command("runs")(runs_cmd.runs_command)
 app.command("show")(runs_cmd.show_command)

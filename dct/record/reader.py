@@ -77,7 +77,8 @@ class _Scan:
             self.schemas[channel.topic] = self.schema_by_id[channel.schema_id]
 
     def _attachment(self, body: memoryview) -> None:
-        if struct.unpack_from("<I", body, len(body) - 4)[0] != zlib.crc32(body[:-4]):
+        (crc,) = struct.unpack_from("<I", body, len(body) - 4)
+        if crc and crc != zlib.crc32(body[:-4]):  # 0: the writer did not compute one
             raise ValueError("attachment CRC mismatch")
         attachment = Attachment.read(ReadDataStream(BytesIO(body)))
         self.attachments[attachment.name] = attachment.data

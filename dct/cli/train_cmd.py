@@ -1,0 +1,57 @@
+"""`dct train`: train a learning recipe, or resume an interrupted run."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from dct.cli.common import Overrides, RunsDir, console, runs_dir_default, user_errors
+from dct.cli.progress import step_progress
+from dct.errors import RecipeError
+from dct.recipe import load_recipe, load_recipe_dict, recipe_from_dict
+from dct.registry import find_run
+from dct.validate import check_recipe
+
+
+def train_command(
+    recipe_file: Path | None = typer.Argument(None, help="recipe of a learning method (dct-marl, dec-marl, ...)"),
+    resume: str | None = typer.Option(None, "--resume", help="continue this interrupted run (id or prefix)"),
+    overrides: Overrides = None,
+    max_steps: int | None = typer.Option(None, "--max-steps", help="stop after this many env steps"),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar"),
+    runs_dir: RunsDir = None,
+) -> None:
+    """Train; every env step, update and episode goes to runs/<id>/log.mcap, checkpoints as attachments.
+
+    Ctrl-C (or SIGTERM) finishes the log, attaches a last checkpoint and marks the run `interrupted`;
+    `dct train --resume ID` continues it in a new log segment.
+    """
+    from dct.train import load_checkpoint, train
+
+    root = runs_dir or runs_dir_default()
+    with user_errors():
+        if (recipe_file is None) == (resume is None):
+            raise RecipeError("give either a RECIPE file or --resume ID")
+        run = None
+        if resume is not None:
+            run = find_run(root, resume)
+            if run.info.get("kind") != "train":
+                raise RecipeError(f"run {run.id} is not a training run")
+            recipe = recipe_from_dict(load_recipe_dict(run.dir / "resolved.yaml", overrides), f"run {run.id}")
+            text = None
+            start, _ = load_checkpoint(run)
+        else:
+            recipe = load_recipe(recipe_file, overrides)
+            text = recipe_file.read_text()
+            start = 0
+        check_recipe(recipe)
+        total = min(recipe.train.total_steps, max_steps or recipe.train.total_steps)
+        with step_progress(f"train {recipe.name}", total, quiet) as advance:
+            if start:
+                advance(start)
+            result = train(recipe, root, recipe_text=text, resume=run, progress=advance, max_steps=max_steps)
+    console.print(f"train run [bold]{result.id}[/] ({result.status}) -> {result.dir}")
+    if result.status == "interrupted":
+        console.print(f"continue with: dct train --resume {result.id}")
+        raise typer.Exit(130)

@@ -1,0 +1,228 @@
+"""Training loop: vector env, learner, replay, every step to MCAP, checkpoints as attachments, resume."""
+
+from __future__ import annotations
+
+import io
+import signal
+import time
+from collections import deque
+from collections.abc import Callable
+from contextlib import contextmanager
+
+import numpy as np
+import torch
+
+from dct import seeding
+from dct.env import EpisodeSpec, VecPlatoonEnv
+from dct.errors import CheckpointError, RecipeError
+from dct.evaluate import EpisodeAccumulator, episode_summary
+from dct.leaders import LeaderProfile, training_profiles
+from dct.recipe import Recipe, recipe_to_yaml
+from dct.record.reader import read_run_logs
+from dct.record.writer import McapRecorder
+from dct.registry import Run, create_run
+
+ProgressFn = Callable[..., None]
+UPDATE_LOG_EVERY = 50  # /train/update carries the mean of this many updates (keeps the log small)
+HEARTBEAT_S = 10.0
+
+
+# --------------------------------------------------------------------------- checkpoints
+def checkpoint_name(env_steps: int) -> str:
+    return f"checkpoint-{env_steps}.pt"
+
+
+def checkpoint_bytes(learner, meta: dict) -> bytes:
+    buf = io.BytesIO()
+    torch.save({"learner": learner.state_dict(), "meta": meta}, buf)
+    return buf.getvalue()
+
+
+def load_checkpoint(run: Run, step: int | None = None) -> tuple[int, dict]:
+    """(env_steps, checkpoint dict) of the given step, or the latest, from the run's MCAP attachments."""
+    log = read_run_logs(run.dir, topics=())
+    found = {
+        int(name[len("checkpoint-") : -len(".pt")]): data
+        for name, data in log.attachments.items()
+        if name.startswith("checkpoint-") and name.endswith(".pt")
+    }
+    if not found:
+        raise CheckpointError(f"run {run.id} has no checkpoint in its log")
+    if step is None:
+        step = max(found)
+    elif step not in found:
+        raise CheckpointError(f"run {run.id} has no checkpoint at step {step}; it has {sorted(found)}")
+    try:
+        ckpt = torch.load(io.BytesIO(found[step]), weights_only=True)
+    except Exception as exc:  # a damaged attachment
+        raise CheckpointError(f"run {run.id}: checkpoint-{step}.pt cannot be loaded: {exc}") from None
+    return step, ckpt
+
+
+# --------------------------------------------------------------------------- episode draws
+class EpisodeSampler:
+    """Draws leader windows for training episodes: a random profile of the pool, a random offset."""
+
+    def __init__(self, pool: list[LeaderProfile], window_steps: int, random_offset: bool, rng):
+        self.pool, self.window, self.random_offset, self.rng = pool, window_steps, random_offset, rng
+
+    def draw(self) -> EpisodeSpec:
+        prof = self.pool[int(self.rng.integers(len(self.pool)))]
+        high = prof.max_offset(self.window)
+        offset = int(self.rng.integers(high + 1)) if self.random_offset and high > 0 else 0
+        return EpisodeSpec(profile=prof, offset=offset)
+
+    def specs(self, n: int) -> list[EpisodeSpec]:
+        return [self.draw() for _ in range(n)]
+
+
+@contextmanager
+def stop_on_signals():
+    """SIGINT / SIGTERM set a flag instead of killing the loop, so the log and checkpoint get finished."""
+    flag = {"stop": False}
+
+    def handler(signum, frame):
+        flag["stop"] = True
+
+    previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield flag
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+
+
+class UpdateLog:
+    """Averages update statistics over UPDATE_LOG_EVERY updates before they go to /train/update."""
+
+    def __init__(self):
+        self.rows: list[dict[str, float]] = []
+
+    def add(self, stats: dict[str, float]) -> None:
+        self.rows.append(stats)
+
+    def flush(self, env_steps: int, updates: int) -> dict | None:
+        if not self.rows:
+            return None
+        keys = {k for r in self.rows for k in r}
+        mean = {k: float(np.mean([r[k] for r in self.rows if k in r])) for k in sorted(keys)}
+        self.rows = []
+        return {
+            "env_steps": env_steps,
+            "update": updates,
+            "losses": {k[5:]: v for k, v in mean.items() if k.startswith("loss_")},
+            "alpha": mean.get("alpha"),
+            "prior_accuracy": mean.get("prior_accuracy"),
+            "grad_norms": {k[5:]: v for k, v in mean.items() if k.startswith("grad_")},
+        }
+
+
+# --------------------------------------------------------------------------- the loop
+def train(
+    recipe: Recipe, runs_dir, *, recipe_text: str | None = None, resume: Run | None = None,
+    progress: ProgressFn | None = None, max_steps: int | None = None,
+) -> Run:
+    """Train the recipe's learner; returns the run (status done, or interrupted on SIGINT/SIGTERM)."""
+    from dct.agents.learner import make_learner
+
+    if not recipe.is_learning:
+        raise RecipeError(f"algo {recipe.algo.name} does not learn: use `dct eval RECIPE`")
+    resolved = recipe_to_yaml(recipe)
+    env_steps, log_ns, segment, ckpt = 0, 0, 0, None
+    if resume is None:
+        run = create_run(runs_dir, recipe.name, recipe.seed, "train", recipe_text or resolved, resolved)
+        log_path = run.log_path
+    else:
+        run = resume
+        env_steps, ckpt = load_checkpoint(run)
+        log_ns, segment = int(ckpt["meta"]["log_ns"]), int(ckpt["meta"].get("segment", 0)) + 1
+        log_path = run.next_log_path()
+        run.update(status="running", resumed_from_step=env_steps)
+
+    E = recipe.sim.envs
+    seed = seeding.stream_seed(recipe.seed, "segment", segment)
+    torch.manual_seed(seeding.stream_seed(recipe.seed, "torch", segment))
+    learner = make_learner(recipe, E)
+    if ckpt is not None:
+        learner.load_state_dict(ckpt["learner"])
+    pool = training_profiles(recipe.leader, recipe.platoon.dt_s, recipe.seed)
+    sampler = EpisodeSampler(pool, recipe.leader.window_steps, recipe.leader.random_offset, seeding.rng(seed, "leader"))
+    env = VecPlatoonEnv(recipe, n_envs=E, seed=seed, first_episode=int(ckpt["meta"]["episodes"]) if ckpt else 0)
+    meta = {k: str(v) for k, v in run.info.items()}
+    recorder = McapRecorder(log_path, meta, {"recipe.yaml": resolved.encode()})
+
+    cfg = recipe.train
+    total = min(cfg.total_steps, max_steps) if max_steps else cfg.total_steps
+    dt_ns = int(round(recipe.platoon.dt_s * 1e9))
+    next_ckpt = (env_steps // recipe.record.checkpoint_every_steps + 1) * recipe.record.checkpoint_every_steps
+    updates = int(ckpt["meta"].get("updates", 0)) if ckpt else 0
+    update_credit, vec_steps = 0.0, 0
+    recent_returns: deque[float] = deque(maxlen=20)
+    acc, update_log = EpisodeAccumulator(), UpdateLog()
+    specs = sampler.specs(E)
+    last_beat = time.monotonic()
+    status = "failed"
+
+    def save(step: int) -> None:
+        meta = {"env_steps": step, "log_ns": log_ns, "segment": segment, "updates": updates,
+                "episodes": int(env.episode.max()) + 1}
+        recorder.attach(checkpoint_name(step), checkpoint_bytes(learner, meta), log_ns)
+
+    try:
+        with stop_on_signals() as flag:
+            obs = env.reset(specs)
+            learner.reset_envs(np.ones(E, dtype=bool))
+            while env_steps < total and not flag["stop"]:
+                warm = env_steps < cfg.warmup_steps
+                command, adjacency, extras = learner.random_act(obs) if warm else learner.act(obs, explore=True)
+                next_specs = sampler.specs(E)
+                result = env.step(command, adjacency, next_specs=next_specs)
+                learner.store(extras, command, result.reward, result.final_obs, result.terminated)
+                env_steps += E
+                vec_steps += 1
+                log_ns += dt_ns
+                if recipe.record.every_step:
+                    recorder.write_step(result.arrays, log_ns)
+                acc.add(result.arrays)
+                done = result.terminated | result.truncated
+                for e in np.flatnonzero(done):
+                    summary = episode_summary(acc.trace(e, specs[e]), recipe, env_steps)
+                    recorder.write("/train/episode", summary, log_ns)
+                    recent_returns.append(float(np.mean(summary["returns"])))
+                    specs[e] = next_specs[e]
+                if done.any():
+                    learner.reset_envs(done)
+                    acc.prune(env.episode)
+                obs = result.obs
+                # updates: updates_per_step gradient steps per vector step, after the warm-up
+                if not warm and learner.ready() and vec_steps % cfg.update_every_steps == 0:
+                    update_credit += cfg.updates_per_step * cfg.update_every_steps
+                    while update_credit >= 1.0:
+                        update_log.add(learner.update())
+                        updates += 1
+                        update_credit -= 1.0
+                        if updates % UPDATE_LOG_EVERY == 0:
+                            recorder.write("/train/update", update_log.flush(env_steps, updates), log_ns)
+                if env_steps >= next_ckpt:
+                    save(env_steps)
+                    next_ckpt += recipe.record.checkpoint_every_steps
+                if time.monotonic() - last_beat > HEARTBEAT_S:
+                    run.update(env_steps=env_steps)
+                    last_beat = time.monotonic()
+                if progress:
+                    info = f"return {np.mean(recent_returns):8.1f}" if recent_returns else "warm-up"
+                    progress(E, info=info)
+            status = "interrupted" if flag["stop"] else "done"
+    finally:
+        try:
+            if status != "failed":
+                save(env_steps)
+            pending = update_log.flush(env_steps, updates)
+            if pending:
+                recorder.write("/train/update", pending, log_ns)
+        finally:
+            recorder.close()
+            env.close()
+            run.update(env_steps=env_steps, updates=updates)
+            run.finish(status)
+    return run
