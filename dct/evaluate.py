@@ -97,13 +97,12 @@ def run_episodes(
     """Drive `controller` over every eval episode, logging each step; returns the last log time (ns)."""
     dt_ns = int(round(recipe.platoon.dt_s * 1e9))
     log_ns = time_offset_ns
-    first_episode = 0  # episode numbers stay unique across the seed batches of one run
-    for seed, specs in eval_specs(recipe).items():
+    # episode numbers stay unique across the seed batches of one run
+    for first_episode, (seed, specs) in enumerate(eval_specs(recipe).items()):
         env = VecPlatoonEnv(
             recipe, n_envs=len(specs), seed=seeding.stream_seed(recipe.seed, "eval", seed),
             first_episode=first_episode,
         )
-        first_episode += 1
         try:
             obs = env.reset(specs)
             controller.reset(env.E, env.N)

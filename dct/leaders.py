@@ -63,10 +63,7 @@ def _resample(name: str, t_s: np.ndarray, speed: np.ndarray, accel: np.ndarray |
         raise LeaderProfileError(f"{name}: time column must increase strictly and hold 2+ rows")
     grid = np.arange(t_s[0], t_s[-1] + 1e-9, dt_s)
     speed_g = np.interp(grid, t_s, speed)
-    if accel is None:
-        accel_g = np.gradient(speed_g, dt_s)
-    else:
-        accel_g = np.interp(grid, t_s, accel)
+    accel_g = np.gradient(speed_g, dt_s) if accel is None else np.interp(grid, t_s, accel)
     if np.any(~np.isfinite(speed_g)) or np.any(speed_g < 0):
         raise LeaderProfileError(f"{name}: speeds must be finite and non-negative")
     return LeaderProfile(name=name, speed_mps=speed_g, accel_mps2=accel_g, dt_s=dt_s)

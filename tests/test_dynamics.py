@@ -4,7 +4,13 @@ import numpy as np
 import pytest
 
 from dct.platoon.dynamics import (
-    collided, desired_gap_m, gaps_m, lag_step_response, multi_hop_errors, step_vehicles, tracking_errors,
+    collided,
+    desired_gap_m,
+    gaps_m,
+    lag_step_response,
+    multi_hop_errors,
+    step_vehicles,
+    tracking_errors,
 )
 from dct.platoon.reward import jerk_term, reward
 from dct.recipe import PlatoonConfig, RewardConfig

@@ -5,7 +5,12 @@ import pytest
 
 from dct.errors import LeaderProfileError
 from dct.leaders import (
-    FT_TO_M, bundled_profiles, load_csv, load_ngsim_raw, resolve_profile, synthetic_profiles,
+    FT_TO_M,
+    bundled_profiles,
+    load_csv,
+    load_ngsim_raw,
+    resolve_profile,
+    synthetic_profiles,
 )
 from dct.recipe import LeaderConfig, SyntheticLeaderConfig
 

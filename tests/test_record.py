@@ -97,8 +97,12 @@ def expected_step_messages(n_steps: int, **arrays_kw) -> dict[str, list[dict]]:
         {"active": np.array([False, True])},
         {"adjacency": np.zeros((2, 3, 3), dtype=np.int64)},
         {"position_m": np.array([[1.23456789, -0.0000004, 2.5e-7]] * 2, dtype=np.float32)},
+        {
+            "delay_ms": np.asfortranarray(make_arrays().delay_ms),
+            "sinr_db": make_arrays().sinr_db.transpose(0, 2, 1),
+        },
     ],
-    ids=["full", "no-sinr", "one-env-inactive", "no-edges", "float32"],
+    ids=["full", "no-sinr", "one-env-inactive", "no-edges", "float32", "non-contiguous"],
 )
 def test_encode_step_is_byte_identical_to_step_messages(tweak: dict) -> None:
     arrays = replace(make_arrays(), **tweak)
@@ -130,20 +134,28 @@ def test_official_mcap_reader_sees_dct_schemas_and_every_message(tmp_path: Path)
     with open(log, "rb") as f:
         reader = make_reader(f)
         summary = reader.get_summary()
-        seen = [(schema.name, schema.encoding, channel.topic, channel.message_encoding)
-                for schema, channel, _ in reader.iter_messages()]
+        seen = [
+            (schema.name, schema.encoding, channel.topic, channel.message_encoding)
+            for schema, channel, _ in reader.iter_messages()
+        ]
     assert summary.statistics.chunk_count > 5
     assert {s[2] for s in seen} == set(TOPICS)
-    assert all(name == schema_name(TOPICS[topic]) and enc == "jsonschema" and menc == "json"
-               for name, enc, topic, menc in seen)
+    assert all(
+        name == schema_name(TOPICS[topic]) and enc == "jsonschema" and menc == "json"
+        for name, enc, topic, menc in seen
+    )
     assert len(seen) == 30 * 2 * 4 + 2
 
 
 # ----------------------------------------------------------------------------- round trip
 def test_round_trip_messages_attachments_metadata(tmp_path: Path) -> None:
     log = tmp_path / "log.mcap"
-    with McapRecorder(log, {"id": "run-1", "seed": 7, "versions": {"numpy": "2"}},
-                      {"recipe.yaml": b"a: 1\n"}, chunk_size=2048) as rec:
+    with McapRecorder(
+        log,
+        {"id": "run-1", "seed": 7, "versions": {"numpy": "2"}},
+        {"recipe.yaml": b"a: 1\n"},
+        chunk_size=2048,
+    ) as rec:
         assert rec.partial_path.exists() and not log.exists()
         for k in range(25):
             rec.write_step(make_arrays(step=k, seed=k), k * STEP_NS)

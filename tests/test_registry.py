@@ -21,7 +21,9 @@ ID_PATTERN = re.compile(r"^\d{8}-\d{6}-quick-s3-[0-9a-f]{6}$")
 
 
 def _new(runs: Path, recipe: str = "quick", seed: int = 3, kind: str = "train", **kw) -> registry.Run:
-    return create_run(runs, recipe, seed, kind, recipe_text=f"name: {recipe}\n", resolved_text="resolved\n", **kw)
+    return create_run(
+        runs, recipe, seed, kind, recipe_text=f"name: {recipe}\n", resolved_text="resolved\n", **kw
+    )
 
 
 def _create_at_barrier(runs_dir: str, barrier, queue, first_id: str) -> None:
@@ -38,7 +40,9 @@ def test_two_processes_at_the_same_moment_get_distinct_complete_folders(tmp_path
     ctx = mp.get_context("spawn")
     barrier, queue = ctx.Barrier(2), ctx.Queue()
     same = "20260101-000000-quick-s3-000000"
-    procs = [ctx.Process(target=_create_at_barrier, args=(str(tmp_path), barrier, queue, same)) for _ in range(2)]
+    procs = [
+        ctx.Process(target=_create_at_barrier, args=(str(tmp_path), barrier, queue, same)) for _ in range(2)
+    ]
     for p in procs:
         p.start()
     ids = [queue.get(timeout=60) for _ in procs]
@@ -94,7 +98,13 @@ def test_bad_kind_or_recipe_name_creates_nothing(tmp_path: Path) -> None:
 
 # ----------------------------------------------------------------------------- lookup
 def test_find_run_by_exact_id_and_unique_prefix(tmp_path: Path, monkeypatch) -> None:
-    ids = iter(["20260101-000000-quick-s3-aaaaaa", "20260101-000000-quick-s3-aabbbb", "20260102-000000-other-s0-cccccc"])
+    ids = iter(
+        [
+            "20260101-000000-quick-s3-aaaaaa",
+            "20260101-000000-quick-s3-aabbbb",
+            "20260102-000000-other-s0-cccccc",
+        ]
+    )
     monkeypatch.setattr(registry, "_new_id", lambda *a: next(ids))
     a, b, c = _new(tmp_path), _new(tmp_path), _new(tmp_path, recipe="other", seed=0)
     assert find_run(tmp_path, a.id).dir == a.dir
@@ -182,8 +192,11 @@ def test_list_runs_newest_first_and_filters(tmp_path: Path) -> None:
     evaluation = _new(tmp_path, recipe="alpha", kind="eval", parent=train.id)
     other = _new(tmp_path, recipe="beta")
     train.finish("done")
-    for run, created in ((train, "2026-01-01T00:00:00.000Z"), (evaluation, "2026-01-02T00:00:00.000Z"),
-                         (other, "2026-01-03T00:00:00.000Z")):
+    for run, created in (
+        (train, "2026-01-01T00:00:00.000Z"),
+        (evaluation, "2026-01-02T00:00:00.000Z"),
+        (other, "2026-01-03T00:00:00.000Z"),
+    ):
         run.update(created=created)
     assert [r["id"] for r in list_runs(tmp_path)] == [other.id, evaluation.id, train.id]
     assert [r["id"] for r in list_runs(tmp_path, status="done")] == [train.id]

@@ -33,8 +33,8 @@ def lane_offsets_m(lanes: int, lane_width_m: float) -> np.ndarray:
 
 def wrap_into_window(x_m: np.ndarray, centre_m: np.ndarray, window_m: float) -> np.ndarray:
     """Positions folded into [centre - window/2, centre + window/2) (a ring road around the platoon)."""
-    half = 0.5 * window_m
-    return centre_m + np.mod(x_m - centre_m + half, window_m) - half
+    rel = x_m - centre_m + 0.5 * window_m
+    return x_m - window_m * np.floor(rel / window_m)
 
 
 class NumpyBackground:
@@ -108,6 +108,7 @@ class Cv2xChannel:
         self._scene: Background | None = None  # numpy background, drawn at the first transmit
         self._prev_x_m: np.ndarray | None = None  # (E, T) transmitter positions of the last step
         self._idx = np.arange(n_vehicles)
+        self._upper = np.triu(np.ones((n_vehicles, n_vehicles)), 1)
 
     def _start_scene(self, tx_x_m: np.ndarray, tx_y_m: np.ndarray, active: np.ndarray) -> None:
         """Fresh channel state for a scene of T transmitters: shadowing and SPS reservations."""
@@ -122,7 +123,7 @@ class Cv2xChannel:
 
     def _symmetric_normals(self) -> np.ndarray:
         """(E, N, N) standard normals, symmetric: a platoon link is reciprocal."""
-        upper = np.triu(self._rng.standard_normal((self.n_envs, self.n_vehicles, self.n_vehicles)), 1)
+        upper = self._rng.standard_normal((self.n_envs, self.n_vehicles, self.n_vehicles)) * self._upper
         return upper + upper.transpose(0, 2, 1)
 
     def _follow_scene(self, tx_x_m: np.ndarray, tx_y_m: np.ndarray, active: np.ndarray) -> None:

@@ -74,6 +74,7 @@ class Sps:
     def reset(self, n_envs: int, n_tx: int) -> None:
         self.resource = np.full((n_envs, n_tx), -1, dtype=np.int64)
         self.counter = np.zeros((n_envs, n_tx), dtype=np.int64)
+        self._row_offset = np.arange(n_envs)[:, None] * self.n_resources
 
     @property
     def subframe(self) -> np.ndarray:
@@ -89,9 +90,46 @@ class Sps:
         env, tx = np.nonzero(mask)
         if env.size == 0:
             return
-        energy = sensed_energy_mw(x_m, y_m, self.resource, env, tx, self.n_resources, self.cfg)
-        self.resource[env, tx] = choose_by_sensing(energy, self.cfg.candidate_fraction, rng)
+        self.resource[env, tx] = self._choose(env, tx, x_m, y_m, rng)
         self.counter[env, tx] = draw_counters(env.size, self.cfg.reselection_min, self.cfg.reselection_max, rng)
+
+    def _choose(
+        self, env: np.ndarray, tx: np.ndarray, x_m: np.ndarray, y_m: np.ndarray, rng: np.random.Generator
+    ) -> np.ndarray:
+        """Sensing-based choice for the transmitters (env, tx), seeing the reservations of the last interval.
+
+        Every transmitter in a scene is heard (received power > 0), so a resource nobody else uses
+        senses exactly zero energy. While a row has at least as many such free resources as there are
+        candidates, its candidate set is a random subset of the free ones, and a uniform pick from it
+        is a uniform pick among all free resources: drawn by rejection, without measuring energies.
+        """
+        n_res = self.n_resources
+        n_cand = max(1, math.ceil(self.cfg.candidate_fraction * n_res))
+        on = self.resource >= 0
+        occupancy = np.bincount(
+            (self._row_offset + self.resource)[on], minlength=self.resource.shape[0] * n_res
+        ).reshape(-1, n_res)  # (E, K) transmitters per resource
+        own = self.resource[env, tx]
+        only_me = (own >= 0) & (occupancy[env, np.maximum(own, 0)] == 1)
+        n_free = (occupancy == 0).sum(axis=1)[env] + only_me
+        choice = np.full(env.size, -1, dtype=np.int64)
+        pending = np.flatnonzero(n_free >= n_cand)
+        for _ in range(4):  # a few cheap tries settle most rows on a lightly loaded channel
+            if pending.size == 0:
+                break
+            c = rng.integers(0, n_res, size=pending.size)
+            ok = occupancy[env[pending], c] - (c == own[pending]) == 0
+            choice[pending[ok]] = c[ok]
+            pending = pending[~ok]
+        if pending.size:  # the rest: argmax of uniforms over the free set is a uniform free resource
+            free = occupancy[env[pending]] == 0
+            free[np.arange(pending.size), own[pending]] |= only_me[pending]
+            choice[pending] = np.argmax(free * rng.random(free.shape), axis=1)
+        crowded = np.flatnonzero(choice < 0)
+        if crowded.size:
+            energy = sensed_energy_mw(x_m, y_m, self.resource, env[crowded], tx[crowded], n_res, self.cfg)
+            choice[crowded] = choose_by_sensing(energy, self.cfg.candidate_fraction, rng)
+        return choice
 
     def initial_allocation(
         self, active: np.ndarray, x_m: np.ndarray, y_m: np.ndarray, rng: np.random.Generator, rounds: int = 10
@@ -116,15 +154,11 @@ class Sps:
     def advance(self, active: np.ndarray, x_m: np.ndarray, y_m: np.ndarray, rng: np.random.Generator) -> None:
         """Count one transmission of every active transmitter; keep or reselect the expired ones."""
         self.counter -= active
-        expired = active & (self.counter <= 0)
-        n_expired = int(expired.sum())
-        if n_expired == 0:
+        env, tx = np.nonzero(active & (self.counter <= 0))
+        if env.size == 0:
             return
-        keep = rng.random(n_expired) < self.cfg.keep_probability
-        env, tx = np.nonzero(expired)
-        self.counter[env[keep], tx[keep]] = draw_counters(
-            int(keep.sum()), self.cfg.reselection_min, self.cfg.reselection_max, rng
-        )
-        reselect = np.zeros_like(expired)
-        reselect[env[~keep], tx[~keep]] = True
-        self.select(reselect, x_m, y_m, rng)
+        move = rng.random(env.size) >= self.cfg.keep_probability
+        if move.any():  # choose before the counters change: sensing sees the last interval
+            self.resource[env[move], tx[move]] = self._choose(env[move], tx[move], x_m, y_m, rng)
+        # Kept or moved, every expired reservation starts a fresh counter.
+        self.counter[env, tx] = draw_counters(env.size, self.cfg.reselection_min, self.cfg.reselection_max, rng)

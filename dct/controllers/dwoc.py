@@ -12,7 +12,7 @@ import numpy as np
 
 from dct.controllers.acc import acc_law
 from dct.controllers.base import received_adjacency
-from dct.platoon.observe import A, P, T, V, Observation, extrapolate
+from dct.platoon.observe import A, Observation, P, T, V, extrapolate
 from dct.recipe import DwocConfig, PlatoonConfig
 
 

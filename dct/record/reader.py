@@ -28,7 +28,14 @@ _MESSAGE_HEAD = struct.Struct("<HIQ")  # channel id, sequence, log time (publish
 _MESSAGE_DATA_OFFSET = 2 + 4 + 8 + 8
 _CHUNK_HEAD = struct.Struct("<QQQII")  # start, end, uncompressed size, crc, compression string length
 # What a damaged record can raise while it is parsed; any of them ends the scan like a truncation.
-_DAMAGE = (McapError, struct.error, zstandard.ZstdError, UnicodeDecodeError, orjson.JSONDecodeError, ValueError)
+_DAMAGE = (
+    McapError,
+    struct.error,
+    zstandard.ZstdError,
+    UnicodeDecodeError,
+    orjson.JSONDecodeError,
+    ValueError,
+)
 _SEGMENT = re.compile(r"^log(?:-(\d{3,}))?\.mcap(?:\.partial)?$")
 
 
@@ -91,7 +98,7 @@ class _Scan:
         """The wanted messages of a run of records (a chunk's content), parsed fully before any is used."""
         view = memoryview(records)
         out: list[tuple[str, int, memoryview]] = []
-        pos, end = 0, len(view)
+        pos, end, count = 0, len(view), 0
         while pos < end:
             opcode, length = _RECORD_HEAD.unpack_from(view, pos)
             body = view[pos + 9 : pos + 9 + length]
@@ -100,7 +107,7 @@ class _Scan:
             pos += 9 + length
             if opcode == Opcode.MESSAGE:
                 channel_id, _, log_time_ns = _MESSAGE_HEAD.unpack_from(body)
-                self.n_messages += 1
+                count += 1
                 topic = self.topic_of[channel_id]
                 if self.wanted is None or topic in self.wanted:
                     out.append((topic, log_time_ns, body[_MESSAGE_DATA_OFFSET:]))
@@ -108,6 +115,7 @@ class _Scan:
                 self._schema(body)
             elif opcode == Opcode.CHANNEL:
                 self._channel(body)
+        self.n_messages += count  # only once the whole run of records parsed
         return out
 
     def _chunk(self, body: memoryview) -> list[tuple[str, int, memoryview]]:

@@ -79,14 +79,17 @@ def encode_step(arrays: StepArrays) -> list[tuple[str, bytes]]:
 
     Byte-for-byte the JSON of `schemas.step_messages` (the readable reference; a test holds them
     equal), but rounded once over the stacked (E, ...) arrays and serialised by orjson straight from
-    numpy views (NaN -> null), about 4x faster than building the nested lists per env.
+    numpy views (NaN -> null): 2x (E=1) to 4x (E=16) faster than building nested lists per env.
     """
     n_envs = arrays.episode.shape[0]
     # one rounding over all state fields at once: numpy's per-call overhead dominates at small E
     state = _round(np.array([getattr(arrays, name) for name in _STATE_FIELDS], dtype=np.float64), 6)
     t_s = [round(t, 6) for t in arrays.t_s.astype(np.float64).tolist()]  # Python's round, as step_messages
-    delay_ms = _round(arrays.delay_ms.astype(np.float64), 3)
-    sinr_db = None if arrays.sinr_db is None else _round(arrays.sinr_db.astype(np.float64), 2)
+    # orjson serialises C-contiguous arrays only
+    delay_ms = _round(np.ascontiguousarray(arrays.delay_ms, dtype=np.float64), 3)
+    sinr_db = (
+        None if arrays.sinr_db is None else _round(np.ascontiguousarray(arrays.sinr_db, dtype=np.float64), 2)
+    )
     dropped = np.ascontiguousarray(arrays.dropped, dtype=bool)
     adjacency = np.ascontiguousarray(arrays.adjacency, dtype=np.int64)
     env_of_edge, senders, receivers = np.nonzero(adjacency)
@@ -149,7 +152,9 @@ class McapRecorder:
         try:
             self._file = _DirectFile(self.partial_path)
         except FileExistsError:
-            raise DctError(f"{self.partial_path} already exists (another recorder, or a crashed run)") from None
+            raise DctError(
+                f"{self.partial_path} already exists (another recorder, or a crashed run)"
+            ) from None
         except OSError as exc:
             raise DctError(f"cannot create {self.partial_path}: {exc.strerror}") from None
         self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)

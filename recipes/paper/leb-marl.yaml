@@ -1,0 +1,37 @@
+# The paper's setting (sec. V-A, Table I): 6 vehicles, NGSIM I-80 leader, SUMO, C-V2X mode 4.
+# Every recipe in this folder is identical except `algo` (and the name), so `dct compare` is fair.
+name: paper-leb-marl
+seed: 0
+platoon: {n_vehicles: 6, dt_s: 0.1, tau_s: 0.5, headway_s: 1.0, standstill_m: 2.0, length_m: 4.5,
+          d_safe_m: 2.0, accel_min_mps2: -3.0, accel_max_mps2: 3.0, speed_max_mps: 30.0}
+reward: {w_gap: 1.0, w_speed: 1.0, w_jerk: 0.1, w_safe: 10.0}
+leader:
+  source: ngsim
+  profiles: [i80_0400_veh2139, i80_0400_veh2441, i80_0400_veh368, i80_0400_veh232, i80_0400_veh2337,
+             i80_0400_veh348]
+  window_steps: 600
+  random_offset: true
+sim:
+  backend: sumo
+  road_length_m: 1000
+  envs: 16
+channel:
+  model: cv2x
+  max_age_ms: 500
+  cv2x: {tx_power_dbm: 23, bandwidth_mhz: 10, subchannels: 4, rbs_per_subchannel: 10, packet_bytes: 190,
+         interval_ms: 100, pathloss_exponent: 2.15, shadowing_std_db: 3.0, background_per_km: 40}
+algo:
+  name: leb-marl
+train:
+  total_steps: 1000000
+  gamma: 0.99
+  lr_actor: 3.0e-4
+  lr_critic: 2.5e-4
+  batch_size: 256
+eval:
+  profiles: [i80_0400_veh2139, i80_0400_veh2441, i80_0400_veh368, i80_0400_veh232, i80_0400_veh2337,
+             i80_0400_veh348]
+  seeds: [0, 1, 2]
+record:
+  every_step: true
+  checkpoint_every_steps: 50000

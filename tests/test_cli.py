@@ -1,0 +1,92 @@
+"""The CLI end to end: eval -> runs -> show -> heatmap -> compare, and its one-line errors."""
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+from typer.testing import CliRunner
+
+from dct.cli.main import app
+
+RUNNER = CliRunner()
+SMALL = ["--set", "eval.profiles=[i80_0400_veh2139]", "--set", "eval.seeds=[0]", "--set", "leader.window_steps=100"]
+
+
+def dct(*args, code=0):
+    res = RUNNER.invoke(app, list(args))
+    assert res.exit_code == code, (res.output, res.exception)
+    return res
+
+
+@pytest.fixture
+def two_runs(runs_dir):
+    dct("eval", "recipes/demo/path-cacc.yaml", *SMALL, "-q")
+    dct("eval", "recipes/demo/dwoc.yaml", *SMALL, "-q")
+    rows = json.loads(dct("runs", "--json").output)
+    return runs_dir, {r["recipe"]: r["id"] for r in rows}
+
+
+def test_eval_runs_show_heatmap_compare(two_runs, tmp_path):
+    runs_dir, ids = two_runs
+    assert set(ids) == {"demo-path-cacc", "demo-dwoc"}
+    for rid in ids.values():
+        folder = runs_dir / rid
+        assert (folder / "log.mcap").is_file() and not (folder / "log.mcap.partial").exists()
+        assert json.loads((folder / "run.json").read_text())["status"] == "done"
+        metrics = json.loads((folder / "metrics.json").read_text())
+        assert metrics["episodes"] == 1
+    out = dct("show", ids["demo-dwoc"][:22]).output
+    assert "log.mcap" in out and "String" in out
+    out = dct("runs", "--status", "done", "--recipe", "demo-dwoc").output
+    assert ids["demo-dwoc"] in out and ids["demo-path-cacc"] not in out
+    res = dct("heatmap", ids["demo-dwoc"])
+    png = runs_dir / ids["demo-dwoc"] / "figures" / "heatmap.png"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "CAV5" in res.output
+    out_dir = tmp_path / "cmp"
+    res = dct("compare", ids["demo-path-cacc"], ids["demo-dwoc"], "--out", str(out_dir))
+    assert "String" in res.output and (out_dir / "metrics.png").is_file() and (out_dir / "traces.png").is_file()
+
+
+def test_eval_run_reuses_a_runs_recipe_with_overrides(two_runs):
+    runs_dir, ids = two_runs
+    dct("eval", "--run", ids["demo-path-cacc"], "--set", "eval.seeds=[0, 1]", "-q")
+    rows = json.loads(dct("runs", "--json", "--recipe", "demo-path-cacc").output)
+    child = [r for r in rows if r.get("parent") == ids["demo-path-cacc"]]
+    assert len(child) == 1
+    assert json.loads((runs_dir / child[0]["id"] / "metrics.json").read_text())["episodes"] == 2
+
+
+def test_bad_recipe_key_exits_2_naming_the_field(tmp_path, runs_dir):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("name: x\nalgo: {name: acc}\nchanel: {model: ideal}\n")
+    res = dct("recipe", "check", str(bad), code=2)
+    assert "chanel" in res.output and "Traceback" not in res.output
+    res = dct("eval", str(bad), code=2)
+    assert "chanel" in res.output
+    assert not runs_dir.exists() or not any(runs_dir.iterdir())  # nothing half-written
+
+
+def test_unknown_ambiguous_and_path_like_run_ids(two_runs):
+    runs_dir, ids = two_runs
+    assert "no run matches" in dct("show", "zzz", code=2).output
+    res = dct("show", "2", code=2)
+    assert "matches 2 runs" in res.output or "matches" in res.output
+    for evil in ("../etc", "a/b", ".hidden"):
+        assert "not a run id" in dct("show", evil, code=2).output
+
+
+def test_recipe_check_and_schema():
+    out = dct("recipe", "check", "recipes/demo/dwoc.yaml", "--set", "algo.predecessors=2").output
+    assert "predecessors: 2" in out
+    schema = json.loads(dct("recipe", "schema").output)
+    assert "properties" in schema
+
+
+def test_console_script_prints_one_line_error_without_traceback(tmp_path):
+    env = {**os.environ, "DCT_RUNS_DIR": str(tmp_path / "runs")}
+    res = subprocess.run([sys.executable, "-m", "dct.cli.main", "show", "nope"], capture_output=True, text=True, env=env)
+    assert res.returncode == 2
+    assert res.stderr.strip().startswith("error:") and "Traceback" not in res.stderr

@@ -1,0 +1,77 @@
+"""Classical controllers: tracking on an ideal channel, ZOH and ACC fallback under loss, DWOC weights."""
+
+import numpy as np
+import pytest
+
+from dct.controllers.acc import acc_law
+from dct.controllers.base import make_controller
+from dct.env import EpisodeSpec, VecPlatoonEnv
+from dct.leaders import resolve_profile
+from tests.helpers import constant_leader, make_recipe
+
+
+def rollout(recipe, profile, steps=600):
+    env = VecPlatoonEnv(recipe, n_envs=1)
+    obs = env.reset([EpisodeSpec(profile, 0)])
+    ctl = make_controller(recipe)
+    ctl.reset(1, env.N)
+    out = []
+    for _ in range(steps):
+        u, adj = ctl.act(obs)
+        res = env.step(u, adj)
+        out.append((obs, u, adj, res))
+        obs = res.obs
+        if res.terminated.any():
+            break
+    return out
+
+
+NGSIM = resolve_profile("i80_0400_veh2139", make_recipe().leader, 0.1)
+
+
+@pytest.mark.parametrize("algo", ["acc", "path-cacc", "ploeg-cacc", "dwoc"])
+def test_every_controller_follows_an_ngsim_leader_without_collision(algo):
+    r = make_recipe(algo={"name": algo})
+    trace = rollout(r, NGSIM)
+    assert len(trace) == 600
+    gaps = np.array([res.arrays.gap_m[0, 1:] for *_, res in trace])
+    errs = np.array([res.arrays.spacing_error_m[0, 1:] for *_, res in trace])
+    assert gaps.min() > 2.0
+    assert np.sqrt(np.mean(errs**2)) < 1.5
+
+
+def test_path_cacc_uses_leader_and_predecessor_and_falls_back_to_acc_under_total_loss():
+    ideal = make_recipe(algo={"name": "path-cacc"})
+    obs, u, adj, _ = rollout(ideal, NGSIM, steps=5)[-1]
+    for r in range(1, 6):
+        assert adj[0, 0, r] == 1 and adj[0, r - 1, r] == 1
+    lossy = make_recipe(
+        algo={"name": "path-cacc"},
+        channel={"model": "abstract", "abstract": {"loss": {"kind": "bernoulli", "p": 1.0}}},
+    )
+    obs, u, adj, _ = rollout(lossy, NGSIM, steps=5)[-1]
+    assert adj.sum() == 0
+    np.testing.assert_allclose(u, acc_law(obs, lossy.algo.fallback, lossy.platoon))
+
+
+def test_cacc_holds_the_last_sample_until_it_is_too_old():
+    # one packet in 2 arrives: the held sample is at most 100 ms old, fresh enough -> no fallback
+    r = make_recipe(algo={"name": "ploeg-cacc", "max_age_ms": 150.0},
+                    channel={"model": "abstract",
+                             "abstract": {"loss": {"kind": "gilbert-elliott", "p_good_to_bad": 1.0,
+                                                   "p_bad_to_good": 1.0, "loss_good": 0.0, "loss_bad": 1.0},
+                                          "delay": {"kind": "none"}}})
+    trace = rollout(r, NGSIM, steps=40)
+    used = np.array([adj[0, 0, 1] for _, _, adj, _ in trace])  # leader -> CAV1 is the predecessor link
+    ages = np.array([obs.age_ms[0, 0, 1] for obs, *_ in trace])
+    assert np.all(ages <= 100.0 + 1e-9)
+    assert used.all()
+
+
+def test_dwoc_weights_prefer_fresh_links():
+    r = make_recipe(algo={"name": "dwoc", "predecessors": 3})
+    trace = rollout(r, constant_leader(), steps=20)
+    _, _, adj, res = trace[-1]
+    # CAV3 listens to CAV2, CAV1 and the leader on an ideal channel
+    assert adj[0, 2, 3] == adj[0, 1, 3] == adj[0, 0, 3] == 1
+    assert abs(res.arrays.spacing_error_m[0, 3]) < 1e-6

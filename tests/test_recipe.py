@@ -1,0 +1,93 @@
+"""Recipes: strict YAML, validation errors that name the field, overrides, schema; every bundled recipe validates."""
+
+from pathlib import Path
+
+import pytest
+from pydantic import ValidationError
+
+from dct.errors import RecipeError
+from dct.recipe import (
+    apply_overrides,
+    load_recipe,
+    parse_yaml,
+    recipe_from_dict,
+    recipe_schema,
+    recipe_to_yaml,
+)
+from dct.validate import check_recipe
+
+RECIPES = sorted(p for p in Path("recipes").rglob("*.yaml") if "sweeps" not in p.parts)
+
+
+def test_exponent_without_dot_is_a_float_and_duplicate_keys_fail():
+    assert parse_yaml("a: 1e-3\nb: 3.0e-4\nc: 5\n") == {"a": 0.001, "b": 0.0003, "c": 5}
+    with pytest.raises(RecipeError, match="duplicate key 'seed'"):
+        parse_yaml("seed: 1\nseed: 2\n")
+
+
+def test_unknown_key_names_the_field_path():
+    with pytest.raises(RecipeError, match=r"channel\.abstrakt: Extra inputs"):
+        recipe_from_dict({"name": "x", "algo": {"name": "acc"}, "channel": {"abstrakt": {}}})
+    with pytest.raises(RecipeError, match=r"algo\.kq"):
+        recipe_from_dict({"name": "x", "algo": {"name": "acc", "kq": 1}})
+    with pytest.raises(RecipeError, match=r"algo"):
+        recipe_from_dict({"name": "x", "algo": {"name": "pid"}})
+    with pytest.raises(RecipeError, match=r"platoon\.dt_s"):
+        recipe_from_dict({"name": "x", "algo": {"name": "acc"}, "platoon": {"dt_s": -1}})
+
+
+def test_recipe_is_frozen():
+    r = recipe_from_dict({"name": "x", "algo": {"name": "acc"}})
+    with pytest.raises(ValidationError, match="frozen"):
+        r.seed = 3  # type: ignore[misc]
+
+
+def test_overrides_parse_values_as_yaml_and_create_sections():
+    data = apply_overrides({"name": "x", "algo": {"name": "acc"}}, [
+        "channel.model=abstract", "channel.abstract.loss.p=0.3", "eval.seeds=[1, 2]", "seed=7",
+    ])
+    r = recipe_from_dict(data)
+    assert r.channel.model == "abstract" and r.channel.abstract.loss.p == 0.3
+    assert r.eval.seeds == [1, 2] and r.seed == 7
+    with pytest.raises(RecipeError, match="KEY.PATH=VALUE"):
+        apply_overrides({}, ["novalue"])
+    with pytest.raises(RecipeError, match="not a section"):
+        apply_overrides({"seed": 1}, ["seed.x=2"])
+
+
+def test_resolved_yaml_round_trips():
+    r = recipe_from_dict({"name": "x", "algo": {"name": "dwoc", "predecessors": 2}})
+    again = recipe_from_dict(parse_yaml(recipe_to_yaml(r)))
+    assert again == r
+
+
+def test_schema_is_json_schema_with_algo_union():
+    schema = recipe_schema()
+    assert schema["type"] == "object"
+    text = str(schema)
+    for name in ("acc", "path-cacc", "ploeg-cacc", "dwoc"):
+        assert f"'{name}'" in text
+
+
+def test_missing_file_is_a_recipe_error(tmp_path):
+    with pytest.raises(RecipeError, match="not found"):
+        load_recipe(tmp_path / "nope.yaml")
+
+
+@pytest.mark.parametrize("path", RECIPES, ids=[str(p) for p in RECIPES])
+def test_every_bundled_recipe_validates(path):
+    recipe = load_recipe(path)
+    check_recipe(recipe)
+
+
+def test_paper_recipes_differ_only_in_algo():
+    paper = sorted(Path("recipes/paper").glob("*.yaml"))
+    assert {p.stem for p in paper} >= {"dct-marl", "dec-marl", "leb-marl", "d3pg", "dwoc", "path-cacc",
+                                       "ploeg-cacc", "acc"}
+    dumps = []
+    for p in paper:
+        d = load_recipe(p).model_dump()
+        d.pop("algo")
+        d.pop("name")
+        dumps.append(d)
+    assert all(d == dumps[0] for d in dumps)
