@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import gc
 import itertools
 from collections.abc import Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
+from operator import itemgetter
 
 import numpy as np
 
@@ -18,17 +21,10 @@ DROP_TOPIC = "/comm/drop"
 ADJ_TOPIC = "/comm/adjacency"
 EPISODE_TOPIC = "/train/episode"
 
-# /platoon/state vector fields, all (T, N) float with NaN where the log has null.
-_STATE_VECTORS = (
-    "position_m",
-    "speed_mps",
-    "accel_mps2",
-    "command_mps2",
-    "gap_m",
-    "spacing_error_m",
-    "speed_error_mps",
-    "reward",
-)
+_HEAD = ("env", "episode", "step")
+# /platoon/state vector fields, all (T, N) float; the second group is null (NaN) for the leader.
+_FULL_VECTORS = ("position_m", "speed_mps", "accel_mps2", "command_mps2")
+_NULLABLE_VECTORS = ("gap_m", "spacing_error_m", "speed_error_mps", "reward")
 
 
 @dataclass(frozen=True)
@@ -64,34 +60,55 @@ class EpisodeTrace:
         return int(self.speed_mps.shape[1])
 
 
-def _ints(msgs: Sequence[tuple[int, dict]], key: str) -> np.ndarray:
-    return np.fromiter((m[key] for _, m in msgs), dtype=np.int64, count=len(msgs))
+@contextmanager
+def _gc_paused():
+    """Pause the cyclic GC: converting a big log allocates millions of containers, and each full
+    collection would rescan the log's millions of message dicts (about 25 % of the time)."""
+    was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was_enabled:
+            gc.enable()
+
+
+def _keys(dicts: list[dict]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(env, episode, step) columns of a topic's messages."""
+    return tuple(np.fromiter(map(itemgetter(k), dicts), dtype=np.int64, count=len(dicts)) for k in _HEAD)
+
+
+def _flat(dicts: list[dict], fields: tuple[str, ...], depth: int):
+    """One iterator over the values of `fields` of every message, nested lists `depth` deep flattened."""
+    flat = map(itemgetter(*fields), dicts) if len(fields) > 1 else map(itemgetter(fields[0]), dicts)
+    for _ in range(depth + (len(fields) > 1)):
+        flat = _chain(flat)
+    return flat
 
 
 def _floats(
-    msgs: Sequence[tuple[int, dict]], key: str, shape: tuple[int, ...], dtype=np.float64
+    dicts: list[dict], fields: tuple[str, ...], shape: tuple[int, ...], dtype=np.float64
 ) -> np.ndarray:
-    """Nested lists (None = null) -> (M, *shape) float array; one flat conversion is the fast path."""
-    flat: object = (m[key] for _, m in msgs)
-    for _ in shape:
-        flat = _chain(flat)
-    values = np.array(list(flat), dtype=dtype)  # None -> NaN
+    """Fields of nested float lists (None = null -> NaN) -> (M, len(fields), *shape)."""
+    out_shape = (len(dicts), len(fields), *shape)
     try:
-        return values.reshape((len(msgs), *shape))
-    except ValueError as exc:
-        raise LogCorrupt(f"field {key!r} has inconsistent lengths across messages") from exc
+        try:
+            # fromiter is ~3x faster than np.array(list) but refuses None; it fails at the first null
+            values = np.fromiter(_flat(dicts, fields, len(shape)), dtype=dtype)
+        except TypeError:
+            values = np.array(list(_flat(dicts, fields, len(shape))), dtype=dtype)
+        return values.reshape(out_shape)
+    except (TypeError, ValueError) as exc:
+        raise LogCorrupt(f"fields {fields} have wrong types or inconsistent lengths across messages") from exc
 
 
-def _exact(msgs: Sequence[tuple[int, dict]], key: str, shape: tuple[int, ...], dtype) -> np.ndarray:
-    """Nested lists without nulls (bools, ints) -> (M, *shape) array via fromiter."""
-    flat: object = (m[key] for _, m in msgs)
-    for _ in shape:
-        flat = _chain(flat)
-    count = len(msgs) * int(np.prod(shape))
+def _exact(dicts: list[dict], field: str, shape: tuple[int, ...], dtype) -> np.ndarray:
+    """A field of nested lists without nulls (bools, ints) -> (M, *shape)."""
     try:
-        return np.fromiter(flat, dtype=dtype, count=count).reshape((len(msgs), *shape))
+        values = np.fromiter(_flat(dicts, (field,), len(shape)), dtype=dtype)
+        return values.reshape((len(dicts), *shape))
     except (ValueError, TypeError) as exc:
-        raise LogCorrupt(f"field {key!r} has inconsistent lengths or null values") from exc
+        raise LogCorrupt(f"field {field!r} has null values or inconsistent lengths") from exc
 
 
 def _row_keys(env: np.ndarray, episode: np.ndarray, step: np.ndarray, n_ep: int, n_step: int) -> np.ndarray:
@@ -100,6 +117,8 @@ def _row_keys(env: np.ndarray, episode: np.ndarray, step: np.ndarray, n_ep: int,
 
 def _align(state_keys: np.ndarray, other_keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """For each state row: the row of `other` logged for the same (env, episode, step), and whether one exists."""
+    if other_keys.shape == state_keys.shape and np.array_equal(other_keys, state_keys):
+        return np.arange(state_keys.size), np.ones(state_keys.size, bool)  # the writer's usual layout
     uniq, first = np.unique(other_keys, return_index=True)
     if uniq.size == 0:
         return np.zeros(state_keys.shape, np.int64), np.zeros(state_keys.shape, bool)
@@ -117,41 +136,33 @@ def episodes_from_messages(
     arrays as "not logged" (delay NaN, dropped False, adjacency 0). Steps are in log order; a comm
     message is matched to its state message by (env, episode, step).
     """
-    state = messages.get(STATE_TOPIC) or []
-    if not state:
+    if not messages.get(STATE_TOPIC):
         return []
+    with _gc_paused():
+        return _episodes(messages, topics)
+
+
+def _episodes(messages: dict[str, list[tuple[int, dict]]], topics: Sequence[str]) -> list[EpisodeTrace]:
+    state = list(map(itemgetter(1), messages[STATE_TOPIC]))
+    comm = {
+        t: list(map(itemgetter(1), messages.get(t) or []))
+        for t in topics
+        if t in (DELAY_TOPIC, DROP_TOPIC, ADJ_TOPIC)
+    }
     try:
-        env, episode, step = (_ints(state, k) for k in ("env", "episode", "step"))
-        n = len(state[0][1]["speed_mps"])
-        t_s = _floats(state, "t_s", ())
-        vectors = {k: _floats(state, k, (n,)) for k in _STATE_VECTORS}
-        collided = np.fromiter((m.get("collided", False) for _, m in state), dtype=bool, count=len(state))
+        env, episode, step = _keys(state)
+        comm_keys = {t: _keys(d) for t, d in comm.items() if d}
+        n = len(state[0]["speed_mps"])
+        t_s = _floats(state, ("t_s",), ())[:, 0]
+        full = _floats(state, _FULL_VECTORS, (n,))
+        nullable = _floats(state, _NULLABLE_VECTORS, (n,))
+        collided = np.fromiter((m.get("collided", False) for m in state), dtype=bool, count=len(state))
     except (KeyError, TypeError) as exc:
-        raise LogCorrupt(f"/platoon/state message lacks a field or has a wrong type: {exc}") from exc
+        raise LogCorrupt(f"a step message lacks a field or has a wrong type: {exc}") from exc
 
-    comm = {t: messages.get(t) or [] for t in topics if t in (DELAY_TOPIC, DROP_TOPIC, ADJ_TOPIC)}
-    n_ep = int(max([episode.max()] + [max(m["episode"] for _, m in c) for c in comm.values() if c])) + 1
-    n_step = int(max([step.max()] + [max(m["step"] for _, m in c) for c in comm.values() if c])) + 1
+    n_ep = int(max([episode.max()] + [k[1].max() for k in comm_keys.values()])) + 1
+    n_step = int(max([step.max()] + [k[2].max() for k in comm_keys.values()])) + 1
     keys = _row_keys(env, episode, step, n_ep, n_step)
-    rows = len(state)
-
-    def matched(topic: str, key: str, dtype, fill, converter) -> tuple[np.ndarray, np.ndarray]:
-        out = np.full((rows, n, n), fill, dtype=dtype)
-        msgs = comm.get(topic) or []
-        if not msgs:
-            return out, np.zeros(rows, bool)
-        try:
-            other = _row_keys(*(_ints(msgs, k) for k in ("env", "episode", "step")), n_ep, n_step)
-            values = converter(msgs, key, (n, n), dtype)
-        except (KeyError, TypeError) as exc:
-            raise LogCorrupt(f"{topic} message lacks a field or has a wrong type: {exc}") from exc
-        idx, found = _align(keys, other)
-        out[found] = values[idx[found]]
-        return out, found
-
-    delay_ms, _ = matched(DELAY_TOPIC, "delay_ms", np.float32, np.nan, _floats)
-    dropped, _ = matched(DROP_TOPIC, "dropped", bool, False, _exact)
-    adjacency, adj_found = matched(ADJ_TOPIC, "adjacency", np.int8, 0, _exact)
 
     # Groups in order of first appearance; rows within a group stay in log order (stable sort).
     group_keys = env * n_ep + episode
@@ -162,18 +173,44 @@ def episodes_from_messages(
     order = np.argsort(g, kind="stable")
     bounds = np.cumsum(np.bincount(g, minlength=uniq.size))[:-1]
 
-    def split(a: np.ndarray) -> list[np.ndarray]:
-        return np.split(a[order], bounds)
+    def matched(topic: str, field: str, dtype, fill) -> tuple[np.ndarray, np.ndarray]:
+        """The topic's (N, N) field for every state row, already in group order (one gather)."""
+        dicts = comm.get(topic) or []
+        if not dicts:
+            return np.full((len(state), n, n), fill, dtype=dtype), np.zeros(len(state), bool)
+        try:
+            values = (
+                _floats(dicts, (field,), (n, n), dtype)[:, 0]
+                if np.issubdtype(dtype, np.floating)
+                else _exact(dicts, field, (n, n), dtype)
+            )
+        except (KeyError, TypeError) as exc:
+            raise LogCorrupt(f"{topic} message lacks a field or has a wrong type: {exc}") from exc
+        idx, found = _align(keys, _row_keys(*comm_keys[topic], n_ep, n_step))
+        idx, found = idx[order], found[order]
+        out = values[idx]
+        if not found.all():
+            out[~found] = fill
+        return out, found
 
+    delay_ms, _ = matched(DELAY_TOPIC, "delay_ms", np.float32, np.nan)
+    dropped, _ = matched(DROP_TOPIC, "dropped", bool, False)
+    adjacency, adj_found = matched(ADJ_TOPIC, "adjacency", np.int8, 0)
+
+    def split(a: np.ndarray, in_order: bool = False) -> list[np.ndarray]:
+        return np.split(a if in_order else a[order], bounds)
+
+    full_g, nullable_g = full[order], nullable[order]
     parts = {
         "step": split(step),
         "t_s": split(t_s),
-        **{k: split(v) for k, v in vectors.items()},
+        **{k: split(full_g[:, j], True) for j, k in enumerate(_FULL_VECTORS)},
+        **{k: split(nullable_g[:, j], True) for j, k in enumerate(_NULLABLE_VECTORS)},
         "collided": split(collided),
-        "delay_ms": split(delay_ms),
-        "dropped": split(dropped),
-        "adjacency": split(adjacency),
-        "adjacency_logged": split(adj_found),
+        "delay_ms": split(delay_ms, True),
+        "dropped": split(dropped, True),
+        "adjacency": split(adjacency, True),
+        "adjacency_logged": split(adj_found, True),
     }
     summaries = {(m["env"], m["episode"]): m for _, m in messages.get(EPISODE_TOPIC) or []}
     heads = order[np.concatenate([[0], bounds])]

@@ -10,6 +10,7 @@ from dct.channel.base import Transmission
 from dct.errors import DctError
 
 _EPS = 1e-9  # float slack so that a delay of exactly k steps counts as k steps
+_FRESH = -(2**62)  # "nothing delivered yet": the first delivery sweeps the whole ring
 
 
 class Mailbox:
@@ -33,17 +34,17 @@ class Mailbox:
         self.dt_ms = dt_s * 1000.0
         self.max_age_ms = max_age_ms
         self.max_lag_steps = math.floor(max_age_ms / self.dt_ms + _EPS)
-        self.ring = self.max_lag_steps + 1  # in-flight arrivals span [now, now + max_lag]
+        self.ring = max(1, self.max_lag_steps)  # in-flight arrivals span [now + 1, now + max_lag]
         e, n, f, k = n_envs, n_vehicles, n_features, self.ring
         self._held = np.zeros((e, n, n, f))
         self._held_step = np.full((e, n, n), -1, dtype=np.int64)
         self._own = np.zeros((e, n, f))
         self._pend = np.zeros((k, e, n, n, f))
         self._pend_step = np.full((k, e, n, n), -1, dtype=np.int64)  # sample step; -1: empty slot
-        self._pend_arrival = np.zeros((k, e, n, n), dtype=np.int64)
+        self._upto = np.full(e, _FRESH, dtype=np.int64)  # per env: every arrival up to here is delivered
+        self._envs = np.arange(e)
         self._diag = np.arange(n)
         self._links = ~np.eye(n, dtype=bool)
-        self._grid = np.indices((e, n, n))
         self.last_drop = np.zeros((e, n, n), dtype=bool)
 
     def reset(self, env_mask: np.ndarray | None = None) -> None:
@@ -53,6 +54,7 @@ class Mailbox:
         self._held_step[m] = -1
         self._own[m] = 0.0
         self._pend_step[:, m] = -1
+        self._upto[m] = _FRESH
         self.last_drop[m] = False
 
     def _steps(self, step: int | np.ndarray) -> np.ndarray:
@@ -61,48 +63,54 @@ class Mailbox:
     def post(self, step: int | np.ndarray, samples: np.ndarray, tx: Transmission) -> None:
         """Every sender's sample taken at `step` ((E, N, F)) goes out with the channel outcome `tx`."""
         steps = self._steps(step)
-        self._deliver(steps - 1)  # keeps every in-flight arrival within [step, step + max_lag]
+        # Arrivals due by now are taken first (read(step) would take them anyway), so what stays in
+        # flight arrives within [step + 1, step + max_lag]: distinct steps, one ring slot each.
+        self._deliver_through(steps)
         self._own = np.array(samples, dtype=float)
-        with np.errstate(invalid="ignore"):
-            lag = np.ceil(np.nan_to_num(tx.delay_ms, nan=np.inf) / self.dt_ms - _EPS)
+        lag = np.ceil(tx.delay_ms / self.dt_ms - _EPS)  # nan (not delivered) fails every comparison
         ok = tx.delivered & self._links & (lag <= self.max_lag_steps)
         self.last_drop = self._links & ~ok
-        e, s, r = np.nonzero(ok)
-        if e.size == 0:
-            return
-        arrival = steps[e] + lag[e, s, r].astype(np.int64)
-        slot = arrival % self.ring
-        # The ring holds distinct arrival steps, so an entry in this slot for this link arrives with
-        # this packet and carries an older sample: the new one replaces it.
-        self._pend[slot, e, s, r] = self._own[e, s]
-        self._pend_step[slot, e, s, r] = steps[e]
-        self._pend_arrival[slot, e, s, r] = arrival
+        now = ok & (lag <= 0)
+        if now.any():
+            self._accept(now, self._own[:, :, None, :], steps[:, None, None])
+        e, s, r = np.nonzero(ok & (lag > 0))
+        if e.size:
+            # A packet of this link already in the slot arrives with this one and carries an older
+            # sample: the new one replaces it.
+            slot = (steps[e] + lag[e, s, r].astype(np.int64)) % self.ring
+            self._pend[slot, e, s, r] = self._own[e, s]
+            self._pend_step[slot, e, s, r] = steps[e]
 
-    def _deliver(self, steps: np.ndarray) -> None:
-        """Move every in-flight packet due by `steps` (E,) into the held buffer when it is newer."""
-        due = (self._pend_step >= 0) & (self._pend_arrival <= steps[None, :, None, None])
-        if not due.any():
-            return
-        cand = np.where(due, self._pend_step, -1)
-        k = np.argmax(cand, axis=0)  # (E, N, N): the newest due sample per link
-        best = np.take_along_axis(cand, k[None], axis=0)[0]
-        update = best > self._held_step
-        ge, gs, gr = self._grid
-        newest = self._pend[k, ge, gs, gr]  # (E, N, N, F)
-        self._held = np.where(update[..., None], newest, self._held)
-        self._held_step = np.where(update, best, self._held_step)
-        self._pend_step[due] = -1
+    def _accept(self, mask: np.ndarray, samples: np.ndarray, sample_step: np.ndarray) -> None:
+        """Hold the arriving samples where `mask` and they are newer than what is held."""
+        update = mask & (sample_step > self._held_step)
+        self._held = np.where(update[..., None], samples, self._held)
+        self._held_step = np.where(update, sample_step, self._held_step)
+
+    def _deliver_through(self, target: np.ndarray) -> None:
+        """Move every in-flight packet arriving by step `target` (E,) into the held buffer."""
+        gap = np.minimum(target - self._upto, self.ring)  # beyond `ring` steps every slot is due
+        for k in range(1, int(gap.max()) + 1):
+            self._take((self._upto + k) % self.ring, (gap >= k)[:, None, None])
+        self._upto = np.maximum(self._upto, target)
+
+    def _take(self, slot: np.ndarray, env_due: np.ndarray) -> None:
+        """Deliver ring slot `slot[e]` of each env where env_due (E, 1, 1), and empty it."""
+        pend_step = self._pend_step[slot, self._envs]  # (E, N, N)
+        due = env_due & (pend_step >= 0)
+        if due.any():
+            self._accept(due, self._pend[slot, self._envs], pend_step)
+            self._pend_step[slot, self._envs] = np.where(due, -1, pend_step)
 
     def read(self, step: int | np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(samples (E, N, N, F) [sender][receiver], age_ms (E, N, N) nan where none, available (E, N, N))."""
         steps = self._steps(step)
-        self._deliver(steps)
+        self._deliver_through(steps)
         held = self._held_step >= 0
         samples = self._held.copy()
         samples[:, self._diag, self._diag] = self._own
         age_ms = np.where(held, (steps[:, None, None] - self._held_step) * self.dt_ms, np.nan)
         age_ms[:, self._diag, self._diag] = 0.0
-        with np.errstate(invalid="ignore"):
-            available = held & (age_ms <= self.max_age_ms + _EPS)
+        available = held & (age_ms <= self.max_age_ms + _EPS)
         available[:, self._diag, self._diag] = True
         return samples, age_ms, available

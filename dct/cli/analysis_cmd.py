@@ -12,7 +12,12 @@ from dct.analysis.metrics import run_metrics
 from dct.analysis.plots import metric_bars_png, traces_png
 from dct.cli.common import RunsDir, console, err_console, runs_dir_default, user_errors
 from dct.loaders import load_traces
-from dct.registry import find_run
+from dct.registry import Run, find_run
+
+
+def run_label(run: Run) -> str:
+    """Short, still unique label: recipe name plus the id's random suffix."""
+    return f"{run.info.get('recipe', '?')}·{run.id[-6:]}"
 
 
 def heatmap_command(
@@ -25,7 +30,7 @@ def heatmap_command(
         run = find_run(runs_dir or runs_dir_default(), run_id)
         traces, note = load_traces(run)
         freq = communication_frequency(traces)
-        path = heatmap_png(freq, out or run.dir / "figures" / "heatmap.png", title=f"Communication heatmap: {run.id}")
+        path = heatmap_png(freq, out or run.dir / "figures" / "heatmap.png", title=f"Communication heatmap: {run_label(run)}")
     if note:
         err_console.print(f"[yellow]{note}[/]")
     console.print(render_terminal(freq))
@@ -50,11 +55,11 @@ def compare_command(
             if note:
                 err_console.print(f"[yellow]{run.id}: {note}[/]")
             loaded.append((run, traces, run_metrics(traces)))
-        table_rows = [(run.id, m) for run, _, m in loaded]
+        table_rows = [(run_label(run), m) for run, _, m in loaded]
         console.print(compare_table(table_rows, tuple(metric or TABLE_METRICS), title="dct compare"))
         if out:
             out.mkdir(parents=True, exist_ok=True)
             metric_bars_png(table_rows, out / "metrics.png")
-            first = [(run.id, traces[0]) for run, traces, _ in loaded if traces]
+            first = [(run_label(run), traces[0]) for run, traces, _ in loaded if traces]
             traces_png(first, out / "traces.png")
             console.print(f"figures -> {out}/metrics.png, {out}/traces.png")

@@ -29,13 +29,15 @@ def runs_command(
         return
     table = Table(title=f"{len(rows)} run(s)")
     table.add_column("id", no_wrap=True)
-    for col in ("kind", "status", "parent", "created", "seed"):
+    for col in ("kind", "status", "parent"):
         table.add_column(col, overflow="fold")
+    table.add_column("created", no_wrap=True)
+    table.add_column("seed")
     for r in rows:
         st = r.get("status", "?")
         table.add_row(
             r["id"], r.get("kind", ""), f"[{STATUS_STYLE.get(st, 'white')}]{st}[/]", r.get("parent") or "",
-            str(r.get("created", ""))[:19], str(r.get("seed", "")),
+            str(r.get("created", ""))[:16].replace("T", " "), str(r.get("seed", "")),
         )
     console.print(table)
 
