@@ -184,7 +184,9 @@ class VecPlatoonEnv:
         )
 
     def _transmit(self):
-        return self.channel.transmit(self.tick, self.position, self.sim.background())
+        # only the cv2x model has interferers; skip collecting background traffic otherwise
+        background = self.sim.background() if self.recipe.channel.model == "cv2x" else None
+        return self.channel.transmit(self.tick, self.position, background)
 
     def _samples(self) -> np.ndarray:
         """X_j = {p, v, acc, t} of every vehicle at the current tick, (E, N, 4)."""

@@ -96,6 +96,9 @@ class SumoConfig(_Section):
     background_speed_mps: float = Field(8.0, gt=0, description="desired speed of background traffic, m/s")
     background_lanes: int = Field(2, ge=0, le=4, description="neighbouring lanes with background traffic")
     extra_args: list[str] = Field(default_factory=list, description="extra sumo command-line arguments")
+    fcd_path: str | None = Field(
+        None, description="also write SUMO floating-car data (FCD) here, for replay in sumo-gui"
+    )
 
 
 class SimConfig(_Section):

@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 from rich.console import Console
 
-from dct.analysis import compare, heatmap, plots
+from dct.analysis import compare, episodes, heatmap, plots
 from dct.analysis.episodes import episodes_from_messages
 from dct.analysis.metrics import run_metrics
+from dct.errors import LogCorrupt
 from dct.record.schemas import StepArrays, step_messages
 
 N = 3
@@ -88,6 +89,32 @@ def test_episodes_grouped_by_env_and_episode_in_log_order():
     # the missing adjacency message (env 1, step 2) is marked, the rest stay aligned
     np.testing.assert_array_equal(b.adjacency_logged, [True, True, False, True, True])
     assert a.adjacency_logged.all()
+
+
+def test_stream_in_small_batches_equals_messages(monkeypatch):
+    messages = build_log()
+    expected = episodes_from_messages(messages)
+    monkeypatch.setattr(episodes, "_BATCH", 3)  # batches end mid-episode and mid-step
+    items = sorted(((t, ns, m) for t, msgs in messages.items() for ns, m in msgs), key=lambda x: x[1])
+    for got in (episodes.episodes_from_stream(items), episodes_from_messages(messages)):
+        assert [(t.env, t.episode) for t in got] == [(t.env, t.episode) for t in expected]
+        for a, b in zip(got, expected, strict=True):
+            for name in ("position_m", "gap_m", "delay_ms", "dropped", "adjacency", "adjacency_logged"):
+                np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+            assert (a.profile, a.seed) == (b.profile, b.seed)
+
+
+def test_skipped_topics_are_marked_not_logged():
+    (a, *_) = episodes_from_messages(build_log(), topics=("/comm/adjacency",))
+    assert np.isnan(a.delay_ms).all() and not a.dropped.any()
+    assert a.adjacency_logged.all()
+
+
+def test_inconsistent_vehicle_count_is_log_corrupt():
+    messages = build_log()
+    messages["/comm/drop"][0][1]["dropped"] = [[False] * 2] * 2
+    with pytest.raises(LogCorrupt):
+        episodes_from_messages(messages)
 
 
 def test_episodes_from_empty_log():

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import gc
 import itertools
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from operator import itemgetter
@@ -62,8 +62,8 @@ class EpisodeTrace:
 
 @contextmanager
 def _gc_paused():
-    """Pause the cyclic GC: converting a big log allocates millions of containers, and each full
-    collection would rescan the log's millions of message dicts (about 25 % of the time)."""
+    """Pause the cyclic GC: converting a big log allocates millions of containers, and each
+    collection would rescan every message dict still alive (a large share of the time)."""
     was_enabled = gc.isenabled()
     gc.disable()
     try:
@@ -71,11 +71,6 @@ def _gc_paused():
     finally:
         if was_enabled:
             gc.enable()
-
-
-def _keys(dicts: list[dict]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(env, episode, step) columns of a topic's messages."""
-    return tuple(np.fromiter(map(itemgetter(k), dicts), dtype=np.int64, count=len(dicts)) for k in _HEAD)
 
 
 def _flat(dicts: list[dict], fields: tuple[str, ...], depth: int):
@@ -111,57 +106,126 @@ def _exact(dicts: list[dict], field: str, shape: tuple[int, ...], dtype) -> np.n
         raise LogCorrupt(f"field {field!r} has null values or inconsistent lengths") from exc
 
 
-def _row_keys(env: np.ndarray, episode: np.ndarray, step: np.ndarray, n_ep: int, n_step: int) -> np.ndarray:
-    return (env * n_ep + episode) * n_step + step
+# comm topic -> (field, dtype, value where not logged)
+_COMM = {
+    DELAY_TOPIC: ("delay_ms", np.float32, np.nan),
+    DROP_TOPIC: ("dropped", np.bool_, False),
+    ADJ_TOPIC: ("adjacency", np.int8, 0),
+}
+_BATCH = 50_000  # messages converted at once: bounds the Python objects alive during conversion
 
 
-def _align(state_keys: np.ndarray, other_keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """For each state row: the row of `other` logged for the same (env, episode, step), and whether one exists."""
-    if other_keys.shape == state_keys.shape and np.array_equal(other_keys, state_keys):
-        return np.arange(state_keys.size), np.ones(state_keys.size, bool)  # the writer's usual layout
-    uniq, first = np.unique(other_keys, return_index=True)
-    if uniq.size == 0:
-        return np.zeros(state_keys.shape, np.int64), np.zeros(state_keys.shape, bool)
-    pos = np.clip(np.searchsorted(uniq, state_keys), 0, uniq.size - 1)
-    found = uniq[pos] == state_keys
-    return first[pos], found
+def _columns(topic: str, dicts: list[dict]) -> dict[str, np.ndarray]:
+    """One batch of a step topic's messages -> column arrays (keys env/episode/step plus the values)."""
+    try:
+        cols = {k: np.fromiter(map(itemgetter(k), dicts), dtype=np.int64, count=len(dicts)) for k in _HEAD}
+        if topic == STATE_TOPIC:
+            n = len(dicts[0]["speed_mps"])
+            cols["t_s"] = _floats(dicts, ("t_s",), ())[:, 0]
+            cols["full"] = _floats(dicts, _FULL_VECTORS, (n,))
+            cols["nullable"] = _floats(dicts, _NULLABLE_VECTORS, (n,))
+            cols["collided"] = np.fromiter(
+                (m.get("collided", False) for m in dicts), dtype=bool, count=len(dicts)
+            )
+        else:
+            field, dtype, _ = _COMM[topic]
+            n = len(dicts[0][field])
+            if np.issubdtype(dtype, np.floating):
+                cols["values"] = _floats(dicts, (field,), (n, n), dtype)[:, 0]
+            else:
+                cols["values"] = _exact(dicts, field, (n, n), dtype)
+    except (KeyError, TypeError, IndexError) as exc:
+        raise LogCorrupt(f"a {topic} message lacks a field or has a wrong type: {exc}") from exc
+    return cols
+
+
+class _Collector:
+    """Accumulates messages topic by topic and converts them to columns a batch at a time."""
+
+    def __init__(self, topics: Sequence[str]):
+        self.wanted = {STATE_TOPIC, *(t for t in topics if t in _COMM)}
+        self.pending: dict[str, list[dict]] = {t: [] for t in self.wanted}
+        self.done: dict[str, list[dict[str, np.ndarray]]] = {t: [] for t in self.wanted}
+        self.summaries: dict[tuple[int, int], dict] = {}
+
+    def add(self, topic: str, msg: dict) -> None:
+        pending = self.pending.get(topic)
+        if pending is not None:
+            pending.append(msg)
+            if len(pending) >= _BATCH:
+                self.flush(topic)
+        elif topic == EPISODE_TOPIC:
+            self.summaries[(msg["env"], msg["episode"])] = msg
+
+    def add_all(self, topic: str, msgs: Sequence[tuple[int, dict]]) -> None:
+        if topic in self.wanted:
+            for lo in range(0, len(msgs), _BATCH):
+                self.done[topic].append(_columns(topic, list(map(itemgetter(1), msgs[lo : lo + _BATCH]))))
+        elif topic == EPISODE_TOPIC:
+            for _, msg in msgs:
+                self.summaries[(msg["env"], msg["episode"])] = msg
+
+    def flush(self, topic: str) -> None:
+        if self.pending[topic]:
+            self.done[topic].append(_columns(topic, self.pending[topic]))
+            self.pending[topic] = []
+
+    def traces(self) -> list[EpisodeTrace]:
+        for topic in self.wanted:
+            self.flush(topic)
+        merged = {}
+        for topic, batches in self.done.items():
+            if batches:
+                try:
+                    merged[topic] = {k: np.concatenate([b[k] for b in batches]) for k in batches[0]}
+                except ValueError as exc:
+                    raise LogCorrupt(f"{topic}: messages disagree on the number of vehicles") from exc
+        self.done = {t: [] for t in self.wanted}
+        if STATE_TOPIC not in merged:
+            return []
+        return _group(merged, self.summaries)
 
 
 def episodes_from_messages(
-    messages: dict[str, list[tuple[int, dict]]], topics: Sequence[str] = (DELAY_TOPIC, DROP_TOPIC, ADJ_TOPIC)
+    messages: dict[str, list[tuple[int, dict]]], topics: Sequence[str] = tuple(_COMM)
 ) -> list[EpisodeTrace]:
-    """Group the per-step messages by (env, episode), in order of first appearance in the log.
+    """Group the per-step messages (topic -> [(log_time_ns, msg)]) by (env, episode), in order of
+    first appearance in the log.
 
     `topics` names the communication topics to convert; leaving one out skips its cost and fills its
-    arrays as "not logged" (delay NaN, dropped False, adjacency 0). Steps are in log order; a comm
-    message is matched to its state message by (env, episode, step).
+    arrays as "not logged" (delay NaN, dropped False, adjacency 0). Steps stay in log order; a comm
+    message is matched to its state message by (env, episode, step). profile/seed come from the
+    episode's /train/episode summary when there is one.
     """
-    if not messages.get(STATE_TOPIC):
-        return []
+    collector = _Collector(topics)
     with _gc_paused():
-        return _episodes(messages, topics)
+        for topic, msgs in messages.items():
+            collector.add_all(topic, msgs)
+        return collector.traces()
 
 
-def _episodes(messages: dict[str, list[tuple[int, dict]]], topics: Sequence[str]) -> list[EpisodeTrace]:
-    state = list(map(itemgetter(1), messages[STATE_TOPIC]))
-    comm = {
-        t: list(map(itemgetter(1), messages.get(t) or []))
-        for t in topics
-        if t in (DELAY_TOPIC, DROP_TOPIC, ADJ_TOPIC)
-    }
-    try:
-        env, episode, step = _keys(state)
-        comm_keys = {t: _keys(d) for t, d in comm.items() if d}
-        n = len(state[0]["speed_mps"])
-        t_s = _floats(state, ("t_s",), ())[:, 0]
-        full = _floats(state, _FULL_VECTORS, (n,))
-        nullable = _floats(state, _NULLABLE_VECTORS, (n,))
-        collided = np.fromiter((m.get("collided", False) for m in state), dtype=bool, count=len(state))
-    except (KeyError, TypeError) as exc:
-        raise LogCorrupt(f"a step message lacks a field or has a wrong type: {exc}") from exc
+def episodes_from_stream(
+    items: Iterable[tuple[str, int, dict]], topics: Sequence[str] = tuple(_COMM)
+) -> list[EpisodeTrace]:
+    """As episodes_from_messages, from (topic, log_time_ns, msg) items such as
+    dct.record.reader.iter_messages yields: the log's dicts are converted in batches and dropped,
+    so a 1,000,000-step log never sits in memory as Python objects."""
+    collector = _Collector(topics)
+    with _gc_paused():
+        for topic, _, msg in items:
+            collector.add(topic, msg)
+        return collector.traces()
 
-    n_ep = int(max([episode.max()] + [k[1].max() for k in comm_keys.values()])) + 1
-    n_step = int(max([step.max()] + [k[2].max() for k in comm_keys.values()])) + 1
+
+def _group(
+    cols: dict[str, dict[str, np.ndarray]], summaries: dict[tuple[int, int], dict]
+) -> list[EpisodeTrace]:
+    """Column arrays of every topic -> traces: comm rows matched to state rows, then split per episode."""
+    state = cols[STATE_TOPIC]
+    env, episode, step = (state[k] for k in _HEAD)
+    rows, n = state["full"].shape[0], state["full"].shape[-1]
+    n_ep = int(max(c["episode"].max() for c in cols.values())) + 1
+    n_step = int(max(c["step"].max() for c in cols.values())) + 1
     keys = _row_keys(env, episode, step, n_ep, n_step)
 
     # Groups in order of first appearance; rows within a group stay in log order (stable sort).
@@ -173,46 +237,40 @@ def _episodes(messages: dict[str, list[tuple[int, dict]]], topics: Sequence[str]
     order = np.argsort(g, kind="stable")
     bounds = np.cumsum(np.bincount(g, minlength=uniq.size))[:-1]
 
-    def matched(topic: str, field: str, dtype, fill) -> tuple[np.ndarray, np.ndarray]:
-        """The topic's (N, N) field for every state row, already in group order (one gather)."""
-        dicts = comm.get(topic) or []
-        if not dicts:
-            return np.full((len(state), n, n), fill, dtype=dtype), np.zeros(len(state), bool)
-        try:
-            values = (
-                _floats(dicts, (field,), (n, n), dtype)[:, 0]
-                if np.issubdtype(dtype, np.floating)
-                else _exact(dicts, field, (n, n), dtype)
-            )
-        except (KeyError, TypeError) as exc:
-            raise LogCorrupt(f"{topic} message lacks a field or has a wrong type: {exc}") from exc
-        idx, found = _align(keys, _row_keys(*comm_keys[topic], n_ep, n_step))
+    def matched(topic: str) -> tuple[np.ndarray, np.ndarray]:
+        """The topic's (N, N) matrix for every state row, already in group order (one gather)."""
+        _, dtype, fill = _COMM[topic]
+        c = cols.get(topic)
+        if c is None:
+            return np.full((rows, n, n), fill, dtype=dtype), np.zeros(rows, bool)
+        if c["values"].shape[1:] != (n, n):
+            raise LogCorrupt(f"{topic} has {c['values'].shape[1]} vehicles, /platoon/state {n}")
+        idx, found = _align(keys, _row_keys(c["env"], c["episode"], c["step"], n_ep, n_step))
         idx, found = idx[order], found[order]
-        out = values[idx]
+        out = c["values"][idx]
         if not found.all():
             out[~found] = fill
         return out, found
 
-    delay_ms, _ = matched(DELAY_TOPIC, "delay_ms", np.float32, np.nan)
-    dropped, _ = matched(DROP_TOPIC, "dropped", bool, False)
-    adjacency, adj_found = matched(ADJ_TOPIC, "adjacency", np.int8, 0)
+    delay_ms, _ = matched(DELAY_TOPIC)
+    dropped, _ = matched(DROP_TOPIC)
+    adjacency, adj_found = matched(ADJ_TOPIC)
 
     def split(a: np.ndarray, in_order: bool = False) -> list[np.ndarray]:
         return np.split(a if in_order else a[order], bounds)
 
-    full_g, nullable_g = full[order], nullable[order]
+    full_g, nullable_g = state["full"][order], state["nullable"][order]
     parts = {
         "step": split(step),
-        "t_s": split(t_s),
+        "t_s": split(state["t_s"]),
         **{k: split(full_g[:, j], True) for j, k in enumerate(_FULL_VECTORS)},
         **{k: split(nullable_g[:, j], True) for j, k in enumerate(_NULLABLE_VECTORS)},
-        "collided": split(collided),
+        "collided": split(state["collided"]),
         "delay_ms": split(delay_ms, True),
         "dropped": split(dropped, True),
         "adjacency": split(adjacency, True),
         "adjacency_logged": split(adj_found, True),
     }
-    summaries = {(m["env"], m["episode"]): m for _, m in messages.get(EPISODE_TOPIC) or []}
     heads = order[np.concatenate([[0], bounds])]
     traces = []
     for gi, row in enumerate(heads):
@@ -228,3 +286,17 @@ def _episodes(messages: dict[str, list[tuple[int, dict]]], topics: Sequence[str]
             )
         )
     return traces
+
+
+def _row_keys(env: np.ndarray, episode: np.ndarray, step: np.ndarray, n_ep: int, n_step: int) -> np.ndarray:
+    return (env * n_ep + episode) * n_step + step
+
+
+def _align(state_keys: np.ndarray, other_keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For each state row: the row of `other` logged for the same (env, episode, step), and whether one exists."""
+    if other_keys.shape == state_keys.shape and np.array_equal(other_keys, state_keys):
+        return np.arange(state_keys.size), np.ones(state_keys.size, bool)  # the writer's usual layout
+    uniq, first = np.unique(other_keys, return_index=True)
+    pos = np.clip(np.searchsorted(uniq, state_keys), 0, uniq.size - 1)
+    found = uniq[pos] == state_keys
+    return first[pos], found

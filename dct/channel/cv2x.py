@@ -121,6 +121,25 @@ class Cv2xChannel:
         self.sps.reset(n_envs, n_tx)
         self.sps.initial_allocation(active, tx_x_m, tx_y_m, self._rng)
 
+    def _resize_background(self, tx_x_m: np.ndarray, tx_y_m: np.ndarray) -> None:
+        """The number of background slots changed: keep the platoon's state, start every slot afresh."""
+        n, n_tx = self.n_vehicles, tx_x_m.shape[1]
+        n_envs, n_bg = self.n_envs, n_tx - n
+
+        def keep_platoon(old: np.ndarray, fill: float) -> np.ndarray:
+            return np.concatenate([old[:, :n], np.full((n_envs, n_bg), fill, dtype=old.dtype)], axis=1)
+
+        self._odometer_m = keep_platoon(self._odometer_m, 0.0)
+        self._shadow_bg_db = np.zeros((n_envs, n_bg, n))
+        self._seen_at_m = np.full((n_envs, n_bg, n), -np.inf)
+        self.sps.resource = keep_platoon(self.sps.resource, -1)
+        self.sps.counter = keep_platoon(self.sps.counter, 0)
+        self.sps.reset_offsets()
+        # As if every background slot had been empty and at its current place last step.
+        self._prev_x_m = np.concatenate([self._prev_x_m[:, :n], tx_x_m[:, n:]], axis=1)
+        self._prev_y_m = np.concatenate([self._prev_y_m[:, :n], tx_y_m[:, n:]], axis=1)
+        self._prev_active = keep_platoon(self._prev_active, False)
+
     def _symmetric_normals(self) -> np.ndarray:
         """(E, N, N) standard normals, symmetric: a platoon link is reciprocal."""
         upper = self._rng.standard_normal((self.n_envs, self.n_vehicles, self.n_vehicles)) * self._upper
@@ -143,7 +162,9 @@ class Cv2xChannel:
             self._seen_at_m[appeared[:, n:]] = -np.inf  # a new vehicle: independent shadowing
             self.sps.select(appeared, tx_x_m, tx_y_m, self._rng)
 
-    def _background_rx_mw(self, env: np.ndarray, b: np.ndarray, tx_x_m, tx_y_m, position_m) -> np.ndarray:
+    def _background_rx_mw(
+        self, env: np.ndarray, b: np.ndarray, tx_x_m: np.ndarray, tx_y_m: np.ndarray, position_m: np.ndarray
+    ) -> np.ndarray:
         """(P, N) power of background transmitters (env, b) (unique pairs) at every platoon receiver."""
         cfg, n = self.cfg, self.n_vehicles
         link_odo_m = 0.5 * (self._odometer_m[env, n + b][:, None] + self._odometer_m[env, :n])
@@ -175,9 +196,11 @@ class Cv2xChannel:
         tx_y_m = np.concatenate([np.zeros_like(position_m), background.y_m], axis=1)
         active = np.concatenate([np.ones_like(position_m, dtype=bool), background.valid.astype(bool)], axis=1)
 
-        if self._prev_x_m is None or self._prev_x_m.shape != tx_x_m.shape:
+        if self._prev_x_m is None:
             self._start_scene(tx_x_m, tx_y_m, active)
         else:
+            if self._prev_x_m.shape != tx_x_m.shape:
+                self._resize_background(tx_x_m, tx_y_m)
             self._follow_scene(tx_x_m, tx_y_m, active)
 
         # Platoon -> platoon signal power, (E, N, N) [sender][receiver].

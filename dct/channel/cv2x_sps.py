@@ -74,7 +74,11 @@ class Sps:
     def reset(self, n_envs: int, n_tx: int) -> None:
         self.resource = np.full((n_envs, n_tx), -1, dtype=np.int64)
         self.counter = np.zeros((n_envs, n_tx), dtype=np.int64)
-        self._row_offset = np.arange(n_envs)[:, None] * self.n_resources
+        self.reset_offsets()
+
+    def reset_offsets(self) -> None:
+        """Recompute index helpers after `resource` changed shape."""
+        self._row_offset = np.arange(self.resource.shape[0])[:, None] * self.n_resources
 
     @property
     def subframe(self) -> np.ndarray:

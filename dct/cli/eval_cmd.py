@@ -21,6 +21,9 @@ def eval_command(
     run: str | None = typer.Option(None, "--run", help="evaluate this run (id or unique prefix)"),
     checkpoint: int | None = typer.Option(None, "--checkpoint", help="checkpoint step (default: the last)"),
     overrides: Overrides = None,
+    sumo_fcd: Path | None = typer.Option(
+        None, "--sumo-fcd", help="with sim.backend sumo: also write SUMO's floating-car data (FCD) to this file"
+    ),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar and no table"),
     runs_dir: RunsDir = None,
 ) -> None:
@@ -30,6 +33,8 @@ def eval_command(
     --set 'eval.profiles=[my_leader.csv]'), and a trained run's policy is taken from its checkpoint.
     """
     runs_dir = runs_dir or runs_dir_default()
+    if sumo_fcd is not None:
+        overrides = [*(overrides or []), f"sim.sumo.fcd_path={sumo_fcd}"]
     with user_errors():
         if (recipe_file is None) == (run is None):
             raise RecipeError("give either a RECIPE file or --run ID")

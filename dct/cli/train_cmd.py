@@ -18,6 +18,9 @@ def train_command(
     recipe_file: Path | None = typer.Argument(None, help="recipe of a learning method (dct-marl, dec-marl, ...)"),
     resume: str | None = typer.Option(None, "--resume", help="continue this interrupted run (id or prefix)"),
     overrides: Overrides = None,
+    sumo_fcd: Path | None = typer.Option(
+        None, "--sumo-fcd", help="with sim.backend sumo: also write SUMO's floating-car data (FCD) to this file"
+    ),
     max_steps: int | None = typer.Option(None, "--max-steps", help="stop after this many env steps"),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar"),
     runs_dir: RunsDir = None,
@@ -30,6 +33,8 @@ def train_command(
     from dct.train import load_checkpoint, train
 
     root = runs_dir or runs_dir_default()
+    if sumo_fcd is not None:
+        overrides = [*(overrides or []), f"sim.sumo.fcd_path={sumo_fcd}"]
     with user_errors():
         if (recipe_file is None) == (resume is None):
             raise RecipeError("give either a RECIPE file or --resume ID")

@@ -35,5 +35,5 @@ def make_simulator(recipe, n_envs: int, seed: int):
     if recipe.sim.backend == "sumo":
         from dct.sim.sumo_backend import SumoSimulator
 
-        return SumoSimulator(recipe, n_envs, seed)
+        return SumoSimulator(recipe, n_envs, seed, fcd_path=recipe.sim.sumo.fcd_path)
     return NumpySimulator(recipe.platoon, n_envs)

@@ -8,7 +8,7 @@ import os
 import shutil
 import subprocess
 import tempfile
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 
 from dct.errors import SimCrashed
@@ -20,6 +20,10 @@ BACKGROUND_TYPE = "background"
 PLATOON_CLASS = "custom1"  # the platoon lane admits only this class: background traffic cannot enter it
 BACKGROUND_CLASS = "custom2"
 FLOW_END_S = 10_000_000  # background inflow never stops within a run
+# SUMO registers a collision when victim_back - collider_front - minGap < -1e-3 (its NUMERICAL_EPS); a
+# platoon minGap of exactly that eps turns the rule into "bumpers overlap" (gap < 0), which is the numpy
+# twin's gap <= 0 everywhere but at an exact touch.
+SUMO_NUMERICAL_EPS_M = 1e-3
 
 
 @dataclass(frozen=True)
@@ -110,14 +114,15 @@ def cache_root() -> Path:
 
 
 def cache_key(layout: RoadLayout, traffic: TrafficSpec) -> str:
-    """Hash of everything the files depend on, including the SUMO version that builds them."""
+    """Hash of the generated inputs and the SUMO version that converts them (a code change invalidates it)."""
     from importlib.metadata import PackageNotFoundError, version
 
     try:
         sumo_version = version("eclipse-sumo")
     except PackageNotFoundError:  # pragma: no cover
         sumo_version = "unknown"
-    text = json.dumps({"layout": asdict(layout), "traffic": asdict(traffic), "sumo": sumo_version}, sort_keys=True)
+    parts = [nodes_xml(layout), edges_xml(layout), routes_xml(layout, traffic), " ".join(NETCONVERT_OPTIONS)]
+    text = json.dumps({"inputs": parts, "sumo": sumo_version})
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
@@ -148,10 +153,9 @@ def edges_xml(layout: RoadLayout) -> str:
 
 def routes_xml(layout: RoadLayout, traffic: TrafficSpec) -> str:
     rows = [
-        # minGap 0: SUMO registers a collision only when bumpers touch (with --collision.mingap-factor 0);
         # speedDev 0 and a high maxSpeed: SUMO applies the commanded speed as it is
         f'  <vType id="{PLATOON_TYPE}" vClass="{PLATOON_CLASS}" length="{traffic.vehicle_length_m:.6f}" '
-        f'minGap="0" maxSpeed="{layout.speed_limit_mps:.3f}" speedFactor="1" speedDev="0" '
+        f'minGap="{SUMO_NUMERICAL_EPS_M}" maxSpeed="{layout.speed_limit_mps:.3f}" speedFactor="1" speedDev="0" '
         'accel="100" decel="100" emergencyDecel="100" sigma="0"/>',
         f'  <vType id="{BACKGROUND_TYPE}" vClass="{BACKGROUND_CLASS}" '
         f'length="{traffic.background_length_m:.6f}" maxSpeed="{traffic.background_speed_mps:.6f}" '
@@ -171,16 +175,22 @@ def routes_xml(layout: RoadLayout, traffic: TrafficSpec) -> str:
     return "<routes>\n" + "\n".join(rows) + "\n</routes>\n"
 
 
+NETCONVERT_OPTIONS = (
+    "--offset.disable-normalization", "true",  # keep the node coordinates: road e at y = e * spacing
+    "--no-turnarounds", "true",
+    "--no-internal-links", "true",
+    "--precision", "6",  # lane lengths to the micrometre, not SUMO's default centimetre
+    "--no-warnings", "true",
+)
+
+
 def _netconvert(folder: Path) -> None:
     command = [
         str(sumo_binary("netconvert")),
         "--node-files", str(folder / "roads.nod.xml"),
         "--edge-files", str(folder / "roads.edg.xml"),
         "--output-file", str(folder / NET_FILE),
-        "--offset.disable-normalization", "true",
-        "--no-turnarounds", "true",
-        "--no-internal-links", "true",
-        "--no-warnings", "true",
+        *NETCONVERT_OPTIONS,
     ]
     try:
         done = subprocess.run(command, capture_output=True, text=True, timeout=300, check=False)

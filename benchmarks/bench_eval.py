@@ -1,0 +1,57 @@
+"""Wall time of one 600-step, 6-vehicle evaluation episode with and without MCAP logging (ratio = overhead).
+
+    python benchmarks/bench_eval.py [--algo path-cacc] [--channel abstract] [--backend numpy] [--repeats 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+from dct.controllers.base import make_controller
+from dct.evaluate import run_episodes
+from dct.recipe import recipe_from_dict
+from dct.record.writer import McapRecorder, NullRecorder
+
+PAPER_S = 3.7  # the paper's 600-step simulation on a quad-core i5 (sec. VI)
+
+
+def one_episode(recipe, log_dir: Path | None) -> float:
+    controller = make_controller(recipe)
+    recorder = McapRecorder(log_dir / "log.mcap", {"bench": "1"}) if log_dir else NullRecorder()
+    t0 = time.perf_counter()
+    run_episodes(recipe, controller, recorder)
+    recorder.close()
+    return time.perf_counter() - t0
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--algo", default="path-cacc")
+    ap.add_argument("--channel", default="abstract")
+    ap.add_argument("--backend", default="numpy")
+    ap.add_argument("--repeats", type=int, default=5)
+    args = ap.parse_args()
+    recipe = recipe_from_dict({
+        "name": "bench", "algo": {"name": args.algo}, "channel": {"model": args.channel},
+        "sim": {"backend": args.backend}, "eval": {"profiles": ["i80_0400_veh2139"], "seeds": [0]},
+    })
+    with tempfile.TemporaryDirectory() as tmp:
+        logged, bare = [], []
+        for k in range(args.repeats):  # interleaved so machine noise hits both alike
+            d = Path(tmp) / f"r{k}"
+            d.mkdir()
+            logged.append(one_episode(recipe, d))
+            bare.append(one_episode(recipe, None))
+    best_log, best_bare = min(logged), min(bare)
+    print(f"600-step episode, {args.algo}, {args.channel} channel, {args.backend} backend (best of {args.repeats})")
+    print(f"  with MCAP logging    {best_log:7.3f} s   ({best_log / 600 * 1e3:.2f} ms/step)")
+    print(f"  without logging      {best_bare:7.3f} s   ({best_bare / 600 * 1e3:.2f} ms/step)")
+    print(f"  logging overhead     {best_log / best_bare:7.3f} x   (budget <= 1.10)")
+    print(f"  vs paper's {PAPER_S} s   {PAPER_S / best_log:7.1f} x faster")
+
+
+if __name__ == "__main__":
+    main()

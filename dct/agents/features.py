@@ -1,0 +1,150 @@
+"""Augmented state of eq. 17 as stacked arrays: own features, per-candidate received state, gate masks, critic input."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from dct.errors import RecipeError
+from dct.platoon.observe import A, P, V, Observation
+from dct.recipe import PlatoonConfig
+
+# Typical magnitudes: they bring every feature to O(1) without hiding the range the reward cares about.
+SPEED_SCALE_MPS = 10.0
+SPACING_SCALE_M = 5.0
+SPEED_ERR_SCALE_MPS = 2.0
+FEATURE_CLIP = 10.0  # a diverged platoon (50 m errors) must not blow up the nets
+
+
+@dataclass(frozen=True)
+class Features:
+    """Per agent a = follower a+1 of E envs: what its actor, gate, prior net and critic are fed."""
+
+    own: np.ndarray  # (E, A, F_own) float32: speed, accel[, u_{t-1}][, radar][, agent one-hot]
+    nbr: np.ndarray  # (E, A, K, F_nbr) float32: received state of candidate k relative to the agent
+    mask: np.ndarray  # (E, A, K) bool: the gate may select candidate k
+    critic: np.ndarray  # (E, A, F_critic) float32: own + every candidate + true local state (training only)
+
+    def as_dict(self) -> dict[str, np.ndarray]:
+        return {"own": self.own, "nbr": self.nbr, "mask": self.mask, "critic": self.critic}
+
+
+def candidate_table(n_vehicles: int, max_neighbours: int) -> np.ndarray:
+    """(A, K) vehicle index of each agent's candidates (the K nearest others, by index; -1 pads)."""
+    n_agents = n_vehicles - 1
+    table = np.full((n_agents, max_neighbours), -1, dtype=np.int64)
+    for a in range(n_agents):
+        i = a + 1
+        others = [j for j in range(n_vehicles) if j != i]
+        # nearest first, a vehicle ahead before one behind at the same distance
+        nearest = sorted(others, key=lambda j: (abs(j - i), j > i))[:max_neighbours]
+        table[a, : len(nearest)] = sorted(nearest)
+    return table
+
+
+class FeatureBuilder:
+    """Observation -> Features for one method's switches.
+
+    with_delay=False (LEB-MARL) drops u_{t-1}, the age and the availability flag: held samples are
+    used as if fresh, whatever their age, and the gate may pick any sender ever heard from.
+    radar=True adds the locally sensed gap (as a spacing error) and relative speed to the own features.
+    """
+
+    def __init__(
+        self, platoon: PlatoonConfig, max_neighbours: int, max_age_ms: float, *, with_delay: bool = True,
+        radar: bool = False, agent_id: bool = True,
+    ):
+        n = platoon.n_vehicles
+        if max_neighbours < 1:
+            raise RecipeError("algo.max_neighbours must be >= 1")
+        self.platoon, self.with_delay, self.radar, self.agent_id = platoon, with_delay, radar, agent_id
+        self.max_age_s = max_age_ms / 1000.0
+        self.n_vehicles, self.n_agents = n, n - 1
+        self.candidates = candidate_table(n, max_neighbours)  # (A, K)
+        self.valid = self.candidates >= 0
+        self.receiver = np.arange(1, n)[:, None] * np.ones_like(self.candidates)  # (A, K) vehicle i
+        self.sender = np.where(self.valid, self.candidates, 0)
+        self.hop = np.where(self.valid, self.candidates - self.receiver, 0)  # signed j - i
+        self.ahead = self.hop < 0
+        self.hop_weight = np.where(self.valid, 2.0 ** -np.abs(self.hop), 0.0)  # eq. 26 numerators
+        self.own_dim = 2 + with_delay + 2 * radar + (self.n_agents if agent_id else 0)
+        self.nbr_dim = 4 + 2 * with_delay
+        k = self.candidates.shape[1]
+        self.critic_dim = (2 + with_delay + 2 * radar) + self.n_agents + k * self.nbr_dim + 4
+
+    @property
+    def n_candidates(self) -> int:
+        return self.candidates.shape[1]
+
+    def __call__(self, obs: Observation) -> Features:
+        p = cfg = self.platoon
+        E = obs.n_envs
+        speed, accel = obs.speed_mps[:, 1:], obs.accel_mps2[:, 1:]
+        own_cols = [speed / SPEED_SCALE_MPS, accel / p.accel_max_mps2]
+        if self.with_delay:
+            own_cols.append(obs.last_command_mps2[:, 1:] / p.accel_max_mps2)
+        if self.radar:
+            radar_spacing = obs.radar_gap_m[:, 1:] - (cfg.standstill_m + cfg.headway_s * speed)
+            own_cols += [radar_spacing / SPACING_SCALE_M, obs.radar_rel_speed_mps[:, 1:] / SPEED_ERR_SCALE_MPS]
+        own_core = np.stack(own_cols, axis=-1)  # (E, A, F)
+        onehot = np.broadcast_to(np.eye(self.n_agents), (E, self.n_agents, self.n_agents))
+
+        # the held sample of each candidate at each agent: held[e, sender, receiver]
+        sample = obs.held[:, self.sender, self.receiver]  # (E, A, K, 4)
+        age_ms = obs.age_ms[:, self.sender, self.receiver]  # (E, A, K), NaN: never received
+        ever = ~np.isnan(age_ms) & self.valid
+        fresh = obs.available[:, self.sender, self.receiver] & self.valid
+        usable = fresh if self.with_delay else ever
+        sample = np.where(usable[..., None], np.nan_to_num(sample), 0.0)
+
+        # multi-hop errors of eq. 4 (front minus back), desired distance hop (d0 + l) + h |hop| v with the
+        # speed of the rear vehicle of the pair: own speed towards vehicles ahead, the sender's behind
+        own_p, own_v = obs.position_m[:, 1:, None], speed[:, :, None]
+        hops = np.abs(self.hop)
+        rear_v = np.where(self.ahead, own_v, sample[..., V])
+        desired = hops * (cfg.standstill_m + cfg.length_m) + cfg.headway_s * hops * rear_v
+        gap = np.where(self.ahead, sample[..., P] - own_p, own_p - sample[..., P])
+        e_p = np.where(usable, gap - desired, 0.0)
+        e_v = np.where(usable, np.where(self.ahead, sample[..., V] - own_v, own_v - sample[..., V]), 0.0)
+        hop_feat = np.broadcast_to(self.hop / max(self.n_vehicles - 1, 1), usable.shape)
+        nbr_cols = [e_p / SPACING_SCALE_M, e_v / SPEED_ERR_SCALE_MPS, sample[..., A] / p.accel_max_mps2, hop_feat]
+        if self.with_delay:
+            age_s = np.where(fresh, np.nan_to_num(age_ms) / 1000.0, self.max_age_s)
+            nbr_cols += [age_s / self.max_age_s, fresh.astype(float)]
+        nbr = np.clip(np.stack(nbr_cols, axis=-1), -FEATURE_CLIP, FEATURE_CLIP)
+        nbr = np.where(self.valid[..., None], nbr, 0.0)
+
+        own_core = np.clip(own_core, -FEATURE_CLIP, FEATURE_CLIP)
+        own = np.concatenate([own_core, onehot], axis=-1) if self.agent_id else own_core
+        critic = np.concatenate([own_core, onehot, nbr.reshape(E, self.n_agents, -1), self._true_state(obs)], -1)
+        return Features(
+            own=own.astype(np.float32), nbr=nbr.astype(np.float32), mask=usable,
+            critic=critic.astype(np.float32),
+        )
+
+    def _true_state(self, obs: Observation) -> np.ndarray:
+        """What only the centralised critic sees: true spacing error, relative speed, leader speed / accel."""
+        cfg = self.platoon
+        speed = obs.speed_mps[:, 1:]
+        spacing = obs.radar_gap_m[:, 1:] - (cfg.standstill_m + cfg.headway_s * speed)
+        leader_err = obs.speed_mps[:, :1] - speed
+        leader_acc = np.broadcast_to(obs.accel_mps2[:, :1], speed.shape)
+        cols = [
+            spacing / SPACING_SCALE_M, obs.radar_rel_speed_mps[:, 1:] / SPEED_ERR_SCALE_MPS,
+            leader_err / SPEED_ERR_SCALE_MPS, leader_acc / cfg.accel_max_mps2,
+        ]
+        return np.clip(np.stack(cols, axis=-1), -FEATURE_CLIP, FEATURE_CLIP)
+
+    def adjacency(self, selection: np.ndarray) -> np.ndarray:
+        """(E, A, K) {0,1} picks -> (E, N, N) int8 adjacency [sender][receiver]."""
+        E = selection.shape[0]
+        adj = np.zeros((E, self.n_vehicles, self.n_vehicles), dtype=np.int8)
+        a_idx, k_idx = np.nonzero(self.valid)
+        adj[:, self.candidates[a_idx, k_idx], a_idx + 1] = selection[:, a_idx, k_idx] > 0.5
+        return adj
+
+    def fixed_selection(self, mask: np.ndarray) -> np.ndarray:
+        """DEC-MARL's topology: leader + predecessor wherever their samples are usable, (E, A, K) float."""
+        wanted = (self.candidates == 0) | (self.hop == -1)
+        return (mask & wanted[None]).astype(np.float32)

@@ -1,0 +1,52 @@
+"""The Learner interface the training loop and the eval wrapper call, and the factory over recipe.algo.name."""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+
+from dct.errors import RecipeError
+from dct.platoon.observe import Observation
+from dct.recipe import LEARNING_ALGOS, Recipe
+
+
+class Learner(Protocol):
+    """Stacked tensors inside, numpy at the boundary; one instance drives every agent of E platoons."""
+
+    def act(self, obs: Observation, explore: bool) -> tuple[np.ndarray, np.ndarray, dict]:
+        """Commands (E, N-1) m/s², adjacency (E, N, N) int8 [sender][receiver], extras for `store`."""
+
+    def random_act(self, obs: Observation) -> tuple[np.ndarray, np.ndarray, dict]:
+        """Warm-up: uniform commands, the topology rule still decides (and logs) the partners."""
+
+    def store(
+        self, extras: dict, commands: np.ndarray, reward: np.ndarray, next_obs: Observation, terminated: np.ndarray
+    ) -> None:
+        """Append E transitions; next_obs is StepResult.final_obs, terminated (E,) stops the bootstrap."""
+
+    def ready(self) -> bool:
+        """The buffer holds at least one batch."""
+
+    def update(self) -> dict[str, float]:
+        """One gradient step of every net on its schedule; losses, alpha, prior_accuracy, grad_<net>."""
+
+    def state_dict(self) -> dict: ...
+
+    def load_state_dict(self, sd: dict) -> None: ...
+
+    def reset_envs(self, env_mask: np.ndarray) -> None: ...
+
+
+def make_learner(recipe: Recipe, n_envs: int) -> Learner:
+    """The learning method the recipe names."""
+    from dct.agents.d3pg import D3pg
+    from dct.agents.dct_marl import DctMarl
+    from dct.agents.dec_marl import DecMarl
+    from dct.agents.leb_marl import LebMarl
+
+    table = {"dct-marl": DctMarl, "dec-marl": DecMarl, "leb-marl": LebMarl, "d3pg": D3pg}
+    name = recipe.algo.name
+    if name not in LEARNING_ALGOS or name not in table:
+        raise RecipeError(f"algo.name: {name!r} is not a learning method ({', '.join(LEARNING_ALGOS)})")
+    return table[name](recipe, n_envs)

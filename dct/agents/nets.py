@@ -1,0 +1,307 @@
+"""Networks: grouped layers, tanh-Gaussian head, multi-key gate (eq. 25-27), prior net, attention critic."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
+_MASKED = -1e9  # finite, so a row with nothing allowed stays NaN-free
+
+
+class GroupLinear(nn.Module):
+    """G independent linear layers applied in one batched matmul: x (G or 1, ..., in) -> (G, ..., out).
+
+    G = 1 is an ordinary (shared) layer; G = agents gives per-agent actors, G = 2 the twin critics.
+    """
+
+    def __init__(self, groups: int, n_in: int, n_out: int, bias: bool = True):
+        super().__init__()
+        self.groups = groups
+        bound = 1.0 / math.sqrt(n_in)
+        self.weight = nn.Parameter(torch.empty(groups, n_in, n_out).uniform_(-bound, bound))
+        self.bias = nn.Parameter(torch.empty(groups, n_out).uniform_(-bound, bound)) if bias else None
+
+    def forward(self, x: torch.Tensor, only: int | None = None) -> torch.Tensor:
+        weight = self.weight if only is None else self.weight[only : only + 1]
+        g = weight.shape[0]
+        lead = x.shape[1:-1]
+        flat = x.reshape(x.shape[0], -1, x.shape[-1])
+        if flat.shape[0] != g:
+            flat = flat.expand(g, -1, -1)
+        if self.bias is None:
+            out = torch.bmm(flat, weight)
+        else:
+            bias = self.bias if only is None else self.bias[only : only + 1]
+            out = torch.baddbmm(bias.unsqueeze(1), flat, weight)
+        return out.reshape(g, *lead, weight.shape[-1])
+
+
+# --------------------------------------------------------------------------- gate (eq. 25-27)
+def gumbel_select(
+    logits: torch.Tensor, mask: torch.Tensor, tau: float, explore: bool,
+    generator: torch.Generator | None = None,
+) -> torch.Tensor:
+    """Straight-through hard Gumbel-softmax per key over the allowed candidates.
+
+    logits (..., keys, K), mask (..., K) bool -> (..., keys, K): each key a one-hot in the forward pass
+    (the soft sample's gradient in the backward pass); a key with no allowed candidate selects nothing.
+    explore=False takes the argmax of the logits (no noise).
+    """
+    allowed = mask.unsqueeze(-2).expand_as(logits)
+    y = logits
+    if explore:
+        u = torch.rand(logits.shape, generator=generator, dtype=logits.dtype).clamp_(1e-10, 1.0 - 1e-7)
+        y = y - torch.log(-torch.log(u))
+    y = (y / tau).masked_fill(~allowed, _MASKED)
+    soft = torch.softmax(y, dim=-1)
+    hard = F.one_hot(y.argmax(dim=-1), y.shape[-1]).to(y.dtype)
+    picks = hard + soft - soft.detach()
+    return picks * allowed.any(dim=-1, keepdim=True)
+
+
+def adjacency_from_keys(keys: torch.Tensor) -> torch.Tensor:
+    """Eq. 27: A_ij = max over the m keys, (..., keys, K) -> (..., K)."""
+    return keys.max(dim=-2).values
+
+
+def distance_weights(selection: torch.Tensor, hop_weight: torch.Tensor) -> torch.Tensor:
+    """Eq. 26: ω_j = 2^-|i-j| / Σ_{l selected} 2^-|i-l| over the selected set (zero elsewhere)."""
+    w = selection * hop_weight
+    return w / w.sum(dim=-1, keepdim=True).clamp_min(1e-8)
+
+
+class MultiKeyGate(nn.Module):
+    """Eq. 25 read per candidate: score_kj = W_v tanh(W_q h_i + W_k x_j), one row of W_v per key.
+
+    h_i is the agent's own encoding (the query), x_j candidate j's raw received features (the key), so
+    the gate costs one small layer per candidate rather than a hidden x hidden product.
+    """
+
+    def __init__(self, groups: int, hidden: int, nbr_dim: int, gate_hidden: int, keys: int):
+        super().__init__()
+        self.w_q = GroupLinear(groups, hidden, gate_hidden)
+        self.w_k = GroupLinear(groups, nbr_dim, gate_hidden, bias=False)
+        self.w_v = GroupLinear(groups, gate_hidden, keys)
+
+    def forward(self, h_own: torch.Tensor, nbr: torch.Tensor) -> torch.Tensor:
+        """h_own (G, M, H), nbr (G, M, K, F) -> logits (G, M, keys, K)."""
+        score = self.w_v(torch.tanh(self.w_q(h_own).unsqueeze(-2) + self.w_k(nbr)))
+        return score.transpose(-1, -2)
+
+
+# --------------------------------------------------------------------------- actor
+def tanh_gaussian(
+    mean: torch.Tensor, log_std: torch.Tensor, low: float, high: float, explore: bool,
+    generator: torch.Generator | None = None,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Reparameterised sample scaled to [low, high] and its log-density (tanh and scale corrected)."""
+    log_std = log_std.clamp(LOG_STD_MIN, LOG_STD_MAX)
+    std = log_std.exp()
+    eps = torch.randn(mean.shape, generator=generator, dtype=mean.dtype) if explore else torch.zeros_like(mean)
+    z = mean + std * eps
+    half = 0.5 * (high - low)
+    u = 0.5 * (high + low) + half * torch.tanh(z)
+    # log(1 - tanh(z)^2) in a form that stays finite for large |z|
+    log_det = 2.0 * (math.log(2.0) - z - F.softplus(-2.0 * z)) + math.log(half)
+    log_prob = -0.5 * eps**2 - log_std - 0.5 * math.log(2 * math.pi) - log_det
+    return u, log_prob
+
+
+@dataclass
+class ActorOut:
+    action: torch.Tensor  # (B, A) command, m/s^2
+    log_prob: torch.Tensor | None  # (B, A); None for a deterministic actor
+    selection: torch.Tensor  # (B, A, K) partners used (straight-through values)
+
+
+class Actor(nn.Module):
+    """π(u | c_i, o_i): own encoder, message encoder, optional multi-key gate, distance-weighted message
+    aggregate e_i, and a tanh-Gaussian (or deterministic tanh) head scaled to [u_min, u_max].
+
+    Inputs are (B, A, ...) per agent; with groups = A every agent has its own weights.
+    """
+
+    def __init__(
+        self, own_dim: int, nbr_dim: int, hidden: int, groups: int, keys: int, u_min: float, u_max: float,
+        *, gate: bool = True, stochastic: bool = True,
+    ):
+        super().__init__()
+        self.groups, self.u_min, self.u_max, self.stochastic = groups, u_min, u_max, stochastic
+        self.own_enc = GroupLinear(groups, own_dim, hidden)
+        self.msg_enc = GroupLinear(groups, nbr_dim, hidden)
+        self.gate = MultiKeyGate(groups, hidden, nbr_dim, hidden // 2, keys) if gate else None
+        self.msg_out = GroupLinear(groups, hidden, hidden)  # e_i: encodes the weighted messages into c_i
+        self.trunk = GroupLinear(groups, 2 * hidden, hidden)
+        self.head = GroupLinear(groups, hidden, 2 if stochastic else 1)
+
+    def _in(self, x: torch.Tensor) -> torch.Tensor:
+        b, a = x.shape[:2]
+        return x.reshape(1, b * a, *x.shape[2:]) if self.groups == 1 else x.transpose(0, 1)
+
+    def _out(self, y: torch.Tensor, b: int, a: int) -> torch.Tensor:
+        return y.reshape(b, a, *y.shape[2:]) if self.groups == 1 else y.transpose(0, 1)
+
+    def forward(
+        self, own: torch.Tensor, nbr: torch.Tensor, mask: torch.Tensor, hop_weight: torch.Tensor, *,
+        explore: bool, tau: float = 1.0, generator: torch.Generator | None = None,
+        gate_bias: torch.Tensor | None = None, selection: torch.Tensor | None = None,
+    ) -> ActorOut:
+        """own (B, A, Fo), nbr (B, A, K, Fn), mask (B, A, K) bool, hop_weight (A, K).
+
+        selection (B, A, K) fixes the partners (no gate); otherwise the gate picks them, with
+        gate_bias (B, A, K) (the prior's log-score) added to every key's logits.
+        """
+        b, a = own.shape[:2]
+        h_own = F.relu(self.own_enc(self._in(own)))  # (G, M, H)
+        nbr_g = self._in(nbr)
+        msg = F.relu(self.msg_enc(nbr_g))  # (G, M, K, H)
+        if selection is None:
+            logits = self.gate(h_own, nbr_g)
+            if gate_bias is not None:
+                logits = logits + self._in(gate_bias).unsqueeze(-2)
+            keys = gumbel_select(logits, self._in(mask), tau, explore, generator)
+            sel = adjacency_from_keys(keys)
+        else:
+            sel = self._in(selection)
+        omega = distance_weights(sel, self._in(hop_weight.expand(b, a, -1)))
+        c = F.relu(self.msg_out((omega.unsqueeze(-1) * msg).sum(dim=-2)))
+        out = self.head(F.relu(self.trunk(torch.cat([h_own, c], dim=-1))))
+        out = self._out(out, b, a)
+        selection_out = self._out(sel, b, a)
+        if self.stochastic:
+            u, logp = tanh_gaussian(out[..., 0], out[..., 1], self.u_min, self.u_max, explore, generator)
+            return ActorOut(u, logp, selection_out)
+        mid, half = 0.5 * (self.u_max + self.u_min), 0.5 * (self.u_max - self.u_min)
+        return ActorOut(mid + half * torch.tanh(out[..., 0]), None, selection_out)
+
+
+# --------------------------------------------------------------------------- prior net
+class PriorNet(nn.Module):
+    """b_i(o_i, j): two FC layers on (own features, candidate j's features incl. its hop) -> logit."""
+
+    def __init__(self, own_dim: int, nbr_dim: int, hidden: int):
+        super().__init__()
+        self.fc1 = nn.Linear(own_dim + nbr_dim, hidden)
+        self.fc2 = nn.Linear(hidden, 1)
+
+    def forward(self, own: torch.Tensor, nbr: torch.Tensor) -> torch.Tensor:
+        """own (B, A, Fo), nbr (B, A, K, Fn) -> logits (B, A, K)."""
+        x = torch.cat([own.unsqueeze(-2).expand(*nbr.shape[:-1], -1), nbr], dim=-1)
+        return self.fc2(F.relu(self.fc1(x))).squeeze(-1)
+
+
+# --------------------------------------------------------------------------- critics
+class AttentionCritic(nn.Module):
+    """Twin MAAC-style centralised critics, Q_i(s, u) for every agent i at once.
+
+    One encoder layer gives agent k's state encoding s_k = ReLU(W o_k) and its (o, a) encoding
+    e_k = ReLU(W o_k + w_a u_k); s_i queries the others' e_k (multi-head attention, agent i excluded);
+    the head maps [s_i, attended values, u_i] -> hidden -> Q_i: three FC layers on the path.
+    """
+
+    def __init__(self, obs_dim: int, hidden: int, action_scale: float, heads: int = 4, twins: int = 2):
+        super().__init__()
+        attend = hidden // 2
+        if attend % heads:
+            raise ValueError("hidden / 2 must be a multiple of the attention heads")
+        g, self.heads, self.twins = twins, heads, twins
+        self.action_scale = action_scale  # actions enter the nets as u / scale, O(1)
+        self.enc = GroupLinear(g, obs_dim, hidden)
+        self.enc_act = nn.Parameter(torch.empty(g, hidden).uniform_(-1.0, 1.0))
+        self.query = GroupLinear(g, hidden, attend, bias=False)
+        self.key = GroupLinear(g, hidden, attend, bias=False)
+        self.value = GroupLinear(g, hidden, attend)
+        self.head_s = GroupLinear(g, hidden, hidden)
+        self.head_x = GroupLinear(g, attend, hidden, bias=False)
+        self.head_a = nn.Parameter(torch.empty(g, hidden).uniform_(-1.0, 1.0))
+        self.out = GroupLinear(g, hidden, 1)
+
+    def _split(self, x: torch.Tensor) -> torch.Tensor:
+        return x.reshape(*x.shape[:-1], self.heads, x.shape[-1] // self.heads)
+
+    def forward(self, obs: torch.Tensor, u_self: torch.Tensor, u_others: torch.Tensor | None = None) -> torch.Tensor:
+        """obs (B, A, F), u_self (B, A) the action in agent i's own Q_i, u_others (B, A) the actions agent
+        i's attention sees of the others (default u_self) -> Q (twins, B, A)."""
+        u_others = u_self if u_others is None else u_others
+        u_self, u_others = u_self / self.action_scale, u_others / self.action_scale
+        pre = self.enc(obs.unsqueeze(0))  # (G, B, A, H)
+        s = F.relu(pre)
+        g, b, a, h = s.shape
+        if a > 1:
+            e = F.relu(pre + u_others.unsqueeze(-1).unsqueeze(0) * self.enc_act[:, None, None])
+            q, k = self._split(self.query(s)), self._split(self.key(e))
+            v = self._split(F.leaky_relu(self.value(e)))
+            logits = torch.einsum("gbihd,gbjhd->gbhij", q, k) / math.sqrt(q.shape[-1])
+            logits = logits.masked_fill(torch.eye(a, dtype=torch.bool), float("-inf"))
+            att = torch.einsum("gbhij,gbjhd->gbihd", torch.softmax(logits, -1), v).flatten(-2)
+        else:  # a single agent has nobody to attend to
+            att = s.new_zeros(g, b, a, self.key.weight.shape[-1])
+        hid = self.head_s(s) + self.head_x(att) + u_self.unsqueeze(-1).unsqueeze(0) * self.head_a[:, None, None]
+        return self.out(F.relu(hid)).squeeze(-1)
+
+    @torch.no_grad()
+    def pairwise(
+        self, obs: torch.Tensor, u_base: torch.Tensor, u_samples: torch.Tensor, grid: torch.Tensor, twin: int = 0
+    ) -> torch.Tensor:
+        """Q_i with u_i on a grid and u_j = sample s, everyone else at u_base, for every pair (i, j).
+
+        obs (B, A, F), u_base (B, A), u_samples (S, B, A), grid (G,) -> (S, B, A_i, A_j, G) of one twin.
+        (The j == i entries are meaningless.) u_i enters Q_i only through the head, u_j only through j's
+        (o, a) encoding, so the pairs cost one head evaluation each, not a full critic pass.
+        """
+        t, c = twin, self.action_scale
+        u_base, u_samples, grid = u_base / c, u_samples / c, grid / c
+        pre = self.enc(obs.unsqueeze(0), t)[0]  # (B, A, H)
+        s = F.relu(pre)
+        w_a = self.enc_act[t]
+        e_base = F.relu(pre + u_base.unsqueeze(-1) * w_a)  # (B, A, H)
+        e_samp = F.relu(pre.unsqueeze(0) + u_samples.unsqueeze(-1) * w_a)  # (S, B, A, H)
+        a = obs.shape[1]
+        q = self._split(self.query(s.unsqueeze(0), t)[0])  # (B, A, h, d)
+        k_b = self._split(self.key(e_base.unsqueeze(0), t)[0])
+        v_b = self._split(F.leaky_relu(self.value(e_base.unsqueeze(0), t)[0]))
+        k_s = self._split(self.key(e_samp.unsqueeze(0), t)[0])  # (S, B, A, h, d)
+        v_s = self._split(F.leaky_relu(self.value(e_samp.unsqueeze(0), t)[0]))
+        scale = math.sqrt(q.shape[-1])
+        l_base = torch.einsum("bihd,bkhd->bhik", q, k_b) / scale  # (B, h, A_i, A_k)
+        l_samp = torch.einsum("bihd,sbjhd->sbhij", q, k_s) / scale  # (S, B, h, A_i, A_j)
+        eye = torch.eye(a, dtype=torch.bool)
+        # for pair (i, j): column k = j takes the sample's logit, the others the base logits
+        logits = torch.where(eye, l_samp.unsqueeze(-1), l_base.unsqueeze(0).unsqueeze(-2))  # (S,B,h,Ai,Aj,Ak)
+        logits = logits.masked_fill(eye[:, None, :], float("-inf"))  # i never attends to itself
+        weights = torch.softmax(logits, dim=-1)
+        values = torch.where(
+            eye[:, :, None, None], v_s.unsqueeze(2), v_b.unsqueeze(0).unsqueeze(2)
+        )  # (S, B, A_j, A_k, h, d)
+        att = torch.einsum("sbhijk,sbjkhd->sbijhd", weights, values).flatten(-2)  # (S, B, A_i, A_j, d_att)
+        hid = self.head_s(s.unsqueeze(0), t)[0].unsqueeze(-2) + self.head_x(att.unsqueeze(0), t)[0]
+        hid = F.relu(hid.unsqueeze(-2) + grid[:, None] * self.head_a[t])  # (S, B, A_i, A_j, G, H)
+        return (hid @ self.out.weight[t] + self.out.bias[t]).squeeze(-1)
+
+
+class IndependentCritic(nn.Module):
+    """Twin Q_i(o_i, u_i) of independent learners (D3PG): three FC layers, nothing of other agents' actions."""
+
+    def __init__(self, obs_dim: int, hidden: int, action_scale: float, twins: int = 2):
+        super().__init__()
+        self.action_scale = action_scale
+        self.fc1 = GroupLinear(twins, obs_dim + 1, hidden)
+        self.fc2 = GroupLinear(twins, hidden, hidden)
+        self.fc3 = GroupLinear(twins, hidden, 1)
+
+    def forward(self, obs: torch.Tensor, u_self: torch.Tensor, u_others: torch.Tensor | None = None) -> torch.Tensor:
+        """obs (B, A, F), u_self (B, A) -> Q (twins, B, A); u_others is ignored by construction."""
+        x = torch.cat([obs, (u_self / self.action_scale).unsqueeze(-1)], dim=-1).unsqueeze(0)
+        return self.fc3(F.relu(self.fc2(F.relu(self.fc1(x))))).squeeze(-1)
+
+
+def polyak(target: nn.Module, online: nn.Module, beta: float) -> None:
+    """target <- beta * online + (1 - beta) * target, in place."""
+    with torch.no_grad():
+        for t, o in zip(target.parameters(), online.parameters(), strict=True):
+            t.lerp_(o, beta)
