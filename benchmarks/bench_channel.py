@@ -17,7 +17,7 @@ from dct.channel.mailbox import Mailbox
 from dct.channel.report import cruise_positions_m
 from dct.recipe import ChannelConfig
 
-CALIBRATED_BACKGROUND_PER_KM = 50.0
+CALIBRATED_BACKGROUND_PER_KM = 75.0  # 150 veh/km on two lanes: a dense, physical highway
 SPACING_M = 13.5  # 2 m + 1.0 s x 7 m/s gap + 4.5 m length
 
 
@@ -29,10 +29,10 @@ def time_channel(cfg: ChannelConfig, n_envs: int, steps: int, repeats: int) -> f
         ch = make_channel(cfg, 0.1)
         ch.reset(n_envs, 6, np.random.default_rng(rep))
         ch.transmit(0, pos[0])
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         for t in range(1, steps + 1):
             ch.transmit(t, pos[t])
-        best = min(best, (time.perf_counter() - t0) / steps)
+        best = min(best, (time.process_time() - t0) / steps)
     return best * 1e3
 
 
@@ -46,11 +46,11 @@ def time_mailbox(cfg: ChannelConfig, n_envs: int, steps: int, repeats: int) -> f
     best = np.inf
     for _ in range(repeats):
         box = Mailbox(n_envs, 6, 4, 0.1, cfg.max_age_ms)
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         for t in range(steps):
             box.post(t, samples, txs[t])
             box.read(t)
-        best = min(best, (time.perf_counter() - t0) / steps)
+        best = min(best, (time.process_time() - t0) / steps)
     return best * 1e3
 
 

@@ -10,12 +10,12 @@ import numpy as np
 import orjson
 
 from dct import seeding
-from dct.analysis.episodes import EpisodeTrace, episodes_from_messages
+from dct.analysis.episodes import EpisodeTrace
 from dct.analysis.metrics import episode_metrics, run_metrics
 from dct.env import EpisodeSpec, VecPlatoonEnv
 from dct.leaders import resolve_profile
+from dct.loaders import load_traces
 from dct.recipe import Recipe, recipe_to_yaml
-from dct.record.reader import read_run_logs
 from dct.record.schemas import StepArrays
 from dct.record.writer import McapRecorder, NullRecorder
 from dct.registry import Run, create_run
@@ -141,8 +141,7 @@ def total_eval_steps(recipe: Recipe) -> int:
 
 def write_metrics(run: Run, recipe: Recipe) -> dict:
     """Derive metrics.json from the run's log (the log is the source of truth)."""
-    log = read_run_logs(run.dir)
-    traces = episodes_from_messages(log.messages)
+    traces, _ = load_traces(run, topics=())
     metrics = run_metrics(traces, recipe.platoon.dt_s, recipe.eval.comfort_norm_mps2)
     (run.dir / "metrics.json").write_bytes(orjson.dumps(metrics, option=orjson.OPT_INDENT_2))
     return metrics

@@ -222,3 +222,19 @@ def test_reward_curve_data_and_smoothing():
     sm = plots.smooth(np.array([1.0, 3.0, np.nan, 5.0]), 2)
     np.testing.assert_allclose(sm, [1.0, 2.0, 3.0, 5.0])
     assert math.isnan(plots.smooth(np.array([np.nan]), 3)[0])
+
+
+def test_episodes_from_run_reads_recorded_segments(tmp_path):
+    writer = pytest.importorskip("dct.record.writer")
+    messages = build_log()
+    expected = episodes_from_messages(messages)
+    items = sorted(((t, ns, m) for t, msgs in messages.items() for ns, m in msgs), key=lambda x: x[1])
+    with writer.McapRecorder(tmp_path / "log.mcap", {"id": "test"}) as rec:
+        for topic, ns, msg in items:
+            rec.write(topic, msg, ns)
+    got = episodes.episodes_from_run(tmp_path)
+    assert [(t.env, t.episode, t.profile) for t in got] == [(t.env, t.episode, t.profile) for t in expected]
+    np.testing.assert_array_equal(got[1].position_m, expected[1].position_m)
+    np.testing.assert_array_equal(got[1].adjacency_logged, expected[1].adjacency_logged)
+    with pytest.raises(LogCorrupt):
+        episodes.episodes_from_run(tmp_path / "missing")

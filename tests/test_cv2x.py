@@ -295,6 +295,24 @@ def test_sensing_avoids_occupied_resources_while_free_ones_remain():
     assert (sps.resource[:, 300] >= 300).all()
 
 
+def test_sensing_choice_is_uniform_over_free_resources_and_may_keep_its_own():
+    sps = Sps(Cv2xConfig())
+    rng = np.random.default_rng(1)
+    n_envs = 4000
+    sps.reset(n_envs, 321)
+    sps.resource[:, :320] = np.arange(320)
+    sps.resource[:, 320] = 320  # the chooser holds 320 alone: free for it, with 321..399
+    x = np.tile(np.arange(321.0), (n_envs, 1))
+    chooser = np.zeros((n_envs, 321), bool)
+    chooser[:, 320] = True
+    sps.select(chooser, x, np.zeros_like(x), rng)
+    pick = sps.resource[:, 320]
+    assert pick.min() >= 320
+    counts = np.bincount(pick - 320, minlength=80)
+    expected = n_envs / 80
+    assert np.all(np.abs(counts - expected) <= Z * np.sqrt(expected))
+
+
 def test_sensing_on_a_full_channel_reuses_the_farthest_resources():
     sps = Sps(Cv2xConfig())
     rng = np.random.default_rng(0)

@@ -26,12 +26,12 @@ import torch.nn.functional as F
 
 from dct import seeding
 from dct.agents.buffer import ReplayBuffer
-from dct.agents.features import Features, FeatureBuilder
+from dct.agents.features import FeatureBuilder, Features
 from dct.agents.nets import Actor, ActorOut, AttentionCritic, PriorNet, polyak
 from dct.platoon.observe import Observation
 from dct.recipe import Recipe
 
-CAUSAL_BATCH = 64  # samples of a prior-net step: the pairwise critic sweep costs S x G heads per pair
+CAUSAL_BATCH = 32  # samples of a prior-net step: the pairwise critic sweep costs S x G heads per pair
 
 
 # --------------------------------------------------------------------------- causal labels (eq. 22-24)

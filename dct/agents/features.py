@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from dct.errors import RecipeError
-from dct.platoon.observe import A, P, V, Observation
+from dct.platoon.observe import A, Observation, P, V
 from dct.recipe import PlatoonConfig
 
 # Typical magnitudes: they bring every feature to O(1) without hiding the range the reward cares about.

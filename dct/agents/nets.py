@@ -133,9 +133,10 @@ class Actor(nn.Module):
         super().__init__()
         self.groups, self.u_min, self.u_max, self.stochastic = groups, u_min, u_max, stochastic
         self.own_enc = GroupLinear(groups, own_dim, hidden)
-        self.msg_enc = GroupLinear(groups, nbr_dim, hidden)
+        msg_dim = hidden // 2  # per-candidate encodings are K times as many rows: keep them narrow
+        self.msg_enc = GroupLinear(groups, nbr_dim, msg_dim)
         self.gate = MultiKeyGate(groups, hidden, nbr_dim, hidden // 2, keys) if gate else None
-        self.msg_out = GroupLinear(groups, hidden, hidden)  # e_i: encodes the weighted messages into c_i
+        self.msg_out = GroupLinear(groups, msg_dim, hidden)  # e_i: encodes the weighted messages into c_i
         self.trunk = GroupLinear(groups, 2 * hidden, hidden)
         self.head = GroupLinear(groups, hidden, 2 if stochastic else 1)
 
@@ -159,7 +160,7 @@ class Actor(nn.Module):
         b, a = own.shape[:2]
         h_own = F.relu(self.own_enc(self._in(own)))  # (G, M, H)
         nbr_g = self._in(nbr)
-        msg = F.relu(self.msg_enc(nbr_g))  # (G, M, K, H)
+        msg = F.relu(self.msg_enc(nbr_g))  # (G, M, K, H/2)
         if selection is None:
             logits = self.gate(h_own, nbr_g)
             if gate_bias is not None:
@@ -169,7 +170,7 @@ class Actor(nn.Module):
         else:
             sel = self._in(selection)
         omega = distance_weights(sel, self._in(hop_weight.expand(b, a, -1)))
-        c = F.relu(self.msg_out((omega.unsqueeze(-1) * msg).sum(dim=-2)))
+        c = F.relu(self.msg_out((omega.unsqueeze(-2) @ msg).squeeze(-2)))
         out = self.head(F.relu(self.trunk(torch.cat([h_own, c], dim=-1))))
         out = self._out(out, b, a)
         selection_out = self._out(sel, b, a)
@@ -280,8 +281,10 @@ class AttentionCritic(nn.Module):
         )  # (S, B, A_j, A_k, h, d)
         att = torch.einsum("sbhijk,sbjkhd->sbijhd", weights, values).flatten(-2)  # (S, B, A_i, A_j, d_att)
         hid = self.head_s(s.unsqueeze(0), t)[0].unsqueeze(-2) + self.head_x(att.unsqueeze(0), t)[0]
-        hid = F.relu(hid.unsqueeze(-2) + grid[:, None] * self.head_a[t])  # (S, B, A_i, A_j, G, H)
-        return (hid @ self.out.weight[t] + self.out.bias[t]).squeeze(-1)
+        # one grid point at a time keeps the working set small (this sweep is memory-bound)
+        w_out, b_out = self.out.weight[t][:, 0], self.out.bias[t][0]
+        q = [F.relu(hid + g * self.head_a[t]) @ w_out + b_out for g in grid]
+        return torch.stack(q, dim=-1)  # (S, B, A_i, A_j, G)
 
 
 class IndependentCritic(nn.Module):

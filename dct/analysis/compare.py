@@ -12,14 +12,20 @@ from dct.analysis.metrics import METRICS, cav_labels
 DEFAULT_METRICS = ("string_stability", "comfort")
 
 
-def _fmt(x: float | None) -> str:
-    if x is None:
-        return "—"
+def _spec(x: float) -> str:
+    """The format of a mean: 1 decimal from 100 up, 3 decimals down to 1e-3, scientific below."""
     if abs(x) >= 100:
-        return f"{x:.1f}"
+        return ".1f"
     if x == 0 or abs(x) >= 1e-3:
-        return f"{x:.3f}"
-    return f"{x:.2e}"
+        return ".3f"
+    return ".2e"
+
+
+def _cell(mean: float | None, ci: float | None) -> str:
+    if mean is None:
+        return "—"
+    spec = _spec(mean)  # the CI in the mean's format, so round-off noise reads 0.000
+    return f"{mean:{spec}}" if ci is None else f"{mean:{spec}} ± {ci:{spec}}"
 
 
 def compare_data(runs: Sequence[tuple[str, dict]], metrics: Sequence[str] = DEFAULT_METRICS) -> dict:
@@ -85,8 +91,7 @@ def compare_table(
         for k, row in enumerate(block["rows"]):
             cells = []
             for i, (mean, ci) in enumerate(zip(row["mean"], row["ci95"], strict=True)):
-                text = _fmt(mean) if ci is None or mean is None else f"{_fmt(mean)} ± {_fmt(ci)}"
-                cells.append(Text(text, style="bold" if k in block["best"][i] else ""))
+                cells.append(Text(_cell(mean, ci), style="bold" if k in block["best"][i] else ""))
             head = f"{block['label']}{unit} {arrow}" if k == 0 else ""
-            table.add_row(head, row["run"], *cells)
+            table.add_row(Text(head), Text(row["run"]), *cells)  # Text: no markup in labels or units
     return table

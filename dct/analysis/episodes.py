@@ -8,6 +8,7 @@ from collections.abc import Iterable, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from operator import itemgetter
+from pathlib import Path
 
 import numpy as np
 
@@ -215,6 +216,19 @@ def episodes_from_stream(
         for topic, _, msg in items:
             collector.add(topic, msg)
         return collector.traces()
+
+
+def episodes_from_run(run_dir: str | Path, topics: Sequence[str] = tuple(_COMM)) -> list[EpisodeTrace]:
+    """The traces of every log segment of a run, streamed (only the topics needed are decoded).
+    An unfinished or damaged segment ends quietly at its last complete chunk, as iter_messages does."""
+    from dct.record.reader import iter_messages, log_segments
+
+    run_dir = Path(run_dir)
+    segments = log_segments(run_dir) if run_dir.is_dir() else []
+    if not segments:
+        raise LogCorrupt(f"no log.mcap in {run_dir}")
+    wanted = (STATE_TOPIC, EPISODE_TOPIC, *(t for t in topics if t in _COMM))
+    return episodes_from_stream(_chain(iter_messages(seg, wanted) for seg in segments), topics)
 
 
 def _group(

@@ -80,7 +80,7 @@ def heatmap_png(freq: np.ndarray, path: str | Path, title: str = "Communication 
     labels = vehicle_labels(n)
     cmap = colormaps["Blues"].with_extremes(bad="lightgrey")  # NaN: the leader's receiver column
 
-    fig = Figure(figsize=(1.0 + 0.75 * n, 0.6 + 0.7 * n), dpi=100)
+    fig = Figure(figsize=(1.6 + 0.75 * n, 0.8 + 0.7 * n), dpi=100)
     FigureCanvasAgg(fig)
     ax = fig.add_subplot()
     image = ax.imshow(np.ma.masked_invalid(freq), cmap=cmap, vmin=0.0, vmax=1.0)
@@ -96,6 +96,5 @@ def heatmap_png(freq: np.ndarray, path: str | Path, title: str = "Communication 
                 ax.text(r, s, f"{v:.2f}", ha="center", va="center", fontsize=8,
                         color="white" if v > 0.5 else "black")  # fmt: skip
     fig.colorbar(image, ax=ax, label="frequency", fraction=0.046, pad=0.04)
-    fig.tight_layout()
-    fig.savefig(path, format="png")
+    fig.savefig(path, format="png", bbox_inches="tight", pad_inches=0.1)
     return path

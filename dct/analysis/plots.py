@@ -28,7 +28,7 @@ def _figure(width_in: float, height_in: float):
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(width_in, height_in), dpi=DPI)
+    fig = Figure(figsize=(width_in, height_in), dpi=DPI, layout="constrained")
     FigureCanvasAgg(fig)
     return fig
 
@@ -36,7 +36,6 @@ def _figure(width_in: float, height_in: float):
 def _save(fig, path: str | Path) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
     fig.savefig(path, format="png")
     return path
 
@@ -48,7 +47,7 @@ def metric_bars_png(
 ) -> Path:
     """Grouped per-CAV bars (one colour per run, 95 % CI error bars), one panel per metric."""
     n_cavs = max((len(rm.get("cavs", [])) for _, rm in runs), default=0)
-    fig = _figure(4.2 * len(metrics), 3.2)
+    fig = _figure(4.2 * len(metrics), 3.5)
     x = np.arange(n_cavs)
     width = 0.8 / max(len(runs), 1)
     for p, name in enumerate(metrics):
@@ -66,8 +65,10 @@ def metric_bars_png(
         if spec and spec.unit:
             ax.set_ylabel(spec.unit)
         ax.grid(axis="y", alpha=0.3)
-        if p == 0:
-            ax.legend(fontsize=7)
+    if runs:
+        fig.legend(
+            *ax.get_legend_handles_labels(), loc="outside upper center", ncol=min(len(runs), 6), fontsize=8
+        )
     return _save(fig, path)
 
 

@@ -140,6 +140,14 @@ class Cv2xChannel:
         self._prev_y_m = np.concatenate([self._prev_y_m[:, :n], tx_y_m[:, n:]], axis=1)
         self._prev_active = keep_platoon(self._prev_active, False)
 
+    def _stack_lateral(self, background: Background) -> tuple[np.ndarray, np.ndarray]:
+        """(E, T) lateral offsets and activity of platoon (lane 0, always on) followed by background."""
+        on = np.ones((self.n_envs, self.n_vehicles), dtype=bool)
+        return (
+            np.concatenate([np.zeros((self.n_envs, self.n_vehicles)), background.y_m], axis=1),
+            np.concatenate([on, background.valid.astype(bool)], axis=1),
+        )
+
     def _symmetric_normals(self) -> np.ndarray:
         """(E, N, N) standard normals, symmetric: a platoon link is reciprocal."""
         upper = self._rng.standard_normal((self.n_envs, self.n_vehicles, self.n_vehicles)) * self._upper
@@ -155,6 +163,8 @@ class Cv2xChannel:
             self.shadow_pp_db, link_travel_m, cfg.shadowing_std_db, cfg.shadowing_decorrelation_m,
             self._symmetric_normals(),
         )
+        if active is self._prev_active:  # the numpy scene: nobody comes or goes
+            return
         appeared = active & ~self._prev_active
         left = self._prev_active & ~active
         if appeared.any() or left.any():
@@ -189,12 +199,14 @@ class Cv2xChannel:
             centre_m = position_m.mean(axis=1)
             if self._scene is None:
                 self._scene = self.numpy_background.reset(centre_m, rng)
+                self._scene_y_m, self._scene_active = self._stack_lateral(self._scene)
             else:
                 self._scene = self.numpy_background.step(centre_m)
             background = self._scene
+            tx_y_m, active = self._scene_y_m, self._scene_active  # numpy lanes and slots never change
+        else:
+            tx_y_m, active = self._stack_lateral(background)
         tx_x_m = np.concatenate([position_m, background.x_m], axis=1)
-        tx_y_m = np.concatenate([np.zeros_like(position_m), background.y_m], axis=1)
-        active = np.concatenate([np.ones_like(position_m, dtype=bool), background.valid.astype(bool)], axis=1)
 
         if self._prev_x_m is None:
             self._start_scene(tx_x_m, tx_y_m, active)
@@ -224,10 +236,10 @@ class Cv2xChannel:
             interference = interference_mw(env, sender, rows[inverse], self.n_envs, n)
         sinr = sinr_db(signal_mw, interference, self._noise_mw)
 
-        subframe = self.sps.subframe
+        subframe = resource[:, :n] // self.sps.n_subchannels  # platoon members always hold one
         delivered = receive(sinr, half_duplex_blocked(subframe, n), rng.random(sinr.shape))
         delivered[:, idx, idx] = True
-        sent_ms = (subframe[:, :n, None] + 1) * SUBFRAME_MS + cfg.processing_ms  # (E, N, 1)
+        sent_ms = (subframe[:, :, None] + 1) * SUBFRAME_MS + cfg.processing_ms  # (E, N, 1)
         delay_ms = np.where(delivered, sent_ms, np.nan)
         delay_ms[:, idx, idx] = 0.0
         sinr[:, idx, idx] = np.nan

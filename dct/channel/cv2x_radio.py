@@ -74,7 +74,7 @@ def rx_power_mw(
 
     Computed as exp(ln 10/10 (P - A0 - X) - n ln d), which equals the dB chain of path_loss_db.
     """
-    log_d = np.log(np.maximum(distance_m, MIN_DISTANCE_M) / REFERENCE_DISTANCE_M)
+    log_d = np.log(np.maximum(distance_m, MIN_DISTANCE_M))  # d0 = REFERENCE_DISTANCE_M = 1 m
     budget_db = tx_power_dbm + 2.0 * antenna_gain_db - a0_db - np.asarray(shadow_db)
     return fading_gain * np.exp(_DB_TO_NEPER * budget_db - exponent * log_d)
 

@@ -14,7 +14,8 @@ SUBFRAME_MS = 1.0  # LTE subframe
 
 def draw_counters(size: int | tuple[int, ...], low: int, high: int, rng: np.random.Generator) -> np.ndarray:
     """Reselection counters, uniform on the integers low..high inclusive."""
-    return rng.integers(low, high + 1, size=size)
+    # floor of a scaled uniform: the same law as rng.integers at a quarter of its call overhead
+    return low + (rng.random(size) * (high - low + 1)).astype(np.int64)
 
 
 def choose_by_sensing(energy_mw: np.ndarray, fraction: float, rng: np.random.Generator) -> np.ndarray:
@@ -105,7 +106,7 @@ class Sps:
         Every transmitter in a scene is heard (received power > 0), so a resource nobody else uses
         senses exactly zero energy. While a row has at least as many such free resources as there are
         candidates, its candidate set is a random subset of the free ones, and a uniform pick from it
-        is a uniform pick among all free resources: drawn by rejection, without measuring energies.
+        is a uniform pick among all free resources: drawn directly, without measuring energies.
         """
         n_res = self.n_resources
         n_cand = max(1, math.ceil(self.cfg.candidate_fraction * n_res))
@@ -113,24 +114,25 @@ class Sps:
         occupancy = np.bincount(
             (self._row_offset + self.resource)[on], minlength=self.resource.shape[0] * n_res
         ).reshape(-1, n_res)  # (E, K) transmitters per resource
-        own = self.resource[env, tx]
-        only_me = (own >= 0) & (occupancy[env, np.maximum(own, 0)] == 1)
-        n_free = (occupancy == 0).sum(axis=1)[env] + only_me
+        own = np.maximum(self.resource[env, tx], 0)
+        alone = on[env, tx] & (occupancy[env, own] == 1)  # the chooser's own resource, held by it alone
+        n_free = (occupancy == 0).sum(axis=1)[env] + alone
         choice = np.full(env.size, -1, dtype=np.int64)
-        pending = np.flatnonzero(n_free >= n_cand)
-        for _ in range(4):  # a few cheap tries settle most rows on a lightly loaded channel
-            if pending.size == 0:
-                break
-            c = rng.integers(0, n_res, size=pending.size)
-            ok = occupancy[env[pending], c] - (c == own[pending]) == 0
-            choice[pending[ok]] = c[ok]
-            pending = pending[~ok]
-        if pending.size:  # the rest: argmax of uniforms over the free set is a uniform free resource
-            free = occupancy[env[pending]] == 0
-            free[np.arange(pending.size), own[pending]] |= only_me[pending]
-            choice[pending] = np.argmax(free * rng.random(free.shape), axis=1)
-        crowded = np.flatnonzero(choice < 0)
-        if crowded.size:
+        # Two blind tries settle most rows of a lightly loaded channel at O(1) each...
+        todo = np.flatnonzero(n_free >= n_cand)
+        for _ in range(2):
+            c = (rng.random(todo.size) * n_res).astype(np.int64)
+            hit = occupancy[env[todo], c] == ((c == own[todo]) & alone[todo])  # nobody else on c
+            choice[todo[hit]] = c[hit]
+            todo = todo[~hit]
+        if todo.size:  # ...the rest take the nth free resource, n uniform
+            free = occupancy[env[todo]] == 0  # (R', K)
+            free[np.arange(todo.size), own[todo]] |= alone[todo]
+            n_seen = free.cumsum(axis=1)
+            nth = (rng.random(todo.size) * n_seen[:, -1]).astype(np.int64)
+            choice[todo] = np.argmax(n_seen > nth[:, None], axis=1)
+        if n_free.min() < n_cand:
+            crowded = np.flatnonzero(n_free < n_cand)
             energy = sensed_energy_mw(x_m, y_m, self.resource, env[crowded], tx[crowded], n_res, self.cfg)
             choice[crowded] = choose_by_sensing(energy, self.cfg.candidate_fraction, rng)
         return choice

@@ -153,7 +153,7 @@ def channel_report(
     recipe: Recipe,
     steps: int = 600,
     seed: int = 0,
-    n_envs: int = 4,
+    n_envs: int = 16,
     speed_mps: float = 8.0,
     probe_distances_m: tuple[float, ...] = PROBE_DISTANCES_M,
 ) -> ChannelReport:

@@ -53,7 +53,7 @@ def eval_command(
         with step_progress(f"eval {recipe.name}", total_eval_steps(recipe), quiet) as advance:
             result = evaluate(recipe, runs_dir, controller, recipe_text=text, parent=parent, progress=advance)
     if not quiet:
-        console.print(metrics_table(result.id, read_metrics(result)))
+        console.print(metrics_table(result, read_metrics(result)))
     console.print(f"eval run [bold]{result.id}[/] -> {result.dir}")
 
 

@@ -56,4 +56,4 @@ def show_command(run_id: str = typer.Argument(..., help="run id or unique prefix
     console.print(table)
     metrics = read_metrics(run, required=False)
     if metrics:
-        console.print(metrics_table(run.id, metrics))
+        console.print(metrics_table(run, metrics))

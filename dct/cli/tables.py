@@ -13,6 +13,11 @@ TABLE_METRICS = (
 )
 
 
+def run_label(run: Run) -> str:
+    """Short, still unique label: recipe name plus the id's random suffix."""
+    return f"{run.info.get('recipe', '?')}·{run.id[-6:]}"
+
+
 def read_metrics(run: Run, required: bool = True) -> dict | None:
     """The run's metrics.json (derived from its log), or None when absent and not required."""
     path = run.dir / "metrics.json"
@@ -23,8 +28,8 @@ def read_metrics(run: Run, required: bool = True) -> dict | None:
     return orjson.loads(path.read_bytes())
 
 
-def metrics_table(label: str, metrics: dict):
+def metrics_table(run: Run, metrics: dict):
     n = metrics.get("episodes", 0)
     return compare_table(
-        [(label, metrics)], TABLE_METRICS, title=f"{label}: {n} episode(s), mean ± 95 % CI"
+        [(run_label(run), metrics)], TABLE_METRICS, title=f"{run.id}: {n} episode(s), mean ± 95 % CI"
     )
