@@ -90,3 +90,10 @@ def test_console_script_prints_one_line_error_without_traceback(tmp_path):
     res = subprocess.run([sys.executable, "-m", "dct.cli.main", "show", "nope"], capture_output=True, text=True, env=env)
     assert res.returncode == 2
     assert res.stderr.strip().startswith("error:") and "Traceback" not in res.stderr
+
+
+def test_channel_command_reports_loss_pdr_delay_and_writes_png(tmp_path):
+    png = tmp_path / "ch.png"
+    res = dct("channel", "recipes/paper/dwoc.yaml", "--steps", "60", "--envs", "2", "--out", str(png))
+    assert "1-hop" in res.output and "packet delivery ratio" in res.output and "mean" in res.output
+    assert png.read_bytes()[:4] == b"\x89PNG"

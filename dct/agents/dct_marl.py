@@ -32,6 +32,18 @@ from dct.platoon.observe import Observation
 from dct.recipe import Recipe
 
 CAUSAL_BATCH = 32  # samples of a prior-net step: the pairwise critic sweep costs S x G heads per pair
+# Learner-side reward shaping (defaults until the recipe carries train.reward_scale / train.reward_floor):
+# a diverged platoon earns -1e6 per step, which no critic can regress next to the -0.2 of good driving,
+# and the observation features saturate long before that anyway.
+REWARD_SCALE = 0.1
+REWARD_FLOOR = -100.0  # raw per-step floor, about a 10 m spacing error
+
+
+def shaped_reward(reward: torch.Tensor, done: torch.Tensor, floor: float, scale: float, gamma: float) -> torch.Tensor:
+    """Floor-clipped, scaled reward; a collision also costs the worst clipped return floor / (1 - γ), so that
+    ending the episode is never better than driving on (rewards are all negative)."""
+    crash = done.unsqueeze(-1) * (floor / (1.0 - gamma))
+    return scale * (reward.clamp_min(floor) + crash)
 
 
 # --------------------------------------------------------------------------- causal labels (eq. 22-24)
@@ -94,6 +106,8 @@ class DctMarl:
         self.generator = torch.Generator().manual_seed(seeding.stream_seed(recipe.seed, "policy"))
         self.buffer = ReplayBuffer(self.train.buffer_size, self._buffer_fields(), seeding.rng(recipe.seed, "buffer"))
         self.updates = 0
+        self.reward_scale = float(getattr(self.train, "reward_scale", REWARD_SCALE))
+        self.reward_floor = float(getattr(self.train, "reward_floor", REWARD_FLOOR))
 
     def _build_nets(self) -> None:
         f, cfg, h = self.features, self.cfg, self.cfg.hidden
@@ -188,26 +202,26 @@ class DctMarl:
 
         # line 10: critic, TD loss (eq. 11) with the discounted soft target (eq. 12)
         critic_loss = self.critic_loss(b)
-        stats["critic"] = float(critic_loss)
+        stats["critic"] = critic_loss.item()
         stats["grad_critic"] = self._step(self.opt_critic, critic_loss, self.critic.parameters())
 
         # line 11: actor (eq. 9-10) and the entropy coefficient
         self.critic.requires_grad_(False)
         actor_loss, log_prob = self.actor_loss(b)
         self.critic.requires_grad_(True)
-        stats["actor"] = float(actor_loss)
+        stats["actor"] = actor_loss.item()
         stats["grad_actor"] = self._step(self.opt_actor, actor_loss, self.actor.parameters())
         if self.stochastic:
             alpha_loss = -(self.log_alpha * (log_prob.detach() + self.target_entropy)).mean()
             self._step(self.opt_alpha, alpha_loss, [self.log_alpha], clip=False)
-            stats["alpha_loss"] = float(alpha_loss)
+            stats["alpha_loss"] = alpha_loss.item()
             stats["alpha"] = float(self.log_alpha.exp().mean())
             stats["entropy"] = float(-log_prob.mean())
 
         # line 12: graph reasoning, the prior net on causal labels (eq. 13, 22-24), its own schedule
         if self.uses_prior and self.updates % self.cfg.prior_every_updates == 0:
             prior_loss, accuracy = self.prior_loss(b)
-            stats["prior"] = float(prior_loss)
+            stats["prior"] = prior_loss.item()
             stats["prior_accuracy"] = accuracy
             stats["grad_prior"] = self._step(self.opt_prior, prior_loss, self.prior.parameters())
 
@@ -222,9 +236,12 @@ class DctMarl:
             nxt = self.policy(b, explore=True, prefix="next_")
             q_next = self.critic_target(b["next_critic"], nxt.action).min(dim=0).values
             alpha = self.log_alpha.exp()
-            y = b["reward"] + self.train.gamma * (1.0 - b["done"]).unsqueeze(-1) * (q_next - alpha * nxt.log_prob)
+            y = self.reward(b) + self.train.gamma * (1.0 - b["done"]).unsqueeze(-1) * (q_next - alpha * nxt.log_prob)
         q = self.critic(b["critic"], b["action"])  # (twins, B, A)
         return ((q - y) ** 2).mean(dim=(1, 2)).sum()
+
+    def reward(self, b: dict[str, torch.Tensor]) -> torch.Tensor:
+        return shaped_reward(b["reward"], b["done"], self.reward_floor, self.reward_scale, self.train.gamma)
 
     def actor_loss(self, b: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
         out = self.policy(b, explore=True)

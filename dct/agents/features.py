@@ -15,6 +15,7 @@ SPEED_SCALE_MPS = 10.0
 SPACING_SCALE_M = 5.0
 SPEED_ERR_SCALE_MPS = 2.0
 FEATURE_CLIP = 10.0  # a diverged platoon (50 m errors) must not blow up the nets
+TRUE_STATE_DIM = 4  # the critic's last columns: true local state, seen by centralised critics only
 
 
 @dataclass(frozen=True)
@@ -71,7 +72,7 @@ class FeatureBuilder:
         self.own_dim = 2 + with_delay + 2 * radar + (self.n_agents if agent_id else 0)
         self.nbr_dim = 4 + 2 * with_delay
         k = self.candidates.shape[1]
-        self.critic_dim = (2 + with_delay + 2 * radar) + self.n_agents + k * self.nbr_dim + 4
+        self.critic_dim = (2 + with_delay + 2 * radar) + self.n_agents + k * self.nbr_dim + TRUE_STATE_DIM
 
     @property
     def n_candidates(self) -> int:

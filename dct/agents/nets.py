@@ -60,7 +60,7 @@ def gumbel_select(
     y = (y / tau).masked_fill(~allowed, _MASKED)
     soft = torch.softmax(y, dim=-1)
     hard = F.one_hot(y.argmax(dim=-1), y.shape[-1]).to(y.dtype)
-    picks = hard + soft - soft.detach()
+    picks = hard + (soft - soft.detach())  # exactly the one-hot forward, the soft gradient backward
     return picks * allowed.any(dim=-1, keepdim=True)
 
 

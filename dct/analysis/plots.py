@@ -133,3 +133,33 @@ def reward_curve_png(
     if curves:
         ax.legend(fontsize=8)
     return _save(fig, path)
+
+
+def channel_png(report, path: str | Path, title: str = "V2V channel") -> Path:
+    """PDR versus distance and the delay histogram of a ChannelReport (dct channel)."""
+    fig = _figure(9.0, 3.2)
+    ax = fig.add_subplot(1, 3, 1)
+    ax.plot(report.probe_distance_m, report.probe_pdr, "o-", ms=3, label="leader-probe link")
+    centres = 0.5 * (report.pdr_edges_m[1:] + report.pdr_edges_m[:-1])
+    ok = report.pdr_packets > 0
+    ax.plot(centres[ok], report.pdr[ok], ".", alpha=0.6, label="all pairs (binned)")
+    ax.set_xlabel("distance [m]")
+    ax.set_ylabel("packet delivery ratio")
+    ax.set_ylim(0, 1.02)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    ax = fig.add_subplot(1, 3, 2)
+    widths = np.diff(report.delay_edges_ms)
+    total = max(int(report.delay_counts.sum()), 1)
+    ax.bar(report.delay_edges_ms[:-1], report.delay_counts / total, width=widths, align="edge")
+    ax.set_xlabel("transmission delay [ms]")
+    ax.set_ylabel("share of packets")
+    ax.grid(alpha=0.3)
+    ax = fig.add_subplot(1, 3, 3)
+    hops = np.arange(1, len(report.hop_loss) + 1)
+    ax.bar(hops, report.hop_loss * 100)
+    ax.set_xlabel("platoon link (hops)")
+    ax.set_ylabel("loss [%]")
+    ax.grid(axis="y", alpha=0.3)
+    fig.suptitle(title, fontsize=10)
+    return _save(fig, path)
