@@ -23,6 +23,15 @@ from dct.env import EpisodeSpec, VecPlatoonEnv
 from tests.helpers import constant_leader, make_recipe
 
 
+@pytest.fixture(autouse=True)
+def _one_thread():
+    # small nets: intra-op threads only add contention (orders of magnitude on a loaded 2-core box)
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
 def _recipe(**sections):
     sections.setdefault("algo", {"name": "dct-marl"})
     return make_recipe(**sections)
@@ -159,12 +168,13 @@ def test_prior_net_learns_a_separable_toy_labelling():
     assert (pred & labels).sum() / labels.sum() > 0.9  # the minority class is learnt too
 
 
-def test_collision_costs_the_worst_clipped_return():
-    r = torch.tensor([[-1.0, -500.0]])
-    out = shaped_reward(r, torch.tensor([0.0]), -100.0, 0.1, 0.99)
-    torch.testing.assert_close(out, torch.tensor([[-0.1, -10.0]]))
-    crash = shaped_reward(r, torch.tensor([1.0]), -100.0, 0.1, 0.99)
-    assert torch.all(crash < -1000.0)
+def test_shaped_reward_keeps_small_rewards_compresses_large_ones_and_makes_crashing_costly():
+    r = torch.tensor([[-0.01, -1e6]])
+    out = shaped_reward(r, torch.tensor([0.0]), 1.0, -1e4, 0.99)
+    assert abs(out[0, 0] + 0.01) < 1e-4  # the paper's reward where driving is good
+    assert -20.0 < out[0, 1] < -10.0  # a diverged platoon still has a slope, but a bounded one
+    crash = shaped_reward(r, torch.tensor([1.0]), 1.0, -1e4, 0.99)
+    assert torch.all(crash - out < -500.0)  # a collision is worse than many steps of large errors
 
 
 def test_prior_step_trains_on_causal_labels():
@@ -235,7 +245,7 @@ def test_sac_improves_the_return_of_a_one_vehicle_toy_task():
     env = VecPlatoonEnv(recipe, n_envs=n_envs)
     spec = [EpisodeSpec(constant_leader(8.0), 0)] * n_envs
     obs = env.reset(spec)
-    for step in range(400):  # 3,200 env steps
+    for step in range(600):  # 4,800 env steps
         u, adj, extras = learner.random_act(obs) if step < 30 else learner.act(obs, explore=True)
         res = env.step(u, adj, next_specs=spec)
         learner.store(extras, u, res.reward, res.final_obs, res.terminated)
@@ -243,8 +253,7 @@ def test_sac_improves_the_return_of_a_one_vehicle_toy_task():
         if step >= 30:
             learner.update()
     after = _toy_return(learner, recipe)
-    assert after > 0.5 * before  # rewards are negative: the cost at least halves
-    assert after > before + 20.0
+    assert after > 0.3 * before  # rewards are negative: the cost falls by more than two thirds
 
 
 # --------------------------------------------------------------------------- checkpoints

@@ -32,18 +32,22 @@ from dct.platoon.observe import Observation
 from dct.recipe import Recipe
 
 CAUSAL_BATCH = 32  # samples of a prior-net step: the pairwise critic sweep costs S x G heads per pair
-# Learner-side reward shaping (defaults until the recipe carries train.reward_scale / train.reward_floor):
-# a diverged platoon earns -1e6 per step, which no critic can regress next to the -0.2 of good driving,
-# and the observation features saturate long before that anyway.
-REWARD_SCALE = 0.1
-REWARD_FLOOR = -100.0  # raw per-step floor, about a 10 m spacing error
+# Learner-side reward shaping (defaults until the recipe carries train.reward_knee / train.crash_reward):
+# a diverged platoon earns -1e6 per step, which no critic can regress next to the -0.2 of good driving.
+# Compressing logarithmically above the knee keeps the paper's reward where driving is good and a
+# slope everywhere else (a hard clip leaves a flat plateau that a lost platoon never climbs out of).
+REWARD_KNEE = 1.0
+CRASH_REWARD = -1.0e4  # raw per-step reward a collision is worth for the rest of the (discounted) episode
 
 
-def shaped_reward(reward: torch.Tensor, done: torch.Tensor, floor: float, scale: float, gamma: float) -> torch.Tensor:
-    """Floor-clipped, scaled reward; a collision also costs the worst clipped return floor / (1 - γ), so that
-    ending the episode is never better than driving on (rewards are all negative)."""
-    crash = done.unsqueeze(-1) * (floor / (1.0 - gamma))
-    return scale * (reward.clamp_min(floor) + crash)
+def shaped_reward(reward: torch.Tensor, done: torch.Tensor, knee: float, crash: float, gamma: float) -> torch.Tensor:
+    """-knee·log(1 + |r|/knee) per step; a collision also costs the compressed `crash` reward over the whole
+    discounted future, so that ending the episode is never better than driving on (rewards are negative)."""
+
+    def squash(r):
+        return -knee * torch.log1p(torch.as_tensor(r).clamp_max(0.0).neg() / knee)
+
+    return squash(reward) + done.unsqueeze(-1) * (squash(crash) / (1.0 - gamma))
 
 
 # --------------------------------------------------------------------------- causal labels (eq. 22-24)
@@ -106,8 +110,8 @@ class DctMarl:
         self.generator = torch.Generator().manual_seed(seeding.stream_seed(recipe.seed, "policy"))
         self.buffer = ReplayBuffer(self.train.buffer_size, self._buffer_fields(), seeding.rng(recipe.seed, "buffer"))
         self.updates = 0
-        self.reward_scale = float(getattr(self.train, "reward_scale", REWARD_SCALE))
-        self.reward_floor = float(getattr(self.train, "reward_floor", REWARD_FLOOR))
+        self.reward_knee = float(getattr(self.train, "reward_knee", REWARD_KNEE))
+        self.crash_reward = float(getattr(self.train, "crash_reward", CRASH_REWARD))
 
     def _build_nets(self) -> None:
         f, cfg, h = self.features, self.cfg, self.cfg.hidden
@@ -215,8 +219,8 @@ class DctMarl:
             alpha_loss = -(self.log_alpha * (log_prob.detach() + self.target_entropy)).mean()
             self._step(self.opt_alpha, alpha_loss, [self.log_alpha], clip=False)
             stats["alpha_loss"] = alpha_loss.item()
-            stats["alpha"] = float(self.log_alpha.exp().mean())
-            stats["entropy"] = float(-log_prob.mean())
+            stats["alpha"] = self.log_alpha.detach().exp().mean().item()
+            stats["entropy"] = -log_prob.detach().mean().item()
 
         # line 12: graph reasoning, the prior net on causal labels (eq. 13, 22-24), its own schedule
         if self.uses_prior and self.updates % self.cfg.prior_every_updates == 0:
@@ -241,7 +245,7 @@ class DctMarl:
         return ((q - y) ** 2).mean(dim=(1, 2)).sum()
 
     def reward(self, b: dict[str, torch.Tensor]) -> torch.Tensor:
-        return shaped_reward(b["reward"], b["done"], self.reward_floor, self.reward_scale, self.train.gamma)
+        return shaped_reward(b["reward"], b["done"], self.reward_knee, self.crash_reward, self.train.gamma)
 
     def actor_loss(self, b: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
         out = self.policy(b, explore=True)

@@ -1,0 +1,117 @@
+"""`dct sweep` (a grid of runs, local processes or Ray, resumable) and `dct report` (Markdown + PNG)."""
+
+from __future__ import annotations
+
+import shlex
+import sys
+from pathlib import Path
+
+import typer
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+from dct.cli.common import Overrides, RunsDir, console, err_console, runs_dir_default, user_errors
+from dct.errors import RecipeError
+
+
+class RichSweepDisplay:
+    """One progress line per running cell plus a total line, in one rich display on stderr."""
+
+    def __init__(self, progress: Progress, total_cells: int, done_cells: int):
+        self.progress = progress
+        self.total = progress.add_task("[bold]cells done", total=total_cells, completed=done_cells, info="")
+        self.tasks: dict[str, int] = {}
+
+    def job_started(self, job_id: str, label: str, total: int) -> None:
+        self.tasks[job_id] = self.progress.add_task(label, total=max(total, 1), info="")
+
+    def job_advanced(self, job_id: str, n: int, info: str | None) -> None:
+        if job_id in self.tasks:
+            fields = {"info": info} if info is not None else {}
+            self.progress.update(self.tasks[job_id], advance=n, **fields)
+
+    def job_finished(self, job_id: str, status: str) -> None:
+        task = self.tasks.pop(job_id, None)
+        if task is not None:
+            self.progress.remove_task(task)
+        style = {"done": "green", "failed": "red"}.get(status, "yellow")
+        self.progress.console.print(f"[{style}]{status:>11}[/] {job_id}", highlight=False)
+        if job_id.startswith("eval:") and status == "done":
+            self.progress.advance(self.total)
+
+
+def _progress() -> Progress:
+    return Progress(
+        TextColumn("{task.description}"), BarColumn(bar_width=24), MofNCompleteColumn(), TimeElapsedColumn(),
+        TextColumn("{task.fields[info]}"), console=err_console, refresh_per_second=4,
+    )
+
+
+def sweep_command(
+    sweep_file: Path | None = typer.Argument(None, help="sweep file (recipes/sweeps/*.yaml)"),
+    resume: str | None = typer.Option(None, "--resume", help="continue this sweep (id or unique prefix)"),
+    jobs: int | None = typer.Option(None, "--jobs", "-j", min=1, help="cells at once (default: cores / Ray CPUs)"),
+    ray: str | None = typer.Option(
+        None, "--ray", help="run cells as Ray tasks: 'auto', a cluster address, or 'local' to start one here"
+    ),
+    overrides: Overrides = None,
+    trained_from: str | None = typer.Option(
+        None, "--trained-from", help="reuse this sweep's finished training runs where the recipe is the same"
+    ),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress display"),
+    runs_dir: RunsDir = None,
+) -> None:
+    """Run every cell of a sweep (methods x seeds x conditions); each cell is an ordinary run tagged
+    with the sweep id. --set overrides apply to every cell. Ctrl-C / SIGTERM stops the running cells
+    (their logs finished, status interrupted); `dct sweep --resume ID` runs what is left.
+    """
+    from dct.sweep import create_sweep, open_sweep, run_sweep
+
+    root = runs_dir or runs_dir_default()
+    command = "dct " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:] else None
+    with user_errors():
+        if (sweep_file is None) == (resume is None):
+            raise RecipeError("give either a SWEEP file or --resume ID")
+        if resume is not None:
+            if overrides or trained_from:
+                raise RecipeError("--set and --trained-from are fixed when a sweep is created, not on --resume")
+            state = open_sweep(root, resume)
+        else:
+            state = create_sweep(sweep_file, root, overrides, trained_from)
+        counts = state.counts()
+        console.print(
+            f"sweep [bold]{state.id}[/]: {len(state.cells)} cell(s), {counts.get('done', 0)} done "
+            f"-> {state.dir}"
+        )
+        if quiet:
+            state = run_sweep(state, root, jobs=jobs, ray_address=ray, command=command)
+        else:
+            with _progress() as progress:
+                display = RichSweepDisplay(progress, len(state.cells), counts.get("done", 0))
+                state = run_sweep(state, root, jobs=jobs, ray_address=ray, display=display, command=command)
+    counts = state.counts()
+    summary = ", ".join(f"{n} {s}" for s, n in sorted(counts.items()))
+    console.print(f"sweep [bold]{state.id}[/] {state.data['status']}: {summary}")
+    for cell in state.cells:
+        if cell["status"] == "failed":
+            err_console.print(f"[red]failed[/] {cell['key']}: {cell.get('error')}", highlight=False)
+    if state.data["status"] == "done":
+        console.print(f"report with: dct report {state.id} --out docs/results/{state.spec.name}")
+        return
+    console.print(f"continue with: dct sweep --resume {state.id}")
+    raise typer.Exit(130 if state.data["status"] == "interrupted" else 1)
+
+
+def report_command(
+    sweep_ids: list[str] = typer.Argument(..., help="one or more sweep ids or unique prefixes"),
+    out: Path = typer.Option(..., "--out", help="folder for README.md and the PNG figures"),
+    runs_dir: RunsDir = None,
+) -> None:
+    """Markdown + PNG report of sweeps: the paper's Tables II/III, reward curves, traces, comparison
+    figure, communication heatmap, decision time and the robustness grid."""
+    from dct.report import write_report
+
+    root = runs_dir or runs_dir_default()
+    command = "dct " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:] else None
+    with user_errors():
+        path = write_report(sweep_ids, root, out, command=command)
+    console.print(f"report -> {path}")

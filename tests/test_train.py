@@ -1,0 +1,86 @@
+"""`dct train` end to end: a short run, checkpoints in the log, resume, SIGINT, then `dct eval --run`."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import torch
+
+from dct.analysis.episodes import episodes_from_run
+from dct.record.reader import read_run_logs
+from dct.registry import find_run, list_runs
+from dct.train import load_checkpoint
+from tests.test_cli import dct
+
+TINY = [
+    "--set", "train.warmup_steps=64", "--set", "train.batch_size=32", "--set", "sim.envs=2",
+    "--set", "leader.window_steps=50", "--set", "record.checkpoint_every_steps=100",
+    "--set", "eval.profiles=[i80_0400_veh2139]", "--set", "leader.synthetic.count=2",
+]
+
+
+def test_train_checkpoint_resume_and_eval(runs_dir):
+    dct("train", "recipes/quickstart.yaml", *TINY, "--max-steps", "200", "-q")
+    run = find_run(runs_dir, list_runs(runs_dir, kind="train")[0]["id"])
+    assert run.info["status"] == "done" and run.info["env_steps"] == 200
+    log = read_run_logs(run.dir)
+    names = sorted(n for n in log.attachments if n.startswith("checkpoint-"))
+    assert names == ["checkpoint-100.pt", "checkpoint-200.pt"]
+    # a plain state_dict that loads with weights_only=True
+    step, ckpt = load_checkpoint(run)
+    assert step == 200 and ckpt["meta"]["env_steps"] == 200
+    assert any(isinstance(v, torch.Tensor) for v in _leaves(ckpt["learner"]))
+    assert log.messages["/train/episode"] and log.messages["/train/update"]
+    first_episodes = len(episodes_from_run(run.dir, ()))
+
+    # resume: the step count continues in a new log segment that analysis reads with the first
+    dct("train", "--resume", run.id, "--max-steps", "400", "-q")
+    run = find_run(runs_dir, run.id)
+    assert run.info["env_steps"] == 400 and run.info["status"] == "done"
+    assert (run.dir / "log-001.mcap").is_file()
+    assert load_checkpoint(run)[0] == 400
+    assert len(episodes_from_run(run.dir, ())) > first_episodes
+
+    # deterministic evaluation of the trained policy -> a new eval run whose adjacency is the gate's
+    dct("eval", "--run", run.id[:24], "--set", "leader.window_steps=50", "-q")
+    ev = [r for r in list_runs(runs_dir, kind="eval") if r["parent"] == run.id]
+    assert len(ev) == 1
+    metrics = json.loads((runs_dir / ev[0]["id"] / "metrics.json").read_text())
+    assert metrics["episodes"] == 1
+    dct("heatmap", ev[0]["id"])
+
+
+def _leaves(d):
+    for v in d.values():
+        if isinstance(v, dict):
+            yield from _leaves(v)
+        else:
+            yield v
+
+
+def test_sigint_leaves_readable_log_last_checkpoint_and_interrupted_status(tmp_path):
+    runs_dir = tmp_path / "runs"
+    env = {**os.environ, "DCT_RUNS_DIR": str(runs_dir)}
+    cmd = [sys.executable, "-m", "dct.cli.main", "train", "recipes/quickstart.yaml", *TINY, "-q"]
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while time.time() < deadline:  # wait until it is really training (log being written)
+        partials = list(runs_dir.glob("*/log.mcap.partial"))
+        if partials and partials[0].stat().st_size > 0:
+            break
+        time.sleep(0.2)
+    time.sleep(2.0)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    run = find_run(runs_dir, list_runs(runs_dir)[0]["id"])
+    assert run.info["status"] == "interrupted"
+    assert (run.dir / "log.mcap").is_file()
+    log = read_run_logs(run.dir)
+    assert log.complete and log.messages["/platoon/state"]
+    step, _ = load_checkpoint(run)
+    assert step == run.info["env_steps"] > 0
+    assert f"dct train --resume {run.id}" in out
