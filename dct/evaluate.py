@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+import socket
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -82,6 +85,48 @@ def episode_summary(trace: EpisodeTrace, recipe: Recipe, env_steps: int = 0) -> 
     }
 
 
+class DecisionTimer:
+    """Wraps a controller and records the wall time of every act() (the decision latency)."""
+
+    def __init__(self, inner):
+        self.inner = inner
+        self.act_ns: list[int] = []
+        self.envs: list[int] = []
+        self._n_envs = 1
+
+    def reset(self, n_envs: int, n_vehicles: int, env_mask=None) -> None:
+        self._n_envs = n_envs
+        self.inner.reset(n_envs, n_vehicles, env_mask)
+
+    def act(self, obs):
+        t0 = time.perf_counter_ns()
+        out = self.inner.act(obs)
+        self.act_ns.append(time.perf_counter_ns() - t0)
+        self.envs.append(self._n_envs)
+        return out
+
+    def summary(self, wall_s: float, platoon_steps: int, parallel_jobs: int) -> dict:
+        """act() per call (E platoons batched), per platoon-step, and the whole eval per platoon-step."""
+        import numpy as np
+
+        ms = np.asarray(self.act_ns, dtype=np.float64) / 1e6
+        per_platoon = ms / np.maximum(np.asarray(self.envs, dtype=np.float64), 1.0)
+        return {
+            "act_calls": int(ms.size),
+            "act_mean_ms": float(ms.mean()) if ms.size else None,
+            "act_p50_ms": float(np.median(ms)) if ms.size else None,
+            "act_p95_ms": float(np.percentile(ms, 95)) if ms.size else None,
+            "act_per_platoon_step_ms": float(per_platoon.mean()) if ms.size else None,
+            "mean_envs_per_call": float(np.mean(self.envs)) if self.envs else None,
+            "eval_wall_s": wall_s,
+            "platoon_steps": platoon_steps,
+            "eval_per_platoon_step_ms": 1e3 * wall_s / platoon_steps if platoon_steps else None,
+            "parallel_jobs": parallel_jobs,
+            "host": socket.gethostname(),
+            "cpu_count": os.cpu_count(),
+        }
+
+
 def eval_specs(recipe: Recipe) -> dict[int, list[EpisodeSpec]]:
     """seed -> one EpisodeSpec per eval profile (every profile x seed pair is one episode)."""
     profiles = [resolve_profile(ref, recipe.leader, recipe.platoon.dt_s) for ref in recipe.eval.profiles]
@@ -142,16 +187,17 @@ def total_eval_steps(recipe: Recipe) -> int:
 def write_metrics(run: Run, recipe: Recipe) -> dict:
     """Derive metrics.json from the run's log (the log is the source of truth)."""
     traces, _ = load_traces(run, topics=())
-    metrics = run_metrics(traces, recipe.platoon.dt_s, recipe.eval.comfort_norm_mps2)
+    metrics = run_metrics(traces, recipe.platoon.dt_s, recipe.eval.comfort_norm_mps2)  # = traces_metrics
     (run.dir / "metrics.json").write_bytes(orjson.dumps(metrics, option=orjson.OPT_INDENT_2))
     return metrics
 
 
 def evaluate(
     recipe: Recipe, runs_dir: Path, controller, *, recipe_text: str | None = None, parent: str | None = None,
-    progress: ProgressFn | None = None, tags: dict | None = None, log: bool = True,
+    progress: ProgressFn | None = None, tags: dict | None = None, log: bool = True, parallel_jobs: int = 1,
 ) -> Run:
-    """A new eval run: every episode logged to runs/<id>/log.mcap, then metrics.json derived from it."""
+    """A new eval run: every episode logged to runs/<id>/log.mcap, then metrics.json derived from it and
+    timing.json with the controller's decision latency."""
     resolved = recipe_to_yaml(recipe)
     run = create_run(
         runs_dir, recipe.name, recipe.seed, "eval", recipe_text or resolved, resolved, parent=parent, tags=tags
@@ -159,8 +205,10 @@ def evaluate(
     meta = {k: str(v) for k, v in run.info.items()}
     recorder = McapRecorder(run.log_path, meta, {"recipe.yaml": resolved.encode()}) if log else NullRecorder()
     status = "failed"
+    timer = DecisionTimer(controller)
+    t0 = time.perf_counter()
     try:
-        run_episodes(recipe, controller, recorder, progress)
+        run_episodes(recipe, timer, recorder, progress)
         status = "done"
     except KeyboardInterrupt:
         status = "interrupted"
@@ -168,6 +216,8 @@ def evaluate(
     finally:
         recorder.close()
         run.finish(status)
+    timing = timer.summary(time.perf_counter() - t0, total_eval_steps(recipe), parallel_jobs)
+    (run.dir / "timing.json").write_bytes(orjson.dumps(timing, option=orjson.OPT_INDENT_2))
     if log:
         write_metrics(run, recipe)
     return run

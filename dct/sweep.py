@@ -458,48 +458,6 @@ def reconcile(state: SweepState, runs_dir: str | Path) -> None:
 
 
 # --------------------------------------------------------------------------- the worker side
-class DecisionTimer:
-    """Wraps a controller and records the wall time of every act() (the decision latency)."""
-
-    def __init__(self, inner):
-        self.inner = inner
-        self.act_ns: list[int] = []
-        self.envs: list[int] = []
-        self._n_envs = 1
-
-    def reset(self, n_envs: int, n_vehicles: int, env_mask=None) -> None:
-        self._n_envs = n_envs
-        self.inner.reset(n_envs, n_vehicles, env_mask)
-
-    def act(self, obs):
-        t0 = time.perf_counter_ns()
-        out = self.inner.act(obs)
-        self.act_ns.append(time.perf_counter_ns() - t0)
-        self.envs.append(self._n_envs)
-        return out
-
-    def summary(self, wall_s: float, platoon_steps: int, parallel_jobs: int) -> dict:
-        """act() per call (E platoons batched), per platoon-step, and the whole eval per platoon-step."""
-        import numpy as np
-
-        ms = np.asarray(self.act_ns, dtype=np.float64) / 1e6
-        per_platoon = ms / np.maximum(np.asarray(self.envs, dtype=np.float64), 1.0)
-        return {
-            "act_calls": int(ms.size),
-            "act_mean_ms": float(ms.mean()) if ms.size else None,
-            "act_p50_ms": float(np.median(ms)) if ms.size else None,
-            "act_p95_ms": float(np.percentile(ms, 95)) if ms.size else None,
-            "act_per_platoon_step_ms": float(per_platoon.mean()) if ms.size else None,
-            "mean_envs_per_call": float(np.mean(self.envs)) if self.envs else None,
-            "eval_wall_s": wall_s,
-            "platoon_steps": platoon_steps,
-            "eval_per_platoon_step_ms": 1e3 * wall_s / platoon_steps if platoon_steps else None,
-            "parallel_jobs": parallel_jobs,
-            "host": socket.gethostname(),
-            "cpu_count": os.cpu_count(),
-        }
-
-
 class _Reporter:
     """The progress callback handed to train/evaluate in a child: batches advances into queue events."""
 
@@ -572,6 +530,8 @@ def run_job(job: dict, events) -> str:
         log_dir.mkdir(parents=True, exist_ok=True)
         name = re.sub(r"[^A-Za-z0-9._=,-]", "_", job["id"])[:150]
         (log_dir / f"{name}.txt").write_text(traceback.format_exc())
+    if job.get("parent_pid") and os.getppid() != job["parent_pid"] and hasattr(events, "cancel_join_thread"):
+        events.cancel_join_thread()  # nobody reads the queue any more: do not wait on it at exit
     events.put(("end", job["id"], end))
     return end["status"]
 
@@ -622,19 +582,14 @@ def _eval_job(job: dict, events) -> dict:
         from dct.controllers.base import make_controller
 
         controller = make_controller(recipe)
-    timer = DecisionTimer(controller)
     reporter = _Reporter(events, job["id"])
     total = total_eval_steps(recipe)
     events.put(("start", job["id"], total, "eval"))
-    t0 = time.perf_counter()
     run = evaluate(
-        recipe, job["runs_dir"], timer, recipe_text=job["recipe_text"], parent=parent, progress=reporter,
-        tags=job["tags"],
+        recipe, job["runs_dir"], controller, recipe_text=job["recipe_text"], parent=parent, progress=reporter,
+        tags=job["tags"], parallel_jobs=job.get("parallel_jobs", 1),
     )
-    wall_s = time.perf_counter() - t0
     reporter.flush()
-    timing = timer.summary(wall_s, total, job.get("parallel_jobs", 1))
-    (run.dir / "timing.json").write_text(json.dumps(timing, indent=1) + "\n")
     return {"status": "done", "run": run.id}
 
 
@@ -723,10 +678,13 @@ class _RayBackend:
         self.ray = ray
         self.started = False
         if not ray.is_initialized():
-            if address == "local":
-                ray.init(num_cpus=n_cpus, include_dashboard=False, log_to_driver=False)
-            else:
-                ray.init(address=address, log_to_driver=False)
+            try:
+                if address == "local":
+                    ray.init(num_cpus=n_cpus, include_dashboard=False, log_to_driver=False)
+                else:
+                    ray.init(address=address, log_to_driver=False)
+            except (ConnectionError, RuntimeError, ValueError) as exc:
+                raise DctError(f"--ray {address}: cannot start or reach Ray: {_error_text(exc)}") from None
             self.started = True
         self.events = Queue(actor_options={"num_cpus": 0})
         self.remote = ray.remote(num_cpus=1, max_calls=1, max_retries=0)(run_job)

@@ -120,7 +120,7 @@ class UpdateLog:
 # --------------------------------------------------------------------------- the loop
 def train(
     recipe: Recipe, runs_dir, *, recipe_text: str | None = None, resume: Run | None = None,
-    progress: ProgressFn | None = None, max_steps: int | None = None,
+    progress: ProgressFn | None = None, max_steps: int | None = None, tags: dict | None = None,
 ) -> Run:
     """Train the recipe's learner; returns the run (status done, or interrupted on SIGINT/SIGTERM)."""
     from dct.agents.learner import make_learner
@@ -130,7 +130,9 @@ def train(
     resolved = recipe_to_yaml(recipe)
     env_steps, log_ns, segment, ckpt = 0, 0, 0, None
     if resume is None:
-        run = create_run(runs_dir, recipe.name, recipe.seed, "train", recipe_text or resolved, resolved)
+        run = create_run(
+            runs_dir, recipe.name, recipe.seed, "train", recipe_text or resolved, resolved, tags=tags
+        )
         log_path = run.log_path
     else:
         run = resume

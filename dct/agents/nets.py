@@ -201,8 +201,9 @@ class AttentionCritic(nn.Module):
     """Twin MAAC-style centralised critics, Q_i(s, u) for every agent i at once.
 
     One encoder layer gives agent k's state encoding s_k = ReLU(W o_k) and its (o, a) encoding
-    e_k = ReLU(W o_k + w_a u_k); s_i queries the others' e_k (multi-head attention, agent i excluded);
-    the head maps [s_i, attended values, u_i] -> hidden -> Q_i: three FC layers on the path.
+    e_k = ReLU(W o_k + w_a u_k). Agent i's s_i queries the others' e_k (multi-head attention, i
+    excluded); the head maps [e_i, attended values] -> hidden -> Q_i. Three FC layers from (o_i, u_i)
+    to Q_i, with the action at the input so that Q can bend in u differently in every state.
     """
 
     def __init__(self, obs_dim: int, hidden: int, action_scale: float, heads: int = 4, twins: int = 2):
@@ -217,33 +218,36 @@ class AttentionCritic(nn.Module):
         self.query = GroupLinear(g, hidden, attend, bias=False)
         self.key = GroupLinear(g, hidden, attend, bias=False)
         self.value = GroupLinear(g, hidden, attend)
-        self.head_s = GroupLinear(g, hidden, hidden)
+        self.head_e = GroupLinear(g, hidden, hidden)
         self.head_x = GroupLinear(g, attend, hidden, bias=False)
-        self.head_a = nn.Parameter(torch.empty(g, hidden).uniform_(-1.0, 1.0))
         self.out = GroupLinear(g, hidden, 1)
 
     def _split(self, x: torch.Tensor) -> torch.Tensor:
         return x.reshape(*x.shape[:-1], self.heads, x.shape[-1] // self.heads)
 
+    def _attend(self, s: torch.Tensor, e: torch.Tensor) -> torch.Tensor:
+        """s, e (G, B, A, H) -> for every i the attention over the others' values (G, B, A, H/2)."""
+        g, b, a, _ = s.shape
+        if a == 1:  # a single agent has nobody to attend to
+            return s.new_zeros(g, b, a, self.key.weight.shape[-1])
+        q, k = self._split(self.query(s)), self._split(self.key(e))
+        v = self._split(F.leaky_relu(self.value(e)))
+        logits = torch.einsum("gbihd,gbjhd->gbhij", q, k) / math.sqrt(q.shape[-1])
+        logits = logits.masked_fill(torch.eye(a, dtype=torch.bool), float("-inf"))
+        return torch.einsum("gbhij,gbjhd->gbihd", torch.softmax(logits, -1), v).flatten(-2)
+
     def forward(self, obs: torch.Tensor, u_self: torch.Tensor, u_others: torch.Tensor | None = None) -> torch.Tensor:
         """obs (B, A, F), u_self (B, A) the action in agent i's own Q_i, u_others (B, A) the actions agent
         i's attention sees of the others (default u_self) -> Q (twins, B, A)."""
-        u_others = u_self if u_others is None else u_others
-        u_self, u_others = u_self / self.action_scale, u_others / self.action_scale
         pre = self.enc(obs.unsqueeze(0))  # (G, B, A, H)
-        s = F.relu(pre)
-        g, b, a, h = s.shape
-        if a > 1:
-            e = F.relu(pre + u_others.unsqueeze(-1).unsqueeze(0) * self.enc_act[:, None, None])
-            q, k = self._split(self.query(s)), self._split(self.key(e))
-            v = self._split(F.leaky_relu(self.value(e)))
-            logits = torch.einsum("gbihd,gbjhd->gbhij", q, k) / math.sqrt(q.shape[-1])
-            logits = logits.masked_fill(torch.eye(a, dtype=torch.bool), float("-inf"))
-            att = torch.einsum("gbhij,gbjhd->gbihd", torch.softmax(logits, -1), v).flatten(-2)
-        else:  # a single agent has nobody to attend to
-            att = s.new_zeros(g, b, a, self.key.weight.shape[-1])
-        hid = self.head_s(s) + self.head_x(att) + u_self.unsqueeze(-1).unsqueeze(0) * self.head_a[:, None, None]
-        return self.out(F.relu(hid)).squeeze(-1)
+        w_a = self.enc_act[:, None, None]
+        e_self = F.relu(pre + (u_self / self.action_scale).unsqueeze(-1).unsqueeze(0) * w_a)
+        if u_others is None:
+            e_others = e_self
+        else:
+            e_others = F.relu(pre + (u_others / self.action_scale).unsqueeze(-1).unsqueeze(0) * w_a)
+        att = self._attend(F.relu(pre), e_others)
+        return self.out(F.relu(self.head_e(e_self) + self.head_x(att))).squeeze(-1)
 
     @torch.no_grad()
     def pairwise(
@@ -252,8 +256,8 @@ class AttentionCritic(nn.Module):
         """Q_i with u_i on a grid and u_j = sample s, everyone else at u_base, for every pair (i, j).
 
         obs (B, A, F), u_base (B, A), u_samples (S, B, A), grid (G,) -> (S, B, A_i, A_j, G) of one twin.
-        (The j == i entries are meaningless.) u_i enters Q_i only through the head, u_j only through j's
-        (o, a) encoding, so the pairs cost one head evaluation each, not a full critic pass.
+        (The j == i entries are meaningless.) u_i enters Q_i only through e_i, u_j only through j's key
+        and value, so the sweep costs one head layer per (pair, sample, grid point), not a critic pass.
         """
         t, c = twin, self.action_scale
         u_base, u_samples, grid = u_base / c, u_samples / c, grid / c
@@ -262,6 +266,7 @@ class AttentionCritic(nn.Module):
         w_a = self.enc_act[t]
         e_base = F.relu(pre + u_base.unsqueeze(-1) * w_a)  # (B, A, H)
         e_samp = F.relu(pre.unsqueeze(0) + u_samples.unsqueeze(-1) * w_a)  # (S, B, A, H)
+        e_grid = F.relu(pre.unsqueeze(-2) + grid[:, None] * w_a)  # (B, A, G, H)
         a = obs.shape[1]
         q = self._split(self.query(s.unsqueeze(0), t)[0])  # (B, A, h, d)
         k_b = self._split(self.key(e_base.unsqueeze(0), t)[0])
@@ -280,10 +285,11 @@ class AttentionCritic(nn.Module):
             eye[:, :, None, None], v_s.unsqueeze(2), v_b.unsqueeze(0).unsqueeze(2)
         )  # (S, B, A_j, A_k, h, d)
         att = torch.einsum("sbhijk,sbjkhd->sbijhd", weights, values).flatten(-2)  # (S, B, A_i, A_j, d_att)
-        hid = self.head_s(s.unsqueeze(0), t)[0].unsqueeze(-2) + self.head_x(att.unsqueeze(0), t)[0]
+        from_x = self.head_x(att.unsqueeze(0), t)[0]  # (S, B, A_i, A_j, H)
+        from_e = self.head_e(e_grid.unsqueeze(0), t)[0]  # (B, A_i, G, H)
         # one grid point at a time keeps the working set small (this sweep is memory-bound)
         w_out, b_out = self.out.weight[t][:, 0], self.out.bias[t][0]
-        q = [F.relu(hid + g * self.head_a[t]) @ w_out + b_out for g in grid]
+        q = [F.relu(from_x + from_e[:, :, k].unsqueeze(-2)) @ w_out + b_out for k in range(grid.shape[0])]
         return torch.stack(q, dim=-1)  # (S, B, A_i, A_j, G)
 
 

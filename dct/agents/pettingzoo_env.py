@@ -43,11 +43,11 @@ class PlatoonParallelEnv(ParallelEnv):
         self._rng = np.random.default_rng(recipe.seed)
         self._env: VecPlatoonEnv | None = None
 
-    @functools.lru_cache(maxsize=None)  # noqa: B019 - one space object per agent, as the API requires
+    @functools.cache  # noqa: B019 - one space object per agent, as the API requires
     def observation_space(self, agent: str) -> Box:
         return self._obs_space
 
-    @functools.lru_cache(maxsize=None)  # noqa: B019
+    @functools.cache  # noqa: B019
     def action_space(self, agent: str) -> Box:
         return self._act_space
 

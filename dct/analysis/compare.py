@@ -21,7 +21,7 @@ def _spec(x: float) -> str:
     return ".2e"
 
 
-def _cell(mean: float | None, ci: float | None) -> str:
+def format_cell(mean: float | None, ci: float | None) -> str:
     if mean is None:
         return "—"
     spec = _spec(mean)  # the CI in the mean's format, so round-off noise reads 0.000
@@ -91,7 +91,7 @@ def compare_table(
         for k, row in enumerate(block["rows"]):
             cells = []
             for i, (mean, ci) in enumerate(zip(row["mean"], row["ci95"], strict=True)):
-                cells.append(Text(_cell(mean, ci), style="bold" if k in block["best"][i] else ""))
+                cells.append(Text(format_cell(mean, ci), style="bold" if k in block["best"][i] else ""))
             head = f"{block['label']}{unit} {arrow}" if k == 0 else ""
             table.add_row(Text(head), Text(row["run"]), *cells)  # Text: no markup in labels or units
     return table

@@ -8,23 +8,10 @@ import typer
 
 from dct.analysis.compare import compare_table
 from dct.analysis.heatmap import communication_frequency, heatmap_png, render_terminal
-from dct.analysis.metrics import run_metrics
 from dct.analysis.plots import metric_bars_png, traces_png
 from dct.cli.common import RunsDir, console, err_console, runs_dir_default, user_errors
-from dct.cli.tables import run_label
-from dct.loaders import load_traces
+from dct.loaders import load_traces, run_label, traces_metrics
 from dct.registry import find_run
-
-
-def _dt_s(run) -> float | None:
-    """The run's control step from its resolved recipe (None: infer from the log)."""
-    from dct.errors import DctError
-    from dct.recipe import load_recipe
-
-    try:
-        return load_recipe(run.dir / "resolved.yaml").platoon.dt_s
-    except DctError:
-        return None
 
 
 def heatmap_command(
@@ -61,7 +48,7 @@ def compare_command(
             traces, note = load_traces(run, topics=())
             if note:
                 err_console.print(f"[yellow]{run.id}: {note}[/]")
-            loaded.append((run, traces, run_metrics(traces, dt_s=_dt_s(run))))
+            loaded.append((run, traces, traces_metrics(run, traces)))
         table_rows = [(run_label(run), m) for run, _, m in loaded]
         console.print(compare_table(table_rows, tuple(metric or TABLE_METRICS), title="dct compare"))
         if out:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import typer
 
-from dct.cli import analysis_cmd, channel_cmd, eval_cmd, recipe_cmd, runs_cmd, train_cmd
+from dct.cli import analysis_cmd, channel_cmd, eval_cmd, recipe_cmd, runs_cmd, sweep_cmd, train_cmd
 
 app = typer.Typer(
     name="dct",
@@ -20,6 +20,8 @@ app.command("eval")(eval_cmd.eval_command)
 app.command("runs")(runs_cmd.runs_command)
 app.command("show")(runs_cmd.show_command)
 app.command("channel")(channel_cmd.channel_command)
+app.command("sweep")(sweep_cmd.sweep_command)
+app.command("report")(sweep_cmd.report_command)
 app.command("heatmap")(analysis_cmd.heatmap_command)
 app.command("compare")(analysis_cmd.compare_command)
 

@@ -3,14 +3,14 @@
 from __future__ import annotations
 
 import shlex
-import sys
+import shutil
 from pathlib import Path
 
 import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from dct.cli.common import Overrides, RunsDir, console, err_console, runs_dir_default, user_errors
-from dct.errors import RecipeError
+from dct.errors import DctError, RecipeError
 
 
 class RichSweepDisplay:
@@ -37,6 +37,21 @@ class RichSweepDisplay:
         self.progress.console.print(f"[{style}]{status:>11}[/] {job_id}", highlight=False)
         if job_id.startswith("eval:") and status == "done":
             self.progress.advance(self.total)
+
+
+def _command(*parts: tuple[str, object]) -> str:
+    """The command line a user would type for these options (recorded at the top of reports)."""
+    words = ["dct"]
+    for flag, value in parts:
+        for v in value if isinstance(value, list | tuple) else [value]:
+            if v is None or v is False:
+                continue
+            words += [flag] if v is True else ([str(v)] if flag == "" else [flag, str(v)])
+    return " ".join(shlex.quote(w) for w in words)
+
+
+def _runs_dir_part(runs_dir: Path | None) -> tuple[str, object]:
+    return ("--runs-dir", runs_dir if runs_dir is not None and str(runs_dir) != "runs" else None)
 
 
 def _progress() -> Progress:
@@ -67,7 +82,8 @@ def sweep_command(
     from dct.sweep import create_sweep, open_sweep, run_sweep
 
     root = runs_dir or runs_dir_default()
-    command = "dct " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:] else None
+    command = _command(("", "sweep"), ("", sweep_file), ("--resume", resume), ("--jobs", jobs), ("--ray", ray),
+                       ("--set", overrides or []), ("--trained-from", trained_from), _runs_dir_part(runs_dir))
     with user_errors():
         if (sweep_file is None) == (resume is None):
             raise RecipeError("give either a SWEEP file or --resume ID")
@@ -82,12 +98,17 @@ def sweep_command(
             f"sweep [bold]{state.id}[/]: {len(state.cells)} cell(s), {counts.get('done', 0)} done "
             f"-> {state.dir}"
         )
-        if quiet:
-            state = run_sweep(state, root, jobs=jobs, ray_address=ray, command=command)
-        else:
-            with _progress() as progress:
-                display = RichSweepDisplay(progress, len(state.cells), counts.get("done", 0))
-                state = run_sweep(state, root, jobs=jobs, ray_address=ray, display=display, command=command)
+        try:
+            if quiet:
+                state = run_sweep(state, root, jobs=jobs, ray_address=ray, command=command)
+            else:
+                with _progress() as progress:
+                    display = RichSweepDisplay(progress, len(state.cells), counts.get("done", 0))
+                    state = run_sweep(state, root, jobs=jobs, ray_address=ray, display=display, command=command)
+        except DctError:
+            if resume is None and all(c["status"] == "pending" for c in state.cells):
+                shutil.rmtree(state.dir, ignore_errors=True)  # nothing ran: leave no empty sweep behind
+            raise
     counts = state.counts()
     summary = ", ".join(f"{n} {s}" for s, n in sorted(counts.items()))
     console.print(f"sweep [bold]{state.id}[/] {state.data['status']}: {summary}")
@@ -111,7 +132,7 @@ def report_command(
     from dct.report import write_report
 
     root = runs_dir or runs_dir_default()
-    command = "dct " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:] else None
+    command = _command(("", "report"), ("", list(sweep_ids)), ("--out", out), _runs_dir_part(runs_dir))
     with user_errors():
         path = write_report(sweep_ids, root, out, command=command)
     console.print(f"report -> {path}")

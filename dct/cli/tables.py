@@ -6,16 +6,12 @@ import orjson
 
 from dct.analysis.compare import compare_table
 from dct.errors import LogCorrupt
+from dct.loaders import run_label
 from dct.registry import Run
 
 TABLE_METRICS = (
     "string_stability", "comfort", "rms_spacing_error_m", "min_gap_m", "rms_jerk_mps3", "collisions",
 )
-
-
-def run_label(run: Run) -> str:
-    """Short, still unique label: recipe name plus the id's random suffix."""
-    return f"{run.info.get('recipe', '?')}·{run.id[-6:]}"
 
 
 def read_metrics(run: Run, required: bool = True) -> dict | None:

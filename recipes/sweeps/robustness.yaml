@@ -18,6 +18,9 @@ eval_overrides:
   channel.model: abstract
   channel.abstract.loss.kind: bernoulli
   channel.abstract.delay.kind: constant
+  # the paper recipes layer Gilbert-Elliott loss on top of cv2x: the grid's loss is the only loss
+  channel.impair.loss.kind: none
+  channel.impair.delay.kind: none
   # the numpy twin matches SUMO to round-off (DESIGN section 6) and the abstract channel ignores
   # geometry and background traffic, so the 128 evaluations run on the fast backend
   sim.backend: numpy

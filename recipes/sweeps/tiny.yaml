@@ -16,3 +16,4 @@ set:
   channel.model: abstract
   channel.abstract.loss: {kind: bernoulli, p: 0.1}
   channel.abstract.delay: {kind: constant, ms: 100}
+  channel.impair.loss.kind: none

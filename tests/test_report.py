@@ -1,0 +1,239 @@
+"""The sweep report: every section present, numbers equal compare_data of the same runs, 'not run' gaps."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dct.analysis.compare import compare_data
+from dct.analysis.metrics import METRICS, run_metrics
+from dct.controllers.cacc import PathCacc
+from dct.evaluate import DecisionTimer, evaluate, total_eval_steps
+from dct.loaders import load_traces
+from dct.recipe import PathCaccConfig, recipe_from_dict, recipe_to_yaml
+from dct.record.writer import McapRecorder
+from dct.registry import create_run, find_run, list_runs
+from dct.report import ALL_METRICS, build_report, grid_point, reward_band, write_report
+from dct.sweep import create_sweep, open_sweep, run_sweep
+
+REPO = Path(__file__).resolve().parents[1]
+TINY = REPO / "recipes" / "sweeps" / "tiny.yaml"
+SECTIONS = (
+    "## Table II", "## Table III", "## Every method and metric", "## Where DCT-MARL wins and loses",
+    "## Per-CAV comparison figure", "## Reward curves of the learning methods", "## Velocity and acceleration traces",
+    "## DCT-MARL communication heatmap", "## Decision time per step", "## Robustness: packet loss × delay",
+    "## Appendix: every eval run",
+)  # fmt: skip
+LABEL_TO_METRIC = {m.label: name for name, m in METRICS.items()}
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    runs_dir = tmp_path_factory.mktemp("tiny") / "runs"
+    state = run_sweep(create_sweep(TINY, runs_dir), runs_dir, jobs=2)
+    assert state.data["status"] == "done"
+    return runs_dir, state.id
+
+
+def _section(md: str, title: str) -> list[str]:
+    start = md.index(title)
+    end = md.find("\n## ", start + 1)
+    return md[start : end if end > 0 else None].splitlines()
+
+
+def _parse_table(lines: list[str]) -> dict[tuple[str, str], list[tuple[float, float | None] | None]]:
+    """(metric name, row label) -> per-CAV (mean, ci) parsed from the first Markdown table in lines."""
+    start = next(i for i, line in enumerate(lines) if line.startswith("|"))
+    stop = next((i for i in range(start, len(lines)) if not lines[i].startswith("|")), len(lines))
+    rows = lines[start + 2 : stop]
+    out, metric = {}, None
+    for line in rows:
+        cells = [c.strip().replace("**", "") for c in line.strip("|").split(" | ")]
+        if cells[0]:
+            metric = LABEL_TO_METRIC[cells[0].rsplit(" ", 1)[0].split(" [")[0]]
+        values = []
+        for text in cells[2:]:
+            if text in ("", "not run"):
+                values.append(None)
+                continue
+            parts = [p.strip() for p in text.split("±")]
+            values.append((float(parts[0]), float(parts[1]) if len(parts) > 1 else None))
+        out[(metric, cells[1])] = values
+    return out
+
+
+def _close(shown: float, exact: float, text_decimals: int = 3) -> bool:
+    return abs(shown - exact) <= 0.5 * 10.0**-text_decimals + 1e-9
+
+
+def _check_against(table: dict, expected: dict, labels: list[str]) -> int:
+    """Every parsed cell equals compare_data's mean and CI to the printed precision; returns cells checked."""
+    checked = 0
+    for name, block in expected["metrics"].items():
+        for row in block["rows"]:
+            assert row["run"] in labels
+            shown = table[(name, row["run"])]
+            for i, (mean, ci) in enumerate(zip(row["mean"], row["ci95"], strict=True)):
+                if mean is None:
+                    assert shown[i] is None
+                    continue
+                decimals = 1 if abs(mean) >= 100 else 3
+                assert _close(shown[i][0], mean, decimals), (name, row["run"], i)
+                assert (shown[i][1] is None) == (ci is None)
+                if ci is not None:
+                    assert _close(shown[i][1], ci, decimals)
+                checked += 1
+    return checked
+
+
+def _eval_runs(runs_dir: Path, sweep_id: str, algo: str) -> list:
+    rows = [r for r in list_runs(runs_dir) if (r.get("tags") or {}).get("sweep") == sweep_id
+            and r["tags"]["axes"]["algo"] == algo and r["tags"]["role"] == "eval"]  # fmt: skip
+    return [find_run(runs_dir, r["id"]) for r in sorted(rows, key=lambda r: r["id"])]
+
+
+def test_report_of_the_tiny_sweep_has_every_section_and_compare_numbers(tiny, tmp_path):
+    runs_dir, sweep_id = tiny
+    md, data = build_report([sweep_id], runs_dir, tmp_path / "out", command="dct report X --out Y")
+    for title in SECTIONS:
+        assert title in md, title
+    assert md.index("```") < md.index("## Sweeps") and "dct sweep recipes/sweeps/tiny.yaml --jobs 2" not in md
+    assert "dct report X --out Y" in md.split("## Sweeps")[0]
+    # pooled over seeds x episodes: compare_data on run_metrics of every episode of the method's runs
+    pooled = []
+    for algo, label in (("path-cacc", "PATH CACC"), ("dwoc", "DWOC")):
+        runs = _eval_runs(runs_dir, sweep_id, algo)
+        assert len(runs) == 2
+        traces = [t for run in runs for t in load_traces(run, topics=())[0]]
+        pooled.append((label, run_metrics(traces, dt_s=0.1)))
+    table = _parse_table(_section(md, "## Every method and metric"))
+    assert _check_against(table, compare_data(pooled, ALL_METRICS), ["PATH CACC", "DWOC"]) == 2 * 6 * 5
+    assert table[("string_stability", "DCT-MARL")] == [None] * 5  # not run
+    table2 = _parse_table(_section(md, "## Table II"))
+    assert _check_against(table2, compare_data(pooled, ("string_stability", "comfort")), ["PATH CACC", "DWOC"])
+    # per run: exactly what `dct compare` computes for each run
+    per_run = [(f"{r.info['recipe']}·{r.id[-6:]}", run_metrics(load_traces(r, topics=())[0], dt_s=0.1))
+               for algo in ("path-cacc", "dwoc") for r in _eval_runs(runs_dir, sweep_id, algo)]  # fmt: skip
+    appendix = _parse_table(_section(md, "## Appendix"))
+    assert _check_against(appendix, compare_data(per_run, ALL_METRICS), [lab for lab, _ in per_run]) == 4 * 6 * 5
+    # sections without data say so; the tiny cells sit on the robustness grid at 10 % / 100 ms
+    assert "DCT-MARL: not run." in _section(md, "## DCT-MARL communication heatmap")[2]
+    assert "not run." in "\n".join(_section(md, "## Reward curves"))
+    robust = "\n".join(_section(md, "## Robustness"))
+    assert "| 10 % |" in robust and "100 ms" in robust and "**DWOC**" in robust and "**PATH CACC**" in robust
+    assert "D3PG" in robust.split("robustness.png")[1]  # listed as not run
+    s5 = data["rows"]["DWOC"]["metrics"]["string_stability"]["mean"][-1]
+    assert f"{s5:.3g} (0)" in robust
+    for png in ("comparison.png", "traces.png", "robustness.png"):
+        assert (tmp_path / "out" / png).stat().st_size > 1000
+    assert not (tmp_path / "out" / "heatmap.png").exists()
+
+
+def test_missing_cells_read_not_run_and_pool_what_finished(tiny, tmp_path):
+    runs_dir, sweep_id = tiny
+    state = open_sweep(runs_dir, sweep_id)
+    copy_dir = runs_dir / "sweeps" / (sweep_id[:-6] + "ffffff")
+    copy_dir.mkdir()
+    data = json.loads(json.dumps(state.data))
+    data["id"] = copy_dir.name
+    for cell in data["cells"]:
+        if cell["values"]["algo"] == "dwoc" or cell["values"]["seed"] == 1:
+            cell.update(status="failed", error="boom")
+    (copy_dir / "sweep.json").write_text(json.dumps(data))
+    path = write_report([copy_dir.name], runs_dir, tmp_path / "out")
+    md = path.read_text()
+    for title in SECTIONS:
+        assert title in md
+    table = _parse_table(_section(md, "## Every method and metric"))
+    assert table[("comfort", "DWOC")] == [None] * 5
+    shown = table[("comfort", "PATH CACC")]
+    assert all(v is not None and v[1] is None for v in shown)  # one run, one episode: no CI
+    assert "cell algo=dwoc,seed=0: failed (boom)" in md
+
+
+# --------------------------------------------------------------------------- a learning method's sections
+def _fake_training(runs_dir: Path, recipe, tags: dict, offset: float) -> str:
+    """A finished train run whose log holds /train/episode summaries with a rising return."""
+    text = recipe_to_yaml(recipe)
+    run = create_run(runs_dir, recipe.name, recipe.seed, "train", text, text, tags=tags)
+    with McapRecorder(run.log_path, {"id": run.id}, {}) as rec:
+        for k in range(30):
+            msg = {"env": 0, "episode": k, "step": 100, "profile": "p", "seed": 0, "length_steps": 100,
+                   "terminated": False, "returns": [offset - 100 + 3 * k] * 5, "collisions": 0,
+                   "env_steps": 100 * (k + 1)}  # fmt: skip
+            rec.write("/train/episode", msg, (k + 1) * 10**10)
+    run.update(env_steps=3000)
+    run.finish("done")
+    return run.id
+
+
+@pytest.fixture(scope="module")
+def learning(tmp_path_factory):
+    """A sweep with a DCT-MARL group filled the way `dct sweep` would, without training for real: its
+    train runs are fake and its eval runs drive the recipe's platoon with PATH CACC."""
+    root = tmp_path_factory.mktemp("learn")
+    (root / "s.yaml").write_text(
+        f"name: learn\nbase: {TINY.parent.parent / 'paper' / 'dct-marl.yaml'}\n"
+        "axes: {algo: [dct-marl, path-cacc], seed: [0, 1]}\n"
+        "set: {sim.backend: numpy, leader.window_steps: 100, eval.profiles: [i80_0400_veh2139, i80_0400_veh368],"
+        " eval.seeds: [0]}\n"
+    )
+    runs_dir = root / "runs"
+    state = create_sweep(root / "s.yaml", runs_dir)
+    for group, info in state.groups.items():
+        if info["learning"]:
+            key = next(c["key"] for c in state.cells if c["group"] == group)
+            recipe = recipe_from_dict(state.recipes(key)[0])
+            tags = {"sweep": state.id, "group": group, "role": "train", "axes": info["values"]}
+            info.update(train_run=_fake_training(runs_dir, recipe, tags, 10.0 * recipe.seed), train_status="done")
+    for cell in state.cells:
+        recipe = recipe_from_dict(state.recipes(cell["key"])[1])
+        timer = DecisionTimer(PathCacc(PathCaccConfig(name="path-cacc"), recipe.platoon))
+        tags = {"sweep": state.id, "cell": cell["key"], "group": cell["group"], "role": "eval", "axes": cell["values"]}
+        run = evaluate(recipe, runs_dir, timer, tags=tags)
+        (run.dir / "timing.json").write_text(json.dumps(timer.summary(0.5, total_eval_steps(recipe), 1)))
+        cell.update(status="done", run=run.id)
+    state.save()
+    return runs_dir, state.id
+
+
+def test_learning_sections_reward_curves_heatmap_decision_time(learning, tmp_path):
+    runs_dir, sweep_id = learning
+    md, _ = build_report([sweep_id], runs_dir, tmp_path / "out")
+    curves = "\n".join(_section(md, "## Reward curves"))
+    assert "reward_curves.png" in curves and "| DCT-MARL | 2 |" in curves
+    assert "DEC-MARL, LEB-MARL, D3PG: not run." in curves
+    heat = "\n".join(_section(md, "## DCT-MARL communication heatmap"))
+    assert "heatmap.png" in heat and "| Leader | — |" in heat and "(4 episodes" in heat
+    timing = [line for line in _section(md, "## Decision time") if line.startswith("| DCT-MARL")]
+    assert timing and timing[0].split(" | ")[4] == "6"
+    assert "- String stability S_i: DCT-MARL best on" in md
+    budget = "\n".join(_section(md, "## Sweeps and budget"))
+    assert "training algo=dct-marl,seed=0" in budget and "3000 of 1000000 env steps" in budget
+    assert "not run (no eval run on the abstract channel" in md  # cv2x: no grid point
+    for png in ("reward_curves.png", "heatmap.png", "traces.png", "comparison.png"):
+        assert (tmp_path / "out" / png).stat().st_size > 1000
+
+
+def test_reward_band_bins_seeds_into_mean_and_range():
+    a = (np.array([10.0, 20, 30, 40]), np.array([1.0, 2, 3, 4]))
+    b = (np.array([10.0, 20, 30, 40]), np.array([3.0, 4, 5, np.nan]))
+    x, mean, low, high = reward_band([a, b], bins=2)
+    assert np.allclose(x, [10, 30])
+    # bin 0 holds steps < 20 -> 10 (a: 1, b: 3); bin 1 holds 20..40 (a: 2,3,4 -> 3; b: 4,5 -> 4.5)
+    assert np.allclose(mean, [2.0, 3.75]) and np.allclose(low, [1.0, 3.0]) and np.allclose(high, [3.0, 4.5])
+
+
+def test_grid_point_only_for_bernoulli_constant_abstract_channels():
+    base = {"name": "g", "algo": {"name": "acc"}}
+    abstract = {"model": "abstract", "abstract": {"loss": {"kind": "bernoulli", "p": 0.2},
+                                                  "delay": {"kind": "constant", "ms": 200}}}  # fmt: skip
+    assert grid_point(recipe_from_dict({**base, "channel": abstract})) == (0.2, 200.0)
+    none = {"model": "abstract", "abstract": {"loss": {"kind": "none"}, "delay": {"kind": "none"}}}
+    assert grid_point(recipe_from_dict({**base, "channel": none})) == (0.0, 0.0)
+    layered = {**abstract, "impair": {"loss": {"kind": "bernoulli", "p": 0.1}}}
+    assert grid_point(recipe_from_dict({**base, "channel": layered})) is None
+    assert grid_point(recipe_from_dict({**base, "channel": {"model": "cv2x"}})) is None
