@@ -41,3 +41,24 @@ def user_errors():
 
 def runs_dir_default() -> Path:
     return Path(os.environ.get("DCT_RUNS_DIR", DEFAULT_RUNS_DIR))
+
+
+def resolve_source(recipe_file, run_id: str | None, overrides, runs_dir: Path, option: str):
+    """Either a recipe file or a run to reuse (its resolved.yaml), never both: (recipe, text, run or None)."""
+    from dct.errors import RecipeError
+    from dct.recipe import load_recipe, load_recipe_dict, recipe_from_dict
+    from dct.registry import find_run
+
+    if (recipe_file is None) == (run_id is None):
+        raise RecipeError(f"give either a RECIPE file or {option} ID")
+    if run_id is None:
+        return load_recipe(recipe_file, overrides), recipe_file.read_text(), None
+    run = find_run(runs_dir, run_id)
+    resolved = run.dir / "resolved.yaml"
+    recipe = recipe_from_dict(load_recipe_dict(resolved, overrides), source=f"run {run.id}")
+    return recipe, resolved.read_text(), run
+
+
+def with_fcd(overrides, sumo_fcd) -> list[str] | None:
+    """--sumo-fcd PATH is the override sim.sumo.fcd_path=PATH."""
+    return overrides if sumo_fcd is None else [*(overrides or []), f"sim.sumo.fcd_path={sumo_fcd}"]

@@ -6,12 +6,19 @@ from pathlib import Path
 
 import typer
 
-from dct.cli.common import Overrides, RunsDir, console, runs_dir_default, user_errors
+from dct.cli.common import (
+    Overrides,
+    RunsDir,
+    console,
+    resolve_source,
+    runs_dir_default,
+    user_errors,
+    with_fcd,
+)
 from dct.cli.progress import step_progress
 from dct.cli.tables import metrics_table, read_metrics
 from dct.errors import RecipeError
 from dct.evaluate import evaluate, total_eval_steps
-from dct.recipe import load_recipe, load_recipe_dict, recipe_from_dict
 from dct.registry import find_run
 from dct.validate import check_recipe
 
@@ -33,21 +40,9 @@ def eval_command(
     --set 'eval.profiles=[my_leader.csv]'), and a trained run's policy is taken from its checkpoint.
     """
     runs_dir = runs_dir or runs_dir_default()
-    if sumo_fcd is not None:
-        overrides = [*(overrides or []), f"sim.sumo.fcd_path={sumo_fcd}"]
     with user_errors():
-        if (recipe_file is None) == (run is None):
-            raise RecipeError("give either a RECIPE file or --run ID")
-        parent = None
-        if run is not None:
-            source = find_run(runs_dir, run)
-            parent = source.id
-            data = load_recipe_dict(source.dir / "resolved.yaml", overrides)
-            recipe = recipe_from_dict(data, source=f"run {source.id}")
-            text = (source.dir / "resolved.yaml").read_text()
-        else:
-            recipe = load_recipe(recipe_file, overrides)
-            text = recipe_file.read_text()
+        recipe, text, source = resolve_source(recipe_file, run, with_fcd(overrides, sumo_fcd), runs_dir, "--run")
+        parent = source.id if source else None
         check_recipe(recipe)
         controller = build_controller(recipe, runs_dir, parent, checkpoint)
         with step_progress(f"eval {recipe.name}", total_eval_steps(recipe), quiet) as advance:

@@ -6,11 +6,17 @@ from pathlib import Path
 
 import typer
 
-from dct.cli.common import Overrides, RunsDir, console, runs_dir_default, user_errors
+from dct.cli.common import (
+    Overrides,
+    RunsDir,
+    console,
+    resolve_source,
+    runs_dir_default,
+    user_errors,
+    with_fcd,
+)
 from dct.cli.progress import step_progress
 from dct.errors import RecipeError
-from dct.recipe import load_recipe, load_recipe_dict, recipe_from_dict
-from dct.registry import find_run
 from dct.validate import check_recipe
 
 
@@ -33,23 +39,13 @@ def train_command(
     from dct.train import load_checkpoint, train
 
     root = runs_dir or runs_dir_default()
-    if sumo_fcd is not None:
-        overrides = [*(overrides or []), f"sim.sumo.fcd_path={sumo_fcd}"]
     with user_errors():
-        if (recipe_file is None) == (resume is None):
-            raise RecipeError("give either a RECIPE file or --resume ID")
-        run = None
-        if resume is not None:
-            run = find_run(root, resume)
+        recipe, text, run = resolve_source(recipe_file, resume, with_fcd(overrides, sumo_fcd), root, "--resume")
+        start = 0
+        if run is not None:
             if run.info.get("kind") != "train":
                 raise RecipeError(f"run {run.id} is not a training run")
-            recipe = recipe_from_dict(load_recipe_dict(run.dir / "resolved.yaml", overrides), f"run {run.id}")
-            text = None
             start, _ = load_checkpoint(run)
-        else:
-            recipe = load_recipe(recipe_file, overrides)
-            text = recipe_file.read_text()
-            start = 0
         check_recipe(recipe)
         total = min(recipe.train.total_steps, max_steps or recipe.train.total_steps)
         with step_progress(f"train {recipe.name}", total, quiet) as advance:
