@@ -186,7 +186,7 @@ def test_prior_step_trains_on_causal_labels():
         res = env.step(u, adj)
         learner.store(extras, u, res.reward, res.final_obs, res.terminated)
         obs = res.obs
-    b = {k: torch.from_numpy(v) for k, v in learner.buffer.sample(16).items()}
+    b = learner.sample(16)
     labels, valid = learner.causal_targets(b)
     leader_slot = torch.as_tensor(learner.features.candidates == 0)
     assert torch.all(labels[:, leader_slot])  # the leader always matters
@@ -290,3 +290,22 @@ def test_loading_a_checkpoint_of_another_method_is_refused():
     sd = make_learner(_recipe(algo={"name": "dec-marl", "hidden": 32}), 1).state_dict()
     with pytest.raises(CheckpointError):
         make_learner(_recipe(algo={"name": "dct-marl", "hidden": 32}), 1).load_state_dict(sd)
+
+
+def test_same_recipe_and_seed_give_identical_actions_and_updates():
+    recipe = _recipe(train={"batch_size": 8}, algo={"name": "dct-marl", "hidden": 32, "prior_every_updates": 2})
+    runs = []
+    for _ in range(2):
+        learner = make_learner(recipe, 2)
+        env, obs = _rollout(recipe)
+        trace = []
+        for _ in range(8):
+            u, adj, extras = learner.act(obs, True)
+            res = env.step(u, adj)
+            learner.store(extras, u, res.reward, res.final_obs, res.terminated)
+            obs = res.obs
+            trace.append(u)
+        trace.append([sorted(learner.update().items()) for _ in range(3)])
+        runs.append(trace)
+    for a, b in zip(*runs, strict=True):
+        np.testing.assert_array_equal(np.asarray(a, dtype=object), np.asarray(b, dtype=object))

@@ -12,8 +12,8 @@ import torch
 from dct.agents.d3pg import D3pg
 from dct.agents.dct_marl import DctMarl
 from dct.agents.dec_marl import DecMarl
-from dct.agents.leb_marl import LebMarl
 from dct.agents.learner import make_learner
+from dct.agents.leb_marl import LebMarl
 from dct.agents.nets import AttentionCritic
 from dct.env import EpisodeSpec, VecPlatoonEnv
 from dct.errors import RecipeError
@@ -66,7 +66,7 @@ def test_leb_marl_features_ignore_delays_while_dct_marl_features_see_them():
     assert (older.available != obs.available).any()  # some samples turned stale
     leb = LebMarl(_recipe("leb-marl"), 4).features
     a, b = leb(obs), leb(older)
-    for name in ("own", "nbr", "mask", "critic"):
+    for name in ("own", "nbr", "mask", "true"):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
     dct = DctMarl(_recipe("dct-marl"), 4).features
     a, b = dct(obs), dct(older)

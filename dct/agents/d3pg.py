@@ -29,7 +29,6 @@ class D3pg(DctMarl):
 
     uses_prior = False
     stochastic = False
-    centralised = False
 
     def _build_nets(self) -> None:
         super()._build_nets()

@@ -14,6 +14,10 @@ Interpretation choices where the paper is silent (DESIGN section 7):
   no action: its label is fixed to 1 (every follower tracks the leader's trajectory).
 - The actor loss evaluates Q_i with agent i's fresh action and the others' replayed actions (MADDPG
   style); the critic sees the true local state of every agent besides the observations (training only).
+- The reward is compressed logarithmically above a knee before the TD target, and a collision costs a
+  large compressed reward for the whole discounted future (see `shaped_reward`): with the paper's raw
+  reward a diverged platoon (-1e6 per step) swamps the critic and, rewards being negative, crashing
+  would end the costs.
 """
 
 from __future__ import annotations
@@ -26,7 +30,7 @@ import torch.nn.functional as F
 
 from dct import seeding
 from dct.agents.buffer import ReplayBuffer
-from dct.agents.features import FeatureBuilder, Features
+from dct.agents.features import TRUE_STATE_DIM, FeatureBuilder, Features
 from dct.agents.nets import Actor, ActorOut, AttentionCritic, PriorNet, polyak
 from dct.platoon.observe import Observation
 from dct.recipe import Recipe
@@ -90,7 +94,6 @@ class DctMarl:
     gate = "keys"  # "keys": multi-key gate; "fixed": leader + predecessor; "prior": I2C threshold
     uses_prior = True  # prior net trained on causal labels
     stochastic = True  # SAC (tanh-Gaussian + auto α); False: deterministic DDPG head
-    centralised = True  # attention critic over all agents; False: independent Q_i(o_i, u_i)
 
     # ------------------------------------------------------------------ Algorithm 1, lines 1-3
     def __init__(self, recipe: Recipe, n_envs: int):
@@ -137,7 +140,7 @@ class DctMarl:
     def _buffer_fields(self) -> dict:
         f, a, k = self.features, self.n_agents, self.features.n_candidates
         obs = {"own": ((a, f.own_dim), np.float32), "nbr": ((a, k, f.nbr_dim), np.float32),
-               "mask": ((a, k), bool), "critic": ((a, f.critic_dim), np.float32)}
+               "mask": ((a, k), bool), "true": ((a, TRUE_STATE_DIM), np.float32)}
         fields = {**obs, **{f"next_{name}": spec for name, spec in obs.items()}}
         fields.update(action=((a,), np.float32), reward=((a,), np.float32), done=((), np.float32),
                       selection=((a, k), bool))
@@ -187,7 +190,7 @@ class DctMarl:
         """D <- D ∪ {(s, u, A, r, s')}; only a termination (collision) stops the bootstrap."""
         nxt = self.features(next_obs).as_dict()
         self.buffer.add(
-            own=extras["own"], nbr=extras["nbr"], mask=extras["mask"], critic=extras["critic"],
+            own=extras["own"], nbr=extras["nbr"], mask=extras["mask"], true=extras["true"],
             selection=extras["selection"], action=commands, reward=reward, done=terminated.astype(np.float32),
             **{f"next_{k}": v for k, v in nxt.items()},
         )
@@ -201,7 +204,7 @@ class DctMarl:
     # ------------------------------------------------------------------ Algorithm 1, lines 10-13
     def update(self) -> dict[str, float]:
         """One gradient step of every net on its schedule; returns losses, α, prior accuracy, grad norms."""
-        b = {k: torch.from_numpy(v) for k, v in self.buffer.sample(self.train.batch_size).items()}
+        b = self.sample()
         stats: dict[str, float] = {}
 
         # line 10: critic, TD loss (eq. 11) with the discounted soft target (eq. 12)
@@ -234,6 +237,12 @@ class DctMarl:
         self.updates += 1
         stats["selected_partners"] = float(b["selection"].float().sum(-1).mean())
         return stats
+
+    def sample(self, batch_size: int | None = None) -> dict[str, torch.Tensor]:
+        b = {k: torch.from_numpy(v) for k, v in self.buffer.sample(batch_size or self.train.batch_size).items()}
+        for pre in ("", "next_"):
+            b[pre + "critic"] = self.features.critic_input(b[pre + "own"], b[pre + "nbr"], b[pre + "true"])
+        return b
 
     def critic_loss(self, b: dict[str, torch.Tensor]) -> torch.Tensor:
         with torch.no_grad():

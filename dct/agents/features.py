@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import torch
 
 from dct.errors import RecipeError
 from dct.platoon.observe import A, Observation, P, V
@@ -25,10 +26,10 @@ class Features:
     own: np.ndarray  # (E, A, F_own) float32: speed, accel[, u_{t-1}][, radar][, agent one-hot]
     nbr: np.ndarray  # (E, A, K, F_nbr) float32: received state of candidate k relative to the agent
     mask: np.ndarray  # (E, A, K) bool: the gate may select candidate k
-    critic: np.ndarray  # (E, A, F_critic) float32: own + every candidate + true local state (training only)
+    true: np.ndarray  # (E, A, 4) float32: true local state, for the centralised critic (training only)
 
     def as_dict(self) -> dict[str, np.ndarray]:
-        return {"own": self.own, "nbr": self.nbr, "mask": self.mask, "critic": self.critic}
+        return {"own": self.own, "nbr": self.nbr, "mask": self.mask, "true": self.true}
 
 
 def candidate_table(n_vehicles: int, max_neighbours: int) -> np.ndarray:
@@ -69,10 +70,11 @@ class FeatureBuilder:
         self.hop = np.where(self.valid, self.candidates - self.receiver, 0)  # signed j - i
         self.ahead = self.hop < 0
         self.hop_weight = np.where(self.valid, 2.0 ** -np.abs(self.hop), 0.0)  # eq. 26 numerators
-        self.own_dim = 2 + with_delay + 2 * radar + (self.n_agents if agent_id else 0)
+        self.core_dim = 2 + with_delay + 2 * radar  # own features without the agent id
+        self.own_dim = self.core_dim + (self.n_agents if agent_id else 0)
         self.nbr_dim = 4 + 2 * with_delay
         k = self.candidates.shape[1]
-        self.critic_dim = (2 + with_delay + 2 * radar) + self.n_agents + k * self.nbr_dim + TRUE_STATE_DIM
+        self.critic_dim = self.core_dim + self.n_agents + k * self.nbr_dim + TRUE_STATE_DIM
 
     @property
     def n_candidates(self) -> int:
@@ -89,7 +91,6 @@ class FeatureBuilder:
             radar_spacing = obs.radar_gap_m[:, 1:] - (cfg.standstill_m + cfg.headway_s * speed)
             own_cols += [radar_spacing / SPACING_SCALE_M, obs.radar_rel_speed_mps[:, 1:] / SPEED_ERR_SCALE_MPS]
         own_core = np.stack(own_cols, axis=-1)  # (E, A, F)
-        onehot = np.broadcast_to(np.eye(self.n_agents), (E, self.n_agents, self.n_agents))
 
         # the held sample of each candidate at each agent: held[e, sender, receiver]
         sample = obs.held[:, self.sender, self.receiver]  # (E, A, K, 4)
@@ -117,12 +118,21 @@ class FeatureBuilder:
         nbr = np.where(self.valid[..., None], nbr, 0.0)
 
         own_core = np.clip(own_core, -FEATURE_CLIP, FEATURE_CLIP)
+        onehot = np.broadcast_to(np.eye(self.n_agents), (E, self.n_agents, self.n_agents))
         own = np.concatenate([own_core, onehot], axis=-1) if self.agent_id else own_core
-        critic = np.concatenate([own_core, onehot, nbr.reshape(E, self.n_agents, -1), self._true_state(obs)], -1)
         return Features(
             own=own.astype(np.float32), nbr=nbr.astype(np.float32), mask=usable,
-            critic=critic.astype(np.float32),
+            true=self._true_state(obs).astype(np.float32),
         )
+
+    def critic_input(self, own: torch.Tensor, nbr: torch.Tensor, true: torch.Tensor) -> torch.Tensor:
+        """(B, A, critic_dim): own features, agent id, every candidate's features, true local state.
+
+        Built at sample time so that the replay buffer does not hold the observation twice.
+        """
+        b, a = own.shape[:2]
+        onehot = torch.eye(a, dtype=own.dtype).expand(b, a, a)
+        return torch.cat([own[..., : self.core_dim], onehot, nbr.flatten(-2), true], dim=-1)
 
     def _true_state(self, obs: Observation) -> np.ndarray:
         """What only the centralised critic sees: true spacing error, relative speed, leader speed / accel."""
@@ -144,8 +154,3 @@ class FeatureBuilder:
         a_idx, k_idx = np.nonzero(self.valid)
         adj[:, self.candidates[a_idx, k_idx], a_idx + 1] = selection[:, a_idx, k_idx] > 0.5
         return adj
-
-    def fixed_selection(self, mask: np.ndarray) -> np.ndarray:
-        """DEC-MARL's topology: leader + predecessor wherever their samples are usable, (E, A, K) float."""
-        wanted = (self.candidates == 0) | (self.hop == -1)
-        return (mask & wanted[None]).astype(np.float32)

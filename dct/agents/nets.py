@@ -76,21 +76,21 @@ def distance_weights(selection: torch.Tensor, hop_weight: torch.Tensor) -> torch
 
 
 class MultiKeyGate(nn.Module):
-    """Eq. 25 read per candidate: score_kj = W_v tanh(W_q h_i + W_k x_j), one row of W_v per key.
+    """Eq. 25 read per candidate: score_kj = W_v tanh(W_q o_i + W_k x_j), one row of W_v per key.
 
-    h_i is the agent's own encoding (the query), x_j candidate j's raw received features (the key), so
-    the gate costs one small layer per candidate rather than a hidden x hidden product.
+    o_i are the agent's own features (the query), x_j candidate j's received features (the key): a
+    one-hidden-layer scorer of every (agent, candidate) pair, cheap enough to run per candidate.
     """
 
-    def __init__(self, groups: int, hidden: int, nbr_dim: int, gate_hidden: int, keys: int):
+    def __init__(self, groups: int, own_dim: int, nbr_dim: int, gate_hidden: int, keys: int):
         super().__init__()
-        self.w_q = GroupLinear(groups, hidden, gate_hidden)
+        self.w_q = GroupLinear(groups, own_dim, gate_hidden)
         self.w_k = GroupLinear(groups, nbr_dim, gate_hidden, bias=False)
         self.w_v = GroupLinear(groups, gate_hidden, keys)
 
-    def forward(self, h_own: torch.Tensor, nbr: torch.Tensor) -> torch.Tensor:
-        """h_own (G, M, H), nbr (G, M, K, F) -> logits (G, M, keys, K)."""
-        score = self.w_v(torch.tanh(self.w_q(h_own).unsqueeze(-2) + self.w_k(nbr)))
+    def forward(self, own: torch.Tensor, nbr: torch.Tensor) -> torch.Tensor:
+        """own (G, M, F_own), nbr (G, M, K, F_nbr) -> logits (G, M, keys, K)."""
+        score = self.w_v(torch.tanh(self.w_q(own).unsqueeze(-2) + self.w_k(nbr)))
         return score.transpose(-1, -2)
 
 
@@ -135,9 +135,9 @@ class Actor(nn.Module):
         self.own_enc = GroupLinear(groups, own_dim, hidden)
         msg_dim = hidden // 2  # per-candidate encodings are K times as many rows: keep them narrow
         self.msg_enc = GroupLinear(groups, nbr_dim, msg_dim)
-        self.gate = MultiKeyGate(groups, hidden, nbr_dim, hidden // 2, keys) if gate else None
-        self.msg_out = GroupLinear(groups, msg_dim, hidden)  # e_i: encodes the weighted messages into c_i
-        self.trunk = GroupLinear(groups, 2 * hidden, hidden)
+        self.gate = MultiKeyGate(groups, own_dim, nbr_dim, hidden // 2, keys) if gate else None
+        self.msg_out = GroupLinear(groups, msg_dim, msg_dim)  # e_i: encodes the weighted messages into c_i
+        self.trunk = GroupLinear(groups, hidden + msg_dim, hidden)
         self.head = GroupLinear(groups, hidden, 2 if stochastic else 1)
 
     def _in(self, x: torch.Tensor) -> torch.Tensor:
@@ -158,11 +158,11 @@ class Actor(nn.Module):
         gate_bias (B, A, K) (the prior's log-score) added to every key's logits.
         """
         b, a = own.shape[:2]
-        h_own = F.relu(self.own_enc(self._in(own)))  # (G, M, H)
-        nbr_g = self._in(nbr)
+        own_g, nbr_g = self._in(own), self._in(nbr)
+        h_own = F.relu(self.own_enc(own_g))  # (G, M, H)
         msg = F.relu(self.msg_enc(nbr_g))  # (G, M, K, H/2)
         if selection is None:
-            logits = self.gate(h_own, nbr_g)
+            logits = self.gate(own_g, nbr_g)
             if gate_bias is not None:
                 logits = logits + self._in(gate_bias).unsqueeze(-2)
             keys = gumbel_select(logits, self._in(mask), tau, explore, generator)
@@ -206,11 +206,11 @@ class AttentionCritic(nn.Module):
     to Q_i, with the action at the input so that Q can bend in u differently in every state.
     """
 
-    def __init__(self, obs_dim: int, hidden: int, action_scale: float, heads: int = 4, twins: int = 2):
+    def __init__(self, obs_dim: int, hidden: int, action_scale: float, heads: int = 2, twins: int = 2):
         super().__init__()
-        attend = hidden // 2
+        attend = hidden // 4  # five agents need no wide attention; it is a third of the critic's cost
         if attend % heads:
-            raise ValueError("hidden / 2 must be a multiple of the attention heads")
+            raise ValueError("hidden / 4 must be a multiple of the attention heads")
         g, self.heads, self.twins = twins, heads, twins
         self.action_scale = action_scale  # actions enter the nets as u / scale, O(1)
         self.enc = GroupLinear(g, obs_dim, hidden)
@@ -226,7 +226,7 @@ class AttentionCritic(nn.Module):
         return x.reshape(*x.shape[:-1], self.heads, x.shape[-1] // self.heads)
 
     def _attend(self, s: torch.Tensor, e: torch.Tensor) -> torch.Tensor:
-        """s, e (G, B, A, H) -> for every i the attention over the others' values (G, B, A, H/2)."""
+        """s, e (G, B, A, H) -> for every i the attention over the others' values (G, B, A, H/4)."""
         g, b, a, _ = s.shape
         if a == 1:  # a single agent has nobody to attend to
             return s.new_zeros(g, b, a, self.key.weight.shape[-1])
