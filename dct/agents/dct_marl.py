@@ -10,7 +10,8 @@ Interpretation choices where the paper is silent (DESIGN section 7):
   every key's logits as log b_i(o_i, j) (detached).
 - Causal labels (eq. 22-24): Boltzmann distributions over a grid of u_i under the online critic,
   conditioned on samples u_j ~ π_j versus their mean (the marginal); the KL is averaged over the samples
-  (the expected eq. 22, i.e. the mutual information of u_i and u_j). The leader is not an agent and has
+  (the expected eq. 22, i.e. the mutual information of u_i and u_j). The temperature λ is measured in
+  units of the batch's mean spread (std) of Q over the u_i grid, so it does not depend on the reward scale. The leader is not an agent and has
   no action: its label is fixed to 1 (every follower tracks the leader's trajectory).
 - The actor loss evaluates Q_i with agent i's fresh action and the others' replayed actions (MADDPG
   style); the critic sees the true local state of every agent besides the observations (training only).
@@ -280,7 +281,9 @@ class DctMarl:
         samples = self.policy(rep, explore=True).action.reshape(s, n, self.n_agents)  # u_j ~ π_j
         grid = torch.linspace(self.u_min, self.u_max, cfg.causal_grid)
         q = self.critic.pairwise(b["critic"], base, samples, grid)  # (S, B, A_i, A_j, G)
-        kl = causal_kl(q.permute(1, 2, 3, 0, 4), cfg.causal_temperature)  # (B, A_i, A_j)
+        # λ in units of the batch's typical spread of Q over the u_i grid: labels independent of reward scale
+        spread = q.std(dim=-1).mean().clamp_min(1e-6)
+        kl = causal_kl(q.permute(1, 2, 3, 0, 4) / spread, cfg.causal_temperature)  # (B, A_i, A_j)
         cand = self.candidates  # (A, K) vehicle index; agent index = vehicle - 1
         follower = cand >= 1
         kl_cand = kl[:, torch.arange(self.n_agents)[:, None], (cand - 1).clamp_min(0)]  # (B, A, K)
