@@ -1,4 +1,4 @@
-"""`make demo`: evaluate PATH CACC and DWOC on NGSIM leaders over a lossy channel, heatmap, compare."""
+"""`make demo`: PATH CACC vs DWOC over a lossy channel, then DCT-MARL trained on the quickstart vs PATH CACC."""
 
 from __future__ import annotations
 
@@ -18,11 +18,10 @@ def _dct(*args: str) -> None:
     return None
 
 
-def _latest_eval(recipe_name: str, runs_dir: Path) -> str:
+def _latest(recipe_name: str, runs_dir: Path, kind: str = "eval") -> str:
     from dct.registry import list_runs
 
-    rows = list_runs(runs_dir, kind="eval", recipe=recipe_name)
-    return rows[0]["id"]
+    return list_runs(runs_dir, kind=kind, recipe=recipe_name)[0]["id"]
 
 
 def main() -> int:
@@ -34,12 +33,25 @@ def main() -> int:
     _dct("recipe", "check", str(recipes / "path-cacc.yaml"))
     _dct("eval", str(recipes / "path-cacc.yaml"))
     _dct("eval", str(recipes / "dwoc.yaml"))
-    cacc, dwoc = _latest_eval("demo-path-cacc", runs_dir), _latest_eval("demo-dwoc", runs_dir)
+    cacc, dwoc = _latest("demo-path-cacc", runs_dir), _latest("demo-dwoc", runs_dir)
     _dct("heatmap", dwoc)
     out = runs_dir / dwoc / "figures" / "compare"
     _dct("compare", cacc, dwoc, "--out", str(out))
+    if "--classical-only" in sys.argv:
+        print(f"\noutputs: {runs_dir}/{cacc}/ and {runs_dir}/{dwoc}/ (log.mcap, metrics.json, figures/)")
+        return 0
+    # the learning half: train DCT-MARL on the quickstart recipe, evaluate it, heatmap, compare with PATH CACC
+    _dct("train", "recipes/quickstart.yaml")
+    trained = _latest("quickstart", runs_dir, "train")
+    _dct("eval", "--run", trained)
+    learned = _latest("quickstart", runs_dir, "eval")
+    _dct("eval", "recipes/quickstart.yaml", "--set", "algo.name=path-cacc", "--set", "name=quickstart-path-cacc")
+    baseline = _latest("quickstart-path-cacc", runs_dir, "eval")
+    _dct("heatmap", learned)
+    _dct("compare", learned, baseline, "--out", str(runs_dir / learned / "figures" / "compare"))
     _dct("runs")
-    print(f"\noutputs: {runs_dir}/{cacc}/ and {runs_dir}/{dwoc}/ (log.mcap, metrics.json, figures/)")
+    print(f"\noutputs under {runs_dir}/: {cacc}, {dwoc} (classical), {trained} (training), {learned} and "
+          f"{baseline} (evaluations); each has log.mcap, metrics.json and figures/")
     return 0
 
 

@@ -245,7 +245,9 @@ class LearnerConfig(_Section):
     gumbel_tau: float = Field(1.0, gt=0, description="Gumbel-softmax temperature")
     init_alpha: float = Field(0.2, gt=0, description="initial entropy coefficient")
     target_entropy_scale: float = Field(1.0, description="target entropy = -scale * action dim")
-    prior_threshold: float = Field(0.5, ge=0, le=1, description="prior score above which j is preferred")
+    prior_threshold: float = Field(
+        0.5, ge=0, le=1, description="LEB-MARL's gate: prior score above which j is a partner"
+    )
 
 
 class DctMarlConfig(LearnerConfig):
@@ -304,6 +306,13 @@ class TrainConfig(_Section):
     )
     polyak: float = Field(0.005, gt=0, le=1, description="beta: target <- beta*online + (1-beta)*target")
     grad_clip: float = Field(10.0, gt=0, description="max gradient norm")
+    reward_knee: float = Field(
+        1.0, gt=0, description="learner-side: |reward| above this is compressed logarithmically, -log(1+|r|)"
+    )
+    crash_reward: float = Field(
+        -1.0e4, lt=0, description="learner-side: raw per-step reward a collision is worth for the rest of the "
+        "discounted episode (so crashing is never cheaper than driving on)"
+    )
 
 
 class EvalConfig(_Section):

@@ -2,6 +2,8 @@
 # leaders. `dct train recipes/quickstart.yaml`, then `dct eval --run <id>` and `dct heatmap <eval id>`.
 name: quickstart
 seed: 0
+platoon:
+  radar: true   # agents also sense the predecessor's gap and speed locally, as the classical controllers do
 leader:
   source: mixed
   profiles: [i80_0400_veh2139, i80_0400_veh2441, i80_0400_veh368, i80_0400_veh232, i80_0400_veh2337,
@@ -21,7 +23,7 @@ channel:
 algo:
   name: dct-marl
 train:
-  total_steps: 60000
+  total_steps: 120000
   warmup_steps: 4000
   batch_size: 256
   updates_per_step: 1.0

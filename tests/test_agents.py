@@ -189,10 +189,9 @@ def test_prior_step_trains_on_causal_labels():
     b = learner.sample(16)
     labels, valid = learner.causal_targets(b)
     leader_slot = torch.as_tensor(learner.features.candidates == 0)
-    assert torch.all(labels[:, leader_slot])  # the leader always matters
-    follower = valid & ~leader_slot
-    share = labels[follower].float().mean()
-    assert 0.2 < share < 0.6  # about 1 - δ of the follower pairs
+    assert not valid[:, leader_slot].any() and not labels[:, leader_slot].any()  # the leader has no action
+    share = labels[valid].float().mean()
+    assert 0.3 < share < 0.5  # about 1 - δ of the follower pairs
     stats = learner.update()
     assert {"critic", "actor", "alpha", "prior", "prior_accuracy", "grad_critic", "grad_actor"} <= set(stats)
 

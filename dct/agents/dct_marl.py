@@ -10,9 +10,11 @@ Interpretation choices where the paper is silent (DESIGN section 7):
   every key's logits as log b_i(o_i, j) (detached).
 - Causal labels (eq. 22-24): Boltzmann distributions over a grid of u_i under the online critic,
   conditioned on samples u_j ~ π_j versus their mean (the marginal); the KL is averaged over the samples
-  (the expected eq. 22, i.e. the mutual information of u_i and u_j). The temperature λ is measured in
-  units of the batch's mean spread (std) of Q over the u_i grid, so it does not depend on the reward scale. The leader is not an agent and has
-  no action: its label is fixed to 1 (every follower tracks the leader's trajectory).
+  (the expected eq. 22, i.e. the mutual information of u_i and u_j). λ is measured in units of the
+  batch's mean spread (std) of Q over the u_i grid, so it does not depend on the reward scale. The
+  leader is not an agent and has no action: it gets no label, and its prior score is what the net
+  infers for a candidate at its distance (a fixed label 1 taught the net "the farther ahead, the more
+  important", which starved the predecessor).
 - The actor loss evaluates Q_i with agent i's fresh action and the others' replayed actions (MADDPG
   style); the critic sees the true local state of every agent besides the observations (training only).
 - The reward is compressed logarithmically above a knee before the TD target, and a collision costs a
@@ -285,12 +287,9 @@ class DctMarl:
         spread = q.std(dim=-1).mean().clamp_min(1e-6)
         kl = causal_kl(q.permute(1, 2, 3, 0, 4) / spread, cfg.causal_temperature)  # (B, A_i, A_j)
         cand = self.candidates  # (A, K) vehicle index; agent index = vehicle - 1
-        follower = cand >= 1
         kl_cand = kl[:, torch.arange(self.n_agents)[:, None], (cand - 1).clamp_min(0)]  # (B, A, K)
-        valid = (cand >= 0).expand_as(kl_cand)
-        labels = causal_labels(kl_cand, follower.expand_as(kl_cand), cfg.causal_percentile)
-        labels = labels | (cand == 0).expand_as(labels)  # the leader always matters
-        return labels, valid
+        valid = (cand >= 1).expand_as(kl_cand)  # the leader has no action: no label
+        return causal_labels(kl_cand, valid, cfg.causal_percentile), valid
 
     def update_targets(self) -> None:
         polyak(self.critic_target, self.critic, self.train.polyak)

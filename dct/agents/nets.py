@@ -41,6 +41,13 @@ class GroupLinear(nn.Module):
         return out.reshape(g, *lead, weight.shape[-1])
 
 
+def small_softmax(x: torch.Tensor) -> torch.Tensor:
+    """Softmax over a short last axis (a handful of agents or candidates): several times faster on CPU
+    than torch.softmax, whose kernel is tuned for long rows."""
+    e = (x - x.detach().amax(dim=-1, keepdim=True)).exp()
+    return e / e.sum(dim=-1, keepdim=True)
+
+
 # --------------------------------------------------------------------------- gate (eq. 25-27)
 def gumbel_select(
     logits: torch.Tensor, mask: torch.Tensor, tau: float, explore: bool,
@@ -58,7 +65,7 @@ def gumbel_select(
         u = torch.rand(logits.shape, generator=generator, dtype=logits.dtype).clamp_(1e-10, 1.0 - 1e-7)
         y = y - torch.log(-torch.log(u))
     y = (y / tau).masked_fill(~allowed, _MASKED)
-    soft = torch.softmax(y, dim=-1)
+    soft = small_softmax(y)
     hard = F.one_hot(y.argmax(dim=-1), y.shape[-1]).to(y.dtype)
     picks = hard + (soft - soft.detach())  # exactly the one-hot forward, the soft gradient backward
     return picks * allowed.any(dim=-1, keepdim=True)
@@ -170,7 +177,7 @@ class Actor(nn.Module):
         else:
             sel = self._in(selection)
         omega = distance_weights(sel, self._in(hop_weight.expand(b, a, -1)))
-        c = F.relu(self.msg_out((omega.unsqueeze(-2) @ msg).squeeze(-2)))
+        c = F.relu(self.msg_out((omega.unsqueeze(-1) * msg).sum(dim=-2)))
         out = self.head(F.relu(self.trunk(torch.cat([h_own, c], dim=-1))))
         out = self._out(out, b, a)
         selection_out = self._out(sel, b, a)
@@ -183,17 +190,22 @@ class Actor(nn.Module):
 
 # --------------------------------------------------------------------------- prior net
 class PriorNet(nn.Module):
-    """b_i(o_i, j): two FC layers on (own features, candidate j's features incl. its hop) -> logit."""
+    """b_i(o_i, j): two FC layers on (own features, candidate j's features incl. its hop) -> logit.
+
+    The first layer on the concatenation is computed as W_o o_i + W_n x_j, so o_i's part is done once
+    per agent instead of once per candidate.
+    """
 
     def __init__(self, own_dim: int, nbr_dim: int, hidden: int):
         super().__init__()
-        self.fc1 = nn.Linear(own_dim + nbr_dim, hidden)
-        self.fc2 = nn.Linear(hidden, 1)
+        self.fc_own = nn.Linear(own_dim, hidden)
+        self.fc_nbr = nn.Linear(nbr_dim, hidden, bias=False)
+        self.fc_out = nn.Linear(hidden, 1)
 
     def forward(self, own: torch.Tensor, nbr: torch.Tensor) -> torch.Tensor:
         """own (B, A, Fo), nbr (B, A, K, Fn) -> logits (B, A, K)."""
-        x = torch.cat([own.unsqueeze(-2).expand(*nbr.shape[:-1], -1), nbr], dim=-1)
-        return self.fc2(F.relu(self.fc1(x))).squeeze(-1)
+        hidden = F.relu(self.fc_own(own).unsqueeze(-2) + self.fc_nbr(nbr))
+        return self.fc_out(hidden).squeeze(-1)
 
 
 # --------------------------------------------------------------------------- critics
@@ -234,7 +246,7 @@ class AttentionCritic(nn.Module):
         v = self._split(F.leaky_relu(self.value(e)))
         logits = torch.einsum("gbihd,gbjhd->gbhij", q, k) / math.sqrt(q.shape[-1])
         logits = logits.masked_fill(torch.eye(a, dtype=torch.bool), float("-inf"))
-        return torch.einsum("gbhij,gbjhd->gbihd", torch.softmax(logits, -1), v).flatten(-2)
+        return torch.einsum("gbhij,gbjhd->gbihd", small_softmax(logits), v).flatten(-2)
 
     def forward(self, obs: torch.Tensor, u_self: torch.Tensor, u_others: torch.Tensor | None = None) -> torch.Tensor:
         """obs (B, A, F), u_self (B, A) the action in agent i's own Q_i, u_others (B, A) the actions agent
@@ -280,7 +292,7 @@ class AttentionCritic(nn.Module):
         # for pair (i, j): column k = j takes the sample's logit, the others the base logits
         logits = torch.where(eye, l_samp.unsqueeze(-1), l_base.unsqueeze(0).unsqueeze(-2))  # (S,B,h,Ai,Aj,Ak)
         logits = logits.masked_fill(eye[:, None, :], float("-inf"))  # i never attends to itself
-        weights = torch.softmax(logits, dim=-1)
+        weights = small_softmax(logits)
         values = torch.where(
             eye[:, :, None, None], v_s.unsqueeze(2), v_b.unsqueeze(0).unsqueeze(2)
         )  # (S, B, A_j, A_k, h, d)

@@ -62,3 +62,10 @@ def resolve_source(recipe_file, run_id: str | None, overrides, runs_dir: Path, o
 def with_fcd(overrides, sumo_fcd) -> list[str] | None:
     """--sumo-fcd PATH is the override sim.sumo.fcd_path=PATH."""
     return overrides if sumo_fcd is None else [*(overrides or []), f"sim.sumo.fcd_path={sumo_fcd}"]
+
+
+def torch_single_thread() -> None:
+    """One torch thread: on a small shared CPU, intra-op threads make each update ~40x slower (measured)."""
+    import torch
+
+    torch.set_num_threads(1)

@@ -12,6 +12,7 @@ from dct.cli.common import (
     console,
     resolve_source,
     runs_dir_default,
+    torch_single_thread,
     user_errors,
     with_fcd,
 )
@@ -58,6 +59,8 @@ def build_controller(recipe, runs_dir, parent_id, checkpoint):
         if parent_id is None:
             raise RecipeError(f"algo {recipe.algo.name} learns: train it first, then `dct eval --run ID`")
         from dct.agents.policy import load_policy_controller
+
+        torch_single_thread()
 
         return load_policy_controller(find_run(runs_dir, parent_id), recipe, checkpoint)
     if checkpoint is not None:

@@ -36,7 +36,8 @@ def runs_command(
     for r in rows:
         st = r.get("status", "?")
         table.add_row(
-            r["id"], r.get("kind", ""), f"[{STATUS_STYLE.get(st, 'white')}]{st}[/]", r.get("parent") or "",
+            r["id"], r.get("kind", ""), f"[{STATUS_STYLE.get(st, 'white')}]{st}[/]",
+            (r.get("parent") or "")[-6:],
             str(r.get("created", ""))[:16].replace("T", " "), str(r.get("seed", "")),
         )
     console.print(table)

@@ -12,6 +12,7 @@ from dct.cli.common import (
     console,
     resolve_source,
     runs_dir_default,
+    torch_single_thread,
     user_errors,
     with_fcd,
 )
@@ -39,6 +40,7 @@ def train_command(
     from dct.train import load_checkpoint, train
 
     root = runs_dir or runs_dir_default()
+    torch_single_thread()
     with user_errors():
         recipe, text, run = resolve_source(recipe_file, resume, with_fcd(overrides, sumo_fcd), root, "--resume")
         start = 0
