@@ -119,6 +119,7 @@ def reward_curve_png(
     """Episode return vs training env steps per run: raw points faint, moving average solid."""
     fig = _figure(6.0, 3.6)
     ax = fig.add_subplot()
+    spread = []
     for label, summaries in curves:
         steps, returns = reward_curve_data(summaries)
         if steps.size == 0:
@@ -126,6 +127,10 @@ def reward_curve_png(
         w = window or max(1, steps.size // 20)
         (line,) = ax.plot(steps, smooth(returns, w), lw=1.6, label=label)
         ax.plot(steps, returns, lw=0.6, alpha=0.25, color=line.get_color())
+        spread.append(np.nanmax(np.abs(returns)))
+    # a diverged platoon's return is orders of magnitude below a tracking one: symlog keeps both readable
+    if spread and max(spread) > 1e4:
+        ax.set_yscale("symlog", linthresh=100.0)
     ax.set_xlabel("training env steps")
     ax.set_ylabel("episode return (mean over agents)")
     ax.set_title("Average episode reward vs training steps")

@@ -57,3 +57,30 @@ def compare_command(
             first = [(run_label(run), traces[0]) for run, traces, _ in loaded if traces]
             traces_png(first, out / "traces.png")
             console.print(f"figures -> {out}/metrics.png, {out}/traces.png")
+
+
+def curves_command(
+    run_ids: list[str] = typer.Argument(..., help="training runs (ids or unique prefixes)"),
+    out: Path = typer.Option(Path("reward-curves.png"), "--out", help="PNG path"),
+    runs_dir: RunsDir = None,
+) -> None:
+    """Learning curves: episode return (mean over agents) versus training env steps, from /train/episode."""
+    from dct.analysis.plots import reward_curve_data, reward_curve_png
+    from dct.record.reader import read_run_logs
+
+    with user_errors():
+        root = runs_dir or runs_dir_default()
+        curves = []
+        for rid in run_ids:
+            run = find_run(root, rid)
+            summaries = [m for _, m in read_run_logs(run.dir, topics=("/train/episode",)).messages.get(
+                "/train/episode", [])]
+            curves.append((run_label(run), summaries))
+        path = reward_curve_png(curves, out)
+    for label, summaries in curves:
+        steps, returns = reward_curve_data(summaries)
+        if steps.size:
+            k = max(1, steps.size // 10)
+            console.print(f"{label}: {steps.size} episodes; mean return first {k}: {returns[:k].mean():.1f}, "
+                          f"last {k}: {returns[-k:].mean():.1f} (at {int(steps[-1]):,} steps)")
+    console.print(f"curves -> {path}")

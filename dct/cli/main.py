@@ -24,6 +24,7 @@ app.command("sweep")(sweep_cmd.sweep_command)
 app.command("report")(sweep_cmd.report_command)
 app.command("heatmap")(analysis_cmd.heatmap_command)
 app.command("compare")(analysis_cmd.compare_command)
+app.command("curves")(analysis_cmd.curves_command)
 
 
 @app.command("leaders")
