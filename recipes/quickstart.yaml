@@ -23,7 +23,7 @@ channel:
 algo:
   name: dct-marl
 train:
-  total_steps: 120000
+  total_steps: 100000
   warmup_steps: 4000
   batch_size: 256
   updates_per_step: 1.0
