@@ -28,11 +28,11 @@ def runs_command(
         typer.echo(json.dumps(rows, indent=2, default=str))
         return
     table = Table(title=f"{len(rows)} run(s)")
-    table.add_column("id", no_wrap=True)
-    for col in ("kind", "status", "parent"):
-        table.add_column(col, overflow="fold")
-    table.add_column("created", no_wrap=True)
-    table.add_column("seed")
+    table.add_column("id", overflow="fold", min_width=24)
+    for col, width in (("kind", 5), ("status", 11), ("parent", 6)):
+        table.add_column(col, min_width=width, no_wrap=True)
+    table.add_column("created", no_wrap=True, min_width=16)
+    table.add_column("seed", min_width=4)
     for r in rows:
         st = r.get("status", "?")
         table.add_row(
