@@ -28,18 +28,17 @@ def runs_command(
         typer.echo(json.dumps(rows, indent=2, default=str))
         return
     table = Table(title=f"{len(rows)} run(s)")
-    table.add_column("id", overflow="fold", min_width=24)
-    for col, width in (("kind", 5), ("status", 11), ("parent", 6)):
-        table.add_column(col, min_width=width, no_wrap=True)
-    table.add_column("created", no_wrap=True, min_width=16)
-    table.add_column("seed", min_width=4)
+    wide = console.width >= 110  # ids stay whole and copyable; narrow terminals get fewer columns
+    table.add_column("id", no_wrap=True)
+    for col in ("kind", "status", *(("parent", "created", "seed") if wide else ())):
+        table.add_column(col, no_wrap=True)
     for r in rows:
         st = r.get("status", "?")
-        table.add_row(
-            r["id"], r.get("kind", ""), f"[{STATUS_STYLE.get(st, 'white')}]{st}[/]",
-            (r.get("parent") or "")[-6:],
-            str(r.get("created", ""))[:16].replace("T", " "), str(r.get("seed", "")),
-        )
+        cells = [r["id"], r.get("kind", ""), f"[{STATUS_STYLE.get(st, 'white')}]{st}[/]"]
+        if wide:
+            cells += [(r.get("parent") or "")[-6:], str(r.get("created", ""))[:16].replace("T", " "),
+                      str(r.get("seed", ""))]
+        table.add_row(*cells)
     console.print(table)
 
 
