@@ -143,9 +143,11 @@ def run_episodes(
     dt_ns = int(round(recipe.platoon.dt_s * 1e9))
     log_ns = time_offset_ns
     # episode numbers stay unique across the seed batches of one run
-    for first_episode, (seed, specs) in enumerate(eval_specs(recipe).items()):
+    batches = eval_specs(recipe)
+    for first_episode, (seed, specs) in enumerate(batches.items()):
         env = VecPlatoonEnv(
-            recipe, n_envs=len(specs), seed=seeding.stream_seed(recipe.seed, "eval", seed),
+            _fcd_per_seed(recipe, seed) if len(batches) > 1 else recipe, n_envs=len(specs),
+            seed=seeding.stream_seed(recipe.seed, "eval", seed),
             first_episode=first_episode,
         )
         try:
@@ -172,6 +174,16 @@ def run_episodes(
         finally:
             env.close()
     return log_ns
+
+
+def _fcd_per_seed(recipe: Recipe, seed: int) -> Recipe:
+    """Each seed batch runs its own SUMO: give each its own FCD file (name.seedN.xml) instead of overwriting."""
+    path = recipe.sim.sumo.fcd_path
+    if not path:
+        return recipe
+    p = Path(path)
+    sumo = recipe.sim.sumo.model_copy(update={"fcd_path": str(p.with_name(f"{p.stem}.seed{seed}{p.suffix}"))})
+    return recipe.model_copy(update={"sim": recipe.sim.model_copy(update={"sumo": sumo})})
 
 
 def _with_active(arrays: StepArrays, active: np.ndarray) -> StepArrays:

@@ -97,3 +97,12 @@ def test_channel_command_reports_loss_pdr_delay_and_writes_png(tmp_path):
     res = dct("channel", "recipes/paper/dwoc.yaml", "--steps", "60", "--envs", "2", "--out", str(png))
     assert "1-hop" in res.output and "packet delivery ratio" in res.output and "mean" in res.output
     assert png.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_sumo_fcd_writes_one_file_per_seed_batch(runs_dir, tmp_path):
+    fcd = tmp_path / "fcd.xml"
+    dct("eval", "recipes/paper/path-cacc.yaml", "--set", "eval.profiles=[i80_0400_veh2139]",
+        "--set", "eval.seeds=[0, 1]", "--set", "leader.window_steps=30", "--sumo-fcd", str(fcd), "-q")
+    for seed in (0, 1):
+        text = (tmp_path / f"fcd.seed{seed}.xml").read_text()
+        assert "<fcd-export" in text and "timestep" in text
