@@ -12,3 +12,14 @@ def runs_dir(tmp_path, monkeypatch):
     d = tmp_path / "runs"
     monkeypatch.setenv("DCT_RUNS_DIR", str(d))
     return d
+
+
+@pytest.fixture
+def one_torch_thread():
+    """Small nets: intra-op threads only add contention (orders of magnitude on a loaded 2-core box)."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)

@@ -22,14 +22,7 @@ from dct.agents.nets import (
 from dct.env import EpisodeSpec, VecPlatoonEnv
 from tests.helpers import constant_leader, make_recipe
 
-
-@pytest.fixture(autouse=True)
-def _one_thread():
-    # small nets: intra-op threads only add contention (orders of magnitude on a loaded 2-core box)
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def _recipe(**sections):

@@ -24,12 +24,7 @@ LOSSY = {"model": "abstract", "max_age_ms": 300,
 METHODS = ["dct-marl", "dec-marl", "leb-marl", "d3pg"]
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def _recipe(algo: str, **algo_fields):
