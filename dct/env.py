@@ -10,14 +10,12 @@ from dct import seeding
 from dct.channel.factory import make_channel
 from dct.channel.mailbox import Mailbox
 from dct.leaders import LeaderProfile
-from dct.platoon.dynamics import desired_gap_m, step_vehicles, tracking_errors
+from dct.platoon.dynamics import START_MARGIN_M, desired_gap_m, step_vehicles, tracking_errors
 from dct.platoon.observe import Observation
 from dct.platoon.reward import reward as reward_fn
 from dct.recipe import Recipe
 from dct.record.schemas import StepArrays
 from dct.sim.numpy_backend import make_simulator
-
-START_MARGIN_M = 20.0
 
 
 @dataclass(frozen=True)
@@ -115,7 +113,7 @@ class VecPlatoonEnv:
     # ------------------------------------------------------------------ step
     def step(
         self, command_mps2: np.ndarray, adjacency: np.ndarray | None = None,
-        next_specs: list[EpisodeSpec] | None = None,
+        next_specs=None,  # indexable by env: a list of EpisodeSpec, or train.LazySpecs
     ) -> StepResult:
         """Apply follower commands (E, N-1); adjacency (E, N, N) is what each receiver used for them.
 

@@ -5,8 +5,9 @@ from __future__ import annotations
 import os
 import socket
 import time
+from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -30,7 +31,7 @@ ProgressFn = Callable[[int], None]
 class EpisodeAccumulator:
     """Collects one vector env's StepArrays in memory so each finished episode can be summarised."""
 
-    steps: list[StepArrays] = field(default_factory=list)
+    steps: deque[StepArrays] = field(default_factory=deque)
 
     def add(self, arrays: StepArrays) -> None:
         self.steps.append(arrays)
@@ -38,9 +39,9 @@ class EpisodeAccumulator:
     def prune(self, current_episode: np.ndarray) -> None:
         """Drop steps of episodes every env has finished (training keeps only running episodes)."""
         while self.steps and np.all(self.steps[0].episode < current_episode):
-            self.steps.pop(0)
+            self.steps.popleft()
 
-    def trace(self, e: int, spec: EpisodeSpec, initial: StepArrays | None = None) -> EpisodeTrace:
+    def trace(self, e: int, spec: EpisodeSpec) -> EpisodeTrace:
         rows = [s for s in self.steps if s.episode[e] == self.steps[-1].episode[e]]
         pick = lambda name: np.stack([getattr(s, name)[e] for s in rows])  # noqa: E731
         return EpisodeTrace(
@@ -187,8 +188,6 @@ def _fcd_per_seed(recipe: Recipe, seed: int) -> Recipe:
 
 
 def _with_active(arrays: StepArrays, active: np.ndarray) -> StepArrays:
-    from dataclasses import replace
-
     return replace(arrays, active=active.copy())
 
 
@@ -199,7 +198,7 @@ def total_eval_steps(recipe: Recipe) -> int:
 def write_metrics(run: Run, recipe: Recipe) -> dict:
     """Derive metrics.json from the run's log (the log is the source of truth)."""
     traces, _ = load_traces(run, topics=())
-    metrics = run_metrics(traces, recipe.platoon.dt_s, recipe.eval.comfort_norm_mps2)  # = traces_metrics
+    metrics = run_metrics(traces, recipe.platoon.dt_s, recipe.eval.comfort_norm_mps2)
     (run.dir / "metrics.json").write_bytes(orjson.dumps(metrics, option=orjson.OPT_INDENT_2))
     return metrics
 

@@ -76,6 +76,18 @@ class EpisodeSampler:
         return [self.draw() for _ in range(n)]
 
 
+class LazySpecs:
+    """next_specs for env.step: a spec is drawn only for an env that actually starts a new episode."""
+
+    def __init__(self, sampler: EpisodeSampler):
+        self.sampler, self.drawn = sampler, {}
+
+    def __getitem__(self, e: int) -> EpisodeSpec:
+        if e not in self.drawn:
+            self.drawn[e] = self.sampler.draw()
+        return self.drawn[e]
+
+
 @contextmanager
 def stop_on_signals():
     """SIGINT / SIGTERM set a flag instead of killing the loop, so the log and checkpoint get finished."""
@@ -177,7 +189,7 @@ def train(
             while env_steps < total and not flag["stop"]:
                 warm = env_steps < cfg.warmup_steps
                 command, adjacency, extras = learner.random_act(obs) if warm else learner.act(obs, explore=True)
-                next_specs = sampler.specs(E)
+                next_specs = LazySpecs(sampler)
                 result = env.step(command, adjacency, next_specs=next_specs)
                 learner.store(extras, command, result.reward, result.final_obs, result.terminated)
                 env_steps += E

@@ -6,10 +6,8 @@ import numpy as np
 
 from dct.errors import LeaderProfileError, RecipeError
 from dct.leaders import LeaderProfile, resolve_profile, training_profiles
-from dct.platoon.dynamics import desired_gap_m
+from dct.platoon.dynamics import START_MARGIN_M, desired_gap_m
 from dct.recipe import Recipe
-
-START_MARGIN_M = 20.0  # must match dct.env.START_MARGIN_M (kept here to avoid importing the env)
 
 
 def platoon_length_m(recipe: Recipe, speed_mps: float) -> float:

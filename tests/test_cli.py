@@ -73,7 +73,7 @@ def test_unknown_ambiguous_and_path_like_run_ids(two_runs):
     runs_dir, ids = two_runs
     assert "no run matches" in dct("show", "zzz", code=2).output
     res = dct("show", "2", code=2)
-    assert "matches 2 runs" in res.output or "matches" in res.output
+    assert "matches 2 runs" in res.output
     for evil in ("../etc", "a/b", ".hidden"):
         assert "not a run id" in dct("show", evil, code=2).output
 

@@ -6,6 +6,9 @@ import numpy as np
 
 from dct.recipe import PlatoonConfig
 
+# the rear of the platoon starts this far from the start of the road (env layout, SUMO road, road check)
+START_MARGIN_M = 20.0
+
 
 def clip_command(command_mps2: np.ndarray, cfg: PlatoonConfig) -> np.ndarray:
     return np.clip(command_mps2, cfg.accel_min_mps2, cfg.accel_max_mps2)
