@@ -293,7 +293,9 @@ class TrainConfig(_Section):
     """Training budget and optimiser settings (paper sec. V-A)."""
 
     total_steps: int = Field(1_000_000, ge=1, description="env steps (per platoon summed over E envs)")
-    gamma: float = Field(0.99, ge=0, lt=1, description="discount factor")
+    gamma: float = Field(
+        0.95, ge=0, lt=1, description="discount factor (the paper's 0.99 learned far slower here; README, Learning)"
+    )
     lr_actor: float = Field(3.0e-4, gt=0, description="actor learning rate")
     lr_critic: float = Field(2.5e-4, gt=0, description="critic learning rate")
     lr_prior: float = Field(1.0e-3, gt=0, description="prior network learning rate")

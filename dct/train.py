@@ -25,6 +25,7 @@ from dct.registry import Run, create_run
 ProgressFn = Callable[..., None]
 UPDATE_LOG_EVERY = 50  # /train/update carries the mean of this many updates (keeps the log small)
 HEARTBEAT_S = 10.0
+NOT_LOSSES = {"alpha", "prior_accuracy"}  # learner statistics with their own /train/update fields
 
 
 # --------------------------------------------------------------------------- checkpoints
@@ -122,7 +123,7 @@ class UpdateLog:
         return {
             "env_steps": env_steps,
             "update": updates,
-            "losses": {k[5:]: v for k, v in mean.items() if k.startswith("loss_")},
+            "losses": {k: v for k, v in mean.items() if not k.startswith("grad_") and k not in NOT_LOSSES},
             "alpha": mean.get("alpha"),
             "prior_accuracy": mean.get("prior_accuracy"),
             "grad_norms": {k[5:]: v for k, v in mean.items() if k.startswith("grad_")},

@@ -34,6 +34,9 @@ def test_train_checkpoint_resume_and_eval(runs_dir):
     assert step == 200 and ckpt["meta"]["env_steps"] == 200
     assert any(isinstance(v, torch.Tensor) for v in _leaves(ckpt["learner"]))
     assert log.messages["/train/episode"] and log.messages["/train/update"]
+    update = log.topic("/train/update")[-1]
+    assert {"critic", "actor", "entropy"} <= set(update["losses"]) and "alpha" not in update["losses"]
+    assert update["alpha"] > 0 and update["grad_norms"]["critic"] > 0
     first_episodes = len(episodes_from_run(run.dir, ()))
 
     # resume: the step count continues in a new log segment that analysis reads with the first

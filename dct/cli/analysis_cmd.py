@@ -62,20 +62,25 @@ def compare_command(
 def curves_command(
     run_ids: list[str] = typer.Argument(..., help="training runs (ids or unique prefixes)"),
     out: Path = typer.Option(Path("reward-curves.png"), "--out", help="PNG path"),
+    label: list[str] = typer.Option(
+        [], "--label", help="legend label of each run, in order (repeat once per run; default: name·suffix)"
+    ),
     runs_dir: RunsDir = None,
 ) -> None:
     """Learning curves: episode return (mean over agents) versus training env steps, from /train/episode."""
     from dct.analysis.plots import reward_curve_data, reward_curve_png
     from dct.record.reader import read_run_logs
 
+    if label and len(label) != len(run_ids):
+        raise typer.BadParameter(f"given {len(label)} time(s) for {len(run_ids)} run(s)", param_hint="--label")
     with user_errors():
         root = runs_dir or runs_dir_default()
         curves = []
-        for rid in run_ids:
+        for i, rid in enumerate(run_ids):
             run = find_run(root, rid)
             summaries = [m for _, m in read_run_logs(run.dir, topics=("/train/episode",)).messages.get(
                 "/train/episode", [])]
-            curves.append((run_label(run), summaries))
+            curves.append((label[i] if label else run_label(run), summaries))
         path = reward_curve_png(curves, out)
     for label, summaries in curves:
         steps, returns = reward_curve_data(summaries)

@@ -28,7 +28,9 @@ algo:
   name: dct-marl
 train:
   total_steps: 1000000
-  gamma: 0.99
+  # the paper's 0.99 did not learn within our budgets (quickstart, 40k steps: mean S_i 33.6 at 0.99,
+  # 0.84 at 0.95, 0.31 at 0.90); 0.95 is a 2 s horizon, longer than the platoon's closed-loop dynamics
+  gamma: 0.95
   lr_actor: 3.0e-4
   lr_critic: 2.5e-4
   batch_size: 256
