@@ -47,6 +47,12 @@ def test_train_checkpoint_resume_and_eval(runs_dir):
     assert load_checkpoint(run)[0] == 400
     assert len(episodes_from_run(run.dir, ())) > first_episodes
 
+    # learning curves from /train/episode of both segments, under the user's label
+    png = runs_dir / "curves.png"
+    res = dct("curves", run.id, "--label", "mine", "--out", str(png))
+    assert res.output.startswith("mine: ") and png.stat().st_size > 0
+    dct("curves", run.id, "--label", "a", "--label", "b", code=2)
+
     # deterministic evaluation of the trained policy -> a new eval run whose adjacency is the gate's
     dct("eval", "--run", run.id[:24], "--set", "leader.window_steps=50", "-q")
     ev = [r for r in list_runs(runs_dir, kind="eval") if r["parent"] == run.id]
