@@ -915,7 +915,7 @@ def _check_not_running(state: SweepState, runs_dir: Path) -> None:
 
 def run_sweep(
     state: SweepState, runs_dir: str | Path, *, jobs: int | None = None, ray_address: str | None = None,
-    display: SweepDisplay | None = None, command: str | None = None,
+    display: SweepDisplay | None = None, command: str | None = None, threads: int = 1,
 ) -> SweepState:
     """Run every cell of the sweep that is not done yet (a fresh sweep, or a resumed one).
 
@@ -923,7 +923,9 @@ def run_sweep(
     ray_address ("auto", an address, or "local" to start a Ray instance here with `jobs` CPUs): one Ray
     task per job, at most `jobs` (default: the cluster's CPUs) at once, writing into the same runs_dir
     (a path every node sees). SIGINT/SIGTERM stop the sweep: running cells finish as interrupted and the
-    sweep's status says so; `run_sweep` again (dct sweep --resume) runs what is left.
+    sweep's status says so; `run_sweep` again (dct sweep --resume) runs what is left. `threads`: torch
+    and BLAS threads per cell; the nets are small, and a cell with more threads than it has free cores
+    stalls in spin-waits (a DCT-MARL cell next to a busy core: 43 env steps/s at 2 threads, ~380 at 1).
     """
     runs_dir = Path(runs_dir)
     _check_not_running(state, runs_dir)
@@ -934,7 +936,6 @@ def run_sweep(
     scheduler = None
     try:
         limit = max(1, int(jobs or (backend.cpus() if ray_address else os.cpu_count() or 1)))
-        threads = max(1, (os.cpu_count() or 1) // limit)
         scheduler = _Scheduler(state, runs_dir, backend, limit, display or NullDisplay(), threads)
         state.data.update(status="running", pid=os.getpid(), host=socket.gethostname(),
                           backend="local" if ray_address is None else f"ray:{ray_address}", jobs=limit)

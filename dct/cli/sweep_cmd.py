@@ -65,6 +65,7 @@ def sweep_command(
     sweep_file: Path | None = typer.Argument(None, help="sweep file (recipes/sweeps/*.yaml)"),
     resume: str | None = typer.Option(None, "--resume", help="continue this sweep (id or unique prefix)"),
     jobs: int | None = typer.Option(None, "--jobs", "-j", min=1, help="cells at once (default: cores / Ray CPUs)"),
+    threads: int = typer.Option(1, "--threads", min=1, help="torch threads per cell (the nets are small: 1 is fastest)"),
     ray: str | None = typer.Option(
         None, "--ray", help="run cells as Ray tasks: 'auto', a cluster address, or 'local' to start one here"
     ),
@@ -100,11 +101,13 @@ def sweep_command(
         )
         try:
             if quiet:
-                state = run_sweep(state, root, jobs=jobs, ray_address=ray, command=command)
+                state = run_sweep(state, root, jobs=jobs, ray_address=ray, command=command, threads=threads)
             else:
                 with _progress() as progress:
                     display = RichSweepDisplay(progress, len(state.cells), counts.get("done", 0))
-                    state = run_sweep(state, root, jobs=jobs, ray_address=ray, display=display, command=command)
+                    state = run_sweep(
+                        state, root, jobs=jobs, ray_address=ray, display=display, command=command, threads=threads
+                    )
         except DctError:
             if resume is None and all(c["status"] == "pending" for c in state.cells):
                 shutil.rmtree(state.dir, ignore_errors=True)  # nothing ran: leave no empty sweep behind
