@@ -47,13 +47,9 @@ class VecPlatoonEnv:
     """
 
     def __init__(
-        self, recipe: Recipe, n_envs: int | None = None, seed: int | None = None, first_episode: int = 0,
-        breakup_spacing_m: float | None = None,
+        self, recipe: Recipe, n_envs: int | None = None, seed: int | None = None, first_episode: int = 0
     ):
-        """breakup_spacing_m: also truncate an episode once a follower is this far off its desired spacing
-        (training only: evaluation always drives the whole window)."""
         self.recipe = recipe
-        self.breakup_spacing_m = breakup_spacing_m
         self.cfg = recipe.platoon
         self.E = n_envs or recipe.sim.envs
         self.N = self.cfg.n_vehicles
@@ -145,8 +141,6 @@ class VecPlatoonEnv:
             r[hit, 1:] -= self.recipe.reward.collision_penalty
         terminated = hit.copy()
         truncated = (self.step_in_episode >= self.T) & ~terminated
-        if self.breakup_spacing_m is not None:
-            truncated |= (np.abs(spacing[:, 1:]).max(axis=1) > self.breakup_spacing_m) & ~terminated
         adj = np.zeros((E, N, N), dtype=np.int8) if adjacency is None else adjacency.astype(np.int8)
         arrays = StepArrays(
             episode=self.episode.copy(),

@@ -311,10 +311,6 @@ class TrainConfig(_Section):
     reward_knee: float = Field(
         1.0, gt=0, description="learner-side: |reward| above this is compressed logarithmically, -log(1+|r|)"
     )
-    breakup_spacing_m: float | None = Field(
-        None, gt=0, description="learner-side: end a training episode (bootstrapped, not terminal) once a "
-        "follower is this far off its desired spacing, m; evaluation always drives the whole window"
-    )
     crash_reward: float = Field(
         -1.0e4, lt=0, description="learner-side: raw per-step reward a collision is worth for the rest of the "
         "discounted episode (so crashing is never cheaper than driving on)"

@@ -154,7 +154,7 @@ def train(
         log_path = run.next_log_path()
         run.update(status="running", resumed_from_step=env_steps)
 
-    E, cfg = recipe.sim.envs, recipe.train
+    E = recipe.sim.envs
     seed = seeding.stream_seed(recipe.seed, "segment", segment)
     torch.manual_seed(seeding.stream_seed(recipe.seed, "torch", segment))
     learner = make_learner(recipe, E)
@@ -162,13 +162,11 @@ def train(
         learner.load_state_dict(ckpt["learner"])
     pool = training_profiles(recipe.leader, recipe.platoon.dt_s, recipe.seed)
     sampler = EpisodeSampler(pool, recipe.leader.window_steps, recipe.leader.random_offset, seeding.rng(seed, "leader"))
-    env = VecPlatoonEnv(
-        recipe, n_envs=E, seed=seed, first_episode=int(ckpt["meta"]["episodes"]) if ckpt else 0,
-        breakup_spacing_m=cfg.breakup_spacing_m,
-    )
+    env = VecPlatoonEnv(recipe, n_envs=E, seed=seed, first_episode=int(ckpt["meta"]["episodes"]) if ckpt else 0)
     meta = {k: str(v) for k, v in run.info.items()}
     recorder = McapRecorder(log_path, meta, {"recipe.yaml": resolved.encode()})
 
+    cfg = recipe.train
     total = min(cfg.total_steps, max_steps) if max_steps else cfg.total_steps
     dt_ns = int(round(recipe.platoon.dt_s * 1e9))
     next_ckpt = (env_steps // recipe.record.checkpoint_every_steps + 1) * recipe.record.checkpoint_every_steps

@@ -92,23 +92,3 @@ def test_same_recipe_and_seed_give_identical_logged_data():
     r = make_recipe(algo={"name": "dwoc"}, channel={"model": "abstract"})
     assert _digest(r, 3) == _digest(r, 3)
     assert _digest(r, 3) != _digest(r, 4)
-
-
-def test_breakup_truncates_a_training_episode_once_a_follower_is_far_off():
-    r = make_recipe(leader={"window_steps": 400})
-    specs = [EpisodeSpec(constant_leader(10.0), 0), EpisodeSpec(constant_leader(10.0), 0)]
-    env = VecPlatoonEnv(r, n_envs=2, breakup_spacing_m=5.0)
-    env.reset(specs)
-    brake = np.zeros((2, 5))
-    brake[0, 0] = -1.0  # env 0's CAV1 brakes: the gap to the leader opens by ~0.1 m more each step
-    for _ in range(399):
-        res = env.step(brake, next_specs=specs)
-        if res.truncated.any():
-            break
-    # truncated (bootstrapped), not terminated, in env 0 only, right after the error passed 5 m
-    assert res.truncated.tolist() == [True, False] and not res.terminated.any()
-    assert 5.0 < np.abs(res.arrays.spacing_error_m[0, 1:]).max() < 6.0 and res.arrays.step[0] < 100
-    # without the option the same episode runs its whole window
-    env = VecPlatoonEnv(r, n_envs=2)
-    env.reset(specs)
-    assert not any(env.step(brake).truncated.any() for _ in range(399))
