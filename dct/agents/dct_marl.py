@@ -39,12 +39,10 @@ from dct.platoon.observe import Observation
 from dct.recipe import Recipe
 
 CAUSAL_BATCH = 32  # samples of a prior-net step: the pairwise critic sweep costs S x G heads per pair
-# Learner-side reward shaping (defaults until the recipe carries train.reward_knee / train.crash_reward):
-# a diverged platoon earns -1e6 per step, which no critic can regress next to the -0.2 of good driving.
-# Compressing logarithmically above the knee keeps the paper's reward where driving is good and a
-# slope everywhere else (a hard clip leaves a flat plateau that a lost platoon never climbs out of).
-REWARD_KNEE = 1.0
-CRASH_REWARD = -1.0e4  # raw per-step reward a collision is worth for the rest of the (discounted) episode
+# Learner-side reward shaping (train.reward_knee, train.crash_reward): a diverged platoon earns -1e6 per
+# step, which no critic can regress next to the -0.2 of good driving. Compressing logarithmically above
+# the knee keeps the paper's reward where driving is good and a slope everywhere else (a hard clip
+# leaves a flat plateau that a lost platoon never climbs out of).
 
 
 def shaped_reward(reward: torch.Tensor, done: torch.Tensor, knee: float, crash: float, gamma: float) -> torch.Tensor:
@@ -116,8 +114,6 @@ class DctMarl:
         self.generator = torch.Generator().manual_seed(seeding.stream_seed(recipe.seed, "policy"))
         self.buffer = ReplayBuffer(self.train.buffer_size, self._buffer_fields(), seeding.rng(recipe.seed, "buffer"))
         self.updates = 0
-        self.reward_knee = float(getattr(self.train, "reward_knee", REWARD_KNEE))
-        self.crash_reward = float(getattr(self.train, "crash_reward", CRASH_REWARD))
 
     def _build_nets(self) -> None:
         f, cfg, h = self.features, self.cfg, self.cfg.hidden
@@ -257,7 +253,7 @@ class DctMarl:
         return ((q - y) ** 2).mean(dim=(1, 2)).sum()
 
     def reward(self, b: dict[str, torch.Tensor]) -> torch.Tensor:
-        return shaped_reward(b["reward"], b["done"], self.reward_knee, self.crash_reward, self.train.gamma)
+        return shaped_reward(b["reward"], b["done"], self.train.reward_knee, self.train.crash_reward, self.train.gamma)
 
     def actor_loss(self, b: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
         out = self.policy(b, explore=True)

@@ -65,7 +65,7 @@ def sweep_command(
     sweep_file: Path | None = typer.Argument(None, help="sweep file (recipes/sweeps/*.yaml)"),
     resume: str | None = typer.Option(None, "--resume", help="continue this sweep (id or unique prefix)"),
     jobs: int | None = typer.Option(None, "--jobs", "-j", min=1, help="cells at once (default: cores / Ray CPUs)"),
-    threads: int = typer.Option(1, "--threads", min=1, help="torch threads per cell (the nets are small: 1 is fastest)"),
+    threads: int = typer.Option(1, "--threads", min=1, help="torch threads per cell (the nets are small; extra threads stall beside other work)"),
     ray: str | None = typer.Option(
         None, "--ray", help="run cells as Ray tasks: 'auto', a cluster address, or 'local' to start one here"
     ),
