@@ -399,27 +399,60 @@ def parse_yaml(text: str, source: str = "<recipe>") -> Any:
         raise RecipeError(f"{source}: not valid YAML: {str(exc).splitlines()[0]}") from None
 
 
+# --------------------------------------------------------------------------- --set overrides
+# One grammar for `dct eval/train/recipe/channel --set` and for a sweep's `set`, `axes` and `--set`:
+# PATH=VALUE, PATH a dotted field path, VALUE strict YAML (empty: null). A dotted leaf sets one field and
+# keeps the rest of its section; a whole section (`channel={...}`) replaces it. `algo=NAME` is the
+# method NAME with its defaults (the section {name: NAME}), so `--set algo=dwoc` means the same to
+# every command, as a sweep's `algo: [dct-marl, dwoc]` axis always did; `algo.name=dwoc` keeps the
+# other algo fields (and fails if the new method does not take them).
+FIELD_PATH = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$")
+
+
+def parse_override(item: str) -> tuple[str, Any]:
+    """`a.b=value` -> ("a.b", value parsed as YAML; None when empty)."""
+    if "=" not in item:
+        raise RecipeError(f"override {item!r}: expected KEY.PATH=VALUE")
+    path, raw = (s.strip() for s in item.split("=", 1))
+    if not FIELD_PATH.match(path):
+        raise RecipeError(f"override {item!r}: {path!r} is not a field path like channel.impair.loss.p")
+    return path, parse_yaml(raw, source=f"override {path}") if raw else None
+
+
+def parse_overrides(items: list[str] | None) -> dict[str, Any]:
+    """`a.b=value` strings -> {path: value} (a repeated path: the last value)."""
+    return dict(parse_override(item) for item in items or [])
+
+
+def set_path(data: dict, path: str, value: Any) -> None:
+    """Set a dotted field path in a nested dict, creating sections on the way (see the grammar above)."""
+    import copy
+
+    keys = path.split(".")
+    node = data
+    for key in keys[:-1]:
+        child = node.get(key)
+        if child is None:
+            child = node[key] = {}
+        if not isinstance(child, dict):
+            raise RecipeError(f"{path}: {key!r} is not a section")
+        node = child
+    if path == "algo" and isinstance(value, str):
+        value = {"name": value}  # a method name replaces the algo section whole (its defaults)
+    node[keys[-1]] = copy.deepcopy(value)
+
+
 def apply_overrides(data: dict, overrides: list[str] | None) -> dict:
-    """Apply `a.b.c=value` overrides (value parsed as YAML) to a nested dict; returns a new dict."""
+    """Apply `a.b.c=value` overrides in order to a copy of a nested dict; returns the copy."""
     import copy
 
     out = copy.deepcopy(data)
     for item in overrides or []:
-        if "=" not in item:
-            raise RecipeError(f"override {item!r}: expected KEY.PATH=VALUE")
-        path, raw = item.split("=", 1)
-        keys = [k for k in path.strip().split(".") if k]
-        if not keys:
-            raise RecipeError(f"override {item!r}: empty key path")
-        node = out
-        for key in keys[:-1]:
-            child = node.get(key)
-            if child is None:
-                child = node[key] = {}
-            if not isinstance(child, dict):
-                raise RecipeError(f"override {item!r}: {key!r} is not a section")
-            node = child
-        node[keys[-1]] = parse_yaml(raw, source=f"override {path}") if raw.strip() else None
+        path, value = parse_override(item)
+        try:
+            set_path(out, path, value)
+        except RecipeError as exc:
+            raise RecipeError(f"override {item!r}: {exc}") from None
     return out
 
 

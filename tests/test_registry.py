@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 
 from dct import registry
+from dct.registry import runs as registry_runs
 from dct.errors import AmbiguousRunId, DctError, RunNotFound
 from dct.registry import create_run, default_runs_dir, find_run, list_runs
 
@@ -28,9 +29,9 @@ def _new(runs: Path, recipe: str = "quick", seed: int = 3, kind: str = "train", 
 
 def _create_at_barrier(runs_dir: str, barrier, queue, first_id: str) -> None:
     """Child process: both children first draw the same id, so they really race for one folder."""
-    draw = registry._new_id
+    draw = registry_runs.new_run_id
     drawn = iter([first_id])
-    registry._new_id = lambda *a: next(drawn, None) or draw(*a)
+    registry_runs.new_run_id = lambda *a: next(drawn, None) or draw(*a)
     barrier.wait()
     run = create_run(Path(runs_dir), "quick", 3, "train", "name: quick\n", "resolved\n")
     queue.put(run.id)
@@ -60,7 +61,7 @@ def test_two_processes_at_the_same_moment_get_distinct_complete_folders(tmp_path
 def test_id_collision_retries_without_touching_the_existing_run(tmp_path: Path, monkeypatch) -> None:
     first = _new(tmp_path)
     ids = iter([first.id, first.id, "20260101-000000-quick-s3-abcdef"])
-    monkeypatch.setattr(registry, "_new_id", lambda *a: next(ids))
+    monkeypatch.setattr(registry_runs, "new_run_id", lambda *a: next(ids))
     second = _new(tmp_path, tags={"who": "second"})
     assert second.id == "20260101-000000-quick-s3-abcdef"
     assert json.loads((first.dir / "run.json").read_text()) == first.info
@@ -105,7 +106,7 @@ def test_find_run_by_exact_id_and_unique_prefix(tmp_path: Path, monkeypatch) -> 
             "20260102-000000-other-s0-cccccc",
         ]
     )
-    monkeypatch.setattr(registry, "_new_id", lambda *a: next(ids))
+    monkeypatch.setattr(registry_runs, "new_run_id", lambda *a: next(ids))
     a, b, c = _new(tmp_path), _new(tmp_path), _new(tmp_path, recipe="other", seed=0)
     assert find_run(tmp_path, a.id).dir == a.dir
     assert find_run(tmp_path, "20260102").id == c.id
@@ -119,7 +120,7 @@ def test_find_run_by_exact_id_and_unique_prefix(tmp_path: Path, monkeypatch) -> 
 
 def test_ambiguous_prefix_lists_at_most_ten(tmp_path: Path, monkeypatch) -> None:
     ids = iter(f"20260101-000000-quick-s3-{k:06x}" for k in range(12))
-    monkeypatch.setattr(registry, "_new_id", lambda *a: next(ids))
+    monkeypatch.setattr(registry_runs, "new_run_id", lambda *a: next(ids))
     for _ in range(12):
         _new(tmp_path)
     with pytest.raises(AmbiguousRunId, match="matches 12 runs") as err:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import contextlib
-import os
 from pathlib import Path
 from typing import Annotated
 
@@ -21,9 +20,12 @@ RunsDir = Annotated[
 ]
 Overrides = Annotated[
     list[str] | None,
-    typer.Option("--set", help="override a recipe field, e.g. --set channel.model=cv2x (repeatable)"),
+    typer.Option(
+        "--set",
+        help="override a recipe field, PATH=VALUE (VALUE is YAML; repeatable), e.g. --set channel.model=cv2x; "
+        "--set algo=NAME switches to method NAME with its defaults, --set algo.kp=0.5 sets one field",
+    ),
 ]
-DEFAULT_RUNS_DIR = Path("runs")
 
 
 @contextlib.contextmanager
@@ -40,7 +42,10 @@ def user_errors():
 
 
 def runs_dir_default() -> Path:
-    return Path(os.environ.get("DCT_RUNS_DIR", DEFAULT_RUNS_DIR))
+    """The registry when --runs-dir is not given: the library's default ($DCT_RUNS_DIR, else ./runs)."""
+    from dct.registry import default_runs_dir
+
+    return default_runs_dir()
 
 
 def resolve_source(recipe_file, run_id: str | None, overrides, runs_dir: Path, option: str):

@@ -1,0 +1,29 @@
+"""The experiment registry: run folders under runs/ and the primitives every registry entry (run or
+sweep) is built on: atomic writes, one clock, id allocation, prefix lookup, process liveness."""
+
+from dct.registry.atomic import write_json_atomic, write_text_atomic
+from dct.registry.clock import iso, now_iso, now_utc, parse_iso
+from dct.registry.ids import create_entry_dir, is_plain_name, new_id
+from dct.registry.liveness import pid_alive, this_process
+from dct.registry.lookup import find_entry
+from dct.registry.provenance import git_state, package_versions
+from dct.registry.runs import (
+    STALE_AFTER_S,
+    STATUSES,
+    Run,
+    RunKind,
+    create_run,
+    default_runs_dir,
+    effective_status,
+    find_run,
+    list_runs,
+    new_run_id,
+    read_info,
+)
+
+__all__ = [
+    "STALE_AFTER_S", "STATUSES", "Run", "RunKind", "create_entry_dir", "create_run", "default_runs_dir",
+    "effective_status", "find_entry", "find_run", "git_state", "is_plain_name", "iso", "list_runs", "new_id",
+    "new_run_id", "now_iso", "now_utc", "package_versions", "parse_iso", "pid_alive", "read_info",
+    "this_process", "write_json_atomic", "write_text_atomic",
+]  # fmt: skip

@@ -1,0 +1,24 @@
+"""Atomic writes: a file is written beside its target and renamed over it, so a reader sees the old
+file or the new one, never half of one (and an existing symlink is replaced, not written through)."""
+
+from __future__ import annotations
+
+import json
+import os
+import secrets
+from pathlib import Path
+
+
+def write_text_atomic(path: Path, text: str) -> None:
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{secrets.token_hex(4)}.tmp")
+    try:
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    finally:
+        # a failed write (disk full, interrupt) must not leave its temp file behind
+        tmp.unlink(missing_ok=True)
+
+
+def write_json_atomic(path: Path, data: dict) -> None:
+    write_text_atomic(path, json.dumps(data, indent=2) + "\n")

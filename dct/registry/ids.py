@@ -1,0 +1,53 @@
+"""Ids of registry entries (runs, sweeps) and their allocation: a folder appears whole, under an id no
+other entry holds, or not at all."""
+
+from __future__ import annotations
+
+import datetime as dt
+import os
+import re
+import secrets
+import shutil
+from collections.abc import Callable
+from pathlib import Path
+
+from dct.errors import DctError
+
+ID_CHARS = re.compile(r"^[A-Za-z0-9._-]+$")
+_ATTEMPTS = 100
+
+
+def is_plain_name(text: str) -> bool:
+    """Letters, digits, `.`, `_`, `-`, not starting with a dot: safe as one path component."""
+    return bool(ID_CHARS.match(text)) and not text.startswith(".")
+
+
+def new_id(created: dt.datetime, *parts: object) -> str:
+    """`<yyyymmdd-hhmmss>-<parts joined by ->-<6 hex>`."""
+    return "-".join([f"{created:%Y%m%d-%H%M%S}", *(str(p) for p in parts), secrets.token_hex(3)])
+
+
+def create_entry_dir(root: Path, make_id: Callable[[], str], fill: Callable[[Path, str], None], what: str) -> Path:
+    """Build the entry in root/.tmp-<hex> (`fill(tmp, id)` writes its files; it is called again with a
+    new id after a collision) and rename it to root/<id>. Renaming onto an existing, non-empty folder
+    fails, so an id is never shared; the folder either holds everything `fill` wrote or does not exist.
+    Returns the entry's folder."""
+    root = Path(root)
+    root.mkdir(parents=True, exist_ok=True)
+    tmp = root / f".tmp-{secrets.token_hex(8)}"
+    tmp.mkdir()
+    try:
+        for _ in range(_ATTEMPTS):
+            entry_id = make_id()
+            fill(tmp, entry_id)
+            try:
+                os.rename(tmp, root / entry_id)
+            except OSError:
+                if (root / entry_id).exists():
+                    continue
+                raise
+            return root / entry_id
+        raise DctError(f"could not find a free {what} id in {root}")
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)

@@ -1,0 +1,55 @@
+"""The report's "Sweeps and budget" section: each sweep's cells, trainings and evaluation setting."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from pathlib import Path
+
+from dct.loaders import run_recipe
+from dct.report.markdown import NOT_RUN
+from dct.report.rows import ReportInputs, Row, find_or_none
+from dct.sweep import SweepState
+
+
+def _training_line(group: str, info: dict, runs_dir: Path) -> str:
+    train = find_or_none(runs_dir, info.get("train_run"))
+    if train is None:
+        return f"  - training {group}: {NOT_RUN}"
+    recipe = run_recipe(train)
+    steps = train.info.get("env_steps")
+    total = recipe.train.total_steps if recipe is not None else "?"
+    reused = f", reused from sweep {info['reused_from']}" if info.get("reused_from") else ""
+    return f"  - training {group}: `{train.id}` {train.status}, {steps} of {total} env steps{reused}"
+
+
+def _sweep_lines(state: SweepState, runs_dir: Path) -> list[str]:
+    counts = ", ".join(f"{n} {s}" for s, n in sorted(state.counts().items()))
+    out = [f"- `{state.id}` ({state.spec.role}, {state.data.get('sweep_file')}): "
+           f"{len(state.cells)} cells: {counts}; status {state.data.get('status')}"]  # fmt: skip
+    if state.spec.overrides:
+        out.append(f"  - set for every cell: `{json.dumps(state.spec.overrides)}`")
+    out += [_training_line(g, info, runs_dir) for g, info in state.groups.items() if info.get("learning")]
+    for cell in state.cells:
+        if cell["status"] != "done":
+            out.append(f"  - cell {cell['key']}: {cell['status']}" + (
+                f" ({cell['error']})" if cell.get("error") else ""))  # fmt: skip
+    return out
+
+
+def _setting_line(rows: Sequence[Row]) -> str:
+    for row in rows:
+        for run in row.eval_runs:
+            r = run_recipe(run)
+            if r is not None:
+                return (f"Evaluation setting (first run): backend {r.sim.backend}, channel {r.channel.model}, "
+                        f"{len(r.eval.profiles)} profile(s) x {len(r.eval.seeds)} seed(s) per run, "
+                        f"{r.leader.window_steps}-step episodes.")  # fmt: skip
+    return f"Evaluation setting: {NOT_RUN}."
+
+
+def budget_section(inputs: ReportInputs) -> list[str]:
+    out = ["## Sweeps and budget", ""]
+    for state in inputs.states:
+        out += _sweep_lines(state, inputs.runs_dir)
+    return out + ["", _setting_line(inputs.rows), ""]

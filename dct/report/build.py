@@ -1,0 +1,59 @@
+"""The report as a whole: the header, then every section in order; write_report saves it."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+from dct.errors import DctError
+from dct.registry import now_utc, write_text_atomic
+from dct.report.budget import budget_section
+from dct.report.curves import reward_section
+from dct.report.plots import comparison_section, heatmap_section, traces_section
+from dct.report.robustness import robustness_section
+from dct.report.rows import ReportInputs, gather
+from dct.report.tables import appendix_section, per_run, tables_section, wins_section
+from dct.report.timing import decision_section
+from dct.sweep import open_sweep
+
+SECTIONS = (budget_section, tables_section, wins_section, comparison_section, reward_section, traces_section,
+            heatmap_section, decision_section, robustness_section, appendix_section)  # fmt: skip
+
+
+def header(inputs: ReportInputs, command: str | None) -> list[str]:
+    """Title, the commands that produced the report, and how to read its numbers."""
+    md = ["# DCT-MARL reproduction: results", ""]
+    md += ["Produced by these commands (in order):", "", "```"]
+    for state in inputs.states:
+        md += state.data.get("commands") or [f"dct sweep {state.data.get('sweep_file')}"]
+    md += [command or f"dct report {' '.join(s.id for s in inputs.states)} --out {inputs.out_dir}", "```", ""]
+    md += [f"Generated {now_utc():%Y-%m-%d %H:%M} UTC. Every number below is mean ± 95 % CI "
+           "(Student t) over seeds × eval episodes, computed from the runs' log.mcap files with the "
+           "functions `dct compare` uses; a method without finished cells reads \"not run\".", ""]  # fmt: skip
+    return md
+
+
+def build_report(sweep_ids: Sequence[str], runs_dir: str | Path, out_dir: str | Path,
+                 command: str | None = None) -> tuple[str, dict]:  # fmt: skip
+    """The report's Markdown and the data behind its tables (row label -> pooled run_metrics, and
+    per-run labels -> run_metrics), writing the PNGs into out_dir."""
+    runs_dir, out_dir = Path(runs_dir), Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if not sweep_ids:
+        raise DctError("give at least one sweep id")
+    inputs = gather([open_sweep(runs_dir, sid) for sid in sweep_ids], runs_dir, out_dir)
+    md = header(inputs, command)
+    for section in SECTIONS:
+        md += section(inputs)
+    data = {"rows": {r.label: r.metrics for r in inputs.rows}, "per_run": dict(per_run(inputs)),
+            "profile": inputs.profile}  # fmt: skip
+    return "\n".join(md).rstrip() + "\n", data
+
+
+def write_report(sweep_ids: Sequence[str], runs_dir: str | Path, out_dir: str | Path,
+                 command: str | None = None) -> Path:  # fmt: skip
+    """Write out_dir/README.md and its PNGs; returns the Markdown path."""
+    text, _ = build_report(sweep_ids, runs_dir, out_dir, command)
+    path = Path(out_dir) / "README.md"
+    write_text_atomic(path, text)
+    return path

@@ -1,0 +1,102 @@
+"""The report's reward-curve section: each learning method's episode return against training steps,
+mean and min-max band over seeds, and the final returns."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from dct.recipe import LEARNING_ALGOS
+from dct.registry import Run
+from dct.report.figure import new_figure
+from dct.report.labels import METHOD_LABELS
+from dct.report.markdown import NOT_RUN, md_table
+from dct.report.rows import ReportInputs
+
+CURVE_BINS = 40
+
+
+def train_summaries(run: Run) -> list[dict]:
+    """The /train/episode summaries of every log segment of a training run."""
+    from dct.record.reader import iter_messages
+
+    out = []
+    for seg in run.log_segments():
+        out.extend(msg for _, _, msg in iter_messages(seg, ["/train/episode"]))
+    return out
+
+
+def reward_band(curves: Sequence[tuple[np.ndarray, np.ndarray]], bins: int | None = None):
+    """Seeds' (env steps, return) curves -> bin centres, mean over seeds, min and max over seeds of each
+    seed's mean return within the bin (bins without data are NaN). Default bins: CURVE_BINS, fewer when
+    a seed has few episodes (about two per bin), so the curve has no holes."""
+    if bins is None:
+        fewest = min((s.size for s, _ in curves), default=0)
+        bins = max(1, min(CURVE_BINS, fewest // 2))
+    top = max((float(s.max()) for s, _ in curves if s.size), default=0.0)
+    if top <= 0:
+        return np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0)
+    edges = np.linspace(0.0, top, bins + 1)
+    per_seed = np.full((len(curves), bins), np.nan)
+    for k, (steps, returns) in enumerate(curves):
+        idx = np.clip(np.searchsorted(edges, steps, side="right") - 1, 0, bins - 1)
+        for b in range(bins):
+            sel = returns[(idx == b) & ~np.isnan(returns)]
+            if sel.size:
+                per_seed[k, b] = sel.mean()
+    with np.errstate(all="ignore"):
+        ok = ~np.isnan(per_seed)
+        count = ok.sum(axis=0)
+        mean = np.where(count > 0, np.where(ok, per_seed, 0).sum(axis=0) / np.maximum(count, 1), np.nan)
+        low = np.where(count > 0, np.nanmin(np.where(ok, per_seed, np.inf), axis=0), np.nan)
+        high = np.where(count > 0, np.nanmax(np.where(ok, per_seed, -np.inf), axis=0), np.nan)
+    return (edges[:-1] + edges[1:]) / 2, mean, low, high
+
+
+def reward_curves_png(series: Sequence[tuple[str, list]], path: Path) -> Path:
+    fig = new_figure(6.4, 3.8)
+    ax = fig.add_subplot()
+    for label, (x, mean, low, high) in series:
+        (line,) = ax.plot(x, mean, lw=1.6, label=label)
+        ax.fill_between(x, low, high, color=line.get_color(), alpha=0.2, lw=0)
+    ax.set_xlabel("training env steps")
+    ax.set_ylabel("episode return (mean over agents)")
+    ax.set_title("Average episode reward vs training steps (band: min-max over seeds)", fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.savefig(path, format="png")
+    return path
+
+
+def _final_line(label: str, curves: list) -> list[str]:
+    """Seeds, mean and range of the final return (last 10 % of each seed's episodes), env steps."""
+    tail = [float(np.nanmean(r[-max(1, r.size // 10):])) for _, r in curves]  # fmt: skip
+    return [label, str(len(curves)), f"{np.mean(tail):.1f}", f"{min(tail):.1f} .. {max(tail):.1f}",
+            f"{max(float(s.max()) for s, _ in curves):,.0f}"]  # fmt: skip
+
+
+def reward_section(inputs: ReportInputs) -> list[str]:
+    from dct.analysis.plots import reward_curve_data
+
+    out = ["## Reward curves of the learning methods", ""]
+    series, finals = [], []
+    for row in inputs.rows:
+        if row.method not in LEARNING_ALGOS or not row.train_runs:
+            continue
+        curves = [reward_curve_data(train_summaries(run)) for run in row.train_runs]
+        curves = [c for c in curves if c[0].size]
+        if curves:
+            series.append((row.label, reward_band(curves)))
+            finals.append(_final_line(row.label, curves))
+    if series:
+        reward_curves_png(series, inputs.out_dir / "reward_curves.png")
+        out += ["![reward curves](reward_curves.png)", ""]
+        out += md_table(["Method", "seeds", "final return (last 10 % of episodes)", "range over seeds",
+                         "env steps"], finals)  # fmt: skip
+    missing = [METHOD_LABELS[m] for m in LEARNING_ALGOS
+               if not any(r.method == m and r.train_runs for r in inputs.rows)]  # fmt: skip
+    if missing:
+        out += [f"{', '.join(missing)}: {NOT_RUN}.", ""]
+    return out

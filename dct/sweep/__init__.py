@@ -1,0 +1,51 @@
+"""Sweeps: a grid of cells (each an ordinary registry run) run by local processes or Ray, with resume.
+
+A sweep file names a base recipe and the axes to vary:
+
+    name: paper                      # slug: sweep ids are <yyyymmdd-hhmmss>-<name>-<6 hex>
+    base: ../paper/dct-marl.yaml     # a recipe, relative to the sweep file
+    role: tables                     # tables (Tables II/III, figures) | robustness (the loss x delay grid)
+    axes:                            # field path -> values; the cells are their cartesian product
+      algo: [dct-marl, dwoc]         # `algo` takes method names ({name: X} replaces the section whole)
+      seed: [0, 1, 2]                #   or mappings (a whole algo section)
+    eval_axes:                       # varied at evaluation only: cells that differ only here share
+      channel.abstract.loss.p: [0.0, 0.2]   # one training run
+    set: {train.total_steps: 200000} # applied to every cell (train and eval) before the axes
+    eval_overrides: {channel.model: abstract}  # applied to the evaluation recipe of every cell
+
+Paths and values follow the `--set` grammar of every command (dct.recipe.set_path). A cell of a
+learning method = train (one run per distinct `axes` point) then evaluate the trained policy (one eval
+run); a cell of a classical controller = one eval run. Every run is tagged in its run.json
+(`tags: {sweep, cell, group, role, axes}`), and runs/sweeps/<sweep-id>/sweep.json lists the cells,
+their status and run ids (only the parent process writes it, atomically). The registry is the source of
+truth on resume: a cell whose tagged eval run is done counts as done even if sweep.json missed it.
+Each cell's recipe is named `<sweep name>-<algo name>`.
+
+Modules: spec (the file), cells (the grid), store (sweep.json), reconcile (against the registry), jobs,
+worker (the child side), backends (local / Ray), scheduler (the parent loop), runner (run_sweep).
+"""
+
+from dct.sweep.cells import Cell, cell_recipes, comparable_recipe, expand_cells, validate_cells
+from dct.sweep.display import NullDisplay, SweepDisplay
+from dct.sweep.reconcile import link_training, reconcile
+from dct.sweep.runner import run_sweep
+from dct.sweep.scheduler import STOP_GRACE_S
+from dct.sweep.spec import SweepSpec, cell_key, format_value, load_sweep_file
+from dct.sweep.store import (
+    SWEEPS_SUBDIR,
+    SweepNotFound,
+    SweepState,
+    create_sweep,
+    find_sweep_dir,
+    list_sweeps,
+    open_sweep,
+    sweeps_dir,
+)
+from dct.sweep.worker import build_controller, run_job
+
+__all__ = [
+    "STOP_GRACE_S", "SWEEPS_SUBDIR", "Cell", "NullDisplay", "SweepDisplay", "SweepNotFound", "SweepSpec",
+    "SweepState", "build_controller", "cell_key", "cell_recipes", "comparable_recipe", "create_sweep",
+    "expand_cells", "find_sweep_dir", "format_value", "link_training", "list_sweeps", "load_sweep_file",
+    "open_sweep", "reconcile", "run_job", "run_sweep", "sweeps_dir", "validate_cells",
+]  # fmt: skip

@@ -1,0 +1,124 @@
+"""Where a sweep's jobs run: spawned local processes, or Ray tasks. Both give the scheduler the same
+face: submit, poll events, finished?, cancel, kill, close."""
+
+from __future__ import annotations
+
+import os
+import queue as queue_mod
+import signal
+
+from dct.errors import DctError
+from dct.sweep.worker import error_text, process_main, run_job
+
+
+class LocalBackend:
+    """One spawned process per job (libsumo runs one simulation per process); events via an mp queue."""
+
+    def __init__(self):
+        import multiprocessing as mp
+
+        self.ctx = mp.get_context("spawn")
+        self.events = self.ctx.Queue()
+
+    def cpus(self) -> int:
+        return os.cpu_count() or 1
+
+    def submit(self, job: dict):
+        job = {**job, "parent_pid": os.getpid()}
+        proc = self.ctx.Process(target=process_main, args=(job, self.events), name=f"dct-{job['id']}"[:60])
+        proc.start()
+        return proc
+
+    def poll(self, timeout_s: float) -> list:
+        out = []
+        try:
+            out.append(self.events.get(timeout=timeout_s))
+            while True:
+                out.append(self.events.get_nowait())
+        except queue_mod.Empty:
+            pass
+        return out
+
+    def finished(self, proc) -> tuple[bool, str | None]:
+        if proc.is_alive():
+            return False, None
+        proc.join()
+        return True, f"worker process exited with code {proc.exitcode}"
+
+    def cancel(self, proc) -> None:
+        if proc.is_alive():
+            os.kill(proc.pid, signal.SIGTERM)
+
+    def kill(self, proc) -> None:
+        if proc.is_alive():
+            proc.kill()
+            proc.join(5)
+
+    def close(self) -> None:
+        self.events.close()
+
+
+class RayBackend:
+    """One Ray task per job (num_cpus=1, a fresh worker process each: max_calls=1); events via a Ray queue."""
+
+    def __init__(self, address: str, n_cpus: int | None):
+        try:
+            import ray
+            from ray.util.queue import Queue
+        except ImportError:
+            raise DctError("--ray needs Ray: pip install -e '.[ray]'") from None
+        self.ray = ray
+        self.started = False
+        if not ray.is_initialized():
+            try:
+                if address == "local":
+                    ray.init(num_cpus=n_cpus, include_dashboard=False, log_to_driver=False)
+                else:
+                    ray.init(address=address, log_to_driver=False)
+            except (ConnectionError, RuntimeError, ValueError) as exc:
+                raise DctError(f"--ray {address}: cannot start or reach Ray: {error_text(exc)}") from None
+            self.started = True
+        self.events = Queue(actor_options={"num_cpus": 0})
+        self.remote = ray.remote(num_cpus=1, max_calls=1, max_retries=0)(run_job)
+
+    def cpus(self) -> int:
+        return max(1, int(self.ray.cluster_resources().get("CPU", 1)))
+
+    def submit(self, job: dict):
+        return self.remote.remote(job, self.events)
+
+    def poll(self, timeout_s: float) -> list:
+        from ray.util.queue import Empty
+
+        out = []
+        try:
+            out.append(self.events.get(timeout=timeout_s))
+            size = self.events.size()
+            if size:
+                out.extend(self.events.get_nowait_batch(size))
+        except Empty:
+            pass
+        return out
+
+    def finished(self, ref) -> tuple[bool, str | None]:
+        ready, _ = self.ray.wait([ref], timeout=0)
+        if not ready:
+            return False, None
+        try:
+            self.ray.get(ref)
+        except Exception as exc:  # the task died (worker crash, cancellation)
+            return True, error_text(exc)
+        return True, "the Ray task ended without reporting"
+
+    def cancel(self, ref) -> None:
+        self.ray.cancel(ref, force=False)
+
+    def kill(self, ref) -> None:
+        self.ray.cancel(ref, force=True)
+
+    def close(self) -> None:
+        try:
+            self.ray.kill(self.events.actor)
+        finally:
+            if self.started:
+                self.ray.shutdown()

@@ -1,0 +1,177 @@
+"""Sweep folders under runs/sweeps/: sweep.json (spec, base recipe, groups, cells, commands), creation,
+lookup by id or prefix, listing."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from pydantic import ValidationError
+
+from dct.errors import DctError, RunNotFound
+from dct.registry import (
+    create_entry_dir,
+    find_entry,
+    iso,
+    new_id,
+    now_iso,
+    now_utc,
+    write_json_atomic,
+    write_text_atomic,
+)
+from dct.sweep.cells import Cell, cell_recipes, expand_cells, validate_cells
+from dct.sweep.spec import SweepSpec, load_sweep_file
+
+SWEEPS_SUBDIR = "sweeps"  # runs/sweeps/<id>/sweep.json: list_runs skips it (no run.json inside)
+
+
+class SweepNotFound(RunNotFound):
+    """No sweep matches the given id or prefix."""
+
+
+def sweeps_dir(runs_dir: str | Path) -> Path:
+    return Path(runs_dir) / SWEEPS_SUBDIR
+
+
+class SweepState:
+    """A sweep's folder and its sweep.json (spec, base recipe, groups, cells, commands)."""
+
+    def __init__(self, sweep_dir: Path, data: dict):
+        self.dir = Path(sweep_dir)
+        self.data = data
+        self.spec = SweepSpec.model_validate(data["spec"])
+        self._cells = {c.key: c for c in expand_cells(self.spec)}
+
+    @property
+    def id(self) -> str:
+        return self.data["id"]
+
+    @property
+    def path(self) -> Path:
+        return self.dir / "sweep.json"
+
+    @property
+    def cells(self) -> list[dict]:
+        return self.data["cells"]
+
+    @property
+    def groups(self) -> dict[str, dict]:
+        return self.data["groups"]
+
+    def cell(self, key: str) -> Cell:
+        return self._cells[key]
+
+    def recipes(self, key: str) -> tuple[dict, dict]:
+        return cell_recipes(self.spec, self.data["base_recipe"], self._cells[key])
+
+    def save(self) -> None:
+        self.data["updated"] = now_iso()
+        write_json_atomic(self.path, self.data)
+
+    def counts(self) -> dict[str, int]:
+        out: dict[str, int] = {}
+        for c in self.cells:
+            out[c["status"]] = out.get(c["status"], 0) + 1
+        return out
+
+    def __repr__(self) -> str:
+        return f"SweepState({self.id!r}, {self.counts()})"
+
+
+def _initial_data(spec: SweepSpec, base: dict, text: str, sweep_file: str | Path, overrides: list[str] | None,
+                  learning: dict[str, bool], trained_from: str | None, created: str) -> dict[str, Any]:  # fmt: skip
+    """sweep.json of a sweep nothing has run of yet."""
+    data: dict[str, Any] = {
+        "id": None,
+        "name": spec.name,
+        "created": created,
+        "updated": None,
+        "status": "pending",
+        "sweep_file": str(sweep_file),
+        "sweep_text": text,
+        "spec": spec.model_dump(mode="json", by_alias=True),
+        "base_recipe": base,
+        "cli_overrides": list(overrides or []),
+        "trained_from": trained_from,
+        "commands": [],
+        "groups": {},
+        "cells": [],
+    }
+    for cell in expand_cells(spec):
+        learns = learning[cell.group]
+        if cell.group not in data["groups"]:
+            data["groups"][cell.group] = {
+                "values": cell.values, "learning": learns, "train_run": None,
+                "train_status": "pending" if learns else None, "reused_from": None, "error": None,
+            }  # fmt: skip
+        data["cells"].append(
+            {"index": cell.index, "key": cell.key, "group": cell.group, "values": cell.values,
+             "eval_values": cell.eval_values, "learning": learns, "status": "pending", "run": None,
+             "error": None, "started": None, "ended": None}
+        )  # fmt: skip
+    return data
+
+
+def create_sweep(
+    sweep_file: str | Path, runs_dir: str | Path, overrides: list[str] | None = None,
+    trained_from: str | None = None,
+) -> SweepState:
+    """Validate a sweep file and every cell, then create runs/sweeps/<id>/ with sweep.yaml and sweep.json
+    (atomic: the folder appears whole, and nothing is written when a cell is invalid). `trained_from`:
+    reuse that sweep's finished training runs for cells whose training recipe is the same experiment."""
+    from dct.sweep.reconcile import link_training
+
+    spec, base, text = load_sweep_file(sweep_file, overrides)
+    learning = validate_cells(spec, base)
+    source = open_sweep(runs_dir, trained_from) if trained_from else None
+    created = now_utc()
+    data = _initial_data(spec, base, text, sweep_file, overrides, learning, source.id if source else None,
+                         iso(created))  # fmt: skip
+    state = SweepState(sweeps_dir(runs_dir), data)
+    if source is not None:
+        link_training(state, source, runs_dir)
+
+    def fill(folder: Path, sweep_id: str) -> None:
+        data["id"] = sweep_id
+        state.dir = folder
+        write_text_atomic(folder / "sweep.yaml", text)
+        state.save()
+
+    state.dir = create_entry_dir(sweeps_dir(runs_dir), lambda: new_id(created, spec.name), fill, "sweep")
+    return state
+
+
+def _is_sweep(folder: Path) -> bool:
+    return (folder / "sweep.json").is_file()
+
+
+def find_sweep_dir(runs_dir: str | Path, id_or_prefix: str) -> Path:
+    """The folder of the sweep with this id, or the only one whose id starts with it."""
+    return find_entry(sweeps_dir(runs_dir), id_or_prefix, _is_sweep, "sweep", SweepNotFound, SweepNotFound)
+
+
+def _read(sweep_dir: Path) -> SweepState:
+    return SweepState(sweep_dir, json.loads((sweep_dir / "sweep.json").read_text()))
+
+
+def open_sweep(runs_dir: str | Path, id_or_prefix: str) -> SweepState:
+    sweep_dir = find_sweep_dir(runs_dir, id_or_prefix)
+    try:
+        return _read(sweep_dir)
+    except (OSError, ValueError, KeyError, ValidationError) as exc:
+        raise DctError(f"sweep {sweep_dir.name}: sweep.json cannot be read: {exc}") from None
+
+
+def list_sweeps(runs_dir: str | Path) -> list[SweepState]:
+    """Every readable sweep, newest first."""
+    root = sweeps_dir(runs_dir)
+    out = []
+    for p in sorted(root.iterdir(), reverse=True) if root.is_dir() else []:
+        if p.name.startswith("."):  # a sweep being created
+            continue
+        try:
+            out.append(_read(p))
+        except (OSError, ValueError, KeyError, ValidationError):
+            continue
+    return out

@@ -1,0 +1,167 @@
+"""The worker side of a sweep: one job (a training run, or one cell's evaluation) in a child process or
+Ray task, reporting start, progress and end through an event queue."""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import threading
+import time
+import traceback
+from pathlib import Path
+
+from dct.errors import DctError
+from dct.recipe import Recipe, recipe_from_dict
+
+PROGRESS_EVERY_S = 0.25  # children batch progress events so the queue carries a few per second
+
+
+class _Reporter:
+    """The progress callback handed to train/evaluate in a child: batches advances into queue events."""
+
+    def __init__(self, events, job_id: str):
+        self.events, self.job_id = events, job_id
+        self.pending, self.info, self.last = 0, None, 0.0
+
+    def __call__(self, n: int = 1, **fields) -> None:
+        self.pending += int(n)
+        if fields.get("info") is not None:
+            self.info = fields["info"]
+        if time.monotonic() - self.last >= PROGRESS_EVERY_S:
+            self.flush()
+
+    def flush(self) -> None:
+        if self.pending or self.info is not None:
+            self.events.put(("progress", self.job_id, self.pending, self.info))
+        self.pending, self.info, self.last = 0, None, time.monotonic()
+
+
+def _limit_threads(threads: int) -> None:
+    # several cells share the machine: one BLAS/torch pool per cell sized to its share of the cores
+    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        os.environ[var] = str(threads)
+
+
+def _torch_threads(threads: int) -> None:
+    import torch
+
+    torch.set_num_threads(max(1, threads))
+
+
+def _raise_interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+def _watch_parent(parent_pid: int) -> None:
+    """Stop this cell (SIGTERM to itself) when the sweep process that started it dies, even by SIGKILL:
+    the cell then finishes its log as interrupted instead of running on unrecorded."""
+    while True:
+        time.sleep(0.25)
+        if os.getppid() != parent_pid:
+            os.kill(os.getpid(), signal.SIGTERM)
+            return
+
+
+def error_text(exc: BaseException) -> str:
+    """The first line of an error, at most 500 characters: what sweep.json records of a failed job."""
+    return f"{type(exc).__name__}: {exc}".splitlines()[0][:500]
+
+
+def _save_traceback(job: dict) -> None:
+    log_dir = Path(job["sweep_dir"]) / "errors"
+    log_dir.mkdir(parents=True, exist_ok=True)
+    name = re.sub(r"[^A-Za-z0-9._=,-]", "_", job["id"])[:150]
+    (log_dir / f"{name}.txt").write_text(traceback.format_exc())
+
+
+def run_job(job: dict, events) -> str:
+    """Run one job (a training run or one cell's evaluation) and report through `events` (anything
+    with put()). Returns the job's final status. Runs in a child process or a Ray task."""
+    _limit_threads(job.get("threads", 1))
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _raise_interrupt)
+    if job.get("parent_pid"):
+        threading.Thread(target=_watch_parent, args=(job["parent_pid"],), daemon=True).start()
+    end = {"status": "failed", "run": None, "error": None}
+    try:
+        if job["kind"] == "train":
+            end.update(_train_job(job, events))
+        else:
+            end.update(_eval_job(job, events))
+    except KeyboardInterrupt:
+        end.update(status="interrupted", error="interrupted")
+    except Exception as exc:  # a failed cell must not take the sweep down: it is recorded and reported
+        end.update(status="failed", error=error_text(exc))
+        _save_traceback(job)
+    if job.get("parent_pid") and os.getppid() != job["parent_pid"] and hasattr(events, "cancel_join_thread"):
+        events.cancel_join_thread()  # nobody reads the queue any more: do not wait on it at exit
+    events.put(("end", job["id"], end))
+    return end["status"]
+
+
+def _train_job(job: dict, events) -> dict:
+    import inspect
+
+    from dct.registry import find_run
+    from dct.train import load_checkpoint, train
+
+    _torch_threads(job.get("threads", 1))
+    recipe = recipe_from_dict(job["recipe"], source=f"group {job['group']}")
+    reporter = _Reporter(events, job["id"])
+    resume, start = None, 0
+    if job.get("resume_run"):
+        try:
+            candidate = find_run(job["runs_dir"], job["resume_run"])
+            start, _ = load_checkpoint(candidate)
+            resume = candidate
+        except DctError:
+            resume, start = None, 0  # nothing usable to resume from: train afresh
+    tags = job["tags"]
+    kwargs = {"tags": tags} if "tags" in inspect.signature(train).parameters else {}
+    events.put(("start", job["id"], recipe.train.total_steps, "train"))
+    if start:
+        reporter(start)
+    run = train(recipe, job["runs_dir"], recipe_text=job["recipe_text"], resume=resume, progress=reporter, **kwargs)
+    reporter.flush()
+    if run.info.get("tags") != tags:
+        run.update(tags=tags)
+    return {"status": "done" if run.status == "done" else "interrupted", "run": run.id}
+
+
+def build_controller(recipe: Recipe, runs_dir: str, train_run: str | None):
+    """(controller, parent run id or None) for a cell's evaluation: the policy of the group's training
+    run for a learning method, else the classical controller of the recipe."""
+    # wired to dct.methods after merge: the one controller factory replaces this function
+    if recipe.is_learning:
+        from dct.agents.policy import load_policy_controller
+        from dct.registry import find_run
+
+        source = find_run(runs_dir, train_run)
+        return load_policy_controller(source, recipe), source.id
+    from dct.controllers.base import make_controller
+
+    return make_controller(recipe), None
+
+
+def _eval_job(job: dict, events) -> dict:
+    from dct.evaluate import evaluate, total_eval_steps
+
+    recipe = recipe_from_dict(job["recipe"], source=f"cell {job['key']}")
+    if recipe.is_learning:
+        _torch_threads(job.get("threads", 1))
+    controller, parent = build_controller(recipe, job["runs_dir"], job.get("train_run"))
+    reporter = _Reporter(events, job["id"])
+    total = total_eval_steps(recipe)
+    events.put(("start", job["id"], total, "eval"))
+    run = evaluate(
+        recipe, job["runs_dir"], controller, recipe_text=job["recipe_text"], parent=parent, progress=reporter,
+        tags=job["tags"], parallel_jobs=job.get("parallel_jobs", 1),
+    )
+    reporter.flush()
+    return {"status": "done", "run": run.id}
+
+
+def process_main(job: dict, events) -> None:
+    """Entry point of a spawned cell process."""
+    run_job(job, events)
