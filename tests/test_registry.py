@@ -7,6 +7,7 @@ import json
 import multiprocessing as mp
 import os
 import re
+import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -14,9 +15,9 @@ from pathlib import Path
 import pytest
 
 from dct import registry
-from dct.registry import runs as registry_runs
 from dct.errors import AmbiguousRunId, DctError, RunNotFound
 from dct.registry import create_run, default_runs_dir, find_run, list_runs
+from dct.registry import runs as registry_runs
 
 ID_PATTERN = re.compile(r"^\d{8}-\d{6}-quick-s3-[0-9a-f]{6}$")
 
@@ -37,6 +38,7 @@ def _create_at_barrier(runs_dir: str, barrier, queue, first_id: str) -> None:
     queue.put(run.id)
 
 
+@pytest.mark.slow
 def test_two_processes_at_the_same_moment_get_distinct_complete_folders(tmp_path: Path) -> None:
     ctx = mp.get_context("spawn")
     barrier, queue = ctx.Barrier(2), ctx.Queue()
@@ -222,3 +224,67 @@ def test_default_runs_dir(monkeypatch) -> None:
     assert default_runs_dir() == Path("runs")
     monkeypatch.setenv("DCT_RUNS_DIR", "/data/experiments")
     assert default_runs_dir() == Path("/data/experiments")
+
+
+# ----------------------------------------------------------------------------- the shared primitives
+@pytest.mark.parametrize("pid", ["abc", -1, 0, True, None, 2**80, 1.5])
+def test_a_pid_that_cannot_be_a_process_is_not_alive(pid) -> None:
+    # -1 would ask the kernel about every process (os.kill(-1, 0) succeeds): it must not read as alive
+    assert registry.pid_alive(pid, socket.gethostname()) is False
+
+
+def test_pid_alive_knows_this_process_and_only_this_host() -> None:
+    me = registry.this_process()
+    assert registry.pid_alive(me["pid"], me["host"]) is True
+    assert registry.pid_alive(me["pid"], me["host"] + "-elsewhere") is False
+
+
+def test_one_bad_run_json_pid_does_not_break_the_listing(tmp_path: Path) -> None:
+    good, bad = _new(tmp_path), _new(tmp_path, recipe="bad")
+    bad.update(pid="abc", heartbeat="2020-01-01T00:00:00.000Z")
+    status = {r["recipe"]: r["status"] for r in list_runs(tmp_path)}
+    assert status == {"quick": "running", "bad": "stale"} and find_run(tmp_path, good.id).status == "running"
+
+
+def test_atomic_write_keeps_the_old_file_on_failure_and_replaces_a_symlink(tmp_path: Path, monkeypatch) -> None:
+    path = tmp_path / "state.json"
+    registry.write_json_atomic(path, {"v": 1})
+
+    def fail(src, dst):
+        raise OSError("disk full")
+
+    with monkeypatch.context() as m:
+        m.setattr(os, "replace", fail)
+        with pytest.raises(OSError):
+            registry.write_json_atomic(path, {"v": 2})
+    assert json.loads(path.read_text()) == {"v": 1} and [p.name for p in tmp_path.iterdir()] == ["state.json"]
+    outside = tmp_path / "outside.txt"
+    outside.write_text("keep me")
+    link = tmp_path / "link.json"
+    link.symlink_to(outside)
+    registry.write_json_atomic(link, {"v": 3})
+    assert outside.read_text() == "keep me" and not link.is_symlink() and json.loads(link.read_text()) == {"v": 3}
+
+
+def test_entry_folder_is_never_half_made(tmp_path: Path) -> None:
+    def fill(folder: Path, entry_id: str) -> None:
+        (folder / "a.txt").write_text(entry_id)
+        raise OSError("interrupted while filling")
+
+    with pytest.raises(OSError):
+        registry.create_entry_dir(tmp_path, lambda: "x-1", fill, "thing")
+    assert list(tmp_path.iterdir()) == []
+    ids = iter(["x-1", "x-1", "x-2"])
+    first = registry.create_entry_dir(tmp_path, lambda: next(ids), lambda f, i: (f / "id").write_text(i), "thing")
+    second = registry.create_entry_dir(tmp_path, lambda: next(ids), lambda f, i: (f / "id").write_text(i), "thing")
+    assert (first.name, second.name) == ("x-1", "x-2") and (first / "id").read_text() == "x-1"
+    with pytest.raises(DctError, match="could not find a free thing id"):
+        registry.create_entry_dir(tmp_path, lambda: "x-1", lambda f, i: (f / "id").write_text(i), "thing")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["x-1", "x-2"]
+
+
+def test_clock_round_trips_milliseconds_in_utc() -> None:
+    t = dt.datetime(2026, 1, 2, 3, 4, 5, 678901, tzinfo=dt.UTC)
+    assert registry.iso(t) == "2026-01-02T03:04:05.678Z"
+    assert registry.parse_iso(registry.iso(t)) == t.replace(microsecond=678000)
+    assert registry.now_iso().endswith("Z")

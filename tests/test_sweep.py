@@ -16,12 +16,15 @@ import typer
 from typer.testing import CliRunner
 
 from dct.errors import RecipeError
-from dct.recipe import load_recipe_dict, recipe_from_dict
+from dct.recipe import AccConfig, DwocConfig, load_recipe, load_recipe_dict, recipe_from_dict
 from dct.registry import create_run, list_runs
 from dct.sweep import (
+    SweepNotFound,
     cell_recipes,
     create_sweep,
     expand_cells,
+    find_sweep_dir,
+    list_sweeps,
     load_sweep_file,
     open_sweep,
     reconcile,
@@ -120,7 +123,87 @@ def test_bad_sweep_files_are_refused_before_anything_is_written(tmp_path, body, 
     assert not (runs_dir / "sweeps").exists() or not any((runs_dir / "sweeps").iterdir())
 
 
+# --------------------------------------------------------------------------- one --set grammar
+def _one_cell_algo(sweep: Path, sets: list[str]):
+    spec, data, _ = load_sweep_file(sweep, overrides=sets)
+    (cell,) = expand_cells(spec)
+    return recipe_from_dict(cell_recipes(spec, data, cell)[0]).algo
+
+
+def test_set_means_the_same_to_dct_eval_and_to_a_sweep(tmp_path):
+    base = _write(tmp_path / "b.yaml", "name: b\nalgo: {name: dwoc, predecessors: 2, kv: 0.5}\n")
+    sweep = _write(tmp_path / "s.yaml", "name: s\nbase: b.yaml\naxes: {seed: [0]}\n")
+    # `algo=NAME` is the method with its defaults (the whole section); a dotted leaf keeps the rest
+    cases = ((["algo=acc"], AccConfig(name="acc")),
+             (["algo.kp=0.7"], DwocConfig(name="dwoc", predecessors=2, kv=0.5, kp=0.7)),
+             (["algo=dwoc", "algo.kp=0.7"], DwocConfig(name="dwoc", kp=0.7)))  # fmt: skip
+    for sets, want in cases:
+        assert load_recipe(base, sets).algo == want, sets
+        assert _one_cell_algo(sweep, sets) == want, sets
+    # switching only the name keeps dwoc's fields, which ACC does not take: refused by both
+    with pytest.raises(RecipeError, match="predecessors"):
+        load_recipe(base, ["algo.name=acc"])
+    with pytest.raises(RecipeError, match="predecessors"):
+        _one_cell_algo(sweep, ["algo.name=acc"])
+    for bad in ("algo..kp=1", "algo kp=1", "=1", "algo"):
+        with pytest.raises(RecipeError, match="field path|KEY.PATH=VALUE"):
+            load_recipe(base, [bad])
+        with pytest.raises(RecipeError, match="field path|KEY.PATH=VALUE"):
+            load_sweep_file(sweep, [bad])
+    with pytest.raises(RecipeError, match="set by the sweep"):  # the sweep names every cell's recipe
+        load_sweep_file(sweep, ["name=x"])
+
+
+def test_dct_recipe_check_takes_set_algo_name(tmp_path):
+    from dct.cli.main import app
+
+    base = _write(tmp_path / "b.yaml", "name: b\nalgo: {name: dwoc, predecessors: 2}\n")
+    result = CliRunner().invoke(app, ["recipe", "check", str(base), "--set", "algo=acc"])
+    assert result.exit_code == 0, result.output
+    assert "name: acc" in result.output and "predecessors" not in result.output
+
+
+# --------------------------------------------------------------------------- sweep folders
+def _fake_sweep(root: Path, sweep_id: str) -> None:
+    (root / sweep_id).mkdir(parents=True)
+    (root / sweep_id / "sweep.json").write_text("{}")
+
+
+def test_sweep_ids_resolve_like_run_ids(tmp_path):
+    root = tmp_path / "runs" / "sweeps"
+    for k in range(12):
+        _fake_sweep(root, f"20260101-000000-s-{k:06x}")
+    (root / "20260101-000000-s-half").mkdir()  # no sweep.json: not a sweep
+    assert find_sweep_dir(tmp_path / "runs", "20260101-000000-s-00000b").name.endswith("00000b")
+    with pytest.raises(SweepNotFound, match="matches 12 sweeps") as err:
+        find_sweep_dir(tmp_path / "runs", "2026")
+    assert str(err.value).count("20260101-") == 10 and "and 2 more" in str(err.value)
+    for bad in ("../runs", ".", "", "a/b"):
+        with pytest.raises(SweepNotFound, match="not a sweep id"):
+            find_sweep_dir(tmp_path / "runs", bad)
+    with pytest.raises(SweepNotFound, match="no sweep matches"):
+        find_sweep_dir(tmp_path / "runs", "20260101-000000-s-half")
+
+
+def test_a_sweep_folder_appears_whole_or_not_at_all(tmp_path, monkeypatch):
+    import dct.sweep.store as store
+
+    def broken(path, data):
+        raise OSError("disk full")
+
+    runs_dir = tmp_path / "runs"
+    monkeypatch.setattr(store, "write_json_atomic", broken)
+    with pytest.raises(OSError, match="disk full"):
+        create_sweep(TINY, runs_dir)
+    assert list((runs_dir / "sweeps").iterdir()) == []  # no half-made sweep, no temp folder
+    monkeypatch.undo()
+    state = create_sweep(TINY, runs_dir)
+    assert {p.name for p in state.dir.iterdir()} == {"sweep.json", "sweep.yaml"}
+    assert [s.id for s in list_sweeps(runs_dir)] == [state.id] and state.id.startswith(state.data["created"][:4])
+
+
 # --------------------------------------------------------------------------- running
+@pytest.mark.slow
 def test_tiny_sweep_runs_four_tagged_cells_locally(tmp_path):
     runs_dir = tmp_path / "runs"
     result = CliRunner().invoke(_app(), ["sweep", str(TINY), "--jobs", "2", "--runs-dir", str(runs_dir), "-q"])
@@ -160,6 +243,7 @@ def _done_cells(sweep_path: Path) -> int:
         return 0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
 def test_resume_after_a_kill_runs_only_the_missing_cells(tmp_path, sig):
     runs_dir = tmp_path / "runs"
@@ -167,7 +251,7 @@ def test_resume_after_a_kill_runs_only_the_missing_cells(tmp_path, sig):
     proc = subprocess.Popen([sys.executable, "-c", CLI, "sweep", str(TINY), "--jobs", "1", "-q"], cwd=REPO,
                             env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)  # fmt: skip
     try:
-        sweep_dir = _wait_for(lambda: next((runs_dir / "sweeps").glob("*/sweep.json"), None), 30, "the sweep")
+        sweep_dir = _wait_for(lambda: next((runs_dir / "sweeps").glob("[!.]*/sweep.json"), None), 30, "the sweep")
         _wait_for(lambda: _done_cells(sweep_dir) >= 1, 30, "the first cell")
         os.kill(proc.pid, sig)
         code = proc.wait(30)
@@ -230,6 +314,7 @@ def test_trained_from_reuses_finished_training_of_the_same_experiment(tmp_path):
     assert state.groups["seed=2"]["train_run"] is None  # no seed-2 training to reuse
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(importlib.util.find_spec("ray") is None, reason="ray is not installed (pip install -e .[ray])")
 def test_tiny_sweep_through_a_local_ray_with_two_cpus(tmp_path):
     runs_dir = tmp_path / "runs"
