@@ -1,7 +1,7 @@
 """The report of one or more sweeps: Markdown with the paper's tables and small PNG figures.
 
-Modules: rows (what the sweeps hold), one module per section (budget, tables, plots, curves, timing,
-robustness), markdown (tables), paper (the paper's numbers), labels (method names), build (the whole).
+Modules: rows (what the sweeps hold), one module per section (budget, tables, figure_sections, curves,
+timing, robustness), markdown (tables), paper (the paper's numbers), labels (method names), build.
 """
 
 from dct.report.build import SECTIONS, build_report, header, write_report

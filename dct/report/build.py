@@ -9,7 +9,7 @@ from dct.errors import DctError
 from dct.registry import now_utc, write_text_atomic
 from dct.report.budget import budget_section
 from dct.report.curves import reward_section
-from dct.report.plots import comparison_section, heatmap_section, traces_section
+from dct.report.figure_sections import comparison_section, heatmap_section, traces_section
 from dct.report.robustness import robustness_section
 from dct.report.rows import ReportInputs, gather
 from dct.report.tables import appendix_section, per_run, tables_section, wins_section
