@@ -10,9 +10,9 @@ from typing import Any, Literal
 
 from dct.errors import DctError, RunNotFound
 from dct.record.reader import log_segments, segment_number
-from dct.registry import ids
 from dct.registry.atomic import write_json_atomic
 from dct.registry.clock import iso, now_utc, parse_iso
+from dct.registry.ids import create_entry_dir, is_plain_name, new_id
 from dct.registry.liveness import pid_alive, this_process
 from dct.registry.lookup import find_entry
 from dct.registry.provenance import git_state, package_versions
@@ -91,7 +91,7 @@ class Run:
 
 def new_run_id(created: dt.datetime, recipe_name: str, seed: int) -> str:
     """`<yyyymmdd-hhmmss>-<recipe>-s<seed>-<6 hex>`."""
-    return ids.new_id(created, recipe_name, f"s{seed}")
+    return new_id(created, recipe_name, f"s{seed}")
 
 
 def create_run(
@@ -108,7 +108,7 @@ def create_run(
     run folder either holds run.json, recipe.yaml and resolved.yaml or does not exist."""
     if kind not in ("train", "eval"):
         raise DctError(f"a run is 'train' or 'eval', not {kind!r}")
-    if not ids.is_plain_name(recipe_name):
+    if not is_plain_name(recipe_name):
         raise DctError(f"recipe name {recipe_name!r} cannot be part of a run id (letters, digits, . _ -)")
     created = now_utc()
     info: dict[str, Any] = {
@@ -134,7 +134,7 @@ def create_run(
         info["id"] = run_id
         write_json_atomic(folder / "run.json", info)
 
-    run_dir = ids.create_entry_dir(Path(runs_dir), lambda: new_run_id(created, recipe_name, seed), fill, "run")
+    run_dir = create_entry_dir(Path(runs_dir), lambda: new_run_id(created, recipe_name, seed), fill, "run")
     return Run(run_dir, info)
 
 
