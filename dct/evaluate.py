@@ -20,6 +20,7 @@ from dct.env import EpisodeSpec, VecPlatoonEnv
 from dct.leaders import resolve_profile
 from dct.loaders import load_traces
 from dct.recipe import Recipe, recipe_to_yaml
+from dct.record.options import recorder_options
 from dct.record.schemas import StepArrays
 from dct.record.writer import McapRecorder, NullRecorder
 from dct.registry import Run, create_run
@@ -214,7 +215,11 @@ def evaluate(
         runs_dir, recipe.name, recipe.seed, "eval", recipe_text or resolved, resolved, parent=parent, tags=tags
     )
     meta = {k: str(v) for k, v in run.info.items()}
-    recorder = McapRecorder(run.log_path, meta, {"recipe.yaml": resolved.encode()}) if log else NullRecorder()
+    recorder = (
+        McapRecorder(run.log_path, meta, {"recipe.yaml": resolved.encode()}, **recorder_options(recipe, run.info))
+        if log
+        else NullRecorder()
+    )
     status = "failed"
     timer = DecisionTimer(controller)
     t0 = time.perf_counter()

@@ -18,6 +18,7 @@ from dct.errors import CheckpointError, RecipeError
 from dct.evaluate import EpisodeAccumulator, episode_summary
 from dct.leaders import LeaderProfile, training_profiles
 from dct.recipe import Recipe, recipe_to_yaml
+from dct.record.options import recorder_options
 from dct.record.reader import read_run_logs
 from dct.record.writer import McapRecorder
 from dct.registry import Run, create_run
@@ -164,7 +165,7 @@ def train(
     sampler = EpisodeSampler(pool, recipe.leader.window_steps, recipe.leader.random_offset, seeding.rng(seed, "leader"))
     env = VecPlatoonEnv(recipe, n_envs=E, seed=seed, first_episode=int(ckpt["meta"]["episodes"]) if ckpt else 0)
     meta = {k: str(v) for k, v in run.info.items()}
-    recorder = McapRecorder(log_path, meta, {"recipe.yaml": resolved.encode()})
+    recorder = McapRecorder(log_path, meta, {"recipe.yaml": resolved.encode()}, **recorder_options(recipe, run.info))
 
     cfg = recipe.train
     total = min(cfg.total_steps, max_steps) if max_steps else cfg.total_steps

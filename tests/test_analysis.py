@@ -12,7 +12,8 @@ from dct.analysis import compare, episodes, heatmap, plots
 from dct.analysis.episodes import episodes_from_messages
 from dct.analysis.metrics import run_metrics
 from dct.errors import LogCorrupt
-from dct.record.schemas import StepArrays, step_messages
+from dct.record.messages import step_messages
+from dct.record.schemas import StepArrays
 
 N = 3
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -112,7 +113,7 @@ def test_skipped_topics_are_marked_not_logged():
 
 def test_inconsistent_vehicle_count_is_log_corrupt():
     messages = build_log()
-    messages["/comm/drop"][0][1]["dropped"] = [[False] * 2] * 2
+    messages["/comm/drop"][0][1]["rows"] = [{"dropped": [False] * 2}] * 2
     with pytest.raises(LogCorrupt):
         episodes_from_messages(messages)
 

@@ -13,14 +13,23 @@ import pytest
 from mcap.reader import make_reader
 
 from dct.errors import DctError, LogCorrupt
+from dct.record.messages import step_messages, train_update_message
 from dct.record.reader import iter_messages, log_segments, read_log, read_run_logs
-from dct.record.schemas import STEP_TOPICS, TOPICS, StepArrays, schema_name, step_messages
+from dct.record.schemas import STEP_TOPICS, TOPICS, schema_name
 from dct.record.writer import McapRecorder, NullRecorder, encode_step
+from tests.helpers import make_arrays
 
 STEP_NS = 100_000_000  # 0.1 s of simulation time
 
 
-TRAIN_UPDATE = {"env_steps": 1000, "update": 7, "losses": {"actor": 0.5, "critic": 1.25}, "alpha": 0.2}
+TRAIN_UPDATE = {
+    "env_steps": 1000,
+    "update": 7,
+    "losses": {"actor": 0.5, "critic": 1.25},
+    "alpha": 0.2,
+    "prior_accuracy": None,
+    "grad_norms": {"actor": 2.0},
+}
 EPISODE = {
     "env": 1,
     "episode": 3,
@@ -88,9 +97,15 @@ def test_every_message_validates_against_its_registered_schema(tmp_path: Path) -
         validator = jsonschema.Draft202012Validator(data.schemas[topic])
         for _, msg in items:
             validator.validate(msg)
-    # The NaNs arrived as nulls, and the schemas would refuse a wrong type.
+    # The NaNs arrived as masks and sentinels, and the schemas would refuse a wrong type.
     state = data.topic("/platoon/state")[0]
-    assert state["gap_m"][0] is None and all(v is not None for v in state["gap_m"][1:])
+    assert state["has_predecessor"] == [False, True, True] and state["gap_m"][0] == 0.0
+    assert None not in state["gap_m"]
+    assert data.topic("/train/episode")[0]["metrics"]["string_stability"] == {
+        "value": [0.1, 0.0],
+        "defined": [True, False],
+    }
+    assert "prior_accuracy" not in data.topic("/train/update")[0]
     bad = {**state, "speed_mps": ["fast", 1.0, 2.0]}
     with pytest.raises(jsonschema.ValidationError):
         jsonschema.validate(bad, data.schemas["/platoon/state"])
@@ -109,7 +124,7 @@ def test_official_mcap_reader_sees_dct_schemas_and_every_message(tmp_path: Path)
     assert summary.statistics.chunk_count > 5
     assert {s[2] for s in seen} == set(TOPICS)
     assert all(
-        name == schema_name(TOPICS[topic]) and enc == "jsonschema" and menc == "json"
+        name == schema_name(topic) and enc == "jsonschema" and menc == "json"
         for name, enc, topic, menc in seen
     )
     assert len(seen) == 30 * 2 * 4 + 2
@@ -139,9 +154,12 @@ def test_round_trip_messages_attachments_metadata(tmp_path: Path) -> None:
         assert [m for _, m in data.messages[topic]] == expected[topic]
         times = [t for t, _ in data.messages[topic]]
         assert times == sorted(times) and times[0] == 0 and times[-1] == 24 * STEP_NS
-    assert data.messages["/train/update"] == [(25 * STEP_NS, TRAIN_UPDATE)]
+    assert data.messages["/train/update"] == [(25 * STEP_NS, train_update_message(TRAIN_UPDATE))]
     assert data.attachments == {"recipe.yaml": b"a: 1\n", "checkpoint-10.pt": b"new"}
-    assert data.metadata == {"run": {"id": "run-1", "seed": "7", "versions": '{"numpy":"2"}'}}
+    assert data.metadata == {
+        "run": {"id": "run-1", "seed": "7", "versions": '{"numpy":"2"}'},
+        "log": {"schema_version": "2", "time_base_ns": "0"},
+    }
 
     only = read_log(log, topics=["/comm/adjacency"])
     assert list(only.messages) == ["/comm/adjacency"]
@@ -261,7 +279,7 @@ def test_partial_file_of_a_live_recorder_is_readable(tmp_path: Path) -> None:
     smallest_record = 31 + min(len(b) for _, b in encode_step(make_arrays()))
     # Only the chunk still being filled is lost: every finished chunk already reached the file.
     assert n_steps * 8 - chunk_size // smallest_record <= n < n_steps * 8
-    assert data.attachments == {"recipe.yaml": b"r"} and data.metadata == {"run": {"id": "run-1"}}
+    assert data.attachments == {"recipe.yaml": b"r"} and data.metadata["run"] == {"id": "run-1"}
 
 
 def test_unreadable_files_raise_log_corrupt(tmp_path: Path) -> None:

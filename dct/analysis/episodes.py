@@ -1,4 +1,4 @@
-"""Per-step log messages -> one stacked-array EpisodeTrace per (env, episode)."""
+"""Per-step log messages (schema v2, as the reader yields them) -> one stacked-array EpisodeTrace per (env, episode)."""
 
 from __future__ import annotations
 
@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from dct.errors import LogCorrupt
+from dct.record.schemas import NO_SAMPLE_MS
 
 _chain = itertools.chain.from_iterable
 
@@ -116,25 +117,38 @@ _COMM = {
 _BATCH = 50_000  # messages converted at once: bounds the Python objects alive during conversion
 
 
+def _rows(dicts: list[dict], field: str, n: int, dtype) -> np.ndarray:
+    """A v2 matrix field (rows[receiver][field][sender]) of every message -> (M, sender, receiver)."""
+    flat = _chain(map(itemgetter(field), _chain(map(itemgetter("rows"), dicts))))
+    try:
+        values = np.fromiter(flat, dtype=dtype).reshape((len(dicts), n, n))
+    except (ValueError, TypeError) as exc:
+        raise LogCorrupt(f"field {field!r} has wrong types or inconsistent lengths across messages") from exc
+    return np.ascontiguousarray(values.transpose(0, 2, 1))
+
+
 def _columns(topic: str, dicts: list[dict]) -> dict[str, np.ndarray]:
-    """One batch of a step topic's messages -> column arrays (keys env/episode/step plus the values)."""
+    """One batch of a step topic's v2 messages -> column arrays (keys env/episode/step plus the values)."""
     try:
         cols = {k: np.fromiter(map(itemgetter(k), dicts), dtype=np.int64, count=len(dicts)) for k in _HEAD}
         if topic == STATE_TOPIC:
             n = len(dicts[0]["speed_mps"])
             cols["t_s"] = _floats(dicts, ("t_s",), ())[:, 0]
             cols["full"] = _floats(dicts, _FULL_VECTORS, (n,))
-            cols["nullable"] = _floats(dicts, _NULLABLE_VECTORS, (n,))
+            nullable = _floats(dicts, _NULLABLE_VECTORS, (n,))
+            has_predecessor = _exact(dicts, "has_predecessor", (n,), bool)
+            nullable[np.broadcast_to(~has_predecessor[:, None, :], nullable.shape)] = np.nan
+            cols["nullable"] = nullable
             cols["collided"] = np.fromiter(
                 (m.get("collided", False) for m in dicts), dtype=bool, count=len(dicts)
             )
         else:
             field, dtype, _ = _COMM[topic]
-            n = len(dicts[0][field])
-            if np.issubdtype(dtype, np.floating):
-                cols["values"] = _floats(dicts, (field,), (n, n), dtype)[:, 0]
-            else:
-                cols["values"] = _exact(dicts, field, (n, n), dtype)
+            n = len(dicts[0]["rows"])
+            values = _rows(dicts, field, n, dtype)
+            if topic == DELAY_TOPIC:
+                values[values == NO_SAMPLE_MS] = np.nan
+            cols["values"] = values
     except (KeyError, TypeError, IndexError) as exc:
         raise LogCorrupt(f"a {topic} message lacks a field or has a wrong type: {exc}") from exc
     return cols

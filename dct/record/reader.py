@@ -1,4 +1,5 @@
-"""Reading dct MCAP logs, finished or not: one sequential scan that stops at the first incomplete record."""
+"""Reading dct MCAP logs, finished or not: one sequential scan that stops at the first incomplete record;
+messages come out in the v2 layout whatever version wrote them."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ import mmap
 import re
 import struct
 import zlib
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from io import BytesIO
@@ -21,6 +22,7 @@ from mcap.opcode import Opcode
 from mcap.records import Attachment, Channel, Metadata, Schema
 
 from dct.errors import LogCorrupt
+from dct.record.legacy import UPGRADES
 
 MAGIC = b"\x89MCAP0\r\n"
 _RECORD_HEAD = struct.Struct("<BQ")  # opcode, body length
@@ -47,6 +49,7 @@ class LogData:
     attachments: dict[str, bytes] = field(default_factory=dict)  # a later attachment of the same name wins
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     schemas: dict[str, dict] = field(default_factory=dict)  # topic -> JSON Schema
+    schema_names: dict[str, str] = field(default_factory=dict)  # topic -> schema name as written
     complete: bool = True
     recovered: str | None = None  # why and how much was recovered from an unfinished or damaged file
 
@@ -62,8 +65,11 @@ class _Scan:
         self.path = path
         self.wanted = None if topics is None else set(topics)
         self.topic_of: dict[int, str] = {}  # channel id -> topic
-        self.schema_by_id: dict[int, dict] = {}
+        self.schema_by_id: dict[int, tuple[str, dict]] = {}
         self.schemas: dict[str, dict] = {}
+        self.schema_names: dict[str, str] = {}
+        # topic -> how its messages become v2 (logs written before schema v2); absent: already v2
+        self.upgrade: dict[str, Callable[[dict], dict]] = {}
         self.attachments: dict[str, bytes] = {}
         self.metadata: dict[str, dict[str, str]] = {}
         self.n_messages = 0
@@ -75,13 +81,16 @@ class _Scan:
     def _schema(self, body: bytes | memoryview) -> None:
         schema = Schema.read(ReadDataStream(BytesIO(body)))
         if schema.encoding == "jsonschema":
-            self.schema_by_id[schema.id] = orjson.loads(schema.data)
+            self.schema_by_id[schema.id] = (schema.name, orjson.loads(schema.data))
 
     def _channel(self, body: bytes | memoryview) -> None:
         channel = Channel.read(ReadDataStream(BytesIO(body)))
         self.topic_of[channel.id] = channel.topic
         if channel.schema_id in self.schema_by_id:
-            self.schemas[channel.topic] = self.schema_by_id[channel.schema_id]
+            name, schema = self.schema_by_id[channel.schema_id]
+            self.schemas[channel.topic], self.schema_names[channel.topic] = schema, name
+            if name in UPGRADES:
+                self.upgrade[channel.topic] = UPGRADES[name]
 
     def _attachment(self, body: memoryview) -> None:
         (crc,) = struct.unpack_from("<I", body, len(body) - 4)
@@ -215,9 +224,12 @@ def _gc_paused() -> Iterator[None]:
 def iter_messages(path: str | Path, topics: Iterable[str] | None = None) -> Iterator[tuple[str, int, dict]]:
     """Stream (topic, log_time_ns, message) of one log without holding it in memory; an unfinished
     or damaged file ends quietly at its last complete chunk (read_log says how much was recovered)."""
-    for batch in _scan_file(_Scan(Path(path), topics)):
+    scan = _Scan(Path(path), topics)
+    for batch in _scan_file(scan):
         for topic, log_time_ns, data in batch:
-            yield topic, log_time_ns, orjson.loads(data)
+            msg = orjson.loads(data)
+            upgrade = scan.upgrade.get(topic)
+            yield topic, log_time_ns, msg if upgrade is None else upgrade(msg)
 
 
 def read_log(path: str | Path, topics: Iterable[str] | None = None) -> LogData:
@@ -230,7 +242,9 @@ def read_log(path: str | Path, topics: Iterable[str] | None = None) -> LogData:
             for topic, log_time_ns, data in batch:
                 if topic not in messages:
                     messages[topic] = []
-                messages[topic].append((log_time_ns, orjson.loads(data)))
+                msg = orjson.loads(data)
+                upgrade = scan.upgrade.get(topic)
+                messages[topic].append((log_time_ns, msg if upgrade is None else upgrade(msg)))
     if not scan.complete and scan.n_messages == 0 and not scan.metadata and not scan.attachments:
         raise LogCorrupt(f"{scan.path}: nothing readable (it ends at byte {scan.stopped_at})")
     return LogData(
@@ -238,6 +252,7 @@ def read_log(path: str | Path, topics: Iterable[str] | None = None) -> LogData:
         attachments=scan.attachments,
         metadata=scan.metadata,
         schemas=scan.schemas,
+        schema_names=scan.schema_names,
         complete=scan.complete,
         recovered=scan.recovered(),
     )
@@ -283,6 +298,7 @@ def read_run_logs(run_dir: str | Path, topics: Iterable[str] | None = None) -> L
         merged.attachments.update(part.attachments)
         merged.metadata.update(part.metadata)
         merged.schemas.update(part.schemas)
+        merged.schema_names.update(part.schema_names)
         merged.complete &= part.complete
         if part.recovered:
             notes.append(part.recovered)

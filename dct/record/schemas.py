@@ -1,101 +1,181 @@
-"""MCAP topic names, pydantic message models (-> JSON Schemas `dct.*`) and the step arrays they carry."""
+"""MCAP topic names, their JSON Schemas (`dct.v2.*`, shaped for Foxglove's message paths) and the step arrays they carry."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
 
-# Matrices are indexed [sender][receiver] over all N vehicles (0 = leader).
-
-
-class _Msg(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-
-    env: int = Field(..., ge=0, description="index in the vector env")
-    episode: int = Field(..., ge=0, description="episode counter of this env")
-    step: int = Field(..., ge=0, description="step within the episode")
-
-
-class PlatoonState(_Msg):
-    """True state of every vehicle after an env step (leader = index 0)."""
-
-    t_s: float
-    position_m: list[float]
-    speed_mps: list[float]
-    accel_mps2: list[float]
-    command_mps2: list[float]
-    gap_m: list[float | None] = Field(..., description="bumper-to-bumper gap to the predecessor (leader null)")
-    spacing_error_m: list[float | None]
-    speed_error_mps: list[float | None]
-    reward: list[float | None]
-    collided: bool = Field(False, description="a collision happened in this step")
+# Wire layout v2 (the Foxglove rules: one primitive type per array item, objects with properties, no
+# nested arrays, no null items):
+# - per-vehicle arrays are indexed by vehicle (0 = leader): /platoon/state.speed_mps[3] is CAV3;
+# - matrices are arrays of per-RECEIVER rows, each indexed by SENDER: /comm/delay.rows[2].delay_ms[0] is
+#   the age of the newest leader sample CAV2 holds (in memory they stay [sender][receiver] arrays);
+# - nulls became masks or sentinels: has_predecessor (false: gap/errors/reward are 0 placeholders),
+#   delay_ms -1 (nothing held), has_sinr (false: sinr_db is a 0 placeholder).
+SCHEMA_VERSION = 2
+SCHEMA_PREFIX = f"dct.v{SCHEMA_VERSION}."
+NO_SAMPLE_MS = -1.0  # /comm/delay sentinel: the receiver holds no sample of that sender
+STATE_VECTORS = ("position_m", "speed_mps", "accel_mps2", "command_mps2")
+PREDECESSOR_VECTORS = ("gap_m", "spacing_error_m", "speed_error_mps", "reward")  # undefined for the leader
+LOSS_NAMES = ("actor", "critic", "alpha_loss", "entropy", "prior", "selected_partners")
+GRAD_NETS = ("actor", "critic", "prior")
 
 
-class CommDelay(_Msg):
-    """delay_ms[s][r]: age of the newest sample receiver r holds from sender s (null: none)."""
-
-    delay_ms: list[list[float | None]]
+def _t(kind: str, description: str = "") -> dict:
+    return {"type": kind, **({"description": description} if description else {})}
 
 
-class CommDrop(_Msg):
-    """dropped[s][r]: the packet sent this step from s to r was lost; sinr_db where modelled."""
-
-    dropped: list[list[bool]]
-    sinr_db: list[list[float | None]] | None = None
+def _array(item: dict, description: str = "") -> dict:
+    return {"type": "array", "items": item, **({"description": description} if description else {})}
 
 
-class Adjacency(_Msg):
-    """adjacency[s][r] in {0,1}: receiver r used sender s's information this step."""
-
-    adjacency: list[list[int]]
-    edges: list[list[int]] = Field(..., description="flat list of [sender, receiver] pairs")
-
-
-class TrainUpdate(BaseModel):
-    """One gradient update (or a logged summary of a few)."""
-
-    model_config = ConfigDict(extra="forbid")
-    env_steps: int
-    update: int
-    losses: dict[str, float]
-    alpha: float | None = None
-    prior_accuracy: float | None = None
-    grad_norms: dict[str, float] = Field(default_factory=dict)
+def _object(properties: dict, description: str = "", optional: tuple[str, ...] = ()) -> dict:
+    return {
+        "type": "object",
+        **({"description": description} if description else {}),
+        "properties": properties,
+        "required": [k for k in properties if k not in optional],
+        "additionalProperties": False,
+    }
 
 
-class EpisodeSummary(_Msg):
-    """End of one episode of one env: returns per agent, metrics, collisions."""
-
-    profile: str
-    seed: int
-    length_steps: int
-    terminated: bool = Field(..., description="ended by a collision (not by the step limit)")
-    returns: list[float] = Field(..., description="undiscounted return per agent (CAV1..)")
-    collisions: int
-    metrics: dict[str, list[float | None]] = Field(default_factory=dict)
-    env_steps: int = Field(0, description="training env steps so far (0 for evaluation)")
-
-
-TOPICS: dict[str, type[BaseModel]] = {
-    "/platoon/state": PlatoonState,
-    "/comm/delay": CommDelay,
-    "/comm/drop": CommDrop,
-    "/comm/adjacency": Adjacency,
-    "/train/update": TrainUpdate,
-    "/train/episode": EpisodeSummary,
+_HEAD = {
+    "env": _t("integer", "index in the vector env"),
+    "episode": _t("integer", "episode counter of this env"),
+    "step": _t("integer", "step within the episode"),
 }
+_PER_VEHICLE = "per vehicle, 0 = leader"
+
+
+def _platoon_state() -> dict:
+    return _object(
+        {
+            **_HEAD,
+            "t_s": _t("number", "simulation time of the episode"),
+            **{k: _array(_t("number"), _PER_VEHICLE) for k in STATE_VECTORS},
+            "has_predecessor": _array(
+                _t("boolean"), "false (the leader): gap_m, spacing_error_m, speed_error_mps, reward hold 0"
+            ),
+            "gap_m": _array(_t("number"), "bumper-to-bumper gap to the predecessor, " + _PER_VEHICLE),
+            "spacing_error_m": _array(_t("number"), _PER_VEHICLE),
+            "speed_error_mps": _array(_t("number"), _PER_VEHICLE),
+            "reward": _array(_t("number"), _PER_VEHICLE),
+            "collided": _t("boolean", "a collision happened in this step"),
+        },
+        "True state of every vehicle after an env step (leader = index 0).",
+    )
+
+
+def _rows(item: dict, description: str, optional: tuple[str, ...] = ()) -> dict:
+    return _array(_object(item, optional=optional), "one row per receiver (0 = leader); " + description)
+
+
+def _comm_delay() -> dict:
+    return _object(
+        {
+            **_HEAD,
+            "rows": _rows(
+                {"delay_ms": _array(_t("number"), "per sender; -1: nothing held")},
+                "rows[r].delay_ms[s]: age of the newest sample receiver r holds from sender s",
+            ),
+        },
+        "Information age of every (sender, receiver) pair behind this step's decision.",
+    )
+
+
+def _comm_drop() -> dict:
+    return _object(
+        {
+            **_HEAD,
+            "rows": _rows(
+                {
+                    "dropped": _array(_t("boolean"), "per sender: the packet from s to r was lost"),
+                    "sinr_db": _array(_t("number"), "per sender, where modelled (0 where has_sinr is false)"),
+                    "has_sinr": _array(_t("boolean"), "per sender"),
+                },
+                "the broadcast behind this step's decision",
+                optional=("sinr_db", "has_sinr"),
+            ),
+        },
+        "Which packets of the broadcast behind this step's decision were lost; SINR where modelled.",
+    )
+
+
+def _adjacency() -> dict:
+    return _object(
+        {
+            **_HEAD,
+            "rows": _rows(
+                {"adjacency": _array(_t("integer"), "per sender: 1 if receiver r used sender s this step")},
+                "the information topology of this step",
+            ),
+            "edges": _array(
+                _object({"sender": _t("integer"), "receiver": _t("integer")}), "the 1s of rows, sender-major"
+            ),
+        },
+        "Which senders each receiver actually used for its decision.",
+    )
+
+
+def _train_update() -> dict:
+    return _object(
+        {
+            "env_steps": _t("integer"),
+            "update": _t("integer"),
+            "losses": _object({k: _t("number") for k in LOSS_NAMES}, optional=LOSS_NAMES),
+            "alpha": _t("number", "entropy coefficient (absent for learners without one)"),
+            "prior_accuracy": _t("number", "prior-net accuracy (absent for learners without one)"),
+            "grad_norms": _object({k: _t("number") for k in GRAD_NETS}, optional=GRAD_NETS),
+        },
+        "Mean statistics of a few gradient updates.",
+        optional=("alpha", "prior_accuracy"),
+    )
+
+
+def _episode_summary() -> dict:
+    from dct.analysis.metrics import METRICS
+
+    per_cav = _object(
+        {"value": _array(_t("number"), "per CAV (CAV1..); 0 where undefined"), "defined": _array(_t("boolean"))}
+    )
+    return _object(
+        {
+            **_HEAD,
+            "profile": _t("string"),
+            "seed": _t("integer"),
+            "length_steps": _t("integer"),
+            "terminated": _t("boolean", "ended by a collision (not by the step limit)"),
+            "returns": _array(_t("number"), "undiscounted return per agent (CAV1..)"),
+            "collisions": _t("integer"),
+            "metrics": _object({k: per_cav for k in METRICS}, optional=tuple(METRICS)),
+            "env_steps": _t("integer", "training env steps so far (0 for evaluation)"),
+        },
+        "End of one episode of one env: returns per agent, metrics, collisions.",
+    )
+
+
+# topic -> (schema name without prefix, schema builder)
+_DCT_TOPICS = {
+    "/platoon/state": ("PlatoonState", _platoon_state),
+    "/comm/delay": ("CommDelay", _comm_delay),
+    "/comm/drop": ("CommDrop", _comm_drop),
+    "/comm/adjacency": ("Adjacency", _adjacency),
+    "/train/update": ("TrainUpdate", _train_update),
+    "/train/episode": ("EpisodeSummary", _episode_summary),
+}
+TOPICS = tuple(_DCT_TOPICS)
 STEP_TOPICS = ("/platoon/state", "/comm/delay", "/comm/drop", "/comm/adjacency")
 
 
-def schema_name(model: type[BaseModel]) -> str:
-    return f"dct.{model.__name__}"
+def schema_name(topic: str) -> str:
+    """The v2 schema name of one of dct's own topics, e.g. dct.v2.PlatoonState."""
+    return SCHEMA_PREFIX + _DCT_TOPICS[topic][0]
 
 
 def json_schemas() -> dict[str, dict]:
-    """topic -> JSON Schema of its messages."""
-    return {topic: model.model_json_schema() for topic, model in TOPICS.items()}
+    """topic -> JSON Schema of its messages (dct's own topics)."""
+    return {topic: build() for topic, (_, build) in _DCT_TOPICS.items()}
 
 
 @dataclass(frozen=True)
@@ -119,43 +199,3 @@ class StepArrays:
     adjacency: np.ndarray  # (E, N, N) {0,1}
     sinr_db: np.ndarray | None = None  # (E, N, N) nan where not modelled
     active: np.ndarray | None = None  # (E,) bool: which envs to log (None: all)
-
-
-def _nullable(a: np.ndarray, ndigits: int = 6) -> list:
-    """A float array -> nested lists with NaN as None, rounded to keep logs small."""
-    rounded = np.round(a.astype(np.float64), ndigits)
-    obj = rounded.astype(object)
-    obj[np.isnan(rounded)] = None
-    return obj.tolist()
-
-
-def step_messages(arrays: StepArrays, e: int) -> dict[str, dict]:
-    """The four per-step messages of env `e` as plain dicts (validated by the JSON Schemas in tests)."""
-    head = {"env": e, "episode": int(arrays.episode[e]), "step": int(arrays.step[e])}
-    adj = arrays.adjacency[e].astype(np.int64)
-    senders, receivers = np.nonzero(adj)
-    drop = {**head, "dropped": arrays.dropped[e].astype(bool).tolist()}
-    if arrays.sinr_db is not None:
-        drop["sinr_db"] = _nullable(arrays.sinr_db[e], 2)
-    return {
-        "/platoon/state": {
-            **head,
-            "t_s": round(float(arrays.t_s[e]), 6),
-            "position_m": _nullable(arrays.position_m[e]),
-            "speed_mps": _nullable(arrays.speed_mps[e]),
-            "accel_mps2": _nullable(arrays.accel_mps2[e]),
-            "command_mps2": _nullable(arrays.command_mps2[e]),
-            "gap_m": _nullable(arrays.gap_m[e]),
-            "spacing_error_m": _nullable(arrays.spacing_error_m[e]),
-            "speed_error_mps": _nullable(arrays.speed_error_mps[e]),
-            "reward": _nullable(arrays.reward[e]),
-            "collided": bool(arrays.collided[e]),
-        },
-        "/comm/delay": {**head, "delay_ms": _nullable(arrays.delay_ms[e], 3)},
-        "/comm/drop": drop,
-        "/comm/adjacency": {
-            **head,
-            "adjacency": adj.tolist(),
-            "edges": np.stack([senders, receivers], axis=1).tolist(),
-        },
-    }

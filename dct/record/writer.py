@@ -13,21 +13,25 @@ from mcap.writer import CompressionType, Writer
 
 from dct import __version__
 from dct.errors import DctError
-from dct.record.schemas import STEP_TOPICS, TOPICS, StepArrays, schema_name
+from dct.record.foxglove_schemas import FOXGLOVE_SCHEMAS
+from dct.record.messages import episode_message, train_update_message
+from dct.record.scene import ScenePainter
+from dct.record.schemas import (
+    NO_SAMPLE_MS,
+    PREDECESSOR_VECTORS,
+    SCHEMA_VERSION,
+    STATE_VECTORS,
+    STEP_TOPICS,
+    TOPICS,
+    StepArrays,
+    json_schemas,
+    schema_name,
+)
 
 _NUMPY = orjson.OPT_SERIALIZE_NUMPY
-# The float fields of /platoon/state, kept to 6 decimals (delays 3, SINR 2) as schemas.step_messages does.
-_STATE_FIELDS = (
-    "position_m",
-    "speed_mps",
-    "accel_mps2",
-    "command_mps2",
-    "gap_m",
-    "spacing_error_m",
-    "speed_error_mps",
-    "reward",
-)
-_STATE_INDEX = tuple(enumerate(_STATE_FIELDS))
+# /platoon/state's float vectors, kept to 6 decimals (delays 3, SINR 2) as messages.step_messages does.
+_STATE_FIELDS = (*STATE_VECTORS, *PREDECESSOR_VECTORS)
+_N_FULL = len(STATE_VECTORS)
 
 
 def _round(values: np.ndarray, decimals: int) -> np.ndarray:
@@ -35,6 +39,12 @@ def _round(values: np.ndarray, decimals: int) -> np.ndarray:
     spelled out because np.round's dispatch costs as much as the arithmetic at these sizes."""
     scale = 10.0**decimals
     return np.rint(values * scale) / scale
+
+
+def _by_receiver(a: np.ndarray, dtype) -> np.ndarray:
+    """(E, sender, receiver) -> C-contiguous (E, receiver, sender): row r of env e is a[e, :, r]
+    (orjson serialises C-contiguous arrays only)."""
+    return np.ascontiguousarray(np.swapaxes(a, 1, 2), dtype=dtype)
 
 
 def partial_path(path: Path) -> Path:
@@ -77,24 +87,32 @@ def _metadata_value(value: object) -> str:
 def encode_step(arrays: StepArrays) -> list[tuple[str, bytes]]:
     """The four STEP_TOPICS messages of every active env as (topic, JSON bytes), env by env.
 
-    Byte-for-byte the JSON of `schemas.step_messages` (the readable reference; a test holds them
+    Byte-for-byte the JSON of `messages.step_messages` (the readable reference; a test holds them
     equal), but rounded once over the stacked (E, ...) arrays and serialised by orjson straight from
-    numpy views (NaN -> null): 2x (E=1) to 4x (E=16) faster than building nested lists per env.
+    numpy views: several times faster than building nested lists per env.
     """
     n_envs = arrays.episode.shape[0]
     # one rounding over all state fields at once: numpy's per-call overhead dominates at small E
-    state = _round(np.array([getattr(arrays, name) for name in _STATE_FIELDS], dtype=np.float64), 6)
+    state = np.array([getattr(arrays, name) for name in _STATE_FIELDS], dtype=np.float64)
+    undefined = np.isnan(state[_N_FULL:]).all(axis=0)  # (E, N): no predecessor
+    state[_N_FULL:, undefined] = 0.0
+    state = _round(state, 6)
+    has_predecessor = ~undefined
     t_s = [round(t, 6) for t in arrays.t_s.astype(np.float64).tolist()]  # Python's round, as step_messages
-    # orjson serialises C-contiguous arrays only
-    delay_ms = _round(np.ascontiguousarray(arrays.delay_ms, dtype=np.float64), 3)
-    sinr_db = (
-        None if arrays.sinr_db is None else _round(np.ascontiguousarray(arrays.sinr_db, dtype=np.float64), 2)
-    )
-    dropped = np.ascontiguousarray(arrays.dropped, dtype=bool)
-    adjacency = np.ascontiguousarray(arrays.adjacency, dtype=np.int64)
+    delay_ms = _round(_by_receiver(arrays.delay_ms, np.float64), 3)
+    delay_ms[np.isnan(delay_ms)] = NO_SAMPLE_MS
+    sinr_db = has_sinr = None
+    if arrays.sinr_db is not None:
+        sinr_db = _round(_by_receiver(arrays.sinr_db, np.float64), 2)
+        has_sinr = np.isfinite(sinr_db)
+        sinr_db[~has_sinr] = 0.0
+    dropped = _by_receiver(arrays.dropped, bool)
+    adjacency = np.asarray(arrays.adjacency, dtype=np.int64)
     env_of_edge, senders, receivers = np.nonzero(adjacency)
-    edges = np.stack([senders, receivers], axis=1)
     edge_cuts = np.searchsorted(env_of_edge, np.arange(n_envs + 1)).tolist()
+    senders, receivers = senders.tolist(), receivers.tolist()
+    adjacency = _by_receiver(adjacency, np.int64)
+    n = adjacency.shape[1]
     episode, step = arrays.episode.tolist(), arrays.step.tolist()
     collided = arrays.collided.astype(bool).tolist()
     active = range(n_envs) if arrays.active is None else np.flatnonzero(arrays.active).tolist()
@@ -102,28 +120,30 @@ def encode_step(arrays: StepArrays) -> list[tuple[str, bytes]]:
     out: list[tuple[str, bytes]] = []
     for e in active:
         head = {"env": e, "episode": int(episode[e]), "step": int(step[e])}
-        drop = {**head, "dropped": dropped[e]}
-        if sinr_db is not None:
-            drop["sinr_db"] = sinr_db[e]
+        if sinr_db is None:
+            drop_rows = [{"dropped": dropped[e, r]} for r in range(n)]
+        else:
+            drop_rows = [
+                {"dropped": dropped[e, r], "sinr_db": sinr_db[e, r], "has_sinr": has_sinr[e, r]} for r in range(n)
+            ]
+        lo, hi = edge_cuts[e], edge_cuts[e + 1]
+        edges = [{"sender": s, "receiver": r} for s, r in zip(senders[lo:hi], receivers[lo:hi], strict=True)]
+        state_msg = {**head, "t_s": t_s[e]}
+        for k in range(_N_FULL):
+            state_msg[_STATE_FIELDS[k]] = state[k, e]
+        state_msg["has_predecessor"] = has_predecessor[e]
+        for k in range(_N_FULL, len(_STATE_FIELDS)):
+            state_msg[_STATE_FIELDS[k]] = state[k, e]
+        state_msg["collided"] = collided[e]
         out += [
-            (
-                "/platoon/state",
-                orjson.dumps(
-                    {
-                        **head,
-                        "t_s": t_s[e],
-                        **{name: state[k, e] for k, name in _STATE_INDEX},
-                        "collided": collided[e],
-                    },
-                    option=_NUMPY,
-                ),
-            ),
-            ("/comm/delay", orjson.dumps({**head, "delay_ms": delay_ms[e]}, option=_NUMPY)),
-            ("/comm/drop", orjson.dumps(drop, option=_NUMPY)),
+            ("/platoon/state", orjson.dumps(state_msg, option=_NUMPY)),
+            ("/comm/delay", orjson.dumps({**head, "rows": [{"delay_ms": delay_ms[e, r]} for r in range(n)]},
+                                         option=_NUMPY)),
+            ("/comm/drop", orjson.dumps({**head, "rows": drop_rows}, option=_NUMPY)),
             (
                 "/comm/adjacency",
                 orjson.dumps(
-                    {**head, "adjacency": adjacency[e], "edges": edges[edge_cuts[e] : edge_cuts[e + 1]]},
+                    {**head, "rows": [{"adjacency": adjacency[e, r]} for r in range(n)], "edges": edges},
                     option=_NUMPY,
                 ),
             ),
@@ -132,10 +152,13 @@ def encode_step(arrays: StepArrays) -> list[tuple[str, bytes]]:
 
 
 class McapRecorder:
-    """Writes one run segment: a `run` metadata record, a channel per topic of `schemas.TOPICS`,
-    messages and attachments; `close()` finishes the file and renames `<path>.partial` to `path`.
+    """Writes one run segment: a `run` metadata record, a channel per topic of `schemas.TOPICS`
+    (plus the 3D scene's when `scene` is given), messages and attachments; `close()` finishes the
+    file and renames `<path>.partial` to `path`.
 
-    `chunk_size` (uncompressed bytes) bounds what an interrupted run loses: the chunk being filled.
+    Callers pass simulation times; every record is stamped `time_base_ns` (the run's wall-clock
+    start) later, so the viewer's clock reads the date of the run. `chunk_size` (uncompressed bytes)
+    bounds what an interrupted run loses: the chunk being filled.
     """
 
     def __init__(
@@ -144,6 +167,9 @@ class McapRecorder:
         metadata: dict[str, object],
         attachments: dict[str, bytes] | None = None,
         chunk_size: int = 1 << 20,
+        *,
+        time_base_ns: int = 0,
+        scene: ScenePainter | None = None,
     ):
         self.path = Path(path)
         self.partial_path = partial_path(self.path)
@@ -157,23 +183,27 @@ class McapRecorder:
             ) from None
         except OSError as exc:
             raise DctError(f"cannot create {self.partial_path}: {exc.strerror}") from None
+        self.time_base_ns = int(time_base_ns)
+        self._scene = scene
         self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         self._writer.start(profile="", library=f"dct/{__version__}")
+        self._schema_ids: dict[str, int] = {}
         self._channels: dict[str, int] = {}
-        for topic, model in TOPICS.items():
-            schema_id = self._writer.register_schema(
-                name=schema_name(model),
-                encoding="jsonschema",
-                data=orjson.dumps(model.model_json_schema()),
-            )
-            self._channels[topic] = self._writer.register_channel(
-                topic=topic, message_encoding="json", schema_id=schema_id
-            )
+        for topic, schema in json_schemas().items():
+            self._channels[topic] = self._new_channel(topic, schema_name(topic), schema)
         self._last_ns: dict[str, int] = {}
         self._closed = False
         self._writer.add_metadata("run", {str(k): _metadata_value(v) for k, v in metadata.items()})
+        self._writer.add_metadata("log", {"schema_version": str(SCHEMA_VERSION), "time_base_ns": str(time_base_ns)})
         for name, data in (attachments or {}).items():
             self.attach(name, data, 0)
+
+    def _new_channel(self, topic: str, name: str, schema: dict) -> int:
+        if name not in self._schema_ids:
+            self._schema_ids[name] = self._writer.register_schema(
+                name=name, encoding="jsonschema", data=orjson.dumps(schema)
+            )
+        return self._writer.register_channel(topic=topic, message_encoding="json", schema_id=self._schema_ids[name])
 
     # ------------------------------------------------------------------ writing
     def _check_time(self, topic: str, log_time_ns: int) -> int:
@@ -189,17 +219,31 @@ class McapRecorder:
         return channel
 
     def write(self, topic: str, msg: dict, log_time_ns: int) -> None:
-        """One message (a plain dict matching the topic's schema) at simulation time `log_time_ns`."""
+        """One message (a plain dict of the topic's v2 schema; /train/update and /train/episode also as
+        the learner loop and evaluate build them) at simulation time `log_time_ns`."""
         channel = self._check_time(topic, log_time_ns)
-        self._writer.add_message(channel, log_time_ns, orjson.dumps(msg, option=_NUMPY), time.time_ns())
+        if topic == "/train/update":
+            msg = train_update_message(msg)
+        elif topic == "/train/episode":
+            msg = episode_message(msg)
+        self._writer.add_message(
+            channel, self.time_base_ns + log_time_ns, orjson.dumps(msg, option=_NUMPY), time.time_ns()
+        )
 
     def write_step(self, arrays: StepArrays, log_time_ns: int) -> None:
-        """The four per-step messages of every active env of one vector-env step."""
+        """The four per-step messages of every active env of one vector-env step (and its 3D scene)."""
         channels = {topic: self._check_time(topic, log_time_ns) for topic in STEP_TOPICS}
         publish_ns = time.time_ns()
+        stamp_ns = self.time_base_ns + log_time_ns
         add = self._writer.add_message
         for topic, data in encode_step(arrays):
-            add(channels[topic], log_time_ns, data, publish_ns)
+            add(channels[topic], stamp_ns, data, publish_ns)
+        if self._scene is not None:
+            for topic, name, data in self._scene.encode(arrays, stamp_ns):
+                channel = self._channels.get(topic)
+                if channel is None:
+                    channel = self._channels[topic] = self._new_channel(topic, name, FOXGLOVE_SCHEMAS[name])
+                add(channel, stamp_ns, data, publish_ns)
 
     def attach(
         self, name: str, data: bytes, log_time_ns: int, media_type: str = "application/octet-stream"
@@ -208,7 +252,7 @@ class McapRecorder:
         if self._closed:
             raise DctError(f"{self.path}: the recorder is closed")
         self._writer.add_attachment(
-            create_time=time.time_ns(), log_time=log_time_ns, name=name, media_type=media_type, data=data
+            create_time=time.time_ns(), log_time=self.time_base_ns + log_time_ns, name=name, media_type=media_type, data=data
         )
 
     # ------------------------------------------------------------------ finishing

@@ -1,0 +1,23 @@
+"""What a run's recorder is told besides its path: the log-time base (the run's start) and the 3D scene."""
+
+from __future__ import annotations
+
+import datetime as dt
+
+from dct.recipe import Recipe
+from dct.record.scene import ScenePainter
+
+
+def run_start_ns(run_info: dict) -> int:
+    """The run's wall-clock start (run.json `created`, ISO 8601 UTC) in ns since the epoch; 0 if absent."""
+    created = run_info.get("created")
+    if not created:
+        return 0
+    return int(dt.datetime.fromisoformat(str(created).replace("Z", "+00:00")).timestamp() * 1000) * 1_000_000
+
+
+def recorder_options(recipe: Recipe, run_info: dict) -> dict:
+    """McapRecorder keyword arguments: log_time = the run's start + simulation time; the scene if
+    record.scene. Every segment of a resumed run shares the base, so its clock runs on."""
+    scene = ScenePainter(length_m=recipe.platoon.length_m) if recipe.record.scene else None
+    return {"time_base_ns": run_start_ns(run_info), "scene": scene}
