@@ -1,0 +1,188 @@
+"""Logs open in Foxglove: the viewers' JSON-Schema rules on every schema of a real log, documented message
+paths resolve, and logs written before schema v2 read as v2 with the same numbers."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import jsonschema
+import numpy as np
+import pytest
+
+from dct.analysis.episodes import episodes_from_messages
+from dct.analysis.metrics import run_metrics
+from dct.controllers.base import make_controller
+from dct.evaluate import evaluate
+from dct.loaders import load_traces
+from dct.recipe import load_recipe
+from dct.record.foxglove_rules import violations
+from dct.record.reader import read_log
+from dct.record.schemas import SCHEMA_PREFIX, STEP_TOPICS, TOPICS
+from dct.record.writer import McapRecorder
+from tests.helpers import make_arrays
+
+FIXTURES = Path(__file__).parent / "fixtures" / "v1"
+README = Path(__file__).parents[1] / "README.md"
+LAYOUT = Path(__file__).parents[1] / "dct" / "data" / "foxglove" / "platoon-layout.json"
+STEP_NS = 100_000_000
+
+
+@pytest.fixture(scope="module")
+def real_run(tmp_path_factory):
+    """The v1 fixture's eval (60 steps, cv2x, 2 seeds) run again by this code, with the 3D scene on."""
+    recipe = load_recipe(FIXTURES / "eval-cv2x" / "resolved.yaml", ["record.scene=true"])
+    return evaluate(recipe, tmp_path_factory.mktemp("runs"), make_controller(recipe))
+
+
+# ----------------------------------------------------------------------------- the rules
+def test_rules_catch_what_the_v1_schemas_had() -> None:
+    schemas = read_log(FIXTURES / "synthetic.mcap").schemas
+    found = {topic: "; ".join(violations(schema)) for topic, schema in schemas.items()}
+    assert "$.gap_m[]" in found["/platoon/state"]  # anyOf [number, null] items
+    assert "$.delay_ms[]" in found["/comm/delay"]  # arrays of arrays
+    assert "$.losses: object without properties" in found["/train/update"]
+    assert "$.metrics: object without properties" in found["/train/episode"]
+    assert violations({"type": "object", "properties": {"e": {"oneOf": [{"const": 0}, {"const": 1}]}}}) == []
+    assert violations({"type": "object", "properties": {"e": {"type": ["number", "null"]}}})
+
+
+def test_every_schema_of_a_real_log_obeys_the_rules_and_every_message_its_schema(real_run) -> None:
+    data = read_log(real_run.log_path)
+    assert set(TOPICS) <= set(data.schemas)
+    assert {"/scene/env0", "/tf"} <= set(data.schemas)  # seeds run one after another: one env
+    for topic, schema in data.schemas.items():
+        assert violations(schema) == [], topic
+        validator = jsonschema.Draft202012Validator(schema)
+        for msg in data.topic(topic):
+            validator.validate(msg)
+    names = data.schema_names
+    assert names["/platoon/state"] == SCHEMA_PREFIX + "PlatoonState"
+    assert names["/scene/env0"] == "foxglove.SceneUpdate" and names["/tf"] == "foxglove.FrameTransforms"
+    # log_time: the run's wall-clock start + simulation time (the viewer's clock reads the run's date)
+    start_ns = int(data.metadata["log"]["time_base_ns"])
+    assert start_ns > 1.7e18
+    first_ns, first = data.messages["/platoon/state"][0]
+    assert first_ns == start_ns + round(first["t_s"] * 1e9)
+
+
+def test_scene_draws_every_vehicle_and_the_links_used(real_run) -> None:
+    data = read_log(real_run.log_path, ["/scene/env0", "/comm/adjacency", "/comm/drop", "/platoon/state"])
+    scene = data.topic("/scene/env0")
+    adjacency = [m for m in data.topic("/comm/adjacency") if m["env"] == 0]
+    state = [m for m in data.topic("/platoon/state") if m["env"] == 0]
+    assert len(scene) == len(adjacency) == len(state) > 0
+    for update, adj, st in zip(scene, adjacency, state, strict=True):
+        (entity,) = update["entities"]
+        assert entity["frame_id"] == "env0" and len(entity["cubes"]) == len(st["position_m"])
+        centre = [c["pose"]["position"]["x"] for c in entity["cubes"]]
+        assert np.allclose(np.array(st["position_m"]) - np.array(centre), 4.5 / 2)
+        segments = sum(len(line["points"]) for line in entity["lines"]) // 4
+        assert segments == len(adj["edges"])
+
+
+# ----------------------------------------------------------------------------- documented paths
+_PATH = re.compile(r"`(/[a-z/_0-9]+)(\{env==(\d+)\})?((?:\.[a-z_]+(?:\[\d+\])?)+)`")
+
+
+def _resolve(msg: dict, fields: str):
+    value = msg
+    for name, index in re.findall(r"\.([a-z_]+)(?:\[(\d+)\])?", fields):
+        value = value[name]
+        if index:
+            value = value[int(index)]
+    return value
+
+
+def _numbers_at(paths: list[tuple[str, str, str]], messages: dict[str, list[dict]]) -> None:
+    for topic, env, fields in paths:
+        msgs = [m for m in messages.get(topic, []) if not env or m["env"] == int(env)]
+        assert msgs, topic
+        value = _resolve(msgs[-1], fields)
+        assert isinstance(value, int | float) and not isinstance(value, bool), (topic, fields, value)
+
+
+def _messages_of_a_run_and_a_training_log(real_run, tmp_path: Path) -> dict[str, list[dict]]:
+    """The eval run's topics plus /train/update and /train/episode as a training run writes them."""
+    data = read_log(real_run.log_path)
+    log = tmp_path / "train.mcap"
+    with McapRecorder(log, {}) as rec:
+        rec.write("/train/update", {"env_steps": 50, "update": 1, "losses": {"critic": 2.0, "actor": -1.0},
+                                    "alpha": 0.1, "prior_accuracy": None, "grad_norms": {"critic": 1.0}}, 0)
+        rec.write("/train/episode", data.topic("/train/episode")[0], 0)
+    train = read_log(log)
+    return {t: data.topic(t) for t in data.messages} | {t: train.topic(t) for t in train.messages}
+
+
+def test_the_readme_paths_resolve_to_numbers(real_run, tmp_path: Path) -> None:
+    paths = [(t, env, f) for t, _, env, f in _PATH.findall(README.read_text())]
+    assert len(paths) >= 8, "the README's Foxglove paragraph documents message paths"
+    _numbers_at(paths, _messages_of_a_run_and_a_training_log(real_run, tmp_path))
+
+
+def test_the_shipped_layout_plots_and_tables_resolve(real_run, tmp_path: Path) -> None:
+    layout = json.loads(LAYOUT.read_text())
+    panels = layout["configById"]
+    plotted = [p["value"] for cfg in panels.values() for p in cfg.get("paths", [])]
+    paths = [(t, env, f) for t, _, env, f in _PATH.findall(" ".join(f"`{p}`" for p in plotted))]
+    assert len(paths) == len(plotted) == 11
+    messages = _messages_of_a_run_and_a_training_log(real_run, tmp_path)
+    _numbers_at(paths, messages)
+    (table,) = [cfg["topicPath"] for cfg in panels.values() if "topicPath" in cfg]
+    topic, env, field = re.fullmatch(r"(/[a-z/]+)\{env==(\d+)\}\.([a-z]+)", table).groups()
+    rows = [m for m in messages[topic] if m["env"] == int(env)][-1][field]
+    assert len(rows) == 6 and all(len(r["delay_ms"]) == 6 for r in rows)
+    (scene,) = [cfg for cfg in panels.values() if "followTf" in cfg]
+    assert scene["followTf"] == "env0/leader" and set(scene["topics"]) <= set(messages)
+
+
+def test_delay_path_means_receiver_then_sender(real_run) -> None:
+    data = read_log(real_run.log_path, ["/comm/delay", "/platoon/state"])
+    (trace, *_) = episodes_from_messages(data.messages)
+    first = data.topic("/comm/delay")[0]
+    held = trace.delay_ms[0, 0, 2]  # in memory [sender][receiver]: what CAV2 holds from the leader
+    assert _resolve(first, ".rows[2].delay_ms[0]") == (-1.0 if np.isnan(held) else pytest.approx(held))
+
+
+# ----------------------------------------------------------------------------- logs before v2
+def test_v1_log_reads_as_the_v2_log_of_the_same_arrays(tmp_path: Path) -> None:
+    """tests/fixtures/v1/synthetic.mcap was written by main@48a056a from these make_arrays."""
+    old = read_log(FIXTURES / "synthetic.mcap")
+    assert old.schema_names["/platoon/state"] == "dct.PlatoonState"
+    log = tmp_path / "log.mcap"
+    with McapRecorder(log, {}) as rec:
+        for k in range(6):
+            rec.write_step(make_arrays(step=k, seed=k), k * STEP_NS)
+    new = read_log(log)
+    for topic in STEP_TOPICS:
+        assert old.topic(topic) == new.topic(topic), topic
+    (update,) = old.topic("/train/update")
+    assert update["losses"] == {"actor": 0.5, "critic": 1.25} and "prior_accuracy" not in update
+    (episode,) = old.topic("/train/episode")
+    assert episode["metrics"]["string_stability"] == {"value": [0.1, 0.0], "defined": [True, False]}
+
+
+def _same_traces(a, b) -> None:
+    assert len(a) == len(b)
+    for x, y in zip(a, b, strict=True):
+        for name, value in vars(x).items():
+            if isinstance(value, np.ndarray):
+                np.testing.assert_array_equal(value, getattr(y, name), err_msg=name)
+            else:
+                assert value == getattr(y, name), name
+
+
+def test_v1_eval_log_gives_its_own_metrics_and_those_of_the_v2_log_of_the_same_run(real_run) -> None:
+    """The fixture's log and metrics.json were written by main@48a056a; the same recipe run by this code
+    (schema v2, scene on) must give identical traces and metrics. A deliberate change of the simulation
+    makes the second half fail: regenerate the fixture then (tests/fixtures/v1/make_v1_fixtures.py)."""
+    fixture = FIXTURES / "eval-cv2x"
+    expected = json.loads((fixture / "metrics.json").read_text())
+    v1 = episodes_from_messages(read_log(fixture / "log.mcap").messages)
+    recipe = load_recipe(fixture / "resolved.yaml")
+    metrics = json.loads(json.dumps(run_metrics(v1, recipe.platoon.dt_s, recipe.eval.comfort_norm_mps2)))
+    assert metrics == expected
+    v2, _ = load_traces(real_run, topics=STEP_TOPICS[1:])
+    _same_traces(v1, v2)
+    assert json.loads((real_run.dir / "metrics.json").read_text()) == expected
