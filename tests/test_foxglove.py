@@ -18,7 +18,9 @@ from dct.evaluate import evaluate
 from dct.loaders import load_traces
 from dct.recipe import load_recipe
 from dct.record.foxglove_rules import violations
+from dct.record.options import run_start_ns
 from dct.record.reader import read_log
+from dct.record.scene import error_colors
 from dct.record.schemas import SCHEMA_PREFIX, STEP_TOPICS, TOPICS
 from dct.record.writer import McapRecorder
 from tests.helpers import make_arrays
@@ -186,3 +188,10 @@ def test_v1_eval_log_gives_its_own_metrics_and_those_of_the_v2_log_of_the_same_r
     v2, _ = load_traces(real_run, topics=STEP_TOPICS[1:])
     _same_traces(v1, v2)
     assert json.loads((real_run.dir / "metrics.json").read_text()) == expected
+
+
+def test_error_colours_run_green_yellow_red_and_the_time_base_is_the_run_start() -> None:
+    rgb = error_colors(np.array([0.0, -1.5, 3.0, 10.0]), full_scale_m=3.0)
+    np.testing.assert_allclose(rgb, [[0, 1, 0], [1, 1, 0], [1, 0, 0], [1, 0, 0]])
+    assert run_start_ns({"created": "2026-12-15T03:58:52.123Z"}) == 1_797_307_132_123_000_000
+    assert run_start_ns({}) == 0
