@@ -195,3 +195,27 @@ def test_error_colours_run_green_yellow_red_and_the_time_base_is_the_run_start()
     np.testing.assert_allclose(rgb, [[0, 1, 0], [1, 1, 0], [1, 0, 0], [1, 0, 0]])
     assert run_start_ns({"created": "2026-12-15T03:58:52.123Z"}) == 1_797_307_132_123_000_000
     assert run_start_ns({}) == 0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("algo", ["dct-marl", "dec-marl", "leb-marl", "d3pg"])
+def test_training_logs_obey_the_rules_and_a_resumed_run_keeps_its_clock(algo, runs_dir, one_torch_thread) -> None:
+    """Every learner's /train/update statistics are declared in the schema (it forbids others)."""
+    from dct.registry import find_run, list_runs
+    from tests.test_cli import dct
+    from tests.test_train import TINY
+
+    dct("train", "recipes/quickstart.yaml", *TINY, "--set", f"algo.name={algo}", "--set", "record.scene=true",
+        "--max-steps", "100", "-q")
+    run = find_run(runs_dir, list_runs(runs_dir, kind="train")[0]["id"])
+    dct("train", "--resume", run.id, "--max-steps", "200", "-q")
+    first, second = read_log(run.dir / "log.mcap"), read_log(run.dir / "log-001.mcap")
+    assert first.topic("/train/update") and {"/scene/env0", "/scene/env1"} <= set(first.schemas)
+    for data in (first, second):
+        for topic, schema in data.schemas.items():
+            assert violations(schema) == [], topic
+            validator = jsonschema.Draft202012Validator(schema)
+            for msg in data.topic(topic):
+                validator.validate(msg)
+    assert first.metadata["log"]["time_base_ns"] == second.metadata["log"]["time_base_ns"]
+    assert second.messages["/platoon/state"][0][0] > first.messages["/platoon/state"][-1][0]
