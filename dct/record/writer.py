@@ -41,6 +41,19 @@ def _round(values: np.ndarray, decimals: int) -> np.ndarray:
     return np.rint(values * scale) / scale
 
 
+def _rows_by_env(fields: dict[str, np.ndarray]) -> list[orjson.Fragment]:
+    """Each env's `rows`, [{"f1":[...],"f2":[...]}, ...], from (E, R, S) arrays per field, as the JSON
+    step_messages makes: one orjson call per field for all envs, then cut at the brackets (numbers
+    hold none) and filled into a row template, several times faster than a dict per row."""
+    n_envs, n_rows = next(iter(fields.values())).shape[:2]
+    template = b"{" + b",".join(b'"%s":[%%b]' % name.encode() for name in fields) + b"}"
+    columns = [
+        orjson.dumps(a, option=_NUMPY)[3:-3].replace(b"]],[[", b"],[").split(b"],[") for a in fields.values()
+    ]
+    rows = [template % parts for parts in zip(*columns, strict=True)]
+    return [orjson.Fragment(b"[" + b",".join(rows[e * n_rows : (e + 1) * n_rows]) + b"]") for e in range(n_envs)]
+
+
 def _by_receiver(a: np.ndarray, dtype) -> np.ndarray:
     """(E, sender, receiver) -> C-contiguous (E, receiver, sender): row r of env e is a[e, :, r]
     (orjson serialises C-contiguous arrays only)."""
@@ -106,13 +119,16 @@ def encode_step(arrays: StepArrays) -> list[tuple[str, bytes]]:
         sinr_db = _round(_by_receiver(arrays.sinr_db, np.float64), 2)
         has_sinr = np.isfinite(sinr_db)
         sinr_db[~has_sinr] = 0.0
-    dropped = _by_receiver(arrays.dropped, bool)
+    delay_rows = _rows_by_env({"delay_ms": delay_ms})
+    drop_fields = {"dropped": _by_receiver(arrays.dropped, bool)}
+    if sinr_db is not None:
+        drop_fields |= {"sinr_db": sinr_db, "has_sinr": has_sinr}
+    drop_rows = _rows_by_env(drop_fields)
     adjacency = np.asarray(arrays.adjacency, dtype=np.int64)
     env_of_edge, senders, receivers = np.nonzero(adjacency)
     edge_cuts = np.searchsorted(env_of_edge, np.arange(n_envs + 1)).tolist()
-    senders, receivers = senders.tolist(), receivers.tolist()
-    adjacency = _by_receiver(adjacency, np.int64)
-    n = adjacency.shape[1]
+    edge_texts = [b'{"sender":%d,"receiver":%d}' % sr for sr in zip(senders.tolist(), receivers.tolist(), strict=True)]
+    adjacency_rows = _rows_by_env({"adjacency": _by_receiver(adjacency, np.int64)})
     episode, step = arrays.episode.tolist(), arrays.step.tolist()
     collided = arrays.collided.astype(bool).tolist()
     active = range(n_envs) if arrays.active is None else np.flatnonzero(arrays.active).tolist()
@@ -120,14 +136,8 @@ def encode_step(arrays: StepArrays) -> list[tuple[str, bytes]]:
     out: list[tuple[str, bytes]] = []
     for e in active:
         head = {"env": e, "episode": int(episode[e]), "step": int(step[e])}
-        if sinr_db is None:
-            drop_rows = [{"dropped": dropped[e, r]} for r in range(n)]
-        else:
-            drop_rows = [
-                {"dropped": dropped[e, r], "sinr_db": sinr_db[e, r], "has_sinr": has_sinr[e, r]} for r in range(n)
-            ]
         lo, hi = edge_cuts[e], edge_cuts[e + 1]
-        edges = [{"sender": s, "receiver": r} for s, r in zip(senders[lo:hi], receivers[lo:hi], strict=True)]
+        edges = orjson.Fragment(b"[" + b",".join(edge_texts[lo:hi]) + b"]")
         state_msg = {**head, "t_s": t_s[e]}
         for k in range(_N_FULL):
             state_msg[_STATE_FIELDS[k]] = state[k, e]
@@ -137,15 +147,11 @@ def encode_step(arrays: StepArrays) -> list[tuple[str, bytes]]:
         state_msg["collided"] = collided[e]
         out += [
             ("/platoon/state", orjson.dumps(state_msg, option=_NUMPY)),
-            ("/comm/delay", orjson.dumps({**head, "rows": [{"delay_ms": delay_ms[e, r]} for r in range(n)]},
-                                         option=_NUMPY)),
-            ("/comm/drop", orjson.dumps({**head, "rows": drop_rows}, option=_NUMPY)),
+            ("/comm/delay", orjson.dumps({**head, "rows": delay_rows[e]})),
+            ("/comm/drop", orjson.dumps({**head, "rows": drop_rows[e]})),
             (
                 "/comm/adjacency",
-                orjson.dumps(
-                    {**head, "rows": [{"adjacency": adjacency[e, r]} for r in range(n)], "edges": edges},
-                    option=_NUMPY,
-                ),
+                orjson.dumps({**head, "rows": adjacency_rows[e], "edges": edges}),
             ),
         ]
     return out
