@@ -18,7 +18,7 @@ $(VENV)/.installed: pyproject.toml
 setup: $(VENV)/.installed
 
 demo: setup
-	$(VENV)/bin/python -m dct.demo
+	$(VENV)/bin/python -m dct.cli.demo
 
 test: setup
 	$(VENV)/bin/python -m pytest

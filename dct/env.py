@@ -14,8 +14,8 @@ from dct.platoon.dynamics import START_MARGIN_M, desired_gap_m, step_vehicles, t
 from dct.platoon.observe import Observation
 from dct.platoon.reward import reward as reward_fn
 from dct.recipe import Recipe
-from dct.record.schemas import StepArrays
-from dct.sim.numpy_backend import make_simulator
+from dct.sim.factory import make_simulator
+from dct.step_arrays import StepArrays
 
 
 @dataclass(frozen=True)

@@ -20,9 +20,9 @@ from dct.env import EpisodeSpec, VecPlatoonEnv
 from dct.leaders import resolve_profile
 from dct.loaders import load_traces
 from dct.recipe import Recipe, recipe_to_yaml
-from dct.record.schemas import StepArrays
 from dct.record.writer import McapRecorder, NullRecorder
 from dct.registry import Run, create_run
+from dct.step_arrays import StepArrays
 
 ProgressFn = Callable[[int], None]
 

@@ -4,16 +4,26 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import Field, ValidationError, model_validator
 
 from dct.errors import RecipeError
-
-
-class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+from dct.methods import (  # noqa: F401 - the algo sections are part of a recipe's public names
+    LEARNING_ALGOS,
+    METHODS,
+    AccConfig,
+    AlgoConfig,
+    D3pgConfig,
+    DctMarlConfig,
+    DecMarlConfig,
+    DwocConfig,
+    LebMarlConfig,
+    PathCaccConfig,
+    PloegCaccConfig,
+)
+from dct.section import Section as _Section
 
 
 # --------------------------------------------------------------------------- platoon and reward
@@ -190,104 +200,6 @@ class ChannelConfig(_Section):
     impair: ImpairConfig = Field(default_factory=ImpairConfig)
 
 
-# --------------------------------------------------------------------------- algorithms
-class AccConfig(_Section):
-    """ACC: u = k_p e_p + k_v (v_{i-1} - v_i) from local (radar) sensing only."""
-
-    name: Literal["acc"]
-    kp: float = Field(0.3, description="gain on the spacing error, 1/s^2")
-    kv: float = Field(0.8, description="gain on the relative speed, 1/s")
-
-
-class PathCaccConfig(_Section):
-    """PATH CACC (Rajamani): predecessor + leader feed-forward on received data, ACC fallback."""
-
-    name: Literal["path-cacc"]
-    c1: float = Field(0.5, ge=0, le=1, description="weight of the leader in the acceleration feed-forward")
-    xi: float = Field(1.0, gt=0, description="damping ratio of the closed loop")
-    omega_n: float = Field(1.25, gt=0, description="closed-loop bandwidth, rad/s (Plexe: 0.2 Hz)")
-    max_age_ms: float = Field(300.0, gt=0, description="older received data -> fall back to ACC, ms")
-    fallback: AccConfig = Field(default_factory=lambda: AccConfig(name="acc"))
-
-
-class PloegCaccConfig(_Section):
-    """Ploeg CACC: u = k_p e + k_d de/dt + feed-forward of the predecessor's acceleration, ACC fallback."""
-
-    name: Literal["ploeg-cacc"]
-    kp: float = Field(0.2, description="gain on the spacing error, 1/s^2")
-    kd: float = Field(0.7, description="gain on the spacing-error rate, 1/s")
-    max_age_ms: float = Field(300.0, gt=0, description="older received data -> fall back to ACC, ms")
-    fallback: AccConfig = Field(default_factory=lambda: AccConfig(name="acc"))
-
-
-class DwocConfig(_Section):
-    """DWOC: multi-predecessor linear feedback, weights from link quality, states extrapolated over age."""
-
-    name: Literal["dwoc"]
-    predecessors: int = Field(3, ge=1, description="how many vehicles ahead (incl. leader if reachable)")
-    kp: float = Field(0.2, description="gain on the multi-hop spacing error, 1/s^2")
-    kv: float = Field(0.6, description="gain on the multi-hop speed error, 1/s")
-    ka: float = Field(0.3, description="feed-forward gain on the predecessors' acceleration")
-    age_scale_ms: float = Field(200.0, gt=0, description="weight decays as exp(-age / age_scale)")
-    loss_window_steps: int = Field(10, ge=1, description="window of the recent-loss estimate, steps")
-    hop_decay: float = Field(0.5, gt=0, le=1, description="prior weight factor per extra hop")
-    max_age_ms: float = Field(500.0, gt=0, description="samples older than this get no weight, ms")
-    fallback: AccConfig = Field(default_factory=lambda: AccConfig(name="acc"))
-
-
-class LearnerConfig(_Section):
-    """Network and SAC settings shared by the learning methods (DESIGN section 7)."""
-
-    hidden: int = Field(128, ge=8, description="hidden units per layer")
-    share_actor: bool = Field(True, description="one actor for all agents with an agent-id input")
-    max_neighbours: int = Field(5, ge=1, description="candidate neighbours considered per agent")
-    keys: int = Field(2, ge=1, description="m: number of keys (partners) of the gate")
-    gumbel_tau: float = Field(1.0, gt=0, description="Gumbel-softmax temperature")
-    init_alpha: float = Field(0.2, gt=0, description="initial entropy coefficient")
-    target_entropy_scale: float = Field(1.0, description="target entropy = -scale * action dim")
-    prior_threshold: float = Field(
-        0.5, ge=0, le=1, description="LEB-MARL's gate: prior score above which j is a partner"
-    )
-
-
-class DctMarlConfig(LearnerConfig):
-    """DCT-MARL (paper sec. IV): delay-augmented state, multi-key gate + causal prior network."""
-
-    name: Literal["dct-marl"]
-    causal_temperature: float = Field(1.0, gt=0, description="lambda of the Boltzmann distributions (eq. 23)")
-    causal_grid: int = Field(11, ge=3, description="grid of u_i values for the causal KL")
-    causal_samples: int = Field(8, ge=2, description="samples of pi_j for the marginal (eq. 24)")
-    causal_percentile: float = Field(60.0, ge=0, le=100, description="delta: label 1 above this KL percentile")
-    prior_every_updates: int = Field(10, ge=1, description="train the prior net every this many updates")
-
-
-class DecMarlConfig(LearnerConfig):
-    """DEC-MARL: delay-augmented state, fixed leader + predecessor topology, no gate."""
-
-    name: Literal["dec-marl"]
-
-
-class LebMarlConfig(DctMarlConfig):
-    """LEB-MARL (I2C): causal prior gate, no delay or link-quality features."""
-
-    name: Literal["leb-marl"]  # type: ignore[assignment]
-
-
-class D3pgConfig(LearnerConfig):
-    """D3PG: independent DDPG learners with an acceleration head and a discrete topology head."""
-
-    name: Literal["d3pg"]
-    exploration_std: float = Field(0.3, ge=0, description="Gaussian exploration noise on u, m/s^2")
-
-
-AlgoConfig = Annotated[
-    AccConfig | PathCaccConfig | PloegCaccConfig | DwocConfig | DctMarlConfig | DecMarlConfig | LebMarlConfig
-    | D3pgConfig,
-    Field(discriminator="name"),
-]
-LEARNING_ALGOS = ("dct-marl", "dec-marl", "leb-marl", "d3pg")
-
-
 # --------------------------------------------------------------------------- train / eval / record
 class TrainConfig(_Section):
     """Training budget and optimiser settings (paper sec. V-A)."""
@@ -354,7 +266,7 @@ class Recipe(_Section):
 
     @property
     def is_learning(self) -> bool:
-        return self.algo.name in LEARNING_ALGOS
+        return METHODS[self.algo.name].learns
 
     @property
     def n_agents(self) -> int:
@@ -431,7 +343,7 @@ def _format_validation(exc: ValidationError, source: str) -> str:
     return f"{source}: " + "; ".join(parts)
 
 
-_ALGO_TAGS = {"acc", "path-cacc", "ploeg-cacc", "dwoc", *LEARNING_ALGOS}
+_ALGO_TAGS = set(METHODS)
 
 
 def recipe_from_dict(data: Any, source: str = "<recipe>") -> Recipe:

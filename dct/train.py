@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import io
 import signal
 import time
 from collections import deque
@@ -14,11 +13,11 @@ import torch
 
 from dct import seeding
 from dct.env import EpisodeSpec, VecPlatoonEnv
-from dct.errors import CheckpointError, RecipeError
+from dct.errors import RecipeError
 from dct.evaluate import EpisodeAccumulator, episode_summary
 from dct.leaders import LeaderProfile, training_profiles
 from dct.recipe import Recipe, recipe_to_yaml
-from dct.record.reader import read_run_logs
+from dct.record.checkpoint import checkpoint_bytes, checkpoint_name, load_checkpoint  # noqa: F401 - old home
 from dct.record.writer import McapRecorder
 from dct.registry import Run, create_run
 
@@ -26,38 +25,6 @@ ProgressFn = Callable[..., None]
 UPDATE_LOG_EVERY = 50  # /train/update carries the mean of this many updates (keeps the log small)
 HEARTBEAT_S = 10.0
 NOT_LOSSES = {"alpha", "prior_accuracy"}  # learner statistics with their own /train/update fields
-
-
-# --------------------------------------------------------------------------- checkpoints
-def checkpoint_name(env_steps: int) -> str:
-    return f"checkpoint-{env_steps}.pt"
-
-
-def checkpoint_bytes(learner, meta: dict) -> bytes:
-    buf = io.BytesIO()
-    torch.save({"learner": learner.state_dict(), "meta": meta}, buf)
-    return buf.getvalue()
-
-
-def load_checkpoint(run: Run, step: int | None = None) -> tuple[int, dict]:
-    """(env_steps, checkpoint dict) of the given step, or the latest, from the run's MCAP attachments."""
-    log = read_run_logs(run.dir, topics=())
-    found = {
-        int(name[len("checkpoint-") : -len(".pt")]): data
-        for name, data in log.attachments.items()
-        if name.startswith("checkpoint-") and name.endswith(".pt")
-    }
-    if not found:
-        raise CheckpointError(f"run {run.id} has no checkpoint in its log")
-    if step is None:
-        step = max(found)
-    elif step not in found:
-        raise CheckpointError(f"run {run.id} has no checkpoint at step {step}; it has {sorted(found)}")
-    try:
-        ckpt = torch.load(io.BytesIO(found[step]), weights_only=True)
-    except Exception as exc:  # a damaged attachment
-        raise CheckpointError(f"run {run.id}: checkpoint-{step}.pt cannot be loaded: {exc}") from None
-    return step, ckpt
 
 
 # --------------------------------------------------------------------------- episode draws

@@ -9,7 +9,6 @@ import pytest
 import torch
 
 from dct.agents.dct_marl import DctMarl, balanced_bce, causal_kl, causal_labels, shaped_reward
-from dct.agents.features import FeatureBuilder, candidate_table
 from dct.agents.learner import make_learner
 from dct.agents.nets import (
     Actor,
@@ -20,6 +19,7 @@ from dct.agents.nets import (
     gumbel_select,
 )
 from dct.env import EpisodeSpec, VecPlatoonEnv
+from dct.platoon.features import FeatureBuilder, candidate_table
 from tests.helpers import constant_leader, make_recipe
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")

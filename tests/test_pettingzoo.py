@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from pettingzoo.test import parallel_api_test
 
-from dct.agents.pettingzoo_env import PlatoonParallelEnv
+from dct.pettingzoo_env import PlatoonParallelEnv
 from tests.helpers import make_recipe
 
 

@@ -1,4 +1,8 @@
-"""D3PG (Wang et al. 2024): independent DDPG learners, a deterministic acceleration head and a discrete topology head."""
+"""D3PG (Wang et al. 2024): independent DDPG learners, a deterministic acceleration head and a discrete topology head.
+
+No entropy coefficient exists here (nothing α is built, stepped or checkpointed). The update reads as
+the DDPG box: critic TD step on the target actor's action, deterministic policy gradient, Polyak targets.
+"""
 
 from __future__ import annotations
 
@@ -7,9 +11,9 @@ import copy
 import numpy as np
 import torch
 
-from dct.agents.dct_marl import DctMarl
-from dct.agents.features import TRUE_STATE_DIM
+from dct.agents.backbone import LearnerBackbone
 from dct.agents.nets import IndependentCritic, polyak
+from dct.platoon.features import TRUE_STATE_DIM
 
 
 class LocalCritic(IndependentCritic):
@@ -19,26 +23,24 @@ class LocalCritic(IndependentCritic):
         return super().forward(obs[..., :-TRUE_STATE_DIM], u_self)
 
 
-class D3pg(DctMarl):
-    """DDPG per agent (twin clipped critics of the shared backbone, target actor, Gaussian exploration noise).
+class D3pg(LearnerBackbone):
+    """DDPG per agent (twin clipped critics, target actor, Gaussian exploration noise).
 
-    The topology head is the backbone's gate without a prior: straight-through Gumbel picks among the
-    available candidates, trained by the deterministic policy gradient through the chosen messages.
+    The topology head is the backbone's learned gate without a prior: straight-through Gumbel picks among
+    the available candidates, trained by the deterministic policy gradient through the chosen messages.
     The state keeps the delay features, as the paper aligned it with DCT-MARL's.
     """
 
-    uses_prior = False
-    stochastic = False
+    deterministic = True
 
     def _build_nets(self) -> None:
-        super()._build_nets()
+        tr = self.train
+        self.actor = self.make_actor()
+        self.critic = LocalCritic(self.features.critic_dim - TRUE_STATE_DIM, self.cfg.hidden, action_scale=self.u_max)
+        self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
+        self.opt_actor = torch.optim.Adam(self.actor.parameters(), lr=tr.lr_actor)
+        self.opt_critic = torch.optim.Adam(self.critic.parameters(), lr=tr.lr_critic)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
-
-    def _make_critic(self):
-        return LocalCritic(self.features.critic_dim - TRUE_STATE_DIM, self.cfg.hidden, action_scale=self.u_max)
-
-    def gate_inputs(self, own, nbr, mask):
-        return None, None
 
     def explore_noise(self, action: np.ndarray, explore: bool) -> np.ndarray:
         if not explore:
@@ -46,27 +48,36 @@ class D3pg(DctMarl):
         noise = torch.randn(action.shape, generator=self.generator, dtype=torch.float64).numpy()
         return np.clip(action + self.cfg.exploration_std * noise, self.u_min, self.u_max)
 
-    def critic_loss(self, b):
+    def update(self) -> dict[str, float]:
+        """One critic step, one actor step, Polyak targets; returns losses, grad norms, partners."""
+        b = self.sample()
+        stats: dict[str, float] = {}
+
+        # critic: TD loss on the target actor's (noise-free) next action, twin clipped
         with torch.no_grad():
-            nxt = self._target_policy(b)
+            nxt = self.actor_target(
+                b["next_own"], b["next_nbr"], b["next_mask"], self.hop_weight, explore=False, tau=self.gumbel_tau
+            ).action
             q_next = self.critic_target(b["next_critic"], nxt).min(dim=0).values
             y = self.reward(b) + self.train.gamma * (1.0 - b["done"]).unsqueeze(-1) * q_next
         q = self.critic(b["critic"], b["action"])
-        return ((q - y) ** 2).mean(dim=(1, 2)).sum()
+        critic_loss = ((q - y) ** 2).mean(dim=(1, 2)).sum()
+        stats["critic"] = critic_loss.item()
+        stats["grad_critic"] = self._step(self.opt_critic, critic_loss, self.critic.parameters())
 
-    def _target_policy(self, b) -> torch.Tensor:
-        out = self.actor_target(
-            b["next_own"], b["next_nbr"], b["next_mask"], self.hop_weight, explore=False, tau=self.cfg.gumbel_tau
-        )
-        return out.action
-
-    def actor_loss(self, b):
+        # actor: deterministic policy gradient through the gate's chosen messages
+        self.critic.requires_grad_(False)
         out = self.policy(b, explore=True)
-        return -self.critic(b["critic"], out.action).min(dim=0).values.mean(), None
+        actor_loss = -self.critic(b["critic"], out.action).min(dim=0).values.mean()
+        self.critic.requires_grad_(True)
+        stats["actor"] = actor_loss.item()
+        stats["grad_actor"] = self._step(self.opt_actor, actor_loss, self.actor.parameters())
 
-    def update_targets(self) -> None:
-        super().update_targets()
+        polyak(self.critic_target, self.critic, self.train.polyak)
         polyak(self.actor_target, self.actor, self.train.polyak)
+        self.updates += 1
+        stats["selected_partners"] = float(b["selection"].float().sum(-1).mean())
+        return stats
 
     def _modules(self) -> dict:
         return {**super()._modules(), "actor_target": self.actor_target}

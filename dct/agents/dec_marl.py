@@ -1,17 +1,14 @@
-"""DEC-MARL (Wang et al. 2024): the DCT-MARL backbone with a fixed leader + predecessor topology, no gate, no prior."""
+"""DEC-MARL (Wang et al. 2024): the MaSac backbone with a fixed leader + predecessor topology, no gate, no prior."""
 
 from __future__ import annotations
 
 import torch
 
-from dct.agents.dct_marl import DctMarl
+from dct.agents.masac import MaSac
 
 
-class DecMarl(DctMarl):
+class DecMarl(MaSac):
     """Delay-augmented state; each follower uses whatever leader and predecessor samples it holds."""
-
-    gate = "fixed"
-    uses_prior = False
 
     def _build_nets(self) -> None:
         super()._build_nets()

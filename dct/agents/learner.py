@@ -7,8 +7,9 @@ from typing import Protocol
 import numpy as np
 
 from dct.errors import RecipeError
+from dct.methods import LEARNING_ALGOS, method
 from dct.platoon.observe import Observation
-from dct.recipe import LEARNING_ALGOS, Recipe
+from dct.recipe import Recipe
 
 
 class Learner(Protocol):
@@ -39,14 +40,8 @@ class Learner(Protocol):
 
 
 def make_learner(recipe: Recipe, n_envs: int) -> Learner:
-    """The learning method the recipe names."""
-    from dct.agents.d3pg import D3pg
-    from dct.agents.dct_marl import DctMarl
-    from dct.agents.dec_marl import DecMarl
-    from dct.agents.leb_marl import LebMarl
-
-    table = {"dct-marl": DctMarl, "dec-marl": DecMarl, "leb-marl": LebMarl, "d3pg": D3pg}
-    name = recipe.algo.name
-    if name not in LEARNING_ALGOS or name not in table:
-        raise RecipeError(f"algo.name: {name!r} is not a learning method ({', '.join(LEARNING_ALGOS)})")
-    return table[name](recipe, n_envs)
+    """The learning method the recipe names, built with its registry flags."""
+    m = method(recipe.algo.name)
+    if not m.learns:
+        raise RecipeError(f"algo.name: {m.name!r} is not a learning method ({', '.join(LEARNING_ALGOS)})")
+    return m.build()(recipe, n_envs)

@@ -6,7 +6,7 @@ import numpy as np
 
 from dct.platoon.observe import Observation
 from dct.recipe import Recipe
-from dct.registry import Run
+from dct.record.checkpoint import load_checkpoint
 
 
 class PolicyController:
@@ -23,9 +23,9 @@ class PolicyController:
         return command, adjacency
 
 
-def load_policy_controller(run: Run, recipe: Recipe, checkpoint: int | None = None) -> PolicyController:
+def load_policy_controller(run, recipe: Recipe, checkpoint: int | None = None) -> PolicyController:
+    """The policy of a train run (a registry Run) at `checkpoint` (default: the last), for E eval profiles."""
     from dct.agents.learner import make_learner
-    from dct.train import load_checkpoint
 
     step, ckpt = load_checkpoint(run, checkpoint)
     n_envs = len(recipe.eval.profiles)

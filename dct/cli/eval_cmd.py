@@ -18,7 +18,6 @@ from dct.cli.common import (
 )
 from dct.cli.progress import step_progress
 from dct.cli.tables import metrics_table, read_metrics
-from dct.errors import RecipeError
 from dct.evaluate import evaluate, total_eval_steps
 from dct.registry import find_run
 from dct.validate import check_recipe
@@ -55,16 +54,9 @@ def eval_command(
 
 def build_controller(recipe, runs_dir, parent_id, checkpoint):
     """A classical controller, or the trained policy of `parent_id` for learning recipes."""
-    if recipe.is_learning:
-        if parent_id is None:
-            raise RecipeError(f"algo {recipe.algo.name} learns: train it first, then `dct eval --run ID`")
-        from dct.agents.policy import load_policy_controller
+    from dct.controllers.factory import build_controller as build
 
+    if recipe.is_learning and parent_id is not None:
         torch_single_thread()
-
-        return load_policy_controller(find_run(runs_dir, parent_id), recipe, checkpoint)
-    if checkpoint is not None:
-        raise RecipeError("--checkpoint only applies to trained runs")
-    from dct.controllers.base import make_controller
-
-    return make_controller(recipe)
+    source = find_run(runs_dir, parent_id) if recipe.is_learning and parent_id is not None else None
+    return build(recipe, source, checkpoint)

@@ -11,7 +11,7 @@ import math
 import numpy as np
 
 from dct.controllers.acc import acc_law
-from dct.controllers.base import leader_adjacency, received_adjacency
+from dct.controllers.adjacency import leader_adjacency, received_adjacency
 from dct.platoon.dynamics import desired_gap_m
 from dct.platoon.observe import A, Observation, V
 from dct.recipe import PathCaccConfig, PlatoonConfig, PloegCaccConfig

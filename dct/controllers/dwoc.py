@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from dct.controllers.acc import acc_law
-from dct.controllers.base import received_adjacency
+from dct.controllers.adjacency import received_adjacency
 from dct.platoon.observe import A, Observation, P, T, V, extrapolate
 from dct.recipe import DwocConfig, PlatoonConfig
 

@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
+
+from dct.step_arrays import StepArrays  # noqa: F401 - the arrays the step topics carry
 
 # Matrices are indexed [sender][receiver] over all N vehicles (0 = leader).
 
@@ -96,29 +96,6 @@ def schema_name(model: type[BaseModel]) -> str:
 def json_schemas() -> dict[str, dict]:
     """topic -> JSON Schema of its messages."""
     return {topic: model.model_json_schema() for topic, model in TOPICS.items()}
-
-
-@dataclass(frozen=True)
-class StepArrays:
-    """Everything one vector-env step logs, as stacked arrays (E envs, N vehicles)."""
-
-    episode: np.ndarray  # (E,) int
-    step: np.ndarray  # (E,) int, step index within the episode after this step
-    t_s: np.ndarray  # (E,)
-    position_m: np.ndarray  # (E, N)
-    speed_mps: np.ndarray  # (E, N)
-    accel_mps2: np.ndarray  # (E, N)
-    command_mps2: np.ndarray  # (E, N) (leader: its own profile acceleration)
-    gap_m: np.ndarray  # (E, N) nan for the leader
-    spacing_error_m: np.ndarray  # (E, N) nan for the leader
-    speed_error_mps: np.ndarray  # (E, N) nan for the leader
-    reward: np.ndarray  # (E, N) nan for the leader
-    collided: np.ndarray  # (E,) bool
-    delay_ms: np.ndarray  # (E, N, N) nan: nothing held
-    dropped: np.ndarray  # (E, N, N) bool
-    adjacency: np.ndarray  # (E, N, N) {0,1}
-    sinr_db: np.ndarray | None = None  # (E, N, N) nan where not modelled
-    active: np.ndarray | None = None  # (E,) bool: which envs to log (None: all)
 
 
 def _nullable(a: np.ndarray, ndigits: int = 6) -> list:

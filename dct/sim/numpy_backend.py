@@ -28,12 +28,3 @@ class NumpySimulator:
 
     def close(self) -> None:
         pass
-
-
-def make_simulator(recipe, n_envs: int, seed: int):
-    """The backend the recipe names (SUMO is imported only when asked for)."""
-    if recipe.sim.backend == "sumo":
-        from dct.sim.sumo_backend import SumoSimulator
-
-        return SumoSimulator(recipe, n_envs, seed, fcd_path=recipe.sim.sumo.fcd_path)
-    return NumpySimulator(recipe.platoon, n_envs)

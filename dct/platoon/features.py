@@ -1,11 +1,10 @@
-"""Augmented state of eq. 17 as stacked arrays: own features, per-candidate received state, gate masks, critic input."""
+"""Augmented state of eq. 17 as stacked numpy arrays: own features, per-candidate received state, gate masks, true state."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
-import torch
 
 from dct.errors import RecipeError
 from dct.platoon.observe import A, Observation, P, V
@@ -124,15 +123,6 @@ class FeatureBuilder:
             own=own.astype(np.float32), nbr=nbr.astype(np.float32), mask=usable,
             true=self._true_state(obs).astype(np.float32),
         )
-
-    def critic_input(self, own: torch.Tensor, nbr: torch.Tensor, true: torch.Tensor) -> torch.Tensor:
-        """(B, A, critic_dim): own features, agent id, every candidate's features, true local state.
-
-        Built at sample time so that the replay buffer does not hold the observation twice.
-        """
-        b, a = own.shape[:2]
-        onehot = torch.eye(a, dtype=own.dtype).expand(b, a, a)
-        return torch.cat([own[..., : self.core_dim], onehot, nbr.flatten(-2), true], dim=-1)
 
     def _true_state(self, obs: Observation) -> np.ndarray:
         """What only the centralised critic sees: true spacing error, relative speed, leader speed / accel."""

@@ -8,9 +8,10 @@ import numpy as np
 from gymnasium.spaces import Box
 from pettingzoo import ParallelEnv
 
-from dct.agents.features import FEATURE_CLIP, FeatureBuilder
 from dct.env import EpisodeSpec, VecPlatoonEnv
 from dct.leaders import training_profiles
+from dct.methods import METHODS
+from dct.platoon.features import FEATURE_CLIP, FeatureBuilder
 from dct.recipe import Recipe
 
 
@@ -27,11 +28,11 @@ class PlatoonParallelEnv(ParallelEnv):
     def __init__(self, recipe: Recipe):
         self.recipe = recipe
         p = recipe.platoon
-        learner_cfg = recipe.algo if recipe.is_learning else None
-        max_neighbours = getattr(learner_cfg, "max_neighbours", p.n_vehicles - 1)
+        learns = recipe.is_learning
+        max_neighbours = recipe.algo.max_neighbours if learns else p.n_vehicles - 1
+        with_delay = METHODS[recipe.algo.name].with_delay if learns else True  # what a learner would see
         self.features = FeatureBuilder(
-            p, max_neighbours, recipe.channel.max_age_ms, with_delay=recipe.algo.name != "leb-marl",
-            radar=p.radar, agent_id=True,
+            p, max_neighbours, recipe.channel.max_age_ms, with_delay=with_delay, radar=p.radar, agent_id=True
         )
         self.possible_agents = [f"cav{i}" for i in range(1, p.n_vehicles)]
         self.agents: list[str] = []

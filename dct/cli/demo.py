@@ -41,7 +41,7 @@ def main() -> int:
         print(f"\noutputs: {runs_dir}/{cacc}/ and {runs_dir}/{dwoc}/ (log.mcap, metrics.json, figures/)")
         return 0
     # the learning half: train DCT-MARL on the quickstart recipe, evaluate it, heatmap, compare with PATH CACC
-    budget = []  # `python -m dct.demo --train-steps N` shortens the training (a quick look at the flow)
+    budget = []  # `python -m dct.cli.demo --train-steps N` shortens the training (a quick look at the flow)
     if "--train-steps" in sys.argv:
         budget = ["--max-steps", sys.argv[sys.argv.index("--train-steps") + 1]]
     _dct("train", "recipes/quickstart.yaml", *budget)

@@ -1,0 +1,222 @@
+"""What every learner shares: eq. 17 features in, one actor over all agents, a replay buffer, checkpoints.
+
+The losses live in the subclasses (masac.py: SAC with an attention critic; d3pg.py: DDPG); this module
+only owns the plumbing both algorithm boxes call: act, store, sample, an optimiser step, state dicts.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from dct import seeding
+from dct.agents.buffer import ReplayBuffer
+from dct.agents.nets import ActorOut
+from dct.errors import CheckpointError
+from dct.platoon.features import TRUE_STATE_DIM, FeatureBuilder, Features
+from dct.platoon.observe import Observation
+from dct.recipe import Recipe
+
+
+def shaped_reward(reward: torch.Tensor, done: torch.Tensor, knee: float, crash: float, gamma: float) -> torch.Tensor:
+    """-knee·log(1 + |r|/knee) per step; a collision also costs the compressed `crash` reward over the whole
+    discounted future, so that ending the episode is never better than driving on (rewards are negative).
+
+    Learner-side only (train.reward_knee, train.crash_reward): a diverged platoon earns -1e6 per step,
+    which no critic can regress next to the -0.2 of good driving; a log above the knee keeps a slope
+    everywhere (a hard clip leaves a plateau a lost platoon never climbs out of).
+    """
+
+    def squash(r):
+        return -knee * torch.log1p(torch.as_tensor(r).clamp_max(0.0).neg() / knee)
+
+    return squash(reward) + done.unsqueeze(-1) * (squash(crash) / (1.0 - gamma))
+
+
+def grad_norm(params) -> float:
+    norms = [p.grad.norm() for p in params if p.grad is not None]
+    return float(torch.linalg.vector_norm(torch.stack(norms))) if norms else 0.0
+
+
+class LearnerBackbone:
+    """Stacked tensors inside, numpy at the boundary; one instance drives every agent of E platoons.
+
+    with_delay: eq. 17's delay features (u_{t-1}, age ξ, availability); learned_gate: the actor has a
+    multi-key gate (otherwise `gate_inputs` fixes the partners). Both default to the registry's flags
+    for recipe.algo.name (dct/methods.py).
+    """
+
+    deterministic: bool  # set by the algorithm class: its actor head and whether α exists
+
+    def __init__(self, recipe: Recipe, n_envs: int, *, with_delay: bool | None = None,
+                 learned_gate: bool | None = None):
+        from dct.methods import method
+
+        m = method(recipe.algo.name)
+        self.with_delay = m.with_delay if with_delay is None else with_delay
+        self.learned_gate = (m.gate == "keys") if learned_gate is None else learned_gate
+        self.recipe, self.n_envs = recipe, n_envs
+        self.cfg, self.train, p = recipe.algo, recipe.train, recipe.platoon
+        self.u_min, self.u_max = p.accel_min_mps2, p.accel_max_mps2
+        self.features = FeatureBuilder(
+            p, self.cfg.max_neighbours, recipe.channel.max_age_ms, with_delay=self.with_delay, radar=p.radar,
+            agent_id=self.cfg.share_actor,
+        )
+        self.n_agents = recipe.n_agents
+        self.hop_weight = torch.as_tensor(self.features.hop_weight, dtype=torch.float32)
+        self.candidates = torch.as_tensor(self.features.candidates)
+        self.prior = None
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(seeding.stream_seed(recipe.seed, "torch"))
+            self._build_nets()
+        self.generator = torch.Generator().manual_seed(seeding.stream_seed(recipe.seed, "policy"))
+        self.buffer = ReplayBuffer(self.train.buffer_size, self._buffer_fields(), seeding.rng(recipe.seed, "buffer"))
+        self.updates = 0
+
+    def _build_nets(self) -> None:
+        raise NotImplementedError
+
+    def _buffer_fields(self) -> dict:
+        f, a, k = self.features, self.n_agents, self.features.n_candidates
+        obs = {"own": ((a, f.own_dim), np.float32), "nbr": ((a, k, f.nbr_dim), np.float32),
+               "mask": ((a, k), bool), "true": ((a, TRUE_STATE_DIM), np.float32)}
+        fields = {**obs, **{f"next_{name}": spec for name, spec in obs.items()}}
+        fields.update(action=((a,), np.float32), reward=((a,), np.float32), done=((), np.float32),
+                      selection=((a, k), bool))
+        return fields
+
+    # ------------------------------------------------------------------ acting
+    def policy(self, obs: dict[str, torch.Tensor], explore: bool, prefix: str = "") -> ActorOut:
+        """Sample A ~ ρ(A | s) (the gate, or the method's fixed rule) and u_i ~ π_i(· | o_i(s, A))."""
+        own, nbr, mask = obs[prefix + "own"], obs[prefix + "nbr"], obs[prefix + "mask"]
+        bias, selection = self.gate_inputs(own, nbr, mask)
+        return self.actor(
+            own, nbr, mask, self.hop_weight, explore=explore, tau=self.gumbel_tau, generator=self.generator,
+            gate_bias=bias, selection=selection,
+        )
+
+    @property
+    def gumbel_tau(self) -> float:
+        return self.cfg.gumbel_tau if self.learned_gate else 1.0  # without a learned gate nothing samples keys
+
+    def make_actor(self):
+        """π(u | c_i, o_i) with the method's gate and head (tanh-Gaussian, or deterministic for DDPG)."""
+        from dct.agents.nets import Actor
+
+        f, cfg = self.features, self.cfg
+        keys = cfg.keys if self.learned_gate else 1  # the key count sizes the learned gate only
+        return Actor(
+            f.own_dim, f.nbr_dim, cfg.hidden, 1 if cfg.share_actor else self.n_agents, keys, self.u_min, self.u_max,
+            gate=self.learned_gate, stochastic=not self.deterministic,
+        )
+
+    def gate_inputs(self, own, nbr, mask) -> tuple[torch.Tensor | None, torch.Tensor | None]:
+        """(logit bias, fixed selection) for the actor; (None, None): the learned gate decides alone."""
+        return None, None
+
+    @staticmethod
+    def _tensors(f: Features) -> dict[str, torch.Tensor]:
+        return {name: torch.from_numpy(np.ascontiguousarray(a)) for name, a in f.as_dict().items()}
+
+    def act(self, obs: Observation, explore: bool) -> tuple[np.ndarray, np.ndarray, dict]:
+        """Commands (E, A) m/s², adjacency (E, N, N) [sender][receiver] of the partners used, extras."""
+        feats = self.features(obs)
+        with torch.no_grad():
+            out = self.policy(self._tensors(feats), explore)
+        commands = self.explore_noise(out.action.numpy(), explore).astype(np.float64)
+        selection = out.selection.numpy() > 0.5
+        return commands, self.features.adjacency(selection), {**feats.as_dict(), "selection": selection}
+
+    def explore_noise(self, action: np.ndarray, explore: bool) -> np.ndarray:
+        return action  # a stochastic policy explores by sampling its own distribution
+
+    def random_act(self, obs: Observation) -> tuple[np.ndarray, np.ndarray, dict]:
+        """Warm-up: uniform commands; the gate still decides (and logs) the topology."""
+        _, adjacency, extras = self.act(obs, explore=True)
+        u = torch.rand((obs.n_envs, self.n_agents), generator=self.generator, dtype=torch.float64)
+        return (self.u_min + (self.u_max - self.u_min) * u).numpy(), adjacency, extras
+
+    def store(
+        self, extras: dict, commands: np.ndarray, reward: np.ndarray, next_obs: Observation, terminated: np.ndarray
+    ) -> None:
+        """D <- D ∪ {(s, u, A, r, s')}; only a termination (collision) stops the bootstrap."""
+        nxt = self.features(next_obs).as_dict()
+        self.buffer.add(
+            own=extras["own"], nbr=extras["nbr"], mask=extras["mask"], true=extras["true"],
+            selection=extras["selection"], action=commands, reward=reward, done=terminated.astype(np.float32),
+            **{f"next_{k}": v for k, v in nxt.items()},
+        )
+
+    def ready(self) -> bool:
+        return len(self.buffer) >= self.train.batch_size
+
+    def reset_envs(self, env_mask: np.ndarray) -> None:
+        """No per-episode memory: u_{t-1} and the ages come with every observation."""
+
+    # ------------------------------------------------------------------ learning plumbing
+    def sample(self, batch_size: int | None = None) -> dict[str, torch.Tensor]:
+        b = {k: torch.from_numpy(v) for k, v in self.buffer.sample(batch_size or self.train.batch_size).items()}
+        for pre in ("", "next_"):
+            b[pre + "critic"] = self.critic_input(b[pre + "own"], b[pre + "nbr"], b[pre + "true"])
+        return b
+
+    def critic_input(self, own: torch.Tensor, nbr: torch.Tensor, true: torch.Tensor) -> torch.Tensor:
+        """(B, A, critic_dim): own features, agent id, every candidate's features, true local state.
+
+        Built at sample time so that the replay buffer does not hold the observation twice.
+        """
+        b, a = own.shape[:2]
+        onehot = torch.eye(a, dtype=own.dtype).expand(b, a, a)
+        return torch.cat([own[..., : self.features.core_dim], onehot, nbr.flatten(-2), true], dim=-1)
+
+    def reward(self, b: dict[str, torch.Tensor]) -> torch.Tensor:
+        return shaped_reward(b["reward"], b["done"], self.train.reward_knee, self.train.crash_reward, self.train.gamma)
+
+    def _step(self, opt: torch.optim.Optimizer, loss: torch.Tensor, params, clip: bool = True) -> float:
+        params = list(params)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        norm = grad_norm(params)
+        if clip:
+            torch.nn.utils.clip_grad_norm_(params, self.train.grad_clip)
+        opt.step()
+        return norm
+
+    # ------------------------------------------------------------------ checkpoints
+    def _modules(self) -> dict:
+        return {"actor": self.actor, "critic": self.critic, "critic_target": self.critic_target}
+
+    def _optimizers(self) -> dict:
+        return {"opt_actor": self.opt_actor, "opt_critic": self.opt_critic}
+
+    def _tensors_state(self) -> dict[str, torch.Tensor]:
+        """Plain tensors to checkpoint besides modules and optimisers (SAC: log α)."""
+        return {}
+
+    def state_dict(self) -> dict:
+        """Everything to resume: nets, targets, optimisers, tensors, the update counter and the RNG states."""
+        sd = {name: m.state_dict() for name, m in self._modules().items()}
+        sd.update({name: o.state_dict() for name, o in self._optimizers().items()})
+        sd.update({name: t.detach().clone() for name, t in self._tensors_state().items()})
+        sd["updates"] = int(self.updates)
+        sd["policy_rng"] = self.generator.get_state()
+        sd["buffer_rng"] = self.buffer.rng.bit_generator.state
+        sd["algo"] = self.cfg.name
+        return sd
+
+    def load_state_dict(self, sd: dict) -> None:
+        if sd.get("algo") != self.cfg.name:
+            raise CheckpointError(f"checkpoint is for {sd.get('algo')!r}, the recipe trains {self.cfg.name!r}")
+        try:
+            for name, m in self._modules().items():
+                m.load_state_dict(sd[name])
+            for name, o in self._optimizers().items():
+                o.load_state_dict(sd[name])
+            with torch.no_grad():
+                for name, t in self._tensors_state().items():
+                    t.copy_(sd[name])
+        except (KeyError, RuntimeError, ValueError) as exc:
+            raise CheckpointError(f"checkpoint does not fit the recipe's networks: {exc}") from None
+        self.updates = int(sd["updates"])
+        self.generator.set_state(sd["policy_rng"])
+        self.buffer.rng.bit_generator.state = sd["buffer_rng"]

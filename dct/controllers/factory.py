@@ -1,0 +1,35 @@
+"""The one controller factory: a classical controller from the recipe, or a trained run's policy.
+
+It is the only module that knows both faces of a Controller (numpy controllers here, torch policies in
+dct/agents/); eval, sweep and report build every controller through `build_controller`.
+"""
+
+from __future__ import annotations
+
+from dct.errors import RecipeError
+from dct.methods import method
+
+
+def make_controller(recipe):
+    """A non-learning controller for the recipe's algo section."""
+    m = method(recipe.algo.name)
+    if m.learns:
+        raise RecipeError(f"algo {m.name} learns: train it first, then `dct eval --run ID`")
+    return m.build()(recipe.algo, recipe.platoon)
+
+
+def build_controller(recipe, source=None, checkpoint: int | None = None):
+    """The controller `recipe` evaluates: classical, or the trained policy of the run `source`.
+
+    source: a registry Run (a train run) for learning methods, None for classical ones; checkpoint: the
+    env step of the checkpoint to load (default: the last). Learning policies need torch.
+    """
+    if recipe.is_learning:
+        if source is None:
+            raise RecipeError(f"algo {recipe.algo.name} learns: train it first, then `dct eval --run ID`")
+        from dct.agents.policy import load_policy_controller
+
+        return load_policy_controller(source, recipe, checkpoint)
+    if checkpoint is not None:
+        raise RecipeError("--checkpoint only applies to trained runs")
+    return make_controller(recipe)

@@ -1,0 +1,186 @@
+"""The method registry: every control method's name, label, recipe section, builder and feature flags.
+
+Everything that lists methods derives from `METHODS`: the recipe's `algo` union, `LEARNING_ALGOS`, the
+learner and controller factories (`dct.controllers.factory`), the report labels, the PettingZoo face
+and the tests' parametrisation. Adding a method = its implementation file + a config class and a
+`Method` entry here.
+
+A learning method's recipe section carries only the fields it uses: SAC's entropy settings are refused
+for D3PG, the gate's keys/gumbel_tau for DEC-MARL, the causal prior's settings for methods without one.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass
+from typing import Annotated, Literal, Union
+
+from pydantic import Field
+
+from dct.section import Section
+
+
+# --------------------------------------------------------------------------- classical controllers
+class AccConfig(Section):
+    """ACC: u = k_p e_p + k_v (v_{i-1} - v_i) from local (radar) sensing only."""
+
+    name: Literal["acc"]
+    kp: float = Field(0.3, description="gain on the spacing error, 1/s^2")
+    kv: float = Field(0.8, description="gain on the relative speed, 1/s")
+
+
+class PathCaccConfig(Section):
+    """PATH CACC (Rajamani): predecessor + leader feed-forward on received data, ACC fallback."""
+
+    name: Literal["path-cacc"]
+    c1: float = Field(0.5, ge=0, le=1, description="weight of the leader in the acceleration feed-forward")
+    xi: float = Field(1.0, gt=0, description="damping ratio of the closed loop")
+    omega_n: float = Field(1.25, gt=0, description="closed-loop bandwidth, rad/s (Plexe: 0.2 Hz)")
+    max_age_ms: float = Field(300.0, gt=0, description="older received data -> fall back to ACC, ms")
+    fallback: AccConfig = Field(default_factory=lambda: AccConfig(name="acc"))
+
+
+class PloegCaccConfig(Section):
+    """Ploeg CACC: u = k_p e + k_d de/dt + feed-forward of the predecessor's acceleration, ACC fallback."""
+
+    name: Literal["ploeg-cacc"]
+    kp: float = Field(0.2, description="gain on the spacing error, 1/s^2")
+    kd: float = Field(0.7, description="gain on the spacing-error rate, 1/s")
+    max_age_ms: float = Field(300.0, gt=0, description="older received data -> fall back to ACC, ms")
+    fallback: AccConfig = Field(default_factory=lambda: AccConfig(name="acc"))
+
+
+class DwocConfig(Section):
+    """DWOC: multi-predecessor linear feedback, weights from link quality, states extrapolated over age."""
+
+    name: Literal["dwoc"]
+    predecessors: int = Field(3, ge=1, description="how many vehicles ahead (incl. leader if reachable)")
+    kp: float = Field(0.2, description="gain on the multi-hop spacing error, 1/s^2")
+    kv: float = Field(0.6, description="gain on the multi-hop speed error, 1/s")
+    ka: float = Field(0.3, description="feed-forward gain on the predecessors' acceleration")
+    age_scale_ms: float = Field(200.0, gt=0, description="weight decays as exp(-age / age_scale)")
+    loss_window_steps: int = Field(10, ge=1, description="window of the recent-loss estimate, steps")
+    hop_decay: float = Field(0.5, gt=0, le=1, description="prior weight factor per extra hop")
+    max_age_ms: float = Field(500.0, gt=0, description="samples older than this get no weight, ms")
+    fallback: AccConfig = Field(default_factory=lambda: AccConfig(name="acc"))
+
+
+# --------------------------------------------------------------------------- learners: shared field groups
+class LearnerConfig(Section):
+    """Network settings every learning method has (DESIGN section 7)."""
+
+    hidden: int = Field(128, ge=8, description="hidden units per layer")
+    share_actor: bool = Field(True, description="one actor for all agents with an agent-id input")
+    max_neighbours: int = Field(5, ge=1, description="candidate neighbours considered per agent")
+
+
+class _Keys(Section):
+    keys: int = Field(2, ge=1, description="m: number of keys (partners) of the gate")
+
+
+class _Gumbel(Section):
+    gumbel_tau: float = Field(1.0, gt=0, description="Gumbel-softmax temperature of the learned gate")
+
+
+class _Sac(Section):
+    init_alpha: float = Field(0.2, gt=0, description="initial entropy coefficient")
+    target_entropy_scale: float = Field(1.0, description="target entropy = -scale * action dim")
+
+
+class _CausalPrior(Section):
+    causal_temperature: float = Field(1.0, gt=0, description="lambda of the Boltzmann distributions (eq. 23)")
+    causal_grid: int = Field(11, ge=3, description="grid of u_i values for the causal KL")
+    causal_samples: int = Field(8, ge=2, description="samples of pi_j for the marginal (eq. 24)")
+    causal_percentile: float = Field(60.0, ge=0, le=100, description="delta: label 1 above this KL percentile")
+    prior_every_updates: int = Field(10, ge=1, description="train the prior net every this many updates")
+
+
+class DctMarlConfig(_CausalPrior, _Sac, _Gumbel, _Keys, LearnerConfig):
+    """DCT-MARL (paper sec. IV): delay-augmented state, multi-key gate + causal prior network."""
+
+    name: Literal["dct-marl"]
+
+
+class DecMarlConfig(_Sac, LearnerConfig):
+    """DEC-MARL: delay-augmented state, fixed leader + predecessor topology, no gate."""
+
+    name: Literal["dec-marl"]
+
+
+class LebMarlConfig(_CausalPrior, _Sac, _Keys, LearnerConfig):
+    """LEB-MARL (I2C): causal prior gate, no delay or link-quality features."""
+
+    name: Literal["leb-marl"]
+    prior_threshold: float = Field(0.5, ge=0, le=1, description="prior score above which j is a partner")
+
+
+class D3pgConfig(_Gumbel, _Keys, LearnerConfig):
+    """D3PG: independent DDPG learners with an acceleration head and a discrete topology head."""
+
+    name: Literal["d3pg"]
+    exploration_std: float = Field(0.3, ge=0, description="Gaussian exploration noise on u, m/s^2")
+
+
+# --------------------------------------------------------------------------- the registry
+Gate = Literal["none", "keys", "fixed", "prior"]
+
+
+@dataclass(frozen=True)
+class Method:
+    """One control method. `builder` is "module:attribute", imported on use (torch only for learners).
+
+    Classical builders take (algo config, platoon config); learning builders take (recipe, n_envs).
+    """
+
+    name: str
+    label: str  # as figures and tables print it
+    config: type[Section]
+    learns: bool
+    builder: str
+    with_delay: bool = False  # eq. 17 augmentation: u_{t-1}, age ξ, availability flag
+    gate: Gate = "none"  # keys: learned multi-key gate; fixed: leader + predecessor; prior: I2C threshold
+    uses_prior: bool = False  # a prior net trained on causal labels (eq. 13, 22-24)
+    deterministic: bool = False  # deterministic policy (DDPG head, no entropy coefficient)
+
+    def build(self):
+        """The implementing class (or factory function)."""
+        module, attr = self.builder.split(":")
+        return getattr(importlib.import_module(module), attr)
+
+
+_ENTRIES = (
+    Method("dct-marl", "DCT-MARL", DctMarlConfig, True, "dct.agents.dct_marl:DctMarl",
+           with_delay=True, gate="keys", uses_prior=True),
+    Method("dec-marl", "DEC-MARL", DecMarlConfig, True, "dct.agents.dec_marl:DecMarl",
+           with_delay=True, gate="fixed"),
+    Method("leb-marl", "LEB-MARL", LebMarlConfig, True, "dct.agents.leb_marl:LebMarl",
+           with_delay=False, gate="prior", uses_prior=True),
+    Method("d3pg", "D3PG", D3pgConfig, True, "dct.agents.d3pg:D3pg",
+           with_delay=True, gate="keys", deterministic=True),
+    Method("dwoc", "DWOC", DwocConfig, False, "dct.controllers.dwoc:Dwoc"),
+    Method("acc", "ACC", AccConfig, False, "dct.controllers.acc:Acc"),
+    Method("path-cacc", "PATH CACC", PathCaccConfig, False, "dct.controllers.cacc:PathCacc"),
+    Method("ploeg-cacc", "Ploeg CACC", PloegCaccConfig, False, "dct.controllers.cacc:PloegCacc"),
+)  # fmt: skip
+METHODS: dict[str, Method] = {m.name: m for m in _ENTRIES}
+METHOD_NAMES: tuple[str, ...] = tuple(METHODS)  # report order: learners first
+LEARNING_ALGOS: tuple[str, ...] = tuple(m.name for m in _ENTRIES if m.learns)
+CLASSICAL_ALGOS: tuple[str, ...] = tuple(m.name for m in _ENTRIES if not m.learns)
+METHOD_LABELS: dict[str, str] = {m.name: m.label for m in _ENTRIES}
+
+# the recipe's `algo` section: one of the registry's config classes, told apart by `name`
+AlgoConfig = Annotated[Union[tuple(m.config for m in _ENTRIES)], Field(discriminator="name")]  # noqa: UP007
+
+
+def method(name: str) -> Method:
+    """The registry entry of `name`; a RecipeError lists the known methods."""
+    from dct.errors import RecipeError
+
+    if name not in METHODS:
+        raise RecipeError(f"algo.name: {name!r} is not a method ({', '.join(METHODS)})")
+    return METHODS[name]
+
+
+def label(name: str) -> str:
+    """The printed label of a method (the name itself for an unknown one)."""
+    return METHODS[name].label if name in METHODS else name
