@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import io
 
 import numpy as np
@@ -19,6 +20,7 @@ from dct.agents.nets import (
     gumbel_select,
 )
 from dct.env import EpisodeSpec, VecPlatoonEnv
+from dct.methods import LEARNING_ALGOS, METHODS
 from dct.platoon.features import FeatureBuilder, candidate_table
 from tests.helpers import constant_leader, make_recipe
 
@@ -249,10 +251,14 @@ def test_sac_improves_the_return_of_a_one_vehicle_toy_task():
 
 
 # --------------------------------------------------------------------------- checkpoints
-@pytest.mark.parametrize("share_actor", [True, False])
-def test_checkpoint_round_trip_through_bytes_gives_identical_actions(share_actor):
-    recipe = _recipe(train={"batch_size": 8}, algo={"name": "dct-marl", "hidden": 32, "share_actor": share_actor,
-                                                     "prior_every_updates": 1})
+@pytest.mark.parametrize(
+    ("name", "share_actor"), [*((m, True) for m in LEARNING_ALGOS), ("dct-marl", False)]
+)
+def test_checkpoint_round_trip_through_bytes_gives_identical_actions_and_updates(name, share_actor):
+    algo = {"name": name, "hidden": 32, "share_actor": share_actor}
+    if METHODS[name].uses_prior:
+        algo["prior_every_updates"] = 1
+    recipe = _recipe(train={"batch_size": 8}, algo=algo)
     a = make_learner(recipe, 2)
     env, obs = _rollout(recipe)
     for _ in range(10):
@@ -267,13 +273,20 @@ def test_checkpoint_round_trip_through_bytes_gives_identical_actions(share_actor
     sd = torch.load(io.BytesIO(buf.getvalue()), weights_only=True)
     b = make_learner(recipe.model_copy(update={"seed": 7}), 2)
     b.load_state_dict(sd)
-    b.buffer = a.buffer  # the buffer is not part of a checkpoint; share it to compare the next update
+    # the transitions are not part of a checkpoint: give b a copy of a's (its sampling RNG comes from sd)
+    b.buffer = copy.deepcopy(a.buffer)
+    b.buffer.rng.bit_generator.state = sd["buffer_rng"]
     for explore in (False, True):
         ua, adj_a, _ = a.act(obs, explore)
         ub, adj_b, _ = b.act(obs, explore)
         np.testing.assert_array_equal(ua, ub)
         np.testing.assert_array_equal(adj_a, adj_b)
     assert b.updates == a.updates == 3
+    # the next update continues identically: same batch, same optimiser moments, same α
+    assert a.update() == b.update()
+    for (name_a, pa), (_, pb) in zip(a.actor.named_parameters(), b.actor.named_parameters(), strict=True):
+        torch.testing.assert_close(pa, pb, rtol=0, atol=0, msg=name_a)
+    assert ("log_alpha" in sd) == (not METHODS[name].deterministic)
 
 
 def test_loading_a_checkpoint_of_another_method_is_refused():

@@ -1,5 +1,7 @@
 """Classical controllers: tracking on an ideal channel, ZOH and ACC fallback under loss, DWOC weights."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -7,6 +9,7 @@ from dct.controllers.acc import acc_law
 from dct.controllers.base import make_controller
 from dct.env import EpisodeSpec, VecPlatoonEnv
 from dct.leaders import resolve_profile
+from dct.platoon.observe import P
 from tests.helpers import constant_leader, make_recipe
 
 
@@ -69,9 +72,24 @@ def test_cacc_holds_the_last_sample_until_it_is_too_old():
 
 
 def test_dwoc_weights_prefer_fresh_links():
+    """CAV3 hears CAV2, CAV1 and the leader; the leader's sample is moved 5 m ahead. How far that moves CAV3's
+    command is the leader's share of the weights: smaller when its link is stale (400 ms old, still usable)."""
     r = make_recipe(algo={"name": "dwoc", "predecessors": 3})
-    trace = rollout(r, constant_leader(), steps=20)
-    _, _, adj, res = trace[-1]
-    # CAV3 listens to CAV2, CAV1 and the leader on an ideal channel
-    assert adj[0, 2, 3] == adj[0, 1, 3] == adj[0, 0, 3] == 1
-    assert abs(res.arrays.spacing_error_m[0, 3]) < 1e-6
+    obs = rollout(r, constant_leader(), steps=20)[-1][0]
+    moved = obs.held.copy()
+    moved[:, 0, 3, P] += 5.0
+
+    def command(held, leader_age_ms):
+        age = obs.age_ms.copy()
+        age[:, 0, 3] = leader_age_ms
+        ctl = make_controller(r)
+        ctl.reset(1, obs.n_vehicles)
+        u, adj = ctl.act(replace(obs, held=held, age_ms=age))
+        assert adj[0, 0, 3] == adj[0, 1, 3] == adj[0, 2, 3] == 1
+        return u[0, 2]
+
+    shift_fresh = command(moved, 0.0) - command(obs.held, 0.0)
+    shift_stale = command(moved, 400.0) - command(obs.held, 400.0)
+    assert shift_fresh > 0 and shift_stale > 0  # a leader further ahead: CAV3 speeds up
+    # weight ∝ hop_decay^2 exp(-age / age_scale) among three: 0.25 / 1.75 fresh, 0.034 / 1.534 stale
+    assert shift_stale < 0.2 * shift_fresh

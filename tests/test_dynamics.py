@@ -8,7 +8,8 @@ from dct.platoon.dynamics import (
     desired_gap_m,
     gaps_m,
     lag_step_response,
-    multi_hop_errors,
+    multi_hop_desired_m,
+    multi_hop_spacing_error_m,
     step_vehicles,
     tracking_errors,
 )
@@ -73,18 +74,26 @@ def test_gaps_and_errors_by_hand():
     assert speed_err[2] == pytest.approx(12.0 - 11.0)
 
 
-def test_multi_hop_error_is_zero_at_desired_gaps_and_antisymmetric_in_sign_convention():
+def test_multi_hop_error_is_zero_at_desired_gaps_and_measures_front_minus_back():
     pos, v = _platoon_at_desired_gaps(speed=8.0)
-    for i in range(1, 6):
-        for j in range(6):
-            e_p, e_v = multi_hop_errors(pos, v, i, j, CFG)
-            assert abs(e_p) < 1e-9 and abs(e_v) < 1e-12
+    for rear in range(1, 6):
+        for front in range(rear):
+            e_p = multi_hop_spacing_error_m(pos[front], pos[rear], rear - front, v[rear], CFG)
+            assert abs(e_p) < 1e-9
     pos2 = pos.copy()
-    pos2[0] += 3.0  # the leader 3 m further ahead
-    e_p, _ = multi_hop_errors(pos2, v, 3, 0, CFG)
-    assert e_p == pytest.approx(3.0)
-    e_p_back, _ = multi_hop_errors(pos2, v, 0, 3, CFG)
-    assert e_p_back == pytest.approx(3.0)  # same pair, eq. 4 always measures front minus back
+    pos2[0] += 3.0  # the leader 3 m further ahead: every pair with the leader in front is 3 m long
+    for rear in range(1, 6):
+        assert multi_hop_spacing_error_m(pos2[0], pos2[rear], rear, v[rear], CFG) == pytest.approx(3.0)
+
+
+def test_multi_hop_desired_distance_uses_the_rear_vehicles_speed_for_every_hop():
+    # 3 hops, rear at 10 m/s: 3 (d0 + l) + h * 3 * 10, whatever the vehicles in between drive
+    assert multi_hop_desired_m(3, np.array(10.0), CFG) == pytest.approx(3 * (2.0 + 4.5) + 1.0 * 3 * 10.0)
+    e_p = multi_hop_spacing_error_m(np.array(100.0), np.array(40.0), 2, np.array(5.0), CFG)
+    assert e_p == pytest.approx(60.0 - (2 * 6.5 + 2 * 5.0))
+    # one hop: the eq. 2 gap plus one vehicle length
+    v = np.array([0.0, 7.0, 13.0])
+    np.testing.assert_allclose(multi_hop_desired_m(1, v, CFG), desired_gap_m(v, CFG) + CFG.length_m)
 
 
 def test_collision_is_gap_at_or_below_zero():

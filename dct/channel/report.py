@@ -8,6 +8,7 @@ import numpy as np
 
 from dct.channel.base import Channel
 from dct.channel.factory import make_channel
+from dct.platoon.dynamics import desired_gap_m
 from dct.recipe import Recipe
 from dct.seeding import rng as stream_rng
 
@@ -145,7 +146,7 @@ class ChannelReport:
 def platoon_offsets_m(recipe: Recipe, speed_mps: float) -> tuple[np.ndarray, float]:
     """Offsets behind the leader of a platoon at its desired CTHP gaps at `speed_mps`, and that gap."""
     p = recipe.platoon
-    gap_m = p.standstill_m + p.headway_s * speed_mps
+    gap_m = float(desired_gap_m(speed_mps, p))
     return (gap_m + p.length_m) * np.arange(p.n_vehicles), gap_m
 
 

@@ -61,7 +61,9 @@ def compare_command(
 
 def curves_command(
     run_ids: list[str] = typer.Argument(..., help="training runs (ids or unique prefixes)"),
-    out: Path = typer.Option(Path("reward-curves.png"), "--out", help="PNG path"),
+    out: Path | None = typer.Option(
+        None, "--out", help="PNG path (default: runs/<first run>/figures/reward-curves.png)"
+    ),
     label: list[str] = typer.Option(
         [], "--label", help="legend label of each run, in order (repeat once per run; default: name·suffix)"
     ),
@@ -81,7 +83,8 @@ def curves_command(
             summaries = [m for _, m in read_run_logs(run.dir, topics=("/train/episode",)).messages.get(
                 "/train/episode", [])]
             curves.append((label[i] if label else run_label(run), summaries))
-        path = reward_curve_png(curves, out)
+        first = find_run(root, run_ids[0])
+        path = reward_curve_png(curves, out or first.dir / "figures" / "reward-curves.png")
     for label, summaries in curves:
         steps, returns = reward_curve_data(summaries)
         if steps.size:

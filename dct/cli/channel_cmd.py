@@ -7,7 +7,7 @@ from pathlib import Path
 import typer
 from rich.table import Table
 
-from dct.cli.common import Overrides, console, user_errors
+from dct.cli.common import Overrides, RunsDir, console, runs_dir_default, user_errors
 from dct.recipe import load_recipe
 
 PDR_DISTANCES_M = (25, 50, 100, 200, 300, 500)
@@ -20,7 +20,10 @@ def channel_command(
     envs: int = typer.Option(16, help="independent platoons (more = tighter estimates)"),
     speed: float = typer.Option(8.0, "--speed-mps", help="cruise speed of the platoon, m/s"),
     seed: int = typer.Option(0, help="channel seed"),
-    out: Path | None = typer.Option(None, "--out", help="PNG path (default: channel-<recipe name>.png)"),
+    out: Path | None = typer.Option(
+        None, "--out", help="PNG path (default: runs/channel/<recipe name>.png; it is no run of its own)"
+    ),
+    runs_dir: RunsDir = None,
 ) -> None:
     """Drive the recipe's channel with its platoon cruising at desired gaps (plus probe vehicles for the
     PDR curve) and report what a radio engineer checks before trusting results."""
@@ -30,7 +33,8 @@ def channel_command(
     with user_errors():
         recipe = load_recipe(recipe_file, overrides)
         rep = channel_report(recipe, steps=steps, seed=seed, n_envs=envs, speed_mps=speed)
-        path = channel_png(rep, out or Path(f"channel-{recipe.name}.png"),
+        default = (runs_dir or runs_dir_default()) / "channel" / f"{recipe.name}.png"
+        path = channel_png(rep, out or default,
                            title=f"{recipe.name}: {rep.model} channel, {rep.background_per_km:g} bg veh/km/lane")
     head = Table(title=f"{recipe.name}: {rep.model} channel, platoon at {speed:g} m/s, gap {rep.gap_m:.1f} m")
     head.add_column("link")

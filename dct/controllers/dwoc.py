@@ -12,6 +12,7 @@ import numpy as np
 
 from dct.controllers.acc import acc_law
 from dct.controllers.adjacency import received_adjacency
+from dct.platoon.dynamics import multi_hop_spacing_error_m
 from dct.platoon.observe import A, Observation, P, T, V, extrapolate
 from dct.recipe import DwocConfig, PlatoonConfig
 
@@ -48,8 +49,7 @@ class Dwoc:
             self.last_t[:, k] = np.where(avail, sample[..., T], self.last_t[:, k])
             usable = avail & (np.nan_to_num(age_ms, nan=np.inf) <= cfg.max_age_ms)
             now = extrapolate(sample, np.nan_to_num(age_ms) / 1000.0)
-            desired = hop * (p.standstill_m + p.length_m) + p.headway_s * hop * speed
-            e_p = (now[..., P] - own_p - desired) / hop
+            e_p = multi_hop_spacing_error_m(now[..., P], own_p, hop, speed, p) / hop  # per hop
             e_v = now[..., V] - speed
             law = cfg.kp * e_p + cfg.kv * e_v + cfg.ka * now[..., A]
             w = cfg.hop_decay ** (hop - 1) * np.exp(-np.nan_to_num(age_ms) / cfg.age_scale_ms)

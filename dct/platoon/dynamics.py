@@ -58,23 +58,26 @@ def tracking_errors(
     return gap, spacing, speed_err
 
 
-def multi_hop_errors(
-    position_m: np.ndarray, speed_mps: np.ndarray, i: int, j: int, cfg: PlatoonConfig
-) -> tuple[np.ndarray, np.ndarray]:
-    """Eq. 4 for the pair (i, j) with true speeds of every vehicle in between.
+def multi_hop_desired_m(hops: np.ndarray | int, rear_speed_mps: np.ndarray, cfg: PlatoonConfig) -> np.ndarray:
+    """Desired front-to-back distance of a pair |hops| apart (eq. 4): |hops| (d0 + l) + h |hops| v_rear.
 
-    Unlike the paper (which drops d0 and l as uniform), the standstill distance and vehicle length of each
-    hop are kept so that the error is zero when every gap is at its CTHP desired value.
+    The headway term uses the rear vehicle's own speed for every hop, which is what the rear vehicle
+    knows (the speeds in between are not received); it equals the sum of the CTHP gaps of eq. 2 when
+    the vehicles in between drive at the rear vehicle's speed. Unlike the paper (which drops d0 and l as
+    uniform), d0 and l of each hop are kept so that the error is zero at the CTHP equilibrium.
     """
-    if i == j:
-        zero = np.zeros(position_m.shape[:-1])
-        return zero, zero
-    front, back = (j, i) if j < i else (i, j)
-    between = speed_mps[..., front + 1 : back + 1]
-    desired = (back - front) * (cfg.standstill_m + cfg.length_m) + cfg.headway_s * between.sum(axis=-1)
-    e_p = position_m[..., front] - position_m[..., back] - desired
-    e_v = speed_mps[..., front] - speed_mps[..., back]
-    return e_p, e_v
+    return hops * (cfg.standstill_m + cfg.length_m) + cfg.headway_s * hops * rear_speed_mps
+
+
+def multi_hop_spacing_error_m(
+    front_position_m: np.ndarray, rear_position_m: np.ndarray, hops: np.ndarray | int, rear_speed_mps: np.ndarray,
+    cfg: PlatoonConfig,
+) -> np.ndarray:
+    """Eq. 4: front minus back position minus the multi-hop desired distance (see multi_hop_desired_m).
+
+    Used by the eq. 17 features (every candidate pair) and by DWOC (each predecessor).
+    """
+    return front_position_m - rear_position_m - multi_hop_desired_m(hops, rear_speed_mps, cfg)
 
 
 def collided(gap_m: np.ndarray) -> np.ndarray:

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from dct.errors import RecipeError
+from dct.platoon.dynamics import desired_gap_m, multi_hop_spacing_error_m
 from dct.platoon.observe import A, Observation, P, V
 from dct.recipe import PlatoonConfig
 
@@ -87,7 +88,7 @@ class FeatureBuilder:
         if self.with_delay:
             own_cols.append(obs.last_command_mps2[:, 1:] / p.accel_max_mps2)
         if self.radar:
-            radar_spacing = obs.radar_gap_m[:, 1:] - (cfg.standstill_m + cfg.headway_s * speed)
+            radar_spacing = obs.radar_gap_m[:, 1:] - desired_gap_m(speed, cfg)
             own_cols += [radar_spacing / SPACING_SCALE_M, obs.radar_rel_speed_mps[:, 1:] / SPEED_ERR_SCALE_MPS]
         own_core = np.stack(own_cols, axis=-1)  # (E, A, F)
 
@@ -99,14 +100,13 @@ class FeatureBuilder:
         usable = fresh if self.with_delay else ever
         sample = np.where(usable[..., None], np.nan_to_num(sample), 0.0)
 
-        # multi-hop errors of eq. 4 (front minus back), desired distance hop (d0 + l) + h |hop| v with the
-        # speed of the rear vehicle of the pair: own speed towards vehicles ahead, the sender's behind
+        # multi-hop errors of eq. 4 (front minus back); the rear vehicle of the pair is the agent towards
+        # vehicles ahead and the sender behind
         own_p, own_v = obs.position_m[:, 1:, None], speed[:, :, None]
-        hops = np.abs(self.hop)
+        front_p = np.where(self.ahead, sample[..., P], own_p)
+        rear_p = np.where(self.ahead, own_p, sample[..., P])
         rear_v = np.where(self.ahead, own_v, sample[..., V])
-        desired = hops * (cfg.standstill_m + cfg.length_m) + cfg.headway_s * hops * rear_v
-        gap = np.where(self.ahead, sample[..., P] - own_p, own_p - sample[..., P])
-        e_p = np.where(usable, gap - desired, 0.0)
+        e_p = np.where(usable, multi_hop_spacing_error_m(front_p, rear_p, np.abs(self.hop), rear_v, cfg), 0.0)
         e_v = np.where(usable, np.where(self.ahead, sample[..., V] - own_v, own_v - sample[..., V]), 0.0)
         hop_feat = np.broadcast_to(self.hop / max(self.n_vehicles - 1, 1), usable.shape)
         nbr_cols = [e_p / SPACING_SCALE_M, e_v / SPEED_ERR_SCALE_MPS, sample[..., A] / p.accel_max_mps2, hop_feat]
@@ -128,7 +128,7 @@ class FeatureBuilder:
         """What only the centralised critic sees: true spacing error, relative speed, leader speed / accel."""
         cfg = self.platoon
         speed = obs.speed_mps[:, 1:]
-        spacing = obs.radar_gap_m[:, 1:] - (cfg.standstill_m + cfg.headway_s * speed)
+        spacing = obs.radar_gap_m[:, 1:] - desired_gap_m(speed, cfg)
         leader_err = obs.speed_mps[:, :1] - speed
         leader_acc = np.broadcast_to(obs.accel_mps2[:, :1], speed.shape)
         cols = [
