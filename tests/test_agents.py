@@ -130,6 +130,7 @@ def test_causal_labels_mark_the_pairs_above_the_percentile():
     assert labels.sum() == 4 and labels[1, :4].all() and not labels[1, 4] and not labels[0].any()
 
 
+@pytest.mark.slow
 def test_pairwise_critic_sweep_matches_the_full_critic():
     torch.manual_seed(0)
     critic = AttentionCritic(obs_dim=7, hidden=32, action_scale=3.0)
@@ -145,6 +146,7 @@ def test_pairwise_critic_sweep_matches_the_full_critic():
     torch.testing.assert_close(q[s, :, i, j, g], full, rtol=1e-5, atol=1e-5)
 
 
+@pytest.mark.slow
 def test_prior_net_learns_a_separable_toy_labelling():
     torch.manual_seed(0)
     net = PriorNet(own_dim=4, nbr_dim=6, hidden=32)
@@ -172,6 +174,7 @@ def test_shaped_reward_keeps_small_rewards_compresses_large_ones_and_makes_crash
     assert torch.all(crash - out < -500.0)  # a collision is worse than many steps of large errors
 
 
+@pytest.mark.slow
 def test_prior_step_trains_on_causal_labels():
     recipe = _recipe(train={"batch_size": 16}, algo={"name": "dct-marl", "hidden": 32, "prior_every_updates": 1})
     learner = DctMarl(recipe, 2)
@@ -230,6 +233,7 @@ def _toy_return(learner, recipe, episodes=8):
     return total.mean()
 
 
+@pytest.mark.slow
 def test_sac_improves_the_return_of_a_one_vehicle_toy_task():
     torch.manual_seed(0)
     recipe = _toy_recipe()

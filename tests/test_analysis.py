@@ -202,6 +202,7 @@ def assert_png(path):
     assert data[:8] == PNG_MAGIC and len(data) > 2000
 
 
+@pytest.mark.slow
 def test_pngs_are_written(tmp_path):
     traces = episodes_from_messages(build_log())
     freq = heatmap.communication_frequency(traces)

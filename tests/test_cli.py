@@ -28,6 +28,7 @@ def two_runs(runs_dir):
     return runs_dir, {r["recipe"]: r["id"] for r in rows}
 
 
+@pytest.mark.slow
 def test_eval_runs_show_heatmap_compare(two_runs, tmp_path):
     runs_dir, ids = two_runs
     assert set(ids) == {"demo-path-cacc", "demo-dwoc"}
@@ -85,6 +86,7 @@ def test_recipe_check_and_schema():
     assert "properties" in schema
 
 
+@pytest.mark.slow
 def test_console_script_prints_one_line_error_without_traceback(tmp_path):
     env = {**os.environ, "DCT_RUNS_DIR": str(tmp_path / "runs")}
     res = subprocess.run([sys.executable, "-m", "dct.cli.main", "show", "nope"], capture_output=True, text=True, env=env)
@@ -92,6 +94,7 @@ def test_console_script_prints_one_line_error_without_traceback(tmp_path):
     assert res.stderr.strip().startswith("error:") and "Traceback" not in res.stderr
 
 
+@pytest.mark.slow
 def test_channel_command_reports_loss_pdr_delay_and_writes_png(tmp_path):
     png = tmp_path / "ch.png"
     res = dct("channel", "recipes/paper/dwoc.yaml", "--steps", "60", "--envs", "2", "--out", str(png))
@@ -99,6 +102,7 @@ def test_channel_command_reports_loss_pdr_delay_and_writes_png(tmp_path):
     assert png.read_bytes()[:4] == b"\x89PNG"
 
 
+@pytest.mark.slow
 def test_sumo_fcd_writes_one_file_per_seed_batch(runs_dir, tmp_path):
     fcd = tmp_path / "fcd.xml"
     dct("eval", "recipes/paper/path-cacc.yaml", "--set", "eval.profiles=[i80_0400_veh2139]",

@@ -32,6 +32,7 @@ def rollout(recipe, profile, steps=600):
 NGSIM = resolve_profile("i80_0400_veh2139", make_recipe().leader, 0.1)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("algo", ["acc", "path-cacc", "ploeg-cacc", "dwoc"])
 def test_every_controller_follows_an_ngsim_leader_without_collision(algo):
     r = make_recipe(algo={"name": algo})

@@ -3,6 +3,7 @@
 import hashlib
 
 import numpy as np
+import pytest
 
 from dct.controllers.base import make_controller
 from dct.env import EpisodeSpec, VecPlatoonEnv
@@ -88,6 +89,7 @@ def _digest(recipe, seed):
     return h.hexdigest()
 
 
+@pytest.mark.slow
 def test_same_recipe_and_seed_give_identical_logged_data():
     r = make_recipe(algo={"name": "dwoc"}, channel={"model": "abstract"})
     assert _digest(r, 3) == _digest(r, 3)

@@ -36,6 +36,7 @@ def _create_at_barrier(runs_dir: str, barrier, queue, first_id: str) -> None:
     queue.put(run.id)
 
 
+@pytest.mark.slow
 def test_two_processes_at_the_same_moment_get_distinct_complete_folders(tmp_path: Path) -> None:
     ctx = mp.get_context("spawn")
     barrier, queue = ctx.Barrier(2), ctx.Queue()

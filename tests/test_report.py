@@ -95,6 +95,7 @@ def _eval_runs(runs_dir: Path, sweep_id: str, algo: str) -> list:
     return [find_run(runs_dir, r["id"]) for r in sorted(rows, key=lambda r: r["id"])]
 
 
+@pytest.mark.slow
 def test_report_of_the_tiny_sweep_has_every_section_and_compare_numbers(tiny, tmp_path):
     runs_dir, sweep_id = tiny
     md, data = build_report([sweep_id], runs_dir, tmp_path / "out", command="dct report X --out Y")
@@ -132,6 +133,7 @@ def test_report_of_the_tiny_sweep_has_every_section_and_compare_numbers(tiny, tm
     assert not (tmp_path / "out" / "heatmap.png").exists()
 
 
+@pytest.mark.slow
 def test_missing_cells_read_not_run_and_pool_what_finished(tiny, tmp_path):
     runs_dir, sweep_id = tiny
     state = open_sweep(runs_dir, sweep_id)
@@ -200,6 +202,7 @@ def learning(tmp_path_factory):
     return runs_dir, state.id
 
 
+@pytest.mark.slow
 def test_learning_sections_reward_curves_heatmap_decision_time(learning, tmp_path):
     runs_dir, sweep_id = learning
     md, _ = build_report([sweep_id], runs_dir, tmp_path / "out")

@@ -77,6 +77,7 @@ def _assert_same(a, b, atol=1e-6):
 
 
 # --------------------------------------------------------------------------- parity with the numpy twin
+@pytest.mark.slow
 def test_parity_path_cacc_full_episode():
     num = _rollout(_recipe("numpy"), [0])
     sumo = _rollout(_recipe("sumo"), [0])
@@ -88,6 +89,7 @@ def test_parity_path_cacc_full_episode():
     np.testing.assert_array_equal(sumo["sumo_speed"], sumo["speed"])
 
 
+@pytest.mark.slow
 def test_parity_random_commands():
     rng = np.random.default_rng(7)
     commands = rng.uniform(-3.0, 3.0, size=(600, 2, 5))
@@ -173,6 +175,7 @@ def test_same_seed_same_first_observation_with_gap_noise():
     assert not np.allclose(np.diff(firsts[0], axis=1), np.diff(firsts[0], axis=1)[:, :1])
 
 
+@pytest.mark.slow
 def test_four_platoons_do_not_influence_each_other():
     offsets = [0, 20, 40, 60]
     recipe = _recipe("sumo")

@@ -121,6 +121,7 @@ def test_bad_sweep_files_are_refused_before_anything_is_written(tmp_path, body, 
 
 
 # --------------------------------------------------------------------------- running
+@pytest.mark.slow
 def test_tiny_sweep_runs_four_tagged_cells_locally(tmp_path):
     runs_dir = tmp_path / "runs"
     result = CliRunner().invoke(_app(), ["sweep", str(TINY), "--jobs", "2", "--runs-dir", str(runs_dir), "-q"])
@@ -160,6 +161,7 @@ def _done_cells(sweep_path: Path) -> int:
         return 0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
 def test_resume_after_a_kill_runs_only_the_missing_cells(tmp_path, sig):
     runs_dir = tmp_path / "runs"
@@ -230,6 +232,7 @@ def test_trained_from_reuses_finished_training_of_the_same_experiment(tmp_path):
     assert state.groups["seed=2"]["train_run"] is None  # no seed-2 training to reuse
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(importlib.util.find_spec("ray") is None, reason="ray is not installed (pip install -e .[ray])")
 def test_tiny_sweep_through_a_local_ray_with_two_cpus(tmp_path):
     runs_dir = tmp_path / "runs"

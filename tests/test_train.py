@@ -7,6 +7,7 @@ import subprocess
 import sys
 import time
 
+import pytest
 import torch
 
 from dct.analysis.episodes import episodes_from_run
@@ -22,6 +23,7 @@ TINY = [
 ]
 
 
+@pytest.mark.slow
 def test_train_checkpoint_resume_and_eval(runs_dir):
     dct("train", "recipes/quickstart.yaml", *TINY, "--max-steps", "200", "-q")
     run = find_run(runs_dir, list_runs(runs_dir, kind="train")[0]["id"])
@@ -70,6 +72,7 @@ def _leaves(d):
             yield v
 
 
+@pytest.mark.slow
 def test_sigint_leaves_readable_log_last_checkpoint_and_interrupted_status(tmp_path):
     runs_dir = tmp_path / "runs"
     env = {**os.environ, "DCT_RUNS_DIR": str(runs_dir)}
