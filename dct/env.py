@@ -56,7 +56,9 @@ class VecPlatoonEnv:
         self.T = recipe.leader.window_steps
         self.seed = recipe.seed if seed is None else seed
         self.sim = make_simulator(recipe, self.E, self.seed)
-        self.channel = make_channel(recipe.channel, self.cfg.dt_s)
+        traffic = recipe.sim.background
+        # background the channel draws itself; SUMO's own background vehicles come with every transmit
+        self.channel = make_channel(recipe.channel, self.cfg.dt_s, None if traffic.in_sumo else traffic)
         self.channel.reset(self.E, self.N, seeding.rng(self.seed, "channel"))
         self.mailbox = Mailbox(self.E, self.N, 4, self.cfg.dt_s, recipe.channel.max_age_ms)
         self._init_rng = seeding.rng(self.seed, "sim")
@@ -137,8 +139,6 @@ class VecPlatoonEnv:
         gap, spacing, speed_err = tracking_errors(position_next, speed_next, cfg)
         r = reward_fn(spacing, speed_err, accel_prev, accel_next, gap, cfg, self.recipe.reward)
         r[:, 0] = np.nan
-        if self.recipe.reward.collision_penalty > 0:
-            r[hit, 1:] -= self.recipe.reward.collision_penalty
         terminated = hit.copy()
         truncated = (self.step_in_episode >= self.T) & ~terminated
         adj = np.zeros((E, N, N), dtype=np.int8) if adjacency is None else adjacency.astype(np.int8)

@@ -26,6 +26,15 @@ from dct.methods import (  # noqa: F401 - the algo sections are part of a recipe
 from dct.section import Section as _Section
 
 
+def _refuse_moved(data: Any, moved: dict[str, str]) -> Any:
+    """A clear error for a field that moved: the old name and the one knob that replaced it."""
+    if isinstance(data, dict):
+        for old, new in moved.items():
+            if old in data:
+                raise ValueError(f"{old} was removed: use {new}")
+    return data
+
+
 # --------------------------------------------------------------------------- platoon and reward
 class PlatoonConfig(_Section):
     """The vehicles: linear CAV model (eq. 1), CTHP spacing (eq. 2-3) and limits (Table I)."""
@@ -55,9 +64,11 @@ class RewardConfig(_Section):
     w_speed: float = Field(1.0, ge=0, description="w2, weight of the squared speed error")
     w_jerk: float = Field(0.1, ge=0, description="w3, weight of the normalised squared jerk")
     w_safe: float = Field(10.0, ge=0, description="w4, weight of the safe-distance violation")
-    collision_penalty: float = Field(
-        0.0, ge=0, description="extra one-off penalty at a collision (0 = the paper's reward only)"
-    )
+
+    @model_validator(mode="before")
+    @classmethod
+    def _moved(cls, data: Any) -> Any:
+        return _refuse_moved(data, {"collision_penalty": "train.crash_reward (the one collision cost; learner-side)"})
 
 
 # --------------------------------------------------------------------------- leader
@@ -100,15 +111,30 @@ class LeaderConfig(_Section):
 class SumoConfig(_Section):
     """Settings of the SUMO backend."""
 
-    background_per_km: float = Field(
-        0.0, ge=0, description="background vehicles per km on each neighbouring lane"
-    )
-    background_speed_mps: float = Field(8.0, gt=0, description="desired speed of background traffic, m/s")
-    background_lanes: int = Field(2, ge=0, le=4, description="neighbouring lanes with background traffic")
+    @model_validator(mode="before")
+    @classmethod
+    def _moved(cls, data: Any) -> Any:
+        return _refuse_moved(data, _BACKGROUND_MOVED)
+
     extra_args: list[str] = Field(default_factory=list, description="extra sumo command-line arguments")
     fcd_path: str | None = Field(
         None, description="also write SUMO floating-car data (FCD) here, for replay in sumo-gui"
     )
+
+
+class BackgroundConfig(_Section):
+    """Background traffic beside the platoon (it matters to the cv2x channel only): by default the channel
+    draws it as transmitters on a ring road around the platoon; with in_sumo, SUMO drives it as vehicles."""
+
+    per_km: float = Field(0.0, ge=0, description="background vehicles per km on each neighbouring lane")
+    lanes: int = Field(2, ge=0, le=4, description="neighbouring lanes with background traffic")
+    speed_mps: float = Field(8.0, gt=0, description="speed of the background traffic, m/s")
+    in_sumo: bool = Field(
+        False, description="SUMO drives the background as vehicles (sim.backend sumo); false: the channel draws it"
+    )
+
+
+_BACKGROUND_MOVED = {f"background_{k}": f"sim.background.{k}" for k in ("per_km", "lanes", "speed_mps")}
 
 
 class SimConfig(_Section):
@@ -117,7 +143,14 @@ class SimConfig(_Section):
     backend: Literal["numpy", "sumo"] = Field("numpy", description="numpy twin or SUMO via libsumo")
     road_length_m: float = Field(1000.0, gt=0, description="length of the road, m")
     envs: int = Field(1, ge=1, le=256, description="E: platoons simulated at once (vector env)")
+    background: BackgroundConfig = Field(default_factory=BackgroundConfig)
     sumo: SumoConfig = Field(default_factory=SumoConfig)
+
+    @model_validator(mode="after")
+    def _sumo_background(self) -> SimConfig:
+        if self.background.in_sumo and self.backend != "sumo":
+            raise ValueError("background.in_sumo needs backend sumo (the numpy twin has no vehicles to drive)")
+        return self
 
 
 # --------------------------------------------------------------------------- channel
@@ -182,10 +215,12 @@ class Cv2xConfig(_Section):
     keep_probability: float = Field(0.8, ge=0, le=1, description="probability to keep the reservation")
     candidate_fraction: float = Field(0.2, gt=0, le=1, description="share of least-used resources to choose from")
     processing_ms: float = Field(2.0, ge=0, description="processing delay added to each packet, ms")
-    background_per_km: float = Field(0.0, ge=0, description="background transmitters per km per lane (numpy)")
-    background_lanes: int = Field(2, ge=0, le=8, description="neighbouring lanes with background vehicles")
-    background_speed_mps: float = Field(8.0, ge=0, description="speed of background vehicles (numpy), m/s")
     lane_width_m: float = Field(3.5, gt=0, description="lateral offset between lanes, m")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _moved(cls, data: Any) -> Any:
+        return _refuse_moved(data, _BACKGROUND_MOVED)
 
 
 class ChannelConfig(_Section):
@@ -339,7 +374,11 @@ def _format_validation(exc: ValidationError, source: str) -> str:
     parts = []
     for err in exc.errors():
         loc = ".".join(str(p) for p in err["loc"] if not (isinstance(p, str) and p in _ALGO_TAGS))
-        parts.append(f"{loc or '(top)'}: {err['msg']}")
+        msg = err["msg"]
+        tag = err["loc"][1] if len(err["loc"]) > 2 and err["loc"][0] == "algo" else None
+        if err["type"] == "extra_forbidden" and tag in _ALGO_TAGS:
+            msg = f"{tag} does not use this field ({METHODS[tag].config.__name__} has no {err['loc'][-1]!r})"
+        parts.append(f"{loc or '(top)'}: {msg}")
     return f"{source}: " + "; ".join(parts)
 
 

@@ -194,7 +194,7 @@ def test_channel_report_on_abstract_channel():
 
 def test_channel_report_on_cv2x_gives_delays_within_one_interval():
     recipe = Recipe.model_validate({"name": "t", "algo": {"name": "acc"},
-                                    "channel": {"model": "cv2x", "cv2x": {"background_per_km": 20}}})
+                                    "channel": {"model": "cv2x"}, "sim": {"background": {"per_km": 20}}})
     rep = channel_report(recipe, steps=150, seed=0, n_envs=2)
     assert rep.model == "cv2x" and rep.background_per_km == 20
     assert 1 + 2 <= rep.mean_delay_ms <= 100 + 2

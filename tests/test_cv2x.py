@@ -18,7 +18,7 @@ from dct.channel.cv2x_radio import (
 )
 from dct.channel.cv2x_sps import Sps, choose_by_sensing, draw_counters
 from dct.errors import RecipeError
-from dct.recipe import Cv2xConfig
+from dct.recipe import BackgroundConfig, Cv2xConfig
 
 Z = 4.5  # z of the statistical checks
 
@@ -164,8 +164,8 @@ def test_half_duplex_receiver_transmitting_in_the_subframe_hears_nothing():
 
 def test_half_duplex_holds_in_a_crowded_random_scene():
     # 5 subframes x 4 subchannels: platoon members often share a subframe.
-    cfg = Cv2xConfig(interval_ms=5.0, background_per_km=20.0)
-    ch = Cv2xChannel(cfg, 0.1)
+    cfg = Cv2xConfig(interval_ms=5.0)
+    ch = Cv2xChannel(cfg, 0.1, BackgroundConfig(per_km=20.0))
     n_envs = 4
     ch.reset(n_envs, 6, np.random.default_rng(2))
     blocked_seen = 0
@@ -202,7 +202,7 @@ def test_invalid_background_slots_do_not_interfere():
 
 # --------------------------------------------------------------------------- delays and determinism
 def run_cv2x(seed: int, steps: int = 100, n_envs: int = 3, **cfg):
-    ch = Cv2xChannel(Cv2xConfig(background_per_km=40.0, **cfg), 0.1)
+    ch = Cv2xChannel(Cv2xConfig(**cfg), 0.1, BackgroundConfig(per_km=40.0))
     ch.reset(n_envs, 6, np.random.default_rng(seed))
     out = []
     for t in range(steps):
@@ -337,8 +337,8 @@ def test_initial_allocation_rarely_shares_resources_on_a_light_channel():
 
 # --------------------------------------------------------------------------- background traffic
 def test_numpy_background_density_lanes_and_window():
-    cfg = Cv2xConfig(background_per_km=30.0, background_lanes=3, lane_width_m=3.5, background_speed_mps=12.0)
-    bg = NumpyBackground(cfg, 0.1, window_m=1000.0)
+    traffic = BackgroundConfig(per_km=30.0, lanes=3, speed_mps=12.0)
+    bg = NumpyBackground(traffic, 3.5, 0.1, window_m=1000.0)
     assert bg.n_vehicles == 90
     np.testing.assert_allclose(lane_offsets_m(3, 3.5), [3.5, -3.5, 7.0])
     centre = np.array([0.0, 500.0])
@@ -351,7 +351,7 @@ def test_numpy_background_density_lanes_and_window():
 
 
 def test_background_per_km_adds_interferers_to_the_channel():
-    ch = Cv2xChannel(Cv2xConfig(background_per_km=25.0), 0.1)
+    ch = Cv2xChannel(Cv2xConfig(), 0.1, BackgroundConfig(per_km=25.0))
     ch.reset(2, 6, np.random.default_rng(0))
     ch.transmit(0, np.tile(-13.5 * np.arange(6), (2, 1)))
     assert ch.sps.resource.shape == (2, 6 + 50)

@@ -196,8 +196,8 @@ def test_four_platoons_do_not_influence_each_other():
 
 # --------------------------------------------------------------------------- background traffic
 def test_background_traffic_on_neighbouring_lanes_only():
-    sumo_cfg = {"background_per_km": 20.0, "background_lanes": 2, "background_speed_mps": 8.0}
-    recipe = _recipe("sumo", sim={"sumo": sumo_cfg})
+    traffic = {"per_km": 20.0, "lanes": 2, "speed_mps": 8.0, "in_sumo": True}
+    recipe = _recipe("sumo", sim={"background": traffic})
     sim = SumoSimulator(recipe, 2, 0)
     try:
         bg = sim.background()
@@ -221,7 +221,7 @@ def test_background_traffic_on_neighbouring_lanes_only():
 
 
 def test_background_lateral_offsets_follow_lane_changes():
-    recipe = _recipe("sumo", sim={"sumo": {"background_per_km": 30.0, "background_lanes": 3}})
+    recipe = _recipe("sumo", sim={"background": {"per_km": 30.0, "lanes": 3, "in_sumo": True}})
     sim = SumoSimulator(recipe, 1, 0)
     try:
         for _ in range(100):

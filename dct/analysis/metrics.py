@@ -9,11 +9,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from dct.analysis.episodes import EpisodeTrace
+from dct.recipe import EvalConfig
 
 # Every array function below takes (T, N) arrays over all vehicles (0 = leader) and returns (N-1,)
 # values for CAV1..CAV(N-1); NaN means "not defined for this CAV" (reported as None).
 
-A_NORM_MPS2 = 0.3  # 3 m/s^3 * 0.1 s: largest comfortable acceleration change in one step
+# a_norm of the comfort index: the recipe's eval.comfort_norm_mps2 is the one knob (default 0.3 = 3 m/s^3 * 0.1 s,
+# the largest comfortable acceleration change in one step); this default serves runs without a recipe
+A_NORM_MPS2: float = EvalConfig.model_fields["comfort_norm_mps2"].default
 DEFAULT_DT_S = 0.1
 
 

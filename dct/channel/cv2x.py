@@ -19,7 +19,7 @@ from dct.channel.cv2x_radio import (
 )
 from dct.channel.cv2x_sps import SUBFRAME_MS, Sps
 from dct.errors import DctError, RecipeError
-from dct.recipe import Cv2xConfig
+from dct.recipe import BackgroundConfig, Cv2xConfig
 
 BACKGROUND_WINDOW_M = 1000.0  # numpy background lives on a stretch this long centred on the platoon
 RBS_PER_MHZ = 5  # LTE: 10 MHz = 50 resource blocks
@@ -44,23 +44,23 @@ class NumpyBackground:
     and wrap around the window, so the density around the platoon stays constant.
     """
 
-    def __init__(self, cfg: Cv2xConfig, dt_s: float, window_m: float = BACKGROUND_WINDOW_M):
-        self.cfg = cfg
+    def __init__(self, traffic: BackgroundConfig, lane_width_m: float, dt_s: float, window_m: float = BACKGROUND_WINDOW_M):
+        self.traffic, self.lane_width_m = traffic, lane_width_m
         self.dt_s = dt_s
         self.window_m = window_m
-        self.per_lane = int(round(cfg.background_per_km * window_m / 1000.0))
-        self.n_vehicles = self.per_lane * cfg.background_lanes
+        self.per_lane = int(round(traffic.per_km * window_m / 1000.0))
+        self.n_vehicles = self.per_lane * traffic.lanes
 
     def reset(self, centre_m: np.ndarray, rng: np.random.Generator) -> Background:
         n_envs = centre_m.shape[0]
-        offsets = np.repeat(lane_offsets_m(self.cfg.background_lanes, self.cfg.lane_width_m), self.per_lane)
+        offsets = np.repeat(lane_offsets_m(self.traffic.lanes, self.lane_width_m), self.per_lane)
         self._x_m = centre_m[:, None] + rng.uniform(-0.5, 0.5, size=(n_envs, self.n_vehicles)) * self.window_m
         self._y_m = np.broadcast_to(offsets, (n_envs, self.n_vehicles)).copy()
         self._valid = np.ones((n_envs, self.n_vehicles), dtype=bool)
         return Background(x_m=self._x_m, y_m=self._y_m, valid=self._valid)
 
     def step(self, centre_m: np.ndarray) -> Background:
-        moved = self._x_m + self.cfg.background_speed_mps * self.dt_s
+        moved = self._x_m + self.traffic.speed_mps * self.dt_s
         self._x_m = wrap_into_window(moved, centre_m[:, None], self.window_m)
         return Background(x_m=self._x_m, y_m=self._y_m, valid=self._valid)
 
@@ -82,7 +82,10 @@ class Cv2xChannel:
     distance and keeps the per-step cost at O(E N^2 + interferers) instead of O(E T N).
     """
 
-    def __init__(self, cfg: Cv2xConfig, dt_s: float, background_window_m: float = BACKGROUND_WINDOW_M):
+    def __init__(
+        self, cfg: Cv2xConfig, dt_s: float, background: BackgroundConfig | None = None,
+        background_window_m: float = BACKGROUND_WINDOW_M,
+    ):
         if cfg.subchannels * cfg.rbs_per_subchannel > cfg.bandwidth_mhz * RBS_PER_MHZ:
             raise RecipeError(
                 f"channel.cv2x: {cfg.subchannels} subchannels x {cfg.rbs_per_subchannel} RBs exceed the "
@@ -99,7 +102,8 @@ class Cv2xChannel:
             a0_db=cfg.pathloss_a0_db, exponent=cfg.pathloss_exponent,
         )
         self.sps = Sps(cfg)
-        self.numpy_background = NumpyBackground(cfg, dt_s, background_window_m)
+        traffic = BackgroundConfig() if background is None else background
+        self.numpy_background = NumpyBackground(traffic, cfg.lane_width_m, dt_s, background_window_m)
 
     # ------------------------------------------------------------------ episode
     def reset(self, n_envs: int, n_vehicles: int, rng: np.random.Generator) -> None:

@@ -8,17 +8,21 @@ from dct.channel.cv2x import Cv2xChannel
 from dct.channel.ideal import IdealChannel
 from dct.channel.impair import ImpairedChannel, impair_active
 from dct.errors import RecipeError
-from dct.recipe import ChannelConfig
+from dct.recipe import BackgroundConfig, ChannelConfig
 
 
-def make_channel(channel_cfg: ChannelConfig, dt_s: float) -> Channel:
-    """The recipe's channel model, wrapped in an ImpairedChannel when any impairment kind is not 'none'."""
+def make_channel(channel_cfg: ChannelConfig, dt_s: float, background: BackgroundConfig | None = None) -> Channel:
+    """The recipe's channel model, wrapped in an ImpairedChannel when any impairment kind is not 'none'.
+
+    background (the recipe's sim.background) is the traffic the cv2x channel draws when the simulator
+    provides none (the numpy backend); None: no background.
+    """
     if channel_cfg.model == "ideal":
         base: Channel = IdealChannel()
     elif channel_cfg.model == "abstract":
         base = AbstractChannel(channel_cfg.abstract)
     elif channel_cfg.model == "cv2x":
-        base = Cv2xChannel(channel_cfg.cv2x, dt_s)
+        base = Cv2xChannel(channel_cfg.cv2x, dt_s, background)
     else:  # unreachable: the recipe validates the literal
         raise RecipeError(f"channel.model: unknown model {channel_cfg.model!r}")
     if impair_active(channel_cfg.impair):

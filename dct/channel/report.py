@@ -169,7 +169,7 @@ def channel_report(
     n = len(offsets_m)
 
     platoon = run_channel(
-        make_channel(recipe.channel, dt_s),
+        make_channel(recipe.channel, dt_s, recipe.sim.background),
         cruise_positions_m(offsets_m, steps, n_envs, speed_mps, dt_s),
         stream_rng(seed, "channel", 0),
     )
@@ -181,7 +181,7 @@ def channel_report(
 
     probe_offsets_m = np.concatenate([offsets_m, np.asarray(probe_distances_m, dtype=float)])
     probe = run_channel(
-        make_channel(recipe.channel, dt_s),
+        make_channel(recipe.channel, dt_s, recipe.sim.background),
         cruise_positions_m(probe_offsets_m, steps, n_envs, speed_mps, dt_s),
         stream_rng(seed, "channel", 1),
     )
@@ -201,7 +201,7 @@ def channel_report(
         n_envs=n_envs,
         speed_mps=speed_mps,
         gap_m=gap_m,
-        background_per_km=recipe.channel.cv2x.background_per_km if recipe.channel.model == "cv2x" else 0.0,
+        background_per_km=recipe.sim.background.per_km if recipe.channel.model == "cv2x" else 0.0,
         hop_distance_m=offsets_m[1:],
         hop_loss=loss_by_hop(platoon.delivered),
         hop_burst_steps=hop_burst,

@@ -71,18 +71,18 @@ class SumoSimulator:
         dt_ms = self.cfg.dt_s * 1000.0
         if abs(dt_ms - round(dt_ms)) > 1e-9:
             raise RecipeError(f"platoon.dt_s: SUMO steps in whole milliseconds, got {self.cfg.dt_s} s")
-        sumo_cfg = recipe.sim.sumo
-        self.bg_enabled = sumo_cfg.background_per_km > 0 and sumo_cfg.background_lanes > 0
+        sumo_cfg, traffic = recipe.sim.sumo, recipe.sim.background
+        self.bg_enabled = traffic.in_sumo and traffic.per_km > 0 and traffic.lanes > 0
         width = recipe.channel.cv2x.lane_width_m if lane_width_m is None else lane_width_m
         self.layout = RoadLayout(
             n_roads=self.E, road_length_m=float(recipe.sim.road_length_m),
-            background_lanes=sumo_cfg.background_lanes if self.bg_enabled else 0,
+            background_lanes=traffic.lanes if self.bg_enabled else 0,
             lane_width_m=float(width), road_spacing_m=float(road_spacing_m),
         )
         self.traffic = TrafficSpec(
             vehicle_length_m=self.cfg.length_m,
-            background_per_km=sumo_cfg.background_per_km if self.bg_enabled else 0.0,
-            background_speed_mps=sumo_cfg.background_speed_mps,
+            background_per_km=traffic.per_km if self.bg_enabled else 0.0,
+            background_speed_mps=traffic.speed_mps,
         )
         if self.N * (self.cfg.length_m + INSERT_SPACING_M) > self.layout.road_length_m:
             raise RecipeError(f"sim.road_length_m: {self.layout.road_length_m:.0f} m cannot hold {self.N} vehicles")
@@ -111,7 +111,7 @@ class SumoSimulator:
         self.position_m = np.zeros((self.E, self.N))
         self._steps = 0
         self._bg_steps = -1
-        self._init_background_slots(sumo_cfg)
+        self._init_background_slots(traffic)
 
         if _ACTIVE is not None:
             _ACTIVE._shutdown("another SumoSimulator started in this process (libsumo runs one at a time)")
@@ -135,8 +135,8 @@ class SumoSimulator:
             raise SimCrashed(f"SUMO failed to set up the roads: {exc}", command=self.command, seed=self.seed) from None
 
     # ------------------------------------------------------------------ setup
-    def _init_background_slots(self, sumo_cfg) -> None:
-        expected = sumo_cfg.background_per_km * self.layout.road_length_m / 1000.0 * self.layout.background_lanes
+    def _init_background_slots(self, traffic) -> None:
+        expected = traffic.per_km * self.layout.road_length_m / 1000.0 * self.layout.background_lanes
         capacity = int(math.ceil(1.5 * expected)) + 8 if self.bg_enabled else 0
         self._bg_x = np.zeros((self.E, capacity))
         self._bg_y = np.zeros((self.E, capacity))

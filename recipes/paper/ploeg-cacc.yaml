@@ -15,11 +15,12 @@ sim:
   backend: sumo
   road_length_m: 1000
   envs: 16
+  background: {per_km: 75}  # drawn by the channel around the platoon (in_sumo: false)
 channel:
   model: cv2x
   max_age_ms: 500
   cv2x: {tx_power_dbm: 23, bandwidth_mhz: 10, subchannels: 4, rbs_per_subchannel: 10, packet_bytes: 190,
-         interval_ms: 100, pathloss_exponent: 2.15, shadowing_std_db: 3.0, background_per_km: 75}
+         interval_ms: 100, pathloss_exponent: 2.15, shadowing_std_db: 3.0}
   # cv2x alone loses ~1 % at platoon spacings even on a dense highway (see README, "The channel");
   # a bursty Gilbert-Elliott layer brings the loss to the ~15 % regime the paper studies.
   impair:
