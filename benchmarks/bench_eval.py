@@ -10,7 +10,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from dct.controllers.base import make_controller
+from dct.controllers.factory import make_controller
 from dct.evaluate import run_episodes
 from dct.recipe import recipe_from_dict
 from dct.record.writer import McapRecorder, NullRecorder

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from dct.controllers.acc import acc_law
-from dct.controllers.base import make_controller
+from dct.controllers.factory import make_controller
 from dct.env import EpisodeSpec, VecPlatoonEnv
 from dct.leaders import resolve_profile
 from dct.platoon.observe import P

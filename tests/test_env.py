@@ -5,7 +5,7 @@ import hashlib
 import numpy as np
 import pytest
 
-from dct.controllers.base import make_controller
+from dct.controllers.factory import make_controller
 from dct.env import EpisodeSpec, VecPlatoonEnv
 from dct.leaders import resolve_profile
 from tests.helpers import constant_leader, make_recipe

@@ -7,7 +7,7 @@ import pytest
 
 libsumo = pytest.importorskip("libsumo")
 
-from dct.controllers.base import make_controller  # noqa: E402
+from dct.controllers.factory import make_controller  # noqa: E402
 from dct.env import EpisodeSpec, VecPlatoonEnv  # noqa: E402
 from dct.errors import RecipeError, SimCrashed  # noqa: E402
 from dct.leaders import resolve_profile  # noqa: E402

@@ -1,12 +1,10 @@
-"""A trained run's policy as a Controller: its checkpoint from the log, deterministic actions."""
+"""A trained learner as a Controller: deterministic actions, the gate's own topology as adjacency."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from dct.platoon.observe import Observation
-from dct.recipe import Recipe
-from dct.record.checkpoint import load_checkpoint
 
 
 class PolicyController:
@@ -23,12 +21,10 @@ class PolicyController:
         return command, adjacency
 
 
-def load_policy_controller(run, recipe: Recipe, checkpoint: int | None = None) -> PolicyController:
-    """The policy of a train run (a registry Run) at `checkpoint` (default: the last), for E eval profiles."""
-    from dct.agents.learner import make_learner
+def __getattr__(name: str):
+    # old home of load_policy_controller (dct/sweep.py imports it from here until it uses the factory)
+    if name == "load_policy_controller":
+        from dct.controllers.factory import load_policy_controller
 
-    step, ckpt = load_checkpoint(run, checkpoint)
-    n_envs = len(recipe.eval.profiles)
-    learner = make_learner(recipe, n_envs)
-    learner.load_state_dict(ckpt["learner"])
-    return PolicyController(learner, step)
+        return load_policy_controller
+    raise AttributeError(name)

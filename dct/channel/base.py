@@ -7,6 +7,8 @@ from typing import Protocol
 
 import numpy as np
 
+from dct.sim.base import Background  # the simulator's background traffic, the cv2x model's interferers
+
 
 @dataclass(frozen=True)
 class Transmission:
@@ -18,15 +20,6 @@ class Transmission:
     delivered: np.ndarray  # (E, N, N) bool
     delay_ms: np.ndarray  # (E, N, N) float, transmission delay; nan where not delivered
     sinr_db: np.ndarray | None = None  # (E, N, N) where the model computes it
-
-
-@dataclass(frozen=True)
-class Background:
-    """Background transmitters around the platoon of each env (interferers of the cv2x model)."""
-
-    x_m: np.ndarray  # (E, B) longitudinal position
-    y_m: np.ndarray  # (E, B) lateral offset from the platoon's lane
-    valid: np.ndarray  # (E, B) bool: padding slots are False
 
 
 class Channel(Protocol):

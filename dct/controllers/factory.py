@@ -1,7 +1,8 @@
 """The one controller factory: a classical controller from the recipe, or a trained run's policy.
 
-It is the only module that knows both faces of a Controller (numpy controllers here, torch policies in
-dct/agents/); eval, sweep and report build every controller through `build_controller`.
+It sits above dct/controllers (numpy), dct/agents (torch) and dct/record (checkpoints): the only module
+that knows every face of a Controller. Eval builds every controller through `build_controller`; sweep
+and report are to do the same (they still use the old homes, kept as shims).
 """
 
 from __future__ import annotations
@@ -27,9 +28,19 @@ def build_controller(recipe, source=None, checkpoint: int | None = None):
     if recipe.is_learning:
         if source is None:
             raise RecipeError(f"algo {recipe.algo.name} learns: train it first, then `dct eval --run ID`")
-        from dct.agents.policy import load_policy_controller
-
         return load_policy_controller(source, recipe, checkpoint)
     if checkpoint is not None:
         raise RecipeError("--checkpoint only applies to trained runs")
     return make_controller(recipe)
+
+
+def load_policy_controller(run, recipe, checkpoint: int | None = None):
+    """The policy of a train run (a registry Run) at `checkpoint` (default: the last), for E eval profiles."""
+    from dct.agents.learner import make_learner
+    from dct.agents.policy import PolicyController
+    from dct.record.checkpoint import load_checkpoint
+
+    step, ckpt = load_checkpoint(run, checkpoint)
+    learner = make_learner(recipe, len(recipe.eval.profiles))
+    learner.load_state_dict(ckpt["learner"])
+    return PolicyController(learner, step)

@@ -2,11 +2,19 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
 
-from dct.channel.base import Background
+
+@dataclass(frozen=True)
+class Background:
+    """Background transmitters around the platoon of each env (interferers of the cv2x model)."""
+
+    x_m: np.ndarray  # (E, B) longitudinal position
+    y_m: np.ndarray  # (E, B) lateral offset from the platoon's lane
+    valid: np.ndarray  # (E, B) bool: padding slots are False
 
 
 class Simulator(Protocol):

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from dct.channel.base import Background
 from dct.platoon.dynamics import collided, gaps_m
 from dct.recipe import PlatoonConfig
+from dct.sim.base import Background
 
 
 class NumpySimulator:

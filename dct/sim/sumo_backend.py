@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 
 from dct import seeding
-from dct.channel.base import Background
 from dct.errors import RecipeError, SimCrashed
+from dct.sim.base import Background
 from dct.sim.sumo_net import (
     BACKGROUND_TYPE,
     PLATOON_TYPE,
