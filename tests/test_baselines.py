@@ -17,11 +17,12 @@ from dct.agents.leb_marl import LebMarl
 from dct.agents.nets import AttentionCritic
 from dct.env import EpisodeSpec, VecPlatoonEnv
 from dct.errors import RecipeError
+from dct.methods import LEARNING_ALGOS
 from tests.helpers import constant_leader, make_recipe
 
 LOSSY = {"model": "abstract", "max_age_ms": 300,
          "abstract": {"loss": {"kind": "bernoulli", "p": 0.4}, "delay": {"kind": "uniform", "low_ms": 10, "high_ms": 250}}}
-METHODS = ["dct-marl", "dec-marl", "leb-marl", "d3pg"]
+METHODS = list(LEARNING_ALGOS)
 
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
@@ -49,6 +50,7 @@ def _older(obs, extra_ms):
 
 def test_factory_dispatches_on_the_algo_name():
     kinds = {"dct-marl": DctMarl, "dec-marl": DecMarl, "leb-marl": LebMarl, "d3pg": D3pg}
+    assert set(kinds) == set(LEARNING_ALGOS)  # a new learning method needs its line here
     for name, cls in kinds.items():
         assert type(make_learner(_recipe(name), 1)) is cls
     with pytest.raises(RecipeError):

@@ -100,6 +100,9 @@ def test_channel_command_reports_loss_pdr_delay_and_writes_png(tmp_path):
     res = dct("channel", "recipes/paper/dwoc.yaml", "--steps", "60", "--envs", "2", "--out", str(png))
     assert "1-hop" in res.output and "packet delivery ratio" in res.output and "mean" in res.output
     assert png.read_bytes()[:4] == b"\x89PNG"
+    # without --out the figure goes under the registry folder, never the working directory
+    dct("channel", "recipes/demo/dwoc.yaml", "--steps", "20", "--envs", "1", "--runs-dir", str(tmp_path / "runs"))
+    assert (tmp_path / "runs" / "channel" / "demo-dwoc.png").read_bytes()[:4] == b"\x89PNG"
 
 
 @pytest.mark.slow

@@ -9,6 +9,7 @@ from dct.controllers.acc import acc_law
 from dct.controllers.factory import make_controller
 from dct.env import EpisodeSpec, VecPlatoonEnv
 from dct.leaders import resolve_profile
+from dct.methods import CLASSICAL_ALGOS
 from dct.platoon.observe import P
 from tests.helpers import constant_leader, make_recipe
 
@@ -33,7 +34,7 @@ NGSIM = resolve_profile("i80_0400_veh2139", make_recipe().leader, 0.1)
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("algo", ["acc", "path-cacc", "ploeg-cacc", "dwoc"])
+@pytest.mark.parametrize("algo", CLASSICAL_ALGOS)
 def test_every_controller_follows_an_ngsim_leader_without_collision(algo):
     r = make_recipe(algo={"name": algo})
     trace = rollout(r, NGSIM)

@@ -6,6 +6,7 @@ import pytest
 from pydantic import ValidationError
 
 from dct.errors import RecipeError
+from dct.methods import CLASSICAL_ALGOS, LEARNING_ALGOS, METHOD_LABELS, METHODS
 from dct.recipe import (
     apply_overrides,
     load_recipe,
@@ -65,7 +66,7 @@ def test_schema_is_json_schema_with_algo_union():
     schema = recipe_schema()
     assert schema["type"] == "object"
     text = str(schema)
-    for name in ("acc", "path-cacc", "ploeg-cacc", "dwoc"):
+    for name in METHODS:
         assert f"'{name}'" in text
 
 
@@ -82,8 +83,7 @@ def test_every_bundled_recipe_validates(path):
 
 def test_paper_recipes_differ_only_in_algo():
     paper = sorted(Path("recipes/paper").glob("*.yaml"))
-    assert {p.stem for p in paper} >= {"dct-marl", "dec-marl", "leb-marl", "d3pg", "dwoc", "path-cacc",
-                                       "ploeg-cacc", "acc"}
+    assert {p.stem for p in paper} >= set(METHODS)
     dumps = []
     for p in paper:
         d = load_recipe(p).model_dump()
@@ -91,3 +91,39 @@ def test_paper_recipes_differ_only_in_algo():
         d.pop("name")
         dumps.append(d)
     assert all(d == dumps[0] for d in dumps)
+
+
+# --------------------------------------------------------------------------- the method registry
+def test_the_registry_is_the_algo_union_and_every_method_has_a_label():
+    assert set(LEARNING_ALGOS) | set(CLASSICAL_ALGOS) == set(METHODS)
+    for name, m in METHODS.items():
+        r = recipe_from_dict({"name": "x", "algo": {"name": name}})
+        assert type(r.algo) is m.config and r.is_learning == m.learns and METHOD_LABELS[name] == m.label
+    assert METHODS["leb-marl"].with_delay is False and METHODS["d3pg"].deterministic
+
+
+@pytest.mark.parametrize(
+    ("name", "field"),
+    [("dec-marl", "keys"), ("dec-marl", "gumbel_tau"), ("dec-marl", "causal_grid"), ("d3pg", "init_alpha"),
+     ("d3pg", "target_entropy_scale"), ("leb-marl", "gumbel_tau"), ("dct-marl", "prior_threshold"),
+     ("dct-marl", "exploration_std")],
+)
+def test_a_field_the_method_does_not_use_is_refused_naming_the_method(name, field):
+    with pytest.raises(RecipeError, match=f"algo.{field}: {name} does not use this field"):
+        recipe_from_dict({"name": "x", "algo": {"name": name, field: 1}})
+
+
+@pytest.mark.parametrize(
+    ("section", "new"),
+    [({"reward": {"collision_penalty": 5.0}}, "train.crash_reward"),
+     ({"channel": {"cv2x": {"background_per_km": 75}}}, "sim.background.per_km"),
+     ({"sim": {"sumo": {"background_lanes": 3}}}, "sim.background.lanes")],
+)
+def test_a_moved_knob_names_its_one_replacement(section, new):
+    with pytest.raises(RecipeError, match=new):
+        recipe_from_dict({"name": "x", "algo": {"name": "acc"}, **section})
+
+
+def test_background_driven_by_sumo_needs_the_sumo_backend():
+    with pytest.raises(RecipeError, match="in_sumo"):
+        recipe_from_dict({"name": "x", "algo": {"name": "acc"}, "sim": {"background": {"in_sumo": True}}})

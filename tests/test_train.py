@@ -54,6 +54,8 @@ def test_train_checkpoint_resume_and_eval(runs_dir):
     res = dct("curves", run.id, "--label", "mine", "--out", str(png))
     assert res.output.startswith("mine: ") and png.stat().st_size > 0
     dct("curves", run.id, "--label", "a", "--label", "b", code=2)
+    dct("curves", run.id)  # default: the run's own figures/
+    assert (run.dir / "figures" / "reward-curves.png").stat().st_size > 0
 
     # deterministic evaluation of the trained policy -> a new eval run whose adjacency is the gate's
     dct("eval", "--run", run.id[:24], "--set", "leader.window_steps=50", "-q")
