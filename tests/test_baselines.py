@@ -18,6 +18,7 @@ from dct.agents.nets import AttentionCritic
 from dct.env import EpisodeSpec, VecPlatoonEnv
 from dct.errors import RecipeError
 from dct.methods import LEARNING_ALGOS
+from dct.methods import METHODS as REGISTRY
 from tests.helpers import constant_leader, make_recipe
 
 LOSSY = {"model": "abstract", "max_age_ms": 300,
@@ -52,7 +53,14 @@ def test_factory_dispatches_on_the_algo_name():
     kinds = {"dct-marl": DctMarl, "dec-marl": DecMarl, "leb-marl": LebMarl, "d3pg": D3pg}
     assert set(kinds) == set(LEARNING_ALGOS)  # a new learning method needs its line here
     for name, cls in kinds.items():
-        assert type(make_learner(_recipe(name), 1)) is cls
+        learner = make_learner(_recipe(name), 1)
+        assert type(learner) is cls
+        # the registry's flags are what the learner is built with
+        m = REGISTRY[name]
+        assert learner.features.with_delay == m.with_delay
+        assert (learner.actor.gate is not None) == (m.gate == "keys")
+        assert (learner.prior is not None) == m.uses_prior
+        assert hasattr(learner, "log_alpha") == (not m.deterministic) == learner.actor.stochastic
     with pytest.raises(RecipeError):
         make_learner(make_recipe(algo={"name": "dwoc"}), 1)
 

@@ -46,8 +46,6 @@ class LearnerBackbone:
     for recipe.algo.name (dct/methods.py).
     """
 
-    deterministic: bool  # set by the algorithm class: its actor head and whether α exists
-
     def __init__(self, recipe: Recipe, n_envs: int, *, with_delay: bool | None = None,
                  learned_gate: bool | None = None):
         from dct.methods import method
@@ -99,15 +97,15 @@ class LearnerBackbone:
     def gumbel_tau(self) -> float:
         return self.cfg.gumbel_tau if self.learned_gate else 1.0  # without a learned gate nothing samples keys
 
-    def make_actor(self):
-        """π(u | c_i, o_i) with the method's gate and head (tanh-Gaussian, or deterministic for DDPG)."""
+    def make_actor(self, *, stochastic: bool):
+        """π(u | c_i, o_i) with the method's gate; a tanh-Gaussian head (SAC) or a deterministic one (DDPG)."""
         from dct.agents.nets import Actor
 
         f, cfg = self.features, self.cfg
         keys = cfg.keys if self.learned_gate else 1  # the key count sizes the learned gate only
         return Actor(
             f.own_dim, f.nbr_dim, cfg.hidden, 1 if cfg.share_actor else self.n_agents, keys, self.u_min, self.u_max,
-            gate=self.learned_gate, stochastic=not self.deterministic,
+            gate=self.learned_gate, stochastic=stochastic,
         )
 
     def gate_inputs(self, own, nbr, mask) -> tuple[torch.Tensor | None, torch.Tensor | None]:

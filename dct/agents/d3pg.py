@@ -31,11 +31,9 @@ class D3pg(LearnerBackbone):
     The state keeps the delay features, as the paper aligned it with DCT-MARL's.
     """
 
-    deterministic = True
-
     def _build_nets(self) -> None:
         tr = self.train
-        self.actor = self.make_actor()
+        self.actor = self.make_actor(stochastic=False)
         self.critic = LocalCritic(self.features.critic_dim - TRUE_STATE_DIM, self.cfg.hidden, action_scale=self.u_max)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         self.opt_actor = torch.optim.Adam(self.actor.parameters(), lr=tr.lr_actor)

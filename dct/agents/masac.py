@@ -26,12 +26,10 @@ from dct.agents.nets import AttentionCritic, polyak
 class MaSac(LearnerBackbone):
     """SAC agents (tanh-Gaussian actor, twin attention critics, one learned α per agent)."""
 
-    deterministic = False
-
     # ------------------------------------------------------------------ Algorithm 1, lines 1-3
     def _build_nets(self) -> None:
         cfg, tr = self.cfg, self.train
-        self.actor = self.make_actor()
+        self.actor = self.make_actor(stochastic=True)
         self.critic = AttentionCritic(self.features.critic_dim, cfg.hidden, action_scale=self.u_max)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         self.build_prior()
