@@ -395,15 +395,51 @@ def recipe_from_dict(data: Any, source: str = "<recipe>") -> Recipe:
         raise RecipeError(_format_validation(exc, source)) from None
 
 
+STORED_RECIPE = "resolved.yaml"  # a run's fully resolved recipe, as the registry stores it
+
+
 def load_recipe_dict(path: str | Path, overrides: list[str] | None = None) -> dict:
-    """Read a recipe file into a dict with overrides applied (not yet validated)."""
+    """Read a recipe file into a dict with overrides applied (not yet validated).
+
+    A run's stored resolved.yaml written by an older dct is upgraded first (`upgrade_stored`)."""
     p = Path(path)
     if not p.is_file():
         raise RecipeError(f"recipe file not found: {p}")
     data = parse_yaml(p.read_text(), source=str(p))
     if not isinstance(data, dict):
         raise RecipeError(f"{p}: a recipe is a mapping of sections")
+    if p.name == STORED_RECIPE:
+        data = upgrade_stored(data)
     return apply_overrides(data, overrides)
+
+
+def upgrade_stored(data: dict) -> dict:
+    """A resolved recipe of an older dct in today's fields, with the behaviour it had.
+
+    Resolved recipes spell out every default, so they carry the fields that moved or that a method never
+    used: those are dropped (the old code ignored them) or moved (background traffic: SUMO's when SUMO
+    drove it, the channel's otherwise). Only stored runs go through here; a user's recipe is refused.
+    """
+    import copy
+
+    out = copy.deepcopy(data)
+    reward = out.get("reward") or {}
+    if reward.get("collision_penalty", 0.0) == 0.0:
+        reward.pop("collision_penalty", None)
+    sim, cv2x = out.setdefault("sim", {}) or {}, (out.get("channel") or {}).get("cv2x") or {}
+    sumo = sim.get("sumo") or {}
+    old = {k: (sumo.pop(f"background_{k}", None), cv2x.pop(f"background_{k}", None))
+           for k in ("per_km", "lanes", "speed_mps")}
+    if any(v is not None for pair in old.values() for v in pair) and "background" not in sim:
+        in_sumo = sim.get("backend") == "sumo" and (old["per_km"][0] or 0) > 0 and (old["lanes"][0] or 0) > 0
+        pick = 0 if in_sumo else 1
+        sim["background"] = {k: v[pick] for k, v in old.items() if v[pick] is not None}
+        sim["background"]["in_sumo"] = in_sumo
+    algo = out.get("algo")
+    if isinstance(algo, dict) and algo.get("name") in METHODS:
+        fields = METHODS[algo["name"]].config.model_fields
+        out["algo"] = {k: v for k, v in algo.items() if k in fields}
+    return out
 
 
 def load_recipe(path: str | Path, overrides: list[str] | None = None) -> Recipe:

@@ -3,6 +3,7 @@
 from pathlib import Path
 
 import pytest
+import yaml
 from pydantic import ValidationError
 
 from dct.errors import RecipeError
@@ -14,6 +15,7 @@ from dct.recipe import (
     recipe_from_dict,
     recipe_schema,
     recipe_to_yaml,
+    upgrade_stored,
 )
 from dct.validate import check_recipe
 
@@ -127,3 +129,21 @@ def test_a_moved_knob_names_its_one_replacement(section, new):
 def test_background_driven_by_sumo_needs_the_sumo_backend():
     with pytest.raises(RecipeError, match="in_sumo"):
         recipe_from_dict({"name": "x", "algo": {"name": "acc"}, "sim": {"background": {"in_sumo": True}}})
+
+
+def test_a_stored_resolved_recipe_of_an_older_dct_loads_with_its_old_behaviour(tmp_path):
+    old = {"name": "x", "reward": {"collision_penalty": 0.0}, "sim": {"backend": "numpy", "sumo": {
+        "background_per_km": 0.0, "background_lanes": 2, "background_speed_mps": 8.0}},
+        "channel": {"model": "cv2x", "cv2x": {"background_per_km": 75.0, "background_lanes": 2,
+                                                "background_speed_mps": 8.0}},
+        "algo": {"name": "dec-marl", "hidden": 64, "keys": 2, "gumbel_tau": 1.0, "prior_threshold": 0.5}}
+    (tmp_path / "resolved.yaml").write_text(yaml.safe_dump(old))
+    r = load_recipe(tmp_path / "resolved.yaml")
+    assert r.sim.background.per_km == 75.0 and not r.sim.background.in_sumo and r.algo.hidden == 64
+    # SUMO drove the background when its own density was set
+    sumo = {**old, "sim": {"backend": "sumo", "sumo": {"background_per_km": 20.0, "background_lanes": 3}}}
+    assert upgrade_stored(sumo)["sim"]["background"] == {"per_km": 20.0, "lanes": 3, "in_sumo": True}
+    # a user's recipe with the same fields is refused
+    (tmp_path / "mine.yaml").write_text(yaml.safe_dump(old))
+    with pytest.raises(RecipeError, match="dec-marl does not use this field"):
+        load_recipe(tmp_path / "mine.yaml")
