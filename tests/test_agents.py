@@ -256,7 +256,9 @@ def test_sac_improves_the_return_of_a_one_vehicle_toy_task():
 
 # --------------------------------------------------------------------------- checkpoints
 @pytest.mark.parametrize(
-    ("name", "share_actor"), [*((m, True) for m in LEARNING_ALGOS), ("dct-marl", False)]
+    ("name", "share_actor"),
+    [("dct-marl", True), *(pytest.param(m, True, marks=pytest.mark.slow) for m in LEARNING_ALGOS if m != "dct-marl"),
+     pytest.param("dct-marl", False, marks=pytest.mark.slow)],
 )
 def test_checkpoint_round_trip_through_bytes_gives_identical_actions_and_updates(name, share_actor):
     algo = {"name": name, "hidden": 32, "share_actor": share_actor}

@@ -103,6 +103,7 @@ def test_parity_random_commands():
 
 
 # --------------------------------------------------------------------------- collisions
+@pytest.mark.slow
 def test_late_braking_follower_collides_in_sumo():
     late = np.full((200, 1, 5), np.nan)
     late[:, 0, -1] = 3.0  # the last follower never brakes; the others drive PATH CACC
@@ -168,6 +169,7 @@ def test_reset_twice_gives_identical_episodes():
     np.testing.assert_array_equal(p1, p2)  # the second episode in the same SUMO run replays the first
 
 
+@pytest.mark.slow
 def test_same_seed_same_first_observation_with_gap_noise():
     recipe = _recipe("sumo", platoon={"init_gap_noise_m": 2.0})
     firsts = [_rollout(recipe, [0, 10], steps=1)["first"] for _ in range(2)]
@@ -195,6 +197,7 @@ def test_four_platoons_do_not_influence_each_other():
 
 
 # --------------------------------------------------------------------------- background traffic
+@pytest.mark.slow
 def test_background_traffic_on_neighbouring_lanes_only():
     traffic = {"per_km": 20.0, "lanes": 2, "speed_mps": 8.0, "in_sumo": True}
     recipe = _recipe("sumo", sim={"background": traffic})
@@ -311,6 +314,7 @@ def test_fcd_output_is_written(tmp_path):
     assert "<fcd-export" in text and 'id="p0.5"' in text and "</fcd-export>" in text
 
 
+@pytest.mark.slow
 def test_network_cache_is_reused_and_keyed_by_parameters(tmp_path):
     layout, traffic = RoadLayout(3, 500.0, background_lanes=2), TrafficSpec(background_per_km=10.0)
     files = build_network(layout, traffic, root=tmp_path)
