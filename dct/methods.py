@@ -1,8 +1,9 @@
 """The method registry: every control method's name, label, recipe section, builder and feature flags.
 
 Everything that lists methods derives from `METHODS`: the recipe's `algo` union, `LEARNING_ALGOS`, the
-learner and controller factories (`dct.controllers.factory`), the report labels, the PettingZoo face
-and the tests' parametrisation. Adding a method = its implementation file + a config class and a
+learner and controller factories (`dct.controllers.factory`), the PettingZoo face and the tests'
+parametrisation; `METHOD_LABELS` / `label` are the labels for reports (report.py still has its own copy
+until it is wired to this module). Adding a method = its implementation file + a config class and a
 `Method` entry here.
 
 A learning method's recipe section carries only the fields it uses: SAC's entropy settings are refused
