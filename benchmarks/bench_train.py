@@ -14,7 +14,7 @@ from pathlib import Path
 
 import torch
 
-from dct.agents.policy import load_policy_controller
+from dct.controllers.factory import load_policy_controller
 from dct.evaluate import evaluate
 from dct.recipe import recipe_from_dict
 from dct.train import train

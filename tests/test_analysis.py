@@ -13,7 +13,7 @@ from dct.analysis.episodes import episodes_from_messages
 from dct.analysis.metrics import run_metrics
 from dct.errors import LogCorrupt
 from dct.record.messages import step_messages
-from dct.record.schemas import StepArrays
+from dct.step_arrays import StepArrays
 
 N = 3
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -203,6 +203,7 @@ def assert_png(path):
     assert data[:8] == PNG_MAGIC and len(data) > 2000
 
 
+@pytest.mark.slow
 def test_pngs_are_written(tmp_path):
     traces = episodes_from_messages(build_log())
     freq = heatmap.communication_frequency(traces)

@@ -13,7 +13,7 @@ import pytest
 
 from dct.analysis.episodes import episodes_from_messages
 from dct.analysis.metrics import run_metrics
-from dct.controllers.base import make_controller
+from dct.controllers.factory import make_controller
 from dct.evaluate import evaluate
 from dct.loaders import load_traces
 from dct.recipe import load_recipe

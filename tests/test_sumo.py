@@ -7,7 +7,7 @@ import pytest
 
 libsumo = pytest.importorskip("libsumo")
 
-from dct.controllers.base import make_controller  # noqa: E402
+from dct.controllers.factory import make_controller  # noqa: E402
 from dct.env import EpisodeSpec, VecPlatoonEnv  # noqa: E402
 from dct.errors import RecipeError, SimCrashed  # noqa: E402
 from dct.leaders import resolve_profile  # noqa: E402
@@ -77,6 +77,7 @@ def _assert_same(a, b, atol=1e-6):
 
 
 # --------------------------------------------------------------------------- parity with the numpy twin
+@pytest.mark.slow
 def test_parity_path_cacc_full_episode():
     num = _rollout(_recipe("numpy"), [0])
     sumo = _rollout(_recipe("sumo"), [0])
@@ -88,6 +89,7 @@ def test_parity_path_cacc_full_episode():
     np.testing.assert_array_equal(sumo["sumo_speed"], sumo["speed"])
 
 
+@pytest.mark.slow
 def test_parity_random_commands():
     rng = np.random.default_rng(7)
     commands = rng.uniform(-3.0, 3.0, size=(600, 2, 5))
@@ -101,6 +103,7 @@ def test_parity_random_commands():
 
 
 # --------------------------------------------------------------------------- collisions
+@pytest.mark.slow
 def test_late_braking_follower_collides_in_sumo():
     late = np.full((200, 1, 5), np.nan)
     late[:, 0, -1] = 3.0  # the last follower never brakes; the others drive PATH CACC
@@ -166,6 +169,7 @@ def test_reset_twice_gives_identical_episodes():
     np.testing.assert_array_equal(p1, p2)  # the second episode in the same SUMO run replays the first
 
 
+@pytest.mark.slow
 def test_same_seed_same_first_observation_with_gap_noise():
     recipe = _recipe("sumo", platoon={"init_gap_noise_m": 2.0})
     firsts = [_rollout(recipe, [0, 10], steps=1)["first"] for _ in range(2)]
@@ -173,6 +177,7 @@ def test_same_seed_same_first_observation_with_gap_noise():
     assert not np.allclose(np.diff(firsts[0], axis=1), np.diff(firsts[0], axis=1)[:, :1])
 
 
+@pytest.mark.slow
 def test_four_platoons_do_not_influence_each_other():
     offsets = [0, 20, 40, 60]
     recipe = _recipe("sumo")
@@ -192,9 +197,10 @@ def test_four_platoons_do_not_influence_each_other():
 
 
 # --------------------------------------------------------------------------- background traffic
+@pytest.mark.slow
 def test_background_traffic_on_neighbouring_lanes_only():
-    sumo_cfg = {"background_per_km": 20.0, "background_lanes": 2, "background_speed_mps": 8.0}
-    recipe = _recipe("sumo", sim={"sumo": sumo_cfg})
+    traffic = {"per_km": 20.0, "lanes": 2, "speed_mps": 8.0, "in_sumo": True}
+    recipe = _recipe("sumo", sim={"background": traffic})
     sim = SumoSimulator(recipe, 2, 0)
     try:
         bg = sim.background()
@@ -218,7 +224,7 @@ def test_background_traffic_on_neighbouring_lanes_only():
 
 
 def test_background_lateral_offsets_follow_lane_changes():
-    recipe = _recipe("sumo", sim={"sumo": {"background_per_km": 30.0, "background_lanes": 3}})
+    recipe = _recipe("sumo", sim={"background": {"per_km": 30.0, "lanes": 3, "in_sumo": True}})
     sim = SumoSimulator(recipe, 1, 0)
     try:
         for _ in range(100):
@@ -308,6 +314,7 @@ def test_fcd_output_is_written(tmp_path):
     assert "<fcd-export" in text and 'id="p0.5"' in text and "</fcd-export>" in text
 
 
+@pytest.mark.slow
 def test_network_cache_is_reused_and_keyed_by_parameters(tmp_path):
     layout, traffic = RoadLayout(3, 500.0, background_lanes=2), TrafficSpec(background_per_km=10.0)
     files = build_network(layout, traffic, root=tmp_path)

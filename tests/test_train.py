@@ -7,12 +7,13 @@ import subprocess
 import sys
 import time
 
+import pytest
 import torch
 
 from dct.analysis.episodes import episodes_from_run
 from dct.record.reader import read_run_logs
 from dct.registry import find_run, list_runs
-from dct.train import load_checkpoint
+from dct.record.checkpoint import load_checkpoint
 from tests.test_cli import dct
 
 TINY = [
@@ -22,6 +23,7 @@ TINY = [
 ]
 
 
+@pytest.mark.slow
 def test_train_checkpoint_resume_and_eval(runs_dir):
     dct("train", "recipes/quickstart.yaml", *TINY, "--max-steps", "200", "-q")
     run = find_run(runs_dir, list_runs(runs_dir, kind="train")[0]["id"])
@@ -52,6 +54,8 @@ def test_train_checkpoint_resume_and_eval(runs_dir):
     res = dct("curves", run.id, "--label", "mine", "--out", str(png))
     assert res.output.startswith("mine: ") and png.stat().st_size > 0
     dct("curves", run.id, "--label", "a", "--label", "b", code=2)
+    dct("curves", run.id)  # default: the run's own figures/
+    assert (run.dir / "figures" / "reward-curves.png").stat().st_size > 0
 
     # deterministic evaluation of the trained policy -> a new eval run whose adjacency is the gate's
     dct("eval", "--run", run.id[:24], "--set", "leader.window_steps=50", "-q")
@@ -70,6 +74,7 @@ def _leaves(d):
             yield v
 
 
+@pytest.mark.slow
 def test_sigint_leaves_readable_log_last_checkpoint_and_interrupted_status(tmp_path):
     runs_dir = tmp_path / "runs"
     env = {**os.environ, "DCT_RUNS_DIR": str(runs_dir)}

@@ -1,12 +1,10 @@
-"""A trained run's policy as a Controller: its checkpoint from the log, deterministic actions."""
+"""A trained learner as a Controller: deterministic actions, the gate's own topology as adjacency."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from dct.platoon.observe import Observation
-from dct.recipe import Recipe
-from dct.registry import Run
 
 
 class PolicyController:
@@ -22,13 +20,3 @@ class PolicyController:
         command, adjacency, _ = self.learner.act(obs, explore=False)
         return command, adjacency
 
-
-def load_policy_controller(run: Run, recipe: Recipe, checkpoint: int | None = None) -> PolicyController:
-    from dct.agents.learner import make_learner
-    from dct.train import load_checkpoint
-
-    step, ckpt = load_checkpoint(run, checkpoint)
-    n_envs = len(recipe.eval.profiles)
-    learner = make_learner(recipe, n_envs)
-    learner.load_state_dict(ckpt["learner"])
-    return PolicyController(learner, step)

@@ -37,7 +37,8 @@ def train_command(
     Ctrl-C (or SIGTERM) finishes the log, attaches a last checkpoint and marks the run `interrupted`;
     `dct train --resume ID` continues it in a new log segment.
     """
-    from dct.train import load_checkpoint, train
+    from dct.record.checkpoint import load_checkpoint
+    from dct.train import train
 
     root = runs_dir or runs_dir_default()
     torch_single_thread()

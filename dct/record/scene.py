@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import orjson
 
-from dct.record.schemas import StepArrays
+from dct.step_arrays import StepArrays
 
 SCENE_TOPIC = "/scene/env{}"
 TF_TOPIC = "/tf"

@@ -1,18 +1,12 @@
-"""The methods a report knows, in table order, and how it names them."""
+"""The methods a report knows, in table order, and how it names them (both from the method registry)."""
 
 from __future__ import annotations
 
-# derived from dct.methods after merge: the method registry owns the names and labels
-METHODS = ("dct-marl", "dec-marl", "leb-marl", "d3pg", "dwoc", "acc", "path-cacc", "ploeg-cacc")
-METHOD_LABELS = {
-    "dct-marl": "DCT-MARL", "dec-marl": "DEC-MARL", "leb-marl": "LEB-MARL", "d3pg": "D3PG", "dwoc": "DWOC",
-    "acc": "ACC", "path-cacc": "PATH CACC", "ploeg-cacc": "Ploeg CACC",
-}  # fmt: skip
+from dct.methods import METHOD_LABELS, METHOD_NAMES, label
 
+METHODS = METHOD_NAMES
 
-def label(method: str) -> str:
-    """The method's label, or its name for a method the report does not know."""
-    return METHOD_LABELS.get(method, method)
+__all__ = ["METHODS", "METHOD_LABELS", "label", "method_order"]
 
 
 def method_order(method: str) -> int:

@@ -104,7 +104,8 @@ def _train_job(job: dict, events) -> dict:
     import inspect
 
     from dct.registry import find_run
-    from dct.train import load_checkpoint, train
+    from dct.record.checkpoint import load_checkpoint
+    from dct.train import train
 
     _torch_threads(job.get("threads", 1))
     recipe = recipe_from_dict(job["recipe"], source=f"group {job['group']}")
@@ -132,16 +133,11 @@ def _train_job(job: dict, events) -> dict:
 def build_controller(recipe: Recipe, runs_dir: str, train_run: str | None):
     """(controller, parent run id or None) for a cell's evaluation: the policy of the group's training
     run for a learning method, else the classical controller of the recipe."""
-    # wired to dct.methods after merge: the one controller factory replaces this function
-    if recipe.is_learning:
-        from dct.agents.policy import load_policy_controller
-        from dct.registry import find_run
+    from dct.controllers.factory import build_controller as build
+    from dct.registry import find_run
 
-        source = find_run(runs_dir, train_run)
-        return load_policy_controller(source, recipe), source.id
-    from dct.controllers.base import make_controller
-
-    return make_controller(recipe), None
+    source = find_run(runs_dir, train_run) if recipe.is_learning else None
+    return build(recipe, source), (source.id if source is not None else None)
 
 
 def _eval_job(job: dict, events) -> dict:
