@@ -28,6 +28,18 @@ def format_cell(mean: float | None, ci: float | None) -> str:
     return f"{mean:{spec}}" if ci is None else f"{mean:{spec}} ± {ci:{spec}}"
 
 
+def metric_block(name: str, rows: list, best: list) -> dict:
+    """One metric's entry of compare_data / seed_compare_data: its label, unit, direction, rows and best."""
+    spec = METRICS.get(name)
+    return {
+        "label": spec.label if spec else name,
+        "unit": spec.unit if spec else "",
+        "lower_is_better": spec.lower_is_better if spec else True,
+        "rows": rows,
+        "best": best,
+    }
+
+
 def compare_data(runs: Sequence[tuple[str, dict]], metrics: Sequence[str] = DEFAULT_METRICS) -> dict:
     """The numbers of compare_table as plain data.
 
@@ -63,13 +75,7 @@ def compare_data(runs: Sequence[tuple[str, dict]], metrics: Sequence[str] = DEFA
                 continue
             target = min(v for v, _ in values) if lower else max(v for v, _ in values)
             best.append([k for v, k in values if v == target])
-        out["metrics"][name] = {
-            "label": spec.label if spec else name,
-            "unit": spec.unit if spec else "",
-            "lower_is_better": lower,
-            "rows": rows,
-            "best": best,
-        }
+        out["metrics"][name] = metric_block(name, rows, best)
     return out
 
 
@@ -94,4 +100,310 @@ def compare_table(
                 cells.append(Text(format_cell(mean, ci), style="bold" if k in block["best"][i] else ""))
             head = f"{block['label']}{unit} {arrow}" if k == 0 else ""
             table.add_row(Text(head), Text(row["run"]), *cells)  # Text: no markup in labels or units
+    return table
+
+
+# --------------------------------------------------------------------------- seed-level statistics
+# A method is several runs of one recipe that differ only in the root seed. Each seed is first reduced to
+# its per-profile means over episodes; intervals come from a stratified bootstrap over seeds (profiles
+# are the strata). A method with a single seed resamples its episodes instead, and the table says so.
+
+STATS = ("mean", "iqm")
+
+
+def method_key(resolved: dict) -> str:
+    """What makes two runs the same method: the resolved recipe without its root seed."""
+    import orjson
+
+    return orjson.dumps(
+        {k: v for k, v in resolved.items() if k != "seed"}, option=orjson.OPT_SORT_KEYS
+    ).decode()
+
+
+def _dotted(data, prefix: str = "") -> dict[str, object]:
+    if not isinstance(data, dict):
+        return {prefix: data}
+    out: dict[str, object] = {}
+    for key, value in data.items():
+        out.update(_dotted(value, f"{prefix}.{key}" if prefix else str(key)))
+    return out
+
+
+def method_entries(runs: Sequence[tuple[object, dict]]) -> list[tuple[str, dict | None, tuple[object, dict]]]:
+    """group_methods' input from (registry Run, run_metrics) pairs: the recipe name, the resolved recipe
+    (None when unreadable) and (root seed, metrics) of each run."""
+    from dct.errors import DctError
+    from dct.recipe import parse_yaml
+
+    out = []
+    for run, rm in runs:
+        path = run.dir / "resolved.yaml"
+        try:
+            resolved = parse_yaml(path.read_text(), source=str(path))
+        except (OSError, DctError):
+            resolved = None
+        out.append((str(run.info.get("recipe", "?")), resolved if isinstance(resolved, dict) else None,
+                    (run.info.get("seed"), rm)))  # fmt: skip
+    return out
+
+
+def group_methods(entries: Sequence[tuple[str, dict | None, object]]) -> list[tuple[str, list]]:
+    """Group (recipe name, resolved recipe dict or None, payload) by method_key, in first-seen order.
+
+    A method is labelled with its recipe name; methods sharing a name are told apart by the recipe fields
+    in which they differ (e.g. `paper-path-cacc (algo.c1=0)`). An entry without a readable recipe is a
+    method of its own.
+    """
+    groups: dict[str, tuple[str, dict | None, list]] = {}
+    for n, (name, resolved, payload) in enumerate(entries):
+        key = method_key(resolved) if resolved is not None else f"#{n}"
+        groups.setdefault(key, (name, resolved, []))[2].append(payload)
+    by_name: dict[str, list[str]] = {}
+    for key, (name, _, _) in groups.items():
+        by_name.setdefault(name, []).append(key)
+    out = []
+    for key, (name, resolved, payloads) in groups.items():
+        label = name
+        siblings = [groups[k][1] for k in by_name[name] if k != key]
+        if siblings and resolved is not None:
+            mine = _dotted({k: v for k, v in resolved.items() if k != "seed"})
+            others = [_dotted({k: v for k, v in s.items() if k != "seed"}) for s in siblings if s is not None]
+            differ = [p for p, v in mine.items() if any(o.get(p, object()) != v for o in others)]
+            label = f"{name} ({', '.join(f'{p}={mine[p]}' for p in differ[:3])})" if differ else name
+        out.append((label, payloads))
+    return out
+
+
+def _episodes_by_profile(rm: dict, name: str, cav: int) -> dict[str, list[float]]:
+    out: dict[str, list[float]] = {}
+    for ep in rm.get("per_episode", []):
+        values = (ep.get("metrics") or {}).get(name) or []
+        value = values[cav] if cav < len(values) else None
+        out.setdefault(str(ep.get("profile") or ""), []).append(value)
+    return out
+
+
+def _merge_seeds(seed_runs: Sequence[tuple[object, dict]]) -> list[tuple[object, list[dict]]]:
+    """Runs that share a seed are one seed (their episodes pooled), so seeds are never counted twice."""
+    merged: dict[object, list[dict]] = {}
+    for seed, rm in seed_runs:
+        merged.setdefault(seed, []).append(rm)
+    return list(merged.items())
+
+
+def method_scores(seed_runs: Sequence[tuple[object, dict]], name: str, cav: int, tasks: list[str]):
+    """The (runs, tasks) score matrix of one method, metric and CAV, and the resampling unit."""
+    from dct.analysis.stats import episode_matrix, score_matrix
+
+    seeds = _merge_seeds(seed_runs)
+    per_seed = []
+    for _, rms in seeds:
+        pooled: dict[str, list[float]] = {}
+        for rm in rms:
+            for task, values in _episodes_by_profile(rm, name, cav).items():
+                pooled.setdefault(task, []).extend(values)
+        per_seed.append(pooled)
+    if len(per_seed) >= 2:
+        return score_matrix(per_seed, tasks)[0], "seeds"
+    return episode_matrix(per_seed[0] if per_seed else {}, tasks), "episodes"
+
+
+def _estimate_dict(est) -> dict | None:
+    import math
+
+    if math.isnan(est.value):
+        return None
+    return {"value": est.value, "lo": est.lo, "hi": est.hi}
+
+
+def _separated(best: dict, other: dict, lower: bool) -> bool:
+    return best["hi"] < other["lo"] if lower else best["lo"] > other["hi"]
+
+
+def seed_compare_data(
+    methods: Sequence[tuple[str, Sequence[tuple[object, dict]]]],
+    metrics: Sequence[str] = DEFAULT_METRICS,
+    stat: str = "mean",
+    reps: int | None = None,
+    seed: int | None = None,
+) -> dict:
+    """Seed-level numbers of every method, metric and CAV: the mean and IQM with 95 % stratified bootstrap
+    intervals, and which methods are best where the intervals separate.
+
+    `methods` pairs a label with (seed, run_metrics()) of each of its runs. Returns {"cavs", "stat",
+    "methods": [{"label", "n_seeds", "episodes_per_seed", "unit"}], "metrics": {name: {"label", "unit",
+    "lower_is_better", "rows": [{"method", "mean": [est], "iqm": [est]}], "best": [[method indices]]}}};
+    est is {"value", "lo", "hi"} or None. "best" names the method whose `stat` is best only where its
+    interval lies clear of every other method's interval on that CAV (no entry otherwise).
+    """
+    from dct.analysis import stats as st
+
+    if stat not in STATS:
+        raise ValueError(f"stat is one of {STATS}, not {stat!r}")
+    reps = st.BOOTSTRAP_REPS if reps is None else reps
+    seed = st.BOOTSTRAP_SEED if seed is None else seed
+    all_rms = [rm for _, runs in methods for _, rm in runs]
+    n_cavs = max((len(rm.get("cavs", [])) for rm in all_rms), default=0)
+    tasks = list(
+        dict.fromkeys(str(ep.get("profile") or "") for rm in all_rms for ep in rm.get("per_episode", []))
+    )
+    out: dict = {"cavs": cav_labels(n_cavs), "stat": stat, "methods": [], "metrics": {}}
+    for label, runs in methods:
+        seeds = _merge_seeds(runs)
+        out["methods"].append(
+            {
+                "label": label,
+                "n_seeds": len(seeds),
+                "episodes_per_seed": [sum(len(rm.get("per_episode", [])) for rm in rms) for _, rms in seeds],
+                "unit": "seeds" if len(seeds) >= 2 else "episodes",
+            }
+        )
+    for name in metrics:
+        spec = METRICS.get(name)
+        lower = spec.lower_is_better if spec else True
+        rows = []
+        for label, runs in methods:
+            row: dict = {"method": label, "mean": [], "iqm": []}
+            for cav in range(n_cavs):
+                scores, _ = method_scores(runs, name, cav, tasks)
+                row["mean"].append(_estimate_dict(st.bootstrap_aggregate(scores, st.mean_rows, reps, seed)))
+                row["iqm"].append(_estimate_dict(st.bootstrap_aggregate(scores, st.iqm_rows, reps, seed)))
+            rows.append(row)
+        best = []
+        for cav in range(n_cavs):
+            present = [(k, r[stat][cav]) for k, r in enumerate(rows) if r[stat][cav] is not None]
+            if len(present) < 2:
+                best.append([])
+                continue
+            pick = min if lower else max
+            k_best, e_best = pick(present, key=lambda item: item[1]["value"])
+            clear = all(_separated(e_best, e, lower) for k, e in present if k != k_best)
+            best.append([k_best] if clear else [])
+        out["metrics"][name] = metric_block(name, rows, best)
+    return out
+
+
+def improvement_data(
+    methods: Sequence[tuple[str, Sequence[tuple[object, dict]]]],
+    metric: str = "string_stability",
+    reps: int | None = None,
+    seed: int | None = None,
+) -> dict:
+    """P(row method improves on column method) on `metric`, every (profile, CAV) pair a task, with 95 %
+    intervals. Seeds are the unit where both methods have two or more, episodes otherwise."""
+    import numpy as np
+
+    from dct.analysis import stats as st
+
+    reps = st.BOOTSTRAP_REPS if reps is None else reps
+    seed = st.BOOTSTRAP_SEED if seed is None else seed
+    spec = METRICS.get(metric)
+    lower = spec.lower_is_better if spec else True
+    all_rms = [rm for _, runs in methods for _, rm in runs]
+    n_cavs = max((len(rm.get("cavs", [])) for rm in all_rms), default=0)
+    tasks = list(
+        dict.fromkeys(str(ep.get("profile") or "") for rm in all_rms for ep in rm.get("per_episode", []))
+    )
+
+    def matrix(runs, by_episode: bool):
+        if by_episode:  # every seed's episodes are runs of the task
+            blocks = [np.vstack([method_scores([(s, rm) for rm in rms], metric, c, tasks)[0]
+                                 for s, rms in _merge_seeds(runs)]) for c in range(n_cavs)]  # fmt: skip
+        else:
+            blocks = [method_scores(runs, metric, c, tasks)[0] for c in range(n_cavs)]
+        depth = max((b.shape[0] for b in blocks), default=0)
+        padded = [np.vstack([b, np.full((depth - b.shape[0], b.shape[1]), np.nan)]) for b in blocks]
+        return np.hstack(padded) if padded else np.empty((0, 0))
+
+    n_seeds = [len(_merge_seeds(runs)) for _, runs in methods]
+    grid: list[list[dict | None]] = []
+    units: list[list[str | None]] = []
+    for a, (_, runs_a) in enumerate(methods):
+        grid.append([])
+        units.append([])
+        for b, (_, runs_b) in enumerate(methods):
+            if a == b:
+                grid[-1].append(None)
+                units[-1].append(None)
+                continue
+            by_episode = min(n_seeds[a], n_seeds[b]) < 2
+            est = st.bootstrap_improvement(
+                matrix(runs_a, by_episode), matrix(runs_b, by_episode), lower, reps, seed
+            )
+            grid[-1].append(_estimate_dict(est))
+            units[-1].append("episodes" if by_episode else "seeds")
+    return {
+        "metric": metric,
+        "lower_is_better": lower,
+        "methods": [m for m, _ in methods],
+        "matrix": grid,
+        "units": units,
+    }
+
+
+def format_interval(est: dict | None) -> str:
+    """`value [lo, hi]` in the value's format (compare_table's rule), or — when undefined."""
+    if est is None:
+        return "—"
+    spec = _spec(est["value"])
+    if est["lo"] == est["hi"] == est["value"]:
+        return f"{est['value']:{spec}}"
+    return f"{est['value']:{spec}} [{est['lo']:{spec}}, {est['hi']:{spec}}]"
+
+
+def size_label(method: dict) -> str:
+    """`3 × 18` (seeds × episodes per seed); `1 × 18 ep.` when the interval is over episodes."""
+    counts = sorted(set(method["episodes_per_seed"]))
+    per = str(counts[0]) if len(counts) == 1 else f"{counts[0]}–{counts[-1]}"
+    return f"{method['n_seeds']} × {per}" + (" ep." if method["unit"] == "episodes" else "")
+
+
+def seed_compare_table(data: dict, title: str | None = None) -> Table:
+    """A rich Table of seed_compare_data: one block per metric, one row per method with its seeds ×
+    episodes, CAV cells `value [95 % CI]`, bold only where the intervals separate."""
+    table = Table(title=title, caption=_caption(data))
+    table.add_column("Metric", style="cyan")
+    table.add_column("Method")
+    table.add_column("seeds × ep.", justify="right")
+    for cav in data["cavs"]:
+        table.add_column(cav, justify="right")
+    stat = data["stat"]
+    for m_index, block in enumerate(data["metrics"].values()):
+        if m_index:
+            table.add_section()
+        arrow = "↓" if block["lower_is_better"] else "↑"
+        unit = f" [{block['unit']}]" if block["unit"] else ""
+        for k, row in enumerate(block["rows"]):
+            cells = [Text(format_interval(est), style="bold" if k in block["best"][i] else "")
+                     for i, est in enumerate(row[stat])]  # fmt: skip
+            head = f"{block['label']}{unit} {arrow}" if k == 0 else ""
+            table.add_row(Text(head), Text(row["method"]), Text(size_label(data["methods"][k])), *cells)
+    return table
+
+
+def _caption(data: dict) -> str:
+    what = "mean over seeds" if data["stat"] == "mean" else "interquartile mean over seeds × profiles"
+    text = f"{what} [95 % stratified bootstrap CI over seeds, profiles as strata]; bold: CIs separate"
+    if any(m["unit"] == "episodes" for m in data["methods"]):
+        text += "; ep.: one seed, so the CI is over its episodes (it says nothing about seed variance)"
+    return text
+
+
+def improvement_table(data: dict, title: str | None = None) -> Table:
+    """P(row improves on column) [95 % CI]."""
+    spec = METRICS.get(data["metric"])
+    name = spec.label if spec else data["metric"]
+    table = Table(
+        title=title
+        or f"P(row improves on column), {name} ({'lower' if data['lower_is_better'] else 'higher'} is better)"
+    )
+    table.add_column("Method")
+    for label in data["methods"]:
+        table.add_column(Text(label), justify="right")
+    for label, row, units in zip(data["methods"], data["matrix"], data["units"], strict=True):
+        cells = []
+        for est, unit in zip(row, units, strict=True):
+            text = "" if est is None and unit is None else format_interval(est)
+            cells.append(Text(text + (" ep." if unit == "episodes" else "")))
+        table.add_row(Text(label), *cells)
     return table

@@ -6,7 +6,6 @@ from pathlib import Path
 
 import typer
 
-from dct.analysis.compare import compare_table
 from dct.analysis.heatmap import communication_frequency, heatmap_png, render_terminal
 from dct.analysis.plots import metric_bars_png, traces_png
 from dct.cli.common import RunsDir, console, err_console, runs_dir_default, user_errors
@@ -35,11 +34,33 @@ def compare_command(
     run_ids: list[str] = typer.Argument(..., help="two or more run ids or unique prefixes"),
     out: Path | None = typer.Option(None, "--out", help="folder for bar charts and velocity/acceleration traces"),
     metric: list[str] | None = typer.Option(None, "--metric", help="metrics to tabulate (repeatable)"),
+    stat: str = typer.Option("mean", "--stat", help="aggregate in the cells: mean (over seeds) or iqm"),
+    no_group: bool = typer.Option(
+        False, "--no-group", help="one method per run, even for runs of one recipe that differ only in seed"
+    ),
     runs_dir: RunsDir = None,
 ) -> None:
-    """Per-CAV table (mean ± 95 % CI over episodes, best in bold) like the paper's Tables II/III."""
+    """Per-CAV table like the paper's Tables II/III, with seed-level statistics.
+
+    Runs whose resolved recipes differ only in `seed` are one method: each seed is reduced to its mean over
+    episodes first, then the cells show the mean (or --stat iqm) over seeds with a 95 % stratified
+    bootstrap CI (seeds resampled within each eval profile). A method with one seed resamples its episodes
+    instead, and its row says "ep.". Bold marks the best method only where its CI clears every other's.
+    A second table gives the probability that each method improves on each other on S_i.
+    """
+    from dct.analysis.compare import (
+        STATS,
+        group_methods,
+        improvement_data,
+        improvement_table,
+        method_entries,
+        seed_compare_data,
+        seed_compare_table,
+    )
     from dct.cli.tables import TABLE_METRICS
 
+    if stat not in STATS:
+        raise typer.BadParameter(f"one of {', '.join(STATS)}", param_hint="--stat")
     with user_errors():
         root = runs_dir or runs_dir_default()
         runs = [find_run(root, rid) for rid in run_ids]
@@ -49,9 +70,20 @@ def compare_command(
             if note:
                 err_console.print(f"[yellow]{run.id}: {note}[/]")
             loaded.append((run, traces, traces_metrics(run, traces)))
-        table_rows = [(run_label(run), m) for run, _, m in loaded]
-        console.print(compare_table(table_rows, tuple(metric or TABLE_METRICS), title="dct compare"))
+        entries = method_entries([(run, m) for run, _, m in loaded])
+        if no_group:
+            entries = [
+                (run_label(run), None, payload)
+                for (run, _, _), (_, _, payload) in zip(loaded, entries, strict=True)
+            ]
+        methods = group_methods(entries)
+        names = tuple(metric or TABLE_METRICS)
+        data = seed_compare_data(methods, names, stat)
+        console.print(seed_compare_table(data, title="dct compare"))
+        if len(methods) > 1 and "string_stability" in names:
+            console.print(improvement_table(improvement_data(methods, "string_stability")))
         if out:
+            table_rows = [(run_label(run), m) for run, _, m in loaded]
             out.mkdir(parents=True, exist_ok=True)
             metric_bars_png(table_rows, out / "metrics.png")
             first = [(run_label(run), traces[0]) for run, traces, _ in loaded if traces]
