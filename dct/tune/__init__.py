@@ -1,0 +1,1 @@
+"""`dct tune`: seeded Optuna studies of the classical controllers' gains on a recipe's training episodes."""

@@ -1,0 +1,107 @@
+"""Search ranges of every gain and weight of the classical controllers (the one place they are declared).
+
+Each range contains the controller's default (trial 0 of every study is the default) and stays inside
+the bounds its recipe field validates. Paths are dotted recipe keys.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Param:
+    """One tuned recipe field: `path` in the recipe, its range, log scale, integer-valued."""
+
+    path: str
+    low: float
+    high: float
+    log: bool = False
+    integer: bool = False
+
+
+def _fallback(prefix: str = "algo.fallback") -> tuple[Param, ...]:
+    """The ACC law's gains (ACC itself, and the fallback of every V2V controller)."""
+    return (Param(f"{prefix}.kp", 0.05, 1.5, log=True), Param(f"{prefix}.kv", 0.1, 2.5, log=True))
+
+
+# max_age_ms stops at 500 ms: the recipes' channel.max_age_ms drops older samples before any controller sees them
+SPACES: dict[str, tuple[Param, ...]] = {
+    "acc": _fallback("algo"),
+    "path-cacc": (
+        Param("algo.c1", 0.0, 1.0),
+        Param("algo.xi", 0.5, 3.0),
+        Param("algo.omega_n", 0.2, 3.0, log=True),
+        Param("algo.max_age_ms", 50.0, 500.0),
+        *_fallback(),
+    ),
+    "ploeg-cacc": (
+        Param("algo.kp", 0.05, 1.5, log=True),
+        Param("algo.kd", 0.1, 2.5, log=True),
+        Param("algo.max_age_ms", 50.0, 500.0),
+        *_fallback(),
+    ),
+    "dwoc": (
+        Param("algo.predecessors", 1, 4, integer=True),
+        Param("algo.kp", 0.05, 1.5, log=True),
+        Param("algo.kv", 0.1, 2.5, log=True),
+        Param("algo.ka", 0.0, 1.0),
+        Param("algo.age_scale_ms", 20.0, 1000.0, log=True),
+        Param("algo.loss_window_steps", 1, 50, log=True, integer=True),
+        Param("algo.hop_decay", 0.05, 1.0),
+        Param("algo.max_age_ms", 50.0, 500.0),
+        *_fallback(),
+    ),
+}
+TUNABLE = tuple(SPACES)
+
+
+def round_sig(x: float, digits: int = 4) -> float:
+    """x to `digits` significant digits, so a tuned recipe reads 0.4127, not 0.41270318861."""
+    if x == 0 or not math.isfinite(x):
+        return x
+    return round(x, digits - 1 - int(math.floor(math.log10(abs(x)))))
+
+
+def get_path(data: dict, path: str):
+    node = data
+    for key in path.split("."):
+        node = node[key]
+    return node
+
+
+def set_path(data: dict, path: str, value) -> None:
+    """Set a dotted key in a nested dict, creating sections on the way (a recipe may omit `fallback`)."""
+    keys = path.split(".")
+    node = data
+    for key in keys[:-1]:
+        node = node.setdefault(key, {})
+    node[keys[-1]] = value
+
+
+def with_params(data: dict, params: dict[str, float]) -> dict:
+    """A deep copy of a recipe dict with the tuned fields set."""
+    import copy
+
+    out = copy.deepcopy(data)
+    for path, value in params.items():
+        set_path(out, path, value)
+    return out
+
+
+def suggest(trial, space: tuple[Param, ...]) -> dict[str, float]:
+    """The recipe values of one Optuna trial (floats rounded to 4 significant digits: what is evaluated is
+    what a tuned recipe says)."""
+    out: dict[str, float] = {}
+    for p in space:
+        if p.integer:
+            out[p.path] = trial.suggest_int(p.path, int(p.low), int(p.high), log=p.log)
+        else:
+            out[p.path] = round_sig(trial.suggest_float(p.path, p.low, p.high, log=p.log))
+    return out
+
+
+def defaults(resolved: dict, space: tuple[Param, ...]) -> dict[str, float]:
+    """The recipe's own values of the tuned fields (trial 0)."""
+    return {p.path: get_path(resolved, p.path) for p in space}
