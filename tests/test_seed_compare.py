@@ -71,7 +71,9 @@ def test_runs_sharing_a_seed_are_one_seed():
 
 def test_table_says_seeds_by_episodes_and_bolds_separated_cells():
     data = compare.seed_compare_data(
-        [("good", method([0.10, 0.11, 0.12])), ("bad", method([0.50, 0.52, 0.51]))], ("string_stability",), reps=300
+        [("good", method([0.10, 0.11, 0.12])), ("bad", method([0.50, 0.52, 0.51]))],
+        ("string_stability",),
+        reps=300,
     )
     table = compare.seed_compare_table(data)
     assert [c.header for c in table.columns][:3] == ["Metric", "Method", "seeds × ep."]

@@ -61,10 +61,16 @@ def test_iqm_by_hand():
 def test_bootstrap_intervals_agree_with_rliable():
     x = _matrix(3, runs=5, tasks=6)
     _, rl_mean = rly.get_interval_estimates(
-        {"x": x}, lambda s: np.array([rlm.aggregate_mean(s)]), reps=20000, random_state=np.random.RandomState(0)
+        {"x": x},
+        lambda s: np.array([rlm.aggregate_mean(s)]),
+        reps=20000,
+        random_state=np.random.RandomState(0),
     )
     _, rl_iqm = rly.get_interval_estimates(
-        {"x": x}, lambda s: np.array([rlm.aggregate_iqm(s)]), reps=20000, random_state=np.random.RandomState(0)
+        {"x": x},
+        lambda s: np.array([rlm.aggregate_iqm(s)]),
+        reps=20000,
+        random_state=np.random.RandomState(0),
     )
     for mine, theirs in ((st.bootstrap_aggregate(x, st.mean_rows, 20000, 0), rl_mean["x"]),
                          (st.bootstrap_aggregate(x, st.iqm_rows, 20000, 0), rl_iqm["x"])):  # fmt: skip

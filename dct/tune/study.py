@@ -10,10 +10,12 @@ from __future__ import annotations
 
 import math
 import os
+import signal
 import time
 import warnings
 from collections.abc import Callable
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -178,6 +180,19 @@ def _tell(study, trial, params: dict, result: dict | None, error: str | None, bo
     study.tell(trial, value)
 
 
+def _raise_interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+def _term_as_interrupt():
+    """SIGTERM stops a study like Ctrl-C (resumably); returns the handler to restore (None off the main thread)."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    return signal.signal(signal.SIGTERM, _raise_interrupt)
+
+
 def run_study(
     run: Run,
     settings: TuneSettings,
@@ -231,6 +246,9 @@ def run_study(
         trial, params = running.pop(job)
         try:
             result, error = job.result(), None
+        except BrokenProcessPool:
+            running[job] = (trial, params)  # not this trial's fault: it is requeued with the others
+            raise
         except Exception as exc:  # a worker's failure is that trial's, the study goes on
             result, error = None, f"{type(exc).__name__}: {exc}"
         if (
@@ -252,6 +270,7 @@ def run_study(
                 best_number=best.number if best else None,
             ))  # fmt: skip
 
+    previous = _term_as_interrupt()
     try:
         with ProcessPoolExecutor(
             max_workers=max(1, jobs), mp_context=ctx, max_tasks_per_child=per_child
@@ -283,7 +302,12 @@ def run_study(
     except KeyboardInterrupt:
         status = "interrupted"
         raise
+    except BrokenProcessPool:
+        status = "interrupted"
+        raise TuneError(f"a worker process died; `dct tune --resume {run.id}` continues the study") from None
     finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
         from optuna.trial import TrialState
 
         left = [_frozen(study, trial.number) for trial, _ in running.values()]
@@ -417,7 +441,9 @@ def tuned_recipe_text(run: Run, settings: TuneSettings, summary: dict) -> str:
     source = parse_yaml((run.dir / "recipe.yaml").read_text(), source=f"run {run.id} recipe.yaml")
     best = summary["best"]
     resolved = _resolved(run)
-    for path in best["params"]:  # a section the source leaves to its defaults (e.g. algo.fallback) is spelled out
+    for path in best[
+        "params"
+    ]:  # a section the source leaves to its defaults (e.g. algo.fallback) is spelled out
         keys, node, full = path.split("."), source, resolved
         for key in keys[:-1]:
             full = full[key]

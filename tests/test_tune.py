@@ -1,0 +1,151 @@
+"""`dct tune`: search spaces cover every gain, trials use training episodes only, constraints decide the best."""
+
+from __future__ import annotations
+
+import json
+import typing
+
+import optuna
+import pytest
+from pydantic import BaseModel
+
+from dct.recipe import (
+    AccConfig,
+    DwocConfig,
+    PathCaccConfig,
+    PloegCaccConfig,
+    load_recipe_dict,
+    recipe_from_dict,
+)
+from dct.tune import objective, space, study
+
+CONFIGS = {"acc": AccConfig, "path-cacc": PathCaccConfig, "ploeg-cacc": PloegCaccConfig, "dwoc": DwocConfig}
+SMALL = ["leader.window_steps=100", "eval.seeds=[0]"]
+
+
+def numeric_fields(model: type[BaseModel], prefix: str = "algo") -> set[str]:
+    """Every int/float field of a config, nested sections (the ACC fallback) included."""
+    out = set()
+    for name, f in model.model_fields.items():
+        ann = f.annotation
+        if isinstance(ann, type) and issubclass(ann, BaseModel):
+            out |= numeric_fields(ann, f"{prefix}.{name}")
+        elif ann in (int, float) or set(typing.get_args(ann)) & {int, float}:
+            out.add(f"{prefix}.{name}")
+    return out
+
+
+def demo(algo: str, extra: list[str] | None = None) -> dict:
+    data = load_recipe_dict("recipes/demo/path-cacc.yaml", [*SMALL, f"algo={{name: {algo}}}", *(extra or [])])
+    return recipe_from_dict(data).model_dump(mode="json")
+
+
+@pytest.mark.parametrize("algo", list(CONFIGS))
+def test_space_covers_every_gain_and_its_bounds_are_valid(algo):
+    params = space.SPACES[algo]
+    assert {p.path for p in params} == numeric_fields(CONFIGS[algo])
+    resolved = demo(algo)
+    for p in params:
+        assert p.low <= space.get_path(resolved, p.path) <= p.high, p.path  # the default is inside
+    for end in ("low", "high"):  # both corners load as a recipe
+        recipe_from_dict(space.with_params(resolved, {p.path: getattr(p, end) for p in params}))
+
+
+def test_round_sig():
+    assert space.round_sig(0.412703188) == 0.4127
+    assert space.round_sig(391.84) == 391.8
+    assert space.round_sig(0.0) == 0.0
+
+
+def test_tuning_episodes_come_from_the_training_pool_only():
+    resolved = demo("path-cacc", ["leader.profiles=[i80_0400_veh2139, i80_0400_veh232]",
+                                  "eval.profiles=[i80_0400_veh368]"])  # fmt: skip
+    recipe = recipe_from_dict(resolved)
+    batches = objective.tuning_batches(recipe, 3, study_seed=5)
+    assert len(batches) == 3
+    names = {s.profile.name for _, specs in batches for s in specs}
+    assert names == {"i80_0400_veh2139", "i80_0400_veh232"}
+    offsets = [s.offset for _, specs in batches for s in specs]
+    assert len(set(offsets)) > 1  # random training windows, not the eval window
+    again = objective.tuning_batches(recipe, 3, study_seed=5)
+    assert [(seed, [s.offset for s in specs]) for seed, specs in again] == [
+        (seed, [s.offset for s in specs]) for seed, specs in batches
+    ]
+    assert objective.tuning_batches(recipe, 3, study_seed=6)[0][0] != batches[0][0]
+
+
+def test_trial_score_does_not_depend_on_the_eval_section():
+    a = objective.evaluate_trial(demo("path-cacc"), 1, study_seed=0)
+    b = objective.evaluate_trial(
+        demo("path-cacc", ["eval.profiles=[i80_0400_veh232]", "eval.seeds=[4, 5]"]), 1, 0
+    )
+    assert a == b
+    assert a["episodes"] == 1 and a["collisions"] == 0 and 0 < a["mean_s"] < 10
+    assert a["max_rms_jerk_mps3"] == max(a["rms_jerk_per_cav_mps3"])
+    c1_zero = objective.evaluate_trial(demo("path-cacc", ["algo.c1=0.0"]), 1, study_seed=0)
+    assert c1_zero["mean_s"] != a["mean_s"]  # the tuned field reaches the controller
+
+
+def result(mean_s: float, collisions: int = 0, jerk: float = 0.3) -> dict:
+    return {"mean_s": mean_s, "max_rms_jerk_mps3": jerk, "collisions": collisions, "s_per_cav": [mean_s]}
+
+
+def test_constraints_decide_the_best_trial():
+    st = optuna.create_study(direction="minimize")
+    outcomes = [
+        result(0.20),
+        result(0.05, collisions=1),
+        result(0.08, jerk=0.5),
+        result(0.12),
+        result(float("inf")),
+    ]
+    for res in outcomes:
+        trial = st.ask()
+        trial.suggest_float("algo.kp", 0.1, 1.0)
+        study._tell(st, trial, {"algo.kp": 0.5}, res, None, bound=0.36)
+    trial = st.ask()
+    study._tell(st, trial, {}, None, "RuntimeError: boom", bound=0.36)
+    feasible = [study.feasible(t) for t in st.trials]
+    assert feasible == [True, False, False, True, True, False]
+    assert study.best_trial(st).number == 3  # lower S_i wins, but only among collision-free, smooth trials
+    assert st.trials[4].value == 1e12  # a diverged platoon ranks last instead of poisoning the sampler
+    assert len(study._finished(st)) == 6  # a trial's own error counts against the budget
+
+
+@pytest.mark.slow
+def test_cli_tune_writes_recipe_resumes_and_is_reproducible(runs_dir, tmp_path):
+    from tests.test_cli import dct
+
+    sets = [a for kv in SMALL for a in ("--set", kv)]
+    out = tmp_path / "tuned.yaml"
+    dct("tune", "recipes/demo/path-cacc.yaml", *sets, "--trials", "3", "-j", "2", "--episodes-per-profile", "1",
+        "--out", str(out), "-q")  # fmt: skip
+    [row] = json.loads(dct("runs", "--json").output)
+    run_dir = runs_dir / row["id"]
+    for name in ("study.db", "trials.csv", "trials.json", "importance.json", "summary.json", "best.yaml"):
+        assert (run_dir / name).is_file(), name
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["trials_finished"] == 3 and summary["default"]["number"] == 0
+    tuned = load_recipe_dict(out)
+    assert tuned["name"] == "demo-path-cacc-tuned"
+    assert tuned["leader"]["window_steps"] == 600  # the source file's text: --set overrides are not baked in
+    for path, value in summary["best"]["params"].items():
+        assert space.get_path(tuned, path) == value
+    assert len((run_dir / "trials.csv").read_text().splitlines()) == 1 + 3
+    dct("tune", "--resume", row["id"][:24], "--trials", "5", "-j", "1", "--out", str(out), "-q")
+    rows = json.loads((run_dir / "trials.json").read_text())
+    assert [r["number"] for r in rows] == [0, 1, 2, 3, 4] and all(r["state"] == "complete" for r in rows)
+    # a second study with the same seed draws the same parameters (the first 10 are TPE's seeded random
+    # start-up draws, so one job at a time or two makes no difference to them)
+    dct("tune", "recipes/demo/path-cacc.yaml", *sets, "--trials", "3", "-j", "1", "--episodes-per-profile", "1",
+        "--out", str(tmp_path / "again.yaml"), "-q")  # fmt: skip
+    other = next(r for r in json.loads(dct("runs", "--json").output) if r["id"] != row["id"])
+    again = json.loads((runs_dir / other["id"] / "trials.json").read_text())
+    assert [r["params"] for r in again] == [r["params"] for r in rows[:3]]
+    dct("eval", "recipes/demo/path-cacc.yaml", *sets, "-q")
+    plain = next(
+        r["id"] for r in json.loads(dct("runs", "--json").output) if r["id"] not in (row["id"], other["id"])
+    )
+    assert "not a tuning study" in dct("tune", "--resume", plain, code=2).output
+    assert "either a RECIPE" in dct("tune", code=2).output
+    assert "has no search space" in dct("tune", "recipes/quickstart.yaml", code=2).output
