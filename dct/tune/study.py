@@ -169,14 +169,12 @@ def _tell(study, trial, params: dict, result: dict | None, error: str | None, bo
         return
     for key, value in result.items():
         trial.set_user_attr(key, value)
-    value = (
-        result["mean_s"] if math.isfinite(result["mean_s"]) else 1e12
-    )  # a diverged platoon: worst, not NaN
+    # a diverged platoon ranks worst instead of handing the sampler a NaN
+    value = result["mean_s"] if math.isfinite(result["mean_s"]) else 1e12
     jerk = result["max_rms_jerk_mps3"]
     trial.set_constraint("collisions", float(result["collisions"]))
-    trial.set_constraint(
-        "jerk_mps3", (jerk if math.isfinite(jerk) else 1e12) - (math.inf if bound is None else bound)
-    )
+    if bound is not None:
+        trial.set_constraint("jerk_mps3", (jerk if math.isfinite(jerk) else 1e12) - bound)
     study.tell(trial, value)
 
 
@@ -235,9 +233,8 @@ def run_study(
 
     def submit(pool) -> None:
         trial = study.ask()
-        params = suggest(
-            trial, space
-        )  # an enqueued trial (the default, a requeued one) gets its fixed values
+        # an enqueued trial (the default, a requeued one) is given its fixed values
+        params = suggest(trial, space)
         job = pool.submit(evaluate_trial, with_params(resolved, params), settings.episodes_per_profile,
                           settings.study_seed)  # fmt: skip
         running[job] = (trial, params)
@@ -276,11 +273,13 @@ def run_study(
             max_workers=max(1, jobs), mp_context=ctx, max_tasks_per_child=per_child
         ) as pool:
             try:
-                if (
-                    settings.jerk_bound_mps3 is None
-                ):  # trial 0 alone: every later trial is judged by its bound
+                # trial 0 runs alone: every later trial is judged by the jerk bound it sets
+                if settings.jerk_bound_mps3 is None:
                     submit(pool)
                     collect(next(iter(running)))
+                    if settings.jerk_bound_mps3 is None:
+                        error = _frozen(study, 0).user_attrs.get("error")
+                        raise TuneError(f"the recipe's own controller (trial 0) failed: {error}")
                 while True:
                     spent = time_budget_s is not None and time.monotonic() - t0 >= time_budget_s
                     while (
