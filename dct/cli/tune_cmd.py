@@ -57,7 +57,7 @@ def tune_command(
     resume: str | None = typer.Option(None, "--resume", help="continue this tuning study (run id or prefix)"),
     overrides: Overrides = None,
     trials: int | None = typer.Option(
-        None, "--trials", min=1, help="trials in all, trial 0 (the default) included [default: 64]"
+        None, "--trials", min=1, help="trials in all, trial 0 (the default) included (default 64)"
     ),
     jobs: int = typer.Option(
         os.cpu_count() or 1, "--jobs", "-j", min=1, help="trials evaluated at once, one worker process each"
@@ -75,10 +75,10 @@ def tune_command(
         help="feasible: worst CAV's RMS jerk <= this x the default controller's",
     ),
     seed: int | None = typer.Option(
-        None, "--seed", help="study seed (episodes and TPE) [default: the recipe's seed]"
+        None, "--seed", help="study seed (episodes and TPE) (default: the recipe's seed)"
     ),
     out: Path | None = typer.Option(
-        None, "--out", help="where the tuned recipe goes [default: <recipe dir>/tuned/<recipe file>]"
+        None, "--out", help="where the tuned recipe goes (default: <recipe dir>/tuned/<recipe file>)"
     ),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar"),
     runs_dir: RunsDir = None,
