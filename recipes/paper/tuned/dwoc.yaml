@@ -1,0 +1,40 @@
+# dwoc tuned by `dct tune` (study run 20261215-042526-paper-dwoc-s0-144dbe): trial 18 of 32, seeded TPE (study seed 0).
+# Objective on the TRAINING profiles x 4 random windows each, recipe channel: mean S_i
+#   0.1083 (default 0.1794); no collision; worst CAV RMS jerk 0.246 m/s^3 <= 0.274
+#   (1.2 x the default's).
+# Tuned with --set sim.backend=numpy (not applied below).
+# Tuned fields: algo.predecessors, algo.kp, algo.kv, algo.ka, algo.age_scale_ms, algo.loss_window_steps, algo.hop_decay, algo.max_age_ms, algo.fallback.kp, algo.fallback.kv. Everything else is the source recipe's.
+name: paper-dwoc-tuned
+seed: 0
+platoon: {n_vehicles: 6, dt_s: 0.1, tau_s: 0.5, headway_s: 1.0, standstill_m: 2.0, length_m: 4.5, d_safe_m: 2.0,
+  accel_min_mps2: -3.0, accel_max_mps2: 3.0, speed_max_mps: 30.0}
+reward: {w_gap: 1.0, w_speed: 1.0, w_jerk: 0.1, w_safe: 10.0}
+leader:
+  source: ngsim
+  profiles: [i80_0400_veh2139, i80_0400_veh2441, i80_0400_veh368, i80_0400_veh232, i80_0400_veh2337, i80_0400_veh348]
+  window_steps: 600
+  random_offset: true
+sim: {backend: sumo, road_length_m: 1000, envs: 16}
+channel:
+  model: cv2x
+  max_age_ms: 500
+  cv2x: {tx_power_dbm: 23, bandwidth_mhz: 10, subchannels: 4, rbs_per_subchannel: 10, packet_bytes: 190, interval_ms: 100,
+    pathloss_exponent: 2.15, shadowing_std_db: 3.0, background_per_km: 75}
+  impair:
+    loss: {kind: gilbert-elliott, p_good_to_bad: 0.05, p_bad_to_good: 0.3, loss_good: 0.0, loss_bad: 1.0}
+algo:
+  name: dwoc
+  fallback: {name: acc, kp: 0.1081, kv: 0.7632}
+  predecessors: 2
+  kp: 1.031
+  kv: 0.2124
+  ka: 0.6078
+  age_scale_ms: 56.1
+  loss_window_steps: 22
+  hop_decay: 0.7365
+  max_age_ms: 468.6
+train: {total_steps: 1000000, gamma: 0.95, lr_actor: 0.0003, lr_critic: 0.00025, batch_size: 256}
+eval:
+  profiles: [i80_0400_veh2139, i80_0400_veh2441, i80_0400_veh368, i80_0400_veh232, i80_0400_veh2337, i80_0400_veh348]
+  seeds: [0, 1, 2]
+record: {every_step: true, checkpoint_every_steps: 50000}
