@@ -14,12 +14,12 @@ leader:
   profiles: [i80_0400_veh2139, i80_0400_veh2441, i80_0400_veh368, i80_0400_veh232, i80_0400_veh2337, i80_0400_veh348]
   window_steps: 600
   random_offset: true
-sim: {backend: sumo, road_length_m: 1000, envs: 16}
+sim: {backend: sumo, road_length_m: 1000, envs: 16, background: {per_km: 75}}
 channel:
   model: cv2x
   max_age_ms: 500
   cv2x: {tx_power_dbm: 23, bandwidth_mhz: 10, subchannels: 4, rbs_per_subchannel: 10, packet_bytes: 190, interval_ms: 100,
-    pathloss_exponent: 2.15, shadowing_std_db: 3.0, background_per_km: 75}
+    pathloss_exponent: 2.15, shadowing_std_db: 3.0}
   impair:
     loss: {kind: gilbert-elliott, p_good_to_bad: 0.05, p_bad_to_good: 0.3, loss_good: 0.0, loss_bad: 1.0}
 algo: {name: acc, kp: 0.5487, kv: 1.153}
