@@ -22,7 +22,8 @@ from dct.sweep import create_sweep, open_sweep, run_sweep
 REPO = Path(__file__).resolve().parents[1]
 TINY = REPO / "recipes" / "sweeps" / "tiny.yaml"
 SECTIONS = (
-    "## Table II", "## Table III", "## Every method and metric", "## Where DCT-MARL wins and loses",
+    "## Table II", "## Table III", "## Every method and metric", "## Seed-level statistics",
+    "## Where DCT-MARL wins and loses",
     "## Per-CAV comparison figure", "## Reward curves of the learning methods", "## Velocity and acceleration traces",
     "## DCT-MARL communication heatmap", "## Decision time per step", "## Robustness: packet loss × delay",
     "## Appendix: every eval run",
@@ -239,3 +240,24 @@ def test_grid_point_only_for_bernoulli_constant_abstract_channels():
     layered = {**abstract, "impair": {"loss": {"kind": "bernoulli", "p": 0.1}}}
     assert grid_point(recipe_from_dict({**base, "channel": layered})) is None
     assert grid_point(recipe_from_dict({**base, "channel": {"model": "cv2x"}})) is None
+
+
+def test_seed_level_section_counts_seeds_and_matches_seed_compare_data(learning, tmp_path):
+    from dct.analysis.compare import format_interval, seed_compare_data
+    from dct.report.rows import gather
+    from dct.report.seed_stats import SEED_METRICS, row_methods
+    from dct.sweep import open_sweep
+
+    runs_dir, sweep_id = learning
+    md, _ = build_report([sweep_id], runs_dir, tmp_path / "out")
+    section = _section(md, "## Seed-level statistics")
+    rows = [line for line in section if line.startswith("| ") and "|---" not in line][1:]
+    dct_row = next(line for line in rows if "| DCT-MARL |" in line)
+    cells = [c.strip() for c in dct_row.strip("|").split(" | ")]
+    assert cells[2] == "2 × 2"  # two seeds of the learning fixture, 2 profiles x 1 eval seed each
+    methods = row_methods(gather([open_sweep(runs_dir, sweep_id)], runs_dir, tmp_path / "g").rows)
+    data = seed_compare_data(methods, SEED_METRICS)
+    k = next(i for i, (label, _) in enumerate(methods) if label == "DCT-MARL")
+    expected = [format_interval(e) for e in data["metrics"]["string_stability"]["rows"][k]["mean"]]
+    assert [c.replace("**", "") for c in cells[3:]] == expected
+    assert "P(DCT-MARL improves on PATH CACC) =" in "\n".join(section)

@@ -12,11 +12,12 @@ from dct.report.curves import reward_section
 from dct.report.figure_sections import comparison_section, heatmap_section, traces_section
 from dct.report.robustness import robustness_section
 from dct.report.rows import ReportInputs, gather
+from dct.report.seed_stats import seed_section
 from dct.report.tables import appendix_section, per_run, tables_section, wins_section
 from dct.report.timing import decision_section
 from dct.sweep import open_sweep
 
-SECTIONS = (budget_section, tables_section, wins_section, comparison_section, reward_section, traces_section,
+SECTIONS = (budget_section, tables_section, seed_section, wins_section, comparison_section, reward_section, traces_section,
             heatmap_section, decision_section, robustness_section, appendix_section)  # fmt: skip
 
 
@@ -28,8 +29,9 @@ def header(inputs: ReportInputs, command: str | None) -> list[str]:
         md += state.data.get("commands") or [f"dct sweep {state.data.get('sweep_file')}"]
     md += [command or f"dct report {' '.join(s.id for s in inputs.states)} --out {inputs.out_dir}", "```", ""]
     md += [f"Generated {now_utc():%Y-%m-%d %H:%M} UTC. Every number below is mean ± 95 % CI "
-           "(Student t) over seeds × eval episodes, computed from the runs' log.mcap files with the "
-           "functions `dct compare` uses; a method without finished cells reads \"not run\".", ""]  # fmt: skip
+           "(Student t) over seeds × eval episodes pooled, computed from the runs' log.mcap files with the "
+           "functions `dct compare` uses, except the seed-level section, which reduces each seed first; a "
+           "method without finished cells reads \"not run\".", ""]  # fmt: skip
     return md
 
 
