@@ -13,6 +13,7 @@ from dct.leaders import LeaderProfile
 from dct.platoon.dynamics import START_MARGIN_M, desired_gap_m, step_vehicles, tracking_errors
 from dct.platoon.observe import Observation
 from dct.platoon.reward import reward as reward_fn
+from dct.platoon.safety import filter_command
 from dct.recipe import Recipe
 from dct.record.schemas import StepArrays
 from dct.sim.numpy_backend import make_simulator
@@ -126,6 +127,7 @@ class VecPlatoonEnv:
         rows = np.arange(E)
         command = np.zeros((E, N))
         command[:, 1:] = np.clip(command_mps2, cfg.accel_min_mps2, cfg.accel_max_mps2)
+        safety_delta = self._apply_safety(command) if self.recipe.safety.enabled else None
         command[:, 0] = self.leader_accel[rows, k + 1]
         _, speed_next, accel_next = step_vehicles(self.position, self.speed, self.accel, command, cfg)
         speed_next[:, 0] = self.leader_speed[rows, k + 1]
@@ -159,6 +161,7 @@ class VecPlatoonEnv:
             dropped=drop_used,
             adjacency=adj,
             sinr_db=sinr_used,
+            safety_delta_mps2=safety_delta,
         )
         tx = self._transmit()
         self.mailbox.post(self.tick, self._samples(), tx)
@@ -180,6 +183,20 @@ class VecPlatoonEnv:
             obs=obs, final_obs=final_obs, reward=r[:, 1:], terminated=terminated, truncated=truncated,
             arrays=arrays,
         )
+
+    def _apply_safety(self, command: np.ndarray) -> np.ndarray:
+        """Cap the followers' commands in place (every controller, every backend); (E, N) change, NaN at the leader.
+
+        Uses what each vehicle senses itself at the decision instant: radar gap and relative speed,
+        own speed and acceleration; never the channel.
+        """
+        gap, _, rel_speed = tracking_errors(self.position, self.speed, self.cfg)
+        safe, delta = filter_command(
+            command[:, 1:], gap[:, 1:], rel_speed[:, 1:], self.speed[:, 1:], self.accel[:, 1:], self.cfg,
+            self.recipe.safety,
+        )
+        command[:, 1:] = safe
+        return np.concatenate([np.full((self.E, 1), np.nan), delta], axis=1)
 
     def _transmit(self):
         # only the cv2x model has interferers; skip collecting background traffic otherwise

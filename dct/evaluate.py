@@ -64,6 +64,7 @@ class EpisodeAccumulator:
             dropped=pick("dropped"),
             adjacency=pick("adjacency"),
             adjacency_logged=np.ones(len(rows), dtype=bool),
+            safety_delta_mps2=None if rows[-1].safety_delta_mps2 is None else pick("safety_delta_mps2"),
         )
 
 

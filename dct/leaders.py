@@ -143,8 +143,65 @@ def synthetic_profiles(cfg: SyntheticLeaderConfig, seed: int, dt_s: float = 0.1)
     return out
 
 
+# --------------------------------------------------------------------------- stress leaders
+STRESS_DURATION_S = 60.0
+STRESS_BRAKE_MPS2 = -3.0  # the physical limit of the recipes (platoon.accel_min_mps2)
+
+
+def _from_accel(name: str, v0_mps: float, accel_of_t, dt_s: float, v_min_mps: float = 0.0) -> LeaderProfile:
+    """Integrate a commanded acceleration a(t, v) on the dt grid (speed floored at v_min): v_{k+1} = v_k + dt a_k,
+    with accel_k the acceleration that actually takes v_k to v_{k+1}, as the CAV model applies it."""
+    steps = int(round(STRESS_DURATION_S / dt_s)) + 1
+    speed = np.empty(steps)
+    speed[0] = v0_mps
+    for k in range(steps - 1):
+        speed[k + 1] = max(v_min_mps, speed[k] + dt_s * accel_of_t(k * dt_s, speed[k]))
+    accel = np.append(np.diff(speed) / dt_s, 0.0)
+    return LeaderProfile(name, speed, accel, dt_s)
+
+
+def _emergency_brake(v_from: float, v_to: float, at_s: float = 15.0):
+    """Cruise at v_from, brake at the limit from at_s until v_to, hold v_to."""
+    return lambda t, v: STRESS_BRAKE_MPS2 if t >= at_s and v > v_to + 1e-9 else 0.0
+
+
+def _stop_and_go(t: float, v: float) -> float:
+    """From standstill: +2 m/s^2 to 12 m/s, cruise, brake at the limit to 0, wait; a 20 s cycle."""
+    phase = t % 20.0
+    if phase < 6.0:
+        return 2.0 if v < 12.0 else 0.0
+    if phase < 10.0:
+        return 0.0
+    return STRESS_BRAKE_MPS2 if phase < 15.0 else 0.0
+
+
+def _highway_waves(t: float, v: float) -> float:
+    """Speed waves 22-30 m/s (period 12 s) tracked with accelerations up to the limits."""
+    target = 26.0 + 4.0 * np.sin(2 * np.pi * t / 12.0)
+    return float(np.clip((target - v) / 0.5, STRESS_BRAKE_MPS2, 3.0))
+
+
+STRESS_LEADERS = {
+    "stress-brake-20-0": (20.0, _emergency_brake(20.0, 0.0), 0.0),
+    "stress-brake-20-2": (20.0, _emergency_brake(20.0, 2.0), 2.0),
+    "stress-brake-30-0": (30.0, _emergency_brake(30.0, 0.0), 0.0),
+    "stress-stop-go": (0.0, _stop_and_go, 0.0),
+    "stress-highway-waves": (26.0, _highway_waves, 0.0),
+}
+
+
+def stress_profile(name: str, dt_s: float) -> LeaderProfile:
+    """A named out-of-range leader (STRESS_LEADERS): emergency brakes at -3 m/s^2, stop-and-go from 0, waves."""
+    if name not in STRESS_LEADERS:
+        raise LeaderProfileError(f"unknown stress leader {name!r} ({', '.join(STRESS_LEADERS)})")
+    v0, accel_of_t, v_min = STRESS_LEADERS[name]
+    return _from_accel(name, v0, accel_of_t, dt_s, v_min)
+
+
 def resolve_profile(ref: str, cfg: LeaderConfig, dt_s: float) -> LeaderProfile:
-    """A bundled name, a `t_s,speed_mps` CSV path, or a raw NGSIM file (with cfg.ngsim_vehicle_id)."""
+    """A bundled or stress-leader name, a `t_s,speed_mps` CSV path, or a raw NGSIM file (cfg.ngsim_vehicle_id)."""
+    if ref in STRESS_LEADERS:
+        return stress_profile(ref, dt_s)
     if ref in bundled_profiles():
         path = resources.files("dct.data") / "ngsim" / f"{ref}.csv"
         with resources.as_file(path) as real:
@@ -152,7 +209,8 @@ def resolve_profile(ref: str, cfg: LeaderConfig, dt_s: float) -> LeaderProfile:
     p = Path(ref)
     if not p.exists():
         raise LeaderProfileError(
-            f"leader profile {ref!r} is neither a bundled profile ({', '.join(bundled_profiles())}) nor a file"
+            f"leader profile {ref!r} is neither a bundled profile ({', '.join(bundled_profiles())}), "
+            f"a stress leader ({', '.join(STRESS_LEADERS)}) nor a file"
         )
     if cfg.ngsim_vehicle_id is not None:
         return load_ngsim_raw(p, cfg.ngsim_vehicle_id, dt_s)

@@ -50,6 +50,24 @@ class RewardConfig(_Section):
     )
 
 
+# --------------------------------------------------------------------------- safety layer
+class SafetyConfig(_Section):
+    """Stopping-distance filter every controller's command goes through (dct/platoon/safety.py).
+
+    From the radar gap and relative speed and the follower's own speed and acceleration it caps the
+    command u so that, if the predecessor brakes at brake_mps2 from any instant, the follower
+    (braking at -platoon.accel_min_mps2 through the actuator lag tau) stops at least min_gap_m behind.
+    """
+
+    enabled: bool = Field(True, description="filter every command (learned and classical); false: raw commands")
+    min_gap_m: float = Field(
+        1.5, ge=0, description="bumper-to-bumper gap left when both vehicles have stopped in the worst case, m"
+    )
+    brake_mps2: float | None = Field(
+        None, gt=0, description="worst-case deceleration of the predecessor, m/s^2 (null: -platoon.accel_min_mps2)"
+    )
+
+
 # --------------------------------------------------------------------------- leader
 class SyntheticLeaderConfig(_Section):
     """Seeded stop-and-go profiles for training variety."""
@@ -114,12 +132,14 @@ class SimConfig(_Section):
 class LossConfig(_Section):
     """Packet loss of the abstract channel or of an impairment layer."""
 
-    kind: Literal["none", "bernoulli", "gilbert-elliott"] = "none"
+    kind: Literal["none", "bernoulli", "gilbert-elliott", "outage"] = "none"
     p: float = Field(0.0, ge=0, le=1, description="bernoulli: loss probability per packet")
     p_good_to_bad: float = Field(0.05, ge=0, le=1, description="gilbert-elliott: P(good -> bad) per step")
     p_bad_to_good: float = Field(0.3, ge=0, le=1, description="gilbert-elliott: P(bad -> good) per step")
     loss_good: float = Field(0.0, ge=0, le=1, description="gilbert-elliott: loss probability in good state")
     loss_bad: float = Field(1.0, ge=0, le=1, description="gilbert-elliott: loss probability in bad state")
+    outage_from_step: int = Field(0, ge=0, description="outage: first channel step of a total blackout")
+    outage_steps: int = Field(0, ge=0, description="outage: how many steps every packet is lost, then none")
 
 
 class DelayConfig(_Section):
@@ -344,6 +364,7 @@ class Recipe(_Section):
     seed: int = Field(0, ge=0, description="root seed of every random stream")
     platoon: PlatoonConfig = Field(default_factory=PlatoonConfig)
     reward: RewardConfig = Field(default_factory=RewardConfig)
+    safety: SafetyConfig = Field(default_factory=SafetyConfig)
     leader: LeaderConfig = Field(default_factory=LeaderConfig)
     sim: SimConfig = Field(default_factory=SimConfig)
     channel: ChannelConfig = Field(default_factory=ChannelConfig)

@@ -192,7 +192,9 @@ def train(
                 command, adjacency, extras = learner.random_act(obs) if warm else learner.act(obs, explore=True)
                 next_specs = LazySpecs(sampler)
                 result = env.step(command, adjacency, next_specs=next_specs)
-                learner.store(extras, command, result.reward, result.final_obs, result.terminated)
+                # the critic learns from the command the vehicles executed (the safety layer's output)
+                executed = result.arrays.command_mps2[:, 1:] if recipe.safety.enabled else command
+                learner.store(extras, executed, result.reward, result.final_obs, result.terminated)
                 env_steps += E
                 vec_steps += 1
                 log_ns += dt_ns

@@ -101,8 +101,9 @@ def expected_step_messages(n_steps: int, **arrays_kw) -> dict[str, list[dict]]:
             "delay_ms": np.asfortranarray(make_arrays().delay_ms),
             "sinr_db": make_arrays().sinr_db.transpose(0, 2, 1),
         },
+        {"safety_delta_mps2": np.array([[np.nan, 0.0, -1.2345678], [np.nan, -0.5, 0.0]])},
     ],
-    ids=["full", "no-sinr", "one-env-inactive", "no-edges", "float32", "non-contiguous"],
+    ids=["full", "no-sinr", "one-env-inactive", "no-edges", "float32", "non-contiguous", "safety-delta"],
 )
 def test_encode_step_is_byte_identical_to_step_messages(tweak: dict) -> None:
     arrays = replace(make_arrays(), **tweak)

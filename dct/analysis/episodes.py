@@ -26,6 +26,7 @@ _HEAD = ("env", "episode", "step")
 # /platoon/state vector fields, all (T, N) float; the second group is null (NaN) for the leader.
 _FULL_VECTORS = ("position_m", "speed_mps", "accel_mps2", "command_mps2")
 _NULLABLE_VECTORS = ("gap_m", "spacing_error_m", "speed_error_mps", "reward")
+SAFETY_FIELD = "safety_delta_mps2"  # only in logs of runs with the safety layer on
 
 
 @dataclass(frozen=True)
@@ -51,6 +52,7 @@ class EpisodeTrace:
     dropped: np.ndarray  # (T, N, N) bool
     adjacency: np.ndarray  # (T, N, N) int8 {0,1}
     adjacency_logged: np.ndarray  # (T,) bool: an /comm/adjacency message exists for this step
+    safety_delta_mps2: np.ndarray | None = None  # (T, N) safety layer's change of u (NaN leader); None: off
 
     @property
     def n_steps(self) -> int:
@@ -128,6 +130,8 @@ def _columns(topic: str, dicts: list[dict]) -> dict[str, np.ndarray]:
             cols["collided"] = np.fromiter(
                 (m.get("collided", False) for m in dicts), dtype=bool, count=len(dicts)
             )
+            if SAFETY_FIELD in dicts[0]:
+                cols[SAFETY_FIELD] = _floats(dicts, (SAFETY_FIELD,), (n,))[:, 0]
         else:
             field, dtype, _ = _COMM[topic]
             n = len(dicts[0][field])
@@ -285,6 +289,8 @@ def _group(
         "adjacency": split(adjacency, True),
         "adjacency_logged": split(adj_found, True),
     }
+    if SAFETY_FIELD in state:
+        parts[SAFETY_FIELD] = split(state[SAFETY_FIELD])
     heads = order[np.concatenate([[0], bounds])]
     traces = []
     for gi, row in enumerate(heads):

@@ -15,6 +15,7 @@ from dct.analysis.episodes import EpisodeTrace
 
 A_NORM_MPS2 = 0.3  # 3 m/s^3 * 0.1 s: largest comfortable acceleration change in one step
 DEFAULT_DT_S = 0.1
+SAFETY_ACTIVE_MPS2 = 1e-6  # a smaller change of u is round-off, not an intervention
 
 
 def _nanmean(x: np.ndarray, axis: int = 0) -> np.ndarray:
@@ -94,6 +95,19 @@ def l2_string_gain(spacing_error_m: np.ndarray) -> np.ndarray:
     return gain
 
 
+def safety_intervention_rate(safety_delta_mps2: np.ndarray) -> np.ndarray:
+    """Share of steps in which the safety layer lowered the CAV's command (by more than 1e-6 m/s^2)."""
+    delta = safety_delta_mps2[:, 1:]
+    active = np.where(np.isnan(delta), np.nan, (delta < -SAFETY_ACTIVE_MPS2).astype(np.float64))
+    return _nanmean(active)
+
+
+def safety_mean_delta(safety_delta_mps2: np.ndarray) -> np.ndarray:
+    """Mean amount (m/s^2, <= 0) the safety layer took off the command in the steps it intervened; NaN if never."""
+    delta = safety_delta_mps2[:, 1:]
+    return _nanmean(np.where(delta < -SAFETY_ACTIVE_MPS2, delta, np.nan))
+
+
 def episode_return(reward: np.ndarray) -> np.ndarray:
     """Undiscounted sum of each agent's reward over the episode."""
     return np.where(np.isnan(reward[:, 1:]), 0.0, reward[:, 1:]).sum(axis=0)
@@ -108,6 +122,7 @@ class Metric:
     unit: str
     lower_is_better: bool
     compute: Callable[[EpisodeTrace, float, float], np.ndarray]
+    requires: str | None = None  # an optional EpisodeTrace field; without it the metric is left out
 
 
 METRICS: dict[str, Metric] = {
@@ -127,6 +142,10 @@ METRICS: dict[str, Metric] = {
         Metric("rms_jerk_mps3", "RMS jerk", "m/s³", True, lambda tr, dt, an: rms_jerk(tr.accel_mps2, dt)),
         Metric("l2_gain", "L2 string gain", "", True, lambda tr, dt, an: l2_string_gain(tr.spacing_error_m)),
         Metric("episode_return", "Episode return", "", False, lambda tr, dt, an: episode_return(tr.reward)),
+        Metric("safety_intervention_rate", "Safety interventions", "", True,
+               lambda tr, dt, an: safety_intervention_rate(tr.safety_delta_mps2), "safety_delta_mps2"),
+        Metric("safety_mean_delta_mps2", "Safety mean cut of u", "m/s²", False,
+               lambda tr, dt, an: safety_mean_delta(tr.safety_delta_mps2), "safety_delta_mps2"),
     )
 }  # fmt: skip
 
@@ -153,7 +172,11 @@ def episode_metrics(
 ) -> dict[str, list[float | None]]:
     """Every METRICS entry for CAV1..CAV(N-1) of one episode; None where undefined (or infinite)."""
     dt = infer_dt_s(trace) if dt_s is None else dt_s
-    return {name: _json_list(m.compute(trace, dt, a_norm_mps2)) for name, m in METRICS.items()}
+    return {
+        name: _json_list(m.compute(trace, dt, a_norm_mps2))
+        for name, m in METRICS.items()
+        if m.requires is None or getattr(trace, m.requires) is not None
+    }
 
 
 # Two-sided 95 % Student-t critical values t_{0.975, df} for df = 1..30.

@@ -50,11 +50,14 @@ class LossProcess:
         total = cfg.p_good_to_bad + cfg.p_bad_to_good
         return cfg.p_good_to_bad / total if total > 0 else 0.0
 
-    def sample(self, rng: np.random.Generator) -> np.ndarray:
+    def sample(self, rng: np.random.Generator, step: int = 0) -> np.ndarray:
         """(E, N, N) bool: True where this step's packet is lost (never on the diagonal)."""
         cfg = self.cfg
         if cfg.kind == "none":
             return np.zeros(self._shape, dtype=bool)
+        if cfg.kind == "outage":  # deterministic: draws nothing, so other streams are unchanged
+            dark = cfg.outage_from_step <= step < cfg.outage_from_step + cfg.outage_steps
+            return np.full(self._shape, dark) & self._links
         u = rng.random(self._shape)
         if cfg.kind == "bernoulli":
             lost = u < cfg.p
@@ -82,7 +85,7 @@ class AbstractChannel:
     def transmit(
         self, step: int, position_m: np.ndarray, background: Background | None = None
     ) -> Transmission:
-        lost = self._loss.sample(self._rng)
+        lost = self._loss.sample(self._rng, step)
         delay_ms = np.where(self._links, sample_delay_ms(self.cfg.delay, self._shape, self._rng), 0.0)
         delay_ms[lost] = np.nan
         return Transmission(delivered=~lost, delay_ms=delay_ms)

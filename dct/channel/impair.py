@@ -38,7 +38,7 @@ class ImpairedChannel:
         self, step: int, position_m: np.ndarray, background: Background | None = None
     ) -> Transmission:
         tx = self.base.transmit(step, position_m, background)
-        lost = self._loss.sample(self._rng)
+        lost = self._loss.sample(self._rng, step)
         extra_ms = np.where(self._links, sample_delay_ms(self.cfg.delay, self._shape, self._rng), 0.0)
         delivered = tx.delivered & ~lost
         delay_ms = np.where(delivered, tx.delay_ms + extra_ms, np.nan)

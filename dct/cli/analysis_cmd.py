@@ -38,7 +38,7 @@ def compare_command(
     runs_dir: RunsDir = None,
 ) -> None:
     """Per-CAV table (mean ± 95 % CI over episodes, best in bold) like the paper's Tables II/III."""
-    from dct.cli.tables import TABLE_METRICS
+    from dct.cli.tables import table_metrics
 
     with user_errors():
         root = runs_dir or runs_dir_default()
@@ -50,7 +50,7 @@ def compare_command(
                 err_console.print(f"[yellow]{run.id}: {note}[/]")
             loaded.append((run, traces, traces_metrics(run, traces)))
         table_rows = [(run_label(run), m) for run, _, m in loaded]
-        console.print(compare_table(table_rows, tuple(metric or TABLE_METRICS), title="dct compare"))
+        console.print(compare_table(table_rows, tuple(metric or table_metrics([m for _, m in table_rows])), title="dct compare"))
         if out:
             out.mkdir(parents=True, exist_ok=True)
             metric_bars_png(table_rows, out / "metrics.png")

@@ -4,7 +4,16 @@ from __future__ import annotations
 
 import typer
 
-from dct.cli import analysis_cmd, channel_cmd, eval_cmd, recipe_cmd, runs_cmd, sweep_cmd, train_cmd
+from dct.cli import (
+    analysis_cmd,
+    channel_cmd,
+    eval_cmd,
+    recipe_cmd,
+    runs_cmd,
+    stress_cmd,
+    sweep_cmd,
+    train_cmd,
+)
 
 app = typer.Typer(
     name="dct",
@@ -25,21 +34,22 @@ app.command("report")(sweep_cmd.report_command)
 app.command("heatmap")(analysis_cmd.heatmap_command)
 app.command("compare")(analysis_cmd.compare_command)
 app.command("curves")(analysis_cmd.curves_command)
+app.command("stress")(stress_cmd.stress_command)
 
 
 @app.command("leaders")
 def leaders_command() -> None:
-    """List the bundled NGSIM I-80 leader profiles."""
+    """List the bundled NGSIM I-80 leader profiles and the synthetic stress leaders."""
     from rich.table import Table
 
     from dct.cli.common import console
-    from dct.leaders import bundled_profiles, resolve_profile
+    from dct.leaders import STRESS_LEADERS, bundled_profiles, resolve_profile
     from dct.recipe import LeaderConfig
 
-    table = Table(title="bundled leader profiles (NGSIM I-80, 0.1 s)")
+    table = Table(title="bundled leader profiles (NGSIM I-80 and stress-*, 0.1 s)")
     for col in ("name", "duration s", "mean m/s", "min m/s", "max m/s"):
         table.add_column(col)
-    for name in bundled_profiles():
+    for name in [*bundled_profiles(), *STRESS_LEADERS]:
         p = resolve_profile(name, LeaderConfig(), 0.1)
         v = p.speed_mps
         table.add_row(name, f"{(p.steps - 1) * p.dt_s:.1f}", f"{v.mean():.2f}", f"{v.min():.2f}", f"{v.max():.2f}")

@@ -31,6 +31,9 @@ class PlatoonState(_Msg):
     speed_error_mps: list[float | None]
     reward: list[float | None]
     collided: bool = Field(False, description="a collision happened in this step")
+    safety_delta_mps2: list[float | None] | None = Field(
+        None, description="safety layer: filtered minus requested command (<= 0; leader null); absent when off"
+    )
 
 
 class CommDelay(_Msg):
@@ -119,6 +122,7 @@ class StepArrays:
     adjacency: np.ndarray  # (E, N, N) {0,1}
     sinr_db: np.ndarray | None = None  # (E, N, N) nan where not modelled
     active: np.ndarray | None = None  # (E,) bool: which envs to log (None: all)
+    safety_delta_mps2: np.ndarray | None = None  # (E, N) safety layer's change of u, nan leader; None: off
 
 
 def _nullable(a: np.ndarray, ndigits: int = 6) -> list:
@@ -150,6 +154,10 @@ def step_messages(arrays: StepArrays, e: int) -> dict[str, dict]:
             "speed_error_mps": _nullable(arrays.speed_error_mps[e]),
             "reward": _nullable(arrays.reward[e]),
             "collided": bool(arrays.collided[e]),
+            **(
+                {} if arrays.safety_delta_mps2 is None
+                else {"safety_delta_mps2": _nullable(arrays.safety_delta_mps2[e])}
+            ),
         },
         "/comm/delay": {**head, "delay_ms": _nullable(arrays.delay_ms[e], 3)},
         "/comm/drop": drop,

@@ -97,6 +97,7 @@ def encode_step(arrays: StepArrays) -> list[tuple[str, bytes]]:
     edge_cuts = np.searchsorted(env_of_edge, np.arange(n_envs + 1)).tolist()
     episode, step = arrays.episode.tolist(), arrays.step.tolist()
     collided = arrays.collided.astype(bool).tolist()
+    safety = None if arrays.safety_delta_mps2 is None else _round(arrays.safety_delta_mps2.astype(np.float64), 6)
     active = range(n_envs) if arrays.active is None else np.flatnonzero(arrays.active).tolist()
 
     out: list[tuple[str, bytes]] = []
@@ -114,6 +115,7 @@ def encode_step(arrays: StepArrays) -> list[tuple[str, bytes]]:
                         "t_s": t_s[e],
                         **{name: state[k, e] for k, name in _STATE_INDEX},
                         "collided": collided[e],
+                        **({} if safety is None else {"safety_delta_mps2": safety[e]}),
                     },
                     option=_NUMPY,
                 ),

@@ -1,0 +1,123 @@
+"""The safety layer: its stopping guarantee on the discrete CAV model, its call site, logs, metrics, stress suite."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from dct.analysis.metrics import safety_intervention_rate
+from dct.controllers.base import make_controller
+from dct.platoon.dynamics import step_vehicles
+from dct.platoon.safety import command_bound_mps2, filter_command
+from dct.recipe import PlatoonConfig, SafetyConfig
+from dct.stress import stress_rows
+from tests.helpers import make_recipe
+
+SAFETY = SafetyConfig()
+HORIZON_STEPS = 300  # 30 s: every case of the grid has come to rest
+
+
+def worst_case_min_gap(v0: float, gap0: float, tau_s: float, a0: float, brake_at_step: int, shielded: bool):
+    """The follower commands +3 m/s^2 throughout (through the filter if shielded); the predecessor cruises at v0,
+    then from brake_at_step brakes at the physical limit to standstill. Returns the smallest gap seen."""
+    cfg = PlatoonConfig(tau_s=tau_s)
+    brake = -cfg.accel_min_mps2
+    xp, vp = gap0 + cfg.length_m, v0
+    xf, vf, af = np.array(0.0), np.array(v0), np.array(a0)
+    smallest = gap0
+    for k in range(HORIZON_STEPS):
+        u = np.array(cfg.accel_max_mps2)
+        if shielded:
+            u, _ = filter_command(u, np.array(xp - xf - cfg.length_m), np.array(vp - vf), vf, af, cfg, SAFETY)
+        vp = max(vp - brake * cfg.dt_s, 0.0) if k >= brake_at_step else vp
+        xp += cfg.dt_s * vp
+        xf, vf, af = step_vehicles(xf, vf, af, u, cfg)
+        smallest = min(smallest, float(xp - xf - cfg.length_m))
+    return smallest
+
+
+GRID = list(itertools.product([0.0, 5.0, 12.0, 20.0, 30.0], [2.0, 6.0, 15.0, 35.0, 60.0], [0.1, 0.5, 1.0],
+                              [-3.0, 0.0, 3.0], [0, 25, 80]))
+
+
+def _starts_safe(v0: float, gap0: float, tau_s: float, a0: float) -> bool:
+    cfg = PlatoonConfig(tau_s=tau_s)
+    return bool(command_bound_mps2(np.array(gap0), np.array(0.0), np.array(v0), np.array(a0), cfg, SAFETY)
+                >= cfg.accel_min_mps2)
+
+
+def test_filter_keeps_min_gap_behind_a_predecessor_braking_at_the_limit_for_a_grid_of_states() -> None:
+    safe_starts = [case for case in GRID if _starts_safe(*case[:4])]
+    assert len(safe_starts) > len(GRID) / 2  # the guarantee is checked on most of the grid, not a corner of it
+    worst = min(worst_case_min_gap(*case, shielded=True) for case in safe_starts)
+    assert worst >= SAFETY.min_gap_m - 1e-9
+    # the same full-throttle follower without the filter runs into the predecessor in most of these cases
+    unshielded = [worst_case_min_gap(*case, shielded=False) for case in safe_starts]
+    assert sum(g <= 0 for g in unshielded) > len(safe_starts) / 2
+
+
+@pytest.mark.parametrize("tau_s", [0.1, 0.3, 0.5])
+def test_states_at_the_cthp_gap_start_inside_the_safe_set(tau_s: float) -> None:
+    # h = 1 s covers the lag up to the recipes' 0.5 s (a 1 s lag would need a longer headway)
+    cfg = PlatoonConfig(tau_s=tau_s)
+    for v in (0.0, 10.0, 20.0, 30.0):
+        assert _starts_safe(v, cfg.standstill_m + cfg.headway_s * v, tau_s, 0.0), v
+
+
+def test_filter_is_inactive_far_away_and_never_raises_a_command() -> None:
+    cfg = PlatoonConfig()
+    rng = np.random.default_rng(0)
+    shape = (16, 5)
+    speed = rng.uniform(0, 30, shape)
+    accel = rng.uniform(-3, 3, shape)
+    command = rng.uniform(-3, 3, shape)
+    safe, delta = filter_command(command, np.full(shape, 250.0), rng.uniform(-5, 5, shape), speed, accel, cfg,
+                                 SAFETY)
+    assert np.array_equal(safe, command) and np.all(delta == 0.0)
+    close, delta = filter_command(command, rng.uniform(1, 10, shape), rng.uniform(-5, 0, shape), speed, accel, cfg,
+                                  SAFETY)
+    assert np.all(close <= command) and np.all(delta <= 0) and (delta < 0).any()
+    assert np.all(close >= cfg.accel_min_mps2)
+
+
+def test_intervention_rate_counts_the_steps_the_command_was_cut() -> None:
+    delta = np.array([[np.nan, 0.0, -1.0], [np.nan, -0.2, 0.0], [np.nan, 0.0, 0.0], [np.nan, -1e-9, 0.0]])
+    assert np.allclose(safety_intervention_rate(delta), [0.25, 0.25])
+
+
+def _blackout_brake(**sections):
+    return make_recipe(
+        platoon={"n_vehicles": 6},
+        leader={"source": "synthetic", "window_steps": 600},
+        channel={"model": "ideal"},
+        eval={"profiles": ["stress-brake-30-0"], "seeds": [0]},
+        **sections,
+    )
+
+
+def test_blackout_emergency_brake_collides_without_the_layer_and_not_with_it() -> None:
+    # PATH CACC under a blackout falls back to ACC, which cannot hold a 30 -> 0 brake at -3 m/s^2
+    rows = stress_rows(_blackout_brake(), make_controller, conditions=("blackout",), safety=(False, True),
+                       leaders=["stress-brake-30-0"])
+    off, on = rows
+    assert not off["safety"] and off["collisions"] > 0 and off["min_gap_m"] <= 0
+    assert on["safety"] and on["collisions"] == 0 and on["min_gap_m"] >= 1.0
+    assert on["intervention_pct"] > 0 and off["intervention_pct"] is None
+
+
+def test_the_env_logs_the_cut_only_when_the_layer_is_on() -> None:
+    from dct.env import EpisodeSpec, VecPlatoonEnv
+    from dct.leaders import stress_profile
+
+    spec = [EpisodeSpec(stress_profile("stress-brake-20-0", 0.1), 0)]
+    for enabled in (True, False):
+        env = VecPlatoonEnv(_blackout_brake(safety={"enabled": enabled}), n_envs=1)
+        env.reset(spec)
+        arrays = env.step(np.full((1, 5), 3.0)).arrays
+        if enabled:
+            assert np.isnan(arrays.safety_delta_mps2[0, 0])
+            assert np.allclose(arrays.command_mps2[0, 1:] - 3.0, arrays.safety_delta_mps2[0, 1:])
+        else:
+            assert arrays.safety_delta_mps2 is None and np.all(arrays.command_mps2[0, 1:] == 3.0)
