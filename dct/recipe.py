@@ -66,6 +66,14 @@ class SafetyConfig(_Section):
     brake_mps2: float | None = Field(
         None, gt=0, description="worst-case deceleration of the predecessor, m/s^2 (null: -platoon.accel_min_mps2)"
     )
+    learner_action: Literal["proposed", "executed"] = Field(
+        "proposed", description="action a learner stores for its critic: the policy's proposal (the filter is "
+        "then part of the environment) or the filtered command the vehicle executed"
+    )
+    learner_penalty: float = Field(
+        1.0, ge=0, description="learner-side: subtracted from the stored reward per (m/s^2)^2 the filter cut off "
+        "(teaches the policy not to lean on the filter; logged rewards and metrics stay the paper's)"
+    )
 
 
 # --------------------------------------------------------------------------- leader

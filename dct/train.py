@@ -17,6 +17,7 @@ from dct.env import EpisodeSpec, VecPlatoonEnv
 from dct.errors import CheckpointError, RecipeError
 from dct.evaluate import EpisodeAccumulator, episode_summary
 from dct.leaders import LeaderProfile, training_profiles
+from dct.platoon.safety import learner_transition
 from dct.recipe import Recipe, recipe_to_yaml
 from dct.record.reader import read_run_logs
 from dct.record.writer import McapRecorder
@@ -192,9 +193,13 @@ def train(
                 command, adjacency, extras = learner.random_act(obs) if warm else learner.act(obs, explore=True)
                 next_specs = LazySpecs(sampler)
                 result = env.step(command, adjacency, next_specs=next_specs)
-                # the critic learns from the command the vehicles executed (the safety layer's output)
-                executed = result.arrays.command_mps2[:, 1:] if recipe.safety.enabled else command
-                learner.store(extras, executed, result.reward, result.final_obs, result.terminated)
+                stored, reward = command, result.reward
+                if recipe.safety.enabled:  # what the learner sees of the filter: safety.learner_transition
+                    stored, reward = learner_transition(
+                        command, result.arrays.command_mps2[:, 1:], result.arrays.safety_delta_mps2[:, 1:],
+                        result.reward, recipe.safety,
+                    )
+                learner.store(extras, stored, reward, result.final_obs, result.terminated)
                 env_steps += E
                 vec_steps += 1
                 log_ns += dt_ns

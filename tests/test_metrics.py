@@ -114,7 +114,8 @@ def test_episode_metrics_per_cav_and_json():
     acc[:, 1] = [0.0, 0.15, 0.15, 0.0]
     tr = make_trace(accel_mps2=acc, reward=col([-1, -1, -1, -1], [0, 0, 0, -2]))
     out = M.episode_metrics(tr)  # dt inferred from t_s = 0.1 s
-    assert list(out) == list(M.METRICS)
+    # the safety layer's metrics need its log field: a run without the layer keeps its old metrics exactly
+    assert list(out) == [name for name, m in M.METRICS.items() if m.requires is None]
     assert all(len(v) == 2 for v in out.values())
     assert out["comfort"] == pytest.approx([5 / 6, 1.0])
     assert out["rms_jerk_mps3"][0] == pytest.approx(math.sqrt((1.5**2 * 2) / 3))
@@ -159,3 +160,11 @@ def test_metric_registry_directions():
     assert not M.METRICS["comfort"].lower_is_better
     assert not M.METRICS["min_gap_m"].lower_is_better
     assert M.METRICS["rms_jerk_mps3"].unit == "m/s³"
+
+
+def test_safety_metrics_appear_with_the_layers_log_field():
+    tr = make_trace(safety_delta_mps2=col([0.0, -1.0, 0.0, -0.5], [0.0, 0.0, 0.0, 0.0]))
+    out = M.episode_metrics(tr)
+    assert list(out) == list(M.METRICS)
+    assert out["safety_intervention_rate"] == pytest.approx([0.5, 0.0])
+    assert out["safety_mean_delta_mps2"][0] == pytest.approx(-0.75) and out["safety_mean_delta_mps2"][1] is None

@@ -121,3 +121,47 @@ def test_the_env_logs_the_cut_only_when_the_layer_is_on() -> None:
             assert np.allclose(arrays.command_mps2[0, 1:] - 3.0, arrays.safety_delta_mps2[0, 1:])
         else:
             assert arrays.safety_delta_mps2 is None and np.all(arrays.command_mps2[0, 1:] == 3.0)
+
+
+def test_the_learner_stores_the_proposal_or_the_executed_command_and_pays_for_the_cut() -> None:
+    from dct.platoon.safety import learner_transition
+
+    proposed, executed = np.array([[3.0, 1.0]]), np.array([[1.0, 1.0]])
+    delta, reward = executed - proposed, np.array([[-0.5, -0.5]])
+    action, r = learner_transition(proposed, executed, delta, reward, SafetyConfig(learner_penalty=0.25))
+    assert np.array_equal(action, proposed) and np.allclose(r, [[-1.5, -0.5]])
+    action, r = learner_transition(proposed, executed, delta, reward,
+                                   SafetyConfig(learner_action="executed", learner_penalty=0.0))
+    assert np.array_equal(action, executed) and np.array_equal(r, reward)
+
+
+@pytest.mark.parametrize("name", ["stress-brake-20-0", "stress-brake-20-2", "stress-brake-30-0"])
+def test_emergency_brake_leaders_brake_at_the_limit_to_their_target(name: str) -> None:
+    from dct.leaders import stress_profile
+
+    p = stress_profile(name, 0.1)
+    v_to = float(name.rsplit("-", 1)[1])
+    assert p.steps == 601 and p.speed_mps[0] == float(name.split("-")[2])
+    assert np.isclose(p.accel_mps2.min(), -3.0) and np.isclose(p.speed_mps[-1], v_to)
+    assert np.allclose(np.diff(p.speed_mps) / 0.1, p.accel_mps2[:-1])  # accel is what moves the speed
+
+
+def test_stop_and_go_starts_from_standstill_and_waves_stay_at_highway_speed() -> None:
+    from dct.leaders import stress_profile
+
+    stop_go, waves = stress_profile("stress-stop-go", 0.1), stress_profile("stress-highway-waves", 0.1)
+    assert stop_go.speed_mps[0] == 0.0 and stop_go.speed_mps.max() > 11.9 and np.isclose(stop_go.accel_mps2.min(), -3)
+    assert 21.0 < waves.speed_mps.min() and waves.speed_mps.max() <= 30.0
+    assert np.all(np.abs(waves.accel_mps2) <= 3.0 + 1e-9)
+
+
+def test_outage_loses_every_packet_in_its_window_only() -> None:
+    from dct.channel.abstract import LossProcess
+    from dct.recipe import LossConfig
+
+    loss = LossProcess(LossConfig(kind="outage", outage_from_step=5, outage_steps=3))
+    rng = np.random.default_rng(0)
+    loss.reset(2, 3, rng)
+    dark = [bool(loss.sample(rng, k).any()) for k in range(10)]
+    assert dark == [False] * 5 + [True] * 3 + [False] * 2
+    assert loss.sample(rng, 6)[:, 0, 1].all() and not loss.sample(rng, 6)[:, 1, 1].any()

@@ -83,3 +83,18 @@ def filter_command(
     # the radar sees nothing (NaN) only without a predecessor; leave such commands alone
     safe = np.where(np.isnan(bound), command_mps2, safe)
     return safe, safe - command_mps2
+
+
+def learner_transition(
+    proposed_mps2: np.ndarray, executed_mps2: np.ndarray, delta_mps2: np.ndarray, reward: np.ndarray,
+    safety: SafetyConfig,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(action, reward) a learner stores for a step taken through the filter; all (E, N-1).
+
+    Storing the proposal treats the filter as part of the environment: a deterministic function of
+    the state and the proposal, so the MDP stays Markov and the stored action is the one the policy's
+    log-probability belongs to. The penalty on the cut gives the critic a reason to prefer proposals
+    the filter leaves alone, so the policy does not learn to push against the filter.
+    """
+    action = proposed_mps2 if safety.learner_action == "proposed" else executed_mps2
+    return action, reward - safety.learner_penalty * np.square(delta_mps2)
