@@ -151,7 +151,7 @@ def test_stop_and_go_starts_from_standstill_and_waves_stay_at_highway_speed() ->
 
     stop_go, waves = stress_profile("stress-stop-go", 0.1), stress_profile("stress-highway-waves", 0.1)
     assert stop_go.speed_mps[0] == 0.0 and stop_go.speed_mps.max() > 11.9 and np.isclose(stop_go.accel_mps2.min(), -3)
-    assert 21.0 < waves.speed_mps.min() and waves.speed_mps.max() <= 30.0
+    assert waves.speed_mps.min() > 21.0 and waves.speed_mps.max() <= 30.0
     assert np.all(np.abs(waves.accel_mps2) <= 3.0 + 1e-9)
 
 
