@@ -106,3 +106,15 @@ def test_sumo_fcd_writes_one_file_per_seed_batch(runs_dir, tmp_path):
     for seed in (0, 1):
         text = (tmp_path / f"fcd.seed{seed}.xml").read_text()
         assert "<fcd-export" in text and "timestep" in text
+
+
+def test_stress_prints_the_table_and_writes_rows(runs_dir, tmp_path):
+    out = tmp_path / "stress.json"
+    res = dct("stress", "recipes/demo/path-cacc.yaml", "--leader", "stress-brake-30-0", "--condition", "blackout",
+              "--out", str(out), "-q")
+    assert "blackout" in res.output
+    rows = json.loads(out.read_text())
+    assert [(r["condition"], r["safety"]) for r in rows] == [("blackout", True), ("blackout", False)]
+    assert rows[0]["collisions"] == 0 and rows[1]["collisions"] > 0
+    assert not runs_dir.exists() or not list(runs_dir.iterdir())  # the suite registers nothing
+    assert "--condition 'nope'" in dct("stress", "recipes/demo/path-cacc.yaml", "--condition", "nope", code=2).output

@@ -60,7 +60,7 @@ def test_autoreset_starts_new_episodes_and_keeps_final_observation():
 
 
 def test_collision_terminates_and_is_flagged():
-    r = make_recipe(leader={"window_steps": 200})
+    r = make_recipe(leader={"window_steps": 200}, safety={"enabled": False})  # the layer would prevent it
     env = VecPlatoonEnv(r, n_envs=1)
     env.reset([EpisodeSpec(constant_leader(10.0), 0)])
     u = np.zeros((1, 5))

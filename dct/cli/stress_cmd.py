@@ -20,18 +20,17 @@ def _cell(x: float | None, spec: str) -> str:
     return "—" if x is None else f"{x:{spec}}"
 
 
-def stress_table(rows: list[dict], title: str = "dct stress") -> Table:
-    """One line per (method, condition, safety): collisions, worst min gap / TTC, intervention share."""
-    table = Table(title=title)
-    for col, justify in (("method", "left"), ("condition", "left"), ("safety", "left"), ("episodes", "right"),
-                         ("collisions", "right"), ("min gap m", "right"), ("min TTC s", "right"),
-                         ("interv. %", "right")):
-        table.add_column(col, justify=justify)
+def stress_table(rows: list[dict]) -> Table:
+    """One line per (condition, safety): collisions (collided episodes), worst min gap / TTC, share of steps cut."""
+    methods = sorted({r["method"] for r in rows})
+    table = Table(title=f"dct stress: {', '.join(methods)}")
+    for col in ("condition", "safety", "episodes", "collisions", "min gap m", "min TTC s", "cut %"):
+        table.add_column(col, justify="left" if col in ("condition", "safety") else "right", no_wrap=True)
     for r in rows:
         table.add_row(
-            r["method"], r["condition"], "on" if r["safety"] else "off", str(r["episodes"]),
-            f"{r['collisions']} ({r['collided_episodes']} ep)", _cell(r["min_gap_m"], ".2f"),
-            _cell(r["min_ttc_s"], ".2f"), _cell(r["intervention_pct"], ".2f"),
+            r["condition"] if len(methods) == 1 else f"{r['method']} {r['condition']}",
+            "on" if r["safety"] else "off", str(r["episodes"]), f"{r['collisions']} ({r['collided_episodes']})",
+            _cell(r["min_gap_m"], ".2f"), _cell(r["min_ttc_s"], ".2f"), _cell(r["intervention_pct"], ".2f"),
             style="red" if r["collisions"] else "",
         )
     return table
