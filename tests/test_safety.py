@@ -97,10 +97,11 @@ def _blackout_brake(**sections):
     )
 
 
-def test_blackout_emergency_brake_collides_without_the_layer_and_not_with_it() -> None:
+@pytest.mark.parametrize("backend", ["numpy", "sumo"])
+def test_blackout_emergency_brake_collides_without_the_layer_and_not_with_it(backend: str) -> None:
     # PATH CACC under a blackout falls back to ACC, which cannot hold a 30 -> 0 brake at -3 m/s^2
     rows = stress_rows(_blackout_brake(), make_controller, conditions=("blackout",), safety=(False, True),
-                       leaders=["stress-brake-30-0"])
+                       leaders=["stress-brake-30-0"], backend=backend)
     off, on = rows
     assert not off["safety"] and off["collisions"] > 0 and off["min_gap_m"] <= 0
     assert on["safety"] and on["collisions"] == 0 and on["min_gap_m"] >= 1.0

@@ -30,6 +30,7 @@ def sumo_cache(tmp_path_factory):
 
 def _recipe(backend: str, **sections):
     sim = {"backend": backend, **sections.pop("sim", {})}
+    sections.setdefault("safety", {"enabled": False})  # these tests drive vehicles into each other on purpose
     return make_recipe(sim=sim, **sections)
 
 
