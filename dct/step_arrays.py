@@ -28,3 +28,4 @@ class StepArrays:
     adjacency: np.ndarray  # (E, N, N) {0,1}
     sinr_db: np.ndarray | None = None  # (E, N, N) nan where not modelled
     active: np.ndarray | None = None  # (E,) bool: which envs to log (None: all)
+    safety_delta_mps2: np.ndarray | None = None  # (E, N) safety layer's change of u, nan leader; None: off

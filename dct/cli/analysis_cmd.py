@@ -57,7 +57,7 @@ def compare_command(
         seed_compare_data,
         seed_compare_table,
     )
-    from dct.cli.tables import TABLE_METRICS
+    from dct.cli.tables import table_metrics
 
     if stat not in STATS:
         raise typer.BadParameter(f"one of {', '.join(STATS)}", param_hint="--stat")
@@ -77,7 +77,7 @@ def compare_command(
                 for (run, _, _), (_, _, payload) in zip(loaded, entries, strict=True)
             ]
         methods = group_methods(entries)
-        names = tuple(metric or TABLE_METRICS)
+        names = tuple(metric or table_metrics([m for _, _, m in loaded]))
         data = seed_compare_data(methods, names, stat)
         console.print(seed_compare_table(data, title="dct compare"))
         if len(methods) > 1 and "string_stability" in names:

@@ -131,6 +131,10 @@ def encode_step(arrays: StepArrays) -> list[tuple[str, bytes]]:
     adjacency_rows = _rows_by_env({"adjacency": _by_receiver(adjacency, np.int64)})
     episode, step = arrays.episode.tolist(), arrays.step.tolist()
     collided = arrays.collided.astype(bool).tolist()
+    safety = None
+    if arrays.safety_delta_mps2 is not None:
+        safety = np.where(undefined, 0.0, arrays.safety_delta_mps2.astype(np.float64))
+        safety = _round(safety, 6)
     active = range(n_envs) if arrays.active is None else np.flatnonzero(arrays.active).tolist()
 
     out: list[tuple[str, bytes]] = []
@@ -145,6 +149,8 @@ def encode_step(arrays: StepArrays) -> list[tuple[str, bytes]]:
         for k in range(_N_FULL, len(_STATE_FIELDS)):
             state_msg[_STATE_FIELDS[k]] = state[k, e]
         state_msg["collided"] = collided[e]
+        if safety is not None:
+            state_msg["safety_delta_mps2"] = safety[e]
         out += [
             ("/platoon/state", orjson.dumps(state_msg, option=_NUMPY)),
             ("/comm/delay", orjson.dumps({**head, "rows": delay_rows[e]})),

@@ -95,7 +95,7 @@ def score_traces(traces: list, dt_s: float) -> TrialScore:
 
 def evaluate_trial(resolved: dict, episodes_per_profile: int, study_seed: int) -> dict:
     """Worker entry point (top level, so a spawned process can run it): score a resolved recipe dict."""
-    from dct.controllers.base import make_controller
+    from dct.controllers.factory import make_controller
 
     recipe = recipe_from_dict(resolved, source="tuning trial")
     controller = make_controller(recipe)
