@@ -261,3 +261,25 @@ def test_seed_level_section_counts_seeds_and_matches_seed_compare_data(learning,
     expected = [format_interval(e) for e in data["metrics"]["string_stability"]["rows"][k]["mean"]]
     assert [c.replace("**", "") for c in cells[3:]] == expected
     assert "P(DCT-MARL improves on PATH CACC) =" in "\n".join(section)
+
+
+def test_stress_section_only_when_asked_and_one_row_per_method_condition_and_layer(tiny, tmp_path, monkeypatch):
+    import dct.report.stress as report_stress
+
+    runs_dir, sweep_id = tiny
+    md, _ = build_report([sweep_id], runs_dir, tmp_path / "plain")
+    assert "## Stress suite" not in md
+    calls = []
+
+    def two_conditions(recipe, make, **kw):  # the suite cut to one leader and two conditions: seconds
+        calls.append(kw["label"])
+        from dct.stress import stress_rows
+
+        return stress_rows(recipe, make, leaders=["stress-brake-20-2"], conditions=("nominal", "blackout"), **kw)
+
+    monkeypatch.setattr(report_stress, "stress_rows", two_conditions)
+    md, _ = build_report([sweep_id], runs_dir, tmp_path / "stress", stress=True)
+    lines = [ln for ln in _section(md, "## Stress suite") if ln.startswith("| ") and not ln.startswith("| Method")]
+    assert len(lines) == len(calls) * 4 and len(calls) >= 2  # (nominal, blackout) x (on, off) per method
+    on = [ln.split(" | ") for ln in lines if " | on | " in ln]
+    assert all(cells[4].startswith("0 (") for cells in on)  # the layer keeps every method collision-free

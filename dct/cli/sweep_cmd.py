@@ -128,14 +128,19 @@ def sweep_command(
 def report_command(
     sweep_ids: list[str] = typer.Argument(..., help="one or more sweep ids or unique prefixes"),
     out: Path = typer.Option(..., "--out", help="folder for README.md and the PNG figures"),
+    stress: bool = typer.Option(
+        False, "--stress", help="also run every method on the stress suite (safety layer on and off) and tabulate it"
+    ),
     runs_dir: RunsDir = None,
 ) -> None:
-    """Markdown + PNG report of sweeps: the paper's Tables II/III, reward curves, traces, comparison
-    figure, communication heatmap, decision time and the robustness grid."""
+    """Markdown + PNG report of sweeps: the paper's Tables II/III, seed-level statistics, reward curves,
+    traces, comparison figure, communication heatmap, decision time, the robustness grid and, with
+    --stress, the stress suite."""
     from dct.report import write_report
 
     root = runs_dir or runs_dir_default()
-    command = _command(("", "report"), ("", list(sweep_ids)), ("--out", out), _runs_dir_part(runs_dir))
+    command = _command(("", "report"), ("", list(sweep_ids)), ("--out", out), ("--stress", stress),
+                       _runs_dir_part(runs_dir))  # fmt: skip
     with user_errors():
-        path = write_report(sweep_ids, root, out, command=command)
+        path = write_report(sweep_ids, root, out, command=command, stress=stress)
     console.print(f"report -> {path}")

@@ -13,12 +13,13 @@ from dct.report.figure_sections import comparison_section, heatmap_section, trac
 from dct.report.robustness import robustness_section
 from dct.report.rows import ReportInputs, gather
 from dct.report.seed_stats import seed_section
+from dct.report.stress import stress_section
 from dct.report.tables import appendix_section, per_run, tables_section, wins_section
 from dct.report.timing import decision_section
 from dct.sweep import open_sweep
 
 SECTIONS = (budget_section, tables_section, seed_section, wins_section, comparison_section, reward_section, traces_section,
-            heatmap_section, decision_section, robustness_section, appendix_section)  # fmt: skip
+            heatmap_section, decision_section, robustness_section, stress_section, appendix_section)  # fmt: skip
 
 
 def header(inputs: ReportInputs, command: str | None) -> list[str]:
@@ -36,14 +37,15 @@ def header(inputs: ReportInputs, command: str | None) -> list[str]:
 
 
 def build_report(sweep_ids: Sequence[str], runs_dir: str | Path, out_dir: str | Path,
-                 command: str | None = None) -> tuple[str, dict]:  # fmt: skip
+                 command: str | None = None, stress: bool = False) -> tuple[str, dict]:  # fmt: skip
     """The report's Markdown and the data behind its tables (row label -> pooled run_metrics, and
-    per-run labels -> run_metrics), writing the PNGs into out_dir."""
+    per-run labels -> run_metrics), writing the PNGs into out_dir; `stress` adds the stress-suite table
+    (it evaluates every method again, so it takes longer)."""
     runs_dir, out_dir = Path(runs_dir), Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     if not sweep_ids:
         raise DctError("give at least one sweep id")
-    inputs = gather([open_sweep(runs_dir, sid) for sid in sweep_ids], runs_dir, out_dir)
+    inputs = gather([open_sweep(runs_dir, sid) for sid in sweep_ids], runs_dir, out_dir, stress)
     md = header(inputs, command)
     for section in SECTIONS:
         md += section(inputs)
@@ -53,9 +55,9 @@ def build_report(sweep_ids: Sequence[str], runs_dir: str | Path, out_dir: str | 
 
 
 def write_report(sweep_ids: Sequence[str], runs_dir: str | Path, out_dir: str | Path,
-                 command: str | None = None) -> Path:  # fmt: skip
+                 command: str | None = None, stress: bool = False) -> Path:  # fmt: skip
     """Write out_dir/README.md and its PNGs; returns the Markdown path."""
-    text, _ = build_report(sweep_ids, runs_dir, out_dir, command)
+    text, _ = build_report(sweep_ids, runs_dir, out_dir, command, stress)
     path = Path(out_dir) / "README.md"
     write_text_atomic(path, text)
     return path

@@ -36,6 +36,7 @@ class ReportInputs:
     out_dir: Path
     rows: list[Row]
     profile: str | None  # the held-in eval profile of the traces figure
+    stress: bool = False  # run every method on the stress suite (the stress section)
 
     def rows_of(self, methods: Sequence[str]) -> list[Row]:
         """The rows of these methods, in the order given."""
@@ -122,9 +123,9 @@ def load_row_metrics(rows: Sequence[Row], profile: str | None) -> None:
             row.metrics = traces_metrics(row.eval_runs[0], pooled)
 
 
-def gather(states: Sequence[SweepState], runs_dir: Path, out_dir: Path) -> ReportInputs:
+def gather(states: Sequence[SweepState], runs_dir: Path, out_dir: Path, stress: bool = False) -> ReportInputs:
     """The rows of the sweeps with every metric loaded."""
     rows = collect_rows(states, runs_dir)
     profile = held_in_profile(rows)
     load_row_metrics(rows, profile)
-    return ReportInputs(list(states), runs_dir, out_dir, rows, profile)
+    return ReportInputs(list(states), runs_dir, out_dir, rows, profile, stress)

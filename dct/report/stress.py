@@ -1,0 +1,51 @@
+"""The report's stress table: every method of the tables on the stress suite, safety layer on and off."""
+
+from __future__ import annotations
+
+from dct.controllers.factory import build_controller
+from dct.loaders import run_recipe
+from dct.report.markdown import md_table
+from dct.report.rows import ReportInputs, Row
+from dct.stress import STRESS_CONDITIONS, stress_rows
+
+STRESS_BACKEND = "numpy"  # the bit-exact twin of the SUMO backend: the suite in seconds per method
+
+
+def _cell(x: float | None, spec: str) -> str:
+    return "—" if x is None else f"{x:{spec}}"
+
+
+def method_stress_rows(row: Row) -> list[dict]:
+    """The suite's rows of one report row (a plain method row: no extra axis values), [] when it has no
+    finished eval run or, for a learner, no training run."""
+    if not row.eval_runs or row.key != f"{row.method}|":
+        return []
+    recipe = run_recipe(row.eval_runs[0])
+    if recipe is None:
+        return []
+    source = row.train_runs[0] if recipe.is_learning and row.train_runs else None
+    if recipe.is_learning and source is None:
+        return []
+    return stress_rows(recipe, lambda r: build_controller(r, source), label=row.label, backend=STRESS_BACKEND)
+
+
+def stress_section(inputs: ReportInputs) -> list[str]:
+    """Collisions, worst min gap and TTC and the share of steps the layer cut, per method x condition x layer."""
+    if not inputs.stress:
+        return []
+    out = ["## Stress suite: emergency brakes × radio failures", "",
+           f"Each method's recipe with the stress leaders and its own eval leaders, under "
+           f"{', '.join(STRESS_CONDITIONS)}, with the safety layer on and off (`dct stress`; "
+           f"{STRESS_BACKEND} backend). Collisions count colliding CAVs (collided episodes in brackets); min gap "
+           "and min TTC are the worst over the episodes; cut % is the mean share of steps the layer changed the "
+           "command. A learner is judged at its training run's last checkpoint.", ""]  # fmt: skip
+    lines = []
+    for row in inputs.rows:
+        for r in method_stress_rows(row):
+            lines.append([r["method"], r["condition"], "on" if r["safety"] else "off", str(r["episodes"]),
+                          f"{r['collisions']} ({r['collided_episodes']})", _cell(r["min_gap_m"], ".2f"),
+                          _cell(r["min_ttc_s"], ".2f"), _cell(r["intervention_pct"], ".2f")])  # fmt: skip
+    if not lines:
+        return out + ["No finished method to stress.", ""]
+    header = ["Method", "Condition", "Safety", "Episodes", "Collisions", "Min gap [m]", "Min TTC [s]", "Cut %"]
+    return out + md_table(header, lines)
