@@ -7,6 +7,7 @@ import shutil
 from pathlib import Path
 
 import typer
+from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from dct.cli.common import Overrides, RunsDir, console, err_console, runs_dir_default, user_errors
@@ -14,14 +15,20 @@ from dct.errors import DctError, RecipeError
 
 
 class RichSweepDisplay:
-    """One progress line per running cell plus a total line, in one rich display on stderr."""
+    """One progress line per running cell (with the node it runs on) plus a total line, on stderr."""
 
     def __init__(self, progress: Progress, total_cells: int, done_cells: int):
         self.progress = progress
         self.total = progress.add_task("[bold]cells done", total=total_cells, completed=done_cells, info="")
         self.tasks: dict[str, int] = {}
+        self.nodes: dict[str, str] = {}
+
+    def job_placed(self, job_id: str, node: str) -> None:
+        self.nodes[job_id] = node
 
     def job_started(self, job_id: str, label: str, total: int) -> None:
+        node = self.nodes.get(job_id)
+        label = escape(f"{label} @ {node}" if node else label)
         self.tasks[job_id] = self.progress.add_task(label, total=max(total, 1), info="")
 
     def job_advanced(self, job_id: str, n: int, info: str | None) -> None:
@@ -31,10 +38,11 @@ class RichSweepDisplay:
 
     def job_finished(self, job_id: str, status: str) -> None:
         task = self.tasks.pop(job_id, None)
+        self.nodes.pop(job_id, None)
         if task is not None:
             self.progress.remove_task(task)
         style = {"done": "green", "failed": "red"}.get(status, "yellow")
-        self.progress.console.print(f"[{style}]{status:>11}[/] {job_id}", highlight=False)
+        self.progress.console.print(f"[{style}]{status:>11}[/] {escape(job_id)}", highlight=False)
         if job_id.startswith("eval:") and status == "done":
             self.progress.advance(self.total)
 
@@ -69,6 +77,15 @@ def sweep_command(
     ray: str | None = typer.Option(
         None, "--ray", help="run cells as Ray tasks: 'auto', a cluster address, or 'local' to start one here"
     ),
+    ray_storage: str = typer.Option(
+        "auto", "--ray-storage",
+        help="with --ray, where cells write their runs: 'ship' (on their node, each run shipped home into "
+        "the runs dir when it ends, training checkpoints as they are written), 'shared' (the runs dir is "
+        "mounted at the same path on every node), 'auto' (shared for --ray local, else ship)",
+    ),
+    retries: int = typer.Option(
+        2, "--retries", min=0, help="with --ray, times a cell is run again when its node is lost"
+    ),
     overrides: Overrides = None,
     trained_from: str | None = typer.Option(
         None, "--trained-from", help="reuse this sweep's finished training runs where the recipe is the same"
@@ -81,13 +98,19 @@ def sweep_command(
     (their logs finished, status interrupted); `dct sweep --resume ID` runs what is left.
     """
     from dct.sweep import create_sweep, open_sweep, run_sweep
+    from dct.sweep.home import STORAGES, describe_storage, storage_mode
 
     root = runs_dir or runs_dir_default()
     command = _command(("", "sweep"), ("", sweep_file), ("--resume", resume), ("--jobs", jobs), ("--ray", ray),
+                       ("--ray-storage", None if ray_storage == "auto" else ray_storage),
                        ("--set", overrides or []), ("--trained-from", trained_from), _runs_dir_part(runs_dir))
     with user_errors():
         if (sweep_file is None) == (resume is None):
             raise RecipeError("give either a SWEEP file or --resume ID")
+        if ray_storage not in STORAGES:
+            raise RecipeError(f"--ray-storage {ray_storage!r}: choose one of {', '.join(STORAGES)}")
+        if ray is None and ray_storage != "auto":
+            raise RecipeError("--ray-storage needs --ray (local processes write into the runs dir)")
         if resume is not None:
             if overrides or trained_from:
                 raise RecipeError("--set and --trained-from are fixed when a sweep is created, not on --resume")
@@ -97,17 +120,18 @@ def sweep_command(
         counts = state.counts()
         console.print(
             f"sweep [bold]{state.id}[/]: {len(state.cells)} cell(s), {counts.get('done', 0)} done "
-            f"-> {state.dir}"
+            f"-> {state.dir}", highlight=False,
         )
+        console.print(describe_storage(storage_mode(ray, ray_storage), root), highlight=False)
+        options = {"jobs": jobs, "ray_address": ray, "command": command, "threads": threads,
+                   "storage": ray_storage, "retries": retries}  # fmt: skip
         try:
             if quiet:
-                state = run_sweep(state, root, jobs=jobs, ray_address=ray, command=command, threads=threads)
+                state = run_sweep(state, root, **options)
             else:
                 with _progress() as progress:
                     display = RichSweepDisplay(progress, len(state.cells), counts.get("done", 0))
-                    state = run_sweep(
-                        state, root, jobs=jobs, ray_address=ray, display=display, command=command, threads=threads
-                    )
+                    state = run_sweep(state, root, display=display, **options)
         except DctError:
             if resume is None and all(c["status"] == "pending" for c in state.cells):
                 shutil.rmtree(state.dir, ignore_errors=True)  # nothing ran: leave no empty sweep behind

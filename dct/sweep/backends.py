@@ -1,5 +1,5 @@
 """Where a sweep's jobs run: spawned local processes, or Ray tasks. Both give the scheduler the same
-face: submit, poll events, finished?, cancel, kill, close."""
+face: submit, poll events, finished? (and was its machine lost?), cancel, kill, close."""
 
 from __future__ import annotations
 
@@ -39,11 +39,13 @@ class LocalBackend:
             pass
         return out
 
-    def finished(self, proc) -> tuple[bool, str | None]:
+    def finished(self, proc) -> tuple[bool, str | None, bool]:
+        """(ended?, why it ended without reporting, lost?): a local process is never "lost" (there is
+        no other machine to retry it on)."""
         if proc.is_alive():
-            return False, None
+            return False, None, False
         proc.join()
-        return True, f"worker process exited with code {proc.exitcode}"
+        return True, f"worker process exited with code {proc.exitcode}", False
 
     def cancel(self, proc) -> None:
         if proc.is_alive():
@@ -58,13 +60,23 @@ class LocalBackend:
         self.events.close()
 
 
+def _lost_errors(ray) -> tuple[type, ...]:
+    """Ray's errors for a task whose worker or node went away (retry it), as opposed to its own failure."""
+    ex = ray.exceptions
+    return (ex.WorkerCrashedError, ex.NodeDiedError, ex.LocalRayletDiedError, ex.ObjectLostError,
+            ex.OwnerDiedError, ex.RaySystemError)  # fmt: skip
+
+
 class RayBackend:
-    """One Ray task per job (num_cpus=1, a fresh worker process each: max_calls=1); events via a Ray queue."""
+    """One Ray task per job, asking for as many CPUs as its torch threads (a fresh worker process each:
+    max_calls=1; Ray's own retries off, the scheduler retries lost cells itself). Events travel through
+    a Ray queue pinned to the driver's node, so it survives any worker node."""
 
     def __init__(self, address: str, n_cpus: int | None):
         try:
             import ray
             from ray.util.queue import Queue
+            from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
         except ImportError:
             raise DctError("--ray needs Ray: pip install -e '.[ray]'") from None
         self.ray = ray
@@ -72,20 +84,23 @@ class RayBackend:
         if not ray.is_initialized():
             try:
                 if address == "local":
-                    ray.init(num_cpus=n_cpus, include_dashboard=False, log_to_driver=False)
+                    # address="local": a new instance, never a cluster another user started on this machine
+                    ray.init(address="local", num_cpus=n_cpus, include_dashboard=False, log_to_driver=False)
                 else:
                     ray.init(address=address, log_to_driver=False)
             except (ConnectionError, RuntimeError, ValueError) as exc:
                 raise DctError(f"--ray {address}: cannot start or reach Ray: {error_text(exc)}") from None
             self.started = True
-        self.events = Queue(actor_options={"num_cpus": 0})
-        self.remote = ray.remote(num_cpus=1, max_calls=1, max_retries=0)(run_job)
+        here = NodeAffinitySchedulingStrategy(ray.get_runtime_context().get_node_id(), soft=False)
+        self.events = Queue(actor_options={"num_cpus": 0, "scheduling_strategy": here})
+        self.remote = ray.remote(max_calls=1, max_retries=0)(run_job)
+        self.lost = _lost_errors(ray)
 
     def cpus(self) -> int:
         return max(1, int(self.ray.cluster_resources().get("CPU", 1)))
 
     def submit(self, job: dict):
-        return self.remote.remote(job, self.events)
+        return self.remote.options(num_cpus=max(1, int(job.get("threads", 1)))).remote(job, self.events)
 
     def poll(self, timeout_s: float) -> list:
         from ray.util.queue import Empty
@@ -100,15 +115,17 @@ class RayBackend:
             pass
         return out
 
-    def finished(self, ref) -> tuple[bool, str | None]:
+    def finished(self, ref) -> tuple[bool, str | None, bool]:
         ready, _ = self.ray.wait([ref], timeout=0)
         if not ready:
-            return False, None
+            return False, None, False
         try:
             self.ray.get(ref)
-        except Exception as exc:  # the task died (worker crash, cancellation)
-            return True, error_text(exc)
-        return True, "the Ray task ended without reporting"
+        except self.ray.exceptions.TaskCancelledError as exc:
+            return True, error_text(exc), False
+        except Exception as exc:  # the task died (worker crash, lost node, cancellation)
+            return True, error_text(exc), isinstance(exc, self.lost)
+        return True, "the Ray task ended without reporting", False
 
     def cancel(self, ref) -> None:
         self.ray.cancel(ref, force=False)

@@ -8,6 +8,8 @@ from typing import Protocol
 class SweepDisplay(Protocol):
     def job_started(self, job_id: str, label: str, total: int) -> None: ...
 
+    def job_placed(self, job_id: str, node: str) -> None: ...
+
     def job_advanced(self, job_id: str, n: int, info: str | None) -> None: ...
 
     def job_finished(self, job_id: str, status: str) -> None: ...
@@ -17,6 +19,9 @@ class NullDisplay:
     """No display (`dct sweep -q`, library callers)."""
 
     def job_started(self, job_id: str, label: str, total: int) -> None:
+        pass
+
+    def job_placed(self, job_id: str, node: str) -> None:
         pass
 
     def job_advanced(self, job_id: str, n: int, info: str | None) -> None:

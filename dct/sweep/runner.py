@@ -11,6 +11,7 @@ from dct.errors import DctError
 from dct.registry import list_runs, pid_alive, this_process
 from dct.sweep.backends import LocalBackend, RayBackend
 from dct.sweep.display import NullDisplay, SweepDisplay
+from dct.sweep.home import RunsHome, storage_mode
 from dct.sweep.reconcile import reconcile
 from dct.sweep.scheduler import Scheduler
 from dct.sweep.store import SweepState
@@ -60,36 +61,54 @@ def _run_until_done_or_stopped(scheduler: Scheduler) -> None:
             signal.signal(s, h)
 
 
+DEFAULT_RETRIES = 2  # how often a cell whose node was lost is run again before it counts as failed
+
+
 def run_sweep(
     state: SweepState, runs_dir: str | Path, *, jobs: int | None = None, ray_address: str | None = None,
     display: SweepDisplay | None = None, command: str | None = None, threads: int = 1,
+    storage: str = "auto", retries: int = DEFAULT_RETRIES,
 ) -> SweepState:
     """Run every cell of the sweep that is not done yet (a fresh sweep, or a resumed one).
 
     Locally (ray_address None): at most `jobs` (default: cores) spawned processes at once. With
     ray_address ("auto", an address, or "local" to start a Ray instance here with `jobs` CPUs): one Ray
-    task per job, at most `jobs` (default: the cluster's CPUs) at once, writing into the same runs_dir
-    (a path every node sees). SIGINT/SIGTERM stop the sweep: running cells finish as interrupted and the
-    sweep's status says so; `run_sweep` again (dct sweep --resume) runs what is left. `threads`: torch
-    and BLAS threads per cell; the nets are small, and a cell with more threads than it has free cores
-    stalls in spin-waits (a DCT-MARL cell next to a busy core: 43 env steps/s at 2 threads, ~380 at 1).
+    task per job asking for `threads` CPUs, at most `jobs` at once (default: every ready job is handed
+    to Ray, which runs cluster CPUs / threads of them at once and lets an autoscaler see the rest).
+    `storage` (see home.storage_mode): "shared" cells write into runs_dir directly (a path every node
+    mounts; the default for "local"), "ship" cells write on their node and ship each run home into
+    runs_dir (the default for a cluster). A cell whose node is lost runs again up to `retries` times
+    (training from its last shipped checkpoint), each attempt recorded in sweep.json. SIGINT/SIGTERM
+    stop the sweep: running cells finish as interrupted and the sweep's status says so; `run_sweep`
+    again (dct sweep --resume) runs what is left. `threads`: torch and BLAS threads per cell; the nets
+    are small, and a cell with more threads than it has free cores stalls in spin-waits (a DCT-MARL
+    cell next to a busy core: 43 env steps/s at 2 threads, ~380 at 1).
     """
     runs_dir = Path(runs_dir)
     _check_not_running(state, runs_dir)
     reconcile(state, runs_dir)
     if command:
         state.data["commands"].append(command)
+    mode = storage_mode(ray_address, storage)
     backend = LocalBackend() if ray_address is None else RayBackend(ray_address, jobs)
     scheduler = None
     try:
-        limit = max(1, int(jobs or (backend.cpus() if ray_address else os.cpu_count() or 1)))
-        scheduler = Scheduler(state, runs_dir, backend, limit, display or NullDisplay(), threads)
+        if ray_address is None:
+            limit = max(1, int(jobs or os.cpu_count() or 1))
+        else:
+            limit = max(1, int(jobs or len(state.cells) + len(state.groups)))
+        home = RunsHome(state.dir, runs_dir) if mode == "ship" else None
+        scheduler = Scheduler(state, runs_dir, backend, limit, display or NullDisplay(), threads,
+                              storage=mode, home=home, retries=retries)  # fmt: skip
         state.data.update(status="running", **this_process(),
-                          backend="local" if ray_address is None else f"ray:{ray_address}", jobs=limit)
+                          backend="local" if ray_address is None else f"ray:{ray_address}", jobs=limit,
+                          storage=mode, retries=retries)  # fmt: skip
         state.save()
         _run_until_done_or_stopped(scheduler)
     finally:
         backend.close()
     state.data["status"] = _final_status(state, scheduler is not None and scheduler.stop)
+    if state.data["status"] == "done" and mode == "ship":
+        RunsHome(state.dir, runs_dir).clear()
     state.save()
     return state

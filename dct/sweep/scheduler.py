@@ -3,10 +3,12 @@ events, record every start and end in sweep.json (its only writer), and stop the
 
 from __future__ import annotations
 
+import re
 import time
 from pathlib import Path
 from typing import Any
 
+from dct.errors import DctError
 from dct.registry import now_iso
 from dct.sweep.jobs import pending_jobs
 from dct.sweep.store import SweepState
@@ -17,13 +19,28 @@ STOP_GRACE_S = 60.0  # after a stop, how long running cells get to finish their 
 class Scheduler:
     """Runs the pending jobs of a sweep on a backend, at most `limit` at once, recording every end."""
 
-    def __init__(self, state: SweepState, runs_dir: Path, backend, limit: int, display, threads: int):
+    def __init__(self, state: SweepState, runs_dir: Path, backend, limit: int, display, threads: int,
+                 *, storage: str = "local", home=None, retries: int = 0):  # fmt: skip
         self.state, self.runs_dir, self.backend, self.limit = state, runs_dir, backend, limit
         self.display, self.threads = display, threads
+        self.home, self.retries = home, retries
         self.running: dict[str, tuple[Any, dict]] = {}
         self.ended: set[str] = set()
         self.stop = False
         self.pending = pending_jobs(state, runs_dir, threads, limit)
+        for job in self.pending:
+            job.update(storage=storage, attempt=1, token=f"{job['id']}#1")
+
+    def _target(self, job: dict) -> dict:
+        """The sweep.json record a job reports into: its group (training) or its cell (evaluation)."""
+        return self.state.groups[job["group"]] if job["kind"] == "train" else self._cell(job["cell"])
+
+    def _by_token(self, token: str) -> dict | None:
+        """The running job an event belongs to; None for an attempt that was given up (a lost node's)."""
+        for _, job in self.running.values():
+            if job["token"] == token:
+                return job
+        return None
 
     # -- state changes (the only writer of sweep.json)
     def _cell(self, index: int) -> dict:
@@ -36,8 +53,16 @@ class Scheduler:
             self._cell(job["cell"]).update(status="running", started=now_iso(), error=None)
         self.state.save()
 
+    def _save_traceback(self, job: dict, text: str) -> None:
+        log_dir = self.state.dir / "errors"
+        log_dir.mkdir(parents=True, exist_ok=True)
+        name = re.sub(r"[^A-Za-z0-9._=,-]", "_", job["id"])[:150]
+        (log_dir / f"{name}.txt").write_text(text)
+
     def _mark_ended(self, job: dict, end: dict) -> None:
         self.ended.add(job["id"])
+        if end.get("traceback"):
+            self._save_traceback(job, end["traceback"])
         if job["kind"] == "train":
             group = self.state.groups[job["group"]]
             group.update(train_status=end["status"], error=end.get("error"))
@@ -77,14 +102,38 @@ class Scheduler:
             if job["kind"] == "eval" and self.state.groups[job["group"]]["learning"]:
                 job["train_run"] = self.state.groups[job["group"]]["train_run"]
             self._mark_started(job)
-            self.running[job["id"]] = (self.backend.submit(job), job)
+            try:
+                payload = self.home.payload(job) if self.home is not None else job
+            except (OSError, DctError) as exc:
+                self._mark_ended(job, {"status": "failed", "error": f"packing its inputs: {exc}"})
+                continue
+            self.running[job["id"]] = (self.backend.submit(payload), job)
+
+    def _receive(self, job: dict, run_id: str, ops: list, final: bool) -> None:
+        """A shipped piece of the job's run; a training run is remembered at once, so that a lost node
+        or a lost driver resumes it from its last shipped checkpoint."""
+        if job["kind"] == "train" and self.state.groups[job["group"]].get("train_run") != run_id:
+            self.state.groups[job["group"]]["train_run"] = run_id
+            job["resume_run"] = run_id
+            self.state.save()
+        self.home.receive(run_id, ops, final)
 
     def _handle(self, event: tuple) -> None:
-        kind, job_id = event[0], event[1]
-        if job_id not in self.running:
+        kind, job = event[0], self._by_token(event[1])
+        if job is None:
             return
-        job = self.running[job_id][1]
-        if kind == "start":
+        job_id = job["id"]
+        if kind == "placed":
+            self._target(job)["node"] = event[2]
+            self.state.save()
+            self.display.job_placed(job_id, event[2])
+        elif kind == "ship":
+            try:
+                self._receive(job, event[2], event[3], event[4])
+            except (OSError, DctError) as exc:
+                self.backend.kill(self.running[job_id][0])
+                self._mark_ended(job, {"status": "failed", "error": f"receiving its run: {exc}"})
+        elif kind == "start":
             label = job["key"] if job["kind"] == "eval" else job["group"]
             self.display.job_started(job_id, f"{event[3]} {label}", int(event[2]))
         elif kind == "progress":
@@ -92,16 +141,39 @@ class Scheduler:
         elif kind == "end" and job_id not in self.ended:
             self._mark_ended(job, event[2])
 
+    def _retry(self, job: dict, why: str | None) -> None:
+        """Its node was lost: record the attempt and queue the job again (a training resumes from the
+        checkpoint it last shipped, an evaluation starts afresh). The lost attempt's late events, if
+        any, carry its old token and are ignored: one job never has two attempts the driver listens to."""
+        target = self._target(job)
+        target.setdefault("attempts", []).append(
+            {"attempt": job["attempt"], "node": target.get("node"), "error": why, "ended": now_iso()}
+        )
+        if job["kind"] == "train":
+            target["train_status"] = "pending"
+            job["resume_run"] = target.get("train_run") or job.get("resume_run")
+        else:
+            target.update(status="pending", error=f"retrying: {why}")
+        job["attempt"] += 1
+        job["token"] = f"{job['id']}#{job['attempt']}"
+        self.state.save()
+        self.display.job_finished(job["id"], "retrying")
+        self.pending.insert(0, job)
+
     def _reap(self) -> None:
         for job_id, (handle, job) in list(self.running.items()):
-            done, why = self.backend.finished(handle)
+            done, why, lost = self.backend.finished(handle)
             if not done:
                 continue
             for event in self.backend.poll(0.2):  # its last events may still be in flight
                 self._handle(event)
-            if job_id not in self.ended:
-                self._mark_ended(job, {"status": "interrupted" if self.stop else "failed", "error": why})
             del self.running[job_id]
+            if job_id in self.ended:
+                continue
+            if lost and not self.stop and job["attempt"] <= self.retries:
+                self._retry(job, why)
+            else:
+                self._mark_ended(job, {"status": "interrupted" if self.stop else "failed", "error": why})
 
     def loop(self) -> None:
         """Dispatch, collect events, reap finished jobs, until everything ran or `stop` is set."""
@@ -131,5 +203,5 @@ class Scheduler:
             self._reap()
         for job_id, (handle, job) in list(self.running.items()):
             self.backend.kill(handle)
-            self._mark_ended(job, {"status": "interrupted", "error": "killed after the stop grace period"})
             del self.running[job_id]
+            self._mark_ended(job, {"status": "interrupted", "error": "killed after the stop grace period"})

@@ -4,12 +4,10 @@ Ray task, reporting start, progress and end through an event queue."""
 from __future__ import annotations
 
 import os
-import re
 import signal
 import threading
 import time
 import traceback
-from pathlib import Path
 
 from dct.errors import DctError
 from dct.recipe import Recipe, recipe_from_dict
@@ -18,18 +16,24 @@ PROGRESS_EVERY_S = 0.25  # children batch progress events so the queue carries a
 
 
 class _Reporter:
-    """The progress callback handed to train/evaluate in a child: batches advances into queue events."""
+    """The progress callback handed to train/evaluate in a child: batches advances into queue events.
+    `on_checkpoint` runs each time the step count passes a checkpoint (train attaches one just before
+    it reports those steps): how a remote cell ships its checkpoints home as they are written."""
 
-    def __init__(self, events, job_id: str):
+    def __init__(self, events, job_id: str, start: int = 0, checkpoint_every: int = 0, on_checkpoint=None):
         self.events, self.job_id = events, job_id
         self.pending, self.info, self.last = 0, None, 0.0
+        self.steps, self.every, self.on_checkpoint = start, checkpoint_every, on_checkpoint
 
     def __call__(self, n: int = 1, **fields) -> None:
         self.pending += int(n)
+        before, self.steps = self.steps, self.steps + int(n)
         if fields.get("info") is not None:
             self.info = fields["info"]
         if time.monotonic() - self.last >= PROGRESS_EVERY_S:
             self.flush()
+        if self.on_checkpoint and self.every and self.steps // self.every > before // self.every:
+            self.on_checkpoint()
 
     def flush(self) -> None:
         if self.pending or self.info is not None:
@@ -68,39 +72,48 @@ def error_text(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {exc}".splitlines()[0][:500]
 
 
-def _save_traceback(job: dict) -> None:
-    log_dir = Path(job["sweep_dir"]) / "errors"
-    log_dir.mkdir(parents=True, exist_ok=True)
-    name = re.sub(r"[^A-Za-z0-9._=,-]", "_", job["id"])[:150]
-    (log_dir / f"{name}.txt").write_text(traceback.format_exc())
+def _token(job: dict) -> str:
+    """The id this attempt's events carry: the scheduler ignores events of an attempt it gave up on."""
+    return job.get("token") or job["id"]
 
 
 def run_job(job: dict, events) -> str:
     """Run one job (a training run or one cell's evaluation) and report through `events` (anything
-    with put()). Returns the job's final status. Runs in a child process or a Ray task."""
+    with put()). Returns the job's final status. Runs in a child process or a Ray task; with
+    job["storage"] == "ship" it runs in a scratch registry on its node and ships its run home."""
+    from dct.sweep.node import NodeHome
+
     _limit_threads(job.get("threads", 1))
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGTERM, _raise_interrupt)
     if job.get("parent_pid"):
         threading.Thread(target=_watch_parent, args=(job["parent_pid"],), daemon=True).start()
     end = {"status": "failed", "run": None, "error": None}
+    home = None
     try:
+        home = NodeHome(job, events, _token(job))
+        events.put(("placed", _token(job), home.node))
         if job["kind"] == "train":
-            end.update(_train_job(job, events))
+            end.update(_train_job(home.job, events, home.sync))
         else:
-            end.update(_eval_job(job, events))
+            end.update(_eval_job(home.job, events))
     except KeyboardInterrupt:
         end.update(status="interrupted", error="interrupted")
     except Exception as exc:  # a failed cell must not take the sweep down: it is recorded and reported
-        end.update(status="failed", error=error_text(exc))
-        _save_traceback(job)
+        end.update(status="failed", error=error_text(exc), traceback=traceback.format_exc())
+    if home is not None:
+        try:
+            home.finish()
+        except Exception as exc:  # the run could not be shipped: the driver must not count it
+            end.update(status="failed", run=None, error=f"shipping the run home: {error_text(exc)}",
+                       traceback=traceback.format_exc())  # fmt: skip
     if job.get("parent_pid") and os.getppid() != job["parent_pid"] and hasattr(events, "cancel_join_thread"):
         events.cancel_join_thread()  # nobody reads the queue any more: do not wait on it at exit
-    events.put(("end", job["id"], end))
+    events.put(("end", _token(job), end))
     return end["status"]
 
 
-def _train_job(job: dict, events) -> dict:
+def _train_job(job: dict, events, on_checkpoint=None) -> dict:
     import inspect
 
     from dct.registry import find_run
@@ -108,7 +121,6 @@ def _train_job(job: dict, events) -> dict:
 
     _torch_threads(job.get("threads", 1))
     recipe = recipe_from_dict(job["recipe"], source=f"group {job['group']}")
-    reporter = _Reporter(events, job["id"])
     resume, start = None, 0
     if job.get("resume_run"):
         try:
@@ -117,11 +129,12 @@ def _train_job(job: dict, events) -> dict:
             resume = candidate
         except DctError:
             resume, start = None, 0  # nothing usable to resume from: train afresh
+    reporter = _Reporter(events, _token(job), start, recipe.record.checkpoint_every_steps, on_checkpoint)
     tags = job["tags"]
     kwargs = {"tags": tags} if "tags" in inspect.signature(train).parameters else {}
-    events.put(("start", job["id"], recipe.train.total_steps, "train"))
+    events.put(("start", _token(job), recipe.train.total_steps, "train"))
     if start:
-        reporter(start)
+        reporter.pending += start
     run = train(recipe, job["runs_dir"], recipe_text=job["recipe_text"], resume=resume, progress=reporter, **kwargs)
     reporter.flush()
     if run.info.get("tags") != tags:
@@ -151,9 +164,9 @@ def _eval_job(job: dict, events) -> dict:
     if recipe.is_learning:
         _torch_threads(job.get("threads", 1))
     controller, parent = build_controller(recipe, job["runs_dir"], job.get("train_run"))
-    reporter = _Reporter(events, job["id"])
+    reporter = _Reporter(events, _token(job))
     total = total_eval_steps(recipe)
-    events.put(("start", job["id"], total, "eval"))
+    events.put(("start", _token(job), total, "eval"))
     run = evaluate(
         recipe, job["runs_dir"], controller, recipe_text=job["recipe_text"], parent=parent, progress=reporter,
         tags=job["tags"], parallel_jobs=job.get("parallel_jobs", 1),

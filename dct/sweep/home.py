@@ -1,0 +1,92 @@
+"""The driver side of runs that come home: what a job takes with it (parent and resumed runs, user CSVs)
+and where shipped runs land (a staging copy under the sweep folder, moved into the registry whole)."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+from dct.registry import is_plain_name
+from dct.sweep.node import PROFILE_LISTS
+from dct.sweep.shipping import ShipError, apply_ops, folder_ops, promote
+
+STORAGES = ("auto", "ship", "shared")
+INCOMING = "incoming"  # runs/sweeps/<id>/incoming/<run id>: the last shipped state of an unfinished run
+
+
+def storage_mode(ray_address: str | None, storage: str = "auto") -> str:
+    """local (no Ray), shared (every node sees the runs dir at its path) or ship (runs come home)."""
+    if ray_address is None:
+        return "local"
+    if storage == "auto":
+        return "shared" if ray_address == "local" else "ship"
+    return storage
+
+
+def describe_storage(mode: str, runs_dir: Path) -> str:
+    """The line `dct sweep` prints at start: where the cells' runs are written."""
+    return {
+        "local": f"runs: written by local processes into {runs_dir}",
+        "shared": f"runs: every Ray node writes directly into {runs_dir} (a path all nodes must mount)",
+        "ship": f"runs: each Ray node writes its cells locally and ships each run home into {runs_dir}",
+    }[mode]
+
+
+def _user_files(recipe: dict) -> dict[str, bytes]:
+    """The CSV files a recipe names by path (bundled profile names stay names)."""
+    from dct.leaders import bundled_profiles
+
+    bundled = set(bundled_profiles())
+    files = {}
+    for section, field in PROFILE_LISTS:
+        for ref in (recipe.get(section) or {}).get(field) or []:
+            if isinstance(ref, str) and ref not in bundled and Path(ref).is_file():
+                files[ref] = Path(ref).read_bytes()
+    return files
+
+
+class RunsHome:
+    """Packs a job's inputs and receives its shipped run (storage mode "ship" only)."""
+
+    def __init__(self, sweep_dir: Path, runs_dir: Path):
+        self.incoming = Path(sweep_dir) / INCOMING
+        self.runs_dir = Path(runs_dir)
+
+    def staging(self, run_id: str) -> Path:
+        if not is_plain_name(run_id):
+            raise ShipError(f"not a run id: {run_id!r}")
+        return self.incoming / run_id
+
+    def _run_folder(self, run_id: str) -> Path | None:
+        """A run as the driver last saw it: its staging copy (newer: an attempt shipped to it since)
+        or its registry folder."""
+        for folder in (self.staging(run_id), self.runs_dir / run_id):
+            if (folder / "run.json").is_file():
+                return folder
+        return None
+
+    def payload(self, job: dict) -> dict:
+        """The job as it travels: with its inputs. A run to resume is also laid out as its staging copy,
+        so the operations the node ships next apply to exactly what it started from."""
+        runs: dict[str, list] = {}
+        for run_id in (job.get("train_run"), job.get("resume_run")):
+            folder = self._run_folder(run_id) if run_id else None
+            if folder is None:
+                continue
+            if run_id == job.get("resume_run") and folder != self.staging(run_id):
+                shutil.rmtree(self.staging(run_id), ignore_errors=True)
+                shutil.copytree(folder, self.staging(run_id))
+            runs[run_id] = folder_ops(folder)
+        return {**job, "inputs": {"runs": runs, "files": _user_files(job["recipe"])}}
+
+    def receive(self, run_id: str, ops: list, final: bool) -> Path | None:
+        """Apply shipped operations; on the final one move the run into the registry (returns it)."""
+        staging = self.staging(run_id)
+        apply_ops(staging, ops)
+        if not final:
+            return None
+        return promote(staging, self.runs_dir, run_id)
+
+    def clear(self) -> None:
+        """Forget staged copies (the sweep is done: nothing will resume from them)."""
+        shutil.rmtree(self.incoming, ignore_errors=True)

@@ -1,0 +1,167 @@
+"""Two Ray "nodes" on this machine with separate filesystems: every cell runs on a worker node that cannot
+see the driver's registry (a private tmpfs over it), its run comes home intact, and a node killed
+mid-sweep has its cells retried on a second node until the sweep is complete."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from dct.record.reader import read_run_logs
+from dct.recipe import recipe_from_dict
+from dct.sweep import build_controller, create_sweep, run_sweep
+from dct.sweep.node import SCRATCH_ENV
+
+pytestmark = pytest.mark.slow
+TINY = Path(__file__).resolve().parents[1] / "recipes" / "sweeps" / "tiny.yaml"
+RAY = Path(sys.executable).with_name("ray")
+
+
+def _unshare_problem() -> str | None:
+    """Why a private mount namespace cannot be made here (None: it can), found by trying."""
+    if importlib.util.find_spec("ray") is None:
+        return "ray is not installed (pip install -e .[ray])"
+    with tempfile.TemporaryDirectory() as folder:
+        try:
+            done = subprocess.run(["unshare", "-m", "sh", "-c", f"mount -t tmpfs tmpfs {folder}"],
+                                  capture_output=True, text=True, timeout=20)  # fmt: skip
+        except (OSError, subprocess.SubprocessError) as exc:
+            return f"unshare is unavailable: {exc}"
+    return None if done.returncode == 0 else f"unshare -m is not permitted: {done.stderr.strip()}"
+
+
+class WorkerNode:
+    """`ray start` joined to the head, inside its own mount namespace with a private tmpfs over the
+    registry path (so it sees none of the driver's runs), killable as a whole like a lost machine."""
+
+    def __init__(self, gcs: str, registry: Path, cpus: int):
+        scratch = registry / ".node-scratch"  # inside the private tmpfs: the node's own disk
+        script = (f"mount -t tmpfs tmpfs {registry} && mkdir -p {scratch} && exec {RAY} start "
+                  f"--address={gcs} --num-cpus={cpus} --block --disable-usage-stats")  # fmt: skip
+        env = {**os.environ, SCRATCH_ENV: str(scratch)}
+        self.proc = subprocess.Popen(["unshare", "-m", "sh", "-c", script], env=env, start_new_session=True,
+                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+
+    def _namespace(self) -> str | None:
+        try:
+            return os.readlink(f"/proc/{self.proc.pid}/ns/mnt")
+        except OSError:
+            return None
+
+    def kill(self) -> None:
+        """SIGKILL every process in the node's mount namespace (raylet, workers, the cell)."""
+        ns = self._namespace()
+        for pid in (int(p) for p in os.listdir("/proc") if p.isdigit()):
+            try:
+                if ns and pid != os.getpid() and os.readlink(f"/proc/{pid}/ns/mnt") == ns:
+                    os.kill(pid, signal.SIGKILL)
+            except OSError:
+                continue
+        self.proc.wait(10)
+
+
+def _wait_for_cpus(ray, n: int, timeout_s: float = 60) -> None:
+    deadline = time.monotonic() + timeout_s
+    while ray.available_resources().get("CPU", 0) < n:
+        assert time.monotonic() < deadline, "the worker node did not join"
+        time.sleep(0.2)
+
+
+def _sweep_json(state) -> dict:
+    try:
+        return json.loads(state.path.read_text())
+    except (OSError, ValueError):  # replaced while read: try again
+        return {}
+
+
+def _wait_mid_sweep(state, timeout_s: float = 90) -> None:
+    """Until one cell's run is home and another cell is running on the node."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        cells = _sweep_json(state).get("cells", [])
+        if any(c["status"] == "done" for c in cells) and any(
+            c["status"] == "running" and c.get("node") for c in cells
+        ):
+            return
+        time.sleep(0.05)
+    raise AssertionError("the sweep never had a cell home and another running")
+
+
+def _local_metrics(state, key: str, folder: Path) -> dict:
+    """metrics.json of the same cell evaluated here, in-process (the reference a shipped run must match)."""
+    from dct.evaluate import evaluate
+
+    recipe = recipe_from_dict(state.recipes(key)[1])
+    controller, parent = build_controller(recipe, str(folder), None)
+    run = evaluate(recipe, folder, controller, parent=parent)
+    return json.loads((run.dir / "metrics.json").read_text())
+
+
+@pytest.fixture
+def ray_head():
+    problem = _unshare_problem()
+    if problem:
+        pytest.skip(problem)
+    import ray
+
+    # a head that runs nothing (no CPUs): every cell must go to a worker node; fast failure detection
+    ray.init(address="local", num_cpus=0, include_dashboard=False, log_to_driver=False,
+             _system_config={"health_check_period_ms": 500, "health_check_failure_threshold": 3})  # fmt: skip
+    nodes: list[WorkerNode] = []
+    try:
+        yield ray, nodes
+    finally:
+        for node in nodes:
+            if node.proc.poll() is None:
+                node.kill()
+        ray.shutdown()
+
+
+def test_runs_come_home_and_a_lost_node_is_retried(ray_head, tmp_path):
+    ray, nodes = ray_head
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    gcs = ray.get_runtime_context().gcs_address
+    state = create_sweep(TINY, runs)
+    nodes.append(WorkerNode(gcs, runs, cpus=2))
+    _wait_for_cpus(ray, 2)
+
+    result = {}
+    driver = threading.Thread(target=lambda: result.update(state=run_sweep(state, runs, ray_address=gcs)))
+    driver.start()
+    _wait_mid_sweep(state)
+    first_node = next(c["node"] for c in _sweep_json(state)["cells"] if c.get("node"))
+    nodes[0].kill()  # a lost machine: its running cell never reports
+    nodes.append(WorkerNode(gcs, runs, cpus=2))
+    driver.join(120)
+    assert not driver.is_alive(), "the sweep did not finish after the second node joined"
+
+    final = result["state"]
+    assert final.data["status"] == "done" and final.data["storage"] == "ship"
+    retried = [c for c in final.cells if c.get("attempts")]
+    assert retried, "killing the node retried no cell"
+    assert all(a["node"] == first_node and a["error"] for c in retried for a in c["attempts"])
+    assert all(c["node"] != first_node for c in retried)  # their last attempt ran on the second node
+    head = ray.get_runtime_context().get_node_id()[:6]
+    assert all(c["node"] and not c["node"].endswith(head) for c in final.cells)
+    assert not (final.dir / "incoming").exists()  # nothing left half-shipped
+
+    local = tmp_path / "local"
+    for cell in final.cells:
+        run_dir = runs / cell["run"]
+        info = json.loads((run_dir / "run.json").read_text())
+        assert info["status"] == "done" and info["tags"]["cell"] == cell["key"]
+        log = read_run_logs(run_dir)
+        assert log.complete and log.messages, f"{cell['key']}: the shipped log is not whole"
+        shipped = json.loads((run_dir / "metrics.json").read_text())
+        assert shipped == _local_metrics(final, cell["key"], local), cell["key"]
