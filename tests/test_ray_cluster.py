@@ -17,13 +17,14 @@ from pathlib import Path
 
 import pytest
 
-from dct.record.reader import read_run_logs
 from dct.recipe import recipe_from_dict
+from dct.record.reader import read_run_logs
 from dct.sweep import build_controller, create_sweep, run_sweep
 from dct.sweep.node import SCRATCH_ENV
 
 pytestmark = pytest.mark.slow
-TINY = Path(__file__).resolve().parents[1] / "recipes" / "sweeps" / "tiny.yaml"
+REPO = Path(__file__).resolve().parents[1]
+TINY = REPO / "recipes" / "sweeps" / "tiny.yaml"
 RAY = Path(sys.executable).with_name("ray")
 
 
@@ -41,12 +42,14 @@ def _unshare_problem() -> str | None:
 
 
 class WorkerNode:
-    """`ray start` joined to the head, inside its own mount namespace with a private tmpfs over the
-    registry path (so it sees none of the driver's runs), killable as a whole like a lost machine."""
+    """`ray start` joined to the head, inside its own mount namespace with a private tmpfs over each of
+    `hidden` (the registry, the user's input files: it sees none of the driver's), killable as a whole
+    like a lost machine."""
 
-    def __init__(self, gcs: str, registry: Path, cpus: int):
-        scratch = registry / ".node-scratch"  # inside the private tmpfs: the node's own disk
-        script = (f"mount -t tmpfs tmpfs {registry} && mkdir -p {scratch} && exec {RAY} start "
+    def __init__(self, gcs: str, hidden: list[Path], cpus: int):
+        scratch = hidden[0] / ".node-scratch"  # inside the private tmpfs: the node's own disk
+        mounts = " && ".join(f"mount -t tmpfs tmpfs {p}" for p in hidden)
+        script = (f"{mounts} && mkdir -p {scratch} && exec {RAY} start "
                   f"--address={gcs} --num-cpus={cpus} --block --disable-usage-stats")  # fmt: skip
         env = {**os.environ, SCRATCH_ENV: str(scratch)}
         self.proc = subprocess.Popen(["unshare", "-m", "sh", "-c", script], env=env, start_new_session=True,
@@ -129,11 +132,15 @@ def ray_head():
 
 def test_runs_come_home_and_a_lost_node_is_retried(ray_head, tmp_path):
     ray, nodes = ray_head
-    runs = tmp_path / "runs"
+    runs, inputs = tmp_path / "runs", tmp_path / "inputs"
     runs.mkdir()
+    inputs.mkdir()
+    leader_csv = inputs / "my-leader.csv"  # a user's leader profile, only on the driver's disk
+    leader_csv.write_bytes((REPO / "dct" / "data" / "ngsim" / "i80_0400_veh2139.csv").read_bytes())
     gcs = ray.get_runtime_context().gcs_address
-    state = create_sweep(TINY, runs)
-    nodes.append(WorkerNode(gcs, runs, cpus=2))
+    state = create_sweep(TINY, runs, [f"eval.profiles=[{leader_csv}]"])
+    hidden = [runs, inputs]
+    nodes.append(WorkerNode(gcs, hidden, cpus=2))
     _wait_for_cpus(ray, 2)
 
     result = {}
@@ -142,7 +149,7 @@ def test_runs_come_home_and_a_lost_node_is_retried(ray_head, tmp_path):
     _wait_mid_sweep(state)
     first_node = next(c["node"] for c in _sweep_json(state)["cells"] if c.get("node"))
     nodes[0].kill()  # a lost machine: its running cell never reports
-    nodes.append(WorkerNode(gcs, runs, cpus=2))
+    nodes.append(WorkerNode(gcs, hidden, cpus=2))
     driver.join(120)
     assert not driver.is_alive(), "the sweep did not finish after the second node joined"
 
@@ -150,7 +157,8 @@ def test_runs_come_home_and_a_lost_node_is_retried(ray_head, tmp_path):
     assert final.data["status"] == "done" and final.data["storage"] == "ship"
     retried = [c for c in final.cells if c.get("attempts")]
     assert retried, "killing the node retried no cell"
-    assert all(a["node"] == first_node and a["error"] for c in retried for a in c["attempts"])
+    # an attempt lost before it reported its node (still starting) has none
+    assert all(a["node"] in (first_node, None) and a["error"] for c in retried for a in c["attempts"])
     assert all(c["node"] != first_node for c in retried)  # their last attempt ran on the second node
     head = ray.get_runtime_context().get_node_id()[:6]
     assert all(c["node"] and not c["node"].endswith(head) for c in final.cells)
@@ -163,5 +171,6 @@ def test_runs_come_home_and_a_lost_node_is_retried(ray_head, tmp_path):
         assert info["status"] == "done" and info["tags"]["cell"] == cell["key"]
         log = read_run_logs(run_dir)
         assert log.complete and log.messages, f"{cell['key']}: the shipped log is not whole"
+        assert (run_dir / "recipe.yaml").read_text().count(str(leader_csv)) == 1  # the user's path, as given
         shipped = json.loads((run_dir / "metrics.json").read_text())
         assert shipped == _local_metrics(final, cell["key"], local), cell["key"]

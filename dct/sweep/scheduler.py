@@ -146,8 +146,8 @@ class Scheduler:
         checkpoint it last shipped, an evaluation starts afresh). The lost attempt's late events, if
         any, carry its old token and are ignored: one job never has two attempts the driver listens to."""
         target = self._target(job)
-        target.setdefault("attempts", []).append(
-            {"attempt": job["attempt"], "node": target.get("node"), "error": why, "ended": now_iso()}
+        target.setdefault("attempts", []).append(  # node None: lost before it reported where it ran
+            {"attempt": job["attempt"], "node": target.pop("node", None), "error": why, "ended": now_iso()}
         )
         if job["kind"] == "train":
             target["train_status"] = "pending"
