@@ -337,3 +337,121 @@ def test_run_sweep_with_nothing_left_does_nothing(tmp_path):
     state.save()
     assert run_sweep(state, runs_dir, jobs=1).data["status"] == "done"
     assert list_runs(runs_dir) == []
+
+
+# --------------------------------------------------------------------------- runs that come home
+def test_a_shipped_folder_is_rebuilt_exactly_from_appends_renames_and_replacements(tmp_path, monkeypatch):
+    from dct.sweep import shipping
+    from dct.sweep.shipping import FolderSync, ShipError, apply_ops
+
+    monkeypatch.setattr(shipping, "SMALL_BYTES", 32)  # files over 32 bytes count as logs here
+    src, dest = tmp_path / "node", tmp_path / "home"
+    src.mkdir()
+    sync = FolderSync(src)
+    (src / "run.json").write_text('{"status": "running"}')
+    (src / "log.mcap.partial").write_bytes(b"a" * 40)
+    apply_ops(dest, sync.changes())
+    with open(src / "log.mcap.partial", "ab") as fh:
+        fh.write(b"b" * 5)
+    ops = sync.changes()
+    assert ops == [("append", "log.mcap.partial", 40, b"bbbbb")]  # only the new bytes travel
+    apply_ops(dest, ops)
+    os.rename(src / "log.mcap.partial", src / "log.mcap")  # the log finished: a rename, not a copy
+    (src / "new.json").write_text('{"status": "done!!!"}')  # same size, maybe the same inode number
+    os.replace(src / "new.json", src / "run.json")  # run.json is replaced whole (atomic write)
+    ops = sync.changes()
+    assert ("rename", "log.mcap.partial", "log.mcap") in ops and not any(op[0] == "append" for op in ops)
+    assert ("put", "run.json", b'{"status": "done!!!"}') in ops
+    apply_ops(dest, ops)
+    assert {p.name: p.read_bytes() for p in dest.iterdir()} == {p.name: p.read_bytes() for p in src.iterdir()}
+    with pytest.raises(ShipError, match="outside"):
+        apply_ops(dest, [("put", "../escape", b"x")])
+    with pytest.raises(ShipError, match="start at"):
+        apply_ops(dest, [("append", "log.mcap", 3, b"x")])
+
+
+class _NodeLost(BaseException):
+    """The node under a job went away: nothing more of it reaches the driver."""
+
+
+class _Uplink:
+    """A node's line to the driver; with `cut_after_checkpoint` it goes dead after the first shipped
+    checkpoint, as if the machine died right then."""
+
+    def __init__(self, queue: list, cut_after_checkpoint: bool):
+        self.queue, self.cut, self.dead = queue, cut_after_checkpoint, False
+
+    def put(self, event) -> None:
+        if self.dead:
+            raise _NodeLost
+        self.queue.append(event)
+        if self.cut and event[0] == "ship" and not event[4]:
+            self.dead = True
+
+
+class _LosingNodeBackend:
+    """Runs each job inline as if on a remote node (scratch registry, shipping); the training's first
+    attempt loses its node right after its first checkpoint came home."""
+
+    def __init__(self):
+        self.queue: list = []
+        self.submitted: list[dict] = []
+
+    def submit(self, job: dict):
+        from dct.sweep.worker import run_job
+
+        self.submitted.append(job)
+        uplink = _Uplink(self.queue, cut_after_checkpoint=job["kind"] == "train" and job["attempt"] == 1)
+        previous = signal.getsignal(signal.SIGTERM)
+        try:
+            run_job(job, uplink)
+            return False
+        except _NodeLost:
+            return True
+        finally:
+            signal.signal(signal.SIGTERM, previous)
+
+    def poll(self, timeout_s: float) -> list:
+        out, self.queue[:] = list(self.queue), []
+        return out
+
+    def finished(self, lost: bool):
+        return True, "NodeDiedError: the node is gone" if lost else None, lost
+
+    def cancel(self, handle) -> None: ...
+
+    def kill(self, handle) -> None: ...
+
+
+def test_a_training_whose_node_dies_resumes_from_its_last_shipped_checkpoint(tmp_path, monkeypatch):
+    from dct.registry import find_run
+    from dct.sweep import NullDisplay
+    from dct.sweep.home import RunsHome
+    from dct.sweep.node import SCRATCH_ENV
+    from dct.sweep.scheduler import Scheduler
+    from dct.train import load_checkpoint
+
+    monkeypatch.setenv(SCRATCH_ENV, str(tmp_path / "node"))
+    sweep = _write(tmp_path / "learn.yaml", f"name: learn\nbase: {REPO / 'recipes' / 'quickstart.yaml'}\n"
+                   "axes: {seed: [0]}\nset: {train.total_steps: 200, train.warmup_steps: 64, train.batch_size: 32,"
+                   " sim.envs: 2, leader.window_steps: 50, record.checkpoint_every_steps: 100,"
+                   " eval.profiles: [i80_0400_veh2139], leader.synthetic.count: 2}\n")  # fmt: skip
+    runs = tmp_path / "runs"
+    state = create_sweep(sweep, runs)
+    backend = _LosingNodeBackend()
+    scheduler = Scheduler(state, runs, backend, 1, NullDisplay(), 1, storage="ship",
+                          home=RunsHome(state.dir, runs), retries=1)  # fmt: skip
+    scheduler.loop()
+
+    (group,) = state.groups.values()
+    assert group["train_status"] == "done" and len(group["attempts"]) == 1
+    assert "NodeDiedError" in group["attempts"][0]["error"]
+    second = next(j for j in backend.submitted if j["kind"] == "train" and j["attempt"] == 2)
+    assert second["resume_run"] == group["train_run"]  # the retry took the run it had shipped
+    run = find_run(runs, group["train_run"])
+    assert run.info["status"] == "done" and run.info["resumed_from_step"] == 100
+    assert run.info["env_steps"] == 200 and load_checkpoint(run)[0] == 200
+    (cell,) = state.cells
+    assert cell["status"] == "done" and find_run(runs, cell["run"]).info["parent"] == run.id
+    # the node's scratch copies are gone once shipped (the lost attempt's stays on its dead node)
+    assert len(list((tmp_path / "node").iterdir())) == 1

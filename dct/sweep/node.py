@@ -64,6 +64,7 @@ class NodeHome:
         self.scratch = Path(tempfile.mkdtemp(prefix="dct-cell-", dir=base))
         runs = self.scratch / "runs"
         inputs = job.get("inputs") or {}
+
         for run_id, ops in (inputs.get("runs") or {}).items():
             apply_ops(runs / run_id, ops)
             if run_id == job.get("resume_run"):

@@ -3,6 +3,7 @@ operations (put, append, rename, delete), applied to a staging copy and moved in
 
 from __future__ import annotations
 
+import hashlib
 import os
 import secrets
 import shutil
@@ -27,17 +28,22 @@ def _rel_parts(rel: str) -> list[str]:
 
 
 class FolderSync:
-    """The sender's side: what changed in a folder since the last call, as operations. Files only grow
-    or are replaced whole (logs are appended, run.json is renamed over): a grown file with the same
-    inode ships only its new bytes, a renamed one (log.mcap.partial -> log.mcap) ships a rename."""
+    """The sender's side: what changed in a folder since the last call, as operations. Small files
+    (run.json, replaced whole, often under a reused inode number) are compared by content and sent
+    whole. Logs only grow, so a large file that grew from exactly what was sent ships its new bytes,
+    and a renamed one (log.mcap.partial -> log.mcap) ships as a rename; other changes ship whole."""
 
     def __init__(self, folder: Path):
         self.folder = Path(folder)
-        self.sent: dict[str, tuple[int, int]] = {}  # rel path -> (inode, bytes sent)
+        self.sent: dict[str, _Sent] = {}
 
     def prime(self) -> None:
         """Count the folder's present contents as already sent (the receiver holds the same copy)."""
-        self.sent = {rel: (st.st_ino, st.st_size) for rel, st in self._scan().items()}
+        self.sent = {}
+        for rel, st in self._scan().items():
+            small = st.st_size <= SMALL_BYTES
+            digest = _digest((self.folder / rel).read_bytes()) if small else None
+            self.sent[rel] = _Sent.of(self.folder / rel, st, st.st_size, digest)
 
     def _scan(self) -> dict[str, os.stat_result]:
         out = {}
@@ -51,38 +57,72 @@ class FolderSync:
         now = self._scan()
         ops: list[tuple] = []
         for rel in [r for r in self.sent if r not in now]:
-            moved_to = next((r for r, st in now.items() if st.st_ino == self.sent[rel][0] and r not in self.sent), None)
+            gone = self.sent.pop(rel)
+            moved_to = next((r for r, st in now.items() if r not in self.sent and gone.grown_into(self.folder / r, st)),
+                            None)  # fmt: skip
             if moved_to is not None:
                 ops.append(("rename", rel, moved_to))
-                self.sent[moved_to] = self.sent.pop(rel)
+                self.sent[moved_to] = gone
             else:
                 ops.append(("delete", rel))
-                del self.sent[rel]
         for rel, st in now.items():
-            ino, sent = self.sent.get(rel, (None, 0))
-            if ino != st.st_ino or st.st_size < sent:
-                ops.extend(self._whole(rel, st))
-            elif st.st_size > sent:
-                ops.extend(self._tail(rel, sent))
+            sent = self.sent.get(rel)
+            if st.st_size <= SMALL_BYTES:  # small files: compared by content, sent whole
+                data = (self.folder / rel).read_bytes()
+                if sent is None or sent.digest != _digest(data):
+                    self.sent[rel] = _Sent.of(self.folder / rel, st, len(data), _digest(data))
+                    ops.append(("put", rel, data))
+            elif sent is not None and sent.same(st):
+                continue
+            elif sent is not None and sent.grown_into(self.folder / rel, st):
+                ops.extend(self._tail(rel, st, sent.size))
+            else:
+                ops.extend([("put", rel, b""), *self._tail(rel, st, 0)])
         return ops
 
-    def _whole(self, rel: str, st: os.stat_result) -> list[tuple]:
-        if st.st_size <= SMALL_BYTES:
-            data = (self.folder / rel).read_bytes()
-            self.sent[rel] = (st.st_ino, len(data))
-            return [("put", rel, data)]
-        self.sent[rel] = (st.st_ino, 0)
-        return [("put", rel, b""), *self._tail(rel, 0)]
-
-    def _tail(self, rel: str, offset: int) -> list[tuple]:
+    def _tail(self, rel: str, st: os.stat_result, offset: int) -> list[tuple]:
         ops = []
         with open(self.folder / rel, "rb") as fh:
             fh.seek(offset)
-            while chunk := fh.read(CHUNK_BYTES):  # up to the size now; a later call ships the rest
+            while offset < st.st_size and (chunk := fh.read(min(CHUNK_BYTES, st.st_size - offset))):
                 ops.append(("append", rel, offset, chunk))
                 offset += len(chunk)
-        self.sent[rel] = (self.sent[rel][0], offset)
+        self.sent[rel] = _Sent.of(self.folder / rel, st, offset)
         return ops
+
+
+class _Sent:
+    """What was sent of one file: its inode, size and mtime then, and its last bytes (to tell a file
+    that grew from one that was replaced under a reused inode number)."""
+
+    TAIL = 64
+
+    def __init__(self, ino: int, size: int, mtime_ns: int, tail: bytes, digest: bytes | None):
+        self.ino, self.size, self.mtime_ns, self.tail, self.digest = ino, size, mtime_ns, tail, digest
+
+    @classmethod
+    def of(cls, path: Path, st: os.stat_result, size: int, digest: bytes | None = None) -> _Sent:
+        return cls(st.st_ino, size, st.st_mtime_ns, _read_at(path, max(0, size - cls.TAIL), size), digest)
+
+    def same(self, st: os.stat_result) -> bool:
+        return (st.st_ino, st.st_size, st.st_mtime_ns) == (self.ino, self.size, self.mtime_ns)
+
+    def grown_into(self, path: Path, st: os.stat_result) -> bool:
+        return (st.st_ino == self.ino and self.size > SMALL_BYTES and st.st_size >= self.size
+                and _read_at(path, self.size - len(self.tail), self.size) == self.tail)  # fmt: skip
+
+
+def _digest(data: bytes) -> bytes:
+    return hashlib.blake2b(data, digest_size=16).digest()
+
+
+def _read_at(path: Path, start: int, end: int) -> bytes:
+    try:
+        with open(path, "rb") as fh:
+            fh.seek(start)
+            return fh.read(end - start)
+    except OSError:
+        return b""
 
 
 def folder_ops(folder: Path) -> list[tuple]:
