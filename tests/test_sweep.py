@@ -390,8 +390,8 @@ class _Uplink:
 
 
 class _LosingNodeBackend:
-    """Runs each job inline as if on a remote node (scratch registry, shipping); the training's first
-    attempt loses its node right after its first checkpoint came home."""
+    """Runs each job inline as if on a remote node (scratch registry, shipping); the first training it
+    runs loses its node right after its first checkpoint came home."""
 
     def __init__(self):
         self.queue: list = []
@@ -401,7 +401,8 @@ class _LosingNodeBackend:
         from dct.sweep.worker import run_job
 
         self.submitted.append(job)
-        uplink = _Uplink(self.queue, cut_after_checkpoint=job["kind"] == "train" and job["attempt"] == 1)
+        first = job["kind"] == "train" and not any(j["kind"] == "train" for j in self.submitted[:-1])
+        uplink = _Uplink(self.queue, cut_after_checkpoint=first)
         previous = signal.getsignal(signal.SIGTERM)
         try:
             run_job(job, uplink)
@@ -422,36 +423,46 @@ class _LosingNodeBackend:
 
     def kill(self, handle) -> None: ...
 
+    def close(self) -> None: ...
 
-def test_a_training_whose_node_dies_resumes_from_its_last_shipped_checkpoint(tmp_path, monkeypatch):
+
+@pytest.mark.slow
+@pytest.mark.parametrize("how", ["retried", "resumed"])
+def test_a_training_whose_node_dies_resumes_from_its_last_shipped_checkpoint(tmp_path, monkeypatch, how):
+    """retried: the sweep runs it again at once; resumed: no retries left, so the cell fails and
+    `dct sweep --resume` (a new driver) takes it up from the staged copy, as after a lost driver."""
     from dct.registry import find_run
-    from dct.sweep import NullDisplay
-    from dct.sweep.home import RunsHome
+    from dct.sweep import runner
     from dct.sweep.node import SCRATCH_ENV
-    from dct.sweep.scheduler import Scheduler
     from dct.train import load_checkpoint
 
     monkeypatch.setenv(SCRATCH_ENV, str(tmp_path / "node"))
+    backend = _LosingNodeBackend()
+    monkeypatch.setattr(runner, "RayBackend", lambda address, jobs: backend)
     sweep = _write(tmp_path / "learn.yaml", f"name: learn\nbase: {REPO / 'recipes' / 'quickstart.yaml'}\n"
                    "axes: {seed: [0]}\nset: {train.total_steps: 200, train.warmup_steps: 64, train.batch_size: 32,"
                    " sim.envs: 2, leader.window_steps: 50, record.checkpoint_every_steps: 100,"
                    " eval.profiles: [i80_0400_veh2139], leader.synthetic.count: 2}\n")  # fmt: skip
     runs = tmp_path / "runs"
     state = create_sweep(sweep, runs)
-    backend = _LosingNodeBackend()
-    scheduler = Scheduler(state, runs, backend, 1, NullDisplay(), 1, storage="ship",
-                          home=RunsHome(state.dir, runs), retries=1)  # fmt: skip
-    scheduler.loop()
+    options = {"ray_address": "cluster", "storage": "ship"}
+    state = run_sweep(state, runs, retries=1 if how == "retried" else 0, **options)
+    if how == "resumed":
+        (group,) = state.groups.values()
+        assert state.data["status"] == "failed" and group["train_status"] == "failed"
+        assert (state.dir / "incoming" / group["train_run"]).is_dir()  # its last shipped state, kept
+        state = run_sweep(open_sweep(runs, state.id), runs, retries=0, **options)
 
     (group,) = state.groups.values()
-    assert group["train_status"] == "done" and len(group["attempts"]) == 1
-    assert "NodeDiedError" in group["attempts"][0]["error"]
-    second = next(j for j in backend.submitted if j["kind"] == "train" and j["attempt"] == 2)
-    assert second["resume_run"] == group["train_run"]  # the retry took the run it had shipped
+    assert state.data["status"] == "done" and group["train_status"] == "done"
+    assert len(group["attempts"] if how == "retried" else []) == (1 if how == "retried" else 0)
+    second = [j for j in backend.submitted if j["kind"] == "train"][1]
+    assert second["resume_run"] == group["train_run"]  # the second attempt took the run it had shipped
     run = find_run(runs, group["train_run"])
     assert run.info["status"] == "done" and run.info["resumed_from_step"] == 100
     assert run.info["env_steps"] == 200 and load_checkpoint(run)[0] == 200
     (cell,) = state.cells
     assert cell["status"] == "done" and find_run(runs, cell["run"]).info["parent"] == run.id
+    assert not (state.dir / "incoming").exists()  # a finished sweep keeps no staged copies
     # the node's scratch copies are gone once shipped (the lost attempt's stays on its dead node)
     assert len(list((tmp_path / "node").iterdir())) == 1
