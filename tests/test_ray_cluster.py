@@ -4,13 +4,7 @@ mid-sweep has its cells retried on a second node until the sweep is complete."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
-import os
-import signal
-import subprocess
-import sys
-import tempfile
 import threading
 import time
 from pathlib import Path
@@ -20,64 +14,11 @@ import pytest
 from dct.recipe import recipe_from_dict
 from dct.record.reader import read_run_logs
 from dct.sweep import build_controller, create_sweep, run_sweep
-from dct.sweep.node import SCRATCH_ENV
+from tests.ray_nodes import WorkerNode, unshare_problem, wait_for_cpus
 
 pytestmark = pytest.mark.slow
 REPO = Path(__file__).resolve().parents[1]
 TINY = REPO / "recipes" / "sweeps" / "tiny.yaml"
-RAY = Path(sys.executable).with_name("ray")
-
-
-def _unshare_problem() -> str | None:
-    """Why a private mount namespace cannot be made here (None: it can), found by trying."""
-    if importlib.util.find_spec("ray") is None:
-        return "ray is not installed (pip install -e .[ray])"
-    with tempfile.TemporaryDirectory() as folder:
-        try:
-            done = subprocess.run(["unshare", "-m", "sh", "-c", f"mount -t tmpfs tmpfs {folder}"],
-                                  capture_output=True, text=True, timeout=20)  # fmt: skip
-        except (OSError, subprocess.SubprocessError) as exc:
-            return f"unshare is unavailable: {exc}"
-    return None if done.returncode == 0 else f"unshare -m is not permitted: {done.stderr.strip()}"
-
-
-class WorkerNode:
-    """`ray start` joined to the head, inside its own mount namespace with a private tmpfs over each of
-    `hidden` (the registry, the user's input files: it sees none of the driver's), killable as a whole
-    like a lost machine."""
-
-    def __init__(self, gcs: str, hidden: list[Path], cpus: int):
-        scratch = hidden[0] / ".node-scratch"  # inside the private tmpfs: the node's own disk
-        mounts = " && ".join(f"mount -t tmpfs tmpfs {p}" for p in hidden)
-        script = (f"{mounts} && mkdir -p {scratch} && exec {RAY} start "
-                  f"--address={gcs} --num-cpus={cpus} --block --disable-usage-stats")  # fmt: skip
-        env = {**os.environ, SCRATCH_ENV: str(scratch)}
-        self.proc = subprocess.Popen(["unshare", "-m", "sh", "-c", script], env=env, start_new_session=True,
-                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
-
-    def _namespace(self) -> str | None:
-        try:
-            return os.readlink(f"/proc/{self.proc.pid}/ns/mnt")
-        except OSError:
-            return None
-
-    def kill(self) -> None:
-        """SIGKILL every process in the node's mount namespace (raylet, workers, the cell)."""
-        ns = self._namespace()
-        for pid in (int(p) for p in os.listdir("/proc") if p.isdigit()):
-            try:
-                if ns and pid != os.getpid() and os.readlink(f"/proc/{pid}/ns/mnt") == ns:
-                    os.kill(pid, signal.SIGKILL)
-            except OSError:
-                continue
-        self.proc.wait(10)
-
-
-def _wait_for_cpus(ray, n: int, timeout_s: float = 60) -> None:
-    deadline = time.monotonic() + timeout_s
-    while ray.available_resources().get("CPU", 0) < n:
-        assert time.monotonic() < deadline, "the worker node did not join"
-        time.sleep(0.2)
 
 
 def _sweep_json(state) -> dict:
@@ -112,7 +53,7 @@ def _local_metrics(state, key: str, folder: Path) -> dict:
 
 @pytest.fixture
 def ray_head():
-    problem = _unshare_problem()
+    problem = unshare_problem()
     if problem:
         pytest.skip(problem)
     import ray
@@ -141,7 +82,7 @@ def test_runs_come_home_and_a_lost_node_is_retried(ray_head, tmp_path):
     state = create_sweep(TINY, runs, [f"eval.profiles=[{leader_csv}]"])
     hidden = [runs, inputs]
     nodes.append(WorkerNode(gcs, hidden, cpus=2))
-    _wait_for_cpus(ray, 2)
+    wait_for_cpus(ray, 2)
 
     result = {}
     driver = threading.Thread(target=lambda: result.update(state=run_sweep(state, runs, ray_address=gcs)))

@@ -6,6 +6,7 @@ import importlib.util
 import json
 import os
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -210,6 +211,8 @@ def test_tiny_sweep_runs_four_tagged_cells_locally(tmp_path):
     assert result.exit_code == 0, result.output
     state = open_sweep(runs_dir, "2")  # by unique prefix
     assert state.data["status"] == "done" and state.data["commands"][0].startswith("dct sweep")
+    assert "runs: written by local processes into" in result.output and state.data["storage"] == "local"
+    assert {c["node"] for c in state.cells} == {socket.gethostname()}
     assert state.dir.parent == runs_dir / "sweeps"
     rows = list_runs(runs_dir)
     assert len(rows) == 4  # the sweeps/ folder is not mistaken for a run
@@ -324,9 +327,21 @@ def test_tiny_sweep_through_a_local_ray_with_two_cpus(tmp_path):
     assert done.returncode == 0, done.stderr[-2000:]
     (state,) = [open_sweep(runs_dir, p.name) for p in (runs_dir / "sweeps").iterdir()]
     assert state.data["status"] == "done" and state.data["backend"] == "ray:local"
+    assert "every Ray node writes directly into" in done.stdout and state.data["storage"] == "shared"
     tagged = _tagged(runs_dir, state.id)
     assert len(tagged) == 4 and all(r["status"] == "done" for r in tagged)
     assert len({r["pid"] for r in tagged}) == 4  # one fresh worker process per cell
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [(["--ray-storage", "ship"], "--ray-storage needs --ray"),
+     (["--ray", "local", "--ray-storage", "s3"], "choose one of auto, ship, shared")],
+)  # fmt: skip
+def test_ray_storage_is_checked_before_anything_runs(tmp_path, args, needle):
+    result = CliRunner().invoke(_app(), ["sweep", str(TINY), "--runs-dir", str(tmp_path / "runs"), *args])
+    assert result.exit_code == 2 and needle in result.output
+    assert not (tmp_path / "runs" / "sweeps").exists()
 
 
 def test_run_sweep_with_nothing_left_does_nothing(tmp_path):

@@ -7,6 +7,7 @@ from __future__ import annotations
 import os
 import shutil
 import socket
+import sys
 import tempfile
 from pathlib import Path
 
@@ -19,13 +20,9 @@ PROFILE_LISTS = (("leader", "profiles"), ("eval", "profiles"))  # recipe fields 
 
 def node_label() -> str:
     """host:ray-node-id (short) inside a Ray task, else the host name."""
-    try:
-        import ray
-
-        if ray.is_initialized():
-            return f"{socket.gethostname()}:{ray.get_runtime_context().get_node_id()[:6]}"
-    except ImportError:
-        pass
+    ray = sys.modules.get("ray")  # a Ray worker has it imported; a local cell need not pay for it
+    if ray is not None and ray.is_initialized():
+        return f"{socket.gethostname()}:{ray.get_runtime_context().get_node_id()[:6]}"
     return socket.gethostname()
 
 

@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from dct.errors import DctError
-from dct.registry import now_iso
+from dct.registry import list_runs, now_iso
 from dct.sweep.jobs import pending_jobs
 from dct.sweep.store import SweepState
 
@@ -151,7 +151,7 @@ class Scheduler:
         )
         if job["kind"] == "train":
             target["train_status"] = "pending"
-            job["resume_run"] = target.get("train_run") or job.get("resume_run")
+            job["resume_run"] = target.get("train_run") or job.get("resume_run") or self._written_run(job)
         else:
             target.update(status="pending", error=f"retrying: {why}")
         job["attempt"] += 1
@@ -159,6 +159,15 @@ class Scheduler:
         self.state.save()
         self.display.job_finished(job["id"], "retrying")
         self.pending.insert(0, job)
+
+    def _written_run(self, job: dict) -> str | None:
+        """The run a lost training wrote straight into the registry (shared storage: nothing was
+        shipped, so sweep.json does not know its id yet)."""
+        for row in list_runs(self.runs_dir, kind="train"):  # newest first
+            tags = row.get("tags") or {}
+            if (tags.get("sweep"), tags.get("group"), tags.get("role")) == (self.state.id, job["group"], "train"):
+                return row["id"]
+        return None
 
     def _reap(self) -> None:
         for job_id, (handle, job) in list(self.running.items()):
