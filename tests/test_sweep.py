@@ -390,17 +390,19 @@ class _NodeLost(BaseException):
 
 
 class _Uplink:
-    """A node's line to the driver; with `cut_after_checkpoint` it goes dead after the first shipped
-    checkpoint, as if the machine died right then."""
+    """A node's line to the driver; with `cut_after_checkpoint` it goes dead after the first checkpoint
+    (shipped home, or on shared storage reported past), as if the machine died right then."""
 
-    def __init__(self, queue: list, cut_after_checkpoint: bool):
-        self.queue, self.cut, self.dead = queue, cut_after_checkpoint, False
+    def __init__(self, queue: list, cut_after_checkpoint: bool, shared: bool):
+        self.queue, self.cut, self.shared, self.dead, self.steps = queue, cut_after_checkpoint, shared, False, 0
 
     def put(self, event) -> None:
         if self.dead:
             raise _NodeLost
         self.queue.append(event)
-        if self.cut and event[0] == "ship" and not event[4]:
+        self.steps += event[2] if event[0] == "progress" else 0
+        shipped = event[0] == "ship" and not event[4]
+        if self.cut and (self.steps > 100 if self.shared else shipped):
             self.dead = True
 
 
@@ -417,7 +419,7 @@ class _LosingNodeBackend:
 
         self.submitted.append(job)
         first = job["kind"] == "train" and not any(j["kind"] == "train" for j in self.submitted[:-1])
-        uplink = _Uplink(self.queue, cut_after_checkpoint=first)
+        uplink = _Uplink(self.queue, cut_after_checkpoint=first, shared=job["storage"] == "shared")
         previous = signal.getsignal(signal.SIGTERM)
         try:
             run_job(job, uplink)
@@ -442,10 +444,11 @@ class _LosingNodeBackend:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("how", ["retried", "resumed"])
-def test_a_training_whose_node_dies_resumes_from_its_last_shipped_checkpoint(tmp_path, monkeypatch, how):
+@pytest.mark.parametrize(("how", "storage"), [("retried", "ship"), ("resumed", "ship"), ("retried", "shared")])
+def test_a_training_whose_node_dies_resumes_from_its_last_checkpoint(tmp_path, monkeypatch, how, storage):
     """retried: the sweep runs it again at once; resumed: no retries left, so the cell fails and
-    `dct sweep --resume` (a new driver) takes it up from the staged copy, as after a lost driver."""
+    `dct sweep --resume` (a new driver) takes it up from the staged copy, as after a lost driver;
+    shared: the run was written straight into the registry, and the retry resumes that run."""
     from dct.registry import find_run
     from dct.sweep import runner
     from dct.sweep.node import SCRATCH_ENV
@@ -460,7 +463,7 @@ def test_a_training_whose_node_dies_resumes_from_its_last_shipped_checkpoint(tmp
                    " eval.profiles: [i80_0400_veh2139], leader.synthetic.count: 2}\n")  # fmt: skip
     runs = tmp_path / "runs"
     state = create_sweep(sweep, runs)
-    options = {"ray_address": "cluster", "storage": "ship"}
+    options = {"ray_address": "cluster", "storage": storage}
     state = run_sweep(state, runs, retries=1 if how == "retried" else 0, **options)
     if how == "resumed":
         (group,) = state.groups.values()
@@ -480,4 +483,5 @@ def test_a_training_whose_node_dies_resumes_from_its_last_shipped_checkpoint(tmp
     assert cell["status"] == "done" and find_run(runs, cell["run"]).info["parent"] == run.id
     assert not (state.dir / "incoming").exists()  # a finished sweep keeps no staged copies
     # the node's scratch copies are gone once shipped (the lost attempt's stays on its dead node)
-    assert len(list((tmp_path / "node").iterdir())) == 1
+    scratch = tmp_path / "node"
+    assert len(list(scratch.iterdir()) if scratch.is_dir() else []) == (1 if storage == "ship" else 0)
