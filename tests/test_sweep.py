@@ -481,6 +481,10 @@ def test_a_training_whose_node_dies_resumes_from_its_last_checkpoint(tmp_path, m
     assert run.info["env_steps"] == 200 and load_checkpoint(run)[0] == 200
     (cell,) = state.cells
     assert cell["status"] == "done" and find_run(runs, cell["run"]).info["parent"] == run.id
+    if storage == "ship":  # the evaluation took the policy, not the whole training log
+        evaluation = next(j for j in backend.submitted if j["kind"] == "eval")
+        carried = sum(len(op[-1]) for op in evaluation["inputs"]["runs"][run.id] if isinstance(op[-1], bytes))
+        assert carried < sum(p.stat().st_size for p in run.log_segments()) / 2
     assert not (state.dir / "incoming").exists()  # a finished sweep keeps no staged copies
     # the node's scratch copies are gone once shipped (the lost attempt's stays on its dead node)
     scratch = tmp_path / "node"

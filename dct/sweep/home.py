@@ -12,6 +12,8 @@ from dct.sweep.shipping import ShipError, apply_ops, folder_ops, promote
 
 STORAGES = ("auto", "ship", "shared")
 INCOMING = "incoming"  # runs/sweeps/<id>/incoming/<run id>: the last shipped state of an unfinished run
+POLICIES = ".policies"  # incoming/.policies/<run id>: a training run cut down to what an evaluation loads
+RUN_FILES = ("run.json", "recipe.yaml", "resolved.yaml")
 
 
 def storage_mode(ray_address: str | None, storage: str = "auto") -> str:
@@ -65,15 +67,46 @@ class RunsHome:
                 return folder
         return None
 
+    def _policy_copy(self, run_id: str) -> Path | None:
+        """The training run an evaluation loads its policy from, cut down to its record files and a log
+        holding only its latest checkpoint (the full log of a 1M-step run is gigabytes; each evaluation
+        cell would carry it). Built once per run."""
+        from dct.record.reader import read_run_logs
+        from dct.record.writer import McapRecorder
+        from dct.registry import find_run
+        from dct.train import checkpoint_name, load_checkpoint
+
+        copy = self.incoming / POLICIES / run_id
+        if (copy / "run.json").is_file():
+            return copy
+        source = self.runs_dir / run_id
+        if not (source / "run.json").is_file():
+            return None
+        step, _ = load_checkpoint(find_run(self.runs_dir, run_id))
+        name = checkpoint_name(step)
+        data = read_run_logs(source, topics=()).attachments[name]
+        tmp = self.incoming / POLICIES / f".{run_id}.tmp"
+        shutil.rmtree(tmp, ignore_errors=True)
+        tmp.mkdir(parents=True)
+        for file in RUN_FILES:
+            if (source / file).is_file():
+                shutil.copy2(source / file, tmp / file)
+        McapRecorder(tmp / "log.mcap", {"source": str(source / "log.mcap")}, {name: data}).close()
+        tmp.rename(copy)
+        return copy
+
     def payload(self, job: dict) -> dict:
         """The job as it travels: with its inputs. A run to resume is also laid out as its staging copy,
         so the operations the node ships next apply to exactly what it started from."""
         runs: dict[str, list] = {}
-        for run_id in (job.get("train_run"), job.get("resume_run")):
-            folder = self._run_folder(run_id) if run_id else None
-            if folder is None:
-                continue
-            if run_id == job.get("resume_run") and folder != self.staging(run_id):
+        if job.get("train_run"):
+            folder = self._policy_copy(job["train_run"])
+            if folder is not None:
+                runs[job["train_run"]] = folder_ops(folder)
+        run_id = job.get("resume_run")
+        folder = self._run_folder(run_id) if run_id else None
+        if folder is not None:
+            if folder != self.staging(run_id):
                 shutil.rmtree(self.staging(run_id), ignore_errors=True)
                 shutil.copytree(folder, self.staging(run_id))
             runs[run_id] = folder_ops(folder)
