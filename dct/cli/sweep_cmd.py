@@ -38,11 +38,12 @@ class RichSweepDisplay:
 
     def job_finished(self, job_id: str, status: str) -> None:
         task = self.tasks.pop(job_id, None)
-        self.nodes.pop(job_id, None)
+        node = self.nodes.pop(job_id, None)
         if task is not None:
             self.progress.remove_task(task)
         style = {"done": "green", "failed": "red"}.get(status, "yellow")
-        self.progress.console.print(f"[{style}]{status:>11}[/] {escape(job_id)}", highlight=False)
+        where = f" @ {node}" if node else ""
+        self.progress.console.print(f"[{style}]{status:>11}[/] {escape(job_id + where)}", highlight=False)
         if job_id.startswith("eval:") and status == "done":
             self.progress.advance(self.total)
 
@@ -73,7 +74,7 @@ def sweep_command(
     sweep_file: Path | None = typer.Argument(None, help="sweep file (recipes/sweeps/*.yaml)"),
     resume: str | None = typer.Option(None, "--resume", help="continue this sweep (id or unique prefix)"),
     jobs: int | None = typer.Option(None, "--jobs", "-j", min=1, help="cells at once (default: cores / Ray CPUs)"),
-    threads: int = typer.Option(1, "--threads", min=1, help="torch threads per cell (the nets are small; extra threads stall beside other work)"),
+    threads: int = typer.Option(1, "--threads", min=1, help="torch threads per cell, and the CPUs each Ray cell asks for (the nets are small; extra threads stall beside other work)"),
     ray: str | None = typer.Option(
         None, "--ray", help="run cells as Ray tasks: 'auto', a cluster address, or 'local' to start one here"
     ),
