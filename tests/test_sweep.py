@@ -442,6 +442,9 @@ class _LosingNodeBackend:
 
     def close(self) -> None: ...
 
+    def cpus(self) -> int:
+        return 1
+
 
 @pytest.mark.slow
 @pytest.mark.parametrize(("how", "storage"), [("retried", "ship"), ("resumed", "ship"), ("retried", "shared")])

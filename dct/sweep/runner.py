@@ -94,14 +94,15 @@ def run_sweep(
     scheduler = None
     try:
         if ray_address is None:
-            limit = max(1, int(jobs or os.cpu_count() or 1))
+            limit = parallel = max(1, int(jobs or os.cpu_count() or 1))
         else:
             limit = max(1, int(jobs or len(state.cells) + len(state.groups)))
+            parallel = min(limit, max(1, backend.cpus() // max(1, threads)))
         home = RunsHome(state.dir, runs_dir) if mode == "ship" else None
         scheduler = Scheduler(state, runs_dir, backend, limit, display or NullDisplay(), threads,
-                              storage=mode, home=home, retries=retries)  # fmt: skip
+                              storage=mode, home=home, retries=retries, parallel=parallel)  # fmt: skip
         state.data.update(status="running", **this_process(),
-                          backend="local" if ray_address is None else f"ray:{ray_address}", jobs=limit,
+                          backend="local" if ray_address is None else f"ray:{ray_address}", jobs=parallel,
                           storage=mode, retries=retries)  # fmt: skip
         state.save()
         _run_until_done_or_stopped(scheduler)
