@@ -492,3 +492,31 @@ def test_a_training_whose_node_dies_resumes_from_its_last_checkpoint(tmp_path, m
     # the node's scratch copies are gone once shipped (the lost attempt's stays on its dead node)
     scratch = tmp_path / "node"
     assert len(list(scratch.iterdir()) if scratch.is_dir() else []) == (1 if storage == "ship" else 0)
+
+
+@pytest.mark.parametrize("storage", ["ship", "shared"])
+def test_a_user_leader_csv_travels_with_a_ray_cell(tmp_path, monkeypatch, storage):
+    import queue
+
+    from dct.leaders import resolve_profile
+    from dct.sweep.home import RunsHome
+    from dct.sweep.node import SCRATCH_ENV, NodeHome
+
+    monkeypatch.setenv(SCRATCH_ENV, str(tmp_path / "node"))
+    csv = tmp_path / "mine.csv"
+    csv.write_bytes((REPO / "dct" / "data" / "ngsim" / "i80_0400_veh2139.csv").read_bytes())
+    runs = tmp_path / "runs"
+    state = create_sweep(TINY, runs, [f"eval.profiles=[{csv}]"])
+    job = {"id": "eval:x", "kind": "eval", "storage": storage, "sweep_dir": str(state.dir),
+           "runs_dir": str(runs), "recipe": state.recipes(state.cells[0]["key"])[1]}  # fmt: skip
+    payload = RunsHome(state.dir, runs, ship=storage == "ship").payload(job)
+    original = csv.read_bytes()
+    csv.unlink()  # the node cannot see the driver's file
+    home = NodeHome(payload, queue.Queue(), "eval:x#1")
+    (local,) = home.job["recipe"]["eval"]["profiles"]
+    assert local != str(csv) and Path(local).read_bytes() == original
+    recipe = recipe_from_dict(home.job["recipe"])
+    assert resolve_profile(local, recipe.leader, 0.1).name == "mine"  # named as on the driver
+    assert (home.job["runs_dir"] == str(runs)) == (storage == "shared")
+    home.finish()
+    assert not list((tmp_path / "node").iterdir())

@@ -48,11 +48,13 @@ def _user_files(recipe: dict) -> dict[str, bytes]:
 
 
 class RunsHome:
-    """Packs a job's inputs and receives its shipped run (storage mode "ship" only)."""
+    """Packs a Ray job's inputs (user files; with `ship` also the runs it reads) and receives its
+    shipped run."""
 
-    def __init__(self, sweep_dir: Path, runs_dir: Path):
+    def __init__(self, sweep_dir: Path, runs_dir: Path, ship: bool = True):
         self.incoming = Path(sweep_dir) / INCOMING
         self.runs_dir = Path(runs_dir)
+        self.ship = ship
 
     def staging(self, run_id: str) -> Path:
         if not is_plain_name(run_id):
@@ -98,6 +100,9 @@ class RunsHome:
     def payload(self, job: dict) -> dict:
         """The job as it travels: with its inputs. A run to resume is also laid out as its staging copy,
         so the operations the node ships next apply to exactly what it started from."""
+        files = _user_files(job["recipe"])
+        if not self.ship:  # shared storage: every node reads the runs where they are
+            return {**job, "inputs": {"runs": {}, "files": files}}
         runs: dict[str, list] = {}
         if job.get("train_run"):
             folder = self._policy_copy(job["train_run"])
@@ -110,7 +115,7 @@ class RunsHome:
                 shutil.rmtree(self.staging(run_id), ignore_errors=True)
                 shutil.copytree(folder, self.staging(run_id))
             runs[run_id] = folder_ops(folder)
-        return {**job, "inputs": {"runs": runs, "files": _user_files(job["recipe"])}}
+        return {**job, "inputs": {"runs": runs, "files": files}}
 
     def receive(self, run_id: str, ops: list, final: bool) -> Path | None:
         """Apply shipped operations; on the final one move the run into the registry (returns it)."""

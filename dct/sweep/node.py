@@ -1,6 +1,7 @@
 """The node side of where a cell's run lives: the driver's runs dir itself (local processes, or shared
-storage every node mounts at that path), or a scratch registry on the node whose run is shipped home
-(inputs unpacked there first: parent training runs, the run to resume, user leader CSVs)."""
+storage every node mounts at that path), or a scratch registry on the node whose run is shipped home.
+Inputs are unpacked on the node first: user leader CSVs (any Ray cell), parent training runs and the
+run to resume (shipping only)."""
 
 from __future__ import annotations
 
@@ -53,15 +54,18 @@ class NodeHome:
         if self.storage == "shared" and not (Path(job["sweep_dir"]) / "sweep.json").is_file():
             raise DctError(f"shared storage: {job['sweep_dir']} is not visible on node {self.node} "
                            "(mount the runs dir at the same path on every node, or drop --ray-storage shared)")
-        self.job = job if self.storage != "ship" else self._unpack(job)
+        self.job = job if self.storage == "local" else self._unpack(job)
 
     def _unpack(self, job: dict) -> dict:
+        """Inputs onto this node's scratch folder: user files (both Ray modes), runs (ship only)."""
         base = Path(os.environ.get(SCRATCH_ENV) or tempfile.gettempdir())
         base.mkdir(parents=True, exist_ok=True)
         self.scratch = Path(tempfile.mkdtemp(prefix="dct-cell-", dir=base))
-        runs = self.scratch / "runs"
         inputs = job.get("inputs") or {}
-
+        recipe = _with_local_files(job["recipe"], inputs.get("files") or {}, self.scratch / "inputs")
+        if self.storage != "ship":
+            return {**job, "recipe": recipe, "inputs": None}
+        runs = self.scratch / "runs"
         for run_id, ops in (inputs.get("runs") or {}).items():
             apply_ops(runs / run_id, ops)
             if run_id == job.get("resume_run"):
@@ -70,7 +74,6 @@ class NodeHome:
             else:
                 self.inputs_only.add(run_id)
         runs.mkdir(parents=True, exist_ok=True)
-        recipe = _with_local_files(job["recipe"], inputs.get("files") or {}, self.scratch / "inputs")
         return {**job, "runs_dir": str(runs), "recipe": recipe, "inputs": None}
 
     def _send(self, final: bool) -> None:
@@ -86,14 +89,15 @@ class NodeHome:
                     self.events.put(("ship", self.token, folder.name, batch, last))
 
     def sync(self) -> None:
-        if self.scratch is not None:
+        if self.storage == "ship":
             self._send(final=False)
 
     def finish(self) -> None:
         if self.scratch is None:
             return
         try:
-            self._send(final=True)
+            if self.storage == "ship":
+                self._send(final=True)
         finally:
             shutil.rmtree(self.scratch, ignore_errors=True)
 

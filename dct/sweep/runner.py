@@ -98,7 +98,7 @@ def run_sweep(
         else:
             limit = max(1, int(jobs or len(state.cells) + len(state.groups)))
             parallel = min(limit, max(1, backend.cpus() // max(1, threads)))
-        home = RunsHome(state.dir, runs_dir) if mode == "ship" else None
+        home = RunsHome(state.dir, runs_dir, ship=mode == "ship") if mode != "local" else None
         scheduler = Scheduler(state, runs_dir, backend, limit, display or NullDisplay(), threads,
                               storage=mode, home=home, retries=retries, parallel=parallel)  # fmt: skip
         state.data.update(status="running", **this_process(),
