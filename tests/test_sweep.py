@@ -489,9 +489,8 @@ def test_a_training_whose_node_dies_resumes_from_its_last_checkpoint(tmp_path, m
         carried = sum(len(op[-1]) for op in evaluation["inputs"]["runs"][run.id] if isinstance(op[-1], bytes))
         assert carried < sum(p.stat().st_size for p in run.log_segments()) / 2
     assert not (state.dir / "incoming").exists()  # a finished sweep keeps no staged copies
-    # the node's scratch copies are gone once shipped (the lost attempt's stays on its dead node)
-    scratch = tmp_path / "node"
-    assert len(list(scratch.iterdir()) if scratch.is_dir() else []) == (1 if storage == "ship" else 0)
+    # the nodes' scratch folders are gone once their cells ended (the lost attempt's stays on its dead node)
+    assert len(list((tmp_path / "node").iterdir())) == 1
 
 
 @pytest.mark.parametrize("storage", ["ship", "shared"])
