@@ -4,7 +4,6 @@ benchmarks/bench_ray_nodes.py."""
 
 from __future__ import annotations
 
-import importlib.util
 import os
 import signal
 import subprocess
@@ -20,8 +19,6 @@ RAY = Path(sys.executable).with_name("ray")
 
 def unshare_problem() -> str | None:
     """Why a private mount namespace cannot be made here (None: it can), found by trying."""
-    if importlib.util.find_spec("ray") is None:
-        return "ray is not installed (pip install -e .[ray])"
     with tempfile.TemporaryDirectory() as folder:
         try:
             done = subprocess.run(["unshare", "-m", "sh", "-c", f"mount -t tmpfs tmpfs {folder}"],
