@@ -22,7 +22,9 @@ truth on resume: a cell whose tagged eval run is done counts as done even if swe
 Each cell's recipe is named `<sweep name>-<algo name>`.
 
 Modules: spec (the file), cells (the grid), store (sweep.json), reconcile (against the registry), jobs,
-worker (the child side), backends (local / Ray), scheduler (the parent loop), runner (run_sweep).
+worker (the child side), backends (local / Ray), scheduler (the parent loop), runner (run_sweep);
+for Ray cells on other machines: node (a cell's registry on its node), shipping (a run folder as a stream
+of file operations), home (the driver side: inputs out, shipped runs into the registry).
 """
 
 from dct.sweep.cells import Cell, cell_recipes, comparable_recipe, expand_cells, validate_cells
