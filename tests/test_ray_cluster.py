@@ -1,0 +1,117 @@
+"""Two Ray "nodes" on this machine with separate filesystems: every cell runs on a worker node that cannot
+see the driver's registry (a private tmpfs over it), its run comes home intact, and a node killed
+mid-sweep has its cells retried on a second node until the sweep is complete."""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from dct.recipe import recipe_from_dict
+from dct.record.reader import read_run_logs
+from dct.sweep import build_controller, create_sweep, run_sweep
+from tests.ray_nodes import WorkerNode, unshare_problem, wait_for_cpus
+
+pytestmark = pytest.mark.slow
+REPO = Path(__file__).resolve().parents[1]
+TINY = REPO / "recipes" / "sweeps" / "tiny.yaml"
+
+
+def _sweep_json(state) -> dict:
+    try:
+        return json.loads(state.path.read_text())
+    except (OSError, ValueError):  # replaced while read: try again
+        return {}
+
+
+def _wait_mid_sweep(state, timeout_s: float = 90) -> None:
+    """Until one cell's run is home and another cell is running on the node."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        cells = _sweep_json(state).get("cells", [])
+        if any(c["status"] == "done" for c in cells) and any(
+            c["status"] == "running" and c.get("node") for c in cells
+        ):
+            return
+        time.sleep(0.05)
+    raise AssertionError("the sweep never had a cell home and another running")
+
+
+def _local_metrics(state, key: str, folder: Path) -> dict:
+    """metrics.json of the same cell evaluated here, in-process (the reference a shipped run must match)."""
+    from dct.evaluate import evaluate
+
+    recipe = recipe_from_dict(state.recipes(key)[1])
+    controller, parent = build_controller(recipe, str(folder), None)
+    run = evaluate(recipe, folder, controller, parent=parent)
+    return json.loads((run.dir / "metrics.json").read_text())
+
+
+@pytest.fixture
+def ray_head():
+    problem = unshare_problem()
+    if problem:
+        pytest.skip(problem)
+    import ray
+
+    # a head that runs nothing (no CPUs): every cell must go to a worker node; fast failure detection
+    ray.init(address="local", num_cpus=0, include_dashboard=False, log_to_driver=False,
+             _system_config={"health_check_period_ms": 500, "health_check_failure_threshold": 3})  # fmt: skip
+    nodes: list[WorkerNode] = []
+    try:
+        yield ray, nodes
+    finally:
+        for node in nodes:
+            if node.proc.poll() is None:
+                node.kill()
+        ray.shutdown()
+
+
+def test_runs_come_home_and_a_lost_node_is_retried(ray_head, tmp_path):
+    ray, nodes = ray_head
+    runs, inputs = tmp_path / "runs", tmp_path / "inputs"
+    runs.mkdir()
+    inputs.mkdir()
+    leader_csv = inputs / "my-leader.csv"  # a user's leader profile, only on the driver's disk
+    leader_csv.write_bytes((REPO / "dct" / "data" / "ngsim" / "i80_0400_veh2139.csv").read_bytes())
+    gcs = ray.get_runtime_context().gcs_address
+    state = create_sweep(TINY, runs, [f"eval.profiles=[{leader_csv}]"])
+    hidden = [runs, inputs]
+    nodes.append(WorkerNode(gcs, hidden, cpus=2))
+    wait_for_cpus(ray, 2)
+
+    result = {}
+    driver = threading.Thread(target=lambda: result.update(state=run_sweep(state, runs, ray_address=gcs)))
+    driver.start()
+    _wait_mid_sweep(state)
+    first_node = next(c["node"] for c in _sweep_json(state)["cells"] if c.get("node"))
+    nodes[0].kill()  # a lost machine: its running cell never reports
+    nodes.append(WorkerNode(gcs, hidden, cpus=2))
+    driver.join(120)
+    assert not driver.is_alive(), "the sweep did not finish after the second node joined"
+
+    final = result["state"]
+    assert final.data["status"] == "done" and final.data["storage"] == "ship"
+    retried = [c for c in final.cells if c.get("attempts")]
+    assert retried, "killing the node retried no cell"
+    # an attempt lost before it reported its node (still starting) has none
+    assert all(a["node"] in (first_node, None) and a["error"] for c in retried for a in c["attempts"])
+    assert all(c["node"] != first_node for c in retried)  # their last attempt ran on the second node
+    head = ray.get_runtime_context().get_node_id()[:6]
+    assert all(c["node"] and not c["node"].endswith(head) for c in final.cells)
+    assert not (final.dir / "incoming").exists()  # nothing left half-shipped
+
+    local = tmp_path / "local"
+    for cell in final.cells:
+        run_dir = runs / cell["run"]
+        info = json.loads((run_dir / "run.json").read_text())
+        assert info["status"] == "done" and info["tags"]["cell"] == cell["key"]
+        log = read_run_logs(run_dir)
+        assert log.complete and log.messages, f"{cell['key']}: the shipped log is not whole"
+        assert (run_dir / "recipe.yaml").read_text().count(str(leader_csv)) == 1  # the user's path, as given
+        shipped = json.loads((run_dir / "metrics.json").read_text())
+        assert shipped == _local_metrics(final, cell["key"], local), cell["key"]
