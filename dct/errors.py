@@ -23,6 +23,28 @@ class AmbiguousRunId(RunNotFound):
     """A prefix matches several runs; the message lists them."""
 
 
+class RunCorrupt(RunNotFound):
+    """A run folder exists but its run.json is damaged, or the folder is a link out of the registry."""
+
+
+class RunFinished(DctError):
+    """A resume of a run that already reached its steps (it would only add an empty segment)."""
+
+    exit_code = 2
+
+
+class InputError(DctError):
+    """A file or folder the user named cannot be read or written (OS error, not text, too large)."""
+
+    exit_code = 2
+
+
+class PhysicsDiverged(DctError):
+    """A state of the simulation became non-finite (NaN or infinite): the message names step and vehicle."""
+
+    exit_code = 2
+
+
 class SimCrashed(DctError):
     """The simulator failed; carries the command line and seed needed to reproduce it."""
 
@@ -34,6 +56,8 @@ class SimCrashed(DctError):
 
 class LogCorrupt(DctError):
     """An MCAP log cannot be read (beyond what the tolerant scan recovers)."""
+
+    exit_code = 2
 
 
 class LeaderProfileError(DctError):

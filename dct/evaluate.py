@@ -17,13 +17,14 @@ from dct import seeding
 from dct.analysis.episodes import EpisodeTrace
 from dct.analysis.metrics import episode_metrics, run_metrics
 from dct.env import EpisodeSpec, VecPlatoonEnv
+from dct.errors import PhysicsDiverged
 from dct.leaders import resolve_profile
 from dct.loaders import load_traces
 from dct.recipe import Recipe, recipe_to_yaml
 from dct.record.options import recorder_options
 from dct.record.writer import McapRecorder, NullRecorder
-from dct.registry import Run, create_run
-from dct.step_arrays import StepArrays
+from dct.registry import HEARTBEAT_S, Run, create_run, now_iso, write_bytes_atomic
+from dct.step_arrays import StepArrays, first_nonfinite
 
 ProgressFn = Callable[[int], None]
 
@@ -162,6 +163,9 @@ def run_episodes(
                 result = env.step(command, adjacency)
                 log_ns += dt_ns
                 arrays = _with_active(result.arrays, ~done)
+                diverged = first_nonfinite(arrays)
+                if diverged:
+                    raise PhysicsDiverged(f"the simulation diverged at {diverged} (seed {seed}): the episode stopped there")
                 recorder.write_step(arrays, log_ns)
                 acc.add(arrays)
                 ended = (result.terminated | result.truncated) & ~done
@@ -196,11 +200,15 @@ def total_eval_steps(recipe: Recipe) -> int:
     return len(recipe.eval.profiles) * len(recipe.eval.seeds) * recipe.leader.window_steps
 
 
-def write_metrics(run: Run, recipe: Recipe) -> dict:
-    """Derive metrics.json from the run's log (the log is the source of truth)."""
-    traces, _ = load_traces(run, topics=())
+def write_metrics(run: Run, recipe: Recipe, extra: dict | None = None) -> dict:
+    """Derive metrics.json from the run's log (the log is the source of truth); `log_damage` says what a
+    damaged log lost (null: the log is whole), `undefined` why a null metric has no value."""
+    traces, damage = load_traces(run, topics=())
     metrics = run_metrics(traces, recipe.platoon.dt_s, recipe.eval.comfort_norm_mps2)
-    (run.dir / "metrics.json").write_bytes(orjson.dumps(metrics, option=orjson.OPT_INDENT_2))
+    metrics.update(extra or {})
+    metrics["log_damage"] = damage.as_dict() if damage else None
+    metrics["undefined"] = undefined_reasons(metrics)
+    write_bytes_atomic(run.dir / "metrics.json", orjson.dumps(metrics, option=orjson.OPT_INDENT_2))
     return metrics
 
 
@@ -212,28 +220,74 @@ def evaluate(
     timing.json with the controller's decision latency."""
     resolved = recipe_to_yaml(recipe)
     run = create_run(
-        runs_dir, recipe.name, recipe.seed, "eval", recipe_text or resolved, resolved, parent=parent, tags=tags
+        runs_dir, recipe.name, recipe.seed, "eval", recipe_text or resolved, resolved, parent=parent, tags=tags,
+        locked=True,
     )
-    meta = {k: str(v) for k, v in run.info.items()}
-    recorder = (
-        McapRecorder(run.log_path, meta, {"recipe.yaml": resolved.encode()}, **recorder_options(recipe, run.info))
-        if log
-        else NullRecorder()
-    )
-    status = "failed"
-    timer = DecisionTimer(controller)
-    t0 = time.perf_counter()
+    checkpoint = getattr(controller, "checkpoint_step", None)  # which checkpoint a trained policy came from
+    status, error, recorder = "failed", None, None
     try:
-        run_episodes(recipe, timer, recorder, progress)
+        if checkpoint is not None:
+            run.update(checkpoint=checkpoint)
+        meta = {k: str(v) for k, v in run.info.items()}
+        recorder = (
+            McapRecorder(run.log_path, meta, {"recipe.yaml": resolved.encode()}, **recorder_options(recipe, run.info))
+            if log
+            else NullRecorder()
+        )
+        timer = DecisionTimer(controller)
+        t0 = time.perf_counter()
+        run_episodes(recipe, timer, recorder, _beating(run, progress))
         status = "done"
     except KeyboardInterrupt:
         status = "interrupted"
         raise
+    except Exception as exc:
+        error = str(exc)
+        raise
     finally:
-        recorder.close()
-        run.finish(status)
-    timing = timer.summary(time.perf_counter() - t0, total_eval_steps(recipe), parallel_jobs)
-    (run.dir / "timing.json").write_bytes(orjson.dumps(timing, option=orjson.OPT_INDENT_2))
-    if log:
-        write_metrics(run, recipe)
+        try:
+            if recorder is not None:
+                recorder.close()
+        finally:
+            if error:
+                run.update(error=error)
+            if status != "done":
+                run.finish(status)
+    try:
+        timing = timer.summary(time.perf_counter() - t0, total_eval_steps(recipe), parallel_jobs)
+        write_bytes_atomic(run.dir / "timing.json", orjson.dumps(timing, option=orjson.OPT_INDENT_2))
+        if log:
+            write_metrics(run, recipe, {"checkpoint": checkpoint})
+    except BaseException:
+        run.finish("failed")
+        raise
+    run.finish("done")  # after metrics.json: a done eval run has its metrics
     return run
+
+
+def _beating(run: Run, progress: ProgressFn | None) -> ProgressFn:
+    """The progress callback, also refreshing the run's heartbeat every HEARTBEAT_S."""
+    last = [time.monotonic()]
+
+    def step(n: int) -> None:
+        if time.monotonic() - last[0] > HEARTBEAT_S:
+            run.update(heartbeat=now_iso())
+            last[0] = time.monotonic()
+        if progress:
+            progress(n)
+
+    return step
+
+
+def undefined_reasons(metrics: dict) -> dict[str, str]:
+    """Why a metric of metrics.json is null for some CAV (instead of a silent null)."""
+    reasons = {}
+    cavs = metrics.get("cavs") or []
+    for name, agg in (metrics.get("metrics") or {}).items():
+        means = agg.get("mean") if isinstance(agg, dict) else None
+        if isinstance(means, list) and any(m is None for m in means):
+            missing = [cavs[i] if i < len(cavs) else str(i) for i, m in enumerate(means) if m is None]
+            reasons[name] = f"null for {', '.join(missing)}: no episode gave it a finite value"
+    if not metrics.get("episodes"):
+        reasons["*"] = "no finished episode in the log"
+    return reasons

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import io
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -11,9 +12,11 @@ import numpy as np
 
 from dct.errors import LeaderProfileError
 from dct.recipe import LeaderConfig, SyntheticLeaderConfig
+from dct.textfile import read_text
 
 FT_TO_M = 0.3048
 NGSIM_FRAME_S = 0.1
+MAX_PROFILE_STEPS = 1_000_000  # samples on the control grid (28 h at 0.1 s); more is a wrong time column
 
 
 @dataclass(frozen=True)
@@ -59,8 +62,15 @@ def bundled_readme() -> str:
 
 
 def _resample(name: str, t_s: np.ndarray, speed: np.ndarray, accel: np.ndarray | None, dt_s: float):
+    for column, values in (("t_s", t_s), ("speed_mps", speed), ("accel_mps2", accel)):
+        if values is not None and not np.all(np.isfinite(values)):
+            raise LeaderProfileError(f"{name}: {column} holds a value that is not finite (nan or inf)")
     if len(t_s) < 2 or np.any(np.diff(t_s) <= 0):
         raise LeaderProfileError(f"{name}: time column must increase strictly and hold 2+ rows")
+    if (t_s[-1] - t_s[0]) / dt_s > MAX_PROFILE_STEPS:
+        raise LeaderProfileError(
+            f"{name}: {t_s[-1] - t_s[0]:.4g} s long; a leader profile is at most {MAX_PROFILE_STEPS * dt_s:.0f} s"
+        )
     grid = np.arange(t_s[0], t_s[-1] + 1e-9, dt_s)
     speed_g = np.interp(grid, t_s, speed)
     accel_g = np.gradient(speed_g, dt_s) if accel is None else np.interp(grid, t_s, accel)
@@ -74,21 +84,20 @@ def load_csv(path: str | Path, dt_s: float = 0.1, name: str | None = None) -> Le
     p = Path(path)
     if not p.is_file():
         raise LeaderProfileError(f"leader profile not found: {p}")
-    with p.open(newline="") as fh:
-        reader = csv.DictReader(fh)
+    reader = csv.DictReader(io.StringIO(read_text(p, "leader profile", error=LeaderProfileError), newline=""))
+    try:
         cols = reader.fieldnames or []
         if "t_s" not in cols or "speed_mps" not in cols:
             if "Vehicle_ID" in cols:
                 raise LeaderProfileError(f"{p} is a raw NGSIM file: set leader.ngsim_vehicle_id")
             raise LeaderProfileError(f"{p}: expected columns t_s,speed_mps[,accel_mps2], got {cols}")
-        try:
-            rows = [(float(r["t_s"]), float(r["speed_mps"]), r.get("accel_mps2")) for r in reader]
-        except (TypeError, ValueError) as exc:
-            raise LeaderProfileError(f"{p}: non-numeric value ({exc})") from None
+        rows = [(float(r["t_s"]), float(r["speed_mps"]), r.get("accel_mps2")) for r in reader]
+        has_acc = "accel_mps2" in cols and all(r[2] not in (None, "") for r in rows)
+        a = np.array([float(r[2]) for r in rows]) if has_acc else None
+    except (TypeError, ValueError, csv.Error) as exc:
+        raise LeaderProfileError(f"{p}: non-numeric value or malformed row ({exc})") from None
     t = np.array([r[0] for r in rows])
     v = np.array([r[1] for r in rows])
-    has_acc = "accel_mps2" in cols and all(r[2] not in (None, "") for r in rows)
-    a = np.array([float(r[2]) for r in rows]) if has_acc else None
     return _resample(name or p.stem, t, v, a, dt_s)
 
 
@@ -98,8 +107,8 @@ def load_ngsim_raw(path: str | Path, vehicle_id: int, dt_s: float = 0.1) -> Lead
     if not p.is_file():
         raise LeaderProfileError(f"NGSIM file not found: {p}")
     frames, speeds, accels = [], [], []
-    with p.open(newline="") as fh:
-        reader = csv.DictReader(fh)
+    reader = csv.DictReader(io.StringIO(read_text(p, "NGSIM file", error=LeaderProfileError), newline=""))
+    try:
         need = {"Vehicle_ID", "Frame_ID", "v_Vel", "v_Acc"}
         if not need <= set(reader.fieldnames or []):
             raise LeaderProfileError(f"{p}: raw NGSIM needs columns {sorted(need)}")
@@ -109,6 +118,8 @@ def load_ngsim_raw(path: str | Path, vehicle_id: int, dt_s: float = 0.1) -> Lead
             frames.append(int(float(row["Frame_ID"])))
             speeds.append(float(row["v_Vel"]) * FT_TO_M)
             accels.append(float(row["v_Acc"]) * FT_TO_M)
+    except (TypeError, ValueError, OverflowError, csv.Error) as exc:
+        raise LeaderProfileError(f"{p}: non-numeric value or malformed row ({exc})") from None
     if not frames:
         raise LeaderProfileError(f"{p}: no rows for Vehicle_ID {vehicle_id}")
     order = np.argsort(frames)

@@ -3,24 +3,68 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 from dct.analysis.episodes import EpisodeTrace, episodes_from_run
 from dct.errors import LogCorrupt
-from dct.record.reader import log_segments
+from dct.record.reader import SegmentHealth
 from dct.registry import Run
 
 ADJACENCY = ("/comm/adjacency",)
 
 
-def load_traces(run: Run, topics: Sequence[str] = ADJACENCY) -> tuple[list[EpisodeTrace], str | None]:
-    """Every episode in the run's logs (streamed; only `topics` beside the state are decoded), and a
-    note when a segment is unfinished and was read up to its last complete chunk."""
-    traces = episodes_from_run(run.dir, topics)
+@dataclass(frozen=True)
+class LogDamage:
+    """What an analysis of a damaged or unfinished log lost: bytes past the last readable record and
+    the unfinished episodes (fragments) left out, or counted when asked."""
+
+    run_id: str
+    segments: tuple[SegmentHealth, ...]  # the damaged or unfinished ones
+    fragments: int  # episodes with no end in the log
+    fragments_included: bool
+
+    @property
+    def bytes_unread(self) -> int:
+        return sum(s.bytes_unread for s in self.segments)
+
+    def __str__(self) -> str:
+        names = ", ".join(s.name for s in self.segments)
+        total = sum(s.bytes_total for s in self.segments)
+        kept = "counted (--include-partial)" if self.fragments_included else "left out (--include-partial counts them)"
+        return (f"run {self.run_id}: {names} damaged or unfinished: {self.bytes_unread:,} of {total:,} bytes "
+                f"unreadable; {self.fragments} unfinished episode(s) {kept}")
+
+    def as_dict(self) -> dict:
+        """The record metrics.json keeps of it."""
+        return {
+            "segments": [{"name": s.name, "bytes_total": s.bytes_total, "bytes_unread": s.bytes_unread,
+                          "note": s.note} for s in self.segments],
+            "bytes_unread": self.bytes_unread,
+            "fragments": self.fragments,
+            "fragments_included": self.fragments_included,
+        }
+
+
+def load_traces(
+    run: Run, topics: Sequence[str] = ADJACENCY, include_partial: bool = False
+) -> tuple[list[EpisodeTrace], LogDamage | None]:
+    """Every episode in the run's logs (streamed; only `topics` beside the state are decoded), and what
+    was lost when a segment is damaged or unfinished (None: every segment is whole). From such a log
+    the episodes it holds no end of are left out unless `include_partial`."""
+    health: list[SegmentHealth] = []
+    traces = episodes_from_run(run.dir, topics, health)
     if not traces:
         raise LogCorrupt(f"run {run.id}: its log holds no /platoon/state messages")
-    unfinished = [p.name for p in log_segments(run.dir) if p.name.endswith(".partial")]
-    note = f"{', '.join(unfinished)} unfinished: read up to its last complete chunk" if unfinished else None
-    return traces, note
+    damaged = tuple(h for h in health if not h.complete)
+    if not damaged:
+        return traces, None
+    fragments = sum(not t.finished for t in traces)
+    damage = LogDamage(run.id, damaged, fragments, include_partial)
+    if not include_partial:
+        traces = [t for t in traces if t.finished]
+        if not traces:
+            raise LogCorrupt(f"{damage}; no finished episode is left to analyse")
+    return traces, damage
 
 
 def run_recipe(run: Run):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import yaml
 from pydantic import Field, ValidationError, model_validator
@@ -24,6 +24,12 @@ from dct.methods import (  # noqa: F401 - the algo sections are part of a recipe
     PloegCaccConfig,
 )
 from dct.section import Section as _Section
+from dct.textfile import read_text
+
+MAX_SEED = 2**32 - 1  # seeds are uint32 everywhere they go (numpy, torch, SUMO)
+MAX_DELAY_MS = 60_000.0  # a minute: longer delays or ages are not a radio any more
+MAX_SYNTHETIC_COUNT = 1000
+MAX_SYNTHETIC_SAMPLES = 2_000_000  # generated sample by sample: ~seconds at this size
 
 
 def _refuse_moved(data: Any, moved: dict[str, str]) -> Any:
@@ -41,19 +47,19 @@ class PlatoonConfig(_Section):
 
     n_vehicles: int = Field(6, ge=2, le=32, description="vehicles incl. the leader (index 0)")
     dt_s: float = Field(0.1, gt=0, le=1.0, description="control and simulation step, s")
-    tau_s: float = Field(0.5, gt=0, description="driveline time constant tau, s")
-    headway_s: float = Field(1.0, ge=0, description="constant time headway h, s")
-    standstill_m: float = Field(2.0, ge=0, description="standstill distance d0, m")
-    length_m: float = Field(4.5, gt=0, description="vehicle length l, m")
-    d_safe_m: float = Field(2.0, ge=0, description="safe bumper-to-bumper distance of the reward, m")
-    accel_min_mps2: float = Field(-3.0, lt=0, description="lower bound of command u and acceleration, m/s^2")
-    accel_max_mps2: float = Field(3.0, gt=0, description="upper bound of command u and acceleration, m/s^2")
-    speed_max_mps: float = Field(30.0, gt=0, description="speed limit, m/s")
+    tau_s: float = Field(0.5, gt=0, le=60, description="driveline time constant tau, s (at least dt_s)")
+    headway_s: float = Field(1.0, ge=0, le=60, description="constant time headway h, s")
+    standstill_m: float = Field(2.0, ge=0, le=1000, description="standstill distance d0, m")
+    length_m: float = Field(4.5, gt=0, le=100, description="vehicle length l, m")
+    d_safe_m: float = Field(2.0, ge=0, le=1000, description="safe bumper-to-bumper distance of the reward, m")
+    accel_min_mps2: float = Field(-3.0, lt=0, ge=-100, description="lower bound of command u and acceleration, m/s^2")
+    accel_max_mps2: float = Field(3.0, gt=0, le=100, description="upper bound of command u and acceleration, m/s^2")
+    speed_max_mps: float = Field(30.0, gt=0, le=200, description="speed limit, m/s")
     radar: bool = Field(
         False, description="learning agents also sense the predecessor's gap and speed locally (no channel)"
     )
     init_gap_noise_m: float = Field(
-        0.0, ge=0, description="std of a random offset on the initial gaps (training variety), m"
+        0.0, ge=0, le=1000, description="std of a random offset on the initial gaps (training variety), m"
     )
 
 
@@ -75,14 +81,20 @@ class RewardConfig(_Section):
 class SyntheticLeaderConfig(_Section):
     """Seeded stop-and-go profiles for training variety."""
 
-    count: int = Field(8, ge=1, description="how many synthetic profiles to generate")
-    duration_s: float = Field(70.0, gt=0, description="length of each profile, s")
-    mean_speed_mps: float = Field(7.0, gt=0, description="mean cruising speed, m/s")
-    wave_amplitude_mps: float = Field(3.0, ge=0, description="amplitude of the stop-and-go waves, m/s")
-    wave_period_s: tuple[float, float] = Field(
-        (15.0, 40.0), description="range of the wave periods, s (drawn uniformly)"
+    count: int = Field(8, ge=1, le=MAX_SYNTHETIC_COUNT, description="how many synthetic profiles to generate")
+    duration_s: float = Field(70.0, gt=0, le=86_400, description="length of each profile, s")
+    mean_speed_mps: float = Field(7.0, gt=0, le=200, description="mean cruising speed, m/s")
+    wave_amplitude_mps: float = Field(3.0, ge=0, le=200, description="amplitude of the stop-and-go waves, m/s")
+    wave_period_s: tuple[Annotated[float, Field(gt=0, le=86_400)], Annotated[float, Field(gt=0, le=86_400)]] = Field(
+        (15.0, 40.0), description="range of the wave periods, s (drawn uniformly; each > 0, low <= high)"
     )
-    accel_limit_mps2: float = Field(2.0, gt=0, description="bound on the leader's acceleration, m/s^2")
+    accel_limit_mps2: float = Field(2.0, gt=0, le=100, description="bound on the leader's acceleration, m/s^2")
+
+    @model_validator(mode="after")
+    def _periods(self) -> SyntheticLeaderConfig:
+        if self.wave_period_s[0] > self.wave_period_s[1]:
+            raise ValueError("wave_period_s is a range [low, high] with low <= high")
+        return self
 
 
 class LeaderConfig(_Section):
@@ -100,7 +112,7 @@ class LeaderConfig(_Section):
     ngsim_vehicle_id: int | None = Field(
         None, description="for raw NGSIM trajectory files: which Vehicle_ID to extract"
     )
-    window_steps: int = Field(600, ge=10, description="episode length in steps (a window of the profile)")
+    window_steps: int = Field(600, ge=10, le=1_000_000, description="episode length in steps (a window of the profile)")
     random_offset: bool = Field(
         True, description="training windows start at a random offset into the profile"
     )
@@ -141,7 +153,7 @@ class SimConfig(_Section):
     """Which simulator moves the vehicles and how many platoons run at once."""
 
     backend: Literal["numpy", "sumo"] = Field("numpy", description="numpy twin or SUMO via libsumo")
-    road_length_m: float = Field(1000.0, gt=0, description="length of the road, m")
+    road_length_m: float = Field(1000.0, gt=0, le=1_000_000, description="length of the road, m")
     envs: int = Field(1, ge=1, le=256, description="E: platoons simulated at once (vector env)")
     background: BackgroundConfig = Field(default_factory=BackgroundConfig)
     sumo: SumoConfig = Field(default_factory=SumoConfig)
@@ -169,10 +181,10 @@ class DelayConfig(_Section):
     """Transmission delay of the abstract channel or extra delay of an impairment layer, ms."""
 
     kind: Literal["none", "constant", "uniform", "exponential"] = "none"
-    ms: float = Field(0.0, ge=0, description="constant: the delay, ms")
-    low_ms: float = Field(0.0, ge=0, description="uniform: lower bound, ms")
-    high_ms: float = Field(0.0, ge=0, description="uniform: upper bound, ms")
-    mean_ms: float = Field(0.0, ge=0, description="exponential: mean, ms")
+    ms: float = Field(0.0, ge=0, le=MAX_DELAY_MS, description="constant: the delay, ms")
+    low_ms: float = Field(0.0, ge=0, le=MAX_DELAY_MS, description="uniform: lower bound, ms")
+    high_ms: float = Field(0.0, ge=0, le=MAX_DELAY_MS, description="uniform: upper bound, ms")
+    mean_ms: float = Field(0.0, ge=0, le=MAX_DELAY_MS, description="exponential: mean, ms")
 
     @model_validator(mode="after")
     def _bounds(self) -> DelayConfig:
@@ -201,20 +213,20 @@ class Cv2xConfig(_Section):
     tx_power_dbm: float = Field(23.0, description="transmit power, dBm")
     antenna_gain_db: float = Field(3.0, description="antenna gain at each end, dB")
     bandwidth_mhz: float = Field(10.0, gt=0, description="channel bandwidth, MHz (50 RBs)")
-    subchannels: int = Field(4, ge=1, description="subchannels per subframe")
-    rbs_per_subchannel: int = Field(10, ge=1, description="resource blocks per subchannel")
+    subchannels: int = Field(4, ge=1, le=100, description="subchannels per subframe")
+    rbs_per_subchannel: int = Field(10, ge=1, le=500, description="resource blocks per subchannel")
     noise_figure_db: float = Field(9.0, description="receiver noise figure, dB")
-    packet_bytes: int = Field(190, ge=1, description="packet size, bytes")
-    interval_ms: float = Field(100.0, gt=0, description="message transmission interval, ms")
+    packet_bytes: int = Field(190, ge=1, le=1_000_000, description="packet size, bytes")
+    interval_ms: float = Field(100.0, gt=0, le=MAX_DELAY_MS, description="message transmission interval, ms")
     pathloss_exponent: float = Field(2.15, gt=0, description="n of PL(d) = A0 + 10 n log10(d/d0)")
     pathloss_a0_db: float = Field(47.86, description="A0, path loss at d0 = 1 m, dB")
     shadowing_std_db: float = Field(3.0, ge=0, description="sigma of the log-normal shadowing, dB")
     shadowing_decorrelation_m: float = Field(25.0, gt=0, description="shadowing decorrelation distance, m")
-    reselection_min: int = Field(5, ge=1, description="SPS reselection counter lower bound")
-    reselection_max: int = Field(15, ge=1, description="SPS reselection counter upper bound")
+    reselection_min: int = Field(5, ge=1, le=10_000, description="SPS reselection counter lower bound")
+    reselection_max: int = Field(15, ge=1, le=10_000, description="SPS reselection counter upper bound")
     keep_probability: float = Field(0.8, ge=0, le=1, description="probability to keep the reservation")
     candidate_fraction: float = Field(0.2, gt=0, le=1, description="share of least-used resources to choose from")
-    processing_ms: float = Field(2.0, ge=0, description="processing delay added to each packet, ms")
+    processing_ms: float = Field(2.0, ge=0, le=MAX_DELAY_MS, description="processing delay added to each packet, ms")
     lane_width_m: float = Field(3.5, gt=0, description="lateral offset between lanes, m")
 
     @model_validator(mode="before")
@@ -228,7 +240,7 @@ class ChannelConfig(_Section):
 
     model: Literal["ideal", "abstract", "cv2x"] = Field("ideal", description="which channel model")
     max_age_ms: float = Field(
-        500.0, gt=0, description="a received sample older than this counts as unavailable, ms"
+        500.0, gt=0, le=MAX_DELAY_MS, description="a received sample older than this counts as unavailable, ms"
     )
     abstract: AbstractChannelConfig = Field(default_factory=AbstractChannelConfig)
     cv2x: Cv2xConfig = Field(default_factory=Cv2xConfig)
@@ -239,15 +251,15 @@ class ChannelConfig(_Section):
 class TrainConfig(_Section):
     """Training budget and optimiser settings (paper sec. V-A)."""
 
-    total_steps: int = Field(1_000_000, ge=1, description="env steps (per platoon summed over E envs)")
+    total_steps: int = Field(1_000_000, ge=1, le=10**10, description="env steps (per platoon summed over E envs)")
     gamma: float = Field(
         0.95, ge=0, lt=1, description="discount factor (the paper's 0.99 learned far slower here; README, Learning)"
     )
     lr_actor: float = Field(3.0e-4, gt=0, description="actor learning rate")
     lr_critic: float = Field(2.5e-4, gt=0, description="critic learning rate")
     lr_prior: float = Field(1.0e-3, gt=0, description="prior network learning rate")
-    batch_size: int = Field(256, ge=1, description="minibatch size")
-    buffer_size: int = Field(200_000, ge=1, description="replay buffer capacity, transitions")
+    batch_size: int = Field(256, ge=1, le=1_000_000, description="minibatch size")
+    buffer_size: int = Field(200_000, ge=1, le=100_000_000, description="replay buffer capacity, transitions")
     warmup_steps: int = Field(5_000, ge=0, description="random actions before learning starts, env steps")
     update_every_steps: int = Field(1, ge=1, description="run updates every this many vector-env steps")
     updates_per_step: float = Field(
@@ -268,10 +280,12 @@ class EvalConfig(_Section):
     """Evaluation set: every profile x every seed is one episode."""
 
     profiles: list[str] = Field(
-        default_factory=lambda: ["i80_0400_veh2139"], description="bundled names or CSV paths"
+        default_factory=lambda: ["i80_0400_veh2139"], max_length=10_000, description="bundled names or CSV paths"
     )
-    seeds: list[int] = Field(default_factory=lambda: [0], description="channel/sim seeds per profile")
-    offset_steps: int = Field(0, ge=0, description="evaluation windows start at this step of the profile")
+    seeds: list[Annotated[int, Field(ge=0, le=MAX_SEED)]] = Field(
+        default_factory=lambda: [0], max_length=10_000, description="channel/sim seeds per profile"
+    )
+    offset_steps: int = Field(0, ge=0, le=10_000_000, description="evaluation windows start at this step of the profile")
     comfort_norm_mps2: float = Field(
         0.3, gt=0, description="a_norm of the comfort index G_i: largest comfortable change per step, m/s^2"
     )
@@ -289,7 +303,7 @@ class Recipe(_Section):
     """One experiment."""
 
     name: str = Field(..., pattern=r"^[a-z0-9][a-z0-9_.-]{0,63}$", description="short slug used in run ids")
-    seed: int = Field(0, ge=0, description="root seed of every random stream")
+    seed: int = Field(0, ge=0, le=MAX_SEED, description="root seed of every random stream")
     platoon: PlatoonConfig = Field(default_factory=PlatoonConfig)
     reward: RewardConfig = Field(default_factory=RewardConfig)
     leader: LeaderConfig = Field(default_factory=LeaderConfig)
@@ -299,6 +313,22 @@ class Recipe(_Section):
     train: TrainConfig = Field(default_factory=TrainConfig)
     eval: EvalConfig = Field(default_factory=EvalConfig)
     record: RecordConfig = Field(default_factory=RecordConfig)
+
+    @model_validator(mode="after")
+    def _physical(self) -> Recipe:
+        p = self.platoon
+        if p.tau_s < p.dt_s:
+            raise ValueError(f"platoon.tau_s ({p.tau_s} s) must be at least platoon.dt_s ({p.dt_s} s): "
+                             "a faster driveline than the control step is not simulated stably")
+        if self.leader.source in ("synthetic", "mixed"):
+            syn = self.leader.synthetic
+            samples = syn.count * (syn.duration_s / p.dt_s + 1)
+            if samples > MAX_SYNTHETIC_SAMPLES:
+                raise ValueError(
+                    f"leader.synthetic: count x duration_s / dt_s = {samples:,.0f} samples, "
+                    f"at most {MAX_SYNTHETIC_SAMPLES:,} (lower count or duration_s)"
+                )
+        return self
 
     @property
     def is_learning(self) -> bool:
@@ -439,7 +469,7 @@ def load_recipe_dict(path: str | Path, overrides: list[str] | None = None) -> di
     p = Path(path)
     if not p.is_file():
         raise RecipeError(f"recipe file not found: {p}")
-    data = parse_yaml(p.read_text(), source=str(p))
+    data = parse_yaml(read_text(p, "recipe", error=RecipeError), source=str(p))
     if not isinstance(data, dict):
         raise RecipeError(f"{p}: a recipe is a mapping of sections")
     if p.name == STORED_RECIPE:

@@ -1,4 +1,4 @@
-"""The base of every recipe section: frozen, and unknown fields are refused."""
+"""The base of every recipe section: frozen, unknown fields refused, every float finite (no nan / inf)."""
 
 from __future__ import annotations
 
@@ -6,4 +6,4 @@ from pydantic import BaseModel, ConfigDict
 
 
 class Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)

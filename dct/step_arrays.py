@@ -28,3 +28,20 @@ class StepArrays:
     adjacency: np.ndarray  # (E, N, N) {0,1}
     sinr_db: np.ndarray | None = None  # (E, N, N) nan where not modelled
     active: np.ndarray | None = None  # (E,) bool: which envs to log (None: all)
+
+
+_STATE_FIELDS = ("position_m", "speed_mps", "accel_mps2", "command_mps2")
+
+
+def first_nonfinite(arrays: StepArrays) -> str | None:
+    """Where the first NaN or infinite vehicle state of this step is ("env 0 episode 3 step 17: vehicle 2
+    speed_mps = nan"), or None when every state is finite. Logged envs only (`active`)."""
+    active = np.ones(arrays.episode.shape[0], bool) if arrays.active is None else arrays.active
+    for name in _STATE_FIELDS:
+        bad = ~np.isfinite(getattr(arrays, name)) & active[:, None]
+        if bad.any():
+            e, i = (int(x) for x in np.argwhere(bad)[0])
+            value = getattr(arrays, name)[e, i]
+            return (f"env {e} episode {int(arrays.episode[e])} step {int(arrays.step[e])}: "
+                    f"vehicle {i} {name} = {value}")
+    return None

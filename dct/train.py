@@ -13,18 +13,18 @@ import torch
 
 from dct import seeding
 from dct.env import EpisodeSpec, VecPlatoonEnv
-from dct.errors import RecipeError
+from dct.errors import PhysicsDiverged, RecipeError, RunFinished
 from dct.evaluate import EpisodeAccumulator, episode_summary
 from dct.leaders import LeaderProfile, training_profiles
 from dct.recipe import Recipe, recipe_to_yaml
-from dct.record.checkpoint import checkpoint_bytes, checkpoint_name
+from dct.record.checkpoint import checkpoint_bytes, checkpoint_name, load_checkpoint, restore_learner
 from dct.record.options import recorder_options
 from dct.record.writer import McapRecorder
-from dct.registry import Run, create_run
+from dct.registry import HEARTBEAT_S, Run, create_run, now_iso
+from dct.step_arrays import first_nonfinite
 
 ProgressFn = Callable[..., None]
 UPDATE_LOG_EVERY = 50  # /train/update carries the mean of this many updates (keeps the log small)
-HEARTBEAT_S = 10.0
 NOT_LOSSES = {"alpha", "prior_accuracy"}  # learner statistics with their own /train/update fields
 
 
@@ -102,56 +102,86 @@ class UpdateLog:
 def train(
     recipe: Recipe, runs_dir, *, recipe_text: str | None = None, resume: Run | None = None,
     progress: ProgressFn | None = None, max_steps: int | None = None, tags: dict | None = None,
+    on_start: Callable[[int], None] | None = None,
 ) -> Run:
-    """Train the recipe's learner; returns the run (status done, or interrupted on SIGINT/SIGTERM)."""
+    """Train the recipe's learner; returns the run (status done, or interrupted on SIGINT/SIGTERM).
+
+    The process holds the run's writer lock throughout: a second `resume` of a live run raises
+    RunLocked, and a resume of a run that already reached its steps raises RunFinished. `on_start`
+    gets the env steps the run starts from. A resumed run starts with an empty replay buffer (the
+    checkpoint holds the learner's networks and optimisers, not its transitions)."""
     from dct.agents.learner import make_learner
 
     if not recipe.is_learning:
         raise RecipeError(f"algo {recipe.algo.name} does not learn: use `dct eval RECIPE`")
+    if max_steps is not None and max_steps < 1:
+        raise RecipeError(f"--max-steps must be at least 1 env step, got {max_steps}")
+    cfg = recipe.train
+    total = min(cfg.total_steps, max_steps) if max_steps else cfg.total_steps
     resolved = recipe_to_yaml(recipe)
     env_steps, log_ns, segment, ckpt = 0, 0, 0, None
     if resume is None:
         run = create_run(
-            runs_dir, recipe.name, recipe.seed, "train", recipe_text or resolved, resolved, tags=tags
+            runs_dir, recipe.name, recipe.seed, "train", recipe_text or resolved, resolved, tags=tags, locked=True
         )
         log_path = run.log_path
     else:
         run = resume
-        env_steps, ckpt = load_checkpoint(run)
+        run.claim("training run")  # RunLocked while another process trains it
+        try:
+            env_steps, ckpt = load_checkpoint(run)
+            if env_steps >= total:
+                raise RunFinished(
+                    f"run {run.id} already has {env_steps:,} env steps of {total:,}: nothing to resume "
+                    "(raise train.total_steps with --set, or --max-steps, to train further)"
+                )
+        except BaseException:
+            run.release()  # refused: the run stays as it was
+            raise
         log_ns, segment = int(ckpt["meta"]["log_ns"]), int(ckpt["meta"].get("segment", 0)) + 1
         log_path = run.next_log_path()
-        run.update(status="running", resumed_from_step=env_steps)
+        run.start_writing(resumed_from_step=env_steps)
+    if on_start is not None:
+        on_start(env_steps)
 
-    E = recipe.sim.envs
-    seed = seeding.stream_seed(recipe.seed, "segment", segment)
-    torch.manual_seed(seeding.stream_seed(recipe.seed, "torch", segment))
-    learner = make_learner(recipe, E)
-    if ckpt is not None:
-        learner.load_state_dict(ckpt["learner"])
-    pool = training_profiles(recipe.leader, recipe.platoon.dt_s, recipe.seed)
-    sampler = EpisodeSampler(pool, recipe.leader.window_steps, recipe.leader.random_offset, seeding.rng(seed, "leader"))
-    env = VecPlatoonEnv(recipe, n_envs=E, seed=seed, first_episode=int(ckpt["meta"]["episodes"]) if ckpt else 0)
-    meta = {k: str(v) for k, v in run.info.items()}
-    recorder = McapRecorder(log_path, meta, {"recipe.yaml": resolved.encode()}, **recorder_options(recipe, run.info))
-
-    cfg = recipe.train
-    total = min(cfg.total_steps, max_steps) if max_steps else cfg.total_steps
-    dt_ns = int(round(recipe.platoon.dt_s * 1e9))
-    next_ckpt = (env_steps // recipe.record.checkpoint_every_steps + 1) * recipe.record.checkpoint_every_steps
-    updates = int(ckpt["meta"].get("updates", 0)) if ckpt else 0
-    update_credit, vec_steps = 0.0, 0
-    recent_returns: deque[float] = deque(maxlen=20)
-    acc, update_log = EpisodeAccumulator(), UpdateLog()
-    specs = sampler.specs(E)
-    last_beat = time.monotonic()
-    status = "failed"
+    status, error = "failed", None
+    recorder = env = None
+    saved_at: list[int] = []
 
     def save(step: int) -> None:
+        if saved_at and saved_at[-1] == step:
+            return  # the last checkpoint is attached once, even when the final step is a checkpoint step
         meta = {"env_steps": step, "log_ns": log_ns, "segment": segment, "updates": updates,
                 "episodes": int(env.episode.max()) + 1}
         recorder.attach(checkpoint_name(step), checkpoint_bytes(learner, meta), log_ns)
+        saved_at.append(step)
 
+    updates = int(ckpt["meta"].get("updates", 0)) if ckpt else 0
     try:
+        E = recipe.sim.envs
+        seed = seeding.stream_seed(recipe.seed, "segment", segment)
+        torch.manual_seed(seeding.stream_seed(recipe.seed, "torch", segment))
+        learner = make_learner(recipe, E)
+        if ckpt is not None:
+            restore_learner(learner, ckpt, run, env_steps)
+        pool = training_profiles(recipe.leader, recipe.platoon.dt_s, recipe.seed)
+        sampler = EpisodeSampler(
+            pool, recipe.leader.window_steps, recipe.leader.random_offset, seeding.rng(seed, "leader")
+        )
+        env = VecPlatoonEnv(recipe, n_envs=E, seed=seed, first_episode=int(ckpt["meta"]["episodes"]) if ckpt else 0)
+        meta = {k: str(v) for k, v in run.info.items()}
+        recorder = McapRecorder(
+            log_path, meta, {"recipe.yaml": resolved.encode()}, **recorder_options(recipe, run.info)
+        )
+
+        dt_ns = int(round(recipe.platoon.dt_s * 1e9))
+        next_ckpt = (env_steps // recipe.record.checkpoint_every_steps + 1) * recipe.record.checkpoint_every_steps
+        update_credit, vec_steps = 0.0, 0
+        recent_returns: deque[float] = deque(maxlen=20)
+        acc, update_log = EpisodeAccumulator(), UpdateLog()
+        specs = sampler.specs(E)
+        last_beat = time.monotonic()
+
         with stop_on_signals() as flag:
             obs = env.reset(specs)
             learner.reset_envs(np.ones(E, dtype=bool))
@@ -160,6 +190,9 @@ def train(
                 command, adjacency, extras = learner.random_act(obs) if warm else learner.act(obs, explore=True)
                 next_specs = LazySpecs(sampler)
                 result = env.step(command, adjacency, next_specs=next_specs)
+                diverged = first_nonfinite(result.arrays)
+                if diverged:
+                    raise PhysicsDiverged(f"the simulation diverged at {diverged}: the episode stopped there")
                 learner.store(extras, command, result.reward, result.final_obs, result.terminated)
                 env_steps += E
                 vec_steps += 1
@@ -190,22 +223,29 @@ def train(
                     save(env_steps)
                     next_ckpt += recipe.record.checkpoint_every_steps
                 if time.monotonic() - last_beat > HEARTBEAT_S:
-                    run.update(env_steps=env_steps)
+                    run.update(env_steps=env_steps, heartbeat=now_iso())
                     last_beat = time.monotonic()
                 if progress:
                     info = f"return {np.mean(recent_returns):8.1f}" if recent_returns else "warm-up"
                     progress(E, info=info)
             status = "interrupted" if flag["stop"] else "done"
+    except Exception as exc:
+        error = str(exc)
+        raise
     finally:
         try:
             if status != "failed":
                 save(env_steps)
-            pending = update_log.flush(env_steps, updates)
+            pending = update_log.flush(env_steps, updates) if recorder is not None else None
             if pending:
                 recorder.write("/train/update", pending, log_ns)
         finally:
-            recorder.close()
-            env.close()
-            run.update(env_steps=env_steps, updates=updates)
-            run.finish(status)
+            try:
+                if recorder is not None:
+                    recorder.close()
+                if env is not None:
+                    env.close()
+            finally:
+                run.update(env_steps=env_steps, updates=updates, error=error)
+                run.finish(status)
     return run

@@ -187,7 +187,9 @@ def test_v1_eval_log_gives_its_own_metrics_and_those_of_the_v2_log_of_the_same_r
     assert metrics == expected
     v2, _ = load_traces(real_run, topics=STEP_TOPICS[1:])
     _same_traces(v1, v2)
-    assert json.loads((real_run.dir / "metrics.json").read_text()) == expected
+    written = json.loads((real_run.dir / "metrics.json").read_text())
+    assert written["log_damage"] is None and written["checkpoint"] is None  # a whole log, a classical controller
+    assert {k: v for k, v in written.items() if k not in ("log_damage", "checkpoint", "undefined")} == expected
 
 
 def test_error_colours_run_green_yellow_red_and_the_time_base_is_the_run_start() -> None:

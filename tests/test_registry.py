@@ -242,8 +242,9 @@ def test_pid_alive_knows_this_process_and_only_this_host() -> None:
 def test_one_bad_run_json_pid_does_not_break_the_listing(tmp_path: Path) -> None:
     good, bad = _new(tmp_path), _new(tmp_path, recipe="bad")
     bad.update(pid="abc", heartbeat="2020-01-01T00:00:00.000Z")
-    status = {r["recipe"]: r["status"] for r in list_runs(tmp_path)}
-    assert status == {"quick": "running", "bad": "stale"} and find_run(tmp_path, good.id).status == "running"
+    rows = {r["recipe"]: r for r in list_runs(tmp_path)}
+    assert {k: r["status"] for k, r in rows.items()} == {"quick": "running", "bad": "corrupt"}
+    assert "'pid'" in rows["bad"]["error"] and find_run(tmp_path, good.id).status == "running"
 
 
 def test_atomic_write_keeps_the_old_file_on_failure_and_replaces_a_symlink(tmp_path: Path, monkeypatch) -> None:

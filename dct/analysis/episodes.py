@@ -52,6 +52,7 @@ class EpisodeTrace:
     dropped: np.ndarray  # (T, N, N) bool
     adjacency: np.ndarray  # (T, N, N) int8 {0,1}
     adjacency_logged: np.ndarray  # (T,) bool: an /comm/adjacency message exists for this step
+    finished: bool = True  # False: no /train/episode summary closed it (a fragment of a cut log)
 
     @property
     def n_steps(self) -> int:
@@ -232,9 +233,12 @@ def episodes_from_stream(
         return collector.traces()
 
 
-def episodes_from_run(run_dir: str | Path, topics: Sequence[str] = tuple(_COMM)) -> list[EpisodeTrace]:
+def episodes_from_run(
+    run_dir: str | Path, topics: Sequence[str] = tuple(_COMM), health: list | None = None
+) -> list[EpisodeTrace]:
     """The traces of every log segment of a run, streamed (only the topics needed are decoded).
-    An unfinished or damaged segment ends quietly at its last complete chunk, as iter_messages does."""
+    An unfinished or damaged segment ends at its last complete chunk, as iter_messages does; each
+    segment's SegmentHealth goes to `health` when given (the caller says what was lost)."""
     from dct.record.reader import iter_messages, log_segments
 
     run_dir = Path(run_dir)
@@ -242,7 +246,7 @@ def episodes_from_run(run_dir: str | Path, topics: Sequence[str] = tuple(_COMM))
     if not segments:
         raise LogCorrupt(f"no log.mcap in {run_dir}")
     wanted = (STATE_TOPIC, EPISODE_TOPIC, *(t for t in topics if t in _COMM))
-    return episodes_from_stream(_chain(iter_messages(seg, wanted) for seg in segments), topics)
+    return episodes_from_stream(_chain(iter_messages(seg, wanted, health) for seg in segments), topics)
 
 
 def _group(
@@ -310,6 +314,7 @@ def _group(
                 episode=key[1],
                 profile=summary.get("profile"),
                 seed=summary.get("seed"),
+                finished=key in summaries,
                 **{k: v[gi] for k, v in parts.items()},
             )
         )

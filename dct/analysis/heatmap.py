@@ -11,6 +11,7 @@ from rich.table import Table
 from rich.text import Text
 
 from dct.analysis.episodes import EpisodeTrace
+from dct.analysis.png import save_png
 
 # Light to dark blue: a darker cell means r used s more often, as in the paper's heatmap.
 _LIGHT = np.array([247, 251, 255])
@@ -96,5 +97,4 @@ def heatmap_png(freq: np.ndarray, path: str | Path, title: str = "Communication 
                 ax.text(r, s, f"{v:.2f}", ha="center", va="center", fontsize=8,
                         color="white" if v > 0.5 else "black")  # fmt: skip
     fig.colorbar(image, ax=ax, label="frequency", fraction=0.046, pad=0.04)
-    fig.savefig(path, format="png", bbox_inches="tight", pad_inches=0.1)
-    return path
+    return save_png(fig, path, bbox_inches="tight", pad_inches=0.1)

@@ -10,6 +10,7 @@ import numpy as np
 from dct.analysis.episodes import EpisodeTrace
 from dct.analysis.heatmap import heatmap_png, vehicle_labels
 from dct.analysis.metrics import METRICS, cav_labels
+from dct.analysis.png import save_png
 
 __all__ = [
     "heatmap_png",
@@ -31,13 +32,6 @@ def _figure(width_in: float, height_in: float):
     fig = Figure(figsize=(width_in, height_in), dpi=DPI, layout="constrained")
     FigureCanvasAgg(fig)
     return fig
-
-
-def _save(fig, path: str | Path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, format="png")
-    return path
 
 
 def metric_bars_png(
@@ -69,7 +63,7 @@ def metric_bars_png(
         fig.legend(
             *ax.get_legend_handles_labels(), loc="outside upper center", ncol=min(len(runs), 6), fontsize=8
         )
-    return _save(fig, path)
+    return save_png(fig, path)
 
 
 def traces_png(traces: Sequence[tuple[str, EpisodeTrace]], path: str | Path) -> Path:
@@ -90,7 +84,7 @@ def traces_png(traces: Sequence[tuple[str, EpisodeTrace]], path: str | Path) -> 
                 ax.set_xlabel("time [s]")
             if k == 0 and c == 0:
                 ax.legend(fontsize=7, ncol=3)
-    return _save(fig, path)
+    return save_png(fig, path)
 
 
 def reward_curve_data(summaries: Sequence[dict]) -> tuple[np.ndarray, np.ndarray]:
@@ -137,7 +131,7 @@ def reward_curve_png(
     ax.grid(alpha=0.3)
     if curves:
         ax.legend(fontsize=8)
-    return _save(fig, path)
+    return save_png(fig, path)
 
 
 def channel_png(report, path: str | Path, title: str = "V2V channel") -> Path:
@@ -167,4 +161,4 @@ def channel_png(report, path: str | Path, title: str = "V2V channel") -> Path:
     ax.set_ylabel("loss [%]")
     ax.grid(axis="y", alpha=0.3)
     fig.suptitle(title, fontsize=10)
-    return _save(fig, path)
+    return save_png(fig, path)

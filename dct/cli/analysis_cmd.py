@@ -9,7 +9,7 @@ import typer
 from dct.analysis.compare import compare_table
 from dct.analysis.heatmap import communication_frequency, heatmap_png, render_terminal
 from dct.analysis.plots import metric_bars_png, traces_png
-from dct.cli.common import RunsDir, console, err_console, runs_dir_default, user_errors
+from dct.cli.common import IncludePartial, RunsDir, console, runs_dir_default, say_damage, user_errors
 from dct.loaders import load_traces, run_label, traces_metrics
 from dct.registry import find_run
 
@@ -17,16 +17,16 @@ from dct.registry import find_run
 def heatmap_command(
     run_id: str = typer.Argument(..., help="run id or unique prefix"),
     out: Path | None = typer.Option(None, "--out", help="PNG path (default: runs/<id>/figures/heatmap.png)"),
+    include_partial: IncludePartial = False,
     runs_dir: RunsDir = None,
 ) -> None:
     """Communication heatmap: how often each receiver used each sender's information (from /comm/adjacency)."""
     with user_errors():
         run = find_run(runs_dir or runs_dir_default(), run_id)
-        traces, note = load_traces(run)
+        traces, damage = load_traces(run, include_partial=include_partial)
+        say_damage([damage])
         freq = communication_frequency(traces)
         path = heatmap_png(freq, out or run.dir / "figures" / "heatmap.png", title=f"Communication heatmap: {run_label(run)}")
-    if note:
-        err_console.print(f"[yellow]{note}[/]")
     console.print(render_terminal(freq))
     console.print(f"heatmap -> {path}")
 
@@ -35,6 +35,7 @@ def compare_command(
     run_ids: list[str] = typer.Argument(..., help="two or more run ids or unique prefixes"),
     out: Path | None = typer.Option(None, "--out", help="folder for bar charts and velocity/acceleration traces"),
     metric: list[str] | None = typer.Option(None, "--metric", help="metrics to tabulate (repeatable)"),
+    include_partial: IncludePartial = False,
     runs_dir: RunsDir = None,
 ) -> None:
     """Per-CAV table (mean ± 95 % CI over episodes, best in bold) like the paper's Tables II/III."""
@@ -43,12 +44,12 @@ def compare_command(
     with user_errors():
         root = runs_dir or runs_dir_default()
         runs = [find_run(root, rid) for rid in run_ids]
-        loaded = []
+        loaded, damages = [], []
         for run in runs:
-            traces, note = load_traces(run, topics=())
-            if note:
-                err_console.print(f"[yellow]{run.id}: {note}[/]")
+            traces, damage = load_traces(run, topics=(), include_partial=include_partial)
+            damages.append(damage)
             loaded.append((run, traces, traces_metrics(run, traces)))
+        say_damage(damages)
         table_rows = [(run_label(run), m) for run, _, m in loaded]
         console.print(compare_table(table_rows, tuple(metric or TABLE_METRICS), title="dct compare"))
         if out:
@@ -77,12 +78,15 @@ def curves_command(
         raise typer.BadParameter(f"given {len(label)} time(s) for {len(run_ids)} run(s)", param_hint="--label")
     with user_errors():
         root = runs_dir or runs_dir_default()
-        curves = []
+        curves, damages = [], []
         for i, rid in enumerate(run_ids):
             run = find_run(root, rid)
-            summaries = [m for _, m in read_run_logs(run.dir, topics=("/train/episode",)).messages.get(
-                "/train/episode", [])]
+            log = read_run_logs(run.dir, topics=("/train/episode",))
+            damages.append(f"run {run.id}: {log.recovered} ({log.bytes_unread:,} bytes unreadable; only the "
+                           "episodes logged before the damage are drawn)" if log.recovered else None)
+            summaries = [m for _, m in log.messages.get("/train/episode", [])]
             curves.append((label[i] if label else run_label(run), summaries))
+        say_damage(damages)
         first = find_run(root, run_ids[0])
         path = reward_curve_png(curves, out or first.dir / "figures" / "reward-curves.png")
     for label, summaries in curves:

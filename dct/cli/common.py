@@ -8,8 +8,10 @@ from typing import Annotated
 
 import typer
 from rich.console import Console
+from rich.text import Text
 
-from dct.errors import DctError
+from dct.errors import DctError, InputError
+from dct.textfile import read_text
 
 console = Console()
 err_console = Console(stderr=True)
@@ -28,17 +30,59 @@ Overrides = Annotated[
 ]
 
 
+def say_error(message: str) -> None:
+    """One red line on stderr; the message is printed as text (a `[x]` in it is not rich markup)."""
+    err_console.print(Text.assemble(("error: ", "bold red"), str(message)), highlight=False, soft_wrap=True)
+
+
+def say_warning(message: str) -> None:
+    """One yellow line on stderr, printed as text."""
+    err_console.print(Text(f"warning: {message}", style="yellow"), highlight=False, soft_wrap=True)
+
+
+def say_damage(notes) -> None:
+    """What damaged or unfinished logs lost, as ONE yellow warning line (nothing when all were whole)."""
+    notes = [str(n) for n in notes if n]
+    if notes:
+        say_warning("; ".join(notes))
+
+
+IncludePartial = Annotated[
+    bool,
+    typer.Option(
+        "--include-partial",
+        help="from a damaged or unfinished log, also count the episodes it holds no end of (left out by default)",
+    ),
+]
+
+
+def _os_message(exc: OSError) -> str:
+    where = f" {exc.filename}" if exc.filename else ""
+    return f"cannot access{where}: {exc.strerror or exc.__class__.__name__}"
+
+
 @contextlib.contextmanager
 def user_errors():
-    """Turn library errors into one red line on stderr and the error's exit code (never a traceback)."""
+    """Turn library errors into one red line on stderr and the error's exit code (never a traceback).
+    OS errors (a folder that is a file, unwritable, /proc), text that is not UTF-8 and inputs too large
+    to hold are the user's input too: exit 2 with what went wrong."""
     try:
         yield
     except DctError as exc:
-        err_console.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
+        say_error(str(exc))
         raise typer.Exit(exc.exit_code) from None
     except KeyboardInterrupt:
-        err_console.print("[yellow]interrupted[/]")
+        err_console.print(Text("interrupted", style="yellow"))
         raise typer.Exit(130) from None
+    except OSError as exc:
+        say_error(_os_message(exc))
+        raise typer.Exit(InputError.exit_code) from None
+    except UnicodeDecodeError as exc:
+        say_error(f"a file is not UTF-8 text (byte {exc.start}: {exc.reason})")
+        raise typer.Exit(InputError.exit_code) from None
+    except MemoryError:
+        say_error("out of memory: an input asks for more than this machine holds (lower a count or duration)")
+        raise typer.Exit(InputError.exit_code) from None
 
 
 def runs_dir_default() -> Path:
@@ -57,11 +101,11 @@ def resolve_source(recipe_file, run_id: str | None, overrides, runs_dir: Path, o
     if (recipe_file is None) == (run_id is None):
         raise RecipeError(f"give either a RECIPE file or {option} ID")
     if run_id is None:
-        return load_recipe(recipe_file, overrides), recipe_file.read_text(), None
+        return load_recipe(recipe_file, overrides), read_text(recipe_file), None
     run = find_run(runs_dir, run_id)
     resolved = run.dir / "resolved.yaml"
     recipe = recipe_from_dict(load_recipe_dict(resolved, overrides), source=f"run {run.id}")
-    return recipe, resolved.read_text(), run
+    return recipe, read_text(resolved), run
 
 
 def with_fcd(overrides, sumo_fcd) -> list[str] | None:

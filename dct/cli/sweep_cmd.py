@@ -9,7 +9,7 @@ from pathlib import Path
 import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-from dct.cli.common import Overrides, RunsDir, console, err_console, runs_dir_default, user_errors
+from dct.cli.common import Overrides, RunsDir, console, err_console, runs_dir_default, say_damage, user_errors
 from dct.errors import DctError, RecipeError
 
 
@@ -136,6 +136,8 @@ def report_command(
 
     root = runs_dir or runs_dir_default()
     command = _command(("", "report"), ("", list(sweep_ids)), ("--out", out), _runs_dir_part(runs_dir))
+    damage: list[str] = []
     with user_errors():
-        path = write_report(sweep_ids, root, out, command=command)
+        path = write_report(sweep_ids, root, out, command=command, damage=damage)
+    say_damage(damage)
     console.print(f"report -> {path}")

@@ -28,33 +28,32 @@ def train_command(
     sumo_fcd: Path | None = typer.Option(
         None, "--sumo-fcd", help="with sim.backend sumo: also write SUMO's floating-car data (FCD) to this file"
     ),
-    max_steps: int | None = typer.Option(None, "--max-steps", help="stop after this many env steps"),
+    max_steps: int | None = typer.Option(
+        None, "--max-steps", help="stop after this many env steps in all (at least 1; default: train.total_steps)"
+    ),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar"),
     runs_dir: RunsDir = None,
 ) -> None:
     """Train; every env step, update and episode goes to runs/<id>/log.mcap, checkpoints as attachments.
 
     Ctrl-C (or SIGTERM) finishes the log, attaches a last checkpoint and marks the run `interrupted`;
-    `dct train --resume ID` continues it in a new log segment.
+    `dct train --resume ID` continues it in a new log segment (its replay buffer starts empty: the
+    checkpoint holds the networks and optimisers, not the transitions). One process writes a run at a
+    time: a second --resume of a live run is refused, naming the live pid.
     """
-    from dct.record.checkpoint import load_checkpoint
     from dct.train import train
 
     root = runs_dir or runs_dir_default()
     torch_single_thread()
     with user_errors():
         recipe, text, run = resolve_source(recipe_file, resume, with_fcd(overrides, sumo_fcd), root, "--resume")
-        start = 0
-        if run is not None:
-            if run.info.get("kind") != "train":
-                raise RecipeError(f"run {run.id} is not a training run")
-            start, _ = load_checkpoint(run)
+        if run is not None and run.info.get("kind") != "train":
+            raise RecipeError(f"run {run.id} is not a training run")
         check_recipe(recipe)
         total = min(recipe.train.total_steps, max_steps or recipe.train.total_steps)
         with step_progress(f"train {recipe.name}", total, quiet) as advance:
-            if start:
-                advance(start)
-            result = train(recipe, root, recipe_text=text, resume=run, progress=advance, max_steps=max_steps)
+            result = train(recipe, root, recipe_text=text, resume=run, progress=advance, max_steps=max_steps,
+                           on_start=lambda start: advance(start) if start else None)
     console.print(f"train run [bold]{result.id}[/] ({result.status}) -> {result.dir}")
     if result.status == "interrupted":
         console.print(f"continue with: dct train --resume {result.id}")

@@ -38,9 +38,9 @@ def load_policy_controller(run, recipe, checkpoint: int | None = None):
     """The policy of a train run (a registry Run) at `checkpoint` (default: the last), for E eval profiles."""
     from dct.agents.learner import make_learner
     from dct.agents.policy import PolicyController
-    from dct.record.checkpoint import load_checkpoint
+    from dct.record.checkpoint import load_checkpoint, restore_learner
 
     step, ckpt = load_checkpoint(run, checkpoint)
     learner = make_learner(recipe, len(recipe.eval.profiles))
-    learner.load_state_dict(ckpt["learner"])
+    restore_learner(learner, ckpt, run, step)
     return PolicyController(learner, step)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import pickle
 from pathlib import Path
 from typing import Protocol
 
@@ -12,6 +13,7 @@ from dct.errors import CheckpointError
 from dct.record.reader import read_run_logs
 
 PREFIX, SUFFIX = "checkpoint-", ".pt"
+META_KEYS = ("env_steps", "log_ns")  # what a resume needs from a checkpoint's meta
 
 
 class _RunLike(Protocol):
@@ -32,29 +34,69 @@ def checkpoint_bytes(learner, meta: dict) -> bytes:
 
 def checkpoint_steps(run: _RunLike) -> list[int]:
     """Env steps of every checkpoint in the run's log, ascending."""
-    return sorted(_attachments(run))
+    return sorted(_attachments(read_run_logs(run.dir, topics=())))
 
 
 def load_checkpoint(run: _RunLike, step: int | None = None) -> tuple[int, dict]:
-    """(env_steps, checkpoint dict) of the given step, or the latest, from the run's MCAP attachments."""
-    found = _attachments(run)
+    """(env_steps, checkpoint dict) of the given step, or the latest, from the run's MCAP attachments.
+
+    Without `step`, a run that finished cleanly (done / interrupted: its last checkpoint is at its
+    env_steps) whose newest checkpoint is missing, i.e. damaged in the log, is refused rather than
+    silently replaced by an older one; naming the step takes that older one on purpose."""
+    log = read_run_logs(run.dir, topics=())
+    found = _attachments(log)
     if not found:
-        raise CheckpointError(f"run {run.id} has no checkpoint in its log")
+        raise CheckpointError(f"run {run.id} has no readable checkpoint in its log{_damage(log)}")
     if step is None:
         step = max(found)
+        info = getattr(run, "info", {}) or {}
+        expected = info.get("env_steps")
+        if info.get("status") in ("done", "interrupted") and isinstance(expected, int) and expected > step:
+            raise CheckpointError(
+                f"run {run.id}: its newest checkpoint ({checkpoint_name(expected)}) is missing or damaged"
+                f"{_damage(log)}; --checkpoint STEP uses an older one: {sorted(found)}"
+            )
     elif step not in found:
         raise CheckpointError(f"run {run.id} has no checkpoint at step {step}; it has {sorted(found)}")
     try:
         ckpt = torch.load(io.BytesIO(found[step]), weights_only=True)
+    except pickle.UnpicklingError:
+        # torch's own message suggests weights_only=False: never pass that on for a file from a log
+        raise CheckpointError(
+            f"run {run.id}: {checkpoint_name(step)} holds objects other than tensors and plain data; "
+            "dct refuses to unpickle it"
+        ) from None
     except Exception as exc:  # a damaged attachment
-        raise CheckpointError(f"run {run.id}: {checkpoint_name(step)} cannot be loaded: {exc}") from None
+        raise CheckpointError(f"run {run.id}: {checkpoint_name(step)} cannot be loaded ({type(exc).__name__})") from None
+    meta = ckpt.get("meta") if isinstance(ckpt, dict) else None
+    if not isinstance(ckpt.get("learner") if isinstance(ckpt, dict) else None, dict) or not isinstance(meta, dict) or \
+            not all(isinstance(meta.get(k), int) for k in META_KEYS):
+        raise CheckpointError(
+            f"run {run.id}: {checkpoint_name(step)} is not a dct checkpoint (needs learner and meta {', '.join(META_KEYS)})"
+        )
     return step, ckpt
 
 
-def _attachments(run: _RunLike) -> dict[int, bytes]:
-    log = read_run_logs(run.dir, topics=())
-    return {
-        int(name[len(PREFIX) : -len(SUFFIX)]): data
-        for name, data in log.attachments.items()
-        if name.startswith(PREFIX) and name.endswith(SUFFIX)
-    }
+def _damage(log) -> str:
+    return f" ({log.recovered})" if log.recovered else ""
+
+
+def _attachments(log) -> dict[int, bytes]:
+    """Checkpoint attachments by env step; a name that is not checkpoint-<digits>.pt is not one."""
+    out = {}
+    for name, data in log.attachments.items():
+        digits = name[len(PREFIX) : -len(SUFFIX)]
+        if name.startswith(PREFIX) and name.endswith(SUFFIX) and digits.isascii() and digits.isdigit():
+            out[int(digits)] = data
+    return out
+
+
+def restore_learner(learner, ckpt: dict, run: _RunLike, step: int) -> None:
+    """Load a checkpoint's state into a learner; a state that does not fit its networks is CheckpointError."""
+    try:
+        learner.load_state_dict(ckpt["learner"])
+    except (RuntimeError, KeyError, ValueError, TypeError, IndexError) as exc:
+        first = str(exc).splitlines()[0][:200] if str(exc) else type(exc).__name__
+        raise CheckpointError(
+            f"run {run.id}: {checkpoint_name(step)} does not fit this recipe's networks ({first})"
+        ) from None

@@ -41,6 +41,17 @@ _DAMAGE = (
 _SEGMENT = re.compile(r"^log(?:-(\d{3,}))?\.mcap(?:\.partial)?$")
 
 
+@dataclass(frozen=True)
+class SegmentHealth:
+    """How much of one log file could be read: a finished file is complete with nothing unread."""
+
+    name: str
+    complete: bool
+    bytes_total: int
+    bytes_unread: int
+    note: str | None  # as LogData.recovered words it
+
+
 @dataclass
 class LogData:
     """Everything read from one log (or the merged segments of one run)."""
@@ -52,6 +63,7 @@ class LogData:
     schema_names: dict[str, str] = field(default_factory=dict)  # topic -> schema name as written
     complete: bool = True
     recovered: str | None = None  # why and how much was recovered from an unfinished or damaged file
+    bytes_unread: int = 0  # bytes after the last readable record, over all segments
 
     def topic(self, name: str) -> list[dict]:
         """The messages of one topic, without their log times."""
@@ -76,6 +88,7 @@ class _Scan:
         self.n_chunks = 0
         self.complete = False
         self.stopped_at: int | None = None  # byte offset of the first incomplete or damaged record
+        self.size = 0  # bytes in the file
 
     # -- the records that are not messages are rare: mcap's own parsers are fast enough for them
     def _schema(self, body: bytes | memoryview) -> None:
@@ -183,6 +196,10 @@ class _Scan:
                 yield messages
             pos += 9 + length
 
+    def health(self) -> SegmentHealth:
+        unread = 0 if self.complete or self.stopped_at is None else max(0, self.size - self.stopped_at)
+        return SegmentHealth(self.path.name, self.complete, self.size, unread, self.recovered())
+
     def recovered(self) -> str | None:
         if self.complete:
             return None
@@ -204,6 +221,7 @@ def _open(path: Path) -> tuple[object, bytes | mmap.mmap]:
 
 def _scan_file(scan: _Scan) -> Iterator[list[tuple[str, int, memoryview]]]:
     handle, buf = _open(scan.path)
+    scan.size = len(buf)
     with handle:
         yield from scan.batches(buf)
 
@@ -221,15 +239,20 @@ def _gc_paused() -> Iterator[None]:
             gc.enable()
 
 
-def iter_messages(path: str | Path, topics: Iterable[str] | None = None) -> Iterator[tuple[str, int, dict]]:
+def iter_messages(
+    path: str | Path, topics: Iterable[str] | None = None, health: list[SegmentHealth] | None = None
+) -> Iterator[tuple[str, int, dict]]:
     """Stream (topic, log_time_ns, message) of one log without holding it in memory; an unfinished
-    or damaged file ends quietly at its last complete chunk (read_log says how much was recovered)."""
+    or damaged file ends quietly at its last complete chunk. Once the stream is exhausted, the file's
+    SegmentHealth (what was lost) is appended to `health` when given."""
     scan = _Scan(Path(path), topics)
     for batch in _scan_file(scan):
         for topic, log_time_ns, data in batch:
             msg = orjson.loads(data)
             upgrade = scan.upgrade.get(topic)
             yield topic, log_time_ns, msg if upgrade is None else upgrade(msg)
+    if health is not None:
+        health.append(scan.health())
 
 
 def read_log(path: str | Path, topics: Iterable[str] | None = None) -> LogData:
@@ -255,6 +278,7 @@ def read_log(path: str | Path, topics: Iterable[str] | None = None) -> LogData:
         schema_names=scan.schema_names,
         complete=scan.complete,
         recovered=scan.recovered(),
+        bytes_unread=scan.health().bytes_unread,
     )
 
 
@@ -300,6 +324,7 @@ def read_run_logs(run_dir: str | Path, topics: Iterable[str] | None = None) -> L
         merged.schemas.update(part.schemas)
         merged.schema_names.update(part.schema_names)
         merged.complete &= part.complete
+        merged.bytes_unread += part.bytes_unread
         if part.recovered:
             notes.append(part.recovered)
     if n_read == 0:

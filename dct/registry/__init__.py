@@ -1,13 +1,22 @@
 """The experiment registry: run folders under runs/ and the primitives every registry entry (run or
 sweep) is built on: atomic writes, one clock, id allocation, prefix lookup, process liveness."""
 
-from dct.registry.atomic import write_json_atomic, write_text_atomic
+from dct.registry.atomic import write_bytes_atomic, write_json_atomic, write_text_atomic
 from dct.registry.clock import iso, now_iso, now_utc, parse_iso
 from dct.registry.ids import create_entry_dir, is_plain_name, new_id
-from dct.registry.liveness import pid_alive, this_process
+from dct.registry.liveness import (
+    LOCK_FILE,
+    RunLock,
+    RunLocked,
+    acquire_run_lock,
+    lock_state,
+    pid_alive,
+    this_process,
+)
 from dct.registry.lookup import find_entry
 from dct.registry.provenance import git_state, package_versions
 from dct.registry.runs import (
+    HEARTBEAT_S,
     STALE_AFTER_S,
     STATUSES,
     Run,
@@ -16,6 +25,7 @@ from dct.registry.runs import (
     default_runs_dir,
     effective_status,
     find_run,
+    info_problem,
     list_runs,
     new_run_id,
     read_info,
@@ -26,4 +36,5 @@ __all__ = [
     "effective_status", "find_entry", "find_run", "git_state", "is_plain_name", "iso", "list_runs", "new_id",
     "new_run_id", "now_iso", "now_utc", "package_versions", "parse_iso", "pid_alive", "read_info",
     "this_process", "write_json_atomic", "write_text_atomic",
+    "HEARTBEAT_S", "LOCK_FILE", "RunLock", "write_bytes_atomic", "RunLocked", "acquire_run_lock", "info_problem", "lock_state",
 ]  # fmt: skip

@@ -8,18 +8,25 @@ import os
 from pathlib import Path
 from typing import Any, Literal
 
-from dct.errors import DctError, RunNotFound
+from dct.errors import DctError, RunCorrupt
 from dct.record.reader import log_segments, segment_number
 from dct.registry.atomic import write_json_atomic
 from dct.registry.clock import iso, now_utc, parse_iso
 from dct.registry.ids import create_entry_dir, is_plain_name, new_id
-from dct.registry.liveness import pid_alive, this_process
+from dct.registry.liveness import RunLock, acquire_run_lock, lock_state, pid_alive, this_process
 from dct.registry.lookup import find_entry
 from dct.registry.provenance import git_state, package_versions
 
 RunKind = Literal["train", "eval"]
 STATUSES = ("running", "done", "failed", "interrupted")
-STALE_AFTER_S = 60.0  # a "running" run whose process is gone and whose heartbeat is older is "stale"
+HEARTBEAT_S = 10.0  # how often a writing loop refreshes run.json's heartbeat
+STALE_AFTER_S = 60.0  # another host's "running" run whose heartbeat is older is "stale"
+RUN_JSON = "run.json"
+# run.json fields `dct runs` relies on, and the types they must have (anything else: the run is "corrupt")
+_FIELD_TYPES: dict[str, tuple[type, ...]] = {
+    "id": (str,), "kind": (str,), "status": (str,), "created": (str,), "heartbeat": (str,),
+    "pid": (int, type(None)), "host": (str, type(None)), "seed": (int,), "recipe": (str,),
+}
 
 
 def default_runs_dir() -> Path:
@@ -27,11 +34,17 @@ def default_runs_dir() -> Path:
     return Path(os.environ.get("DCT_RUNS_DIR") or "runs")
 
 
-def effective_status(info: dict, now: dt.datetime | None = None) -> str:
-    """The status to show: run.json's, except "stale" for a "running" run whose process is gone
-    and whose heartbeat is older than STALE_AFTER_S (it was killed without a chance to say so)."""
+def effective_status(info: dict, now: dt.datetime | None = None, locked: bool | None = None) -> str:
+    """The status to show: run.json's, except "stale" for a "running" run nobody writes any more (it
+    was killed without a chance to say so). On this host the run's writer lock answers (`locked`, from
+    lock_state): free means stale at once, even in a run's first seconds. A run of another host, or one
+    without a lock file, is stale when its process is gone and its heartbeat is older than STALE_AFTER_S."""
     status = info.get("status", "failed")
-    if status != "running" or pid_alive(info.get("pid"), info.get("host")):
+    if status != "running":
+        return status
+    if locked is not None and info.get("host") == this_process()["host"]:
+        return "running" if locked else "stale"
+    if pid_alive(info.get("pid"), info.get("host")):
         return status
     try:
         age_s = ((now or now_utc()) - parse_iso(info["heartbeat"])).total_seconds()
@@ -43,9 +56,32 @@ def effective_status(info: dict, now: dt.datetime | None = None) -> str:
 class Run:
     """One run folder and its run.json."""
 
-    def __init__(self, run_dir: Path, info: dict):
+    def __init__(self, run_dir: Path, info: dict, lock: RunLock | None = None):
         self.dir = Path(run_dir)
         self.info = info
+        self.lock = lock  # held while this process writes the run
+
+    def claim(self, what: str = "run") -> None:
+        """Become the run's one writer (resume): take its lock (RunLocked names the live writer) and
+        re-read run.json under it. Nothing is written yet: start_writing() says so once the caller
+        decided to go on; release() gives the run up unchanged."""
+        if self.lock is None or not self.lock.held:
+            self.lock = acquire_run_lock(self.dir, what)
+        fresh = read_info(self.dir)
+        if fresh is None:
+            self.release()
+            raise RunCorrupt(f"run {self.dir.name}: {RUN_JSON} cannot be read")
+        self.info = fresh
+
+    def start_writing(self, **fields: Any) -> None:
+        """Record this process as the run's writer: pid, host, start time, a fresh heartbeat, running."""
+        now = iso(now_utc())
+        self.update(status="running", started=now, heartbeat=now, ended=None, **this_process(), **fields)
+
+    def release(self) -> None:
+        """Give up the writer lock (finish() does; so does the process's death)."""
+        if self.lock is not None:
+            self.lock.release()
 
     @property
     def id(self) -> str:
@@ -57,7 +93,7 @@ class Run:
 
     @property
     def status(self) -> str:
-        return effective_status(self.info)
+        return effective_status(self.info, locked=lock_state(self.dir))
 
     def log_segments(self) -> list[Path]:
         """log.mcap, log-001.mcap, ... (finished or .partial) in order."""
@@ -83,10 +119,17 @@ class Run:
         if status not in STATUSES or status == "running":
             raise DctError(f"a run finishes as done, failed or interrupted, not {status!r}")
         now = iso(now_utc())
-        self.update(status=status, ended=now, heartbeat=now)
+        try:
+            self.update(status=status, ended=now, heartbeat=now)
+        finally:
+            self.release()
 
     def __repr__(self) -> str:
         return f"Run({self.id!r}, status={self.status!r})"
+
+    @property
+    def locked(self) -> bool | None:
+        return lock_state(self.dir)
 
 
 def new_run_id(created: dt.datetime, recipe_name: str, seed: int) -> str:
@@ -103,9 +146,12 @@ def create_run(
     resolved_text: str,
     parent: str | None = None,
     tags: dict | None = None,
+    locked: bool = False,
 ) -> Run:
     """Create a run folder atomically: it is built as runs/.tmp-<hex> and renamed into place, so a
-    run folder either holds run.json, recipe.yaml and resolved.yaml or does not exist."""
+    run folder either holds run.json, recipe.yaml and resolved.yaml or does not exist. With `locked`
+    the writer lock is taken inside the folder before it appears (no moment where it looks stale);
+    finish() releases it."""
     if kind not in ("train", "eval"):
         raise DctError(f"a run is 'train' or 'eval', not {kind!r}")
     if not is_plain_name(recipe_name):
@@ -118,6 +164,7 @@ def create_run(
         "status": "running",
         "heartbeat": iso(created),
         "created": iso(created),
+        "started": iso(created),
         "ended": None,
         "recipe": recipe_name,
         "seed": seed,
@@ -127,38 +174,91 @@ def create_run(
         "versions": package_versions(),
     }
 
+    held: list[RunLock] = []
+
     def fill(folder: Path, run_id: str) -> None:
         if not (folder / "recipe.yaml").exists():
             (folder / "recipe.yaml").write_text(recipe_text)
             (folder / "resolved.yaml").write_text(resolved_text)
+            if locked:
+                held.append(acquire_run_lock(folder))
         info["id"] = run_id
-        write_json_atomic(folder / "run.json", info)
+        write_json_atomic(folder / RUN_JSON, info)
 
-    run_dir = create_entry_dir(Path(runs_dir), lambda: new_run_id(created, recipe_name, seed), fill, "run")
-    return Run(run_dir, info)
+    try:
+        run_dir = create_entry_dir(Path(runs_dir), lambda: new_run_id(created, recipe_name, seed), fill, "run")
+    except BaseException:
+        for lock in held:
+            lock.release()
+        raise
+    return Run(run_dir, info, held[0] if held else None)
+
+
+def info_problem(run_dir: Path) -> tuple[dict | None, str | None]:
+    """(run.json, None) of a sound run folder, else (None, what is wrong with it)."""
+    run_dir = Path(run_dir)
+    if run_dir.is_symlink() or Path(os.path.realpath(run_dir)).parent != Path(os.path.realpath(run_dir.parent)):
+        return None, "the run folder is a link that leaves the registry"
+    try:
+        raw = (run_dir / RUN_JSON).read_bytes()
+    except FileNotFoundError:
+        return None, f"no {RUN_JSON}"
+    except OSError as exc:
+        return None, f"{RUN_JSON} cannot be read: {exc.strerror}"
+    try:
+        info = json.loads(raw.decode("utf-8"))
+    except (UnicodeDecodeError, ValueError) as exc:
+        return None, f"{RUN_JSON} is not valid JSON ({exc.__class__.__name__})"
+    if not isinstance(info, dict):
+        return None, f"{RUN_JSON} is not a JSON object"
+    if info.get("id") != run_dir.name:
+        return None, f"{RUN_JSON} names another id ({str(info.get('id'))[:80]!r})"
+    for key, types in _FIELD_TYPES.items():
+        if key in info and (not isinstance(info[key], types) or isinstance(info[key], bool)):
+            return None, f"{RUN_JSON} field {key!r} has a wrong type ({type(info[key]).__name__})"
+    for key in ("created", "heartbeat"):
+        try:
+            parse_iso(info.get(key) or "")
+        except ValueError:
+            return None, f"{RUN_JSON} field {key!r} is not a time"
+    return info, None
+
+
+def _corrupt_row(run_dir: Path, problem: str | None) -> dict:
+    """The listing's row of a damaged run: its id, status "corrupt", why, and the text fields that survived."""
+    row: dict[str, Any] = {"id": run_dir.name, "kind": "?", "recipe": "?", "status": "corrupt", "error": problem}
+    try:
+        raw = json.loads((run_dir / RUN_JSON).read_bytes().decode("utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError):
+        return row
+    if isinstance(raw, dict):
+        for key in ("kind", "recipe", "created"):
+            if isinstance(raw.get(key), str):
+                row[key] = raw[key][:200]
+    return row
 
 
 def read_info(run_dir: Path) -> dict | None:
-    """run.json of a run folder, or None when it is missing, unreadable or names another id."""
-    try:
-        info = json.loads((run_dir / "run.json").read_text())
-    except (OSError, ValueError):
-        return None
-    return info if isinstance(info, dict) and info.get("id") == run_dir.name else None
+    """run.json of a run folder, or None when it is missing, unreadable, malformed or names another id."""
+    return info_problem(run_dir)[0]
 
 
 def _run_dirs(runs_dir: Path) -> list[Path]:
     if not runs_dir.is_dir():
         return []
-    return [p for p in runs_dir.iterdir() if p.is_dir() and not p.name.startswith(".")]
+    try:
+        return [p for p in runs_dir.iterdir() if p.is_dir() and not p.name.startswith(".")]
+    except OSError as exc:
+        raise DctError(f"cannot list the registry {runs_dir}: {exc.strerror}") from None
 
 
 def find_run(runs_dir: Path, id_or_prefix: str) -> Run:
-    """The run with this id, or the only run whose id starts with it. Ids never leave runs_dir."""
-    run_dir = find_entry(Path(runs_dir), id_or_prefix, lambda p: read_info(p) is not None, "run")
-    info = read_info(run_dir)
-    if info is None:  # removed or damaged between the lookup and now
-        raise RunNotFound(f"run {run_dir.name}: run.json cannot be read")
+    """The run with this id, or the only run whose id starts with it. Ids never leave runs_dir (a run
+    folder that is a link out of it is refused); a damaged run.json is RunCorrupt, naming the damage."""
+    run_dir = find_entry(Path(runs_dir), id_or_prefix, lambda p: (p / RUN_JSON).exists() or p.is_symlink(), "run")
+    info, problem = info_problem(run_dir)
+    if info is None:
+        raise RunCorrupt(f"run {run_dir.name} is corrupt: {problem}")
     return Run(run_dir, info)
 
 
@@ -166,14 +266,18 @@ def list_runs(
     runs_dir: Path, status: str | None = None, kind: str | None = None, recipe: str | None = None
 ) -> list[dict]:
     """run.json of every run, newest first, with `status` as effective_status shows it (a dead
-    "running" run is "stale"; run.json itself is not rewritten). Filters match exactly."""
+    "running" run is "stale"; run.json itself is not rewritten). A run whose run.json is damaged is a
+    row with status "corrupt" and `error` saying why; it never hides the others. Filters match exactly."""
     now = now_utc()
     rows = []
     for run_dir in _run_dirs(Path(runs_dir)):
-        info = read_info(run_dir)
+        info, problem = info_problem(run_dir)
         if info is None:
-            continue
-        row = {**info, "status": effective_status(info, now)}
+            if not (run_dir / RUN_JSON).exists() and not run_dir.is_symlink():
+                continue  # not a run folder (a stray folder in the registry)
+            row = _corrupt_row(run_dir, problem)
+        else:
+            row = {**info, "status": effective_status(info, now, lock_state(run_dir))}
         if status is not None and row["status"] != status:
             continue
         if kind is not None and row.get("kind") != kind:

@@ -46,14 +46,17 @@ def build_report(sweep_ids: Sequence[str], runs_dir: str | Path, out_dir: str | 
     for section in SECTIONS:
         md += section(inputs)
     data = {"rows": {r.label: r.metrics for r in inputs.rows}, "per_run": dict(per_run(inputs)),
-            "profile": inputs.profile}  # fmt: skip
+            "profile": inputs.profile, "log_damage": [str(d) for d in inputs.damage]}  # fmt: skip
     return "\n".join(md).rstrip() + "\n", data
 
 
 def write_report(sweep_ids: Sequence[str], runs_dir: str | Path, out_dir: str | Path,
-                 command: str | None = None) -> Path:  # fmt: skip
-    """Write out_dir/README.md and its PNGs; returns the Markdown path."""
-    text, _ = build_report(sweep_ids, runs_dir, out_dir, command)
+                 command: str | None = None, damage: list[str] | None = None) -> Path:  # fmt: skip
+    """Write out_dir/README.md and its PNGs; returns the Markdown path. What damaged logs lost is
+    appended to `damage` (one line per run) for the caller to say."""
+    text, data = build_report(sweep_ids, runs_dir, out_dir, command)
+    if damage is not None:
+        damage.extend(data["log_damage"])
     path = Path(out_dir) / "README.md"
     write_text_atomic(path, text)
     return path

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dct.analysis.png import save_png
 from dct.recipe import LEARNING_ALGOS
 from dct.registry import Run
 from dct.report.figure import new_figure
@@ -66,8 +67,7 @@ def reward_curves_png(series: Sequence[tuple[str, list]], path: Path) -> Path:
     ax.set_title("Average episode reward vs training steps (band: min-max over seeds)", fontsize=9)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    fig.savefig(path, format="png")
-    return path
+    return save_png(fig, path)
 
 
 def _final_line(label: str, curves: list) -> list[str]:

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dct.analysis.png import save_png
 from dct.loaders import load_traces, run_recipe, traces_metrics
 from dct.recipe import Recipe
 from dct.registry import Run
@@ -91,8 +92,7 @@ def robustness_png(grids: dict[str, dict], path: Path) -> Path:
                             fontsize=6, color="black")  # fmt: skip
     if image is not None:
         fig.colorbar(image, ax=fig.axes, label=f"S of {grids[methods[0]]['cav']} (log)", shrink=0.8)
-    fig.savefig(path, format="png")
-    return path
+    return save_png(fig, path)
 
 
 def _grid_table(method: str, g: dict) -> list[str]:

@@ -36,6 +36,7 @@ class ReportInputs:
     out_dir: Path
     rows: list[Row]
     profile: str | None  # the held-in eval profile of the traces figure
+    damage: list = field(default_factory=list)  # LogDamage of every damaged eval log the rows read
 
     def rows_of(self, methods: Sequence[str]) -> list[Row]:
         """The rows of these methods, in the order given."""
@@ -108,23 +109,28 @@ def held_in_profile(rows: Sequence[Row]) -> str | None:
     return None
 
 
-def load_row_metrics(rows: Sequence[Row], profile: str | None) -> None:
-    """Fill each row's pooled metrics, per-run metrics and one trace (episodes are loaded per row)."""
+def load_row_metrics(rows: Sequence[Row], profile: str | None) -> list:
+    """Fill each row's pooled metrics, per-run metrics and one trace (episodes are loaded per row);
+    returns the LogDamage of every damaged log read."""
+    damaged: list = []
     for row in rows:
         pooled = []
         for run in row.eval_runs:
-            traces, _ = load_traces(run, topics=())
+            traces, damage = load_traces(run, topics=())
+            if damage is not None:
+                damaged.append(damage)
             row.per_run.append((run_label(run), traces_metrics(run, traces)))
             pooled.extend(traces)
             if row.trace is None:
                 row.trace = next((t for t in traces if t.profile == profile), traces[0])
         if pooled:
             row.metrics = traces_metrics(row.eval_runs[0], pooled)
+    return damaged
 
 
 def gather(states: Sequence[SweepState], runs_dir: Path, out_dir: Path) -> ReportInputs:
     """The rows of the sweeps with every metric loaded."""
     rows = collect_rows(states, runs_dir)
     profile = held_in_profile(rows)
-    load_row_metrics(rows, profile)
-    return ReportInputs(list(states), runs_dir, out_dir, rows, profile)
+    damage = load_row_metrics(rows, profile)
+    return ReportInputs(list(states), runs_dir, out_dir, rows, profile, damage)
