@@ -99,6 +99,13 @@ class UpdateLog:
 
 
 # --------------------------------------------------------------------------- the loop
+def steps_target(recipe: Recipe, max_steps: int | None) -> int:
+    """The env steps a run trains to in all: train.total_steps, or fewer with max_steps (>= 1)."""
+    if max_steps is not None and max_steps < 1:
+        raise RecipeError(f"--max-steps must be at least 1 env step, got {max_steps}")
+    return recipe.train.total_steps if max_steps is None else min(recipe.train.total_steps, max_steps)
+
+
 def train(
     recipe: Recipe, runs_dir, *, recipe_text: str | None = None, resume: Run | None = None,
     progress: ProgressFn | None = None, max_steps: int | None = None, tags: dict | None = None,
@@ -114,10 +121,8 @@ def train(
 
     if not recipe.is_learning:
         raise RecipeError(f"algo {recipe.algo.name} does not learn: use `dct eval RECIPE`")
-    if max_steps is not None and max_steps < 1:
-        raise RecipeError(f"--max-steps must be at least 1 env step, got {max_steps}")
     cfg = recipe.train
-    total = min(cfg.total_steps, max_steps) if max_steps else cfg.total_steps
+    total = steps_target(recipe, max_steps)
     resolved = recipe_to_yaml(recipe)
     env_steps, log_ns, segment, ckpt = 0, 0, 0, None
     if resume is None:

@@ -12,6 +12,7 @@ from dct.cli.common import (
     console,
     resolve_source,
     runs_dir_default,
+    say_damage,
     torch_single_thread,
     user_errors,
     with_fcd,
@@ -26,7 +27,9 @@ from dct.validate import check_recipe
 def eval_command(
     recipe_file: Path | None = typer.Argument(None, help="recipe of a non-learning controller"),
     run: str | None = typer.Option(None, "--run", help="evaluate this run (id or unique prefix)"),
-    checkpoint: int | None = typer.Option(None, "--checkpoint", help="checkpoint step (default: the last)"),
+    checkpoint: int | None = typer.Option(
+        None, "--checkpoint", help="checkpoint step (default: the last; a damaged last one is refused, name another)"
+    ),
     overrides: Overrides = None,
     sumo_fcd: Path | None = typer.Option(
         None, "--sumo-fcd", help="with sim.backend sumo: also write SUMO's floating-car data (FCD) to this file"
@@ -45,11 +48,13 @@ def eval_command(
         parent = source.id if source else None
         check_recipe(recipe)
         controller = build_controller(recipe, runs_dir, parent, checkpoint)
+        say_damage(getattr(controller, "source_damage", []))
         with step_progress(f"eval {recipe.name}", total_eval_steps(recipe), quiet) as advance:
             result = evaluate(recipe, runs_dir, controller, recipe_text=text, parent=parent, progress=advance)
     if not quiet:
         console.print(metrics_table(result, read_metrics(result)))
-    console.print(f"eval run [bold]{result.id}[/] -> {result.dir}")
+    used = f" with checkpoint {result.info['checkpoint']}" if result.info.get("checkpoint") is not None else ""
+    console.print(f"eval run [bold]{result.id}[/]{used} -> {result.dir}")
 
 
 def build_controller(recipe, runs_dir, parent_id, checkpoint):

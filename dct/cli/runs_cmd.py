@@ -6,12 +6,14 @@ import json
 
 import typer
 from rich.table import Table
+from rich.text import Text
 
-from dct.cli.common import RunsDir, console, runs_dir_default, user_errors
+from dct.cli.common import RunsDir, console, runs_dir_default, say_error, say_warning, user_errors
 from dct.cli.tables import metrics_table, read_metrics
 from dct.registry import find_run, list_runs
 
-STATUS_STYLE = {"done": "green", "running": "cyan", "failed": "red", "interrupted": "yellow", "stale": "magenta"}
+STATUS_STYLE = {"done": "green", "running": "cyan", "failed": "red", "interrupted": "yellow", "stale": "magenta",
+                "corrupt": "bold red"}
 
 
 def runs_command(
@@ -34,12 +36,16 @@ def runs_command(
         table.add_column(col, no_wrap=True)
     for r in rows:
         st = r.get("status", "?")
-        cells = [r["id"], r.get("kind", ""), f"[{STATUS_STYLE.get(st, 'white')}]{st}[/]"]
+        # Text cells: whatever run.json holds is shown as written, never read as rich markup
+        cells = [Text(r["id"]), Text(str(r.get("kind", ""))), Text(st, style=STATUS_STYLE.get(st, "white"))]
         if wide:
-            cells += [(r.get("parent") or "")[-6:], str(r.get("created", ""))[:16].replace("T", " "),
-                      str(r.get("seed", ""))]
+            cells += [Text(str(r.get("parent") or "")[-6:]), Text(str(r.get("created", ""))[:16].replace("T", " ")),
+                      Text(str(r.get("seed", "")))]
         table.add_row(*cells)
     console.print(table)
+    corrupt = [r for r in rows if r.get("status") == "corrupt"]
+    if corrupt:
+        say_warning(f"{len(corrupt)} run(s) corrupt: " + "; ".join(f"{r['id']}: {r.get('error')}" for r in corrupt))
 
 
 def show_command(run_id: str = typer.Argument(..., help="run id or unique prefix"), runs_dir: RunsDir = None) -> None:
@@ -47,13 +53,25 @@ def show_command(run_id: str = typer.Argument(..., help="run id or unique prefix
     with user_errors():
         run = find_run(runs_dir or runs_dir_default(), run_id)
         info = run.info
+        metrics = read_metrics(run, required=False)
     table = Table(show_header=False, title=run.id)
-    for key in ("kind", "status", "parent", "recipe", "seed", "created", "ended", "heartbeat", "git"):
+    for key in ("kind", "status", "parent", "recipe", "seed", "created", "started", "ended", "heartbeat",
+                "checkpoint", "error", "git"):
         if key in info:
-            table.add_row(key, json.dumps(info[key], default=str) if isinstance(info[key], dict) else str(info[key]))
-    files = sorted(p.relative_to(run.dir).as_posix() for p in run.dir.rglob("*") if p.is_file())
-    table.add_row("files", "\n".join(files))
+            value = run.status if key == "status" else info[key]
+            table.add_row(key, Text(json.dumps(value, default=str) if isinstance(value, dict) else str(value)))
+    files = sorted(p.relative_to(run.dir).as_posix() for p in run.dir.rglob("*")
+                   if p.is_file() and not p.name.startswith("."))
+    table.add_row("files", Text("\n".join(files)))
     console.print(table)
-    metrics = read_metrics(run, required=False)
     if metrics:
-        console.print(metrics_table(run, metrics))
+        damage = metrics.get("log_damage")
+        if damage:
+            say_warning(f"run {run.id}: metrics.json was computed from a damaged log: {damage.get('bytes_unread', '?')} "
+                        f"bytes unreadable, {damage.get('fragments', '?')} unfinished episode(s) "
+                        f"{'counted' if damage.get('fragments_included') else 'left out'}")
+        try:
+            console.print(metrics_table(run, metrics))
+        except (KeyError, TypeError, ValueError, AttributeError, IndexError):
+            say_error(f"run {run.id}: metrics.json does not hold the metrics dct writes")
+            raise typer.Exit(2) from None

@@ -21,7 +21,13 @@ def read_metrics(run: Run, required: bool = True) -> dict | None:
         if required:
             raise LogCorrupt(f"run {run.id} has no metrics.json (was it finished?)")
         return None
-    return orjson.loads(path.read_bytes())
+    try:
+        metrics = orjson.loads(path.read_bytes())
+    except orjson.JSONDecodeError as exc:
+        raise LogCorrupt(f"run {run.id}: metrics.json is damaged ({exc.msg} at byte {exc.pos})") from None
+    if not isinstance(metrics, dict) or not isinstance(metrics.get("metrics", {}), dict):
+        raise LogCorrupt(f"run {run.id}: metrics.json is not a metrics record")
+    return metrics
 
 
 def metrics_table(run: Run, metrics: dict):

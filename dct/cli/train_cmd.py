@@ -41,7 +41,7 @@ def train_command(
     checkpoint holds the networks and optimisers, not the transitions). One process writes a run at a
     time: a second --resume of a live run is refused, naming the live pid.
     """
-    from dct.train import train
+    from dct.train import steps_target, train
 
     root = runs_dir or runs_dir_default()
     torch_single_thread()
@@ -50,7 +50,7 @@ def train_command(
         if run is not None and run.info.get("kind") != "train":
             raise RecipeError(f"run {run.id} is not a training run")
         check_recipe(recipe)
-        total = min(recipe.train.total_steps, max_steps or recipe.train.total_steps)
+        total = steps_target(recipe, max_steps)
         with step_progress(f"train {recipe.name}", total, quiet) as advance:
             result = train(recipe, root, recipe_text=text, resume=run, progress=advance, max_steps=max_steps,
                            on_start=lambda start: advance(start) if start else None)

@@ -40,7 +40,10 @@ def load_policy_controller(run, recipe, checkpoint: int | None = None):
     from dct.agents.policy import PolicyController
     from dct.record.checkpoint import load_checkpoint, restore_learner
 
-    step, ckpt = load_checkpoint(run, checkpoint)
+    damage: list[str] = []
+    step, ckpt = load_checkpoint(run, checkpoint, damage)
     learner = make_learner(recipe, len(recipe.eval.profiles))
     restore_learner(learner, ckpt, run, step)
-    return PolicyController(learner, step)
+    controller = PolicyController(learner, step)
+    controller.source_damage = damage  # what the source run's damaged log lost (the CLI says it)
+    return controller

@@ -37,13 +37,16 @@ def checkpoint_steps(run: _RunLike) -> list[int]:
     return sorted(_attachments(read_run_logs(run.dir, topics=())))
 
 
-def load_checkpoint(run: _RunLike, step: int | None = None) -> tuple[int, dict]:
+def load_checkpoint(run: _RunLike, step: int | None = None, damage: list[str] | None = None) -> tuple[int, dict]:
     """(env_steps, checkpoint dict) of the given step, or the latest, from the run's MCAP attachments.
 
     Without `step`, a run that finished cleanly (done / interrupted: its last checkpoint is at its
     env_steps) whose newest checkpoint is missing, i.e. damaged in the log, is refused rather than
-    silently replaced by an older one; naming the step takes that older one on purpose."""
+    silently replaced by an older one; naming the step takes that older one on purpose. What a damaged
+    log lost is appended to `damage` when given (the caller says it)."""
     log = read_run_logs(run.dir, topics=())
+    if damage is not None and log.recovered:
+        damage.append(f"run {run.id}: {log.recovered} ({log.bytes_unread:,} bytes unreadable)")
     found = _attachments(log)
     if not found:
         raise CheckpointError(f"run {run.id} has no readable checkpoint in its log{_damage(log)}")

@@ -9,6 +9,7 @@ from dct.errors import AmbiguousRunId, RunNotFound
 from dct.registry.ids import is_plain_name
 
 MAX_CANDIDATES = 10  # an ambiguous prefix lists at most this many matches
+MAX_ID_CHARS = 255  # one path component on every file system dct runs on
 
 
 def find_entry(
@@ -19,6 +20,8 @@ def find_entry(
     Keys that are not plain names (a path, `..`, a dot name) are refused before touching the disk."""
     root = Path(root)
     key = (id_or_prefix or "").strip()
+    if len(key) > MAX_ID_CHARS:
+        raise not_found(f"not a {noun} id: {len(key)} characters, at most {MAX_ID_CHARS}")
     if not key or not is_plain_name(key):
         raise not_found(f"not a {noun} id: {id_or_prefix!r}")
     exact = root / key

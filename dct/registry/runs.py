@@ -216,6 +216,8 @@ def info_problem(run_dir: Path) -> tuple[dict | None, str | None]:
     for key, types in _FIELD_TYPES.items():
         if key in info and (not isinstance(info[key], types) or isinstance(info[key], bool)):
             return None, f"{RUN_JSON} field {key!r} has a wrong type ({type(info[key]).__name__})"
+    if info.get("status") not in STATUSES or info.get("kind") not in ("train", "eval"):
+        return None, f"{RUN_JSON} has status {str(info.get('status'))[:40]!r} / kind {str(info.get('kind'))[:40]!r}"
     for key in ("created", "heartbeat"):
         try:
             parse_iso(info.get(key) or "")
