@@ -46,7 +46,7 @@ class PlatoonConfig(_Section):
     """The vehicles: linear CAV model (eq. 1), CTHP spacing (eq. 2-3) and limits (Table I)."""
 
     n_vehicles: int = Field(6, ge=2, le=32, description="vehicles incl. the leader (index 0)")
-    dt_s: float = Field(0.1, gt=0, le=1.0, description="control and simulation step, s")
+    dt_s: float = Field(0.1, ge=0.001, le=1.0, description="control and simulation step, s")
     tau_s: float = Field(0.5, gt=0, le=60, description="driveline time constant tau, s (at least dt_s)")
     headway_s: float = Field(1.0, ge=0, le=60, description="constant time headway h, s")
     standstill_m: float = Field(2.0, ge=0, le=1000, description="standstill distance d0, m")

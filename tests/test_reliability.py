@@ -159,10 +159,15 @@ def test_a_second_resume_of_a_live_run_is_refused_while_the_first_finishes_intac
     first = _start_training(runs_dir, 400)
     try:
         _wait_for(lambda: _locked_run(runs_dir) is not None)
-        run = _locked_run(runs_dir)
-        assert run.status == "running"
-        err = refused("train", "--resume", run.id, "--runs-dir", runs_dir, match=f"pid {first.pid}")
-        assert "being written" in err
+        os.kill(first.pid, signal.SIGSTOP)  # hold the first writer mid-run: the race is not left to timing
+        try:
+            run = _locked_run(runs_dir)
+            assert run is not None and run.status == "running"
+            err = refused("train", "--resume", run.id, "--max-steps", "400", "--runs-dir", runs_dir,
+                          match=f"pid {first.pid}")  # fmt: skip
+            assert "being written" in err
+        finally:
+            os.kill(first.pid, signal.SIGCONT)
         assert first.wait(timeout=300) == 0, first.stderr.read()
     finally:
         first.kill()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 from pathlib import Path
 
 import typer
@@ -51,9 +52,17 @@ def train_command(
             raise RecipeError(f"run {run.id} is not a training run")
         check_recipe(recipe)
         total = steps_target(recipe, max_steps)
-        with step_progress(f"train {recipe.name}", total, quiet) as advance:
-            result = train(recipe, root, recipe_text=text, resume=run, progress=advance, max_steps=max_steps,
-                           on_start=lambda start: advance(start) if start else None)
+        with contextlib.ExitStack() as stack:
+            bar = []
+
+            def on_start(start: int) -> None:
+                # the bar appears once the run is this process's to write (a refusal prints only its line)
+                bar.append(stack.enter_context(step_progress(f"train {recipe.name}", total, quiet)))
+                if start:
+                    bar[0](start)
+
+            result = train(recipe, root, recipe_text=text, resume=run, max_steps=max_steps, on_start=on_start,
+                           progress=lambda n, **fields: bar[0](n, **fields))
     console.print(f"train run [bold]{result.id}[/] ({result.status}) -> {result.dir}")
     if result.status == "interrupted":
         console.print(f"continue with: dct train --resume {result.id}")

@@ -89,10 +89,11 @@ def lock_holder(run_dir: Path) -> dict:
     return data if isinstance(data, dict) else {}
 
 
-def acquire_run_lock(run_dir: Path, what: str = "run") -> RunLock:
-    """Take the run's writer lock or raise RunLocked naming the live writer. The holder's pid, host and
-    start time are written into the lock file (for the message a second writer gets)."""
-    run_dir = Path(run_dir)
+def acquire_run_lock(run_dir, what: str = "run") -> RunLock:
+    """Take the writer lock of a run (its folder, or a registry Run) or raise RunLocked naming the live
+    writer; `with acquire_run_lock(run): ...` holds it for the block. The holder's pid, host and start
+    time are written into the lock file (for the message a second writer gets)."""
+    run_dir = Path(getattr(run_dir, "dir", run_dir))
     path = run_dir / LOCK_FILE
     fd = _open_lock_file(path, os.O_RDWR | os.O_CREAT)
     deadline = time.monotonic() + _ACQUIRE_RETRY_S
