@@ -15,8 +15,6 @@ from hypothesis import strategies as st
 
 from tests.test_reliability import CACC, SMALL, copy_run, eval_run, registry_is_whole, run_cli  # noqa: F401
 
-pytestmark = pytest.mark.slow  # ~5-15 s each on a loaded 2-core box; CI (make test) runs them
-
 SETTINGS = settings(deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture], derandomize=True)
 
 FIELDS = (
@@ -61,6 +59,7 @@ def test_any_recipe_override_is_accepted_or_one_red_line(overrides) -> None:
     run_cli("recipe", "check", CACC, *args)
 
 
+@pytest.mark.slow  # runs evaluations
 @settings(SETTINGS, max_examples=25)
 @given(overrides=st.lists(st.tuples(st.sampled_from(FIELDS), VALUES), min_size=1, max_size=2))
 def test_any_recipe_override_evaluates_or_is_refused_and_the_registry_stays_whole(tmp_path, overrides) -> None:
@@ -127,6 +126,7 @@ def damage_bytes(data: bytes, damage) -> bytes:
     return bytes(buf)
 
 
+@pytest.mark.slow  # renders figures
 @settings(SETTINGS, max_examples=40)
 @given(
     target=st.sampled_from(["log.mcap", "log.mcap", "log.mcap", "run.json", "metrics.json", "resolved.yaml"]),

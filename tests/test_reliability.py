@@ -181,7 +181,7 @@ def test_a_second_resume_of_a_live_run_is_refused_while_the_first_finishes_intac
     names = [n for n in read_run_logs(run.dir, topics=()).attachments if n.startswith("checkpoint-")]
     assert sorted(names) == ["checkpoint-100.pt", "checkpoint-200.pt", "checkpoint-300.pt", "checkpoint-400.pt"]
     # a resume of the finished run is refused and adds nothing
-    refused("train", "--resume", run.id, "--runs-dir", runs_dir, match="nothing to resume")
+    refused("train", "--resume", run.id, "--max-steps", "400", "--runs-dir", runs_dir, match="nothing to resume")
     assert [p.name for p in run.log_segments()] == ["log.mcap"] and find_run(runs_dir, run.id).info["status"] == "done"
     registry_is_whole(runs_dir)
 
