@@ -34,8 +34,8 @@ class PathCaccConfig(Section):
 
     name: Literal["path-cacc"]
     c1: float = Field(0.5, ge=0, le=1, description="weight of the leader in the acceleration feed-forward")
-    xi: float = Field(1.0, gt=0, description="damping ratio of the closed loop")
-    omega_n: float = Field(1.25, gt=0, description="closed-loop bandwidth, rad/s (Plexe: 0.2 Hz)")
+    xi: float = Field(1.0, gt=0, le=100, description="damping ratio of the closed loop")
+    omega_n: float = Field(1.25, gt=0, le=100, description="closed-loop bandwidth, rad/s (Plexe: 0.2 Hz)")
     max_age_ms: float = Field(300.0, gt=0, description="older received data -> fall back to ACC, ms")
     fallback: AccConfig = Field(default_factory=lambda: AccConfig(name="acc"))
 
@@ -69,7 +69,7 @@ class DwocConfig(Section):
 class LearnerConfig(Section):
     """Network settings every learning method has (DESIGN section 7)."""
 
-    hidden: int = Field(128, ge=8, description="hidden units per layer")
+    hidden: int = Field(128, ge=8, le=4096, description="hidden units per layer")
     share_actor: bool = Field(True, description="one actor for all agents with an agent-id input")
     max_neighbours: int = Field(5, ge=1, description="candidate neighbours considered per agent")
 

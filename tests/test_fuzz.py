@@ -25,7 +25,7 @@ FIELDS = (
     "leader.synthetic.mean_speed_mps", "leader.synthetic.wave_period_s", "leader.synthetic.accel_limit_mps2",
     "sim.envs", "sim.road_length_m", "channel.model", "channel.max_age_ms", "channel.abstract.loss.p",
     "channel.abstract.delay.high_ms", "channel.abstract.delay.low_ms", "channel.impair.delay.mean_ms",
-    "channel.cv2x.interval_ms", "channel.cv2x.packet_bytes", "algo", "algo.c1", "algo.max_age_ms",
+    "channel.cv2x.interval_ms", "channel.cv2x.packet_bytes", "algo", "algo.c1", "algo.max_age_ms", "algo.omega_n", "algo.xi", "algo.kp", "algo.kv",
     "eval.seeds", "eval.offset_steps", "eval.comfort_norm_mps2", "eval.profiles", "name", "nonsense.field",
 )  # fmt: skip
 VALUES = st.one_of(

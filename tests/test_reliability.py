@@ -269,8 +269,9 @@ def test_show_warns_about_metrics_of_a_damaged_log_and_refuses_a_truncated_metri
         ("platoon.tau_s=1e-9", "tau_s"),
         ("platoon.headway_s=-1", "platoon.headway_s"),
         ("platoon.length_m=0", "platoon.length_m"),
-        ("algo.omega_n=.inf", "algo.omega_n"),
-        ("algo.omega_n=.nan", "algo.omega_n"),
+        ("algo.omega_n=.inf", "algo.omega_n: Input should be a finite number"),
+        ("algo.omega_n=.nan", "algo.omega_n: Input should be a finite number"),
+        ("algo.omega_n=1e200", "algo.omega_n: Input should be less than or equal to 100"),
         ("leader.synthetic.mean_speed_mps=.inf", "mean_speed_mps"),
         ("leader.synthetic.wave_period_s=[0, 10]", "wave_period_s"),
         ("leader.synthetic.wave_period_s=[-5, 10]", "wave_period_s"),
@@ -283,12 +284,12 @@ def test_show_warns_about_metrics_of_a_damaged_log_and_refuses_a_truncated_metri
     ],
 )
 def test_impossible_or_unbounded_recipe_values_are_refused(override, match) -> None:
-    refused("recipe", "check", "recipes/demo/dwoc.yaml", "--set", "leader.source=mixed", "--set", override,
-            match=match)  # fmt: skip
+    refused("recipe", "check", CACC, "--set", "leader.source=mixed", "--set", override, match=match)
+    assert "does not use" not in override
 
 
 def test_synthetic_samples_are_bounded_together() -> None:
-    refused("recipe", "check", "recipes/demo/dwoc.yaml", "--set", "leader.source=synthetic",
+    refused("recipe", "check", CACC, "--set", "leader.source=synthetic",
             "--set", "leader.synthetic.count=1000", "--set", "leader.synthetic.duration_s=80000",
             match="at most 2,000,000")  # fmt: skip
 
@@ -326,6 +327,14 @@ class _NanController:
         if self.calls >= 5:
             command[:, 1] = np.nan  # vehicle 2
         return command, np.zeros((obs.n_envs, self.n, self.n))
+
+
+def test_finite_but_extreme_gains_end_as_a_failed_run_not_a_result(runs_dir) -> None:
+    err = refused("eval", CACC, *SMALL, "--set", "algo=acc", "--set", "algo.kp=1e308", "--set", "algo.kv=-1e308",
+                  "-q", match="diverged")  # fmt: skip
+    assert "vehicle" in err and "step" in err
+    (row,) = list_runs(runs_dir)
+    assert row["status"] == "failed" and "diverged" in row["error"]
 
 
 def test_non_finite_physics_stops_the_episode_and_fails_the_run_with_step_and_vehicle(eval_run, tmp_path) -> None:
@@ -388,7 +397,8 @@ def test_run_ids_too_long_or_not_plain_are_refused(runs_dir) -> None:
 def test_runs_dir_that_cannot_hold_runs_is_one_red_line(tmp_path) -> None:
     a_file = _binary_file(tmp_path / "file", b"x")
     for bad in (a_file, Path("/proc/dct-runs"), a_file / "below"):
-        refused("eval", CACC, *SMALL, "-q", "--runs-dir", bad, match="cannot")
+        refused("eval", CACC, *SMALL, "--runs-dir", bad, match="cannot hold runs")  # before any progress bar
+        refused("train", "recipes/quickstart.yaml", "--runs-dir", bad, match="cannot hold runs")
     refused("heatmap", "x", "--runs-dir", a_file, match="no run matches")
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import warnings
 from pathlib import Path
 from typing import Annotated
 
@@ -67,7 +68,10 @@ def user_errors():
     OS errors (a folder that is a file, unwritable, /proc), text that is not UTF-8 and inputs too large
     to hold are the user's input too: exit 2 with what went wrong."""
     try:
-        yield
+        with warnings.catch_warnings():
+            # numpy's overflow / invalid-value warnings: a diverging simulation is stopped and said once
+            warnings.simplefilter("ignore", RuntimeWarning)
+            yield
     except DctError as exc:
         say_error(str(exc))
         raise typer.Exit(exc.exit_code) from None
@@ -79,6 +83,9 @@ def user_errors():
         raise typer.Exit(InputError.exit_code) from None
     except UnicodeDecodeError as exc:
         say_error(f"a file is not UTF-8 text (byte {exc.start}: {exc.reason})")
+        raise typer.Exit(InputError.exit_code) from None
+    except (OverflowError, FloatingPointError) as exc:
+        say_error(f"a recipe value is too large to compute with ({type(exc).__name__}); use a smaller one")
         raise typer.Exit(InputError.exit_code) from None
     except MemoryError:
         say_error("out of memory: an input asks for more than this machine holds (lower a count or duration)")

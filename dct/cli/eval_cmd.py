@@ -20,7 +20,7 @@ from dct.cli.common import (
 from dct.cli.progress import step_progress
 from dct.cli.tables import metrics_table, read_metrics
 from dct.evaluate import evaluate, total_eval_steps
-from dct.registry import find_run
+from dct.registry import ensure_root, find_run
 from dct.validate import check_recipe
 
 
@@ -47,6 +47,7 @@ def eval_command(
         recipe, text, source = resolve_source(recipe_file, run, with_fcd(overrides, sumo_fcd), runs_dir, "--run")
         parent = source.id if source else None
         check_recipe(recipe)
+        ensure_root(runs_dir)
         controller = build_controller(recipe, runs_dir, parent, checkpoint)
         say_damage(getattr(controller, "source_damage", []))
         with step_progress(f"eval {recipe.name}", total_eval_steps(recipe), quiet) as advance:

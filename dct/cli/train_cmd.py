@@ -19,6 +19,7 @@ from dct.cli.common import (
 )
 from dct.cli.progress import step_progress
 from dct.errors import RecipeError
+from dct.registry import ensure_root
 from dct.validate import check_recipe
 
 
@@ -51,6 +52,7 @@ def train_command(
         if run is not None and run.info.get("kind") != "train":
             raise RecipeError(f"run {run.id} is not a training run")
         check_recipe(recipe)
+        ensure_root(root)
         total = steps_target(recipe, max_steps)
         with contextlib.ExitStack() as stack:
             bar = []

@@ -3,7 +3,7 @@ sweep) is built on: atomic writes, one clock, id allocation, prefix lookup, proc
 
 from dct.registry.atomic import write_bytes_atomic, write_json_atomic, write_text_atomic
 from dct.registry.clock import iso, now_iso, now_utc, parse_iso
-from dct.registry.ids import create_entry_dir, is_plain_name, new_id
+from dct.registry.ids import create_entry_dir, ensure_root, is_plain_name, new_id
 from dct.registry.liveness import (
     LOCK_FILE,
     RunLock,
@@ -36,5 +36,5 @@ __all__ = [
     "effective_status", "find_entry", "find_run", "git_state", "is_plain_name", "iso", "list_runs", "new_id",
     "new_run_id", "now_iso", "now_utc", "package_versions", "parse_iso", "pid_alive", "read_info",
     "this_process", "write_json_atomic", "write_text_atomic",
-    "HEARTBEAT_S", "LOCK_FILE", "RunLock", "write_bytes_atomic", "RunLocked", "acquire_run_lock", "info_problem", "lock_state",
+    "HEARTBEAT_S", "LOCK_FILE", "ensure_root", "RunLock", "write_bytes_atomic", "RunLocked", "acquire_run_lock", "info_problem", "lock_state",
 ]  # fmt: skip

@@ -11,7 +11,7 @@ import shutil
 from collections.abc import Callable
 from pathlib import Path
 
-from dct.errors import DctError
+from dct.errors import DctError, InputError
 
 ID_CHARS = re.compile(r"^[A-Za-z0-9._-]+$")
 _ATTEMPTS = 100
@@ -27,13 +27,25 @@ def new_id(created: dt.datetime, *parts: object) -> str:
     return "-".join([f"{created:%Y%m%d-%H%M%S}", *(str(p) for p in parts), secrets.token_hex(3)])
 
 
+def ensure_root(root: Path) -> Path:
+    """The registry folder, created if missing; InputError when it cannot hold entries (a file, a path
+    under a file, /proc, not writable)."""
+    root = Path(root)
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+        if not os.access(root, os.W_OK | os.X_OK):
+            raise PermissionError(13, "not writable")
+    except OSError as exc:
+        raise InputError(f"the registry {root} cannot hold runs: {exc.strerror or exc}") from None
+    return root
+
+
 def create_entry_dir(root: Path, make_id: Callable[[], str], fill: Callable[[Path, str], None], what: str) -> Path:
     """Build the entry in root/.tmp-<hex> (`fill(tmp, id)` writes its files; it is called again with a
     new id after a collision) and rename it to root/<id>. Renaming onto an existing, non-empty folder
     fails, so an id is never shared; the folder either holds everything `fill` wrote or does not exist.
     Returns the entry's folder."""
-    root = Path(root)
-    root.mkdir(parents=True, exist_ok=True)
+    root = ensure_root(root)
     tmp = root / f".tmp-{secrets.token_hex(8)}"
     tmp.mkdir()
     try:
