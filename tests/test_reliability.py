@@ -518,10 +518,23 @@ def test_an_empty_dct_runs_dir_means_runs_in_the_current_folder(eval_run, tmp_pa
 
 
 @pytest.mark.slow
-def test_the_last_checkpoint_is_attached_once(runs_dir) -> None:
+def test_the_loop_beats_and_the_last_checkpoint_is_attached_once(runs_dir, monkeypatch) -> None:
+    import dct.train
     from dct.record.reader import read_log
 
+    beats = []
+    update = registry.Run.update
+
+    def spy(self, **fields):
+        if "heartbeat" in fields and fields.get("status") is None:
+            beats.append(fields)
+        update(self, **fields)
+
+    monkeypatch.setattr(dct.train, "HEARTBEAT_S", -1.0)  # every step: the test need not wait 10 s
+    monkeypatch.setattr(registry.Run, "update", spy)
     run_cli("train", "recipes/quickstart.yaml", *TINY_TRAIN, "--max-steps", "200", "-q")
+    steps = [b["env_steps"] for b in beats if "env_steps" in b]
+    assert steps[:3] == [2, 4, 6] and steps[-1] == 200  # the loop's heartbeat carries its progress
     (row,) = list_runs(runs_dir)
     from mcap.reader import make_reader
 

@@ -239,3 +239,19 @@ def test_grid_point_only_for_bernoulli_constant_abstract_channels():
     layered = {**abstract, "impair": {"loss": {"kind": "bernoulli", "p": 0.1}}}
     assert grid_point(recipe_from_dict({**base, "channel": layered})) is None
     assert grid_point(recipe_from_dict({**base, "channel": {"model": "cv2x"}})) is None
+
+
+@pytest.mark.slow  # the tiny fixture runs a sweep
+def test_a_report_over_a_damaged_eval_log_says_what_was_lost(tiny, tmp_path):
+    """Issue 12: the report reads the damaged log (whatever is whole) and hands the caller one note per run."""
+    import shutil
+
+    runs_dir, sweep_id = tiny
+    copy = Path(shutil.copytree(runs_dir, tmp_path / "runs"))
+    state = open_sweep(copy, sweep_id)
+    run_id = next(c["run"] for c in state.data["cells"] if c.get("run"))
+    log = copy / run_id / "log.mcap"
+    log.write_bytes(log.read_bytes()[:-30])  # the footer is gone: a log cut short
+    damage: list[str] = []
+    write_report([sweep_id], copy, tmp_path / "out", damage=damage)
+    assert len(damage) == 1 and run_id in damage[0] and "bytes unreadable" in damage[0]
