@@ -63,6 +63,7 @@ def test_train_checkpoint_resume_and_eval(runs_dir):
     assert len(ev) == 1
     metrics = json.loads((runs_dir / ev[0]["id"] / "metrics.json").read_text())
     assert metrics["episodes"] == 1
+    assert metrics["checkpoint"] == 400 and ev[0]["checkpoint"] == 400  # the checkpoint the eval used
     dct("heatmap", ev[0]["id"])
 
 
