@@ -192,13 +192,14 @@ def test_v1_eval_log_gives_its_own_metrics_and_those_of_the_v2_log_of_the_same_r
     v2, _ = load_traces(real_run, topics=STEP_TOPICS[1:])
     _same_traces(v1, v2)
     got = json.loads((real_run.dir / "metrics.json").read_text())
+    assert got["log_damage"] is None and got["checkpoint"] is None  # a whole log, a classical controller
     rate = got["metrics"].pop("safety_intervention_rate")
     assert max(rate["mean"]) == 0.0  # the layer (newer than v1) never cut this nominal run
     got["metrics"].pop("safety_mean_delta_mps2")
     for episode in got["per_episode"]:
         for name in [k for k in episode["metrics"] if k.startswith("safety_")]:
             del episode["metrics"][name]
-    assert got == expected
+    assert {k: v for k, v in got.items() if k not in ("log_damage", "checkpoint", "undefined")} == expected
 
 
 def test_error_colours_run_green_yellow_red_and_the_time_base_is_the_run_start() -> None:

@@ -283,3 +283,19 @@ def test_stress_section_only_when_asked_and_one_row_per_method_condition_and_lay
     assert len(lines) == len(calls) * 4 and len(calls) >= 2  # (nominal, blackout) x (on, off) per method
     on = [ln.split(" | ") for ln in lines if " | on | " in ln]
     assert all(cells[4].startswith("0 (") for cells in on)  # the layer keeps every method collision-free
+
+
+@pytest.mark.slow  # the tiny fixture runs a sweep
+def test_a_report_over_a_damaged_eval_log_says_what_was_lost(tiny, tmp_path):
+    """Issue 12: the report reads the damaged log (whatever is whole) and hands the caller one note per run."""
+    import shutil
+
+    runs_dir, sweep_id = tiny
+    copy = Path(shutil.copytree(runs_dir, tmp_path / "runs"))
+    state = open_sweep(copy, sweep_id)
+    run_id = next(c["run"] for c in state.data["cells"] if c.get("run"))
+    log = copy / run_id / "log.mcap"
+    log.write_bytes(log.read_bytes()[:-30])  # the footer is gone: a log cut short
+    damage: list[str] = []
+    write_report([sweep_id], copy, tmp_path / "out", damage=damage)
+    assert len(damage) == 1 and run_id in damage[0] and "bytes unreadable" in damage[0]

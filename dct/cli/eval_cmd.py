@@ -12,6 +12,7 @@ from dct.cli.common import (
     console,
     resolve_source,
     runs_dir_default,
+    say_damage,
     torch_single_thread,
     user_errors,
     with_fcd,
@@ -19,14 +20,16 @@ from dct.cli.common import (
 from dct.cli.progress import step_progress
 from dct.cli.tables import metrics_table, read_metrics
 from dct.evaluate import evaluate, total_eval_steps
-from dct.registry import find_run
+from dct.registry import ensure_root, find_run
 from dct.validate import check_recipe
 
 
 def eval_command(
     recipe_file: Path | None = typer.Argument(None, help="recipe of a non-learning controller"),
     run: str | None = typer.Option(None, "--run", help="evaluate this run (id or unique prefix)"),
-    checkpoint: int | None = typer.Option(None, "--checkpoint", help="checkpoint step (default: the last)"),
+    checkpoint: int | None = typer.Option(
+        None, "--checkpoint", help="checkpoint step (default: the last; a damaged last one is refused, name another)"
+    ),
     overrides: Overrides = None,
     sumo_fcd: Path | None = typer.Option(
         None, "--sumo-fcd", help="with sim.backend sumo: also write SUMO's floating-car data (FCD) to this file"
@@ -44,12 +47,15 @@ def eval_command(
         recipe, text, source = resolve_source(recipe_file, run, with_fcd(overrides, sumo_fcd), runs_dir, "--run")
         parent = source.id if source else None
         check_recipe(recipe)
+        ensure_root(runs_dir)
         controller = build_controller(recipe, runs_dir, parent, checkpoint)
+        say_damage(getattr(controller, "source_damage", []))
         with step_progress(f"eval {recipe.name}", total_eval_steps(recipe), quiet) as advance:
             result = evaluate(recipe, runs_dir, controller, recipe_text=text, parent=parent, progress=advance)
     if not quiet:
         console.print(metrics_table(result, read_metrics(result)))
-    console.print(f"eval run [bold]{result.id}[/] -> {result.dir}")
+    used = f" with checkpoint {result.info['checkpoint']}" if result.info.get("checkpoint") is not None else ""
+    console.print(f"eval run [bold]{result.id}[/]{used} -> {result.dir}")
 
 
 def build_controller(recipe, runs_dir, parent_id, checkpoint):

@@ -10,7 +10,7 @@ import typer
 from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-from dct.cli.common import Overrides, RunsDir, console, err_console, runs_dir_default, user_errors
+from dct.cli.common import Overrides, RunsDir, console, err_console, runs_dir_default, say_damage, user_errors
 from dct.errors import DctError, RecipeError
 
 
@@ -166,6 +166,8 @@ def report_command(
     root = runs_dir or runs_dir_default()
     command = _command(("", "report"), ("", list(sweep_ids)), ("--out", out), ("--stress", stress),
                        _runs_dir_part(runs_dir))  # fmt: skip
+    damage: list[str] = []
     with user_errors():
-        path = write_report(sweep_ids, root, out, command=command, stress=stress)
+        path = write_report(sweep_ids, root, out, command=command, stress=stress, damage=damage)
+    say_damage(damage)
     console.print(f"report -> {path}")

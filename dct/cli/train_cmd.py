@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 from pathlib import Path
 
 import typer
@@ -18,6 +19,7 @@ from dct.cli.common import (
 )
 from dct.cli.progress import step_progress
 from dct.errors import RecipeError
+from dct.registry import ensure_root
 from dct.validate import check_recipe
 
 
@@ -28,33 +30,41 @@ def train_command(
     sumo_fcd: Path | None = typer.Option(
         None, "--sumo-fcd", help="with sim.backend sumo: also write SUMO's floating-car data (FCD) to this file"
     ),
-    max_steps: int | None = typer.Option(None, "--max-steps", help="stop after this many env steps"),
+    max_steps: int | None = typer.Option(
+        None, "--max-steps", help="stop after this many env steps in all (at least 1; default: train.total_steps)"
+    ),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar"),
     runs_dir: RunsDir = None,
 ) -> None:
     """Train; every env step, update and episode goes to runs/<id>/log.mcap, checkpoints as attachments.
 
     Ctrl-C (or SIGTERM) finishes the log, attaches a last checkpoint and marks the run `interrupted`;
-    `dct train --resume ID` continues it in a new log segment.
+    `dct train --resume ID` continues it in a new log segment (its replay buffer starts empty: the
+    checkpoint holds the networks and optimisers, not the transitions). One process writes a run at a
+    time: a second --resume of a live run is refused, naming the live pid.
     """
-    from dct.record.checkpoint import load_checkpoint
-    from dct.train import train
+    from dct.train import steps_target, train
 
     root = runs_dir or runs_dir_default()
     torch_single_thread()
     with user_errors():
         recipe, text, run = resolve_source(recipe_file, resume, with_fcd(overrides, sumo_fcd), root, "--resume")
-        start = 0
-        if run is not None:
-            if run.info.get("kind") != "train":
-                raise RecipeError(f"run {run.id} is not a training run")
-            start, _ = load_checkpoint(run)
+        if run is not None and run.info.get("kind") != "train":
+            raise RecipeError(f"run {run.id} is not a training run")
         check_recipe(recipe)
-        total = min(recipe.train.total_steps, max_steps or recipe.train.total_steps)
-        with step_progress(f"train {recipe.name}", total, quiet) as advance:
-            if start:
-                advance(start)
-            result = train(recipe, root, recipe_text=text, resume=run, progress=advance, max_steps=max_steps)
+        ensure_root(root)
+        total = steps_target(recipe, max_steps)
+        with contextlib.ExitStack() as stack:
+            bar = []
+
+            def on_start(start: int) -> None:
+                # the bar appears once the run is this process's to write (a refusal prints only its line)
+                bar.append(stack.enter_context(step_progress(f"train {recipe.name}", total, quiet)))
+                if start:
+                    bar[0](start)
+
+            result = train(recipe, root, recipe_text=text, resume=run, max_steps=max_steps, on_start=on_start,
+                           progress=lambda n, **fields: bar[0](n, **fields))
     console.print(f"train run [bold]{result.id}[/] ({result.status}) -> {result.dir}")
     if result.status == "interrupted":
         console.print(f"continue with: dct train --resume {result.id}")
