@@ -4,7 +4,17 @@ from __future__ import annotations
 
 import typer
 
-from dct.cli import analysis_cmd, channel_cmd, eval_cmd, recipe_cmd, runs_cmd, sweep_cmd, train_cmd
+from dct.cli import (
+    analysis_cmd,
+    channel_cmd,
+    eval_cmd,
+    export_cmd,
+    recipe_cmd,
+    replay_cmd,
+    runs_cmd,
+    sweep_cmd,
+    train_cmd,
+)
 
 app = typer.Typer(
     name="dct",
@@ -25,6 +35,8 @@ app.command("report")(sweep_cmd.report_command)
 app.command("heatmap")(analysis_cmd.heatmap_command)
 app.command("compare")(analysis_cmd.compare_command)
 app.command("curves")(analysis_cmd.curves_command)
+app.command("replay")(replay_cmd.replay_command)
+app.command("export")(export_cmd.export_command)
 
 
 @app.command("leaders")

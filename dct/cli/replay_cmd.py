@@ -1,0 +1,58 @@
+"""`dct replay`: write a run's logged episodes as SUMO inputs and optionally watch them in sumo-gui."""
+
+from __future__ import annotations
+
+import subprocess
+from pathlib import Path
+
+import typer
+from rich.table import Table
+
+from dct.cli.common import RunsDir, console, err_console, runs_dir_default, user_errors
+
+MAX_ROADS = 8
+
+
+def replay_command(
+    run_id: str = typer.Argument(..., help="run id or unique prefix (any backend: the replay comes from log.mcap)"),
+    gui: bool = typer.Option(False, "--gui", help="start sumo-gui on the replay (needs a display)"),
+    env: int | None = typer.Option(None, "--env", help="only episodes of this env index"),
+    episode: int | None = typer.Option(None, "--episode", help="only this episode number (per env)"),
+    limit: int = typer.Option(MAX_ROADS, "--limit", min=1, help="at most this many episodes, one road each"),
+    out: Path | None = typer.Option(None, "--out", help="folder for the SUMO files (default: runs/<id>/replay)"),
+    runs_dir: RunsDir = None,
+) -> None:
+    """Replay logged episodes in SUMO: writes a network, vehicle types, floating-car data made from the
+    log and replay.sumocfg, one road per episode side by side, every episode starting at time 0."""
+    from dct.errors import DctError
+    from dct.loaders import load_traces, run_recipe
+    from dct.registry import find_run
+    from dct.sim.replay import check_display, sumo_command, sumo_env, write_replay
+
+    with user_errors():
+        if gui:
+            check_display()  # before the work: a missing display is the likeliest failure
+        run = find_run(runs_dir or runs_dir_default(), run_id)
+        traces, note = load_traces(run, topics=())
+        chosen = [tr for tr in traces if (env is None or tr.env == env) and (episode is None or tr.episode == episode)]
+        if not chosen:
+            raise DctError(f"run {run.id} logged no episode with env={env} episode={episode}")
+        files = write_replay(chosen[:limit], out or run.dir / "replay", run_recipe(run))
+        command = sumo_command(files.config, gui)
+    if note:
+        err_console.print(f"[yellow]{note}[/]")
+    table = Table(title=f"{run.id}: replay roads ({len(files.roads)} of {len(chosen)} episode(s))")
+    for col in ("road", "vehicles", "env", "episode", "profile", "steps"):
+        table.add_column(col)
+    for r in files.roads:
+        table.add_row(str(r.road), f"p{r.road}.0 (leader) .. p{r.road}.{chosen[r.road].n_vehicles - 1}",
+                      str(r.env), str(r.episode), r.profile or "", str(r.steps))
+    console.print(table)
+    console.print(f"replay -> {files.config}", soft_wrap=True)
+    if not gui:
+        console.print(f"watch it: dct replay {run.id} --gui (or sumo-gui -c {files.config})", soft_wrap=True)
+        return
+    done = subprocess.run(command, check=False, env=sumo_env())
+    if done.returncode != 0:
+        err_console.print(f"[bold red]error:[/] sumo-gui exited {done.returncode}", highlight=False)
+        raise typer.Exit(1)
