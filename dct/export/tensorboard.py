@@ -1,0 +1,86 @@
+"""A training run's /train/update and /train/episode messages -> TensorBoard scalars (event files)."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+
+from dct.errors import DctError
+from dct.record.messages import episode_metrics_lists
+
+UPDATE_TOPIC = "/train/update"
+EPISODE_TOPIC = "/train/episode"
+
+
+class NotATrainingRun(DctError):
+    """The run logged no training statistics."""
+
+    exit_code = 2
+
+
+def _finite(v) -> bool:
+    return v is not None and np.isfinite(v)
+
+
+def update_scalars(msg: dict) -> Iterator[tuple[str, float]]:
+    """(tag, value) of one /train/update: losses/*, grad_norm/*, alpha, prior_accuracy."""
+    for k, v in msg.get("losses", {}).items():
+        yield f"losses/{k}", v
+    for k, v in msg.get("grad_norms", {}).items():
+        yield f"grad_norm/{k}", v
+    for k in ("alpha", "prior_accuracy"):
+        if k in msg:
+            yield f"train/{k}", msg[k]
+
+
+def episode_scalars(msg: dict) -> Iterator[tuple[str, float]]:
+    """(tag, value) of one /train/episode: mean return and per-agent returns, length, collisions, and each
+    metric as its mean over the CAVs where defined."""
+    returns = msg.get("returns") or []
+    if returns:
+        yield "episode/return_mean", float(np.mean(returns))
+        for i, r in enumerate(returns):
+            yield f"episode_return/cav_{i + 1}", r
+    yield "episode/length_steps", msg.get("length_steps", 0)
+    yield "episode/collisions", msg.get("collisions", 0)
+    for name, values in episode_metrics_lists(msg).items():
+        defined = [v for v in values if _finite(v)]
+        if defined:
+            yield f"metrics/{name}", float(np.mean(defined))
+
+
+def tensorboard_scalars(messages: dict[str, list[tuple[int, dict]]]) -> list[tuple[str, float, int, float]]:
+    """(tag, value, env step, wall time s) for every scalar of a run's training topics, steps = env steps."""
+    out = []
+    for topic, scalars in ((UPDATE_TOPIC, update_scalars), (EPISODE_TOPIC, episode_scalars)):
+        for log_time_ns, msg in messages.get(topic, []):
+            step = int(msg.get("env_steps", 0))
+            out.extend((tag, float(v), step, log_time_ns / 1e9) for tag, v in scalars(msg) if _finite(v))
+    return out
+
+
+def write_tensorboard(run_dir: str | Path, out_dir: str | Path, run_name: str) -> tuple[Path, int]:
+    """Event files of the run's training scalars under out_dir/run_name (TensorBoard's one-folder-per-run
+    layout, so `tensorboard --logdir out_dir` compares several exported runs); returns (folder, scalars)."""
+    from dct.record.reader import read_run_logs
+
+    messages = read_run_logs(run_dir, topics=(UPDATE_TOPIC, EPISODE_TOPIC)).messages
+    if not messages.get(UPDATE_TOPIC):
+        raise NotATrainingRun(f"{Path(run_dir).name} logged no /train/update messages: not a training run")
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+    except ImportError:
+        raise DctError("--tensorboard needs the tensorboard package: pip install tensorboard") from None
+    scalars = tensorboard_scalars(messages)
+    folder = Path(out_dir) / run_name
+    for old in folder.glob("events.out.tfevents.*"):  # a re-export replaces the run's curves, never doubles them
+        old.unlink()
+    writer = SummaryWriter(log_dir=str(folder))
+    try:
+        for tag, value, step, wall_s in scalars:
+            writer.add_scalar(tag, value, global_step=step, walltime=wall_s)
+    finally:
+        writer.close()
+    return folder, len(scalars)
