@@ -73,14 +73,29 @@ def compare_data(runs: Sequence[tuple[str, dict]], metrics: Sequence[str] = DEFA
     return out
 
 
+def _full_width(data: dict) -> int:
+    """Characters the one-row-per-run layout needs (metric and run columns, 'mean ± ci' cells, borders)."""
+    labels = [len(b["label"]) + len(b["unit"]) + 5 for b in data["metrics"].values()] or [6]
+    runs = [len(r) for r in data["runs"]] or [3]
+    cell = 16
+    return max(labels) + max(runs) + len(data["cavs"]) * cell + 3 * (len(data["cavs"]) + 2) + 1
+
+
 def compare_table(
-    runs: Sequence[tuple[str, dict]], metrics: Sequence[str] = DEFAULT_METRICS, title: str | None = None
+    runs: Sequence[tuple[str, dict]], metrics: Sequence[str] = DEFAULT_METRICS, title: str | None = None,
+    width: int | None = None,
 ) -> Table:
-    """A rich Table: one block of rows per metric, one row per run, CAV columns, best value bold."""
+    """A rich Table: one block of rows per metric, one row per run, CAV columns, best value bold.
+
+    Given the terminal `width` and too little of it for a metric column, the metric becomes a heading row
+    of its block and each CI goes under its mean, so run labels stay whole (never `paper-d…`).
+    """
     data = compare_data(runs, metrics)
+    compact = width is not None and width < _full_width(data)
     table = Table(title=title)
-    table.add_column("Metric", style="cyan")
-    table.add_column("Run")
+    if not compact:
+        table.add_column("Metric", style="cyan")
+    table.add_column("Run", no_wrap=True, min_width=max((len(r) for r in data["runs"]), default=3))
     for cav in data["cavs"]:
         table.add_column(cav, justify="right")
     for m_index, (_name, block) in enumerate(data["metrics"].items()):
@@ -88,10 +103,15 @@ def compare_table(
             table.add_section()
         arrow = "↓" if block["lower_is_better"] else "↑"
         unit = f" [{block['unit']}]" if block["unit"] else ""
+        head = Text(f"{block['label']}{unit} {arrow}")  # Text: no markup in labels or units
+        if compact:
+            table.add_row(Text(head.plain, style="bold cyan"), *([""] * len(data["cavs"])))
         for k, row in enumerate(block["rows"]):
             cells = []
             for i, (mean, ci) in enumerate(zip(row["mean"], row["ci95"], strict=True)):
-                cells.append(Text(format_cell(mean, ci), style="bold" if k in block["best"][i] else ""))
-            head = f"{block['label']}{unit} {arrow}" if k == 0 else ""
-            table.add_row(Text(head), Text(row["run"]), *cells)  # Text: no markup in labels or units
+                text = format_cell(mean, ci)
+                cells.append(Text(text.replace(" ± ", "\n±") if compact else text,
+                                  style="bold" if k in block["best"][i] else ""))
+            lead = [] if compact else [head if k == 0 else Text("")]
+            table.add_row(*lead, Text(row["run"]), *cells)
     return table

@@ -1,4 +1,4 @@
-"""Sender x receiver communication frequency from /comm/adjacency: array, terminal table and PNG."""
+"""Sender x receiver communication frequency from /comm/adjacency: array, terminal table and figure."""
 
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ from rich.table import Table
 from rich.text import Text
 
 from dct.analysis.episodes import EpisodeTrace
+from dct.analysis.figures import new_figure, save_figure
 
 # Light to dark blue: a darker cell means r used s more often, as in the paper's heatmap.
 _LIGHT = np.array([247, 251, 255])
@@ -41,10 +42,15 @@ def communication_frequency(traces: Sequence[EpisodeTrace]) -> np.ndarray:
     return freq
 
 
+def label_colour(rgb: Sequence[float]) -> str:
+    """White or black text, whichever reads better on a cell of colour rgb (0..1): by relative luminance."""
+    r, g, b = (float(c) for c in rgb[:3])
+    return "white" if 0.2126 * r + 0.7152 * g + 0.0722 * b < 0.45 else "black"
+
+
 def _shade(value: float) -> Style:
     rgb = np.round(_LIGHT + (_DARK - _LIGHT) * float(np.clip(value, 0.0, 1.0))).astype(int)
-    fg = "white" if value > 0.5 else "black"
-    return Style(color=fg, bgcolor=f"rgb({rgb[0]},{rgb[1]},{rgb[2]})")
+    return Style(color=label_colour(rgb / 255.0), bold=True, bgcolor=f"rgb({rgb[0]},{rgb[1]},{rgb[2]})")
 
 
 def render_terminal(
@@ -68,20 +74,17 @@ def render_terminal(
     return table
 
 
-def heatmap_png(freq: np.ndarray, path: str | Path, title: str = "Communication heatmap") -> Path:
-    """Write the heatmap as a PNG: sender on the vertical axis, receiver on the horizontal."""
+def heatmap_png(
+    freq: np.ndarray, path: str | Path, title: str = "Communication heatmap", dpi: int | None = None
+) -> Path:
+    """Write the heatmap (format from the suffix): sender on the vertical axis, receiver on the horizontal."""
     from matplotlib import colormaps
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
 
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     n = freq.shape[0]
     labels = vehicle_labels(n)
     cmap = colormaps["Blues"].with_extremes(bad="lightgrey")  # NaN: the leader's receiver column
 
-    fig = Figure(figsize=(1.6 + 0.75 * n, 0.8 + 0.7 * n), dpi=100)
-    FigureCanvasAgg(fig)
+    fig = new_figure(1.6 + 0.75 * n, 0.8 + 0.7 * n, layout=None)
     ax = fig.add_subplot()
     image = ax.imshow(np.ma.masked_invalid(freq), cmap=cmap, vmin=0.0, vmax=1.0)
     ax.set_xticks(range(n), labels)
@@ -94,7 +97,6 @@ def heatmap_png(freq: np.ndarray, path: str | Path, title: str = "Communication 
             v = freq[s, r]
             if not np.isnan(v):
                 ax.text(r, s, f"{v:.2f}", ha="center", va="center", fontsize=8,
-                        color="white" if v > 0.5 else "black")  # fmt: skip
+                        color=label_colour(cmap(float(v))))  # fmt: skip
     fig.colorbar(image, ax=ax, label="frequency", fraction=0.046, pad=0.04)
-    fig.savefig(path, format="png", bbox_inches="tight", pad_inches=0.1)
-    return path
+    return save_figure(fig, path, dpi, bbox_inches="tight", pad_inches=0.1)

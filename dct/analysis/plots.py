@@ -1,4 +1,4 @@
-"""Matplotlib figures (Agg, no pyplot): metric bars, velocity/acceleration traces, reward curves, heatmap."""
+"""Matplotlib figures: metric bars, velocity/acceleration traces, reward curves, heatmap (format from the suffix)."""
 
 from __future__ import annotations
 
@@ -8,10 +8,12 @@ from pathlib import Path
 import numpy as np
 
 from dct.analysis.episodes import EpisodeTrace
+from dct.analysis.figures import new_figure, save_figure
 from dct.analysis.heatmap import heatmap_png, vehicle_labels
 from dct.analysis.metrics import METRICS, cav_labels
 
 __all__ = [
+    "episode_caption",
     "heatmap_png",
     "metric_bars_png",
     "reward_curve_data",
@@ -20,38 +22,39 @@ __all__ = [
     "traces_png",
 ]
 
-DPI = 100
 
 
-def _figure(width_in: float, height_in: float):
-    # A bare Figure with its own Agg canvas: no global backend switch, safe inside any process.
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(width_in, height_in), dpi=DPI, layout="constrained")
-    FigureCanvasAgg(fig)
-    return fig
-
-
-def _save(fig, path: str | Path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, format="png")
-    return path
+def _zoom_band(low: np.ndarray, high: np.ndarray) -> tuple[float, float] | None:
+    """y limits around the bars' values (with error bars) when they all lie in a band narrower than half
+    their magnitude on one side of 0; None: bars from 0 show the differences well enough."""
+    low, high = low[np.isfinite(low)], high[np.isfinite(high)]
+    if low.size == 0:
+        return None
+    lo, hi = float(low.min()), float(high.max())
+    if lo <= 0 or hi - lo >= 0.5 * hi:
+        return None
+    pad = 0.15 * max(hi - lo, 1e-6 * hi)
+    return max(lo - pad, 0.0), hi + pad
 
 
 def metric_bars_png(
     runs: Sequence[tuple[str, dict]],
     path: str | Path,
     metrics: Sequence[str] = ("string_stability", "comfort"),
+    dpi: int | None = None,
 ) -> Path:
-    """Grouped per-CAV bars (one colour per run, 95 % CI error bars), one panel per metric."""
+    """Grouped per-CAV bars (one colour per run, 95 % CI error bars), one panel per metric.
+
+    A panel whose values sit in a narrow band far from 0 (comfort: 0.97..0.99) gets a y axis around
+    that band, not from 0, so the differences between runs show; its title says so.
+    """
     n_cavs = max((len(rm.get("cavs", [])) for _, rm in runs), default=0)
-    fig = _figure(4.2 * len(metrics), 3.5)
+    fig = new_figure(4.2 * len(metrics), 3.5)
     x = np.arange(n_cavs)
     width = 0.8 / max(len(runs), 1)
     for p, name in enumerate(metrics):
         ax = fig.add_subplot(1, len(metrics), p + 1)
+        lows, highs = [], []
         for k, (label, rm) in enumerate(runs):
             cell = rm.get("metrics", {}).get(name, {})
             mean = np.array([np.nan if v is None else v for v in cell.get("mean", [])], float)
@@ -59,8 +62,13 @@ def metric_bars_png(
             mean = np.pad(mean, (0, n_cavs - mean.size), constant_values=np.nan)
             ci = np.pad(ci, (0, n_cavs - ci.size))
             ax.bar(x + (k - (len(runs) - 1) / 2) * width, mean, width, yerr=ci, capsize=2, label=label)
+            lows.append(mean - ci)
+            highs.append(mean + ci)
         spec = METRICS.get(name)
-        ax.set_title(spec.label if spec else name)
+        band = _zoom_band(np.concatenate(lows) if lows else np.zeros(0), np.concatenate(highs) if highs else np.zeros(0))
+        if band is not None:
+            ax.set_ylim(*band)
+        ax.set_title((spec.label if spec else name) + (" (axis not from 0)" if band is not None else ""))
         ax.set_xticks(x, cav_labels(n_cavs))
         if spec and spec.unit:
             ax.set_ylabel(spec.unit)
@@ -69,12 +77,23 @@ def metric_bars_png(
         fig.legend(
             *ax.get_legend_handles_labels(), loc="outside upper center", ncol=min(len(runs), 6), fontsize=8
         )
-    return _save(fig, path)
+    return save_figure(fig, path, dpi)
 
 
-def traces_png(traces: Sequence[tuple[str, EpisodeTrace]], path: str | Path) -> Path:
-    """Speed and acceleration vs time of one episode per run (rows), one line per vehicle incl. the leader."""
-    fig = _figure(10.0, 2.6 * max(len(traces), 1))
+def episode_caption(tr: EpisodeTrace) -> str:
+    """Which logged episode a trace is: env, episode, leader profile and seed."""
+    parts = [f"env {tr.env}", f"episode {tr.episode}"]
+    if tr.profile:
+        parts.append(tr.profile)
+    if tr.seed is not None:
+        parts.append(f"seed {tr.seed}")
+    return ", ".join(parts)
+
+
+def traces_png(traces: Sequence[tuple[str, EpisodeTrace]], path: str | Path, dpi: int | None = None) -> Path:
+    """Speed and acceleration vs time of one episode per run (rows), one line per vehicle incl. the leader;
+    each row's title names the run and the episode shown."""
+    fig = new_figure(10.0, 2.6 * max(len(traces), 1))
     for k, (label, tr) in enumerate(traces):
         names = vehicle_labels(tr.n_vehicles)
         for c, (field, ylabel) in enumerate(((tr.speed_mps, "speed [m/s]"), (tr.accel_mps2, "accel [m/s²]"))):
@@ -84,13 +103,13 @@ def traces_png(traces: Sequence[tuple[str, EpisodeTrace]], path: str | Path) -> 
                     tr.t_s, field[:, v], lw=1.6 if v == 0 else 1.0, ls="--" if v == 0 else "-", label=names[v]
                 )
             ax.set_ylabel(ylabel)
-            ax.set_title(f"{label}: {'velocity' if c == 0 else 'acceleration'}", fontsize=9)
+            ax.set_title(f"{label} ({episode_caption(tr)}): {'velocity' if c == 0 else 'acceleration'}", fontsize=9)
             ax.grid(alpha=0.3)
             if k == len(traces) - 1:
                 ax.set_xlabel("time [s]")
             if k == 0 and c == 0:
                 ax.legend(fontsize=7, ncol=3)
-    return _save(fig, path)
+    return save_figure(fig, path, dpi)
 
 
 def reward_curve_data(summaries: Sequence[dict]) -> tuple[np.ndarray, np.ndarray]:
@@ -114,10 +133,11 @@ def smooth(y: np.ndarray, window: int) -> np.ndarray:
 
 
 def reward_curve_png(
-    curves: Sequence[tuple[str, Sequence[dict]]], path: str | Path, window: int | None = None
+    curves: Sequence[tuple[str, Sequence[dict]]], path: str | Path, window: int | None = None,
+    dpi: int | None = None,
 ) -> Path:
     """Episode return vs training env steps per run: raw points faint, moving average solid."""
-    fig = _figure(6.0, 3.6)
+    fig = new_figure(6.0, 3.6)
     ax = fig.add_subplot()
     spread = []
     for label, summaries in curves:
@@ -137,12 +157,12 @@ def reward_curve_png(
     ax.grid(alpha=0.3)
     if curves:
         ax.legend(fontsize=8)
-    return _save(fig, path)
+    return save_figure(fig, path, dpi)
 
 
-def channel_png(report, path: str | Path, title: str = "V2V channel") -> Path:
+def channel_png(report, path: str | Path, title: str = "V2V channel", dpi: int | None = None) -> Path:
     """PDR versus distance and the delay histogram of a ChannelReport (dct channel)."""
-    fig = _figure(9.0, 3.2)
+    fig = new_figure(9.0, 3.2)
     ax = fig.add_subplot(1, 3, 1)
     ax.plot(report.probe_distance_m, report.probe_pdr, "o-", ms=3, label="leader-probe link")
     centres = 0.5 * (report.pdr_edges_m[1:] + report.pdr_edges_m[:-1])
@@ -167,4 +187,4 @@ def channel_png(report, path: str | Path, title: str = "V2V channel") -> Path:
     ax.set_ylabel("loss [%]")
     ax.grid(axis="y", alpha=0.3)
     fig.suptitle(title, fontsize=10)
-    return _save(fig, path)
+    return save_figure(fig, path, dpi)

@@ -1,4 +1,4 @@
-"""`dct heatmap` and `dct compare`: figures and tables derived from runs' log.mcap files."""
+"""`dct heatmap`, `dct compare` and `dct curves`: figures and tables derived from runs' log.mcap files."""
 
 from __future__ import annotations
 
@@ -6,40 +6,71 @@ from pathlib import Path
 
 import typer
 
-from dct.analysis.compare import compare_table
-from dct.analysis.heatmap import communication_frequency, heatmap_png, render_terminal
-from dct.analysis.plots import metric_bars_png, traces_png
-from dct.cli.common import RunsDir, console, err_console, runs_dir_default, user_errors
+from dct.analysis.compare import compare_data, compare_table
+from dct.analysis.figures import figure_format
+from dct.analysis.heatmap import communication_frequency, heatmap_png, render_terminal, vehicle_labels
+from dct.analysis.plots import episode_caption, metric_bars_png, traces_png
+from dct.cli.common import (
+    Dpi,
+    FigureFormat,
+    MetricName,
+    RunsDir,
+    console,
+    dump_json,
+    err_console,
+    runs_dir_default,
+    user_errors,
+)
 from dct.loaders import load_traces, run_label, traces_metrics
 from dct.registry import find_run
+
+FIGURE_OUT = "figure path; its suffix picks the format: .png, .pdf or .svg"
 
 
 def heatmap_command(
     run_id: str = typer.Argument(..., help="run id or unique prefix"),
-    out: Path | None = typer.Option(None, "--out", help="PNG path (default: runs/<id>/figures/heatmap.png)"),
+    out: Path | None = typer.Option(None, "--out", help=f"{FIGURE_OUT} (default: runs/<id>/figures/heatmap.png)"),
+    dpi: Dpi = None,
+    as_json: bool = typer.Option(False, "--json", help="print the frequency matrix as JSON instead of the table"),
     runs_dir: RunsDir = None,
 ) -> None:
     """Communication heatmap: how often each receiver used each sender's information (from /comm/adjacency)."""
     with user_errors():
         run = find_run(runs_dir or runs_dir_default(), run_id)
+        target = out or run.dir / "figures" / "heatmap.png"
+        figure_format(target)
         traces, note = load_traces(run)
         freq = communication_frequency(traces)
-        path = heatmap_png(freq, out or run.dir / "figures" / "heatmap.png", title=f"Communication heatmap: {run_label(run)}")
+        path = heatmap_png(freq, target, title=f"Communication heatmap: {run_label(run)}", dpi=dpi)
     if note:
         err_console.print(f"[yellow]{note}[/]")
+    if as_json:
+        labels = vehicle_labels(freq.shape[0])
+        dump_json({"run": run.id, "vehicles": labels, "episodes": len(traces), "figure": str(path),
+                   "frequency": {"layout": "frequency[sender][receiver]; null: the leader is not an agent",
+                                 "values": freq}})
+        return
     console.print(render_terminal(freq))
-    console.print(f"heatmap -> {path}")
+    console.print(f"heatmap -> {path}", soft_wrap=True)
 
 
 def compare_command(
     run_ids: list[str] = typer.Argument(..., help="two or more run ids or unique prefixes"),
     out: Path | None = typer.Option(None, "--out", help="folder for bar charts and velocity/acceleration traces"),
-    metric: list[str] | None = typer.Option(None, "--metric", help="metrics to tabulate (repeatable)"),
+    metric: list[MetricName] | None = typer.Option(
+        None, "--metric", show_choices=False,
+        help=f"metric to tabulate (repeatable), one of: {', '.join(m.value for m in MetricName)}; "
+        "default: string_stability, comfort, rms_spacing_error_m, min_gap_m, rms_jerk_mps3, collisions",
+    ),
+    figure_fmt: FigureFormat = typer.Option(FigureFormat.png, "--figure-format", help="format of the --out figures"),
+    dpi: Dpi = None,
+    as_json: bool = typer.Option(False, "--json", help="print the table's numbers as JSON"),
     runs_dir: RunsDir = None,
 ) -> None:
     """Per-CAV table (mean ± 95 % CI over episodes, best in bold) like the paper's Tables II/III."""
     from dct.cli.tables import TABLE_METRICS
 
+    names = tuple(m.value for m in metric) if metric else TABLE_METRICS
     with user_errors():
         root = runs_dir or runs_dir_default()
         runs = [find_run(root, rid) for rid in run_ids]
@@ -50,21 +81,31 @@ def compare_command(
                 err_console.print(f"[yellow]{run.id}: {note}[/]")
             loaded.append((run, traces, traces_metrics(run, traces)))
         table_rows = [(run_label(run), m) for run, _, m in loaded]
-        console.print(compare_table(table_rows, tuple(metric or TABLE_METRICS), title="dct compare"))
+        figures = []
         if out:
             out.mkdir(parents=True, exist_ok=True)
-            metric_bars_png(table_rows, out / "metrics.png")
+            figures.append(metric_bars_png(table_rows, out / f"metrics.{figure_fmt.value}", dpi=dpi))
             first = [(run_label(run), traces[0]) for run, traces, _ in loaded if traces]
-            traces_png(first, out / "traces.png")
-            console.print(f"figures -> {out}/metrics.png, {out}/traces.png")
+            figures.append(traces_png(first, out / f"traces.{figure_fmt.value}", dpi=dpi))
+    if as_json:
+        data = compare_data(table_rows, names)
+        data["run_ids"] = [run.id for run in runs]
+        data["figures"] = [str(p) for p in figures]
+        dump_json(data)
+        return
+    console.print(compare_table(table_rows, names, title="dct compare", width=console.width))
+    if figures:
+        shown = "; ".join(f"{label}: {episode_caption(tr)}" for label, tr in first)
+        console.print(f"figures -> {', '.join(str(p) for p in figures)} (traces of {shown})", soft_wrap=True)
 
 
 def curves_command(
     run_ids: list[str] = typer.Argument(..., help="training runs (ids or unique prefixes)"),
-    out: Path = typer.Option(Path("reward-curves.png"), "--out", help="PNG path"),
+    out: Path = typer.Option(Path("reward-curves.png"), "--out", help=FIGURE_OUT),
     label: list[str] = typer.Option(
         [], "--label", help="legend label of each run, in order (repeat once per run; default: name·suffix)"
     ),
+    dpi: Dpi = None,
     runs_dir: RunsDir = None,
 ) -> None:
     """Learning curves: episode return (mean over agents) versus training env steps, from /train/episode."""
@@ -74,6 +115,7 @@ def curves_command(
     if label and len(label) != len(run_ids):
         raise typer.BadParameter(f"given {len(label)} time(s) for {len(run_ids)} run(s)", param_hint="--label")
     with user_errors():
+        figure_format(out)
         root = runs_dir or runs_dir_default()
         curves = []
         for i, rid in enumerate(run_ids):
@@ -81,7 +123,7 @@ def curves_command(
             summaries = [m for _, m in read_run_logs(run.dir, topics=("/train/episode",)).messages.get(
                 "/train/episode", [])]
             curves.append((label[i] if label else run_label(run), summaries))
-        path = reward_curve_png(curves, out)
+        path = reward_curve_png(curves, out, dpi=dpi)
     for label, summaries in curves:
         steps, returns = reward_curve_data(summaries)
         if steps.size:

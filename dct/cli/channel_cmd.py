@@ -7,7 +7,7 @@ from pathlib import Path
 import typer
 from rich.table import Table
 
-from dct.cli.common import Overrides, console, user_errors
+from dct.cli.common import Dpi, Overrides, console, dump_json, user_errors
 from dct.recipe import load_recipe
 
 PDR_DISTANCES_M = (25, 50, 100, 200, 300, 500)
@@ -20,18 +20,32 @@ def channel_command(
     envs: int = typer.Option(16, help="independent platoons (more = tighter estimates)"),
     speed: float = typer.Option(8.0, "--speed-mps", help="cruise speed of the platoon, m/s"),
     seed: int = typer.Option(0, help="channel seed"),
-    out: Path | None = typer.Option(None, "--out", help="PNG path (default: channel-<recipe name>.png)"),
+    out: Path | None = typer.Option(
+        None, "--out", help="figure path; its suffix picks the format: .png, .pdf or .svg "
+        "(default: channel-<recipe name>.png)",
+    ),
+    dpi: Dpi = None,
+    as_json: bool = typer.Option(False, "--json", help="print the report as JSON instead of the tables"),
 ) -> None:
     """Drive the recipe's channel with its platoon cruising at desired gaps (plus probe vehicles for the
     PDR curve) and report what a radio engineer checks before trusting results."""
+    import dataclasses
+
+    from dct.analysis.figures import figure_format
     from dct.analysis.plots import channel_png
     from dct.channel.report import channel_report
 
     with user_errors():
         recipe = load_recipe(recipe_file, overrides)
+        target = out or Path(f"channel-{recipe.name}.png")
+        figure_format(target)
         rep = channel_report(recipe, steps=steps, seed=seed, n_envs=envs, speed_mps=speed)
-        path = channel_png(rep, out or Path(f"channel-{recipe.name}.png"),
+        path = channel_png(rep, target, dpi=dpi,
                            title=f"{recipe.name}: {rep.model} channel, {rep.background_per_km:g} bg veh/km/lane")
+    if as_json:
+        dump_json({"recipe": recipe.name, **dataclasses.asdict(rep), "figure": str(path),
+                   "pdr_at_m": {str(d): rep.pdr_at(d) for d in PDR_DISTANCES_M}})
+        return
     head = Table(title=f"{recipe.name}: {rep.model} channel, platoon at {speed:g} m/s, gap {rep.gap_m:.1f} m")
     head.add_column("link")
     head.add_column("distance m", justify="right")

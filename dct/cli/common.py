@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import contextlib
+import enum
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Annotated
 
@@ -26,6 +28,40 @@ Overrides = Annotated[
         "--set algo=NAME switches to method NAME with its defaults, --set algo.kp=0.5 sets one field",
     ),
 ]
+
+
+def choices(name: str, values: Iterable[str]) -> type[enum.Enum]:
+    """A str Enum of `values`: typer then validates the option against them and lists them in --help."""
+    return enum.StrEnum(name, {v: v for v in values})
+
+
+def _metric_names() -> list[str]:
+    from dct.analysis.metrics import METRICS
+
+    return list(METRICS)
+
+
+MetricName = choices("name", _metric_names())  # the class name shows in --help: <list[name]>
+def _registry_choices() -> tuple[type[enum.Enum], type[enum.Enum]]:
+    from typing import get_args
+
+    from dct.registry import STATUSES, RunKind
+
+    return choices("RunStatus", (*STATUSES, "stale")), choices("RunKindName", get_args(RunKind))
+
+
+RunStatus, RunKindName = _registry_choices()
+FigureFormat = choices("FigureFormat", ("png", "pdf", "svg"))
+Dpi = Annotated[int | None, typer.Option("--dpi", min=10, max=2400, help="raster resolution of PNG figures "
+                                          "(default 100; pdf/svg stay vector)")]
+
+
+def dump_json(data) -> None:
+    """Machine-readable output on stdout: indented JSON, NaN/inf as null, numpy values as numbers."""
+    import orjson
+
+    typer.echo(orjson.dumps(data, option=orjson.OPT_INDENT_2 | orjson.OPT_SERIALIZE_NUMPY,
+                            default=str).decode())
 
 
 @contextlib.contextmanager

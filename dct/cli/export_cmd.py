@@ -30,10 +30,12 @@ def export_command(
     quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar"),
     runs_dir: RunsDir = None,
 ) -> None:
-    """Export a run: steps.<fmt> has one row per env, episode, step and vehicle (state, plus the delay,
-    loss and use of every sender's information as that vehicle received it: delay_ms_from_<s>,
-    dropped_from_<s>, used_<s>, s = 0 the leader); episodes.<fmt> has one row per episode and CAV with
-    every metric. Read them with pandas.read_parquet / pandas.read_csv."""
+    """Export a run as pandas-ready tables (parquet or csv) and/or TensorBoard scalars.
+
+    steps.<fmt> has one row per env, episode, step and vehicle: its state, and the delay, loss and use of
+    every sender's information as that vehicle received it (delay_ms_from_<s>, dropped_from_<s>, used_<s>;
+    s = 0 is the leader). episodes.<fmt> has one row per episode and CAV with every metric. Read them with
+    pandas.read_parquet or pandas.read_csv."""
     from dct.cli.progress import step_progress
     from dct.export import export_tables, write_tensorboard
     from dct.loaders import load_traces, traces_metrics

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import sys
+
 import typer
+from typer.core import TyperGroup
 
 from dct.cli import (
     analysis_cmd,
@@ -15,14 +18,42 @@ from dct.cli import (
     sweep_cmd,
     train_cmd,
 )
+from dct.cli.help_text import hide_flag_types, unwrap_commands
+
+# click's usage-error base, whether typer vendors click (0.2x) or uses the click package
+_CLICK_ERROR = next(c for c in typer.BadParameter.__mro__ if c.__name__ == "ClickException")
+
+
+class OneLineErrors(TyperGroup):
+    """Usage errors (unknown option, a value outside its choices) as one red line and exit 2, like the
+    library's errors, instead of typer's boxed usage panel."""
+
+    def main(self, *args, standalone_mode: bool = True, **kwargs):
+        if not standalone_mode:
+            return super().main(*args, standalone_mode=False, **kwargs)
+        from dct.cli.common import err_console
+
+        try:
+            code = super().main(*args, standalone_mode=False, **kwargs)
+        except _CLICK_ERROR as exc:
+            where = getattr(exc, "ctx", None)
+            hint = f" (see {where.command_path} --help)" if where is not None else ""
+            err_console.print(f"[bold red]error:[/] {exc.format_message()}{hint}", highlight=False, soft_wrap=True)
+            sys.exit(exc.exit_code)
+        except typer.Abort:
+            err_console.print("[yellow]aborted[/]")
+            sys.exit(1)
+        sys.exit(code if isinstance(code, int) else 0)
+
 
 app = typer.Typer(
+    cls=OneLineErrors,
     name="dct",
     help="MARL platoon control over imperfect V2V radio: train, evaluate and compare controllers; "
     "every step is logged to runs/<id>/log.mcap.",
     no_args_is_help=True,
     pretty_exceptions_enable=False,
-    add_completion=False,
+    add_completion=True,
 )
 app.add_typer(recipe_cmd.app, name="recipe")
 app.command("train")(train_cmd.train_command)
@@ -56,6 +87,10 @@ def leaders_command() -> None:
         v = p.speed_mps
         table.add_row(name, f"{(p.steps - 1) * p.dt_s:.1f}", f"{v.mean():.2f}", f"{v.min():.2f}", f"{v.max():.2f}")
     console.print(table)
+
+
+unwrap_commands(app)
+hide_flag_types()
 
 
 def main() -> None:

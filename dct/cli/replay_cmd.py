@@ -22,8 +22,11 @@ def replay_command(
     out: Path | None = typer.Option(None, "--out", help="folder for the SUMO files (default: runs/<id>/replay)"),
     runs_dir: RunsDir = None,
 ) -> None:
-    """Replay logged episodes in SUMO: writes a network, vehicle types, floating-car data made from the
-    log and replay.sumocfg, one road per episode side by side, every episode starting at time 0."""
+    """Watch logged episodes in SUMO (sumo-gui), whatever backend the run used.
+
+    Writes a network, vehicle types, floating-car data made from log.mcap and replay.sumocfg (SUMO's
+    fcd-replay device moves the vehicles): one road per episode, side by side, every episode starting at
+    time 0. Without --gui, it prints the sumo-gui command to run where there is a screen."""
     from dct.errors import DctError
     from dct.loaders import load_traces, run_recipe
     from dct.registry import find_run

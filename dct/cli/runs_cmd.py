@@ -7,7 +7,7 @@ import json
 import typer
 from rich.table import Table
 
-from dct.cli.common import RunsDir, console, runs_dir_default, user_errors
+from dct.cli.common import RunKindName, RunsDir, RunStatus, console, dump_json, runs_dir_default, user_errors
 from dct.cli.tables import metrics_table, read_metrics
 from dct.registry import find_run, list_runs
 
@@ -15,15 +15,18 @@ STATUS_STYLE = {"done": "green", "running": "cyan", "failed": "red", "interrupte
 
 
 def runs_command(
-    status: str | None = typer.Option(None, help="only runs with this status (done, running, failed, ...)"),
-    kind: str | None = typer.Option(None, help="only train or eval runs"),
+    status: RunStatus | None = typer.Option(
+        None, help="only runs with this status (stale: 'running' but its process is gone)"
+    ),
+    kind: RunKindName | None = typer.Option(None, help="only train or eval runs"),
     recipe: str | None = typer.Option(None, help="only runs of this recipe name"),
     as_json: bool = typer.Option(False, "--json", help="machine-readable output"),
     runs_dir: RunsDir = None,
 ) -> None:
     """List runs, newest first."""
     with user_errors():
-        rows = list_runs(runs_dir or runs_dir_default(), status=status, kind=kind, recipe=recipe)
+        rows = list_runs(runs_dir or runs_dir_default(), status=status and status.value, kind=kind and kind.value,
+                         recipe=recipe)
     if as_json:
         typer.echo(json.dumps(rows, indent=2, default=str))
         return
@@ -42,18 +45,25 @@ def runs_command(
     console.print(table)
 
 
-def show_command(run_id: str = typer.Argument(..., help="run id or unique prefix"), runs_dir: RunsDir = None) -> None:
+def show_command(
+    run_id: str = typer.Argument(..., help="run id or unique prefix"),
+    as_json: bool = typer.Option(False, "--json", help="machine-readable output: run.json, files, metrics.json"),
+    runs_dir: RunsDir = None,
+) -> None:
     """One run: its record, files and metrics."""
     with user_errors():
         run = find_run(runs_dir or runs_dir_default(), run_id)
         info = run.info
+    files = sorted(p.relative_to(run.dir).as_posix() for p in run.dir.rglob("*") if p.is_file())
+    metrics = read_metrics(run, required=False)
+    if as_json:
+        dump_json({"run": {**info, "status": run.status}, "dir": str(run.dir), "files": files, "metrics": metrics})
+        return
     table = Table(show_header=False, title=run.id)
     for key in ("kind", "status", "parent", "recipe", "seed", "created", "ended", "heartbeat", "git"):
         if key in info:
             table.add_row(key, json.dumps(info[key], default=str) if isinstance(info[key], dict) else str(info[key]))
-    files = sorted(p.relative_to(run.dir).as_posix() for p in run.dir.rglob("*") if p.is_file())
     table.add_row("files", "\n".join(files))
     console.print(table)
-    metrics = read_metrics(run, required=False)
     if metrics:
         console.print(metrics_table(run, metrics))

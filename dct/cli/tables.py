@@ -5,6 +5,7 @@ from __future__ import annotations
 import orjson
 
 from dct.analysis.compare import compare_table
+from dct.cli.common import console
 from dct.errors import LogCorrupt
 from dct.loaders import run_label
 from dct.registry import Run
@@ -27,5 +28,6 @@ def read_metrics(run: Run, required: bool = True) -> dict | None:
 def metrics_table(run: Run, metrics: dict):
     n = metrics.get("episodes", 0)
     return compare_table(
-        [(run_label(run), metrics)], TABLE_METRICS, title=f"{run.id}: {n} episode(s), mean ± 95 % CI"
+        [(run_label(run), metrics)], TABLE_METRICS, title=f"{run.id}: {n} episode(s), mean ± 95 % CI",
+        width=console.width,
     )

@@ -1,0 +1,5 @@
+"""`python -m dct`: the dct command line."""
+
+from dct.cli.main import main
+
+main()
