@@ -4,16 +4,35 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import Field, ValidationError, model_validator
 
 from dct.errors import RecipeError
+from dct.methods import (  # noqa: F401 - the algo sections are part of a recipe's public names
+    LEARNING_ALGOS,
+    METHODS,
+    AccConfig,
+    AlgoConfig,
+    D3pgConfig,
+    DctMarlConfig,
+    DecMarlConfig,
+    DwocConfig,
+    LebMarlConfig,
+    PathCaccConfig,
+    PloegCaccConfig,
+)
+from dct.section import Section as _Section
 
 
-class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+def _refuse_moved(data: Any, moved: dict[str, str]) -> Any:
+    """A clear error for a field that moved: the old name and the one knob that replaced it."""
+    if isinstance(data, dict):
+        for old, new in moved.items():
+            if old in data:
+                raise ValueError(f"{old} was removed: use {new}")
+    return data
 
 
 # --------------------------------------------------------------------------- platoon and reward
@@ -45,9 +64,11 @@ class RewardConfig(_Section):
     w_speed: float = Field(1.0, ge=0, description="w2, weight of the squared speed error")
     w_jerk: float = Field(0.1, ge=0, description="w3, weight of the normalised squared jerk")
     w_safe: float = Field(10.0, ge=0, description="w4, weight of the safe-distance violation")
-    collision_penalty: float = Field(
-        0.0, ge=0, description="extra one-off penalty at a collision (0 = the paper's reward only)"
-    )
+
+    @model_validator(mode="before")
+    @classmethod
+    def _moved(cls, data: Any) -> Any:
+        return _refuse_moved(data, {"collision_penalty": "train.crash_reward (the one collision cost; learner-side)"})
 
 
 # --------------------------------------------------------------------------- leader
@@ -90,15 +111,30 @@ class LeaderConfig(_Section):
 class SumoConfig(_Section):
     """Settings of the SUMO backend."""
 
-    background_per_km: float = Field(
-        0.0, ge=0, description="background vehicles per km on each neighbouring lane"
-    )
-    background_speed_mps: float = Field(8.0, gt=0, description="desired speed of background traffic, m/s")
-    background_lanes: int = Field(2, ge=0, le=4, description="neighbouring lanes with background traffic")
+    @model_validator(mode="before")
+    @classmethod
+    def _moved(cls, data: Any) -> Any:
+        return _refuse_moved(data, _BACKGROUND_MOVED)
+
     extra_args: list[str] = Field(default_factory=list, description="extra sumo command-line arguments")
     fcd_path: str | None = Field(
         None, description="also write SUMO floating-car data (FCD) here, for replay in sumo-gui"
     )
+
+
+class BackgroundConfig(_Section):
+    """Background traffic beside the platoon (it matters to the cv2x channel only): by default the channel
+    draws it as transmitters on a ring road around the platoon; with in_sumo, SUMO drives it as vehicles."""
+
+    per_km: float = Field(0.0, ge=0, description="background vehicles per km on each neighbouring lane")
+    lanes: int = Field(2, ge=0, le=4, description="neighbouring lanes with background traffic")
+    speed_mps: float = Field(8.0, gt=0, description="speed of the background traffic, m/s")
+    in_sumo: bool = Field(
+        False, description="SUMO drives the background as vehicles (sim.backend sumo); false: the channel draws it"
+    )
+
+
+_BACKGROUND_MOVED = {f"background_{k}": f"sim.background.{k}" for k in ("per_km", "lanes", "speed_mps")}
 
 
 class SimConfig(_Section):
@@ -107,7 +143,14 @@ class SimConfig(_Section):
     backend: Literal["numpy", "sumo"] = Field("numpy", description="numpy twin or SUMO via libsumo")
     road_length_m: float = Field(1000.0, gt=0, description="length of the road, m")
     envs: int = Field(1, ge=1, le=256, description="E: platoons simulated at once (vector env)")
+    background: BackgroundConfig = Field(default_factory=BackgroundConfig)
     sumo: SumoConfig = Field(default_factory=SumoConfig)
+
+    @model_validator(mode="after")
+    def _sumo_background(self) -> SimConfig:
+        if self.background.in_sumo and self.backend != "sumo":
+            raise ValueError("background.in_sumo needs backend sumo (the numpy twin has no vehicles to drive)")
+        return self
 
 
 # --------------------------------------------------------------------------- channel
@@ -172,10 +215,12 @@ class Cv2xConfig(_Section):
     keep_probability: float = Field(0.8, ge=0, le=1, description="probability to keep the reservation")
     candidate_fraction: float = Field(0.2, gt=0, le=1, description="share of least-used resources to choose from")
     processing_ms: float = Field(2.0, ge=0, description="processing delay added to each packet, ms")
-    background_per_km: float = Field(0.0, ge=0, description="background transmitters per km per lane (numpy)")
-    background_lanes: int = Field(2, ge=0, le=8, description="neighbouring lanes with background vehicles")
-    background_speed_mps: float = Field(8.0, ge=0, description="speed of background vehicles (numpy), m/s")
     lane_width_m: float = Field(3.5, gt=0, description="lateral offset between lanes, m")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _moved(cls, data: Any) -> Any:
+        return _refuse_moved(data, _BACKGROUND_MOVED)
 
 
 class ChannelConfig(_Section):
@@ -188,104 +233,6 @@ class ChannelConfig(_Section):
     abstract: AbstractChannelConfig = Field(default_factory=AbstractChannelConfig)
     cv2x: Cv2xConfig = Field(default_factory=Cv2xConfig)
     impair: ImpairConfig = Field(default_factory=ImpairConfig)
-
-
-# --------------------------------------------------------------------------- algorithms
-class AccConfig(_Section):
-    """ACC: u = k_p e_p + k_v (v_{i-1} - v_i) from local (radar) sensing only."""
-
-    name: Literal["acc"]
-    kp: float = Field(0.3, description="gain on the spacing error, 1/s^2")
-    kv: float = Field(0.8, description="gain on the relative speed, 1/s")
-
-
-class PathCaccConfig(_Section):
-    """PATH CACC (Rajamani): predecessor + leader feed-forward on received data, ACC fallback."""
-
-    name: Literal["path-cacc"]
-    c1: float = Field(0.5, ge=0, le=1, description="weight of the leader in the acceleration feed-forward")
-    xi: float = Field(1.0, gt=0, description="damping ratio of the closed loop")
-    omega_n: float = Field(1.25, gt=0, description="closed-loop bandwidth, rad/s (Plexe: 0.2 Hz)")
-    max_age_ms: float = Field(300.0, gt=0, description="older received data -> fall back to ACC, ms")
-    fallback: AccConfig = Field(default_factory=lambda: AccConfig(name="acc"))
-
-
-class PloegCaccConfig(_Section):
-    """Ploeg CACC: u = k_p e + k_d de/dt + feed-forward of the predecessor's acceleration, ACC fallback."""
-
-    name: Literal["ploeg-cacc"]
-    kp: float = Field(0.2, description="gain on the spacing error, 1/s^2")
-    kd: float = Field(0.7, description="gain on the spacing-error rate, 1/s")
-    max_age_ms: float = Field(300.0, gt=0, description="older received data -> fall back to ACC, ms")
-    fallback: AccConfig = Field(default_factory=lambda: AccConfig(name="acc"))
-
-
-class DwocConfig(_Section):
-    """DWOC: multi-predecessor linear feedback, weights from link quality, states extrapolated over age."""
-
-    name: Literal["dwoc"]
-    predecessors: int = Field(3, ge=1, description="how many vehicles ahead (incl. leader if reachable)")
-    kp: float = Field(0.2, description="gain on the multi-hop spacing error, 1/s^2")
-    kv: float = Field(0.6, description="gain on the multi-hop speed error, 1/s")
-    ka: float = Field(0.3, description="feed-forward gain on the predecessors' acceleration")
-    age_scale_ms: float = Field(200.0, gt=0, description="weight decays as exp(-age / age_scale)")
-    loss_window_steps: int = Field(10, ge=1, description="window of the recent-loss estimate, steps")
-    hop_decay: float = Field(0.5, gt=0, le=1, description="prior weight factor per extra hop")
-    max_age_ms: float = Field(500.0, gt=0, description="samples older than this get no weight, ms")
-    fallback: AccConfig = Field(default_factory=lambda: AccConfig(name="acc"))
-
-
-class LearnerConfig(_Section):
-    """Network and SAC settings shared by the learning methods (DESIGN section 7)."""
-
-    hidden: int = Field(128, ge=8, description="hidden units per layer")
-    share_actor: bool = Field(True, description="one actor for all agents with an agent-id input")
-    max_neighbours: int = Field(5, ge=1, description="candidate neighbours considered per agent")
-    keys: int = Field(2, ge=1, description="m: number of keys (partners) of the gate")
-    gumbel_tau: float = Field(1.0, gt=0, description="Gumbel-softmax temperature")
-    init_alpha: float = Field(0.2, gt=0, description="initial entropy coefficient")
-    target_entropy_scale: float = Field(1.0, description="target entropy = -scale * action dim")
-    prior_threshold: float = Field(
-        0.5, ge=0, le=1, description="LEB-MARL's gate: prior score above which j is a partner"
-    )
-
-
-class DctMarlConfig(LearnerConfig):
-    """DCT-MARL (paper sec. IV): delay-augmented state, multi-key gate + causal prior network."""
-
-    name: Literal["dct-marl"]
-    causal_temperature: float = Field(1.0, gt=0, description="lambda of the Boltzmann distributions (eq. 23)")
-    causal_grid: int = Field(11, ge=3, description="grid of u_i values for the causal KL")
-    causal_samples: int = Field(8, ge=2, description="samples of pi_j for the marginal (eq. 24)")
-    causal_percentile: float = Field(60.0, ge=0, le=100, description="delta: label 1 above this KL percentile")
-    prior_every_updates: int = Field(10, ge=1, description="train the prior net every this many updates")
-
-
-class DecMarlConfig(LearnerConfig):
-    """DEC-MARL: delay-augmented state, fixed leader + predecessor topology, no gate."""
-
-    name: Literal["dec-marl"]
-
-
-class LebMarlConfig(DctMarlConfig):
-    """LEB-MARL (I2C): causal prior gate, no delay or link-quality features."""
-
-    name: Literal["leb-marl"]  # type: ignore[assignment]
-
-
-class D3pgConfig(LearnerConfig):
-    """D3PG: independent DDPG learners with an acceleration head and a discrete topology head."""
-
-    name: Literal["d3pg"]
-    exploration_std: float = Field(0.3, ge=0, description="Gaussian exploration noise on u, m/s^2")
-
-
-AlgoConfig = Annotated[
-    AccConfig | PathCaccConfig | PloegCaccConfig | DwocConfig | DctMarlConfig | DecMarlConfig | LebMarlConfig
-    | D3pgConfig,
-    Field(discriminator="name"),
-]
-LEARNING_ALGOS = ("dct-marl", "dec-marl", "leb-marl", "d3pg")
 
 
 # --------------------------------------------------------------------------- train / eval / record
@@ -355,7 +302,7 @@ class Recipe(_Section):
 
     @property
     def is_learning(self) -> bool:
-        return self.algo.name in LEARNING_ALGOS
+        return METHODS[self.algo.name].learns
 
     @property
     def n_agents(self) -> int:
@@ -461,11 +408,15 @@ def _format_validation(exc: ValidationError, source: str) -> str:
     parts = []
     for err in exc.errors():
         loc = ".".join(str(p) for p in err["loc"] if not (isinstance(p, str) and p in _ALGO_TAGS))
-        parts.append(f"{loc or '(top)'}: {err['msg']}")
+        msg = err["msg"]
+        tag = err["loc"][1] if len(err["loc"]) > 2 and err["loc"][0] == "algo" else None
+        if err["type"] == "extra_forbidden" and tag in _ALGO_TAGS:
+            msg = f"{tag} does not use this field ({METHODS[tag].config.__name__} has no {err['loc'][-1]!r})"
+        parts.append(f"{loc or '(top)'}: {msg}")
     return f"{source}: " + "; ".join(parts)
 
 
-_ALGO_TAGS = {"acc", "path-cacc", "ploeg-cacc", "dwoc", *LEARNING_ALGOS}
+_ALGO_TAGS = set(METHODS)
 
 
 def recipe_from_dict(data: Any, source: str = "<recipe>") -> Recipe:
@@ -478,15 +429,51 @@ def recipe_from_dict(data: Any, source: str = "<recipe>") -> Recipe:
         raise RecipeError(_format_validation(exc, source)) from None
 
 
+STORED_RECIPE = "resolved.yaml"  # a run's fully resolved recipe, as the registry stores it
+
+
 def load_recipe_dict(path: str | Path, overrides: list[str] | None = None) -> dict:
-    """Read a recipe file into a dict with overrides applied (not yet validated)."""
+    """Read a recipe file into a dict with overrides applied (not yet validated).
+
+    A run's stored resolved.yaml written by an older dct is upgraded first (`upgrade_stored`)."""
     p = Path(path)
     if not p.is_file():
         raise RecipeError(f"recipe file not found: {p}")
     data = parse_yaml(p.read_text(), source=str(p))
     if not isinstance(data, dict):
         raise RecipeError(f"{p}: a recipe is a mapping of sections")
+    if p.name == STORED_RECIPE:
+        data = upgrade_stored(data)
     return apply_overrides(data, overrides)
+
+
+def upgrade_stored(data: dict) -> dict:
+    """A resolved recipe of an older dct in today's fields, with the behaviour it had.
+
+    Resolved recipes spell out every default, so they carry the fields that moved or that a method never
+    used: those are dropped (the old code ignored them) or moved (background traffic: SUMO's when SUMO
+    drove it, the channel's otherwise). Only stored runs go through here; a user's recipe is refused.
+    """
+    import copy
+
+    out = copy.deepcopy(data)
+    reward = out.get("reward") or {}
+    if reward.get("collision_penalty", 0.0) == 0.0:
+        reward.pop("collision_penalty", None)
+    sim, cv2x = out.setdefault("sim", {}) or {}, (out.get("channel") or {}).get("cv2x") or {}
+    sumo = sim.get("sumo") or {}
+    old = {k: (sumo.pop(f"background_{k}", None), cv2x.pop(f"background_{k}", None))
+           for k in ("per_km", "lanes", "speed_mps")}
+    if any(v is not None for pair in old.values() for v in pair) and "background" not in sim:
+        in_sumo = sim.get("backend") == "sumo" and (old["per_km"][0] or 0) > 0 and (old["lanes"][0] or 0) > 0
+        pick = 0 if in_sumo else 1
+        sim["background"] = {k: v[pick] for k, v in old.items() if v[pick] is not None}
+        sim["background"]["in_sumo"] = in_sumo
+    algo = out.get("algo")
+    if isinstance(algo, dict) and algo.get("name") in METHODS:
+        fields = METHODS[algo["name"]].config.model_fields
+        out["algo"] = {k: v for k, v in algo.items() if k in fields}
+    return out
 
 
 def load_recipe(path: str | Path, overrides: list[str] | None = None) -> Recipe:

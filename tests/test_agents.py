@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import io
 
 import numpy as np
@@ -9,7 +10,6 @@ import pytest
 import torch
 
 from dct.agents.dct_marl import DctMarl, balanced_bce, causal_kl, causal_labels, shaped_reward
-from dct.agents.features import FeatureBuilder, candidate_table
 from dct.agents.learner import make_learner
 from dct.agents.nets import (
     Actor,
@@ -20,6 +20,8 @@ from dct.agents.nets import (
     gumbel_select,
 )
 from dct.env import EpisodeSpec, VecPlatoonEnv
+from dct.methods import LEARNING_ALGOS, METHODS
+from dct.platoon.features import FeatureBuilder, candidate_table
 from tests.helpers import constant_leader, make_recipe
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
@@ -128,6 +130,7 @@ def test_causal_labels_mark_the_pairs_above_the_percentile():
     assert labels.sum() == 4 and labels[1, :4].all() and not labels[1, 4] and not labels[0].any()
 
 
+@pytest.mark.slow
 def test_pairwise_critic_sweep_matches_the_full_critic():
     torch.manual_seed(0)
     critic = AttentionCritic(obs_dim=7, hidden=32, action_scale=3.0)
@@ -143,6 +146,7 @@ def test_pairwise_critic_sweep_matches_the_full_critic():
     torch.testing.assert_close(q[s, :, i, j, g], full, rtol=1e-5, atol=1e-5)
 
 
+@pytest.mark.slow
 def test_prior_net_learns_a_separable_toy_labelling():
     torch.manual_seed(0)
     net = PriorNet(own_dim=4, nbr_dim=6, hidden=32)
@@ -170,6 +174,7 @@ def test_shaped_reward_keeps_small_rewards_compresses_large_ones_and_makes_crash
     assert torch.all(crash - out < -500.0)  # a collision is worse than many steps of large errors
 
 
+@pytest.mark.slow
 def test_prior_step_trains_on_causal_labels():
     recipe = _recipe(train={"batch_size": 16}, algo={"name": "dct-marl", "hidden": 32, "prior_every_updates": 1})
     learner = DctMarl(recipe, 2)
@@ -228,6 +233,7 @@ def _toy_return(learner, recipe, episodes=8):
     return total.mean()
 
 
+@pytest.mark.slow
 def test_sac_improves_the_return_of_a_one_vehicle_toy_task():
     torch.manual_seed(0)
     recipe = _toy_recipe()
@@ -249,10 +255,16 @@ def test_sac_improves_the_return_of_a_one_vehicle_toy_task():
 
 
 # --------------------------------------------------------------------------- checkpoints
-@pytest.mark.parametrize("share_actor", [True, False])
-def test_checkpoint_round_trip_through_bytes_gives_identical_actions(share_actor):
-    recipe = _recipe(train={"batch_size": 8}, algo={"name": "dct-marl", "hidden": 32, "share_actor": share_actor,
-                                                     "prior_every_updates": 1})
+@pytest.mark.parametrize(
+    ("name", "share_actor"),
+    [("dct-marl", True), *(pytest.param(m, True, marks=pytest.mark.slow) for m in LEARNING_ALGOS if m != "dct-marl"),
+     pytest.param("dct-marl", False, marks=pytest.mark.slow)],
+)
+def test_checkpoint_round_trip_through_bytes_gives_identical_actions_and_updates(name, share_actor):
+    algo = {"name": name, "hidden": 32, "share_actor": share_actor}
+    if METHODS[name].uses_prior:
+        algo["prior_every_updates"] = 1
+    recipe = _recipe(train={"batch_size": 8}, algo=algo)
     a = make_learner(recipe, 2)
     env, obs = _rollout(recipe)
     for _ in range(10):
@@ -267,13 +279,20 @@ def test_checkpoint_round_trip_through_bytes_gives_identical_actions(share_actor
     sd = torch.load(io.BytesIO(buf.getvalue()), weights_only=True)
     b = make_learner(recipe.model_copy(update={"seed": 7}), 2)
     b.load_state_dict(sd)
-    b.buffer = a.buffer  # the buffer is not part of a checkpoint; share it to compare the next update
+    # the transitions are not part of a checkpoint: give b a copy of a's (its sampling RNG comes from sd)
+    b.buffer = copy.deepcopy(a.buffer)
+    b.buffer.rng.bit_generator.state = sd["buffer_rng"]
     for explore in (False, True):
         ua, adj_a, _ = a.act(obs, explore)
         ub, adj_b, _ = b.act(obs, explore)
         np.testing.assert_array_equal(ua, ub)
         np.testing.assert_array_equal(adj_a, adj_b)
     assert b.updates == a.updates == 3
+    # the next update continues identically: same batch, same optimiser moments, same α
+    assert a.update() == b.update()
+    for (name_a, pa), (_, pb) in zip(a.actor.named_parameters(), b.actor.named_parameters(), strict=True):
+        torch.testing.assert_close(pa, pb, rtol=0, atol=0, msg=name_a)
+    assert ("log_alpha" in sd) == (not METHODS[name].deterministic)
 
 
 def test_loading_a_checkpoint_of_another_method_is_refused():

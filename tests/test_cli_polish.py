@@ -88,6 +88,22 @@ def test_compare_table_keeps_method_names_whole_at_80_columns():
     assert "0.123 ± 0.010" in text and "Metric" in text
 
 
+def test_seed_compare_table_keeps_method_names_whole_at_80_columns():
+    from dct.analysis.compare import seed_compare_table
+
+    est = {"value": 0.1234, "lo": 0.1111, "hi": 0.1357}
+    names = ["paper-dct-marl", "paper-dec-marl"]
+    block = {"label": "String stability S_i", "unit": "", "lower_is_better": True,
+             "rows": [{"method": n, "mean": [est] * 5} for n in names], "best": [[0]] * 5}
+    data = {"cavs": [f"CAV{i}" for i in range(1, 6)], "stat": "mean", "metrics": {"string_stability": block},
+            "methods": [{"label": n, "n_seeds": 3, "episodes_per_seed": [18] * 3, "unit": "seeds"} for n in names]}
+    console = Console(width=80, record=True)
+    console.print(seed_compare_table(data, width=80))
+    text = console.export_text()
+    assert all(n in text for n in names) and "[0.111," in text and "…" not in text
+    assert max(len(line) for line in text.splitlines()) <= 80
+
+
 def test_comfort_bars_zoom_to_their_band_and_dark_cells_get_white_labels():
     from matplotlib import colormaps
 

@@ -6,7 +6,6 @@ from pathlib import Path
 
 import typer
 
-from dct.analysis.compare import compare_data, compare_table
 from dct.analysis.figures import figure_format
 from dct.analysis.heatmap import communication_frequency, heatmap_png, render_terminal, vehicle_labels
 from dct.analysis.plots import episode_caption, metric_bars_png, traces_png
@@ -15,6 +14,7 @@ from dct.cli.common import (
     FigureFormat,
     MetricName,
     RunsDir,
+    StatName,
     console,
     dump_json,
     err_console,
@@ -62,12 +62,31 @@ def compare_command(
         help=f"metric to tabulate (repeatable), one of: {', '.join(m.value for m in MetricName)}; "
         "default: string_stability, comfort, rms_spacing_error_m, min_gap_m, rms_jerk_mps3, collisions",
     ),
+    stat: StatName = typer.Option("mean", "--stat", help="aggregate in the cells: mean (over seeds) or iqm"),
+    no_group: bool = typer.Option(
+        False, "--no-group", help="one method per run, even for runs of one recipe that differ only in seed"
+    ),
     figure_fmt: FigureFormat = typer.Option(FigureFormat.png, "--figure-format", help="format of the --out figures"),
     dpi: Dpi = None,
-    as_json: bool = typer.Option(False, "--json", help="print the table's numbers as JSON"),
+    as_json: bool = typer.Option(False, "--json", help="print the tables' numbers as JSON"),
     runs_dir: RunsDir = None,
 ) -> None:
-    """Per-CAV table (mean ± 95 % CI over episodes, best in bold) like the paper's Tables II/III."""
+    """Per-CAV table like the paper's Tables II/III, with seed-level statistics.
+
+    Runs whose resolved recipes differ only in `seed` are one method: each seed is reduced to its mean over
+    episodes first, then the cells show the mean (or --stat iqm) over seeds with a 95 % stratified
+    bootstrap CI (seeds resampled within each eval profile). A method with one seed resamples its episodes
+    instead, and its row says "ep.". Bold marks the best method only where its CI clears every other's.
+    A second table gives the probability that each method improves on each other on S_i.
+    """
+    from dct.analysis.compare import (
+        group_methods,
+        improvement_data,
+        improvement_table,
+        method_entries,
+        seed_compare_data,
+        seed_compare_table,
+    )
     from dct.cli.tables import TABLE_METRICS
 
     names = tuple(m.value for m in metric) if metric else TABLE_METRICS
@@ -80,20 +99,30 @@ def compare_command(
             if note:
                 err_console.print(f"[yellow]{run.id}: {note}[/]")
             loaded.append((run, traces, traces_metrics(run, traces)))
-        table_rows = [(run_label(run), m) for run, _, m in loaded]
-        figures = []
+        entries = method_entries([(run, m) for run, _, m in loaded])
+        if no_group:
+            entries = [
+                (run_label(run), None, payload)
+                for (run, _, _), (_, _, payload) in zip(loaded, entries, strict=True)
+            ]
+        methods = group_methods(entries)
+        data = seed_compare_data(methods, names, stat.value)
+        improvement = (improvement_data(methods, "string_stability")
+                       if len(methods) > 1 and "string_stability" in names else None)
+        figures, first = [], []
         if out:
+            table_rows = [(run_label(run), m) for run, _, m in loaded]
             out.mkdir(parents=True, exist_ok=True)
             figures.append(metric_bars_png(table_rows, out / f"metrics.{figure_fmt.value}", dpi=dpi))
             first = [(run_label(run), traces[0]) for run, traces, _ in loaded if traces]
             figures.append(traces_png(first, out / f"traces.{figure_fmt.value}", dpi=dpi))
     if as_json:
-        data = compare_data(table_rows, names)
-        data["run_ids"] = [run.id for run in runs]
-        data["figures"] = [str(p) for p in figures]
-        dump_json(data)
+        dump_json({**data, "run_ids": [run.id for run in runs], "improvement": improvement,
+                   "figures": [str(p) for p in figures]})
         return
-    console.print(compare_table(table_rows, names, title="dct compare", width=console.width))
+    console.print(seed_compare_table(data, title="dct compare", width=console.width))
+    if improvement is not None:
+        console.print(improvement_table(improvement))
     if figures:
         shown = "; ".join(f"{label}: {episode_caption(tr)}" for label, tr in first)
         console.print(f"figures -> {', '.join(str(p) for p in figures)} (traces of {shown})", soft_wrap=True)
@@ -101,7 +130,9 @@ def compare_command(
 
 def curves_command(
     run_ids: list[str] = typer.Argument(..., help="training runs (ids or unique prefixes)"),
-    out: Path = typer.Option(Path("reward-curves.png"), "--out", help=FIGURE_OUT),
+    out: Path | None = typer.Option(
+        None, "--out", help=f"{FIGURE_OUT} (default: runs/<first run>/figures/reward-curves.png)"
+    ),
     label: list[str] = typer.Option(
         [], "--label", help="legend label of each run, in order (repeat once per run; default: name·suffix)"
     ),
@@ -115,7 +146,8 @@ def curves_command(
     if label and len(label) != len(run_ids):
         raise typer.BadParameter(f"given {len(label)} time(s) for {len(run_ids)} run(s)", param_hint="--label")
     with user_errors():
-        figure_format(out)
+        if out is not None:
+            figure_format(out)
         root = runs_dir or runs_dir_default()
         curves = []
         for i, rid in enumerate(run_ids):
@@ -123,7 +155,8 @@ def curves_command(
             summaries = [m for _, m in read_run_logs(run.dir, topics=("/train/episode",)).messages.get(
                 "/train/episode", [])]
             curves.append((label[i] if label else run_label(run), summaries))
-        path = reward_curve_png(curves, out, dpi=dpi)
+        first = find_run(root, run_ids[0])
+        path = reward_curve_png(curves, out or first.dir / "figures" / "reward-curves.png", dpi=dpi)
     for label, summaries in curves:
         steps, returns = reward_curve_data(summaries)
         if steps.size:

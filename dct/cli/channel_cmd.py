@@ -7,7 +7,7 @@ from pathlib import Path
 import typer
 from rich.table import Table
 
-from dct.cli.common import Dpi, Overrides, console, dump_json, user_errors
+from dct.cli.common import Dpi, Overrides, RunsDir, console, dump_json, runs_dir_default, user_errors
 from dct.recipe import load_recipe
 
 PDR_DISTANCES_M = (25, 50, 100, 200, 300, 500)
@@ -22,10 +22,11 @@ def channel_command(
     seed: int = typer.Option(0, help="channel seed"),
     out: Path | None = typer.Option(
         None, "--out", help="figure path; its suffix picks the format: .png, .pdf or .svg "
-        "(default: channel-<recipe name>.png)",
+        "(default: runs/channel/<recipe name>.png; it is no run of its own)",
     ),
     dpi: Dpi = None,
     as_json: bool = typer.Option(False, "--json", help="print the report as JSON instead of the tables"),
+    runs_dir: RunsDir = None,
 ) -> None:
     """Drive the recipe's channel with its platoon cruising at desired gaps (plus probe vehicles for the
     PDR curve) and report what a radio engineer checks before trusting results."""
@@ -37,7 +38,7 @@ def channel_command(
 
     with user_errors():
         recipe = load_recipe(recipe_file, overrides)
-        target = out or Path(f"channel-{recipe.name}.png")
+        target = out or (runs_dir or runs_dir_default()) / "channel" / f"{recipe.name}.png"
         figure_format(target)
         rep = channel_report(recipe, steps=steps, seed=seed, n_envs=envs, speed_mps=speed)
         path = channel_png(rep, target, dpi=dpi,

@@ -52,6 +52,15 @@ def _registry_choices() -> tuple[type[enum.Enum], type[enum.Enum]]:
 
 RunStatus, RunKindName = _registry_choices()
 FigureFormat = choices("FigureFormat", ("png", "pdf", "svg"))
+
+
+def _stat_names() -> tuple[str, ...]:
+    from dct.analysis.compare import STATS
+
+    return STATS
+
+
+StatName = choices("StatName", _stat_names())
 Dpi = Annotated[int | None, typer.Option("--dpi", min=10, max=2400, help="raster resolution of PNG figures "
                                           "(default 100; pdf/svg stay vector)")]
 

@@ -17,6 +17,7 @@ from dct.cli import (
     runs_cmd,
     sweep_cmd,
     train_cmd,
+    tune_cmd,
 )
 from dct.cli.help_text import hide_flag_types, unwrap_commands
 
@@ -66,6 +67,7 @@ app.command("report")(sweep_cmd.report_command)
 app.command("heatmap")(analysis_cmd.heatmap_command)
 app.command("compare")(analysis_cmd.compare_command)
 app.command("curves")(analysis_cmd.curves_command)
+app.command("tune")(tune_cmd.tune_command)
 app.command("replay")(replay_cmd.replay_command)
 app.command("export")(export_cmd.export_command)
 
