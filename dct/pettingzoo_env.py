@@ -1,8 +1,11 @@
-"""A PettingZoo ParallelEnv face over one VecPlatoonEnv platoon: agents cav1..cavN-1, flattened eq. 17 features."""
+"""The PettingZoo ParallelEnv face over one VecPlatoonEnv platoon: agents cav_1..cav_{N-1}, flattened eq. 17 features."""
 
 from __future__ import annotations
 
 import functools
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 from gymnasium.spaces import Box
@@ -11,8 +14,10 @@ from pettingzoo import ParallelEnv
 from dct.env import EpisodeSpec, VecPlatoonEnv
 from dct.leaders import training_profiles
 from dct.methods import METHODS
-from dct.platoon.features import FEATURE_CLIP, FeatureBuilder
+from dct.platoon.features import FEATURE_CLIP, TRUE_STATE_DIM, FeatureBuilder
 from dct.recipe import Recipe
+
+RENDER_MODES = ("ansi",)
 
 
 class PlatoonParallelEnv(ParallelEnv):
@@ -21,11 +26,19 @@ class PlatoonParallelEnv(ParallelEnv):
     Observation of cav_i: [own features, every candidate's received-state features, the gate mask],
     as the recipe's learning method sees them (LEB-MARL: without the delay features). Action: the
     command u_i in [u_min, u_max] m/s². Every agent ends together (a collision or the window's end).
+    state(): the global state a centralised critic sees, per agent its own features (without the agent
+    id) and its true local state (spacing error, relative speed, leader speed error and acceleration),
+    concatenated in agent order. render_mode "ansi": render() returns one line of gaps and speeds.
     """
 
-    metadata = {"name": "dct_platoon_v0", "render_modes": []}
+    metadata = {"name": "dct_platoon_v0", "render_modes": list(RENDER_MODES), "render_fps": 10}
 
-    def __init__(self, recipe: Recipe):
+    def __init__(self, recipe: Recipe, render_mode: str | None = None):
+        from dct.errors import RecipeError
+
+        if render_mode is not None and render_mode not in RENDER_MODES:
+            raise RecipeError(f"render_mode {render_mode!r}: one of {', '.join(RENDER_MODES)} (or None)")
+        self.render_mode = render_mode
         self.recipe = recipe
         p = recipe.platoon
         learns = recipe.is_learning
@@ -34,12 +47,16 @@ class PlatoonParallelEnv(ParallelEnv):
         self.features = FeatureBuilder(
             p, max_neighbours, recipe.channel.max_age_ms, with_delay=with_delay, radar=p.radar, agent_id=True
         )
-        self.possible_agents = [f"cav{i}" for i in range(1, p.n_vehicles)]
+        self.possible_agents = [f"cav_{i}" for i in range(1, p.n_vehicles)]
         self.agents: list[str] = []
         k = self.features.n_candidates
         dim = self.features.own_dim + k * self.features.nbr_dim + k
         self._obs_space = Box(-FEATURE_CLIP, FEATURE_CLIP, shape=(dim,), dtype=np.float32)
         self._act_space = Box(p.accel_min_mps2, p.accel_max_mps2, shape=(1,), dtype=np.float32)
+        state_dim = len(self.possible_agents) * (self.features.core_dim + TRUE_STATE_DIM)
+        self.state_space = Box(-FEATURE_CLIP, FEATURE_CLIP, shape=(state_dim,), dtype=np.float32)
+        self._state = np.zeros(state_dim, dtype=np.float32)
+        self._last_obs = None
         self._pool = training_profiles(recipe.leader, p.dt_s, recipe.seed)
         self._rng = np.random.default_rng(recipe.seed)
         self._env: VecPlatoonEnv | None = None
@@ -59,6 +76,9 @@ class PlatoonParallelEnv(ParallelEnv):
 
     def _observe(self, obs) -> dict[str, np.ndarray]:
         f = self.features(obs)
+        core = f.own[0, :, : self.features.core_dim]  # without the one-hot agent id
+        self._state = np.concatenate([core, f.true[0]], axis=-1).reshape(-1).astype(np.float32)
+        self._last_obs = obs
         flat = np.concatenate([f.own[0], f.nbr[0].reshape(len(self.possible_agents), -1), f.mask[0]], axis=-1)
         return {a: flat[k].astype(np.float32) for k, a in enumerate(self.possible_agents)}
 
@@ -88,7 +108,46 @@ class PlatoonParallelEnv(ParallelEnv):
             self.agents = []
         return observations, rewards, terminations, truncations, infos
 
+    def state(self) -> np.ndarray:
+        """The global state after the last reset/step (see the class docstring), in state_space."""
+        return self._state.copy()
+
+    def render(self) -> str | None:
+        """ansi: `t=.. s  gap m: ..  speed m/s: ..` of the current step; None without a render_mode."""
+        if self.render_mode is None or self._last_obs is None:
+            return None
+        obs, p = self._last_obs, self.recipe.platoon
+        x, v = obs.position_m[0], obs.speed_mps[0]
+        gaps = x[:-1] - x[1:] - p.length_m
+        return (f"t={int(obs.step[0]) * p.dt_s:6.1f} s  gap m: {' '.join(f'{g:5.1f}' for g in gaps)}  "
+                f"speed m/s: {' '.join(f'{s:5.2f}' for s in v)}")
+
     def close(self) -> None:
         if self._env is not None:
             self._env.close()
             self._env = None
+
+
+def make_env(
+    recipe: Recipe | str | Path | Mapping[str, Any],
+    overrides: Sequence[str] | Mapping[str, Any] | None = None,
+    *,
+    render_mode: str | None = None,
+) -> PlatoonParallelEnv:
+    """A PettingZoo ParallelEnv of one platoon from a recipe (a Recipe, a recipe file, or a dict of
+    sections) with overrides as `dct --set` takes them: ["leader.window_steps=100"] or
+    {"leader.window_steps": 100}. Raises RecipeError naming the field when the result is invalid."""
+    from dct.recipe import apply_overrides, load_recipe_dict, recipe_from_dict, set_path
+
+    if isinstance(recipe, Recipe):
+        data, source = recipe.model_dump(mode="json"), recipe.name
+    elif isinstance(recipe, Mapping):
+        data, source = dict(recipe), "<recipe>"
+    else:
+        data, source = load_recipe_dict(recipe), str(recipe)
+    if isinstance(overrides, Mapping):
+        for path, value in overrides.items():
+            set_path(data, str(path), value)
+    else:
+        data = apply_overrides(data, list(overrides or []))
+    return PlatoonParallelEnv(recipe_from_dict(data, source=source), render_mode=render_mode)

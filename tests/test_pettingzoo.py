@@ -23,11 +23,11 @@ def test_parallel_api_test_passes(algo):
 def test_observations_fit_the_space_and_rewards_come_per_agent():
     env = PlatoonParallelEnv(make_recipe(algo={"name": "dct-marl"}, leader={"window_steps": 30}))
     obs, infos = env.reset(seed=3)
-    assert env.agents == ["cav1", "cav2", "cav3", "cav4", "cav5"]
-    space = env.observation_space("cav1")
+    assert env.agents == ["cav_1", "cav_2", "cav_3", "cav_4", "cav_5"]
+    space = env.observation_space("cav_1")
     assert all(space.contains(o) for o in obs.values())
-    # leader + 4 others are candidates of cav1 and all are fresh on the ideal channel: mask all ones
-    assert np.all(obs["cav1"][-5:] == 1.0)
+    # leader + 4 others are candidates of cav_1 and all are fresh on the ideal channel: mask all ones
+    assert np.all(obs["cav_1"][-5:] == 1.0)
     steps = 0
     while env.agents:
         obs, rew, term, trunc, _ = env.step({a: np.zeros(1, dtype=np.float32) for a in env.agents})
@@ -38,4 +38,52 @@ def test_observations_fit_the_space_and_rewards_come_per_agent():
     # the same seed replays the same episode
     first, _ = env.reset(seed=3)
     again, _ = env.reset(seed=3)
-    np.testing.assert_array_equal(first["cav3"], again["cav3"])
+    np.testing.assert_array_equal(first["cav_3"], again["cav_3"])
+
+
+def test_make_env_overrides_state_and_render():
+    import dct
+    from dct.errors import RecipeError
+    from dct.platoon.features import SPACING_SCALE_M
+
+    env = dct.make_env("recipes/quickstart.yaml", ["leader.window_steps=25", "platoon.n_vehicles=4"],
+                       render_mode="ansi")
+    assert env.recipe.leader.window_steps == 25 and env.possible_agents == ["cav_1", "cav_2", "cav_3"]
+    same = dct.make_env(env.recipe, {"leader.window_steps": 25})
+    assert same.recipe == env.recipe
+    env.reset(seed=1)
+    env.step({a: np.full(1, 2.0, dtype=np.float32) for a in env.agents})
+    state = env.state()
+    assert env.state_space.contains(state) and state.shape == (3 * (env.features.core_dim + 4),)
+    # per agent: own features, then its true spacing error (gap - desired gap) / scale first
+    obs = env._last_obs
+    p = env.recipe.platoon
+    gap = obs.position_m[0, 1] - obs.position_m[0, 2] - p.length_m
+    desired = p.standstill_m + p.headway_s * obs.speed_mps[0, 2]
+    per_agent = state.reshape(3, -1)
+    assert per_agent[1, env.features.core_dim] == pytest.approx((gap - desired) / SPACING_SCALE_M, abs=1e-5)
+    line = env.render()
+    assert line.startswith("t=") and "gap m:" in line and line.count("\n") == 0
+    assert env.metadata["render_modes"] == ["ansi"]
+    with pytest.raises(RecipeError, match="render_mode"):
+        dct.make_env(env.recipe, render_mode="human")
+    with pytest.raises(RecipeError, match="window_steps"):
+        dct.make_env("recipes/quickstart.yaml", {"leader.window_steps": -3})
+
+
+def test_supersuit_vector_env_drives_the_platoon():
+    supersuit = pytest.importorskip("supersuit")  # dev extra
+    import dct
+
+    env = dct.make_env("recipes/quickstart.yaml", {"leader.window_steps": 20})
+    vec = supersuit.pettingzoo_env_to_vec_env_v1(env)
+    vec = supersuit.concat_vec_envs_v1(vec, 2, num_cpus=0, base_class="gymnasium")
+    assert vec.num_envs == 2 * 5  # two platoon copies x five agents
+    obs, _ = vec.reset(seed=0)
+    assert obs.shape == (10, env.observation_space("cav_1").shape[0])
+    ended = []
+    for _ in range(40):
+        obs, rew, term, trunc, _ = vec.step(np.zeros((10, 1), dtype=np.float32))
+        assert np.isfinite(obs).all() and (rew <= 0).all()
+        ended.append(bool((term | trunc).all()))
+    assert ended.count(True) == 2 and ended[19] and ended[39]  # every agent ends together, then auto-reset
