@@ -37,9 +37,11 @@ class OneLineErrors(TyperGroup):
         try:
             code = super().main(*args, standalone_mode=False, **kwargs)
         except _CLICK_ERROR as exc:
-            where = getattr(exc, "ctx", None)
-            hint = f" (see {where.command_path} --help)" if where is not None else ""
-            err_console.print(f"[bold red]error:[/] {exc.format_message()}{hint}", highlight=False, soft_wrap=True)
+            message = exc.format_message()
+            if message:  # a bare `dct` has already printed its help
+                where = getattr(exc, "ctx", None)
+                hint = f" (see {where.command_path} --help)" if where is not None else ""
+                err_console.print(f"[bold red]error:[/] {message}{hint}", highlight=False, soft_wrap=True)
             sys.exit(exc.exit_code)
         except typer.Abort:
             err_console.print("[yellow]aborted[/]")
