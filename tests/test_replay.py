@@ -63,7 +63,7 @@ def test_replay_of_a_numpy_run_is_accepted_by_sumo_and_puts_vehicles_where_the_l
 
 def test_replay_filters_and_gui_without_display(numpy_run, monkeypatch):
     res = RUNNER.invoke(app, ["replay", numpy_run.name, "--episode", "7"])
-    assert res.exit_code == 1 and "no episode" in res.output
+    assert res.exit_code == 2 and "no episode" in res.output
     res = RUNNER.invoke(app, ["replay", numpy_run.name, "--episode", "1", "--out", str(numpy_run / "r1")])
     assert res.exit_code == 0, res.output
     text = (numpy_run / "r1" / FCD_FILE).read_text()

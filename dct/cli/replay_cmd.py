@@ -27,10 +27,9 @@ def replay_command(
     Writes a network, vehicle types, floating-car data made from log.mcap and replay.sumocfg (SUMO's
     fcd-replay device moves the vehicles): one road per episode, side by side, every episode starting at
     time 0. Without --gui, it prints the sumo-gui command to run where there is a screen."""
-    from dct.errors import DctError
     from dct.loaders import load_traces, run_recipe
     from dct.registry import find_run
-    from dct.sim.replay import check_display, sumo_command, sumo_env, write_replay
+    from dct.sim.replay import ReplayError, check_display, sumo_command, sumo_env, write_replay
 
     with user_errors():
         if gui:
@@ -39,7 +38,7 @@ def replay_command(
         traces, note = load_traces(run, topics=())
         chosen = [tr for tr in traces if (env is None or tr.env == env) and (episode is None or tr.episode == episode)]
         if not chosen:
-            raise DctError(f"run {run.id} logged no episode with env={env} episode={episode}")
+            raise ReplayError(f"run {run.id} logged no episode with env={env} episode={episode}")
         files = write_replay(chosen[:limit], out or run.dir / "replay", run_recipe(run))
         command = sumo_command(files.config, gui)
     if note:

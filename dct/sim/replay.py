@@ -26,10 +26,14 @@ ROAD_MARGIN_M = 50.0  # road beyond the farthest logged position, so no vehicle 
 HEADING_EAST_DEG = 90.0  # SUMO angles: 0 = north, clockwise; every road runs along +x
 
 
-class NoDisplay(DctError):
-    """sumo-gui was asked for where no graphical display is available."""
+class ReplayError(DctError):
+    """The replay asked for cannot be made (no such episode, no display for sumo-gui)."""
 
     exit_code = 2
+
+
+class NoDisplay(ReplayError):
+    """sumo-gui was asked for where no graphical display is available."""
 
 
 @dataclass(frozen=True)
@@ -173,7 +177,7 @@ def write_replay(traces: Sequence[EpisodeTrace], folder: str | Path, recipe=None
     lane_width_m = 3.5 if recipe is None else recipe.channel.cv2x.lane_width_m
     length_m = platoon.length_m
     if not traces:
-        raise DctError("no episodes to replay")
+        raise ReplayError("no episodes to replay")
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     farthest_m = max(float(np.nanmax(tr.position_m)) for tr in traces if tr.n_steps)
