@@ -71,6 +71,32 @@ class RewardConfig(_Section):
         return _refuse_moved(data, {"collision_penalty": "train.crash_reward (the one collision cost; learner-side)"})
 
 
+# --------------------------------------------------------------------------- safety layer
+class SafetyConfig(_Section):
+    """Stopping-distance filter every controller's command goes through (dct/platoon/safety.py).
+
+    From the radar gap and relative speed and the follower's own speed and acceleration it caps the
+    command u so that, if the predecessor brakes at brake_mps2 from any instant, the follower
+    (braking at -platoon.accel_min_mps2 through the actuator lag tau) stops at least min_gap_m behind.
+    """
+
+    enabled: bool = Field(True, description="filter every command (learned and classical); false: raw commands")
+    min_gap_m: float = Field(
+        1.5, ge=0, description="bumper-to-bumper gap left when both vehicles have stopped in the worst case, m"
+    )
+    brake_mps2: float | None = Field(
+        None, gt=0, description="worst-case deceleration of the predecessor, m/s^2 (null: -platoon.accel_min_mps2)"
+    )
+    learner_action: Literal["proposed", "executed"] = Field(
+        "proposed", description="action a learner stores for its critic: the policy's proposal (the filter is "
+        "then part of the environment) or the filtered command the vehicle executed"
+    )
+    learner_penalty: float = Field(
+        1.0, ge=0, description="learner-side: subtracted from the stored reward per (m/s^2)^2 the filter cut off "
+        "(teaches the policy not to lean on the filter; logged rewards and metrics stay the paper's)"
+    )
+
+
 # --------------------------------------------------------------------------- leader
 class SyntheticLeaderConfig(_Section):
     """Seeded stop-and-go profiles for training variety."""
@@ -157,12 +183,14 @@ class SimConfig(_Section):
 class LossConfig(_Section):
     """Packet loss of the abstract channel or of an impairment layer."""
 
-    kind: Literal["none", "bernoulli", "gilbert-elliott"] = "none"
+    kind: Literal["none", "bernoulli", "gilbert-elliott", "outage"] = "none"
     p: float = Field(0.0, ge=0, le=1, description="bernoulli: loss probability per packet")
     p_good_to_bad: float = Field(0.05, ge=0, le=1, description="gilbert-elliott: P(good -> bad) per step")
     p_bad_to_good: float = Field(0.3, ge=0, le=1, description="gilbert-elliott: P(bad -> good) per step")
     loss_good: float = Field(0.0, ge=0, le=1, description="gilbert-elliott: loss probability in good state")
     loss_bad: float = Field(1.0, ge=0, le=1, description="gilbert-elliott: loss probability in bad state")
+    outage_from_step: int = Field(0, ge=0, description="outage: first channel step of a total blackout")
+    outage_steps: int = Field(0, ge=0, description="outage: how many steps every packet is lost, then none")
 
 
 class DelayConfig(_Section):
@@ -292,6 +320,7 @@ class Recipe(_Section):
     seed: int = Field(0, ge=0, description="root seed of every random stream")
     platoon: PlatoonConfig = Field(default_factory=PlatoonConfig)
     reward: RewardConfig = Field(default_factory=RewardConfig)
+    safety: SafetyConfig = Field(default_factory=SafetyConfig)
     leader: LeaderConfig = Field(default_factory=LeaderConfig)
     sim: SimConfig = Field(default_factory=SimConfig)
     channel: ChannelConfig = Field(default_factory=ChannelConfig)

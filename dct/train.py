@@ -16,6 +16,7 @@ from dct.env import EpisodeSpec, VecPlatoonEnv
 from dct.errors import RecipeError
 from dct.evaluate import EpisodeAccumulator, episode_summary
 from dct.leaders import LeaderProfile, training_profiles
+from dct.platoon.safety import learner_transition
 from dct.recipe import Recipe, recipe_to_yaml
 from dct.record.checkpoint import checkpoint_bytes, checkpoint_name, load_checkpoint
 from dct.record.options import recorder_options
@@ -160,7 +161,13 @@ def train(
                 command, adjacency, extras = learner.random_act(obs) if warm else learner.act(obs, explore=True)
                 next_specs = LazySpecs(sampler)
                 result = env.step(command, adjacency, next_specs=next_specs)
-                learner.store(extras, command, result.reward, result.final_obs, result.terminated)
+                stored, reward = command, result.reward
+                if recipe.safety.enabled:  # what the learner sees of the filter: safety.learner_transition
+                    stored, reward = learner_transition(
+                        command, result.arrays.command_mps2[:, 1:], result.arrays.safety_delta_mps2[:, 1:],
+                        result.reward, recipe.safety,
+                    )
+                learner.store(extras, stored, reward, result.final_obs, result.terminated)
                 env_steps += E
                 vec_steps += 1
                 log_ns += dt_ns

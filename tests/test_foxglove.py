@@ -169,6 +169,10 @@ def _same_traces(a, b) -> None:
     assert len(a) == len(b)
     for x, y in zip(a, b, strict=True):
         for name, value in vars(x).items():
+            if name == "safety_delta_mps2" and value is None:  # v1 logs predate the safety layer:
+                cut = getattr(y, name)  # on by default now, it must never have cut this nominal run
+                assert cut is None or not np.any(np.nan_to_num(cut)), "the safety layer changed the run"
+                continue
             if isinstance(value, np.ndarray):
                 np.testing.assert_array_equal(value, getattr(y, name), err_msg=name)
             else:
@@ -187,7 +191,14 @@ def test_v1_eval_log_gives_its_own_metrics_and_those_of_the_v2_log_of_the_same_r
     assert metrics == expected
     v2, _ = load_traces(real_run, topics=STEP_TOPICS[1:])
     _same_traces(v1, v2)
-    assert json.loads((real_run.dir / "metrics.json").read_text()) == expected
+    got = json.loads((real_run.dir / "metrics.json").read_text())
+    rate = got["metrics"].pop("safety_intervention_rate")
+    assert max(rate["mean"]) == 0.0  # the layer (newer than v1) never cut this nominal run
+    got["metrics"].pop("safety_mean_delta_mps2")
+    for episode in got["per_episode"]:
+        for name in [k for k in episode["metrics"] if k.startswith("safety_")]:
+            del episode["metrics"][name]
+    assert got == expected
 
 
 def test_error_colours_run_green_yellow_red_and_the_time_base_is_the_run_start() -> None:

@@ -60,7 +60,8 @@ def compare_command(
     metric: list[MetricName] | None = typer.Option(
         None, "--metric", show_choices=False,
         help=f"metric to tabulate (repeatable), one of: {', '.join(m.value for m in MetricName)}; "
-        "default: string_stability, comfort, rms_spacing_error_m, min_gap_m, rms_jerk_mps3, collisions",
+        "default: string_stability, comfort, rms_spacing_error_m, min_gap_m, rms_jerk_mps3, collisions "
+        "(and safety_intervention_rate when a run had the safety layer on)",
     ),
     stat: StatName = typer.Option("mean", "--stat", help="aggregate in the cells: mean (over seeds) or iqm"),
     no_group: bool = typer.Option(
@@ -87,9 +88,8 @@ def compare_command(
         seed_compare_data,
         seed_compare_table,
     )
-    from dct.cli.tables import TABLE_METRICS
+    from dct.cli.tables import table_metrics
 
-    names = tuple(m.value for m in metric) if metric else TABLE_METRICS
     with user_errors():
         root = runs_dir or runs_dir_default()
         runs = [find_run(root, rid) for rid in run_ids]
@@ -106,6 +106,7 @@ def compare_command(
                 for (run, _, _), (_, _, payload) in zip(loaded, entries, strict=True)
             ]
         methods = group_methods(entries)
+        names = tuple(m.value for m in metric) if metric else table_metrics([m for _, _, m in loaded])
         data = seed_compare_data(methods, names, stat.value)
         improvement = (improvement_data(methods, "string_stability")
                        if len(methods) > 1 and "string_stability" in names else None)

@@ -17,7 +17,7 @@ def step_columns(trace: EpisodeTrace) -> dict[str, np.ndarray]:
     The vehicle of a row is also the receiver of its comm columns: delay_ms_from_s is the age of the
     newest sample it held from sender s (NaN: nothing held or not logged), dropped_from_s whether s's
     packet to it was lost, used_s whether its decision used s (adjacency). Leader rows have NaN
-    gap/errors/reward (it has no predecessor).
+    gap/errors/reward (it has no predecessor). Runs with the safety layer on add safety_delta_mps2.
     """
     t, n = trace.n_steps, trace.n_vehicles
     rows = t * n
@@ -33,6 +33,8 @@ def step_columns(trace: EpisodeTrace) -> dict[str, np.ndarray]:
     }
     for name in STATE_FIELDS:
         cols[name] = getattr(trace, name).reshape(rows).astype(np.float64)
+    if trace.safety_delta_mps2 is not None:  # runs with the safety layer on: its change of the command
+        cols["safety_delta_mps2"] = trace.safety_delta_mps2.reshape(rows).astype(np.float64)
     cols["collided"] = np.repeat(trace.collided.astype(bool), n)
     # [t, sender, receiver] -> rows (t, receiver), one column per sender
     delay = trace.delay_ms.transpose(0, 2, 1).reshape(rows, n).astype(np.float64)

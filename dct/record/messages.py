@@ -16,7 +16,9 @@ def _nan_to_none(values: list) -> list:
     return [None if v != v else v for v in values]
 
 
-def state_message(head: dict, t_s: float, vectors: dict[str, np.ndarray], collided: bool) -> dict:
+def state_message(
+    head: dict, t_s: float, vectors: dict[str, np.ndarray], collided: bool, safety_delta: np.ndarray | None = None
+) -> dict:
     """/platoon/state: `vectors` holds every STATE_VECTORS and PREDECESSOR_VECTORS field, (N,), NaN where
     undefined; a vehicle whose four predecessor fields are all NaN gets has_predecessor false and 0s."""
     undefined = np.isnan(np.array([vectors[k] for k in PREDECESSOR_VECTORS], dtype=np.float64)).all(axis=0)
@@ -27,6 +29,8 @@ def state_message(head: dict, t_s: float, vectors: dict[str, np.ndarray], collid
     for k in PREDECESSOR_VECTORS:
         msg[k] = _nan_to_none(_floats(np.where(undefined, 0.0, vectors[k])))
     msg["collided"] = bool(collided)
+    if safety_delta is not None:  # NaN for the leader, who has no predecessor to keep clear of
+        msg["safety_delta_mps2"] = _nan_to_none(_floats(np.where(undefined, 0.0, safety_delta)))
     return msg
 
 
@@ -65,7 +69,10 @@ def step_messages(arrays: StepArrays, e: int) -> dict[str, dict]:
     head = {"env": e, "episode": int(arrays.episode[e]), "step": int(arrays.step[e])}
     vectors = {k: getattr(arrays, k)[e] for k in (*STATE_VECTORS, *PREDECESSOR_VECTORS)}
     return {
-        "/platoon/state": state_message(head, arrays.t_s[e], vectors, arrays.collided[e]),
+        "/platoon/state": state_message(
+            head, arrays.t_s[e], vectors, arrays.collided[e],
+            None if arrays.safety_delta_mps2 is None else arrays.safety_delta_mps2[e],
+        ),
         "/comm/delay": delay_message(head, arrays.delay_ms[e]),
         "/comm/drop": drop_message(head, arrays.dropped[e], None if arrays.sinr_db is None else arrays.sinr_db[e]),
         "/comm/adjacency": adjacency_message(head, arrays.adjacency[e]),

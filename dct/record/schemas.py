@@ -60,8 +60,14 @@ def _platoon_state() -> dict:
             "speed_error_mps": _array(_t("number"), _PER_VEHICLE),
             "reward": _array(_t("number"), _PER_VEHICLE),
             "collided": _t("boolean", "a collision happened in this step"),
+            "safety_delta_mps2": _array(
+                _t("number"),
+                "safety layer: filtered minus requested command (<= 0; leader 0), " + _PER_VEHICLE
+                + "; absent when the layer is off",
+            ),
         },
         "True state of every vehicle after an env step (leader = index 0).",
+        optional=("safety_delta_mps2",),
     )
 
 
