@@ -169,15 +169,15 @@ def write_replay(traces: Sequence[EpisodeTrace], folder: str | Path, recipe=None
     logged position.
     """
     from dct.analysis.metrics import infer_dt_s
-    from dct.recipe import PlatoonConfig, SimConfig
+    from dct.recipe import Cv2xConfig, PlatoonConfig, SimConfig
 
-    platoon = PlatoonConfig() if recipe is None else recipe.platoon
-    dt_s = infer_dt_s(traces[0]) if recipe is None and traces else platoon.dt_s
-    road_length_m = (SimConfig() if recipe is None else recipe.sim).road_length_m
-    lane_width_m = 3.5 if recipe is None else recipe.channel.cv2x.lane_width_m
-    length_m = platoon.length_m
     if not traces:
         raise ReplayError("no episodes to replay")
+    platoon = PlatoonConfig() if recipe is None else recipe.platoon
+    dt_s = infer_dt_s(traces[0]) if recipe is None else platoon.dt_s
+    road_length_m = (SimConfig() if recipe is None else recipe.sim).road_length_m
+    lane_width_m = (Cv2xConfig() if recipe is None else recipe.channel.cv2x).lane_width_m
+    length_m = platoon.length_m
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     farthest_m = max(float(np.nanmax(tr.position_m)) for tr in traces if tr.n_steps)
@@ -211,7 +211,7 @@ def sumo_env() -> dict[str, str]:
 
 
 def sumo_command(config: Path, gui: bool) -> list[str]:
-    """The command that replays `files`: sumo-gui (started at once, real-time view) or headless sumo."""
+    """The command that plays the replay `config`: sumo-gui (started at once, real-time view) or headless sumo."""
     if not gui:
         return [str(sumo_binary("sumo")), "-c", str(config)]
     return [str(sumo_binary("sumo-gui")), "-c", str(config), "--start", "true"]
