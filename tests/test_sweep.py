@@ -6,6 +6,7 @@ import importlib.util
 import json
 import os
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -210,6 +211,8 @@ def test_tiny_sweep_runs_four_tagged_cells_locally(tmp_path):
     assert result.exit_code == 0, result.output
     state = open_sweep(runs_dir, "2")  # by unique prefix
     assert state.data["status"] == "done" and state.data["commands"][0].startswith("dct sweep")
+    assert "runs: written by local processes into" in result.output and state.data["storage"] == "local"
+    assert {c["node"] for c in state.cells} == {socket.gethostname()}
     assert state.dir.parent == runs_dir / "sweeps"
     rows = list_runs(runs_dir)
     assert len(rows) == 4  # the sweeps/ folder is not mistaken for a run
@@ -324,9 +327,21 @@ def test_tiny_sweep_through_a_local_ray_with_two_cpus(tmp_path):
     assert done.returncode == 0, done.stderr[-2000:]
     (state,) = [open_sweep(runs_dir, p.name) for p in (runs_dir / "sweeps").iterdir()]
     assert state.data["status"] == "done" and state.data["backend"] == "ray:local"
+    assert "every Ray node writes directly into" in done.stdout and state.data["storage"] == "shared"
     tagged = _tagged(runs_dir, state.id)
     assert len(tagged) == 4 and all(r["status"] == "done" for r in tagged)
     assert len({r["pid"] for r in tagged}) == 4  # one fresh worker process per cell
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [(["--ray-storage", "ship"], "--ray-storage needs --ray"),
+     (["--ray", "local", "--ray-storage", "s3"], "choose one of auto, ship, shared")],
+)  # fmt: skip
+def test_ray_storage_is_checked_before_anything_runs(tmp_path, args, needle):
+    result = CliRunner().invoke(_app(), ["sweep", str(TINY), "--runs-dir", str(tmp_path / "runs"), *args])
+    assert result.exit_code == 2 and needle in result.output
+    assert not (tmp_path / "runs" / "sweeps").exists()
 
 
 def test_run_sweep_with_nothing_left_does_nothing(tmp_path):
@@ -337,3 +352,170 @@ def test_run_sweep_with_nothing_left_does_nothing(tmp_path):
     state.save()
     assert run_sweep(state, runs_dir, jobs=1).data["status"] == "done"
     assert list_runs(runs_dir) == []
+
+
+# --------------------------------------------------------------------------- runs that come home
+def test_a_shipped_folder_is_rebuilt_exactly_from_appends_renames_and_replacements(tmp_path, monkeypatch):
+    from dct.sweep import shipping
+    from dct.sweep.shipping import FolderSync, ShipError, apply_ops
+
+    monkeypatch.setattr(shipping, "SMALL_BYTES", 32)  # files over 32 bytes count as logs here
+    src, dest = tmp_path / "node", tmp_path / "home"
+    src.mkdir()
+    sync = FolderSync(src)
+    (src / "run.json").write_text('{"status": "running"}')
+    (src / "log.mcap.partial").write_bytes(b"a" * 40)
+    apply_ops(dest, sync.changes())
+    with open(src / "log.mcap.partial", "ab") as fh:
+        fh.write(b"b" * 5)
+    ops = sync.changes()
+    assert ops == [("append", "log.mcap.partial", 40, b"bbbbb")]  # only the new bytes travel
+    apply_ops(dest, ops)
+    os.rename(src / "log.mcap.partial", src / "log.mcap")  # the log finished: a rename, not a copy
+    (src / "new.json").write_text('{"status": "done!!!"}')  # same size, maybe the same inode number
+    os.replace(src / "new.json", src / "run.json")  # run.json is replaced whole (atomic write)
+    ops = sync.changes()
+    assert ("rename", "log.mcap.partial", "log.mcap") in ops and not any(op[0] == "append" for op in ops)
+    assert ("put", "run.json", b'{"status": "done!!!"}') in ops
+    apply_ops(dest, ops)
+    assert {p.name: p.read_bytes() for p in dest.iterdir()} == {p.name: p.read_bytes() for p in src.iterdir()}
+    with pytest.raises(ShipError, match="outside"):
+        apply_ops(dest, [("put", "../escape", b"x")])
+    with pytest.raises(ShipError, match="start at"):
+        apply_ops(dest, [("append", "log.mcap", 3, b"x")])
+
+
+class _NodeLost(BaseException):
+    """The node under a job went away: nothing more of it reaches the driver."""
+
+
+class _Uplink:
+    """A node's line to the driver; with `cut_after_checkpoint` it goes dead after the first checkpoint
+    (shipped home, or on shared storage reported past), as if the machine died right then."""
+
+    def __init__(self, queue: list, cut_after_checkpoint: bool, shared: bool):
+        self.queue, self.cut, self.shared, self.dead, self.steps = queue, cut_after_checkpoint, shared, False, 0
+
+    def put(self, event) -> None:
+        if self.dead:
+            raise _NodeLost
+        self.queue.append(event)
+        self.steps += event[2] if event[0] == "progress" else 0
+        shipped = event[0] == "ship" and not event[4]
+        if self.cut and (self.steps > 100 if self.shared else shipped):
+            self.dead = True
+
+
+class _LosingNodeBackend:
+    """Runs each job inline as if on a remote node (scratch registry, shipping); the first training it
+    runs loses its node right after its first checkpoint came home."""
+
+    def __init__(self):
+        self.queue: list = []
+        self.submitted: list[dict] = []
+
+    def submit(self, job: dict):
+        from dct.sweep.worker import run_job
+
+        self.submitted.append(job)
+        first = job["kind"] == "train" and not any(j["kind"] == "train" for j in self.submitted[:-1])
+        uplink = _Uplink(self.queue, cut_after_checkpoint=first, shared=job["storage"] == "shared")
+        previous = signal.getsignal(signal.SIGTERM)
+        try:
+            run_job(job, uplink)
+            return False
+        except _NodeLost:
+            return True
+        finally:
+            signal.signal(signal.SIGTERM, previous)
+
+    def poll(self, timeout_s: float) -> list:
+        out, self.queue[:] = list(self.queue), []
+        return out
+
+    def finished(self, lost: bool):
+        return True, "NodeDiedError: the node is gone" if lost else None, lost
+
+    def cancel(self, handle) -> None: ...
+
+    def kill(self, handle) -> None: ...
+
+    def close(self) -> None: ...
+
+    def cpus(self) -> int:
+        return 1
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("how", "storage"), [("retried", "ship"), ("resumed", "ship"), ("retried", "shared")])
+def test_a_training_whose_node_dies_resumes_from_its_last_checkpoint(tmp_path, monkeypatch, how, storage):
+    """retried: the sweep runs it again at once; resumed: no retries left, so the cell fails and
+    `dct sweep --resume` (a new driver) takes it up from the staged copy, as after a lost driver;
+    shared: the run was written straight into the registry, and the retry resumes that run."""
+    from dct.registry import find_run
+    from dct.sweep import runner
+    from dct.sweep.node import SCRATCH_ENV
+    from dct.train import load_checkpoint
+
+    monkeypatch.setenv(SCRATCH_ENV, str(tmp_path / "node"))
+    backend = _LosingNodeBackend()
+    monkeypatch.setattr(runner, "RayBackend", lambda address, jobs: backend)
+    sweep = _write(tmp_path / "learn.yaml", f"name: learn\nbase: {REPO / 'recipes' / 'quickstart.yaml'}\n"
+                   "axes: {seed: [0]}\nset: {train.total_steps: 200, train.warmup_steps: 64, train.batch_size: 32,"
+                   " sim.envs: 2, leader.window_steps: 50, record.checkpoint_every_steps: 100,"
+                   " eval.profiles: [i80_0400_veh2139], leader.synthetic.count: 2}\n")  # fmt: skip
+    runs = tmp_path / "runs"
+    state = create_sweep(sweep, runs)
+    options = {"ray_address": "cluster", "storage": storage}
+    state = run_sweep(state, runs, retries=1 if how == "retried" else 0, **options)
+    if how == "resumed":
+        (group,) = state.groups.values()
+        assert state.data["status"] == "failed" and group["train_status"] == "failed"
+        assert (state.dir / "incoming" / group["train_run"]).is_dir()  # its last shipped state, kept
+        state = run_sweep(open_sweep(runs, state.id), runs, retries=0, **options)
+
+    (group,) = state.groups.values()
+    assert state.data["status"] == "done" and group["train_status"] == "done"
+    assert len(group["attempts"] if how == "retried" else []) == (1 if how == "retried" else 0)
+    second = [j for j in backend.submitted if j["kind"] == "train"][1]
+    assert second["resume_run"] == group["train_run"]  # the second attempt took the run it had shipped
+    run = find_run(runs, group["train_run"])
+    assert run.info["status"] == "done" and run.info["resumed_from_step"] == 100
+    assert run.info["env_steps"] == 200 and load_checkpoint(run)[0] == 200
+    (cell,) = state.cells
+    assert cell["status"] == "done" and find_run(runs, cell["run"]).info["parent"] == run.id
+    if storage == "ship":  # the evaluation took the policy, not the whole training log
+        evaluation = next(j for j in backend.submitted if j["kind"] == "eval")
+        carried = sum(len(op[-1]) for op in evaluation["inputs"]["runs"][run.id] if isinstance(op[-1], bytes))
+        assert carried < sum(p.stat().st_size for p in run.log_segments()) / 2
+    assert not (state.dir / "incoming").exists()  # a finished sweep keeps no staged copies
+    # the nodes' scratch folders are gone once their cells ended (the lost attempt's stays on its dead node)
+    assert len(list((tmp_path / "node").iterdir())) == 1
+
+
+@pytest.mark.parametrize("storage", ["ship", "shared"])
+def test_a_user_leader_csv_travels_with_a_ray_cell(tmp_path, monkeypatch, storage):
+    import queue
+
+    from dct.leaders import resolve_profile
+    from dct.sweep.home import RunsHome
+    from dct.sweep.node import SCRATCH_ENV, NodeHome
+
+    monkeypatch.setenv(SCRATCH_ENV, str(tmp_path / "node"))
+    csv = tmp_path / "mine.csv"
+    csv.write_bytes((REPO / "dct" / "data" / "ngsim" / "i80_0400_veh2139.csv").read_bytes())
+    runs = tmp_path / "runs"
+    state = create_sweep(TINY, runs, [f"eval.profiles=[{csv}]"])
+    job = {"id": "eval:x", "kind": "eval", "storage": storage, "sweep_dir": str(state.dir),
+           "runs_dir": str(runs), "recipe": state.recipes(state.cells[0]["key"])[1]}  # fmt: skip
+    payload = RunsHome(state.dir, runs, ship=storage == "ship").payload(job)
+    original = csv.read_bytes()
+    csv.unlink()  # the node cannot see the driver's file
+    home = NodeHome(payload, queue.Queue(), "eval:x#1")
+    (local,) = home.job["recipe"]["eval"]["profiles"]
+    assert local != str(csv) and Path(local).read_bytes() == original
+    recipe = recipe_from_dict(home.job["recipe"])
+    assert resolve_profile(local, recipe.leader, 0.1).name == "mine"  # named as on the driver
+    assert (home.job["runs_dir"] == str(runs)) == (storage == "shared")
+    home.finish()
+    assert not list((tmp_path / "node").iterdir())
