@@ -122,4 +122,5 @@ def test_cli_compare_groups_seeds(runs_dir, monkeypatch):
     out = dct("compare", *ids, "--metric", "string_stability").output
     assert "2 × 1" in out and "1 × 1 ep." in out and "P(row improves on column)" in out
     assert "seeds × ep." in out
-    assert "one of mean, iqm" in dct("compare", *ids, "--stat", "median", code=2).output
+    bad = dct("compare", *ids, "--stat", "median", code=2).output
+    assert "'median' is not one of 'mean', 'iqm'" in bad and bad.count("\n") == 1

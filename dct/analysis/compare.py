@@ -79,34 +79,83 @@ def compare_data(runs: Sequence[tuple[str, dict]], metrics: Sequence[str] = DEFA
     return out
 
 
-def compare_table(
-    runs: Sequence[tuple[str, dict]], metrics: Sequence[str] = DEFAULT_METRICS, title: str | None = None
+def _compact_cell(text: str) -> str:
+    """The interval under its value, one bound a line: `0.123 ± 0.010` -> 0.123 / ±0.010 and
+    `0.133 [0.130, 0.134]` -> 0.133 / [0.130, / 0.134]."""
+    value, _, rest = text.partition(" ")
+    return value if not rest else value + "\n" + rest.replace("± ", "±").replace(", ", ",\n")
+
+
+def metric_blocks_table(
+    blocks: Sequence[tuple[str, Sequence[tuple[str, Sequence[str], Sequence[tuple[str, bool]]]]]],
+    lead: Sequence[str],
+    cavs: Sequence[str],
+    title: str | None = None,
+    caption: str | None = None,
+    width: int | None = None,
 ) -> Table:
-    """A rich Table: one block of rows per metric, one row per run, CAV columns, best value bold."""
-    data = compare_data(runs, metrics)
-    table = Table(title=title)
-    table.add_column("Metric", style="cyan")
-    table.add_column("Run")
-    for cav in data["cavs"]:
+    """The layout of compare_table and seed_compare_table: one block of rows per metric, one row per run or
+    method, CAV columns, bold cells.
+
+    `blocks` holds (metric heading, rows) and each row (label, extra lead cells, [(cell text, bold)]);
+    `lead` names the label column and the extra ones. Given the terminal `width` and too little of it,
+    the metric becomes a heading row of its block and each interval goes under its value, so labels stay
+    whole at 80 columns (never `paper-d…`).
+    """
+    def widest(texts) -> int:
+        return max((len(t) for t in texts), default=0)
+
+    rows = [row for _, block_rows in blocks for row in block_rows]
+    full = (widest(h for h, _ in blocks) + widest(r[0] for r in rows)
+            + sum(widest(r[1][j] for r in rows) for j in range(len(lead) - 1))
+            + sum(widest(r[2][i][0] for r in rows) for i in range(len(cavs)))
+            + 3 * (len(lead) + len(cavs) + 1) + 1)  # fmt: skip
+    compact = width is not None and width < full
+    table = Table(title=title, caption=caption)
+    if not compact:
+        table.add_column("Metric", style="cyan")
+    # min_width keeps every label whole; a longer metric heading row may wrap instead
+    table.add_column(lead[0], min_width=max(widest(r[0] for r in rows), len(lead[0])))
+    for name in lead[1:]:
+        table.add_column(name.replace(" ", "\n", 1) if compact else name, justify="right")
+    for cav in cavs:
         table.add_column(cav, justify="right")
-    for m_index, (_name, block) in enumerate(data["metrics"].items()):
+    for m_index, (head, block_rows) in enumerate(blocks):
         if m_index:
             table.add_section()
-        arrow = "↓" if block["lower_is_better"] else "↑"
-        unit = f" [{block['unit']}]" if block["unit"] else ""
-        for k, row in enumerate(block["rows"]):
-            cells = []
-            for i, (mean, ci) in enumerate(zip(row["mean"], row["ci95"], strict=True)):
-                cells.append(Text(format_cell(mean, ci), style="bold" if k in block["best"][i] else ""))
-            head = f"{block['label']}{unit} {arrow}" if k == 0 else ""
-            table.add_row(Text(head), Text(row["run"]), *cells)  # Text: no markup in labels or units
+        if compact:
+            table.add_row(Text(head, style="bold cyan"), *([""] * (len(lead) - 1 + len(cavs))))
+        for k, (label, extra, cells) in enumerate(block_rows):
+            texts = [Text(_compact_cell(t) if compact else t, style="bold" if bold else "") for t, bold in cells]
+            first = [] if compact else [Text(head if k == 0 else "")]  # Text: no markup in labels or units
+            extras = [Text(x.replace(" × ", "×") if compact else x) for x in extra]  # 3 × 18 -> 3×18
+            table.add_row(*first, Text(label), *extras, *texts)
     return table
 
 
-# --------------------------------------------------------------------------- seed-level statistics
-# A method is several runs of one recipe that differ only in the root seed. Each seed is first reduced to
-# its per-profile means over episodes; intervals come from a stratified bootstrap over seeds (profiles
-# are the strata). A method with a single seed resamples its episodes instead, and the table says so.
+def _heading(block: dict) -> str:
+    arrow = "↓" if block["lower_is_better"] else "↑"
+    unit = f" [{block['unit']}]" if block["unit"] else ""
+    return f"{block['label']}{unit} {arrow}"
+
+
+def compare_table(
+    runs: Sequence[tuple[str, dict]], metrics: Sequence[str] = DEFAULT_METRICS, title: str | None = None,
+    width: int | None = None,
+) -> Table:
+    """A rich Table: one block of rows per metric, one row per run, CAV columns, best value bold
+    (compact where `width` is too narrow: metric_blocks_table)."""
+    data = compare_data(runs, metrics)
+    blocks = [
+        (_heading(block), [
+            (row["run"], (), [(format_cell(mean, ci), k in block["best"][i])
+                              for i, (mean, ci) in enumerate(zip(row["mean"], row["ci95"], strict=True))])
+            for k, row in enumerate(block["rows"])
+        ])
+        for block in data["metrics"].values()
+    ]  # fmt: skip
+    return metric_blocks_table(blocks, ("Run",), data["cavs"], title=title, width=width)
+
 
 STATS = ("mean", "iqm")
 
@@ -358,27 +407,21 @@ def size_label(method: dict) -> str:
     return f"{method['n_seeds']} × {per}" + (" ep." if method["unit"] == "episodes" else "")
 
 
-def seed_compare_table(data: dict, title: str | None = None) -> Table:
+def seed_compare_table(data: dict, title: str | None = None, width: int | None = None) -> Table:
     """A rich Table of seed_compare_data: one block per metric, one row per method with its seeds ×
-    episodes, CAV cells `value [95 % CI]`, bold only where the intervals separate."""
-    table = Table(title=title, caption=_caption(data))
-    table.add_column("Metric", style="cyan")
-    table.add_column("Method")
-    table.add_column("seeds × ep.", justify="right")
-    for cav in data["cavs"]:
-        table.add_column(cav, justify="right")
+    episodes, CAV cells `value [95 % CI]`, bold only where the intervals separate (compact where `width`
+    is too narrow: metric_blocks_table)."""
     stat = data["stat"]
-    for m_index, block in enumerate(data["metrics"].values()):
-        if m_index:
-            table.add_section()
-        arrow = "↓" if block["lower_is_better"] else "↑"
-        unit = f" [{block['unit']}]" if block["unit"] else ""
-        for k, row in enumerate(block["rows"]):
-            cells = [Text(format_interval(est), style="bold" if k in block["best"][i] else "")
-                     for i, est in enumerate(row[stat])]  # fmt: skip
-            head = f"{block['label']}{unit} {arrow}" if k == 0 else ""
-            table.add_row(Text(head), Text(row["method"]), Text(size_label(data["methods"][k])), *cells)
-    return table
+    blocks = [
+        (_heading(block), [
+            (row["method"], (size_label(data["methods"][k]),),
+             [(format_interval(est), k in block["best"][i]) for i, est in enumerate(row[stat])])
+            for k, row in enumerate(block["rows"])
+        ])
+        for block in data["metrics"].values()
+    ]  # fmt: skip
+    return metric_blocks_table(blocks, ("Method", "seeds × ep."), data["cavs"], title=title,
+                               caption=_caption(data), width=width)
 
 
 def _caption(data: dict) -> str:
@@ -397,13 +440,14 @@ def improvement_table(data: dict, title: str | None = None) -> Table:
         title=title
         or f"P(row improves on column), {name} ({'lower' if data['lower_is_better'] else 'higher'} is better)"
     )
-    table.add_column("Method")
-    for label in data["methods"]:
-        table.add_column(Text(label), justify="right")
-    for label, row, units in zip(data["methods"], data["matrix"], data["units"], strict=True):
+    # numbered columns: whole method labels once per row, not squeezed into narrow column headers
+    table.add_column("Method", no_wrap=True)
+    for k in range(len(data["methods"])):
+        table.add_column(f"vs {k + 1}", justify="right")
+    for k, (label, row, units) in enumerate(zip(data["methods"], data["matrix"], data["units"], strict=True)):
         cells = []
         for est, unit in zip(row, units, strict=True):
             text = "" if est is None and unit is None else format_interval(est)
             cells.append(Text(text + (" ep." if unit == "episodes" else "")))
-        table.add_row(Text(label), *cells)
+        table.add_row(Text(f"{k + 1}. {label}"), *cells)
     return table

@@ -1,4 +1,4 @@
-"""`dct heatmap` and `dct compare`: figures and tables derived from runs' log.mcap files."""
+"""`dct heatmap`, `dct compare` and `dct curves`: figures and tables derived from runs' log.mcap files."""
 
 from __future__ import annotations
 
@@ -6,39 +6,72 @@ from pathlib import Path
 
 import typer
 
-from dct.analysis.heatmap import communication_frequency, heatmap_png, render_terminal
-from dct.analysis.plots import metric_bars_png, traces_png
-from dct.cli.common import IncludePartial, RunsDir, console, runs_dir_default, say_damage, user_errors
+from dct.analysis.figures import figure_format
+from dct.analysis.heatmap import communication_frequency, heatmap_png, render_terminal, vehicle_labels
+from dct.analysis.plots import episode_caption, metric_bars_png, traces_png
+from dct.cli.common import (
+    Dpi,
+    FigureFormat,
+    IncludePartial,
+    MetricName,
+    RunsDir,
+    StatName,
+    console,
+    dump_json,
+    runs_dir_default,
+    say_damage,
+    user_errors,
+)
 from dct.loaders import load_traces, run_label, traces_metrics
 from dct.registry import find_run
+
+FIGURE_OUT = "figure path; its suffix picks the format: .png, .pdf or .svg"
 
 
 def heatmap_command(
     run_id: str = typer.Argument(..., help="run id or unique prefix"),
-    out: Path | None = typer.Option(None, "--out", help="PNG path (default: runs/<id>/figures/heatmap.png)"),
+    out: Path | None = typer.Option(None, "--out", help=f"{FIGURE_OUT} (default: runs/<id>/figures/heatmap.png)"),
     include_partial: IncludePartial = False,
+    dpi: Dpi = None,
+    as_json: bool = typer.Option(False, "--json", help="print the frequency matrix as JSON instead of the table"),
     runs_dir: RunsDir = None,
 ) -> None:
     """Communication heatmap: how often each receiver used each sender's information (from /comm/adjacency)."""
     with user_errors():
         run = find_run(runs_dir or runs_dir_default(), run_id)
+        target = out or run.dir / "figures" / "heatmap.png"
+        figure_format(target)
         traces, damage = load_traces(run, include_partial=include_partial)
         say_damage([damage])
         freq = communication_frequency(traces)
-        path = heatmap_png(freq, out or run.dir / "figures" / "heatmap.png", title=f"Communication heatmap: {run_label(run)}")
+        path = heatmap_png(freq, target, title=f"Communication heatmap: {run_label(run)}", dpi=dpi)
+    if as_json:
+        labels = vehicle_labels(freq.shape[0])
+        dump_json({"run": run.id, "vehicles": labels, "episodes": len(traces), "figure": str(path),
+                   "frequency": {"layout": "frequency[sender][receiver]; null: the leader is not an agent",
+                                 "values": freq}})
+        return
     console.print(render_terminal(freq))
-    console.print(f"heatmap -> {path}")
+    console.print(f"heatmap -> {path}", soft_wrap=True)
 
 
 def compare_command(
     run_ids: list[str] = typer.Argument(..., help="two or more run ids or unique prefixes"),
     out: Path | None = typer.Option(None, "--out", help="folder for bar charts and velocity/acceleration traces"),
-    metric: list[str] | None = typer.Option(None, "--metric", help="metrics to tabulate (repeatable)"),
-    stat: str = typer.Option("mean", "--stat", help="aggregate in the cells: mean (over seeds) or iqm"),
+    metric: list[MetricName] | None = typer.Option(
+        None, "--metric", show_choices=False,
+        help=f"metric to tabulate (repeatable), one of: {', '.join(m.value for m in MetricName)}; "
+        "default: string_stability, comfort, rms_spacing_error_m, min_gap_m, rms_jerk_mps3, collisions "
+        "(and safety_intervention_rate when a run had the safety layer on)",
+    ),
+    stat: StatName = typer.Option("mean", "--stat", help="aggregate in the cells: mean (over seeds) or iqm"),
     no_group: bool = typer.Option(
         False, "--no-group", help="one method per run, even for runs of one recipe that differ only in seed"
     ),
     include_partial: IncludePartial = False,
+    figure_fmt: FigureFormat = typer.Option(FigureFormat.png, "--figure-format", help="format of the --out figures"),
+    dpi: Dpi = None,
+    as_json: bool = typer.Option(False, "--json", help="print the tables' numbers as JSON"),
     runs_dir: RunsDir = None,
 ) -> None:
     """Per-CAV table like the paper's Tables II/III, with seed-level statistics.
@@ -50,7 +83,6 @@ def compare_command(
     A second table gives the probability that each method improves on each other on S_i.
     """
     from dct.analysis.compare import (
-        STATS,
         group_methods,
         improvement_data,
         improvement_table,
@@ -60,8 +92,6 @@ def compare_command(
     )
     from dct.cli.tables import table_metrics
 
-    if stat not in STATS:
-        raise typer.BadParameter(f"one of {', '.join(STATS)}", param_hint="--stat")
     with user_errors():
         root = runs_dir or runs_dir_default()
         runs = [find_run(root, rid) for rid in run_ids]
@@ -78,28 +108,38 @@ def compare_command(
                 for (run, _, _), (_, _, payload) in zip(loaded, entries, strict=True)
             ]
         methods = group_methods(entries)
-        names = tuple(metric or table_metrics([m for _, _, m in loaded]))
-        data = seed_compare_data(methods, names, stat)
-        console.print(seed_compare_table(data, title="dct compare"))
-        if len(methods) > 1 and "string_stability" in names:
-            console.print(improvement_table(improvement_data(methods, "string_stability")))
+        names = tuple(m.value for m in metric) if metric else table_metrics([m for _, _, m in loaded])
+        data = seed_compare_data(methods, names, stat.value)
+        improvement = (improvement_data(methods, "string_stability")
+                       if len(methods) > 1 and "string_stability" in names else None)
+        figures, first = [], []
         if out:
             table_rows = [(run_label(run), m) for run, _, m in loaded]
             out.mkdir(parents=True, exist_ok=True)
-            metric_bars_png(table_rows, out / "metrics.png")
+            figures.append(metric_bars_png(table_rows, out / f"metrics.{figure_fmt.value}", dpi=dpi))
             first = [(run_label(run), traces[0]) for run, traces, _ in loaded if traces]
-            traces_png(first, out / "traces.png")
-            console.print(f"figures -> {out}/metrics.png, {out}/traces.png")
+            figures.append(traces_png(first, out / f"traces.{figure_fmt.value}", dpi=dpi))
+    if as_json:
+        dump_json({**data, "run_ids": [run.id for run in runs], "improvement": improvement,
+                   "figures": [str(p) for p in figures]})
+        return
+    console.print(seed_compare_table(data, title="dct compare", width=console.width))
+    if improvement is not None:
+        console.print(improvement_table(improvement))
+    if figures:
+        shown = "; ".join(f"{label}: {episode_caption(tr)}" for label, tr in first)
+        console.print(f"figures -> {', '.join(str(p) for p in figures)} (traces of {shown})", soft_wrap=True)
 
 
 def curves_command(
     run_ids: list[str] = typer.Argument(..., help="training runs (ids or unique prefixes)"),
     out: Path | None = typer.Option(
-        None, "--out", help="PNG path (default: runs/<first run>/figures/reward-curves.png)"
+        None, "--out", help=f"{FIGURE_OUT} (default: runs/<first run>/figures/reward-curves.png)"
     ),
     label: list[str] = typer.Option(
         [], "--label", help="legend label of each run, in order (repeat once per run; default: name·suffix)"
     ),
+    dpi: Dpi = None,
     runs_dir: RunsDir = None,
 ) -> None:
     """Learning curves: episode return (mean over agents) versus training env steps, from /train/episode."""
@@ -109,6 +149,8 @@ def curves_command(
     if label and len(label) != len(run_ids):
         raise typer.BadParameter(f"given {len(label)} time(s) for {len(run_ids)} run(s)", param_hint="--label")
     with user_errors():
+        if out is not None:
+            figure_format(out)
         root = runs_dir or runs_dir_default()
         curves, damages = [], []
         for i, rid in enumerate(run_ids):
@@ -120,7 +162,7 @@ def curves_command(
             curves.append((label[i] if label else run_label(run), summaries))
         say_damage(damages)
         first = find_run(root, run_ids[0])
-        path = reward_curve_png(curves, out or first.dir / "figures" / "reward-curves.png")
+        path = reward_curve_png(curves, out or first.dir / "figures" / "reward-curves.png", dpi=dpi)
     for label, summaries in curves:
         steps, returns = reward_curve_data(summaries)
         if steps.size:

@@ -1,12 +1,7 @@
-"""A matplotlib figure drawn off-screen (no pyplot state, safe in any thread)."""
+"""The report's figures are the analysis figures: one off-screen Figure factory for both."""
 
 from __future__ import annotations
 
+from dct.analysis.figures import new_figure
 
-def new_figure(width_in: float, height_in: float):
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(width_in, height_in), dpi=100, layout="constrained")
-    FigureCanvasAgg(fig)
-    return fig
+__all__ = ["new_figure"]
