@@ -38,6 +38,12 @@ def grad_norm(params) -> float:
     return float(torch.linalg.vector_norm(torch.stack(norms))) if norms else 0.0
 
 
+def adam(params, lr: float) -> torch.optim.Adam:
+    """Adam over multi-tensor kernels: the same numbers as the per-tensor loop (bit for bit, measured), fewer
+    dispatches per step."""
+    return torch.optim.Adam(params, lr=lr, foreach=True)
+
+
 class LearnerBackbone:
     """Stacked tensors inside, numpy at the boundary; one instance drives every agent of E platoons.
 
@@ -87,7 +93,10 @@ class LearnerBackbone:
     def policy(self, obs: dict[str, torch.Tensor], explore: bool, prefix: str = "") -> ActorOut:
         """Sample A ~ ρ(A | s) (the gate, or the method's fixed rule) and u_i ~ π_i(· | o_i(s, A))."""
         own, nbr, mask = obs[prefix + "own"], obs[prefix + "nbr"], obs[prefix + "mask"]
-        bias, selection = self.gate_inputs(own, nbr, mask)
+        if prefix + "gate_bias" in obs or prefix + "gate_selection" in obs:  # with_gate_inputs ran
+            bias, selection = obs.get(prefix + "gate_bias"), obs.get(prefix + "gate_selection")
+        else:
+            bias, selection = self.gate_inputs(own, nbr, mask)
         return self.actor(
             own, nbr, mask, self.hop_weight, explore=explore, tau=self.gumbel_tau, generator=self.generator,
             gate_bias=bias, selection=selection,
@@ -111,6 +120,15 @@ class LearnerBackbone:
     def gate_inputs(self, own, nbr, mask) -> tuple[torch.Tensor | None, torch.Tensor | None]:
         """(logit bias, fixed selection) for the actor; (None, None): the learned gate decides alone."""
         return None, None
+
+    def with_gate_inputs(self, obs: dict[str, torch.Tensor], prefix: str = "") -> None:
+        """Store gate_inputs in obs as <prefix>gate_bias / <prefix>gate_selection, so that every `policy`
+        pass over these observations (and over row slices or repeats of them) reuses one prior-net pass.
+        Valid while the prior net does not change: within one update, before its graph step."""
+        bias, selection = self.gate_inputs(obs[prefix + "own"], obs[prefix + "nbr"], obs[prefix + "mask"])
+        for name, value in (("gate_bias", bias), ("gate_selection", selection)):
+            if value is not None:
+                obs[prefix + name] = value
 
     @staticmethod
     def _tensors(f: Features) -> dict[str, torch.Tensor]:
@@ -174,9 +192,8 @@ class LearnerBackbone:
         params = list(params)
         opt.zero_grad(set_to_none=True)
         loss.backward()
-        norm = grad_norm(params)
-        if clip:
-            torch.nn.utils.clip_grad_norm_(params, self.train.grad_clip)
+        # clip_grad_norm_ returns the norm before clipping: one norm pass instead of two
+        norm = float(torch.nn.utils.clip_grad_norm_(params, self.train.grad_clip)) if clip else grad_norm(params)
         opt.step()
         return norm
 

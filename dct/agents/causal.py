@@ -19,6 +19,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from dct.agents.backbone import adam
 from dct.agents.nets import PriorNet
 
 CAUSAL_BATCH = 32  # samples of a prior-net step: the pairwise critic sweep costs S x G heads per pair
@@ -56,7 +57,7 @@ class CausalPrior:
 
     def build_prior(self) -> None:
         self.prior = PriorNet(self.features.own_dim, self.features.nbr_dim, self.cfg.hidden)
-        self.opt_prior = torch.optim.Adam(self.prior.parameters(), lr=self.train.lr_prior)
+        self.opt_prior = adam(self.prior.parameters(), self.train.lr_prior)
 
     def graph_step(self, b: dict[str, torch.Tensor], stats: dict[str, float]) -> None:
         if self.updates % self.cfg.prior_every_updates:
@@ -76,7 +77,8 @@ class CausalPrior:
         cfg = self.cfg
         n, s = b["own"].shape[0], cfg.causal_samples
         base = self.policy(b, explore=True).action  # u_{-ij}: the others' current policies
-        rep = {k: b[k].repeat(s, *([1] * (b[k].dim() - 1))) for k in ("own", "nbr", "mask")}
+        rep = {k: b[k].repeat(s, *([1] * (b[k].dim() - 1)))
+               for k in ("own", "nbr", "mask", "gate_bias", "gate_selection") if k in b}
         samples = self.policy(rep, explore=True).action.reshape(s, n, self.n_agents)  # u_j ~ π_j
         grid = torch.linspace(self.u_min, self.u_max, cfg.causal_grid)
         q = self.critic.pairwise(b["critic"], base, samples, grid)  # (S, B, A_i, A_j, G)

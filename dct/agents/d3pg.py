@@ -11,7 +11,7 @@ import copy
 import numpy as np
 import torch
 
-from dct.agents.backbone import LearnerBackbone
+from dct.agents.backbone import LearnerBackbone, adam
 from dct.agents.nets import IndependentCritic, polyak
 from dct.platoon.features import TRUE_STATE_DIM
 
@@ -36,8 +36,8 @@ class D3pg(LearnerBackbone):
         self.actor = self.make_actor(stochastic=False)
         self.critic = LocalCritic(self.features.critic_dim - TRUE_STATE_DIM, self.cfg.hidden, action_scale=self.u_max)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
-        self.opt_actor = torch.optim.Adam(self.actor.parameters(), lr=tr.lr_actor)
-        self.opt_critic = torch.optim.Adam(self.critic.parameters(), lr=tr.lr_critic)
+        self.opt_actor = adam(self.actor.parameters(), tr.lr_actor)
+        self.opt_critic = adam(self.critic.parameters(), tr.lr_critic)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
 
     def explore_noise(self, action: np.ndarray, explore: bool) -> np.ndarray:

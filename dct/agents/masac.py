@@ -19,7 +19,7 @@ import copy
 import numpy as np
 import torch
 
-from dct.agents.backbone import LearnerBackbone
+from dct.agents.backbone import LearnerBackbone, adam
 from dct.agents.nets import AttentionCritic, polyak
 
 
@@ -35,9 +35,9 @@ class MaSac(LearnerBackbone):
         self.build_prior()
         self.log_alpha = torch.full((self.n_agents,), float(np.log(cfg.init_alpha)), requires_grad=True)
         self.target_entropy = -cfg.target_entropy_scale * 1.0  # one action dimension per agent
-        self.opt_actor = torch.optim.Adam(self.actor.parameters(), lr=tr.lr_actor)
-        self.opt_critic = torch.optim.Adam(self.critic.parameters(), lr=tr.lr_critic)
-        self.opt_alpha = torch.optim.Adam([self.log_alpha], lr=tr.lr_actor)
+        self.opt_actor = adam(self.actor.parameters(), tr.lr_actor)
+        self.opt_critic = adam(self.critic.parameters(), tr.lr_critic)
+        self.opt_alpha = adam([self.log_alpha], tr.lr_actor)
 
     def build_prior(self) -> None:
         """Methods with graph reasoning build their prior net here (between the critic and α)."""
@@ -46,6 +46,8 @@ class MaSac(LearnerBackbone):
     def update(self) -> dict[str, float]:
         """One gradient step of every net on its schedule; returns losses, α, prior accuracy, grad norms."""
         b = self.sample()
+        for prefix in ("", "next_"):  # one prior-net pass per observation set serves every policy pass below
+            self.with_gate_inputs(b, prefix)
         stats: dict[str, float] = {}
         gamma, not_done = self.train.gamma, (1.0 - b["done"]).unsqueeze(-1)
 

@@ -204,7 +204,10 @@ class PriorNet(nn.Module):
 
     def forward(self, own: torch.Tensor, nbr: torch.Tensor) -> torch.Tensor:
         """own (B, A, Fo), nbr (B, A, K, Fn) -> logits (B, A, K)."""
-        hidden = F.relu(self.fc_own(own).unsqueeze(-2) + self.fc_nbr(nbr))
+        if torch.is_grad_enabled():
+            hidden = F.relu(self.fc_own(own).unsqueeze(-2) + self.fc_nbr(nbr))
+        else:  # the gate's bias: in place, one (B, A, K, H) tensor instead of three
+            hidden = self.fc_nbr(nbr).add_(self.fc_own(own).unsqueeze(-2)).relu_()
         return self.fc_out(hidden).squeeze(-1)
 
 
@@ -299,10 +302,16 @@ class AttentionCritic(nn.Module):
         att = torch.einsum("sbhijk,sbjkhd->sbijhd", weights, values).flatten(-2)  # (S, B, A_i, A_j, d_att)
         from_x = self.head_x(att.unsqueeze(0), t)[0]  # (S, B, A_i, A_j, H)
         from_e = self.head_e(e_grid.unsqueeze(0), t)[0]  # (B, A_i, G, H)
-        # one grid point at a time keeps the working set small (this sweep is memory-bound)
+        # memory-bound: one (sample, grid point) block at a time, in one reused buffer that stays in cache
         w_out, b_out = self.out.weight[t][:, 0], self.out.bias[t][0]
-        q = [F.relu(from_x + from_e[:, :, k].unsqueeze(-2)) @ w_out + b_out for k in range(grid.shape[0])]
-        return torch.stack(q, dim=-1)  # (S, B, A_i, A_j, G)
+        q = from_x.new_empty(grid.shape[0], *from_x.shape[:-1])  # (G, S, B, A_i, A_j)
+        block = torch.empty_like(from_x[0])
+        for k in range(grid.shape[0]):
+            e_k = from_e[:, :, k].unsqueeze(-2)
+            for s_ in range(from_x.shape[0]):
+                torch.add(from_x[s_], e_k, out=block).relu_()
+                torch.matmul(block, w_out, out=q[k, s_])
+        return (q + b_out).permute(1, 2, 3, 4, 0).contiguous()  # (S, B, A_i, A_j, G)
 
 
 class IndependentCritic(nn.Module):

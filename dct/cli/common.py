@@ -70,7 +70,8 @@ def with_fcd(overrides, sumo_fcd) -> list[str] | None:
 
 
 def torch_single_thread() -> None:
-    """One torch thread: on a small shared CPU, intra-op threads make each update ~40x slower (measured)."""
-    import torch
+    """Torch threads from the free cores (dct.agents.threads): 1 beside a busy core, where intra-op threads
+    make each update several times slower (measured)."""
+    from dct.agents.threads import set_torch_threads
 
-    torch.set_num_threads(1)
+    set_torch_threads()

@@ -43,10 +43,11 @@ def _limit_threads(threads: int) -> None:
         os.environ[var] = str(threads)
 
 
-def _torch_threads(threads: int) -> None:
-    import torch
+def _torch_threads(threads: int | None, jobs: int = 1) -> None:
+    """The cell's torch threads; None: from the free cores, shared by `jobs` cells (dct.agents.threads)."""
+    from dct.agents.threads import set_torch_threads
 
-    torch.set_num_threads(max(1, threads))
+    set_torch_threads(threads, jobs)
 
 
 def _raise_interrupt(signum, frame):
@@ -107,7 +108,7 @@ def _train_job(job: dict, events) -> dict:
     from dct.record.checkpoint import load_checkpoint
     from dct.train import train
 
-    _torch_threads(job.get("threads", 1))
+    _torch_threads(job.get("threads", 1), job.get("parallel_jobs", 1))
     recipe = recipe_from_dict(job["recipe"], source=f"group {job['group']}")
     reporter = _Reporter(events, job["id"])
     resume, start = None, 0
@@ -145,7 +146,7 @@ def _eval_job(job: dict, events) -> dict:
 
     recipe = recipe_from_dict(job["recipe"], source=f"cell {job['key']}")
     if recipe.is_learning:
-        _torch_threads(job.get("threads", 1))
+        _torch_threads(job.get("threads", 1), job.get("parallel_jobs", 1))
     controller, parent = build_controller(recipe, job["runs_dir"], job.get("train_run"))
     reporter = _Reporter(events, job["id"])
     total = total_eval_steps(recipe)

@@ -1,0 +1,76 @@
+"""The optimised DCT-MARL update computes the losses and gradients of the readable reference (reference_update.py)."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+import torch
+
+from dct.agents.learner import make_learner
+from dct.env import EpisodeSpec, VecPlatoonEnv
+from tests import reference_update
+from tests.helpers import constant_leader, make_recipe
+
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
+RTOL = 1e-5
+
+
+def _twins(algo: dict, batch: int = 64):
+    """Two learners in the same state with the same transitions in their buffers."""
+    recipe = make_recipe(algo=algo, train={"batch_size": batch}, platoon={"radar": True})
+    a = make_learner(recipe, 4)
+    env = VecPlatoonEnv(recipe, n_envs=4)
+    obs = env.reset([EpisodeSpec(constant_leader(10.0 + e), 0) for e in range(4)])
+    for _ in range(2 * batch // 4):
+        u, adj, extras = a.act(obs, True)
+        res = env.step(u, adj)
+        a.store(extras, u, res.reward, res.final_obs, res.terminated)
+        obs = res.obs
+    b = make_learner(recipe, 4)
+    b.load_state_dict(copy.deepcopy(a.state_dict()))
+    b.buffer = copy.deepcopy(a.buffer)
+    return a, b
+
+
+def _close(x: float, y: float) -> bool:
+    return (np.isnan(x) and np.isnan(y)) or abs(x - y) <= RTOL * max(abs(x), abs(y), 1e-3)
+
+
+@pytest.mark.parametrize("hidden", [32, 128])
+def test_optimised_update_matches_the_reference_losses_gradients_and_parameters(hidden):
+    fast, ref = _twins({"name": "dct-marl", "hidden": hidden, "prior_every_updates": 2})
+    for k in range(5):  # updates 0, 2, 4 run the prior net's step (causal labels, pairwise sweep)
+        got, want = fast.update(), reference_update.update(ref)
+        assert got.keys() == want.keys(), k
+        bad = {n: (got[n], want[n]) for n in got if not _close(got[n], want[n])}
+        assert not bad, f"update {k}: {bad}"
+        assert ("prior" in got) == (k % 2 == 0)
+    nets = ("actor", "critic", "critic_target", "prior")
+    for name in nets:
+        for (pname, p), q in zip(getattr(fast, name).named_parameters(), getattr(ref, name).parameters(), strict=True):
+            torch.testing.assert_close(p, q, rtol=RTOL, atol=1e-7, msg=f"{name}.{pname}")
+    torch.testing.assert_close(fast.log_alpha, ref.log_alpha, rtol=RTOL, atol=1e-7)
+
+
+def test_pairwise_sweep_matches_the_reference_bit_for_bit():
+    fast, _ = _twins({"name": "dct-marl", "hidden": 64})
+    b = fast.sample(16)
+    g = torch.Generator().manual_seed(0)
+    base = torch.rand(b["action"].shape, generator=g) * 6 - 3
+    samples = torch.rand((8, *b["action"].shape), generator=g) * 6 - 3
+    grid = torch.linspace(-3.0, 3.0, 11)
+    got = fast.critic.pairwise(b["critic"], base, samples, grid)
+    want = reference_update.pairwise(fast.critic, b["critic"], base, samples, grid)
+    assert got.shape == want.shape == (8, 16, fast.n_agents, fast.n_agents, 11)
+    torch.testing.assert_close(got, want, rtol=0, atol=0)
+
+
+def test_the_gate_bias_is_the_prior_nets_log_score_with_and_without_autograd():
+    fast, _ = _twins({"name": "dct-marl", "hidden": 32})
+    b = fast.sample(16)
+    want = torch.nn.functional.logsigmoid(reference_update.prior_logits(fast.prior, b["own"], b["nbr"]))
+    fast.with_gate_inputs(b)
+    torch.testing.assert_close(b["gate_bias"], want.detach(), rtol=0, atol=0)
+    torch.testing.assert_close(fast.prior(b["own"], b["nbr"]), reference_update.prior_logits(fast.prior, b["own"], b["nbr"]))
