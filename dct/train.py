@@ -17,7 +17,7 @@ from dct.errors import RecipeError
 from dct.evaluate import EpisodeAccumulator, episode_summary
 from dct.leaders import LeaderProfile, training_profiles
 from dct.recipe import Recipe, recipe_to_yaml
-from dct.record.checkpoint import checkpoint_bytes, checkpoint_name
+from dct.record.checkpoint import checkpoint_bytes, checkpoint_name, load_checkpoint
 from dct.record.options import recorder_options
 from dct.record.writer import McapRecorder
 from dct.registry import Run, create_run

@@ -16,7 +16,7 @@ from dct.errors import DctError, LogCorrupt
 from dct.record.messages import step_messages, train_update_message
 from dct.record.reader import iter_messages, log_segments, read_log, read_run_logs
 from dct.record.schemas import STEP_TOPICS, TOPICS, schema_name
-from dct.record.writer import McapRecorder, NullRecorder, encode_step
+from dct.record.writer import McapRecorder, NullRecorder, encode_step, encode_steps
 from tests.helpers import make_arrays
 
 STEP_NS = 100_000_000  # 0.1 s of simulation time
@@ -86,6 +86,42 @@ def test_encode_step_is_byte_identical_to_step_messages(tweak: dict) -> None:
     active = range(2) if arrays.active is None else np.flatnonzero(arrays.active).tolist()
     expected = [(t, orjson.dumps(m)) for e in active for t, m in step_messages(arrays, e).items()]
     assert encode_step(arrays) == expected
+
+
+def _block(n_steps: int, **tweak) -> list:
+    steps = [replace(make_arrays(step=k, seed=k, n_envs=3), **tweak) for k in range(n_steps)]
+    # a step whose second env is inactive, and one where it alone is: as evaluate logs a finished env
+    steps[1] = replace(steps[1], active=np.array([True, False, True]))
+    steps[2] = replace(steps[2], active=np.array([False, True, False]))
+    return steps
+
+
+@pytest.mark.parametrize("tweak", [{}, {"sinr_db": None}, {"adjacency": np.zeros((3, 3, 3), dtype=np.int8)}],
+                         ids=["full", "no-sinr", "no-edges"])
+def test_a_block_encodes_to_the_bytes_of_its_steps_one_by_one(tweak: dict) -> None:
+    steps = _block(7, **tweak)
+    assert encode_steps(steps) == [m for arrays in steps for m in encode_step(arrays)]
+
+
+def test_blocked_packed_writing_makes_the_file_the_per_step_writer_makes(tmp_path: Path, monkeypatch) -> None:
+    import dct.record.writer as writer
+
+    monkeypatch.setattr(writer.time, "time_ns", lambda: 1_700_000_000_000_000_000)
+    steps = _block(230)  # 230 steps in blocks of 100, and a chunk boundary every few dozen steps
+    files = {}
+    for name, block_steps, packed in (("reference", 1, False), ("blocked", 100, True)):
+        path = tmp_path / name / "log.mcap"
+        path.parent.mkdir()
+        rec = McapRecorder(path, {"id": "r"}, {"recipe.yaml": b"r"}, chunk_size=16 << 10, block_steps=block_steps)
+        assert rec._sink._packed  # this mcap has the internals the packed path writes into
+        rec._sink._packed = packed  # the reference: mcap's own add_message per message
+        for k, arrays in enumerate(steps):
+            rec.write_step(arrays, k * STEP_NS)
+            if k == 150:  # another topic in the middle of a block: it lands after the steps before it
+                rec.write("/train/update", {"env_steps": k, "update": 1, "losses": {"actor": 1.0}}, k * STEP_NS)
+        rec.close()
+        files[name] = path.read_bytes()
+    assert len(files["blocked"]) > 100_000 and files["blocked"] == files["reference"]
 
 
 def test_every_message_validates_against_its_registered_schema(tmp_path: Path) -> None:
@@ -263,8 +299,9 @@ def test_corrupt_chunk_stops_the_scan(tmp_path: Path) -> None:
 def test_partial_file_of_a_live_recorder_is_readable(tmp_path: Path) -> None:
     log = tmp_path / "log.mcap"
     chunk_size = 2048
-    rec = McapRecorder(log, {"id": "run-1"}, {"recipe.yaml": b"r"}, chunk_size=chunk_size)
-    n_steps = 50
+    block_steps = 10
+    rec = McapRecorder(log, {"id": "run-1"}, {"recipe.yaml": b"r"}, chunk_size=chunk_size, block_steps=block_steps)
+    n_steps = 55
     for k in range(n_steps):
         rec.write_step(make_arrays(step=k, seed=k), k * STEP_NS)
     crashed = tmp_path / "copy" / "log.mcap.partial"
@@ -277,8 +314,10 @@ def test_partial_file_of_a_live_recorder_is_readable(tmp_path: Path) -> None:
     assert data.recovered.startswith("log.mcap.partial is unfinished: recovered ")
     n = _assert_prefix(data.messages, expected_step_messages(n_steps))
     smallest_record = 31 + min(len(b) for _, b in encode_step(make_arrays()))
-    # Only the chunk still being filled is lost: every finished chunk already reached the file.
-    assert n_steps * 8 - chunk_size // smallest_record <= n < n_steps * 8
+    # Only the chunk still being filled and the block of steps not yet encoded (5 steps here) are lost:
+    # every finished chunk already reached the file.
+    pending = (n_steps % block_steps) * 8
+    assert n_steps * 8 - pending - chunk_size // smallest_record <= n <= n_steps * 8 - pending
     assert data.attachments == {"recipe.yaml": b"r"} and data.metadata["run"] == {"id": "run-1"}
 
 

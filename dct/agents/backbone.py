@@ -137,7 +137,7 @@ class LearnerBackbone:
     def act(self, obs: Observation, explore: bool) -> tuple[np.ndarray, np.ndarray, dict]:
         """Commands (E, A) m/s², adjacency (E, N, N) [sender][receiver] of the partners used, extras."""
         feats = self.features(obs)
-        with torch.no_grad():
+        with torch.inference_mode():  # cheaper per op than no_grad: a platoon's decision is ~300 tiny ops
             out = self.policy(self._tensors(feats), explore)
         commands = self.explore_noise(out.action.numpy(), explore).astype(np.float64)
         selection = out.selection.numpy() > 0.5

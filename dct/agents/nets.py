@@ -65,9 +65,10 @@ def gumbel_select(
         u = torch.rand(logits.shape, generator=generator, dtype=logits.dtype).clamp_(1e-10, 1.0 - 1e-7)
         y = y - torch.log(-torch.log(u))
     y = (y / tau).masked_fill(~allowed, _MASKED)
-    soft = small_softmax(y)
-    hard = F.one_hot(y.argmax(dim=-1), y.shape[-1]).to(y.dtype)
-    picks = hard + (soft - soft.detach())  # exactly the one-hot forward, the soft gradient backward
+    picks = F.one_hot(y.argmax(dim=-1), y.shape[-1]).to(y.dtype)
+    if torch.is_grad_enabled():  # without autograd the soft term is exactly zero: skip it
+        soft = small_softmax(y)
+        picks = picks + (soft - soft.detach())  # exactly the one-hot forward, the soft gradient backward
     return picks * allowed.any(dim=-1, keepdim=True)
 
 

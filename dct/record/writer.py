@@ -2,13 +2,18 @@
 
 from __future__ import annotations
 
+import itertools
+import operator
 import os
+import struct
 import time
 from pathlib import Path
 from types import TracebackType
 
 import numpy as np
 import orjson
+from mcap.opcode import Opcode
+from mcap.records import MessageIndex
 from mcap.writer import CompressionType, Writer
 
 from dct import __version__
@@ -41,7 +46,7 @@ def _round(values: np.ndarray, decimals: int) -> np.ndarray:
     return np.rint(values * scale) / scale
 
 
-def _rows_by_env(fields: dict[str, np.ndarray]) -> list[orjson.Fragment]:
+def _rows_by_env(fields: dict[str, np.ndarray]) -> list[bytes]:
     """Each env's `rows`, [{"f1":[...],"f2":[...]}, ...], from (E, R, S) arrays per field, as the JSON
     step_messages makes: one orjson call per field for all envs, then cut at the brackets (numbers
     hold none) and filled into a row template, several times faster than a dict per row."""
@@ -51,9 +56,34 @@ def _rows_by_env(fields: dict[str, np.ndarray]) -> list[orjson.Fragment]:
         orjson.dumps(a, option=_NUMPY)[3:-3].replace(b"]],[[", b"],[").split(b"],[") for a in fields.values()
     ]
     rows = [template % parts for parts in zip(*columns, strict=True)]
-    return [orjson.Fragment(b"[" + b",".join(rows[e * n_rows : (e + 1) * n_rows]) + b"]") for e in range(n_envs)]
+    return [b"[" + b",".join(rows[e * n_rows : (e + 1) * n_rows]) + b"]" for e in range(n_envs)]
 
 
+def _vectors(a: np.ndarray) -> list[bytes]:
+    """(R, N) -> the JSON of each row's items without brackets, b"1.5,2.0", from one orjson call."""
+    return orjson.dumps(a, option=_NUMPY)[2:-2].split(b"],[")
+
+
+_STACKED = (*_STATE_FIELDS, "t_s", "delay_ms", "dropped", "sinr_db", "adjacency", "episode", "step", "collided")
+
+
+def _stacked(steps: list[StepArrays]) -> dict[str, np.ndarray | None]:
+    """The fields encode_steps reads, each concatenated over the block's steps along the env axis."""
+    columns = zip(*map(operator.attrgetter(*_STACKED), steps), strict=True)
+    return {
+        name: parts[0] if len(parts) == 1 or parts[0] is None else np.concatenate(parts)
+        for name, parts in zip(_STACKED, columns, strict=True)
+    }
+
+
+_HEAD = b'{"env":%d,"episode":%d,"step":%d,'
+_STATE = (
+    _HEAD + b'"t_s":%b,' + b"".join(b'"%s":[%%b],' % k.encode() for k in STATE_VECTORS) + b'"has_predecessor":[%b],'
+    + b"".join(b'"%s":[%%b],' % k.encode() for k in PREDECESSOR_VECTORS) + b'"collided":%b}'
+)
+_ROWS = _HEAD + b'"rows":%b}'
+_ADJACENCY = _HEAD + b'"rows":%b,"edges":[%b]}'
+_JSON_BOOL = (b"false", b"true")
 def _by_receiver(a: np.ndarray, dtype) -> np.ndarray:
     """(E, sender, receiver) -> C-contiguous (E, receiver, sender): row r of env e is a[e, :, r]
     (orjson serialises C-contiguous arrays only)."""
@@ -98,63 +128,138 @@ def _metadata_value(value: object) -> str:
 
 
 def encode_step(arrays: StepArrays) -> list[tuple[str, bytes]]:
-    """The four STEP_TOPICS messages of every active env as (topic, JSON bytes), env by env.
+    """The four STEP_TOPICS messages of every active env as (topic, JSON bytes), env by env."""
+    return encode_steps([arrays])
+
+
+def encode_steps(steps: list[StepArrays]) -> list[tuple[str, bytes]]:
+    """encode_step of each step in turn, concatenated, for a block of steps of one vector env at once.
 
     Byte-for-byte the JSON of `messages.step_messages` (the readable reference; a test holds them
-    equal), but rounded once over the stacked (E, ...) arrays and serialised by orjson straight from
-    numpy views: several times faster than building nested lists per env.
+    equal), but rounded once over the stacked (steps x E, ...) arrays, serialised by one orjson call
+    per field for the whole block and cut into per-message templates: numpy's and orjson's per-call
+    overheads are paid once per block instead of once per message.
     """
-    n_envs = arrays.episode.shape[0]
+    n_envs, block = steps[0].episode.shape[0], _stacked(steps)
     # one rounding over all state fields at once: numpy's per-call overhead dominates at small E
-    state = np.array([getattr(arrays, name) for name in _STATE_FIELDS], dtype=np.float64)
-    undefined = np.isnan(state[_N_FULL:]).all(axis=0)  # (E, N): no predecessor
+    state = np.array([block[name] for name in _STATE_FIELDS], dtype=np.float64)  # (F, R, N)
+    undefined = np.isnan(state[_N_FULL:]).all(axis=0)  # (R, N): no predecessor
     state[_N_FULL:, undefined] = 0.0
     state = _round(state, 6)
-    has_predecessor = ~undefined
-    t_s = [round(t, 6) for t in arrays.t_s.astype(np.float64).tolist()]  # Python's round, as step_messages
-    delay_ms = _round(_by_receiver(arrays.delay_ms, np.float64), 3)
+    vectors = [_vectors(state[k]) for k in range(len(_STATE_FIELDS))]
+    has_predecessor = _vectors(~undefined)
+    # Python's round, as step_messages; orjson writes Python floats as it writes numpy float64
+    t_s = orjson.dumps([round(t, 6) for t in block["t_s"].astype(np.float64).tolist()])[1:-1].split(b",")
+    delay_ms = _round(_by_receiver(block["delay_ms"], np.float64), 3)
     delay_ms[np.isnan(delay_ms)] = NO_SAMPLE_MS
-    sinr_db = has_sinr = None
-    if arrays.sinr_db is not None:
-        sinr_db = _round(_by_receiver(arrays.sinr_db, np.float64), 2)
+    drop_fields = {"dropped": _by_receiver(block["dropped"], bool)}
+    if block["sinr_db"] is not None:
+        sinr_db = _round(_by_receiver(block["sinr_db"], np.float64), 2)
         has_sinr = np.isfinite(sinr_db)
         sinr_db[~has_sinr] = 0.0
-    delay_rows = _rows_by_env({"delay_ms": delay_ms})
-    drop_fields = {"dropped": _by_receiver(arrays.dropped, bool)}
-    if sinr_db is not None:
         drop_fields |= {"sinr_db": sinr_db, "has_sinr": has_sinr}
-    drop_rows = _rows_by_env(drop_fields)
-    adjacency = np.asarray(arrays.adjacency, dtype=np.int64)
-    env_of_edge, senders, receivers = np.nonzero(adjacency)
-    edge_cuts = np.searchsorted(env_of_edge, np.arange(n_envs + 1)).tolist()
+    delay_rows, drop_rows = _rows_by_env({"delay_ms": delay_ms}), _rows_by_env(drop_fields)
+    adjacency = np.asarray(block["adjacency"], dtype=np.int64)
+    row_of_edge, senders, receivers = np.nonzero(adjacency)
+    edge_cuts = np.searchsorted(row_of_edge, np.arange(adjacency.shape[0] + 1)).tolist()
     edge_texts = [b'{"sender":%d,"receiver":%d}' % sr for sr in zip(senders.tolist(), receivers.tolist(), strict=True)]
     adjacency_rows = _rows_by_env({"adjacency": _by_receiver(adjacency, np.int64)})
-    episode, step = arrays.episode.tolist(), arrays.step.tolist()
-    collided = arrays.collided.astype(bool).tolist()
-    active = range(n_envs) if arrays.active is None else np.flatnonzero(arrays.active).tolist()
+    episode = [int(v) for v in block["episode"].tolist()]
+    step = [int(v) for v in block["step"].tolist()]
+    collided = block["collided"].astype(bool).tolist()
 
+    env_of_row = list(range(n_envs)) * len(steps)
+    heads = list(zip(env_of_row, episode, step, strict=True))
+    state_msgs = [
+        _STATE % row for row in zip(
+            env_of_row, episode, step, t_s, *vectors[:_N_FULL], has_predecessor, *vectors[_N_FULL:],
+            [_JSON_BOOL[c] for c in collided], strict=True,
+        )
+    ]
+    edges = [b",".join(edge_texts[lo:hi]) for lo, hi in zip(edge_cuts[:-1], edge_cuts[1:], strict=True)]
+    rows = range(len(heads))
+    if any(arrays.active is not None for arrays in steps):
+        rows = np.flatnonzero(np.concatenate([
+            np.ones(n_envs, dtype=bool) if arrays.active is None else arrays.active for arrays in steps
+        ])).tolist()
     out: list[tuple[str, bytes]] = []
-    for e in active:
-        head = {"env": e, "episode": int(episode[e]), "step": int(step[e])}
-        lo, hi = edge_cuts[e], edge_cuts[e + 1]
-        edges = orjson.Fragment(b"[" + b",".join(edge_texts[lo:hi]) + b"]")
-        state_msg = {**head, "t_s": t_s[e]}
-        for k in range(_N_FULL):
-            state_msg[_STATE_FIELDS[k]] = state[k, e]
-        state_msg["has_predecessor"] = has_predecessor[e]
-        for k in range(_N_FULL, len(_STATE_FIELDS)):
-            state_msg[_STATE_FIELDS[k]] = state[k, e]
-        state_msg["collided"] = collided[e]
+    for r in rows:
         out += [
-            ("/platoon/state", orjson.dumps(state_msg, option=_NUMPY)),
-            ("/comm/delay", orjson.dumps({**head, "rows": delay_rows[e]})),
-            ("/comm/drop", orjson.dumps({**head, "rows": drop_rows[e]})),
-            (
-                "/comm/adjacency",
-                orjson.dumps({**head, "rows": adjacency_rows[e], "edges": edges}),
-            ),
+            ("/platoon/state", state_msgs[r]),
+            ("/comm/delay", _ROWS % (*heads[r], delay_rows[r])),
+            ("/comm/drop", _ROWS % (*heads[r], drop_rows[r])),
+            ("/comm/adjacency", _ADJACENCY % (*heads[r], adjacency_rows[r], edges[r])),
         ]
     return out
+
+
+_MESSAGE_HEAD = struct.Struct("<BQHIQQ")  # MCAP Message record: opcode, length, channel, sequence, log, publish
+_MESSAGE_OPCODE = Opcode.MESSAGE
+
+
+class _PackedIndex(MessageIndex):
+    """mcap's MessageIndex record with its (log time, offset) pairs packed by one struct call, not two per message."""
+
+    def write(self, stream) -> None:
+        stream.start_record(Opcode.MESSAGE_INDEX)
+        stream.write(struct.pack("<HI", self.channel_id, len(self.records) * 16))
+        stream.write(struct.pack(f"<{2 * len(self.records)}Q", *itertools.chain.from_iterable(self.records)))
+        stream.finish_record()
+
+
+class _MessageSink:
+    """Writer.add_message for many messages in one call: the same records, chunk boundaries, message
+    indices and statistics, packed with one struct call per message instead of mcap's seven.
+
+    Reaches into mcap.Writer's private chunk builder and statistics (mcap 1.x); where they are not
+    found it falls back to Writer.add_message. tests/test_record.py holds the files byte-identical.
+    """
+
+    def __init__(self, writer: Writer):
+        self._writer = writer
+        names = ("_Writer__chunk_builder", "_Writer__statistics", "_Writer__chunk_size")
+        self._packed = all(hasattr(writer, n) for n in names) and hasattr(writer, "_Writer__finalize_chunk")
+        if self._packed:
+            chunk = writer._Writer__chunk_builder
+            self._packed = chunk is not None and hasattr(getattr(chunk, "record_writer", None), "_buffer")
+
+    def add(self, messages: list[tuple[int, int, bytes, int]]) -> None:
+        """(channel id, log time ns, data, publish time ns) in order."""
+        w = self._writer
+        if not self._packed:
+            for channel, log_ns, data, publish_ns in messages:
+                w.add_message(channel, log_ns, data, publish_ns)
+            return
+        stats, chunk, limit = w._Writer__statistics, w._Writer__chunk_builder, w._Writer__chunk_size
+        counts, indices, pack = stats.channel_message_counts, chunk.message_indices, _MESSAGE_HEAD.pack
+        times = [m[1] for m in messages]
+        if times:
+            first, last = min(times), max(times)
+            stats.message_start_time = first if stats.message_count == 0 else min(first, stats.message_start_time)
+            stats.message_end_time = max(last, stats.message_end_time)
+            stats.message_count += len(messages)
+        buf = chunk.record_writer._buffer
+        pos = buf.tell()
+        for channel, log_ns, data, publish_ns in messages:
+            counts[channel] += 1
+            if chunk.num_messages == 0:
+                chunk.message_start_time = chunk.message_end_time = log_ns
+            elif log_ns < chunk.message_start_time:
+                chunk.message_start_time = log_ns
+            elif log_ns > chunk.message_end_time:
+                chunk.message_end_time = log_ns
+            index = indices.get(channel)
+            if not index:
+                index = indices[channel] = _PackedIndex(channel_id=channel, records=[])
+            index.records.append((log_ns, pos))
+            chunk.num_messages += 1
+            record = pack(_MESSAGE_OPCODE, 22 + len(data), channel, 0, log_ns, publish_ns) + data
+            buf.write(record)
+            pos += len(record)
+            if pos > limit:
+                w._Writer__finalize_chunk()
+                buf = chunk.record_writer._buffer  # the builder starts a fresh buffer
+                pos = buf.tell()
 
 
 class McapRecorder:
@@ -162,9 +267,14 @@ class McapRecorder:
     (plus the 3D scene's when `scene` is given), messages and attachments; `close()` finishes the
     file and renames `<path>.partial` to `path`.
 
+    Step messages are encoded in blocks of `block_steps` steps (encode_steps), and every other
+    write, attachment and `close` first writes the pending block, so the file holds the records in
+    the order they were given. write_step keeps references to the arrays until then: callers must
+    not change them afterwards (the env makes fresh arrays every step).
+
     Callers pass simulation times; every record is stamped `time_base_ns` (the run's wall-clock
     start) later, so the viewer's clock reads the date of the run. `chunk_size` (uncompressed bytes)
-    bounds what an interrupted run loses: the chunk being filled.
+    bounds what an interrupted run loses: the chunk being filled (and the block of steps pending).
     """
 
     def __init__(
@@ -176,6 +286,7 @@ class McapRecorder:
         *,
         time_base_ns: int = 0,
         scene: ScenePainter | None = None,
+        block_steps: int = 100,
     ):
         self.path = Path(path)
         self.partial_path = partial_path(self.path)
@@ -193,6 +304,10 @@ class McapRecorder:
         self._scene = scene
         self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         self._writer.start(profile="", library=f"dct/{__version__}")
+        self._sink = _MessageSink(self._writer)
+        self._block_steps = max(1, int(block_steps))
+        # (arrays or None, stamp ns, publish ns, None or a ready (channel, data)), written by _flush_steps
+        self._pending: list[tuple[StepArrays | None, int, int, tuple[int, bytes] | None]] = []
         self._schema_ids: dict[str, int] = {}
         self._channels: dict[str, int] = {}
         for topic, schema in json_schemas().items():
@@ -228,6 +343,7 @@ class McapRecorder:
         """One message (a plain dict of the topic's v2 schema; /train/update and /train/episode also as
         the learner loop and evaluate build them) at simulation time `log_time_ns`."""
         channel = self._check_time(topic, log_time_ns)
+        self._flush_steps()
         if topic == "/train/update":
             msg = train_update_message(msg)
         elif topic == "/train/episode":
@@ -238,18 +354,38 @@ class McapRecorder:
 
     def write_step(self, arrays: StepArrays, log_time_ns: int) -> None:
         """The four per-step messages of every active env of one vector-env step (and its 3D scene)."""
-        channels = {topic: self._check_time(topic, log_time_ns) for topic in STEP_TOPICS}
-        publish_ns = time.time_ns()
-        stamp_ns = self.time_base_ns + log_time_ns
-        add = self._writer.add_message
-        for topic, data in encode_step(arrays):
-            add(channels[topic], stamp_ns, data, publish_ns)
+        for topic in STEP_TOPICS:
+            self._check_time(topic, log_time_ns)
+        stamp_ns, publish_ns = self.time_base_ns + log_time_ns, time.time_ns()
+        self._pending.append((arrays, stamp_ns, publish_ns, None))
         if self._scene is not None:
             for topic, name, data in self._scene.encode(arrays, stamp_ns):
                 channel = self._channels.get(topic)
                 if channel is None:
+                    self._flush_steps()  # a new channel's record follows the messages before it
                     channel = self._channels[topic] = self._new_channel(topic, name, FOXGLOVE_SCHEMAS[name])
-                add(channel, stamp_ns, data, publish_ns)
+                self._pending.append((None, stamp_ns, publish_ns, (channel, data)))
+        if len(self._pending) >= self._block_steps:
+            self._flush_steps()
+
+    def _flush_steps(self) -> None:
+        """Encode and write the pending block: step entries (arrays) and ready messages, in the order given."""
+        if not self._pending:
+            return
+        pending, self._pending = self._pending, []
+        channels = [self._channels[topic] for topic in STEP_TOPICS]
+        steps = [arrays for arrays, *_ in pending if arrays is not None]
+        encoded = iter(encode_steps(steps) if steps else ())
+        messages = []
+        for arrays, stamp_ns, publish_ns, ready in pending:
+            if arrays is None:
+                messages.append((ready[0], stamp_ns, ready[1], publish_ns))
+                continue
+            envs = arrays.episode.shape[0] if arrays.active is None else int(np.count_nonzero(arrays.active))
+            for _ in range(envs):
+                for channel in channels:  # encode_steps yields STEP_TOPICS in order, env by env
+                    messages.append((channel, stamp_ns, next(encoded)[1], publish_ns))
+        self._sink.add(messages)
 
     def attach(
         self, name: str, data: bytes, log_time_ns: int, media_type: str = "application/octet-stream"
@@ -257,6 +393,7 @@ class McapRecorder:
         """An attachment (recipe.yaml, checkpoint-<step>.pt); a later one with the same name wins on reading."""
         if self._closed:
             raise DctError(f"{self.path}: the recorder is closed")
+        self._flush_steps()
         self._writer.add_attachment(
             create_time=time.time_ns(), log_time=self.time_base_ns + log_time_ns, name=name, media_type=media_type, data=data
         )
@@ -268,7 +405,10 @@ class McapRecorder:
             return
         self._closed = True
         try:
-            self._writer.finish()
+            try:
+                self._flush_steps()
+            finally:
+                self._writer.finish()
         finally:
             self._file.close()
         os.replace(self.partial_path, self.path)

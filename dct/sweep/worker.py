@@ -104,8 +104,8 @@ def run_job(job: dict, events) -> str:
 def _train_job(job: dict, events) -> dict:
     import inspect
 
-    from dct.registry import find_run
     from dct.record.checkpoint import load_checkpoint
+    from dct.registry import find_run
     from dct.train import train
 
     _torch_threads(job.get("threads", 1), job.get("parallel_jobs", 1))
