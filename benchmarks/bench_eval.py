@@ -50,6 +50,7 @@ class _Timed:
                 return attr(*args, **kwargs)
             finally:
                 self._spent[name] = self._spent.get(name, 0.0) + time.process_time() - t0
+                self._spent["calls:" + name] = self._spent.get("calls:" + name, 0) + 1
 
         return timed
 
@@ -119,9 +120,9 @@ def budgeted(args, tmp: Path) -> None:
         runs.append((cpu, wall, spent))
     cpu, wall, spent = sorted(runs, key=lambda r: r[0])[len(runs) // 2]
     act, logging = spent.get("act", 0.0), sum(spent.get(n, 0.0) for n in ("write_step", "write", "close"))
-    steps = recipe.leader.window_steps
+    steps = int(spent.get("calls:act", 0))
     print(f"budgeted case: DCT-MARL policy ({source}), SUMO + C-V2X, 75 background veh/km, E = 1, one episode, "
-          f"every step logged; median of {args.budget_repeats}; {_load()}")
+          f"every step logged; median of {args.budget_repeats}; {steps} steps; {_load()}")
     print(f"  episode              {cpu:7.3f} s CPU, {wall:.3f} s wall   (target <= {BUDGET_S:.3f} s; "
           f"paper {PAPER_S} s: {PAPER_S / cpu:.1f}x faster)")
     print(f"  act()                {act:7.3f} s   ({act / steps * 1e3:.3f} ms per decision of 5 agents)")

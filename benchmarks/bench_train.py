@@ -2,22 +2,38 @@
 wall time of 1,000,000 steps; evaluation decision latency per step of the trained policy vs the paper's 6 ms.
 
     python benchmarks/bench_train.py [--algo dct-marl] [--steps 3000] [--backend numpy] [--channel abstract]
+    python benchmarks/bench_train.py --logging-share [--recipe R] [--steps 3000]   # MCAP + checkpoints, % of wall
+    python benchmarks/bench_train.py --to-quality [--recipe R] [--eval-every 50000] [--set KEY=VALUE ...]
+
+--to-quality trains the recipe (default recipes/paper/dct-marl.yaml) and, every --eval-every env steps,
+pauses the clock to evaluate the current policy on a fixed small eval set (the recipe's first
+--eval-profiles profiles, seed 0, deterministic actions); it stops at mean S_i <= --bar (0.11) and
+reports the training wall time and env steps to get there, with the curve (S_i vs training wall time)
+as a PNG and JSON under docs/results/time-to-quality/.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import signal
+import sys
 import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
 import torch
 
+from dct.agents.threads import set_torch_threads
 from dct.controllers.factory import load_policy_controller
 from dct.evaluate import evaluate
-from dct.recipe import recipe_from_dict
+from dct.recipe import load_recipe, recipe_from_dict
 from dct.train import train
+
+sys.path.insert(0, str(Path(__file__).parent))
+from update_fixture import PAPER_RECIPE  # noqa: E402
 
 PAPER_DECISION_MS = 6.0
 
@@ -33,6 +49,184 @@ def recipe(algo: str, envs: int, every_step: bool, backend: str, channel: str, w
     })
 
 
+def _load() -> str:
+    one, five, _ = os.getloadavg()
+    return f"load average {one:.1f} / {five:.1f} (1 / 5 min, {os.cpu_count()} cores)"
+
+
+class _CountingRecorder:
+    """McapRecorder whose write_step / write / attach / close add their CPU time to `SPENT` (by class)."""
+
+    SPENT: dict[str, float] = {}
+
+    @classmethod
+    def make(cls, base):
+        spent = cls.SPENT
+
+        def timed(name):
+            method = getattr(base, name)
+
+            def run(self, *args, **kwargs):
+                t0 = time.thread_time()
+                try:
+                    return method(self, *args, **kwargs)
+                finally:
+                    key = "checkpoints" if name == "attach" else "log"
+                    spent[key] = spent.get(key, 0.0) + time.thread_time() - t0
+
+            return run
+
+        return type("Timed" + base.__name__, (base,), {n: timed(n) for n in ("write_step", "write", "attach", "close")})
+
+
+def logging_share(args) -> None:
+    """Share of the training loop's CPU time spent writing MCAP and checkpoints (the loop runs in one thread)."""
+    import dct.train as train_module
+
+    sets = [*(args.set or []), "sim.backend=numpy", "channel.model=abstract", "sim.background.per_km=0"]
+    recipe = load_recipe(args.recipe, sets)
+    envs, warm = recipe.sim.envs, recipe.train.batch_size * 2
+    every = max(recipe.sim.envs, args.steps // 3)  # a few checkpoints in the measured stretch
+    recipe = recipe.model_copy(update={
+        "train": recipe.train.model_copy(update={"warmup_steps": warm, "total_steps": warm + args.steps}),
+        "record": recipe.record.model_copy(update={"every_step": True, "checkpoint_every_steps": every}),
+    })
+    base, serialise = train_module.McapRecorder, train_module.checkpoint_bytes
+    spent = _CountingRecorder.SPENT
+
+    def timed_checkpoint(*a, **kw):
+        t0 = time.thread_time()
+        try:
+            return serialise(*a, **kw)
+        finally:
+            spent["checkpoints"] = spent.get("checkpoints", 0.0) + time.thread_time() - t0
+
+    train_module.McapRecorder, train_module.checkpoint_bytes = _CountingRecorder.make(base), timed_checkpoint
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.thread_time()
+            train(recipe, Path(tmp))
+            total = time.thread_time() - t0
+    finally:
+        train_module.McapRecorder, train_module.checkpoint_bytes = base, serialise
+    log, ckpt = spent.get("log", 0.0), spent.get("checkpoints", 0.0)
+    print(f"logging share of training: {recipe.algo.name}, E = {envs}, {warm + args.steps} env steps "
+          f"({warm} warm-up), every step logged, a checkpoint every {every} steps; thread CPU time; {_load()}")
+    print(f"  training loop        {total:8.2f} s")
+    print(f"  MCAP (steps, updates, episodes, close) {log:6.2f} s   {100 * log / total:5.2f} %   (target <= 5 %)")
+    print(f"  checkpoints (serialise + attach) {ckpt:6.2f} s   {100 * ckpt / total:5.2f} %")
+
+
+def _mean_string_stability(episodes: list[dict]) -> float:
+    values = [v for ep in episodes for v in ep["metrics"]["string_stability"] if v is not None]
+    crashed = any(ep["collisions"] for ep in episodes)
+    return float("inf") if crashed or not values else float(np.mean(values))
+
+
+class _EpisodeSink:
+    """A recorder that keeps only the /train/episode summaries (the quality probe logs nothing)."""
+
+    def __init__(self):
+        self.episodes: list[dict] = []
+
+    def write(self, topic, msg, log_time_ns):
+        if topic == "/train/episode":
+            self.episodes.append(msg)
+
+    def write_step(self, arrays, log_time_ns):
+        pass
+
+    def close(self):
+        pass
+
+
+def probe_quality(learner, eval_recipe, step: int) -> float:
+    """Mean S_i of the learner's current deterministic policy over the eval set (a copy: training is untouched)."""
+    from dct.agents.learner import make_learner
+    from dct.agents.policy import PolicyController
+    from dct.evaluate import run_episodes
+
+    copy = make_learner(eval_recipe, len(eval_recipe.eval.profiles) * len(eval_recipe.eval.seeds))
+    copy.load_state_dict(learner.state_dict())
+    sink = _EpisodeSink()
+    run_episodes(eval_recipe, PolicyController(copy, step), sink)
+    return _mean_string_stability(sink.episodes)
+
+
+def to_quality(args) -> None:
+    import dct.agents.learner as learner_module
+
+    recipe = load_recipe(args.recipe, args.set)
+    eval_recipe = recipe.model_copy(update={"eval": recipe.eval.model_copy(update={
+        "profiles": recipe.eval.profiles[: args.eval_profiles], "seeds": [0]})})
+    captured, curve, state = {}, [], {"steps": 0, "next": args.eval_every, "paused": 0.0}
+    make = learner_module.make_learner
+
+    def capture(r, n_envs):
+        captured["learner"] = make(r, n_envs)
+        return captured["learner"]
+
+    t_start = time.perf_counter()
+
+    def progress(n, info=""):
+        state["steps"] += n
+        if state["steps"] < state["next"] or "learner" not in captured:
+            return
+        state["next"] += args.eval_every
+        t_pause = time.perf_counter()
+        train_wall = t_pause - t_start - state["paused"]
+        s_i = probe_quality(captured["learner"], eval_recipe, state["steps"])
+        state["paused"] += time.perf_counter() - t_pause
+        curve.append({"env_steps": state["steps"], "train_wall_s": round(train_wall, 2), "mean_S_i": s_i})
+        print(f"  {state['steps']:>9,} env steps  {train_wall:8.1f} s  mean S_i {s_i:.4f}", flush=True)
+        if s_i <= args.bar:
+            signal.raise_signal(signal.SIGINT)  # train() finishes its log and stops
+
+    learner_module.make_learner = capture
+    print(f"time to quality: {args.recipe.name} {' '.join(args.set or [])}, bar mean S_i <= {args.bar} on "
+          f"{len(eval_recipe.eval.profiles)} profile(s) x seed 0, a probe every {args.eval_every:,} env steps; "
+          f"{torch.get_num_threads()} torch thread(s); {_load()}", flush=True)
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            train(recipe, Path(tmp), progress=progress)
+    finally:
+        learner_module.make_learner = make
+    reached = next((c for c in curve if c["mean_S_i"] <= args.bar), None)
+    if reached:
+        print(f"reached mean S_i {reached['mean_S_i']:.4f} <= {args.bar} after {reached['env_steps']:,} env steps, "
+              f"{reached['train_wall_s']:.1f} s of training wall time (probes excluded); {_load()}")
+    else:
+        print(f"not reached within {recipe.train.total_steps:,} env steps (best "
+              f"{min((c['mean_S_i'] for c in curve), default=float('nan')):.4f}); {_load()}")
+    out = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    name = args.name or recipe.name
+    (out / f"{name}.json").write_text(json.dumps({"recipe": str(args.recipe), "set": args.set or [], "bar": args.bar,
+                                                  "reached": reached, "curve": curve, "load": os.getloadavg()}, indent=1))
+    _plot(curve, args.bar, out / f"{name}.png", f"{name}: mean S_i vs training wall time")
+    print(f"curve: {out / (name + '.png')}")
+
+
+def _plot(curve: list[dict], bar: float, path: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    finite = [c for c in curve if np.isfinite(c["mean_S_i"])]
+    ax.plot([c["train_wall_s"] / 60 for c in finite], [c["mean_S_i"] for c in finite], "o-")
+    ax.axhline(bar, color="k", ls="--", lw=0.8, label=f"bar {bar}")
+    ax.set_yscale("log")
+    ax.set_xlabel("training wall time, min (quality probes excluded)")
+    ax.set_ylabel("mean S_i (eval set)")
+    ax.set_title(title, fontsize=9)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--algo", default="dct-marl")
@@ -40,8 +234,21 @@ def main() -> None:
     ap.add_argument("--backend", default="numpy")
     ap.add_argument("--channel", default="abstract")
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--logging-share", action="store_true", help="MCAP and checkpoint share of training time")
+    ap.add_argument("--to-quality", action="store_true", help="train until the eval set's mean S_i <= --bar")
+    ap.add_argument("--recipe", type=Path, default=PAPER_RECIPE)
+    ap.add_argument("--set", action="append", help="recipe override KEY=VALUE (repeatable)")
+    ap.add_argument("--eval-every", type=int, default=50_000, help="env steps between quality probes")
+    ap.add_argument("--eval-profiles", type=int, default=2, help="eval profiles of the probe (seed 0 each)")
+    ap.add_argument("--bar", type=float, default=0.11, help="mean S_i that counts as the paper's quality")
+    ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parents[1] / "docs" / "results" / "time-to-quality")
+    ap.add_argument("--name", help="file name of the curve (default: the recipe's name)")
     args = ap.parse_args()
-    torch.set_num_threads(args.threads)
+    set_torch_threads(args.threads)
+    if args.to_quality:
+        return to_quality(args)
+    if args.logging_share:
+        return logging_share(args)
     print(f"{args.algo}, {args.backend} backend, {args.channel} channel, update-to-data 1 update per vector step, "
           f"batch 256, torch threads {args.threads}")
     print(f"{'E':>3} {'logging':>8} {'env steps/s':>12} {'1M steps':>10}")
