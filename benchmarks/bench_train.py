@@ -177,9 +177,12 @@ def to_quality(args) -> None:
         train_wall = t_pause - t_start - state["paused"]
         s_i = probe_quality(captured["learner"], eval_recipe, state["steps"])
         state["paused"] += time.perf_counter() - t_pause
-        curve.append({"env_steps": state["steps"], "train_wall_s": round(train_wall, 2), "mean_S_i": s_i})
-        print(f"  {state['steps']:>9,} env steps  {train_wall:8.1f} s  mean S_i {s_i:.4f}", flush=True)
-        if s_i <= args.bar:
+        ok = bool(np.isfinite(s_i))
+        curve.append({"env_steps": state["steps"], "train_wall_s": round(train_wall, 2),
+                      "mean_S_i": s_i if ok else None, "collision": not ok})
+        shown = f"{s_i:.4f}" if np.isfinite(s_i) else "- (a collision in the probe)"
+        print(f"  {state['steps']:>9,} env steps  {train_wall:8.1f} s  mean S_i {shown}", flush=True)
+        if ok and s_i <= args.bar:
             signal.raise_signal(signal.SIGINT)  # train() finishes its log and stops
 
     learner_module.make_learner = capture
@@ -191,13 +194,14 @@ def to_quality(args) -> None:
             train(recipe, Path(tmp), progress=progress)
     finally:
         learner_module.make_learner = make
-    reached = next((c for c in curve if c["mean_S_i"] <= args.bar), None)
+    scored = [c for c in curve if c["mean_S_i"] is not None]
+    reached = next((c for c in scored if c["mean_S_i"] <= args.bar), None)
     if reached:
         print(f"reached mean S_i {reached['mean_S_i']:.4f} <= {args.bar} after {reached['env_steps']:,} env steps, "
               f"{reached['train_wall_s']:.1f} s of training wall time (probes excluded); {_load()}")
     else:
         print(f"not reached within {recipe.train.total_steps:,} env steps (best "
-              f"{min((c['mean_S_i'] for c in curve), default=float('nan')):.4f}); {_load()}")
+              f"{min((c['mean_S_i'] for c in scored), default=float('nan')):.4f}, {len(curve) - len(scored)} of {len(curve)} probes had a collision); {_load()}")
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     name = args.name or recipe.name
@@ -214,7 +218,7 @@ def _plot(curve: list[dict], bar: float, path: Path, title: str) -> None:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6, 3.5))
-    finite = [c for c in curve if np.isfinite(c["mean_S_i"])]
+    finite = [c for c in curve if c["mean_S_i"] is not None]
     ax.plot([c["train_wall_s"] / 60 for c in finite], [c["mean_S_i"] for c in finite], "o-")
     ax.axhline(bar, color="k", ls="--", lw=0.8, label=f"bar {bar}")
     ax.set_yscale("log")

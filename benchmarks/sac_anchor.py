@@ -76,4 +76,4 @@ class SacAnchor:
             for net, tgt in ((self.q1, self.q1_t), (self.q2, self.q2_t)):
                 for p, t in zip(net.parameters(), tgt.parameters(), strict=True):
                     t.lerp_(p, self.tau)
-        return float(q_loss)
+        return float(q_loss.detach())
