@@ -47,10 +47,11 @@ def _limit_threads(threads: int) -> None:
         os.environ[var] = str(threads)
 
 
-def _torch_threads(threads: int) -> None:
-    import torch
+def _torch_threads(threads: int | None, jobs: int = 1) -> None:
+    """The cell's torch threads; None: from the free cores, shared by `jobs` cells (dct.agents.threads)."""
+    from dct.agents.threads import set_torch_threads
 
-    torch.set_num_threads(max(1, threads))
+    set_torch_threads(threads, jobs)
 
 
 def _raise_interrupt(signum, frame):
@@ -120,7 +121,7 @@ def _train_job(job: dict, events, on_checkpoint=None) -> dict:
     from dct.registry import find_run
     from dct.train import train
 
-    _torch_threads(job.get("threads", 1))
+    _torch_threads(job.get("threads", 1), job.get("parallel_jobs", 1))
     recipe = recipe_from_dict(job["recipe"], source=f"group {job['group']}")
     resume, start = None, 0
     if job.get("resume_run"):
@@ -158,7 +159,7 @@ def _eval_job(job: dict, events) -> dict:
 
     recipe = recipe_from_dict(job["recipe"], source=f"cell {job['key']}")
     if recipe.is_learning:
-        _torch_threads(job.get("threads", 1))
+        _torch_threads(job.get("threads", 1), job.get("parallel_jobs", 1))
     controller, parent = build_controller(recipe, job["runs_dir"], job.get("train_run"))
     reporter = _Reporter(events, _token(job))
     total = total_eval_steps(recipe)
