@@ -23,7 +23,10 @@ from dct.recipe import Recipe, recipe_to_yaml
 from dct.record.options import recorder_options
 from dct.record.writer import McapRecorder, NullRecorder
 from dct.registry import Run, create_run
+from dct.splits import TEST_SPLIT, eval_refs, split_of
 from dct.step_arrays import StepArrays
+
+TEST_WINDOW_STEPS = 500  # every test-split leader holds at least 501 samples (50 s); README there
 
 ProgressFn = Callable[[int], None]
 
@@ -129,13 +132,29 @@ class DecisionTimer:
         }
 
 
-def eval_specs(recipe: Recipe) -> dict[int, list[EpisodeSpec]]:
-    """seed -> one EpisodeSpec per eval profile (every profile x seed pair is one episode)."""
-    profiles = [resolve_profile(ref, recipe.leader, recipe.platoon.dt_s) for ref in recipe.eval.profiles]
-    return {
-        seed: [EpisodeSpec(profile=p, offset=recipe.eval.offset_steps, seed=seed) for p in profiles]
+@dataclass(frozen=True)
+class EvalBatch:
+    """Episodes that run side by side in one vector env: one seed, one window length."""
+
+    seed: int
+    window_steps: int
+    specs: list[EpisodeSpec]
+
+
+def eval_batches(recipe: Recipe) -> list[EvalBatch]:
+    """Every eval profile x seed pair is one episode; the test split rides in batches of its own with
+    TEST_WINDOW_STEPS (its leaders are 50-59 s long), the rest with leader.window_steps."""
+    refs = eval_refs(recipe.eval.profiles, recipe.eval.splits)
+    window = recipe.leader.window_steps
+    groups: dict[int, list] = {}
+    for ref in refs:
+        steps = min(window, TEST_WINDOW_STEPS) if split_of(ref) == TEST_SPLIT else window
+        groups.setdefault(steps, []).append(resolve_profile(ref, recipe.leader, recipe.platoon.dt_s))
+    return [
+        EvalBatch(seed, steps, [EpisodeSpec(profile=p, offset=recipe.eval.offset_steps, seed=seed) for p in profiles])
         for seed in recipe.eval.seeds
-    }
+        for steps, profiles in groups.items()
+    ]
 
 
 def run_episodes(
@@ -145,13 +164,16 @@ def run_episodes(
     dt_ns = int(round(recipe.platoon.dt_s * 1e9))
     log_ns = time_offset_ns
     # episode numbers stay unique across the seed batches of one run
-    batches = eval_specs(recipe)
-    for first_episode, (seed, specs) in enumerate(batches.items()):
-        env = VecPlatoonEnv(
-            _fcd_per_seed(recipe, seed) if len(batches) > 1 else recipe, n_envs=len(specs),
-            seed=seeding.stream_seed(recipe.seed, "eval", seed),
-            first_episode=first_episode,
-        )
+    batches = eval_batches(recipe)
+    for first_episode, batch in enumerate(batches):
+        seed, specs, main = batch.seed, batch.specs, batch.window_steps == recipe.leader.window_steps
+        batch_recipe = _fcd_per_seed(recipe, seed, "" if main else ".test") if len(batches) > 1 else recipe
+        if not main:
+            leader = batch_recipe.leader.model_copy(update={"window_steps": batch.window_steps})
+            batch_recipe = batch_recipe.model_copy(update={"leader": leader})
+        # the recipe's own episodes keep the streams they always had; the test batches get their own
+        stream = seeding.stream_seed(recipe.seed, "eval" if main else "eval-test", seed)
+        env = VecPlatoonEnv(batch_recipe, n_envs=len(specs), seed=stream, first_episode=first_episode)
         try:
             obs = env.reset(specs)
             controller.reset(env.E, env.N)
@@ -178,13 +200,13 @@ def run_episodes(
     return log_ns
 
 
-def _fcd_per_seed(recipe: Recipe, seed: int) -> Recipe:
-    """Each seed batch runs its own SUMO: give each its own FCD file (name.seedN.xml) instead of overwriting."""
+def _fcd_per_seed(recipe: Recipe, seed: int, tag: str = "") -> Recipe:
+    """Each batch runs its own SUMO: give each its own FCD file (name.seedN[.test].xml), no overwriting."""
     path = recipe.sim.sumo.fcd_path
     if not path:
         return recipe
     p = Path(path)
-    sumo = recipe.sim.sumo.model_copy(update={"fcd_path": str(p.with_name(f"{p.stem}.seed{seed}{p.suffix}"))})
+    sumo = recipe.sim.sumo.model_copy(update={"fcd_path": str(p.with_name(f"{p.stem}.seed{seed}{tag}{p.suffix}"))})
     return recipe.model_copy(update={"sim": recipe.sim.model_copy(update={"sumo": sumo})})
 
 
@@ -193,7 +215,7 @@ def _with_active(arrays: StepArrays, active: np.ndarray) -> StepArrays:
 
 
 def total_eval_steps(recipe: Recipe) -> int:
-    return len(recipe.eval.profiles) * len(recipe.eval.seeds) * recipe.leader.window_steps
+    return sum(b.window_steps * len(b.specs) for b in eval_batches(recipe))
 
 
 def write_metrics(run: Run, recipe: Recipe) -> dict:

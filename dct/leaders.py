@@ -11,6 +11,7 @@ import numpy as np
 
 from dct.errors import LeaderProfileError
 from dct.recipe import LeaderConfig, SyntheticLeaderConfig
+from dct.splits import bundled_file, bundled_split, split_profiles
 
 FT_TO_M = 0.3048
 NGSIM_FRAME_S = 0.1
@@ -49,9 +50,8 @@ class LeaderProfile:
 
 
 def bundled_profiles() -> list[str]:
-    """Names of the NGSIM I-80 profiles shipped with the package."""
-    folder = resources.files("dct.data") / "ngsim"
-    return sorted(p.name[:-4] for p in folder.iterdir() if p.name.endswith(".csv"))
+    """Names of the NGSIM I-80 training profiles shipped with the package (the test split: dct.splits)."""
+    return list(split_profiles("train"))
 
 
 def bundled_readme() -> str:
@@ -145,9 +145,8 @@ def synthetic_profiles(cfg: SyntheticLeaderConfig, seed: int, dt_s: float = 0.1)
 
 def resolve_profile(ref: str, cfg: LeaderConfig, dt_s: float) -> LeaderProfile:
     """A bundled name, a `t_s,speed_mps` CSV path, or a raw NGSIM file (with cfg.ngsim_vehicle_id)."""
-    if ref in bundled_profiles():
-        path = resources.files("dct.data") / "ngsim" / f"{ref}.csv"
-        with resources.as_file(path) as real:
+    if bundled_split(ref) is not None:
+        with resources.as_file(bundled_file(ref)) as real:
             return load_csv(real, dt_s, name=ref)
     p = Path(ref)
     if not p.exists():

@@ -99,6 +99,11 @@ class DctMarlConfig(_CausalPrior, _Sac, _Gumbel, _Keys, LearnerConfig):
     """DCT-MARL (paper sec. IV): delay-augmented state, multi-key gate + causal prior network."""
 
     name: Literal["dct-marl"]
+    gate_fixes: bool = Field(
+        False, description="dct's gate (README, Learning): every key may choose silence, the untrained prior "
+        "score of the leader is replaced by the neutral 0.5, the topology entropy H(rho) enters the actor "
+        "objective (eq. 8-9), log-probabilities in normalised action units; false: the original gate"
+    )
 
 
 class DecMarlConfig(_Sac, LearnerConfig):

@@ -255,12 +255,22 @@ class TrainConfig(_Section):
     )
     polyak: float = Field(0.005, gt=0, le=1, description="beta: target <- beta*online + (1-beta)*target")
     grad_clip: float = Field(10.0, gt=0, description="max gradient norm")
+    shaping: Literal["paper", "dct"] = Field(
+        "paper", description="learner-side reward: paper = -k·log(1+|r|/k) on every reward and a fixed crash "
+        "price for all agents (dct's original learner); dct = a real knee (r itself up to k, log beyond), the "
+        "crash priced below any continuation and charged to the vehicles involved (README, Learning)"
+    )
     reward_knee: float = Field(
-        1.0, gt=0, description="learner-side: |reward| above this is compressed logarithmically, -log(1+|r|)"
+        1.0, gt=0, description="learner-side: k of the compression (shaping dct: |r| <= k is kept as it is, "
+        "beyond it grows as k·(1 + log(|r|/k)); shaping paper: -k·log(1+|r|/k) everywhere)"
     )
     crash_reward: float = Field(
         -1.0e4, lt=0, description="learner-side: raw per-step reward a collision is worth for the rest of the "
-        "discounted episode (so crashing is never cheaper than driving on)"
+        "discounted episode (shaping dct: or the worst reward the platoon can reach, if that is lower)"
+    )
+    smooth_weight: float = Field(
+        0.0, ge=0, description="CAPS-style temporal smoothness of the actor: weight on the squared command "
+        "rate (m/s^3)^2 of the policy mean between consecutive replayed states (0: the paper's actor loss)"
     )
 
 
@@ -269,6 +279,10 @@ class EvalConfig(_Section):
 
     profiles: list[str] = Field(
         default_factory=lambda: ["i80_0400_veh2139"], description="bundled names or CSV paths"
+    )
+    splits: list[Literal["train", "test"]] = Field(
+        default_factory=list, description="bundled splits evaluated besides `profiles` (test: 42 NGSIM I-80 "
+        "leaders never trained on); metrics.json reports each split apart, the headline is the non-test episodes"
     )
     seeds: list[int] = Field(default_factory=lambda: [0], description="channel/sim seeds per profile")
     offset_steps: int = Field(0, ge=0, description="evaluation windows start at this step of the profile")

@@ -17,10 +17,11 @@ from dct.errors import RecipeError
 from dct.evaluate import EpisodeAccumulator, episode_summary
 from dct.leaders import LeaderProfile, training_profiles
 from dct.recipe import Recipe, recipe_to_yaml
-from dct.record.checkpoint import checkpoint_bytes, checkpoint_name
+from dct.record.checkpoint import checkpoint_bytes, checkpoint_name, load_checkpoint
 from dct.record.options import recorder_options
 from dct.record.writer import McapRecorder
 from dct.registry import Run, create_run
+from dct.splits import test_split_refs
 
 ProgressFn = Callable[..., None]
 UPDATE_LOG_EVERY = 50  # /train/update carries the mean of this many updates (keeps the log small)
@@ -98,6 +99,13 @@ class UpdateLog:
         }
 
 
+def refuse_test_split(recipe: Recipe) -> None:
+    """A policy is judged on the test split because it never saw it: training on it is refused."""
+    test = test_split_refs(recipe.leader.profiles) if recipe.leader.source != "synthetic" else []
+    if test:
+        raise RecipeError(f"leader.profiles: {', '.join(test)} belong to the test split (never train on it)")
+
+
 # --------------------------------------------------------------------------- the loop
 def train(
     recipe: Recipe, runs_dir, *, recipe_text: str | None = None, resume: Run | None = None,
@@ -108,6 +116,7 @@ def train(
 
     if not recipe.is_learning:
         raise RecipeError(f"algo {recipe.algo.name} does not learn: use `dct eval RECIPE`")
+    refuse_test_split(recipe)
     resolved = recipe_to_yaml(recipe)
     env_steps, log_ns, segment, ckpt = 0, 0, 0, None
     if resume is None:

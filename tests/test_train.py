@@ -11,9 +11,9 @@ import pytest
 import torch
 
 from dct.analysis.episodes import episodes_from_run
+from dct.record.checkpoint import load_checkpoint
 from dct.record.reader import read_run_logs
 from dct.registry import find_run, list_runs
-from dct.record.checkpoint import load_checkpoint
 from tests.test_cli import dct
 
 TINY = [

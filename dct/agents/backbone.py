@@ -10,27 +10,14 @@ import numpy as np
 import torch
 
 from dct import seeding
+from dct.agents import shaping
 from dct.agents.buffer import ReplayBuffer
 from dct.agents.nets import ActorOut
+from dct.agents.shaping import shaped_reward  # noqa: F401 - old import path
 from dct.errors import CheckpointError
 from dct.platoon.features import TRUE_STATE_DIM, FeatureBuilder, Features
 from dct.platoon.observe import Observation
 from dct.recipe import Recipe
-
-
-def shaped_reward(reward: torch.Tensor, done: torch.Tensor, knee: float, crash: float, gamma: float) -> torch.Tensor:
-    """-knee·log(1 + |r|/knee) per step; a collision also costs the compressed `crash` reward over the whole
-    discounted future, so that ending the episode is never better than driving on (rewards are negative).
-
-    Learner-side only (train.reward_knee, train.crash_reward): a diverged platoon earns -1e6 per step,
-    which no critic can regress next to the -0.2 of good driving; a log above the knee keeps a slope
-    everywhere (a hard clip leaves a plateau a lost platoon never climbs out of).
-    """
-
-    def squash(r):
-        return -knee * torch.log1p(torch.as_tensor(r).clamp_max(0.0).neg() / knee)
-
-    return squash(reward) + done.unsqueeze(-1) * (squash(crash) / (1.0 - gamma))
 
 
 def grad_norm(params) -> float:
@@ -68,6 +55,13 @@ class LearnerBackbone:
             torch.manual_seed(seeding.stream_seed(recipe.seed, "torch"))
             self._build_nets()
         self.generator = torch.Generator().manual_seed(seeding.stream_seed(recipe.seed, "policy"))
+        self.gate_fixes = bool(getattr(self.cfg, "gate_fixes", False)) and self.learned_gate
+        # dct's gate: log-densities of the action normalised to [-1, 1], as SAC's target entropy -dim(u) means
+        self.log_prob_shift = float(np.log(0.5 * (self.u_max - self.u_min))) if self.gate_fixes else 0.0
+        self.crash_value = shaping.crash_value(
+            shaping.reward_floor(p, recipe.reward, recipe.leader.window_steps), self.train.crash_reward,
+            self.train.reward_knee, self.train.gamma,
+        )
         self.buffer = ReplayBuffer(self.train.buffer_size, self._buffer_fields(), seeding.rng(recipe.seed, "buffer"))
         self.updates = 0
 
@@ -80,7 +74,7 @@ class LearnerBackbone:
                "mask": ((a, k), bool), "true": ((a, TRUE_STATE_DIM), np.float32)}
         fields = {**obs, **{f"next_{name}": spec for name, spec in obs.items()}}
         fields.update(action=((a,), np.float32), reward=((a,), np.float32), done=((), np.float32),
-                      selection=((a, k), bool))
+                      selection=((a, k), bool), involved=((a,), np.float32))
         return fields
 
     # ------------------------------------------------------------------ acting
@@ -88,10 +82,13 @@ class LearnerBackbone:
         """Sample A ~ ρ(A | s) (the gate, or the method's fixed rule) and u_i ~ π_i(· | o_i(s, A))."""
         own, nbr, mask = obs[prefix + "own"], obs[prefix + "nbr"], obs[prefix + "mask"]
         bias, selection = self.gate_inputs(own, nbr, mask)
-        return self.actor(
+        out = self.actor(
             own, nbr, mask, self.hop_weight, explore=explore, tau=self.gumbel_tau, generator=self.generator,
             gate_bias=bias, selection=selection,
         )
+        if self.log_prob_shift and out.log_prob is not None:
+            out.log_prob = out.log_prob + self.log_prob_shift
+        return out
 
     @property
     def gumbel_tau(self) -> float:
@@ -105,7 +102,7 @@ class LearnerBackbone:
         keys = cfg.keys if self.learned_gate else 1  # the key count sizes the learned gate only
         return Actor(
             f.own_dim, f.nbr_dim, cfg.hidden, 1 if cfg.share_actor else self.n_agents, keys, self.u_min, self.u_max,
-            gate=self.learned_gate, stochastic=stochastic,
+            gate=self.learned_gate, stochastic=stochastic, silence=bool(getattr(cfg, "gate_fixes", False)),
         )
 
     def gate_inputs(self, own, nbr, mask) -> tuple[torch.Tensor | None, torch.Tensor | None]:
@@ -142,6 +139,7 @@ class LearnerBackbone:
         self.buffer.add(
             own=extras["own"], nbr=extras["nbr"], mask=extras["mask"], true=extras["true"],
             selection=extras["selection"], action=commands, reward=reward, done=terminated.astype(np.float32),
+            involved=shaping.involved_agents(next_obs.radar_gap_m, terminated).astype(np.float32),
             **{f"next_{k}": v for k, v in nxt.items()},
         )
 
@@ -168,7 +166,29 @@ class LearnerBackbone:
         return torch.cat([own[..., : self.features.core_dim], onehot, nbr.flatten(-2), true], dim=-1)
 
     def reward(self, b: dict[str, torch.Tensor]) -> torch.Tensor:
-        return shaped_reward(b["reward"], b["done"], self.train.reward_knee, self.train.crash_reward, self.train.gamma)
+        """(B, A) the reward the critic learns from (train.shaping; shaping.py)."""
+        tr = self.train
+        if tr.shaping == "dct":
+            return shaping.priced_reward(b["reward"], b["involved"], tr.reward_knee, self.crash_value)
+        return shaping.shaped_reward(b["reward"], b["done"], tr.reward_knee, tr.crash_reward, tr.gamma)
+
+    def bootstrap(self, b: dict[str, torch.Tensor]) -> torch.Tensor:
+        """(B, A) 1 where the TD target bootstraps: shaping dct stops it only for the agents in the crash."""
+        if self.train.shaping == "dct":
+            return 1.0 - b["involved"]
+        return (1.0 - b["done"]).unsqueeze(-1).expand_as(b["reward"])
+
+    def actor_penalty(self, b: dict[str, torch.Tensor], out: ActorOut, alpha: torch.Tensor | None) -> torch.Tensor:
+        """What the actor loss adds to the paper's: CAPS smoothness (train.smooth_weight) and, with dct's
+        gate, -α·H(ρ) (the topology entropy of eq. 8-9; α is the agent's, detached)."""
+        penalty = torch.zeros(())
+        if self.train.smooth_weight > 0:
+            now = self.policy(b, explore=False).action
+            nxt = self.policy(b, explore=False, prefix="next_").action
+            penalty = penalty + shaping.smoothness_penalty(now, nxt, self.recipe.platoon.dt_s, self.train.smooth_weight)
+        if alpha is not None and out.gate_entropy is not None:
+            penalty = penalty - (alpha * out.gate_entropy).mean()
+        return penalty
 
     def _step(self, opt: torch.optim.Optimizer, loss: torch.Tensor, params, clip: bool = True) -> float:
         params = list(params)

@@ -57,7 +57,7 @@ class D3pg(LearnerBackbone):
                 b["next_own"], b["next_nbr"], b["next_mask"], self.hop_weight, explore=False, tau=self.gumbel_tau
             ).action
             q_next = self.critic_target(b["next_critic"], nxt).min(dim=0).values
-            y = self.reward(b) + self.train.gamma * (1.0 - b["done"]).unsqueeze(-1) * q_next
+            y = self.reward(b) + self.train.gamma * self.bootstrap(b) * q_next
         q = self.critic(b["critic"], b["action"])
         critic_loss = ((q - y) ** 2).mean(dim=(1, 2)).sum()
         stats["critic"] = critic_loss.item()
@@ -66,7 +66,7 @@ class D3pg(LearnerBackbone):
         # actor: deterministic policy gradient through the gate's chosen messages
         self.critic.requires_grad_(False)
         out = self.policy(b, explore=True)
-        actor_loss = -self.critic(b["critic"], out.action).min(dim=0).values.mean()
+        actor_loss = -self.critic(b["critic"], out.action).min(dim=0).values.mean() + self.actor_penalty(b, out, None)
         self.critic.requires_grad_(True)
         stats["actor"] = actor_loss.item()
         stats["grad_actor"] = self._step(self.opt_actor, actor_loss, self.actor.parameters())

@@ -7,12 +7,15 @@ gate prefers the partners the prior deems causally relevant.
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 
-from dct.agents.backbone import shaped_reward  # noqa: F401 - old import path
 from dct.agents.causal import CausalPrior, balanced_bce, causal_kl, causal_labels  # noqa: F401 - old import path
 from dct.agents.masac import MaSac
+from dct.agents.shaping import shaped_reward  # noqa: F401 - old import path
+
+LOG_HALF = float(np.log(0.5))
 
 
 class DctMarl(CausalPrior, MaSac):
@@ -20,4 +23,9 @@ class DctMarl(CausalPrior, MaSac):
 
     def gate_inputs(self, own, nbr, mask):
         with torch.no_grad():
-            return F.logsigmoid(self.prior(own, nbr)), None
+            bias = F.logsigmoid(self.prior(own, nbr))
+            if self.gate_fixes:
+                # the leader has no action, so no causal label ever trains its score: the neutral 0.5
+                # (the balanced BCE's decision boundary) instead of whatever the net extrapolates
+                bias = torch.where(self.candidates == 0, LOG_HALF, bias)
+            return bias, None

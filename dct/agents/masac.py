@@ -9,7 +9,7 @@ Interpretation choices where the paper is silent (DESIGN section 7):
 - The actor loss evaluates Q_i with agent i's fresh action and the others' replayed actions (MADDPG
   style); the critic sees the true local state of every agent besides the observations (training only).
 - The reward is compressed logarithmically above a knee before the TD target, and a collision costs a
-  large compressed reward for the whole discounted future (backbone.shaped_reward).
+  large compressed reward for the whole discounted future (shaping.py; train.shaping picks the variant).
 """
 
 from __future__ import annotations
@@ -47,7 +47,7 @@ class MaSac(LearnerBackbone):
         """One gradient step of every net on its schedule; returns losses, α, prior accuracy, grad norms."""
         b = self.sample()
         stats: dict[str, float] = {}
-        gamma, not_done = self.train.gamma, (1.0 - b["done"]).unsqueeze(-1)
+        gamma, not_done = self.train.gamma, self.bootstrap(b)
 
         # line 10: critic, TD loss (eq. 11) with the discounted soft target (eq. 12)
         with torch.no_grad():
@@ -63,7 +63,8 @@ class MaSac(LearnerBackbone):
         self.critic.requires_grad_(False)
         out = self.policy(b, explore=True)
         q_pi = self.critic(b["critic"], out.action, b["action"]).min(dim=0).values
-        actor_loss = (self.log_alpha.exp().detach() * out.log_prob - q_pi).mean()
+        alpha = self.log_alpha.exp().detach()
+        actor_loss = (alpha * out.log_prob - q_pi).mean() + self.actor_penalty(b, out, alpha)
         self.critic.requires_grad_(True)
         stats["actor"] = actor_loss.item()
         stats["grad_actor"] = self._step(self.opt_actor, actor_loss, self.actor.parameters())

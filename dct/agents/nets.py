@@ -49,17 +49,38 @@ def small_softmax(x: torch.Tensor) -> torch.Tensor:
 
 
 # --------------------------------------------------------------------------- gate (eq. 25-27)
+def _with_silence(logits: torch.Tensor, allowed: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Append the candidate "nobody" to every key: logit 0, always allowed (W_v's bias sets the threshold)."""
+    return (torch.cat([logits, logits.new_zeros(*logits.shape[:-1], 1)], dim=-1),
+            torch.cat([allowed, allowed.new_ones(*allowed.shape[:-1], 1)], dim=-1))
+
+
+def gate_entropy(logits: torch.Tensor, mask: torch.Tensor, silence: bool) -> torch.Tensor:
+    """H(ρ(A | s)) of the keys, nats: logits (..., keys, K), mask (..., K) -> (...), summed over the keys.
+
+    The hard Gumbel sample of a key is distributed as the softmax of its masked logits (Gumbel-max), so
+    this is the exact entropy of each key's choice (τ shapes only the backward pass)."""
+    allowed = mask.unsqueeze(-2).expand_as(logits)
+    if silence:
+        logits, allowed = _with_silence(logits, allowed)
+    logp = torch.log_softmax(logits.masked_fill(~allowed, _MASKED), dim=-1)
+    return -(logp.exp() * logp).masked_fill(~allowed, 0.0).sum(dim=(-1, -2))
+
+
 def gumbel_select(
     logits: torch.Tensor, mask: torch.Tensor, tau: float, explore: bool,
-    generator: torch.Generator | None = None,
+    generator: torch.Generator | None = None, silence: bool = False,
 ) -> torch.Tensor:
     """Straight-through hard Gumbel-softmax per key over the allowed candidates.
 
     logits (..., keys, K), mask (..., K) bool -> (..., keys, K): each key a one-hot in the forward pass
     (the soft sample's gradient in the backward pass); a key with no allowed candidate selects nothing.
+    silence: every key may also choose nobody (the paper's "communicate or not", eq. 25).
     explore=False takes the argmax of the logits (no noise).
     """
     allowed = mask.unsqueeze(-2).expand_as(logits)
+    if silence:
+        logits, allowed = _with_silence(logits, allowed)
     y = logits
     if explore:
         u = torch.rand(logits.shape, generator=generator, dtype=logits.dtype).clamp_(1e-10, 1.0 - 1e-7)
@@ -68,6 +89,8 @@ def gumbel_select(
     soft = small_softmax(y)
     hard = F.one_hot(y.argmax(dim=-1), y.shape[-1]).to(y.dtype)
     picks = hard + (soft - soft.detach())  # exactly the one-hot forward, the soft gradient backward
+    if silence:
+        return picks[..., :-1]
     return picks * allowed.any(dim=-1, keepdim=True)
 
 
@@ -79,7 +102,9 @@ def adjacency_from_keys(keys: torch.Tensor) -> torch.Tensor:
 def distance_weights(selection: torch.Tensor, hop_weight: torch.Tensor) -> torch.Tensor:
     """Eq. 26: ω_j = 2^-|i-j| / Σ_{l selected} 2^-|i-l| over the selected set (zero elsewhere)."""
     w = selection * hop_weight
-    return w / w.sum(dim=-1, keepdim=True).clamp_min(1e-8)
+    total = w.sum(dim=-1, keepdim=True)
+    # nobody selected (a silent agent): divide by 1, not by ~0, so the straight-through gradient stays finite
+    return w / torch.where(total > 0, total, torch.ones_like(total))
 
 
 class MultiKeyGate(nn.Module):
@@ -124,6 +149,7 @@ class ActorOut:
     action: torch.Tensor  # (B, A) command, m/s^2
     log_prob: torch.Tensor | None  # (B, A); None for a deterministic actor
     selection: torch.Tensor  # (B, A, K) partners used (straight-through values)
+    gate_entropy: torch.Tensor | None = None  # (B, A) H(ρ) of the keys, nats (actors built with silence)
 
 
 class Actor(nn.Module):
@@ -135,10 +161,11 @@ class Actor(nn.Module):
 
     def __init__(
         self, own_dim: int, nbr_dim: int, hidden: int, groups: int, keys: int, u_min: float, u_max: float,
-        *, gate: bool = True, stochastic: bool = True,
+        *, gate: bool = True, stochastic: bool = True, silence: bool = False,
     ):
         super().__init__()
         self.groups, self.u_min, self.u_max, self.stochastic = groups, u_min, u_max, stochastic
+        self.silence = silence  # dct's gate: keys may choose nobody, and the gate reports H(ρ)
         self.own_enc = GroupLinear(groups, own_dim, hidden)
         msg_dim = hidden // 2  # per-candidate encodings are K times as many rows: keep them narrow
         self.msg_enc = GroupLinear(groups, nbr_dim, msg_dim)
@@ -168,12 +195,15 @@ class Actor(nn.Module):
         own_g, nbr_g = self._in(own), self._in(nbr)
         h_own = F.relu(self.own_enc(own_g))  # (G, M, H)
         msg = F.relu(self.msg_enc(nbr_g))  # (G, M, K, H/2)
+        entropy = None
         if selection is None:
             logits = self.gate(own_g, nbr_g)
             if gate_bias is not None:
                 logits = logits + self._in(gate_bias).unsqueeze(-2)
-            keys = gumbel_select(logits, self._in(mask), tau, explore, generator)
+            keys = gumbel_select(logits, self._in(mask), tau, explore, generator, silence=self.silence)
             sel = adjacency_from_keys(keys)
+            if self.silence:
+                entropy = self._out(gate_entropy(logits, self._in(mask), silence=True), b, a)
         else:
             sel = self._in(selection)
         omega = distance_weights(sel, self._in(hop_weight.expand(b, a, -1)))
@@ -183,9 +213,9 @@ class Actor(nn.Module):
         selection_out = self._out(sel, b, a)
         if self.stochastic:
             u, logp = tanh_gaussian(out[..., 0], out[..., 1], self.u_min, self.u_max, explore, generator)
-            return ActorOut(u, logp, selection_out)
+            return ActorOut(u, logp, selection_out, entropy)
         mid, half = 0.5 * (self.u_max + self.u_min), 0.5 * (self.u_max - self.u_min)
-        return ActorOut(mid + half * torch.tanh(out[..., 0]), None, selection_out)
+        return ActorOut(mid + half * torch.tanh(out[..., 0]), None, selection_out, entropy)
 
 
 # --------------------------------------------------------------------------- prior net

@@ -12,6 +12,19 @@ from dct.analysis.metrics import METRICS, cav_labels
 DEFAULT_METRICS = ("string_stability", "comfort")
 
 
+def split_view(run_metrics: dict, split: str) -> dict | None:
+    """A run_metrics dict restricted to one split (metrics.json `splits`), None if the run has none of it."""
+    part = (run_metrics.get("splits") or {}).get(split)
+    return None if part is None else {**run_metrics, **part}
+
+
+def extra_splits(runs: Sequence[tuple[str, dict]]) -> list[str]:
+    """Splits besides the headline that some run reports (today: `test`), for a table each."""
+    from dct.splits import TEST_SPLIT
+
+    return [TEST_SPLIT] if any(split_view(rm, TEST_SPLIT) for _, rm in runs) else []
+
+
 def _spec(x: float) -> str:
     """The format of a mean: 1 decimal from 100 up, 3 decimals down to 1e-3, scientific below."""
     if abs(x) >= 100:

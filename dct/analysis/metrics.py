@@ -10,6 +10,7 @@ import numpy as np
 
 from dct.analysis.episodes import EpisodeTrace
 from dct.recipe import EvalConfig
+from dct.splits import TEST_SPLIT, split_of
 
 # Every array function below takes (T, N) arrays over all vehicles (0 = leader) and returns (N-1,)
 # values for CAV1..CAV(N-1); NaN means "not defined for this CAV" (reported as None).
@@ -219,6 +220,7 @@ def run_metrics(
                 "env": tr.env,
                 "episode": tr.episode,
                 "profile": tr.profile,
+                "split": split_of(tr.profile),
                 "seed": tr.seed,
                 "length_steps": tr.n_steps,
                 "collided": bool(tr.collided.any()),
@@ -226,11 +228,21 @@ def run_metrics(
             }
         )
     n_cavs = max((tr.n_vehicles - 1 for tr in traces), default=0)
+    # the headline is the paper's evaluation (every episode outside the test split); each split apart
+    headline = [ep for ep in per_episode if ep["split"] != TEST_SPLIT] or per_episode
     return {
-        "episodes": len(per_episode),
-        "collided_episodes": sum(ep["collided"] for ep in per_episode),
+        **_summary(headline),
         "cavs": cav_labels(n_cavs),
         "a_norm_mps2": a_norm_mps2,
-        "metrics": aggregate([ep["metrics"] for ep in per_episode]),
+        "splits": {s: _summary([ep for ep in per_episode if ep["split"] == s])
+                   for s in sorted({ep["split"] for ep in per_episode})},
         "per_episode": per_episode,
+    }
+
+
+def _summary(episodes: list[dict]) -> dict:
+    return {
+        "episodes": len(episodes),
+        "collided_episodes": sum(ep["collided"] for ep in episodes),
+        "metrics": aggregate([ep["metrics"] for ep in episodes]),
     }

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from dct.analysis.compare import compare_table
+from dct.analysis.compare import compare_table, extra_splits, split_view
 from dct.analysis.heatmap import communication_frequency, heatmap_png, render_terminal
 from dct.analysis.plots import metric_bars_png, traces_png
 from dct.cli.common import RunsDir, console, err_console, runs_dir_default, user_errors
@@ -51,6 +51,9 @@ def compare_command(
             loaded.append((run, traces, traces_metrics(run, traces)))
         table_rows = [(run_label(run), m) for run, _, m in loaded]
         console.print(compare_table(table_rows, tuple(metric or TABLE_METRICS), title="dct compare"))
+        for split in extra_splits(table_rows):
+            rows = [(label, view) for label, m in table_rows if (view := split_view(m, split))]
+            console.print(compare_table(rows, tuple(metric or TABLE_METRICS), title=f"dct compare · {split} split"))
         if out:
             out.mkdir(parents=True, exist_ok=True)
             metric_bars_png(table_rows, out / "metrics.png")

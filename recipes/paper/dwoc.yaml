@@ -38,6 +38,7 @@ train:
 eval:
   profiles: [i80_0400_veh2139, i80_0400_veh2441, i80_0400_veh368, i80_0400_veh232, i80_0400_veh2337,
              i80_0400_veh348]
+  splits: [test]  # and the 42 NGSIM leaders no recipe trains on (metrics.json: splits.test)
   seeds: [0, 1, 2]
 record:
   every_step: true
