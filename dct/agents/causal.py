@@ -10,7 +10,8 @@ Interpretation choices where the paper is silent (DESIGN section 7):
   batch's mean spread (std) of Q over the u_i grid, so it does not depend on the reward scale. The
   leader is not an agent and has no action: it gets no label, and its prior score is what the net
   infers for a candidate at its distance (a fixed label 1 taught the net "the farther ahead, the more
-  important", which starved the predecessor).
+  important", which starved the predecessor). With DCT-MARL's `algo.gate_fixes` that untrained score is
+  not used: the leader's prior term is the neutral log 0.5 (dct_marl.py).
 """
 
 from __future__ import annotations
