@@ -184,10 +184,18 @@ def test_v1_eval_log_gives_its_own_metrics_and_those_of_the_v2_log_of_the_same_r
     v1 = episodes_from_messages(read_log(fixture / "log.mcap").messages)
     recipe = load_recipe(fixture / "resolved.yaml")
     metrics = json.loads(json.dumps(run_metrics(v1, recipe.platoon.dt_s, recipe.eval.comfort_norm_mps2)))
-    assert metrics == expected
+    assert _before_splits(metrics) == expected
+    assert metrics["splits"]["train"]["metrics"] == expected["metrics"]  # every episode is a training profile
     v2, _ = load_traces(real_run, topics=STEP_TOPICS[1:])
     _same_traces(v1, v2)
-    assert json.loads((real_run.dir / "metrics.json").read_text()) == expected
+    assert _before_splits(json.loads((real_run.dir / "metrics.json").read_text())) == expected
+
+
+def _before_splits(metrics: dict) -> dict:
+    """metrics.json without the split fields added after the fixture was written (everything else equal)."""
+    out = {k: v for k, v in metrics.items() if k != "splits"}
+    out["per_episode"] = [{k: v for k, v in ep.items() if k != "split"} for ep in metrics["per_episode"]]
+    return out
 
 
 def test_error_colours_run_green_yellow_red_and_the_time_base_is_the_run_start() -> None:

@@ -180,7 +180,7 @@ def learning(tmp_path_factory):
     (root / "s.yaml").write_text(
         f"name: learn\nbase: {TINY.parent.parent / 'paper' / 'dct-marl.yaml'}\n"
         "axes: {algo: [dct-marl, path-cacc], seed: [0, 1]}\n"
-        "set: {sim.backend: numpy, leader.window_steps: 100, eval.profiles: [i80_0400_veh2139, i80_0400_veh368],"
+        "set: {sim.backend: numpy, leader.window_steps: 100, eval.profiles: [i80_0400_veh2139, i80_0400_veh368], eval.splits: [],"
         " eval.seeds: [0]}\n"
     )
     runs_dir = root / "runs"
