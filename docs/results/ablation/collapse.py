@@ -1,4 +1,5 @@
-"""Training episodes per 5k-step bin of train runs: share that collided and median return (`python collapse.py LABEL=RUN_DIR ...`)."""
+"""Training episodes per 5k-step bin of train runs: share that collided, mean length, median return
+(`python collapse.py LABEL=RUN_DIR ...`)."""
 
 from __future__ import annotations
 
@@ -21,8 +22,10 @@ def main(pairs: list[str]) -> None:
             if part:
                 hit = np.mean([e["terminated"] for e in part])
                 ret = np.median([np.mean(e["returns"]) for e in part])
-                cells.append(f"{lo // 1000}-{(lo + BIN) // 1000}k: {hit:.0%} crashed, median return {ret:.3g} (n={len(part)})")
-        print(f"{label}: " + "; ".join(cells))
+                length = np.mean([e["length_steps"] for e in part])
+                cells.append(f"{lo // 1000}-{(lo + BIN) // 1000}k: {hit:.0%} crashed, {length:.0f} steps, "
+                             f"median return {ret:.3g} (n={len(part)})")
+        print(f"{label}: " + "; ".join(cells) + "\n")
 
 
 if __name__ == "__main__":
