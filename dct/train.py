@@ -22,6 +22,7 @@ from dct.record.checkpoint import checkpoint_bytes, checkpoint_name, load_checkp
 from dct.record.options import recorder_options
 from dct.record.writer import McapRecorder
 from dct.registry import HEARTBEAT_S, Run, create_run, now_iso
+from dct.splits import test_split_refs
 from dct.step_arrays import first_nonfinite
 
 ProgressFn = Callable[..., None]
@@ -99,6 +100,13 @@ class UpdateLog:
         }
 
 
+def refuse_test_split(recipe: Recipe) -> None:
+    """A policy is judged on the test split because it never saw it: training on it is refused."""
+    test = test_split_refs(recipe.leader.profiles) if recipe.leader.source != "synthetic" else []
+    if test:
+        raise RecipeError(f"leader.profiles: {', '.join(test)} belong to the test split (never train on it)")
+
+
 # --------------------------------------------------------------------------- the loop
 def steps_target(recipe: Recipe, max_steps: int | None) -> int:
     """The env steps a run trains to in all: train.total_steps, or fewer with max_steps (>= 1)."""
@@ -122,6 +130,7 @@ def train(
 
     if not recipe.is_learning:
         raise RecipeError(f"algo {recipe.algo.name} does not learn: use `dct eval RECIPE`")
+    refuse_test_split(recipe)
     cfg = recipe.train
     total = steps_target(recipe, max_steps)
     resolved = recipe_to_yaml(recipe)

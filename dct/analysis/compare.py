@@ -12,6 +12,33 @@ from dct.analysis.metrics import METRICS, cav_labels
 DEFAULT_METRICS = ("string_stability", "comfort")
 
 
+def split_view(run_metrics: dict, split: str) -> dict | None:
+    """A run_metrics dict restricted to one split (metrics.json `splits`, and its episodes), None if the run
+    has none of it."""
+    part = (run_metrics.get("splits") or {}).get(split)
+    if part is None:
+        return None
+    episodes = [ep for ep in run_metrics.get("per_episode", []) if ep.get("split") == split]
+    return {**run_metrics, **part, "per_episode": episodes}
+
+
+def headline_view(run_metrics: dict) -> dict:
+    """run_metrics with only the headline's episodes (every split but the test split, as run_metrics'
+    summary), so seed-level statistics pool exactly what the headline pools."""
+    from dct.splits import TEST_SPLIT
+
+    episodes = run_metrics.get("per_episode", [])
+    kept = [ep for ep in episodes if ep.get("split") != TEST_SPLIT] or episodes
+    return {**run_metrics, "per_episode": kept}
+
+
+def extra_splits(runs: Sequence[tuple[str, dict]]) -> list[str]:
+    """Splits besides the headline that some run reports (today: `test`), for a table each."""
+    from dct.splits import TEST_SPLIT
+
+    return [TEST_SPLIT] if any(split_view(rm, TEST_SPLIT) for _, rm in runs) else []
+
+
 def _spec(x: float) -> str:
     """The format of a mean: 1 decimal from 100 up, 3 decimals down to 1e-3, scientific below."""
     if abs(x) >= 100:

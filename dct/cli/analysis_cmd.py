@@ -6,6 +6,7 @@ from pathlib import Path
 
 import typer
 
+from dct.analysis.compare import extra_splits, headline_view, split_view
 from dct.analysis.figures import figure_format
 from dct.analysis.heatmap import communication_frequency, heatmap_png, render_terminal, vehicle_labels
 from dct.analysis.plots import episode_caption, metric_bars_png, traces_png
@@ -101,17 +102,25 @@ def compare_command(
             damages.append(damage)
             loaded.append((run, traces, traces_metrics(run, traces)))
         say_damage(damages)
-        entries = method_entries([(run, m) for run, _, m in loaded])
-        if no_group:
-            entries = [
-                (run_label(run), None, payload)
-                for (run, _, _), (_, _, payload) in zip(loaded, entries, strict=True)
-            ]
-        methods = group_methods(entries)
+        def methods_of(view) -> list:
+            """Methods (seeds of one recipe grouped unless --no-group) over view(run metrics); runs whose
+            view is None are left out."""
+            viewed = [(run, v) for run, _, m in loaded if (v := view(m)) is not None]
+            entries = method_entries(viewed)
+            if no_group:
+                entries = [(run_label(run), None, payload) for (run, _), (_, _, payload) in zip(viewed, entries, strict=True)]
+            return group_methods(entries)
+
+        methods = methods_of(headline_view)
         names = tuple(m.value for m in metric) if metric else table_metrics([m for _, _, m in loaded])
         data = seed_compare_data(methods, names, stat.value)
         improvement = (improvement_data(methods, "string_stability")
                        if len(methods) > 1 and "string_stability" in names else None)
+        # every split besides the headline (the test split: leaders never trained on) gets its own table
+        split_data = {
+            split: seed_compare_data(methods_of(lambda m, s=split: split_view(m, s)), names, stat.value)
+            for split in extra_splits([(run_label(run), m) for run, _, m in loaded])
+        }
         figures, first = [], []
         if out:
             table_rows = [(run_label(run), m) for run, _, m in loaded]
@@ -121,11 +130,14 @@ def compare_command(
             figures.append(traces_png(first, out / f"traces.{figure_fmt.value}", dpi=dpi))
     if as_json:
         dump_json({**data, "run_ids": [run.id for run in runs], "improvement": improvement,
-                   "figures": [str(p) for p in figures]})
+                   "splits": split_data, "figures": [str(p) for p in figures]})
         return
     console.print(seed_compare_table(data, title="dct compare", width=console.width))
     if improvement is not None:
         console.print(improvement_table(improvement))
+    for split, split_table in split_data.items():
+        console.print(seed_compare_table(split_table, title=f"dct compare · {split} split (leaders never trained on)",
+                                         width=console.width))  # fmt: skip
     if figures:
         shown = "; ".join(f"{label}: {episode_caption(tr)}" for label, tr in first)
         console.print(f"figures -> {', '.join(str(p) for p in figures)} (traces of {shown})", soft_wrap=True)

@@ -4,7 +4,13 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from dct.analysis.compare import format_interval, improvement_data, seed_compare_data, size_label
+from dct.analysis.compare import (
+    format_interval,
+    headline_view,
+    improvement_data,
+    seed_compare_data,
+    size_label,
+)
 from dct.report.markdown import md_table
 from dct.report.rows import ReportInputs, Row
 
@@ -17,7 +23,7 @@ def row_methods(rows: Sequence[Row]) -> list[tuple[str, list[tuple[object, dict]
     for row in rows:
         if not row.eval_runs:
             continue
-        runs = [(run.info.get("seed"), rm) for run, (_, rm) in zip(row.eval_runs, row.per_run, strict=True)]
+        runs = [(run.info.get("seed"), headline_view(rm)) for run, (_, rm) in zip(row.eval_runs, row.per_run, strict=True)]
         out.append((row.label, runs))
     return out
 
