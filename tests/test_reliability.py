@@ -296,11 +296,11 @@ def test_synthetic_samples_are_bounded_together() -> None:
 
 def test_first_nonfinite_names_env_episode_step_and_vehicle(eval_run) -> None:
     from dct.env import VecPlatoonEnv
-    from dct.evaluate import eval_specs
+    from dct.evaluate import eval_batches
 
     recipe = load_recipe(eval_run / "resolved.yaml")
     env = VecPlatoonEnv(recipe, n_envs=1, seed=0)
-    env.reset(eval_specs(recipe)[0][:1])
+    env.reset(eval_batches(recipe)[0].specs[:1])
     n = recipe.platoon.n_vehicles
     result = env.step(np.zeros((1, n - 1)), np.zeros((1, n, n)))
     assert first_nonfinite(result.arrays) is None

@@ -32,4 +32,5 @@ train: {total_steps: 1000000, gamma: 0.95, lr_actor: 0.0003, lr_critic: 0.00025,
 eval:
   profiles: [i80_0400_veh2139, i80_0400_veh2441, i80_0400_veh368, i80_0400_veh232, i80_0400_veh2337, i80_0400_veh348]
   seeds: [0, 1, 2]
+  splits: [test]  # and the 42 NGSIM leaders no recipe trains on (metrics.json: splits.test)
 record: {every_step: true, checkpoint_every_steps: 50000}
