@@ -195,6 +195,7 @@ def test_prior_step_trains_on_causal_labels():
 
 
 # --------------------------------------------------------------------------- the learner on the env
+@pytest.mark.slow  # seconds: kept out of the fast subset
 def test_act_returns_commands_in_bounds_and_an_adjacency_of_available_partners():
     recipe = _recipe(channel={"model": "abstract", "abstract": {"loss": {"kind": "bernoulli", "p": 0.5},
                                                                 "delay": {"kind": "uniform", "low_ms": 10, "high_ms": 300}}})

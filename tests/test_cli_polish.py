@@ -134,6 +134,7 @@ def test_json_outputs_parse(runs, tmp_path):
     assert 0 <= ch["loss_rate"] <= 1 and set(ch["pdr_at_m"]) >= {"25", "500"}
 
 
+@pytest.mark.slow  # seconds: kept out of the fast subset
 def test_figure_format_from_suffix_and_dpi(runs, tmp_path):
     root, (a, b) = runs
     run("heatmap", a, "--out", tmp_path / "h.pdf", "--runs-dir", root)

@@ -54,6 +54,7 @@ def fresh_dir(root: Path) -> Path:
 
 @settings(SETTINGS, max_examples=120)
 @given(overrides=st.lists(st.tuples(st.sampled_from(FIELDS), VALUES), min_size=1, max_size=3))
+@pytest.mark.slow  # seconds: kept out of the fast subset
 def test_any_recipe_override_is_accepted_or_one_red_line(overrides) -> None:
     args = [a for path, value in overrides for a in ("--set", f"{path}={yaml_value(value)}")]
     run_cli("recipe", "check", CACC, *args)
@@ -84,6 +85,7 @@ def csv_text(header: str, rows) -> bytes:
 
 @settings(SETTINGS, max_examples=60)
 @given(content=st.one_of(st.binary(max_size=200), st.builds(csv_text, HEADERS, CSV_ROWS)))
+@pytest.mark.slow  # seconds: kept out of the fast subset
 def test_any_leader_csv_is_used_or_one_red_line(tmp_path, content) -> None:
     runs_dir = fresh_dir(tmp_path)
     csv = runs_dir.parent / f"{runs_dir.name}.csv"

@@ -103,6 +103,7 @@ def copy_run(run_dir: Path, runs_dir: Path) -> Path:
 
 
 # --------------------------------------------------------------------------- 1. one writer per run
+@pytest.mark.slow  # seconds: kept out of the fast subset
 def test_a_second_writer_is_refused_naming_the_live_pid_and_the_lock_decides_running_or_stale(tmp_path) -> None:
     run = create_run(tmp_path, "quick", 1, "train", "name: quick\n", "resolved\n", locked=True)
     assert lock_state(run.dir) is True and run.status == "running"

@@ -203,6 +203,7 @@ def learning(tmp_path_factory):
     return runs_dir, state.id
 
 
+@pytest.mark.slow  # seconds: kept out of the fast subset
 def test_learning_sections_reward_curves_heatmap_decision_time(learning, tmp_path):
     runs_dir, sweep_id = learning
     md, _ = build_report([sweep_id], runs_dir, tmp_path / "out")
@@ -242,6 +243,7 @@ def test_grid_point_only_for_bernoulli_constant_abstract_channels():
     assert grid_point(recipe_from_dict({**base, "channel": {"model": "cv2x"}})) is None
 
 
+@pytest.mark.slow  # seconds: kept out of the fast subset
 def test_seed_level_section_counts_seeds_and_matches_seed_compare_data(learning, tmp_path):
     from dct.analysis.compare import format_interval, seed_compare_data
     from dct.report.rows import gather
@@ -263,6 +265,7 @@ def test_seed_level_section_counts_seeds_and_matches_seed_compare_data(learning,
     assert "P(DCT-MARL improves on PATH CACC) =" in "\n".join(section)
 
 
+@pytest.mark.slow  # seconds: kept out of the fast subset
 def test_stress_section_only_when_asked_and_one_row_per_method_condition_and_layer(tiny, tmp_path, monkeypatch):
     import dct.report.stress as report_stress
 

@@ -48,6 +48,7 @@ def _starts_safe(v0: float, gap0: float, tau_s: float, a0: float) -> bool:
                 >= cfg.accel_min_mps2)
 
 
+@pytest.mark.slow  # seconds: kept out of the fast subset
 def test_filter_keeps_min_gap_behind_a_predecessor_braking_at_the_limit_for_a_grid_of_states() -> None:
     safe_starts = [case for case in GRID if _starts_safe(*case[:4])]
     assert len(safe_starts) > len(GRID) / 2  # the guarantee is checked on most of the grid, not a corner of it

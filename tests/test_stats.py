@@ -6,8 +6,6 @@ import math
 
 import numpy as np
 import pytest
-from rliable import library as rly
-from rliable import metrics as rlm
 
 from dct.analysis import stats as st
 
@@ -23,6 +21,8 @@ def _matrix(seed: int, runs: int = 5, tasks: int = 6, ties: bool = False) -> np.
 
 @pytest.mark.parametrize("seed", range(5))
 def test_point_estimates_equal_rliable(seed):
+    from rliable import metrics as rlm
+
     x = _matrix(seed, runs=3 + seed, tasks=2 + seed)
     assert st.aggregate_mean(x) == pytest.approx(float(rlm.aggregate_mean(x)), rel=1e-12)
     assert st.aggregate_iqm(x) == pytest.approx(float(rlm.aggregate_iqm(x)), rel=1e-12)
@@ -30,6 +30,8 @@ def test_point_estimates_equal_rliable(seed):
 
 @pytest.mark.parametrize("ties", [False, True])
 def test_probability_of_improvement_equals_rliable_in_both_directions(ties):
+    from rliable import metrics as rlm
+
     x, y = _matrix(1, 3, 6, ties), _matrix(2, 4, 6, ties)
     # rliable: higher is better. For S_i (lower is better) X improves where -X beats -Y.
     assert st.probability_of_improvement(x, y, lower_is_better=False) == pytest.approx(
@@ -44,6 +46,7 @@ def test_probability_of_improvement_equals_rliable_in_both_directions(ties):
 
 
 def test_probability_of_improvement_direction_by_hand():
+
     good = np.array([[0.1, 0.2], [0.15, 0.25]])  # lower S_i on every task
     bad = np.array([[0.3, 0.4], [0.35, 0.5], [0.32, 0.45]])
     assert st.probability_of_improvement(good, bad, lower_is_better=True) == 1.0
@@ -53,12 +56,17 @@ def test_probability_of_improvement_direction_by_hand():
 
 
 def test_iqm_by_hand():
+
     x = np.arange(1.0, 9.0).reshape(4, 2)  # 8 entries: cut 2 each end -> mean(3, 4, 5, 6)
     assert st.aggregate_iqm(x) == 4.5
     assert st.aggregate_iqm(np.array([[1.0], [2.0], [100.0]])) == pytest.approx(103 / 3)  # n=3 cuts none
 
 
+@pytest.mark.slow  # seconds: kept out of the fast subset
 def test_bootstrap_intervals_agree_with_rliable():
+    from rliable import library as rly  # imported here: 2 s that the fast subset's collection skips
+    from rliable import metrics as rlm
+
     x = _matrix(3, runs=5, tasks=6)
     _, rl_mean = rly.get_interval_estimates(
         {"x": x},
@@ -81,7 +89,11 @@ def test_bootstrap_intervals_agree_with_rliable():
         assert mine.lo < mine.value < mine.hi
 
 
+@pytest.mark.slow  # seconds: kept out of the fast subset
 def test_improvement_interval_agrees_with_rliable():
+    from rliable import library as rly  # imported here: 2 s that the fast subset's collection skips
+    from rliable import metrics as rlm
+
     x, y = _matrix(4, 3, 6) * 0.8, _matrix(5, 3, 6)
     _, rl = rly.get_interval_estimates(
         {"xy": [-x, -y]}, rlm.probability_of_improvement, reps=5000, random_state=np.random.RandomState(0)
@@ -94,6 +106,7 @@ def test_improvement_interval_agrees_with_rliable():
 
 
 def test_bootstrap_is_seeded():
+
     x = _matrix(6)
     a = st.bootstrap_aggregate(x, st.mean_rows, 500, seed=7)
     assert a == st.bootstrap_aggregate(x, st.mean_rows, 500, seed=7)
@@ -101,6 +114,7 @@ def test_bootstrap_is_seeded():
 
 
 def test_stratified_resampling_never_mixes_tasks():
+
     # task 0 is always 0, task 1 always 1: every stratified draw has mean 0.5 exactly
     x = np.array([[0.0, 1.0], [0.0, 1.0], [0.0, 1.0]])
     est = st.bootstrap_aggregate(x, st.mean_rows, 200, 0)
@@ -108,6 +122,7 @@ def test_stratified_resampling_never_mixes_tasks():
 
 
 def test_nan_entries_are_left_out_of_their_task():
+
     x = np.array([[1.0, 10.0], [3.0, np.nan], [np.nan, np.nan]])
     assert st.aggregate_mean(x) == pytest.approx(14 / 3)
     est = st.bootstrap_aggregate(x, st.mean_rows, 300, 0)
@@ -116,6 +131,7 @@ def test_nan_entries_are_left_out_of_their_task():
 
 
 def test_score_matrix_is_per_run_means_per_task():
+
     rows = [{"a": [1.0, 3.0], "b": [10.0]}, {"a": [5.0, None], "c": [7.0]}]
     m, tasks = st.score_matrix(rows)
     assert tasks == ["a", "b", "c"]
