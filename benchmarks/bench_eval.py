@@ -30,7 +30,7 @@ PAPER_S = 3.7  # the paper's 600-step simulation on a quad-core i5 (sec. VI)
 BUDGET_S = PAPER_S / 20
 QUICKSTART = Path(__file__).resolve().parents[1] / "recipes" / "quickstart.yaml"
 BUDGETED = ["sim.backend=sumo", "channel.model=cv2x", "sim.background.per_km=75", "eval.profiles=[i80_0400_veh2139]",
-            "eval.seeds=[0]"]
+            "eval.seeds=[0]", "eval.splits=[]"]  # one episode: the quickstart also evaluates the test split
 
 
 class _Timed:
