@@ -175,34 +175,64 @@ def run_episodes(
             batch_recipe = batch_recipe.model_copy(update={"leader": leader})
         # the recipe's own episodes keep the streams they always had; the test batches get their own
         stream = seeding.stream_seed(recipe.seed, "eval" if main else "eval-test", seed)
-        env = VecPlatoonEnv(batch_recipe, n_envs=len(specs), seed=stream, first_episode=first_episode)
-        try:
-            obs = env.reset(specs)
-            controller.reset(env.E, env.N)
-            acc = EpisodeAccumulator()
-            done = np.zeros(env.E, dtype=bool)
-            for _ in range(env.T):
-                command, adjacency = controller.act(obs)
-                result = env.step(command, adjacency)
-                log_ns += dt_ns
-                arrays = _with_active(result.arrays, ~done)
-                diverged = first_nonfinite(arrays)
-                if diverged:
-                    raise PhysicsDiverged(f"the simulation diverged at {diverged} (seed {seed}): the episode stopped there")
-                recorder.write_step(arrays, log_ns)
-                acc.add(arrays)
-                ended = (result.terminated | result.truncated) & ~done
-                for e in np.flatnonzero(ended):
-                    recorder.write("/train/episode", episode_summary(acc.trace(e, specs[e]), recipe), log_ns)
-                done |= ended
-                obs = result.obs
-                if progress:
-                    progress(int(np.sum(~done | ended)))
-                if done.all():
-                    break
-        finally:
-            env.close()
+
+        def log_step(arrays: StepArrays) -> None:
+            nonlocal log_ns
+            log_ns += dt_ns
+            recorder.write_step(arrays, log_ns)
+            if progress:
+                progress(int(np.sum(arrays.active)))
+
+        def log_end(trace: EpisodeTrace) -> None:
+            recorder.write("/train/episode", episode_summary(trace, recipe), log_ns)
+
+        drive_batch(batch_recipe, controller, stream, specs, first_episode=first_episode, on_step=log_step,
+                    on_end=log_end, where=f"seed {seed}")  # fmt: skip
     return log_ns
+
+
+def drive_batch(
+    recipe: Recipe, controller, env_seed: int, specs: list[EpisodeSpec], *, first_episode: int = 0,
+    on_step: Callable[[StepArrays], None] | None = None, on_end: Callable[[EpisodeTrace], None] | None = None,
+    where: str = "", check_finite: bool = True,
+) -> list[EpisodeTrace]:
+    """Drive `controller` over one batch of episodes side by side in one vector env until each has ended
+    (its window or a collision); returns their traces in the order of `specs`.
+
+    on_step sees every step's arrays (`active`: the envs whose episode still runs), on_end each finished
+    episode's trace, right after that step. With check_finite a non-finite state raises PhysicsDiverged
+    naming env, episode, step and vehicle (`where` adds context, e.g. the eval seed).
+    """
+    env = VecPlatoonEnv(recipe, n_envs=len(specs), seed=env_seed, first_episode=first_episode)
+    traces: list = [None] * len(specs)
+    try:
+        obs = env.reset(specs)
+        controller.reset(env.E, env.N)
+        acc = EpisodeAccumulator()
+        done = np.zeros(env.E, dtype=bool)
+        for _ in range(env.T):
+            command, adjacency = controller.act(obs)
+            result = env.step(command, adjacency)
+            arrays = _with_active(result.arrays, ~done)
+            diverged = first_nonfinite(arrays) if check_finite else None
+            if diverged:
+                context = f" ({where})" if where else ""
+                raise PhysicsDiverged(f"the simulation diverged at {diverged}{context}: the episode stopped there")
+            if on_step:
+                on_step(arrays)
+            acc.add(arrays)
+            ended = (result.terminated | result.truncated) & ~done
+            for e in np.flatnonzero(ended):
+                traces[e] = acc.trace(e, specs[e])
+                if on_end:
+                    on_end(traces[e])
+            done |= ended
+            obs = result.obs
+            if done.all():
+                break
+    finally:
+        env.close()
+    return traces
 
 
 def _fcd_per_seed(recipe: Recipe, seed: int, tag: str = "") -> Recipe:

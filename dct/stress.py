@@ -103,13 +103,12 @@ def stress_rows(
             r = stress_recipe(recipe, condition, on, leaders, seeds, backend)
             collector = _SummaryCollector([])
             run_episodes(r, make_controller(r), collector, progress)
-            per_leader = {
-                ep["profile"]: {
-                    "collisions": int(sum(_finite(ep["metrics"]["collisions"]))),
-                    "min_gap_m": min(_finite(ep["metrics"]["min_gap_m"]), default=None),
-                }
-                for ep in collector.episodes
-            }
+            per_leader: dict[str, dict] = {}
+            for ep in collector.episodes:  # several seeds drive each leader: sum the collisions, keep the worst gap
+                worst = per_leader.setdefault(ep["profile"], {"collisions": 0, "min_gap_m": None})
+                worst["collisions"] += int(sum(_finite(ep["metrics"]["collisions"])))
+                gaps = _finite(ep["metrics"]["min_gap_m"]) + ([worst["min_gap_m"]] if worst["min_gap_m"] is not None else [])
+                worst["min_gap_m"] = min(gaps, default=None)
             rows.append({
                 "method": label or recipe.name, "condition": condition, "safety": on,
                 **summarise(collector.episodes), "per_leader": per_leader,

@@ -285,8 +285,8 @@ def test_show_warns_about_metrics_of_a_damaged_log_and_refuses_a_truncated_metri
     ],
 )
 def test_impossible_or_unbounded_recipe_values_are_refused(override, match) -> None:
-    refused("recipe", "check", CACC, "--set", "leader.source=mixed", "--set", override, match=match)
-    assert "does not use" not in override
+    err = refused("recipe", "check", CACC, "--set", "leader.source=mixed", "--set", override, match=match)
+    assert "does not use" not in err  # refused for its value, not as a field the method lacks
 
 
 def test_synthetic_samples_are_bounded_together() -> None:

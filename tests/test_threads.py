@@ -22,6 +22,7 @@ def test_set_torch_threads_sets_and_returns_the_count():
 
     before = torch.get_num_threads()
     try:
-        assert threads.set_torch_threads(1) == 1 and torch.get_num_threads() == 1
+        n = 2 if before == 1 else 1  # differs from the current count: a setter that does nothing fails
+        assert threads.set_torch_threads(n) == n and torch.get_num_threads() == n
     finally:
         torch.set_num_threads(before)

@@ -13,7 +13,6 @@ from dct import seeding
 from dct.agents import shaping
 from dct.agents.buffer import ReplayBuffer
 from dct.agents.nets import ActorOut
-from dct.agents.shaping import shaped_reward  # noqa: F401 - old import path
 from dct.errors import CheckpointError
 from dct.platoon.features import TRUE_STATE_DIM, FeatureBuilder, Features
 from dct.platoon.observe import Observation

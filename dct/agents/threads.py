@@ -12,9 +12,14 @@ _MMAP_THRESHOLD_BYTES = 32 << 20  # glibc's largest: activations of a batch-256 
 _TRIM_THRESHOLD_BYTES = 256 << 20
 
 
+def _cores() -> int:
+    """Cores this process may run on."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
 def free_cores() -> int:
     """Cores this process may run on minus the runnable load of the last minute (at least 1)."""
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    cores = _cores()
     busy = math.ceil(os.getloadavg()[0] - 0.25)  # a core is busy from 0.25 of a runnable process on average
     return max(1, min(cores, cores - busy))
 
@@ -25,8 +30,7 @@ def auto_threads(jobs: int = 1) -> int:
     A thread more than there are free cores costs more than it gives (an update beside a busy core ran
     0.18x as fast at 2 threads as at 1); a sweep with jobs = cores keeps 1 each.
     """
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    return max(1, min(cores // max(1, jobs), free_cores()))
+    return max(1, min(_cores() // max(1, jobs), free_cores()))
 
 
 def keep_freed_memory() -> None:

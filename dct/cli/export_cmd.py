@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from dct.cli.common import RunsDir, console, err_console, runs_dir_default, user_errors
+from dct.cli.common import RunsDir, console, runs_dir_default, say_damage, user_errors
 
 
 class TableFormat(enum.StrEnum):
@@ -50,8 +50,7 @@ def export_command(
         if fmt is None and tensorboard is not None:
             return
         traces, note = load_traces(run, topics=("/comm/delay", "/comm/drop", "/comm/adjacency"))
-        if note:
-            err_console.print(f"[yellow]{note}[/]")
+        say_damage([note])
         per_episode = traces_metrics(run, traces)["per_episode"]
         target = out or run.dir / "export"
         with step_progress("export", sum(tr.n_steps for tr in traces), quiet) as advance:

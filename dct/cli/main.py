@@ -33,7 +33,7 @@ class OneLineErrors(TyperGroup):
     def main(self, *args, standalone_mode: bool = True, **kwargs):
         if not standalone_mode:
             return super().main(*args, standalone_mode=False, **kwargs)
-        from dct.cli.common import err_console
+        from dct.cli.common import err_console, say_error
 
         try:
             code = super().main(*args, standalone_mode=False, **kwargs)
@@ -42,7 +42,7 @@ class OneLineErrors(TyperGroup):
             if message:  # a bare `dct` has already printed its help
                 where = getattr(exc, "ctx", None)
                 hint = f" (see {where.command_path} --help)" if where is not None else ""
-                err_console.print(f"[bold red]error:[/] {message}{hint}", highlight=False, soft_wrap=True)
+                say_error(f"{message}{hint}")  # as text: a `[x]` in the user's input is not rich markup
             sys.exit(exc.exit_code)
         except typer.Abort:
             err_console.print("[yellow]aborted[/]")

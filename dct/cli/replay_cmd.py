@@ -8,7 +8,7 @@ from pathlib import Path
 import typer
 from rich.table import Table
 
-from dct.cli.common import RunsDir, console, err_console, runs_dir_default, user_errors
+from dct.cli.common import RunsDir, console, runs_dir_default, say_damage, say_error, user_errors
 
 MAX_ROADS = 8
 
@@ -41,8 +41,7 @@ def replay_command(
             raise ReplayError(f"run {run.id} logged no episode with env={env} episode={episode}")
         files = write_replay(chosen[:limit], out or run.dir / "replay", run_recipe(run))
         command = sumo_command(files.config, gui)
-    if note:
-        err_console.print(f"[yellow]{note}[/]")
+    say_damage([note])
     table = Table(title=f"{run.id}: replay roads ({len(files.roads)} of {len(chosen)} episode(s))")
     for col in ("road", "vehicles", "env", "episode", "profile", "steps"):
         table.add_column(col)
@@ -56,5 +55,5 @@ def replay_command(
         return
     done = subprocess.run(command, check=False, env=sumo_env())
     if done.returncode != 0:
-        err_console.print(f"[bold red]error:[/] sumo-gui exited {done.returncode}", highlight=False)
+        say_error(f"sumo-gui exited {done.returncode}")
         raise typer.Exit(1)

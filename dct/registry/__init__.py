@@ -32,9 +32,9 @@ from dct.registry.runs import (
 )
 
 __all__ = [
-    "STALE_AFTER_S", "STATUSES", "Run", "RunKind", "create_entry_dir", "create_run", "default_runs_dir",
-    "effective_status", "find_entry", "find_run", "git_state", "is_plain_name", "iso", "list_runs", "new_id",
-    "new_run_id", "now_iso", "now_utc", "package_versions", "parse_iso", "pid_alive", "read_info",
-    "this_process", "write_json_atomic", "write_text_atomic",
-    "HEARTBEAT_S", "LOCK_FILE", "ensure_root", "RunLock", "write_bytes_atomic", "RunLocked", "acquire_run_lock", "info_problem", "lock_state",
+    "HEARTBEAT_S", "LOCK_FILE", "Run", "RunKind", "RunLock", "RunLocked", "STALE_AFTER_S", "STATUSES",
+    "acquire_run_lock", "create_entry_dir", "create_run", "default_runs_dir", "effective_status",
+    "ensure_root", "find_entry", "find_run", "git_state", "info_problem", "is_plain_name", "iso", "list_runs",
+    "lock_state", "new_id", "new_run_id", "now_iso", "now_utc", "package_versions", "parse_iso", "pid_alive",
+    "read_info", "this_process", "write_bytes_atomic", "write_json_atomic", "write_text_atomic",
 ]  # fmt: skip

@@ -14,8 +14,8 @@ import numpy as np
 
 from dct import seeding
 from dct.analysis.metrics import rms_jerk, string_stability
-from dct.env import EpisodeSpec, VecPlatoonEnv
-from dct.evaluate import EpisodeAccumulator
+from dct.env import EpisodeSpec
+from dct.evaluate import drive_batch
 from dct.leaders import training_profiles
 from dct.recipe import Recipe, recipe_from_dict
 
@@ -39,26 +39,9 @@ def tuning_batches(
 
 
 def drive(recipe: Recipe, controller, env_seed: int, specs: list[EpisodeSpec]) -> list:
-    """Every episode of one batch, run to its end (window or collision): its EpisodeTrace."""
-    env = VecPlatoonEnv(recipe, n_envs=len(specs), seed=env_seed)
-    traces: list = [None] * len(specs)
-    try:
-        obs = env.reset(specs)
-        controller.reset(env.E, env.N)
-        acc = EpisodeAccumulator()
-        done = np.zeros(env.E, dtype=bool)
-        for _ in range(env.T):
-            result = env.step(*controller.act(obs))
-            acc.add(result.arrays)
-            for e in np.flatnonzero((result.terminated | result.truncated) & ~done):
-                traces[e] = acc.trace(e, specs[e])
-                done[e] = True
-            obs = result.obs
-            if done.all():
-                break
-    finally:
-        env.close()
-    return traces
+    """Every episode of one batch, run to its end (window or collision): its EpisodeTrace. A diverged
+    trial is not an error here: its non-finite S_i makes it infeasible (score_traces)."""
+    return drive_batch(recipe, controller, env_seed, specs, check_finite=False)
 
 
 @dataclass(frozen=True)
