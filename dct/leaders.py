@@ -129,28 +129,42 @@ def load_ngsim_raw(path: str | Path, vehicle_id: int, dt_s: float = 0.1) -> Lead
 
 
 def synthetic_profiles(cfg: SyntheticLeaderConfig, seed: int, dt_s: float = 0.1) -> list[LeaderProfile]:
-    """Seeded stop-and-go traces: a sum of two random waves around a mean, acceleration-limited, speed >= 0."""
+    """Seeded stop-and-go traces: a sum of two random waves around a mean, optional hard brakes, acceleration-
+    limited, speed >= 0."""
     gen = np.random.default_rng(seed)
     steps = int(round(cfg.duration_s / dt_s)) + 1
     t = np.arange(steps) * dt_s
+    max_up = cfg.accel_limit_mps2 * dt_s
+    max_down = (cfg.brake_limit_mps2 or cfg.accel_limit_mps2) * dt_s
     out = []
     for k in range(cfg.count):
         lo, hi = cfg.wave_period_s
         periods = gen.uniform(lo, hi, size=2)
         phases = gen.uniform(0, 2 * np.pi, size=2)
         amps = cfg.wave_amplitude_mps * gen.uniform(0.4, 1.0, size=2)
-        target = cfg.mean_speed_mps + sum(
-            a * np.sin(2 * np.pi * t / T + ph) for a, T, ph in zip(amps, periods, phases, strict=True)
-        )
+        # the draws below exist only when their options are on, so default profiles stay what they were
+        mean = cfg.mean_speed_mps if cfg.mean_speed_range_mps is None else gen.uniform(*cfg.mean_speed_range_mps)
+        target = mean + sum(a * np.sin(2 * np.pi * t / T + ph) for a, T, ph in zip(amps, periods, phases, strict=True))
+        if cfg.brakes_per_minute > 0:
+            target = _with_brakes(target, t, gen, cfg.brakes_per_minute * cfg.duration_s / 60.0)
         target = np.clip(target, 0.0, None)
         # integrate towards the target with bounded acceleration so the leader is physically drivable
         speed = np.empty(steps)
         speed[0] = target[0]
-        max_dv = cfg.accel_limit_mps2 * dt_s
         for n in range(1, steps):
-            speed[n] = max(0.0, speed[n - 1] + np.clip(target[n] - speed[n - 1], -max_dv, max_dv))
+            speed[n] = max(0.0, speed[n - 1] + np.clip(target[n] - speed[n - 1], -max_down, max_up))
         accel = np.gradient(speed, dt_s)
         out.append(LeaderProfile(f"synthetic-{seed}-{k}", speed, accel, dt_s))
+    return out
+
+
+def _with_brakes(target: np.ndarray, t: np.ndarray, gen: np.random.Generator, expected: float) -> np.ndarray:
+    """Target speeds with Poisson-many hard brakes: from a uniform time, hold 0-70 % of the speed for 3-10 s."""
+    out = target.copy()
+    for _ in range(gen.poisson(expected)):
+        start_s, hold_s, keep = gen.uniform(0, t[-1]), gen.uniform(3.0, 10.0), gen.uniform(0.0, 0.7)
+        inside = (t >= start_s) & (t < start_s + hold_s)
+        out[inside] = np.minimum(out[inside], keep * target[inside])
     return out
 
 

@@ -115,11 +115,26 @@ class SyntheticLeaderConfig(_Section):
         (15.0, 40.0), description="range of the wave periods, s (drawn uniformly; each > 0, low <= high)"
     )
     accel_limit_mps2: float = Field(2.0, gt=0, le=100, description="bound on the leader's acceleration, m/s^2")
+    mean_speed_range_mps: (
+        tuple[Annotated[float, Field(ge=0, le=200)], Annotated[float, Field(ge=0, le=200)]] | None
+    ) = Field(
+        None, description="if set, each profile's mean speed is drawn uniformly from [low, high] m/s instead of "
+        "mean_speed_mps (a distribution that covers the speeds users drive, e.g. [2, 26])"
+    )
+    brakes_per_minute: float = Field(
+        0.0, ge=0, le=60, description="hard braking events per minute (Poisson): the leader brakes at "
+        "brake_limit_mps2 to 0-70 % of its speed and holds it 3-10 s"
+    )
+    brake_limit_mps2: float | None = Field(
+        None, gt=0, le=100, description="bound on the leader's deceleration, m/s^2 (unset: accel_limit_mps2)"
+    )
 
     @model_validator(mode="after")
     def _periods(self) -> SyntheticLeaderConfig:
         if self.wave_period_s[0] > self.wave_period_s[1]:
             raise ValueError("wave_period_s is a range [low, high] with low <= high")
+        if self.mean_speed_range_mps is not None and self.mean_speed_range_mps[0] > self.mean_speed_range_mps[1]:
+            raise ValueError("mean_speed_range_mps is a range [low, high] with low <= high")
         return self
 
 

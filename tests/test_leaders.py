@@ -78,3 +78,26 @@ def test_window_bounds():
         p.window(600, p.max_offset(600) + 1)
     with pytest.raises(LeaderProfileError, match="neither a bundled"):
         resolve_profile("nope", LeaderConfig(), 0.1)
+
+
+def test_synthetic_defaults_unchanged_by_the_wide_options():
+    # the quickstart's training leaders must not move when the new options are off: pinned digest of main's
+    cfg = SyntheticLeaderConfig(count=2, duration_s=30.0)
+    speeds = np.concatenate([p.speed_mps for p in synthetic_profiles(cfg, 7)])
+    assert speeds.shape == (602,)
+    assert round(float(speeds.sum()), 6) == 4033.678565
+
+
+def test_synthetic_wide_distribution_covers_speeds_and_brakes_hard():
+    cfg = SyntheticLeaderConfig(
+        count=40, duration_s=120.0, mean_speed_range_mps=(2.0, 26.0), wave_amplitude_mps=3.0,
+        brakes_per_minute=2.0, accel_limit_mps2=2.0, brake_limit_mps2=3.0,
+    )
+    profiles = synthetic_profiles(cfg, 3)
+    means = np.array([p.speed_mps.mean() for p in profiles])
+    assert means.min() < 8.0 and means.max() > 20.0  # the draw spans the range, not one regime
+    dv = np.concatenate([np.diff(p.speed_mps) for p in profiles])
+    assert dv.max() <= 2.0 * 0.1 + 1e-12 and dv.min() >= -3.0 * 0.1 - 1e-12
+    assert (dv < -2.0 * 0.1 - 1e-9).mean() > 0.005  # brakes harder than the accel limit actually happen
+    with pytest.raises(ValueError, match="low <= high"):
+        SyntheticLeaderConfig(mean_speed_range_mps=(10.0, 5.0))
