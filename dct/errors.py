@@ -70,3 +70,9 @@ class CheckpointError(DctError):
     """A checkpoint is missing from a run's log or does not fit the recipe's networks."""
 
     exit_code = 2
+
+
+class PolicyError(DctError):
+    """A shipped policy is unknown, damaged, or does not fit the recipe it is evaluated on."""
+
+    exit_code = 2

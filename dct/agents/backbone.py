@@ -223,6 +223,11 @@ class LearnerBackbone:
     def _optimizers(self) -> dict:
         return {"opt_actor": self.opt_actor, "opt_critic": self.opt_critic}
 
+    def acting_modules(self) -> dict:
+        """The nets a deterministic `act` reads (actor, and the prior net where the gate uses one): what a
+        shipped policy holds (dct/policies)."""
+        return {"actor": self.actor, **({"prior": self.prior} if self.prior is not None else {})}
+
     def _tensors_state(self) -> dict[str, torch.Tensor]:
         """Plain tensors to checkpoint besides modules and optimisers (SAC: log α)."""
         return {}

@@ -38,6 +38,9 @@ class Learner(Protocol):
 
     def reset_envs(self, env_mask: np.ndarray) -> None: ...
 
+    def acting_modules(self) -> dict:
+        """name -> torch module of every net `act(obs, explore=False)` reads (a shipped policy's weights)."""
+
 
 def make_learner(recipe: Recipe, n_envs: int) -> Learner:
     """The learning method the recipe names, built with its registry flags."""

@@ -1,4 +1,4 @@
-"""`dct eval`: evaluate a classical controller from a recipe, or a trained run's checkpoint."""
+"""`dct eval`: evaluate a classical controller from a recipe, a trained run's checkpoint, or a shipped policy."""
 
 from __future__ import annotations
 
@@ -25,10 +25,16 @@ from dct.validate import check_recipe
 
 
 def eval_command(
-    recipe_file: Path | None = typer.Argument(None, help="recipe of a non-learning controller"),
+    recipe_file: Path | None = typer.Argument(
+        None, help="recipe of a non-learning controller; with --policy, the recipe (eval set) to run it on"
+    ),
     run: str | None = typer.Option(None, "--run", help="evaluate this run (id or unique prefix)"),
     checkpoint: int | None = typer.Option(
         None, "--checkpoint", help="checkpoint step (default: the last; a damaged last one is refused, name another)"
+    ),
+    policy: str | None = typer.Option(
+        None, "--policy", help="evaluate this shipped policy (`dct policies`, or a policy folder) on its own "
+        "recipe, or on RECIPE; the recipe must fit its networks (method, vehicles, features)",
     ),
     overrides: Overrides = None,
     sumo_fcd: Path | None = typer.Option(
@@ -41,20 +47,28 @@ def eval_command(
 
     With --run, the run's resolved recipe is reused (with --set overrides, e.g.
     --set 'eval.profiles=[my_leader.csv]'), and a trained run's policy is taken from its checkpoint.
+    With --policy NAME, a shipped policy is evaluated the same way, without training.
     """
     runs_dir = runs_dir or runs_dir_default()
     with user_errors():
-        recipe, text, source = resolve_source(recipe_file, run, with_fcd(overrides, sumo_fcd), runs_dir, "--run")
-        parent = source.id if source else None
-        check_recipe(recipe)
+        if policy is not None:
+            recipe, text, controller, tags = shipped_source(policy, recipe_file, run, checkpoint,
+                                                            with_fcd(overrides, sumo_fcd))
+            parent = None
+        else:
+            recipe, text, source = resolve_source(recipe_file, run, with_fcd(overrides, sumo_fcd), runs_dir, "--run")
+            parent, tags = (source.id if source else None), None
+            check_recipe(recipe)
+            controller = build_controller(recipe, runs_dir, parent, checkpoint)
         ensure_root(runs_dir)
-        controller = build_controller(recipe, runs_dir, parent, checkpoint)
         say_damage(getattr(controller, "source_damage", []))
         with step_progress(f"eval {recipe.name}", total_eval_steps(recipe), quiet) as advance:
-            result = evaluate(recipe, runs_dir, controller, recipe_text=text, parent=parent, progress=advance)
+            result = evaluate(recipe, runs_dir, controller, recipe_text=text, parent=parent, progress=advance,
+                              tags=tags)
     if not quiet:
         console.print(metrics_table(result, read_metrics(result)))
     used = f" with checkpoint {result.info['checkpoint']}" if result.info.get("checkpoint") is not None else ""
+    used += f" of policy {policy}" if policy is not None else ""
     console.print(f"eval run [bold]{result.id}[/]{used} -> {result.dir}")
 
 
@@ -66,3 +80,18 @@ def build_controller(recipe, runs_dir, parent_id, checkpoint):
         torch_single_thread()
     source = find_run(runs_dir, parent_id) if recipe.is_learning and parent_id is not None else None
     return build(recipe, source, checkpoint)
+
+
+def shipped_source(name, recipe_file, run, checkpoint, overrides):
+    """(recipe, text, controller, tags) of `dct eval --policy NAME [RECIPE]`, checked before anything is written."""
+    from dct.errors import RecipeError
+    from dct.policies.catalog import find_policy
+    from dct.policies.load import policy_controller, policy_recipe
+
+    if run is not None or checkpoint is not None:
+        raise RecipeError("--policy evaluates a shipped policy: it takes no --run or --checkpoint")
+    policy = find_policy(name)
+    recipe, text = policy_recipe(policy, recipe_file, overrides)
+    check_recipe(recipe)
+    torch_single_thread()
+    return recipe, text, policy_controller(policy, recipe), {"policy": policy.name, "source_run": policy.meta.get("source_run")}

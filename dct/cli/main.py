@@ -12,6 +12,7 @@ from dct.cli import (
     channel_cmd,
     eval_cmd,
     export_cmd,
+    policies_cmd,
     recipe_cmd,
     replay_cmd,
     runs_cmd,
@@ -74,6 +75,7 @@ app.command("tune")(tune_cmd.tune_command)
 app.command("replay")(replay_cmd.replay_command)
 app.command("export")(export_cmd.export_command)
 app.command("stress")(stress_cmd.stress_command)
+app.add_typer(policies_cmd.app, name="policies")
 
 
 @app.command("leaders")

@@ -1,0 +1,1 @@
+"""Shipped policies: a trained learner's acting nets as plain state dicts, with the recipe it came from."""

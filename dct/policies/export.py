@@ -1,0 +1,101 @@
+"""`dct policies export`: a train run's checkpoint as a shipped policy (acting nets, recipe, meta.json)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import orjson
+
+from dct.errors import PolicyError, RecipeError
+from dct.methods import label
+from dct.policies.bundle import FORMAT, ShippedPolicy, check_name, sha256, weights_bytes, write_policy
+from dct.policies.catalog import shipped_root
+from dct.recipe import STORED_RECIPE, Recipe, load_recipe_dict, recipe_from_dict, recipe_to_yaml
+from dct.registry import Run, find_run, list_runs, now_iso
+
+
+def run_recipe(run: Run) -> Recipe:
+    """The run's resolved recipe as today's dct reads it."""
+    return recipe_from_dict(load_recipe_dict(run.dir / STORED_RECIPE), source=f"run {run.id}")
+
+
+def channel_summary(recipe: Recipe) -> str:
+    """A few words on the channel, for the listing: model, then the loss and delay layers it has."""
+    c = recipe.channel
+    layer = {"abstract": c.abstract, "cv2x": c.impair}.get(c.model)
+    extra = [] if layer is None else [f"{k.kind} {what}" for k, what in ((layer.loss, "loss"), (layer.delay, "delay"))
+                                      if k.kind != "none"]  # fmt: skip
+    return c.model + (f" + {', '.join(extra)}" if extra else "")
+
+
+def export_policy(run: Run, name: str, runs_dir: Path, *, step: int | None = None, to_dir: Path | None = None,
+                  force: bool = False, damage: list[str] | None = None) -> ShippedPolicy:
+    """Write `run`'s checkpoint (default: the last) as policy `name` under `to_dir` (default: the package's
+    policies); the headline of the run's own eval at that checkpoint, when the registry has one, goes
+    into meta.json."""
+    from dct.agents.learner import make_learner
+    from dct.record.checkpoint import load_checkpoint, restore_learner
+
+    check_name(name)
+    if run.info.get("kind") != "train":
+        raise PolicyError(f"run {run.id} is an eval run: export the train run it evaluated ({run.info.get('parent')})")
+    recipe = run_recipe(run)
+    if not recipe.is_learning:
+        raise RecipeError(f"run {run.id}: {recipe.algo.name} does not learn, there are no weights to export")
+    folder = (shipped_root() if to_dir is None else Path(to_dir)) / name
+    if folder.exists() and not force:
+        raise PolicyError(f"{folder} exists; --force replaces it")
+    step, ckpt = load_checkpoint(run, step, damage)
+    learner = make_learner(recipe, 1)
+    restore_learner(learner, ckpt, run, step)
+    nets = {k: m.state_dict() for k, m in learner.acting_modules().items()}
+    weights = weights_bytes(recipe.algo.name, nets)
+    meta = {
+        "name": name,
+        "format": FORMAT,
+        "method": recipe.algo.name,
+        "label": label(recipe.algo.name),
+        "seed": recipe.seed,
+        "env_steps": step,
+        "recipe": recipe.name,
+        "channel": channel_summary(recipe),
+        "nets": sorted(nets),
+        "sha256": sha256(weights),
+        "bytes": len(weights),
+        "source_run": run.id,
+        "source_git": run.info.get("git"),
+        "exported": now_iso(),
+        "eval": source_eval(runs_dir, run, step, recipe),
+    }
+    return write_policy(folder, weights, recipe_to_yaml(recipe), meta, force=force)
+
+
+def source_eval(runs_dir: Path, run: Run, step: int, recipe: Recipe) -> dict | None:
+    """Headline of the newest done eval of `run` at checkpoint `step` on the run's own recipe, unchanged
+    (the eval `dct eval --policy NAME` repeats); None when the registry holds none."""
+    for row in list_runs(runs_dir, status="done", kind="eval"):
+        if row.get("parent") != run.id or row.get("checkpoint") != step:
+            continue
+        ev = find_run(runs_dir, row["id"])
+        try:
+            same = run_recipe(ev).model_dump() == recipe.model_dump()
+            metrics = orjson.loads((ev.dir / "metrics.json").read_bytes())
+        except (RecipeError, OSError, orjson.JSONDecodeError):
+            continue
+        if same:
+            test = (metrics.get("splits") or {}).get("test")
+            return {"eval_run": ev.id, **headline(metrics), **({"test": headline(test)} if test else {})}
+    return None
+
+
+def headline(metrics: dict) -> dict:
+    """Episodes, collided episodes and S_i per CAV with its mean over CAVs, from a metrics.json summary."""
+    per_cav = (metrics.get("metrics") or {}).get("string_stability", {}).get("mean") or []
+    finite = [x for x in per_cav if x is not None]
+    return {
+        "episodes": metrics.get("episodes"),
+        "collided_episodes": metrics.get("collided_episodes"),
+        "string_stability": per_cav,
+        "mean_string_stability": float(np.mean(finite)) if finite else None,
+    }

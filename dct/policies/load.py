@@ -1,0 +1,46 @@
+"""A shipped policy ready to evaluate: the recipe it runs on (checked to fit) and its controller."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from dct.errors import PolicyError
+from dct.policies.bundle import ShippedPolicy, load_nets
+from dct.policies.compat import incompatibilities
+from dct.recipe import Recipe, load_recipe, load_recipe_dict, recipe_from_dict
+from dct.textfile import read_text
+
+
+def policy_recipe(policy: ShippedPolicy, recipe_file: Path | None = None,
+                  overrides: list[str] | None = None) -> tuple[Recipe, str]:
+    """(recipe, its text): the policy's own resolved recipe, or `recipe_file`, with overrides; a recipe
+    the policy's networks do not fit is a PolicyError naming every field that differs."""
+    own = recipe_from_dict(load_recipe_dict(policy.recipe_path), source=f"policy {policy.name}")
+    if recipe_file is None:
+        recipe = recipe_from_dict(load_recipe_dict(policy.recipe_path, overrides), source=f"policy {policy.name}")
+        text = read_text(policy.recipe_path)
+    else:
+        recipe, text = load_recipe(recipe_file, overrides), read_text(recipe_file)
+    problems = incompatibilities(own, recipe)
+    if problems:
+        raise PolicyError(f"policy {policy.name} does not fit this recipe (policy vs recipe): {'; '.join(problems)}")
+    return recipe, text
+
+
+def policy_controller(policy: ShippedPolicy, recipe: Recipe):
+    """The policy's acting nets in a learner built for `recipe`, as an eval Controller."""
+    from dct.agents.learner import make_learner
+    from dct.agents.policy import PolicyController
+
+    nets = load_nets(policy)
+    learner = make_learner(recipe, len(recipe.eval.profiles))
+    modules = learner.acting_modules()
+    if set(nets) != set(modules):
+        raise PolicyError(f"policy {policy.name} holds nets {sorted(nets)}, {recipe.algo.name} acts with {sorted(modules)}")
+    try:
+        for name, module in modules.items():
+            module.load_state_dict(nets[name])
+    except (RuntimeError, KeyError, ValueError, TypeError) as exc:
+        first = str(exc).splitlines()[0][:200] if str(exc) else type(exc).__name__
+        raise PolicyError(f"policy {policy.name} does not fit this recipe's networks ({first})") from None
+    return PolicyController(learner, int(policy.meta["env_steps"]))
