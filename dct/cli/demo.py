@@ -1,4 +1,5 @@
-"""`make demo`: PATH CACC vs DWOC over a lossy channel, then DCT-MARL trained on the quickstart vs PATH CACC."""
+"""`make demo`: PATH CACC vs DWOC over a lossy channel, then DCT-MARL trained on the quickstart vs PATH CACC,
+then a shipped trained policy (`dct policies`) evaluated beside it."""
 
 from __future__ import annotations
 
@@ -6,6 +7,9 @@ import sys
 from pathlib import Path
 
 from dct.cli.main import app
+
+DEMO_POLICY: str | None = None  # a shipped policy's name; None: the first paper DCT-MARL one, else QUICKSTART_POLICY
+QUICKSTART_POLICY = "quickstart-dct-marl-s0"
 
 
 def _dct(*args: str) -> None:
@@ -24,8 +28,58 @@ def _latest(recipe_name: str, runs_dir: Path, kind: str = "eval") -> str:
     return list_runs(runs_dir, kind=kind, recipe=recipe_name)[0]["id"]
 
 
+def demo_policy() -> str:
+    """The shipped policy the demo evaluates: DEMO_POLICY, else the first paper-recipe DCT-MARL policy,
+    else the quickstart one."""
+    from dct.policies.catalog import shipped_policies
+
+    paper = [p.name for p in shipped_policies()
+             if p.meta["method"] == "dct-marl" and str(p.meta.get("recipe", "")).startswith("paper")]
+    return DEMO_POLICY or (paper[0] if paper else QUICKSTART_POLICY)
+
+
+def _headline(run_id: str, runs_dir: Path) -> str:
+    import orjson
+
+    from dct.policies.export import headline
+
+    metrics = orjson.loads((runs_dir / run_id / "metrics.json").read_bytes())
+    test = (metrics.get("splits") or {}).get("test")
+    parts = [_mean(headline(metrics), "training profiles"), *([_mean(headline(test), "test split")] if test else [])]
+    return ", ".join(parts)
+
+
+def _mean(h: dict, what: str) -> str:
+    value = "-" if h["mean_string_stability"] is None else f"{h['mean_string_stability']:.3f}"
+    return f"{value} on {what} ({h['episodes']} episodes, {h['collided_episodes']} collided)"
+
+
+def shipped_beside(learned: str | None, runs_dir: Path, policy: str | None = None) -> str:
+    """Evaluate a shipped policy on its own recipe's training profiles, first eval seed (a short eval),
+    and print its headline beside the `learned` eval run's; returns the shipped eval run's id."""
+    from dct.policies.catalog import find_policy
+    from dct.policies.load import policy_recipe
+
+    shipped = find_policy(policy or demo_policy())
+    seed = policy_recipe(shipped)[0].eval.seeds[0]
+    _dct("eval", "--policy", shipped.name, "--set", f"eval.seeds=[{seed}]", "--set", "eval.splits=[]", "-q")
+    ran = _latest(shipped.meta["recipe"], runs_dir)
+    print("\nmean S_i over CAVs (lower is better):")
+    if learned:
+        print(f"  the quickstart DCT-MARL trained here ({learned}): {_headline(learned, runs_dir)}")
+    print(f"  shipped {shipped.name} ({shipped.meta['label']}, {shipped.meta['env_steps']:,} steps; {ran}): "
+          f"{_headline(ran, runs_dir)}")
+    full = shipped.meta.get("eval")
+    if full:
+        print(f"  {shipped.name}'s own full eval (meta.json, `dct eval --policy {shipped.name}` repeats it): "
+              f"{_mean(full, 'training profiles')}" + (f", {_mean(full['test'], 'test split')}" if "test" in full else ""))
+    return ran
+
+
 def main() -> int:
-    runs_dir = Path("runs")
+    from dct.registry import default_runs_dir
+
+    runs_dir = default_runs_dir()
     recipes = Path("recipes/demo")
     if not recipes.is_dir():
         print("run `make demo` from the repository root (recipes/demo not found)", file=sys.stderr)
@@ -53,8 +107,9 @@ def main() -> int:
     _dct("heatmap", learned)
     _dct("compare", learned, baseline, "--out", str(runs_dir / learned / "figures" / "compare"))
     _dct("runs")
-    print(f"\noutputs under {runs_dir}/: {cacc}, {dwoc} (classical), {trained} (training), {learned} and "
-          f"{baseline} (evaluations); each has log.mcap, metrics.json and figures/")
+    shipped = shipped_beside(learned, runs_dir)
+    print(f"\noutputs under {runs_dir}/: {cacc}, {dwoc} (classical), {trained} (training), {learned}, "
+          f"{baseline} and {shipped} (evaluations); each has log.mcap, metrics.json and figures/")
     return 0
 
 

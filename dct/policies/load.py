@@ -1,11 +1,11 @@
-"""A shipped policy ready to evaluate: the recipe it runs on (checked to fit) and its controller."""
+"""The recipe a shipped policy is evaluated on: its own, or the user's, checked to fit its networks."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 from dct.errors import PolicyError
-from dct.policies.bundle import ShippedPolicy, load_nets
+from dct.policies.bundle import ShippedPolicy
 from dct.policies.compat import incompatibilities
 from dct.recipe import Recipe, load_recipe, load_recipe_dict, recipe_from_dict
 from dct.textfile import read_text
@@ -26,21 +26,3 @@ def policy_recipe(policy: ShippedPolicy, recipe_file: Path | None = None,
         raise PolicyError(f"policy {policy.name} does not fit this recipe (policy vs recipe): {'; '.join(problems)}")
     return recipe, text
 
-
-def policy_controller(policy: ShippedPolicy, recipe: Recipe):
-    """The policy's acting nets in a learner built for `recipe`, as an eval Controller."""
-    from dct.agents.learner import make_learner
-    from dct.agents.policy import PolicyController
-
-    nets = load_nets(policy)
-    learner = make_learner(recipe, len(recipe.eval.profiles))
-    modules = learner.acting_modules()
-    if set(nets) != set(modules):
-        raise PolicyError(f"policy {policy.name} holds nets {sorted(nets)}, {recipe.algo.name} acts with {sorted(modules)}")
-    try:
-        for name, module in modules.items():
-            module.load_state_dict(nets[name])
-    except (RuntimeError, KeyError, ValueError, TypeError) as exc:
-        first = str(exc).splitlines()[0][:200] if str(exc) else type(exc).__name__
-        raise PolicyError(f"policy {policy.name} does not fit this recipe's networks ({first})") from None
-    return PolicyController(learner, int(policy.meta["env_steps"]))

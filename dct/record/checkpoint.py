@@ -99,7 +99,11 @@ def restore_learner(learner, ckpt: dict, run: _RunLike, step: int) -> None:
     try:
         learner.load_state_dict(ckpt["learner"])
     except (RuntimeError, KeyError, ValueError, TypeError, IndexError) as exc:
-        first = str(exc).splitlines()[0][:200] if str(exc) else type(exc).__name__
         raise CheckpointError(
-            f"run {run.id}: {checkpoint_name(step)} does not fit this recipe's networks ({first})"
+            f"run {run.id}: {checkpoint_name(step)} does not fit this recipe's networks ({error_line(exc)})"
         ) from None
+
+
+def error_line(exc: Exception) -> str:
+    """The first line of a load_state_dict error (torch lists every mismatched tensor), or its type."""
+    return str(exc).splitlines()[0][:200] if str(exc) else type(exc).__name__

@@ -1,0 +1,202 @@
+"""Shipped policies: `dct policies`, `dct policies export` -> `dct eval --policy` round trip, bad inputs."""
+
+import fnmatch
+import io
+import json
+import shutil
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from dct.policies.bundle import META_FILE, WEIGHTS_FILE, read_policy
+from dct.policies.catalog import shipped_policies, shipped_root
+from dct.record.reader import read_run_logs
+from dct.registry import find_run, list_runs
+from tests.test_cli import dct
+
+QUICKSTART = "quickstart-dct-marl-s0"
+ONE_EPISODE = ["--set", "eval.profiles=[i80_0400_veh2139]", "--set", "eval.splits=[]", "--set", "eval.seeds=[0]",
+               "--set", "leader.window_steps=100"]  # fmt: skip
+TINY_TRAIN = [
+    "--set", "train.warmup_steps=64", "--set", "train.batch_size=32", "--set", "sim.envs=2",
+    "--set", "leader.window_steps=50", "--set", "record.checkpoint_every_steps=100",
+    "--set", "eval.profiles=[i80_0400_veh2139]", "--set", "eval.splits=[]", "--set", "leader.synthetic.count=2",
+    "--set", "algo.hidden=32",
+]  # fmt: skip
+
+
+def _only_run(runs_dir: Path, kind: str):
+    rows = list_runs(runs_dir, kind=kind)
+    assert len(rows) == 1, rows
+    return find_run(runs_dir, rows[0]["id"])
+
+
+def test_a_shipped_policy_evaluates_one_episode_into_a_real_eval_run(runs_dir):
+    res = dct("eval", "--policy", QUICKSTART, *ONE_EPISODE, "-q")
+    run = _only_run(runs_dir, "eval")
+    assert run.id in res.output and QUICKSTART in res.output
+    assert run.info["status"] == "done" and run.info["checkpoint"] == 100_000
+    assert run.info["tags"] == {"policy": QUICKSTART, "source_run": read_policy(shipped_root() / QUICKSTART).meta["source_run"]}
+    metrics = json.loads((run.dir / "metrics.json").read_text())
+    assert metrics["episodes"] == 1 and metrics["collided_episodes"] == 0
+    s_i = metrics["metrics"]["string_stability"]["mean"]
+    assert len(s_i) == 5 and all(np.isfinite(s_i))
+    log = read_run_logs(run.dir)
+    assert len(log.topic("/train/episode")) == 1 and log.messages.get("/comm/adjacency")  # every step recorded
+
+
+def test_the_listing_shows_every_shipped_policy_and_its_files_match_meta():
+    policies = shipped_policies()
+    assert QUICKSTART in [p.name for p in policies]
+    for p in policies:
+        data = p.weights_path.read_bytes()
+        assert len(data) < 1_000_000
+        nets = torch.load(io.BytesIO(data), weights_only=True)["nets"]
+        assert set(nets) == set(p.meta["nets"]) and not {"critic", "opt_actor", "buffer_rng"} & set(nets)
+    rows = json.loads(dct("policies", "--json").output)
+    assert [r["name"] for r in rows] == [p.name for p in policies]
+    quick = next(r for r in rows if r["name"] == QUICKSTART)
+    assert (quick["method"], quick["seed"], quick["env_steps"]) == ("dct-marl", 0, 100_000)
+    out = dct("policies").output
+    assert QUICKSTART in out and f"{quick['eval']['mean_string_stability']:.3f}" in out
+
+
+def test_every_shipped_file_is_package_data():
+    patterns = tomllib.loads(Path("pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]["dct.data"]
+    files = [f.relative_to(shipped_root().parent).as_posix() for f in shipped_root().rglob("*") if f.is_file()]
+    assert files and all(any(fnmatch.fnmatch(f, pat) for pat in patterns) for f in files), files
+
+
+@pytest.mark.slow
+def test_the_shipped_headline_is_what_eval_policy_gives(runs_dir):
+    """meta.json's numbers are the ones a newcomer reproduces with `dct eval --policy NAME`."""
+    meta = read_policy(shipped_root() / QUICKSTART).meta
+    dct("eval", "--policy", QUICKSTART, "-q")
+    metrics = json.loads((_only_run(runs_dir, "eval").dir / "metrics.json").read_text())
+    assert metrics["metrics"]["string_stability"]["mean"] == pytest.approx(meta["eval"]["string_stability"], rel=1e-9)
+    test = metrics["splits"]["test"]["metrics"]["string_stability"]["mean"]
+    assert test == pytest.approx(meta["eval"]["test"]["string_stability"], rel=1e-9)
+
+
+@pytest.mark.parametrize("algo", ["dct-marl", *(pytest.param(a, marks=pytest.mark.slow)
+                                                for a in ("dec-marl", "leb-marl", "d3pg"))])  # fmt: skip
+def test_export_then_load_acts_as_the_source_runs_restored_learner(runs_dir, tmp_path, algo, one_torch_thread):
+    from dct.controllers.factory import load_policy_controller, load_shipped_controller
+    from dct.env import EpisodeSpec, VecPlatoonEnv
+    from dct.leaders import resolve_profile
+    from dct.policies.catalog import find_policy
+    from dct.policies.export import run_recipe
+    from dct.policies.load import policy_recipe
+
+    dct("train", "recipes/quickstart.yaml", *TINY_TRAIN, "--set", f"algo.name={algo}", "--max-steps", "200", "-q")
+    train = _only_run(runs_dir, "train")
+    res = dct("policies", "export", train.id[:15], "--name", "mine", "--to", str(tmp_path), "--checkpoint", "100")
+    assert "no eval of it found" in res.output
+    folder = tmp_path / "mine"
+    policy = read_policy(folder)
+    assert (policy.meta["method"], policy.meta["env_steps"], policy.meta["source_run"]) == (algo, 100, train.id)
+    nets = torch.load(folder / WEIGHTS_FILE, weights_only=True)["nets"]
+    assert set(nets) == ({"actor", "prior"} if algo in ("dct-marl", "leb-marl") else {"actor"})
+
+    recipe = run_recipe(train)
+    source = load_policy_controller(train, recipe, 100)
+    shipped = load_shipped_controller(find_policy(str(folder)), policy_recipe(policy)[0])
+    assert shipped.checkpoint_step == 100
+    profile = resolve_profile("i80_0400_veh2139", recipe.leader, recipe.platoon.dt_s)
+    env = VecPlatoonEnv(recipe, n_envs=2, seed=3)
+    obs = env.reset([EpisodeSpec(profile, offset=o, seed=0) for o in (0, 40)])
+    for c in (source, shipped):
+        c.reset(env.E, env.N)
+    for _ in range(20):  # observations with delays, losses and a moving platoon
+        (u_src, adj_src), (u, adj) = source.act(obs), shipped.act(obs)
+        np.testing.assert_array_equal(u, u_src)
+        np.testing.assert_array_equal(adj, adj_src)
+        obs = env.step(u, adj).obs
+    env.close()
+    # the other checkpoint differs: the comparison above can fail
+    other = load_policy_controller(train, recipe, 200)
+    assert any(not torch.equal(a, b) for a, b in zip(other.learner.actor.state_dict().values(),
+                                                      shipped.learner.actor.state_dict().values(), strict=True))
+
+
+@pytest.mark.slow
+def test_export_records_the_source_runs_own_eval_headline(runs_dir, tmp_path):
+    dct("train", "recipes/quickstart.yaml", *TINY_TRAIN, "--max-steps", "100", "-q")
+    train = _only_run(runs_dir, "train")
+    dct("eval", "--run", train.id, "--set", "eval.seeds=[1]", "-q")  # another eval set: not the headline
+    dct("policies", "export", train.id, "--name", "p", "--to", str(tmp_path))
+    assert read_policy(tmp_path / "p").meta["eval"] is None
+    dct("eval", "--run", train.id, "-q")
+    own = list_runs(runs_dir, kind="eval")[0]
+    dct("policies", "export", train.id, "--name", "p", "--to", str(tmp_path), code=2)  # exists
+    dct("policies", "export", train.id, "--name", "p", "--to", str(tmp_path), "--force")
+    ev = read_policy(tmp_path / "p").meta["eval"]
+    metrics = json.loads((runs_dir / own["id"] / "metrics.json").read_text())
+    assert ev["eval_run"] == own["id"] and ev["string_stability"] == metrics["metrics"]["string_stability"]["mean"]
+    assert ev["mean_string_stability"] == pytest.approx(np.mean(ev["string_stability"]))
+    # the shipped folder evaluates again into the same numbers
+    dct("eval", "--policy", str(tmp_path / "p"), "-q")
+    again = json.loads((runs_dir / list_runs(runs_dir, kind="eval")[0]["id"] / "metrics.json").read_text())
+    assert again["metrics"]["string_stability"]["mean"] == pytest.approx(ev["string_stability"], rel=1e-9)
+
+
+def _refused(runs_dir, *args, match: str):
+    res = dct(*args, code=2)
+    assert match in res.output and "Traceback" not in res.output
+    assert len(res.output.strip().splitlines()) == 1, res.output  # one line
+    assert not runs_dir.exists() or not list_runs(runs_dir, kind="eval")  # nothing half-written
+    return res
+
+
+def test_bad_policies_and_incompatible_recipes_are_one_line_exit_2(runs_dir, tmp_path):
+    res = _refused(runs_dir, "eval", "--policy", "nope", match="no policy named 'nope'")
+    assert QUICKSTART in res.output  # the known ones are listed
+    for overrides, field in ((["--set", "platoon.n_vehicles=8"], "platoon.n_vehicles: 6 vs 8"),
+                             (["--set", "algo=path-cacc"], "algo.name: 'dct-marl' vs 'path-cacc'"),
+                             (["--set", "algo.keys=3"], "algo.keys: 2 vs 3"),
+                             (["--set", "channel.max_age_ms=300"], "channel.max_age_ms"),
+                             (["recipes/paper/dct-marl.yaml"], "platoon.radar: True vs False")):  # fmt: skip
+        _refused(runs_dir, "eval", "--policy", QUICKSTART, *overrides, match=field)
+    _refused(runs_dir, "eval", "--policy", QUICKSTART, "--run", "x", match="no --run or --checkpoint")
+
+    damaged = tmp_path / "damaged"
+    shutil.copytree(shipped_root() / QUICKSTART, damaged)
+    data = bytearray((damaged / WEIGHTS_FILE).read_bytes())
+    data[-100] ^= 0xFF
+    (damaged / WEIGHTS_FILE).write_bytes(bytes(data))
+    _refused(runs_dir, "eval", "--policy", str(damaged), *ONE_EPISODE, match="does not match the sha256")
+    (damaged / META_FILE).write_text("{")
+    _refused(runs_dir, "eval", "--policy", str(damaged), match="is not JSON")
+
+
+def test_export_refuses_eval_runs_bad_names_and_unknown_runs(runs_dir, tmp_path):
+    dct("eval", "recipes/demo/path-cacc.yaml", *ONE_EPISODE, "-q")
+    ev, out = _only_run(runs_dir, "eval"), tmp_path / "out"
+    assert "is an eval run" in dct("policies", "export", ev.id, "--name", "x", "--to", str(out), code=2).output
+    assert "use letters" in dct("policies", "export", ev.id, "--name", "../x", "--to", str(out), code=2).output
+    assert "no run matches" in dct("policies", "export", "zzz", "--name", "x", "--to", str(out), code=2).output
+    assert not out.exists()
+    assert "0 shipped policies" in dct("policies", "--dir", str(out)).output
+
+
+def test_the_demo_prefers_a_shipped_paper_policy_and_prints_both_headlines(runs_dir, tmp_path, monkeypatch, capsys):
+    from dct.cli import demo
+
+    shutil.copytree(shipped_root() / QUICKSTART, tmp_path / QUICKSTART)
+    monkeypatch.setattr("dct.policies.catalog.shipped_root", lambda: tmp_path)
+    assert demo.demo_policy() == QUICKSTART  # no paper policy shipped: the quickstart one
+    paper = tmp_path / "paper-dct-marl-s0"
+    shutil.copytree(tmp_path / QUICKSTART, paper)
+    meta = json.loads((paper / META_FILE).read_text())
+    (paper / META_FILE).write_text(json.dumps({**meta, "name": paper.name, "recipe": "paper-dct-marl"}))
+    assert demo.demo_policy() == paper.name
+
+    dct("eval", "--policy", QUICKSTART, *ONE_EPISODE, "-q")
+    learned = _only_run(runs_dir, "eval").id
+    shipped = demo.shipped_beside(learned, runs_dir, QUICKSTART)
+    out = capsys.readouterr().out
+    assert learned in out and shipped in out and out.count("on training profiles") == 3
+    assert json.loads((runs_dir / shipped / "metrics.json").read_text())["episodes"] == 6
