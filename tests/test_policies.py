@@ -48,6 +48,20 @@ def test_a_shipped_policy_evaluates_one_episode_into_a_real_eval_run(runs_dir):
     assert len(log.topic("/train/episode")) == 1 and log.messages.get("/comm/adjacency")  # every step recorded
 
 
+def test_a_shipped_policy_runs_on_the_users_recipe_and_leader_csv(runs_dir, tmp_path):
+    t_s = np.arange(0, 30, 0.1)
+    speed = 12 + 3 * np.sin(t_s / 4)
+    csv = tmp_path / "my_leader.csv"
+    csv.write_text("t_s,speed_mps,accel_mps2\n" + "".join(
+        f"{t:.1f},{v:.4f},{a:.4f}\n" for t, v, a in zip(t_s, speed, np.gradient(speed, 0.1), strict=True)))
+    dct("eval", "--policy", QUICKSTART, "recipes/quickstart.yaml", "--set", f"eval.profiles=[{csv}]",
+        "--set", "eval.splits=[]", "--set", "leader.window_steps=200", "--set", "channel.model=ideal", "-q")
+    run = _only_run(runs_dir, "eval")
+    metrics = json.loads((run.dir / "metrics.json").read_text())
+    assert [ep["profile"] for ep in metrics["per_episode"]] == ["my_leader"]
+    assert run.info["tags"]["policy"] == QUICKSTART and "channel:\n  model: ideal" in (run.dir / "resolved.yaml").read_text()
+
+
 def test_the_listing_shows_every_shipped_policy_and_its_files_match_meta():
     policies = shipped_policies()
     assert QUICKSTART in [p.name for p in policies]

@@ -73,13 +73,14 @@ def export_policy(run: Run, name: str, runs_dir: Path, *, step: int | None = Non
 
 def source_eval(runs_dir: Path, run: Run, step: int, recipe: Recipe) -> dict | None:
     """Headline of the newest done eval of `run` at checkpoint `step` on the run's own recipe, unchanged
-    (the eval `dct eval --policy NAME` repeats); None when the registry holds none."""
+    but for its name (a sweep's cell may rename it): the eval `dct eval --policy NAME` repeats; None when
+    the registry holds none."""
     for row in list_runs(runs_dir, status="done", kind="eval"):
         if row.get("parent") != run.id or row.get("checkpoint") != step:
             continue
         ev = find_run(runs_dir, row["id"])
         try:
-            same = run_recipe(ev).model_dump() == recipe.model_dump()
+            same = run_recipe(ev).model_dump(exclude={"name"}) == recipe.model_dump(exclude={"name"})
             metrics = orjson.loads((ev.dir / "metrics.json").read_bytes())
         except (RecipeError, OSError, orjson.JSONDecodeError):
             continue
