@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
+from rich.markup import escape
 
 from dct.cli.common import (
     Overrides,
@@ -68,7 +69,7 @@ def eval_command(
     if not quiet:
         console.print(metrics_table(result, read_metrics(result)))
     used = f" with checkpoint {result.info['checkpoint']}" if result.info.get("checkpoint") is not None else ""
-    used += f" of policy {policy}" if policy is not None else ""
+    used += f" of policy {escape(tags['policy'])}" if tags else ""
     console.print(f"eval run [bold]{result.id}[/]{used} -> {result.dir}")
 
 
