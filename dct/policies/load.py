@@ -1,0 +1,28 @@
+"""The recipe a shipped policy is evaluated on: its own, or the user's, checked to fit its networks."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from dct.errors import PolicyError
+from dct.policies.bundle import ShippedPolicy
+from dct.policies.compat import incompatibilities
+from dct.recipe import Recipe, load_recipe, load_recipe_dict, recipe_from_dict
+from dct.textfile import read_text
+
+
+def policy_recipe(policy: ShippedPolicy, recipe_file: Path | None = None,
+                  overrides: list[str] | None = None) -> tuple[Recipe, str]:
+    """(recipe, its text): the policy's own resolved recipe, or `recipe_file`, with overrides; a recipe
+    the policy's networks do not fit is a PolicyError naming every field that differs."""
+    own = recipe_from_dict(load_recipe_dict(policy.recipe_path), source=f"policy {policy.name}")
+    if recipe_file is None:
+        recipe = recipe_from_dict(load_recipe_dict(policy.recipe_path, overrides), source=f"policy {policy.name}")
+        text = read_text(policy.recipe_path)
+    else:
+        recipe, text = load_recipe(recipe_file, overrides), read_text(recipe_file)
+    problems = incompatibilities(own, recipe)
+    if problems:
+        raise PolicyError(f"policy {policy.name} does not fit this recipe (policy vs recipe): {'; '.join(problems)}")
+    return recipe, text
+
