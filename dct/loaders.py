@@ -5,6 +5,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import orjson
+
 from dct.analysis.episodes import EpisodeTrace, episodes_from_run
 from dct.errors import LogCorrupt
 from dct.record.reader import SegmentHealth
@@ -91,3 +93,19 @@ def traces_metrics(run: Run, traces: list[EpisodeTrace]) -> dict:
 def run_label(run: Run) -> str:
     """Short, still unique label of a run in tables and figures: recipe name and the id's random suffix."""
     return f"{run.info.get('recipe', '?')}·{run.id[-6:]}"
+
+
+def read_metrics(run: Run, required: bool = True) -> dict | None:
+    """The run's metrics.json (derived from its log), or None when absent and not required."""
+    path = run.dir / "metrics.json"
+    if not path.is_file():
+        if required:
+            raise LogCorrupt(f"run {run.id} has no metrics.json (was it finished?)")
+        return None
+    try:
+        metrics = orjson.loads(path.read_bytes())
+    except orjson.JSONDecodeError as exc:
+        raise LogCorrupt(f"run {run.id}: metrics.json is damaged ({exc.msg} at byte {exc.pos})") from None
+    if not isinstance(metrics, dict) or not isinstance(metrics.get("metrics", {}), dict):
+        raise LogCorrupt(f"run {run.id}: metrics.json is not a metrics record")
+    return metrics

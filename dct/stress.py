@@ -41,6 +41,7 @@ def stress_recipe(
         f"leader.window_steps={window}",
         "eval.offset_steps=0",
         f"eval.profiles=[{', '.join(profiles)}]",
+        "eval.splits=[]",  # the suite is its leaders (stress_steps counts them), not also the recipe's test split
         f"eval.seeds=[{', '.join(str(s) for s in seeds)}]",
         f"name={recipe.name[:40]}-stress-{condition}",
         "record.every_step=true",

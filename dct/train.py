@@ -135,6 +135,7 @@ def train(
     total = steps_target(recipe, max_steps)
     resolved = recipe_to_yaml(recipe)
     env_steps, log_ns, segment, ckpt = 0, 0, 0, None
+    segment_t0 = time.monotonic()
     if resume is None:
         run = create_run(
             runs_dir, recipe.name, recipe.seed, "train", recipe_text or resolved, resolved, tags=tags, locked=True
@@ -168,10 +169,15 @@ def train(
             return  # the last checkpoint is attached once, even when the final step is a checkpoint step
         meta = {"env_steps": step, "log_ns": log_ns, "segment": segment, "updates": updates,
                 "episodes": int(env.episode.max()) + 1}
+        if wall_base_s is not None:  # training wall time over every segment, the pauses between them left out
+            meta["wall_s"] = round(wall_base_s + time.monotonic() - segment_t0, 3)
         recorder.attach(checkpoint_name(step), checkpoint_bytes(learner, meta), log_ns)
         saved_at.append(step)
 
     updates = int(ckpt["meta"].get("updates", 0)) if ckpt else 0
+    # a checkpoint written before wall_s was recorded leaves the resumed segments' total unknown
+    prior_wall_s = ckpt["meta"].get("wall_s") if ckpt else 0.0
+    wall_base_s = float(prior_wall_s) if isinstance(prior_wall_s, int | float) else None
     try:
         E = recipe.sim.envs
         seed = seeding.stream_seed(recipe.seed, "segment", segment)

@@ -6,6 +6,8 @@ from pathlib import Path
 
 import typer
 
+from dct.checkpoint_evals import parse_checkpoints
+from dct.cli.checkpoints_cmd import eval_checkpoint_set
 from dct.cli.common import (
     Overrides,
     RunsDir,
@@ -27,8 +29,14 @@ from dct.validate import check_recipe
 def eval_command(
     recipe_file: Path | None = typer.Argument(None, help="recipe of a non-learning controller"),
     run: str | None = typer.Option(None, "--run", help="evaluate this run (id or unique prefix)"),
-    checkpoint: int | None = typer.Option(
-        None, "--checkpoint", help="checkpoint step (default: the last; a damaged last one is refused, name another)"
+    checkpoint: str | None = typer.Option(
+        None, "--checkpoint", help="with --run: which checkpoint(s). STEP: that one (default: the last; a damaged "
+        "last one is refused, name another). `all`, or a range FIRST:LAST of env steps (both ends included, either "
+        "optional: 100000: is every checkpoint from 100k on; 100k works too): one eval run per checkpoint on the "
+        "recipe's eval set plus its test split, and one on the stress leaders; then `dct checkpoints ID` shows the curve",
+    ),
+    stress: bool = typer.Option(
+        True, "--stress/--no-stress", help="with a set of checkpoints: also evaluate each on the stress leaders"
     ),
     overrides: Overrides = None,
     sumo_fcd: Path | None = typer.Option(
@@ -41,14 +49,20 @@ def eval_command(
 
     With --run, the run's resolved recipe is reused (with --set overrides, e.g.
     --set 'eval.profiles=[my_leader.csv]'), and a trained run's policy is taken from its checkpoint.
+    --checkpoint all (or FIRST:LAST) evaluates every (selected) checkpoint, --set applying to each (e.g.
+    --set sim.backend=numpy, bit-exact with SUMO and cheaper).
     """
     runs_dir = runs_dir or runs_dir_default()
+    with user_errors():
+        selection = parse_checkpoints(checkpoint) if checkpoint is not None else None
+    if selection is not None and not selection.single:
+        return eval_checkpoint_set(run, selection, overrides, stress, quiet, runs_dir, sumo_fcd)
     with user_errors():
         recipe, text, source = resolve_source(recipe_file, run, with_fcd(overrides, sumo_fcd), runs_dir, "--run")
         parent = source.id if source else None
         check_recipe(recipe)
         ensure_root(runs_dir)
-        controller = build_controller(recipe, runs_dir, parent, checkpoint)
+        controller = build_controller(recipe, runs_dir, parent, selection and selection.first)
         say_damage(getattr(controller, "source_damage", []))
         with step_progress(f"eval {recipe.name}", total_eval_steps(recipe), quiet) as advance:
             result = evaluate(recipe, runs_dir, controller, recipe_text=text, parent=parent, progress=advance)

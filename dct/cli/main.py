@@ -10,6 +10,7 @@ from typer.core import TyperGroup
 from dct.cli import (
     analysis_cmd,
     channel_cmd,
+    checkpoints_cmd,
     eval_cmd,
     export_cmd,
     recipe_cmd,
@@ -62,6 +63,7 @@ app = typer.Typer(
 app.add_typer(recipe_cmd.app, name="recipe")
 app.command("train")(train_cmd.train_command)
 app.command("eval")(eval_cmd.eval_command)
+app.command("checkpoints")(checkpoints_cmd.checkpoints_command)
 app.command("runs")(runs_cmd.runs_command)
 app.command("show")(runs_cmd.show_command)
 app.command("channel")(channel_cmd.channel_command)

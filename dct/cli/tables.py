@@ -2,11 +2,9 @@
 
 from __future__ import annotations
 
-import orjson
-
 from dct.analysis.compare import compare_table
 from dct.cli.common import console
-from dct.errors import LogCorrupt
+from dct.loaders import read_metrics as read_metrics  # the commands take it from here
 from dct.loaders import run_label
 from dct.registry import Run
 
@@ -20,22 +18,6 @@ def table_metrics(metrics: list[dict]) -> tuple[str, ...]:
     """TABLE_METRICS, plus the safety layer's intervention rate when any of the runs had the layer on."""
     shielded = any(SAFETY_METRIC in m.get("metrics", {}) for m in metrics)
     return TABLE_METRICS + ((SAFETY_METRIC,) if shielded else ())
-
-
-def read_metrics(run: Run, required: bool = True) -> dict | None:
-    """The run's metrics.json (derived from its log), or None when absent and not required."""
-    path = run.dir / "metrics.json"
-    if not path.is_file():
-        if required:
-            raise LogCorrupt(f"run {run.id} has no metrics.json (was it finished?)")
-        return None
-    try:
-        metrics = orjson.loads(path.read_bytes())
-    except orjson.JSONDecodeError as exc:
-        raise LogCorrupt(f"run {run.id}: metrics.json is damaged ({exc.msg} at byte {exc.pos})") from None
-    if not isinstance(metrics, dict) or not isinstance(metrics.get("metrics", {}), dict):
-        raise LogCorrupt(f"run {run.id}: metrics.json is not a metrics record")
-    return metrics
 
 
 def metrics_table(run: Run, metrics: dict):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import pickle
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
 
@@ -61,8 +62,13 @@ def load_checkpoint(run: _RunLike, step: int | None = None, damage: list[str] | 
             )
     elif step not in found:
         raise CheckpointError(f"run {run.id} has no checkpoint at step {step}; it has {sorted(found)}")
+    return step, _decode(run, step, found[step])
+
+
+def _decode(run: _RunLike, step: int, data: bytes) -> dict:
+    """The checkpoint dict of one attachment body; CheckpointError when it is damaged or not dct's."""
     try:
-        ckpt = torch.load(io.BytesIO(found[step]), weights_only=True)
+        ckpt = torch.load(io.BytesIO(data), weights_only=True)
     except pickle.UnpicklingError:
         # torch's own message suggests weights_only=False: never pass that on for a file from a log
         raise CheckpointError(
@@ -77,7 +83,42 @@ def load_checkpoint(run: _RunLike, step: int | None = None, damage: list[str] | 
         raise CheckpointError(
             f"run {run.id}: {checkpoint_name(step)} is not a dct checkpoint (needs learner and meta {', '.join(META_KEYS)})"
         )
-    return step, ckpt
+    return ckpt
+
+
+@dataclass(frozen=True)
+class CheckpointTime:
+    """When a checkpoint was written: env steps and wall seconds of training, and where the time comes from."""
+
+    env_steps: int
+    wall_s: float | None
+    wall_from: str  # "meta": the run's own training clock; "clock": written minus the run's start; "": unknown
+
+
+def checkpoint_times(run: _RunLike) -> list[CheckpointTime]:
+    """Every checkpoint of the run's log with its training wall time, ascending.
+
+    The checkpoint's meta `wall_s` when the run recorded it (training time summed over segments); else
+    the wall clock when the attachment was written minus the run's `created` (a resumed run's pauses
+    between segments included)."""
+    from dct.record.options import run_start_ns
+
+    log = read_run_logs(run.dir, topics=())
+    start_ns = run_start_ns(getattr(run, "info", {}) or {})
+    out = []
+    for step, data in sorted(_attachments(log).items()):
+        try:
+            recorded = _decode(run, step, data)["meta"].get("wall_s")
+        except CheckpointError:
+            recorded = None  # a damaged checkpoint still has the time it was written
+        created_ns = log.attachment_created_ns.get(checkpoint_name(step), 0)
+        if isinstance(recorded, int | float):
+            out.append(CheckpointTime(step, float(recorded), "meta"))
+        elif start_ns and created_ns > start_ns:
+            out.append(CheckpointTime(step, (created_ns - start_ns) / 1e9, "clock"))
+        else:
+            out.append(CheckpointTime(step, None, ""))
+    return out
 
 
 def _damage(log) -> str:

@@ -58,6 +58,7 @@ class LogData:
 
     messages: dict[str, list[tuple[int, dict]]] = field(default_factory=dict)  # topic -> [(log_time_ns, msg)]
     attachments: dict[str, bytes] = field(default_factory=dict)  # a later attachment of the same name wins
+    attachment_created_ns: dict[str, int] = field(default_factory=dict)  # name -> wall clock when it was written
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     schemas: dict[str, dict] = field(default_factory=dict)  # topic -> JSON Schema
     schema_names: dict[str, str] = field(default_factory=dict)  # topic -> schema name as written
@@ -83,6 +84,7 @@ class _Scan:
         # topic -> how its messages become v2 (logs written before schema v2); absent: already v2
         self.upgrade: dict[str, Callable[[dict], dict]] = {}
         self.attachments: dict[str, bytes] = {}
+        self.attachment_created_ns: dict[str, int] = {}
         self.metadata: dict[str, dict[str, str]] = {}
         self.n_messages = 0
         self.n_chunks = 0
@@ -111,6 +113,7 @@ class _Scan:
             raise ValueError("attachment CRC mismatch")
         attachment = Attachment.read(ReadDataStream(BytesIO(body)))
         self.attachments[attachment.name] = attachment.data
+        self.attachment_created_ns[attachment.name] = attachment.create_time
 
     def _metadata(self, body: memoryview) -> None:
         metadata = Metadata.read(ReadDataStream(BytesIO(body)))
@@ -273,6 +276,7 @@ def read_log(path: str | Path, topics: Iterable[str] | None = None) -> LogData:
     return LogData(
         messages=messages,
         attachments=scan.attachments,
+        attachment_created_ns=scan.attachment_created_ns,
         metadata=scan.metadata,
         schemas=scan.schemas,
         schema_names=scan.schema_names,
@@ -320,6 +324,7 @@ def read_run_logs(run_dir: str | Path, topics: Iterable[str] | None = None) -> L
         for topic, items in part.messages.items():
             merged.messages.setdefault(topic, []).extend(items)
         merged.attachments.update(part.attachments)
+        merged.attachment_created_ns.update(part.attachment_created_ns)
         merged.metadata.update(part.metadata)
         merged.schemas.update(part.schemas)
         merged.schema_names.update(part.schema_names)

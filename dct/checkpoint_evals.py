@@ -1,0 +1,110 @@
+"""Evaluating a set of a training run's checkpoints: one ordinary eval run per checkpoint and eval set."""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from dct.errors import CheckpointError
+from dct.evaluate import ProgressFn, evaluate, total_eval_steps
+from dct.recipe import Recipe
+from dct.registry import Run
+from dct.splits import TEST_SPLIT
+from dct.stress import STRESS_LEADER_NAMES, stress_recipe
+
+CHECKPOINT_SYNTAX = (
+    "STEP (one checkpoint), `all`, or a range FIRST:LAST of env steps, both ends included and either one "
+    "optional (100000: is every checkpoint from 100k steps on, :50000 up to 50k); a step may end in k or M (100k)"
+)
+SET_TAG = "checkpoint_set"  # the tag an eval run of a checkpoint set carries: which eval set it ran
+EVAL_SET, STRESS_SET = "eval", "stress"
+_STEP = re.compile(r"^(\d+(?:_\d+)*)([kKM]?)$")
+
+
+@dataclass(frozen=True)
+class CheckpointSelection:
+    """Which checkpoints: from `first` to `last` env steps (None: open end); `single` is one named STEP."""
+
+    first: int | None = None
+    last: int | None = None
+    single: bool = False
+
+    def pick(self, available: Sequence[int]) -> list[int]:
+        """The available checkpoint steps this selection takes, ascending."""
+        return sorted(s for s in available if (self.first is None or s >= self.first) and (self.last is None or s <= self.last))
+
+
+def _step(text: str, whole: str) -> int:
+    m = _STEP.match(text.strip())
+    if not m:
+        raise CheckpointError(f"--checkpoint {whole!r}: {text.strip()!r} is not a step count; use {CHECKPOINT_SYNTAX}")
+    scale = {"": 1, "k": 1_000, "K": 1_000, "M": 1_000_000}[m.group(2)]
+    return int(m.group(1).replace("_", "")) * scale
+
+
+def parse_checkpoints(text: str) -> CheckpointSelection:
+    """`all`, `STEP` or `FIRST:LAST` (see CHECKPOINT_SYNTAX); anything else is CheckpointError (exit 2)."""
+    whole = text.strip()
+    if whole.lower() == "all":
+        return CheckpointSelection()
+    if ":" not in whole:
+        step = _step(whole, text)
+        return CheckpointSelection(step, step, single=True)
+    if whole.count(":") > 1:
+        raise CheckpointError(f"--checkpoint {text!r}: one colon at most; use {CHECKPOINT_SYNTAX}")
+    lo, hi = whole.split(":")
+    first = _step(lo, text) if lo.strip() else None
+    last = _step(hi, text) if hi.strip() else None
+    if first is not None and last is not None and first > last:
+        raise CheckpointError(f"--checkpoint {text!r}: the range ends ({last:,}) before it starts ({first:,})")
+    return CheckpointSelection(first, last)
+
+
+def select_checkpoints(run: Run, available: Sequence[int], selection: CheckpointSelection) -> list[int]:
+    """The steps to evaluate; CheckpointError naming what the run has when the selection takes none."""
+    steps = selection.pick(available)
+    if not steps:
+        have = ", ".join(f"{s:,}" for s in available) or "none"
+        raise CheckpointError(f"run {run.id}: no checkpoint in the selected range (it has: {have})")
+    return steps
+
+
+def eval_sets(recipe: Recipe, stress: bool = True) -> dict[str, Recipe]:
+    """What each checkpoint is evaluated on: the recipe's eval set with the test split added (the
+    training profiles stay its headline), and unless `stress` is off the stress leaders on the recipe's
+    own channel (the nominal condition of dct/stress.py, the recipe's safety layer setting)."""
+    splits = recipe.eval.splits if TEST_SPLIT in recipe.eval.splits else [*recipe.eval.splits, TEST_SPLIT]
+    sets = {EVAL_SET: recipe.model_copy(update={"eval": recipe.eval.model_copy(update={"splits": splits})})}
+    if stress:
+        sets[STRESS_SET] = stress_recipe(
+            recipe, "nominal", recipe.safety.enabled, leaders=STRESS_LEADER_NAMES, seeds=recipe.eval.seeds
+        )
+    return sets
+
+
+def checkpoint_eval_steps(sets: dict[str, Recipe], n_checkpoints: int) -> int:
+    """Platoon steps the whole set of evaluations runs (for a progress bar)."""
+    return n_checkpoints * sum(total_eval_steps(r) for r in sets.values())
+
+
+def evaluate_checkpoints(
+    source: Run, steps: Sequence[int], sets: dict[str, Recipe], runs_dir: Path,
+    make_controller: Callable[[Recipe, int], object], *, progress: ProgressFn | None = None,
+    on_start: Callable[[int, str], None] | None = None, on_done: Callable[[int, str, Run], None] | None = None,
+) -> list[Run]:
+    """For every step and set, one eval run (dct.evaluate.evaluate, every step logged) of the policy
+    `make_controller(recipe, step)`, its parent the training run, tagged with the set (SET_TAG) and
+    holding the checkpoint step in run.json `checkpoint`. on_start / on_done see each (step, set)."""
+    runs = []
+    for step in steps:
+        for name, recipe in sets.items():
+            if on_start:
+                on_start(step, name)
+            controller = make_controller(recipe, step)
+            run = evaluate(recipe, runs_dir, controller, parent=source.id, tags={SET_TAG: name}, progress=progress)
+            runs.append(run)
+            if on_done:
+                on_done(step, name, run)
+    return runs
