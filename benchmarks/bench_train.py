@@ -4,12 +4,19 @@ wall time of 1,000,000 steps; evaluation decision latency per step of the traine
     python benchmarks/bench_train.py [--algo dct-marl] [--steps 3000] [--backend numpy] [--channel abstract]
     python benchmarks/bench_train.py --logging-share [--recipe R] [--steps 3000]   # MCAP + checkpoints, % of wall
     python benchmarks/bench_train.py --to-quality [--recipe R] [--eval-every 50000] [--set KEY=VALUE ...]
+    python benchmarks/bench_train.py --to-quality --from-run RUN [--probe train] [--write] [--runs-dir D]
 
 --to-quality trains the recipe (default recipes/paper/dct-marl.yaml) and, every --eval-every env steps,
 pauses the clock to evaluate the current policy on a fixed small eval set (the recipe's first
 --eval-profiles profiles, seed 0, deterministic actions); it stops at mean S_i <= --bar (0.11) and
 reports the training wall time and env steps to get there, with the curve (S_i vs training wall time)
 as a PNG and JSON under docs/results/time-to-quality/.
+
+--to-quality --from-run RUN trains nothing: it reads the checkpoint evals that
+`dct eval --run RUN --checkpoint all` made and reports the first checkpoint whose --probe set (default
+`train`: the recipe's eval profiles x eval seeds) has mean S_i (over every CAV) <= --bar and no
+collision, with its env steps and the training wall time the run recorded at that checkpoint: as
+recorded, i.e. under whatever load the machine had while it trained. JSON + PNG only with --write.
 """
 
 from __future__ import annotations
@@ -202,27 +209,71 @@ def to_quality(args) -> None:
     else:
         print(f"not reached within {recipe.train.total_steps:,} env steps (best "
               f"{min((c['mean_S_i'] for c in scored), default=float('nan')):.4f}, {len(curve) - len(scored)} of {len(curve)} probes had a collision); {_load()}")
-    out = args.out
+    _write(args.out, args.name or recipe.name, {"recipe": str(args.recipe), "set": args.set or [], "bar": args.bar,
+                                                "reached": reached, "curve": curve, "load": os.getloadavg()},
+           args.bar, "training wall time, min (quality probes excluded)")
+
+
+def from_run(args) -> None:
+    """Time to quality read off an existing run's checkpoint evals (nothing is trained or evaluated)."""
+    from dct.analysis.checkpoint_curve import curve_rows, first_at_quality
+    from dct.checkpoint_evals import require_training_run
+    from dct.registry import default_runs_dir, find_run
+
+    root = args.runs_dir or default_runs_dir()
+    run = require_training_run(find_run(root, args.from_run))
+    rows = curve_rows(root, run)
+    curve = [{"env_steps": r["env_steps"], "train_wall_s": r["wall_s"], "wall_from": r["wall_from"],
+              "mean_S_i": s["mean_s_i"] if not s["collisions"] else None, "collision": bool(s["collisions"]),
+              "eval_run": r["eval_runs"].get("eval")}
+             for r in rows if (s := r["sets"].get(args.probe))]
+    print(f"time to quality of {run.id} from its checkpoint evals: bar mean S_i (every CAV) <= {args.bar} without a "
+          f"collision on the {args.probe} set; {len(curve)} of {len(rows)} checkpoint(s) evaluated")
+    if not curve:
+        print(f"  nothing to read: run `dct eval --run {run.id} --checkpoint all` first")
+    for c in curve:
+        shown = "- (a collision)" if c["collision"] else f"{c['mean_S_i']:.4f}" if c["mean_S_i"] is not None else "-"
+        wall = "?" if c["train_wall_s"] is None else f"{c['train_wall_s']:8.1f} s"
+        print(f"  {c['env_steps']:>9,} env steps  {wall}  mean S_i {shown}")
+    row = first_at_quality(rows, args.bar, args.probe)
+    how = {"meta": "the training wall time the run recorded with the checkpoint",
+           "clock": "when the checkpoint was written minus the run's start (a resumed run's pauses included)"}
+    reached = None
+    if row is not None:
+        reached = next(c for c in curve if c["env_steps"] == row["env_steps"])
+        wall = "an unknown wall time" if row["wall_s"] is None else f"{row['wall_s']:.1f} s ({row['wall_s'] / 60:.1f} min)"
+        print(f"reached mean S_i {reached['mean_S_i']:.4f} <= {args.bar} at the {row['env_steps']:,}-step checkpoint, "
+              f"{wall} of training: {how.get(row['wall_from'], 'not recorded')}, as recorded, i.e. under whatever "
+              "load the machine had while the run trained")
+    elif curve:
+        print(f"not reached by any evaluated checkpoint (last: {curve[-1]['env_steps']:,} env steps)")
+    if args.write:
+        _write(args.out, args.name or f"{run.info.get('recipe', 'run')}-s{run.info.get('seed', 0)}-{run.id[-6:]}",
+               {"run": run.id, "probe": args.probe, "bar": args.bar, "reached": reached, "curve": curve,
+                "wall_time": "as recorded by the run (under whatever load it trained)"},
+               args.bar, "training wall time, min (as recorded)")
+
+
+def _write(out: Path, name: str, payload: dict, bar: float, xlabel: str) -> None:
+    """The result's JSON and its S_i-vs-wall-time PNG under `out`."""
     out.mkdir(parents=True, exist_ok=True)
-    name = args.name or recipe.name
-    (out / f"{name}.json").write_text(json.dumps({"recipe": str(args.recipe), "set": args.set or [], "bar": args.bar,
-                                                  "reached": reached, "curve": curve, "load": os.getloadavg()}, indent=1))
-    _plot(curve, args.bar, out / f"{name}.png", f"{name}: mean S_i vs training wall time")
+    (out / f"{name}.json").write_text(json.dumps(payload, indent=1))
+    _plot(payload["curve"], bar, out / f"{name}.png", f"{name}: mean S_i vs training wall time", xlabel)
     print(f"curve: {out / (name + '.png')}")
 
 
-def _plot(curve: list[dict], bar: float, path: Path, title: str) -> None:
+def _plot(curve: list[dict], bar: float, path: Path, title: str, xlabel: str) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6, 3.5))
-    finite = [c for c in curve if c["mean_S_i"] is not None]
+    finite = [c for c in curve if c["mean_S_i"] is not None and c["train_wall_s"] is not None]
     ax.plot([c["train_wall_s"] / 60 for c in finite], [c["mean_S_i"] for c in finite], "o-")
     ax.axhline(bar, color="k", ls="--", lw=0.8, label=f"bar {bar}")
     ax.set_yscale("log")
-    ax.set_xlabel("training wall time, min (quality probes excluded)")
+    ax.set_xlabel(xlabel)
     ax.set_ylabel("mean S_i (eval set)")
     ax.set_title(title, fontsize=9)
     ax.legend()
@@ -246,9 +297,19 @@ def main() -> None:
     ap.add_argument("--eval-profiles", type=int, default=2, help="eval profiles of the probe (seed 0 each)")
     ap.add_argument("--bar", type=float, default=0.11, help="mean S_i that counts as the paper's quality")
     ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parents[1] / "docs" / "results" / "time-to-quality")
-    ap.add_argument("--name", help="file name of the curve (default: the recipe's name)")
+    ap.add_argument("--name", help="file name of the curve (default: the recipe's name; with --from-run recipe-seed-id)")
+    ap.add_argument("--from-run", metavar="RUN", help="with --to-quality: read it off this training run's checkpoint "
+                    "evals (`dct eval --run RUN --checkpoint all`) instead of training")
+    ap.add_argument("--runs-dir", type=Path, help="registry of --from-run (default $DCT_RUNS_DIR, else ./runs)")
+    ap.add_argument("--probe", default="train", choices=("train", "test", "stress"),
+                    help="with --from-run: the set whose mean S_i must reach --bar (train: the recipe's eval profiles)")
+    ap.add_argument("--write", action="store_true", help="with --from-run: also write the JSON and PNG under --out")
     args = ap.parse_args()
+    if args.from_run and not args.to_quality:
+        ap.error("--from-run goes with --to-quality")
     set_torch_threads(args.threads)
+    if args.to_quality and args.from_run:
+        return from_run(args)
     if args.to_quality:
         return to_quality(args)
     if args.logging_share:

@@ -62,6 +62,14 @@ def parse_checkpoints(text: str) -> CheckpointSelection:
     return CheckpointSelection(first, last)
 
 
+def require_training_run(run: Run) -> Run:
+    """The run itself when it is a training run; CheckpointError naming its training run otherwise."""
+    if run.info.get("kind") != "train":
+        parent = f" (its training run: {run.info['parent']})" if run.info.get("parent") else ""
+        raise CheckpointError(f"run {run.id} is not a training run: it has no checkpoints{parent}")
+    return run
+
+
 def select_checkpoints(run: Run, available: Sequence[int], selection: CheckpointSelection) -> list[int]:
     """The steps to evaluate; CheckpointError naming what the run has when the selection takes none."""
     steps = selection.pick(available)

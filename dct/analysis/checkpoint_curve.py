@@ -144,7 +144,7 @@ def curve_png(rows: list[dict], path: str | Path, title: str, dpi: int | None = 
             if hit:
                 ax.plot(*zip(*hit, strict=True), "x", ms=9, mew=2, color=line.get_color())
     top.set_yscale("log")
-    top.set_ylabel("mean S_i, CAV2 on")
+    top.set_ylabel("mean S$_i$, CAV2 on")
     bottom.set_ylabel("max RMS jerk, m/s³")
     bottom.set_xlabel("training env steps (× marks a set with a collision)")
     for ax in (top, bottom):
@@ -155,7 +155,8 @@ def curve_png(rows: list[dict], path: str | Path, title: str, dpi: int | None = 
     if steps_all:  # the axis spans every checkpoint, evaluated or not
         pad = max(1.0, 0.03 * (max(steps_all) - min(steps_all)))
         bottom.set_xlim(min(steps_all) - pad, max(steps_all) + pad)
-    timed = sorted((r["env_steps"], r["wall_s"]) for r in rows if r["wall_s"] is not None)
+    # training starts at 0 steps and 0 s: the map from steps to wall time is anchored there
+    timed = [(0, 0.0), *sorted((r["env_steps"], r["wall_s"]) for r in rows if r["wall_s"] is not None)]
     if len(timed) >= 2:
         steps, wall_min = np.array(timed, dtype=float).T
         wall_min = np.maximum.accumulate(wall_min / 60.0)  # the clock is monotonic; a resume's jump stays a jump

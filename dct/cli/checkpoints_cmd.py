@@ -91,12 +91,13 @@ def checkpoints_command(
     """
     from dct.analysis.checkpoint_curve import curve_png, curve_rows
     from dct.analysis.figures import figure_format
+    from dct.checkpoint_evals import require_training_run
 
     with user_errors():
         if png is not None:
             figure_format(png)
         root = runs_dir or runs_dir_default()
-        run = find_run(root, run_id)
+        run = require_training_run(find_run(root, run_id))
         rows = curve_rows(root, run)
         figure = curve_png(rows, png, f"{run.id}: checkpoint evals", dpi) if png is not None else None
     if as_json:
@@ -117,6 +118,7 @@ def eval_checkpoint_set(
         checkpoint_eval_steps,
         eval_sets,
         evaluate_checkpoints,
+        require_training_run,
         select_checkpoints,
     )
     from dct.cli.common import resolve_source, torch_single_thread
@@ -131,9 +133,7 @@ def eval_checkpoint_set(
         if run_id is None or sumo_fcd is not None:
             raise CheckpointError("--checkpoint all / FIRST:LAST needs --run ID, and no --sumo-fcd (one file per eval)")
         recipe, _, source = resolve_source(None, run_id, overrides, runs_dir, "--run")
-        if source.info.get("kind") != "train" or not recipe.is_learning:
-            parent = f" (its training run: {source.info['parent']})" if source.info.get("parent") else ""
-            raise CheckpointError(f"run {source.id} is not a training run: it has no checkpoints{parent}")
+        require_training_run(source)
         check_recipe(recipe)
         ensure_root(runs_dir)
         steps = select_checkpoints(source, checkpoint_steps(source), selection)
@@ -147,11 +147,11 @@ def eval_checkpoint_set(
             return controller
 
         total = checkpoint_eval_steps(sets, len(steps))
-        with step_progress(f"eval {len(steps)} checkpoint(s) × {len(sets)} set(s)", total, quiet) as advance:
+        with step_progress(f"eval {len(steps)} checkpoints", total, quiet) as advance:
             done: list[str] = []
             evaluate_checkpoints(
                 source, steps, sets, runs_dir, make, progress=advance,
-                on_start=lambda step, name: advance(0, info=f"checkpoint {step:,} · {name}"),
+                on_start=lambda step, name: advance(0, info=f"{step:,} {name}"),
                 on_done=lambda step, name, run: done.append(f"{step:,} {name}: {run.id}"),
             )
         say_damage(sorted(set(damage)))
