@@ -7,6 +7,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from dct.analysis.checkpoint_curve import EVAL_SET, SET_TAG, STRESS_SET
 from dct.errors import CheckpointError
 from dct.evaluate import ProgressFn, evaluate, total_eval_steps
 from dct.recipe import Recipe
@@ -18,8 +19,6 @@ CHECKPOINT_SYNTAX = (
     "STEP (one checkpoint), `all`, or a range FIRST:LAST of env steps, both ends included and either one "
     "optional (100000: is every checkpoint from 100k steps on, :50000 up to 50k); a step may end in k or M (100k)"
 )
-SET_TAG = "checkpoint_set"  # the tag an eval run of a checkpoint set carries: which eval set it ran
-EVAL_SET, STRESS_SET = "eval", "stress"
 _STEP = re.compile(r"^(\d+(?:_\d+)*)([kKM]?)$")
 
 

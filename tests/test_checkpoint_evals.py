@@ -12,8 +12,8 @@ from pathlib import Path
 import pytest
 import torch
 
-from dct.analysis.checkpoint_curve import collision_free_from, first_at_quality
-from dct.checkpoint_evals import SET_TAG, CheckpointSelection, parse_checkpoints
+from dct.analysis.checkpoint_curve import SET_TAG, collision_free_from, first_at_quality
+from dct.checkpoint_evals import CheckpointSelection, parse_checkpoints
 from dct.errors import CheckpointError
 from dct.evaluate import total_eval_steps
 from dct.record.checkpoint import checkpoint_times, load_checkpoint
