@@ -154,7 +154,7 @@ def eval_checkpoint_set(
                 on_start=lambda step, name: advance(0, info=f"{step:,} {name}"),
                 on_done=lambda step, name, run: done.append(f"{step:,} {name}: {run.id}"),
             )
-        say_damage(sorted(set(damage)))
+        say_damage(damage[-1:])  # one source run: its newest note says what its log lost
         rows = curve_rows(runs_dir, source)
     if not quiet:
         print_curve(source, rows)

@@ -49,8 +49,9 @@ def eval_command(
 
     With --run, the run's resolved recipe is reused (with --set overrides, e.g.
     --set 'eval.profiles=[my_leader.csv]'), and a trained run's policy is taken from its checkpoint.
-    --checkpoint all (or FIRST:LAST) evaluates every (selected) checkpoint, --set applying to each (e.g.
-    --set sim.backend=numpy, bit-exact with SUMO and cheaper).
+
+    With --checkpoint all (or FIRST:LAST) every (selected) checkpoint is evaluated, each as its own eval
+    run, and --set applies to every one (e.g. --set sim.backend=numpy: bit-exact with SUMO, and cheaper).
     """
     runs_dir = runs_dir or runs_dir_default()
     with user_errors():
