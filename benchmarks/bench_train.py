@@ -242,9 +242,11 @@ def from_run(args) -> None:
     if row is not None:
         reached = next(c for c in curve if c["env_steps"] == row["env_steps"])
         wall = "an unknown wall time" if row["wall_s"] is None else f"{row['wall_s']:.1f} s ({row['wall_s'] / 60:.1f} min)"
+        before = [c["env_steps"] for c in curve if c["env_steps"] < row["env_steps"]]
+        since = f"after the {before[-1]:,}-step one" if before else "at the first evaluated checkpoint"
         print(f"reached mean S_i {reached['mean_S_i']:.4f} <= {args.bar} at the {row['env_steps']:,}-step checkpoint, "
               f"{wall} of training: {how.get(row['wall_from'], 'not recorded')}, as recorded, i.e. under whatever "
-              "load the machine had while the run trained")
+              f"load the machine had while the run trained (an upper bound: the bar was crossed {since})")
     elif curve:
         print(f"not reached by any evaluated checkpoint (last: {curve[-1]['env_steps']:,} env steps)")
     if args.write:
