@@ -7,6 +7,8 @@ from pathlib import Path
 import typer
 from rich.markup import escape
 
+from dct.checkpoint_evals import parse_checkpoints
+from dct.cli.checkpoints_cmd import eval_checkpoint_set
 from dct.cli.common import (
     Overrides,
     RunsDir,
@@ -30,8 +32,14 @@ def eval_command(
         None, help="recipe of a non-learning controller; with --policy, the recipe (eval set) to run it on"
     ),
     run: str | None = typer.Option(None, "--run", help="evaluate this run (id or unique prefix)"),
-    checkpoint: int | None = typer.Option(
-        None, "--checkpoint", help="checkpoint step (default: the last; a damaged last one is refused, name another)"
+    checkpoint: str | None = typer.Option(
+        None, "--checkpoint", help="with --run: which checkpoint(s). STEP: that one (default: the last; a damaged "
+        "last one is refused, name another). `all`, or a range FIRST:LAST of env steps (both ends included, either "
+        "optional: 100000: is every checkpoint from 100k on; 100k works too): one eval run per checkpoint on the "
+        "recipe's eval set plus its test split, and one on the stress leaders; then `dct checkpoints ID` shows the curve",
+    ),
+    stress: bool = typer.Option(
+        True, "--stress/--no-stress", help="with a set of checkpoints: also evaluate each on the stress leaders"
     ),
     policy: str | None = typer.Option(
         None, "--policy", help="evaluate this shipped policy (`dct policies`, or a policy folder) on its own "
@@ -49,8 +57,15 @@ def eval_command(
     With --run, the run's resolved recipe is reused (with --set overrides, e.g.
     --set 'eval.profiles=[my_leader.csv]'), and a trained run's policy is taken from its checkpoint.
     With --policy NAME, a shipped policy is evaluated the same way, without training.
+
+    With --checkpoint all (or FIRST:LAST) every (selected) checkpoint is evaluated, each as its own eval
+    run, and --set applies to every one (e.g. --set sim.backend=numpy: bit-exact with SUMO, and cheaper).
     """
     runs_dir = runs_dir or runs_dir_default()
+    with user_errors():
+        selection = parse_checkpoints(checkpoint) if checkpoint is not None else None
+    if selection is not None and not selection.single and policy is None:
+        return eval_checkpoint_set(run, selection, overrides, stress, quiet, runs_dir, sumo_fcd)
     with user_errors():
         if policy is not None:
             recipe, text, controller, tags = shipped_source(policy, recipe_file, run, checkpoint,
@@ -60,7 +75,7 @@ def eval_command(
             recipe, text, source = resolve_source(recipe_file, run, with_fcd(overrides, sumo_fcd), runs_dir, "--run")
             parent, tags = (source.id if source else None), None
             check_recipe(recipe)
-            controller = build_controller(recipe, runs_dir, parent, checkpoint)
+            controller = build_controller(recipe, runs_dir, parent, selection and selection.first)
         ensure_root(runs_dir)
         say_damage(getattr(controller, "source_damage", []))
         with step_progress(f"eval {recipe.name}", total_eval_steps(recipe), quiet) as advance:
