@@ -187,13 +187,13 @@ class VecPlatoonEnv:
     def _apply_safety(self, command: np.ndarray) -> np.ndarray:
         """Cap the followers' commands in place (every controller, every backend); (E, N) change, NaN at the leader.
 
-        Uses what each vehicle senses itself at the decision instant: radar gap and relative speed,
-        own speed and acceleration; never the channel.
+        Uses what each vehicle senses itself at the decision instant (the observation the command was
+        decided on): radar gap and relative speed, own speed and acceleration; never the channel.
         """
-        gap, _, rel_speed = tracking_errors(self.position, self.speed, self.cfg)
+        obs = self._last_obs
         safe, delta = filter_command(
-            command[:, 1:], gap[:, 1:], rel_speed[:, 1:], self.speed[:, 1:], self.accel[:, 1:], self.cfg,
-            self.recipe.safety,
+            command[:, 1:], obs.radar_gap_m[:, 1:], obs.radar_rel_speed_mps[:, 1:], obs.speed_mps[:, 1:],
+            obs.accel_mps2[:, 1:], self.cfg, self.recipe.safety,
         )
         command[:, 1:] = safe
         return np.concatenate([np.full((self.E, 1), np.nan), delta], axis=1)

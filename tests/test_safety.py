@@ -125,6 +125,31 @@ def test_the_env_logs_the_cut_only_when_the_layer_is_on() -> None:
             assert arrays.safety_delta_mps2 is None and np.all(arrays.command_mps2[0, 1:] == 3.0)
 
 
+def test_the_env_filters_on_the_true_state_at_the_decision_instant_across_autoresets() -> None:
+    # the env reads the observation's radar fields; they must be the state the command is applied in,
+    # also right after an autoreset (the new episode's first observation, not the last one's)
+    from dct.env import EpisodeSpec, VecPlatoonEnv
+    from dct.leaders import stress_profile
+    from dct.platoon.dynamics import tracking_errors
+
+    recipe = make_recipe(leader={"source": "synthetic", "window_steps": 150}, channel={"model": "ideal"})
+    specs = [EpisodeSpec(stress_profile(name, 0.1), 0) for name in ("stress-brake-30-0", "stress-brake-20-0")]
+    env = VecPlatoonEnv(recipe, n_envs=2)
+    env.reset(specs)
+    rng = np.random.default_rng(0)
+    resets = cuts = 0
+    for _ in range(400):
+        command = np.clip(rng.uniform(-3, 3, (2, 5)) + 1.5, -3.0, 3.0)
+        gap, _, rel_speed = tracking_errors(env.position, env.speed, recipe.platoon)
+        _, delta = filter_command(command, gap[:, 1:], rel_speed[:, 1:], env.speed[:, 1:], env.accel[:, 1:],
+                                  recipe.platoon, recipe.safety)  # fmt: skip
+        result = env.step(command, next_specs=specs)
+        np.testing.assert_array_equal(result.arrays.safety_delta_mps2[:, 1:], delta)
+        resets += int(np.sum(result.truncated | result.terminated))
+        cuts += int(np.sum(delta < 0))
+    assert resets >= 4 and cuts > 100  # the check spans episodes and steps the filter acted on
+
+
 def test_the_learner_stores_the_proposal_or_the_executed_command_and_pays_for_the_cut() -> None:
     from dct.platoon.safety import learner_transition
 
