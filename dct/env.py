@@ -104,10 +104,14 @@ class VecPlatoonEnv:
         position = np.zeros((self.E, self.N))
         position[:, 0] = START_MARGIN_M + (self.N - 1) * cfg.length_m + gaps.sum(axis=1)
         position[:, 1:] = position[:, :1] - np.cumsum(gaps + cfg.length_m, axis=1)
-        self.position[mask], self.speed[mask] = position[mask], v0[mask]
-        self.accel[mask] = 0.0
-        self.accel[mask, 0] = self.leader_accel[mask, 0]
-        self.command[mask] = 0.0
+        # new arrays, not writes into the old: the last step's StepArrays of an autoreset env share them
+        rows = mask[:, None]
+        self.position = np.where(rows, position, self.position)
+        self.speed = np.where(rows, v0, self.speed)
+        accel = np.zeros((self.E, self.N))
+        accel[:, 0] = self.leader_accel[:, 0]
+        self.accel = np.where(rows, accel, self.accel)
+        self.command = np.where(rows, 0.0, self.command)
         self.step_in_episode[mask] = 0
         self.episode[mask] += 1
         self.sim.reset(mask, self.position, self.speed)

@@ -60,6 +60,22 @@ def test_autoreset_starts_new_episodes_and_keeps_final_observation():
     assert res.obs.available.all()  # the new episode's first broadcast arrived (ideal channel)
 
 
+def test_the_last_step_of_an_autoreset_episode_logs_that_episode_not_the_next_one():
+    env = VecPlatoonEnv(make_recipe(leader={"window_steps": 20}, safety={"enabled": False}), n_envs=2)
+    specs = [EpisodeSpec(constant_leader(10.0), 0), EpisodeSpec(constant_leader(5.0), 0)]
+    env.reset(specs)
+    for _ in range(20):
+        res = env.step(np.full((2, 5), 0.5), next_specs=specs)
+    assert res.truncated.all()
+    final = res.final_obs  # the state the finished episode ended in
+    np.testing.assert_array_equal(res.arrays.position_m, final.position_m)
+    np.testing.assert_array_equal(res.arrays.speed_mps, final.speed_mps)
+    np.testing.assert_array_equal(res.arrays.accel_mps2, final.accel_mps2)
+    np.testing.assert_array_equal(res.arrays.command_mps2, final.last_command_mps2)
+    assert np.all(res.arrays.command_mps2[:, 1:] == 0.5)
+    assert not np.array_equal(res.obs.position_m, final.position_m)  # the next episode starts elsewhere
+
+
 def test_collision_terminates_and_is_flagged():
     r = make_recipe(leader={"window_steps": 200}, safety={"enabled": False})  # the layer would prevent it
     env = VecPlatoonEnv(r, n_envs=1)
