@@ -17,7 +17,6 @@ from dct import seeding
 from dct.analysis.episodes import EpisodeTrace
 from dct.analysis.metrics import episode_metrics, run_metrics
 from dct.env import EpisodeSpec, VecPlatoonEnv
-from dct.errors import PhysicsDiverged
 from dct.leaders import resolve_profile
 from dct.loaders import load_traces
 from dct.recipe import Recipe, recipe_to_yaml
@@ -25,7 +24,7 @@ from dct.record.options import recorder_options
 from dct.record.writer import McapRecorder, NullRecorder
 from dct.registry import HEARTBEAT_S, Run, create_run, now_iso, write_bytes_atomic
 from dct.splits import TEST_SPLIT, eval_refs, split_of
-from dct.step_arrays import StepArrays, first_nonfinite
+from dct.step_arrays import StepArrays, raise_if_diverged
 
 TEST_WINDOW_STEPS = 500  # every test-split leader holds at least 501 samples (50 s); README there
 
@@ -214,10 +213,8 @@ def drive_batch(
             command, adjacency = controller.act(obs)
             result = env.step(command, adjacency)
             arrays = _with_active(result.arrays, ~done)
-            diverged = first_nonfinite(arrays) if check_finite else None
-            if diverged:
-                context = f" ({where})" if where else ""
-                raise PhysicsDiverged(f"the simulation diverged at {diverged}{context}: the episode stopped there")
+            if check_finite:
+                raise_if_diverged(arrays, where)
             if on_step:
                 on_step(arrays)
             acc.add(arrays)

@@ -6,6 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from dct.errors import PhysicsDiverged
+
 
 @dataclass(frozen=True)
 class StepArrays:
@@ -46,3 +48,12 @@ def first_nonfinite(arrays: StepArrays) -> str | None:
             return (f"env {e} episode {int(arrays.episode[e])} step {int(arrays.step[e])}: "
                     f"vehicle {i} {name} = {value}")
     return None
+
+
+def raise_if_diverged(arrays: StepArrays, where: str = "") -> None:
+    """Raise PhysicsDiverged naming the first non-finite vehicle state of this step (`where` adds context,
+    e.g. the eval seed); train and eval stop the episode there."""
+    diverged = first_nonfinite(arrays)
+    if diverged:
+        context = f" ({where})" if where else ""
+        raise PhysicsDiverged(f"the simulation diverged at {diverged}{context}: the episode stopped there")

@@ -13,7 +13,7 @@ import torch
 
 from dct import seeding
 from dct.env import EpisodeSpec, VecPlatoonEnv
-from dct.errors import PhysicsDiverged, RecipeError, RunFinished
+from dct.errors import RecipeError, RunFinished
 from dct.evaluate import EpisodeAccumulator, episode_summary
 from dct.leaders import LeaderProfile, training_profiles
 from dct.platoon.safety import learner_transition
@@ -23,7 +23,7 @@ from dct.record.options import recorder_options
 from dct.record.writer import McapRecorder
 from dct.registry import HEARTBEAT_S, Run, create_run, now_iso
 from dct.splits import test_split_refs
-from dct.step_arrays import first_nonfinite
+from dct.step_arrays import raise_if_diverged
 
 ProgressFn = Callable[..., None]
 UPDATE_LOG_EVERY = 50  # /train/update carries the mean of this many updates (keeps the log small)
@@ -205,9 +205,7 @@ def train(
                 command, adjacency, extras = learner.random_act(obs) if warm else learner.act(obs, explore=True)
                 next_specs = LazySpecs(sampler)
                 result = env.step(command, adjacency, next_specs=next_specs)
-                diverged = first_nonfinite(result.arrays)
-                if diverged:
-                    raise PhysicsDiverged(f"the simulation diverged at {diverged}: the episode stopped there")
+                raise_if_diverged(result.arrays)
                 stored, reward = command, result.reward
                 if recipe.safety.enabled:  # what the learner sees of the filter: safety.learner_transition
                     stored, reward = learner_transition(

@@ -26,7 +26,7 @@ from dct.evaluate import evaluate
 from dct.recipe import load_recipe
 from dct.record.writer import McapRecorder
 from dct.registry import RunLocked, acquire_run_lock, create_run, find_run, list_runs, lock_state
-from dct.step_arrays import first_nonfinite
+from dct.step_arrays import first_nonfinite, raise_if_diverged
 
 RUNNER = CliRunner()
 CACC = "recipes/demo/path-cacc.yaml"
@@ -311,6 +311,13 @@ def test_first_nonfinite_names_env_episode_step_and_vehicle(eval_run) -> None:
 
     where = first_nonfinite(replace(result.arrays, speed_mps=bad))
     assert where.startswith("env 0 episode 0 step 1: vehicle 3 speed_mps = nan")
+    # train and eval raise with it, eval adding its context
+    raise_if_diverged(result.arrays, "seed 3")  # finite: nothing to say
+    with pytest.raises(PhysicsDiverged) as info:
+        raise_if_diverged(replace(result.arrays, speed_mps=bad), "seed 3")
+    assert str(info.value) == f"the simulation diverged at {where} (seed 3): the episode stopped there"
+    with pytest.raises(PhysicsDiverged, match=r"= nan: the episode stopped there$"):
+        raise_if_diverged(replace(result.arrays, speed_mps=bad))
 
 
 class _NanController:
@@ -346,6 +353,34 @@ def test_non_finite_physics_stops_the_episode_and_fails_the_run_with_step_and_ve
     assert row["status"] == "failed" and "vehicle 2" in row["error"]
     assert not (tmp_path / row["id"] / "metrics.json").exists()  # no NaN metrics passed off as a result
     assert lock_state(tmp_path / row["id"]) is False
+
+
+def test_non_finite_physics_in_training_fails_the_run_with_step_and_vehicle(tmp_path, monkeypatch) -> None:
+    import dct.agents.learner
+    from dct.train import train
+
+    build = dct.agents.learner.make_learner
+
+    def nan_from_the_5th_warmup_step(recipe, n_envs):
+        learner, calls = build(recipe, n_envs), [0]
+        random_act = learner.random_act
+
+        def act(obs):
+            calls[0] += 1
+            command, adjacency, extras = random_act(obs)
+            if calls[0] >= 5:
+                command[:, 1] = np.nan  # vehicle 2
+            return command, adjacency, extras
+
+        learner.random_act = act
+        return learner
+
+    monkeypatch.setattr(dct.agents.learner, "make_learner", nan_from_the_5th_warmup_step)
+    recipe = load_recipe("recipes/quickstart.yaml", [a for a in TINY_TRAIN if a != "--set"])
+    with pytest.raises(PhysicsDiverged, match=r"^the simulation diverged at env \d episode 0 step 5: vehicle 2 "):
+        train(recipe, tmp_path, max_steps=200)
+    (row,) = list_runs(tmp_path)
+    assert row["status"] == "failed" and "vehicle 2" in row["error"]
 
 
 # --------------------------------------------------------------------------- 4. one red line, exit 2
