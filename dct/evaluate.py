@@ -142,15 +142,25 @@ class EvalBatch:
     specs: list[EpisodeSpec]
 
 
-def eval_batches(recipe: Recipe) -> list[EvalBatch]:
-    """Every eval profile x seed pair is one episode; the test split rides in batches of its own with
-    TEST_WINDOW_STEPS (its leaders are 50-59 s long), the rest with leader.window_steps."""
-    refs = eval_refs(recipe.eval.profiles, recipe.eval.splits)
+def _refs_by_window(recipe: Recipe) -> dict[int, list[str]]:
+    """The eval refs by episode length: the test split's TEST_WINDOW_STEPS (its leaders are 50-59 s long),
+    leader.window_steps for the rest; names only, no profile loaded."""
     window = recipe.leader.window_steps
-    groups: dict[int, list] = {}
-    for ref in refs:
+    groups: dict[int, list[str]] = {}
+    for ref in eval_refs(recipe.eval.profiles, recipe.eval.splits):
         steps = min(window, TEST_WINDOW_STEPS) if split_of(ref) == TEST_SPLIT else window
-        groups.setdefault(steps, []).append(resolve_profile(ref, recipe.leader, recipe.platoon.dt_s))
+        groups.setdefault(steps, []).append(ref)
+    return groups
+
+
+def eval_batches(recipe: Recipe) -> list[EvalBatch]:
+    """Every eval profile x seed pair is one episode; each window length (_refs_by_window) rides in batches
+    of its own. Each profile is loaded once, whatever the number of seeds."""
+    dt_s = recipe.platoon.dt_s
+    groups = {
+        steps: [resolve_profile(ref, recipe.leader, dt_s) for ref in refs]
+        for steps, refs in _refs_by_window(recipe).items()
+    }
     return [
         EvalBatch(seed, steps, [EpisodeSpec(profile=p, offset=recipe.eval.offset_steps, seed=seed) for p in profiles])
         for seed in recipe.eval.seeds
@@ -247,7 +257,8 @@ def _with_active(arrays: StepArrays, active: np.ndarray) -> StepArrays:
 
 
 def total_eval_steps(recipe: Recipe) -> int:
-    return sum(b.window_steps * len(b.specs) for b in eval_batches(recipe))
+    """Platoon steps of the whole eval (a progress bar's total), counted from the names: no profile is loaded."""
+    return len(recipe.eval.seeds) * sum(steps * len(refs) for steps, refs in _refs_by_window(recipe).items())
 
 
 def write_metrics(run: Run, recipe: Recipe, extra: dict | None = None) -> dict:

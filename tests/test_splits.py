@@ -42,6 +42,23 @@ def test_eval_runs_the_test_split_in_batches_of_its_own_window():
     assert [(b.window_steps, len(b.specs)) for b in eval_batches(make_recipe())] == [(600, 1)]  # no split: as before
 
 
+def test_an_eval_loads_each_profile_once_and_its_step_count_loads_none(tmp_path, monkeypatch):
+    import dct.evaluate
+    from dct.controllers.factory import make_controller
+
+    loaded: list[str] = []
+    resolve = dct.evaluate.resolve_profile
+    monkeypatch.setattr(dct.evaluate, "resolve_profile", lambda ref, *a: loaded.append(ref) or resolve(ref, *a))
+    recipe = make_recipe(
+        eval={"profiles": ["i80_0400_veh2139", "stress-brake-20-0"], "seeds": [0, 1, 2]}, leader={"window_steps": 30}
+    )
+    assert total_eval_steps(recipe) == 3 * 2 * 30 and loaded == []
+    dct.evaluate.evaluate(recipe, tmp_path, make_controller(recipe), log=False)
+    assert loaded == ["i80_0400_veh2139", "stress-brake-20-0"]
+    with_test = make_recipe(eval={"profiles": ["i80_0400_veh1165"], "seeds": [0, 1]}, leader={"window_steps": 700})
+    assert total_eval_steps(with_test) == sum(b.window_steps * len(b.specs) for b in eval_batches(with_test)) == 1000
+
+
 def test_metrics_report_each_split_and_keep_the_headline_on_the_training_profiles():
     def trace(profile, error):
         tr = make_trace(spacing_error_m=np.array([[np.nan, error, error]] * 4))
