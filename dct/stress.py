@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 
 from dct.leaders import STRESS_LEADERS
@@ -98,26 +98,35 @@ def stress_rows(
     from dct.evaluate import run_episodes
 
     rows = []
+    for condition, on, r in stress_suite(recipe, conditions, safety, leaders, seeds, backend):
+        collector = _SummaryCollector([])
+        run_episodes(r, make_controller(r), collector, progress)
+        per_leader: dict[str, dict] = {}
+        for ep in collector.episodes:  # several seeds drive each leader: sum the collisions, keep the worst gap
+            worst = per_leader.setdefault(ep["profile"], {"collisions": 0, "min_gap_m": None})
+            worst["collisions"] += int(sum(_finite(ep["metrics"]["collisions"])))
+            gaps = _finite(ep["metrics"]["min_gap_m"]) + ([worst["min_gap_m"]] if worst["min_gap_m"] is not None else [])
+            worst["min_gap_m"] = min(gaps, default=None)
+        rows.append({
+            "method": label or recipe.name, "condition": condition, "safety": on,
+            **summarise(collector.episodes), "per_leader": per_leader,
+        })
+    return rows
+
+
+def stress_suite(
+    recipe: Recipe, conditions: Sequence[str], safety: Sequence[bool], leaders: Sequence[str] | None = None,
+    seeds: Sequence[int] = (0,), backend: str | None = None,
+) -> Iterator[tuple[str, bool, Recipe]]:
+    """(condition, safety on, its stress_recipe) for every row of the suite, in row order."""
     for condition in conditions:
         for on in safety:
-            r = stress_recipe(recipe, condition, on, leaders, seeds, backend)
-            collector = _SummaryCollector([])
-            run_episodes(r, make_controller(r), collector, progress)
-            per_leader: dict[str, dict] = {}
-            for ep in collector.episodes:  # several seeds drive each leader: sum the collisions, keep the worst gap
-                worst = per_leader.setdefault(ep["profile"], {"collisions": 0, "min_gap_m": None})
-                worst["collisions"] += int(sum(_finite(ep["metrics"]["collisions"])))
-                gaps = _finite(ep["metrics"]["min_gap_m"]) + ([worst["min_gap_m"]] if worst["min_gap_m"] is not None else [])
-                worst["min_gap_m"] = min(gaps, default=None)
-            rows.append({
-                "method": label or recipe.name, "condition": condition, "safety": on,
-                **summarise(collector.episodes), "per_leader": per_leader,
-            })
-    return rows
+            yield condition, on, stress_recipe(recipe, condition, on, leaders, seeds, backend)
 
 
 def stress_steps(recipe: Recipe, conditions: Sequence[str], safety: Sequence[bool],
                  leaders: Sequence[str] | None, seeds: Sequence[int]) -> int:
-    """Platoon steps the suite runs (for a progress bar)."""
-    n_profiles = len(leaders) if leaders is not None else len(STRESS_LEADER_NAMES) + len(recipe.eval.profiles)
-    return len(conditions) * len(safety) * n_profiles * len(seeds) * min(recipe.leader.window_steps, 600)
+    """Platoon steps stress_rows runs with the same arguments (for a progress bar)."""
+    from dct.evaluate import total_eval_steps
+
+    return sum(total_eval_steps(r) for _, _, r in stress_suite(recipe, conditions, safety, leaders, seeds))

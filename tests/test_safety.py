@@ -109,6 +109,22 @@ def test_blackout_emergency_brake_collides_without_the_layer_and_not_with_it(bac
     assert on["intervention_pct"] > 0 and off["intervention_pct"] is None
 
 
+def test_the_stress_progress_total_is_the_steps_the_suite_runs() -> None:
+    from dct.stress import stress_steps
+
+    recipe = _blackout_brake(safety={"enabled": True})
+    recipe = recipe.model_copy(update={"leader": recipe.leader.model_copy(update={"window_steps": 40})})
+    args = dict(conditions=("nominal", "blackout"), safety=(True,), leaders=["stress-brake-20-0", "i80_0400_veh2139"],
+                seeds=(0, 1))  # fmt: skip
+    seen: list[int] = []
+    rows = stress_rows(recipe, make_controller, progress=seen.append, **args)
+    assert all(r["collisions"] == 0 for r in rows)  # every episode runs its whole window
+    assert stress_steps(recipe, **args) == sum(seen) == 2 * 2 * 2 * 40
+    # the recipe's test split rides along in the suite at its own window (as the eval runs it)
+    split = make_recipe(eval={"splits": ["test"]}, leader={"window_steps": 600})
+    assert stress_steps(split, ("nominal",), (True,), ["stress-brake-20-0"], (0,)) == 600 + 42 * 500
+
+
 def test_the_env_logs_the_cut_only_when_the_layer_is_on() -> None:
     from dct.env import EpisodeSpec, VecPlatoonEnv
     from dct.leaders import stress_profile
