@@ -124,4 +124,6 @@ def test_stress_prints_the_table_and_writes_rows(runs_dir, tmp_path):
     assert [(r["condition"], r["safety"]) for r in rows] == [("blackout", True), ("blackout", False)]
     assert rows[0]["collisions"] == 0 and rows[1]["collisions"] > 0
     assert not runs_dir.exists() or not list(runs_dir.iterdir())  # the suite registers nothing
-    assert "--condition 'nope'" in dct("stress", "recipes/demo/path-cacc.yaml", "--condition", "nope", code=2).output
+    for option, value, listed in (("--condition", "nope", "'nominal', 'blackout'"), ("--safety", "maybe", "'both', 'on', 'off'")):
+        lines = dct("stress", "recipes/demo/path-cacc.yaml", option, value, code=2).stderr.splitlines()
+        assert len(lines) == 1 and f"'{option}'" in lines[0] and f"'{value}' is not one of {listed}" in lines[0]

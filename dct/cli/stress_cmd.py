@@ -8,12 +8,13 @@ import orjson
 import typer
 from rich.table import Table
 
-from dct.cli.common import Overrides, RunsDir, console, resolve_source, runs_dir_default, user_errors
+from dct.cli.common import Overrides, RunsDir, choices, console, resolve_source, runs_dir_default, user_errors
 from dct.cli.progress import step_progress
-from dct.errors import RecipeError
 from dct.stress import STRESS_CONDITIONS, stress_rows, stress_steps
 
 SAFETY_CHOICES = {"both": (True, False), "on": (True,), "off": (False,)}
+StressCondition = choices("StressCondition", STRESS_CONDITIONS)
+SafetySwitch = choices("SafetySwitch", SAFETY_CHOICES)
 
 
 def _cell(x: float | None, spec: str) -> str:
@@ -41,14 +42,14 @@ def stress_command(
     run: str | None = typer.Option(None, "--run", help="a trained run (id or unique prefix): its policy"),
     checkpoint: int | None = typer.Option(None, "--checkpoint", help="checkpoint step (default: the last)"),
     overrides: Overrides = None,
-    condition: list[str] | None = typer.Option(
-        None, "--condition", help=f"stress conditions to run (repeatable; default all: {', '.join(STRESS_CONDITIONS)})"
+    condition: list[StressCondition] | None = typer.Option(
+        None, "--condition", help="stress conditions to run (repeatable; default: all)"
     ),
     leader: list[str] | None = typer.Option(
         None, "--leader", help="leaders to drive behind (repeatable; default: the stress leaders and the recipe's eval leaders)"
     ),
     seed: list[int] | None = typer.Option(None, "--seed", help="channel seeds (repeatable; default 0)"),
-    safety: str = typer.Option("both", "--safety", help="safety layer: both, on or off"),
+    safety: SafetySwitch = typer.Option("both", "--safety", help="safety layer: both, on or off"),
     out: Path | None = typer.Option(None, "--out", help="also write the rows as JSON here"),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar"),
     runs_dir: RunsDir = None,
@@ -61,15 +62,10 @@ def stress_command(
     runs_dir = runs_dir or runs_dir_default()
     with user_errors():
         recipe, _, source = resolve_source(recipe_file, run, overrides, runs_dir, "--run")
-        conditions = tuple(condition or STRESS_CONDITIONS)
-        unknown = [c for c in conditions if c not in STRESS_CONDITIONS]
-        if unknown:
-            raise RecipeError(f"--condition {unknown[0]!r}: one of {', '.join(STRESS_CONDITIONS)}")
-        if safety not in SAFETY_CHOICES:
-            raise RecipeError(f"--safety {safety!r}: one of {', '.join(SAFETY_CHOICES)}")
+        conditions = tuple(c.value for c in condition) if condition else tuple(STRESS_CONDITIONS)
         parent = source.id if source else None
         seeds = tuple(seed or (0,))
-        switch = SAFETY_CHOICES[safety]
+        switch = SAFETY_CHOICES[safety.value]
         total = stress_steps(recipe, conditions, switch, leader, seeds)
         with step_progress(f"stress {recipe.name}", total, quiet) as advance:
             rows = stress_rows(
