@@ -304,6 +304,24 @@ def test_loading_a_checkpoint_of_another_method_is_refused():
         make_learner(_recipe(algo={"name": "dct-marl", "hidden": 32}), 1).load_state_dict(sd)
 
 
+def test_a_checkpoint_that_does_not_fit_the_networks_is_one_line_naming_run_and_file():
+    from types import SimpleNamespace
+
+    from dct.errors import CheckpointError
+    from dct.record.checkpoint import restore_learner
+
+    run = SimpleNamespace(id="20260101-000000-t-s0-abcdef", dir=None)
+    small = make_learner(_recipe(algo={"name": "dct-marl", "hidden": 16}), 1).state_dict()
+    wide = make_learner(_recipe(algo={"name": "dct-marl", "hidden": 32}), 1)
+    keyless = {k: v for k, v in wide.state_dict().items() if k != "updates"}
+    for sd, reason in ((small, "size mismatch"), (keyless, "updates")):
+        with pytest.raises(CheckpointError) as info:
+            restore_learner(wide, {"learner": sd}, run, 300)
+        message = str(info.value)
+        assert message.startswith(f"run {run.id}: checkpoint-300.pt does not fit this recipe's networks (")
+        assert reason in message and "\n" not in message
+
+
 def test_same_recipe_and_seed_give_identical_actions_and_updates():
     recipe = _recipe(train={"batch_size": 8}, algo={"name": "dct-marl", "hidden": 32, "prior_every_updates": 2})
     runs = []

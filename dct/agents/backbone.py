@@ -239,18 +239,17 @@ class LearnerBackbone:
         return sd
 
     def load_state_dict(self, sd: dict) -> None:
+        """The inverse of state_dict. Another method's state is CheckpointError; one that does not fit these
+        networks raises torch's own error, which record.checkpoint.restore_learner turns into the user's message."""
         if sd.get("algo") != self.cfg.name:
             raise CheckpointError(f"checkpoint is for {sd.get('algo')!r}, the recipe trains {self.cfg.name!r}")
-        try:
-            for name, m in self._modules().items():
-                m.load_state_dict(sd[name])
-            for name, o in self._optimizers().items():
-                o.load_state_dict(sd[name])
-            with torch.no_grad():
-                for name, t in self._tensors_state().items():
-                    t.copy_(sd[name])
-        except (KeyError, RuntimeError, ValueError) as exc:
-            raise CheckpointError(f"checkpoint does not fit the recipe's networks: {exc}") from None
+        for name, m in self._modules().items():
+            m.load_state_dict(sd[name])
+        for name, o in self._optimizers().items():
+            o.load_state_dict(sd[name])
+        with torch.no_grad():
+            for name, t in self._tensors_state().items():
+                t.copy_(sd[name])
         self.updates = int(sd["updates"])
         self.generator.set_state(sd["policy_rng"])
         self.buffer.rng.bit_generator.state = sd["buffer_rng"]

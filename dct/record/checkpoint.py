@@ -95,11 +95,13 @@ def _attachments(log) -> dict[int, bytes]:
 
 
 def restore_learner(learner, ckpt: dict, run: _RunLike, step: int) -> None:
-    """Load a checkpoint's state into a learner; a state that does not fit its networks is CheckpointError."""
+    """Load a checkpoint's state into a learner; a state that does not fit its networks is CheckpointError.
+
+    The one place torch's loading errors become the user's message (one line: torch's spans several)."""
     try:
         learner.load_state_dict(ckpt["learner"])
     except (RuntimeError, KeyError, ValueError, TypeError, IndexError) as exc:
-        first = str(exc).splitlines()[0][:200] if str(exc) else type(exc).__name__
+        reason = " ".join(str(exc).split())[:200] or type(exc).__name__
         raise CheckpointError(
-            f"run {run.id}: {checkpoint_name(step)} does not fit this recipe's networks ({first})"
+            f"run {run.id}: {checkpoint_name(step)} does not fit this recipe's networks ({reason})"
         ) from None
