@@ -142,9 +142,16 @@ def test_the_shipped_layout_plots_and_tables_resolve(real_run, tmp_path: Path) -
 def test_delay_path_means_receiver_then_sender(real_run) -> None:
     data = read_log(real_run.log_path, ["/comm/delay", "/platoon/state"])
     (trace, *_) = episodes_from_messages(data.messages)
-    first = data.topic("/comm/delay")[0]
-    held = trace.delay_ms[0, 0, 2]  # in memory [sender][receiver]: what CAV2 holds from the leader
-    assert _resolve(first, ".rows[2].delay_ms[0]") == (-1.0 if np.isnan(held) else pytest.approx(held))
+    messages = [m for m in data.topic("/comm/delay") if m["env"] == trace.env and m["episode"] == trace.episode]
+    assert len(messages) == len(trace.delay_ms)
+    as_logged = np.nan_to_num(trace.delay_ms, nan=-1.0)  # in memory [t][sender][receiver]; -1: nothing held
+    # a step and pair whose two directions differ, so the path cannot pass read the wrong way round
+    asymmetric = np.argwhere(np.abs(as_logged - as_logged.transpose(0, 2, 1)) > 1.0)
+    assert len(asymmetric), "the run has no step where a link's two directions differ"
+    for t, sender, receiver in asymmetric[:: max(len(asymmetric) // 20, 1)]:
+        path = f".rows[{receiver}].delay_ms[{sender}]"  # what `receiver` holds from `sender`
+        assert _resolve(messages[t], path) == pytest.approx(as_logged[t, sender, receiver])
+        assert _resolve(messages[t], path) != pytest.approx(as_logged[t, receiver, sender])
 
 
 # ----------------------------------------------------------------------------- logs before v2
