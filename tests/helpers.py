@@ -1,8 +1,13 @@
-"""Helpers shared by tests: recipes built in code and a constant-speed leader."""
+"""Helpers shared by tests: recipes built in code, a constant-speed leader, the CLI in process, polling."""
 
 from __future__ import annotations
 
+import shutil
+import time
+from pathlib import Path
+
 import numpy as np
+from typer.testing import CliRunner
 
 from dct.leaders import LeaderProfile
 from dct.recipe import recipe_from_dict
@@ -52,3 +57,78 @@ def make_arrays(n_envs: int = 2, n_vehicles: int = 3, seed: int = 0, step: int =
         adjacency=(rng.random(links) < 0.4).astype(np.int64),
         sinr_db=sinr_db,
     )
+
+
+# --------------------------------------------------------------------------- the CLI in process (issue 12)
+RUNNER = CliRunner()
+CACC = "recipes/demo/path-cacc.yaml"
+SMALL = ["--set", "eval.profiles=[i80_0400_veh2139]", "--set", "eval.seeds=[0, 1]", "--set", "leader.window_steps=100"]
+
+
+def run_cli(*args, env: dict | None = None):
+    """The CLI in process; asserts the promise of issue 12: exit 0 or 2, never an uncaught exception."""
+    from dct.cli.main import app
+
+    res = RUNNER.invoke(app, [str(a) for a in args], env=env)
+    assert res.exit_code in (0, 2), (res.exit_code, res.output, res.exception)
+    assert res.exception is None or isinstance(res.exception, SystemExit), repr(res.exception)
+    assert "Traceback" not in res.output
+    return res
+
+
+def assert_one_red_line(res) -> str:
+    """All a refused command printed is ONE line, `error: ...` on stderr (no traceback, no usage block)."""
+    lines = [line for line in res.output.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error: "), res.output
+    assert res.stderr.strip() == lines[0].strip(), res.stderr
+    return res.stderr
+
+
+def accepted_or_one_red_line(*args, env: dict | None = None):
+    """run_cli, and where the input is refused (exit 2) what it printed is one red line."""
+    res = run_cli(*args, env=env)
+    if res.exit_code == 2:
+        assert_one_red_line(res)
+    return res
+
+
+def refused(*args, match: str, env: dict | None = None) -> str:
+    """Exit 2 with ONE red line that contains `match` literally (no markup eaten)."""
+    res = run_cli(*args, env=env)
+    assert res.exit_code == 2, res.output
+    stderr = assert_one_red_line(res)
+    assert match in " ".join(stderr.split()), stderr
+    return stderr
+
+
+def registry_is_whole(runs_dir: Path) -> None:
+    """Nothing half-written: no temp folders or files, every run folder has its three files."""
+    from dct import registry
+
+    if not runs_dir.is_dir():
+        return
+    for entry in runs_dir.iterdir():
+        assert not entry.name.startswith(".tmp-"), entry
+        if entry.is_dir():
+            assert {"run.json", "recipe.yaml", "resolved.yaml"} <= {p.name for p in entry.iterdir()}, entry
+            assert not [p for p in entry.iterdir() if p.name.endswith(".tmp")], entry
+            assert registry.read_info(entry) is not None, entry
+
+
+def copy_run(run_dir: Path, runs_dir: Path) -> Path:
+    runs_dir.mkdir(parents=True, exist_ok=True)
+    return Path(shutil.copytree(run_dir, runs_dir / run_dir.name))
+
+
+# --------------------------------------------------------------------------- polling
+def wait_for(predicate, timeout_s: float, what: str, every_s: float = 0.05):
+    """Poll `predicate` until it returns something truthy (returned) or fail after timeout_s naming `what`."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        value = predicate()
+        if value:
+            return value
+        if time.monotonic() >= deadline:
+            raise AssertionError(f"timed out after {timeout_s:g} s waiting for {what}")
+        time.sleep(every_s)
+

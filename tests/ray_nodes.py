@@ -9,10 +9,10 @@ import signal
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 from dct.sweep.node import SCRATCH_ENV
+from tests.helpers import wait_for
 
 RAY = Path(sys.executable).with_name("ray")
 
@@ -62,7 +62,5 @@ class WorkerNode:
 
 def wait_for_cpus(ray, n: int, timeout_s: float = 60) -> None:
     """Until the cluster has exactly n CPUs, all free (nodes joined, a killed one gone)."""
-    deadline = time.monotonic() + timeout_s
-    while not (ray.cluster_resources().get("CPU", 0) == ray.available_resources().get("CPU", 0) == n):
-        assert time.monotonic() < deadline, f"the cluster did not come to {n} free CPUs"
-        time.sleep(0.2)
+    free = lambda: ray.cluster_resources().get("CPU", 0) == ray.available_resources().get("CPU", 0) == n  # noqa: E731
+    wait_for(free, timeout_s, f"the cluster to come to {n} free CPUs", every_s=0.2)

@@ -1,6 +1,6 @@
 """Property tests of issue 12 over hostile inputs: recipe fields, leader CSV contents, run ids and byte damage
 to a real log. Whatever the input, the CLI exits 0 or 2 (never 1), prints no traceback, and leaves
-nothing half-written in the registry. Bounded: a fixed number of examples each, no deadline."""
+nothing half-written in the registry; a refused input prints one red line and nothing else. Bounded: a fixed number of examples each, no deadline."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from tests.test_reliability import CACC, SMALL, copy_run, eval_run, registry_is_whole, run_cli  # noqa: F401
+from tests.helpers import CACC, SMALL, accepted_or_one_red_line, copy_run, registry_is_whole
 
 SETTINGS = settings(deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture], derandomize=True)
 
@@ -57,7 +57,7 @@ def fresh_dir(root: Path) -> Path:
 @pytest.mark.slow  # seconds: kept out of the fast subset
 def test_any_recipe_override_is_accepted_or_one_red_line(overrides) -> None:
     args = [a for path, value in overrides for a in ("--set", f"{path}={yaml_value(value)}")]
-    run_cli("recipe", "check", CACC, *args)
+    accepted_or_one_red_line("recipe", "check", CACC, *args)
 
 
 @pytest.mark.slow  # runs evaluations
@@ -66,7 +66,7 @@ def test_any_recipe_override_is_accepted_or_one_red_line(overrides) -> None:
 def test_any_recipe_override_evaluates_or_is_refused_and_the_registry_stays_whole(tmp_path, overrides) -> None:
     runs_dir = fresh_dir(tmp_path)
     args = [a for path, value in overrides for a in ("--set", f"{path}={yaml_value(value)}")]
-    run_cli("eval", CACC, *SMALL, *args, "-q", "--runs-dir", runs_dir)
+    accepted_or_one_red_line("eval", CACC, *SMALL, *args, "-q", "--runs-dir", runs_dir)
     registry_is_whole(runs_dir)
 
 
@@ -90,8 +90,8 @@ def test_any_leader_csv_is_used_or_one_red_line(tmp_path, content) -> None:
     runs_dir = fresh_dir(tmp_path)
     csv = runs_dir.parent / f"{runs_dir.name}.csv"
     csv.write_bytes(content)
-    run_cli("eval", CACC, "--set", f"eval.profiles=[{csv}]", "--set", "leader.window_steps=10", "-q",
-            "--runs-dir", runs_dir)  # fmt: skip
+    accepted_or_one_red_line("eval", CACC, "--set", f"eval.profiles=[{csv}]", "--set", "leader.window_steps=10",
+                             "-q", "--runs-dir", runs_dir)  # fmt: skip
     registry_is_whole(runs_dir)
 
 
@@ -105,8 +105,8 @@ RUN_IDS = st.one_of(
 
 @settings(SETTINGS, max_examples=50)
 @given(run_id=RUN_IDS, command=st.sampled_from(["show", "heatmap", "compare", "curves"]))
-def test_any_run_id_finds_a_run_or_is_one_red_line(eval_run, run_id, command) -> None:  # noqa: F811
-    run_cli(command, "--runs-dir", eval_run.parent, "--", run_id)
+def test_any_run_id_finds_a_run_or_is_one_red_line(eval_run, run_id, command) -> None:
+    accepted_or_one_red_line(command, "--runs-dir", eval_run.parent, "--", run_id)
 
 
 DAMAGE = st.lists(
@@ -136,14 +136,14 @@ def damage_bytes(data: bytes, damage) -> bytes:
     command=st.sampled_from(["compare", "heatmap", "show", "runs"]),
 )
 def test_any_byte_damage_to_a_real_run_is_analysed_with_a_warning_or_one_red_line(
-    eval_run, tmp_path, target, damage, command  # noqa: F811
+    eval_run, tmp_path, target, damage, command
 ) -> None:
     runs_dir = fresh_dir(tmp_path)
     run_dir = copy_run(eval_run, runs_dir)
     path = run_dir / target
     path.write_bytes(damage_bytes(path.read_bytes(), damage))
     args = [] if command == "runs" else [run_dir.name]
-    res = run_cli(command, *args, "--runs-dir", runs_dir)
+    res = accepted_or_one_red_line(command, *args, "--runs-dir", runs_dir)
     if res.exit_code == 0 and target == "log.mcap" and command in ("compare", "heatmap"):
         from dct.record.reader import read_run_logs
 

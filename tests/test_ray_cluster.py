@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import json
 import threading
-import time
 from pathlib import Path
 
 import pytest
@@ -14,6 +13,7 @@ import pytest
 from dct.recipe import recipe_from_dict
 from dct.record.reader import read_run_logs
 from dct.sweep import build_controller, create_sweep, run_sweep
+from tests.helpers import wait_for
 from tests.ray_nodes import WorkerNode, unshare_problem, wait_for_cpus
 
 pytestmark = pytest.mark.slow
@@ -28,17 +28,10 @@ def _sweep_json(state) -> dict:
         return {}
 
 
-def _wait_mid_sweep(state, timeout_s: float = 90) -> None:
-    """Until one cell's run is home and another cell is running on the node."""
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        cells = _sweep_json(state).get("cells", [])
-        if any(c["status"] == "done" for c in cells) and any(
-            c["status"] == "running" and c.get("node") for c in cells
-        ):
-            return
-        time.sleep(0.05)
-    raise AssertionError("the sweep never had a cell home and another running")
+def _mid_sweep(state) -> bool:
+    """One cell's run is home and another cell is running on the node."""
+    cells = _sweep_json(state).get("cells", [])
+    return any(c["status"] == "done" for c in cells) and any(c["status"] == "running" and c.get("node") for c in cells)
 
 
 def _local_metrics(state, key: str, folder: Path) -> dict:
@@ -87,7 +80,7 @@ def test_runs_come_home_and_a_lost_node_is_retried(ray_head, tmp_path):
     result = {}
     driver = threading.Thread(target=lambda: result.update(state=run_sweep(state, runs, ray_address=gcs)))
     driver.start()
-    _wait_mid_sweep(state)
+    wait_for(lambda: _mid_sweep(state), 90, "a cell home and another running on the node")
     first_node = next(c["node"] for c in _sweep_json(state)["cells"] if c.get("node"))
     nodes[0].kill()  # a lost machine: its running cell never reports
     nodes.append(WorkerNode(gcs, hidden, cpus=2))

@@ -11,77 +11,26 @@ import shutil
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
-from typer.testing import CliRunner
 
 from dct import registry
-from dct.cli.main import app
 from dct.errors import DctError, PhysicsDiverged
 from dct.evaluate import evaluate
 from dct.recipe import load_recipe
 from dct.record.writer import McapRecorder
 from dct.registry import RunLocked, acquire_run_lock, create_run, find_run, list_runs, lock_state
 from dct.step_arrays import first_nonfinite, raise_if_diverged
+from tests.helpers import CACC, SMALL, copy_run, refused, registry_is_whole, run_cli, wait_for
 
-RUNNER = CliRunner()
-CACC = "recipes/demo/path-cacc.yaml"
-SMALL = ["--set", "eval.profiles=[i80_0400_veh2139]", "--set", "eval.seeds=[0, 1]", "--set", "leader.window_steps=100"]
 TINY_TRAIN = [
     "--set", "train.warmup_steps=64", "--set", "train.batch_size=32", "--set", "sim.envs=2",
     "--set", "leader.window_steps=50", "--set", "record.checkpoint_every_steps=100",
     "--set", "eval.profiles=[i80_0400_veh2139]", "--set", "leader.synthetic.count=2",
 ]  # fmt: skip
-
-
-def run_cli(*args, env: dict | None = None):
-    """The CLI in process; asserts the promise of issue 12: exit 0 or 2, never an uncaught exception."""
-    res = RUNNER.invoke(app, [str(a) for a in args], env=env)
-    assert res.exit_code in (0, 2), (res.exit_code, res.output, res.exception)
-    assert res.exception is None or isinstance(res.exception, SystemExit), repr(res.exception)
-    assert "Traceback" not in res.output
-    return res
-
-
-def refused(*args, match: str, env: dict | None = None) -> str:
-    """Exit 2 with ONE red line on stderr that contains `match` literally (no markup eaten)."""
-    res = run_cli(*args, env=env)
-    assert res.exit_code == 2, res.output
-    lines = [line for line in res.stderr.splitlines() if line.strip()]
-    assert len(lines) == 1 and lines[0].startswith("error: "), res.stderr
-    assert match in " ".join(res.stderr.split()), res.stderr
-    return res.stderr
-
-
-def registry_is_whole(runs_dir: Path) -> None:
-    """Nothing half-written: no temp folders or files, every run folder has its three files."""
-    if not runs_dir.is_dir():
-        return
-    for entry in runs_dir.iterdir():
-        assert not entry.name.startswith(".tmp-"), entry
-        if entry.is_dir():
-            assert {"run.json", "recipe.yaml", "resolved.yaml"} <= {p.name for p in entry.iterdir()}, entry
-            assert not [p for p in entry.iterdir() if p.name.endswith(".tmp")], entry
-            assert registry.read_info(entry) is not None, entry
-
-
-@pytest.fixture(scope="module")
-def eval_run(tmp_path_factory) -> Path:
-    """One real classical eval run (2 episodes of 100 steps); tests copy it before damaging it."""
-    import dct.evaluate
-
-    runs = tmp_path_factory.mktemp("runs")
-    options = dct.evaluate.recorder_options
-    with pytest.MonkeyPatch.context() as mp:
-        # small chunks (a long run's log has many): a cut then leaves whole episodes and a fragment
-        mp.setattr(dct.evaluate, "recorder_options", lambda r, i: {**options(r, i), "chunk_size": 1 << 14})
-        run_cli("eval", CACC, *SMALL, "-q", "--runs-dir", runs)
-    (run_dir,) = [p for p in runs.iterdir() if p.is_dir()]
-    return run_dir
 
 
 def cut_inside_second_episode(log: Path) -> None:
@@ -95,11 +44,6 @@ def cut_inside_second_episode(log: Path) -> None:
         if [t.finished for t in traces] == [True, False]:
             return
     raise AssertionError("no cut leaves one whole episode and one fragment")
-
-
-def copy_run(run_dir: Path, runs_dir: Path) -> Path:
-    runs_dir.mkdir(parents=True, exist_ok=True)
-    return Path(shutil.copytree(run_dir, runs_dir / run_dir.name))
 
 
 # --------------------------------------------------------------------------- 1. one writer per run
@@ -133,13 +77,6 @@ def test_the_lock_file_is_never_followed_through_a_symlink(tmp_path) -> None:
     assert target.read_text() == "keep"
 
 
-def _wait_for(predicate, timeout_s: float = 120.0) -> None:
-    deadline = time.monotonic() + timeout_s
-    while not predicate():
-        assert time.monotonic() < deadline, "timed out"
-        time.sleep(0.1)
-
-
 def _start_training(runs_dir: Path, max_steps: int) -> subprocess.Popen:
     env = {**os.environ, "DCT_RUNS_DIR": str(runs_dir)}
     return subprocess.Popen(
@@ -159,7 +96,7 @@ def test_a_second_resume_of_a_live_run_is_refused_while_the_first_finishes_intac
     runs_dir = tmp_path / "runs"
     first = _start_training(runs_dir, 400)
     try:
-        _wait_for(lambda: _locked_run(runs_dir) is not None)
+        wait_for(lambda: _locked_run(runs_dir), 120, "the training to hold its run's lock")
         os.kill(first.pid, signal.SIGSTOP)  # hold the first writer mid-run: the race is not left to timing
         try:
             run = _locked_run(runs_dir)
@@ -192,7 +129,7 @@ def test_a_run_sigkilled_in_its_first_seconds_is_stale_at_once(tmp_path) -> None
     runs_dir = tmp_path / "runs"
     proc = _start_training(runs_dir, 100_000)
     try:
-        _wait_for(lambda: _locked_run(runs_dir) is not None)
+        wait_for(lambda: _locked_run(runs_dir), 120, "the training to hold its run's lock")
         run = _locked_run(runs_dir)
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait(timeout=30)

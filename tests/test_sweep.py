@@ -9,7 +9,6 @@ import signal
 import socket
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -31,6 +30,7 @@ from dct.sweep import (
     reconcile,
     run_sweep,
 )
+from tests.helpers import wait_for
 
 REPO = Path(__file__).resolve().parents[1]
 SWEEPS = REPO / "recipes" / "sweeps"
@@ -229,16 +229,6 @@ def test_tiny_sweep_runs_four_tagged_cells_locally(tmp_path):
         assert timing["act_calls"] == 100 and timing["act_mean_ms"] > 0
 
 
-def _wait_for(predicate, timeout_s: float, what: str):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(0.05)
-    raise AssertionError(f"timed out waiting for {what}")
-
-
 def _done_cells(sweep_path: Path) -> int:
     try:
         return sum(c["status"] == "done" for c in json.loads(sweep_path.read_text())["cells"])
@@ -254,8 +244,8 @@ def test_resume_after_a_kill_runs_only_the_missing_cells(tmp_path, sig):
     proc = subprocess.Popen([sys.executable, "-c", CLI, "sweep", str(TINY), "--jobs", "1", "-q"], cwd=REPO,
                             env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)  # fmt: skip
     try:
-        sweep_dir = _wait_for(lambda: next((runs_dir / "sweeps").glob("[!.]*/sweep.json"), None), 30, "the sweep")
-        _wait_for(lambda: _done_cells(sweep_dir) >= 1, 30, "the first cell")
+        sweep_dir = wait_for(lambda: next((runs_dir / "sweeps").glob("[!.]*/sweep.json"), None), 30, "the sweep")
+        wait_for(lambda: _done_cells(sweep_dir) >= 1, 30, "the first cell")
         os.kill(proc.pid, sig)
         code = proc.wait(30)
     finally:
@@ -263,7 +253,7 @@ def test_resume_after_a_kill_runs_only_the_missing_cells(tmp_path, sig):
             proc.kill()
     sweep_id = sweep_dir.parent.name
     # the running cell notices its sweep is gone (or is told to stop) and ends as interrupted
-    _wait_for(lambda: all(r["status"] != "running" for r in _tagged(runs_dir, sweep_id)), 30, "cells to stop")
+    wait_for(lambda: all(r["status"] != "running" for r in _tagged(runs_dir, sweep_id)), 30, "cells to stop")
     if sig == signal.SIGTERM:
         assert code == 130
         assert json.loads(sweep_dir.read_text())["status"] == "interrupted"

@@ -14,6 +14,7 @@ from dct.analysis.episodes import episodes_from_run
 from dct.record.checkpoint import load_checkpoint
 from dct.record.reader import read_run_logs
 from dct.registry import find_run, list_runs
+from tests.helpers import wait_for
 from tests.test_cli import dct
 
 TINY = [
@@ -81,12 +82,8 @@ def test_sigint_leaves_readable_log_last_checkpoint_and_interrupted_status(tmp_p
     env = {**os.environ, "DCT_RUNS_DIR": str(runs_dir)}
     cmd = [sys.executable, "-m", "dct.cli.main", "train", "recipes/quickstart.yaml", *TINY, "-q"]
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.time() + 120
-    while time.time() < deadline:  # wait until it is really training (log being written)
-        partials = list(runs_dir.glob("*/log.mcap.partial"))
-        if partials and partials[0].stat().st_size > 0:
-            break
-        time.sleep(0.2)
+    writing = lambda: any(p.stat().st_size > 0 for p in runs_dir.glob("*/log.mcap.partial"))  # noqa: E731
+    wait_for(writing, 120, "the training to write its log", every_s=0.2)  # it is really training
     time.sleep(2.0)
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=120)
