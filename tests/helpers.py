@@ -132,3 +132,17 @@ def wait_for(predicate, timeout_s: float, what: str, every_s: float = 0.05):
             raise AssertionError(f"timed out after {timeout_s:g} s waiting for {what}")
         time.sleep(every_s)
 
+
+# --------------------------------------------------------------------------- learners
+def collect(learner, env, obs, steps: int, *, warmup: bool = False):
+    """Act (random_act when warmup, else exploring), step and store `steps` times.
+
+    Returns the last observation and the commands taken, one (E, N-1) array a step."""
+    commands = []
+    for _ in range(steps):
+        u, adjacency, extras = learner.random_act(obs) if warmup else learner.act(obs, True)
+        res = env.step(u, adjacency)
+        learner.store(extras, u, res.reward, res.final_obs, res.terminated)
+        obs = res.obs
+        commands.append(u)
+    return obs, commands

@@ -22,7 +22,7 @@ from dct.agents.nets import (
 from dct.env import EpisodeSpec, VecPlatoonEnv
 from dct.methods import LEARNING_ALGOS, METHODS
 from dct.platoon.features import FeatureBuilder, candidate_table
-from tests.helpers import constant_leader, make_recipe
+from tests.helpers import collect, constant_leader, make_recipe
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
@@ -178,12 +178,7 @@ def test_shaped_reward_keeps_small_rewards_compresses_large_ones_and_makes_crash
 def test_prior_step_trains_on_causal_labels():
     recipe = _recipe(train={"batch_size": 16}, algo={"name": "dct-marl", "hidden": 32, "prior_every_updates": 1})
     learner = DctMarl(recipe, 2)
-    env, obs = _rollout(recipe)
-    for _ in range(10):
-        u, adj, extras = learner.act(obs, True)
-        res = env.step(u, adj)
-        learner.store(extras, u, res.reward, res.final_obs, res.terminated)
-        obs = res.obs
+    collect(learner, *_rollout(recipe), 10)
     b = learner.sample(16)
     labels, valid = learner.causal_targets(b)
     leader_slot = torch.as_tensor(learner.features.candidates == 0)
@@ -268,11 +263,7 @@ def test_checkpoint_round_trip_through_bytes_gives_identical_actions_and_updates
     recipe = _recipe(train={"batch_size": 8}, algo=algo)
     a = make_learner(recipe, 2)
     env, obs = _rollout(recipe)
-    for _ in range(10):
-        u, adj, extras = a.act(obs, True)
-        res = env.step(u, adj)
-        a.store(extras, u, res.reward, res.final_obs, res.terminated)
-        obs = res.obs
+    obs, _ = collect(a, env, obs, 10)
     for _ in range(3):
         a.update()
     buf = io.BytesIO()
@@ -327,14 +318,7 @@ def test_same_recipe_and_seed_give_identical_actions_and_updates():
     runs = []
     for _ in range(2):
         learner = make_learner(recipe, 2)
-        env, obs = _rollout(recipe)
-        trace = []
-        for _ in range(8):
-            u, adj, extras = learner.act(obs, True)
-            res = env.step(u, adj)
-            learner.store(extras, u, res.reward, res.final_obs, res.terminated)
-            obs = res.obs
-            trace.append(u)
+        _, trace = collect(learner, *_rollout(recipe), 8)
         trace.append([sorted(learner.update().items()) for _ in range(3)])
         runs.append(trace)
     for a, b in zip(*runs, strict=True):

@@ -19,7 +19,7 @@ from dct.env import EpisodeSpec, VecPlatoonEnv
 from dct.errors import RecipeError
 from dct.methods import LEARNING_ALGOS
 from dct.methods import METHODS as REGISTRY
-from tests.helpers import constant_leader, make_recipe
+from tests.helpers import collect, constant_leader, make_recipe
 
 LOSSY = {"model": "abstract", "max_age_ms": 300,
          "abstract": {"loss": {"kind": "bernoulli", "p": 0.4}, "delay": {"kind": "uniform", "low_ms": 10, "high_ms": 250}}}
@@ -155,11 +155,7 @@ def test_every_method_trains_a_few_steps_and_round_trips_its_checkpoint(algo):
     recipe = _recipe(algo, prior_every_updates=1) if algo in ("dct-marl", "leb-marl") else _recipe(algo)
     learner = make_learner(recipe, 4)
     env, obs = _lossy_obs(recipe, steps=2)
-    for _ in range(6):
-        u, adj, extras = learner.random_act(obs)
-        res = env.step(u, adj)
-        learner.store(extras, u, res.reward, res.final_obs, res.terminated)
-        obs = res.obs
+    obs, _ = collect(learner, env, obs, 6, warmup=True)
     assert learner.ready()
     for _ in range(3):
         stats = learner.update()

@@ -11,7 +11,7 @@ import torch
 from dct.agents.learner import make_learner
 from dct.env import EpisodeSpec, VecPlatoonEnv
 from tests import reference_update
-from tests.helpers import constant_leader, make_recipe
+from tests.helpers import collect, constant_leader, make_recipe
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 RTOL = 1e-5
@@ -23,11 +23,7 @@ def _twins(algo: dict, batch: int = 64):
     a = make_learner(recipe, 4)
     env = VecPlatoonEnv(recipe, n_envs=4)
     obs = env.reset([EpisodeSpec(constant_leader(10.0 + e), 0) for e in range(4)])
-    for _ in range(2 * batch // 4):
-        u, adj, extras = a.act(obs, True)
-        res = env.step(u, adj)
-        a.store(extras, u, res.reward, res.final_obs, res.terminated)
-        obs = res.obs
+    collect(a, env, obs, 2 * batch // 4)
     b = make_learner(recipe, 4)
     b.load_state_dict(copy.deepcopy(a.state_dict()))
     b.buffer = copy.deepcopy(a.buffer)
