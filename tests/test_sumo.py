@@ -327,3 +327,15 @@ def test_network_cache_is_reused_and_keyed_by_parameters(tmp_path):
     net = files.net.read_text()
     assert net.count('<edge id="road') == 3 and 'length="500.000000"' in net
     assert "bg2_2" in files.routes.read_text() and "bg2_1" not in files.routes.read_text()
+
+
+@pytest.mark.slow  # spawns a process
+def test_loading_the_sumo_backend_prints_nothing() -> None:
+    # libsumo prints a warning on import when the installed pyarrow is not the one it was built against
+    # (pyproject pins the matching pyarrow); on stdout, it would land in every SUMO `dct` command's output
+    import subprocess
+    import sys
+
+    done = subprocess.run([sys.executable, "-c", "import dct.sim.sumo_backend"], capture_output=True, text=True,
+                          timeout=120)  # fmt: skip
+    assert done.returncode == 0 and done.stdout == "" and done.stderr == "", (done.stdout, done.stderr)
