@@ -104,10 +104,14 @@ class VecPlatoonEnv:
         position = np.zeros((self.E, self.N))
         position[:, 0] = START_MARGIN_M + (self.N - 1) * cfg.length_m + gaps.sum(axis=1)
         position[:, 1:] = position[:, :1] - np.cumsum(gaps + cfg.length_m, axis=1)
-        self.position[mask], self.speed[mask] = position[mask], v0[mask]
-        self.accel[mask] = 0.0
-        self.accel[mask, 0] = self.leader_accel[mask, 0]
-        self.command[mask] = 0.0
+        # new arrays, not writes into the old: the last step's StepArrays of an autoreset env share them
+        rows = mask[:, None]
+        self.position = np.where(rows, position, self.position)
+        self.speed = np.where(rows, v0, self.speed)
+        accel = np.zeros((self.E, self.N))
+        accel[:, 0] = self.leader_accel[:, 0]
+        self.accel = np.where(rows, accel, self.accel)
+        self.command = np.where(rows, 0.0, self.command)
         self.step_in_episode[mask] = 0
         self.episode[mask] += 1
         self.sim.reset(mask, self.position, self.speed)
@@ -187,13 +191,13 @@ class VecPlatoonEnv:
     def _apply_safety(self, command: np.ndarray) -> np.ndarray:
         """Cap the followers' commands in place (every controller, every backend); (E, N) change, NaN at the leader.
 
-        Uses what each vehicle senses itself at the decision instant: radar gap and relative speed,
-        own speed and acceleration; never the channel.
+        Uses what each vehicle senses itself at the decision instant (the observation the command was
+        decided on): radar gap and relative speed, own speed and acceleration; never the channel.
         """
-        gap, _, rel_speed = tracking_errors(self.position, self.speed, self.cfg)
+        obs = self._last_obs
         safe, delta = filter_command(
-            command[:, 1:], gap[:, 1:], rel_speed[:, 1:], self.speed[:, 1:], self.accel[:, 1:], self.cfg,
-            self.recipe.safety,
+            command[:, 1:], obs.radar_gap_m[:, 1:], obs.radar_rel_speed_mps[:, 1:], obs.speed_mps[:, 1:],
+            obs.accel_mps2[:, 1:], self.cfg, self.recipe.safety,
         )
         command[:, 1:] = safe
         return np.concatenate([np.full((self.E, 1), np.nan), delta], axis=1)

@@ -22,7 +22,7 @@ from dct.agents.nets import (
 from dct.env import EpisodeSpec, VecPlatoonEnv
 from dct.methods import LEARNING_ALGOS, METHODS
 from dct.platoon.features import FeatureBuilder, candidate_table
-from tests.helpers import constant_leader, make_recipe
+from tests.helpers import collect, constant_leader, make_recipe
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
@@ -178,12 +178,7 @@ def test_shaped_reward_keeps_small_rewards_compresses_large_ones_and_makes_crash
 def test_prior_step_trains_on_causal_labels():
     recipe = _recipe(train={"batch_size": 16}, algo={"name": "dct-marl", "hidden": 32, "prior_every_updates": 1})
     learner = DctMarl(recipe, 2)
-    env, obs = _rollout(recipe)
-    for _ in range(10):
-        u, adj, extras = learner.act(obs, True)
-        res = env.step(u, adj)
-        learner.store(extras, u, res.reward, res.final_obs, res.terminated)
-        obs = res.obs
+    collect(learner, *_rollout(recipe), 10)
     b = learner.sample(16)
     labels, valid = learner.causal_targets(b)
     leader_slot = torch.as_tensor(learner.features.candidates == 0)
@@ -268,11 +263,7 @@ def test_checkpoint_round_trip_through_bytes_gives_identical_actions_and_updates
     recipe = _recipe(train={"batch_size": 8}, algo=algo)
     a = make_learner(recipe, 2)
     env, obs = _rollout(recipe)
-    for _ in range(10):
-        u, adj, extras = a.act(obs, True)
-        res = env.step(u, adj)
-        a.store(extras, u, res.reward, res.final_obs, res.terminated)
-        obs = res.obs
+    obs, _ = collect(a, env, obs, 10)
     for _ in range(3):
         a.update()
     buf = io.BytesIO()
@@ -304,19 +295,30 @@ def test_loading_a_checkpoint_of_another_method_is_refused():
         make_learner(_recipe(algo={"name": "dct-marl", "hidden": 32}), 1).load_state_dict(sd)
 
 
+def test_a_checkpoint_that_does_not_fit_the_networks_is_one_line_naming_run_and_file():
+    from types import SimpleNamespace
+
+    from dct.errors import CheckpointError
+    from dct.record.checkpoint import restore_learner
+
+    run = SimpleNamespace(id="20260101-000000-t-s0-abcdef", dir=None)
+    small = make_learner(_recipe(algo={"name": "dct-marl", "hidden": 16}), 1).state_dict()
+    wide = make_learner(_recipe(algo={"name": "dct-marl", "hidden": 32}), 1)
+    keyless = {k: v for k, v in wide.state_dict().items() if k != "updates"}
+    for sd, reason in ((small, "size mismatch"), (keyless, "updates")):
+        with pytest.raises(CheckpointError) as info:
+            restore_learner(wide, {"learner": sd}, run, 300)
+        message = str(info.value)
+        assert message.startswith(f"run {run.id}: checkpoint-300.pt does not fit this recipe's networks (")
+        assert reason in message and "\n" not in message
+
+
 def test_same_recipe_and_seed_give_identical_actions_and_updates():
     recipe = _recipe(train={"batch_size": 8}, algo={"name": "dct-marl", "hidden": 32, "prior_every_updates": 2})
     runs = []
     for _ in range(2):
         learner = make_learner(recipe, 2)
-        env, obs = _rollout(recipe)
-        trace = []
-        for _ in range(8):
-            u, adj, extras = learner.act(obs, True)
-            res = env.step(u, adj)
-            learner.store(extras, u, res.reward, res.final_obs, res.terminated)
-            obs = res.obs
-            trace.append(u)
+        _, trace = collect(learner, *_rollout(recipe), 8)
         trace.append([sorted(learner.update().items()) for _ in range(3)])
         runs.append(trace)
     for a, b in zip(*runs, strict=True):

@@ -109,6 +109,22 @@ def test_blackout_emergency_brake_collides_without_the_layer_and_not_with_it(bac
     assert on["intervention_pct"] > 0 and off["intervention_pct"] is None
 
 
+def test_the_stress_progress_total_is_the_steps_the_suite_runs() -> None:
+    from dct.stress import stress_steps
+
+    recipe = _blackout_brake(safety={"enabled": True})
+    recipe = recipe.model_copy(update={"leader": recipe.leader.model_copy(update={"window_steps": 40})})
+    args = dict(conditions=("nominal", "blackout"), safety=(True,), leaders=["stress-brake-20-0", "i80_0400_veh2139"],
+                seeds=(0, 1))  # fmt: skip
+    seen: list[int] = []
+    rows = stress_rows(recipe, make_controller, progress=seen.append, **args)
+    assert all(r["collisions"] == 0 for r in rows)  # every episode runs its whole window
+    assert stress_steps(recipe, **args) == sum(seen) == 2 * 2 * 2 * 40
+    # the recipe's test split rides along in the suite at its own window (as the eval runs it)
+    split = make_recipe(eval={"splits": ["test"]}, leader={"window_steps": 600})
+    assert stress_steps(split, ("nominal",), (True,), ["stress-brake-20-0"], (0,)) == 600 + 42 * 500
+
+
 def test_the_env_logs_the_cut_only_when_the_layer_is_on() -> None:
     from dct.env import EpisodeSpec, VecPlatoonEnv
     from dct.leaders import stress_profile
@@ -123,6 +139,31 @@ def test_the_env_logs_the_cut_only_when_the_layer_is_on() -> None:
             assert np.allclose(arrays.command_mps2[0, 1:] - 3.0, arrays.safety_delta_mps2[0, 1:])
         else:
             assert arrays.safety_delta_mps2 is None and np.all(arrays.command_mps2[0, 1:] == 3.0)
+
+
+def test_the_env_filters_on_the_true_state_at_the_decision_instant_across_autoresets() -> None:
+    # the env reads the observation's radar fields; they must be the state the command is applied in,
+    # also right after an autoreset (the new episode's first observation, not the last one's)
+    from dct.env import EpisodeSpec, VecPlatoonEnv
+    from dct.leaders import stress_profile
+    from dct.platoon.dynamics import tracking_errors
+
+    recipe = make_recipe(leader={"source": "synthetic", "window_steps": 150}, channel={"model": "ideal"})
+    specs = [EpisodeSpec(stress_profile(name, 0.1), 0) for name in ("stress-brake-30-0", "stress-brake-20-0")]
+    env = VecPlatoonEnv(recipe, n_envs=2)
+    env.reset(specs)
+    rng = np.random.default_rng(0)
+    resets = cuts = 0
+    for _ in range(400):
+        command = np.clip(rng.uniform(-3, 3, (2, 5)) + 1.5, -3.0, 3.0)
+        gap, _, rel_speed = tracking_errors(env.position, env.speed, recipe.platoon)
+        _, delta = filter_command(command, gap[:, 1:], rel_speed[:, 1:], env.speed[:, 1:], env.accel[:, 1:],
+                                  recipe.platoon, recipe.safety)  # fmt: skip
+        result = env.step(command, next_specs=specs)
+        np.testing.assert_array_equal(result.arrays.safety_delta_mps2[:, 1:], delta)
+        resets += int(np.sum(result.truncated | result.terminated))
+        cuts += int(np.sum(delta < 0))
+    assert resets >= 4 and cuts > 100  # the check spans episodes and steps the filter acted on
 
 
 def test_the_learner_stores_the_proposal_or_the_executed_command_and_pays_for_the_cut() -> None:

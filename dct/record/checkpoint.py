@@ -136,7 +136,9 @@ def _attachments(log) -> dict[int, bytes]:
 
 
 def restore_learner(learner, ckpt: dict, run: _RunLike, step: int) -> None:
-    """Load a checkpoint's state into a learner; a state that does not fit its networks is CheckpointError."""
+    """Load a checkpoint's state into a learner; a state that does not fit its networks is CheckpointError.
+
+    The one place torch's loading errors become the user's message (one line: torch's spans several)."""
     try:
         learner.load_state_dict(ckpt["learner"])
     except (RuntimeError, KeyError, ValueError, TypeError, IndexError) as exc:
@@ -146,5 +148,5 @@ def restore_learner(learner, ckpt: dict, run: _RunLike, step: int) -> None:
 
 
 def error_line(exc: Exception) -> str:
-    """The first line of a load_state_dict error (torch lists every mismatched tensor), or its type."""
-    return str(exc).splitlines()[0][:200] if str(exc) else type(exc).__name__
+    """A load_state_dict error on one line (torch lists every mismatched tensor on its own), or its type."""
+    return " ".join(str(exc).split())[:200] or type(exc).__name__
