@@ -47,15 +47,17 @@ def policies_command(
         dump_json([p.meta for p in policies])
         return
     table = Table(title=f"{len(policies)} shipped polic{'y' if len(policies) == 1 else 'ies'}")
-    wide = console.width >= 110  # narrow terminals: the seed is in the name, the channel in --json
-    for col in ("name", "method", *(("seed",) if wide else ()), "env steps", "recipe", *(("channel",) if wide else ())):
+    wide = console.width >= 110  # narrow terminals: the seed is in the name, recipe and channel in --json
+    # the name is what users type: never truncated
+    table.add_column("name", no_wrap=True, min_width=max((len(p.name) for p in policies), default=4))
+    for col in ("method", *(("seed",) if wide else ()), "env steps", *(("recipe", "channel") if wide else ())):
         table.add_column(col, no_wrap=col != "channel")
     table.add_column("S_i train / test", no_wrap=True)
     for p in policies:
         m, ev = p.meta, p.meta.get("eval") or {}
         test = ev.get("test") or {}
         cells = [p.name, m.get("label", m["method"]), *((m["seed"],) if wide else ()), f"{m['env_steps']:,}",
-                 m.get("recipe", ""), *((m.get("channel", ""),) if wide else ()),
+                 *((m.get("recipe", ""), m.get("channel", "")) if wide else ()),
                  f"{_num(ev.get('mean_string_stability'))} / {_num(test.get('mean_string_stability'))}" if ev else ""]
         table.add_row(*(Text(str(c)) for c in cells))
     console.print(table)
