@@ -87,13 +87,14 @@ def stress_rows(
     recipe: Recipe, make_controller: Callable[[Recipe], object], *, label: str | None = None,
     conditions: Sequence[str] = tuple(STRESS_CONDITIONS), safety: Sequence[bool] = (True, False),
     leaders: Sequence[str] | None = None, seeds: Sequence[int] = (0,), backend: str | None = None,
-    progress: Callable[[int], None] | None = None,
+    progress: Callable[[int], None] | None = None, keep_episodes: bool = False,
 ) -> list[dict]:
     """One row per (condition, safety on/off): the method's worst case over the suite's episodes.
 
     `make_controller(recipe)` builds a fresh controller for a condition's recipe. Nothing is written
     to the registry. Rows: method, condition, safety, summarise(...) fields, and the per-episode
-    worst values under "per_leader" (profile -> collisions, min gap).
+    worst values under "per_leader" (profile -> collisions, min gap); `keep_episodes` adds each
+    episode's record (profile, per-CAV metrics) under "episodes".
     """
     from dct.evaluate import run_episodes
 
@@ -112,6 +113,7 @@ def stress_rows(
             rows.append({
                 "method": label or recipe.name, "condition": condition, "safety": on,
                 **summarise(collector.episodes), "per_leader": per_leader,
+                **({"episodes": collector.episodes} if keep_episodes else {}),
             })
     return rows
 

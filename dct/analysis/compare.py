@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 from rich.table import Table
 from rich.text import Text
 
-from dct.analysis.metrics import METRICS, cav_labels
+from dct.analysis.metrics import METRICS, cav_labels, headline_episodes
 
 DEFAULT_METRICS = ("string_stability", "comfort")
 
@@ -23,13 +23,9 @@ def split_view(run_metrics: dict, split: str) -> dict | None:
 
 
 def headline_view(run_metrics: dict) -> dict:
-    """run_metrics with only the headline's episodes (every split but the test split, as run_metrics'
-    summary), so seed-level statistics pool exactly what the headline pools."""
-    from dct.splits import TEST_SPLIT
-
-    episodes = run_metrics.get("per_episode", [])
-    kept = [ep for ep in episodes if ep.get("split") != TEST_SPLIT] or episodes
-    return {**run_metrics, "per_episode": kept}
+    """run_metrics with only the headline's episodes (metrics.headline_episodes, as run_metrics' summary),
+    so seed-level statistics pool exactly what the headline pools."""
+    return {**run_metrics, "per_episode": headline_episodes(run_metrics.get("per_episode", []))}
 
 
 def extra_splits(runs: Sequence[tuple[str, dict]]) -> list[str]:
@@ -223,6 +219,18 @@ def method_entries(runs: Sequence[tuple[object, dict]]) -> list[tuple[str, dict 
     return out
 
 
+def view_methods(methods: Sequence[tuple[str, Sequence[tuple[object, dict]]]],
+                 view: Callable[[dict], dict | None]) -> list[tuple[str, list[tuple[object, dict]]]]:  # fmt: skip
+    """group_methods' methods with each run's metrics seen through `view` (headline_view, a split_view):
+    runs whose view is None are left out, and so are methods left without a run."""
+    out = []
+    for label, runs in methods:
+        kept = [(seed, v) for seed, rm in runs if (v := view(rm)) is not None]
+        if kept:
+            out.append((label, kept))
+    return out
+
+
 def group_methods(entries: Sequence[tuple[str, dict | None, object]]) -> list[tuple[str, list]]:
     """Group (recipe name, resolved recipe dict or None, payload) by method_key, in first-seen order.
 
@@ -250,12 +258,20 @@ def group_methods(entries: Sequence[tuple[str, dict | None, object]]) -> list[tu
     return out
 
 
-def _episodes_by_profile(rm: dict, name: str, cav: int) -> dict[str, list[float]]:
+def cav_value(name: str, cav: int) -> Callable[[dict], float | None]:
+    """An episode record's value of one per-CAV metric (None where the episode has none)."""
+
+    def value(ep: dict) -> float | None:
+        values = (ep.get("metrics") or {}).get(name) or []
+        return values[cav] if cav < len(values) else None
+
+    return value
+
+
+def _episodes_by_profile(rm: dict, value_of: Callable[[dict], float | None]) -> dict[str, list[float]]:
     out: dict[str, list[float]] = {}
     for ep in rm.get("per_episode", []):
-        values = (ep.get("metrics") or {}).get(name) or []
-        value = values[cav] if cav < len(values) else None
-        out.setdefault(str(ep.get("profile") or ""), []).append(value)
+        out.setdefault(str(ep.get("profile") or ""), []).append(value_of(ep))
     return out
 
 
@@ -267,24 +283,43 @@ def _merge_seeds(seed_runs: Sequence[tuple[object, dict]]) -> list[tuple[object,
     return list(merged.items())
 
 
-def method_scores(seed_runs: Sequence[tuple[object, dict]], name: str, cav: int, tasks: list[str]):
-    """The (runs, tasks) score matrix of one method, metric and CAV, and the resampling unit."""
+def eval_tasks(rms: Sequence[dict]) -> list[str]:
+    """The strata of the bootstrap: every eval profile of these run_metrics, in first-seen order."""
+    return list(dict.fromkeys(str(ep.get("profile") or "") for rm in rms for ep in rm.get("per_episode", [])))
+
+
+def method_scores(seed_runs: Sequence[tuple[object, dict]], value_of: Callable[[dict], float | None],
+                  tasks: list[str], by_episode: bool = False):  # fmt: skip
+    """The (runs, tasks) score matrix of one method and episode value (cav_value, or any scalar of an
+    episode record), and the resampling unit: each seed's mean per task when there are two or more
+    seeds, else (or when `by_episode`) every episode of every seed a run of its task."""
+    import numpy as np
+
     from dct.analysis.stats import episode_matrix, score_matrix
 
-    seeds = _merge_seeds(seed_runs)
     per_seed = []
-    for _, rms in seeds:
+    for _, rms in _merge_seeds(seed_runs):
         pooled: dict[str, list[float]] = {}
         for rm in rms:
-            for task, values in _episodes_by_profile(rm, name, cav).items():
+            for task, values in _episodes_by_profile(rm, value_of).items():
                 pooled.setdefault(task, []).extend(values)
         per_seed.append(pooled)
-    if len(per_seed) >= 2:
+    if len(per_seed) >= 2 and not by_episode:
         return score_matrix(per_seed, tasks)[0], "seeds"
-    return episode_matrix(per_seed[0] if per_seed else {}, tasks), "episodes"
+    if len(per_seed) <= 1:
+        return episode_matrix(per_seed[0] if per_seed else {}, tasks), "episodes"
+    return np.vstack([episode_matrix(p, tasks) for p in per_seed]), "episodes"
 
 
-def _estimate_dict(est) -> dict | None:
+def method_size(seed_runs: Sequence[tuple[object, dict]]) -> dict:
+    """{"n_seeds", "episodes_per_seed", "unit"} of a method's runs (size_label prints it)."""
+    seeds = _merge_seeds(seed_runs)
+    return {"n_seeds": len(seeds),
+            "episodes_per_seed": [sum(len(rm.get("per_episode", [])) for rm in rms) for _, rms in seeds],
+            "unit": "seeds" if len(seeds) >= 2 else "episodes"}  # fmt: skip
+
+
+def estimate_dict(est) -> dict | None:
     import math
 
     if math.isnan(est.value):
@@ -292,8 +327,17 @@ def _estimate_dict(est) -> dict | None:
     return {"value": est.value, "lo": est.lo, "hi": est.hi}
 
 
-def _separated(best: dict, other: dict, lower: bool) -> bool:
-    return best["hi"] < other["lo"] if lower else best["lo"] > other["hi"]
+def clear_best(estimates: Sequence[dict | None], lower: bool) -> list[int]:
+    """[k] of the estimate ({"value", "lo", "hi"}) with the best value when its interval clears every
+    other's, [] otherwise or with fewer than two estimates."""
+    from dct.analysis.stats import Estimate
+
+    present = [(k, Estimate(**e)) for k, e in enumerate(estimates) if e is not None]
+    if len(present) < 2:
+        return []
+    pick = min if lower else max
+    k_best, best = pick(present, key=lambda item: item[1].value)
+    return [k_best] if all(best.separated(e, lower) for k, e in present if k != k_best) else []
 
 
 def seed_compare_data(
@@ -320,20 +364,9 @@ def seed_compare_data(
     seed = st.BOOTSTRAP_SEED if seed is None else seed
     all_rms = [rm for _, runs in methods for _, rm in runs]
     n_cavs = max((len(rm.get("cavs", [])) for rm in all_rms), default=0)
-    tasks = list(
-        dict.fromkeys(str(ep.get("profile") or "") for rm in all_rms for ep in rm.get("per_episode", []))
-    )
-    out: dict = {"cavs": cav_labels(n_cavs), "stat": stat, "methods": [], "metrics": {}}
-    for label, runs in methods:
-        seeds = _merge_seeds(runs)
-        out["methods"].append(
-            {
-                "label": label,
-                "n_seeds": len(seeds),
-                "episodes_per_seed": [sum(len(rm.get("per_episode", [])) for rm in rms) for _, rms in seeds],
-                "unit": "seeds" if len(seeds) >= 2 else "episodes",
-            }
-        )
+    tasks = eval_tasks(all_rms)
+    out: dict = {"cavs": cav_labels(n_cavs), "stat": stat,
+                 "methods": [{"label": label, **method_size(runs)} for label, runs in methods], "metrics": {}}
     for name in metrics:
         spec = METRICS.get(name)
         lower = spec.lower_is_better if spec else True
@@ -341,20 +374,11 @@ def seed_compare_data(
         for label, runs in methods:
             row: dict = {"method": label, "mean": [], "iqm": []}
             for cav in range(n_cavs):
-                scores, _ = method_scores(runs, name, cav, tasks)
-                row["mean"].append(_estimate_dict(st.bootstrap_aggregate(scores, st.mean_rows, reps, seed)))
-                row["iqm"].append(_estimate_dict(st.bootstrap_aggregate(scores, st.iqm_rows, reps, seed)))
+                scores, _ = method_scores(runs, cav_value(name, cav), tasks)
+                row["mean"].append(estimate_dict(st.bootstrap_aggregate(scores, st.mean_rows, reps, seed)))
+                row["iqm"].append(estimate_dict(st.bootstrap_aggregate(scores, st.iqm_rows, reps, seed)))
             rows.append(row)
-        best = []
-        for cav in range(n_cavs):
-            present = [(k, r[stat][cav]) for k, r in enumerate(rows) if r[stat][cav] is not None]
-            if len(present) < 2:
-                best.append([])
-                continue
-            pick = min if lower else max
-            k_best, e_best = pick(present, key=lambda item: item[1]["value"])
-            clear = all(_separated(e_best, e, lower) for k, e in present if k != k_best)
-            best.append([k_best] if clear else [])
+        best = [clear_best([r[stat][cav] for r in rows], lower) for cav in range(n_cavs)]
         out["metrics"][name] = metric_block(name, rows, best)
     return out
 
@@ -377,36 +401,32 @@ def improvement_data(
     lower = spec.lower_is_better if spec else True
     all_rms = [rm for _, runs in methods for _, rm in runs]
     n_cavs = max((len(rm.get("cavs", [])) for rm in all_rms), default=0)
-    tasks = list(
-        dict.fromkeys(str(ep.get("profile") or "") for rm in all_rms for ep in rm.get("per_episode", []))
-    )
+    tasks = eval_tasks(all_rms)
 
     def matrix(runs, by_episode: bool):
-        if by_episode:  # every seed's episodes are runs of the task
-            blocks = [np.vstack([method_scores([(s, rm) for rm in rms], metric, c, tasks)[0]
-                                 for s, rms in _merge_seeds(runs)]) for c in range(n_cavs)]  # fmt: skip
-        else:
-            blocks = [method_scores(runs, metric, c, tasks)[0] for c in range(n_cavs)]
+        """Every CAV's (runs, tasks) block side by side: each (profile, CAV) pair a task."""
+        blocks = [method_scores(runs, cav_value(metric, c), tasks, by_episode)[0] for c in range(n_cavs)]
         depth = max((b.shape[0] for b in blocks), default=0)
         padded = [np.vstack([b, np.full((depth - b.shape[0], b.shape[1]), np.nan)]) for b in blocks]
         return np.hstack(padded) if padded else np.empty((0, 0))
 
     n_seeds = [len(_merge_seeds(runs)) for _, runs in methods]
+    # each method's two matrices once (by seed, by episode), not once per pair of methods
+    by_seed = [matrix(runs, False) if n >= 2 else None for (_, runs), n in zip(methods, n_seeds, strict=True)]
+    by_ep = [matrix(runs, True) for _, runs in methods] if min(n_seeds, default=2) < 2 else []
     grid: list[list[dict | None]] = []
     units: list[list[str | None]] = []
-    for a, (_, runs_a) in enumerate(methods):
+    for a in range(len(methods)):
         grid.append([])
         units.append([])
-        for b, (_, runs_b) in enumerate(methods):
+        for b in range(len(methods)):
             if a == b:
                 grid[-1].append(None)
                 units[-1].append(None)
                 continue
             by_episode = min(n_seeds[a], n_seeds[b]) < 2
-            est = st.bootstrap_improvement(
-                matrix(runs_a, by_episode), matrix(runs_b, by_episode), lower, reps, seed
-            )
-            grid[-1].append(_estimate_dict(est))
+            x, y = (by_ep[a], by_ep[b]) if by_episode else (by_seed[a], by_seed[b])
+            grid[-1].append(estimate_dict(st.bootstrap_improvement(x, y, lower, reps, seed)))
             units[-1].append("episodes" if by_episode else "seeds")
     return {
         "metric": metric,

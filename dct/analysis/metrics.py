@@ -251,16 +251,36 @@ def run_metrics(
             }
         )
     n_cavs = max((tr.n_vehicles - 1 for tr in traces), default=0)
-    # the headline is the paper's evaluation (every episode outside the test split); each split apart
-    headline = [ep for ep in per_episode if ep["split"] != TEST_SPLIT] or per_episode
+    return episodes_metrics(per_episode, n_cavs, a_norm_mps2)
+
+
+def headline_episodes(per_episode: Sequence[dict], fallback: bool = True) -> list[dict]:
+    """The headline's episodes: the paper's evaluation, every episode outside the test split (all of
+    them when there is none and `fallback`, so a test-only run still has a headline)."""
+    kept = [ep for ep in per_episode if ep.get("split") != TEST_SPLIT]
+    return kept or (list(per_episode) if fallback else [])
+
+
+def episodes_metrics(per_episode: list[dict], n_cavs: int, a_norm_mps2: float = A_NORM_MPS2) -> dict:
+    """run_metrics from episode records (run_metrics' `per_episode`): the headline summary, each split
+    apart, and the records; pooling runs is concatenating their records, no episode computed again."""
     return {
-        **_summary(headline),
+        **_summary(headline_episodes(per_episode)),
         "cavs": cav_labels(n_cavs),
         "a_norm_mps2": a_norm_mps2,
         "splits": {s: _summary([ep for ep in per_episode if ep["split"] == s])
                    for s in sorted({ep["split"] for ep in per_episode})},
         "per_episode": per_episode,
-    }
+    }  # fmt: skip
+
+
+def pool_run_metrics(parts: Sequence[dict]) -> dict | None:
+    """run_metrics of several runs' episodes together (the first run's comfort norm), None for none."""
+    if not parts:
+        return None
+    episodes = [ep for rm in parts for ep in rm.get("per_episode", [])]
+    n_cavs = max(len(rm.get("cavs", [])) for rm in parts)
+    return episodes_metrics(episodes, n_cavs, parts[0].get("a_norm_mps2", A_NORM_MPS2))
 
 
 def _summary(episodes: list[dict]) -> dict:

@@ -26,9 +26,9 @@ class Estimate:
     lo: float
     hi: float
 
-    def separated_below(self, other: Estimate) -> bool:
-        """True when this whole interval lies strictly below the other's."""
-        return self.hi < other.lo
+    def separated(self, other: Estimate, lower_is_better: bool) -> bool:
+        """True when this whole interval lies strictly on the better side of the other's."""
+        return self.hi < other.lo if lower_is_better else self.lo > other.hi
 
 
 def _columns(scores: np.ndarray) -> list[np.ndarray]:

@@ -81,7 +81,9 @@ def compare_command(
     episodes first, then the cells show the mean (or --stat iqm) over seeds with a 95 % stratified
     bootstrap CI (seeds resampled within each eval profile). A method with one seed resamples its episodes
     instead, and its row says "ep.". Bold marks the best method only where its CI clears every other's.
-    A second table gives the probability that each method improves on each other on S_i.
+    The first table puts each method's training profiles and test split side by side (mean S_i over
+    CAV2–5, worst RMS jerk, min gap and TTC, collisions, safety cut share); the per-CAV tables follow, and
+    one gives the probability that each method improves on each other on S_i.
     """
     from dct.analysis.compare import (
         group_methods,
@@ -90,7 +92,9 @@ def compare_command(
         method_entries,
         seed_compare_data,
         seed_compare_table,
+        view_methods,
     )
+    from dct.analysis.summary import split_methods, summary_data, summary_table
     from dct.cli.tables import table_metrics
 
     with user_errors():
@@ -102,25 +106,22 @@ def compare_command(
             damages.append(damage)
             loaded.append((run, traces, traces_metrics(run, traces)))
         say_damage(damages)
-        def methods_of(view) -> list:
-            """Methods (seeds of one recipe grouped unless --no-group) over view(run metrics); runs whose
-            view is None are left out."""
-            viewed = [(run, v) for run, _, m in loaded if (v := view(m)) is not None]
-            entries = method_entries(viewed)
-            if no_group:
-                entries = [(run_label(run), None, payload) for (run, _), (_, _, payload) in zip(viewed, entries, strict=True)]
-            return group_methods(entries)
-
-        methods = methods_of(headline_view)
+        # each resolved.yaml is parsed once and the methods grouped once; every split views the same methods
+        entries = method_entries([(run, m) for run, _, m in loaded])
+        if no_group:
+            entries = [(run_label(run), None, payload) for (run, _, _), (_, _, payload) in zip(loaded, entries, strict=True)]
+        grouped = group_methods(entries)
+        methods = view_methods(grouped, headline_view)
         names = tuple(m.value for m in metric) if metric else table_metrics([m for _, _, m in loaded])
         data = seed_compare_data(methods, names, stat.value)
         improvement = (improvement_data(methods, "string_stability")
                        if len(methods) > 1 and "string_stability" in names else None)
         # every split besides the headline (the test split: leaders never trained on) gets its own table
         split_data = {
-            split: seed_compare_data(methods_of(lambda m, s=split: split_view(m, s)), names, stat.value)
+            split: seed_compare_data(view_methods(grouped, lambda m, s=split: split_view(m, s)), names, stat.value)
             for split in extra_splits([(run_label(run), m) for run, _, m in loaded])
         }
+        summary = summary_data(split_methods(grouped), stat=stat.value)
         figures, first = [], []
         if out:
             table_rows = [(run_label(run), m) for run, _, m in loaded]
@@ -130,8 +131,9 @@ def compare_command(
             figures.append(traces_png(first, out / f"traces.{figure_fmt.value}", dpi=dpi))
     if as_json:
         dump_json({**data, "run_ids": [run.id for run in runs], "improvement": improvement,
-                   "splits": split_data, "figures": [str(p) for p in figures]})
+                   "splits": split_data, "summary": summary, "figures": [str(p) for p in figures]})
         return
+    console.print(summary_table(summary, title="dct compare · training profiles and test split side by side"))
     console.print(seed_compare_table(data, title="dct compare", width=console.width))
     if improvement is not None:
         console.print(improvement_table(improvement))

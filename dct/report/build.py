@@ -9,6 +9,7 @@ from dct.errors import DctError
 from dct.registry import now_utc, write_text_atomic
 from dct.report.budget import budget_section
 from dct.report.curves import reward_section
+from dct.report.fair import fair_section
 from dct.report.figure_sections import comparison_section, heatmap_section, traces_section
 from dct.report.robustness import robustness_section
 from dct.report.rows import ReportInputs, gather
@@ -18,7 +19,7 @@ from dct.report.tables import appendix_section, per_run, tables_section, wins_se
 from dct.report.timing import decision_section
 from dct.sweep import open_sweep
 
-SECTIONS = (budget_section, tables_section, seed_section, wins_section, comparison_section, reward_section, traces_section,
+SECTIONS = (fair_section, budget_section, tables_section, seed_section, wins_section, comparison_section, reward_section, traces_section,
             heatmap_section, decision_section, robustness_section, stress_section, appendix_section)  # fmt: skip
 
 
@@ -29,10 +30,11 @@ def header(inputs: ReportInputs, command: str | None) -> list[str]:
     for state in inputs.states:
         md += state.data.get("commands") or [f"dct sweep {state.data.get('sweep_file')}"]
     md += [command or f"dct report {' '.join(s.id for s in inputs.states)} --out {inputs.out_dir}", "```", ""]
-    md += [f"Generated {now_utc():%Y-%m-%d %H:%M} UTC. Every number below is mean ± 95 % CI "
-           "(Student t) over seeds × eval episodes pooled, computed from the runs' log.mcap files with the "
-           "functions `dct compare` uses, except the seed-level section, which reduces each seed first; a "
-           "method without finished cells reads \"not run\".", ""]  # fmt: skip
+    md += [f"Generated {now_utc():%Y-%m-%d %H:%M} UTC from the runs' log.mcap files with the functions "
+           "`dct compare` uses. The fair comparison and the seed-level sections reduce each seed to its mean "
+           "over episodes first and give the mean over seeds with a 95 % stratified bootstrap CI; the paper's "
+           "tables, the wins-and-losses list and the appendix pool seeds × eval episodes (mean ± 95 % "
+           "Student-t CI). A method without finished cells reads \"not run\".", ""]  # fmt: skip
     return md
 
 
@@ -50,7 +52,8 @@ def build_report(sweep_ids: Sequence[str], runs_dir: str | Path, out_dir: str | 
     for section in SECTIONS:
         md += section(inputs)
     data = {"rows": {r.label: r.metrics for r in inputs.rows}, "per_run": dict(per_run(inputs)),
-            "profile": inputs.profile, "log_damage": [str(d) for d in inputs.damage]}  # fmt: skip
+            "profile": inputs.profile, "fair": inputs.fair,
+            "log_damage": [str(d) for d in inputs.damage]}  # fmt: skip
     return "\n".join(md).rstrip() + "\n", data
 
 

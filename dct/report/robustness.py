@@ -4,13 +4,14 @@ abstract channel, one small grid per method."""
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
 
 from dct.analysis.figures import save_figure
-from dct.loaders import load_traces, run_recipe, traces_metrics
+from dct.analysis.metrics import pool_run_metrics
+from dct.loaders import run_recipe
 from dct.recipe import Recipe
 from dct.registry import Run
 from dct.report.figure import new_figure
@@ -32,7 +33,7 @@ def grid_point(recipe: Recipe) -> tuple[float, float] | None:
     return (loss.p if loss.kind == "bernoulli" else 0.0, delay.ms if delay.kind == "constant" else 0.0)
 
 
-def _grid(points: dict[tuple[float, float], list[Run]]) -> dict:
+def _grid(points: dict[tuple[float, float], list[Run]], metrics_of: Callable[[Run], dict]) -> dict:
     losses = sorted({p for p, _ in points})
     delays = sorted({d for _, d in points})
     s = np.full((len(losses), len(delays)), np.nan)
@@ -40,8 +41,7 @@ def _grid(points: dict[tuple[float, float], list[Run]]) -> dict:
     n = np.zeros_like(s)
     cav = "CAV?"
     for (p, d), runs in points.items():
-        traces = [t for run in runs for t in load_traces(run, topics=())[0]]
-        m = traces_metrics(runs[0], traces)
+        m = pool_run_metrics([metrics_of(run) for run in runs])
         i, j = losses.index(p), delays.index(d)
         last = m["metrics"]["string_stability"]["mean"][-1] if m["cavs"] else None
         s[i, j] = np.nan if last is None else last
@@ -51,9 +51,11 @@ def _grid(points: dict[tuple[float, float], list[Run]]) -> dict:
     return {"losses": losses, "delays": delays, "s": s, "c": c, "n": n, "cav": cav}
 
 
-def robustness_grids(states: Sequence[SweepState], runs_dir: Path) -> dict[str, dict]:
+def robustness_grids(states: Sequence[SweepState], runs_dir: Path,
+                     metrics_of: Callable[[Run], dict]) -> dict[str, dict]:  # fmt: skip
     """method -> {losses, delays, s (L, D) S of the last CAV, c (L, D) collisions, n episodes, cav}
-    from every finished cell of the given sweeps whose eval channel is a grid point."""
+    from every finished cell of the given sweeps whose eval channel is a grid point; `metrics_of` gives
+    a run's run_metrics (ReportInputs.run_metrics: each log read once, its damage noted)."""
     cells: dict[str, dict[tuple[float, float], list[Run]]] = {}
     for state in states:
         for cell in state.cells:
@@ -62,7 +64,7 @@ def robustness_grids(states: Sequence[SweepState], runs_dir: Path) -> dict[str, 
             point = grid_point(recipe) if recipe is not None else None
             if point is not None:
                 cells.setdefault(recipe.algo.name, {}).setdefault(point, []).append(run)
-    return {method: _grid(cells[method]) for method in sorted(cells, key=method_order)}
+    return {method: _grid(cells[method], metrics_of) for method in sorted(cells, key=method_order)}
 
 
 def robustness_png(grids: dict[str, dict], path: Path) -> Path:
@@ -107,7 +109,7 @@ def _grid_table(method: str, g: dict) -> list[str]:
 
 def robustness_section(inputs: ReportInputs) -> list[str]:
     out = ["## Robustness: packet loss × delay (abstract channel)", ""]
-    grids = robustness_grids(inputs.states, inputs.runs_dir)
+    grids = robustness_grids(inputs.states, inputs.runs_dir, inputs.run_metrics)
     if not grids:
         return out + [f"{NOT_RUN} (no eval run on the abstract channel with Bernoulli loss and constant delay).", ""]
     robustness_png(grids, inputs.out_dir / "robustness.png")

@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from dct.analysis.metrics import pool_run_metrics
 from dct.errors import RunNotFound
 from dct.loaders import load_traces, run_label, run_recipe, traces_metrics
 from dct.registry import Run, find_run
@@ -20,6 +21,8 @@ class Row:
     key: str
     method: str
     label: str
+    variant: str | None = None  # an algo_files variant of the method (`tuned`, `default`), None for plain
+    plain: bool = True  # no axis value besides seed and algo: the method as its recipe has it
     eval_runs: list[Run] = field(default_factory=list)
     train_runs: list[Run] = field(default_factory=list)
     metrics: dict | None = None  # run_metrics over every episode of eval_runs
@@ -37,7 +40,22 @@ class ReportInputs:
     rows: list[Row]
     profile: str | None  # the held-in eval profile of the traces figure
     stress: bool = False  # run every method on the stress suite (the stress section)
-    damage: list = field(default_factory=list)  # LogDamage of every damaged eval log the rows read
+    damage: list = field(default_factory=list)  # LogDamage of every damaged eval log read
+    loaded: dict[str, dict] = field(default_factory=dict)  # run id -> run_metrics: each log read once
+    stress_results: dict[str, list[dict]] | None = None  # row key -> stress_rows, once per report
+    fair: dict | None = None  # the fair table's summary_data, once its section ran
+
+    def run_metrics(self, run: Run, keep: Callable[[list], None] | None = None) -> dict:
+        """The run's run_metrics, its log read (and any damage noted) only the first time; `keep` sees
+        the episodes when they are read."""
+        if run.id not in self.loaded:
+            traces, damage = load_traces(run, topics=())
+            if damage is not None:
+                self.damage.append(damage)
+            if keep is not None:
+                keep(traces)
+            self.loaded[run.id] = traces_metrics(run, traces)
+        return self.loaded[run.id]
 
     def rows_of(self, methods: Sequence[str]) -> list[Row]:
         """The rows of these methods, in the order given."""
@@ -63,33 +81,38 @@ def _method_of(state: SweepState, cell: dict) -> str:
     return algo.get("name", "?") if isinstance(algo, dict) else "?"
 
 
-def _row_key(state: SweepState, cell: dict, method: str, several: bool) -> tuple[str, str]:
-    """(key, label): the method plus every axis value except seed and algo; the sweep when several."""
+def _row_key(state: SweepState, cell: dict, method: str) -> tuple[str, str, str | None, bool]:
+    """(key, label, variant, plain): the method, its algo_files variant (`PATH CACC tuned`), and every
+    axis value except seed and algo."""
     extra = {k: v for k, v in {**cell["values"], **cell["eval_values"]}.items() if k not in ("seed", "algo")}
     parts = [f"{k}={format_value(v)}" for k, v in extra.items()]
-    if several:
-        parts.insert(0, state.spec.name)
+    variant = state.spec.algo_variant(cell["values"].get("algo"))
+    name = label(method) + (f" {variant}" if variant else "")
     suffix = f" ({', '.join(parts)})" if parts else ""
-    return f"{method}|{'|'.join(parts)}", label(method) + suffix
+    return f"{method}{'@' + variant if variant else ''}|{'|'.join(parts)}", name + suffix, variant, not parts
 
 
 def collect_rows(states: Sequence[SweepState], runs_dir: Path) -> list[Row]:
     """Rows of the tables from the `tables` sweeps: every method of recipes/paper/ appears (empty
-    rows are "not run"), then any other method or condition found."""
+    rows are "not run"), then any other method or condition found. A row that two sweeps both fill is
+    one row per sweep, its label naming the sweep."""
     tables = [s for s in states if s.spec.role == "tables"]
-    several = len(tables) > 1
+    found = [(state, cell, _row_key(state, cell, _method_of(state, cell))) for state in tables for cell in state.cells]
+    sweeps_of: dict[str, set[str]] = {}
+    for state, _, (key, *_rest) in found:
+        sweeps_of.setdefault(key, set()).add(state.id)
     rows: dict[str, Row] = {}
-    for state in tables:
-        for cell in state.cells:
-            method = _method_of(state, cell)
-            key, row_label = _row_key(state, cell, method, several)
-            row = rows.setdefault(key, Row(key, method, row_label))
-            if cell["status"] == "done" and (run := find_or_none(runs_dir, cell["run"])) is not None:
-                row.eval_runs.append(run)
-            group = state.groups.get(cell["group"], {})
-            train = find_or_none(runs_dir, group.get("train_run")) if group.get("learning") else None
-            if train is not None and all(t.id != train.id for t in row.train_runs):
-                row.train_runs.append(train)
+    for state, cell, (key, row_label, variant, plain) in found:
+        method = _method_of(state, cell)
+        if len(sweeps_of[key]) > 1:
+            key, row_label = f"{state.spec.name}|{key}", f"{row_label} [{state.spec.name}]"
+        row = rows.setdefault(key, Row(key, method, row_label, variant, plain))
+        if cell["status"] == "done" and (run := find_or_none(runs_dir, cell["run"])) is not None:
+            row.eval_runs.append(run)
+        group = state.groups.get(cell["group"], {})
+        train = find_or_none(runs_dir, group.get("train_run")) if group.get("learning") else None
+        if train is not None and all(t.id != train.id for t in row.train_runs):
+            row.train_runs.append(train)
     for method in METHODS:
         if not any(r.method == method for r in rows.values()):
             rows[method] = Row(method, method, METHOD_LABELS[method])
@@ -110,28 +133,22 @@ def held_in_profile(rows: Sequence[Row]) -> str | None:
     return None
 
 
-def load_row_metrics(rows: Sequence[Row], profile: str | None) -> list:
-    """Fill each row's pooled metrics, per-run metrics and one trace (episodes are loaded per row);
-    returns the LogDamage of every damaged log read."""
-    damaged: list = []
-    for row in rows:
-        pooled = []
-        for run in row.eval_runs:
-            traces, damage = load_traces(run, topics=())
-            if damage is not None:
-                damaged.append(damage)
-            row.per_run.append((run_label(run), traces_metrics(run, traces)))
-            pooled.extend(traces)
+def load_row_metrics(inputs: ReportInputs) -> None:
+    """Fill each row's per-run metrics (each log read once), its pooled metrics (the runs' episode
+    records together, nothing computed twice) and one trace on the held-in profile."""
+    for row in inputs.rows:
+
+        def keep(traces: list, row: Row = row) -> None:
             if row.trace is None and traces:
-                row.trace = next((t for t in traces if t.profile == profile), traces[0])
-        if pooled:
-            row.metrics = traces_metrics(row.eval_runs[0], pooled)
-    return damaged
+                row.trace = next((t for t in traces if t.profile == inputs.profile), traces[0])
+
+        row.per_run = [(run_label(run), inputs.run_metrics(run, keep)) for run in row.eval_runs]
+        row.metrics = pool_run_metrics([rm for _, rm in row.per_run])
 
 
 def gather(states: Sequence[SweepState], runs_dir: Path, out_dir: Path, stress: bool = False) -> ReportInputs:
     """The rows of the sweeps with every metric loaded."""
     rows = collect_rows(states, runs_dir)
-    profile = held_in_profile(rows)
-    damage = load_row_metrics(rows, profile)
-    return ReportInputs(list(states), runs_dir, out_dir, rows, profile, stress=stress, damage=damage)
+    inputs = ReportInputs(list(states), runs_dir, out_dir, rows, held_in_profile(rows), stress=stress)
+    load_row_metrics(inputs)
+    return inputs

@@ -10,22 +10,21 @@ from dct.analysis.compare import (
     improvement_data,
     seed_compare_data,
     size_label,
+    split_view,
+    view_methods,
 )
 from dct.report.markdown import md_table
 from dct.report.rows import ReportInputs, Row
+from dct.splits import TEST_SPLIT
 
 SEED_METRICS = ("string_stability", "comfort", "rms_jerk_mps3", "min_gap_m", "collisions")
 
 
 def row_methods(rows: Sequence[Row]) -> list[tuple[str, list[tuple[object, dict]]]]:
-    """seed_compare_data's input: each row with eval runs, its runs as (root seed, run_metrics)."""
-    out = []
-    for row in rows:
-        if not row.eval_runs:
-            continue
-        runs = [(run.info.get("seed"), headline_view(rm)) for run, (_, rm) in zip(row.eval_runs, row.per_run, strict=True)]
-        out.append((row.label, runs))
-    return out
+    """seed_compare_data's input: each row with eval runs, its runs as (root seed, run_metrics), every
+    split (view_methods narrows them)."""
+    return [(row.label, [(run.info.get("seed"), rm) for run, (_, rm) in zip(row.eval_runs, row.per_run, strict=True)])
+            for row in rows if row.eval_runs]  # fmt: skip
 
 
 def seed_table(data: dict) -> list[str]:
@@ -59,19 +58,24 @@ def improvement_lines(data: dict, subject: str) -> list[str]:
 
 
 def seed_section(inputs: ReportInputs) -> list[str]:
-    """Every method's seed-level numbers, and P(DCT-MARL improves on X) on S_i."""
-    methods = row_methods(inputs.rows)
-    out = ["## Seed-level statistics", ""]
+    """Every method's seed-level numbers per CAV, the training profiles and then the test split, and
+    P(DCT-MARL improves on X) on S_i."""
+    grouped = row_methods(inputs.rows)
+    methods = view_methods(grouped, headline_view)
+    out = ["## Seed-level statistics per CAV", ""]
     if not methods:
         return out + ["No eval run finished: nothing to compare.", ""]
     out += ["Each seed is first reduced to its mean over episodes (per eval profile); the cells are the mean "
             "over seeds with a 95 % stratified bootstrap CI (seeds resampled within each profile, seeded). "
             "Bold only where one method's CI lies clear of every other's. A method with one seed resamples "
             "its episodes (`ep.`), which says nothing about seed-to-seed variance.", ""]  # fmt: skip
-    data = seed_compare_data(methods, SEED_METRICS)
-    out += seed_table(data)
+    out += ["### Training profiles (the paper's evaluation)", ""] + seed_table(seed_compare_data(methods, SEED_METRICS))
+    test = view_methods(grouped, lambda rm: split_view(rm, TEST_SPLIT))
+    if test:
+        out += ["### Test split (leaders no recipe trains on)", ""] + seed_table(seed_compare_data(test, SEED_METRICS))
     dct = next((label for label, _ in methods if label.startswith("DCT-MARL")), None)
     if dct is not None and len(methods) > 1:
-        out += ["Probability of improvement on string stability S_i (every profile × CAV a task):", ""]
+        out += ["Probability of improvement on string stability S_i, training profiles (every profile × CAV a "
+                "task):", ""]  # fmt: skip
         out += improvement_lines(improvement_data(methods, "string_stability"), dct)
     return out

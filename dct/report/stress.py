@@ -16,9 +16,9 @@ def _cell(x: float | None, spec: str) -> str:
 
 
 def method_stress_rows(row: Row) -> list[dict]:
-    """The suite's rows of one report row (a plain method row: no extra axis values), [] when it has no
-    finished eval run or, for a learner, no training run."""
-    if not row.eval_runs or row.key != f"{row.method}|":
+    """The suite's rows of one report row (a method or variant without other axis values), with each
+    episode's record; [] when it has no finished eval run or, for a learner, no training run."""
+    if not row.eval_runs or not row.plain:
         return []
     recipe = run_recipe(row.eval_runs[0])
     if recipe is None:
@@ -26,7 +26,25 @@ def method_stress_rows(row: Row) -> list[dict]:
     source = row.train_runs[0] if recipe.is_learning and row.train_runs else None
     if recipe.is_learning and source is None:
         return []
-    return stress_rows(recipe, lambda r: build_controller(r, source), label=row.label, backend=STRESS_BACKEND)
+    return stress_rows(recipe, lambda r: build_controller(r, source), label=row.label, backend=STRESS_BACKEND,
+                       keep_episodes=True)  # fmt: skip
+
+
+def stress_results(inputs: ReportInputs) -> dict[str, list[dict]]:
+    """Row key -> method_stress_rows, run once per report (the stress and fair sections share them);
+    {} unless the report was asked for the stress suite."""
+    if not inputs.stress:
+        return {}
+    if inputs.stress_results is None:
+        inputs.stress_results = {row.key: method_stress_rows(row) for row in inputs.rows}
+    return inputs.stress_results
+
+
+def stress_view(rows: list[dict]) -> dict | None:
+    """A run_metrics-like record of one method's stress episodes with the safety layer on (as the
+    methods run in the tables), every condition pooled; None without any."""
+    episodes = [ep for r in rows if r["safety"] for ep in r.get("episodes", [])]
+    return {"per_episode": episodes} if episodes else None
 
 
 def stress_section(inputs: ReportInputs) -> list[str]:
@@ -40,8 +58,9 @@ def stress_section(inputs: ReportInputs) -> list[str]:
            "and min TTC are the worst over the episodes; cut % is the mean share of steps the layer changed the "
            "command. A learner is judged at its training run's last checkpoint.", ""]  # fmt: skip
     lines = []
+    results = stress_results(inputs)
     for row in inputs.rows:
-        for r in method_stress_rows(row):
+        for r in results.get(row.key, []):
             lines.append([r["method"], r["condition"], "on" if r["safety"] else "off", str(r["episodes"]),
                           f"{r['collisions']} ({r['collided_episodes']})", _cell(r["min_gap_m"], ".2f"),
                           _cell(r["min_ttc_s"], ".2f"), _cell(r["intervention_pct"], ".2f")])  # fmt: skip

@@ -45,9 +45,11 @@ def cell_recipes(spec: SweepSpec, base: dict, cell: Cell) -> tuple[dict, dict]:
     for path, value in spec.overrides.items():
         set_path(data, path, value)
     for path, value in cell.values.items():
-        set_path(data, path, value)
+        set_path(data, path, spec.algo_section(value) if path == "algo" else value)
     algo = data.get("algo")
     algo_name = algo.get("name") if isinstance(algo, dict) else None
+    if spec.algo_variant(cell.values.get("algo")) is not None:
+        algo_name = cell.values["algo"]  # acc-tuned: its runs say which variant they are
     data["name"] = f"{spec.name}-{algo_name}" if isinstance(algo_name, str) else spec.name
     evaluation = copy.deepcopy(data)
     for path, value in {**spec.eval_overrides, **cell.eval_values}.items():

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 from typing import Any, Literal
 
@@ -31,6 +32,12 @@ class SweepSpec(BaseModel):
     )
     overrides: dict[str, Any] = Field(default_factory=dict, alias="set", description="every cell")
     eval_overrides: dict[str, Any] = Field(default_factory=dict, description="every cell's evaluation")
+    algo_files: dict[str, str | dict[str, Any]] = Field(
+        default_factory=dict,
+        description="`<algo name>-<variant>` -> recipe file (relative to the sweep file): an `algo` axis value "
+        "of that name is the file's algo section (e.g. acc-tuned: ../paper/tuned/acc.yaml); once loaded, "
+        "the section itself, so sweep.json keeps what ran",
+    )
 
     @field_validator("axes", "eval_axes", "overrides", "eval_overrides")
     @classmethod
@@ -52,6 +59,27 @@ class SweepSpec(BaseModel):
             if len(set(keys)) != len(keys):
                 raise ValueError(f"axis {path} repeats a value")
         return value
+
+    @field_validator("algo_files")
+    @classmethod
+    def _algo_names(cls, value: dict) -> dict:
+        for key, section in value.items():
+            if not re.fullmatch(r"[a-z0-9][a-z0-9_.-]*-[a-z0-9_.]+", key):
+                raise ValueError(f"algo_files: {key!r} is not <algo name>-<variant> (e.g. acc-tuned)")
+            if isinstance(section, dict) and not key.startswith(f"{section.get('name')}-"):
+                raise ValueError(f"algo_files: {key!r} names a {section.get('name')!r} algo section; "
+                                 f"call it {section.get('name')}-<variant>")  # fmt: skip
+        return value
+
+    def algo_section(self, value: Any) -> Any:
+        """An `algo` axis value as set_path takes it: the named section of algo_files, else the value."""
+        named = self.algo_files.get(value) if isinstance(value, str) else None
+        return value if named is None else named
+
+    def algo_variant(self, value: Any) -> str | None:
+        """The variant an `algo` axis value names (`acc-tuned` -> `tuned`), None for a method or section."""
+        section = self.algo_files.get(value) if isinstance(value, str) else None
+        return value[len(section["name"]) + 1:] if isinstance(section, dict) else None
 
     @model_validator(mode="after")
     def _disjoint(self) -> SweepSpec:
@@ -104,4 +132,18 @@ def load_sweep_file(path: str | Path, overrides: list[str] | None = None) -> tup
         merged = {**spec.model_dump(by_alias=True), "set": {**spec.overrides, **extra}}
         spec = _validate(merged, f"{p} with --set")
     base = load_recipe_dict((p.parent / spec.base).resolve())
+    if spec.algo_files:
+        sections = {key: _algo_of_file(p.parent / ref, key) if isinstance(ref, str) else ref
+                    for key, ref in spec.algo_files.items()}  # fmt: skip
+        spec = _validate({**spec.model_dump(by_alias=True), "algo_files": sections}, str(p))
     return spec, base, text
+
+
+def _algo_of_file(path: Path, key: str) -> dict:
+    """The algo section of a recipe file named in algo_files."""
+    if not path.is_file():
+        raise RecipeError(f"algo_files: {key}: recipe file not found: {path}")
+    algo = load_recipe_dict(path.resolve()).get("algo")
+    if not isinstance(algo, dict) or not isinstance(algo.get("name"), str):
+        raise RecipeError(f"algo_files: {key}: {path} has no algo section with a name")
+    return algo

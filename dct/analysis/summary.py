@@ -1,0 +1,272 @@
+"""One line per method and split: scalar episode metrics (mean S_i over CAV2–5, worst RMS jerk, min gap
+and TTC, collisions, safety cut share) with seed-level statistics, and where methods win, tie and lose."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+from dct.analysis.compare import (
+    clear_best,
+    estimate_dict,
+    eval_tasks,
+    format_interval,
+    method_scores,
+    method_size,
+    split_view,
+    view_methods,
+)
+from dct.analysis.metrics import headline_episodes
+
+
+def _finite(values) -> list[float]:
+    return [float(v) for v in values or [] if v is not None and math.isfinite(v)]
+
+
+def _reduce(name: str, fn: Callable[[list[float]], float], first_cav: int = 0) -> Callable[[dict], float | None]:
+    """An episode record's per-CAV values of `name` (from CAV first_cav + 1 on) reduced to one number."""
+
+    def value(ep: dict) -> float | None:
+        values = _finite(((ep.get("metrics") or {}).get(name) or [])[first_cav:])
+        return fn(values) if values else None
+
+    return value
+
+
+def _mean(values: list[float]) -> float:
+    return sum(values) / len(values)
+
+
+@dataclass(frozen=True)
+class Scalar:
+    """A scalar of an episode record: its column heading, unit, direction and how to compute it."""
+
+    name: str
+    label: str
+    unit: str
+    lower_is_better: bool
+    value: Callable[[dict], float | None]
+
+
+SCALARS: dict[str, Scalar] = {
+    s.name: s
+    for s in (
+        Scalar("s_mean", "S_i CAV2–5", "", True, _reduce("string_stability", _mean, first_cav=1)),
+        Scalar("jerk_max", "worst RMS jerk", "m/s³", True, _reduce("rms_jerk_mps3", max)),
+        Scalar("min_gap", "min gap", "m", False, _reduce("min_gap_m", min)),
+        Scalar("min_ttc", "min TTC", "s", False, _reduce("min_ttc_s", min)),
+        Scalar("collisions", "collisions / ep.", "", True, _reduce("collisions", sum)),
+        Scalar("cut_pct", "safety cut %", "", True,
+               _reduce("safety_intervention_rate", lambda v: 100.0 * _mean(v))),
+    )
+}  # fmt: skip
+SCALAR_NOTES = ("S_i CAV2–5: each episode's mean S_i over CAV2..CAV5 (CAV1 follows the leader itself); worst RMS "
+                "jerk: the episode's largest per-CAV RMS jerk; min gap / min TTC: the episode's smallest over the "
+                "CAVs (an episode where no CAV closes in has no TTC); collisions / ep.: collision onsets of all "
+                "CAVs per episode; safety cut %: share of steps the safety layer lowered a CAV's command, mean "
+                "over CAVs.")  # fmt: skip
+
+TRAIN, TEST = "train", "test"
+SPLIT_LABELS = {TRAIN: "training profiles", TEST: "test split", "stress": "stress suite"}
+
+
+def train_view(rm: dict) -> dict | None:
+    """The paper's evaluation episodes (outside the test split), None when a run has none."""
+    kept = headline_episodes(rm.get("per_episode", []), fallback=False)
+    return {**rm, "per_episode": kept} if kept else None
+
+
+SPLIT_VIEWS: dict[str, Callable[[dict], dict | None]] = {TRAIN: train_view, TEST: lambda rm: split_view(rm, TEST)}
+
+
+def _collisions(runs: Sequence[tuple[object, dict]]) -> tuple[int, int]:
+    """(collision onsets, collided episodes) over every episode of the runs."""
+    total, collided = 0, 0
+    for _, rm in runs:
+        for ep in rm.get("per_episode", []):
+            n = int(sum(_finite((ep.get("metrics") or {}).get("collisions"))))
+            total += n
+            collided += n > 0
+    return total, collided
+
+
+def split_methods(methods: Sequence[tuple[str, Sequence[tuple[object, dict]]]],
+                  views: dict[str, Callable[[dict], dict | None]] | None = None) -> dict[str, list]:  # fmt: skip
+    """summary_data's input: split name -> the methods seen through that split's view (default: the
+    training profiles and the test split)."""
+    return {name: view_methods(methods, view) for name, view in (views or SPLIT_VIEWS).items()}
+
+
+def summary_data(
+    per_split: dict[str, Sequence[tuple[str, Sequence[tuple[object, dict]]]]],
+    scalars: Sequence[str] = tuple(SCALARS),
+    stat: str = "mean",
+    reps: int | None = None,
+    seed: int | None = None,
+) -> dict:
+    """Seed-level numbers of every method on every split: per seed the mean over episodes (per eval
+    profile), then across seeds the mean and IQM with 95 % stratified bootstrap intervals.
+
+    `per_split` maps a split name to methods, each a label with (seed, run_metrics()) of its runs on that
+    split (split_methods). Returns {"splits", "stat", "scalars": [{"name", "label", "unit",
+    "lower_is_better"}], "rows": [{"method", "split", "size", "collisions", "collided_episodes", "mean":
+    {scalar: est}, "iqm": {scalar: est}}], "best": {split: {scalar: [row indices]}}}: rows come method by
+    method (first-seen order), a method's splits side by side, none where a split has no run of it.
+    "best" names a row only where its interval clears every other row's of the split. A scalar no row
+    has (e.g. safety cut % without the safety layer) is left out.
+    """
+    from dct.analysis import stats as st
+
+    reps = st.BOOTSTRAP_REPS if reps is None else reps
+    seed = st.BOOTSTRAP_SEED if seed is None else seed
+    by_split = {split: dict(methods) for split, methods in per_split.items()}
+    labels = list(dict.fromkeys(label for methods in per_split.values() for label, _ in methods))
+    rows = []
+    for label in labels:
+        for split, by_label in by_split.items():
+            runs = by_label.get(label)
+            if not runs:
+                continue
+            tasks = eval_tasks([rm for _, rm in runs])
+            total, collided = _collisions(runs)
+            row = {"method": label, "split": split, "size": method_size(runs), "collisions": total,
+                   "collided_episodes": collided, "mean": {}, "iqm": {}}  # fmt: skip
+            for name in scalars:
+                scores, _ = method_scores(runs, SCALARS[name].value, tasks)
+                row["mean"][name] = estimate_dict(st.bootstrap_aggregate(scores, st.mean_rows, reps, seed))
+                row["iqm"][name] = estimate_dict(st.bootstrap_aggregate(scores, st.iqm_rows, reps, seed))
+            rows.append(row)
+    splits = list(per_split)
+    present = [n for n in scalars if any(r[stat][n] is not None for r in rows)]
+    best: dict[str, dict[str, list[int]]] = {}
+    for split in splits:
+        ks = [k for k, r in enumerate(rows) if r["split"] == split]
+        best[split] = {n: [ks[j] for j in clear_best([rows[k][stat][n] for k in ks], SCALARS[n].lower_is_better)]
+                       for n in present}  # fmt: skip
+    meta = [{"name": n, "label": SCALARS[n].label, "unit": SCALARS[n].unit,
+             "lower_is_better": SCALARS[n].lower_is_better} for n in present]  # fmt: skip
+    return {"splits": list(splits), "stat": stat, "scalars": meta, "rows": rows, "best": best}
+
+
+def scalar_heading(meta: dict) -> str:
+    """`worst RMS jerk [m/s³] ↓`."""
+    unit = f" [{meta['unit']}]" if meta["unit"] else ""
+    return f"{meta['label']}{unit} {'↓' if meta['lower_is_better'] else '↑'}"
+
+
+def summary_cells(data: dict, k: int) -> list[tuple[str, bool]]:
+    """Row k's cells of summary_data, one per scalar: `value [95 % CI]` and whether it is bold; the
+    collision cell adds the totals, `0.000 [0.000, 0.000] (0 in 0 ep.)`."""
+    row = data["rows"][k]
+    cells = []
+    for meta in data["scalars"]:
+        name = meta["name"]
+        text = format_interval(row[data["stat"]][name])
+        if name == "collisions":
+            text += f" ({row['collisions']} in {row['collided_episodes']} ep.)"
+        cells.append((text, k in data["best"][row["split"]].get(name, [])))
+    return cells
+
+
+def summary_caption(data: dict) -> str:
+    what = "mean over seeds" if data["stat"] == "mean" else "interquartile mean over seeds × profiles"
+    return (f"{what} of each seed's mean over episodes [95 % stratified bootstrap CI, seeds resampled within "
+            "each eval profile]; bold: the best of its split where its CI clears every other method's; "
+            "ep. after seeds × episodes: one seed, so the CI is over its episodes. " + SCALAR_NOTES)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """One comparison of the subject with its strongest opponent on one scalar and split."""
+
+    split: str
+    scalar: str
+    outcome: str  # "wins", "ties" or "loses"
+    opponent: str
+    mine: dict
+    theirs: dict
+
+
+def verdicts(data: dict, subject: str, opponents: Sequence[str]) -> list[Verdict]:
+    """Per split and scalar: the subject against the opponent with the best value there, `wins` /
+    `loses` where the 95 % intervals separate, `ties` where they overlap; a split or scalar where the
+    subject or every opponent has no value is left out."""
+    from dct.analysis.stats import Estimate
+
+    out = []
+    for split in data["splits"]:
+        rows = {r["method"]: r for r in data["rows"] if r["split"] == split}
+        mine_row = rows.get(subject)
+        rivals = [rows[o] for o in opponents if o in rows]
+        if mine_row is None or not rivals:
+            continue
+        for meta in data["scalars"]:
+            name, lower = meta["name"], meta["lower_is_better"]
+            mine = mine_row[data["stat"]][name]
+            theirs = [(r["method"], r[data["stat"]][name]) for r in rivals if r[data["stat"]][name] is not None]
+            if mine is None or not theirs:
+                continue
+            pick = min if lower else max
+            opponent, best = pick(theirs, key=lambda item: item[1]["value"])
+            a, b = Estimate(**mine), Estimate(**best)
+            outcome = "wins" if a.separated(b, lower) else "loses" if b.separated(a, lower) else "ties"
+            out.append(Verdict(split, name, outcome, opponent, mine, best))
+    return out
+
+
+def verdict_lines(data: dict, subject: str, opponents: Sequence[str], opponent_kind: str) -> list[str]:
+    """Sentences from verdicts: the tally and S_i first, then one bullet per outcome, wins before ties
+    before losses. `opponent_kind` names the opponents in the text (e.g. "tuned classical controller")."""
+    found = verdicts(data, subject, opponents)
+    if not found:
+        return [f"{subject} or every {opponent_kind} has no finished evaluation: no verdict."]
+    labels = {m["name"]: m["label"] for m in data["scalars"]}
+    count = {o: sum(v.outcome == o for v in found) for o in ("wins", "ties", "loses")}
+    lines = [f"Against the best {opponent_kind} on each metric and split (by 95 % CI separation), {subject} "
+             f"wins {count['wins']}, ties {count['ties']} and loses {count['loses']} of {len(found)} comparisons."]  # fmt: skip
+    for v in found:
+        if v.scalar == "s_mean":
+            lines.append(f"On {labels['s_mean']} on the {SPLIT_LABELS.get(v.split, v.split)}, {subject} "
+                         f"{_outcome_phrase(v)} {v.opponent}: {format_interval(v.mine)} vs {format_interval(v.theirs)}.")  # fmt: skip
+    lines.append("")
+    for outcome in ("wins", "ties", "loses"):
+        for v in (v for v in found if v.outcome == outcome):
+            lines.append(f"- **{outcome}** · {SPLIT_LABELS.get(v.split, v.split)} · {labels[v.scalar]}: "
+                         f"{subject} {format_interval(v.mine)} vs {v.opponent} {format_interval(v.theirs)}")  # fmt: skip
+    return lines
+
+
+def _outcome_phrase(v: Verdict) -> str:
+    return {"wins": "beats", "ties": "does not separate from", "loses": "is beaten by"}[v.outcome]
+
+
+def summary_lines(data: dict) -> list[tuple[str, str, str, list[tuple[str, bool]]]]:
+    """(method, split label, seeds × episodes, cells) of every row: what both table renderers print,
+    the method named once above its splits."""
+    from dct.analysis.compare import size_label
+
+    out, last = [], None
+    for k, row in enumerate(data["rows"]):
+        name = row["method"] if row["method"] != last else ""
+        last = row["method"]
+        out.append((name, SPLIT_LABELS.get(row["split"], row["split"]), size_label(row["size"]), summary_cells(data, k)))
+    return out
+
+
+def summary_table(data: dict, title: str | None = None):
+    """A rich Table of summary_data: a method's splits on adjacent rows, bold where CIs separate."""
+    from rich.table import Table
+    from rich.text import Text
+
+    table = Table(title=title, caption=summary_caption(data))
+    for name in ("Method", "Split", "seeds × ep."):
+        table.add_column(name)
+    for meta in data["scalars"]:
+        table.add_column(scalar_heading(meta), justify="right")
+    for k, (method, split, size, cells) in enumerate(summary_lines(data)):
+        if method and k:
+            table.add_section()
+        table.add_row(Text(method), Text(split), Text(size),
+                      *(Text(t, style="bold" if bold else "") for t, bold in cells))  # fmt: skip
+    return table

@@ -1,0 +1,85 @@
+"""The report's lead: one fair table (tuned classical controllers vs every learner, training profiles vs
+test split, and the stress suite when it ran) and where DCT-MARL wins, ties and loses, from the data."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from dct.analysis.summary import (
+    SPLIT_LABELS,
+    scalar_heading,
+    split_methods,
+    summary_caption,
+    summary_data,
+    summary_lines,
+    verdict_lines,
+)
+from dct.recipe import LEARNING_ALGOS
+from dct.report.markdown import md_table
+from dct.report.rows import ReportInputs, Row
+from dct.report.seed_stats import row_methods
+from dct.report.stress import stress_results, stress_view
+
+TUNED = "tuned"
+OPPONENT_KIND = "tuned classical controller"
+
+
+def fair_rows(rows: Sequence[Row]) -> tuple[list[Row], list[Row]]:
+    """(tuned classical rows, learner rows) with finished eval runs, in table order."""
+    ran = [r for r in rows if r.eval_runs]
+    return ([r for r in ran if r.variant == TUNED and r.method not in LEARNING_ALGOS],
+            [r for r in ran if r.method in LEARNING_ALGOS])  # fmt: skip
+
+
+def rows_summary(inputs: ReportInputs, rows: Sequence[Row]) -> dict:
+    """summary_data of these rows: training profiles, test split and, when the report ran it, the stress
+    suite (safety layer on, every condition; one seed's policy, so its CIs are over episodes)."""
+    per_split = split_methods(row_methods(rows))
+    stress = stress_results(inputs)
+    if stress:
+        per_split["stress"] = [(r.label, [(0, view)]) for r in rows if (view := stress_view(stress.get(r.key, [])))]
+    return summary_data(per_split)
+
+
+def summary_md(data: dict) -> list[str]:
+    """The Markdown table of summary_data (a method's splits on adjacent rows), then its caption."""
+    lines = [[f"**{m}**" if m else "", split, size, *(f"**{t}**" if bold else t for t, bold in cells)]
+             for m, split, size, cells in summary_lines(data)]  # fmt: skip
+    header = ["Method", "Split", "seeds × ep.", *(scalar_heading(meta) for meta in data["scalars"])]
+    return md_table(header, lines) + [summary_caption(data), ""]
+
+
+def subject_label(rows: Sequence[Row]) -> str | None:
+    """DCT-MARL's row: the method as its recipe has it (no variant, no other axis value)."""
+    return next((r.label for r in rows if r.method == "dct-marl" and r.plain and r.variant is None), None)
+
+
+def fair_section(inputs: ReportInputs) -> list[str]:
+    """The fair table and the verdict sentences, then the same table over every method (defaults too)."""
+    tuned, learners = fair_rows(inputs.rows)
+    out = ["## The fair comparison: tuned classical controllers vs every learner", ""]
+    if not tuned and not learners:
+        return out + ["No tuned classical controller or learner has a finished evaluation.", ""]
+    data = rows_summary(inputs, [*tuned, *learners])
+    inputs.fair = data
+    splits = ", ".join(SPLIT_LABELS.get(s, s) for s in data["splits"] if any(r["split"] == s for r in data["rows"]))
+    out += [f"Every learner and every tuned classical controller (the gains of `dct tune`, "
+            f"recipes/paper/tuned/) on the {splits}, in one setting.", ""]  # fmt: skip
+    subject = subject_label(learners)
+    if not tuned:
+        out += ["No tuned classical controller ran (`dct sweep recipes/sweeps/classical.yaml`): no verdict.", ""]
+    elif subject is None:
+        out += ["DCT-MARL has no finished evaluation: no verdict.", ""]
+    else:
+        lines = verdict_lines(data, subject, [r.label for r in tuned], OPPONENT_KIND)
+        head = lines[: lines.index("")] if "" in lines else lines
+        out += [" ".join(head), ""]
+    out += summary_md(data)
+    if tuned and subject is not None:
+        bullets = [line for line in lines if line.startswith("- ")]
+        out += ["Where DCT-MARL wins, ties and loses against the best tuned classical controller of each metric "
+                "and split:", "", *bullets, ""]  # fmt: skip
+    everyone = [r for r in inputs.rows if r.eval_runs]
+    if len(everyone) > len(tuned) + len(learners):
+        out += ["### Every method, default gains too", ""] + summary_md(rows_summary(inputs, everyone))
+    return out

@@ -1,0 +1,171 @@
+"""The fair comparison: the classical sweep is exactly the tuned and default recipes in the learners'
+setting; the summary table's numbers are the per-run metrics reduced per seed, then across seeds; the
+win / tie / lose sentences follow CI separation."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dct.analysis.summary import SCALARS, summary_data, verdict_lines, verdicts
+from dct.errors import RecipeError
+from dct.recipe import load_recipe_dict, recipe_from_dict
+from dct.sweep import cell_recipes, create_sweep, expand_cells, load_sweep_file, open_sweep
+
+REPO = Path(__file__).resolve().parents[1]
+SWEEPS = REPO / "recipes" / "sweeps"
+CLASSICAL = ("acc", "path-cacc", "ploeg-cacc", "dwoc")
+
+
+# --------------------------------------------------------------------------- the classical sweep
+def test_classical_sweep_cells_are_the_tuned_and_default_recipes_in_the_learners_setting():
+    spec, base, _ = load_sweep_file(SWEEPS / "classical.yaml")
+    learners, learner_base, _ = load_sweep_file(SWEEPS / "paper-300k.yaml")
+    assert spec.base == learners.base and base == learner_base  # the learners' setting, not the tuned files'
+    cells = expand_cells(spec)
+    assert len(cells) == 3 * 2 * len(CLASSICAL)
+    seen = set()
+    for cell in cells:
+        value, seed = cell.values["algo"], cell.values["seed"]
+        method, variant = value.rsplit("-", 1)
+        assert spec.algo_variant(value) == variant and variant in ("tuned", "default")
+        source = REPO / "recipes" / "paper" / ("tuned" if variant == "tuned" else "") / f"{method}.yaml"
+        train, evaluation = cell_recipes(spec, base, cell)
+        got = recipe_from_dict(train)
+        want = recipe_from_dict(load_recipe_dict(source))
+        assert got.algo == want.algo, cell.key  # exactly the file's gains
+        assert got.name == f"classical-{method}-{variant}" and got.seed == seed
+        # every other section is the learners' base (the tuned files only differ from it in algo and name)
+        mine = got.model_dump(exclude={"algo", "name", "seed"})
+        assert mine == recipe_from_dict(learner_base).model_dump(exclude={"algo", "name", "seed"})
+        assert mine == want.model_dump(exclude={"algo", "name", "seed"})
+        assert evaluation == train
+        seen.add((method, variant))
+    assert seen == {(m, v) for m in CLASSICAL for v in ("tuned", "default")}
+    tuned = recipe_from_dict(cell_recipes(spec, base, next(c for c in cells if c.values["algo"] == "path-cacc-tuned"))[0])
+    assert tuned.algo.c1 != recipe_from_dict(load_recipe_dict(REPO / "recipes/paper/path-cacc.yaml")).algo.c1
+
+
+def test_sweep_json_keeps_the_algo_section_that_ran(tmp_path):
+    """The section is read when the sweep is created: editing the file later changes nothing on resume."""
+    recipe = tmp_path / "t.yaml"
+    recipe.write_text("name: t\nalgo: {name: acc, kp: 0.7, kv: 0.9}\n")
+    sweep = tmp_path / "s.yaml"
+    sweep.write_text(f"name: s\nbase: {REPO / 'recipes/paper/acc.yaml'}\nalgo_files: {{acc-mine: t.yaml}}\n"
+                     "axes: {algo: [acc, acc-mine]}\nset: {sim.backend: numpy}\n")  # fmt: skip
+    state = create_sweep(sweep, tmp_path / "runs")
+    recipe.write_text("name: t\nalgo: {name: acc, kp: 0.1, kv: 0.1}\n")
+    again = open_sweep(tmp_path / "runs", state.id)
+    train, _ = again.recipes("algo=acc-mine")
+    assert train["algo"] == {"name": "acc", "kp": 0.7, "kv": 0.9} and train["name"] == "s-acc-mine"
+    assert again.recipes("algo=acc")[0]["algo"] == {"name": "acc"} and again.spec.algo_variant("acc") is None
+
+
+@pytest.mark.parametrize(
+    ("files", "needle"),
+    [
+        ("{tuned: t.yaml}", "is not <algo name>-<variant>"),
+        ("{dwoc-tuned: t.yaml}", "names a 'acc' algo section"),
+        ("{acc-tuned: missing.yaml}", "recipe file not found"),
+    ],
+)
+def test_bad_algo_files_are_refused(tmp_path, files, needle):
+    (tmp_path / "t.yaml").write_text("name: t\nalgo: {name: acc, kp: 0.7}\n")
+    sweep = tmp_path / "s.yaml"
+    sweep.write_text(f"name: s\nbase: {REPO / 'recipes/paper/acc.yaml'}\nalgo_files: {files}\naxes: {{seed: [0]}}\n")
+    with pytest.raises(RecipeError, match=needle):
+        load_sweep_file(sweep)
+
+
+# --------------------------------------------------------------------------- summary numbers by hand
+def _episode(profile: str, s: list[float], jerk: list[float], gap: list[float], collisions: list[float],
+             split: str = "train") -> dict:  # fmt: skip
+    return {"profile": profile, "split": split, "metrics": {
+        "string_stability": s, "rms_jerk_mps3": jerk, "min_gap_m": gap, "min_ttc_s": [None] * len(s),
+        "collisions": collisions}}  # fmt: skip
+
+
+def _run(offset: float, n_profiles: int = 3, scale: float = 1.0) -> dict:
+    """A run_metrics-shaped record: per profile one train and one test episode, values set by offset."""
+    eps = []
+    for p in range(n_profiles):
+        base = offset + 0.01 * p
+        eps.append(_episode(f"p{p}", [scale * (base + c) for c in (0.5, 0.1, 0.2, 0.3)], [1 + base, 2 + base, 0.5],
+                            [5 + p, 4.0, 6.0], [0, 0, 0]))  # fmt: skip
+        eps.append(_episode(f"t{p}", [scale * (2 * base + c) for c in (0.5, 0.1, 0.2, 0.3)], [1.0, 3 + base, 0.5],
+                            [3.0, 2 + p, 6.0], [0, 1 if offset > 0.5 else 0, 0], split="test"))  # fmt: skip
+    return {"cavs": ["CAV1", "CAV2", "CAV3", "CAV4"], "per_episode": eps}
+
+
+def _split(rm: dict, split: str) -> dict:
+    return {**rm, "per_episode": [ep for ep in rm["per_episode"] if ep["split"] == split]}
+
+
+def test_summary_cells_are_per_seed_means_then_the_mean_over_seeds():
+    runs = [(seed, _run(0.1 * seed)) for seed in range(3)]
+    per_split = {"train": [("A", [(s, _split(rm, "train")) for s, rm in runs])],
+                 "test": [("A", [(s, _split(rm, "test")) for s, rm in runs])]}  # fmt: skip
+    data = summary_data(per_split, reps=200)
+    train, test = data["rows"]
+    assert (train["split"], test["split"]) == ("train", "test")
+    assert train["size"]["n_seeds"] == 3 and train["size"]["episodes_per_seed"] == [3, 3, 3]
+    by_hand = {
+        "s_mean": lambda ep: np.mean(ep["metrics"]["string_stability"][1:]),  # CAV2.. only
+        "jerk_max": lambda ep: max(ep["metrics"]["rms_jerk_mps3"]),
+        "min_gap": lambda ep: min(ep["metrics"]["min_gap_m"]),
+        "collisions": lambda ep: sum(ep["metrics"]["collisions"]),
+    }
+    for row, split in ((train, "train"), (test, "test")):
+        for name, fn in by_hand.items():
+            seeds = [np.mean([fn(ep) for ep in rm["per_episode"] if ep["split"] == split]) for _, rm in runs]
+            est = row["mean"][name]
+            assert est["value"] == pytest.approx(np.mean(seeds)), (split, name)
+            assert min(seeds) - 1e-12 <= est["lo"] <= est["value"] <= est["hi"] <= max(seeds) + 1e-12
+        assert row["iqm"]["s_mean"]["value"] == pytest.approx(row["mean"]["s_mean"]["value"])  # 3 seeds: IQM keeps all
+    assert "min_ttc" not in {m["name"] for m in data["scalars"]}  # no episode has a TTC: left out
+    assert "cut_pct" not in {m["name"] for m in data["scalars"]}
+    assert test["collisions"] == 0 and train["collided_episodes"] == 0
+
+
+def _methods(spec: dict[str, tuple[float, float]]) -> dict:
+    """summary_data of methods whose S_i are offset (centre) ± spread over three seeds, train split only."""
+    per_split = {"train": [(label, [(s, _split(_run(centre + spread * (s - 1)), "train")) for s in range(3)])
+                           for label, (centre, spread) in spec.items()]}  # fmt: skip
+    return summary_data(per_split, scalars=("s_mean", "jerk_max"), reps=300)
+
+
+def test_bold_only_where_the_best_interval_clears_every_other():
+    data = _methods({"A": (0.10, 0.001), "B": (0.40, 0.001), "C": (0.41, 0.001)})
+    assert data["best"]["train"]["s_mean"] == [0]
+    close = _methods({"A": (0.10, 0.05), "B": (0.12, 0.05)})
+    assert close["best"]["train"]["s_mean"] == []
+
+
+def test_verdicts_win_tie_lose_against_the_best_opponent_by_ci_separation():
+    # S_i (lower is better): DCT 0.10 ± tiny beats both; jerk grows with the offset: DCT loses on jerk
+    data = _methods({"DCT-MARL": (0.10, 0.001), "ACC tuned": (0.30, 0.001), "PATH CACC tuned": (0.20, 0.001)})
+    found = {(v.split, v.scalar): v for v in verdicts(data, "DCT-MARL", ["ACC tuned", "PATH CACC tuned"])}
+    assert found[("train", "s_mean")].outcome == "wins"
+    assert found[("train", "s_mean")].opponent == "PATH CACC tuned"  # the best opponent on that metric
+    assert found[("train", "jerk_max")].outcome == "wins"  # jerk = 2 + offset: lower offset, lower jerk
+    worse = _methods({"DCT-MARL": (0.50, 0.001), "PATH CACC tuned": (0.20, 0.001)})
+    assert {v.outcome for v in verdicts(worse, "DCT-MARL", ["PATH CACC tuned"])} == {"loses"}
+    tie = _methods({"DCT-MARL": (0.20, 0.08), "PATH CACC tuned": (0.21, 0.08)})
+    assert {v.outcome for v in verdicts(tie, "DCT-MARL", ["PATH CACC tuned"])} == {"ties"}
+    lines = verdict_lines(worse, "DCT-MARL", ["PATH CACC tuned"], "tuned classical controller")
+    assert lines[0] == ("Against the best tuned classical controller on each metric and split (by 95 % CI "
+                        "separation), DCT-MARL wins 0, ties 0 and loses 2 of 2 comparisons.")  # fmt: skip
+    assert lines[1].startswith("On S_i CAV2–5 on the training profiles, DCT-MARL is beaten by PATH CACC tuned: ")
+    assert sum(line.startswith("- **loses** · training profiles · ") for line in lines) == 2
+    assert verdict_lines(worse, "DCT-MARL", [], "x") == ["DCT-MARL or every x has no finished evaluation: no verdict."]
+
+
+def test_every_scalar_has_a_direction_and_a_heading():
+    from dct.analysis.summary import scalar_heading
+
+    heads = [scalar_heading({"label": s.label, "unit": s.unit, "lower_is_better": s.lower_is_better})
+             for s in SCALARS.values()]  # fmt: skip
+    assert heads[0] == "S_i CAV2–5 ↓" and "min gap [m] ↑" in heads and json.dumps(heads)
