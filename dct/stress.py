@@ -94,7 +94,7 @@ def stress_rows(
     `make_controller(recipe)` builds a fresh controller for a condition's recipe. Nothing is written
     to the registry. Rows: method, condition, safety, summarise(...) fields, and the per-episode
     worst values under "per_leader" (profile -> collisions, min gap); `keep_episodes` adds each
-    episode's record (profile, per-CAV metrics) under "episodes".
+    episode's record (profile, per-CAV metrics) under "records".
     """
     from dct.evaluate import run_episodes
 
@@ -113,7 +113,7 @@ def stress_rows(
             rows.append({
                 "method": label or recipe.name, "condition": condition, "safety": on,
                 **summarise(collector.episodes), "per_leader": per_leader,
-                **({"episodes": collector.episodes} if keep_episodes else {}),
+                **({"records": collector.episodes} if keep_episodes else {}),
             })
     return rows
 

@@ -148,6 +148,8 @@ def test_verdicts_win_tie_lose_against_the_best_opponent_by_ci_separation():
     # S_i (lower is better): DCT 0.10 ± tiny beats both; jerk grows with the offset: DCT loses on jerk
     data = _methods({"DCT-MARL": (0.10, 0.001), "ACC tuned": (0.30, 0.001), "PATH CACC tuned": (0.20, 0.001)})
     found = {(v.split, v.scalar): v for v in verdicts(data, "DCT-MARL", ["ACC tuned", "PATH CACC tuned"])}
+    assert verdict_lines(data, "DCT-MARL", ["ACC tuned"], "tuned classical controller")[0] == (
+        "**DCT-MARL beats the best tuned classical controller on string stability on every split.**")
     assert found[("train", "s_mean")].outcome == "wins"
     assert found[("train", "s_mean")].opponent == "PATH CACC tuned"  # the best opponent on that metric
     assert found[("train", "jerk_max")].outcome == "wins"  # jerk = 2 + offset: lower offset, lower jerk
@@ -156,9 +158,11 @@ def test_verdicts_win_tie_lose_against_the_best_opponent_by_ci_separation():
     tie = _methods({"DCT-MARL": (0.20, 0.08), "PATH CACC tuned": (0.21, 0.08)})
     assert {v.outcome for v in verdicts(tie, "DCT-MARL", ["PATH CACC tuned"])} == {"ties"}
     lines = verdict_lines(worse, "DCT-MARL", ["PATH CACC tuned"], "tuned classical controller")
-    assert lines[0] == ("Against the best tuned classical controller on each metric and split (by 95 % CI "
+    assert lines[0] == ("**DCT-MARL does not beat the best tuned classical controller on string stability on the "
+                        "training profiles.**")
+    assert lines[1] == ("Against the best tuned classical controller on each metric and split (by 95 % CI "
                         "separation), DCT-MARL wins 0, ties 0 and loses 2 of 2 comparisons.")  # fmt: skip
-    assert lines[1].startswith("On S_i CAV2–5 on the training profiles, DCT-MARL is beaten by PATH CACC tuned: ")
+    assert lines[2].startswith("On S_i CAV2–5 on the training profiles, DCT-MARL is beaten by PATH CACC tuned: ")
     assert sum(line.startswith("- **loses** · training profiles · ") for line in lines) == 2
     assert verdict_lines(worse, "DCT-MARL", [], "x") == ["DCT-MARL or every x has no finished evaluation: no verdict."]
 
@@ -169,3 +173,131 @@ def test_every_scalar_has_a_direction_and_a_heading():
     heads = [scalar_heading({"label": s.label, "unit": s.unit, "lower_is_better": s.lower_is_better})
              for s in SCALARS.values()]  # fmt: skip
     assert heads[0] == "S_i CAV2–5 ↓" and "min gap [m] ↑" in heads and json.dumps(heads)
+
+
+# --------------------------------------------------------------------------- the report's fair page
+@pytest.fixture(scope="module")
+def fair_sweeps(tmp_path_factory):
+    """A learners' sweep (DCT-MARL x 2 seeds: fake training, evaluated by a PATH CACC) and a classical
+    sweep (PATH CACC default and tuned x 2 seeds) on 2 training profiles and the 42-leader test split,
+    numpy backend, 100-step windows: every cell evaluated in-process in seconds."""
+    from dct.controllers.factory import build_controller
+    from dct.evaluate import evaluate
+    from tests.test_report import _fake_training
+
+    root = tmp_path_factory.mktemp("fair")
+    paper = REPO / "recipes" / "paper"
+    common = ("set: {sim.backend: numpy, sim.envs: 1, leader.window_steps: 100, eval.seeds: [0],"
+              " eval.profiles: [i80_0400_veh2139, i80_0400_veh368], eval.splits: [test]}\n")  # fmt: skip
+    (root / "learn.yaml").write_text(f"name: learn\nbase: {paper / 'dct-marl.yaml'}\naxes: {{seed: [0, 1], algo: [dct-marl]}}\n"
+                                     + common)  # fmt: skip
+    (root / "classic.yaml").write_text(
+        f"name: classic\nbase: {paper / 'dct-marl.yaml'}\n"
+        f"algo_files: {{path-cacc-default: {paper / 'path-cacc.yaml'}, path-cacc-tuned: {paper / 'tuned/path-cacc.yaml'}}}\n"
+        "axes: {seed: [0, 1], algo: [path-cacc-default, path-cacc-tuned]}\n" + common
+    )
+    runs_dir = root / "runs"
+    ids = []
+    for name in ("learn", "classic"):
+        state = create_sweep(root / f"{name}.yaml", runs_dir)
+        for group, info in state.groups.items():
+            if info["learning"]:
+                key = next(c["key"] for c in state.cells if c["group"] == group)
+                recipe = recipe_from_dict(state.recipes(key)[0])
+                tags = {"sweep": state.id, "group": group, "role": "train", "axes": info["values"]}
+                info.update(train_run=_fake_training(runs_dir, recipe, tags, 0.0), train_status="done")
+        for cell in state.cells:
+            recipe = recipe_from_dict(state.recipes(cell["key"])[1])
+            # the "learner" drives with PATH CACC's default gains: a controller the tuned one should beat
+            driver = recipe_from_dict({**state.recipes(cell["key"])[1], "algo": {"name": "path-cacc"}}) if recipe.is_learning else recipe
+            tags = {"sweep": state.id, "cell": cell["key"], "group": cell["group"], "role": "eval", "axes": cell["values"]}
+            run = evaluate(recipe, runs_dir, build_controller(driver), tags=tags)
+            cell.update(status="done", run=run.id)
+        state.save()
+        ids.append(state.id)
+    return runs_dir, ids
+
+
+def _md_rows(md: str, title: str) -> list[list[str]]:
+    start = md.index(title)
+    lines = md[start:].splitlines()
+    first = next(i for i, line in enumerate(lines) if line.startswith("|"))
+    table = []
+    for line in lines[first + 2:]:
+        if not line.startswith("|"):
+            break
+        table.append([c.strip().replace("**", "") for c in line.strip("|").split(" | ")])
+    return table
+
+
+@pytest.mark.slow  # seconds: eight evaluations over 44 leaders
+def test_fair_page_leads_with_the_tuned_vs_learner_table_whose_numbers_are_the_runs_by_hand(fair_sweeps, tmp_path):
+    from dct.analysis.compare import format_interval
+    from dct.registry import find_run
+
+    runs_dir, ids = fair_sweeps
+    md, data = _build(ids, runs_dir, tmp_path)
+    first_section = md.split("\n## ")[1]
+    assert first_section.startswith("The fair comparison: tuned classical controllers vs every learner")
+    table = _md_rows(md, "## The fair comparison")
+    assert [r[:3] for r in table] == [["PATH CACC tuned", "training profiles", "2 × 2"], ["", "test split", "2 × 42"],
+                                      ["DCT-MARL", "training profiles", "2 × 2"], ["", "test split", "2 × 42"]]  # fmt: skip
+    # every S_i cell by hand: each run's metrics.json, per episode the mean over CAV2-5, per seed the mean,
+    # then the mean over the seeds
+    for label, (algo, sweep) in {"PATH CACC tuned": ("path-cacc-tuned", ids[1]), "DCT-MARL": ("dct-marl", ids[0])}.items():
+        state = open_sweep(runs_dir, sweep)
+        runs = [find_run(runs_dir, c["run"]) for c in state.cells if c["values"]["algo"] == algo]
+        assert len(runs) == 2
+        for split, row in (("train", 0), ("test", 1)):
+            per_seed = []
+            for run in runs:
+                eps = json.loads((run.dir / "metrics.json").read_text())["per_episode"]
+                per_seed.append(np.mean([np.mean(ep["metrics"]["string_stability"][1:]) for ep in eps
+                                         if (ep["split"] == "test") == (split == "test")]))  # fmt: skip
+            k = next(i for i, r in enumerate(data["fair"]["rows"]) if r["method"] == label and r["split"] == split)
+            est = data["fair"]["rows"][k]["mean"]["s_mean"]
+            assert est["value"] == pytest.approx(np.mean(per_seed))
+            shown = table[[i for i, r in enumerate(table) if r[0] == label][0] + row][3]
+            assert shown == format_interval(est)
+    # the verdicts: one per scalar and split, each the CI separation of the two rows it names
+    found = verdicts(data["fair"], "DCT-MARL", ["PATH CACC tuned"])
+    assert len(found) == 2 * len(data["fair"]["scalars"])
+    s_test = next(v for v in found if v.split == "test" and v.scalar == "s_mean")
+    assert s_test.outcome == ("wins" if s_test.mine["hi"] < s_test.theirs["lo"] else
+                              "loses" if s_test.theirs["hi"] < s_test.mine["lo"] else "ties")  # fmt: skip
+    beaten = any(v.outcome != "wins" for v in found if v.scalar == "s_mean")
+    assert ("**DCT-MARL does not beat the best tuned classical controller on string stability" in first_section) == beaten
+    phrase = {"wins": "beats", "ties": "does not separate from", "loses": "is beaten by"}[s_test.outcome]
+    assert f"On S_i CAV2–5 on the test split, DCT-MARL {phrase} PATH CACC tuned" in first_section
+    assert f"- **{s_test.outcome}** · test split · S_i CAV2–5: DCT-MARL {format_interval(s_test.mine)}" in first_section
+    # the defaults join in the table of every method; names say tuned and default
+    every = _md_rows(md, "### Every method, default gains too")
+    assert {r[0] for r in every if r[0]} == {"PATH CACC default", "PATH CACC tuned", "DCT-MARL"}
+    assert "PATH CACC default" not in "\n".join("|".join(r) for r in table)
+
+
+def _build(ids, runs_dir, tmp_path):
+    from dct.report import build_report
+
+    return build_report(ids, runs_dir, tmp_path / "out")
+
+
+@pytest.mark.slow  # seconds: the fixture's evaluations
+def test_compare_json_has_the_side_by_side_summary_of_the_same_numbers(fair_sweeps):
+    from typer.testing import CliRunner
+
+    from dct.cli.main import app
+
+    runs_dir, ids = fair_sweeps
+    state = open_sweep(runs_dir, ids[1])
+    runs = [c["run"] for c in state.cells]
+    result = CliRunner().invoke(app, ["compare", *runs, "--json", "--runs-dir", str(runs_dir)])
+    assert result.exit_code == 0, result.output
+    out = json.loads(result.output)
+    rows = out["summary"]["rows"]
+    assert [(r["method"], r["split"]) for r in rows] == [
+        ("classic-path-cacc-default", "train"), ("classic-path-cacc-default", "test"),
+        ("classic-path-cacc-tuned", "train"), ("classic-path-cacc-tuned", "test")]  # fmt: skip
+    assert all(r["size"]["n_seeds"] == 2 for r in rows)
+    text = CliRunner().invoke(app, ["compare", *runs, "--runs-dir", str(runs_dir)], env={"COLUMNS": "200"}).output
+    assert "training profiles and test split side by side" in text and "2 × 42" in text

@@ -274,11 +274,15 @@ def test_stress_section_only_when_asked_and_one_row_per_method_condition_and_lay
     assert "## Stress suite" not in md
     calls = []
 
+    on_rows = []
+
     def two_conditions(recipe, make, **kw):  # the suite cut to one leader and two conditions: seconds
         calls.append(kw["label"])
         from dct.stress import stress_rows
 
-        return stress_rows(recipe, make, leaders=["stress-brake-20-2"], conditions=("nominal", "blackout"), **kw)
+        rows = stress_rows(recipe, make, leaders=["stress-brake-20-2"], conditions=("nominal", "blackout"), **kw)
+        on_rows.append({"method": kw["label"], "episodes": sum(r["episodes"] for r in rows if r["safety"])})
+        return rows
 
     monkeypatch.setattr(report_stress, "stress_rows", two_conditions)
     md, _ = build_report([sweep_id], runs_dir, tmp_path / "stress", stress=True)
@@ -286,6 +290,15 @@ def test_stress_section_only_when_asked_and_one_row_per_method_condition_and_lay
     assert len(lines) == len(calls) * 4 and len(calls) >= 2  # (nominal, blackout) x (on, off) per method
     on = [ln.split(" | ") for ln in lines if " | on | " in ln]
     assert all(cells[4].startswith("0 (") for cells in on)  # the layer keeps every method collision-free
+    # the summary table beside the stress table: each method's stress episodes (layer on) after its eval
+    summary = [[c.strip() for c in ln.strip("|").split(" | ")] for ln in _section(md, "## The fair comparison")
+               if ln.startswith("| ")]  # fmt: skip
+    col = next(i for i, c in enumerate(summary[0]) if c.startswith("collisions"))
+    stress_rows = [cells for cells in summary if cells[1] == "stress suite"]
+    assert len(stress_rows) == len(calls)
+    on_episodes = {r["method"]: r["episodes"] for r in on_rows}
+    assert {c[2] for c in stress_rows} == {f"1 × {n} ep." for n in on_episodes.values()}
+    assert all(c[col] == "0.000 (0 in 0 ep.)" for c in stress_rows)  # collisions, as the stress table
 
 
 @pytest.mark.slow  # the tiny fixture runs a sweep

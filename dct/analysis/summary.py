@@ -223,7 +223,8 @@ def verdict_lines(data: dict, subject: str, opponents: Sequence[str], opponent_k
         return [f"{subject} or every {opponent_kind} has no finished evaluation: no verdict."]
     labels = {m["name"]: m["label"] for m in data["scalars"]}
     count = {o: sum(v.outcome == o for v in found) for o in ("wins", "ties", "loses")}
-    lines = [f"Against the best {opponent_kind} on each metric and split (by 95 % CI separation), {subject} "
+    lines = [_headline(found, subject, opponent_kind)] if any(v.scalar == "s_mean" for v in found) else []
+    lines += [f"Against the best {opponent_kind} on each metric and split (by 95 % CI separation), {subject} "
              f"wins {count['wins']}, ties {count['ties']} and loses {count['loses']} of {len(found)} comparisons."]  # fmt: skip
     for v in found:
         if v.scalar == "s_mean":
@@ -235,6 +236,16 @@ def verdict_lines(data: dict, subject: str, opponents: Sequence[str], opponent_k
             lines.append(f"- **{outcome}** · {SPLIT_LABELS.get(v.split, v.split)} · {labels[v.scalar]}: "
                          f"{subject} {format_interval(v.mine)} vs {v.opponent} {format_interval(v.theirs)}")  # fmt: skip
     return lines
+
+
+def _headline(found: Sequence[Verdict], subject: str, opponent_kind: str) -> str:
+    """The bold first sentence: whether the subject beats the opponents on S_i, split by split."""
+    on_s = [v for v in found if v.scalar == "s_mean"]
+    short = [SPLIT_LABELS.get(v.split, v.split) for v in on_s if v.outcome != "wins"]
+    if not short:
+        return f"**{subject} beats the best {opponent_kind} on string stability on every split.**"
+    return (f"**{subject} does not beat the best {opponent_kind} on string stability on the "
+            f"{' and the '.join(short)}.**")  # fmt: skip
 
 
 def _outcome_phrase(v: Verdict) -> str:

@@ -43,7 +43,7 @@ def rows_summary(inputs: ReportInputs, rows: Sequence[Row]) -> dict:
 
 def summary_md(data: dict) -> list[str]:
     """The Markdown table of summary_data (a method's splits on adjacent rows), then its caption."""
-    lines = [[f"**{m}**" if m else "", split, size, *(f"**{t}**" if bold else t for t, bold in cells)]
+    lines = [[m, split, size, *(f"**{t}**" if bold else t for t, bold in cells)]
              for m, split, size, cells in summary_lines(data)]  # fmt: skip
     header = ["Method", "Split", "seeds × ep.", *(scalar_heading(meta) for meta in data["scalars"])]
     return md_table(header, lines) + [summary_caption(data), ""]
@@ -58,11 +58,14 @@ def fair_section(inputs: ReportInputs) -> list[str]:
     """The fair table and the verdict sentences, then the same table over every method (defaults too)."""
     tuned, learners = fair_rows(inputs.rows)
     out = ["## The fair comparison: tuned classical controllers vs every learner", ""]
+    everyone = [r for r in inputs.rows if r.eval_runs]
     if not tuned and not learners:
-        return out + ["No tuned classical controller or learner has a finished evaluation.", ""]
+        out += ["No tuned classical controller or learner has a finished evaluation.", ""]
+        return out + (["### Every method", ""] + summary_md(rows_summary(inputs, everyone)) if everyone else [])
     data = rows_summary(inputs, [*tuned, *learners])
     inputs.fair = data
-    splits = ", ".join(SPLIT_LABELS.get(s, s) for s in data["splits"] if any(r["split"] == s for r in data["rows"]))
+    names = [SPLIT_LABELS.get(s, s) for s in data["splits"] if any(r["split"] == s for r in data["rows"])]
+    splits = " and ".join([", ".join(names[:-1]), names[-1]] if len(names) > 1 else names)
     out += [f"Every learner and every tuned classical controller (the gains of `dct tune`, "
             f"recipes/paper/tuned/) on the {splits}, in one setting.", ""]  # fmt: skip
     subject = subject_label(learners)
@@ -79,7 +82,6 @@ def fair_section(inputs: ReportInputs) -> list[str]:
         bullets = [line for line in lines if line.startswith("- ")]
         out += ["Where DCT-MARL wins, ties and loses against the best tuned classical controller of each metric "
                 "and split:", "", *bullets, ""]  # fmt: skip
-    everyone = [r for r in inputs.rows if r.eval_runs]
     if len(everyone) > len(tuned) + len(learners):
         out += ["### Every method, default gains too", ""] + summary_md(rows_summary(inputs, everyone))
     return out

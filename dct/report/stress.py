@@ -43,7 +43,7 @@ def stress_results(inputs: ReportInputs) -> dict[str, list[dict]]:
 def stress_view(rows: list[dict]) -> dict | None:
     """A run_metrics-like record of one method's stress episodes with the safety layer on (as the
     methods run in the tables), every condition pooled; None without any."""
-    episodes = [ep for r in rows if r["safety"] for ep in r.get("episodes", [])]
+    episodes = [ep for r in rows if r["safety"] for ep in r.get("records", [])]
     return {"per_episode": episodes} if episodes else None
 
 
