@@ -22,7 +22,7 @@ from dct.sweep import create_sweep, open_sweep, run_sweep
 REPO = Path(__file__).resolve().parents[1]
 TINY = REPO / "recipes" / "sweeps" / "tiny.yaml"
 SECTIONS = (
-    "## Table II", "## Table III", "## Every method and metric", "## Seed-level statistics",
+    "## The fair comparison", "## Table II", "## Table III", "## Every method and metric", "## Seed-level statistics",
     "## Where DCT-MARL wins and loses",
     "## Per-CAV comparison figure", "## Reward curves of the learning methods", "## Velocity and acceleration traces",
     "## DCT-MARL communication heatmap", "## Decision time per step", "## Robustness: packet loss × delay",
@@ -50,13 +50,14 @@ def _parse_table(lines: list[str]) -> dict[tuple[str, str], list[tuple[float, fl
     start = next(i for i, line in enumerate(lines) if line.startswith("|"))
     stop = next((i for i in range(start, len(lines)) if not lines[i].startswith("|")), len(lines))
     rows = lines[start + 2 : stop]
+    first = 3 if "seeds × ep." in lines[start] else 2  # the CAV columns after Metric, Method (and size)
     out, metric = {}, None
     for line in rows:
         cells = [c.strip().replace("**", "") for c in line.strip("|").split(" | ")]
         if cells[0]:
             metric = LABEL_TO_METRIC[cells[0].rsplit(" ", 1)[0].split(" [")[0]]
         values = []
-        for text in cells[2:]:
+        for text in cells[first:]:
             if text in ("", "not run"):
                 values.append(None)
                 continue
@@ -114,6 +115,8 @@ def test_report_of_the_tiny_sweep_has_every_section_and_compare_numbers(tiny, tm
     table = _parse_table(_section(md, "## Every method and metric"))
     assert _check_against(table, compare_data(pooled, ALL_METRICS), ["PATH CACC", "DWOC"]) == 2 * 6 * 5
     assert table[("string_stability", "DCT-MARL")] == [None] * 5  # not run
+    every = "\n".join(_section(md, "## Every method and metric"))
+    assert "| PATH CACC | 2 × 1 |" in every and "| DCT-MARL |  | not run |" in every  # seeds × episodes on every table
     table2 = _parse_table(_section(md, "## Table II"))
     assert _check_against(table2, compare_data(pooled, ("string_stability", "comfort")), ["PATH CACC", "DWOC"])
     # per run: exactly what `dct compare` computes for each run

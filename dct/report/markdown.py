@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 from dct.analysis.compare import (
     compare_data,
@@ -19,10 +19,12 @@ def md_table(header: Sequence[str], lines: Sequence[Sequence[str]]) -> list[str]
 
 
 def metric_table(
-    rows: Sequence[tuple[str, dict | None]], metrics: Sequence[str], n_cavs: int = 5
+    rows: Sequence[tuple[str, dict | None]], metrics: Sequence[str], n_cavs: int = 5,
+    sizes: Mapping[str, str] | None = None,
 ) -> list[str]:
     """A Markdown table with the numbers of compare_data (the same cells `dct compare` prints, best
-    in bold); a row without metrics reads "not run". `n_cavs`: columns when no row has metrics."""
+    in bold); a row without metrics reads "not run". `n_cavs`: columns when no row has metrics;
+    `sizes`: label -> `seeds × episodes`, a column after the method."""
     present = [(label, m) for label, m in rows if m is not None]
     data = compare_data(present, metrics)
     cavs = data["cavs"] or [f"CAV{i}" for i in range(1, n_cavs + 1)]
@@ -35,13 +37,14 @@ def metric_table(
         for label, m in rows:
             head = f"{block['label']}{unit} {arrow}" if first else ""
             first = False
+            size = [sizes.get(label, "")] if sizes is not None else []
             if m is None:
-                lines.append([head, label, *([NOT_RUN] + [""] * (len(cavs) - 1))])
+                lines.append([head, label, *size, *([NOT_RUN] + [""] * (len(cavs) - 1))])
                 continue
             k, r = by_label[label]
             cells = []
             for i, (mean, ci) in enumerate(zip(r["mean"], r["ci95"], strict=True)):
                 text = format_cell(mean, ci)
                 cells.append(f"**{text}**" if k in block["best"][i] and mean is not None else text)
-            lines.append([head, label, *cells])
-    return md_table(["Metric", "Method", *cavs], lines)
+            lines.append([head, label, *size, *cells])
+    return md_table(["Metric", "Method", *(["seeds × ep."] if sizes is not None else []), *cavs], lines)

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from dct.analysis.compare import compare_data, format_cell
+from dct.analysis.compare import compare_data, format_cell, headline_view, method_size, size_label
 from dct.report.markdown import NOT_RUN, metric_table
 from dct.report.paper import TABLE_II, TABLE_III, paper_table
 from dct.report.rows import ReportInputs, Row
@@ -18,10 +18,18 @@ def _n_cavs(inputs: ReportInputs) -> int:
     return max((len(r.metrics["cavs"]) for r in inputs.rows if r.metrics), default=5)
 
 
+def pooled_sizes(rows: Sequence[Row]) -> dict[str, str]:
+    """label -> `seeds × episodes` of each row's pooled (headline) episodes."""
+    return {r.label: size_label(method_size([(run.info.get("seed"), headline_view(rm))
+                                             for run, (_, rm) in zip(r.eval_runs, r.per_run, strict=True)]))
+            for r in rows if r.per_run}  # fmt: skip
+
+
 def _paper_comparison(inputs: ReportInputs, title: str, methods: Sequence[str], paper: Sequence[str],
                       name: str) -> list[str]:  # fmt: skip
     rows = [(r.label, r.metrics) for r in inputs.rows_of(methods)]
-    return ([f"## {title}", ""] + metric_table(rows, _PAPER_METRICS, _n_cavs(inputs))
+    sizes = pooled_sizes(inputs.rows_of(methods))
+    return ([f"## {title}", ""] + metric_table(rows, _PAPER_METRICS, _n_cavs(inputs), sizes)
             + [f"The paper's {name} for reference:", ""] + paper_table(paper))  # fmt: skip
 
 
@@ -32,7 +40,8 @@ def tables_section(inputs: ReportInputs) -> list[str]:
     out += _paper_comparison(inputs, "Table III: DCT-MARL vs MARL baselines (per CAV)", TABLE_III,
                              ("dec-marl", "leb-marl", "dct-marl"), "Table III")  # fmt: skip
     every = [(r.label, r.metrics) for r in inputs.rows]
-    return out + ["## Every method and metric", ""] + metric_table(every, ALL_METRICS, _n_cavs(inputs))
+    return out + ["## Every method and metric", ""] + metric_table(every, ALL_METRICS, _n_cavs(inputs),
+                                                                   pooled_sizes(inputs.rows))
 
 
 def _overlap(m1, c1, m2, c2) -> bool:
@@ -80,5 +89,6 @@ def per_run(inputs: ReportInputs) -> list[tuple[str, dict]]:
 
 def appendix_section(inputs: ReportInputs) -> list[str]:
     runs = per_run(inputs)
-    out = ["## Appendix: every eval run", "", "The numbers `dct compare` prints for these runs:", ""]
-    return out + (metric_table(runs, ALL_METRICS) if runs else [NOT_RUN, ""])
+    out = ["## Appendix: every eval run", "", "Each run's headline episodes, mean ± 95 % Student-t CI:", ""]
+    sizes = {label: size_label(method_size([(0, headline_view(rm))])) for label, rm in runs}
+    return out + (metric_table(runs, ALL_METRICS, sizes=sizes) if runs else [NOT_RUN, ""])

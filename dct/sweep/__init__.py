@@ -7,7 +7,9 @@ A sweep file names a base recipe and the axes to vary:
     role: tables                     # tables (Tables II/III, figures) | robustness (the loss x delay grid)
     axes:                            # field path -> values; the cells are their cartesian product
       algo: [dct-marl, dwoc]         # `algo` takes method names ({name: X} replaces the section whole)
-      seed: [0, 1, 2]                #   or mappings (a whole algo section)
+      seed: [0, 1, 2]                #   or mappings (a whole algo section) or algo_files names
+    algo_files:                      # <algo name>-<variant> -> a recipe whose algo section the value means
+      acc-tuned: ../paper/tuned/acc.yaml   # (read at creation: sweep.json keeps the section that ran)
     eval_axes:                       # varied at evaluation only: cells that differ only here share
       channel.abstract.loss.p: [0.0, 0.2]   # one training run
     set: {train.total_steps: 200000} # applied to every cell (train and eval) before the axes
@@ -19,7 +21,7 @@ run); a cell of a classical controller = one eval run. Every run is tagged in it
 (`tags: {sweep, cell, group, role, axes}`), and runs/sweeps/<sweep-id>/sweep.json lists the cells,
 their status and run ids (only the parent process writes it, atomically). The registry is the source of
 truth on resume: a cell whose tagged eval run is done counts as done even if sweep.json missed it.
-Each cell's recipe is named `<sweep name>-<algo name>`.
+Each cell's recipe is named `<sweep name>-<algo name>` (`<sweep name>-acc-tuned` for an algo_files value).
 
 Modules: spec (the file), cells (the grid), store (sweep.json), reconcile (against the registry), jobs,
 worker (the child side), backends (local / Ray), scheduler (the parent loop), runner (run_sweep);
