@@ -300,4 +300,9 @@ def test_compare_json_has_the_side_by_side_summary_of_the_same_numbers(fair_swee
         ("classic-path-cacc-tuned", "train"), ("classic-path-cacc-tuned", "test")]  # fmt: skip
     assert all(r["size"]["n_seeds"] == 2 for r in rows)
     text = CliRunner().invoke(app, ["compare", *runs, "--runs-dir", str(runs_dir)], env={"COLUMNS": "200"}).output
-    assert "training profiles and test split side by side" in text and "2 × 42" in text
+    assert "training profiles and test split side by side" in text and "2×42" in text
+    assert "│ classic-path-cacc-tuned " in text  # labels whole on a wide terminal
+    narrow = CliRunner().invoke(app, ["compare", *runs, "--runs-dir", str(runs_dir)], env={"COLUMNS": "80"}).output
+    head = narrow.split("dct compare ·")[1]  # the summary table and its caption
+    assert max(len(line) for line in head.splitlines()) <= 80
+    assert "1. classic-path-cacc-default · 2. classic-path-cacc-tuned" in " ".join(head.split())

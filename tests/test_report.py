@@ -23,7 +23,7 @@ REPO = Path(__file__).resolve().parents[1]
 TINY = REPO / "recipes" / "sweeps" / "tiny.yaml"
 SECTIONS = (
     "## The fair comparison", "## Table II", "## Table III", "## Every method and metric", "## Seed-level statistics",
-    "## Where DCT-MARL wins and loses",
+    "## Where DCT-MARL is best per CAV",
     "## Per-CAV comparison figure", "## Reward curves of the learning methods", "## Velocity and acceleration traces",
     "## DCT-MARL communication heatmap", "## Decision time per step", "## Robustness: packet loss × delay",
     "## Appendix: every eval run",
@@ -129,6 +129,7 @@ def test_report_of_the_tiny_sweep_has_every_section_and_compare_numbers(tiny, tm
     assert "not run." in "\n".join(_section(md, "## Reward curves"))
     robust = "\n".join(_section(md, "## Robustness"))
     assert "| 10 % |" in robust and "100 ms" in robust and "**DWOC**" in robust and "**PATH CACC**" in robust
+    assert "2 seed(s), 2 episodes per point" in robust  # seeds 0 and 1, one episode each
     assert "D3PG" in robust.split("robustness.png")[1]  # listed as not run
     s5 = data["rows"]["DWOC"]["metrics"]["string_stability"]["mean"][-1]
     assert f"{s5:.3g} (0)" in robust

@@ -265,19 +265,58 @@ def summary_lines(data: dict) -> list[tuple[str, str, str, list[tuple[str, bool]
     return out
 
 
-def summary_table(data: dict, title: str | None = None):
-    """A rich Table of summary_data: a method's splits on adjacent rows, bold where CIs separate."""
+SHORT_HEADINGS = {"s_mean": "S_i 2–5", "jerk_max": "jerk max", "min_gap": "gap min", "min_ttc": "TTC min",
+                  "collisions": "coll.", "cut_pct": "cut %"}
+
+
+def summary_table(data: dict, title: str | None = None, width: int | None = None):
+    """A rich Table of summary_data: a method's splits on adjacent rows, each interval under its value,
+    bold where CIs separate. Given the terminal `width` and too little of it, methods are numbered (the
+    caption names them whole), split and size share a column, headings shorten and each interval bound
+    gets a line of its own, so 80 columns hold it."""
     from rich.table import Table
     from rich.text import Text
 
-    table = Table(title=title, caption=summary_caption(data))
-    for name in ("Method", "Split", "seeds × ep."):
-        table.add_column(name)
+    lines = summary_lines(data)
+    cells_w = max((len(part) for *_, cells in lines for t, _ in cells for part in _two_lines(t)), default=5)
+    label_w = max((len(m) for m, *_ in lines), default=6)
+    compact = width is not None and label_w + 20 + len(data["scalars"]) * (cells_w + 3) > width
+    names = list(dict.fromkeys(r["method"] for r in data["rows"]))
+    legend = " · ".join(f"{n + 1}. {m}" for n, m in enumerate(names)) + "; " if compact else ""
+    table = Table(title=title, caption=legend + summary_caption(data))
+    if compact:
+        table.add_column("Split")
+    else:
+        table.add_column("Method", min_width=label_w)
+        table.add_column("Split", no_wrap=True)
+        table.add_column("seeds × ep.", no_wrap=True)
     for meta in data["scalars"]:
-        table.add_column(scalar_heading(meta), justify="right")
-    for k, (method, split, size, cells) in enumerate(summary_lines(data)):
+        arrow = "↓" if meta["lower_is_better"] else "↑"
+        table.add_column(f"{SHORT_HEADINGS.get(meta['name'], meta['label'])} {arrow}" if compact
+                         else scalar_heading(meta), justify="right")  # fmt: skip
+    for k, (method, _, size, cells) in enumerate(lines):
         if method and k:
             table.add_section()
-        table.add_row(Text(method), Text(split), Text(size),
-                      *(Text(t, style="bold" if bold else "") for t, bold in cells))  # fmt: skip
+        split = data["rows"][k]["split"]
+        if compact:
+            texts = [Text("\n".join(_bounds(t)), style="bold" if bold else "") for t, bold in cells]
+            number = names.index(data["rows"][k]["method"]) + 1  # the caption's legend names it whole
+            table.add_row(Text(f"{number}. {split}\n{size.replace(' × ', '×')}"), *texts)
+            continue
+        texts = [Text("\n".join(_two_lines(t)), style="bold" if bold else "") for t, bold in cells]
+        table.add_row(Text(method), Text(split), Text(size.replace(" × ", "×")), *texts)
     return table
+
+
+def _two_lines(text: str) -> list[str]:
+    """`0.1 [0.0, 0.2] (0 in 0 ep.)` -> the value, then the interval and any totals."""
+    value, _, rest = text.partition(" ")
+    return [value, rest] if rest else [value]
+
+
+def _bounds(text: str) -> list[str]:
+    """The value, then one interval bound a line, then any totals."""
+    value, _, rest = text.partition(" ")
+    interval, _, totals = rest.partition(" (")
+    out = [value, *(interval.replace(", ", ",\n").splitlines() if interval else [])]
+    return out + ([f"({totals}"] if totals else [])

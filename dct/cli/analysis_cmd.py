@@ -133,7 +133,8 @@ def compare_command(
         dump_json({**data, "run_ids": [run.id for run in runs], "improvement": improvement,
                    "splits": split_data, "summary": summary, "figures": [str(p) for p in figures]})
         return
-    console.print(summary_table(summary, title="dct compare · training profiles and test split side by side"))
+    console.print(summary_table(summary, title="dct compare · training profiles and test split side by side",
+                                width=console.width))
     console.print(seed_compare_table(data, title="dct compare", width=console.width))
     if improvement is not None:
         console.print(improvement_table(improvement))

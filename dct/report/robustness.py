@@ -48,7 +48,8 @@ def _grid(points: dict[tuple[float, float], list[Run]], metrics_of: Callable[[Ru
         c[i, j] = sum(sum(v or 0 for v in ep["metrics"]["collisions"]) for ep in m["per_episode"])
         n[i, j] = m["episodes"]
         cav = m["cavs"][-1] if m["cavs"] else cav
-    return {"losses": losses, "delays": delays, "s": s, "c": c, "n": n, "cav": cav}
+    seeds = max(len({run.info.get("seed") for run in runs}) for runs in points.values())
+    return {"losses": losses, "delays": delays, "s": s, "c": c, "n": n, "cav": cav, "seeds": seeds}
 
 
 def robustness_grids(states: Sequence[SweepState], runs_dir: Path,
@@ -103,7 +104,9 @@ def _grid_table(method: str, g: dict) -> list[str]:
         cells = [NOT_RUN if not np.isfinite(g["s"][i, j]) else f"{g['s'][i, j]:.3g} ({int(g['c'][i, j])})"
                  for j in range(len(g["delays"]))]  # fmt: skip
         lines.append([f"{100 * p:g} %", *cells])
-    head = [f"**{label(method)}** ({g['cav']}: S (collisions))", ""]
+    per_point = sorted({int(v) for v in g["n"].ravel() if v > 0})
+    episodes = "–".join(str(v) for v in (per_point[0], per_point[-1])) if len(per_point) > 1 else str(per_point[0])
+    head = [f"**{label(method)}** ({g['cav']}: S (collisions); {g['seeds']} seed(s), {episodes} episodes per point)", ""]
     return head + md_table(["loss \\ delay", *(f"{d:g} ms" for d in g["delays"])], lines)
 
 

@@ -79,7 +79,10 @@ def wins_and_losses(rows: Sequence[Row]) -> list[str]:
 
 
 def wins_section(inputs: ReportInputs) -> list[str]:
-    return ["## Where DCT-MARL wins and loses", ""] + wins_and_losses(inputs.rows)
+    return (["## Where DCT-MARL is best per CAV (pooled episodes, every method)", "",
+             "The paper's style of comparison: seeds × episodes pooled, against every method; the fair "
+             "comparison at the top judges by seed-level CIs against the tuned controllers.", ""]
+            + wins_and_losses(inputs.rows))  # fmt: skip
 
 
 def per_run(inputs: ReportInputs) -> list[tuple[str, dict]]:
