@@ -283,16 +283,21 @@ def _build(ids, runs_dir, tmp_path):
 
 
 @pytest.mark.slow  # seconds: the fixture's evaluations
-def test_compare_json_has_the_side_by_side_summary_of_the_same_numbers(fair_sweeps):
+def test_compare_json_has_the_side_by_side_summary_of_the_same_numbers(fair_sweeps, monkeypatch):
     from typer.testing import CliRunner
 
+    from dct.analysis import compare
     from dct.cli.main import app
 
     runs_dir, ids = fair_sweeps
     state = open_sweep(runs_dir, ids[1])
     runs = [c["run"] for c in state.cells]
+    entries = []  # review: every split re-read each run's resolved.yaml; now the methods are built once
+    real = compare.method_entries
+    monkeypatch.setattr(compare, "method_entries", lambda r: entries.append(len(r)) or real(r))
     result = CliRunner().invoke(app, ["compare", *runs, "--json", "--runs-dir", str(runs_dir)])
     assert result.exit_code == 0, result.output
+    assert entries == [len(runs)]
     out = json.loads(result.output)
     rows = out["summary"]["rows"]
     assert [(r["method"], r["split"]) for r in rows] == [

@@ -319,3 +319,18 @@ def test_a_report_over_a_damaged_eval_log_says_what_was_lost(tiny, tmp_path):
     damage: list[str] = []
     write_report([sweep_id], copy, tmp_path / "out", damage=damage)
     assert len(damage) == 1 and run_id in damage[0] and "bytes unreadable" in damage[0]
+
+
+@pytest.mark.slow  # the tiny fixture runs a sweep
+def test_the_report_reads_each_eval_log_once(tiny, tmp_path, monkeypatch):
+    """Review: the tables computed every run's metrics twice and the robustness grid read the logs again
+    (the tiny cells are on the grid too), losing what damaged logs had noted."""
+    import dct.report.rows as rows_module
+
+    runs_dir, sweep_id = tiny
+    reads = []
+    real = rows_module.load_traces
+    monkeypatch.setattr(rows_module, "load_traces", lambda run, **kw: reads.append(run.id) or real(run, **kw))
+    md, _ = build_report([sweep_id], runs_dir, tmp_path / "out")
+    assert "| 10 % |" in md  # the grid section was built from the same runs
+    assert sorted(reads) == sorted(set(reads)) and len(reads) == 4

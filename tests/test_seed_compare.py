@@ -124,3 +124,26 @@ def test_cli_compare_groups_seeds(runs_dir, monkeypatch):
     assert "seeds × ep." in out
     bad = dct("compare", *ids, "--stat", "median", code=2).output
     assert "'median' is not one of 'mean', 'iqm'" in bad and bad.count("\n") == 1
+
+
+def test_improvement_builds_each_methods_matrices_once_not_once_per_pair(monkeypatch):
+    """Review: the score matrices were rebuilt for every ordered pair of methods (O(M²))."""
+    methods = [(f"m{k}", method([0.1 * (k + 1), 0.1 * (k + 1) + 0.05])) for k in range(4)]
+    methods.append(("single", method([0.3])))  # one seed: every pair with it is over episodes
+    calls = []
+    real = compare.method_scores
+    monkeypatch.setattr(compare, "method_scores", lambda *a, **kw: calls.append(1) or real(*a, **kw))
+    data = compare.improvement_data(methods, "string_stability", reps=50)
+    n_cavs = 2
+    # by seed for the four multi-seed methods, by episode for all five (pairs with `single`): once each
+    assert len(calls) == (4 + 5) * n_cavs
+    assert data["units"][0][4] == "episodes" and data["units"][0][1] == "seeds"
+    assert data["matrix"][0][1]["value"] > 0.5  # m0 (lower S_i) improves on m1
+
+
+def test_view_methods_narrows_every_method_and_drops_the_empty():
+    a = fake_metrics({"a": [[0.1, 0.2]]})
+    b = fake_metrics({"b": [[0.3, 0.4]]})
+    grouped = [("A", [(0, a), (1, b)]), ("B", [(0, b)])]
+    only_a = compare.view_methods(grouped, lambda rm: rm if rm["per_episode"][0]["profile"] == "a" else None)
+    assert only_a == [("A", [(0, a)])]

@@ -18,6 +18,7 @@ from dct.analysis.compare import (
     view_methods,
 )
 from dct.analysis.metrics import headline_episodes
+from dct.splits import TEST_SPLIT
 
 
 def _finite(values) -> list[float]:
@@ -67,8 +68,8 @@ SCALAR_NOTES = ("S_i CAV2–5: each episode's mean S_i over CAV2..CAV5 (CAV1 fol
                 "CAVs per episode; safety cut %: share of steps the safety layer lowered a CAV's command, mean "
                 "over CAVs.")  # fmt: skip
 
-TRAIN, TEST = "train", "test"
-SPLIT_LABELS = {TRAIN: "training profiles", TEST: "test split", "stress": "stress suite"}
+TRAIN, TEST, STRESS = "train", TEST_SPLIT, "stress"
+SPLIT_LABELS = {TRAIN: "training profiles", TEST: "test split", STRESS: "stress suite"}
 
 
 def train_view(rm: dict) -> dict | None:

@@ -7,6 +7,7 @@ from collections.abc import Sequence
 
 from dct.analysis.summary import (
     SPLIT_LABELS,
+    STRESS,
     scalar_heading,
     split_methods,
     summary_caption,
@@ -37,7 +38,7 @@ def rows_summary(inputs: ReportInputs, rows: Sequence[Row]) -> dict:
     per_split = split_methods(row_methods(rows))
     stress = stress_results(inputs)
     if stress:
-        per_split["stress"] = [(r.label, [(0, view)]) for r in rows if (view := stress_view(stress.get(r.key, [])))]
+        per_split[STRESS] = [(r.label, [(0, view)]) for r in rows if (view := stress_view(stress.get(r.key, [])))]
     return summary_data(per_split)
 
 
