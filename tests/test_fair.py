@@ -124,7 +124,8 @@ def test_summary_cells_are_per_seed_means_then_the_mean_over_seeds():
             est = row["mean"][name]
             assert est["value"] == pytest.approx(np.mean(seeds)), (split, name)
             assert min(seeds) - 1e-12 <= est["lo"] <= est["value"] <= est["hi"] <= max(seeds) + 1e-12
-        assert row["iqm"]["s_mean"]["value"] == pytest.approx(row["mean"]["s_mean"]["value"])  # 3 seeds: IQM keeps all
+        assert row["iqm"]["s_mean"]["value"] == pytest.approx(row["mean"]["s_mean"]["value"])  # symmetric values: IQM = mean
+    assert [m["key"] for m in data["scalars"]][:2] == ["s_mean", "s_mean.iqm"]
     assert "min_ttc" not in {m["name"] for m in data["scalars"]}  # no episode has a TTC: left out
     assert "cut_pct" not in {m["name"] for m in data["scalars"]}
     assert test["collisions"] == 0 and train["collided_episodes"] == 0
@@ -261,7 +262,9 @@ def test_fair_page_leads_with_the_tuned_vs_learner_table_whose_numbers_are_the_r
             assert shown == format_interval(est)
     # the verdicts: one per scalar and split, each the CI separation of the two rows it names
     found = verdicts(data["fair"], "DCT-MARL", ["PATH CACC tuned"])
-    assert len(found) == 2 * len(data["fair"]["scalars"])
+    assert len(found) == 2 * len([m for m in data["fair"]["scalars"] if m["stat"] == "mean"])
+    iqm = data["fair"]["rows"][0]["iqm"]["s_mean"]  # S_i's IQM beside its mean
+    assert table[0][4] == format_interval(iqm) and "S_i CAV2–5 IQM ↓" in md
     s_test = next(v for v in found if v.split == "test" and v.scalar == "s_mean")
     assert s_test.outcome == ("wins" if s_test.mine["hi"] < s_test.theirs["lo"] else
                               "loses" if s_test.theirs["hi"] < s_test.mine["lo"] else "ties")  # fmt: skip

@@ -68,6 +68,7 @@ SCALAR_NOTES = ("S_i CAV2–5: each episode's mean S_i over CAV2..CAV5 (CAV1 fol
                 "CAVs per episode; safety cut %: share of steps the safety layer lowered a CAV's command, mean "
                 "over CAVs.")  # fmt: skip
 
+SECOND_STAT = ("s_mean",)  # scalars shown with both aggregates (mean and IQM over seeds x profiles)
 TRAIN, TEST, STRESS = "train", TEST_SPLIT, "stress"
 SPLIT_LABELS = {TRAIN: "training profiles", TEST: "test split", STRESS: "stress suite"}
 
@@ -140,13 +141,20 @@ def summary_data(
             rows.append(row)
     splits = list(per_split)
     present = [n for n in scalars if any(r[stat][n] is not None for r in rows)]
+    other = "iqm" if stat == "mean" else "mean"
+    meta = []
+    for n in present:
+        spec = SCALARS[n]
+        meta.append({"key": n, "name": n, "stat": stat, "label": spec.label, "unit": spec.unit,
+                     "lower_is_better": spec.lower_is_better})  # fmt: skip
+        if n in SECOND_STAT:  # S_i also as the other aggregate, so a seed far off the rest shows
+            meta.append({**meta[-1], "key": f"{n}.{other}", "stat": other, "label": f"{spec.label} {other.upper()}"
+                         if other == "iqm" else f"{spec.label} mean"})  # fmt: skip
     best: dict[str, dict[str, list[int]]] = {}
     for split in splits:
         ks = [k for k, r in enumerate(rows) if r["split"] == split]
-        best[split] = {n: [ks[j] for j in clear_best([rows[k][stat][n] for k in ks], SCALARS[n].lower_is_better)]
-                       for n in present}  # fmt: skip
-    meta = [{"name": n, "label": SCALARS[n].label, "unit": SCALARS[n].unit,
-             "lower_is_better": SCALARS[n].lower_is_better} for n in present]  # fmt: skip
+        best[split] = {m["key"]: [ks[j] for j in clear_best([rows[k][m["stat"]][m["name"]] for k in ks],
+                                                            m["lower_is_better"])] for m in meta}  # fmt: skip
     return {"splits": list(splits), "stat": stat, "scalars": meta, "rows": rows, "best": best}
 
 
@@ -163,16 +171,16 @@ def summary_cells(data: dict, k: int) -> list[tuple[str, bool]]:
     cells = []
     for meta in data["scalars"]:
         name = meta["name"]
-        text = format_interval(row[data["stat"]][name])
+        text = format_interval(row[meta["stat"]][name])
         if name == "collisions":
             text += f" ({row['collisions']} in {row['collided_episodes']} ep.)"
-        cells.append((text, k in data["best"][row["split"]].get(name, [])))
+        cells.append((text, k in data["best"][row["split"]].get(meta["key"], [])))
     return cells
 
 
 def summary_caption(data: dict) -> str:
     what = "mean over seeds" if data["stat"] == "mean" else "interquartile mean over seeds × profiles"
-    return (f"{what} of each seed's mean over episodes [95 % stratified bootstrap CI, seeds resampled within "
+    return (f"{what} (IQM: interquartile mean over seeds × profiles) of each seed's mean over episodes [95 % stratified bootstrap CI, seeds resampled within "
             "each eval profile]; bold: the best of its split where its CI clears every other method's; "
             "ep. after seeds × episodes: one seed, so the CI is over its episodes. " + SCALAR_NOTES)  # fmt: skip
 
@@ -202,7 +210,7 @@ def verdicts(data: dict, subject: str, opponents: Sequence[str]) -> list[Verdict
         rivals = [rows[o] for o in opponents if o in rows]
         if mine_row is None or not rivals:
             continue
-        for meta in data["scalars"]:
+        for meta in (m for m in data["scalars"] if m["stat"] == data["stat"]):
             name, lower = meta["name"], meta["lower_is_better"]
             mine = mine_row[data["stat"]][name]
             theirs = [(r["method"], r[data["stat"]][name]) for r in rivals if r[data["stat"]][name] is not None]
@@ -222,7 +230,7 @@ def verdict_lines(data: dict, subject: str, opponents: Sequence[str], opponent_k
     found = verdicts(data, subject, opponents)
     if not found:
         return [f"{subject} or every {opponent_kind} has no finished evaluation: no verdict."]
-    labels = {m["name"]: m["label"] for m in data["scalars"]}
+    labels = {m["name"]: m["label"] for m in data["scalars"] if m["stat"] == data["stat"]}
     count = {o: sum(v.outcome == o for v in found) for o in ("wins", "ties", "loses")}
     lines = [_headline(found, subject, opponent_kind)] if any(v.scalar == "s_mean" for v in found) else []
     lines += [f"Against the best {opponent_kind} on each metric and split (by 95 % CI separation), {subject} "
@@ -266,7 +274,7 @@ def summary_lines(data: dict) -> list[tuple[str, str, str, list[tuple[str, bool]
     return out
 
 
-SHORT_HEADINGS = {"s_mean": "S_i 2–5", "jerk_max": "jerk max", "min_gap": "gap min", "min_ttc": "TTC min",
+SHORT_HEADINGS = {"s_mean": "S_i 2–5", "s_mean.iqm": "IQM", "s_mean.mean": "mean", "jerk_max": "jerk max", "min_gap": "gap min", "min_ttc": "TTC min",
                   "collisions": "coll.", "cut_pct": "cut %"}
 
 
@@ -274,7 +282,7 @@ def summary_table(data: dict, title: str | None = None, width: int | None = None
     """A rich Table of summary_data: a method's splits on adjacent rows, each interval under its value,
     bold where CIs separate. Given the terminal `width` and too little of it, methods are numbered (the
     caption names them whole), split and size share a column, headings shorten and each interval bound
-    gets a line of its own, so 80 columns hold it."""
+    gets a line of its own, and only the primary aggregate shows, so 80 columns hold it."""
     from rich.table import Table
     from rich.text import Text
 
@@ -284,6 +292,8 @@ def summary_table(data: dict, title: str | None = None, width: int | None = None
     compact = width is not None and label_w + 20 + len(data["scalars"]) * (cells_w + 3) > width
     names = list(dict.fromkeys(r["method"] for r in data["rows"]))
     legend = " · ".join(f"{n + 1}. {m}" for n, m in enumerate(names)) + "; " if compact else ""
+    # narrow: only the primary aggregate (the other one is in --json)
+    shown = [j for j, m in enumerate(data["scalars"]) if not compact or m["stat"] == data["stat"]]
     table = Table(title=title, caption=legend + summary_caption(data))
     if compact:
         table.add_column("Split")
@@ -291,14 +301,15 @@ def summary_table(data: dict, title: str | None = None, width: int | None = None
         table.add_column("Method", min_width=label_w)
         table.add_column("Split", no_wrap=True)
         table.add_column("seeds × ep.", no_wrap=True)
-    for meta in data["scalars"]:
+    for meta in (data["scalars"][j] for j in shown):
         arrow = "↓" if meta["lower_is_better"] else "↑"
-        table.add_column(f"{SHORT_HEADINGS.get(meta['name'], meta['label'])} {arrow}" if compact
+        table.add_column(f"{SHORT_HEADINGS.get(meta['key'], meta['label'])} {arrow}" if compact
                          else scalar_heading(meta), justify="right")  # fmt: skip
-    for k, (method, _, size, cells) in enumerate(lines):
+    for k, (method, _, size, all_cells) in enumerate(lines):
         if method and k:
             table.add_section()
         split = data["rows"][k]["split"]
+        cells = [all_cells[j] for j in shown]
         if compact:
             texts = [Text("\n".join(_bounds(t)), style="bold" if bold else "") for t, bold in cells]
             number = names.index(data["rows"][k]["method"]) + 1  # the caption's legend names it whole
