@@ -277,6 +277,8 @@ def test_fair_page_leads_with_the_tuned_vs_learner_table_whose_numbers_are_the_r
     every = _md_rows(md, "### Every method, default gains too")
     assert {r[0] for r in every if r[0]} == {"PATH CACC default", "PATH CACC tuned", "DCT-MARL"}
     assert "PATH CACC default" not in "\n".join("|".join(r) for r in table)
+    tuned = load_recipe_dict(REPO / "recipes/paper/tuned/path-cacc.yaml")["algo"]
+    assert f"  - algo `path-cacc-tuned`: `{json.dumps(tuned)}`" in md  # the budget section names the gains
 
 
 def _build(ids, runs_dir, tmp_path):

@@ -29,6 +29,8 @@ def _sweep_lines(state: SweepState, runs_dir: Path) -> list[str]:
            f"{len(state.cells)} cells: {counts}; status {state.data.get('status')}"]  # fmt: skip
     if state.spec.overrides:
         out.append(f"  - set for every cell: `{json.dumps(state.spec.overrides)}`")
+    for name, section in state.spec.algo_files.items():  # the gains each variant ran with (sweep.json's copy)
+        out.append(f"  - algo `{name}`: `{json.dumps(section)}`")
     out += [_training_line(g, info, runs_dir) for g, info in state.groups.items() if info.get("learning")]
     for cell in state.cells:
         if cell["status"] != "done":
