@@ -22,8 +22,8 @@ from dct.sweep import create_sweep, open_sweep, run_sweep
 REPO = Path(__file__).resolve().parents[1]
 TINY = REPO / "recipes" / "sweeps" / "tiny.yaml"
 SECTIONS = (
-    "## Table II", "## Table III", "## Every method and metric", "## Seed-level statistics",
-    "## Where DCT-MARL wins and loses",
+    "## The fair comparison", "## Table II", "## Table III", "## Every method and metric", "## Seed-level statistics",
+    "## Where DCT-MARL is best per CAV",
     "## Per-CAV comparison figure", "## Reward curves of the learning methods", "## Velocity and acceleration traces",
     "## DCT-MARL communication heatmap", "## Decision time per step", "## Robustness: packet loss × delay",
     "## Appendix: every eval run",
@@ -50,13 +50,14 @@ def _parse_table(lines: list[str]) -> dict[tuple[str, str], list[tuple[float, fl
     start = next(i for i, line in enumerate(lines) if line.startswith("|"))
     stop = next((i for i in range(start, len(lines)) if not lines[i].startswith("|")), len(lines))
     rows = lines[start + 2 : stop]
+    first = 3 if "seeds × ep." in lines[start] else 2  # the CAV columns after Metric, Method (and size)
     out, metric = {}, None
     for line in rows:
         cells = [c.strip().replace("**", "") for c in line.strip("|").split(" | ")]
         if cells[0]:
             metric = LABEL_TO_METRIC[cells[0].rsplit(" ", 1)[0].split(" [")[0]]
         values = []
-        for text in cells[2:]:
+        for text in cells[first:]:
             if text in ("", "not run"):
                 values.append(None)
                 continue
@@ -114,6 +115,8 @@ def test_report_of_the_tiny_sweep_has_every_section_and_compare_numbers(tiny, tm
     table = _parse_table(_section(md, "## Every method and metric"))
     assert _check_against(table, compare_data(pooled, ALL_METRICS), ["PATH CACC", "DWOC"]) == 2 * 6 * 5
     assert table[("string_stability", "DCT-MARL")] == [None] * 5  # not run
+    every = "\n".join(_section(md, "## Every method and metric"))
+    assert "| PATH CACC | 2 × 1 |" in every and "| DCT-MARL |  | not run |" in every  # seeds × episodes on every table
     table2 = _parse_table(_section(md, "## Table II"))
     assert _check_against(table2, compare_data(pooled, ("string_stability", "comfort")), ["PATH CACC", "DWOC"])
     # per run: exactly what `dct compare` computes for each run
@@ -126,6 +129,7 @@ def test_report_of_the_tiny_sweep_has_every_section_and_compare_numbers(tiny, tm
     assert "not run." in "\n".join(_section(md, "## Reward curves"))
     robust = "\n".join(_section(md, "## Robustness"))
     assert "| 10 % |" in robust and "100 ms" in robust and "**DWOC**" in robust and "**PATH CACC**" in robust
+    assert "2 seed(s), 2 episodes per point" in robust  # seeds 0 and 1, one episode each
     assert "D3PG" in robust.split("robustness.png")[1]  # listed as not run
     s5 = data["rows"]["DWOC"]["metrics"]["string_stability"]["mean"][-1]
     assert f"{s5:.3g} (0)" in robust
@@ -274,11 +278,15 @@ def test_stress_section_only_when_asked_and_one_row_per_method_condition_and_lay
     assert "## Stress suite" not in md
     calls = []
 
+    on_rows = []
+
     def two_conditions(recipe, make, **kw):  # the suite cut to one leader and two conditions: seconds
         calls.append(kw["label"])
         from dct.stress import stress_rows
 
-        return stress_rows(recipe, make, leaders=["stress-brake-20-2"], conditions=("nominal", "blackout"), **kw)
+        rows = stress_rows(recipe, make, leaders=["stress-brake-20-2"], conditions=("nominal", "blackout"), **kw)
+        on_rows.append({"method": kw["label"], "episodes": sum(r["episodes"] for r in rows if r["safety"])})
+        return rows
 
     monkeypatch.setattr(report_stress, "stress_rows", two_conditions)
     md, _ = build_report([sweep_id], runs_dir, tmp_path / "stress", stress=True)
@@ -286,6 +294,15 @@ def test_stress_section_only_when_asked_and_one_row_per_method_condition_and_lay
     assert len(lines) == len(calls) * 4 and len(calls) >= 2  # (nominal, blackout) x (on, off) per method
     on = [ln.split(" | ") for ln in lines if " | on | " in ln]
     assert all(cells[4].startswith("0 (") for cells in on)  # the layer keeps every method collision-free
+    # the summary table beside the stress table: each method's stress episodes (layer on) after its eval
+    summary = [[c.strip() for c in ln.strip("|").split(" | ")] for ln in _section(md, "## The fair comparison")
+               if ln.startswith("| ")]  # fmt: skip
+    col = next(i for i, c in enumerate(summary[0]) if c.startswith("collisions"))
+    stress_rows = [cells for cells in summary if cells[1] == "stress suite"]
+    assert len(stress_rows) == len(calls)
+    on_episodes = {r["method"]: r["episodes"] for r in on_rows}
+    assert {c[2] for c in stress_rows} == {f"1 × {n} ep." for n in on_episodes.values()}
+    assert all(c[col] == "0.000 (0 in 0 ep.)" for c in stress_rows)  # collisions, as the stress table
 
 
 @pytest.mark.slow  # the tiny fixture runs a sweep
@@ -302,3 +319,18 @@ def test_a_report_over_a_damaged_eval_log_says_what_was_lost(tiny, tmp_path):
     damage: list[str] = []
     write_report([sweep_id], copy, tmp_path / "out", damage=damage)
     assert len(damage) == 1 and run_id in damage[0] and "bytes unreadable" in damage[0]
+
+
+@pytest.mark.slow  # the tiny fixture runs a sweep
+def test_the_report_reads_each_eval_log_once(tiny, tmp_path, monkeypatch):
+    """Review: the tables computed every run's metrics twice and the robustness grid read the logs again
+    (the tiny cells are on the grid too), losing what damaged logs had noted."""
+    import dct.report.rows as rows_module
+
+    runs_dir, sweep_id = tiny
+    reads = []
+    real = rows_module.load_traces
+    monkeypatch.setattr(rows_module, "load_traces", lambda run, **kw: reads.append(run.id) or real(run, **kw))
+    md, _ = build_report([sweep_id], runs_dir, tmp_path / "out")
+    assert "| 10 % |" in md  # the grid section was built from the same runs
+    assert sorted(reads) == sorted(set(reads)) and len(reads) == 4
