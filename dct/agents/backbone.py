@@ -117,6 +117,11 @@ class LearnerBackbone:
         """(logit bias, fixed selection) for the actor; (None, None): the learned gate decides alone."""
         return None, None
 
+    def numpy_gate(self):
+        """gate_inputs in numpy for evaluation (numpy_policy.py): a function (own, nbr, mask) -> (bias,
+        selection) on the weights of now, or None where the learned gate decides alone."""
+        return None
+
     def with_gate_inputs(self, obs: dict[str, torch.Tensor], prefix: str = "") -> None:
         """Store gate_inputs in obs as <prefix>gate_bias / <prefix>gate_selection, so that every `policy`
         pass over these observations (and over row slices or repeats of them) reuses one prior-net pass.

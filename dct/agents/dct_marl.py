@@ -13,6 +13,7 @@ import torch.nn.functional as F
 
 from dct.agents.causal import CausalPrior, balanced_bce, causal_kl, causal_labels  # noqa: F401 - old import path
 from dct.agents.masac import MaSac
+from dct.agents.numpy_policy import PriorNp, logsigmoid
 from dct.agents.shaping import shaped_reward  # noqa: F401 - old import path
 
 LOG_HALF = float(np.log(0.5))
@@ -29,3 +30,12 @@ class DctMarl(CausalPrior, MaSac):
                 # (the balanced BCE's decision boundary) instead of whatever the net extrapolates
                 bias = torch.where(self.candidates == 0, LOG_HALF, bias)
             return bias, None
+
+    def numpy_gate(self):
+        prior, fixes, leader = PriorNp(self.prior), self.gate_fixes, self.candidates.numpy() == 0
+
+        def gate(own, nbr, mask):
+            bias = logsigmoid(prior(own, nbr))
+            return (np.where(leader, np.float32(LOG_HALF), bias) if fixes else bias), None
+
+        return gate

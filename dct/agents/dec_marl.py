@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 
 from dct.agents.masac import MaSac
@@ -18,3 +19,7 @@ class DecMarl(MaSac):
     def gate_inputs(self, own, nbr, mask):
         # usable = held and fresh enough (the mailbox keeps the last sample on loss: zero-order hold)
         return None, (mask & self.fixed_partners).float()
+
+    def numpy_gate(self):
+        fixed = self.fixed_partners.numpy().copy()
+        return lambda own, nbr, mask: (None, (mask & fixed).astype(np.float32))

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 
 from dct.agents.causal import CausalPrior
 from dct.agents.masac import MaSac
+from dct.agents.numpy_policy import PriorNp, sigmoid
 
 
 class LebMarl(CausalPrior, MaSac):
@@ -19,3 +21,17 @@ class LebMarl(CausalPrior, MaSac):
             m = min(self.cfg.keys, score.shape[-1])
             top = torch.zeros_like(score).scatter_(-1, score.topk(m, dim=-1).indices, 1.0)
             return None, top * (score > self.cfg.prior_threshold)
+
+    def numpy_gate(self):
+        prior, keys, threshold = PriorNp(self.prior), self.cfg.keys, self.cfg.prior_threshold
+
+        def gate(own, nbr, mask):
+            score = np.where(mask, sigmoid(prior(own, nbr)), np.float32(-1.0))
+            m = min(keys, score.shape[-1])
+            # the m best: a stable sort keeps the lower index first among equal scores
+            top = np.argsort(-score, axis=-1, kind="stable")[..., :m]
+            picked = np.zeros(score.shape, dtype=bool)
+            np.put_along_axis(picked, top, True, axis=-1)
+            return None, (picked & (score > threshold)).astype(np.float32)
+
+        return gate

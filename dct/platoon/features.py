@@ -80,7 +80,8 @@ class FeatureBuilder:
     def n_candidates(self) -> int:
         return self.candidates.shape[1]
 
-    def __call__(self, obs: Observation) -> Features:
+    def __call__(self, obs: Observation, with_true: bool = True) -> Features:
+        """with_true=False leaves `true` empty (E, A, 0): acting needs no critic input."""
         p = cfg = self.platoon
         E = obs.n_envs
         speed, accel = obs.speed_mps[:, 1:], obs.accel_mps2[:, 1:]
@@ -121,7 +122,7 @@ class FeatureBuilder:
         own = np.concatenate([own_core, onehot], axis=-1) if self.agent_id else own_core
         return Features(
             own=own.astype(np.float32), nbr=nbr.astype(np.float32), mask=usable,
-            true=self._true_state(obs).astype(np.float32),
+            true=self._true_state(obs).astype(np.float32) if with_true else np.zeros((E, self.n_agents, 0), np.float32),
         )
 
     def _true_state(self, obs: Observation) -> np.ndarray:

@@ -1,0 +1,152 @@
+"""Torch-free deterministic acting for evaluation: the actor's and gate's explore=False forward in numpy.
+
+Weights are copied out of the torch modules once, when `NumpyPolicy(learner)` is built; every
+function here is the algebra of its torch counterpart in nets.py without autograd, sampling or the
+dispatcher: one platoon's decision is ~40 numpy calls on (5 x 128)-sized arrays instead of ~300 torch
+ops. The torch forward stays the reference (tests/test_numpy_policy.py holds the two equal); training
+never calls this module.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+_MASKED = np.float32(-1e9)  # nets._MASKED
+
+
+def _array(t) -> np.ndarray:
+    """A torch parameter or buffer as a float32 numpy copy (the module may keep training)."""
+    return np.array(t.detach().cpu().numpy(), dtype=np.float32)
+
+
+class GroupLinearNp:
+    """nets.GroupLinear: x (G or 1, ..., in) -> (G, ..., out), one batched matmul (G = 1: a plain layer)."""
+
+    def __init__(self, layer):
+        self.weight = _array(layer.weight)  # (G, in, out)
+        self.bias = None if layer.bias is None else _array(layer.bias)[:, None, :]  # (G, 1, out)
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        lead = x.shape[1:-1]
+        out = np.matmul(x.reshape(x.shape[0], -1, x.shape[-1]), self.weight)
+        if self.bias is not None:
+            out += self.bias
+        return out.reshape(out.shape[0], *lead, out.shape[-1])
+
+
+def _relu(x: np.ndarray) -> np.ndarray:
+    return np.maximum(x, 0.0, out=x)
+
+
+def logsigmoid(x: np.ndarray) -> np.ndarray:
+    """log σ(x) = min(x, 0) - log(1 + e^-|x|), finite for every float32 x (F.logsigmoid)."""
+    return np.minimum(x, 0.0) - np.log1p(np.exp(-np.abs(x)))
+
+
+def sigmoid(x: np.ndarray) -> np.ndarray:
+    """σ(x) without overflow for large |x| (torch.sigmoid)."""
+    e = np.exp(-np.abs(x))
+    return np.where(x >= 0, 1.0, e) / (1.0 + e)
+
+
+class PriorNp:
+    """nets.PriorNet: b_i(o_i, j) logits (B, A, K) from own (B, A, Fo) and nbr (B, A, K, Fn)."""
+
+    def __init__(self, prior):
+        self.w_own, self.b_own = _array(prior.fc_own.weight).T, _array(prior.fc_own.bias)
+        self.w_nbr = _array(prior.fc_nbr.weight).T
+        self.w_out, self.b_out = _array(prior.fc_out.weight)[0], _array(prior.fc_out.bias)[0]
+
+    def __call__(self, own: np.ndarray, nbr: np.ndarray) -> np.ndarray:
+        hidden = nbr @ self.w_nbr
+        hidden += (own @ self.w_own + self.b_own)[..., None, :]
+        return _relu(hidden) @ self.w_out + self.b_out
+
+
+def gate_select(logits: np.ndarray, mask: np.ndarray, tau: float, silence: bool) -> np.ndarray:
+    """nets.gumbel_select with explore=False, then eq. 27's max over the keys: logits (..., keys, K),
+    mask (..., K) bool -> selection (..., K) in {0, 1} (float32)."""
+    k = logits.shape[-1]
+    allowed = np.broadcast_to(mask[..., None, :], logits.shape)
+    if silence:  # the candidate "nobody": logit 0, always allowed
+        logits = np.concatenate([logits, np.zeros((*logits.shape[:-1], 1), logits.dtype)], axis=-1)
+        allowed = np.concatenate([allowed, np.ones((*allowed.shape[:-1], 1), bool)], axis=-1)
+    y = np.where(allowed, logits / np.float32(tau), _MASKED)
+    # one-hot of each key's argmax (the first of equal maxima, as torch), then the max over keys
+    picked = (y.argmax(axis=-1)[..., None] == np.arange(y.shape[-1])).any(axis=-2)
+    if silence:
+        return picked[..., :k].astype(np.float32)
+    return (picked & mask.any(axis=-1, keepdims=True)).astype(np.float32)
+
+
+def distance_weights(selection: np.ndarray, hop_weight: np.ndarray) -> np.ndarray:
+    """nets.distance_weights (eq. 26): ω over the selected set, zero elsewhere."""
+    w = selection * hop_weight
+    total = w.sum(axis=-1, keepdims=True)
+    return w / np.where(total > 0, total, np.float32(1.0))
+
+
+class ActorNp:
+    """nets.Actor's explore=False forward: (command (B, A), selection (B, A, K)), both float32.
+
+    Inputs as the torch actor's: own (B, A, Fo), nbr (B, A, K, Fn), mask (B, A, K) bool, hop_weight
+    (A, K); `selection` fixes the partners (no gate), `gate_bias` is added to every key's logits.
+    """
+
+    def __init__(self, actor, tau: float):
+        self.groups, self.stochastic, self.silence, self.tau = actor.groups, actor.stochastic, actor.silence, tau
+        self.mid, self.half = 0.5 * (actor.u_max + actor.u_min), 0.5 * (actor.u_max - actor.u_min)
+        self.own_enc, self.msg_enc = GroupLinearNp(actor.own_enc), GroupLinearNp(actor.msg_enc)
+        self.msg_out, self.trunk, self.head = (GroupLinearNp(m) for m in (actor.msg_out, actor.trunk, actor.head))
+        g = actor.gate
+        self.gate = None if g is None else tuple(GroupLinearNp(m) for m in (g.w_q, g.w_k, g.w_v))
+
+    def _in(self, x: np.ndarray) -> np.ndarray:
+        b, a = x.shape[:2]
+        return x.reshape(1, b * a, *x.shape[2:]) if self.groups == 1 else np.swapaxes(x, 0, 1)
+
+    def _out(self, y: np.ndarray, b: int, a: int) -> np.ndarray:
+        return y.reshape(b, a, *y.shape[2:]) if self.groups == 1 else np.swapaxes(y, 0, 1)
+
+    def __call__(
+        self, own: np.ndarray, nbr: np.ndarray, mask: np.ndarray, hop_weight: np.ndarray,
+        gate_bias: np.ndarray | None = None, selection: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        b, a = own.shape[:2]
+        own_g, nbr_g = self._in(own), self._in(nbr)
+        h_own = _relu(self.own_enc(own_g))  # (G, M, H)
+        msg = _relu(self.msg_enc(nbr_g))  # (G, M, K, H/2)
+        if selection is None:
+            # MultiKeyGate: score_kj = W_v tanh(W_q o_i + W_k x_j), logits (G, M, keys, K)
+            w_q, w_k, w_v = self.gate
+            pre = w_k(nbr_g)
+            pre += w_q(own_g)[..., None, :]
+            logits = np.swapaxes(w_v(np.tanh(pre, out=pre)), -1, -2)
+            if gate_bias is not None:
+                logits = logits + self._in(gate_bias)[..., None, :]
+            sel = gate_select(logits, self._in(mask), self.tau, self.silence)
+        else:
+            sel = self._in(selection)
+        omega = distance_weights(sel, self._in(np.broadcast_to(hop_weight, (b, *hop_weight.shape))))
+        c = _relu(self.msg_out(np.matmul(omega[..., None, :], msg)[..., 0, :]))  # Σ_k ω_k msg_k
+        out = self.head(_relu(self.trunk(np.concatenate([h_own, c], axis=-1))))
+        out = self._out(out, b, a)
+        # tanh-Gaussian mean (eps = 0) or the deterministic head: the same squashing to [u_min, u_max]
+        return self.mid + self.half * np.tanh(out[..., 0]), self._out(sel, b, a)
+
+
+class NumpyPolicy:
+    """A learner's deterministic act (backbone.act with explore=False) in numpy: (commands (E, A) m/s²
+    float64, adjacency (E, N, N) int8). The weights are the learner's when this is built."""
+
+    def __init__(self, learner):
+        self.features = learner.features
+        self.actor = ActorNp(learner.actor, learner.gumbel_tau)
+        self.gate = learner.numpy_gate()  # the method's gate_inputs in numpy, None: the learned gate alone
+        self.hop_weight = self.features.hop_weight.astype(np.float32)
+
+    def __call__(self, obs) -> tuple[np.ndarray, np.ndarray]:
+        f = self.features(obs, with_true=False)
+        bias, selection = (None, None) if self.gate is None else self.gate(f.own, f.nbr, f.mask)
+        command, selection = self.actor(f.own, f.nbr, f.mask, self.hop_weight, bias, selection)
+        return command.astype(np.float64), self.features.adjacency(selection > 0.5)
