@@ -1,0 +1,90 @@
+"""The numpy act of evaluation (numpy_policy.py) against the torch reference, for every learning method."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from dct.agents.learner import make_learner
+from dct.agents.numpy_policy import NumpyPolicy, logsigmoid, sigmoid
+from dct.agents.policy import PolicyController
+from dct.env import EpisodeSpec, VecPlatoonEnv
+from dct.methods import LEARNING_ALGOS
+from tests.helpers import constant_leader, make_recipe
+
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
+
+TOL = 1e-5  # m/s²: float32 round-off of two summation orders, on commands of O(1)
+LOSSY = {"model": "abstract", "abstract": {"loss": {"kind": "bernoulli", "p": 0.3},
+                                           "delay": {"kind": "uniform", "low_ms": 10, "high_ms": 250}}}
+VARIANTS = [(algo, {}) for algo in LEARNING_ALGOS] + [
+    (algo, {"share_actor": False}) for algo in LEARNING_ALGOS
+] + [("dct-marl", {"gate_fixes": True})]
+
+
+def _learner(algo: str, n_envs: int, **algo_fields):
+    recipe = make_recipe(algo={"name": algo, **algo_fields}, channel=LOSSY, platoon={"radar": True})
+    learner = make_learner(recipe, n_envs)
+    scorers = [m for m in (learner.actor.gate, learner.prior) if m is not None]
+    with torch.no_grad():  # an untrained net scores every candidate about alike: spread the gate's logits
+        for p in (p for m in scorers for p in m.parameters()):
+            p.mul_(3.0)
+    return recipe, learner
+
+
+def _features(learner, n: int, seed: int) -> dict[str, np.ndarray]:
+    f, rng = learner.features, np.random.default_rng(seed)
+    a, k = learner.n_agents, f.n_candidates
+    return {"own": rng.normal(size=(n, a, f.own_dim)).astype(np.float32),
+            "nbr": rng.normal(size=(n, a, k, f.nbr_dim)).astype(np.float32),
+            "mask": (rng.random((n, a, k)) < 0.6) & f.valid}
+
+
+@pytest.mark.parametrize(("algo", "fields"), VARIANTS)
+def test_numpy_policy_matches_torch_on_random_features(algo, fields):
+    _, learner = _learner(algo, 1, **fields)
+    fast = NumpyPolicy(learner)
+    x = _features(learner, 512, seed=1)
+    with torch.inference_mode():
+        ref = learner.policy({k: torch.from_numpy(v) for k, v in x.items()}, explore=False)
+    bias, selection = (None, None) if fast.gate is None else fast.gate(x["own"], x["nbr"], x["mask"])
+    u, sel = fast.actor(x["own"], x["nbr"], x["mask"], fast.hop_weight, bias, selection)
+    assert u.dtype == np.float32 and sel.shape == ref.selection.shape
+    np.testing.assert_allclose(u, ref.action.numpy(), rtol=0, atol=TOL)
+    np.testing.assert_array_equal(sel, ref.selection.numpy())  # the gate's picks, exactly
+    patterns = {tuple(row) for row in sel.reshape(-1, sel.shape[-1]).astype(int).tolist()}
+    assert len(patterns) >= 3  # the gate really chose between candidates here
+
+
+@pytest.mark.parametrize(("algo", "fields"), VARIANTS)
+def test_numpy_controller_matches_torch_act_on_env_observations(algo, fields):
+    recipe, learner = _learner(algo, 3, **fields)
+    fast = PolicyController(learner, 0)
+    env = VecPlatoonEnv(recipe, n_envs=3)
+    obs = env.reset([EpisodeSpec(constant_leader(12.0), 0) for _ in range(3)])
+    adjacencies = set()
+    for _ in range(60):
+        u_ref, adj_ref, _ = learner.act(obs, explore=False)
+        u, adj = fast.act(obs)
+        assert u.dtype == u_ref.dtype and adj.dtype == adj_ref.dtype
+        np.testing.assert_allclose(u, u_ref, rtol=0, atol=TOL)
+        np.testing.assert_array_equal(adj, adj_ref)
+        adjacencies.add(adj.tobytes())
+        explore, _, _ = learner.act(obs, explore=True)  # wander off the deterministic path: varied states
+        obs = env.step(explore, adj).obs
+    assert len(adjacencies) >= 2  # the lossy channel changes who is available: the topology moves
+
+
+def test_torch_flag_keeps_the_reference_path():
+    _, learner = _learner("dct-marl", 1)
+    assert PolicyController(learner, 0, torch=True).fast is None
+    assert isinstance(PolicyController(learner, 0).fast, NumpyPolicy)
+
+
+def test_stable_sigmoids_match_torch_over_the_float32_range():
+    x = np.concatenate([np.linspace(-100, 100, 2001), [-1e4, 1e4, 0.0]]).astype(np.float32)
+    t = torch.from_numpy(x)
+    with np.errstate(over="raise", invalid="raise", divide="raise"):  # no overflow on the way
+        np.testing.assert_allclose(sigmoid(x), torch.sigmoid(t).numpy(), rtol=1e-6, atol=1e-30)
+        np.testing.assert_allclose(logsigmoid(x), torch.nn.functional.logsigmoid(t).numpy(), rtol=1e-6, atol=1e-7)
