@@ -17,6 +17,12 @@ SPACING_SCALE_M = 5.0
 SPEED_ERR_SCALE_MPS = 2.0
 FEATURE_CLIP = 10.0  # a diverged platoon (50 m errors) must not blow up the nets
 TRUE_STATE_DIM = 4  # the critic's last columns: true local state, seen by centralised critics only
+_FLOAT_MAX = np.finfo(np.float64).max
+
+
+def nan_to_num(x: np.ndarray) -> np.ndarray:
+    """np.nan_to_num of a float64 array (NaN -> 0, ±inf -> ±max) in three ufunc calls, not numpy's dozen."""
+    return np.clip(np.where(np.isnan(x), 0.0, x), -_FLOAT_MAX, _FLOAT_MAX)
 
 
 @dataclass(frozen=True)
@@ -75,6 +81,8 @@ class FeatureBuilder:
         self.nbr_dim = 4 + 2 * with_delay
         k = self.candidates.shape[1]
         self.critic_dim = self.core_dim + self.n_agents + k * self.nbr_dim + TRUE_STATE_DIM
+        self._hop_feat = self.hop / max(n - 1, 1)
+        self._onehot: dict[int, np.ndarray] = {}  # per E: the agent ids, built once
 
     @property
     def n_candidates(self) -> int:
@@ -99,7 +107,7 @@ class FeatureBuilder:
         ever = ~np.isnan(age_ms) & self.valid
         fresh = obs.available[:, self.sender, self.receiver] & self.valid
         usable = fresh if self.with_delay else ever
-        sample = np.where(usable[..., None], np.nan_to_num(sample), 0.0)
+        sample = np.where(usable[..., None], nan_to_num(sample), 0.0)
 
         # multi-hop errors of eq. 4 (front minus back); the rear vehicle of the pair is the agent towards
         # vehicles ahead and the sender behind
@@ -109,17 +117,22 @@ class FeatureBuilder:
         rear_v = np.where(self.ahead, own_v, sample[..., V])
         e_p = np.where(usable, multi_hop_spacing_error_m(front_p, rear_p, np.abs(self.hop), rear_v, cfg), 0.0)
         e_v = np.where(usable, np.where(self.ahead, sample[..., V] - own_v, own_v - sample[..., V]), 0.0)
-        hop_feat = np.broadcast_to(self.hop / max(self.n_vehicles - 1, 1), usable.shape)
-        nbr_cols = [e_p / SPACING_SCALE_M, e_v / SPEED_ERR_SCALE_MPS, sample[..., A] / p.accel_max_mps2, hop_feat]
+        nbr = np.empty((*usable.shape, self.nbr_dim))  # filled column by column: no stack, no broadcast copy
+        nbr[..., 0], nbr[..., 1], nbr[..., 2] = e_p / SPACING_SCALE_M, e_v / SPEED_ERR_SCALE_MPS, sample[..., A] / p.accel_max_mps2
+        nbr[..., 3] = self._hop_feat
         if self.with_delay:
-            age_s = np.where(fresh, np.nan_to_num(age_ms) / 1000.0, self.max_age_s)
-            nbr_cols += [age_s / self.max_age_s, fresh.astype(float)]
-        nbr = np.clip(np.stack(nbr_cols, axis=-1), -FEATURE_CLIP, FEATURE_CLIP)
-        nbr = np.where(self.valid[..., None], nbr, 0.0)
+            age_s = np.where(fresh, nan_to_num(age_ms) / 1000.0, self.max_age_s)
+            nbr[..., 4], nbr[..., 5] = age_s / self.max_age_s, fresh
+        nbr = np.where(self.valid[..., None], np.clip(nbr, -FEATURE_CLIP, FEATURE_CLIP, out=nbr), 0.0)
 
         own_core = np.clip(own_core, -FEATURE_CLIP, FEATURE_CLIP)
-        onehot = np.broadcast_to(np.eye(self.n_agents), (E, self.n_agents, self.n_agents))
-        own = np.concatenate([own_core, onehot], axis=-1) if self.agent_id else own_core
+        if self.agent_id:
+            onehot = self._onehot.get(E)
+            if onehot is None:
+                onehot = self._onehot[E] = np.broadcast_to(np.eye(self.n_agents), (E, self.n_agents, self.n_agents))
+            own = np.concatenate([own_core, onehot], axis=-1)
+        else:
+            own = own_core
         return Features(
             own=own.astype(np.float32), nbr=nbr.astype(np.float32), mask=usable,
             true=self._true_state(obs).astype(np.float32) if with_true else np.zeros((E, self.n_agents, 0), np.float32),
