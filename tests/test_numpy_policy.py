@@ -11,6 +11,7 @@ from dct.agents.numpy_policy import NumpyPolicy, logsigmoid, sigmoid
 from dct.agents.policy import PolicyController
 from dct.env import EpisodeSpec, VecPlatoonEnv
 from dct.methods import LEARNING_ALGOS
+from dct.platoon.features import nan_to_num
 from tests.helpers import constant_leader, make_recipe
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
@@ -88,3 +89,20 @@ def test_stable_sigmoids_match_torch_over_the_float32_range():
     with np.errstate(over="raise", invalid="raise", divide="raise"):  # no overflow on the way
         np.testing.assert_allclose(sigmoid(x), torch.sigmoid(t).numpy(), rtol=1e-6, atol=1e-30)
         np.testing.assert_allclose(logsigmoid(x), torch.nn.functional.logsigmoid(t).numpy(), rtol=1e-6, atol=1e-7)
+
+
+def test_fast_nan_to_num_is_numpys_on_every_special_value():
+    x = np.array([np.nan, np.inf, -np.inf, 0.0, -0.0, 1.5, -1e300, 5e-324])
+    np.testing.assert_array_equal(nan_to_num(x), np.nan_to_num(x))
+
+
+def test_features_for_acting_are_the_training_features_without_the_critic_state():
+    recipe, learner = _learner("dct-marl", 2)
+    env = VecPlatoonEnv(recipe, n_envs=2)
+    obs = env.reset([EpisodeSpec(constant_leader(12.0), 0) for _ in range(2)])
+    for _ in range(5):
+        obs = env.step(np.zeros((2, recipe.n_agents))).obs
+    full, lean = learner.features(obs), learner.features(obs, with_true=False)
+    for name in ("own", "nbr", "mask"):
+        np.testing.assert_array_equal(getattr(lean, name), getattr(full, name))
+    assert lean.true.shape == (2, recipe.n_agents, 0) and full.true.shape == (2, recipe.n_agents, 4)
