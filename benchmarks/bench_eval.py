@@ -1,7 +1,9 @@
 """Evaluation cost, as ratios measured in this process: a 600-step, 6-vehicle PATH CACC episode with MCAP
 logging, with logging plus the 3D scene, and without logging; act() of a DCT-MARL policy for one
-platoon; and the budgeted case, a trained policy on SUMO + C-V2X (75 background veh/km), E = 1, one
-episode, every step logged (target <= 0.19 s), with its breakdown.
+platoon, torch against numpy (numpy_policy.py); and the budgeted case, a trained policy on SUMO + C-V2X
+(75 background veh/km), E = 1, one episode, every step logged (target <= 0.19 s), with a per-step table
+of its parts and the floor that no policy or logging change can go below (the same episode with a
+zero-cost controller and no logging).
 
 Repetitions are interleaved (logged, scene, bare, logged, ...), figures are medians of process CPU
 time (time spent descheduled on a loaded machine does not count; the fsync at close does not either),
@@ -13,11 +15,14 @@ and the load average is printed with them.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import statistics
 import tempfile
 import time
 from pathlib import Path
+
+import numpy as np
 
 from dct.agents.threads import set_torch_threads
 from dct.controllers.factory import make_controller
@@ -33,35 +38,60 @@ BUDGETED = ["sim.backend=sumo", "channel.model=cv2x", "sim.background.per_km=75"
             "eval.seeds=[0]", "eval.splits=[]"]  # one episode: the quickstart also evaluates the test split
 
 
-class _Timed:
-    """Wraps a controller or recorder and adds the CPU time of the named methods to `spent`."""
+@contextlib.contextmanager
+def timed(spent: dict[str, float], targets: list[tuple[object, str, str]]):
+    """Adds the CPU time of each (owner, attribute, label) callable to spent[label] while inside; the
+    attributes are patched on their class or module and restored on exit."""
+    saved = []
+    for owner, name, label in targets:
+        inner = getattr(owner, name)
 
-    def __init__(self, inner, spent: dict[str, float], names: tuple[str, ...]):
-        self._inner, self._spent, self._names = inner, spent, names
-
-    def __getattr__(self, name):
-        attr = getattr(self._inner, name)
-        if name not in self._names:
-            return attr
-
-        def timed(*args, **kwargs):
+        def wrapper(*args, _inner=inner, _label=label, **kwargs):
             t0 = time.process_time()
             try:
-                return attr(*args, **kwargs)
+                return _inner(*args, **kwargs)
             finally:
-                self._spent[name] = self._spent.get(name, 0.0) + time.process_time() - t0
-                self._spent["calls:" + name] = self._spent.get("calls:" + name, 0) + 1
+                spent[_label] = spent.get(_label, 0.0) + time.process_time() - t0
 
-        return timed
+        saved.append((owner, name, owner.__dict__[name] if name in vars(owner) else inner))
+        setattr(owner, name, wrapper)
+    try:
+        yield spent
+    finally:
+        for owner, name, original in reversed(saved):
+            setattr(owner, name, original)
 
 
-def one_episode(recipe, controller, log_dir: Path | None, scene: bool = False, spent: dict | None = None):
+def budget_parts() -> list[tuple[object, str, str]]:
+    """What the budgeted episode's table splits out; indentation = nested in the row above."""
+    import libsumo
+
+    from dct.agents.numpy_policy import NumpyPolicy
+    from dct.channel.cv2x import Cv2xChannel
+    from dct.channel.mailbox import Mailbox
+    from dct.env import VecPlatoonEnv
+    from dct.platoon.features import FeatureBuilder
+    from dct.sim.sumo_backend import SumoSimulator
+
+    return [
+        (NumpyPolicy, "__call__", "act() (numpy policy)"),
+        (FeatureBuilder, "__call__", "  features (eq. 17)"),
+        (VecPlatoonEnv, "step", "env.step"),
+        (SumoSimulator, "step", "  SUMO (setSpeed, step, positions)"),
+        (libsumo, "simulationStep", "    libsumo.simulationStep"),
+        (Cv2xChannel, "transmit", "  C-V2X channel"),
+        (Mailbox, "post", "  mailbox post"),
+        (VecPlatoonEnv, "_observe", "  observation (mailbox read, radar)"),
+        (VecPlatoonEnv, "_apply_safety", "  safety layer"),
+        (McapRecorder, "write_step", "MCAP write_step (encode, write)"),
+        (McapRecorder, "close", "MCAP close"),
+    ]
+
+
+def one_episode(recipe, controller, log_dir: Path | None, scene: bool = False):
     """(CPU s, wall s) of run_episodes with a recorder (or none) and closing it."""
     painter = ScenePainter(length_m=recipe.platoon.length_m) if scene else None
     recorder = McapRecorder(log_dir / "log.mcap", {"bench": "1"}, scene=painter) if log_dir else NullRecorder()
-    if spent is not None:
-        controller = _Timed(controller, spent, ("act",))
-        recorder = _Timed(recorder, spent, ("write_step", "write", "close"))
     t0, w0 = time.process_time(), time.perf_counter()
     run_episodes(recipe, controller, recorder)
     recorder.close()
@@ -73,6 +103,12 @@ def _load() -> str:
     return f"load average {one:.1f} / {five:.1f} (1 / 5 min, {os.cpu_count()} cores)"
 
 
+def _fresh(tmp: Path, name: str) -> Path:
+    d = tmp / name
+    d.mkdir()
+    return d
+
+
 def classical(args, tmp: Path) -> None:
     recipe = recipe_from_dict({
         "name": "bench", "algo": {"name": args.algo}, "channel": {"model": args.channel},
@@ -80,11 +116,8 @@ def classical(args, tmp: Path) -> None:
     })
     logged, scened, bare = [], [], []
     for k in range(args.repeats):  # interleaved so machine noise hits all alike
-        d, ds = tmp / f"r{k}", tmp / f"s{k}"
-        d.mkdir()
-        ds.mkdir()
-        logged.append(one_episode(recipe, make_controller(recipe), d)[0])
-        scened.append(one_episode(recipe, make_controller(recipe), ds, scene=True)[0])
+        logged.append(one_episode(recipe, make_controller(recipe), _fresh(tmp, f"r{k}"))[0])
+        scened.append(one_episode(recipe, make_controller(recipe), _fresh(tmp, f"s{k}"), scene=True)[0])
         bare.append(one_episode(recipe, make_controller(recipe), None)[0])
     log, scene, no = (statistics.median(v) for v in (logged, scened, bare))
     print(f"600-step episode, {args.algo}, {args.channel} channel, {args.backend} backend, CPU s, median of "
@@ -96,38 +129,96 @@ def classical(args, tmp: Path) -> None:
     print(f"  scene overhead       {scene / log:7.3f} x   (on the logged eval)")
 
 
-def policy_controller(args, recipe):
-    """The trained policy of --run, or an untrained learner of the recipe (act() costs the same)."""
+def policy_controllers(args, recipe):
+    """(numpy, torch) controllers of the trained policy of --run, or of an untrained learner of the
+    recipe (act() costs the same), and where they came from."""
     from dct.agents.learner import make_learner
     from dct.agents.policy import PolicyController
     from dct.controllers.factory import load_policy_controller
     from dct.registry import find_run
 
     if args.run:
-        return load_policy_controller(find_run(args.runs_dir, args.run), recipe), f"run {args.run}"
-    return PolicyController(make_learner(recipe, 1), 0), "untrained (no --run)"
+        fast = load_policy_controller(find_run(args.runs_dir, args.run), recipe)
+        source = f"run {args.run}"
+    else:
+        fast, source = PolicyController(make_learner(recipe, 1), 0), "untrained (no --run)"
+    return fast, PolicyController(fast.learner, fast.checkpoint_step, torch=True), source
+
+
+class _Recorded:
+    """A controller that keeps every observation it is asked about (for replaying act() alone)."""
+
+    def __init__(self, inner):
+        self.inner, self.seen = inner, []
+
+    def reset(self, *args, **kwargs):
+        self.inner.reset(*args, **kwargs)
+
+    def act(self, obs):
+        self.seen.append(obs)
+        return self.inner.act(obs)
+
+
+class _Idle:
+    """Zero-cost decisions: the leader's pace kept by nobody (commands 0, no partners)."""
+
+    def __init__(self, n_agents: int):
+        self.n_agents = n_agents
+
+    def reset(self, n_envs: int, n_vehicles: int, env_mask=None) -> None:
+        self._command = np.zeros((n_envs, self.n_agents))
+        self._adjacency = np.zeros((n_envs, n_vehicles, n_vehicles), dtype=np.int8)
+
+    def act(self, obs):
+        return self._command, self._adjacency
+
+
+def act_alone(fast, slow, observations, repeats: int) -> tuple[float, float]:
+    """Median CPU s per act() over the episode's observations, (torch, numpy), interleaved."""
+    torch_s, numpy_s = [], []
+    for _ in range(repeats):
+        for controller, out in ((slow, torch_s), (fast, numpy_s)):
+            t0 = time.process_time()
+            for obs in observations:
+                controller.act(obs)
+            out.append((time.process_time() - t0) / len(observations))
+    return statistics.median(torch_s), statistics.median(numpy_s)
 
 
 def budgeted(args, tmp: Path) -> None:
     recipe = load_recipe(QUICKSTART, BUDGETED)
-    controller, source = policy_controller(args, recipe)
-    runs = []
-    for k in range(args.budget_repeats):
+    fast, slow, source = policy_controllers(args, recipe)
+    recorded = _Recorded(fast)
+    one_episode(recipe, recorded, None)  # warm-up: SUMO's network files, imports, and the observations
+    runs, torch_runs, floors = [], [], []
+    for k in range(args.budget_repeats):  # interleaved: numpy policy (with its table), torch policy, floor
         spent: dict[str, float] = {}
-        d = tmp / f"b{k}"
-        d.mkdir()
-        cpu, wall = one_episode(recipe, controller, d, spent=spent)
+        with timed(spent, budget_parts()):
+            cpu, wall = one_episode(recipe, fast, _fresh(tmp, f"b{k}"))
         runs.append((cpu, wall, spent))
+        torch_runs.append(one_episode(recipe, slow, _fresh(tmp, f"t{k}"))[0])
+        floors.append(one_episode(recipe, _Idle(recipe.n_agents), None)[0])
     cpu, wall, spent = sorted(runs, key=lambda r: r[0])[len(runs) // 2]
-    act, logging = spent.get("act", 0.0), sum(spent.get(n, 0.0) for n in ("write_step", "write", "close"))
-    steps = int(spent.get("calls:act", 0))
+    torch_cpu, floor = statistics.median(torch_runs), statistics.median(floors)
+    steps = len(recorded.seen)
+    act_torch, act_numpy = act_alone(fast, slow, recorded.seen, args.repeats)
+    print(f"act() alone, one platoon (E = 1, 5 agents), the budgeted episode's {steps} observations, median of "
+          f"{args.repeats}; {_load()}")
+    print(f"  torch (reference)    {act_torch * 1e6:7.0f} us/step")
+    print(f"  numpy                {act_numpy * 1e6:7.0f} us/step   ({act_torch / act_numpy:.1f}x faster)")
     print(f"budgeted case: DCT-MARL policy ({source}), SUMO + C-V2X, 75 background veh/km, E = 1, one episode, "
           f"every step logged; median of {args.budget_repeats}; {steps} steps; {_load()}")
-    print(f"  episode              {cpu:7.3f} s CPU, {wall:.3f} s wall   (target <= {BUDGET_S:.3f} s; "
-          f"paper {PAPER_S} s: {PAPER_S / cpu:.1f}x faster)")
-    print(f"  act()                {act:7.3f} s   ({act / steps * 1e3:.3f} ms per decision of 5 agents)")
-    print(f"  logging              {logging:7.3f} s   ({logging / steps * 1e6:.0f} us/step)")
-    print(f"  env (SUMO, C-V2X, features, the rest) {cpu - act - logging:7.3f} s")
+    print(f"  episode, numpy policy {cpu:7.3f} s CPU, {wall:.3f} s wall   (target <= {BUDGET_S:.3f} s: "
+          f"{cpu / BUDGET_S:.1f}x over; paper {PAPER_S} s: {PAPER_S / cpu:.1f}x faster)")
+    print(f"  episode, torch policy {torch_cpu:7.3f} s CPU   (numpy {torch_cpu / cpu:.2f}x faster)")
+    print(f"  floor: zero-cost controller, no logging {floor:7.3f} s CPU   ({floor / BUDGET_S:.1f}x the target)")
+    print("  per step (CPU us; indented rows are part of the row above; timer overhead ~1 us a row):")
+    for label, seconds in spent.items():
+        print(f"    {label:38s} {seconds / steps * 1e6:7.0f}")
+    top = ("act() (numpy policy)", "env.step", "MCAP write_step (encode, write)", "MCAP close")
+    rest = cpu - sum(spent.get(k, 0.0) for k in top)
+    print(f"    {'the rest (loop, finite check, traces)':38s} {rest / steps * 1e6:7.0f}")
+    print(f"    {'total':38s} {cpu / steps * 1e6:7.0f}")
 
 
 def main() -> None:

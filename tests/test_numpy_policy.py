@@ -50,7 +50,7 @@ def test_numpy_policy_matches_torch_on_random_features(algo, fields):
     with torch.inference_mode():
         ref = learner.policy({k: torch.from_numpy(v) for k, v in x.items()}, explore=False)
     bias, selection = (None, None) if fast.gate is None else fast.gate(x["own"], x["nbr"], x["mask"])
-    u, sel = fast.actor(x["own"], x["nbr"], x["mask"], fast.hop_weight, bias, selection)
+    u, sel = fast.actor(x["own"], x["nbr"], x["mask"], bias, selection)
     assert u.dtype == np.float32 and sel.shape == ref.selection.shape
     np.testing.assert_allclose(u, ref.action.numpy(), rtol=0, atol=TOL)
     np.testing.assert_array_equal(sel, ref.selection.numpy())  # the gate's picks, exactly

@@ -20,11 +20,16 @@ def _array(t) -> np.ndarray:
 
 
 class GroupLinearNp:
-    """nets.GroupLinear: x (G or 1, ..., in) -> (G, ..., out), one batched matmul (G = 1: a plain layer)."""
+    """nets.GroupLinear: x (G or 1, ..., in) -> (G, ..., out), one batched matmul (G = 1: a plain layer).
 
-    def __init__(self, layer):
-        self.weight = _array(layer.weight)  # (G, in, out)
-        self.bias = None if layer.bias is None else _array(layer.bias)[:, None, :]  # (G, 1, out)
+    Given several layers on the same input, their outputs side by side in one matmul (a layer without
+    bias adds zeros): the same columns, fewer calls.
+    """
+
+    def __init__(self, *layers):
+        self.weight = np.concatenate([_array(m.weight) for m in layers], axis=-1)  # (G, in, out)
+        biases = [np.zeros(m.weight.shape[::2], np.float32) if m.bias is None else _array(m.bias) for m in layers]
+        self.bias = None if all(m.bias is None for m in layers) else np.concatenate(biases, axis=-1)[:, None, :]
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         lead = x.shape[1:-1]
@@ -39,8 +44,8 @@ def _relu(x: np.ndarray) -> np.ndarray:
 
 
 def logsigmoid(x: np.ndarray) -> np.ndarray:
-    """log σ(x) = min(x, 0) - log(1 + e^-|x|), finite for every float32 x (F.logsigmoid)."""
-    return np.minimum(x, 0.0) - np.log1p(np.exp(-np.abs(x)))
+    """log σ(x) = -log(1 + e^-x), finite for every float32 x (F.logsigmoid)."""
+    return np.negative(np.logaddexp(np.float32(0.0), -x))
 
 
 def sigmoid(x: np.ndarray) -> np.ndarray:
@@ -67,11 +72,12 @@ def gate_select(logits: np.ndarray, mask: np.ndarray, tau: float, silence: bool)
     """nets.gumbel_select with explore=False, then eq. 27's max over the keys: logits (..., keys, K),
     mask (..., K) bool -> selection (..., K) in {0, 1} (float32)."""
     k = logits.shape[-1]
-    allowed = np.broadcast_to(mask[..., None, :], logits.shape)
+    allowed = mask[..., None, :]
     if silence:  # the candidate "nobody": logit 0, always allowed
         logits = np.concatenate([logits, np.zeros((*logits.shape[:-1], 1), logits.dtype)], axis=-1)
-        allowed = np.concatenate([allowed, np.ones((*allowed.shape[:-1], 1), bool)], axis=-1)
-    y = np.where(allowed, logits / np.float32(tau), _MASKED)
+        allowed = np.concatenate([np.broadcast_to(allowed, (*mask.shape[:-1], 1, k)),
+                                  np.ones((*mask.shape[:-1], 1, 1), bool)], axis=-1)
+    y = np.where(allowed, logits if tau == 1.0 else logits / np.float32(tau), _MASKED)  # x / 1 is x
     # one-hot of each key's argmax (the first of equal maxima, as torch), then the max over keys
     picked = (y.argmax(axis=-1)[..., None] == np.arange(y.shape[-1])).any(axis=-2)
     if silence:
@@ -89,17 +95,24 @@ def distance_weights(selection: np.ndarray, hop_weight: np.ndarray) -> np.ndarra
 class ActorNp:
     """nets.Actor's explore=False forward: (command (B, A), selection (B, A, K)), both float32.
 
-    Inputs as the torch actor's: own (B, A, Fo), nbr (B, A, K, Fn), mask (B, A, K) bool, hop_weight
-    (A, K); `selection` fixes the partners (no gate), `gate_bias` is added to every key's logits.
+    Inputs as the torch actor's: own (B, A, Fo), nbr (B, A, K, Fn), mask (B, A, K) bool; hop_weight
+    (A, K) is eq. 26's numerators (the learner's); `selection` fixes the partners (no gate), `gate_bias`
+    is added to every key's logits.
     """
 
-    def __init__(self, actor, tau: float):
+    def __init__(self, actor, tau: float, hop_weight: np.ndarray):
         self.groups, self.stochastic, self.silence, self.tau = actor.groups, actor.stochastic, actor.silence, tau
         self.mid, self.half = 0.5 * (actor.u_max + actor.u_min), 0.5 * (actor.u_max - actor.u_min)
-        self.own_enc, self.msg_enc = GroupLinearNp(actor.own_enc), GroupLinearNp(actor.msg_enc)
-        self.msg_out, self.trunk, self.head = (GroupLinearNp(m) for m in (actor.msg_out, actor.trunk, actor.head))
         g = actor.gate
-        self.gate = None if g is None else tuple(GroupLinearNp(m) for m in (g.w_q, g.w_k, g.w_v))
+        self.gate = g is not None
+        # the layers reading own features (encoder, gate query) and candidates' (encoder, gate key): one matmul each
+        self.own_in = GroupLinearNp(actor.own_enc, *([g.w_q] if g else []))
+        self.nbr_in = GroupLinearNp(actor.msg_enc, *([g.w_k] if g else []))
+        self.hidden, self.msg_dim = actor.own_enc.weight.shape[-1], actor.msg_enc.weight.shape[-1]
+        self.w_v = GroupLinearNp(g.w_v) if g else None
+        self.msg_out, self.trunk, self.head = (GroupLinearNp(m) for m in (actor.msg_out, actor.trunk, actor.head))
+        self.hop_weight = np.asarray(hop_weight, dtype=np.float32)
+        self._hop: dict[int, np.ndarray] = {}  # hop weights in the grouped layout, per batch size
 
     def _in(self, x: np.ndarray) -> np.ndarray:
         b, a = x.shape[:2]
@@ -109,25 +122,27 @@ class ActorNp:
         return y.reshape(b, a, *y.shape[2:]) if self.groups == 1 else np.swapaxes(y, 0, 1)
 
     def __call__(
-        self, own: np.ndarray, nbr: np.ndarray, mask: np.ndarray, hop_weight: np.ndarray,
-        gate_bias: np.ndarray | None = None, selection: np.ndarray | None = None,
+        self, own: np.ndarray, nbr: np.ndarray, mask: np.ndarray, gate_bias: np.ndarray | None = None, selection: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         b, a = own.shape[:2]
-        own_g, nbr_g = self._in(own), self._in(nbr)
-        h_own = _relu(self.own_enc(own_g))  # (G, M, H)
-        msg = _relu(self.msg_enc(nbr_g))  # (G, M, K, H/2)
+        h, h2 = self.hidden, self.msg_dim
+        own_h, nbr_h = self.own_in(self._in(own)), self.nbr_in(self._in(nbr))
+        h_own = _relu(own_h[..., :h])  # (G, M, H)
+        msg = _relu(nbr_h[..., :h2])  # (G, M, K, H/2)
         if selection is None:
             # MultiKeyGate: score_kj = W_v tanh(W_q o_i + W_k x_j), logits (G, M, keys, K)
-            w_q, w_k, w_v = self.gate
-            pre = w_k(nbr_g)
-            pre += w_q(own_g)[..., None, :]
-            logits = np.swapaxes(w_v(np.tanh(pre, out=pre)), -1, -2)
+            pre = nbr_h[..., h2:]
+            pre += own_h[..., None, h:]
+            logits = np.swapaxes(self.w_v(np.tanh(pre, out=pre)), -1, -2)
             if gate_bias is not None:
                 logits = logits + self._in(gate_bias)[..., None, :]
             sel = gate_select(logits, self._in(mask), self.tau, self.silence)
         else:
             sel = self._in(selection)
-        omega = distance_weights(sel, self._in(np.broadcast_to(hop_weight, (b, *hop_weight.shape))))
+        hop = self._hop.get(b)
+        if hop is None:
+            hop = self._hop[b] = self._in(np.broadcast_to(self.hop_weight, (b, *self.hop_weight.shape))).copy()
+        omega = distance_weights(sel, hop)
         c = _relu(self.msg_out(np.matmul(omega[..., None, :], msg)[..., 0, :]))  # Σ_k ω_k msg_k
         out = self.head(_relu(self.trunk(np.concatenate([h_own, c], axis=-1))))
         out = self._out(out, b, a)
@@ -141,12 +156,11 @@ class NumpyPolicy:
 
     def __init__(self, learner):
         self.features = learner.features
-        self.actor = ActorNp(learner.actor, learner.gumbel_tau)
+        self.actor = ActorNp(learner.actor, learner.gumbel_tau, self.features.hop_weight)
         self.gate = learner.numpy_gate()  # the method's gate_inputs in numpy, None: the learned gate alone
-        self.hop_weight = self.features.hop_weight.astype(np.float32)
 
     def __call__(self, obs) -> tuple[np.ndarray, np.ndarray]:
         f = self.features(obs, with_true=False)
         bias, selection = (None, None) if self.gate is None else self.gate(f.own, f.nbr, f.mask)
-        command, selection = self.actor(f.own, f.nbr, f.mask, self.hop_weight, bias, selection)
+        command, selection = self.actor(f.own, f.nbr, f.mask, bias, selection)
         return command.astype(np.float64), self.features.adjacency(selection > 0.5)

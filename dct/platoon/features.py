@@ -83,6 +83,8 @@ class FeatureBuilder:
         self.critic_dim = self.core_dim + self.n_agents + k * self.nbr_dim + TRUE_STATE_DIM
         self._hop_feat = self.hop / max(n - 1, 1)
         self._onehot: dict[int, np.ndarray] = {}  # per E: the agent ids, built once
+        a_idx, k_idx = np.nonzero(self.valid)
+        self._links = a_idx, k_idx, self.candidates[a_idx, k_idx]  # (agent, candidate slot, sender) of real links
 
     @property
     def n_candidates(self) -> int:
@@ -155,6 +157,6 @@ class FeatureBuilder:
         """(E, A, K) {0,1} picks -> (E, N, N) int8 adjacency [sender][receiver]."""
         E = selection.shape[0]
         adj = np.zeros((E, self.n_vehicles, self.n_vehicles), dtype=np.int8)
-        a_idx, k_idx = np.nonzero(self.valid)
-        adj[:, self.candidates[a_idx, k_idx], a_idx + 1] = selection[:, a_idx, k_idx] > 0.5
+        a_idx, k_idx, senders = self._links
+        adj[:, senders, a_idx + 1] = selection[:, a_idx, k_idx] > 0.5
         return adj
