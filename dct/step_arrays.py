@@ -37,6 +37,8 @@ _STATE_FIELDS = ("position_m", "speed_mps", "accel_mps2", "command_mps2")
 def first_nonfinite(arrays: StepArrays) -> str | None:
     """Where the first NaN or infinite vehicle state of this step is ("env 0 episode 3 step 17: vehicle 2
     speed_mps = nan"), or None when every state is finite. Logged envs only (`active`)."""
+    if all(np.isfinite(getattr(arrays, name)).all() for name in _STATE_FIELDS):
+        return None  # the common case, in half the calls
     active = np.ones(arrays.episode.shape[0], bool) if arrays.active is None else arrays.active
     for name in _STATE_FIELDS:
         bad = ~np.isfinite(getattr(arrays, name)) & active[:, None]

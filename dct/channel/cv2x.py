@@ -31,6 +31,15 @@ def lane_offsets_m(lanes: int, lane_width_m: float) -> np.ndarray:
     return lane_width_m * (k // 2 + 1) * np.where(k % 2 == 0, 1.0, -1.0)
 
 
+def unique_ints(values: np.ndarray, bound: int) -> tuple[np.ndarray, np.ndarray]:
+    """np.unique(values, return_inverse=True) for integers in [0, bound): a presence table instead of a
+    sort, the same (sorted keys, inverse) at a fraction of np.unique's per-call cost."""
+    present = np.zeros(bound, dtype=bool)
+    present[values] = True
+    keys = np.flatnonzero(present)
+    return keys, (np.cumsum(present) - 1)[values]
+
+
 def wrap_into_window(x_m: np.ndarray, centre_m: np.ndarray, window_m: float) -> np.ndarray:
     """Positions folded into [centre - window/2, centre + window/2) (a ring road around the platoon)."""
     rel = x_m - centre_m + 0.5 * window_m
@@ -230,7 +239,7 @@ class Cv2xChannel:
         env, sender, k = cochannel_pairs(resource, active & (resource >= 0), n)
         if env.size:
             # One power row per interfering transmitter, shared by every sender it collides with.
-            keys, inverse = np.unique(env * tx_x_m.shape[1] + k, return_inverse=True)
+            keys, inverse = unique_ints(env * tx_x_m.shape[1] + k, self.n_envs * tx_x_m.shape[1])
             u_env, u_k = np.divmod(keys, tx_x_m.shape[1])
             rows = np.empty((keys.size, n))
             own = u_k < n
