@@ -213,8 +213,8 @@ def budgeted(args, tmp: Path) -> None:
     print(f"  episode, torch policy {torch_cpu:7.3f} s CPU   (numpy {torch_cpu / cpu:.2f}x faster)")
     print(f"  floor: zero-cost controller, no logging {floor:7.3f} s CPU   ({floor / BUDGET_S:.1f}x the target)")
     print("  per step (CPU us; indented rows are part of the row above; timer overhead ~1 us a row):")
-    for label, seconds in spent.items():
-        print(f"    {label:38s} {seconds / steps * 1e6:7.0f}")
+    for _, _, label in budget_parts():
+        print(f"    {label:38s} {spent.get(label, 0.0) / steps * 1e6:7.0f}")
     top = ("act() (numpy policy)", "env.step", "MCAP write_step (encode, write)", "MCAP close")
     rest = cpu - sum(spent.get(k, 0.0) for k in top)
     print(f"    {'the rest (loop, finite check, traces)':38s} {rest / steps * 1e6:7.0f}")
