@@ -381,3 +381,16 @@ def test_sumo_background_may_change_size_and_keeps_the_platoon_reservations():
         assert ch.sps.resource.shape == (2, 3 + k) and (ch.sps.resource >= 0).all()
         np.testing.assert_array_equal(ch.sps.resource[:, :3], platoon)
     np.testing.assert_array_equal(ch.shadow_pp_db, shadow)  # nobody moved: platoon shadowing frozen
+
+
+def test_unique_ints_is_np_unique_with_inverse():
+    from dct.channel.cv2x import unique_ints
+
+    rng = np.random.default_rng(0)
+    for n, bound in [(0, 5), (1, 1), (6, 160), (300, 40), (50, 5000)]:
+        values = rng.integers(0, bound, n)
+        keys, inverse = unique_ints(values, bound)
+        want_keys, want_inverse = np.unique(values, return_inverse=True)
+        np.testing.assert_array_equal(keys, want_keys)
+        np.testing.assert_array_equal(inverse, want_inverse)
+        np.testing.assert_array_equal(keys[inverse], values)
