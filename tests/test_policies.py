@@ -89,10 +89,11 @@ def test_the_shipped_headline_is_what_eval_policy_gives(runs_dir):
     """meta.json's numbers are the ones a newcomer reproduces with `dct eval --policy NAME`."""
     meta = read_policy(shipped_root() / QUICKSTART).meta
     dct("eval", "--policy", QUICKSTART, "-q")
+    # the headline was measured through torch; eval acts in numpy, equal to float32 round-off (~1e-8 relative)
     metrics = json.loads((_only_run(runs_dir, "eval").dir / "metrics.json").read_text())
-    assert metrics["metrics"]["string_stability"]["mean"] == pytest.approx(meta["eval"]["string_stability"], rel=1e-9)
+    assert metrics["metrics"]["string_stability"]["mean"] == pytest.approx(meta["eval"]["string_stability"], rel=1e-6)
     test = metrics["splits"]["test"]["metrics"]["string_stability"]["mean"]
-    assert test == pytest.approx(meta["eval"]["test"]["string_stability"], rel=1e-9)
+    assert test == pytest.approx(meta["eval"]["test"]["string_stability"], rel=1e-6)
 
 
 @pytest.mark.parametrize("algo", ["dct-marl", *(pytest.param(a, marks=pytest.mark.slow)
