@@ -302,7 +302,7 @@ def test_stress_section_only_when_asked_and_one_row_per_method_condition_and_lay
     assert len(stress_rows) == len(calls)
     on_episodes = {r["method"]: r["episodes"] for r in on_rows}
     assert {c[2] for c in stress_rows} == {f"1 × {n} ep." for n in on_episodes.values()}
-    assert all(c[col] == "0.000 (0 in 0 ep.)" for c in stress_rows)  # collisions, as the stress table
+    assert all(c[col] == "0.000 (0 total; 0 ep. with any)" for c in stress_rows)  # collisions, as the stress table
 
 
 @pytest.mark.slow  # the tiny fixture runs a sweep

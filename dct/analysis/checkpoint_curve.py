@@ -145,7 +145,7 @@ def curve_png(rows: list[dict], path: str | Path, title: str, dpi: int | None = 
             if hit:
                 ax.plot(*zip(*hit, strict=True), "x", ms=9, mew=2, color=line.get_color())
     top.set_yscale("log")
-    top.set_ylabel("mean S$_i$, CAV2 on")
+    top.set_ylabel("mean S$_i$, CAV2–CAV5")
     bottom.set_ylabel("max RMS jerk, m/s³")
     bottom.set_xlabel("training env steps (× marks a set with a collision)")
     for ax in (top, bottom):
@@ -164,6 +164,8 @@ def curve_png(rows: list[dict], path: str | Path, title: str, dpi: int | None = 
         axis = top.secondary_xaxis(
             "top", functions=(lambda x: np.interp(x, steps, wall_min), lambda w: np.interp(w, wall_min, steps))
         )
+        # ticks at the checkpoints: wall time is not linear in steps, so evenly spaced minutes would collide
+        axis.set_xticks(wall_min[1:], [f"{w:.0f}" for w in wall_min[1:]])
         axis.set_xlabel("training wall time, min (as recorded)")
     top.set_title(title, fontsize=9)
     return save_figure(fig, path, dpi)

@@ -166,14 +166,14 @@ def scalar_heading(meta: dict) -> str:
 
 def summary_cells(data: dict, k: int) -> list[tuple[str, bool]]:
     """Row k's cells of summary_data, one per scalar: `value [95 % CI]` and whether it is bold; the
-    collision cell adds the totals, `0.000 [0.000, 0.000] (0 in 0 ep.)`."""
+    collision cell adds the totals, `0.000 [0.000, 0.000] (0 total; 0 ep. with any)`."""
     row = data["rows"][k]
     cells = []
     for meta in data["scalars"]:
         name = meta["name"]
         text = format_interval(row[meta["stat"]][name])
         if name == "collisions":
-            text += f" ({row['collisions']} in {row['collided_episodes']} ep.)"
+            text += f" ({row['collisions']} total; {row['collided_episodes']} ep. with any)"
         cells.append((text, k in data["best"][row["split"]].get(meta["key"], [])))
     return cells
 
@@ -321,7 +321,7 @@ def summary_table(data: dict, title: str | None = None, width: int | None = None
 
 
 def _two_lines(text: str) -> list[str]:
-    """`0.1 [0.0, 0.2] (0 in 0 ep.)` -> the value, then the interval and any totals."""
+    """`0.1 [0.0, 0.2] (0 total; 0 ep. with any)` -> the value, then the interval and any totals."""
     value, _, rest = text.partition(" ")
     return [value, rest] if rest else [value]
 
