@@ -120,9 +120,9 @@ def test_the_stress_progress_total_is_the_steps_the_suite_runs() -> None:
     rows = stress_rows(recipe, make_controller, progress=seen.append, **args)
     assert all(r["collisions"] == 0 for r in rows)  # every episode runs its whole window
     assert stress_steps(recipe, **args) == sum(seen) == 2 * 2 * 2 * 40
-    # the recipe's test split rides along in the suite at its own window (as the eval runs it)
+    # the suite is its leaders: a recipe's test split does not ride along (nor in the count)
     split = make_recipe(eval={"splits": ["test"]}, leader={"window_steps": 600})
-    assert stress_steps(split, ("nominal",), (True,), ["stress-brake-20-0"], (0,)) == 600 + 42 * 500
+    assert stress_steps(split, ("nominal",), (True,), ["stress-brake-20-0"], (0,)) == 600
 
 
 def test_the_env_logs_the_cut_only_when_the_layer_is_on() -> None:
