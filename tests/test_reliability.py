@@ -115,8 +115,9 @@ def test_a_second_resume_of_a_live_run_is_refused_while_the_first_finishes_intac
     from dct.record.checkpoint import load_checkpoint
     from dct.record.reader import read_run_logs
 
-    assert read_run_logs(run.dir, topics=()).complete and load_checkpoint(run)[0] == 400
-    names = [n for n in read_run_logs(run.dir, topics=()).attachments if n.startswith("checkpoint-")]
+    logs = read_run_logs(run.dir, topics=())
+    assert logs.complete and load_checkpoint(run)[0] == 400
+    names = [n for n in logs.attachments if n.startswith("checkpoint-")]
     assert sorted(names) == ["checkpoint-100.pt", "checkpoint-200.pt", "checkpoint-300.pt", "checkpoint-400.pt"]
     # a resume of the finished run is refused and adds nothing
     refused("train", "--resume", run.id, "--max-steps", "400", "--runs-dir", runs_dir, match="nothing to resume")
