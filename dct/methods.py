@@ -66,12 +66,29 @@ class DwocConfig(Section):
 
 
 # --------------------------------------------------------------------------- learners: shared field groups
+BaseControllerConfig = Annotated[
+    Union[AccConfig, PathCaccConfig, PloegCaccConfig, DwocConfig], Field(discriminator="name")  # noqa: UP007
+]
+
+
+class ResidualConfig(Section):
+    """dct's residual policy: the learner adds a bounded correction to a classical controller's command."""
+
+    base: BaseControllerConfig = Field(..., description="the classical controller the policy corrects "
+                                       "(acc, path-cacc, ploeg-cacc or dwoc, with its gains)")
+    range_mps2: float = Field(1.0, gt=0, le=6, description="the policy's correction lies in ±range, m/s^2")
+
+
 class LearnerConfig(Section):
     """Network settings every learning method has (DESIGN section 7)."""
 
     hidden: int = Field(128, ge=8, le=4096, description="hidden units per layer")
     share_actor: bool = Field(True, description="one actor for all agents with an agent-id input")
     max_neighbours: int = Field(5, ge=1, description="candidate neighbours considered per agent")
+    residual: ResidualConfig | None = Field(
+        None, description="dct: command = base controller's + the policy's correction in ±range_mps2, the base "
+        "command also an input of the policy (README, Learning); null: the paper, the policy commands u itself"
+    )
 
 
 class _Keys(Section):

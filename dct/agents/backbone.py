@@ -30,6 +30,15 @@ def adam(params, lr: float) -> torch.optim.Adam:
     return torch.optim.Adam(params, lr=lr, foreach=True)
 
 
+def residual_base(cfg, platoon):
+    """The classical controller a residual policy corrects (algo.residual), None for the paper's policy."""
+    if cfg is None:
+        return None
+    from dct.methods import method
+
+    return method(cfg.base.name).build()(cfg.base, platoon)
+
+
 class LearnerBackbone:
     """Stacked tensors inside, numpy at the boundary; one instance drives every agent of E platoons.
 
@@ -47,10 +56,14 @@ class LearnerBackbone:
         self.learned_gate = (m.gate == "keys") if learned_gate is None else learned_gate
         self.recipe, self.n_envs = recipe, n_envs
         self.cfg, self.train, p = recipe.algo, recipe.train, recipe.platoon
+        # the policy's action: the command itself (the paper), or a residual policy's correction to `base`
+        self.base = residual_base(self.cfg.residual, p)
         self.u_min, self.u_max = p.accel_min_mps2, p.accel_max_mps2
+        if self.base is not None:
+            self.u_min, self.u_max = -self.cfg.residual.range_mps2, self.cfg.residual.range_mps2
         self.features = FeatureBuilder(
             p, self.cfg.max_neighbours, recipe.channel.max_age_ms, with_delay=self.with_delay, radar=p.radar,
-            agent_id=self.cfg.share_actor,
+            agent_id=self.cfg.share_actor, base=self.base,
         )
         self.n_agents = recipe.n_agents
         self.hop_weight = torch.as_tensor(self.features.hop_weight, dtype=torch.float32)
@@ -142,7 +155,10 @@ class LearnerBackbone:
             out = self.policy(self._tensors(feats), explore)
         commands = self.explore_noise(out.action.numpy(), explore).astype(np.float64)
         selection = out.selection.numpy() > 0.5
-        return commands, self.features.adjacency(selection), {**feats.as_dict(), "selection": selection}
+        extras = {**feats.as_dict(), "selection": selection}
+        if feats.base_mps2 is not None:  # a residual policy: its action corrects the base command
+            commands, extras["base"] = commands + feats.base_mps2, feats.base_mps2
+        return commands, self.features.adjacency(selection), extras
 
     def explore_noise(self, action: np.ndarray, explore: bool) -> np.ndarray:
         return action  # a stochastic policy explores by sampling its own distribution
@@ -151,12 +167,18 @@ class LearnerBackbone:
         """Warm-up: uniform commands; the gate still decides (and logs) the topology."""
         _, adjacency, extras = self.act(obs, explore=True)
         u = torch.rand((obs.n_envs, self.n_agents), generator=self.generator, dtype=torch.float64)
-        return (self.u_min + (self.u_max - self.u_min) * u).numpy(), adjacency, extras
+        commands = (self.u_min + (self.u_max - self.u_min) * u).numpy()
+        return commands + extras.get("base", 0.0), adjacency, extras
 
     def store(
         self, extras: dict, commands: np.ndarray, reward: np.ndarray, next_obs: Observation, terminated: np.ndarray
     ) -> None:
-        """D <- D ∪ {(s, u, A, r, s')}; only a termination (collision) stops the bootstrap."""
+        """D <- D ∪ {(s, u, A, r, s')}; only a termination (collision) stops the bootstrap.
+
+        A residual policy stores its correction, command - base, within its range (the filter may have
+        cut an executed command below it)."""
+        if "base" in extras:
+            commands = np.clip(commands - extras["base"], self.u_min, self.u_max)
         nxt = self.features(next_obs).as_dict()
         self.buffer.add(
             own=extras["own"], nbr=extras["nbr"], mask=extras["mask"], true=extras["true"],

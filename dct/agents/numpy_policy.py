@@ -163,4 +163,7 @@ class NumpyPolicy:
         f = self.features(obs, with_true=False)
         bias, selection = (None, None) if self.gate is None else self.gate(f.own, f.nbr, f.mask)
         command, selection = self.actor(f.own, f.nbr, f.mask, bias, selection)
-        return command.astype(np.float64), self.features.adjacency(selection > 0.5)
+        command = command.astype(np.float64)
+        if f.base_mps2 is not None:  # a residual policy corrects its base controller's command
+            command += f.base_mps2
+        return command, self.features.adjacency(selection > 0.5)

@@ -33,6 +33,7 @@ class Features:
     nbr: np.ndarray  # (E, A, K, F_nbr) float32: received state of candidate k relative to the agent
     mask: np.ndarray  # (E, A, K) bool: the gate may select candidate k
     true: np.ndarray  # (E, A, 4) float32: true local state, for the centralised critic (training only)
+    base_mps2: np.ndarray | None = None  # (E, A) float64: a residual policy's base command (in `own` too)
 
     def as_dict(self) -> dict[str, np.ndarray]:
         return {"own": self.own, "nbr": self.nbr, "mask": self.mask, "true": self.true}
@@ -57,16 +58,19 @@ class FeatureBuilder:
     with_delay=False (LEB-MARL) drops u_{t-1}, the age and the availability flag: held samples are
     used as if fresh, whatever their age, and the gate may pick any sender ever heard from.
     radar=True adds the locally sensed gap (as a spacing error) and relative speed to the own features.
+    base (a classical Controller, for a residual policy) adds its command to the own features and to
+    Features.base_mps2.
     """
 
     def __init__(
         self, platoon: PlatoonConfig, max_neighbours: int, max_age_ms: float, *, with_delay: bool = True,
-        radar: bool = False, agent_id: bool = True,
+        radar: bool = False, agent_id: bool = True, base=None,
     ):
         n = platoon.n_vehicles
         if max_neighbours < 1:
             raise RecipeError("algo.max_neighbours must be >= 1")
         self.platoon, self.with_delay, self.radar, self.agent_id = platoon, with_delay, radar, agent_id
+        self.base = base
         self.max_age_s = max_age_ms / 1000.0
         self.n_vehicles, self.n_agents = n, n - 1
         self.candidates = candidate_table(n, max_neighbours)  # (A, K)
@@ -76,7 +80,7 @@ class FeatureBuilder:
         self.hop = np.where(self.valid, self.candidates - self.receiver, 0)  # signed j - i
         self.ahead = self.hop < 0
         self.hop_weight = np.where(self.valid, 2.0 ** -np.abs(self.hop), 0.0)  # eq. 26 numerators
-        self.core_dim = 2 + with_delay + 2 * radar  # own features without the agent id
+        self.core_dim = 2 + with_delay + 2 * radar + (base is not None)  # own features without the agent id
         self.own_dim = self.core_dim + (self.n_agents if agent_id else 0)
         self.nbr_dim = 4 + 2 * with_delay
         k = self.candidates.shape[1]
@@ -101,6 +105,10 @@ class FeatureBuilder:
         if self.radar:
             radar_spacing = obs.radar_gap_m[:, 1:] - desired_gap_m(speed, cfg)
             own_cols += [radar_spacing / SPACING_SCALE_M, obs.radar_rel_speed_mps[:, 1:] / SPEED_ERR_SCALE_MPS]
+        base_mps2 = None
+        if self.base is not None:
+            base_mps2 = np.clip(self.base.act(obs)[0], p.accel_min_mps2, p.accel_max_mps2)
+            own_cols.append(base_mps2 / p.accel_max_mps2)
         own_core = np.stack(own_cols, axis=-1)  # (E, A, F)
 
         # the held sample of each candidate at each agent: held[e, sender, receiver]
@@ -138,6 +146,7 @@ class FeatureBuilder:
         return Features(
             own=own.astype(np.float32), nbr=nbr.astype(np.float32), mask=usable,
             true=self._true_state(obs).astype(np.float32) if with_true else np.zeros((E, self.n_agents, 0), np.float32),
+            base_mps2=base_mps2,
         )
 
     def _true_state(self, obs: Observation) -> np.ndarray:
