@@ -334,3 +334,39 @@ def test_the_report_reads_each_eval_log_once(tiny, tmp_path, monkeypatch):
     md, _ = build_report([sweep_id], runs_dir, tmp_path / "out")
     assert "| 10 % |" in md  # the grid section was built from the same runs
     assert sorted(reads) == sorted(set(reads)) and len(reads) == 4
+
+
+def _copy_sweep(runs_dir: Path, sweep_id: str, suffix: str, *, name: str | None = None, seed: int | None = None) -> str:
+    """A second sweep record over the same runs, optionally renamed, or keeping only one seed's cells done
+    (a spec's seeds run as two sweeps)."""
+    state = open_sweep(runs_dir, sweep_id)
+    copy_dir = runs_dir / "sweeps" / (sweep_id[:-6] + suffix)
+    copy_dir.mkdir()
+    data = json.loads(json.dumps(state.data))
+    data["id"] = copy_dir.name
+    if name is not None:
+        data["spec"]["name"] = name
+    for cell in data["cells"]:
+        if seed is not None and cell["values"]["seed"] != seed:
+            cell.update(status="failed", error="not this sweep's seed")
+    (copy_dir / "sweep.json").write_text(json.dumps(data))
+    return copy_dir.name
+
+
+@pytest.mark.slow  # the tiny fixture runs a sweep
+def test_sweeps_of_one_name_fill_one_row_and_of_two_names_one_row_each(tiny):
+    from dct.report.rows import collect_rows
+
+    runs_dir, sweep_id = tiny
+
+    def rows_of(*ids: str) -> dict[str, set[str]]:
+        rows = collect_rows([open_sweep(runs_dir, s) for s in ids], runs_dir)
+        return {r.label: {run.id for run in r.eval_runs} for r in rows if r.eval_runs}
+
+    seed0, seed1 = (_copy_sweep(runs_dir, sweep_id, f"eeeee{s}", seed=s) for s in (0, 1))
+    whole = rows_of(sweep_id)
+    assert "PATH CACC" in whole and all(len(runs) == 2 for runs in whole.values())  # two seeds
+    assert rows_of(seed0, seed1) == whole  # one row per method, both sweeps' seeds in it, no sweep name
+    renamed = _copy_sweep(runs_dir, sweep_id, "eeeee2", name="tiny-b")
+    split = rows_of(sweep_id, renamed)
+    assert split["PATH CACC [tiny]"] == split["PATH CACC [tiny-b]"] == whole["PATH CACC"]

@@ -52,10 +52,10 @@ def eval_command(
     quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar and no table"),
     runs_dir: RunsDir = None,
 ) -> None:
-    """Evaluate every eval profile x seed of a recipe; every step goes to a new eval run's log.mcap.
+    r"""Evaluate every eval profile x seed of a recipe; every step goes to a new eval run's log.mcap.
 
     With --run, the run's resolved recipe is reused (with --set overrides, e.g.
-    --set 'eval.profiles=[my_leader.csv]'), and a trained run's policy is taken from its checkpoint.
+    --set 'eval.profiles=\[my_leader.csv]'), and a trained run's policy is taken from its checkpoint.
     With --policy NAME, a shipped policy is evaluated the same way, without training.
 
     With --checkpoint all (or FIRST:LAST) every (selected) checkpoint is evaluated, each as its own eval

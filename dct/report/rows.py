@@ -94,13 +94,14 @@ def _row_key(state: SweepState, cell: dict, method: str) -> tuple[str, str, str 
 
 def collect_rows(states: Sequence[SweepState], runs_dir: Path) -> list[Row]:
     """Rows of the tables from the `tables` sweeps: every method of recipes/paper/ appears (empty
-    rows are "not run"), then any other method or condition found. A row that two sweeps both fill is
-    one row per sweep, its label naming the sweep."""
+    rows are "not run"), then any other method or condition found. A row that sweeps of two names both
+    fill is one row per sweep name, its label naming it; sweeps of one name (e.g. a spec's seeds run as
+    two sweeps) fill one row."""
     tables = [s for s in states if s.spec.role == "tables"]
     found = [(state, cell, _row_key(state, cell, _method_of(state, cell))) for state in tables for cell in state.cells]
     sweeps_of: dict[str, set[str]] = {}
     for state, _, (key, *_rest) in found:
-        sweeps_of.setdefault(key, set()).add(state.id)
+        sweeps_of.setdefault(key, set()).add(state.spec.name)
     rows: dict[str, Row] = {}
     for state, cell, (key, row_label, variant, plain) in found:
         method = _method_of(state, cell)
