@@ -8,7 +8,9 @@ from pathlib import Path
 
 from dct.cli.main import app
 
-DEMO_POLICY: str | None = None  # a shipped policy's name; None: the first paper DCT-MARL one, else QUICKSTART_POLICY
+# the shipped policy the demo evaluates when it ships: DCT-MARL with dct's improvements in the paper setting;
+# otherwise the first paper DCT-MARL policy, else QUICKSTART_POLICY
+DEMO_POLICY = "paper-300k-dct-marl-resid-s0"
 QUICKSTART_POLICY = "quickstart-dct-marl-s0"
 
 
@@ -29,13 +31,16 @@ def _latest(recipe_name: str, runs_dir: Path, kind: str = "eval") -> str:
 
 
 def demo_policy() -> str:
-    """The shipped policy the demo evaluates: DEMO_POLICY, else the first paper-recipe DCT-MARL policy,
-    else the quickstart one."""
+    """The shipped policy the demo evaluates: DEMO_POLICY where it ships, else the first paper-recipe
+    DCT-MARL policy, else the quickstart one."""
     from dct.policies.catalog import shipped_policies
 
-    paper = [p.name for p in shipped_policies()
+    shipped = shipped_policies()
+    if any(p.name == DEMO_POLICY for p in shipped):
+        return DEMO_POLICY
+    paper = [p.name for p in shipped
              if p.meta["method"] == "dct-marl" and str(p.meta.get("recipe", "")).startswith("paper")]
-    return DEMO_POLICY or (paper[0] if paper else QUICKSTART_POLICY)
+    return paper[0] if paper else QUICKSTART_POLICY
 
 
 def _headline(run_id: str, runs_dir: Path) -> str:
