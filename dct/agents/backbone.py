@@ -34,9 +34,9 @@ def residual_base(cfg, platoon):
     """The classical controller a residual policy corrects (algo.residual), None for the paper's policy."""
     if cfg is None:
         return None
-    from dct.methods import method
+    from dct.controllers.factory import classical_controller
 
-    return method(cfg.base.name).build()(cfg.base, platoon)
+    return classical_controller(cfg.base, platoon)
 
 
 class LearnerBackbone:

@@ -13,10 +13,15 @@ from dct.methods import method
 
 def make_controller(recipe):
     """A non-learning controller for the recipe's algo section."""
-    m = method(recipe.algo.name)
+    return classical_controller(recipe.algo, recipe.platoon)
+
+
+def classical_controller(algo, platoon):
+    """The classical controller of an algo section (a recipe's, or a residual policy's base)."""
+    m = method(algo.name)
     if m.learns:
         raise RecipeError(f"algo {m.name} learns: train it first, then `dct eval --run ID`")
-    return m.build()(recipe.algo, recipe.platoon)
+    return m.build()(algo, platoon)
 
 
 def build_controller(recipe, source=None, checkpoint: int | None = None):
