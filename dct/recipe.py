@@ -308,6 +308,11 @@ class TrainConfig(_Section):
     updates_per_step: float = Field(
         1.0, gt=0, description="gradient updates per vector-env step (update-to-data ratio times E)"
     )
+    lr_final_fraction: float | None = Field(
+        None, ge=0, le=1, description="if set, every learning rate (actor, critic, entropy, prior) decays "
+        "linearly from the end of the warm-up to this fraction of itself at total_steps, so the final "
+        "checkpoint is not one draw of a still-moving policy (unset: constant rates, the paper)"
+    )
     polyak: float = Field(0.005, gt=0, le=1, description="beta: target <- beta*online + (1-beta)*target")
     grad_clip: float = Field(10.0, gt=0, description="max gradient norm")
     shaping: Literal["paper", "dct"] = Field(

@@ -12,6 +12,7 @@ import numpy as np
 import torch
 
 from dct import seeding
+from dct.agents.schedule import lr_scale
 from dct.env import EpisodeSpec, VecPlatoonEnv
 from dct.errors import RecipeError, RunFinished
 from dct.evaluate import EpisodeAccumulator, episode_summary
@@ -238,6 +239,9 @@ def train(
                 # updates: updates_per_step gradient steps per vector step, after the warm-up
                 if not warm and learner.ready() and vec_steps % cfg.update_every_steps == 0:
                     update_credit += cfg.updates_per_step * cfg.update_every_steps
+                    if cfg.lr_final_fraction is not None:
+                        scale = lr_scale(env_steps, cfg.warmup_steps, cfg.total_steps, cfg.lr_final_fraction)
+                        learner.set_lr_scale(scale)
                     while update_credit >= 1.0:
                         update_log.add(learner.update())
                         updates += 1

@@ -153,3 +153,30 @@ def test_gate_fixes_use_a_neutral_prior_for_the_leader_and_normalised_log_probs(
     assert fixed.log_prob_shift == pytest.approx(math.log(3.0)) and paper.log_prob_shift == 0.0
     assert fixed.policy(t, explore=True).gate_entropy is not None
     assert paper.policy(t, explore=True).gate_entropy is None
+
+
+# --------------------------------------------------------------------------- learning-rate decay
+def test_lr_scale_is_one_through_the_warm_up_then_linear_to_the_final_fraction():
+    from dct.agents.schedule import lr_scale
+
+    assert lr_scale(500, 1000, 11_000, None) == 1.0 == lr_scale(50_000, 1000, 11_000, None)
+    assert lr_scale(500, 1000, 11_000, 0.1) == 1.0
+    assert lr_scale(6000, 1000, 11_000, 0.1) == pytest.approx(0.55)
+    assert lr_scale(11_000, 1000, 11_000, 0.1) == pytest.approx(0.1)
+    assert lr_scale(20_000, 1000, 11_000, 0.1) == pytest.approx(0.1)  # a run resumed past its budget
+
+
+@pytest.mark.parametrize("algo", ["dct-marl", "d3pg"])
+def test_set_lr_scale_scales_the_recipe_rates_of_every_optimiser_and_survives_a_checkpoint(algo):
+    recipe = make_recipe(algo={"name": algo}, train={"lr_actor": 1e-3, "lr_critic": 2e-3, "lr_prior": 4e-3})
+    learner = make_learner(recipe, 1)
+    learner.set_lr_scale(0.5)
+    learner.set_lr_scale(0.5)  # relative to the recipe's rate, not compounding
+    opts = learner._optimizers()
+    assert {g["lr"] for o in opts.values() for g in o.param_groups} == (
+        {5e-4, 1e-3, 2e-3} if algo == "dct-marl" else {5e-4, 1e-3}
+    )
+    fresh = make_learner(recipe, 1)
+    fresh.load_state_dict(learner.state_dict())
+    fresh.set_lr_scale(0.25)
+    assert fresh._optimizers()["opt_critic"].param_groups[0]["lr"] == pytest.approx(5e-4)

@@ -68,6 +68,21 @@ def test_train_checkpoint_resume_and_eval(runs_dir):
     dct("heatmap", ev[0]["id"])
 
 
+@pytest.mark.slow
+def test_lr_decay_follows_the_recipe_budget_across_a_resume(runs_dir):
+    from dct.agents.schedule import lr_scale
+
+    decay = ["--set", "train.lr_final_fraction=0.1", "--set", "train.total_steps=400"]
+    dct("train", "recipes/quickstart.yaml", *TINY, *decay, "--max-steps", "200", "-q")
+    run = find_run(runs_dir, list_runs(runs_dir, kind="train")[0]["id"])
+    lr = lambda: load_checkpoint(run)[1]["learner"]["opt_actor"]["param_groups"][0]["lr"]  # noqa: E731
+    # the schedule runs to train.total_steps (400), not to the --max-steps pause (200)
+    assert lr() == pytest.approx(3e-4 * lr_scale(200, 64, 400, 0.1)) and lr() > 0.5 * 3e-4
+    dct("train", "--resume", run.id, "-q")
+    run = find_run(runs_dir, run.id)
+    assert run.info["env_steps"] == 400 and lr() == pytest.approx(0.1 * 3e-4)
+
+
 def _leaves(d):
     for v in d.values():
         if isinstance(v, dict):

@@ -243,6 +243,14 @@ class LearnerBackbone:
         opt.step()
         return norm
 
+    def set_lr_scale(self, scale: float) -> None:
+        """Every optimiser's rate becomes scale x its rate at construction (kept in the group as initial_lr,
+        which a checkpoint carries, so a resumed run scales the recipe's rates, not already-scaled ones)."""
+        for opt in self._optimizers().values():
+            for group in opt.param_groups:
+                group.setdefault("initial_lr", group["lr"])
+                group["lr"] = group["initial_lr"] * scale
+
     # ------------------------------------------------------------------ checkpoints
     def _modules(self) -> dict:
         return {"actor": self.actor, "critic": self.critic, "critic_target": self.critic_target}

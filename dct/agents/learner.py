@@ -32,6 +32,9 @@ class Learner(Protocol):
     def update(self) -> dict[str, float]:
         """One gradient step of every net on its schedule; losses, alpha, prior_accuracy, grad_<net>."""
 
+    def set_lr_scale(self, scale: float) -> None:
+        """Every learning rate becomes scale x the recipe's (train.lr_final_fraction's schedule)."""
+
     def state_dict(self) -> dict: ...
 
     def load_state_dict(self, sd: dict) -> None: ...
