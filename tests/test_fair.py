@@ -316,3 +316,14 @@ def test_compare_json_has_the_side_by_side_summary_of_the_same_numbers(fair_swee
     head = narrow.split("dct compare ·")[1]  # the summary table and its caption
     assert max(len(line) for line in head.splitlines()) <= 80
     assert "1. classic-path-cacc-default · 2. classic-path-cacc-tuned" in " ".join(head.split())
+
+
+def test_every_plain_dct_marl_row_of_a_report_gets_its_own_verdict():
+    from dct.report.fair import subject_labels
+    from dct.report.rows import Row
+
+    rows = [Row("a", "dct-marl", "DCT-MARL [resid-300k]"), Row("b", "dec-marl", "DEC-MARL"),
+            Row("c", "dct-marl", "DCT-MARL [resid-lrdecay-300k]"), Row("d", "dct-marl", "DCT-MARL tuned", "tuned"),
+            Row("e", "dct-marl", "DCT-MARL seed=…", plain=False)]  # fmt: skip
+    assert subject_labels(rows) == ["DCT-MARL [resid-300k]", "DCT-MARL [resid-lrdecay-300k]"]
+    assert subject_labels(rows[1:2]) == []

@@ -50,9 +50,10 @@ def summary_md(data: dict) -> list[str]:
     return md_table(header, lines) + [summary_caption(data), ""]
 
 
-def subject_label(rows: Sequence[Row]) -> str | None:
-    """DCT-MARL's row: the method as its recipe has it (no variant, no other axis value)."""
-    return next((r.label for r in rows if r.method == "dct-marl" and r.plain and r.variant is None), None)
+def subject_labels(rows: Sequence[Row]) -> list[str]:
+    """DCT-MARL's rows: the method as each sweep's recipe has it (no variant, no other axis value); several
+    where the report holds several sweeps of DCT-MARL (e.g. the paper's learner and dct's)."""
+    return [r.label for r in rows if r.method == "dct-marl" and r.plain and r.variant is None]
 
 
 def fair_section(inputs: ReportInputs) -> list[str]:
@@ -69,19 +70,20 @@ def fair_section(inputs: ReportInputs) -> list[str]:
     splits = " and ".join([", ".join(names[:-1]), names[-1]] if len(names) > 1 else names)
     out += [f"Every learner and every tuned classical controller (the gains of `dct tune`, "
             f"recipes/paper/tuned/) on the {splits}, in one setting.", ""]  # fmt: skip
-    subject = subject_label(learners)
+    subjects = subject_labels(learners) if tuned else []
+    verdicts = {s: verdict_lines(data, s, [r.label for r in tuned], OPPONENT_KIND) for s in subjects}
     if not tuned:
         out += ["No tuned classical controller ran (`dct sweep recipes/sweeps/classical.yaml`): no verdict.", ""]
-    elif subject is None:
+    elif not subjects:
         out += ["DCT-MARL has no finished evaluation: no verdict.", ""]
-    else:
-        lines = verdict_lines(data, subject, [r.label for r in tuned], OPPONENT_KIND)
+    for lines in verdicts.values():
         head = lines[: lines.index("")] if "" in lines else lines
         out += [" ".join(head), ""]
     out += summary_md(data)
-    if tuned and subject is not None:
+    for subject, lines in verdicts.items():
         bullets = [line for line in lines if line.startswith("- ")]
-        out += ["Where DCT-MARL wins, ties and loses against the best tuned classical controller of each metric "
+        who = "DCT-MARL" if len(verdicts) == 1 else subject
+        out += [f"Where {who} wins, ties and loses against the best tuned classical controller of each metric "
                 "and split:", "", *bullets, ""]  # fmt: skip
     if len(everyone) > len(tuned) + len(learners):
         out += ["### Every method, default gains too", ""] + summary_md(rows_summary(inputs, everyone))

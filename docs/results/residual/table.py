@@ -1,6 +1,10 @@
 """Prints the residual-policy tables from eval runs' metrics.json.
 
     python table.py LABEL=EVAL_RUN_DIR[+STRESS_RUN_DIR] ...
+    python table.py --per-cav LABEL=EVAL_RUN_DIR[+STRESS_RUN_DIR] ...
+
+--per-cav prints instead each CAV's RMS jerk, mean over seeds, per split, and its ratio to the same CAV of
+the first label (issue 15's target is every CAV <= 1.2x the tuned controller's).
 
 A label given several times is several seeds of one variant: each seed's row, then their mean (the mean over
 seeds of the per-seed means over episodes). Splits: the recipe's eval profiles (training profiles), the test
@@ -25,6 +29,38 @@ def _numbers(part: dict) -> tuple[float, float, int, int]:
     m = part["metrics"]
     s = m["string_stability"]["mean"]
     return sum(s[1:]) / len(s[1:]), max(m["rms_jerk_mps3"]["mean"]), part["collided_episodes"], part["episodes"]
+
+
+def _jerks(part: dict) -> list[float]:
+    return part["metrics"]["rms_jerk_mps3"]["mean"]
+
+
+def per_cav(pairs: list[str]) -> None:
+    """Each label's per-CAV RMS jerk (mean over its seeds) per split, and the ratio to the first label's."""
+    jerks: dict[str, dict[str, list[list[float]]]] = {}
+    for pair in pairs:
+        label, paths = pair.rsplit("=", 1)
+        eval_dir, _, stress_dir = paths.partition("+")
+        metrics, out = _load(eval_dir), jerks.setdefault(label, {})
+        for split in ("train", "test"):
+            if part := _part(metrics, split):
+                out.setdefault(split, []).append(_jerks(part))
+        if stress_dir:
+            out.setdefault("stress", []).append(_jerks(_load(stress_dir)))
+    mean = {label: {split: [sum(c) / len(c) for c in zip(*seeds, strict=True)] for split, seeds in by.items()}
+            for label, by in jerks.items()}  # fmt: skip
+    ref = next(iter(mean.values()))
+    print("| variant | split | seeds | RMS jerk CAV1…CAV5, m/s³ | ratio to the first row's, CAV1…CAV5 | worst ratio |")
+    print("|---|---|---|---|---|---|")
+    for label, by in mean.items():
+        for split in SPLITS:
+            if split not in by:
+                continue
+            ratios = [a / b for a, b in zip(by[split], ref[split], strict=True)] if split in ref else []
+            cells = " / ".join(f"{j:.2f}" for j in by[split])
+            shown = " / ".join(f"{r:.2f}" for r in ratios) if ratios else "–"
+            worst = f"{max(ratios):.2f}" if ratios else "–"
+            print(f"| {label} | {split} | {len(jerks[label][split])} | {cells} | {shown} | {worst} |")
 
 
 def _load(path: str) -> dict:
@@ -69,4 +105,7 @@ def main(pairs: list[str]) -> None:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    if sys.argv[1:2] == ["--per-cav"]:
+        per_cav(sys.argv[2:])
+    else:
+        main(sys.argv[1:])
