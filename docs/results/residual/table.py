@@ -39,8 +39,7 @@ def per_cav(pairs: list[str]) -> None:
     """Each label's per-CAV RMS jerk (mean over its seeds) per split, and the ratio to the first label's."""
     jerks: dict[str, dict[str, list[list[float]]]] = {}
     for pair in pairs:
-        label, paths = pair.rsplit("=", 1)
-        eval_dir, _, stress_dir = paths.partition("+")
+        label, eval_dir, stress_dir = _parse(pair)
         metrics, out = _load(eval_dir), jerks.setdefault(label, {})
         for split in ("train", "test"):
             if part := _part(metrics, split):
@@ -63,6 +62,13 @@ def per_cav(pairs: list[str]) -> None:
             print(f"| {label} | {split} | {len(jerks[label][split])} | {cells} | {shown} | {worst} |")
 
 
+def _parse(pair: str) -> tuple[str, str, str]:
+    """LABEL=EVAL_RUN_DIR[+STRESS_RUN_DIR] -> (label, eval dir, stress dir or '')."""
+    label, paths = pair.rsplit("=", 1)
+    eval_dir, _, stress_dir = paths.partition("+")
+    return label, eval_dir, stress_dir
+
+
 def _load(path: str) -> dict:
     return json.loads((Path(path) / "metrics.json").read_text())
 
@@ -70,8 +76,7 @@ def _load(path: str) -> dict:
 def main(pairs: list[str]) -> None:
     variants: dict[str, list[dict[str, tuple]]] = {}
     for pair in pairs:
-        label, paths = pair.rsplit("=", 1)
-        eval_dir, _, stress_dir = paths.partition("+")
+        label, eval_dir, stress_dir = _parse(pair)
         metrics = _load(eval_dir)
         seed_row = {split: _numbers(p) for split in ("train", "test") if (p := _part(metrics, split))}
         if stress_dir:
