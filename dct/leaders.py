@@ -242,6 +242,23 @@ def resolve_profile(ref: str, cfg: LeaderConfig, dt_s: float) -> LeaderProfile:
     return load_csv(p, dt_s)
 
 
+def draw_weights(cfg: LeaderConfig, pool: list[LeaderProfile]) -> np.ndarray | None:
+    """The chance of each profile of the training pool (None: uniform), from leader.synthetic.share."""
+    share = cfg.synthetic.share
+    if share is None or cfg.source != "mixed":
+        return None
+    n_syn = cfg.synthetic.count
+    n_rec = len(pool) - n_syn
+    return np.array([(1 - share) / n_rec] * n_rec + [share / n_syn] * n_syn)
+
+
+def draw_profile(pool: list[LeaderProfile], weights: np.ndarray | None, rng: np.random.Generator) -> LeaderProfile:
+    """One profile of the pool; uniform draws keep the stream of recipes written before weights existed."""
+    if weights is None:
+        return pool[int(rng.integers(len(pool)))]
+    return pool[int(rng.choice(len(pool), p=weights))]
+
+
 def training_profiles(cfg: LeaderConfig, dt_s: float, seed: int) -> list[LeaderProfile]:
     """The pool training episodes draw their leader windows from."""
     pool: list[LeaderProfile] = []

@@ -12,7 +12,7 @@ from gymnasium.spaces import Box
 from pettingzoo import ParallelEnv
 
 from dct.env import EpisodeSpec, VecPlatoonEnv
-from dct.leaders import training_profiles
+from dct.leaders import draw_profile, draw_weights, training_profiles
 from dct.methods import METHODS
 from dct.platoon.features import FEATURE_CLIP, TRUE_STATE_DIM, FeatureBuilder
 from dct.recipe import Recipe
@@ -58,6 +58,7 @@ class PlatoonParallelEnv(ParallelEnv):
         self._state = np.zeros(state_dim, dtype=np.float32)
         self._last_obs = None
         self._pool = training_profiles(recipe.leader, p.dt_s, recipe.seed)
+        self._weights = draw_weights(recipe.leader, self._pool)
         self._rng = np.random.default_rng(recipe.seed)
         self._env: VecPlatoonEnv | None = None
 
@@ -70,7 +71,7 @@ class PlatoonParallelEnv(ParallelEnv):
         return self._act_space
 
     def _spec(self) -> EpisodeSpec:
-        profile = self._pool[int(self._rng.integers(len(self._pool)))]
+        profile = draw_profile(self._pool, self._weights, self._rng)
         top = profile.max_offset(self.recipe.leader.window_steps) if self.recipe.leader.random_offset else 0
         return EpisodeSpec(profile, int(self._rng.integers(0, top + 1)))
 

@@ -128,6 +128,10 @@ class SyntheticLeaderConfig(_Section):
     brake_limit_mps2: float | None = Field(
         None, gt=0, le=100, description="bound on the leader's deceleration, m/s^2 (unset: accel_limit_mps2)"
     )
+    share: float | None = Field(
+        None, ge=0, le=1, description="leader.source mixed only: the chance that a training episode draws one of "
+        "the synthetic profiles (unset: every profile of the pool is equally likely)"
+    )
 
     @model_validator(mode="after")
     def _periods(self) -> SyntheticLeaderConfig:
@@ -383,6 +387,9 @@ class Recipe(_Section):
         if p.tau_s < p.dt_s:
             raise ValueError(f"platoon.tau_s ({p.tau_s} s) must be at least platoon.dt_s ({p.dt_s} s): "
                              "a faster driveline than the control step is not simulated stably")
+        if self.leader.synthetic.share is not None and self.leader.source != "mixed":
+            raise ValueError("leader.synthetic.share weighs synthetic against recorded profiles: "
+                             "it needs leader.source: mixed")
         if self.leader.source in ("synthetic", "mixed"):
             syn = self.leader.synthetic
             samples = syn.count * (syn.duration_s / p.dt_s + 1)

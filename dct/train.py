@@ -16,7 +16,7 @@ from dct.agents.schedule import lr_scale
 from dct.env import EpisodeSpec, VecPlatoonEnv
 from dct.errors import RecipeError, RunFinished
 from dct.evaluate import EpisodeAccumulator, episode_summary
-from dct.leaders import LeaderProfile, training_profiles
+from dct.leaders import LeaderProfile, draw_profile, draw_weights, training_profiles
 from dct.platoon.safety import learner_transition
 from dct.recipe import Recipe, recipe_to_yaml
 from dct.record.checkpoint import checkpoint_bytes, checkpoint_name, load_checkpoint, restore_learner
@@ -35,11 +35,12 @@ NOT_LOSSES = {"alpha", "prior_accuracy"}  # learner statistics with their own /t
 class EpisodeSampler:
     """Draws leader windows for training episodes: a random profile of the pool, a random offset."""
 
-    def __init__(self, pool: list[LeaderProfile], window_steps: int, random_offset: bool, rng):
+    def __init__(self, pool: list[LeaderProfile], window_steps: int, random_offset: bool, rng, weights=None):
         self.pool, self.window, self.random_offset, self.rng = pool, window_steps, random_offset, rng
+        self.weights = weights
 
     def draw(self) -> EpisodeSpec:
-        prof = self.pool[int(self.rng.integers(len(self.pool)))]
+        prof = draw_profile(self.pool, self.weights, self.rng)
         high = prof.max_offset(self.window)
         offset = int(self.rng.integers(high + 1)) if self.random_offset and high > 0 else 0
         return EpisodeSpec(profile=prof, offset=offset)
@@ -188,7 +189,8 @@ def train(
             restore_learner(learner, ckpt, run, env_steps)
         pool = training_profiles(recipe.leader, recipe.platoon.dt_s, recipe.seed)
         sampler = EpisodeSampler(
-            pool, recipe.leader.window_steps, recipe.leader.random_offset, seeding.rng(seed, "leader")
+            pool, recipe.leader.window_steps, recipe.leader.random_offset, seeding.rng(seed, "leader"),
+            draw_weights(recipe.leader, pool),
         )
         env = VecPlatoonEnv(recipe, n_envs=E, seed=seed, first_episode=int(ckpt["meta"]["episodes"]) if ckpt else 0)
         meta = {k: str(v) for k, v in run.info.items()}
