@@ -3,8 +3,11 @@
     python table.py LABEL=EVAL_RUN_DIR[+STRESS_RUN_DIR] ...
     python table.py --per-cav LABEL=EVAL_RUN_DIR[+STRESS_RUN_DIR] ...
 
+    python table.py --stress-profiles LABEL=EVAL_RUN_DIR+STRESS_RUN_DIR ...
+
 --per-cav prints instead each CAV's RMS jerk, mean over seeds, per split, and its ratio to the same CAV of
-the first label (issue 15's target is every CAV <= 1.2x the tuned controller's).
+the first label (issue 15's target is every CAV <= 1.2x the tuned controller's). --stress-profiles prints
+the same per stress leader, with S_i CAV2-5, to show which leader a variant's stress figures come from.
 
 A label given several times is several seeds of one variant: each seed's row, then their mean (the mean over
 seeds of the per-seed means over episodes). Splits: the recipe's eval profiles (training profiles), the test
@@ -62,6 +65,27 @@ def per_cav(pairs: list[str]) -> None:
             print(f"| {label} | {split} | {len(jerks[label][split])} | {cells} | {shown} | {worst} |")
 
 
+def stress_profiles(pairs: list[str]) -> None:
+    """Per stress leader and label: S_i CAV2-5 and each CAV's RMS jerk (means over seeds and episodes), and
+    the jerk's ratio to the first label's on the same leader."""
+    by: dict[str, dict[str, list[dict]]] = {}  # profile -> label -> episode metrics
+    for pair in pairs:
+        label, _, stress_dir = _parse(pair)
+        for ep in _load(stress_dir)["per_episode"]:
+            by.setdefault(ep["profile"], {}).setdefault(label, []).append(ep["metrics"])
+    print("| stress leader | variant | episodes | S_i CAV2–5 | RMS jerk CAV1…CAV5, m/s³ | ratio to the first row's | worst ratio |")
+    print("|---|---|---|---|---|---|---|")
+    for profile, labels in by.items():
+        ref = None
+        for label, eps in labels.items():
+            s_i = sum(sum(m["string_stability"][1:]) / len(m["string_stability"][1:]) for m in eps) / len(eps)
+            jerk = [sum(c) / len(eps) for c in zip(*(m["rms_jerk_mps3"] for m in eps), strict=True)]
+            ref = ref or jerk
+            ratios = [a / b for a, b in zip(jerk, ref, strict=True)]
+            print(f"| {profile} | {label} | {len(eps)} | {s_i:.3f} | " + " / ".join(f"{j:.2f}" for j in jerk)
+                  + " | " + " / ".join(f"{r:.2f}" for r in ratios) + f" | {max(ratios):.2f} |")
+
+
 def _parse(pair: str) -> tuple[str, str, str]:
     """LABEL=EVAL_RUN_DIR[+STRESS_RUN_DIR] -> (label, eval dir, stress dir or '')."""
     label, paths = pair.rsplit("=", 1)
@@ -112,5 +136,7 @@ def main(pairs: list[str]) -> None:
 if __name__ == "__main__":
     if sys.argv[1:2] == ["--per-cav"]:
         per_cav(sys.argv[2:])
+    elif sys.argv[1:2] == ["--stress-profiles"]:
+        stress_profiles(sys.argv[2:])
     else:
         main(sys.argv[1:])
