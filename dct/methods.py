@@ -85,6 +85,10 @@ class LearnerConfig(Section):
     hidden: int = Field(128, ge=8, le=4096, description="hidden units per layer")
     share_actor: bool = Field(True, description="one actor for all agents with an agent-id input")
     max_neighbours: int = Field(5, ge=1, description="candidate neighbours considered per agent")
+    own_speed: bool = Field(
+        True, description="the policy sees its own speed (the paper's state); false: every input is relative "
+        "to the vehicle (spacing and speed errors, accelerations, ages), so it acts alike at 5 and 30 m/s"
+    )
     residual: ResidualConfig | None = Field(
         None, description="dct: command = base controller's + the policy's correction in ±range_mps2, the base "
         "command also an input of the policy (README, Learning); null: the paper, the policy commands u itself"

@@ -180,3 +180,19 @@ def test_set_lr_scale_scales_the_recipe_rates_of_every_optimiser_and_survives_a_
     fresh.load_state_dict(learner.state_dict())
     fresh.set_lr_scale(0.25)
     assert fresh._optimizers()["opt_critic"].param_groups[0]["lr"] == pytest.approx(5e-4)
+
+
+# --------------------------------------------------------------------------- speed-relative inputs
+@pytest.mark.parametrize("own_speed", [True, False])
+def test_without_own_speed_a_platoon_in_equilibrium_looks_the_same_at_any_speed(own_speed):
+    recipe = make_recipe(algo={"name": "dct-marl", "hidden": 32, "own_speed": own_speed},
+                         platoon={"init_gap_noise_m": 0.0, "radar": True})
+    learner = make_learner(recipe, 2)
+    env = VecPlatoonEnv(recipe, n_envs=2)
+    obs = env.reset([EpisodeSpec(constant_leader(5.0), 0), EpisodeSpec(constant_leader(28.0), 0)])
+    f = learner.features(obs)
+    assert learner.features.core_dim == 4 + own_speed  # accel, u_{t-1}, radar spacing and speed[, speed]
+    same = np.allclose(f.own[0], f.own[1]) and np.allclose(f.nbr[0], f.nbr[1])
+    assert same != own_speed  # the speed column is the only input that tells 5 from 28 m/s
+    command, _ = learner.act(obs, explore=False)[:2]
+    assert np.allclose(command[0], command[1]) != own_speed

@@ -58,19 +58,22 @@ class FeatureBuilder:
     with_delay=False (LEB-MARL) drops u_{t-1}, the age and the availability flag: held samples are
     used as if fresh, whatever their age, and the gate may pick any sender ever heard from.
     radar=True adds the locally sensed gap (as a spacing error) and relative speed to the own features.
+    own_speed=False leaves the absolute speed out, so every input is relative to the vehicle: the error
+    dynamics a follower controls do not depend on the cruising speed, and a policy trained at urban speeds
+    then meets no input it never saw at highway speeds.
     base (a classical Controller, for a residual policy) adds its command to the own features and to
     Features.base_mps2.
     """
 
     def __init__(
         self, platoon: PlatoonConfig, max_neighbours: int, max_age_ms: float, *, with_delay: bool = True,
-        radar: bool = False, agent_id: bool = True, base=None,
+        radar: bool = False, agent_id: bool = True, base=None, own_speed: bool = True,
     ):
         n = platoon.n_vehicles
         if max_neighbours < 1:
             raise RecipeError("algo.max_neighbours must be >= 1")
         self.platoon, self.with_delay, self.radar, self.agent_id = platoon, with_delay, radar, agent_id
-        self.base = base
+        self.base, self.own_speed = base, own_speed
         self.max_age_s = max_age_ms / 1000.0
         self.n_vehicles, self.n_agents = n, n - 1
         self.candidates = candidate_table(n, max_neighbours)  # (A, K)
@@ -80,7 +83,7 @@ class FeatureBuilder:
         self.hop = np.where(self.valid, self.candidates - self.receiver, 0)  # signed j - i
         self.ahead = self.hop < 0
         self.hop_weight = np.where(self.valid, 2.0 ** -np.abs(self.hop), 0.0)  # eq. 26 numerators
-        self.core_dim = 2 + with_delay + 2 * radar + (base is not None)  # own features without the agent id
+        self.core_dim = 1 + own_speed + with_delay + 2 * radar + (base is not None)  # own features without the agent id
         self.own_dim = self.core_dim + (self.n_agents if agent_id else 0)
         self.nbr_dim = 4 + 2 * with_delay
         k = self.candidates.shape[1]
@@ -99,7 +102,8 @@ class FeatureBuilder:
         p = cfg = self.platoon
         E = obs.n_envs
         speed, accel = obs.speed_mps[:, 1:], obs.accel_mps2[:, 1:]
-        own_cols = [speed / SPEED_SCALE_MPS, accel / p.accel_max_mps2]
+        own_cols = [speed / SPEED_SCALE_MPS] if self.own_speed else []
+        own_cols.append(accel / p.accel_max_mps2)
         if self.with_delay:
             own_cols.append(obs.last_command_mps2[:, 1:] / p.accel_max_mps2)
         if self.radar:
