@@ -387,9 +387,9 @@ class Recipe(_Section):
         if p.tau_s < p.dt_s:
             raise ValueError(f"platoon.tau_s ({p.tau_s} s) must be at least platoon.dt_s ({p.dt_s} s): "
                              "a faster driveline than the control step is not simulated stably")
-        if self.leader.synthetic.share is not None and self.leader.source != "mixed":
+        if self.leader.synthetic.share is not None and (self.leader.source != "mixed" or not self.leader.profiles):
             raise ValueError("leader.synthetic.share weighs synthetic against recorded profiles: "
-                             "it needs leader.source: mixed")
+                             "it needs leader.source: mixed and at least one of leader.profiles")
         if self.leader.source in ("synthetic", "mixed"):
             syn = self.leader.synthetic
             samples = syn.count * (syn.duration_s / p.dt_s + 1)

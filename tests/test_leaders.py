@@ -127,3 +127,5 @@ def test_synthetic_share_weighs_the_draw_and_unset_keeps_the_uniform_stream():
     assert np.mean(drawn) == pytest.approx(0.25, abs=0.03)  # uniform would give 0.8
     with pytest.raises(RecipeError, match="needs leader.source: mixed"):
         load_recipe_text("name: t\nalgo: {name: dct-marl}\nleader: {synthetic: {share: 0.5}}\n")
+    with pytest.raises(RecipeError, match="at least one of leader.profiles"):
+        load_recipe_text("name: t\nalgo: {name: dct-marl}\nleader: {source: mixed, profiles: [], synthetic: {share: 0.5}}\n")
