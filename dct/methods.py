@@ -89,6 +89,10 @@ class LearnerConfig(Section):
         True, description="the policy sees its own speed (the paper's state); false: every input is relative "
         "to the vehicle (spacing and speed errors, accelerations, ages), so it acts alike at 5 and 30 m/s"
     )
+    extrapolate_held: bool = Field(
+        False, description="each held V2V sample is predicted over its age to the current instant (constant "
+        "acceleration, as DWOC does) before its errors are formed; false: the paper's stale sample beside its age"
+    )
     residual: ResidualConfig | None = Field(
         None, description="dct: command = base controller's + the policy's correction in ±range_mps2, the base "
         "command also an input of the policy (README, Learning); null: the paper, the policy commands u itself"

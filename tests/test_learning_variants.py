@@ -12,6 +12,7 @@ from dct.agents import shaping
 from dct.agents.learner import make_learner
 from dct.agents.nets import MultiKeyGate, gate_entropy, gumbel_select
 from dct.env import EpisodeSpec, VecPlatoonEnv
+from dct.platoon.features import SPACING_SCALE_M
 from tests.helpers import constant_leader, make_recipe
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
@@ -196,3 +197,24 @@ def test_without_own_speed_a_platoon_in_equilibrium_looks_the_same_at_any_speed(
     assert same != own_speed  # the speed column is the only input that tells 5 from 28 m/s
     command, _ = learner.act(obs, explore=False)[:2]
     assert np.allclose(command[0], command[1]) != own_speed
+
+
+def test_extrapolated_held_samples_remove_the_staleness_that_grows_with_speed():
+    def nbr_at(speed_mps, extrapolate):
+        recipe = make_recipe(
+            algo={"name": "dct-marl", "hidden": 32, "own_speed": False, "extrapolate_held": extrapolate},
+            platoon={"init_gap_noise_m": 0.0},
+            channel={"model": "abstract", "abstract": {"delay": {"kind": "constant", "ms": 200}}},
+        )
+        learner = make_learner(recipe, 1)
+        env = VecPlatoonEnv(recipe, n_envs=1)
+        obs = env.reset([EpisodeSpec(constant_leader(speed_mps), 0)])
+        for _ in range(5):  # cruising at the desired gaps: every true error is 0
+            obs = env.step(np.zeros((1, recipe.n_agents))).obs
+        f = learner.features(obs)
+        assert f.mask.any()
+        return f.nbr[0][f.mask[0]][:, 0] * SPACING_SCALE_M  # spacing error to each usable candidate, m
+
+    slow, fast = nbr_at(5.0, False), nbr_at(28.0, False)
+    assert np.abs(fast).max() > 4 * np.abs(slow).max() > 0.5  # a 200 ms old sample: about v * 0.2 s off
+    assert np.allclose(nbr_at(5.0, True), 0.0, atol=1e-4) and np.allclose(nbr_at(28.0, True), 0.0, atol=1e-4)

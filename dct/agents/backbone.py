@@ -64,6 +64,7 @@ class LearnerBackbone:
         self.features = FeatureBuilder(
             p, self.cfg.max_neighbours, recipe.channel.max_age_ms, with_delay=self.with_delay, radar=p.radar,
             agent_id=self.cfg.share_actor, base=self.base, own_speed=self.cfg.own_speed,
+            extrapolate_held=self.cfg.extrapolate_held,
         )
         self.n_agents = recipe.n_agents
         self.hop_weight = torch.as_tensor(self.features.hop_weight, dtype=torch.float32)

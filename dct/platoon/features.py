@@ -8,7 +8,7 @@ import numpy as np
 
 from dct.errors import RecipeError
 from dct.platoon.dynamics import desired_gap_m, multi_hop_spacing_error_m
-from dct.platoon.observe import A, Observation, P, V
+from dct.platoon.observe import A, Observation, P, V, extrapolate
 from dct.recipe import PlatoonConfig
 
 # Typical magnitudes: they bring every feature to O(1) without hiding the range the reward cares about.
@@ -61,6 +61,9 @@ class FeatureBuilder:
     own_speed=False leaves the absolute speed out, so every input is relative to the vehicle: the error
     dynamics a follower controls do not depend on the cruising speed, and a policy trained at urban speeds
     then meets no input it never saw at highway speeds.
+    extrapolate_held=True predicts every held sample over its age (observe.extrapolate) before the errors
+    are formed: a sample τ old is off by about v·τ, a product of two inputs that a network fitted at urban
+    speeds does not carry to highway speeds (and cannot form at all without own_speed).
     base (a classical Controller, for a residual policy) adds its command to the own features and to
     Features.base_mps2.
     """
@@ -68,12 +71,13 @@ class FeatureBuilder:
     def __init__(
         self, platoon: PlatoonConfig, max_neighbours: int, max_age_ms: float, *, with_delay: bool = True,
         radar: bool = False, agent_id: bool = True, base=None, own_speed: bool = True,
+        extrapolate_held: bool = False,
     ):
         n = platoon.n_vehicles
         if max_neighbours < 1:
             raise RecipeError("algo.max_neighbours must be >= 1")
         self.platoon, self.with_delay, self.radar, self.agent_id = platoon, with_delay, radar, agent_id
-        self.base, self.own_speed = base, own_speed
+        self.base, self.own_speed, self.extrapolate_held = base, own_speed, extrapolate_held
         self.max_age_s = max_age_ms / 1000.0
         self.n_vehicles, self.n_agents = n, n - 1
         self.candidates = candidate_table(n, max_neighbours)  # (A, K)
@@ -122,6 +126,8 @@ class FeatureBuilder:
         fresh = obs.available[:, self.sender, self.receiver] & self.valid
         usable = fresh if self.with_delay else ever
         sample = np.where(usable[..., None], nan_to_num(sample), 0.0)
+        if self.extrapolate_held:  # unusable rows are all zero and stay so
+            sample = extrapolate(sample, np.where(usable, age_ms, 0.0) / 1000.0)
 
         # multi-hop errors of eq. 4 (front minus back); the rear vehicle of the pair is the agent towards
         # vehicles ahead and the sender behind
