@@ -10,7 +10,7 @@ from dct.cli.main import app
 
 # the shipped policy the demo evaluates when it ships: DCT-MARL with dct's improvements in the paper setting;
 # otherwise the first paper DCT-MARL policy, else QUICKSTART_POLICY
-DEMO_POLICY = "paper-300k-dct-marl-lrdecay-s0"
+DEMO_POLICY = "paper-300k-dct-marl-extrap-s0"
 QUICKSTART_POLICY = "quickstart-dct-marl-s0"
 
 
