@@ -243,7 +243,9 @@ def resolve_profile(ref: str, cfg: LeaderConfig, dt_s: float) -> LeaderProfile:
 
 
 def draw_weights(cfg: LeaderConfig, pool: list[LeaderProfile]) -> np.ndarray | None:
-    """The chance of each profile of the training pool (None: uniform), from leader.synthetic.share."""
+    """The chance of each profile of the training pool (None: uniform), from leader.synthetic.share.
+
+    The pool is training_profiles' order: the recorded profiles, then leader.synthetic.count synthetic ones."""
     share = cfg.synthetic.share
     if share is None or cfg.source != "mixed":
         return None

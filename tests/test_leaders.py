@@ -106,26 +106,24 @@ def test_synthetic_wide_distribution_covers_speeds_and_brakes_hard():
 def test_synthetic_share_weighs_the_draw_and_unset_keeps_the_uniform_stream():
     from dct.errors import RecipeError
     from dct.leaders import draw_profile, draw_weights, training_profiles
-    from dct.recipe import parse_yaml, recipe_from_dict
+    from tests.helpers import make_recipe
 
-    def load_recipe_text(text):
-        return recipe_from_dict(parse_yaml(text))
+    def leader(**synthetic):
+        return make_recipe(leader={"source": "mixed", "synthetic": {"count": 4, **synthetic}}).leader
 
-    base = "name: t\nalgo: {name: dct-marl}\nleader: {source: mixed, synthetic: {count: 4%s}}\n"
-    uniform = load_recipe_text(base % "").leader
+    uniform = leader()
     pool = training_profiles(uniform, 0.1, seed=0)
     assert len(pool) == 5 and draw_weights(uniform, pool) is None
     # unset: the same stream as the draw before weights existed, so old recipes keep their episodes
     a, b = np.random.default_rng(3), np.random.default_rng(3)
     assert [draw_profile(pool, None, a).name for _ in range(50)] == [pool[int(b.integers(5))].name for _ in range(50)]
 
-    weighted = load_recipe_text(base % ", share: 0.25").leader
-    w = draw_weights(weighted, pool)
+    w = draw_weights(leader(share=0.25), pool)
     assert w.sum() == pytest.approx(1.0) and w[0] == pytest.approx(0.75) and w[1:] == pytest.approx([0.0625] * 4)
     rng = np.random.default_rng(0)
     drawn = [draw_profile(pool, w, rng).name.startswith("synthetic") for _ in range(4000)]
     assert np.mean(drawn) == pytest.approx(0.25, abs=0.03)  # uniform would give 0.8
     with pytest.raises(RecipeError, match="needs leader.source: mixed"):
-        load_recipe_text("name: t\nalgo: {name: dct-marl}\nleader: {synthetic: {share: 0.5}}\n")
+        make_recipe(leader={"synthetic": {"share": 0.5}})
     with pytest.raises(RecipeError, match="at least one of leader.profiles"):
-        load_recipe_text("name: t\nalgo: {name: dct-marl}\nleader: {source: mixed, profiles: [], synthetic: {share: 0.5}}\n")
+        make_recipe(leader={"source": "mixed", "profiles": [], "synthetic": {"share": 0.5}})
