@@ -1,6 +1,8 @@
 # The quickstart with dct's improvements (README, "Learning methods"; docs/results/residual/): DCT-MARL as a
-# residual policy on PATH CACC with c1 = 0, shaping dct, dct's gate, CAPS smoothness. The paper variant is
-# recipes/quickstart.yaml. `dct train recipes/quickstart-dct.yaml` (about 1.45x the quickstart's time: CAPS).
+# residual policy on PATH CACC with c1 = 0, shaping dct, dct's gate, CAPS smoothness, no own-speed input and
+# held V2V samples predicted over their age. `make demo` trains it; the paper variant is recipes/quickstart.yaml.
+# 3 seeds x 100k (recipes/sweeps/quickstart-extrap-smooth.yaml): S_i CAV2-5 0.089 / 0.108 / 0.929 on the
+# training profiles / test split / stress leaders against PATH CACC c1 = 0's 0.094 / 0.115 / 1.056.
 name: quickstart-dct
 seed: 0
 platoon:
@@ -25,6 +27,8 @@ algo:
   name: dct-marl
   gate_fixes: true
   residual: {base: {name: path-cacc, c1: 0.0}, range_mps2: 1.0}
+  own_speed: false        # inputs relative to the vehicle: nothing the policy sees grows with cruising speed
+  extrapolate_held: true  # a sample tau old is predicted over tau, not used as if fresh
 train:
   total_steps: 100000
   gamma: 0.95  # 2 s horizon: at the paper's 0.99 the critic does not converge in this budget (README)
@@ -32,7 +36,7 @@ train:
   batch_size: 256
   updates_per_step: 1.0
   shaping: dct
-  smooth_weight: 0.02
+  smooth_weight: 0.05  # CAPS; at 0.02 CAV1's RMS jerk was 1.21x PATH CACC's (issue 15's bar: 1.2x)
 eval:
   profiles: [i80_0400_veh2139, i80_0400_veh2441, i80_0400_veh368, i80_0400_veh232, i80_0400_veh2337,
              i80_0400_veh348]

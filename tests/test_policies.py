@@ -216,7 +216,8 @@ def test_the_demo_prefers_a_shipped_paper_policy_and_prints_both_headlines(runs_
 
     dct("eval", "--policy", QUICKSTART, *ONE_EPISODE, "-q")
     learned = _only_run(runs_dir, "eval").id
-    shipped = demo.shipped_beside(learned, runs_dir, QUICKSTART)
+    shipped = demo.shipped_beside(learned, runs_dir, QUICKSTART, baseline=learned)  # any eval run as the baseline
     out = capsys.readouterr().out
-    assert learned in out and shipped in out and out.count("on training profiles") == 3
+    assert learned in out and shipped in out and out.count("on training profiles") == 4
+    assert f"PATH CACC c1 = 0 on the same recipe ({learned})" in out
     assert json.loads((runs_dir / shipped / "metrics.json").read_text())["episodes"] == 6

@@ -1,5 +1,5 @@
-"""`make demo`: PATH CACC vs DWOC over a lossy channel, then DCT-MARL trained on the quickstart vs PATH CACC,
-then a shipped trained policy (`dct policies`) evaluated beside it."""
+"""`make demo`: PATH CACC vs DWOC over a lossy channel, then dct's DCT-MARL trained on the quickstart vs PATH
+CACC without leader coupling, then a shipped trained policy (`dct policies`) evaluated beside it."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ from dct.cli.main import app
 # otherwise the first paper DCT-MARL policy, else QUICKSTART_POLICY
 DEMO_POLICY = "paper-300k-dct-marl-extrap-s0"
 QUICKSTART_POLICY = "quickstart-dct-marl-s0"
+QUICKSTART_RECIPE = "recipes/quickstart-dct.yaml"  # the quickstart with dct's improvements
 
 
 def _dct(*args: str) -> None:
@@ -59,9 +60,11 @@ def _mean(h: dict, what: str) -> str:
     return f"{value} on {what} ({h['episodes']} episodes, {h['collided_episodes']} collided)"
 
 
-def shipped_beside(learned: str | None, runs_dir: Path, policy: str | None = None) -> str:
+def shipped_beside(
+    learned: str | None, runs_dir: Path, policy: str | None = None, baseline: str | None = None
+) -> str:
     """Evaluate a shipped policy on its own recipe's training profiles, first eval seed (a short eval),
-    and print its headline beside the `learned` eval run's; returns the shipped eval run's id."""
+    and print its headline beside the `learned` (and `baseline`) eval run's; returns the shipped eval run's id."""
     from dct.policies.catalog import find_policy
     from dct.policies.load import policy_recipe
 
@@ -72,6 +75,8 @@ def shipped_beside(learned: str | None, runs_dir: Path, policy: str | None = Non
     print("\nmean S_i over CAVs (lower is better):")
     if learned:
         print(f"  the quickstart DCT-MARL trained here ({learned}): {_headline(learned, runs_dir)}")
+    if baseline:
+        print(f"  PATH CACC c1 = 0 on the same recipe ({baseline}): {_headline(baseline, runs_dir)}")
     print(f"  shipped {shipped.name} ({shipped.meta['label']}, {shipped.meta['env_steps']:,} steps; {ran}): "
           f"{_headline(ran, runs_dir)}")
     full = shipped.meta.get("eval")
@@ -99,20 +104,22 @@ def main() -> int:
     if "--classical-only" in sys.argv:
         print(f"\noutputs: {runs_dir}/{cacc}/ and {runs_dir}/{dwoc}/ (log.mcap, metrics.json, figures/)")
         return 0
-    # the learning half: train DCT-MARL on the quickstart recipe, evaluate it, heatmap, compare with PATH CACC
+    # the learning half: train dct's DCT-MARL on the quickstart (recipes/quickstart.yaml is the paper-faithful
+    # variant), evaluate it, heatmap, compare with PATH CACC c1 = 0, the yardstick of docs/results/residual
     budget = []  # `python -m dct.cli.demo --train-steps N` shortens the training (a quick look at the flow)
     if "--train-steps" in sys.argv:
         budget = ["--max-steps", sys.argv[sys.argv.index("--train-steps") + 1]]
-    _dct("train", "recipes/quickstart.yaml", *budget)
-    trained = _latest("quickstart", runs_dir, "train")
+    _dct("train", QUICKSTART_RECIPE, *budget)
+    trained = _latest("quickstart-dct", runs_dir, "train")
     _dct("eval", "--run", trained)
-    learned = _latest("quickstart", runs_dir, "eval")
-    _dct("eval", "recipes/quickstart.yaml", "--set", "algo.name=path-cacc", "--set", "name=quickstart-path-cacc")
-    baseline = _latest("quickstart-path-cacc", runs_dir, "eval")
+    learned = _latest("quickstart-dct", runs_dir, "eval")
+    _dct("eval", QUICKSTART_RECIPE, "--set", "algo=path-cacc", "--set", "algo.c1=0",
+         "--set", "name=quickstart-path-cacc-c1-0")
+    baseline = _latest("quickstart-path-cacc-c1-0", runs_dir, "eval")
     _dct("heatmap", learned)
     _dct("compare", learned, baseline, "--out", str(runs_dir / learned / "figures" / "compare"))
     _dct("runs")
-    shipped = shipped_beside(learned, runs_dir)
+    shipped = shipped_beside(learned, runs_dir, baseline=baseline)
     print(f"\noutputs under {runs_dir}/: {cacc}, {dwoc} (classical), {trained} (training), {learned}, "
           f"{baseline} and {shipped} (evaluations); each has log.mcap, metrics.json and figures/")
     return 0
