@@ -13,6 +13,7 @@ from dct.cli.main import app
 DEMO_POLICY = "paper-300k-dct-marl-extrap-s0"
 QUICKSTART_POLICY = "quickstart-dct-marl-s0"
 QUICKSTART_RECIPE = "recipes/quickstart-dct.yaml"  # the quickstart with dct's improvements
+BASELINE_NAME = "quickstart-path-cacc-c1-0"  # PATH CACC c1 = 0 on QUICKSTART_RECIPE, the issue-15 yardstick
 
 
 def _dct(*args: str) -> None:
@@ -109,13 +110,15 @@ def main() -> int:
     budget = []  # `python -m dct.cli.demo --train-steps N` shortens the training (a quick look at the flow)
     if "--train-steps" in sys.argv:
         budget = ["--max-steps", sys.argv[sys.argv.index("--train-steps") + 1]]
+    from dct.recipe import load_recipe
+
+    quickstart = load_recipe(QUICKSTART_RECIPE).name
     _dct("train", QUICKSTART_RECIPE, *budget)
-    trained = _latest("quickstart-dct", runs_dir, "train")
+    trained = _latest(quickstart, runs_dir, "train")
     _dct("eval", "--run", trained)
-    learned = _latest("quickstart-dct", runs_dir, "eval")
-    _dct("eval", QUICKSTART_RECIPE, "--set", "algo=path-cacc", "--set", "algo.c1=0",
-         "--set", "name=quickstart-path-cacc-c1-0")
-    baseline = _latest("quickstart-path-cacc-c1-0", runs_dir, "eval")
+    learned = _latest(quickstart, runs_dir, "eval")
+    _dct("eval", QUICKSTART_RECIPE, "--set", "algo=path-cacc", "--set", "algo.c1=0", "--set", f"name={BASELINE_NAME}")
+    baseline = _latest(BASELINE_NAME, runs_dir, "eval")
     _dct("heatmap", learned)
     _dct("compare", learned, baseline, "--out", str(runs_dir / learned / "figures" / "compare"))
     _dct("runs")

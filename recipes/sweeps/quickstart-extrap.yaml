@@ -9,6 +9,7 @@ description: quickstart-dct without own speed, held samples extrapolated x seeds
 base: ../quickstart-dct.yaml
 axes:
   seed: [0, 1, 2]
-set:
+set:  # pinned: recipes/quickstart-dct.yaml has held all three since the eighth session, CAPS at 0.05
   algo.own_speed: false
   algo.extrapolate_held: true
+  train.smooth_weight: 0.02

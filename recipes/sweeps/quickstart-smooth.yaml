@@ -7,5 +7,7 @@ description: quickstart-dct with train.smooth_weight 0.05 x seeds 0-2, 100k
 base: ../quickstart-dct.yaml
 axes:
   seed: [0, 1, 2]
-set:
+set:  # the input switches pinned off: recipes/quickstart-dct.yaml has them on since the eighth session
   train.smooth_weight: 0.05
+  algo.own_speed: true
+  algo.extrapolate_held: false
