@@ -48,15 +48,19 @@ class WorkerNode:
         except OSError:
             return None
 
-    def kill(self) -> None:
-        """SIGKILL every process in the node's mount namespace (raylet, workers, the cell)."""
+    def signal(self, sig: int) -> None:
+        """Send `sig` to every process in the node's mount namespace (raylet, workers, the cell)."""
         ns = self._namespace()
         for pid in (int(p) for p in os.listdir("/proc") if p.isdigit()):
             try:
                 if ns and pid != os.getpid() and os.readlink(f"/proc/{pid}/ns/mnt") == ns:
-                    os.kill(pid, signal.SIGKILL)
+                    os.kill(pid, sig)
             except OSError:
                 continue
+
+    def kill(self) -> None:
+        """SIGKILL the whole node, like a lost machine."""
+        self.signal(signal.SIGKILL)
         self.proc.wait(10)
 
 

@@ -5,7 +5,9 @@ mid-sweep has its cells retried on a second node until the sweep is complete."""
 from __future__ import annotations
 
 import json
+import signal
 import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -32,6 +34,28 @@ def _mid_sweep(state) -> bool:
     """One cell's run is home and another cell is running on the node."""
     cells = _sweep_json(state).get("cells", [])
     return any(c["status"] == "done" for c in cells) and any(c["status"] == "running" and c.get("node") for c in cells)
+
+
+def _running_on(state, node: str) -> list[str]:
+    return [c["key"] for c in _sweep_json(state).get("cells", []) if c["status"] == "running" and c.get("node") == node]
+
+
+def _kill_mid_cell(state, node: WorkerNode) -> str:
+    """Kill `node` while a cell on it is certainly unfinished; returns the node's id. A cell marked
+    running may be reporting its end at that moment, so the node is frozen first (SIGSTOP), the driver
+    given time to take in whatever was already sent, and killed only if a cell is still running on it
+    (a frozen cell cannot finish); otherwise it is thawed and the next cell waited for. The freeze stays
+    under the head's 1.5 s failure detection."""
+    for _ in range(10):
+        wait_for(lambda: _mid_sweep(state), 90, "a cell home and another running on the node")
+        first_node = next(c["node"] for c in _sweep_json(state)["cells"] if c.get("node"))
+        node.signal(signal.SIGSTOP)
+        time.sleep(0.6)
+        if _running_on(state, first_node):
+            node.kill()
+            return first_node
+        node.signal(signal.SIGCONT)
+    raise AssertionError("every running cell finished before its node could be frozen, ten times")
 
 
 def _local_metrics(state, key: str, folder: Path) -> dict:
@@ -80,9 +104,7 @@ def test_runs_come_home_and_a_lost_node_is_retried(ray_head, tmp_path):
     result = {}
     driver = threading.Thread(target=lambda: result.update(state=run_sweep(state, runs, ray_address=gcs)))
     driver.start()
-    wait_for(lambda: _mid_sweep(state), 90, "a cell home and another running on the node")
-    first_node = next(c["node"] for c in _sweep_json(state)["cells"] if c.get("node"))
-    nodes[0].kill()  # a lost machine: its running cell never reports
+    first_node = _kill_mid_cell(state, nodes[0])  # a lost machine: its running cell never reports
     nodes.append(WorkerNode(gcs, hidden, cpus=2))
     driver.join(120)
     assert not driver.is_alive(), "the sweep did not finish after the second node joined"
