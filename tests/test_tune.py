@@ -149,3 +149,27 @@ def test_cli_tune_writes_recipe_resumes_and_is_reproducible(runs_dir, tmp_path):
     assert "not a tuning study" in dct("tune", "--resume", plain, code=2).output
     assert "either a RECIPE" in dct("tune", code=2).output
     assert "has no search space" in dct("tune", "recipes/quickstart.yaml", code=2).output
+
+
+@pytest.mark.slow
+def test_tuning_a_learner_recipe_as_a_classical_controller_writes_that_controller(runs_dir, tmp_path):
+    """`--set algo=path-cacc` on a DCT-MARL recipe: the gains were tuned for PATH CACC, so the tuned
+    recipe is a PATH CACC recipe (it failed to load as a DCT-MARL recipe with PATH's fields); the other
+    overrides (a shorter window for the study) stay out of it, and the header says which went in."""
+    from tests.test_cli import dct
+
+    out = tmp_path / "tuned.yaml"
+    sets = ["--set", "algo=path-cacc", "--set", "algo.c1=0", "--set", "name=qs-path", *[a for kv in SMALL for a in ("--set", kv)]]
+    dct("tune", "recipes/quickstart.yaml", *sets, "--trials", "2", "-j", "1", "--episodes-per-profile", "1",
+        "--out", str(out), "-q")  # fmt: skip
+    tuned = load_recipe_dict(out)
+    source = load_recipe_dict("recipes/quickstart.yaml")
+    assert tuned["algo"]["name"] == "path-cacc" and tuned["name"] == "qs-path-tuned"
+    assert tuned["leader"]["window_steps"] == source["leader"]["window_steps"] != 100
+    [row] = json.loads(dct("runs", "--json").output)
+    best = json.loads((runs_dir / row["id"] / "summary.json").read_text())["best"]
+    for path, value in best["params"].items():
+        assert space.get_path(tuned, path) == value
+    header = [line for line in out.read_text().splitlines() if line.startswith("# Tuned with")]
+    assert header == ["# Tuned with --set algo=path-cacc --set algo.c1=0 --set name=qs-path (applied below: they chose the controller).",
+                      "# Tuned with --set leader.window_steps=100 --set eval.seeds=[0] (not applied below)."]  # fmt: skip

@@ -23,7 +23,7 @@ import orjson
 
 from dct import seeding
 from dct.errors import DctError
-from dct.recipe import Recipe, parse_yaml, recipe_from_dict, recipe_to_yaml
+from dct.recipe import Recipe, apply_overrides, parse_override, parse_yaml, recipe_from_dict, recipe_to_yaml
 from dct.registry import Run, create_run, find_run
 from dct.tune.objective import evaluate_trial
 from dct.tune.space import SPACES, defaults, suggest, with_params
@@ -430,14 +430,28 @@ def write_summary(run: Run, study, settings: TuneSettings, wall_s: float) -> dic
     return summary
 
 
+def _controller_overrides(overrides: list[str]) -> tuple[list[str], list[str]]:
+    """(the overrides that choose the tuned controller: `algo`, `algo.*`, `name`; the others)."""
+    def chooses(item: str) -> bool:
+        path = parse_override(item)[0]
+        return path in ("algo", "name") or path.startswith("algo.")
+
+    kept = [item for item in overrides if chooses(item)]
+    return kept, [item for item in overrides if not chooses(item)]
+
+
 def tuned_recipe_text(run: Run, settings: TuneSettings, summary: dict) -> str:
-    """The recipe file that was tuned (its own text, without the --set overrides used while tuning) with
-    the best trial's values and `-tuned` appended to its name, under a header saying how it was tuned."""
+    """The recipe file that was tuned with the best trial's values and `-tuned` appended to its name,
+    under a header saying how it was tuned. Of the --set overrides used while tuning, those that chose
+    the controller (`algo...`, `name`) are applied, since the values were tuned for it; the rest (e.g. a
+    faster backend for the study) are not, and the header names them."""
     import copy
 
     import yaml
 
+    kept, left = _controller_overrides(settings.overrides)
     source = parse_yaml((run.dir / "recipe.yaml").read_text(), source=f"run {run.id} recipe.yaml")
+    source = apply_overrides(source, kept)
     best = summary["best"]
     resolved = _resolved(run)
     for path in best[
@@ -462,8 +476,10 @@ def tuned_recipe_text(run: Run, settings: TuneSettings, summary: dict) -> str:
         f"RMS jerk {best['max_rms_jerk_mps3']:.3f} m/s^3 <= {settings.jerk_bound_mps3:.3f}",
         f"#   ({settings.jerk_factor} x the default's).",
     ]
-    if settings.overrides:
-        header.append(f"# Tuned with --set {' --set '.join(settings.overrides)} (not applied below).")
+    if kept:
+        header.append(f"# Tuned with --set {' --set '.join(kept)} (applied below: they chose the controller).")
+    if left:
+        header.append(f"# Tuned with --set {' --set '.join(left)} (not applied below).")
     header.append(
         "# Tuned fields: " + ", ".join(best["params"]) + ". Everything else is the source recipe's."
     )
