@@ -312,8 +312,9 @@ def test_trained_from_reuses_finished_training_of_the_same_experiment(tmp_path):
 def test_tiny_sweep_through_a_local_ray_with_two_cpus(tmp_path):
     runs_dir = tmp_path / "runs"
     env = {**os.environ, "DCT_RUNS_DIR": str(runs_dir), "RAY_USAGE_STATS_ENABLED": "0"}
+    # the timeout guards against a hang, not a speed: Ray starts slowly on a loaded machine
     done = subprocess.run([sys.executable, "-c", CLI, "sweep", str(TINY), "--ray", "local", "--jobs", "2", "-q"],
-                          cwd=REPO, env=env, capture_output=True, text=True, timeout=120)  # fmt: skip
+                          cwd=REPO, env=env, capture_output=True, text=True, timeout=300)  # fmt: skip
     assert done.returncode == 0, done.stderr[-2000:]
     (state,) = [open_sweep(runs_dir, p.name) for p in (runs_dir / "sweeps").iterdir()]
     assert state.data["status"] == "done" and state.data["backend"] == "ray:local"
