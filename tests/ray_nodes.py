@@ -48,13 +48,18 @@ class WorkerNode:
         except OSError:
             return None
 
-    def signal(self, sig: int) -> None:
-        """Send `sig` to every process in the node's mount namespace (raylet, workers, the cell)."""
+    def signal(self, sig: int, workers_only: bool = False) -> None:
+        """Send `sig` to every process in the node's mount namespace (raylet, workers, the cell), or only to
+        its Ray worker processes (those running tasks: their title starts with "ray::"), so that the
+        raylet keeps answering the head's health checks."""
         ns = self._namespace()
         for pid in (int(p) for p in os.listdir("/proc") if p.isdigit()):
             try:
-                if ns and pid != os.getpid() and os.readlink(f"/proc/{pid}/ns/mnt") == ns:
-                    os.kill(pid, sig)
+                if not ns or pid == os.getpid() or os.readlink(f"/proc/{pid}/ns/mnt") != ns:
+                    continue
+                if workers_only and not Path(f"/proc/{pid}/cmdline").read_bytes().startswith(b"ray::"):
+                    continue
+                os.kill(pid, sig)
             except OSError:
                 continue
 

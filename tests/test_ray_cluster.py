@@ -42,19 +42,19 @@ def _running_on(state, node: str) -> list[str]:
 
 def _kill_mid_cell(state, node: WorkerNode) -> str:
     """Kill `node` while a cell on it is certainly unfinished; returns the node's id. A cell marked
-    running may be reporting its end at that moment, so the node is frozen first (SIGSTOP), the driver
-    given time to take in whatever was already sent, and killed only if a cell is still running on it
-    (a frozen cell cannot finish); otherwise it is thawed and the next cell waited for. The freeze stays
-    under the head's 1.5 s failure detection."""
+    running may be reporting its end at that moment, so the node's task processes are frozen first
+    (SIGSTOP; its raylet runs on, so the head does not declare it dead), the driver is given time to
+    take in whatever was already sent, and the node is killed only if a cell is still running on it (a
+    frozen cell cannot finish); otherwise the tasks are thawed and the next cell waited for."""
     for _ in range(10):
-        wait_for(lambda: _mid_sweep(state), 90, "a cell home and another running on the node")
+        wait_for(lambda: _mid_sweep(state), 240, "a cell home and another running on the node")
         first_node = next(c["node"] for c in _sweep_json(state)["cells"] if c.get("node"))
-        node.signal(signal.SIGSTOP)
-        time.sleep(0.6)
+        node.signal(signal.SIGSTOP, workers_only=True)
+        time.sleep(1.0)
         if _running_on(state, first_node):
             node.kill()
             return first_node
-        node.signal(signal.SIGCONT)
+        node.signal(signal.SIGCONT, workers_only=True)
     raise AssertionError("every running cell finished before its node could be frozen, ten times")
 
 
@@ -75,9 +75,10 @@ def ray_head():
         pytest.skip(problem)
     import ray
 
-    # a head that runs nothing (no CPUs): every cell must go to a worker node; fast failure detection
+    # a head that runs nothing (no CPUs): every cell must go to a worker node; failure detection in ~5 s
+    # (1.5 s declared a live node dead on a loaded machine, and the sweep stalled without a node)
     ray.init(address="local", num_cpus=0, include_dashboard=False, log_to_driver=False,
-             _system_config={"health_check_period_ms": 500, "health_check_failure_threshold": 3})  # fmt: skip
+             _system_config={"health_check_period_ms": 1000, "health_check_failure_threshold": 5})  # fmt: skip
     nodes: list[WorkerNode] = []
     try:
         yield ray, nodes
@@ -106,7 +107,7 @@ def test_runs_come_home_and_a_lost_node_is_retried(ray_head, tmp_path):
     driver.start()
     first_node = _kill_mid_cell(state, nodes[0])  # a lost machine: its running cell never reports
     nodes.append(WorkerNode(gcs, hidden, cpus=2))
-    driver.join(120)
+    driver.join(300)
     assert not driver.is_alive(), "the sweep did not finish after the second node joined"
 
     final = result["state"]
