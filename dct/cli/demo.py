@@ -10,7 +10,7 @@ from dct.cli.main import app
 
 # the shipped policy the demo evaluates when it ships: DCT-MARL with dct's improvements in the paper setting;
 # otherwise the first paper DCT-MARL policy, else QUICKSTART_POLICY
-DEMO_POLICY = "paper-300k-dct-marl-extrap-s0"
+DEMO_POLICY = "paper-dct-s0"  # recipes/paper-dct.yaml, seed 0, 300k steps
 QUICKSTART_POLICY = "quickstart-dct-marl-s0"
 QUICKSTART_RECIPE = "recipes/quickstart-dct.yaml"  # the quickstart with dct's improvements
 BASELINE_NAME = "quickstart-path-cacc-c1-0"  # PATH CACC c1 = 0 on QUICKSTART_RECIPE, the issue-15 yardstick
