@@ -164,14 +164,20 @@ def to_quality(args) -> None:
     import dct.agents.learner as learner_module
 
     recipe = load_recipe(args.recipe, args.set)
-    eval_recipe = recipe.model_copy(update={"eval": recipe.eval.model_copy(update={
-        "profiles": recipe.eval.profiles[: args.eval_profiles], "seeds": [0]})})
+    # the probe runs on the numpy twin (bit-exact with SUMO): a second SUMO in this process would close
+    # the training's (libsumo runs one simulation at a time)
+    eval_recipe = recipe.model_copy(update={
+        "eval": recipe.eval.model_copy(update={"profiles": recipe.eval.profiles[: args.eval_profiles], "seeds": [0]}),
+        "sim": recipe.sim.model_copy(update={"backend": "numpy"})})
     captured, curve, state = {}, [], {"steps": 0, "next": args.eval_every, "paused": 0.0}
     make = learner_module.make_learner
 
     def capture(r, n_envs):
-        captured["learner"] = make(r, n_envs)
-        return captured["learner"]
+        # the first learner made is the one train() trains; the probes' copies come through here too
+        # (the patch is module-wide) and must not replace it, or every later probe re-reads the first copy
+        learner = make(r, n_envs)
+        captured.setdefault("learner", learner)
+        return learner
 
     t_start = time.perf_counter()
 
@@ -207,7 +213,8 @@ def to_quality(args) -> None:
         print(f"reached mean S_i {reached['mean_S_i']:.4f} <= {args.bar} after {reached['env_steps']:,} env steps, "
               f"{reached['train_wall_s']:.1f} s of training wall time (probes excluded); {_load()}")
     else:
-        print(f"not reached within {recipe.train.total_steps:,} env steps (best "
+        last = curve[-1]["env_steps"] if curve else 0  # the run may have been stopped (Ctrl-C) before its end
+        print(f"not reached by {last:,} env steps, the last probe (of {recipe.train.total_steps:,}; best "
               f"{min((c['mean_S_i'] for c in scored), default=float('nan')):.4f}, {len(curve) - len(scored)} of {len(curve)} probes had a collision); {_load()}")
     _write(args.out, args.name or recipe.name, {"recipe": str(args.recipe), "set": args.set or [], "bar": args.bar,
                                                 "reached": reached, "curve": curve, "load": os.getloadavg()},
