@@ -173,11 +173,11 @@ def to_quality(args) -> None:
     make = learner_module.make_learner
 
     def capture(r, n_envs):
-        # the first learner made is the one train() trains; the probes' copies come through here too
-        # (the patch is module-wide) and must not replace it, or every later probe re-reads the first copy
-        learner = make(r, n_envs)
-        captured.setdefault("learner", learner)
-        return learner
+        # catches train()'s learner, then steps aside: the probes' own copies are made by the original
+        # (when they came through here too, they replaced it and every later probe re-read the first copy)
+        learner_module.make_learner = make
+        captured["learner"] = make(r, n_envs)
+        return captured["learner"]
 
     t_start = time.perf_counter()
 

@@ -432,12 +432,11 @@ def write_summary(run: Run, study, settings: TuneSettings, wall_s: float) -> dic
 
 def _controller_overrides(overrides: list[str]) -> tuple[list[str], list[str]]:
     """(the overrides that choose the tuned controller: `algo`, `algo.*`, `name`; the others)."""
-    def chooses(item: str) -> bool:
+    kept, left = [], []
+    for item in overrides:
         path = parse_override(item)[0]
-        return path in ("algo", "name") or path.startswith("algo.")
-
-    kept = [item for item in overrides if chooses(item)]
-    return kept, [item for item in overrides if not chooses(item)]
+        (kept if path in ("algo", "name") or path.startswith("algo.") else left).append(item)
+    return kept, left
 
 
 def tuned_recipe_text(run: Run, settings: TuneSettings, summary: dict) -> str:
