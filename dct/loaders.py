@@ -90,6 +90,16 @@ def traces_metrics(run: Run, traces: list[EpisodeTrace]) -> dict:
     return run_metrics(traces, recipe.platoon.dt_s, recipe.eval.comfort_norm_mps2)
 
 
+def train_summaries(run: Run) -> list[dict]:
+    """The /train/episode summaries of every log segment of a training run."""
+    from dct.record.reader import iter_messages
+
+    out = []
+    for seg in run.log_segments():
+        out.extend(msg for _, _, msg in iter_messages(seg, ["/train/episode"]))
+    return out
+
+
 def run_label(run: Run) -> str:
     """Short, still unique label of a run in tables and figures: recipe name and the id's random suffix."""
     return f"{run.info.get('recipe', '?')}·{run.id[-6:]}"

@@ -89,7 +89,10 @@ def sweep_command(
     ),
     overrides: Overrides = None,
     trained_from: str | None = typer.Option(
-        None, "--trained-from", help="reuse this sweep's finished training runs where the recipe is the same"
+        None, "--trained-from",
+        help="reuse this sweep's finished training runs where the recipe is the same; 'policies' (or a "
+        "folder of policy folders) reuses the shipped policies (`dct policies`) of such trainings instead: "
+        "a sweep survives a lost registry through the policies it shipped",
     ),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress display"),
     runs_dir: RunsDir = None,
@@ -124,6 +127,11 @@ def sweep_command(
             f"-> {state.dir}", highlight=False,
         )
         console.print(describe_storage(storage_mode(ray, ray_storage), root), highlight=False)
+        learning = [g for g in state.groups.values() if g.get("learning")]
+        if trained_from and learning:
+            reused = [g["reused_from"] for g in learning if g.get("reused_from")]
+            console.print(f"trainings: {len(reused)} of {len(learning)} reused ({', '.join(reused) or 'none matched'})",
+                          highlight=False)  # fmt: skip
         options = {"jobs": jobs, "ray_address": ray, "command": command, "threads": threads,
                    "storage": ray_storage, "retries": retries}  # fmt: skip
         try:

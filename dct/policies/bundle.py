@@ -1,4 +1,5 @@
-"""The shipped-policy folder: policy.pt (acting nets' state dicts), resolved.yaml (its recipe), meta.json.
+"""The shipped-policy folder: policy.pt (acting nets' state dicts), resolved.yaml (its recipe), meta.json,
+and curve.json (its training's episode returns) when the source run logged any.
 
 policy.pt holds {"format", "algo", "nets": {name: state_dict}} and nothing else: it loads with
 `torch.load(..., weights_only=True)`; meta.json carries its sha256, so a damaged or swapped file is
@@ -23,7 +24,7 @@ from dct.recipe import STORED_RECIPE
 from dct.registry import is_plain_name
 
 FORMAT = 1
-WEIGHTS_FILE, META_FILE, RECIPE_FILE = "policy.pt", "meta.json", STORED_RECIPE
+WEIGHTS_FILE, META_FILE, RECIPE_FILE, CURVE_FILE = "policy.pt", "meta.json", STORED_RECIPE, "curve.json"
 META_KEYS = ("name", "format", "method", "seed", "env_steps", "sha256")
 
 
@@ -42,6 +43,18 @@ class ShippedPolicy:
     @property
     def weights_path(self) -> Path:
         return self.folder / WEIGHTS_FILE
+
+    def curve(self) -> tuple[list[float], list[float | None]] | None:
+        """(training env steps, mean episode return over agents) of the source run, or None when the
+        policy ships no curve (exported before curves were, or from a run that logged no episode)."""
+        path = self.folder / CURVE_FILE
+        if not path.is_file():
+            return None
+        try:
+            data = orjson.loads(path.read_bytes())
+            return list(data["env_steps"]), list(data["mean_return"])
+        except (orjson.JSONDecodeError, KeyError, TypeError) as exc:
+            raise PolicyError(f"policy {self.name}: {CURVE_FILE} is not a curve ({exc})") from None
 
 
 def check_name(name: str) -> str:
@@ -62,9 +75,10 @@ def sha256(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
-def write_policy(folder: Path, weights: bytes, recipe_text: str, meta: dict, *, force: bool = False) -> ShippedPolicy:
-    """Write the three files into `folder` all at once: built beside it, then renamed into place (an
-    existing folder is replaced only with `force`)."""
+def write_policy(folder: Path, weights: bytes, recipe_text: str, meta: dict, *, force: bool = False,
+                 curve: dict | None = None) -> ShippedPolicy:
+    """Write the files into `folder` all at once: built beside it, then renamed into place (an existing
+    folder is replaced only with `force`). curve: {"env_steps": [...], "mean_return": [...]} or None."""
     folder = Path(folder)
     if folder.exists() and not force:
         raise PolicyError(f"{folder} exists; --force replaces it")
@@ -76,6 +90,8 @@ def write_policy(folder: Path, weights: bytes, recipe_text: str, meta: dict, *, 
         (tmp / WEIGHTS_FILE).write_bytes(weights)
         (tmp / RECIPE_FILE).write_text(recipe_text, encoding="utf-8")
         (tmp / META_FILE).write_bytes(orjson.dumps(meta, option=orjson.OPT_INDENT_2) + b"\n")
+        if curve is not None:
+            (tmp / CURVE_FILE).write_bytes(orjson.dumps(curve) + b"\n")
         if folder.exists():
             os.replace(folder, old)
         os.replace(tmp, folder)

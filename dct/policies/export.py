@@ -12,7 +12,7 @@ from dct.methods import label
 from dct.policies.bundle import FORMAT, ShippedPolicy, check_name, sha256, weights_bytes, write_policy
 from dct.policies.catalog import shipped_root
 from dct.recipe import STORED_RECIPE, Recipe, load_recipe_dict, recipe_from_dict, recipe_to_yaml
-from dct.registry import Run, find_run, list_runs, now_iso
+from dct.registry import Run, find_run, list_runs, now_iso, parse_iso
 
 
 def run_recipe(run: Run) -> Recipe:
@@ -66,9 +66,31 @@ def export_policy(run: Run, name: str, runs_dir: Path, *, step: int | None = Non
         "source_run": run.id,
         "source_git": run.info.get("git"),
         "exported": now_iso(),
+        "training": training_record(run),
         "eval": source_eval(runs_dir, run, step, recipe),
     }
-    return write_policy(folder, weights, recipe_to_yaml(recipe), meta, force=force)
+    return write_policy(folder, weights, recipe_to_yaml(recipe), meta, force=force, curve=training_curve(run))
+
+
+def training_record(run: Run) -> dict:
+    """The source run's env steps, updates and wall time as its run.json recorded them (under whatever
+    load the machine had, stops included)."""
+    started, ended = run.info.get("started"), run.info.get("ended")
+    wall_s = (parse_iso(ended) - parse_iso(started)).total_seconds() if started and ended else None
+    return {"env_steps": run.info.get("env_steps"), "updates": run.info.get("updates"), "status": run.status,
+            "wall_s": wall_s}  # fmt: skip
+
+
+def training_curve(run: Run) -> dict | None:
+    """The run's episode returns against env steps (the report's reward curve), or None without any."""
+    from dct.analysis.plots import reward_curve_data
+    from dct.loaders import train_summaries
+
+    steps, returns = reward_curve_data(train_summaries(run))
+    if not steps.size:
+        return None
+    return {"env_steps": steps.astype(int).tolist(),
+            "mean_return": [None if np.isnan(r) else round(float(r), 4) for r in returns]}  # fmt: skip
 
 
 def source_eval(runs_dir: Path, run: Run, step: int, recipe: Recipe) -> dict | None:

@@ -8,11 +8,17 @@ from pathlib import Path
 
 from dct.loaders import run_recipe
 from dct.report.markdown import NOT_RUN
-from dct.report.rows import ReportInputs, Row, find_or_none
+from dct.report.rows import ReportInputs, Row, find_or_none, shipped_or_none
 from dct.sweep import SweepState
 
 
 def _training_line(group: str, info: dict, runs_dir: Path) -> str:
+    if info.get("policy"):
+        policy = shipped_or_none(info)
+        if policy is None:
+            return f"  - training {group}: shipped policy `{info['policy']}` (not readable here)"
+        return (f"  - training {group}: shipped policy `{policy.name}`, {policy.meta['env_steps']} env steps, "
+                f"trained as run `{policy.meta.get('source_run')}` (not in this registry)")  # fmt: skip
     train = find_or_none(runs_dir, info.get("train_run"))
     if train is None:
         return f"  - training {group}: {NOT_RUN}"

@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 
 from dct.analysis.figures import save_figure
+from dct.loaders import train_summaries
 from dct.recipe import LEARNING_ALGOS
-from dct.registry import Run
 from dct.report.figure import new_figure
 from dct.report.labels import METHOD_LABELS
 from dct.report.markdown import NOT_RUN, md_table
@@ -19,14 +19,13 @@ from dct.report.rows import ReportInputs
 CURVE_BINS = 40
 
 
-def train_summaries(run: Run) -> list[dict]:
-    """The /train/episode summaries of every log segment of a training run."""
-    from dct.record.reader import iter_messages
-
-    out = []
-    for seg in run.log_segments():
-        out.extend(msg for _, _, msg in iter_messages(seg, ["/train/episode"]))
-    return out
+def policy_curve(policy) -> tuple[np.ndarray, np.ndarray] | None:
+    """A shipped policy's training curve (curve.json) as reward_curve_data gives a run's, or None."""
+    curve = policy.curve()
+    if curve is None:
+        return None
+    steps, returns = curve
+    return np.asarray(steps, float), np.array([np.nan if r is None else r for r in returns], float)
 
 
 def reward_band(curves: Sequence[tuple[np.ndarray, np.ndarray]], bins: int | None = None):
@@ -83,9 +82,10 @@ def reward_section(inputs: ReportInputs) -> list[str]:
     out = ["## Reward curves of the learning methods", ""]
     series, finals = [], []
     for row in inputs.rows:
-        if row.method not in LEARNING_ALGOS or not row.train_runs:
+        if row.method not in LEARNING_ALGOS or not (row.train_runs or row.policies):
             continue
         curves = [reward_curve_data(train_summaries(run)) for run in row.train_runs]
+        curves += [c for c in map(policy_curve, row.policies) if c is not None]
         curves = [c for c in curves if c[0].size]
         if curves:
             series.append((row.label, reward_band(curves)))
@@ -96,7 +96,7 @@ def reward_section(inputs: ReportInputs) -> list[str]:
         out += md_table(["Method", "seeds", "final return (last 10 % of episodes)", "range over seeds",
                          "env steps"], finals)  # fmt: skip
     missing = [METHOD_LABELS[m] for m in LEARNING_ALGOS
-               if not any(r.method == m and r.train_runs for r in inputs.rows)]  # fmt: skip
+               if not any(r.method == m and (r.train_runs or r.policies) for r in inputs.rows)]  # fmt: skip
     if missing:
         out += [f"{', '.join(missing)}: {NOT_RUN}.", ""]
     return out

@@ -25,6 +25,7 @@ class Row:
     plain: bool = True  # no axis value besides seed and algo: the method as its recipe has it
     eval_runs: list[Run] = field(default_factory=list)
     train_runs: list[Run] = field(default_factory=list)
+    policies: list = field(default_factory=list)  # ShippedPolicy standing in for a training (--trained-from policies)
     metrics: dict | None = None  # run_metrics over every episode of eval_runs
     per_run: list[tuple[str, dict]] = field(default_factory=list)  # (run label as `dct compare`, metrics)
     trace: object | None = None  # one episode on the held-in profile, for the traces figure
@@ -114,10 +115,27 @@ def collect_rows(states: Sequence[SweepState], runs_dir: Path) -> list[Row]:
         train = find_or_none(runs_dir, group.get("train_run")) if group.get("learning") else None
         if train is not None and all(t.id != train.id for t in row.train_runs):
             row.train_runs.append(train)
+        policy = shipped_or_none(group) if group.get("learning") else None
+        if policy is not None and all(p.name != policy.name for p in row.policies):
+            row.policies.append(policy)
     for method in METHODS:
         if not any(r.method == method for r in rows.values()):
             rows[method] = Row(method, method, METHOD_LABELS[method])
     return sorted(rows.values(), key=lambda r: (method_order(r.method), r.key))
+
+
+def shipped_or_none(group: dict):
+    """The shipped policy a sweep group reuses for its training (`--trained-from policies`), or None
+    (none, or no longer readable here)."""
+    from dct.errors import PolicyError
+    from dct.sweep.worker import reused_policy
+
+    if not group.get("policy"):
+        return None
+    try:
+        return reused_policy({"name": group["policy"], "folder": group.get("policy_dir")})
+    except PolicyError:
+        return None
 
 
 def held_in_profile(rows: Sequence[Row]) -> str | None:

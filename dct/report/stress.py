@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from dct.controllers.factory import build_controller
+from functools import partial
+
+from dct.controllers.factory import build_controller, load_shipped_controller, make_controller
 from dct.loaders import run_recipe
 from dct.report.markdown import md_table
 from dct.report.rows import ReportInputs, Row
@@ -23,11 +25,15 @@ def method_stress_rows(row: Row) -> list[dict]:
     recipe = run_recipe(row.eval_runs[0])
     if recipe is None:
         return []
-    source = row.train_runs[0] if recipe.is_learning and row.train_runs else None
-    if recipe.is_learning and source is None:
+    if not recipe.is_learning:
+        build = make_controller
+    elif row.train_runs:
+        build = partial(build_controller, source=row.train_runs[0])
+    elif row.policies:  # a shipped policy stands in for the training
+        build = partial(load_shipped_controller, row.policies[0])
+    else:
         return []
-    return stress_rows(recipe, lambda r: build_controller(r, source), label=row.label, backend=STRESS_BACKEND,
-                       keep_episodes=True)  # fmt: skip
+    return stress_rows(recipe, build, label=row.label, backend=STRESS_BACKEND, keep_episodes=True)
 
 
 def stress_results(inputs: ReportInputs) -> dict[str, list[dict]]:

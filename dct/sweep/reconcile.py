@@ -1,5 +1,5 @@
 """sweep.json against the registry: what finished counts (even if sweep.json missed it), and another
-sweep's finished training is reused for the same experiment."""
+sweep's finished training, or a shipped policy of it, is reused for the same experiment."""
 
 from __future__ import annotations
 
@@ -7,11 +7,12 @@ import json
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from dct.errors import RunNotFound
+from dct.errors import RecipeError, RunNotFound
 from dct.registry import find_run, list_runs
 from dct.sweep.cells import comparable_recipe
 
 if TYPE_CHECKING:
+    from dct.policies.bundle import ShippedPolicy
     from dct.sweep.store import SweepState
 
 
@@ -41,6 +42,33 @@ def link_training(state: SweepState, source: SweepState, runs_dir: str | Path) -
         if run_id:
             info.update(train_run=run_id, train_status="done", reused_from=source.id)
             linked += 1
+    return linked
+
+
+def link_policies(state: SweepState, policies: list[ShippedPolicy]) -> int:
+    """Point learning groups of `state` at shipped policies of the same experiment that ran its whole
+    training budget (a policy exported at an earlier checkpoint is not the finished training); their cells
+    are evaluated on the policy and nothing is trained. Returns how many were linked."""
+    from dct.recipe import load_recipe_dict
+
+    by_key: dict[str, ShippedPolicy] = {}
+    for policy in policies:
+        try:
+            key = json.dumps(comparable_recipe(load_recipe_dict(policy.recipe_path)), sort_keys=True)
+        except (RecipeError, OSError):
+            continue  # a policy this dct no longer reads cannot be the same experiment
+        by_key.setdefault(key, policy)
+    linked = 0
+    for group, info in state.groups.items():
+        if not info["learning"]:
+            continue
+        key = _training_key(state, group)
+        policy = by_key.get(key)
+        if policy is None or int(policy.meta["env_steps"]) < json.loads(key)["train"]["total_steps"]:
+            continue
+        info.update(train_run=None, train_status="done", policy=policy.name, policy_dir=str(policy.folder.resolve()),
+                    reused_from=f"policy {policy.name}")  # fmt: skip
+        linked += 1
     return linked
 
 

@@ -100,8 +100,9 @@ class Scheduler:
                 self._cell(job["cell"]).update(status=status, error=f"training {group['train_status']}")
                 self.state.save()
                 continue
-            if job["kind"] == "eval" and self.state.groups[job["group"]]["learning"]:
-                job["train_run"] = self.state.groups[job["group"]]["train_run"]
+            if job["kind"] == "eval" and (group := self.state.groups[job["group"]])["learning"]:
+                job["train_run"] = group["train_run"]
+                job["policy"] = {"name": group["policy"], "folder": group.get("policy_dir")} if group.get("policy") else None
             self._mark_started(job)
             try:
                 payload = self.home.payload(job) if self.home is not None else job

@@ -119,18 +119,22 @@ def create_sweep(
 ) -> SweepState:
     """Validate a sweep file and every cell, then create runs/sweeps/<id>/ with sweep.yaml and sweep.json
     (atomic: the folder appears whole, and nothing is written when a cell is invalid). `trained_from`:
-    reuse that sweep's finished training runs for cells whose training recipe is the same experiment."""
-    from dct.sweep.reconcile import link_training
+    reuse that sweep's finished training runs for cells whose training recipe is the same experiment, or
+    with "policies" (or a folder of policy folders) the shipped policies of such trainings."""
+    from dct.sweep.reconcile import link_policies, link_training
 
     spec, base, text = load_sweep_file(sweep_file, overrides)
     learning = validate_cells(spec, base)
-    source = open_sweep(runs_dir, trained_from) if trained_from else None
+    policies = policies_to_reuse(trained_from)
+    source = open_sweep(runs_dir, trained_from) if trained_from and policies is None else None
     created = now_utc()
-    data = _initial_data(spec, base, text, sweep_file, overrides, learning, source.id if source else None,
-                         iso(created))  # fmt: skip
+    origin = source.id if source else (f"policies {trained_from}" if policies is not None else None)
+    data = _initial_data(spec, base, text, sweep_file, overrides, learning, origin, iso(created))
     state = SweepState(sweeps_dir(runs_dir), data)
     if source is not None:
         link_training(state, source, runs_dir)
+    if policies is not None:
+        link_policies(state, policies)
 
     def fill(folder: Path, sweep_id: str) -> None:
         data["id"] = sweep_id
@@ -140,6 +144,21 @@ def create_sweep(
 
     state.dir = create_entry_dir(sweeps_dir(runs_dir), lambda: new_id(created, spec.name), fill, "sweep")
     return state
+
+
+POLICIES = "policies"  # --trained-from policies: the package's shipped policies (dct policies)
+
+
+def policies_to_reuse(trained_from: str | None) -> list | None:
+    """The policies `--trained-from` names ("policies", or a folder holding policy folders), else None
+    (it names a sweep, or nothing)."""
+    from dct.policies.catalog import shipped_policies
+
+    if trained_from == POLICIES:
+        return shipped_policies()
+    if trained_from and Path(trained_from).is_dir():
+        return shipped_policies(Path(trained_from))
+    return None
 
 
 def _is_sweep(folder: Path) -> bool:

@@ -8,6 +8,7 @@ import signal
 import threading
 import time
 import traceback
+from pathlib import Path
 
 from dct.errors import DctError
 from dct.recipe import Recipe, recipe_from_dict
@@ -144,14 +145,28 @@ def _train_job(job: dict, events, on_checkpoint=None) -> dict:
     return {"status": "done" if run.status == "done" else "interrupted", "run": run.id}
 
 
-def build_controller(recipe: Recipe, runs_dir: str, train_run: str | None):
+def build_controller(recipe: Recipe, runs_dir: str, train_run: str | None, policy: dict | None = None):
     """(controller, parent run id or None) for a cell's evaluation: the policy of the group's training
-    run for a learning method, else the classical controller of the recipe."""
+    run, or the shipped policy that stands in for it, for a learning method; else the classical
+    controller of the recipe."""
     from dct.controllers.factory import build_controller as build
+    from dct.controllers.factory import load_shipped_controller
     from dct.registry import find_run
 
+    if recipe.is_learning and policy is not None:
+        return load_shipped_controller(reused_policy(policy), recipe), None
     source = find_run(runs_dir, train_run) if recipe.is_learning else None
     return build(recipe, source), (source.id if source is not None else None)
+
+
+def reused_policy(policy: dict):
+    """A group's shipped policy: its folder where this machine has it (the sweep's), else by name in
+    this machine's package (a Ray node's own install)."""
+    from dct.policies.bundle import read_policy
+    from dct.policies.catalog import find_policy
+
+    folder = policy.get("folder")
+    return read_policy(Path(folder)) if folder and Path(folder).is_dir() else find_policy(policy["name"])
 
 
 def _eval_job(job: dict, events) -> dict:
@@ -160,13 +175,14 @@ def _eval_job(job: dict, events) -> dict:
     recipe = recipe_from_dict(job["recipe"], source=f"cell {job['key']}")
     if recipe.is_learning:
         _torch_threads(job.get("threads", 1), job.get("parallel_jobs", 1))
-    controller, parent = build_controller(recipe, job["runs_dir"], job.get("train_run"))
+    controller, parent = build_controller(recipe, job["runs_dir"], job.get("train_run"), job.get("policy"))
+    tags = {**job["tags"], "policy": job["policy"]["name"]} if job.get("policy") else job["tags"]
     reporter = _Reporter(events, _token(job))
     total = total_eval_steps(recipe)
     events.put(("start", _token(job), total, "eval"))
     run = evaluate(
         recipe, job["runs_dir"], controller, recipe_text=job["recipe_text"], parent=parent, progress=reporter,
-        tags=job["tags"], parallel_jobs=job.get("parallel_jobs", 1),
+        tags=tags, parallel_jobs=job.get("parallel_jobs", 1),
     )
     reporter.flush()
     return {"status": "done", "run": run.id}

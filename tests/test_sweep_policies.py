@@ -1,0 +1,79 @@
+"""A sweep that survives a lost registry: its shipped policies stand in for its trainings on a new machine."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dct.analysis.plots import reward_curve_data
+from dct.loaders import train_summaries
+from dct.policies.catalog import shipped_policies
+from dct.policies.export import export_policy
+from dct.registry import find_run, list_runs
+from dct.report import build_report
+from dct.sweep import create_sweep, run_sweep
+
+REPO = Path(__file__).resolve().parents[1]
+SWEEP = (
+    f"name: lost\nbase: {REPO / 'recipes' / 'paper' / 'dct-marl.yaml'}\naxes: {{seed: [0]}}\n"
+    "set: {sim.backend: numpy, sim.envs: 2, leader.window_steps: 50, train.total_steps: 400, train.warmup_steps: 64,"
+    " train.batch_size: 32, record.checkpoint_every_steps: 200, eval.profiles: [i80_0400_veh2139], eval.splits: [],"
+    " eval.seeds: [0]}\n"
+)
+
+
+def _metrics(run) -> dict:
+    return json.loads((run.dir / "metrics.json").read_text())["metrics"]["string_stability"]["mean"]
+
+
+def _runs(runs_dir: Path, kind: str) -> list[dict]:
+    return [r for r in list_runs(runs_dir) if r.get("kind") == kind]
+
+
+@pytest.mark.slow  # trains a tiny DCT-MARL for real, then sweeps twice (spawned cell processes)
+def test_a_new_registry_evaluates_the_shipped_policies_instead_of_training(tmp_path):
+    (tmp_path / "s.yaml").write_text(SWEEP)
+    first = tmp_path / "first"
+    state = run_sweep(create_sweep(tmp_path / "s.yaml", first), first, jobs=1)
+    assert state.data["status"] == "done"
+    train = find_run(first, state.groups["seed=0"]["train_run"])
+    original = find_run(first, state.cells[0]["run"])
+
+    shelf = tmp_path / "policies"  # what a session commits: the finished cell's policy, and an early one
+    policy = export_policy(train, "lost-s0", first, to_dir=shelf)
+    export_policy(train, "lost-s0-early", first, step=200, to_dir=tmp_path / "early")
+    assert policy.meta["training"]["env_steps"] == 400 and policy.meta["training"]["wall_s"] > 0
+    steps, returns = reward_curve_data(train_summaries(train))
+    shipped_steps, shipped_returns = policy.curve()
+    assert steps.size and shipped_steps == steps.astype(int).tolist()
+    np.testing.assert_allclose(np.array(shipped_returns, float), returns, atol=1e-4)
+
+    # a new machine: no registry, only the shelf of policies
+    second = tmp_path / "second"
+    early = create_sweep(tmp_path / "s.yaml", second, trained_from=str(tmp_path / "early"))
+    assert early.groups["seed=0"]["train_status"] == "pending"  # an earlier checkpoint is not the training
+    again = create_sweep(tmp_path / "s.yaml", second, trained_from=str(shelf))
+    group = again.groups["seed=0"]
+    assert group["train_status"] == "done" and group["reused_from"] == "policy lost-s0" and group["train_run"] is None
+    again = run_sweep(again, second, jobs=1)
+    assert again.data["status"] == "done" and not _runs(second, "train")  # nothing trained
+    (cell,) = again.cells
+    reused = find_run(second, cell["run"])
+    assert reused.info["tags"]["policy"] == "lost-s0" and reused.info["tags"]["sweep"] == again.id
+    assert _metrics(reused) == pytest.approx(_metrics(original), rel=1e-6)  # the same policy on the same episodes
+
+    md, _ = build_report([again.id], second, tmp_path / "out")
+    budget = md[md.index("## Sweeps and budget"):]
+    assert f"shipped policy `lost-s0`, 400 env steps, trained as run `{train.id}`" in budget
+    curves = md[md.index("## Reward curves"):md.index("## Reward curves") + 2000]
+    assert "| DCT-MARL | 1 |" in curves and (tmp_path / "out" / "reward_curves.png").stat().st_size > 1000
+
+
+def test_trained_from_policies_means_the_packages_own():
+    from dct.sweep.store import policies_to_reuse
+
+    assert [p.name for p in policies_to_reuse("policies")] == [p.name for p in shipped_policies()]
+    assert policies_to_reuse("20261222-005453-paper-1m") is None and policies_to_reuse(None) is None
