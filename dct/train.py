@@ -7,6 +7,7 @@ import time
 from collections import deque
 from collections.abc import Callable
 from contextlib import contextmanager
+from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -117,17 +118,29 @@ def steps_target(recipe: Recipe, max_steps: int | None) -> int:
     return recipe.train.total_steps if max_steps is None else min(recipe.train.total_steps, max_steps)
 
 
+@dataclass(frozen=True)
+class StartPoint:
+    """A training state a new run continues: its env steps, checkpoint dict, and where it came from
+    ({"name", "folder"} of the shipped policy), recorded in run.json as `started_from`."""
+
+    env_steps: int
+    checkpoint: dict
+    origin: dict
+
+
 def train(
     recipe: Recipe, runs_dir, *, recipe_text: str | None = None, resume: Run | None = None,
     progress: ProgressFn | None = None, max_steps: int | None = None, tags: dict | None = None,
-    on_start: Callable[[int], None] | None = None,
+    on_start: Callable[[int], None] | None = None, start_from: StartPoint | None = None,
 ) -> Run:
     """Train the recipe's learner; returns the run (status done, or interrupted on SIGINT/SIGTERM).
 
     The process holds the run's writer lock throughout: a second `resume` of a live run raises
     RunLocked, and a resume of a run that already reached its steps raises RunFinished. `on_start`
     gets the env steps the run starts from. A resumed run starts with an empty replay buffer (the
-    checkpoint holds the learner's networks and optimisers, not its transitions)."""
+    checkpoint holds the learner's networks and optimisers, not its transitions). `start_from`: a new
+    run continues a training state from elsewhere (a shipped policy's state.pt) exactly as `resume`
+    would continue the run that wrote it."""
     from dct.agents.learner import make_learner
 
     if not recipe.is_learning:
@@ -139,10 +152,18 @@ def train(
     env_steps, log_ns, segment, ckpt = 0, 0, 0, None
     segment_t0 = time.monotonic()
     if resume is None:
+        if start_from is not None:
+            env_steps, ckpt = start_from.env_steps, start_from.checkpoint
+            if env_steps >= total:
+                raise RunFinished(f"{start_from.origin['name']} already has {env_steps:,} env steps of {total:,}: "
+                                  "nothing to continue")  # fmt: skip
+            log_ns, segment = int(ckpt["meta"]["log_ns"]), int(ckpt["meta"].get("segment", 0)) + 1
         run = create_run(
             runs_dir, recipe.name, recipe.seed, "train", recipe_text or resolved, resolved, tags=tags, locked=True
         )
         log_path = run.log_path
+        if start_from is not None:
+            run.update(started_from={**start_from.origin, "env_steps": env_steps})
     else:
         run = resume
         run.claim("training run")  # RunLocked while another process trains it

@@ -77,3 +77,54 @@ def test_trained_from_policies_means_the_packages_own():
 
     assert [p.name for p in policies_to_reuse("policies")] == [p.name for p in shipped_policies()]
     assert policies_to_reuse("20261222-005453-paper-1m") is None and policies_to_reuse(None) is None
+
+
+@pytest.mark.slow  # three tiny DCT-MARL trainings, one through a sweep (a spawned cell process)
+def test_a_shipped_training_state_continues_on_a_new_machine_exactly_as_resume_would(tmp_path, one_torch_thread):
+    import torch
+
+    from dct.recipe import recipe_from_dict
+    from dct.record.checkpoint import load_checkpoint
+    from dct.train import train
+
+    (tmp_path / "s.yaml").write_text(SWEEP)
+    here = tmp_path / "here"
+    recipe = recipe_from_dict(create_sweep(tmp_path / "s.yaml", here).recipes("seed=0")[0])
+    half = train(recipe, here, max_steps=200)  # a session ends mid-training
+    point = export_policy(half, "lost-s0-half", here, to_dir=tmp_path / "shelf", with_state=True)
+    assert point.has_state and point.meta["env_steps"] == 200 and (point.folder / "state.pt").is_file()
+    whole = train(recipe, here, resume=half)  # what the same machine would have done
+
+    there = tmp_path / "there"  # a new machine: the shelf, no registry
+    state = create_sweep(tmp_path / "s.yaml", there, trained_from=str(tmp_path / "shelf"))
+    group = state.groups["seed=0"]
+    assert group["train_status"] == "pending" and group["start_from"]["name"] == "lost-s0-half"
+    state = run_sweep(state, there, jobs=1)
+    assert state.data["status"] == "done"
+    continued = find_run(there, state.groups["seed=0"]["train_run"])
+    assert continued.info["started_from"]["name"] == "lost-s0-half" and continued.info["started_from"]["env_steps"] == 200
+    (s_whole, a), (s_cont, b) = load_checkpoint(whole), load_checkpoint(continued)
+    assert s_whole == s_cont == 400 and a["meta"]["updates"] == b["meta"]["updates"]
+    flat_a, flat_b = _tensors(a["learner"]), _tensors(b["learner"])
+    assert flat_a.keys() == flat_b.keys() and all(torch.equal(flat_a[k], flat_b[k]) for k in flat_a)
+
+    # the continued run's policy carries the whole curve: the shipped half, then its own episodes
+    final = export_policy(continued, "lost-s0", there, to_dir=tmp_path / "final")
+    expected = reward_curve_data(train_summaries(whole))
+    steps, returns = final.curve()
+    assert steps == expected[0].astype(int).tolist()
+    np.testing.assert_allclose(np.array(returns, float), expected[1], atol=1e-4)
+    assert final.meta["training"]["started_from"]["name"] == "lost-s0-half"
+
+
+def _tensors(tree, prefix: str = "") -> dict:
+    """Every tensor of a nested state dict by its dotted path (optimiser states included)."""
+    import torch
+
+    if isinstance(tree, torch.Tensor):
+        return {prefix: tree}
+    if isinstance(tree, dict):
+        return {k: v for key, sub in tree.items() for k, v in _tensors(sub, f"{prefix}.{key}").items()}
+    if isinstance(tree, list | tuple):
+        return {k: v for i, sub in enumerate(tree) for k, v in _tensors(sub, f"{prefix}[{i}]").items()}
+    return {}

@@ -56,7 +56,7 @@ def policies_command(
     for p in policies:
         m, ev = p.meta, p.meta.get("eval") or {}
         test = ev.get("test") or {}
-        cells = [p.name, m.get("label", m["method"]), *((m["seed"],) if wide else ()), f"{m['env_steps']:,}",
+        cells = [p.name, m.get("label", m["method"]), *((m["seed"],) if wide else ()), f"{m['env_steps']:,}{' +state' if p.has_state else ''}",
                  *((m.get("recipe", ""), m.get("channel", "")) if wide else ()),
                  f"{_num(ev.get('mean_string_stability'))} / {_num(test.get('mean_string_stability'))}" if ev else ""]
         table.add_row(*(Text(str(c)) for c in cells))
@@ -73,12 +73,18 @@ def export_command(
     checkpoint: int | None = typer.Option(None, "--checkpoint", help="checkpoint step (default: the last)"),
     to: Path | None = typer.Option(None, "--to", help="parent folder of the policy (default: the package's policies)"),
     force: bool = typer.Option(False, "--force", help="replace a policy of that name"),
+    with_state: bool = typer.Option(
+        False, "--with-state", help="also ship the whole training state at that checkpoint (state.pt: networks "
+        "and optimisers, no replay): `dct sweep --trained-from policies` on another machine resumes an "
+        "unfinished training from it",
+    ),
     runs_dir: RunsDir = None,
 ) -> None:
     """Write a train run's checkpoint as a shipped policy: policy.pt (the acting nets' state dicts, no
-    optimiser or replay state; torch.load(..., weights_only=True)), resolved.yaml (the run's recipe) and
-    meta.json (source run, method, seed, env steps, sha256, and the headline of the run's own eval at that
-    checkpoint when the registry holds one)."""
+    optimiser or replay state; torch.load(..., weights_only=True)), resolved.yaml (the run's recipe),
+    meta.json (source run, method, seed, env steps, sha256, the run's training record, and the headline
+    of the run's own eval at that checkpoint when the registry holds one) and curve.json (its episode
+    returns up to that checkpoint)."""
     from dct.policies.export import export_policy
     from dct.registry import find_run
 
@@ -87,10 +93,12 @@ def export_command(
         torch_single_thread()
         run = find_run(runs_dir, run_id)
         damage: list[str] = []
-        policy = export_policy(run, name, runs_dir, step=checkpoint, to_dir=to, force=force, damage=damage)
+        policy = export_policy(run, name, runs_dir, step=checkpoint, to_dir=to, force=force, damage=damage,
+                               with_state=with_state)  # fmt: skip
         say_damage(damage)
     ev = policy.meta.get("eval")
     headline = f", mean S_i {ev['mean_string_stability']:.3f} (eval {ev['eval_run']})" if ev else ", no eval of it found"
     console.print(Text(f"policy {policy.name}: {policy.meta['label']} seed {policy.meta['seed']} at "
                        f"{policy.meta['env_steps']:,} steps{headline} -> {policy.folder} "
-                       f"({policy.meta['bytes'] / 1e6:.2f} MB)"), soft_wrap=True)
+                       f"({policy.meta['bytes'] / 1e6:.2f} MB{', with its training state' if policy.has_state else ''})"),
+                  soft_wrap=True)  # fmt: skip

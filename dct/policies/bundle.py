@@ -1,5 +1,6 @@
 """The shipped-policy folder: policy.pt (acting nets' state dicts), resolved.yaml (its recipe), meta.json,
-and curve.json (its training's episode returns) when the source run logged any.
+curve.json (its training's episode returns) when the source run logged any, and state.pt (the whole
+training state at that checkpoint: a point a new machine's training resumes from) when exported with it.
 
 policy.pt holds {"format", "algo", "nets": {name: state_dict}} and nothing else: it loads with
 `torch.load(..., weights_only=True)`; meta.json carries its sha256, so a damaged or swapped file is
@@ -25,6 +26,7 @@ from dct.registry import is_plain_name
 
 FORMAT = 1
 WEIGHTS_FILE, META_FILE, RECIPE_FILE, CURVE_FILE = "policy.pt", "meta.json", STORED_RECIPE, "curve.json"
+STATE_FILE = "state.pt"
 META_KEYS = ("name", "format", "method", "seed", "env_steps", "sha256")
 
 
@@ -43,6 +45,10 @@ class ShippedPolicy:
     @property
     def weights_path(self) -> Path:
         return self.folder / WEIGHTS_FILE
+
+    @property
+    def has_state(self) -> bool:
+        return "state_sha256" in self.meta
 
     def curve(self) -> tuple[list[float], list[float | None]] | None:
         """(training env steps, mean episode return over agents) of the source run, or None when the
@@ -76,9 +82,10 @@ def sha256(data: bytes) -> str:
 
 
 def write_policy(folder: Path, weights: bytes, recipe_text: str, meta: dict, *, force: bool = False,
-                 curve: dict | None = None) -> ShippedPolicy:
+                 curve: dict | None = None, state: bytes | None = None) -> ShippedPolicy:
     """Write the files into `folder` all at once: built beside it, then renamed into place (an existing
-    folder is replaced only with `force`). curve: {"env_steps": [...], "mean_return": [...]} or None."""
+    folder is replaced only with `force`). curve: {"env_steps": [...], "mean_return": [...]} or None;
+    state: a checkpoint body (meta.json must carry its state_sha256) or None."""
     folder = Path(folder)
     if folder.exists() and not force:
         raise PolicyError(f"{folder} exists; --force replaces it")
@@ -92,6 +99,8 @@ def write_policy(folder: Path, weights: bytes, recipe_text: str, meta: dict, *, 
         (tmp / META_FILE).write_bytes(orjson.dumps(meta, option=orjson.OPT_INDENT_2) + b"\n")
         if curve is not None:
             (tmp / CURVE_FILE).write_bytes(orjson.dumps(curve) + b"\n")
+        if state is not None:
+            (tmp / STATE_FILE).write_bytes(state)
         if folder.exists():
             os.replace(folder, old)
         os.replace(tmp, folder)
@@ -136,3 +145,19 @@ def load_nets(policy: ShippedPolicy) -> dict[str, dict]:
     if not isinstance(nets, dict) or payload.get("algo") != policy.meta["method"]:
         raise PolicyError(f"policy {policy.name}: {WEIGHTS_FILE} is not a {policy.meta['method']} policy")
     return nets
+
+
+def load_state(policy: ShippedPolicy) -> tuple[int, dict]:
+    """(env steps, checkpoint dict) of the training state the policy ships, after its sha256 matched."""
+    from dct.record.checkpoint import decode_checkpoint
+
+    if not policy.has_state:
+        raise PolicyError(f"policy {policy.name} ships no training state (export it with --with-state)")
+    try:
+        data = (policy.folder / STATE_FILE).read_bytes()
+    except FileNotFoundError:
+        raise PolicyError(f"policy {policy.name}: {STATE_FILE} is missing") from None
+    if sha256(data) != policy.meta["state_sha256"]:
+        raise PolicyError(f"policy {policy.name}: {STATE_FILE} does not match the state_sha256 in {META_FILE} (damaged?)")
+    step = int(policy.meta["env_steps"])
+    return step, decode_checkpoint(f"policy {policy.name}", step, data)

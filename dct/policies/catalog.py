@@ -33,3 +33,11 @@ def find_policy(name_or_folder: str, root: Path | None = None) -> ShippedPolicy:
         return read_policy(folder)
     names = ", ".join(p.name for p in known) or "none shipped"
     raise PolicyError(f"no policy named {name_or_folder!r} (known: {names}; or give a policy folder)")
+
+
+def locate_policy(name: str, folder: str | Path | None = None) -> ShippedPolicy:
+    """A policy recorded by name and folder (a sweep group, a run's `started_from`): its folder where
+    this machine has it, else by name in this machine's package (a Ray node's own install)."""
+    if folder and Path(folder).is_dir():
+        return read_policy(Path(folder))
+    return find_policy(name)

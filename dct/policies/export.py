@@ -10,7 +10,7 @@ import orjson
 from dct.errors import PolicyError, RecipeError
 from dct.methods import label
 from dct.policies.bundle import FORMAT, ShippedPolicy, check_name, sha256, weights_bytes, write_policy
-from dct.policies.catalog import shipped_root
+from dct.policies.catalog import locate_policy, shipped_root
 from dct.recipe import STORED_RECIPE, Recipe, load_recipe_dict, recipe_from_dict, recipe_to_yaml
 from dct.registry import Run, find_run, list_runs, now_iso, parse_iso
 
@@ -30,10 +30,11 @@ def channel_summary(recipe: Recipe) -> str:
 
 
 def export_policy(run: Run, name: str, runs_dir: Path, *, step: int | None = None, to_dir: Path | None = None,
-                  force: bool = False, damage: list[str] | None = None) -> ShippedPolicy:
+                  force: bool = False, damage: list[str] | None = None, with_state: bool = False) -> ShippedPolicy:
     """Write `run`'s checkpoint (default: the last) as policy `name` under `to_dir` (default: the package's
     policies); the headline of the run's own eval at that checkpoint, when the registry has one, goes
-    into meta.json."""
+    into meta.json. with_state: also the whole training state (state.pt: networks, optimisers, counters;
+    no replay buffer), which `dct sweep --trained-from` resumes an unfinished training from."""
     from dct.agents.learner import make_learner
     from dct.record.checkpoint import load_checkpoint, restore_learner
 
@@ -69,28 +70,62 @@ def export_policy(run: Run, name: str, runs_dir: Path, *, step: int | None = Non
         "training": training_record(run),
         "eval": source_eval(runs_dir, run, step, recipe),
     }
-    return write_policy(folder, weights, recipe_to_yaml(recipe), meta, force=force, curve=training_curve(run))
+    state = checkpoint_body(ckpt) if with_state else None
+    if state is not None:
+        meta["state_sha256"] = sha256(state)
+    curve = training_curve(run, upto=step)
+    return write_policy(folder, weights, recipe_to_yaml(recipe), meta, force=force, curve=curve, state=state)
+
+
+def checkpoint_body(ckpt: dict) -> bytes:
+    import io
+
+    import torch
+
+    buf = io.BytesIO()
+    torch.save(ckpt, buf)
+    return buf.getvalue()
 
 
 def training_record(run: Run) -> dict:
     """The source run's env steps, updates and wall time as its run.json recorded them (under whatever
-    load the machine had, stops included)."""
+    load the machine had, stops included), and the shipped state it started from, if any."""
     started, ended = run.info.get("started"), run.info.get("ended")
     wall_s = (parse_iso(ended) - parse_iso(started)).total_seconds() if started and ended else None
-    return {"env_steps": run.info.get("env_steps"), "updates": run.info.get("updates"), "status": run.status,
-            "wall_s": wall_s}  # fmt: skip
+    record = {"env_steps": run.info.get("env_steps"), "updates": run.info.get("updates"), "status": run.status,
+              "wall_s": wall_s}  # fmt: skip
+    if run.info.get("started_from"):
+        record["started_from"] = run.info["started_from"]
+    return record
 
 
-def training_curve(run: Run) -> dict | None:
-    """The run's episode returns against env steps (the report's reward curve), or None without any."""
+def training_curve(run: Run, upto: int | None = None) -> dict | None:
+    """The run's episode returns against env steps up to `upto` (the report's reward curve), preceded by
+    the curve of the shipped state it started from; None without any episode."""
     from dct.analysis.plots import reward_curve_data
     from dct.loaders import train_summaries
 
     steps, returns = reward_curve_data(train_summaries(run))
-    if not steps.size:
+    keep = steps <= upto if upto is not None else np.ones(steps.size, bool)
+    points = [(int(s), None if np.isnan(r) else round(float(r), 4)) for s, r in zip(steps[keep], returns[keep], strict=True)]
+    origin = origin_policy(run)
+    if origin is not None and (earlier := origin.curve()) is not None:
+        first = points[0][0] if points else int(origin.meta["env_steps"]) + 1
+        points = [(s, r) for s, r in zip(*earlier, strict=True) if s < first] + points
+    if not points:
         return None
-    return {"env_steps": steps.astype(int).tolist(),
-            "mean_return": [None if np.isnan(r) else round(float(r), 4) for r in returns]}  # fmt: skip
+    return {"env_steps": [s for s, _ in points], "mean_return": [r for _, r in points]}
+
+
+def origin_policy(run: Run) -> ShippedPolicy | None:
+    """The shipped state a run started from (run.json `started_from`), if it is still readable here."""
+    origin = run.info.get("started_from")
+    if not origin:
+        return None
+    try:
+        return locate_policy(origin["name"], origin.get("folder"))
+    except PolicyError:
+        return None
 
 
 def source_eval(runs_dir: Path, run: Run, step: int, recipe: Recipe) -> dict | None:

@@ -66,22 +66,27 @@ def load_checkpoint(run: _RunLike, step: int | None = None, damage: list[str] | 
 
 
 def _decode(run: _RunLike, step: int, data: bytes) -> dict:
-    """The checkpoint dict of one attachment body; CheckpointError when it is damaged or not dct's."""
+    return decode_checkpoint(f"run {run.id}", step, data)
+
+
+def decode_checkpoint(owner: str, step: int, data: bytes) -> dict:
+    """The checkpoint dict of one attachment body (or a policy's state.pt); CheckpointError, naming
+    `owner`, when it is damaged or not dct's."""
     try:
         ckpt = torch.load(io.BytesIO(data), weights_only=True)
     except pickle.UnpicklingError:
         # torch's own message suggests weights_only=False: never pass that on for a file from a log
         raise CheckpointError(
-            f"run {run.id}: {checkpoint_name(step)} holds objects other than tensors and plain data; "
+            f"{owner}: {checkpoint_name(step)} holds objects other than tensors and plain data; "
             "dct refuses to unpickle it"
         ) from None
     except Exception as exc:  # a damaged attachment
-        raise CheckpointError(f"run {run.id}: {checkpoint_name(step)} cannot be loaded ({type(exc).__name__})") from None
+        raise CheckpointError(f"{owner}: {checkpoint_name(step)} cannot be loaded ({type(exc).__name__})") from None
     meta = ckpt.get("meta") if isinstance(ckpt, dict) else None
     if not isinstance(ckpt.get("learner") if isinstance(ckpt, dict) else None, dict) or not isinstance(meta, dict) or \
             not all(isinstance(meta.get(k), int) for k in META_KEYS):
         raise CheckpointError(
-            f"run {run.id}: {checkpoint_name(step)} is not a dct checkpoint (needs learner and meta {', '.join(META_KEYS)})"
+            f"{owner}: {checkpoint_name(step)} is not a dct checkpoint (needs learner and meta {', '.join(META_KEYS)})"
         )
     return ckpt
 

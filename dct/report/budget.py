@@ -25,7 +25,8 @@ def _training_line(group: str, info: dict, runs_dir: Path) -> str:
     recipe = run_recipe(train)
     steps = train.info.get("env_steps")
     total = recipe.train.total_steps if recipe is not None else "?"
-    reused = f", reused from sweep {info['reused_from']}" if info.get("reused_from") else ""
+    origin = info.get("reused_from")
+    reused = "" if not origin else f", from {origin}" if info.get("start_from") else f", reused from sweep {origin}"
     return f"  - training {group}: `{train.id}` {train.status}, {steps} of {total} env steps{reused}"
 
 

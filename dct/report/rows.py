@@ -128,12 +128,12 @@ def shipped_or_none(group: dict):
     """The shipped policy a sweep group reuses for its training (`--trained-from policies`), or None
     (none, or no longer readable here)."""
     from dct.errors import PolicyError
-    from dct.sweep.worker import reused_policy
+    from dct.policies.catalog import locate_policy
 
     if not group.get("policy"):
         return None
     try:
-        return reused_policy({"name": group["policy"], "folder": group.get("policy_dir")})
+        return locate_policy(group["policy"], group.get("policy_dir"))
     except PolicyError:
         return None
 

@@ -37,7 +37,7 @@ def pending_jobs(state: SweepState, runs_dir: Path, threads: int, parallel_jobs:
             recipe, _ = state.recipes(key)
             job = base("train", f"train:{group}")
             job.update(group=group, recipe=recipe, recipe_text=_recipe_text(state, group, recipe, "train"),
-                       resume_run=info.get("train_run"),
+                       resume_run=info.get("train_run"), start_from=info.get("start_from"),
                        tags={"sweep": state.id, "group": group, "role": "train", "axes": info["values"]})
             jobs.append(job)
     for cell in todo:

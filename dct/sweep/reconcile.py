@@ -46,28 +46,38 @@ def link_training(state: SweepState, source: SweepState, runs_dir: str | Path) -
 
 
 def link_policies(state: SweepState, policies: list[ShippedPolicy]) -> int:
-    """Point learning groups of `state` at shipped policies of the same experiment that ran its whole
-    training budget (a policy exported at an earlier checkpoint is not the finished training); their cells
-    are evaluated on the policy and nothing is trained. Returns how many were linked."""
+    """Point learning groups of `state` at shipped policies of the same experiment: one that ran the
+    whole training budget stands in for the training (its cells are evaluated on it, nothing is
+    trained); else the furthest one that ships its training state (state.pt) is where the group's
+    training resumes. A policy exported at an earlier checkpoint without its state is of no use.
+    Returns how many groups were linked."""
     from dct.recipe import load_recipe_dict
 
-    by_key: dict[str, ShippedPolicy] = {}
+    by_key: dict[str, list[ShippedPolicy]] = {}
     for policy in policies:
         try:
             key = json.dumps(comparable_recipe(load_recipe_dict(policy.recipe_path)), sort_keys=True)
         except (RecipeError, OSError):
             continue  # a policy this dct no longer reads cannot be the same experiment
-        by_key.setdefault(key, policy)
+        by_key.setdefault(key, []).append(policy)
     linked = 0
     for group, info in state.groups.items():
         if not info["learning"]:
             continue
         key = _training_key(state, group)
-        policy = by_key.get(key)
-        if policy is None or int(policy.meta["env_steps"]) < json.loads(key)["train"]["total_steps"]:
+        total = json.loads(key)["train"]["total_steps"]
+        found = sorted(by_key.get(key, []), key=lambda p: int(p.meta["env_steps"]), reverse=True)
+        done = next((p for p in found if int(p.meta["env_steps"]) >= total), None)
+        partial = next((p for p in found if p.has_state), None)
+        if done is not None:
+            info.update(train_run=None, train_status="done", policy=done.name, policy_dir=str(done.folder.resolve()),
+                        reused_from=f"policy {done.name}")  # fmt: skip
+        elif partial is not None:
+            steps = int(partial.meta["env_steps"])
+            info.update(start_from={"name": partial.name, "folder": str(partial.folder.resolve())},
+                        reused_from=f"policy {partial.name}'s state at {steps:,} env steps")  # fmt: skip
+        else:
             continue
-        info.update(train_run=None, train_status="done", policy=policy.name, policy_dir=str(policy.folder.resolve()),
-                    reused_from=f"policy {policy.name}")  # fmt: skip
         linked += 1
     return linked
 

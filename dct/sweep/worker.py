@@ -8,7 +8,6 @@ import signal
 import threading
 import time
 import traceback
-from pathlib import Path
 
 from dct.errors import DctError
 from dct.recipe import Recipe, recipe_from_dict
@@ -132,9 +131,15 @@ def _train_job(job: dict, events, on_checkpoint=None) -> dict:
             resume = candidate
         except DctError:
             resume, start = None, 0  # nothing usable to resume from: train afresh
+    point = None
+    if resume is None and job.get("start_from"):  # a shipped training state (--trained-from policies)
+        point = start_point(job["start_from"])
+        start = point.env_steps
     reporter = _Reporter(events, _token(job), start, recipe.record.checkpoint_every_steps, on_checkpoint)
     tags = job["tags"]
     kwargs = {"tags": tags} if "tags" in inspect.signature(train).parameters else {}
+    if point is not None:
+        kwargs["start_from"] = point
     events.put(("start", _token(job), recipe.train.total_steps, "train"))
     if start:
         reporter.pending += start
@@ -145,28 +150,31 @@ def _train_job(job: dict, events, on_checkpoint=None) -> dict:
     return {"status": "done" if run.status == "done" else "interrupted", "run": run.id}
 
 
+def start_point(origin: dict):
+    """The StartPoint of a shipped policy's training state ({"name", "folder"} as a sweep group holds it)."""
+    from dct.policies.bundle import load_state
+    from dct.policies.catalog import locate_policy
+    from dct.train import StartPoint
+
+    policy = locate_policy(origin["name"], origin.get("folder"))
+    steps, ckpt = load_state(policy)
+    return StartPoint(steps, ckpt, {"name": policy.name, "folder": origin.get("folder"),
+                                    "source_run": policy.meta.get("source_run")})
+
+
 def build_controller(recipe: Recipe, runs_dir: str, train_run: str | None, policy: dict | None = None):
     """(controller, parent run id or None) for a cell's evaluation: the policy of the group's training
     run, or the shipped policy that stands in for it, for a learning method; else the classical
     controller of the recipe."""
     from dct.controllers.factory import build_controller as build
     from dct.controllers.factory import load_shipped_controller
+    from dct.policies.catalog import locate_policy
     from dct.registry import find_run
 
     if recipe.is_learning and policy is not None:
-        return load_shipped_controller(reused_policy(policy), recipe), None
+        return load_shipped_controller(locate_policy(policy["name"], policy.get("folder")), recipe), None
     source = find_run(runs_dir, train_run) if recipe.is_learning else None
     return build(recipe, source), (source.id if source is not None else None)
-
-
-def reused_policy(policy: dict):
-    """A group's shipped policy: its folder where this machine has it (the sweep's), else by name in
-    this machine's package (a Ray node's own install)."""
-    from dct.policies.bundle import read_policy
-    from dct.policies.catalog import find_policy
-
-    folder = policy.get("folder")
-    return read_policy(Path(folder)) if folder and Path(folder).is_dir() else find_policy(policy["name"])
 
 
 def _eval_job(job: dict, events) -> dict:
