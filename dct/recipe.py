@@ -408,6 +408,10 @@ class Recipe(_Section):
     def n_agents(self) -> int:
         return self.platoon.n_vehicles - 1
 
+    def same_experiment(self, other: Recipe | None) -> bool:
+        """Equal in every resolved field but the name (a sweep's cell may rename a recipe)."""
+        return other is not None and self.model_dump(exclude={"name"}) == other.model_dump(exclude={"name"})
+
 
 # --------------------------------------------------------------------------- strict YAML
 class _StrictLoader(yaml.SafeLoader):

@@ -147,6 +147,18 @@ def _evals_of(runs_dir, run_id):
 
 
 @pytest.mark.slow
+def test_a_plain_eval_of_one_checkpoint_on_the_runs_own_recipe_joins_the_curve(trained):
+    runs_dir, run = trained
+    dct("eval", "--run", run.id, "--checkpoint", "200", "-q")  # the run's own eval set, one checkpoint
+    dct("eval", "--run", run.id, "--checkpoint", "100", "--set", "eval.seeds=[3]", "-q")  # another eval set
+    by_step = {e["checkpoint"]: e["id"] for e in _evals_of(runs_dir, run.id)}
+    rows = {r["env_steps"]: r for r in json.loads(dct("checkpoints", run.id, "--json").output)["rows"]}
+    assert rows[200]["eval_runs"] == {"eval": by_step[200]} and set(rows[200]["sets"]) == {"train", "test"}
+    assert rows[100]["eval_runs"] == {} and rows[100]["sets"] == {}  # not the recipe's eval set: not its curve
+    assert "1 evaluated" in dct("checkpoints", run.id).output
+
+
+@pytest.mark.slow
 def test_every_checkpoint_is_evaluated_and_the_curve_reads_their_metrics(trained, tmp_path):
     runs_dir, run = trained
     times = checkpoint_times(run)

@@ -7,7 +7,7 @@ import math
 from pathlib import Path
 
 from dct.analysis.compare import headline_view, split_view
-from dct.loaders import read_metrics
+from dct.loaders import read_metrics, run_recipe
 from dct.record.checkpoint import checkpoint_times
 from dct.registry import Run, list_runs
 from dct.splits import TEST_SPLIT
@@ -21,13 +21,25 @@ SETS = ("train", TEST_SPLIT, "stress")
 
 def checkpoint_eval_runs(runs_dir: Path, train_run: Run) -> dict[tuple[int, str], Run]:
     """The newest finished eval run of each (checkpoint step, eval set) that `dct eval --checkpoint` made of
-    `train_run` (parent, SET_TAG and run.json `checkpoint`)."""
+    `train_run` (parent, SET_TAG and run.json `checkpoint`). Where a step has none for the eval set, an
+    eval of that one checkpoint on the training run's own recipe (`dct eval --run ID [--checkpoint N]`, a
+    sweep's cell) stands in."""
     found: dict[tuple[int, str], Run] = {}
+    plain: list[tuple[int, Run]] = []
     for info in list_runs(runs_dir, status="done", kind="eval"):  # newest first: the first one of a key wins
         tag = (info.get("tags") or {}).get(SET_TAG)
         step = info.get("checkpoint")
-        if info.get("parent") == train_run.id and tag in (EVAL_SET, STRESS_SET) and isinstance(step, int):
-            found.setdefault((step, tag), Run(Path(runs_dir) / info["id"], info))
+        if info.get("parent") != train_run.id or not isinstance(step, int):
+            continue
+        run = Run(Path(runs_dir) / info["id"], info)
+        if tag in (EVAL_SET, STRESS_SET):
+            found.setdefault((step, tag), run)
+        elif tag is None:
+            plain.append((step, run))
+    own = run_recipe(train_run) if plain else None
+    for step, run in plain:
+        if (step, EVAL_SET) not in found and own is not None and own.same_experiment(run_recipe(run)):
+            found[(step, EVAL_SET)] = run
     return found
 
 

@@ -137,7 +137,7 @@ def source_eval(runs_dir: Path, run: Run, step: int, recipe: Recipe) -> dict | N
             continue
         ev = find_run(runs_dir, row["id"])
         try:
-            same = run_recipe(ev).model_dump(exclude={"name"}) == recipe.model_dump(exclude={"name"})
+            same = recipe.same_experiment(run_recipe(ev))
             metrics = orjson.loads((ev.dir / "metrics.json").read_bytes())
         except (RecipeError, OSError, orjson.JSONDecodeError):
             continue
