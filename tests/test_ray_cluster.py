@@ -97,7 +97,9 @@ def test_runs_come_home_and_a_lost_node_is_retried(ray_head, tmp_path):
     leader_csv = inputs / "my-leader.csv"  # a user's leader profile, only on the driver's disk
     leader_csv.write_bytes((REPO / "dct" / "data" / "ngsim" / "i80_0400_veh2139.csv").read_bytes())
     gcs = ray.get_runtime_context().gcs_address
-    state = create_sweep(TINY, runs, [f"eval.profiles=[{leader_csv}]"])
+    # 600-step episodes: a cell runs for a second or more, so "one home, another running" is a moment
+    # the poll sees even when a loaded machine reports the tiny grid's cells all at once
+    state = create_sweep(TINY, runs, [f"eval.profiles=[{leader_csv}]", "leader.window_steps=600"])
     hidden = [runs, inputs]
     nodes.append(WorkerNode(gcs, hidden, cpus=2))
     wait_for_cpus(ray, 2)
