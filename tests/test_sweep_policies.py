@@ -70,6 +70,10 @@ def test_a_new_registry_evaluates_the_shipped_policies_instead_of_training(tmp_p
     assert f"shipped policy `lost-s0`, 400 env steps, trained as run `{train.id}`" in budget
     curves = md[md.index("## Reward curves"):md.index("## Reward curves") + 2000]
     assert "| DCT-MARL | 1 |" in curves and (tmp_path / "out" / "reward_curves.png").stat().st_size > 1000
+    (policy.folder / "curve.json").unlink()  # a policy shipped before curves were: said, not left blank
+    md, _ = build_report([again.id], second, tmp_path / "out2")
+    curves = md[md.index("## Reward curves"):md.index("## Velocity")]
+    assert "| DCT-MARL |" not in curves and "trainings without one" in curves and "DCT-MARL (1 of 1)" in curves
 
 
 def test_trained_from_policies_means_the_packages_own():

@@ -80,16 +80,18 @@ def reward_section(inputs: ReportInputs) -> list[str]:
     from dct.analysis.plots import reward_curve_data
 
     out = ["## Reward curves of the learning methods", ""]
-    series, finals = [], []
+    series, finals, uncharted = [], [], []
     for row in inputs.rows:
         if row.method not in LEARNING_ALGOS or not (row.train_runs or row.policies):
             continue
         curves = [reward_curve_data(train_summaries(run)) for run in row.train_runs]
-        curves += [c for c in map(policy_curve, row.policies) if c is not None]
-        curves = [c for c in curves if c[0].size]
+        shipped = [policy_curve(p) for p in row.policies]
+        curves = [c for c in curves + [c for c in shipped if c is not None] if c[0].size]
         if curves:
             series.append((row.label, reward_band(curves)))
             finals.append(_final_line(row.label, curves))
+        if None in shipped:
+            uncharted.append(f"{row.label} ({shipped.count(None)} of {len(shipped)})")
     if series:
         reward_curves_png(series, inputs.out_dir / "reward_curves.png")
         out += ["![reward curves](reward_curves.png)", ""]
@@ -99,4 +101,7 @@ def reward_section(inputs: ReportInputs) -> list[str]:
                if not any(r.method == m and (r.train_runs or r.policies) for r in inputs.rows)]  # fmt: skip
     if missing:
         out += [f"{', '.join(missing)}: {NOT_RUN}.", ""]
+    if uncharted:
+        out += [f"No curve for the shipped policies that stand in for trainings without one (exported before "
+                f"policies carried curve.json): {', '.join(uncharted)}.", ""]  # fmt: skip
     return out
