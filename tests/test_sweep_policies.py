@@ -46,6 +46,7 @@ def test_a_new_registry_evaluates_the_shipped_policies_instead_of_training(tmp_p
     policy = export_policy(train, "lost-s0", first, to_dir=shelf)
     export_policy(train, "lost-s0-early", first, step=200, to_dir=tmp_path / "early")
     assert policy.meta["training"]["env_steps"] == 400 and policy.meta["training"]["wall_s"] > 0
+    assert policy.meta["training"]["run_status"] == "done"
     steps, returns = reward_curve_data(train_summaries(train))
     shipped_steps, shipped_returns = policy.curve()
     assert steps.size and shipped_steps == steps.astype(int).tolist()
@@ -73,14 +74,74 @@ def test_a_new_registry_evaluates_the_shipped_policies_instead_of_training(tmp_p
     (policy.folder / "curve.json").unlink()  # a policy shipped before curves were: said, not left blank
     md, _ = build_report([again.id], second, tmp_path / "out2")
     curves = md[md.index("## Reward curves"):md.index("## Velocity")]
-    assert "| DCT-MARL |" not in curves and "trainings without one" in curves and "DCT-MARL (1 of 1)" in curves
+    assert "| DCT-MARL |" not in curves and "ship no readable curve.json" in curves and "DCT-MARL (1 of 1)" in curves
 
 
-def test_trained_from_policies_means_the_packages_own():
+def test_trained_from_policies_means_the_packages_own_and_a_path_must_exist(tmp_path):
+    from dct.errors import RecipeError
     from dct.sweep.store import policies_to_reuse
 
-    assert [p.name for p in policies_to_reuse("policies")] == [p.name for p in shipped_policies()]
+    good, bad = policies_to_reuse("policies")
+    assert [p.name for p in good] == [p.name for p in shipped_policies()] and bad == []
     assert policies_to_reuse("20261222-005453-paper-1m") is None and policies_to_reuse(None) is None
+    with pytest.raises(RecipeError, match="no such folder of policies"):
+        policies_to_reuse(str(tmp_path / "shelf"))
+
+
+PAPER_300K = REPO / "recipes" / "sweeps" / "paper-300k.yaml"
+
+
+def test_the_shipped_300k_policies_stand_in_for_every_group_and_a_chained_sweep_keeps_them(tmp_path):
+    state = create_sweep(PAPER_300K, tmp_path / "runs", trained_from="policies")
+    groups = state.groups.values()
+    assert len(groups) == 12 and all(g["train_status"] == "done" and g["policy"].startswith("paper-300k-") for g in groups)
+    assert all(g["policy_sha256"] == shipped[g["policy"]] for g in groups for shipped in [_shas()])
+    # the robustness grid chained on that sweep evaluates the same policies, and trains nothing
+    grid = create_sweep(REPO / "recipes" / "sweeps" / "robustness.yaml", tmp_path / "runs",
+                        ["train.total_steps=300000"], trained_from=state.id)  # fmt: skip
+    learners = {g["values"]["algo"]: g for g in grid.groups.values() if g["learning"]}
+    assert set(learners) == {"dct-marl", "dec-marl", "leb-marl", "d3pg"}
+    assert all(g["train_status"] == "done" and g["policy"] == f"paper-300k-{a}-s0" for a, g in learners.items())
+
+
+def _shas() -> dict[str, str]:
+    return {p.name: p.meta["sha256"] for p in shipped_policies()}
+
+
+def test_an_unreadable_policy_is_skipped_and_a_swapped_one_refused(tmp_path):
+    import shutil
+
+    from dct.errors import PolicyError
+    from dct.policies.catalog import locate_policy
+
+    shelf = tmp_path / "shelf"
+    original = next(p for p in shipped_policies() if p.name == "paper-300k-d3pg-s0")
+    shutil.copytree(original.folder, shelf / original.name)
+    (shelf / "broken").mkdir()
+    (shelf / "broken" / "meta.json").write_text("{not json")
+    state = create_sweep(PAPER_300K, tmp_path / "runs", trained_from=str(shelf))
+    assert state.skipped_policies and state.skipped_policies[0].startswith("broken: ")
+    linked = [g for g in state.groups.values() if g.get("policy")]
+    assert [g["policy"] for g in linked] == ["paper-300k-d3pg-s0"] and linked[0]["policy_dir"] == str(shelf / original.name)
+    with pytest.raises(PolicyError, match="not the one recorded"):
+        locate_policy(original.name, linked[0]["policy_dir"], sha256="0" * 64)
+
+
+def test_a_ray_job_carries_its_policy_folder_to_the_node(tmp_path):
+    from dct.policies.catalog import locate_policy
+    from dct.sweep.home import RunsHome
+    from dct.sweep.node import _with_local_policies
+
+    policy = next(p for p in shipped_policies() if p.name == "paper-300k-d3pg-s0")
+    job = {"kind": "eval", "recipe": {}, "policy": {"name": policy.name, "folder": str(policy.folder),
+                                                    "sha256": policy.meta["sha256"]}}  # fmt: skip
+    for ship in (True, False):
+        payload = RunsHome(tmp_path / "sweep", tmp_path / "runs", ship=ship).payload(job)
+        assert set(payload["inputs"]["policies"]["policy"]) == {"policy.pt", "meta.json", "resolved.yaml"}
+    node_job = {**job, **_with_local_policies(job, payload["inputs"]["policies"], tmp_path / "node")}
+    copy = locate_policy(policy.name, node_job["policy"]["folder"], node_job["policy"]["sha256"])
+    assert copy.folder != policy.folder and copy.folder.is_relative_to(tmp_path / "node")
+    assert (copy.folder / "policy.pt").read_bytes() == policy.weights_path.read_bytes()
 
 
 @pytest.mark.slow  # three tiny DCT-MARL trainings, one through a sweep (a spawned cell process)
@@ -119,6 +180,10 @@ def test_a_shipped_training_state_continues_on_a_new_machine_exactly_as_resume_w
     assert steps == expected[0].astype(int).tolist()
     np.testing.assert_allclose(np.array(returns, float), expected[1], atol=1e-4)
     assert final.meta["training"]["started_from"]["name"] == "lost-s0-half"
+    assert final.meta["training"]["env_steps"] == 400 and final.meta["training"]["updates"] == a["meta"]["updates"]
+    from dct.report.curves import run_curve  # the report draws the same joined curve from the run itself
+
+    np.testing.assert_array_equal(run_curve(continued)[0], expected[0])
 
 
 def _tensors(tree, prefix: str = "") -> dict:

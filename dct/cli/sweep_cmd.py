@@ -128,10 +128,13 @@ def sweep_command(
         )
         console.print(describe_storage(storage_mode(ray, ray_storage), root), highlight=False)
         learning = [g for g in state.groups.values() if g.get("learning")]
-        if trained_from and learning:
-            reused = [g["reused_from"] for g in learning if g.get("reused_from")]
-            console.print(f"trainings: {len(reused)} of {len(learning)} reused ({', '.join(reused) or 'none matched'})",
-                          highlight=False)  # fmt: skip
+        if trained_from and learning and resume is None:
+            reused = [g["reused_from"] for g in learning if g.get("reused_from") and not g.get("start_from")]
+            going_on = [g["reused_from"] for g in learning if g.get("start_from")]
+            console.print(f"trainings: {len(reused)} of {len(learning)} reused, {len(going_on)} continued "
+                          f"({', '.join(reused + going_on) or 'none matched'})", highlight=False)  # fmt: skip
+            for why in state.skipped_policies:
+                err_console.print(f"[yellow]skipped[/] unreadable policy {why}", highlight=False)
         options = {"jobs": jobs, "ray_address": ray, "command": command, "threads": threads,
                    "storage": ray_storage, "retries": retries}  # fmt: skip
         try:

@@ -48,7 +48,7 @@ class ShippedPolicy:
 
     @property
     def has_state(self) -> bool:
-        return "state_sha256" in self.meta
+        return "state_sha256" in self.meta and (self.folder / STATE_FILE).is_file()
 
     def curve(self) -> tuple[list[float], list[float | None]] | None:
         """(training env steps, mean episode return over agents) of the source run, or None when the
@@ -58,9 +58,13 @@ class ShippedPolicy:
             return None
         try:
             data = orjson.loads(path.read_bytes())
-            return list(data["env_steps"]), list(data["mean_return"])
+            steps, returns = list(data["env_steps"]), list(data["mean_return"])
         except (orjson.JSONDecodeError, KeyError, TypeError) as exc:
             raise PolicyError(f"policy {self.name}: {CURVE_FILE} is not a curve ({exc})") from None
+        numbers = all(isinstance(s, int) for s in steps) and all(r is None or isinstance(r, int | float) for r in returns)
+        if len(steps) != len(returns) or not numbers:
+            raise PolicyError(f"policy {self.name}: {CURVE_FILE} is not a curve (lists of unequal length or not numbers)")
+        return steps, returns
 
 
 def check_name(name: str) -> str:

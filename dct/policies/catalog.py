@@ -35,9 +35,23 @@ def find_policy(name_or_folder: str, root: Path | None = None) -> ShippedPolicy:
     raise PolicyError(f"no policy named {name_or_folder!r} (known: {names}; or give a policy folder)")
 
 
-def locate_policy(name: str, folder: str | Path | None = None) -> ShippedPolicy:
-    """A policy recorded by name and folder (a sweep group, a run's `started_from`): its folder where
-    this machine has it, else by name in this machine's package (a Ray node's own install)."""
-    if folder and Path(folder).is_dir():
-        return read_policy(Path(folder))
-    return find_policy(name)
+def locate_policy(name: str, folder: str | Path | None = None, sha256: str | None = None) -> ShippedPolicy:
+    """A policy recorded by name, folder and the sha256 of its weights (a sweep group, a run's
+    `started_from`): its folder where this machine has it, else by name in this machine's package; one
+    whose weights are not the recorded ones is a PolicyError (re-exported, or another checkout's)."""
+    policy = read_policy(Path(folder)) if folder and Path(folder).is_dir() else find_policy(name)
+    if sha256 and policy.meta.get("sha256") != sha256:
+        raise PolicyError(f"policy {name} at {policy.folder} is not the one recorded (its policy.pt sha256 differs)")
+    return policy
+
+
+def readable_policies(root: Path) -> tuple[list[ShippedPolicy], list[str]]:
+    """Every policy folder under `root` that reads, and "name: why" for each one that does not."""
+    good, bad = [], []
+    for d in sorted(Path(root).iterdir()) if Path(root).is_dir() else []:
+        if (d / META_FILE).is_file() and not d.name.startswith("."):
+            try:
+                good.append(read_policy(d))
+            except PolicyError as exc:
+                bad.append(f"{d.name}: {exc}")
+    return good, bad

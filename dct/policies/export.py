@@ -12,7 +12,7 @@ from dct.methods import label
 from dct.policies.bundle import FORMAT, ShippedPolicy, check_name, sha256, weights_bytes, write_policy
 from dct.policies.catalog import locate_policy, shipped_root
 from dct.recipe import STORED_RECIPE, Recipe, load_recipe_dict, recipe_from_dict, recipe_to_yaml
-from dct.registry import Run, find_run, list_runs, now_iso, parse_iso
+from dct.registry import Run, find_run, list_runs, now_iso
 
 
 def run_recipe(run: Run) -> Recipe:
@@ -67,7 +67,7 @@ def export_policy(run: Run, name: str, runs_dir: Path, *, step: int | None = Non
         "source_run": run.id,
         "source_git": run.info.get("git"),
         "exported": now_iso(),
-        "training": training_record(run),
+        "training": training_record(run, ckpt["meta"]),
         "eval": source_eval(runs_dir, run, step, recipe),
     }
     state = checkpoint_body(ckpt) if with_state else None
@@ -87,13 +87,12 @@ def checkpoint_body(ckpt: dict) -> bytes:
     return buf.getvalue()
 
 
-def training_record(run: Run) -> dict:
-    """The source run's env steps, updates and wall time as its run.json recorded them (under whatever
-    load the machine had, stops included), and the shipped state it started from, if any."""
-    started, ended = run.info.get("started"), run.info.get("ended")
-    wall_s = (parse_iso(ended) - parse_iso(started)).total_seconds() if started and ended else None
-    record = {"env_steps": run.info.get("env_steps"), "updates": run.info.get("updates"), "status": run.status,
-              "wall_s": wall_s}  # fmt: skip
+def training_record(run: Run, ckpt_meta: dict) -> dict:
+    """The exported checkpoint's env steps, updates and training wall time (summed over every log
+    segment and any shipped state it started from, as the run recorded them under whatever load it had),
+    the source run's status, and the shipped state it started from, if any."""
+    record = {"env_steps": ckpt_meta.get("env_steps"), "updates": ckpt_meta.get("updates"),
+              "wall_s": ckpt_meta.get("wall_s"), "run_status": run.status}  # fmt: skip
     if run.info.get("started_from"):
         record["started_from"] = run.info["started_from"]
     return record
@@ -109,7 +108,11 @@ def training_curve(run: Run, upto: int | None = None) -> dict | None:
     keep = steps <= upto if upto is not None else np.ones(steps.size, bool)
     points = [(int(s), None if np.isnan(r) else round(float(r), 4)) for s, r in zip(steps[keep], returns[keep], strict=True)]
     origin = origin_policy(run)
-    if origin is not None and (earlier := origin.curve()) is not None:
+    try:
+        earlier = origin.curve() if origin is not None else None
+    except PolicyError:
+        earlier = None  # an unreadable curve of the first half: this run's own episodes still count
+    if earlier is not None:
         first = points[0][0] if points else int(origin.meta["env_steps"]) + 1
         points = [(s, r) for s, r in zip(*earlier, strict=True) if s < first] + points
     if not points:
@@ -123,7 +126,7 @@ def origin_policy(run: Run) -> ShippedPolicy | None:
     if not origin:
         return None
     try:
-        return locate_policy(origin["name"], origin.get("folder"))
+        return locate_policy(origin["name"], origin.get("folder"), origin.get("sha256"))
     except PolicyError:
         return None
 

@@ -17,11 +17,13 @@ def _training_line(group: str, info: dict, runs_dir: Path) -> str:
         policy = shipped_or_none(info)
         if policy is None:
             return f"  - training {group}: shipped policy `{info['policy']}` (not readable here)"
+        source = policy.meta.get("source_run")
+        where = "" if find_or_none(runs_dir, source) is not None else " (not in this registry)"
         return (f"  - training {group}: shipped policy `{policy.name}`, {policy.meta['env_steps']} env steps, "
-                f"trained as run `{policy.meta.get('source_run')}` (not in this registry)")  # fmt: skip
+                f"trained as run `{source}`{where}")  # fmt: skip
     train = find_or_none(runs_dir, info.get("train_run"))
     if train is None:
-        return f"  - training {group}: {NOT_RUN}"
+        return f"  - training {group}: {NOT_RUN}" + (f" (to continue {info['reused_from']})" if info.get("start_from") else "")
     recipe = run_recipe(train)
     steps = train.info.get("env_steps")
     total = recipe.train.total_steps if recipe is not None else "?"

@@ -19,13 +19,32 @@ from dct.report.rows import ReportInputs
 CURVE_BINS = 40
 
 
-def policy_curve(policy) -> tuple[np.ndarray, np.ndarray] | None:
-    """A shipped policy's training curve (curve.json) as reward_curve_data gives a run's, or None."""
-    curve = policy.curve()
-    if curve is None:
-        return None
-    steps, returns = curve
+def _arrays(steps: Sequence, returns: Sequence) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(steps, float), np.array([np.nan if r is None else r for r in returns], float)
+
+
+def run_curve(run) -> tuple[np.ndarray, np.ndarray]:
+    """A training run's (env steps, mean return) with, for a run that continued a shipped state, the
+    curve that state's policy ships before it (what its exported policy's curve.json will hold)."""
+    from dct.analysis.plots import reward_curve_data
+    from dct.policies.export import training_curve
+
+    if not run.info.get("started_from"):
+        return reward_curve_data(train_summaries(run))
+    joined = training_curve(run)
+    return _arrays([], []) if joined is None else _arrays(joined["env_steps"], joined["mean_return"])
+
+
+def policy_curve(policy) -> tuple[np.ndarray, np.ndarray] | None:
+    """A shipped policy's training curve (curve.json) as reward_curve_data gives a run's; None when it
+    ships none or an unreadable one (the report says which)."""
+    from dct.errors import PolicyError
+
+    try:
+        curve = policy.curve()
+    except PolicyError:
+        return None
+    return None if curve is None else _arrays(*curve)
 
 
 def reward_band(curves: Sequence[tuple[np.ndarray, np.ndarray]], bins: int | None = None):
@@ -77,14 +96,12 @@ def _final_line(label: str, curves: list) -> list[str]:
 
 
 def reward_section(inputs: ReportInputs) -> list[str]:
-    from dct.analysis.plots import reward_curve_data
-
     out = ["## Reward curves of the learning methods", ""]
     series, finals, uncharted = [], [], []
     for row in inputs.rows:
         if row.method not in LEARNING_ALGOS or not (row.train_runs or row.policies):
             continue
-        curves = [reward_curve_data(train_summaries(run)) for run in row.train_runs]
+        curves = [run_curve(run) for run in row.train_runs]
         shipped = [policy_curve(p) for p in row.policies]
         curves = [c for c in curves + [c for c in shipped if c is not None] if c[0].size]
         if curves:
@@ -102,6 +119,7 @@ def reward_section(inputs: ReportInputs) -> list[str]:
     if missing:
         out += [f"{', '.join(missing)}: {NOT_RUN}.", ""]
     if uncharted:
-        out += [f"No curve for the shipped policies that stand in for trainings without one (exported before "
-                f"policies carried curve.json): {', '.join(uncharted)}.", ""]  # fmt: skip
+        out += [f"No curve for the shipped policies that stand in for trainings and ship no readable curve.json "
+                f"(exported before policies carried one, or from a run that logged no episode): "
+                f"{', '.join(uncharted)}.", ""]  # fmt: skip
     return out

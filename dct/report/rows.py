@@ -133,7 +133,7 @@ def shipped_or_none(group: dict):
     if not group.get("policy"):
         return None
     try:
-        return locate_policy(group["policy"], group.get("policy_dir"))
+        return locate_policy(group["policy"], group.get("policy_dir"), group.get("policy_sha256"))
     except PolicyError:
         return None
 

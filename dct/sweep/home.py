@@ -47,6 +47,20 @@ def _user_files(recipe: dict) -> dict[str, bytes]:
     return files
 
 
+def _policy_files(job: dict) -> dict[str, dict[str, bytes]]:
+    """The files of the shipped policy a job evaluates or continues (`--trained-from policies`), by the
+    job field that names it: a node may have another checkout's package, or none of the driver's folders."""
+    from dct.policies.bundle import CURVE_FILE, META_FILE, RECIPE_FILE, STATE_FILE, WEIGHTS_FILE
+
+    out = {}
+    for field, names in (("policy", (WEIGHTS_FILE, META_FILE, RECIPE_FILE)),
+                         ("start_from", (WEIGHTS_FILE, META_FILE, RECIPE_FILE, CURVE_FILE, STATE_FILE))):  # fmt: skip
+        folder = (job.get(field) or {}).get("folder")
+        if folder and Path(folder).is_dir():
+            out[field] = {n: (Path(folder) / n).read_bytes() for n in names if (Path(folder) / n).is_file()}
+    return out
+
+
 class RunsHome:
     """Packs a Ray job's inputs (user files; with `ship` also the runs it reads) and receives its
     shipped run."""
@@ -101,8 +115,9 @@ class RunsHome:
         """The job as it travels: with its inputs. A run to resume is also laid out as its staging copy,
         so the operations the node ships next apply to exactly what it started from."""
         files = _user_files(job["recipe"])
+        policies = _policy_files(job)
         if not self.ship:  # shared storage: every node reads the runs where they are
-            return {**job, "inputs": {"runs": {}, "files": files}}
+            return {**job, "inputs": {"runs": {}, "files": files, "policies": policies}}
         runs: dict[str, list] = {}
         if job.get("train_run"):
             folder = self._policy_copy(job["train_run"])
@@ -115,7 +130,7 @@ class RunsHome:
                 shutil.rmtree(self.staging(run_id), ignore_errors=True)
                 shutil.copytree(folder, self.staging(run_id))
             runs[run_id] = folder_ops(folder)
-        return {**job, "inputs": {"runs": runs, "files": files}}
+        return {**job, "inputs": {"runs": runs, "files": files, "policies": policies}}
 
     def receive(self, run_id: str, ops: list, final: bool) -> Path | None:
         """Apply shipped operations; on the final one move the run into the registry (returns it)."""

@@ -1,7 +1,7 @@
 """The node side of where a cell's run lives: the driver's runs dir itself (local processes, or shared
 storage every node mounts at that path), or a scratch registry on the node whose run is shipped home.
-Inputs are unpacked on the node first: user leader CSVs (any Ray cell), parent training runs and the
-run to resume (shipping only)."""
+Inputs are unpacked on the node first: user leader CSVs and the shipped policy a cell evaluates or
+continues (any Ray cell), parent training runs and the run to resume (shipping only)."""
 
 from __future__ import annotations
 
@@ -63,6 +63,7 @@ class NodeHome:
         self.scratch = Path(tempfile.mkdtemp(prefix="dct-cell-", dir=base))
         inputs = job.get("inputs") or {}
         recipe = _with_local_files(job["recipe"], inputs.get("files") or {}, self.scratch / "inputs")
+        job = {**job, **_with_local_policies(job, inputs.get("policies") or {}, self.scratch / "policies")}
         if self.storage != "ship":
             return {**job, "recipe": recipe, "inputs": None}
         runs = self.scratch / "runs"
@@ -100,6 +101,19 @@ class NodeHome:
                 self._send(final=True)
         finally:
             shutil.rmtree(self.scratch, ignore_errors=True)
+
+
+def _with_local_policies(job: dict, shipped: dict[str, dict[str, bytes]], folder: Path) -> dict:
+    """The job's policy fields pointing at this node's copies of the policy folders that came with it."""
+    out = {}
+    for field, files in shipped.items():
+        ref = dict(job[field])
+        target = folder / field / ref["name"]
+        target.mkdir(parents=True, exist_ok=True)
+        for name, data in files.items():
+            (target / name).write_bytes(data)
+        out[field] = {**ref, "folder": str(target), "driver_folder": ref["folder"]}
+    return out
 
 
 def _with_local_files(recipe: dict, files: dict[str, bytes], folder: Path) -> dict:

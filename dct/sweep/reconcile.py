@@ -25,7 +25,10 @@ def link_training(state: SweepState, source: SweepState, runs_dir: str | Path) -
     """Point learning groups of `state` at `source`'s finished training runs of the same experiment;
     returns how many were linked."""
     finished: dict[str, str] = {}
+    shipped: dict[str, dict] = {}  # source groups that a shipped policy stood in for: the same policy here
     for group, info in source.groups.items():
+        if info.get("learning") and info.get("policy") and info.get("train_status") == "done":
+            shipped[_training_key(source, group)] = {k: info.get(k) for k in ("policy", "policy_dir", "policy_sha256")}
         if not info.get("learning") or not info.get("train_run"):
             continue
         try:
@@ -38,11 +41,20 @@ def link_training(state: SweepState, source: SweepState, runs_dir: str | Path) -
     for group, info in state.groups.items():
         if not info["learning"]:
             continue
-        run_id = finished.get(_training_key(state, group))
-        if run_id:
-            info.update(train_run=run_id, train_status="done", reused_from=source.id)
+        key = _training_key(state, group)
+        if finished.get(key):
+            info.update(train_run=finished[key], train_status="done", reused_from=source.id)
+            linked += 1
+        elif key in shipped:
+            info.update(train_run=None, train_status="done", reused_from=f"{source.id} (policy {shipped[key]['policy']})",
+                        **shipped[key])  # fmt: skip
             linked += 1
     return linked
+
+
+def policy_ref(policy: ShippedPolicy) -> dict:
+    """How a sweep group or a run records a shipped policy: name, folder, and its weights' sha256."""
+    return {"name": policy.name, "folder": str(policy.folder.resolve()), "sha256": policy.meta["sha256"]}
 
 
 def link_policies(state: SweepState, policies: list[ShippedPolicy]) -> int:
@@ -71,11 +83,10 @@ def link_policies(state: SweepState, policies: list[ShippedPolicy]) -> int:
         partial = next((p for p in found if p.has_state), None)
         if done is not None:
             info.update(train_run=None, train_status="done", policy=done.name, policy_dir=str(done.folder.resolve()),
-                        reused_from=f"policy {done.name}")  # fmt: skip
+                        policy_sha256=done.meta["sha256"], reused_from=f"policy {done.name}")  # fmt: skip
         elif partial is not None:
             steps = int(partial.meta["env_steps"])
-            info.update(start_from={"name": partial.name, "folder": str(partial.folder.resolve())},
-                        reused_from=f"policy {partial.name}'s state at {steps:,} env steps")  # fmt: skip
+            info.update(start_from=policy_ref(partial), reused_from=f"policy {partial.name}'s state at {steps:,} env steps")
         else:
             continue
         linked += 1

@@ -102,7 +102,8 @@ class Scheduler:
                 continue
             if job["kind"] == "eval" and (group := self.state.groups[job["group"]])["learning"]:
                 job["train_run"] = group["train_run"]
-                job["policy"] = {"name": group["policy"], "folder": group.get("policy_dir")} if group.get("policy") else None
+                job["policy"] = ({"name": group["policy"], "folder": group.get("policy_dir"),
+                                  "sha256": group.get("policy_sha256")} if group.get("policy") else None)  # fmt: skip
             self._mark_started(job)
             try:
                 payload = self.home.payload(job) if self.home is not None else job

@@ -9,7 +9,7 @@ from typing import Any
 
 from pydantic import ValidationError
 
-from dct.errors import DctError, RunNotFound
+from dct.errors import DctError, RecipeError, RunNotFound
 from dct.registry import (
     create_entry_dir,
     find_entry,
@@ -42,6 +42,7 @@ class SweepState:
         self.data = data
         self.spec = SweepSpec.model_validate(data["spec"])
         self._cells = {c.key: c for c in expand_cells(self.spec)}
+        self.skipped_policies: list[str] = []  # --trained-from policies that did not read ("name: why")
 
     @property
     def id(self) -> str:
@@ -125,16 +126,18 @@ def create_sweep(
 
     spec, base, text = load_sweep_file(sweep_file, overrides)
     learning = validate_cells(spec, base)
-    policies = policies_to_reuse(trained_from)
-    source = open_sweep(runs_dir, trained_from) if trained_from and policies is None else None
+    shelf = policies_to_reuse(trained_from)
+    source = open_sweep(runs_dir, trained_from) if trained_from and shelf is None else None
     created = now_utc()
-    origin = source.id if source else (f"policies {trained_from}" if policies is not None else None)
+    where = "the package's" if trained_from == POLICIES else str(Path(trained_from or ".").resolve())
+    origin = source.id if source else (f"policies ({where})" if shelf is not None else None)
     data = _initial_data(spec, base, text, sweep_file, overrides, learning, origin, iso(created))
     state = SweepState(sweeps_dir(runs_dir), data)
     if source is not None:
         link_training(state, source, runs_dir)
-    if policies is not None:
-        link_policies(state, policies)
+    if shelf is not None:
+        link_policies(state, shelf[0])
+        state.skipped_policies = shelf[1]  # said by the CLI; not part of sweep.json
 
     def fill(folder: Path, sweep_id: str) -> None:
         data["id"] = sweep_id
@@ -149,15 +152,25 @@ def create_sweep(
 POLICIES = "policies"  # --trained-from policies: the package's shipped policies (dct policies)
 
 
-def policies_to_reuse(trained_from: str | None) -> list | None:
-    """The policies `--trained-from` names ("policies", or a folder holding policy folders), else None
-    (it names a sweep, or nothing)."""
-    from dct.policies.catalog import shipped_policies
+def policies_to_reuse(trained_from: str | None) -> tuple[list, list[str]] | None:
+    """(readable policies, "name: why" of the unreadable ones) that `--trained-from` names: "policies"
+    (the package's), a folder holding policy folders, or one policy folder; None when it names a sweep
+    (or nothing). A path that is not there is a RecipeError, not a sweep id to look up."""
+    from dct.policies.bundle import META_FILE
+    from dct.policies.catalog import readable_policies, shipped_root
 
+    if trained_from is None:
+        return None
     if trained_from == POLICIES:
-        return shipped_policies()
-    if trained_from and Path(trained_from).is_dir():
-        return shipped_policies(Path(trained_from))
+        return readable_policies(shipped_root())
+    folder = Path(trained_from)
+    if (folder / META_FILE).is_file():  # one policy folder: its parent's, that one only
+        good, bad = readable_policies(folder.resolve().parent)
+        return [p for p in good if p.folder.name == folder.resolve().name], [b for b in bad if b.startswith(f"{folder.name}:")]
+    if folder.is_dir():
+        return readable_policies(folder.resolve())
+    if "/" in trained_from or trained_from.startswith("."):
+        raise RecipeError(f"--trained-from {trained_from}: no such folder of policies (nor a sweep id)")
     return None
 
 

@@ -156,10 +156,11 @@ def start_point(origin: dict):
     from dct.policies.catalog import locate_policy
     from dct.train import StartPoint
 
-    policy = locate_policy(origin["name"], origin.get("folder"))
+    policy = locate_policy(origin["name"], origin.get("folder"), origin.get("sha256"))
     steps, ckpt = load_state(policy)
-    return StartPoint(steps, ckpt, {"name": policy.name, "folder": origin.get("folder"),
-                                    "source_run": policy.meta.get("source_run")})
+    recorded = {k: v for k, v in origin.items() if k != "driver_folder"}  # the run names the driver's folder
+    recorded["folder"] = origin.get("driver_folder", origin.get("folder"))
+    return StartPoint(steps, ckpt, {**recorded, "source_run": policy.meta.get("source_run")})
 
 
 def build_controller(recipe: Recipe, runs_dir: str, train_run: str | None, policy: dict | None = None):
@@ -172,7 +173,7 @@ def build_controller(recipe: Recipe, runs_dir: str, train_run: str | None, polic
     from dct.registry import find_run
 
     if recipe.is_learning and policy is not None:
-        return load_shipped_controller(locate_policy(policy["name"], policy.get("folder")), recipe), None
+        return load_shipped_controller(locate_policy(policy["name"], policy.get("folder"), policy.get("sha256")), recipe), None
     source = find_run(runs_dir, train_run) if recipe.is_learning else None
     return build(recipe, source), (source.id if source is not None else None)
 
