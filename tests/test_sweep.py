@@ -510,3 +510,31 @@ def test_a_user_leader_csv_travels_with_a_ray_cell(tmp_path, monkeypatch, storag
     assert (home.job["runs_dir"] == str(runs)) == (storage == "shared")
     home.finish()
     assert not list((tmp_path / "node").iterdir())
+
+
+def test_a_finished_trainings_cells_are_evaluated_before_the_next_training_starts(tmp_path):
+    from dct.sweep.scheduler import Scheduler
+
+    base = _write(tmp_path / "b.yaml", "name: b\nalgo: {name: dct-marl}\nsim: {backend: numpy}\n")
+    sweep = _write(tmp_path / "s.yaml", f"name: s\nbase: {base.name}\naxes: {{algo: [dct-marl, path-cacc], seed: [0, 1, 2]}}\n")
+    runs_dir = tmp_path / "runs"
+    state = create_sweep(sweep, runs_dir)
+    run = create_run(runs_dir, "s-dct-marl", 0, "train", "x", "x")
+    run.finish("done")
+    state.groups["algo=dct-marl,seed=0"].update(train_run=run.id, train_status="done")  # seed 0 trained
+
+    class Backend:
+        submitted: list[str] = []
+
+        def submit(self, job):
+            self.submitted.append(job["id"])
+            return job["id"]
+
+    class Quiet:
+        def __getattr__(self, name):
+            return lambda *args, **kwargs: None
+
+    scheduler = Scheduler(state, runs_dir, Backend(), 3, Quiet(), 1)
+    scheduler._dispatch()
+    # seed 0's evaluation first, then the trainings still to start, the classical cells last
+    assert Backend.submitted == ["eval:algo=dct-marl,seed=0", "train:algo=dct-marl,seed=1", "train:algo=dct-marl,seed=2"]

@@ -22,7 +22,8 @@ def cell_tags(state: SweepState, cell: dict) -> dict:
 
 
 def pending_jobs(state: SweepState, runs_dir: Path, threads: int, parallel_jobs: int) -> list[dict]:
-    """Trainings first (in group order), then evaluations (in cell order)."""
+    """Trainings (in group order), then evaluations (in cell order); the scheduler starts a learner's
+    evaluation as soon as its group's training is done, before the trainings still pending."""
 
     def base(kind: str, job_id: str) -> dict:
         return {"kind": kind, "id": job_id, "sweep": state.id, "sweep_dir": str(state.dir.resolve()),

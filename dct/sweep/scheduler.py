@@ -86,8 +86,19 @@ class Scheduler:
             return "ready"
         return "wait" if status in ("pending", "running") else "blocked"
 
+    def _priority(self, job: dict) -> int:
+        """0: a learner's evaluation whose training is done; 1: trainings (and the evaluations that wait
+        on them, after them, so a training to resume starts before its cells are judged); 2: classical."""
+        group = self.state.groups[job["group"]]
+        if job["kind"] == "train" or not group["learning"]:
+            return 1 if job["kind"] == "train" else 2
+        return 0 if group["train_status"] == "done" else 1
+
     def _dispatch(self) -> None:
-        for job in list(self.pending):
+        # a finished training's evaluations go before the trainings still to start: its cells are results
+        # at once, not after every other training of the sweep (hours, on a 1M-step sweep); trainings
+        # still start before classical cells, the long poles first
+        for job in sorted(self.pending, key=self._priority):
             if len(self.running) >= self.limit or self.stop:
                 return
             readiness = self._readiness(job)
