@@ -14,7 +14,7 @@ from dct.policies.catalog import shipped_policies
 from dct.policies.export import export_policy
 from dct.registry import find_run, list_runs
 from dct.report import build_report
-from dct.sweep import create_sweep, run_sweep
+from dct.sweep import create_sweep, open_sweep, run_sweep
 
 REPO = Path(__file__).resolve().parents[1]
 SWEEP = (
@@ -94,14 +94,14 @@ PAPER_300K = REPO / "recipes" / "sweeps" / "paper-300k.yaml"
 def test_the_shipped_300k_policies_stand_in_for_every_group_and_a_chained_sweep_keeps_them(tmp_path):
     state = create_sweep(PAPER_300K, tmp_path / "runs", trained_from="policies")
     groups = state.groups.values()
-    assert len(groups) == 12 and all(g["train_status"] == "done" and g["policy"].startswith("paper-300k-") for g in groups)
-    assert all(g["policy_sha256"] == shipped[g["policy"]] for g in groups for shipped in [_shas()])
+    assert len(groups) == 12 and all(g["train_status"] == "done" and g["policy"]["name"].startswith("paper-300k-") for g in groups)
+    assert all(g["policy"]["sha256"] == shipped[g["policy"]["name"]] for g in groups for shipped in [_shas()])
     # the robustness grid chained on that sweep evaluates the same policies, and trains nothing
     grid = create_sweep(REPO / "recipes" / "sweeps" / "robustness.yaml", tmp_path / "runs",
                         ["train.total_steps=300000"], trained_from=state.id)  # fmt: skip
     learners = {g["values"]["algo"]: g for g in grid.groups.values() if g["learning"]}
     assert set(learners) == {"dct-marl", "dec-marl", "leb-marl", "d3pg"}
-    assert all(g["train_status"] == "done" and g["policy"] == f"paper-300k-{a}-s0" for a, g in learners.items())
+    assert all(g["train_status"] == "done" and g["policy"]["name"] == f"paper-300k-{a}-s0" for a, g in learners.items())
 
 
 def _shas() -> dict[str, str]:
@@ -122,9 +122,10 @@ def test_an_unreadable_policy_is_skipped_and_a_swapped_one_refused(tmp_path):
     state = create_sweep(PAPER_300K, tmp_path / "runs", trained_from=str(shelf))
     assert state.skipped_policies and state.skipped_policies[0].startswith("broken: ")
     linked = [g for g in state.groups.values() if g.get("policy")]
-    assert [g["policy"] for g in linked] == ["paper-300k-d3pg-s0"] and linked[0]["policy_dir"] == str(shelf / original.name)
+    assert [g["policy"]["name"] for g in linked] == ["paper-300k-d3pg-s0"]
+    assert linked[0]["policy"]["folder"] == str(shelf / original.name)
     with pytest.raises(PolicyError, match="not the one recorded"):
-        locate_policy(original.name, linked[0]["policy_dir"], sha256="0" * 64)
+        locate_policy(original.name, linked[0]["policy"]["folder"], sha256="0" * 64)
 
 
 def test_a_ray_job_carries_its_policy_folder_to_the_node(tmp_path):
@@ -197,3 +198,15 @@ def _tensors(tree, prefix: str = "") -> dict:
     if isinstance(tree, list | tuple):
         return {k: v for i, sub in enumerate(tree) for k, v in _tensors(sub, f"{prefix}[{i}]").items()}
     return {}
+
+
+def test_a_sweep_written_with_flat_policy_fields_opens_with_one_policy_record(tmp_path):
+
+    state = create_sweep(PAPER_300K, tmp_path / "runs", trained_from="policies")
+    group, info = next(iter(state.groups.items()))
+    ref = info["policy"]
+    old = json.loads(state.path.read_text())
+    old["groups"][group].update(policy=ref["name"], policy_dir=ref["folder"], policy_sha256=ref["sha256"])
+    state.path.write_text(json.dumps(old))
+    again = open_sweep(tmp_path / "runs", state.id)
+    assert again.groups[group]["policy"] == ref and "policy_dir" not in again.groups[group]

@@ -15,11 +15,10 @@ def shipped_root() -> Path:
 
 
 def shipped_policies(root: Path | None = None) -> list[ShippedPolicy]:
-    """Every policy folder under `root` (default: the package's), by name."""
+    """Every policy folder under `root` (default: the package's), by name; one that does not read is a
+    PolicyError."""
     root = shipped_root() if root is None else Path(root)
-    if not root.is_dir():
-        return []
-    return [read_policy(d) for d in sorted(root.iterdir()) if (d / META_FILE).is_file() and not d.name.startswith(".")]
+    return [read_policy(d) for d in _policy_folders(root)]
 
 
 def find_policy(name_or_folder: str, root: Path | None = None) -> ShippedPolicy:
@@ -48,10 +47,16 @@ def locate_policy(name: str, folder: str | Path | None = None, sha256: str | Non
 def readable_policies(root: Path) -> tuple[list[ShippedPolicy], list[str]]:
     """Every policy folder under `root` that reads, and "name: why" for each one that does not."""
     good, bad = [], []
-    for d in sorted(Path(root).iterdir()) if Path(root).is_dir() else []:
-        if (d / META_FILE).is_file() and not d.name.startswith("."):
-            try:
-                good.append(read_policy(d))
-            except PolicyError as exc:
-                bad.append(f"{d.name}: {exc}")
+    for d in _policy_folders(Path(root)):
+        try:
+            good.append(read_policy(d))
+        except PolicyError as exc:
+            bad.append(f"{d.name}: {exc}")
     return good, bad
+
+
+def _policy_folders(root: Path) -> list[Path]:
+    """The folders under `root` that hold a policy (a meta.json; hidden ones are staging), by name."""
+    if not root.is_dir():
+        return []
+    return [d for d in sorted(root.iterdir()) if (d / META_FILE).is_file() and not d.name.startswith(".")]

@@ -16,7 +16,7 @@ def _training_line(group: str, info: dict, runs_dir: Path) -> str:
     if info.get("policy"):
         policy = shipped_or_none(info)
         if policy is None:
-            return f"  - training {group}: shipped policy `{info['policy']}` (not readable here)"
+            return f"  - training {group}: shipped policy `{info['policy']['name']}` (not readable here)"
         source = policy.meta.get("source_run")
         where = "" if find_or_none(runs_dir, source) is not None else " (not in this registry)"
         return (f"  - training {group}: shipped policy `{policy.name}`, {policy.meta['env_steps']} env steps, "

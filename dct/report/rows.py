@@ -133,7 +133,8 @@ def shipped_or_none(group: dict):
     if not group.get("policy"):
         return None
     try:
-        return locate_policy(group["policy"], group.get("policy_dir"), group.get("policy_sha256"))
+        ref = group["policy"]
+        return locate_policy(ref["name"], ref.get("folder"), ref.get("sha256"))
     except PolicyError:
         return None
 

@@ -16,9 +16,18 @@ if TYPE_CHECKING:
     from dct.sweep.store import SweepState
 
 
-def _training_key(state: SweepState, group: str) -> str:
+def _training_recipe(state: SweepState, group: str) -> dict:
+    """The group's training recipe as experiments are compared: name aside."""
     key = next(c["key"] for c in state.cells if c["group"] == group)
-    return json.dumps(comparable_recipe(state.recipes(key)[0]), sort_keys=True)
+    return comparable_recipe(state.recipes(key)[0])
+
+
+def _key(recipe: dict) -> str:
+    return json.dumps(recipe, sort_keys=True)
+
+
+def _training_key(state: SweepState, group: str) -> str:
+    return _key(_training_recipe(state, group))
 
 
 def link_training(state: SweepState, source: SweepState, runs_dir: str | Path) -> int:
@@ -28,7 +37,7 @@ def link_training(state: SweepState, source: SweepState, runs_dir: str | Path) -
     shipped: dict[str, dict] = {}  # source groups that a shipped policy stood in for: the same policy here
     for group, info in source.groups.items():
         if info.get("learning") and info.get("policy") and info.get("train_status") == "done":
-            shipped[_training_key(source, group)] = {k: info.get(k) for k in ("policy", "policy_dir", "policy_sha256")}
+            shipped[_training_key(source, group)] = info["policy"]
         if not info.get("learning") or not info.get("train_run"):
             continue
         try:
@@ -46,8 +55,8 @@ def link_training(state: SweepState, source: SweepState, runs_dir: str | Path) -
             info.update(train_run=finished[key], train_status="done", reused_from=source.id)
             linked += 1
         elif key in shipped:
-            info.update(train_run=None, train_status="done", reused_from=f"{source.id} (policy {shipped[key]['policy']})",
-                        **shipped[key])  # fmt: skip
+            info.update(train_run=None, train_status="done", policy=shipped[key],
+                        reused_from=f"{source.id} (policy {shipped[key]['name']})")  # fmt: skip
             linked += 1
     return linked
 
@@ -68,7 +77,7 @@ def link_policies(state: SweepState, policies: list[ShippedPolicy]) -> int:
     by_key: dict[str, list[ShippedPolicy]] = {}
     for policy in policies:
         try:
-            key = json.dumps(comparable_recipe(load_recipe_dict(policy.recipe_path)), sort_keys=True)
+            key = _key(comparable_recipe(load_recipe_dict(policy.recipe_path)))
         except (RecipeError, OSError):
             continue  # a policy this dct no longer reads cannot be the same experiment
         by_key.setdefault(key, []).append(policy)
@@ -76,14 +85,13 @@ def link_policies(state: SweepState, policies: list[ShippedPolicy]) -> int:
     for group, info in state.groups.items():
         if not info["learning"]:
             continue
-        key = _training_key(state, group)
-        total = json.loads(key)["train"]["total_steps"]
-        found = sorted(by_key.get(key, []), key=lambda p: int(p.meta["env_steps"]), reverse=True)
+        recipe = _training_recipe(state, group)
+        total = recipe["train"]["total_steps"]
+        found = sorted(by_key.get(_key(recipe), []), key=lambda p: int(p.meta["env_steps"]), reverse=True)
         done = next((p for p in found if int(p.meta["env_steps"]) >= total), None)
         partial = next((p for p in found if p.has_state), None)
         if done is not None:
-            info.update(train_run=None, train_status="done", policy=done.name, policy_dir=str(done.folder.resolve()),
-                        policy_sha256=done.meta["sha256"], reused_from=f"policy {done.name}")  # fmt: skip
+            info.update(train_run=None, train_status="done", policy=policy_ref(done), reused_from=f"policy {done.name}")
         elif partial is not None:
             steps = int(partial.meta["env_steps"])
             info.update(start_from=policy_ref(partial), reused_from=f"policy {partial.name}'s state at {steps:,} env steps")

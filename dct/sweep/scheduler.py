@@ -113,8 +113,7 @@ class Scheduler:
                 continue
             if job["kind"] == "eval" and (group := self.state.groups[job["group"]])["learning"]:
                 job["train_run"] = group["train_run"]
-                job["policy"] = ({"name": group["policy"], "folder": group.get("policy_dir"),
-                                  "sha256": group.get("policy_sha256")} if group.get("policy") else None)  # fmt: skip
+                job["policy"] = group.get("policy")
             self._mark_started(job)
             try:
                 payload = self.home.payload(job) if self.home is not None else job

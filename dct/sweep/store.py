@@ -40,6 +40,8 @@ class SweepState:
     def __init__(self, sweep_dir: Path, data: dict):
         self.dir = Path(sweep_dir)
         self.data = data
+        for group in data["groups"].values():
+            _policy_as_record(group)
         self.spec = SweepSpec.model_validate(data["spec"])
         self._cells = {c.key: c for c in expand_cells(self.spec)}
         self.skipped_policies: list[str] = []  # --trained-from policies that did not read ("name: why")
@@ -78,6 +80,14 @@ class SweepState:
 
     def __repr__(self) -> str:
         return f"SweepState({self.id!r}, {self.counts()})"
+
+
+def _policy_as_record(group: dict) -> None:
+    """A group written by dct before 2026-12-22 names its shipped policy in three flat fields; today it
+    is one record, {name, folder, sha256}, as `start_from` and a run's `started_from` are."""
+    if isinstance(group.get("policy"), str):
+        group["policy"] = {"name": group["policy"], "folder": group.pop("policy_dir", None),
+                           "sha256": group.pop("policy_sha256", None)}  # fmt: skip
 
 
 def _initial_data(spec: SweepSpec, base: dict, text: str, sweep_file: str | Path, overrides: list[str] | None,
