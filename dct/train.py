@@ -22,6 +22,7 @@ from dct.platoon.safety import learner_transition
 from dct.recipe import Recipe, recipe_to_yaml
 from dct.record.checkpoint import checkpoint_bytes, checkpoint_name, load_checkpoint, restore_learner
 from dct.record.options import recorder_options
+from dct.record.replay_buffer import drop_buffer, load_buffer, save_buffer
 from dct.record.writer import McapRecorder
 from dct.registry import HEARTBEAT_S, Run, create_run, now_iso
 from dct.splits import test_split_refs
@@ -128,6 +129,18 @@ class StartPoint:
     origin: dict
 
 
+def keep_buffer(run: Run, learner, env_steps: int, finished: bool) -> None:
+    """A training stopped short keeps its transitions for the resume; a finished one frees their disk. A
+    buffer that cannot be written costs the resume its experience, not the run: it is noted in run.json."""
+    if finished:
+        drop_buffer(run.dir)
+        return
+    try:
+        save_buffer(run.dir, learner.buffer, env_steps)
+    except OSError as exc:
+        run.update(buffer_error=f"buffer.npz not written: {exc}")
+
+
 def train(
     recipe: Recipe, runs_dir, *, recipe_text: str | None = None, resume: Run | None = None,
     progress: ProgressFn | None = None, max_steps: int | None = None, tags: dict | None = None,
@@ -137,10 +150,12 @@ def train(
 
     The process holds the run's writer lock throughout: a second `resume` of a live run raises
     RunLocked, and a resume of a run that already reached its steps raises RunFinished. `on_start`
-    gets the env steps the run starts from. A resumed run starts with an empty replay buffer (the
-    checkpoint holds the learner's networks and optimisers, not its transitions). `start_from`: a new
-    run continues a training state from elsewhere (a shipped policy's state.pt) exactly as `resume`
-    would continue the run that wrote it."""
+    gets the env steps the run starts from. A training that stops short of train.total_steps (a signal,
+    --max-steps) keeps its replay buffer beside the run (buffer.npz, with the checkpoint of that step), and
+    a resume from that checkpoint continues with it (run.json `resumed_buffer`); any other resume starts
+    with an empty buffer (the checkpoint holds networks and optimisers, not transitions). `start_from`: a
+    new run continues a training state from elsewhere (a shipped policy's state.pt, which has no buffer)
+    exactly as `resume` would continue the run that wrote it without its buffer.npz."""
     from dct.agents.learner import make_learner
 
     if not recipe.is_learning:
@@ -208,6 +223,9 @@ def train(
         learner = make_learner(recipe, E)
         if ckpt is not None:
             restore_learner(learner, ckpt, run, env_steps)
+        if resume is not None:
+            rows, why = load_buffer(run.dir, learner.buffer, env_steps)
+            run.update(resumed_buffer={"rows": rows, **({"why_empty": why} if why else {})})
         pool = training_profiles(recipe.leader, recipe.platoon.dt_s, recipe.seed)
         sampler = EpisodeSampler(
             pool, recipe.leader.window_steps, recipe.leader.random_offset, seeding.rng(seed, "leader"),
@@ -288,6 +306,7 @@ def train(
         try:
             if status != "failed":
                 save(env_steps)
+                keep_buffer(run, learner, env_steps, finished=env_steps >= cfg.total_steps)
             pending = update_log.flush(env_steps, updates) if recorder is not None else None
             if pending:
                 recorder.write("/train/update", pending, log_ns)

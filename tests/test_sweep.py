@@ -370,6 +370,8 @@ def test_a_shipped_folder_is_rebuilt_exactly_from_appends_renames_and_replacemen
     assert ("put", "run.json", b'{"status": "done!!!"}') in ops
     apply_ops(dest, ops)
     assert {p.name: p.read_bytes() for p in dest.iterdir()} == {p.name: p.read_bytes() for p in src.iterdir()}
+    (src / "buffer.npz").write_bytes(b"c" * 64)  # a stopped training's replay buffer stays on its node
+    assert sync.changes() == []
     with pytest.raises(ShipError, match="outside"):
         apply_ops(dest, [("put", "../escape", b"x")])
     with pytest.raises(ShipError, match="start at"):

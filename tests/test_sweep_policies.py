@@ -151,6 +151,7 @@ def test_a_shipped_training_state_continues_on_a_new_machine_exactly_as_resume_w
 
     from dct.recipe import recipe_from_dict
     from dct.record.checkpoint import load_checkpoint
+    from dct.record.replay_buffer import drop_buffer
     from dct.train import train
 
     (tmp_path / "s.yaml").write_text(SWEEP)
@@ -159,7 +160,10 @@ def test_a_shipped_training_state_continues_on_a_new_machine_exactly_as_resume_w
     half = train(recipe, here, max_steps=200)  # a session ends mid-training
     point = export_policy(half, "lost-s0-half", here, to_dir=tmp_path / "shelf", with_state=True)
     assert point.has_state and point.meta["env_steps"] == 200 and (point.folder / "state.pt").is_file()
-    whole = train(recipe, here, resume=half)  # what the same machine would have done
+    # what the same machine would have done without the transitions it kept (a shipped state has none)
+    drop_buffer(half.dir)
+    whole = train(recipe, here, resume=half)
+    assert whole.info["resumed_buffer"]["rows"] == 0
 
     there = tmp_path / "there"  # a new machine: the shelf, no registry
     state = create_sweep(tmp_path / "s.yaml", there, trained_from=str(tmp_path / "shelf"))

@@ -7,6 +7,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 import torch
 
@@ -41,11 +42,13 @@ def test_train_checkpoint_resume_and_eval(runs_dir):
     assert {"critic", "actor", "entropy"} <= set(update["losses"]) and "alpha" not in update["losses"]
     assert update["alpha"] > 0 and update["grad_norms"]["critic"] > 0
     first_episodes = len(episodes_from_run(run.dir, ()))
+    assert (run.dir / "buffer.npz").is_file()  # stopped short of train.total_steps: its transitions stay
 
     # resume: the step count continues in a new log segment that analysis reads with the first
     dct("train", "--resume", run.id, "--max-steps", "400", "-q")
     run = find_run(runs_dir, run.id)
     assert run.info["env_steps"] == 400 and run.info["status"] == "done"
+    assert run.info["resumed_buffer"] == {"rows": 200}  # one row per env step: all 200 it stopped with
     assert (run.dir / "log-001.mcap").is_file()
     assert load_checkpoint(run)[0] == 400
     assert len(episodes_from_run(run.dir, ())) > first_episodes
@@ -110,4 +113,6 @@ def test_sigint_leaves_readable_log_last_checkpoint_and_interrupted_status(tmp_p
     assert log.complete and log.messages["/platoon/state"]
     step, _ = load_checkpoint(run)
     assert step == run.info["env_steps"] > 0
+    with np.load(run.dir / "buffer.npz") as kept:  # the transitions, for the checkpoint the stop wrote
+        assert int(kept["env_steps"]) == step and int(kept["size"]) == min(step, 200_000)
     assert f"dct train --resume {run.id}" in out

@@ -41,6 +41,30 @@ class ReplayBuffer:
         rows = self.rng.integers(0, self.size, size=batch_size)
         return {name: arr[rows] for name, arr in self.data.items()}
 
+    def snapshot(self) -> dict[str, np.ndarray]:
+        """What is written, by field (views of the first `size` rows: the whole ring once it wrapped),
+        with the write position: what `restore` needs to continue exactly here."""
+        return {**{name: arr[: self.size] for name, arr in self.data.items()},
+                "cursor": np.asarray(self.cursor), "size": np.asarray(self.size)}  # fmt: skip
+
+    def restore(self, snapshot: dict[str, np.ndarray]) -> None:
+        """The inverse of snapshot; one of other fields, shapes or a larger size than fits is a DctError
+        and leaves the buffer as it was."""
+        size, cursor = int(snapshot["size"]), int(snapshot["cursor"])
+        if set(snapshot) - {"cursor", "size"} != set(self.data):
+            raise DctError(f"replay snapshot: fields {sorted(set(snapshot) - {'cursor', 'size'})}, "
+                           f"this buffer has {sorted(self.data)}")  # fmt: skip
+        if not 0 <= size <= self.capacity or not 0 <= cursor < self.capacity or (size < self.capacity and cursor != size):
+            raise DctError(f"replay snapshot: {size:,} rows (cursor {cursor:,}) do not fit a ring of {self.capacity:,}")
+        for name, arr in self.data.items():
+            saved = snapshot[name]
+            if saved.shape != (size, *arr.shape[1:]) or saved.dtype != arr.dtype:
+                raise DctError(f"replay snapshot: field {name} is {saved.dtype}{list(saved.shape)}, "
+                               f"expected {arr.dtype}{[size, *arr.shape[1:]]}")  # fmt: skip
+        for name, arr in self.data.items():
+            arr[:size] = snapshot[name]
+        self.cursor, self.size = cursor, size
+
     @property
     def nbytes(self) -> int:
         return sum(a.nbytes for a in self.data.values())

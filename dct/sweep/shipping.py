@@ -10,10 +10,14 @@ import shutil
 from pathlib import Path
 
 from dct.errors import DctError
+from dct.record.replay_buffer import BUFFER_FILE
 from dct.registry import is_plain_name
 
 CHUNK_BYTES = 4 << 20  # one operation carries at most this much of a file (bounded queue items)
 SMALL_BYTES = 1 << 20  # files this small travel whole in one `put` (the driver replaces them atomically)
+# A stopped training's replay buffer (hundreds of MB, written in the stop's grace period) stays on its node:
+# a resume there continues with it, one elsewhere starts with an empty buffer, as after a lost node.
+NOT_SHIPPED = frozenset({BUFFER_FILE})
 
 
 class ShipError(DctError):
@@ -49,7 +53,7 @@ class FolderSync:
         out = {}
         if self.folder.is_dir():
             for p in sorted(self.folder.rglob("*")):
-                if p.is_file() and not p.is_symlink() and not p.name.startswith("."):
+                if p.is_file() and not p.is_symlink() and not p.name.startswith(".") and p.name not in NOT_SHIPPED:
                     out[p.relative_to(self.folder).as_posix()] = p.stat()
         return out
 
