@@ -119,3 +119,29 @@ def read_metrics(run: Run, required: bool = True) -> dict | None:
     if not isinstance(metrics, dict) or not isinstance(metrics.get("metrics", {}), dict):
         raise LogCorrupt(f"run {run.id}: metrics.json is not a metrics record")
     return metrics
+
+
+def resume_history(run: Run) -> list[dict]:
+    """Every resume of a training run, oldest first: {from_step, buffer_rows[, why_empty]}. A run resumed
+    before run.json kept `resumes` shows one record per later log segment, with the empty buffer every
+    resume had then and the start step only of the last (run.json `resumed_from_step`)."""
+    if "resumes" in run.info:
+        return list(run.info["resumes"])
+    older = [{"from_step": None, "buffer_rows": 0, "why_empty": "dct did not keep replay buffers yet"}
+             for _ in run.log_segments()[1:]]  # fmt: skip
+    if older:
+        older[-1]["from_step"] = run.info.get("resumed_from_step")
+    return older
+
+
+def describe_resumes(resumes: Sequence[dict]) -> str:
+    """', resumed 2x (from 400,000 env steps with 200,000 buffered transitions; from ...)', or ''."""
+    if not resumes:
+        return ""
+
+    def one(r: dict) -> str:
+        at = f"from {r['from_step']:,} env steps" if isinstance(r.get("from_step"), int) else "from an earlier step"
+        rows = int(r.get("buffer_rows") or 0)
+        return f"{at} with {rows:,} buffered transitions" if rows else f"{at}, empty replay buffer"
+
+    return f", resumed {len(resumes)}× ({'; '.join(one(r) for r in resumes)})"

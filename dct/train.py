@@ -152,7 +152,7 @@ def train(
     RunLocked, and a resume of a run that already reached its steps raises RunFinished. `on_start`
     gets the env steps the run starts from. A training that stops short of train.total_steps (a signal,
     --max-steps) keeps its replay buffer beside the run (buffer.npz, with the checkpoint of that step), and
-    a resume from that checkpoint continues with it (run.json `resumed_buffer`); any other resume starts
+    a resume from that checkpoint continues with it (run.json `resumes`, one record each); any other resume starts
     with an empty buffer (the checkpoint holds networks and optimisers, not transitions). `start_from`: a
     new run continues a training state from elsewhere (a shipped policy's state.pt, which has no buffer)
     exactly as `resume` would continue the run that wrote it without its buffer.npz."""
@@ -225,7 +225,8 @@ def train(
             restore_learner(learner, ckpt, run, env_steps)
         if resume is not None:
             rows, why = load_buffer(run.dir, learner.buffer, env_steps)
-            run.update(resumed_buffer={"rows": rows, **({"why_empty": why} if why else {})})
+            resumed = {"from_step": env_steps, "buffer_rows": rows, **({"why_empty": why} if why else {})}
+            run.update(resumes=[*run.info.get("resumes", []), resumed])
         pool = training_profiles(recipe.leader, recipe.platoon.dt_s, recipe.seed)
         sampler = EpisodeSampler(
             pool, recipe.leader.window_steps, recipe.leader.random_offset, seeding.rng(seed, "leader"),

@@ -163,7 +163,7 @@ def test_a_shipped_training_state_continues_on_a_new_machine_exactly_as_resume_w
     # what the same machine would have done without the transitions it kept (a shipped state has none)
     drop_buffer(half.dir)
     whole = train(recipe, here, resume=half)
-    assert whole.info["resumed_buffer"]["rows"] == 0
+    assert whole.info["resumes"][-1]["buffer_rows"] == 0
 
     there = tmp_path / "there"  # a new machine: the shelf, no registry
     state = create_sweep(tmp_path / "s.yaml", there, trained_from=str(tmp_path / "shelf"))

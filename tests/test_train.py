@@ -12,6 +12,8 @@ import pytest
 import torch
 
 from dct.analysis.episodes import episodes_from_run
+from dct.loaders import describe_resumes, resume_history
+from dct.policies.export import export_policy
 from dct.record.checkpoint import load_checkpoint
 from dct.record.reader import read_run_logs
 from dct.registry import find_run, list_runs
@@ -48,7 +50,10 @@ def test_train_checkpoint_resume_and_eval(runs_dir):
     dct("train", "--resume", run.id, "--max-steps", "400", "-q")
     run = find_run(runs_dir, run.id)
     assert run.info["env_steps"] == 400 and run.info["status"] == "done"
-    assert run.info["resumed_buffer"] == {"rows": 200}  # one row per env step: all 200 it stopped with
+    assert run.info["resumes"] == [{"from_step": 200, "buffer_rows": 200}]  # a row per env step: all it had
+    assert describe_resumes(resume_history(run)) == ", resumed 1× (from 200 env steps with 200 buffered transitions)"
+    shipped = export_policy(run, "resumed-once", runs_dir, to_dir=runs_dir.parent / "shelf")  # the policy says so too
+    assert shipped.meta["training"]["resumes"] == [{"from_step": 200, "buffer_rows": 200}]
     assert (run.dir / "log-001.mcap").is_file()
     assert load_checkpoint(run)[0] == 400
     assert len(episodes_from_run(run.dir, ())) > first_episodes

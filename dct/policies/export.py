@@ -90,11 +90,16 @@ def checkpoint_body(ckpt: dict) -> bytes:
 def training_record(run: Run, ckpt_meta: dict) -> dict:
     """The exported checkpoint's env steps, updates and training wall time (summed over every log
     segment and any shipped state it started from, as the run recorded them under whatever load it had),
-    the source run's status, and the shipped state it started from, if any."""
+    the source run's status, the shipped state it started from and the resumes before it, if any."""
     record = {"env_steps": ckpt_meta.get("env_steps"), "updates": ckpt_meta.get("updates"),
               "wall_s": ckpt_meta.get("wall_s"), "run_status": run.status}  # fmt: skip
     if run.info.get("started_from"):
         record["started_from"] = run.info["started_from"]
+    from dct.loaders import resume_history
+
+    resumes = [r for r in resume_history(run) if not isinstance(r.get("from_step"), int) or r["from_step"] < record["env_steps"]]
+    if resumes:  # the resumes before the exported checkpoint
+        record["resumes"] = resumes
     return record
 
 

@@ -6,7 +6,7 @@ import json
 from collections.abc import Sequence
 from pathlib import Path
 
-from dct.loaders import run_recipe
+from dct.loaders import describe_resumes, resume_history, run_recipe
 from dct.report.markdown import NOT_RUN
 from dct.report.rows import ReportInputs, Row, find_or_none, shipped_or_none
 from dct.sweep import SweepState
@@ -19,8 +19,9 @@ def _training_line(group: str, info: dict, runs_dir: Path) -> str:
             return f"  - training {group}: shipped policy `{info['policy']['name']}` (not readable here)"
         source = policy.meta.get("source_run")
         where = "" if find_or_none(runs_dir, source) is not None else " (not in this registry)"
+        resumed = describe_resumes((policy.meta.get("training") or {}).get("resumes") or [])
         return (f"  - training {group}: shipped policy `{policy.name}`, {policy.meta['env_steps']} env steps, "
-                f"trained as run `{source}`{where}")  # fmt: skip
+                f"trained as run `{source}`{where}{resumed}")  # fmt: skip
     train = find_or_none(runs_dir, info.get("train_run"))
     if train is None:
         return f"  - training {group}: {NOT_RUN}" + (f" (to continue {info['reused_from']})" if info.get("start_from") else "")
@@ -29,7 +30,8 @@ def _training_line(group: str, info: dict, runs_dir: Path) -> str:
     total = recipe.train.total_steps if recipe is not None else "?"
     origin = info.get("reused_from")
     reused = "" if not origin else f", from {origin}" if info.get("start_from") else f", reused from sweep {origin}"
-    return f"  - training {group}: `{train.id}` {train.status}, {steps} of {total} env steps{reused}"
+    resumed = describe_resumes(resume_history(train))
+    return f"  - training {group}: `{train.id}` {train.status}, {steps} of {total} env steps{reused}{resumed}"
 
 
 def _sweep_lines(state: SweepState, runs_dir: Path) -> list[str]:
