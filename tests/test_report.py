@@ -161,6 +161,24 @@ def test_missing_cells_read_not_run_and_pool_what_finished(tiny, tmp_path):
     assert "cell algo=dwoc,seed=0: failed (boom)" in md
 
 
+@pytest.mark.slow  # the tiny fixture runs a sweep: spawned cell processes
+def test_a_cell_that_finished_after_sweep_json_lost_track_still_counts(tiny, tmp_path):
+    runs_dir, sweep_id = tiny
+    state = open_sweep(runs_dir, sweep_id)
+    original = state.path.read_text()
+    whole, _ = build_report([sweep_id], runs_dir, tmp_path / "whole")
+    try:  # a killed parent: its cells ran to the end, sweep.json still says they were running
+        for cell in state.cells:
+            if cell["values"]["algo"] == "dwoc":
+                cell.update(status="running", run=None)
+        state.save()
+        md, _ = build_report([sweep_id], runs_dir, tmp_path / "lost")
+        assert open_sweep(runs_dir, sweep_id).data == state.data  # the report wrote nothing
+    finally:
+        state.path.write_text(original)
+    assert md.split("## ", 2)[2] == whole.split("## ", 2)[2]  # everything after the generation header
+
+
 # --------------------------------------------------------------------------- a learning method's sections
 def _fake_training(runs_dir: Path, recipe, tags: dict, offset: float) -> str:
     """A finished train run whose log holds /train/episode summaries with a rising return."""

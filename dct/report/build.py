@@ -17,7 +17,7 @@ from dct.report.seed_stats import seed_section
 from dct.report.stress import stress_section
 from dct.report.tables import appendix_section, per_run, tables_section, wins_section
 from dct.report.timing import decision_section
-from dct.sweep import open_sweep
+from dct.sweep import adopt_finished, open_sweep
 
 SECTIONS = (fair_section, budget_section, tables_section, seed_section, wins_section, comparison_section, reward_section, traces_section,
             heatmap_section, decision_section, robustness_section, stress_section, appendix_section)  # fmt: skip
@@ -47,7 +47,10 @@ def build_report(sweep_ids: Sequence[str], runs_dir: str | Path, out_dir: str | 
     out_dir.mkdir(parents=True, exist_ok=True)
     if not sweep_ids:
         raise DctError("give at least one sweep id")
-    inputs = gather([open_sweep(runs_dir, sid) for sid in sweep_ids], runs_dir, out_dir, stress)
+    states = [open_sweep(runs_dir, sid) for sid in sweep_ids]
+    for state in states:  # what finished counts, even where sweep.json missed it
+        adopt_finished(state, runs_dir)
+    inputs = gather(states, runs_dir, out_dir, stress)
     md = header(inputs, command)
     for section in SECTIONS:
         md += section(inputs)

@@ -31,7 +31,7 @@ of file operations), home (the driver side: inputs out, shipped runs into the re
 
 from dct.sweep.cells import Cell, cell_recipes, comparable_recipe, expand_cells, validate_cells
 from dct.sweep.display import NullDisplay, SweepDisplay
-from dct.sweep.reconcile import link_training, reconcile
+from dct.sweep.reconcile import adopt_finished, link_training, reconcile
 from dct.sweep.runner import run_sweep
 from dct.sweep.scheduler import STOP_GRACE_S
 from dct.sweep.spec import SweepSpec, cell_key, format_value, load_sweep_file
@@ -49,7 +49,7 @@ from dct.sweep.worker import build_controller, run_job
 
 __all__ = [
     "STOP_GRACE_S", "SWEEPS_SUBDIR", "Cell", "NullDisplay", "SweepDisplay", "SweepNotFound", "SweepSpec",
-    "SweepState", "build_controller", "cell_key", "cell_recipes", "comparable_recipe", "create_sweep",
+    "SweepState", "adopt_finished", "build_controller", "cell_key", "cell_recipes", "comparable_recipe", "create_sweep",
     "expand_cells", "find_sweep_dir", "format_value", "link_training", "list_sweeps", "load_sweep_file",
     "open_sweep", "reconcile", "run_job", "run_sweep", "sweeps_dir", "validate_cells",
 ]  # fmt: skip

@@ -101,9 +101,27 @@ def link_policies(state: SweepState, policies: list[ShippedPolicy]) -> int:
     return linked
 
 
+def adopt_finished(state: SweepState, runs_dir: str | Path) -> None:
+    """Finished runs tagged with the sweep count, even where sweep.json missed them (its parent was killed
+    before it recorded them, or the cell ran outside it), the newest of a cell winning. Changes nothing
+    else, so it may read a sweep that is still running (`dct report` does)."""
+    _follow_registry(state, runs_dir, unfinished=False)
+
+
 def reconcile(state: SweepState, runs_dir: str | Path) -> None:
-    """Bring sweep.json in line with the registry: tagged runs that finished count (a killed parent may
-    not have recorded them); a training run that was interrupted is remembered for resuming."""
+    """Bring sweep.json in line with the registry before this process runs the sweep: finished runs count
+    (adopt_finished); a training run that was interrupted is remembered for resuming; what was running
+    is interrupted (its process is gone: this call owns the sweep now)."""
+    _follow_registry(state, runs_dir, unfinished=True)
+    for cell in state.cells:
+        if cell["status"] == "running":
+            cell["status"] = "interrupted"
+    for group in state.groups.values():
+        if group.get("train_status") == "running":
+            group["train_status"] = "interrupted"
+
+
+def _follow_registry(state: SweepState, runs_dir: str | Path, unfinished: bool) -> None:
     by_key = {c["key"]: c for c in state.cells}
     rows = [r for r in list_runs(runs_dir) if (r.get("tags") or {}).get("sweep") == state.id]
     for row in sorted(rows, key=lambda r: r.get("created") or ""):  # newest last: it wins
@@ -116,11 +134,5 @@ def reconcile(state: SweepState, runs_dir: str | Path) -> None:
                 continue
             if row["status"] == "done":
                 group.update(train_run=row["id"], train_status="done", error=None)
-            else:
+            elif unfinished:
                 group.update(train_run=row["id"], train_status="interrupted")
-    for cell in state.cells:
-        if cell["status"] == "running":  # its process is gone: this call owns the sweep now
-            cell["status"] = "interrupted"
-    for group in state.groups.values():
-        if group.get("train_status") == "running":
-            group["train_status"] = "interrupted"
