@@ -15,8 +15,8 @@ _STEP_KEY = "env_steps"  # the checkpoint the transitions belong with
 
 
 def save_buffer(run_dir: str | Path, buffer, env_steps: int) -> Path:
-    """Write the buffer's transitions for the checkpoint at `env_steps` (uncompressed: ~360 MB for a full
-    200k-row paper buffer, about a second); written aside and renamed, so a kill leaves the old file or
+    """Write the buffer's transitions for the checkpoint at `env_steps` (uncompressed: 364 MB for a full
+    200k-row paper buffer, ~1.3 s here); written aside and renamed, so a kill leaves the old file or
     the new one, never half of one."""
     path = Path(run_dir) / BUFFER_FILE
     tmp = path.with_name(f".{BUFFER_FILE}.{os.getpid()}.tmp")
