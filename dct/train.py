@@ -18,6 +18,7 @@ from dct.env import EpisodeSpec, VecPlatoonEnv
 from dct.errors import RecipeError, RunFinished
 from dct.evaluate import EpisodeAccumulator, episode_summary
 from dct.leaders import LeaderProfile, draw_profile, draw_weights, training_profiles
+from dct.loaders import resume_history
 from dct.platoon.safety import learner_transition
 from dct.recipe import Recipe, recipe_to_yaml
 from dct.record.checkpoint import checkpoint_bytes, checkpoint_name, load_checkpoint, restore_learner
@@ -137,14 +138,15 @@ def keep_buffer(run: Run, learner, env_steps: int, finished: bool) -> None:
         return
     try:
         save_buffer(run.dir, learner.buffer, env_steps)
-    except OSError as exc:
-        run.update(buffer_error=f"buffer.npz not written: {exc}")
+    except Exception as exc:  # noqa: BLE001 - whatever stops the write, the run itself is fine
+        run.update(buffer_error=f"buffer.npz not written: {' '.join(str(exc).split())[:200] or type(exc).__name__}")
 
 
 def train(
     recipe: Recipe, runs_dir, *, recipe_text: str | None = None, resume: Run | None = None,
     progress: ProgressFn | None = None, max_steps: int | None = None, tags: dict | None = None,
     on_start: Callable[[int], None] | None = None, start_from: StartPoint | None = None,
+    buffer_on_stop: bool = True,
 ) -> Run:
     """Train the recipe's learner; returns the run (status done, or interrupted on SIGINT/SIGTERM).
 
@@ -155,7 +157,8 @@ def train(
     a resume from that checkpoint continues with it (run.json `resumes`, one record each); any other resume starts
     with an empty buffer (the checkpoint holds networks and optimisers, not transitions). `start_from`: a
     new run continues a training state from elsewhere (a shipped policy's state.pt, which has no buffer)
-    exactly as `resume` would continue the run that wrote it without its buffer.npz."""
+    exactly as `resume` would continue the run that wrote it without its buffer.npz. `buffer_on_stop`
+    off: no buffer.npz (a Ray node's temporary copy of the run, which is deleted with the node's folder)."""
     from dct.agents.learner import make_learner
 
     if not recipe.is_learning:
@@ -194,6 +197,7 @@ def train(
             raise
         log_ns, segment = int(ckpt["meta"]["log_ns"]), int(ckpt["meta"].get("segment", 0)) + 1
         log_path = run.next_log_path()
+        earlier_resumes = resume_history(run)  # before this resume rewrites resumed_from_step
         run.start_writing(resumed_from_step=env_steps)
     if on_start is not None:
         on_start(env_steps)
@@ -226,7 +230,7 @@ def train(
         if resume is not None:
             rows, why = load_buffer(run.dir, learner.buffer, env_steps)
             resumed = {"from_step": env_steps, "buffer_rows": rows, **({"why_empty": why} if why else {})}
-            run.update(resumes=[*run.info.get("resumes", []), resumed])
+            run.update(resumes=[*earlier_resumes, resumed])
         pool = training_profiles(recipe.leader, recipe.platoon.dt_s, recipe.seed)
         sampler = EpisodeSampler(
             pool, recipe.leader.window_steps, recipe.leader.random_offset, seeding.rng(seed, "leader"),
@@ -307,7 +311,6 @@ def train(
         try:
             if status != "failed":
                 save(env_steps)
-                keep_buffer(run, learner, env_steps, finished=env_steps >= cfg.total_steps)
             pending = update_log.flush(env_steps, updates) if recorder is not None else None
             if pending:
                 recorder.write("/train/update", pending, log_ns)
@@ -318,6 +321,8 @@ def train(
                 if env is not None:
                     env.close()
             finally:
+                if status != "failed" and buffer_on_stop:  # after the log is whole: the slow part comes last
+                    keep_buffer(run, learner, env_steps, finished=env_steps >= cfg.total_steps)
                 run.update(env_steps=env_steps, updates=updates, error=error)
                 run.finish(status)
     return run

@@ -50,9 +50,14 @@ def test_a_stale_missing_or_foreign_buffer_restores_nothing(tmp_path):
     other = _learner("leb-marl")  # other observation sizes
     rows, why = load_buffer(tmp_path, other.buffer, env_steps=100)
     assert rows == 0 and "does not fit" in why and len(other.buffer) == 0 and not other.buffer.data["own"].any()
+    for broken in ({"env_steps": np.arange(2)}, {"env_steps": np.asarray(100), "own": np.zeros(3)}):
+        np.savez(tmp_path / BUFFER_FILE, **broken)  # a step that is no scalar; a ring with no position
+        rows, why = load_buffer(tmp_path, fresh.buffer, env_steps=100)
+        assert rows == 0 and why.startswith("buffer.npz ") and len(fresh.buffer) == 0
     (tmp_path / BUFFER_FILE).write_bytes(b"not a zip")
     rows, why = load_buffer(tmp_path, fresh.buffer, env_steps=100)
     assert rows == 0 and why.startswith("buffer.npz unreadable")
+    (tmp_path / f".{BUFFER_FILE}.12345.tmp").write_bytes(b"a killed write")
     drop_buffer(tmp_path)
     assert not (tmp_path / BUFFER_FILE).exists()
     assert not list(tmp_path.glob(".*tmp"))  # nothing half-written left behind

@@ -510,6 +510,8 @@ def test_a_user_leader_csv_travels_with_a_ray_cell(tmp_path, monkeypatch, storag
     recipe = recipe_from_dict(home.job["recipe"])
     assert resolve_profile(local, recipe.leader, 0.1).name == "mine"  # named as on the driver
     assert (home.job["runs_dir"] == str(runs)) == (storage == "shared")
+    # a training's node copy goes with the scratch folder: it would keep its replay buffer for nobody
+    assert home.job.get("buffer_on_stop", True) == (storage == "shared")
     home.finish()
     assert not list((tmp_path / "node").iterdir())
 

@@ -75,6 +75,13 @@ def test_train_checkpoint_resume_and_eval(runs_dir):
     assert metrics["checkpoint"] == 400 and ev[0]["checkpoint"] == 400  # the checkpoint the eval used
     dct("heatmap", ev[0]["id"])
 
+    # a run resumed by a dct that kept no `resumes` keeps that resume when resumed again
+    del run.info["resumes"]
+    run.update()
+    dct("train", "--resume", run.id, "--max-steps", "500", "-q")
+    history = find_run(runs_dir, run.id).info["resumes"]
+    assert [(r["from_step"], r["buffer_rows"]) for r in history] == [(200, 0), (400, 400)]
+
 
 @pytest.mark.slow
 def test_lr_decay_follows_the_recipe_budget_across_a_resume(runs_dir):

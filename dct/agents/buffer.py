@@ -50,6 +50,8 @@ class ReplayBuffer:
     def restore(self, snapshot: dict[str, np.ndarray]) -> None:
         """The inverse of snapshot; one of other fields, shapes or a larger size than fits is a DctError
         and leaves the buffer as it was."""
+        if not {"size", "cursor"} <= set(snapshot) or snapshot["size"].shape != () or snapshot["cursor"].shape != ():
+            raise DctError("replay snapshot: no ring position (size, cursor) in it")
         size, cursor = int(snapshot["size"]), int(snapshot["cursor"])
         if set(snapshot) - {"cursor", "size"} != set(self.data):
             raise DctError(f"replay snapshot: fields {sorted(set(snapshot) - {'cursor', 'size'})}, "

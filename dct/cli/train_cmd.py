@@ -39,9 +39,9 @@ def train_command(
     """Train; every env step, update and episode goes to runs/<id>/log.mcap, checkpoints as attachments.
 
     Ctrl-C (or SIGTERM) finishes the log, attaches a last checkpoint and marks the run `interrupted`;
-    `dct train --resume ID` continues it in a new log segment (its replay buffer starts empty: the
-    checkpoint holds the networks and optimisers, not the transitions). One process writes a run at a
-    time: a second --resume of a live run is refused, naming the live pid.
+    `dct train --resume ID` continues it in a new log segment, with the replay buffer it stopped with
+    (runs/<id>/buffer.npz; empty after a kill, which writes none). One process writes a run at a time:
+    a second --resume of a live run is refused, naming the live pid.
     """
     from dct.train import steps_target, train
 

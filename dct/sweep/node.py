@@ -75,7 +75,8 @@ class NodeHome:
             else:
                 self.inputs_only.add(run_id)
         runs.mkdir(parents=True, exist_ok=True)
-        return {**job, "runs_dir": str(runs), "recipe": recipe, "inputs": None}
+        # this copy of the runs goes with the scratch folder, so a stopped training keeps no buffer here
+        return {**job, "runs_dir": str(runs), "recipe": recipe, "inputs": None, "buffer_on_stop": False}
 
     def _send(self, final: bool) -> None:
         runs = self.scratch / "runs"

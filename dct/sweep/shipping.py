@@ -15,8 +15,8 @@ from dct.registry import is_plain_name
 
 CHUNK_BYTES = 4 << 20  # one operation carries at most this much of a file (bounded queue items)
 SMALL_BYTES = 1 << 20  # files this small travel whole in one `put` (the driver replaces them atomically)
-# A stopped training's replay buffer (hundreds of MB, written in the stop's grace period) stays on its node:
-# a resume there continues with it, one elsewhere starts with an empty buffer, as after a lost node.
+# A stopped training's replay buffer (hundreds of MB) never travels: a ship-mode cell does not write one
+# (its node's copy of the run is temporary), and a resume of a shipped run starts with an empty buffer.
 NOT_SHIPPED = frozenset({BUFFER_FILE})
 
 

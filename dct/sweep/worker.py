@@ -140,6 +140,8 @@ def _train_job(job: dict, events, on_checkpoint=None) -> dict:
     kwargs = {"tags": tags} if "tags" in inspect.signature(train).parameters else {}
     if point is not None:
         kwargs["start_from"] = point
+    if job.get("buffer_on_stop") is False:
+        kwargs["buffer_on_stop"] = False
     events.put(("start", _token(job), recipe.train.total_steps, "train"))
     if start:
         reporter.pending += start
