@@ -4,6 +4,7 @@
 # Reuse the paper sweep's trainings instead of training again:
 #   dct sweep recipes/sweeps/robustness.yaml --trained-from <paper-sweep-id>   (or --trained-from policies)
 #   dct report <paper-sweep-id> <robustness-sweep-id> --out docs/results/paper
+# Its classical controllers run with their default gains; robustness-tuned.yaml adds the tuned ones.
 name: robust
 description: every method on the abstract channel, loss 0-60 % x delay 0-300 ms (CAV5's S_i, collisions)
 role: robustness
