@@ -388,3 +388,25 @@ def test_sweeps_of_one_name_fill_one_row_and_of_two_names_one_row_each(tiny):
     renamed = _copy_sweep(runs_dir, sweep_id, "eeeee2", name="tiny-b")
     split = rows_of(sweep_id, renamed)
     assert split["PATH CACC [tiny]"] == split["PATH CACC [tiny-b]"] == whole["PATH CACC"]
+
+
+@pytest.mark.slow  # the tiny fixture runs a sweep
+def test_the_robustness_grid_keeps_a_methods_tuned_and_default_variants_apart(tiny):
+    from dct.report import robustness_grids
+
+    runs_dir, sweep_id = tiny
+    copy = _copy_sweep(runs_dir, sweep_id, "eeeee3", name="tiny-tuned")
+    path = runs_dir / "sweeps" / copy / "sweep.json"
+    data = json.loads(path.read_text())  # the same runs, as a sweep of a tuned PATH CACC variant
+    data["spec"]["algo_files"] = {"path-cacc-tuned": {"name": "path-cacc"}}
+    data["spec"]["axes"]["algo"] = ["path-cacc-tuned", "dwoc"]
+    for cell in data["cells"]:
+        if cell["values"]["algo"] == "path-cacc":
+            cell["values"]["algo"] = "path-cacc-tuned"
+    path.write_text(json.dumps(data))
+    states = [open_sweep(runs_dir, s) for s in (sweep_id, copy)]
+    grids = robustness_grids(states, runs_dir, lambda run: json.loads((run.dir / "metrics.json").read_text()))
+    assert set(grids) == {("path-cacc", None), ("path-cacc", "tuned"), ("dwoc", None)}
+    plain, tuned = grids[("path-cacc", None)], grids[("path-cacc", "tuned")]
+    assert plain["n"].sum() == tuned["n"].sum() == 2  # two seeds x one episode each, not pooled into 4
+    assert grids[("dwoc", None)]["n"].sum() == 4  # the untuned DWOC of both sweeps: one row, both sweeps

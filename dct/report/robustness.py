@@ -54,21 +54,29 @@ def _grid(points: dict[tuple[float, float], list[Run]], metrics_of: Callable[[Ru
 
 def robustness_grids(states: Sequence[SweepState], runs_dir: Path,
                      metrics_of: Callable[[Run], dict]) -> dict[str, dict]:  # fmt: skip
-    """method -> {losses, delays, s (L, D) S of the last CAV, c (L, D) collisions, n episodes, cav}
-    from every finished cell of the given sweeps whose eval channel is a grid point; `metrics_of` gives
+    """(method, variant) -> {losses, delays, s (L, D) S of the last CAV, c (L, D) collisions, n episodes,
+    cav} from every finished cell of the given sweeps whose eval channel is a grid point, a method's
+    algo_files variants (`tuned`, `default`; None for plain) apart, as in every table; `metrics_of` gives
     a run's run_metrics (ReportInputs.run_metrics: each log read once, its damage noted)."""
-    cells: dict[str, dict[tuple[float, float], list[Run]]] = {}
+    cells: dict[tuple[str, str | None], dict[tuple[float, float], list[Run]]] = {}
     for state in states:
         for cell in state.cells:
             run = find_or_none(runs_dir, cell["run"]) if cell["status"] == "done" else None
             recipe = run_recipe(run) if run is not None else None
             point = grid_point(recipe) if recipe is not None else None
             if point is not None:
-                cells.setdefault(recipe.algo.name, {}).setdefault(point, []).append(run)
-    return {method: _grid(cells[method], metrics_of) for method in sorted(cells, key=method_order)}
+                key = (recipe.algo.name, state.spec.algo_variant(cell["values"].get("algo")))
+                cells.setdefault(key, {}).setdefault(point, []).append(run)
+    order = sorted(cells, key=lambda k: (method_order(k[0]), k[1] or ""))
+    return {key: _grid(cells[key], metrics_of) for key in order}
 
 
-def robustness_png(grids: dict[str, dict], path: Path) -> Path:
+def grid_label(key: tuple[str, str | None]) -> str:
+    method, variant = key
+    return label(method) + (f" {variant}" if variant else "")
+
+
+def robustness_png(grids: dict[tuple[str, str | None], dict], path: Path) -> Path:
     """Small multiples, one per method: CAV_N's S_i over loss x delay (log colour), collisions in brackets."""
     from matplotlib.colors import LogNorm
 
@@ -87,7 +95,7 @@ def robustness_png(grids: dict[str, dict], path: Path) -> Path:
         ax.set_yticks(range(len(g["losses"])), [f"{100 * p:g}" for p in g["losses"]])
         ax.set_xlabel("delay [ms]", fontsize=8)
         ax.set_ylabel("loss [%]", fontsize=8)
-        ax.set_title(label(method), fontsize=9)
+        ax.set_title(grid_label(method), fontsize=9)
         for i in range(len(g["losses"])):
             for j in range(len(g["delays"])):
                 if np.isfinite(g["s"][i, j]):
@@ -98,7 +106,7 @@ def robustness_png(grids: dict[str, dict], path: Path) -> Path:
     return save_figure(fig, path)
 
 
-def _grid_table(method: str, g: dict) -> list[str]:
+def _grid_table(key: tuple[str, str | None], g: dict) -> list[str]:
     lines = []
     for i, p in enumerate(g["losses"]):
         cells = [NOT_RUN if not np.isfinite(g["s"][i, j]) else f"{g['s'][i, j]:.3g} ({int(g['c'][i, j])})"
@@ -106,7 +114,7 @@ def _grid_table(method: str, g: dict) -> list[str]:
         lines.append([f"{100 * p:g} %", *cells])
     per_point = sorted({int(v) for v in g["n"].ravel() if v > 0})
     episodes = "–".join(str(v) for v in (per_point[0], per_point[-1])) if len(per_point) > 1 else str(per_point[0])
-    head = [f"**{label(method)}** ({g['cav']}: S (collisions); {g['seeds']} seed(s), {episodes} episodes per point)", ""]
+    head = [f"**{grid_label(key)}** ({g['cav']}: S (collisions); {g['seeds']} seed(s), {episodes} episodes per point)", ""]
     return head + md_table(["loss \\ delay", *(f"{d:g} ms" for d in g["delays"])], lines)
 
 
@@ -119,9 +127,9 @@ def robustness_section(inputs: ReportInputs) -> list[str]:
     out += ["String stability S of the last CAV (mean over seeds × episodes) and, in brackets, the number of "
             "collisions over all episodes, on the abstract channel with Bernoulli loss and constant delay.", "",
             "![robustness](robustness.png)", ""]  # fmt: skip
-    for method, g in grids.items():
-        out += _grid_table(method, g)
-    absent = [METHOD_LABELS[m] for m in METHODS if m not in grids]
+    for key, g in grids.items():
+        out += _grid_table(key, g)
+    absent = [METHOD_LABELS[m] for m in METHODS if m not in {method for method, _ in grids}]
     if absent:
         out += [f"{', '.join(absent)}: {NOT_RUN}.", ""]
     return out
