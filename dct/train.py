@@ -21,7 +21,13 @@ from dct.leaders import LeaderProfile, draw_profile, draw_weights, training_prof
 from dct.loaders import resume_history
 from dct.platoon.safety import learner_transition
 from dct.recipe import Recipe, recipe_to_yaml
-from dct.record.checkpoint import checkpoint_bytes, checkpoint_name, load_checkpoint, restore_learner
+from dct.record.checkpoint import (
+    checkpoint_bytes,
+    checkpoint_name,
+    error_line,
+    load_checkpoint,
+    restore_learner,
+)
 from dct.record.options import recorder_options
 from dct.record.replay_buffer import drop_buffer, load_buffer, save_buffer
 from dct.record.writer import McapRecorder
@@ -139,7 +145,7 @@ def keep_buffer(run: Run, learner, env_steps: int, finished: bool) -> None:
     try:
         save_buffer(run.dir, learner.buffer, env_steps)
     except Exception as exc:  # noqa: BLE001 - whatever stops the write, the run itself is fine
-        run.update(buffer_error=f"buffer.npz not written: {' '.join(str(exc).split())[:200] or type(exc).__name__}")
+        run.update(buffer_error=f"buffer.npz not written: {error_line(exc)}")
 
 
 def train(

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from dct.errors import DctError
+from dct.record.checkpoint import error_line
 
 BUFFER_FILE = "buffer.npz"
 _STEP_KEY = "env_steps"  # the checkpoint the transitions belong with
@@ -46,16 +47,12 @@ def load_buffer(run_dir: str | Path, buffer, env_steps: int) -> tuple[int, str |
                 return 0, f"buffer.npz belongs with step {saved_at:,}, the resume starts from {env_steps:,}"
             snapshot = {k: saved[k] for k in saved.files if k != _STEP_KEY}
     except (OSError, ValueError, KeyError, TypeError, zipfile.BadZipFile) as exc:
-        return 0, f"buffer.npz unreadable: {_one_line(exc)}"
+        return 0, f"buffer.npz unreadable: {error_line(exc)}"
     try:
         buffer.restore(snapshot)
     except DctError as exc:
-        return 0, f"buffer.npz does not fit this learner: {_one_line(exc)}"
+        return 0, f"buffer.npz does not fit this learner: {error_line(exc)}"
     return len(buffer), None
-
-
-def _one_line(exc: Exception) -> str:
-    return " ".join(str(exc).split())[:200] or type(exc).__name__
 
 
 def _drop_leftovers(run_dir: Path) -> None:
