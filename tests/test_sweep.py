@@ -5,6 +5,7 @@ from __future__ import annotations
 import importlib.util
 import json
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -122,6 +123,39 @@ def test_bad_sweep_files_are_refused_before_anything_is_written(tmp_path, body, 
     with pytest.raises(RecipeError, match=needle):
         create_sweep(sweep, runs_dir)
     assert not (runs_dir / "sweeps").exists() or not any((runs_dir / "sweeps").iterdir())
+
+
+def test_axis_runs_a_slice_of_the_grid_and_the_slice_is_what_resumes(tmp_path):
+    runs_dir = tmp_path / "runs"
+    state = create_sweep(SWEEPS / "robustness.yaml", runs_dir,
+                         axes=["seed=[1, 2]", "algo=[dct-marl, dwoc]", "channel.abstract.delay.ms=[300]"])  # fmt: skip
+    assert {(c["values"]["algo"], c["values"]["seed"]) for c in state.cells} == {
+        (a, s) for a in ("dct-marl", "dwoc") for s in (1, 2)}
+    assert len(state.cells) == 2 * 2 * 4 and {c["eval_values"]["channel.abstract.delay.ms"] for c in state.cells} == {300}
+    # the narrowed spec is what sweep.json keeps, so a resume runs the slice, not the file
+    again = open_sweep(runs_dir, state.id)
+    assert again.spec.axes["seed"] == [1, 2] and again.data["cli_axes"][0] == "seed=[1, 2]"
+    assert len(again.cells) == 16
+
+
+@pytest.mark.parametrize(
+    ("axes", "needle"),
+    [(["platoon.tau_s=[0.4]"], "no such axis (its axes: algo, seed, channel.abstract.loss.p"),
+     (["seed=[]"], "no values"), (["seed="], "no values"), (["seed=[1, 1]"], "repeats")],
+)  # fmt: skip
+def test_axis_names_only_an_axis_of_the_file(tmp_path, axes, needle):
+    with pytest.raises(RecipeError, match=re.escape(needle)):
+        create_sweep(SWEEPS / "robustness.yaml", tmp_path / "runs", axes=axes)
+    assert not (tmp_path / "runs" / "sweeps").exists() or not any((tmp_path / "runs" / "sweeps").iterdir())
+
+
+def test_axis_is_refused_on_resume_and_recorded_in_the_command(tmp_path):
+    result = CliRunner().invoke(_app(), ["sweep", "--resume", "x", "--axis", "seed=[1]",
+                                         "--runs-dir", str(tmp_path / "runs")])  # fmt: skip
+    assert result.exit_code == 2 and "--axis" in result.output and "not on --resume" in result.output
+    from dct.cli.sweep_cmd import _command
+
+    assert _command(("", "sweep"), ("", "s.yaml"), ("--axis", ["seed=[1,2]"])) == "dct sweep s.yaml --axis 'seed=[1,2]'"
 
 
 # --------------------------------------------------------------------------- one --set grammar

@@ -88,6 +88,11 @@ def sweep_command(
         2, "--retries", min=0, help="with --ray, times a cell is run again when its node is lost"
     ),
     overrides: Overrides = None,
+    axes: list[str] | None = typer.Option(
+        None, "--axis",
+        help="run part of the sweep file's grid: AXIS=[VALUES] replaces the values of one of its axes or "
+        "eval_axes (repeatable), e.g. --axis seed=[1,2] --axis algo=[dct-marl]",
+    ),
     trained_from: str | None = typer.Option(
         None, "--trained-from",
         help="reuse this sweep's finished training runs where the recipe is the same; 'policies' (or a "
@@ -107,7 +112,8 @@ def sweep_command(
     root = runs_dir or runs_dir_default()
     command = _command(("", "sweep"), ("", sweep_file), ("--resume", resume), ("--jobs", jobs), ("--ray", ray),
                        ("--ray-storage", None if ray_storage == "auto" else ray_storage),
-                       ("--set", overrides or []), ("--trained-from", trained_from), _runs_dir_part(runs_dir))
+                       ("--set", overrides or []), ("--axis", axes or []), ("--trained-from", trained_from),
+                       _runs_dir_part(runs_dir))
     with user_errors():
         if (sweep_file is None) == (resume is None):
             raise RecipeError("give either a SWEEP file or --resume ID")
@@ -116,11 +122,11 @@ def sweep_command(
         if ray is None and ray_storage != "auto":
             raise RecipeError("--ray-storage needs --ray (local processes write into the runs dir)")
         if resume is not None:
-            if overrides or trained_from:
-                raise RecipeError("--set and --trained-from are fixed when a sweep is created, not on --resume")
+            if overrides or axes or trained_from:
+                raise RecipeError("--set, --axis and --trained-from are fixed when a sweep is created, not on --resume")
             state = open_sweep(root, resume)
         else:
-            state = create_sweep(sweep_file, root, overrides, trained_from)
+            state = create_sweep(sweep_file, root, overrides, trained_from, axes)
         counts = state.counts()
         console.print(
             f"sweep [bold]{state.id}[/]: {len(state.cells)} cell(s), {counts.get('done', 0)} done "

@@ -116,9 +116,30 @@ def _validate(data: dict, source: str) -> SweepSpec:
         raise RecipeError(_format_errors(exc, source)) from None
 
 
-def load_sweep_file(path: str | Path, overrides: list[str] | None = None) -> tuple[SweepSpec, dict, str]:
+def narrow_axes(spec: SweepSpec, items: list[str] | None, source: str) -> SweepSpec:
+    """The spec with some axes' values replaced (`--axis seed=[1,2]`): a slice of the file's grid, or
+    values beside it. Only an axis the file has (in axes or eval_axes) can be given, so a typo cannot
+    add a dimension the file never meant."""
+    given = parse_overrides(items)
+    if not given:
+        return spec
+    axes, eval_axes = dict(spec.axes), dict(spec.eval_axes)
+    for path, values in given.items():
+        table = axes if path in axes else eval_axes if path in eval_axes else None
+        if table is None:
+            known = ", ".join([*spec.axes, *spec.eval_axes]) or "none"
+            raise RecipeError(f"--axis {path}: {source} has no such axis (its axes: {known})")
+        table[path] = [] if values is None else values if isinstance(values, list) else [values]
+    return _validate({**spec.model_dump(by_alias=True), "axes": axes, "eval_axes": eval_axes},
+                     f"{source} with --axis")  # fmt: skip
+
+
+def load_sweep_file(
+    path: str | Path, overrides: list[str] | None = None, axes: list[str] | None = None
+) -> tuple[SweepSpec, dict, str]:
     """(spec, base recipe dict, sweep file text); `overrides` (`--set a.b=v`, the recipe grammar) join
-    the file's `set` and are checked by the same rules."""
+    the file's `set` and are checked by the same rules; `axes` (`--axis seed=[1,2]`) replace the values
+    of axes the file has (narrow_axes)."""
     p = Path(path)
     if not p.is_file():
         raise RecipeError(f"sweep file not found: {p}")
@@ -131,6 +152,7 @@ def load_sweep_file(path: str | Path, overrides: list[str] | None = None) -> tup
     if extra:
         merged = {**spec.model_dump(by_alias=True), "set": {**spec.overrides, **extra}}
         spec = _validate(merged, f"{p} with --set")
+    spec = narrow_axes(spec, axes, str(p))
     base = load_recipe_dict((p.parent / spec.base).resolve())
     if spec.algo_files:
         sections = {key: _algo_of_file(p.parent / ref, key) if isinstance(ref, str) else ref

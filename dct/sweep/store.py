@@ -91,7 +91,8 @@ def _policy_as_record(group: dict) -> None:
 
 
 def _initial_data(spec: SweepSpec, base: dict, text: str, sweep_file: str | Path, overrides: list[str] | None,
-                  learning: dict[str, bool], trained_from: str | None, created: str) -> dict[str, Any]:  # fmt: skip
+                  axes: list[str] | None, learning: dict[str, bool], trained_from: str | None,
+                  created: str) -> dict[str, Any]:  # fmt: skip
     """sweep.json of a sweep nothing has run of yet."""
     data: dict[str, Any] = {
         "id": None,
@@ -104,6 +105,7 @@ def _initial_data(spec: SweepSpec, base: dict, text: str, sweep_file: str | Path
         "spec": spec.model_dump(mode="json", by_alias=True),
         "base_recipe": base,
         "cli_overrides": list(overrides or []),
+        "cli_axes": list(axes or []),  # `spec` holds the axes they gave
         "trained_from": trained_from,
         "commands": [],
         "groups": {},
@@ -126,7 +128,7 @@ def _initial_data(spec: SweepSpec, base: dict, text: str, sweep_file: str | Path
 
 def create_sweep(
     sweep_file: str | Path, runs_dir: str | Path, overrides: list[str] | None = None,
-    trained_from: str | None = None,
+    trained_from: str | None = None, axes: list[str] | None = None,
 ) -> SweepState:
     """Validate a sweep file and every cell, then create runs/sweeps/<id>/ with sweep.yaml and sweep.json
     (atomic: the folder appears whole, and nothing is written when a cell is invalid). `trained_from`:
@@ -134,14 +136,14 @@ def create_sweep(
     with "policies" (or a folder of policy folders) the shipped policies of such trainings."""
     from dct.sweep.reconcile import link_policies, link_training
 
-    spec, base, text = load_sweep_file(sweep_file, overrides)
+    spec, base, text = load_sweep_file(sweep_file, overrides, axes)
     learning = validate_cells(spec, base)
     shelf = policies_to_reuse(trained_from)
     source = open_sweep(runs_dir, trained_from) if trained_from and shelf is None else None
     created = now_utc()
     where = "the package's" if trained_from == POLICIES else str(Path(trained_from or ".").resolve())
     origin = source.id if source else (f"policies ({where})" if shelf is not None else None)
-    data = _initial_data(spec, base, text, sweep_file, overrides, learning, origin, iso(created))
+    data = _initial_data(spec, base, text, sweep_file, overrides, axes, learning, origin, iso(created))
     state = SweepState(sweeps_dir(runs_dir), data)
     if source is not None:
         link_training(state, source, runs_dir)
