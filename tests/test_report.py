@@ -410,3 +410,12 @@ def test_the_robustness_grid_keeps_a_methods_tuned_and_default_variants_apart(ti
     plain, tuned = grids[("path-cacc", None)], grids[("path-cacc", "tuned")]
     assert plain["n"].sum() == tuned["n"].sum() == 2  # two seeds x one episode each, not pooled into 4
     assert grids[("dwoc", None)]["n"].sum() == 4  # the untuned DWOC of both sweeps: one row, both sweeps
+
+
+def test_budget_says_running_for_a_training_that_has_no_run_recorded_yet(tmp_path):
+    from dct.report.budget import _training_line
+
+    running = {"learning": True, "train_run": None, "train_status": "running"}
+    assert _training_line("seed=2,algo=d3pg", running, tmp_path) == "  - training seed=2,algo=d3pg: running"
+    pending = {**running, "train_status": "pending"}
+    assert _training_line("seed=2,algo=d3pg", pending, tmp_path).endswith(": not run")

@@ -24,6 +24,8 @@ def _training_line(group: str, info: dict, runs_dir: Path) -> str:
                 f"trained as run `{source}`{where}{resumed}")  # fmt: skip
     train = find_or_none(runs_dir, info.get("train_run"))
     if train is None:
+        if info.get("train_status") == "running":  # the sweep records its run id when the training ends
+            return f"  - training {group}: running"
         return f"  - training {group}: {NOT_RUN}" + (f" (to continue {info['reused_from']})" if info.get("start_from") else "")
     recipe = run_recipe(train)
     steps = train.info.get("env_steps")
