@@ -419,3 +419,19 @@ def test_budget_says_running_for_a_training_that_has_no_run_recorded_yet(tmp_pat
     assert _training_line("seed=2,algo=d3pg", running, tmp_path) == "  - training seed=2,algo=d3pg: running"
     pending = {**running, "train_status": "pending"}
     assert _training_line("seed=2,algo=d3pg", pending, tmp_path).endswith(": not run")
+
+
+def test_budget_gives_each_shipped_training_its_recorded_time_and_the_sweeps_core_hours(tmp_path):
+    from dct.policies.catalog import shipped_policies
+    from dct.report.budget import _sweep_lines
+    from dct.sweep import create_sweep
+
+    state = create_sweep(REPO / "recipes" / "sweeps" / "paper-1m.yaml", tmp_path / "runs", trained_from="policies")
+    lines = _sweep_lines(state, tmp_path / "runs")
+    walls_s = {p.name: p.meta["training"]["wall_s"] for p in shipped_policies() if p.name.startswith("paper-1m-")}
+    assert len(walls_s) == 12
+    for name, wall_s in walls_s.items():
+        line = next(x for x in lines if f"`{name}`" in x)
+        assert f"{wall_s / 60:.1f} min of training" in line
+    total = next(x for x in lines if "all 12 trainings together" in x)
+    assert f"{sum(walls_s.values()) / 3600:.1f} core-hours" in total
