@@ -9,7 +9,10 @@ Repetitions are interleaved (logged, scene, bare, logged, ...), figures are medi
 time (time spent descheduled on a loaded machine does not count; the fsync at close does not either),
 and the load average is printed with them.
 
-    python benchmarks/bench_eval.py [--algo path-cacc] [--repeats 7] [--run RUN_ID] [--runs-dir DIR]
+    python benchmarks/bench_eval.py [--algo path-cacc] [--repeats 7] [--policy NAME | --run RUN_ID [--runs-dir DIR]]
+
+The budgeted case's policy is the shipped `quickstart-dct-marl-s0` (the paper-faithful quickstart recipe
+at 100k steps) unless --run names a trained quickstart run or --policy another shipped policy.
 """
 
 from __future__ import annotations
@@ -130,18 +133,18 @@ def classical(args, tmp: Path) -> None:
 
 
 def policy_controllers(args, recipe):
-    """(numpy, torch) controllers of the trained policy of --run, or of an untrained learner of the
-    recipe (act() costs the same), and where they came from."""
-    from dct.agents.learner import make_learner
+    """(numpy, torch) controllers of the trained policy of --run, else of the shipped policy --policy,
+    and where they came from."""
     from dct.agents.policy import PolicyController
-    from dct.controllers.factory import load_policy_controller
+    from dct.controllers.factory import load_policy_controller, load_shipped_controller
+    from dct.policies.catalog import find_policy
     from dct.registry import find_run
 
     if args.run:
         fast = load_policy_controller(find_run(args.runs_dir, args.run), recipe)
         source = f"run {args.run}"
     else:
-        fast, source = PolicyController(make_learner(recipe, 1), 0), "untrained (no --run)"
+        fast, source = load_shipped_controller(find_policy(args.policy), recipe), f"shipped policy {args.policy}"
     return fast, PolicyController(fast.learner, fast.checkpoint_step, torch=True), source
 
 
@@ -228,6 +231,8 @@ def main() -> None:
     ap.add_argument("--backend", default="numpy")
     ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--run", help="a trained quickstart run (dct train recipes/quickstart.yaml) for the budgeted case")
+    ap.add_argument("--policy", default="quickstart-dct-marl-s0",
+                    help="the shipped policy of the budgeted case when no --run is given (dct policies)")
     ap.add_argument("--runs-dir", type=Path, default=Path(os.environ.get("DCT_RUNS_DIR", "runs")))
     ap.add_argument("--budget-repeats", type=int, default=3)
     ap.add_argument("--skip-budgeted", action="store_true", help="only the classical episode")
