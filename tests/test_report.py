@@ -435,3 +435,14 @@ def test_budget_gives_each_shipped_training_its_recorded_time_and_the_sweeps_cor
         assert f"{wall_s / 60:.1f} min of training" in line
     total = next(x for x in lines if "all 12 trainings together" in x)
     assert f"{sum(walls_s.values()) / 3600:.1f} core-hours" in total
+
+
+def test_reward_axes_go_symlog_only_when_a_return_reaches_beyond_minus_1e4():
+    from dct.analysis.figures import new_figure
+    from dct.analysis.plots import symlog_if_wide
+
+    diverged, tracking = np.array([-2.4e6, -3e4, -120.0, np.nan]), np.array([-800.0, -150.0, -90.0])
+    ax = new_figure(3, 2).add_subplot()
+    assert symlog_if_wide(ax, [tracking, diverged]) and ax.get_yscale() == "symlog"
+    ax = new_figure(3, 2).add_subplot()
+    assert not symlog_if_wide(ax, [tracking, np.full(3, np.nan)]) and ax.get_yscale() == "linear"

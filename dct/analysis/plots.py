@@ -132,6 +132,16 @@ def smooth(y: np.ndarray, window: int) -> np.ndarray:
         return np.where(count > 0, (csum[hi] - csum[lo]) / np.maximum(count, 1), np.nan)
 
 
+def symlog_if_wide(ax, returns: Sequence[np.ndarray], linthresh: float = 100.0) -> bool:
+    """A symlog y axis when the returns reach beyond -1e4: a diverged platoon's return is orders of
+    magnitude below a tracking one, and on a linear axis the converged part is a flat line at 0."""
+    finite = [np.abs(r[np.isfinite(r)]) for r in returns]
+    wide = any(f.size and f.max() > 1e4 for f in finite)
+    if wide:
+        ax.set_yscale("symlog", linthresh=linthresh)
+    return wide
+
+
 def reward_curve_png(
     curves: Sequence[tuple[str, Sequence[dict]]], path: str | Path, window: int | None = None,
     dpi: int | None = None,
@@ -139,7 +149,7 @@ def reward_curve_png(
     """Episode return vs training env steps per run: raw points faint, moving average solid."""
     fig = new_figure(6.0, 3.6)
     ax = fig.add_subplot()
-    spread = []
+    shown = []
     for label, summaries in curves:
         steps, returns = reward_curve_data(summaries)
         if steps.size == 0:
@@ -147,10 +157,8 @@ def reward_curve_png(
         w = window or max(1, steps.size // 20)
         (line,) = ax.plot(steps, smooth(returns, w), lw=1.6, label=label)
         ax.plot(steps, returns, lw=0.6, alpha=0.25, color=line.get_color())
-        spread.append(np.nanmax(np.abs(returns)))
-    # a diverged platoon's return is orders of magnitude below a tracking one: symlog keeps both readable
-    if spread and max(spread) > 1e4:
-        ax.set_yscale("symlog", linthresh=100.0)
+        shown.append(returns)
+    symlog_if_wide(ax, shown)
     ax.set_xlabel("training env steps")
     ax.set_ylabel("episode return (mean over agents)")
     ax.set_title("Average episode reward vs training steps")

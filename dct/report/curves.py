@@ -75,11 +75,14 @@ def reward_band(curves: Sequence[tuple[np.ndarray, np.ndarray]], bins: int | Non
 
 
 def reward_curves_png(series: Sequence[tuple[str, list]], path: Path) -> Path:
+    from dct.analysis.plots import symlog_if_wide
+
     fig = new_figure(6.4, 3.8)
     ax = fig.add_subplot()
     for label, (x, mean, low, high) in series:
         (line,) = ax.plot(x, mean, lw=1.6, label=label)
         ax.fill_between(x, low, high, color=line.get_color(), alpha=0.2, lw=0)
+    symlog_if_wide(ax, [low for _, (_, _, low, _) in series])
     ax.set_xlabel("training env steps")
     ax.set_ylabel("episode return (mean over agents)")
     ax.set_title("Average episode reward vs training steps (band: min-max over seeds)", fontsize=9)
