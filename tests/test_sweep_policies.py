@@ -68,7 +68,8 @@ def test_a_new_registry_evaluates_the_shipped_policies_instead_of_training(tmp_p
 
     md, _ = build_report([again.id], second, tmp_path / "out")
     budget = md[md.index("## Sweeps and budget"):]
-    assert f"shipped policy `lost-s0`, 400 env steps, trained as run `{train.id}`" in budget
+    wall_min = policy.meta["training"]["wall_s"] / 60
+    assert f"shipped policy `lost-s0`, 400 env steps, {wall_min:.1f} min of training, trained as run `{train.id}`" in budget
     curves = md[md.index("## Reward curves"):md.index("## Reward curves") + 2000]
     assert "| DCT-MARL | 1 |" in curves and (tmp_path / "out" / "reward_curves.png").stat().st_size > 1000
     (policy.folder / "curve.json").unlink()  # a policy shipped before curves were: said, not left blank
