@@ -12,16 +12,23 @@ from dct.report.rows import ReportInputs, Row, find_or_none, shipped_or_none
 from dct.sweep import SweepState
 
 
-def _training_line(group: str, info: dict, runs_dir: Path) -> str:
+def _recorded_wall_s(policy) -> float | None:
+    """The training seconds a shipped policy's training recorded (its own clock), or None."""
+    wall_s = (policy.meta.get("training") or {}).get("wall_s") if policy is not None else None
+    return float(wall_s) if isinstance(wall_s, int | float) else None
+
+
+def _training_line(group: str, info: dict, runs_dir: Path, policy=None) -> str:
+    """One learning group's line; `policy`: the shipped policy standing in for its training
+    (shipped_or_none(info), located once by the caller)."""
     if info.get("policy"):
-        policy = shipped_or_none(info)
         if policy is None:
             return f"  - training {group}: shipped policy `{info['policy']['name']}` (not readable here)"
         source = policy.meta.get("source_run")
         where = "" if find_or_none(runs_dir, source) is not None else " (not in this registry)"
-        training = policy.meta.get("training") or {}
-        resumed = describe_resumes(training.get("resumes") or [])
-        wall = f", {training['wall_s'] / 60:.1f} min of training" if isinstance(training.get("wall_s"), int | float) else ""
+        resumed = describe_resumes((policy.meta.get("training") or {}).get("resumes") or [])
+        wall_s = _recorded_wall_s(policy)
+        wall = "" if wall_s is None else f", {wall_s / 60:.1f} min of training"
         return (f"  - training {group}: shipped policy `{policy.name}`, {policy.meta['env_steps']} env steps{wall}, "
                 f"trained as run `{source}`{where}{resumed}")  # fmt: skip
     train = find_or_none(runs_dir, info.get("train_run"))
@@ -38,13 +45,6 @@ def _training_line(group: str, info: dict, runs_dir: Path) -> str:
     return f"  - training {group}: `{train.id}` {train.status}, {steps} of {total} env steps{reused}{resumed}"
 
 
-def _shipped_wall_s(info: dict) -> float | None:
-    """The training seconds a shipped policy's training recorded, or None (no policy, or not recorded)."""
-    policy = shipped_or_none(info) if info.get("policy") else None
-    wall_s = ((policy.meta.get("training") or {}) if policy is not None else {}).get("wall_s")
-    return float(wall_s) if isinstance(wall_s, int | float) else None
-
-
 def _sweep_lines(state: SweepState, runs_dir: Path) -> list[str]:
     counts = ", ".join(f"{n} {s}" for s, n in sorted(state.counts().items()))
     out = [f"- `{state.id}` ({state.spec.role}, {state.data.get('sweep_file')}): "
@@ -53,9 +53,9 @@ def _sweep_lines(state: SweepState, runs_dir: Path) -> list[str]:
         out.append(f"  - set for every cell: `{json.dumps(state.spec.overrides)}`")
     for name, section in state.spec.algo_files.items():  # the gains each variant ran with (sweep.json's copy)
         out.append(f"  - algo `{name}`: `{json.dumps(section)}`")
-    learning = [info for info in state.groups.values() if info.get("learning")]
-    out += [_training_line(g, info, runs_dir) for g, info in state.groups.items() if info.get("learning")]
-    walls_s = [_shipped_wall_s(info) for info in learning]
+    learning = [(g, info, shipped_or_none(info)) for g, info in state.groups.items() if info.get("learning")]
+    out += [_training_line(g, info, runs_dir, policy) for g, info, policy in learning]
+    walls_s = [_recorded_wall_s(policy) for _, _, policy in learning]
     if learning and all(w is not None for w in walls_s):
         out.append(f"  - training time, all {len(learning)} trainings together: {sum(walls_s) / 3600:.1f} core-hours "
                    "(each run's own training clock, summed over its segments, under whatever load it ran)")  # fmt: skip
