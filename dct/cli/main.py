@@ -107,5 +107,13 @@ def main() -> None:
     app()
 
 
+def __getattr__(name: str):
+    # `cli`: the click group typer builds from `app`, for tools that read click commands (the docs'
+    # CLI reference through mkdocs-click); built on first access, so `dct` itself pays nothing for it
+    if name == "cli":
+        return typer.main.get_command(app)
+    raise AttributeError(f"module 'dct.cli.main' has no attribute {name!r}")
+
+
 if __name__ == "__main__":
     main()
