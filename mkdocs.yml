@@ -76,6 +76,7 @@ nav:
       - dct's DCT-MARL (residual): results/residual/README.md
       - Residual report: results/residual/report/README.md
       - Ablation: results/ablation/README.md
+      - Checkpoint curves: results/checkpoints/README.md
       - Time to quality: results/time-to-quality/README.md
       - Tuning study: results/tuning/README.md
       - Quickstart and the discount study: results/quickstart/README.md

@@ -26,7 +26,7 @@ from dct.record.writer import McapRecorder
 from tests.helpers import make_arrays
 
 FIXTURES = Path(__file__).parent / "fixtures" / "v1"
-README = Path(__file__).parents[1] / "README.md"
+README = Path(__file__).parents[1] / "docs" / "concepts" / "foxglove.md"  # the page that documents the paths
 LAYOUT = Path(__file__).parents[1] / "dct" / "data" / "foxglove" / "platoon-layout.json"
 STEP_NS = 100_000_000
 
@@ -119,7 +119,7 @@ def _messages_of_a_run_and_a_training_log(real_run, tmp_path: Path) -> dict[str,
 
 def test_the_readme_paths_resolve_to_numbers(real_run, tmp_path: Path) -> None:
     paths = [(t, env, f) for t, _, env, f in _PATH.findall(README.read_text())]
-    assert len(paths) >= 8, "the README's Foxglove paragraph documents message paths"
+    assert len(paths) >= 8, "the Foxglove page documents message paths"
     _numbers_at(paths, _messages_of_a_run_and_a_training_log(real_run, tmp_path))
 
 
