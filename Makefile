@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 DCT    := $(VENV)/bin/dct
 
-.PHONY: demo test setup lint bench clean
+.PHONY: demo test setup lint bench docs docs-serve clean
 
 $(VENV)/.installed: pyproject.toml
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "need $(PYTHON) on PATH"; exit 1; }
@@ -26,8 +26,20 @@ test: setup
 lint: setup
 	$(VENV)/bin/ruff check dct tests benchmarks
 
+# the documentation site (mkdocs.yml): --strict, so a broken link, a page missing from the nav or a
+# reference that does not render fails the build; the site lands in site/
+$(VENV)/.docs-installed: pyproject.toml $(VENV)/.installed
+	$(PY) -m pip install --quiet -e '.[dev,ray,docs]'
+	touch $@
+
+docs: $(VENV)/.docs-installed
+	$(VENV)/bin/mkdocs build --strict
+
+docs-serve: $(VENV)/.docs-installed
+	$(VENV)/bin/mkdocs serve
+
 bench: setup
 	$(VENV)/bin/python benchmarks/run_all.py
 
 clean:
-	rm -rf $(VENV) build *.egg-info
+	rm -rf $(VENV) build site *.egg-info
