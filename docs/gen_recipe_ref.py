@@ -113,10 +113,7 @@ def _section_rows(props: dict, required: list[str], defaults: dict, defs: dict, 
         full = f"{path}.{name}" if path else name
         description = p.get("description", "") or ("selects this method" if "const" in p else "")
         default = defaults.get(name, p.get("default", NoDefault)) if defaults else p.get("default", NoDefault)
-        if name in required and default is NoDefault:
-            default_text = "required"
-        else:
-            default_text = _default_text(default)
+        default_text = _default_text(default)  # "required" where the model has no default
         ref = _ref_name(p)
         optional_ref = next((_ref_name(a) for a in p.get("anyOf", []) if _ref_name(a)), None)
         kind = _type_of(p, defs)
