@@ -109,3 +109,11 @@ def test_the_scan_fails_on_each_forbidden_pattern(text: str, kind: str) -> None:
 )
 def test_the_scan_lets_real_uses_through(text: str) -> None:
     assert violations(text, PAGE) == []
+
+
+def test_every_link_of_the_readme_resolves() -> None:
+    # the site's links are checked by `mkdocs build --strict`; the README is not part of the site
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    targets = [m.group(1).split("#", 1)[0] for m in _MD_LINK.finditer(text)]
+    assert targets, "the README links into the site"
+    assert [t for t in targets if not (ROOT / t).exists()] == []
