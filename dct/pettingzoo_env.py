@@ -13,8 +13,7 @@ from pettingzoo import ParallelEnv
 
 from dct.env import EpisodeSpec, VecPlatoonEnv
 from dct.leaders import draw_profile, draw_weights, training_profiles
-from dct.methods import METHODS
-from dct.platoon.features import FEATURE_CLIP, TRUE_STATE_DIM, FeatureBuilder
+from dct.platoon.features import FEATURE_CLIP, TRUE_STATE_DIM, features_for
 from dct.recipe import Recipe
 
 RENDER_MODES = ("ansi",)
@@ -24,8 +23,12 @@ class PlatoonParallelEnv(ParallelEnv):
     """Per-agent dicts over a single platoon (E = 1).
 
     Observation of cav_i: [own features, every candidate's received-state features, the gate mask],
-    as the recipe's learning method sees them (LEB-MARL: without the delay features). Action: the
-    command u_i in [u_min, u_max] m/s². Every agent ends together (a collision or the window's end).
+    element for element what the recipe's learner is fed (`features_for`: LEB-MARL without the delay
+    features, own_speed, extrapolate_held, the agent id per share_actor, a residual's base command);
+    `features.split` turns it back into (own, nbr, mask). Action: the command u_i in [u_min, u_max] m/s².
+    A residual recipe's policy outputs a correction: its command is that plus infos[cav_i]["base_mps2"],
+    the base controller's command at this observation. Every agent ends together (a collision or the
+    window's end).
     state(): the global state a centralised critic sees, per agent its own features (without the agent
     id) and its true local state (spacing error, relative speed, leader speed error and acceleration),
     concatenated in agent order. render_mode "ansi": render() returns one line of gaps and speeds.
@@ -41,12 +44,7 @@ class PlatoonParallelEnv(ParallelEnv):
         self.render_mode = render_mode
         self.recipe = recipe
         p = recipe.platoon
-        learns = recipe.is_learning
-        max_neighbours = recipe.algo.max_neighbours if learns else p.n_vehicles - 1
-        with_delay = METHODS[recipe.algo.name].with_delay if learns else True  # what a learner would see
-        self.features = FeatureBuilder(
-            p, max_neighbours, recipe.channel.max_age_ms, with_delay=with_delay, radar=p.radar, agent_id=True
-        )
+        self.features = features_for(recipe)  # what the recipe's learner sees, switch for switch
         self.possible_agents = [f"cav_{i}" for i in range(1, p.n_vehicles)]
         self.agents: list[str] = []
         k = self.features.n_candidates
@@ -57,6 +55,7 @@ class PlatoonParallelEnv(ParallelEnv):
         self.state_space = Box(-FEATURE_CLIP, FEATURE_CLIP, shape=(state_dim,), dtype=np.float32)
         self._state = np.zeros(state_dim, dtype=np.float32)
         self._last_obs = None
+        self._base_mps2 = None
         self._pool = training_profiles(recipe.leader, p.dt_s, recipe.seed)
         self._weights = draw_weights(recipe.leader, self._pool)
         self._rng = np.random.default_rng(recipe.seed)
@@ -80,8 +79,14 @@ class PlatoonParallelEnv(ParallelEnv):
         core = f.own[0, :, : self.features.core_dim]  # without the one-hot agent id
         self._state = np.concatenate([core, f.true[0]], axis=-1).reshape(-1).astype(np.float32)
         self._last_obs = obs
-        flat = np.concatenate([f.own[0], f.nbr[0].reshape(len(self.possible_agents), -1), f.mask[0]], axis=-1)
-        return {a: flat[k].astype(np.float32) for k, a in enumerate(self.possible_agents)}
+        self._base_mps2 = None if f.base_mps2 is None else f.base_mps2[0]
+        flat = self.features.flatten(f)[0]
+        return {a: flat[k] for k, a in enumerate(self.possible_agents)}
+
+    def _infos(self, agents) -> dict[str, dict]:
+        if self._base_mps2 is None:
+            return {a: {} for a in agents}
+        return {a: {"base_mps2": float(self._base_mps2[k])} for k, a in enumerate(self.possible_agents) if a in agents}
 
     def reset(self, seed: int | None = None, options: dict | None = None):
         if seed is not None or self._env is None:
@@ -92,7 +97,7 @@ class PlatoonParallelEnv(ParallelEnv):
             self._env = VecPlatoonEnv(self.recipe, n_envs=1, seed=s)
         obs = self._env.reset([self._spec()])
         self.agents = list(self.possible_agents)
-        return self._observe(obs), {a: {} for a in self.agents}
+        return self._observe(obs), self._infos(self.agents)
 
     def step(self, actions: dict[str, np.ndarray]):
         commands = np.array([[float(np.asarray(actions.get(a, 0.0)).reshape(-1)[0]) for a in self.possible_agents]])
@@ -103,7 +108,7 @@ class PlatoonParallelEnv(ParallelEnv):
         term, trunc = bool(res.terminated[0]), bool(res.truncated[0])
         terminations = dict.fromkeys(live, term)
         truncations = dict.fromkeys(live, trunc)
-        infos = {a: {} for a in live}
+        infos = self._infos(live)
         observations = {a: obs[a] for a in live}
         if term or trunc:
             self.agents = []

@@ -14,7 +14,8 @@ from dct.agents import shaping
 from dct.agents.buffer import ReplayBuffer
 from dct.agents.nets import ActorOut
 from dct.errors import CheckpointError
-from dct.platoon.features import TRUE_STATE_DIM, FeatureBuilder, Features
+from dct.methods import method
+from dct.platoon.features import TRUE_STATE_DIM, Features, features_for
 from dct.platoon.observe import Observation
 from dct.recipe import Recipe
 
@@ -30,42 +31,27 @@ def adam(params, lr: float) -> torch.optim.Adam:
     return torch.optim.Adam(params, lr=lr, foreach=True)
 
 
-def residual_base(cfg, platoon):
-    """The classical controller a residual policy corrects (algo.residual), None for the paper's policy."""
-    if cfg is None:
-        return None
-    from dct.controllers.factory import classical_controller
-
-    return classical_controller(cfg.base, platoon)
-
-
 class LearnerBackbone:
     """Stacked tensors inside, numpy at the boundary; one instance drives every agent of E platoons.
 
-    with_delay: eq. 17's delay features (u_{t-1}, age ξ, availability); learned_gate: the actor has a
-    multi-key gate (otherwise `gate_inputs` fixes the partners). Both default to the registry's flags
-    for recipe.algo.name (dct/methods.py).
+    The features come from the one contract, `features_for(recipe)` (eq. 17's delay features per the
+    registry's with_delay flag, the residual's base command, ...). learned_gate: the actor has a multi-key
+    gate (otherwise `gate_inputs` fixes the partners); it defaults to the registry's flag for
+    recipe.algo.name (dct/methods.py).
     """
 
-    def __init__(self, recipe: Recipe, n_envs: int, *, with_delay: bool | None = None,
-                 learned_gate: bool | None = None):
-        from dct.methods import method
-
+    def __init__(self, recipe: Recipe, n_envs: int, *, learned_gate: bool | None = None):
         m = method(recipe.algo.name)
-        self.with_delay = m.with_delay if with_delay is None else with_delay
         self.learned_gate = (m.gate == "keys") if learned_gate is None else learned_gate
         self.recipe, self.n_envs = recipe, n_envs
         self.cfg, self.train, p = recipe.algo, recipe.train, recipe.platoon
+        self.features = features_for(recipe)
+        self.with_delay = self.features.with_delay
         # the policy's action: the command itself (the paper), or a residual policy's correction to `base`
-        self.base = residual_base(self.cfg.residual, p)
+        self.base = self.features.base
         self.u_min, self.u_max = p.accel_min_mps2, p.accel_max_mps2
         if self.base is not None:
             self.u_min, self.u_max = -self.cfg.residual.range_mps2, self.cfg.residual.range_mps2
-        self.features = FeatureBuilder(
-            p, self.cfg.max_neighbours, recipe.channel.max_age_ms, with_delay=self.with_delay, radar=p.radar,
-            agent_id=self.cfg.share_actor, base=self.base, own_speed=self.cfg.own_speed,
-            extrapolate_held=self.cfg.extrapolate_held,
-        )
         self.n_agents = recipe.n_agents
         self.hop_weight = torch.as_tensor(self.features.hop_weight, dtype=torch.float32)
         self.candidates = torch.as_tensor(self.features.candidates)

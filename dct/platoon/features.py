@@ -1,4 +1,10 @@
-"""Augmented state of eq. 17 as stacked numpy arrays: own features, per-candidate received state, gate masks, true state."""
+"""Augmented state of eq. 17 as stacked numpy arrays: own features, per-candidate received state, gate masks, true state.
+
+`features_for(recipe)` is the one place a recipe becomes its FeatureBuilder: the learner (and through it
+the numpy policy, the eval path and the shipped-policy loader) and the PettingZoo face all call it, so a
+policy sees the same inputs behind every face. No other module constructs a FeatureBuilder
+(tests/test_features_contract.py greps for it).
+"""
 
 from __future__ import annotations
 
@@ -7,9 +13,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from dct.errors import RecipeError
+from dct.methods import method
 from dct.platoon.dynamics import desired_gap_m, multi_hop_spacing_error_m
 from dct.platoon.observe import A, Observation, P, V, extrapolate
-from dct.recipe import PlatoonConfig
+from dct.recipe import PlatoonConfig, Recipe
 
 # Typical magnitudes: they bring every feature to O(1) without hiding the range the reward cares about.
 SPEED_SCALE_MPS = 10.0
@@ -97,6 +104,18 @@ class FeatureBuilder:
         a_idx, k_idx = np.nonzero(self.valid)
         self._links = a_idx, k_idx, self.candidates[a_idx, k_idx]  # (agent, candidate slot, sender) of real links
 
+    def split(self, flat: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The inverse of `flatten`: (..., own_dim + K * nbr_dim + K) -> (own, nbr, mask) as Features holds them."""
+        k, o, n = self.n_candidates, self.own_dim, self.nbr_dim
+        own = flat[..., :o]
+        nbr = flat[..., o : o + k * n].reshape(*flat.shape[:-1], k, n)
+        return own, nbr, flat[..., o + k * n :] > 0.5
+
+    def flatten(self, f: Features) -> np.ndarray:
+        """(E, A, own_dim + K * nbr_dim + K) float32: per agent [own, every candidate's features, mask]."""
+        e, a = f.own.shape[:2]
+        return np.concatenate([f.own, f.nbr.reshape(e, a, -1), f.mask], axis=-1).astype(np.float32)
+
     @property
     def n_candidates(self) -> int:
         return self.candidates.shape[1]
@@ -179,3 +198,24 @@ class FeatureBuilder:
         a_idx, k_idx, senders = self._links
         adj[:, senders, a_idx + 1] = selection[:, a_idx, k_idx] > 0.5
         return adj
+
+
+def features_for(recipe: Recipe) -> FeatureBuilder:
+    """The FeatureBuilder of a recipe's method, as its learner sees the platoon.
+
+    A learning method: its registry flags (with_delay) and its algo section's switches (max_neighbours,
+    share_actor -> agent id, own_speed, extrapolate_held, and the residual's base controller). A classical
+    method has no policy inputs of its own: it gets a learner's default view, every other vehicle a
+    candidate, with the delay features and the agent id.
+    """
+    p, m = recipe.platoon, method(recipe.algo.name)
+    if not m.learns:
+        return FeatureBuilder(p, p.n_vehicles - 1, recipe.channel.max_age_ms, with_delay=True, radar=p.radar)
+    algo = recipe.algo
+    base = None
+    if algo.residual is not None:  # the classical controller a residual policy corrects (a late-bound builder)
+        base = method(algo.residual.base.name).build()(algo.residual.base, p)
+    return FeatureBuilder(
+        p, algo.max_neighbours, recipe.channel.max_age_ms, with_delay=m.with_delay, radar=p.radar,
+        agent_id=algo.share_actor, base=base, own_speed=algo.own_speed, extrapolate_held=algo.extrapolate_held,
+    )
