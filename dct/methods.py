@@ -171,6 +171,11 @@ class Method:
     gate: Gate = "none"  # keys: learned multi-key gate; fixed: leader + predecessor; prior: I2C threshold
     uses_prior: bool = False  # a prior net trained on causal labels (eq. 13, 22-24)
     deterministic: bool = False  # deterministic policy (DDPG head, no entropy coefficient)
+    # the paper's tables ("II", "III") that report this method; Table II's comparison also takes every
+    # classical controller that is not a yardstick, as an anchor the paper did not run
+    paper_table: tuple[str, ...] = ()
+    proposed: bool = False  # the paper's proposed method: the one the report's verdicts, heatmap and fair table are about
+    yardstick: bool = False  # a reference no deployed controller could be (an oracle): never ranked as an anchor
 
     def build(self):
         """The implementing class (or factory function)."""
@@ -180,14 +185,14 @@ class Method:
 
 _ENTRIES = (
     Method("dct-marl", "DCT-MARL", DctMarlConfig, True, "dct.agents.dct_marl:DctMarl",
-           with_delay=True, gate="keys", uses_prior=True),
+           with_delay=True, gate="keys", uses_prior=True, paper_table=("II", "III"), proposed=True),
     Method("dec-marl", "DEC-MARL", DecMarlConfig, True, "dct.agents.dec_marl:DecMarl",
-           with_delay=True, gate="fixed"),
+           with_delay=True, gate="fixed", paper_table=("III",)),
     Method("leb-marl", "LEB-MARL", LebMarlConfig, True, "dct.agents.leb_marl:LebMarl",
-           with_delay=False, gate="prior", uses_prior=True),
+           with_delay=False, gate="prior", uses_prior=True, paper_table=("III",)),
     Method("d3pg", "D3PG", D3pgConfig, True, "dct.agents.d3pg:D3pg",
-           with_delay=True, gate="keys", deterministic=True),
-    Method("dwoc", "DWOC", DwocConfig, False, "dct.controllers.dwoc:Dwoc"),
+           with_delay=True, gate="keys", deterministic=True, paper_table=("II",)),
+    Method("dwoc", "DWOC", DwocConfig, False, "dct.controllers.dwoc:Dwoc", paper_table=("II",)),
     Method("acc", "ACC", AccConfig, False, "dct.controllers.acc:Acc"),
     Method("path-cacc", "PATH CACC", PathCaccConfig, False, "dct.controllers.cacc:PathCacc"),
     Method("ploeg-cacc", "Ploeg CACC", PloegCaccConfig, False, "dct.controllers.cacc:PloegCacc"),
@@ -214,3 +219,34 @@ def method(name: str) -> Method:
 def label(name: str) -> str:
     """The printed label of a method (the name itself for an unknown one)."""
     return METHODS[name].label if name in METHODS else name
+
+
+def is_proposed(name: str) -> bool:
+    """Whether `name` is the paper's proposed method (False for an unknown name)."""
+    return name in METHODS and METHODS[name].proposed
+
+
+def proposed_method() -> Method:
+    """The registry entry of the paper's proposed method (the one entry flagged `proposed`)."""
+    return next(m for m in METHODS.values() if m.proposed)
+
+
+def table_methods(table: str) -> tuple[str, ...]:
+    """The methods the report compares in the paper's table `table` ("II", "III"), in registry order:
+    those the paper's table reports, and for Table II every classical non-yardstick controller too."""
+    return tuple(m.name for m in METHODS.values()
+                 if table in m.paper_table or (table == "II" and not m.learns and not m.yardstick))
+
+
+# The paper's reported numbers per CAV (Tables II and III): string stability S_i and driving comfort G_i,
+# in the paper's row order (its baselines, then DCT-MARL).
+PAPER_S: dict[str, tuple[float, ...]] = {
+    "dwoc": (0.109, 0.177, 0.266, 0.295, 0.312), "d3pg": (0.097, 0.141, 0.154, 0.258, 0.221),
+    "dec-marl": (0.114, 0.138, 0.167, 0.248, 0.279), "leb-marl": (0.103, 0.125, 0.134, 0.197, 0.221),
+    "dct-marl": (0.086, 0.097, 0.088, 0.112, 0.103),
+}  # fmt: skip
+PAPER_G: dict[str, tuple[float, ...]] = {
+    "dwoc": (0.512, 0.404, 0.358, 0.329, 0.302), "d3pg": (0.643, 0.616, 0.592, 0.571, 0.548),
+    "dec-marl": (0.681, 0.628, 0.538, 0.516, 0.505), "leb-marl": (0.739, 0.712, 0.6358, 0.673, 0.629),
+    "dct-marl": (0.827, 0.816, 0.797, 0.771, 0.775),
+}  # fmt: skip

@@ -35,13 +35,14 @@ def _latest(recipe_name: str, runs_dir: Path, kind: str = "eval") -> str:
 def demo_policy() -> str:
     """The shipped policy the demo evaluates: DEMO_POLICY where it ships, else the first paper-recipe
     DCT-MARL policy, else the quickstart one."""
+    from dct.methods import is_proposed
     from dct.policies.catalog import shipped_policies
 
     shipped = shipped_policies()
     if any(p.name == DEMO_POLICY for p in shipped):
         return DEMO_POLICY
     paper = [p.name for p in shipped
-             if p.meta["method"] == "dct-marl" and str(p.meta.get("recipe", "")).startswith("paper")]
+             if is_proposed(p.meta["method"]) and str(p.meta.get("recipe", "")).startswith("paper")]
     return paper[0] if paper else QUICKSTART_POLICY
 
 

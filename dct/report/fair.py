@@ -15,6 +15,7 @@ from dct.analysis.summary import (
     summary_lines,
     verdict_lines,
 )
+from dct.methods import is_proposed
 from dct.recipe import LEARNING_ALGOS
 from dct.report.markdown import md_table
 from dct.report.rows import ReportInputs, Row
@@ -53,7 +54,7 @@ def summary_md(data: dict) -> list[str]:
 def subject_labels(rows: Sequence[Row]) -> list[str]:
     """DCT-MARL's rows: the method as each sweep's recipe has it (no variant, no other axis value); several
     where the report holds several sweeps of DCT-MARL (e.g. the paper's learner and dct's)."""
-    return [r.label for r in rows if r.method == "dct-marl" and r.plain and r.variant is None]
+    return [r.label for r in rows if is_proposed(r.method) and r.plain and r.variant is None]
 
 
 def fair_section(inputs: ReportInputs) -> list[str]:

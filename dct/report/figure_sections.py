@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from dct.loaders import ADJACENCY, load_traces
+from dct.methods import proposed_method
 from dct.report.markdown import NOT_RUN, md_table
 from dct.report.rows import ReportInputs
 
@@ -38,15 +39,16 @@ def traces_section(inputs: ReportInputs) -> list[str]:
 
 
 def heatmap_section(inputs: ReportInputs) -> list[str]:
-    out = ["## DCT-MARL communication heatmap", ""]
-    dct_runs = [run for r in inputs.rows_of(["dct-marl"]) for run in r.eval_runs]
+    ours = proposed_method()
+    out = [f"## {ours.label} communication heatmap", ""]
+    dct_runs = [run for r in inputs.rows_of([ours.name]) for run in r.eval_runs]
     if not dct_runs:
-        return out + [f"DCT-MARL: {NOT_RUN}.", ""]
+        return out + [f"{ours.label}: {NOT_RUN}.", ""]
     from dct.analysis.heatmap import communication_frequency, heatmap_png, vehicle_labels
 
     traces = [t for run in dct_runs for t in load_traces(run, ADJACENCY)[0]]
     freq = communication_frequency(traces)
-    heatmap_png(freq, inputs.out_dir / "heatmap.png", title="Communication heatmap: DCT-MARL")
+    heatmap_png(freq, inputs.out_dir / "heatmap.png", title=f"Communication heatmap: {ours.label}")
     names = vehicle_labels(freq.shape[0])
     out += [f"Fraction of eval steps in which the receiver used the sender's information "
             f"({len(traces)} episodes; the leader is not an agent: its column is empty).", "",

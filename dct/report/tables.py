@@ -6,6 +6,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from dct.analysis.compare import compare_data, format_cell, headline_view, method_size, size_label
+from dct.methods import is_proposed, proposed_method
 from dct.report.markdown import NOT_RUN, metric_table
 from dct.report.paper import TABLE_II, TABLE_III, paper_table
 from dct.report.rows import ReportInputs, Row
@@ -35,10 +36,11 @@ def _paper_comparison(inputs: ReportInputs, title: str, methods: Sequence[str], 
 
 def tables_section(inputs: ReportInputs) -> list[str]:
     """Table II, Table III (each with the paper's), then every method and metric."""
-    out = _paper_comparison(inputs, "Table II: DCT-MARL vs platoon control strategies (per CAV)", TABLE_II,
-                            ("dwoc", "d3pg", "dct-marl"), "Table II")  # fmt: skip
-    out += _paper_comparison(inputs, "Table III: DCT-MARL vs MARL baselines (per CAV)", TABLE_III,
-                             ("dec-marl", "leb-marl", "dct-marl"), "Table III")  # fmt: skip
+    ours = proposed_method().label
+    out = _paper_comparison(inputs, f"Table II: {ours} vs platoon control strategies (per CAV)", TABLE_II,
+                            TABLE_II, "Table II")  # fmt: skip
+    out += _paper_comparison(inputs, f"Table III: {ours} vs MARL baselines (per CAV)", TABLE_III,
+                             TABLE_III, "Table III")  # fmt: skip
     every = [(r.label, r.metrics) for r in inputs.rows]
     return out + ["## Every method and metric", ""] + metric_table(every, ALL_METRICS, _n_cavs(inputs),
                                                                    pooled_sizes(inputs.rows))
@@ -52,7 +54,7 @@ def _overlap(m1, c1, m2, c2) -> bool:
 def wins_and_losses(rows: Sequence[Row]) -> list[str]:
     """Per metric and CAV: the best method, and where DCT-MARL stands with its 95 % CI."""
     present = [(r.label, r.metrics) for r in rows if r.metrics is not None]
-    dct_rows = [r for r in rows if r.method == "dct-marl" and r.metrics is not None]
+    dct_rows = [r for r in rows if is_proposed(r.method) and r.metrics is not None]
     if not dct_rows or len(present) < 2:
         return ["DCT-MARL or every baseline is not run: no comparison.", ""]
     out = []

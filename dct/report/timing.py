@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from collections.abc import Sequence
 
+from dct.methods import is_proposed
 from dct.registry import Run
 from dct.report.markdown import NOT_RUN, md_table
 from dct.report.paper import PAPER_DECISION_MS
@@ -29,7 +30,7 @@ def _timing_line(row: Row) -> list[str]:
     wall = sum(t["eval_wall_s"] for t in timings) * 1e3 / sum(t["platoon_steps"] for t in timings)
     jobs = max(t.get("parallel_jobs", 1) for t in timings)
     return [row.label, f"{per_platoon:.3f}", f"{per_call:.3f} (p95 {p95:.3f})", f"{wall:.3f}",
-            f"{PAPER_DECISION_MS:g}" if row.method == "dct-marl" else "", str(jobs)]  # fmt: skip
+            f"{PAPER_DECISION_MS:g}" if is_proposed(row.method) else "", str(jobs)]  # fmt: skip
 
 
 def decision_time_lines(rows: Sequence[Row]) -> list[str]:

@@ -9,6 +9,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from dct.methods import METHODS, AccConfig, DwocConfig, PathCaccConfig, PloegCaccConfig
+
 
 @dataclass(frozen=True)
 class Param:
@@ -27,22 +29,22 @@ def _fallback(prefix: str = "algo.fallback") -> tuple[Param, ...]:
 
 
 # max_age_ms stops at 500 ms: the recipes' channel.max_age_ms drops older samples before any controller sees them
-SPACES: dict[str, tuple[Param, ...]] = {
-    "acc": _fallback("algo"),
-    "path-cacc": (
+_BY_SECTION: dict[type, tuple[Param, ...]] = {
+    AccConfig: _fallback("algo"),
+    PathCaccConfig: (
         Param("algo.c1", 0.0, 1.0),
         Param("algo.xi", 0.5, 3.0),
         Param("algo.omega_n", 0.2, 3.0, log=True),
         Param("algo.max_age_ms", 50.0, 500.0),
         *_fallback(),
     ),
-    "ploeg-cacc": (
+    PloegCaccConfig: (
         Param("algo.kp", 0.05, 1.5, log=True),
         Param("algo.kd", 0.1, 2.5, log=True),
         Param("algo.max_age_ms", 50.0, 500.0),
         *_fallback(),
     ),
-    "dwoc": (
+    DwocConfig: (
         Param("algo.predecessors", 1, 4, integer=True),
         Param("algo.kp", 0.05, 1.5, log=True),
         Param("algo.kv", 0.1, 2.5, log=True),
@@ -53,6 +55,10 @@ SPACES: dict[str, tuple[Param, ...]] = {
         Param("algo.max_age_ms", 50.0, 500.0),
         *_fallback(),
     ),
+}
+# per method name: the registry says which method's recipe section each range set tunes
+SPACES: dict[str, tuple[Param, ...]] = {
+    m.name: params for section, params in _BY_SECTION.items() for m in METHODS.values() if m.config is section
 }
 TUNABLE = tuple(SPACES)
 

@@ -1,0 +1,59 @@
+"""The house rules the code itself can be held to: method identity from the registry only, and an import
+graph without cycles (imports inside functions counted)."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+from dct.methods import METHODS
+from tests.import_graph import import_cycles, import_graph
+
+ROOT = Path(__file__).resolve().parents[1]
+REGISTRY = ROOT / "dct" / "methods.py"
+
+
+def method_name_literals(root: Path, names: set[str]) -> list[str]:
+    """`path:line: 'name'` of every string constant (f-string parts too) equal to a method name, in the
+    library's modules but the registry."""
+    found = []
+    for path in sorted((root / "dct").rglob("*.py")):
+        if path == root / "dct" / "methods.py":
+            continue
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Constant) and isinstance(node.value, str) and node.value in names:
+                found.append(f"{path.relative_to(root)}:{node.lineno}: {node.value!r}")
+    return found
+
+
+def test_no_method_name_literal_outside_the_registry():
+    """Tables, figures, the demo, the timing table and the tuner ask dct/methods.py (its flags, its config
+    classes) which method is which; a name written elsewhere is a second registry."""
+    assert REGISTRY.is_file()
+    assert method_name_literals(ROOT, set(METHODS)) == []
+
+
+def test_the_literal_check_sees_a_literal(tmp_path):
+    (tmp_path / "dct" / "report").mkdir(parents=True)
+    (tmp_path / "dct" / "methods.py").write_text('NAMES = ("dct-marl",)\n')
+    (tmp_path / "dct" / "report" / "x.py").write_text('def f(r):\n    return r.method == "dct-marl" or f"{r}" == "acc"\n')
+    assert method_name_literals(tmp_path, set(METHODS)) == ["dct/report/x.py:2: 'dct-marl'", "dct/report/x.py:2: 'acc'"]
+
+
+def test_no_import_cycles_counting_function_level_imports():
+    """Every import of a dct module by a dct module, at module level or inside a function: no strongly
+    connected group of more than one module (`python -m tests.import_graph` prints them)."""
+    graph = import_graph(ROOT / "dct")
+    assert len(graph) > 100 and any(graph.values())  # the walk found the package and its imports
+    assert import_cycles(graph) == []
+
+
+def test_the_cycle_count_sees_a_function_level_cycle(tmp_path):
+    pkg = tmp_path / "dct"
+    (pkg / "sub").mkdir(parents=True)
+    (pkg / "__init__.py").write_text("")
+    (pkg / "sub" / "__init__.py").write_text("")
+    (pkg / "a.py").write_text("from dct.sub import b\n")
+    (pkg / "sub" / "b.py").write_text("def f():\n    from ..c import g\n    return g\n")
+    (pkg / "c.py").write_text("def g():\n    import dct.a\n")
+    assert import_cycles(import_graph(pkg)) == [["dct.a", "dct.c", "dct.sub.b"]]
