@@ -136,8 +136,9 @@ def policy_controllers(args, recipe):
     """(numpy, torch) controllers of the trained policy of --run, else of the shipped policy --policy,
     and where they came from."""
     from dct.agents.policy import PolicyController
-    from dct.controllers.factory import load_policy_controller, load_shipped_controller
+    from dct.controllers.factory import load_policy_controller
     from dct.policies.catalog import find_policy
+    from dct.policies.load import load_shipped_controller
     from dct.registry import find_run
 
     if args.run:

@@ -1,6 +1,6 @@
 """dct: MARL platoon control over imperfect V2V radio."""
 
-__version__ = "0.1.0"
+from dct.version import __version__
 
 
 def __getattr__(name: str):

@@ -52,7 +52,7 @@ def _recipes():
 
 
 def _shipped(name: str):
-    from dct.controllers.factory import load_shipped_controller
+    from dct.policies.load import load_shipped_controller
 
     policy = find_policy(name)
     # the numpy twin: features do not depend on the backend, and libsumo runs one simulation per process

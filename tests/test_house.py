@@ -4,7 +4,12 @@ graph without cycles (imports inside functions counted)."""
 from __future__ import annotations
 
 import ast
+import shutil
+import subprocess
+import sys
 from pathlib import Path
+
+import pytest
 
 from dct.methods import METHODS
 from tests.import_graph import import_cycles, import_graph
@@ -57,3 +62,22 @@ def test_the_cycle_count_sees_a_function_level_cycle(tmp_path):
     (pkg / "sub" / "b.py").write_text("def f():\n    from ..c import g\n    return g\n")
     (pkg / "c.py").write_text("def g():\n    import dct.a\n")
     assert import_cycles(import_graph(pkg)) == [["dct.a", "dct.c", "dct.sub.b"]]
+
+
+def test_the_wire_contract_names_every_computed_metric():
+    """record.schemas lists the EpisodeSummary metrics (below analysis); analysis.metrics computes them."""
+    from dct.analysis.metrics import METRICS
+    from dct.record.schemas import EPISODE_METRICS
+
+    assert tuple(METRICS) == EPISODE_METRICS
+
+
+def test_the_layers_contract_holds():
+    """pyproject's import-linter `layers` contract (what `make lint` and CI run), here too for `make test`."""
+    pytest.importorskip("importlinter")  # dev extra
+    exe = shutil.which("lint-imports", path=str(Path(sys.executable).parent)) or shutil.which("lint-imports")
+    if exe is None:
+        pytest.skip("lint-imports is not on PATH")
+    done = subprocess.run([exe, "--no-cache"], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stdout[-3000:]
+    assert "1 kept, 0 broken" in done.stdout

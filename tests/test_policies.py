@@ -99,12 +99,12 @@ def test_the_shipped_headline_is_what_eval_policy_gives(runs_dir):
 @pytest.mark.parametrize("algo", ["dct-marl", *(pytest.param(a, marks=pytest.mark.slow)
                                                 for a in ("dec-marl", "leb-marl", "d3pg"))])  # fmt: skip
 def test_export_then_load_acts_as_the_source_runs_restored_learner(runs_dir, tmp_path, algo, one_torch_thread):
-    from dct.controllers.factory import load_policy_controller, load_shipped_controller
+    from dct.controllers.factory import load_policy_controller
     from dct.env import EpisodeSpec, VecPlatoonEnv
     from dct.leaders import resolve_profile
     from dct.policies.catalog import find_policy
     from dct.policies.export import run_recipe
-    from dct.policies.load import policy_recipe
+    from dct.policies.load import load_shipped_controller, policy_recipe
 
     dct("train", "recipes/quickstart.yaml", *TINY_TRAIN, "--set", f"algo.name={algo}", "--max-steps", "200", "-q")
     train = _only_run(runs_dir, "train")

@@ -7,7 +7,15 @@ from typing import Protocol
 
 import numpy as np
 
-from dct.sim.base import Background  # the simulator's background traffic, the cv2x model's interferers
+
+@dataclass(frozen=True)
+class Background:
+    """Background transmitters around the platoon of each env (interferers of the cv2x model), as a
+    simulator that models traffic reports them (dct.sim.base.Simulator.background)."""
+
+    x_m: np.ndarray  # (E, B) longitudinal position
+    y_m: np.ndarray  # (E, B) lateral offset from the platoon's lane
+    valid: np.ndarray  # (E, B) bool: padding slots are False
 
 
 @dataclass(frozen=True)

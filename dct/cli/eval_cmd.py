@@ -100,10 +100,9 @@ def build_controller(recipe, runs_dir, parent_id, checkpoint):
 
 def shipped_source(name, recipe_file, run, checkpoint, overrides):
     """(recipe, text, controller, tags) of `dct eval --policy NAME [RECIPE]`, checked before anything is written."""
-    from dct.controllers.factory import load_shipped_controller
     from dct.errors import RecipeError
     from dct.policies.catalog import find_policy
-    from dct.policies.load import policy_recipe
+    from dct.policies.load import load_shipped_controller, policy_recipe
 
     if run is not None or checkpoint is not None:
         raise RecipeError("--policy evaluates a shipped policy: it takes no --run or --checkpoint")

@@ -1,8 +1,8 @@
-"""The one controller factory: a classical controller from the recipe, a trained run's or a shipped policy.
+"""The one controller factory: a classical controller from the recipe, or a trained run's policy.
 
-It sits above dct/controllers (numpy), dct/agents (torch) and dct/record (checkpoints): the only module
-that knows every face of a Controller. Eval and sweep cells build every controller through
-`build_controller`.
+It sits above dct/controllers (numpy), dct/agents (torch) and dct/record (checkpoints). Eval and sweep
+cells build every controller through `build_controller`; a shipped policy's controller is
+dct.policies.load.load_shipped_controller (the policies layer sits above this one).
 """
 
 from __future__ import annotations
@@ -52,25 +52,3 @@ def load_policy_controller(run, recipe, checkpoint: int | None = None):
     controller = PolicyController(learner, step)
     controller.source_damage = damage  # what the source run's damaged log lost (the CLI says it)
     return controller
-
-
-def load_shipped_controller(policy, recipe):
-    """A shipped policy (dct.policies.bundle.ShippedPolicy) in a learner built for `recipe`, whose fit
-    dct.policies.load.policy_recipe has checked; only its acting nets are loaded."""
-    from dct.agents.learner import make_learner
-    from dct.agents.policy import PolicyController
-    from dct.errors import PolicyError
-    from dct.policies.bundle import load_nets
-    from dct.record.checkpoint import error_line
-
-    nets = load_nets(policy)
-    learner = make_learner(recipe, len(recipe.eval.profiles))
-    modules = learner.acting_modules()
-    if set(nets) != set(modules):
-        raise PolicyError(f"policy {policy.name} holds nets {sorted(nets)}, {recipe.algo.name} acts with {sorted(modules)}")
-    try:
-        for name, module in modules.items():
-            module.load_state_dict(nets[name])
-    except (RuntimeError, KeyError, ValueError, TypeError) as exc:
-        raise PolicyError(f"policy {policy.name} does not fit this recipe's networks ({error_line(exc)})") from None
-    return PolicyController(learner, int(policy.meta["env_steps"]))

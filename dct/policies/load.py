@@ -1,11 +1,12 @@
-"""The recipe a shipped policy is evaluated on: its own, or the user's, checked to fit its networks."""
+"""A shipped policy for evaluation: the recipe it runs on (its own, or the user's, checked to fit its
+networks), and its acting nets in a learner built for that recipe."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 from dct.errors import PolicyError
-from dct.policies.bundle import ShippedPolicy
+from dct.policies.bundle import ShippedPolicy, load_nets
 from dct.policies.compat import incompatibilities
 from dct.recipe import Recipe, load_recipe, load_recipe_dict, recipe_from_dict
 from dct.textfile import read_text
@@ -26,3 +27,23 @@ def policy_recipe(policy: ShippedPolicy, recipe_file: Path | None = None,
         raise PolicyError(f"policy {policy.name} does not fit this recipe (policy vs recipe): {'; '.join(problems)}")
     return recipe, text
 
+
+def load_shipped_controller(policy, recipe):
+    """A shipped policy (dct.policies.bundle.ShippedPolicy) in a learner built for `recipe`, whose fit
+    policy_recipe has checked; only its acting nets are loaded."""
+    # torch comes with the learner: imported when a policy is loaded, not with its recipe
+    from dct.agents.learner import make_learner
+    from dct.agents.policy import PolicyController
+    from dct.record.checkpoint import error_line
+
+    nets = load_nets(policy)
+    learner = make_learner(recipe, len(recipe.eval.profiles))
+    modules = learner.acting_modules()
+    if set(nets) != set(modules):
+        raise PolicyError(f"policy {policy.name} holds nets {sorted(nets)}, {recipe.algo.name} acts with {sorted(modules)}")
+    try:
+        for name, module in modules.items():
+            module.load_state_dict(nets[name])
+    except (RuntimeError, KeyError, ValueError, TypeError) as exc:
+        raise PolicyError(f"policy {policy.name} does not fit this recipe's networks ({error_line(exc)})") from None
+    return PolicyController(learner, int(policy.meta["env_steps"]))

@@ -18,6 +18,12 @@ STATE_VECTORS = ("position_m", "speed_mps", "accel_mps2", "command_mps2")
 PREDECESSOR_VECTORS = ("gap_m", "spacing_error_m", "speed_error_mps", "reward")  # undefined for the leader
 LOSS_NAMES = ("actor", "critic", "alpha_loss", "entropy", "prior", "selected_partners")
 GRAD_NETS = ("actor", "critic", "prior")
+# the per-CAV metrics an EpisodeSummary may carry, in schema order: the wire contract names them here, below
+# the analysis that computes each (dct.analysis.metrics.METRICS is keyed by exactly these, in this order)
+EPISODE_METRICS = (
+    "string_stability", "comfort", "rms_spacing_error_m", "max_abs_spacing_error_m", "min_gap_m", "min_ttc_s",
+    "collisions", "rms_jerk_mps3", "l2_gain", "episode_return", "safety_intervention_rate", "safety_mean_delta_mps2",
+)
 
 
 def _t(kind: str, description: str = "") -> dict:
@@ -138,8 +144,6 @@ def _train_update() -> dict:
 
 
 def _episode_summary() -> dict:
-    from dct.analysis.metrics import METRICS
-
     per_cav = _object(
         {"value": _array(_t("number"), "per CAV (CAV1..); 0 where undefined"), "defined": _array(_t("boolean"))}
     )
@@ -152,7 +156,7 @@ def _episode_summary() -> dict:
             "terminated": _t("boolean", "ended by a collision (not by the step limit)"),
             "returns": _array(_t("number"), "undiscounted return per agent (CAV1..)"),
             "collisions": _t("integer"),
-            "metrics": _object({k: per_cav for k in METRICS}, optional=tuple(METRICS)),
+            "metrics": _object({k: per_cav for k in EPISODE_METRICS}, optional=EPISODE_METRICS),
             "env_steps": _t("integer", "training env steps so far (0 for evaluation)"),
         },
         "End of one episode of one env: returns per agent, metrics, collisions.",

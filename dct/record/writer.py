@@ -16,7 +16,6 @@ from mcap.opcode import Opcode
 from mcap.records import MessageIndex
 from mcap.writer import CompressionType, Writer
 
-from dct import __version__
 from dct.errors import DctError
 from dct.record.foxglove_schemas import FOXGLOVE_SCHEMAS
 from dct.record.messages import episode_message, train_update_message
@@ -32,6 +31,7 @@ from dct.record.schemas import (
     json_schemas,
     schema_name,
 )
+from dct.version import __version__
 
 _NUMPY = orjson.OPT_SERIALIZE_NUMPY
 # /platoon/state's float vectors, kept to 6 decimals (delays 3, SINR 2) as messages.step_messages does.

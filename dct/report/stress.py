@@ -4,8 +4,9 @@ from __future__ import annotations
 
 from functools import partial
 
-from dct.controllers.factory import build_controller, load_shipped_controller, make_controller
+from dct.controllers.factory import build_controller, make_controller
 from dct.loaders import run_recipe
+from dct.policies.load import load_shipped_controller
 from dct.report.markdown import md_table
 from dct.report.rows import ReportInputs, Row
 from dct.stress import STRESS_CONDITIONS, stress_rows

@@ -2,19 +2,11 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
 
-
-@dataclass(frozen=True)
-class Background:
-    """Background transmitters around the platoon of each env (interferers of the cv2x model)."""
-
-    x_m: np.ndarray  # (E, B) longitudinal position
-    y_m: np.ndarray  # (E, B) lateral offset from the platoon's lane
-    valid: np.ndarray  # (E, B) bool: padding slots are False
+from dct.channel.base import Background  # what the simulator hands the channel: its interferers
 
 
 class Simulator(Protocol):

@@ -23,13 +23,14 @@ their status and run ids (only the parent process writes it, atomically). The re
 truth on resume: a cell whose tagged eval run is done counts as done even if sweep.json missed it.
 Each cell's recipe is named `<sweep name>-<algo name>` (`<sweep name>-acc-tuned` for an algo_files value).
 
-Modules: spec (the file), cells (the grid), store (sweep.json), reconcile (against the registry), jobs,
-worker (the child side), backends (local / Ray), scheduler (the parent loop), runner (run_sweep);
+Modules: spec (the file), cells (the grid), store (sweep.json), reconcile (against the registry), create
+(a new sweep), jobs, worker (the child side), backends (local / Ray), scheduler (the parent loop), runner (run_sweep);
 for Ray cells on other machines: node (a cell's registry on its node), shipping (a run folder as a stream
 of file operations), home (the driver side: inputs out, shipped runs into the registry).
 """
 
 from dct.sweep.cells import Cell, cell_recipes, comparable_recipe, expand_cells, validate_cells
+from dct.sweep.create import create_sweep
 from dct.sweep.display import NullDisplay, SweepDisplay
 from dct.sweep.reconcile import adopt_finished, link_training, reconcile
 from dct.sweep.runner import run_sweep
@@ -39,7 +40,6 @@ from dct.sweep.store import (
     SWEEPS_SUBDIR,
     SweepNotFound,
     SweepState,
-    create_sweep,
     find_sweep_dir,
     list_sweeps,
     open_sweep,

@@ -1,27 +1,21 @@
-"""Sweep folders under runs/sweeps/: sweep.json (spec, base recipe, groups, cells, commands), creation,
-lookup by id or prefix, listing."""
+"""Sweep folders under runs/sweeps/: sweep.json (spec, base recipe, groups, cells, commands), lookup by
+id or prefix, listing (creation, which links other sweeps' trainings, is dct.sweep.create)."""
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
 
 from pydantic import ValidationError
 
 from dct.errors import DctError, RecipeError, RunNotFound
 from dct.registry import (
-    create_entry_dir,
     find_entry,
-    iso,
-    new_id,
     now_iso,
-    now_utc,
     write_json_atomic,
-    write_text_atomic,
 )
-from dct.sweep.cells import Cell, cell_recipes, expand_cells, validate_cells
-from dct.sweep.spec import SweepSpec, load_sweep_file
+from dct.sweep.cells import Cell, cell_recipes, expand_cells
+from dct.sweep.spec import SweepSpec
 
 SWEEPS_SUBDIR = "sweeps"  # runs/sweeps/<id>/sweep.json: list_runs skips it (no run.json inside)
 
@@ -88,77 +82,6 @@ def _policy_as_record(group: dict) -> None:
     if isinstance(group.get("policy"), str):
         group["policy"] = {"name": group["policy"], "folder": group.pop("policy_dir", None),
                            "sha256": group.pop("policy_sha256", None)}  # fmt: skip
-
-
-def _initial_data(spec: SweepSpec, base: dict, text: str, sweep_file: str | Path, overrides: list[str] | None,
-                  axes: list[str] | None, learning: dict[str, bool], trained_from: str | None,
-                  created: str) -> dict[str, Any]:  # fmt: skip
-    """sweep.json of a sweep nothing has run of yet."""
-    data: dict[str, Any] = {
-        "id": None,
-        "name": spec.name,
-        "created": created,
-        "updated": None,
-        "status": "pending",
-        "sweep_file": str(sweep_file),
-        "sweep_text": text,
-        "spec": spec.model_dump(mode="json", by_alias=True),
-        "base_recipe": base,
-        "cli_overrides": list(overrides or []),
-        "cli_axes": list(axes or []),  # `spec` holds the axes they gave
-        "trained_from": trained_from,
-        "commands": [],
-        "groups": {},
-        "cells": [],
-    }
-    for cell in expand_cells(spec):
-        learns = learning[cell.group]
-        if cell.group not in data["groups"]:
-            data["groups"][cell.group] = {
-                "values": cell.values, "learning": learns, "train_run": None,
-                "train_status": "pending" if learns else None, "reused_from": None, "error": None,
-            }  # fmt: skip
-        data["cells"].append(
-            {"index": cell.index, "key": cell.key, "group": cell.group, "values": cell.values,
-             "eval_values": cell.eval_values, "learning": learns, "status": "pending", "run": None,
-             "error": None, "started": None, "ended": None}
-        )  # fmt: skip
-    return data
-
-
-def create_sweep(
-    sweep_file: str | Path, runs_dir: str | Path, overrides: list[str] | None = None,
-    trained_from: str | None = None, axes: list[str] | None = None,
-) -> SweepState:
-    """Validate a sweep file and every cell, then create runs/sweeps/<id>/ with sweep.yaml and sweep.json
-    (atomic: the folder appears whole, and nothing is written when a cell is invalid). `trained_from`:
-    reuse that sweep's finished training runs for cells whose training recipe is the same experiment, or
-    with "policies" (or a folder of policy folders) the shipped policies of such trainings."""
-    from dct.sweep.reconcile import link_policies, link_training
-
-    spec, base, text = load_sweep_file(sweep_file, overrides, axes)
-    learning = validate_cells(spec, base)
-    shelf = policies_to_reuse(trained_from)
-    source = open_sweep(runs_dir, trained_from) if trained_from and shelf is None else None
-    created = now_utc()
-    where = "the package's" if trained_from == POLICIES else str(Path(trained_from or ".").resolve())
-    origin = source.id if source else (f"policies ({where})" if shelf is not None else None)
-    data = _initial_data(spec, base, text, sweep_file, overrides, axes, learning, origin, iso(created))
-    state = SweepState(sweeps_dir(runs_dir), data)
-    if source is not None:
-        link_training(state, source, runs_dir)
-    if shelf is not None:
-        link_policies(state, shelf[0])
-        state.skipped_policies = shelf[1]  # said by the CLI; not part of sweep.json
-
-    def fill(folder: Path, sweep_id: str) -> None:
-        data["id"] = sweep_id
-        state.dir = folder
-        write_text_atomic(folder / "sweep.yaml", text)
-        state.save()
-
-    state.dir = create_entry_dir(sweeps_dir(runs_dir), lambda: new_id(created, spec.name), fill, "sweep")
-    return state
 
 
 POLICIES = "policies"  # --trained-from policies: the package's shipped policies (dct policies)

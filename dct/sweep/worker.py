@@ -170,8 +170,8 @@ def build_controller(recipe: Recipe, runs_dir: str, train_run: str | None, polic
     run, or the shipped policy that stands in for it, for a learning method; else the classical
     controller of the recipe."""
     from dct.controllers.factory import build_controller as build
-    from dct.controllers.factory import load_shipped_controller
     from dct.policies.catalog import locate_policy
+    from dct.policies.load import load_shipped_controller
     from dct.registry import find_run
 
     if recipe.is_learning and policy is not None:
