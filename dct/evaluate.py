@@ -22,7 +22,8 @@ from dct.loaders import load_traces
 from dct.recipe import Recipe, recipe_to_yaml
 from dct.record.options import recorder_options
 from dct.record.writer import McapRecorder, NullRecorder
-from dct.registry import HEARTBEAT_S, Run, create_run, now_iso, write_bytes_atomic
+from dct.registry import Run, create_run, write_bytes_atomic
+from dct.registry.lifecycle import run_lifecycle
 from dct.splits import TEST_SPLIT, eval_refs, split_of
 from dct.step_arrays import StepArrays, raise_if_diverged
 
@@ -285,8 +286,7 @@ def evaluate(
         locked=True,
     )
     checkpoint = getattr(controller, "checkpoint_step", None)  # which checkpoint a trained policy came from
-    status, error, recorder = "failed", None, None
-    try:
+    with run_lifecycle(run, finish_done=False) as life:  # done once metrics.json is written (below)
         if checkpoint is not None:
             run.update(checkpoint=checkpoint)
         meta = {k: str(v) for k, v in run.info.items()}
@@ -295,25 +295,11 @@ def evaluate(
             if log
             else NullRecorder()
         )
+        life.on_exit(recorder.close)
         timer = DecisionTimer(controller)
         t0 = time.perf_counter()
-        run_episodes(recipe, timer, recorder, _beating(run, progress))
-        status = "done"
-    except KeyboardInterrupt:
-        status = "interrupted"
-        raise
-    except Exception as exc:
-        error = str(exc)
-        raise
-    finally:
-        try:
-            if recorder is not None:
-                recorder.close()
-        finally:
-            if error:
-                run.update(error=error)
-            if status != "done":
-                run.finish(status)
+        run_episodes(recipe, timer, recorder, life.beating(progress))
+        life.status = "done"
     try:
         timing = timer.summary(time.perf_counter() - t0, total_eval_steps(recipe), parallel_jobs)
         write_bytes_atomic(run.dir / "timing.json", orjson.dumps(timing, option=orjson.OPT_INDENT_2))
@@ -324,20 +310,6 @@ def evaluate(
         raise
     run.finish("done")  # after metrics.json: a done eval run has its metrics
     return run
-
-
-def _beating(run: Run, progress: ProgressFn | None) -> ProgressFn:
-    """The progress callback, also refreshing the run's heartbeat every HEARTBEAT_S."""
-    last = [time.monotonic()]
-
-    def step(n: int) -> None:
-        if time.monotonic() - last[0] > HEARTBEAT_S:
-            run.update(heartbeat=now_iso())
-            last[0] = time.monotonic()
-        if progress:
-            progress(n)
-
-    return step
 
 
 def undefined_reasons(metrics: dict) -> dict[str, str]:

@@ -2,11 +2,9 @@
 
 from __future__ import annotations
 
-import signal
 import time
 from collections import deque
 from collections.abc import Callable
-from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,7 +29,8 @@ from dct.record.checkpoint import (
 from dct.record.options import recorder_options
 from dct.record.replay_buffer import drop_buffer, load_buffer, save_buffer
 from dct.record.writer import McapRecorder
-from dct.registry import HEARTBEAT_S, Run, create_run, now_iso
+from dct.registry import Run, create_run
+from dct.registry.lifecycle import run_lifecycle, stop_on_signals
 from dct.splits import test_split_refs
 from dct.step_arrays import raise_if_diverged
 
@@ -68,22 +67,6 @@ class LazySpecs:
         if e not in self.drawn:
             self.drawn[e] = self.sampler.draw()
         return self.drawn[e]
-
-
-@contextmanager
-def stop_on_signals():
-    """SIGINT / SIGTERM set a flag instead of killing the loop, so the log and checkpoint get finished."""
-    flag = {"stop": False}
-
-    def handler(signum, frame):
-        flag["stop"] = True
-
-    previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        yield flag
-    finally:
-        for s, h in previous.items():
-            signal.signal(s, h)
 
 
 class UpdateLog:
@@ -208,7 +191,6 @@ def train(
     if on_start is not None:
         on_start(env_steps)
 
-    status, error = "failed", None
     recorder = env = None
     saved_at: list[int] = []
 
@@ -226,7 +208,29 @@ def train(
     # a checkpoint written before wall_s was recorded leaves the resumed segments' total unknown
     prior_wall_s = ckpt["meta"].get("wall_s") if ckpt else 0.0
     wall_base_s = float(prior_wall_s) if isinstance(prior_wall_s, int | float) else None
-    try:
+    # signals stop the loop through its flag (below): a Ctrl-C that still arrives as KeyboardInterrupt fails the run
+    with run_lifecycle(run, interrupt=False) as life:
+        life.end_fields = lambda: {"env_steps": env_steps, "updates": updates}
+
+        def keep() -> None:  # after the log is whole: the slow part comes last
+            if life.status != "failed" and buffer_on_stop:
+                keep_buffer(run, learner, env_steps, finished=env_steps >= cfg.total_steps)
+
+        def close() -> None:
+            if recorder is not None:
+                recorder.close()
+            if env is not None:
+                env.close()
+
+        def last_checkpoint() -> None:
+            if life.status != "failed":
+                save(env_steps)
+            pending = update_log.flush(env_steps, updates) if recorder is not None else None
+            if pending:
+                recorder.write("/train/update", pending, log_ns)
+
+        for cleanup in (keep, close, last_checkpoint):  # run in the reverse order
+            life.on_exit(cleanup)
         E = recipe.sim.envs
         seed = seeding.stream_seed(recipe.seed, "segment", segment)
         torch.manual_seed(seeding.stream_seed(recipe.seed, "torch", segment))
@@ -254,7 +258,7 @@ def train(
         recent_returns: deque[float] = deque(maxlen=20)
         acc, update_log = EpisodeAccumulator(), UpdateLog()
         specs = sampler.specs(E)
-        last_beat = time.monotonic()
+        life.restart_beat()
 
         with stop_on_signals() as flag:
             obs = env.reset(specs)
@@ -303,32 +307,9 @@ def train(
                 if env_steps >= next_ckpt:
                     save(env_steps)
                     next_ckpt += recipe.record.checkpoint_every_steps
-                if time.monotonic() - last_beat > HEARTBEAT_S:
-                    run.update(env_steps=env_steps, heartbeat=now_iso())
-                    last_beat = time.monotonic()
+                life.beat(env_steps=env_steps)
                 if progress:
                     info = f"return {np.mean(recent_returns):8.1f}" if recent_returns else "warm-up"
                     progress(E, info=info)
-            status = "interrupted" if flag["stop"] else "done"
-    except Exception as exc:
-        error = str(exc)
-        raise
-    finally:
-        try:
-            if status != "failed":
-                save(env_steps)
-            pending = update_log.flush(env_steps, updates) if recorder is not None else None
-            if pending:
-                recorder.write("/train/update", pending, log_ns)
-        finally:
-            try:
-                if recorder is not None:
-                    recorder.close()
-                if env is not None:
-                    env.close()
-            finally:
-                if status != "failed" and buffer_on_stop:  # after the log is whole: the slow part comes last
-                    keep_buffer(run, learner, env_steps, finished=env_steps >= cfg.total_steps)
-                run.update(env_steps=env_steps, updates=updates, error=error)
-                run.finish(status)
+            life.status = "interrupted" if flag["stop"] else "done"
     return run

@@ -289,3 +289,72 @@ def test_clock_round_trips_milliseconds_in_utc() -> None:
     assert registry.iso(t) == "2026-01-02T03:04:05.678Z"
     assert registry.parse_iso(registry.iso(t)) == t.replace(microsecond=678000)
     assert registry.now_iso().endswith("Z")
+
+
+# --------------------------------------------------------------------------- the one run lifecycle
+def _life_run(tmp_path: Path) -> registry.Run:
+    return create_run(tmp_path, "quick", 0, "eval", "name: quick\n", "name: quick\n", locked=True)
+
+
+def _on_disk(run: registry.Run) -> dict:
+    return json.loads((run.dir / "run.json").read_text())
+
+
+def test_lifecycle_finishes_with_the_status_the_body_set_after_its_cleanups(tmp_path: Path) -> None:
+    from dct.registry.lifecycle import run_lifecycle
+
+    run, order = _life_run(tmp_path), []
+    with run_lifecycle(run) as life:
+        life.on_exit(lambda: order.append(("first registered", _on_disk(run)["status"])))
+        life.on_exit(lambda: order.append(("last registered", _on_disk(run)["status"])))
+        life.status = "done"
+    # cleanups ran last-registered first, while the run was still running; then it finished, unlocked
+    assert order == [("last registered", "running"), ("first registered", "running")]
+    info = _on_disk(run)
+    assert info["status"] == "done" and info["ended"] and "error" not in info and run.locked is False
+
+
+def test_lifecycle_records_a_failure_and_an_interrupt(tmp_path: Path) -> None:
+    from dct.registry.lifecycle import run_lifecycle
+
+    failed = _life_run(tmp_path)
+    with pytest.raises(ValueError), run_lifecycle(failed) as life:
+        life.on_exit(lambda: None)
+        raise ValueError("disk on fire")
+    assert _on_disk(failed)["status"] == "failed" and _on_disk(failed)["error"] == "disk on fire"
+
+    stopped = _life_run(tmp_path)
+    with pytest.raises(KeyboardInterrupt), run_lifecycle(stopped):
+        raise KeyboardInterrupt
+    assert _on_disk(stopped)["status"] == "interrupted" and "error" not in _on_disk(stopped)
+
+    # a loop that turns signals into a flag: a KeyboardInterrupt that still arrives fails the run
+    own = _life_run(tmp_path)
+    with pytest.raises(KeyboardInterrupt), run_lifecycle(own, interrupt=False) as life:
+        life.end_fields = lambda: {"env_steps": 40}
+        raise KeyboardInterrupt
+    assert _on_disk(own)["status"] == "failed" and _on_disk(own)["env_steps"] == 40 and _on_disk(own)["error"] is None
+
+
+def test_lifecycle_leaves_a_done_run_to_its_caller_with_finish_done_off(tmp_path: Path) -> None:
+    from dct.registry.lifecycle import run_lifecycle
+
+    run = _life_run(tmp_path)
+    with run_lifecycle(run, finish_done=False) as life:
+        life.status = "done"
+    assert _on_disk(run)["status"] == "running" and run.locked  # metrics.json comes first
+    run.finish("done")
+    assert _on_disk(run)["status"] == "done"
+
+
+def test_lifecycle_heartbeat_is_throttled(tmp_path: Path, monkeypatch) -> None:
+    import dct.registry.lifecycle as lifecycle
+
+    run = _life_run(tmp_path)
+    with lifecycle.run_lifecycle(run) as life:
+        life.beat(env_steps=1)  # within HEARTBEAT_S of the start: nothing written
+        assert "env_steps" not in _on_disk(run)
+        monkeypatch.setattr(lifecycle, "HEARTBEAT_S", -1.0)
+        life.beat(env_steps=2)
+        assert _on_disk(run)["env_steps"] == 2
+        life.status = "done"

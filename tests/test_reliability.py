@@ -493,7 +493,7 @@ def test_an_empty_dct_runs_dir_means_runs_in_the_current_folder(eval_run, tmp_pa
 
 @pytest.mark.slow
 def test_the_loop_beats_and_the_last_checkpoint_is_attached_once(runs_dir, monkeypatch) -> None:
-    import dct.train
+    import dct.registry.lifecycle
     from dct.record.reader import read_log
 
     beats = []
@@ -504,7 +504,7 @@ def test_the_loop_beats_and_the_last_checkpoint_is_attached_once(runs_dir, monke
             beats.append(fields)
         update(self, **fields)
 
-    monkeypatch.setattr(dct.train, "HEARTBEAT_S", -1.0)  # every step: the test need not wait 10 s
+    monkeypatch.setattr(dct.registry.lifecycle, "HEARTBEAT_S", -1.0)  # every step: the test need not wait 10 s
     monkeypatch.setattr(registry.Run, "update", spy)
     run_cli("train", "recipes/quickstart.yaml", *TINY_TRAIN, "--max-steps", "200", "-q")
     steps = [b["env_steps"] for b in beats if "env_steps" in b]
