@@ -61,11 +61,15 @@ class RunLife:
 
 
 @contextmanager
-def run_lifecycle(run: Run, *, interrupt: bool = True, finish_done: bool = True) -> Iterator[RunLife]:
+def run_lifecycle(
+    run: Run, *, interrupt: bool = True, finish_done: bool = True, record_error: bool = True
+) -> Iterator[RunLife]:
     """The run's lifetime around a loop (see the module docstring). interrupt=False: a KeyboardInterrupt
     leaves the status as the body set it (a loop that turns signals into a stop flag reports its own
     "interrupted"). finish_done=False: a "done" run is left running, for the caller to finish once its
-    outputs exist (an eval run is done when metrics.json is written); every other status is finished here."""
+    outputs exist (an eval run is done when metrics.json is written); every other status is finished here.
+    record_error=False: an exception fails the run without an `error` in run.json (a study keeps its
+    trials' errors in its own files)."""
     life = RunLife(run)
     try:
         yield life
@@ -74,7 +78,8 @@ def run_lifecycle(run: Run, *, interrupt: bool = True, finish_done: bool = True)
             life.status = "interrupted"
         raise
     except Exception as exc:
-        life.error = str(exc)
+        if record_error:
+            life.error = str(exc)
         raise
     finally:
         try:

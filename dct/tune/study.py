@@ -25,6 +25,7 @@ from dct import seeding
 from dct.errors import DctError
 from dct.recipe import Recipe, apply_overrides, parse_override, parse_yaml, recipe_from_dict, recipe_to_yaml
 from dct.registry import Run, create_run, find_run
+from dct.registry.lifecycle import run_lifecycle
 from dct.tune.objective import evaluate_trial
 from dct.tune.space import SPACES, defaults, suggest, with_params
 
@@ -229,7 +230,6 @@ def run_study(
     per_child = 1 if recipe.sim.backend == "sumo" else None
     t0 = time.monotonic()
     running: dict[Future, tuple] = {}
-    status = "failed"
 
     def submit(pool) -> None:
         trial = study.ask()
@@ -268,53 +268,54 @@ def run_study(
             ))  # fmt: skip
 
     previous = _term_as_interrupt()
-    try:
-        with ProcessPoolExecutor(
-            max_workers=max(1, jobs), mp_context=ctx, max_tasks_per_child=per_child
-        ) as pool:
-            try:
-                # trial 0 runs alone: every later trial is judged by the jerk bound it sets
-                if settings.jerk_bound_mps3 is None:
-                    submit(pool)
-                    collect(next(iter(running)))
-                    if settings.jerk_bound_mps3 is None:
-                        error = _frozen(study, 0).user_attrs.get("error")
-                        raise TuneError(f"the recipe's own controller (trial 0) failed: {error}")
-                while True:
-                    spent = time_budget_s is not None and time.monotonic() - t0 >= time_budget_s
-                    while (
-                        not spent
-                        and len(running) < max(1, jobs)
-                        and len(_finished(study)) + len(running) < settings.trials
-                    ):
-                        submit(pool)
-                    if not running:
-                        break
-                    finished, _ = wait(running, return_when=FIRST_COMPLETED)
-                    for job in finished:
-                        collect(job)
-            except BaseException:
-                for job in running:
-                    job.cancel()
-                raise
-        status = "done"
-    except KeyboardInterrupt:
-        status = "interrupted"
-        raise
-    except BrokenProcessPool:
-        status = "interrupted"
-        raise TuneError(f"a worker process died; `dct tune --resume {run.id}` continues the study") from None
-    finally:
+    summary: dict | None = None
+
+    def wrap_up() -> None:  # whatever stopped the study: the running trials requeued, the summary written
+        nonlocal summary
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
         from optuna.trial import TrialState
 
         left = [_frozen(study, trial.number) for trial, _ in running.values()]
         _requeue(study, [t for t in left if t.state == TrialState.RUNNING])  # stopped mid-trial
+        summary = write_summary(run, study, settings, time.monotonic() - t0)
+
+    # trial errors live in the study, not in run.json; Ctrl-C / SIGTERM: interrupted, resumable
+    with run_lifecycle(run, record_error=False) as life:
+        life.on_exit(wrap_up)
         try:
-            summary = write_summary(run, study, settings, time.monotonic() - t0)
-        finally:
-            run.finish(status)
+            with ProcessPoolExecutor(
+                max_workers=max(1, jobs), mp_context=ctx, max_tasks_per_child=per_child
+            ) as pool:
+                try:
+                    # trial 0 runs alone: every later trial is judged by the jerk bound it sets
+                    if settings.jerk_bound_mps3 is None:
+                        submit(pool)
+                        collect(next(iter(running)))
+                        if settings.jerk_bound_mps3 is None:
+                            error = _frozen(study, 0).user_attrs.get("error")
+                            raise TuneError(f"the recipe's own controller (trial 0) failed: {error}")
+                    while True:
+                        spent = time_budget_s is not None and time.monotonic() - t0 >= time_budget_s
+                        while (
+                            not spent
+                            and len(running) < max(1, jobs)
+                            and len(_finished(study)) + len(running) < settings.trials
+                        ):
+                            submit(pool)
+                        if not running:
+                            break
+                        finished, _ = wait(running, return_when=FIRST_COMPLETED)
+                        for job in finished:
+                            collect(job)
+                except BaseException:
+                    for job in running:
+                        job.cancel()
+                    raise
+            life.status = "done"
+        except BrokenProcessPool:
+            life.status = "interrupted"
+            raise TuneError(f"a worker process died; `dct tune --resume {run.id}` continues the study") from None
     return summary
 
 
