@@ -25,6 +25,7 @@ test: setup
 
 lint: setup
 	$(VENV)/bin/ruff check dct tests benchmarks
+	$(VENV)/bin/lint-imports
 
 # the documentation site (mkdocs.yml): --strict, so a broken link, a page missing from the nav or a
 # reference that does not render fails the build; the site lands in site/
