@@ -29,6 +29,25 @@ class AccConfig(Section):
     kv: float = Field(0.8, description="gain on the relative speed, 1/s")
 
 
+class KalmanConfig(Section):
+    """The radar Kalman filter of the degraded modes (dct/controllers/kalman.py): Singer model of the
+    predecessor's acceleration, white jerk noise, radar noise on gap and relative speed."""
+
+    jerk_std_mps3: float = Field(2.0, gt=0, le=100, description="process noise: std of the predecessor's jerk, m/s^3")
+    maneuver_time_s: float = Field(2.0, gt=0, le=1000, description="Singer time constant of the predecessor's "
+                                   "acceleration (its correlation time), s")
+    gap_std_m: float = Field(0.1, gt=0, le=100, description="radar noise on the gap, m")
+    rel_speed_std_mps: float = Field(0.1, gt=0, le=100, description="radar noise on the relative speed, m/s")
+
+
+Degraded = Literal["acc", "kalman"]
+_DEGRADED_DOC = (
+    "without fresh V2V data (held sample older than max_age_ms, or none): acc = the ACC fallback law; kalman = "
+    "the controller's own law on radar, its predecessor-acceleration feed-forward the Kalman estimate (Ploeg et "
+    "al. 2015), the terms that need the leader's data dropped; back to V2V as soon as a fresh sample arrives"
+)
+
+
 class PathCaccConfig(Section):
     """PATH CACC (Rajamani): predecessor + leader feed-forward on received data, ACC fallback."""
 
@@ -36,8 +55,10 @@ class PathCaccConfig(Section):
     c1: float = Field(0.5, ge=0, le=1, description="weight of the leader in the acceleration feed-forward")
     xi: float = Field(1.0, gt=0, le=100, description="damping ratio of the closed loop")
     omega_n: float = Field(1.25, gt=0, le=100, description="closed-loop bandwidth, rad/s (Plexe: 0.2 Hz)")
-    max_age_ms: float = Field(300.0, gt=0, description="older received data -> fall back to ACC, ms")
+    max_age_ms: float = Field(300.0, gt=0, description="older received data -> degraded mode, ms")
     fallback: AccConfig = Field(default_factory=lambda: AccConfig(name="acc"))
+    degraded: Degraded = Field("acc", description=_DEGRADED_DOC)
+    kalman: KalmanConfig = Field(default_factory=KalmanConfig)
 
 
 class PloegCaccConfig(Section):
@@ -46,8 +67,10 @@ class PloegCaccConfig(Section):
     name: Literal["ploeg-cacc"]
     kp: float = Field(0.2, description="gain on the spacing error, 1/s^2")
     kd: float = Field(0.7, description="gain on the spacing-error rate, 1/s")
-    max_age_ms: float = Field(300.0, gt=0, description="older received data -> fall back to ACC, ms")
+    max_age_ms: float = Field(300.0, gt=0, description="older received data -> degraded mode, ms")
     fallback: AccConfig = Field(default_factory=lambda: AccConfig(name="acc"))
+    degraded: Degraded = Field("acc", description=_DEGRADED_DOC)
+    kalman: KalmanConfig = Field(default_factory=KalmanConfig)
 
 
 class DwocConfig(Section):
@@ -63,6 +86,18 @@ class DwocConfig(Section):
     hop_decay: float = Field(0.5, gt=0, le=1, description="prior weight factor per extra hop")
     max_age_ms: float = Field(500.0, gt=0, description="samples older than this get no weight, ms")
     fallback: AccConfig = Field(default_factory=lambda: AccConfig(name="acc"))
+    degraded: Degraded = Field("acc", description=_DEGRADED_DOC)
+    kalman: KalmanConfig = Field(default_factory=KalmanConfig)
+
+
+class DcaccConfig(Section):
+    """dCACC (Ploeg et al., IEEE T-ITS 16(1), 2015): the Ploeg CACC law on radar alone, its feed-forward the
+    predecessor's acceleration as a Kalman filter estimates it from the radar gap and relative speed."""
+
+    name: Literal["dcacc"]
+    kp: float = Field(0.2, description="gain on the spacing error, 1/s^2")
+    kd: float = Field(0.7, description="gain on the spacing-error rate, 1/s")
+    kalman: KalmanConfig = Field(default_factory=KalmanConfig)
 
 
 # --------------------------------------------------------------------------- learners: shared field groups
@@ -191,6 +226,7 @@ _ENTRIES = (
     Method("acc", "ACC", AccConfig, False, "dct.controllers.acc:Acc"),
     Method("path-cacc", "PATH CACC", PathCaccConfig, False, "dct.controllers.cacc:PathCacc"),
     Method("ploeg-cacc", "Ploeg CACC", PloegCaccConfig, False, "dct.controllers.cacc:PloegCacc"),
+    Method("dcacc", "dCACC", DcaccConfig, False, "dct.controllers.dcacc:Dcacc"),
 )  # fmt: skip
 METHODS: dict[str, Method] = {m.name: m for m in _ENTRIES}
 METHOD_NAMES: tuple[str, ...] = tuple(METHODS)  # report order: learners first

@@ -11,6 +11,7 @@ from pydantic import BaseModel
 
 from dct.recipe import (
     AccConfig,
+    DcaccConfig,
     DwocConfig,
     PathCaccConfig,
     PloegCaccConfig,
@@ -19,7 +20,8 @@ from dct.recipe import (
 )
 from dct.tune import objective, space, study
 
-CONFIGS = {"acc": AccConfig, "path-cacc": PathCaccConfig, "ploeg-cacc": PloegCaccConfig, "dwoc": DwocConfig}
+CONFIGS = {"acc": AccConfig, "path-cacc": PathCaccConfig, "ploeg-cacc": PloegCaccConfig, "dwoc": DwocConfig,
+           "dcacc": DcaccConfig}
 SMALL = ["leader.window_steps=100", "eval.seeds=[0]"]
 
 

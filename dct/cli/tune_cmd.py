@@ -53,7 +53,7 @@ def trial_progress(total: int, done: int, quiet: bool):
 
 
 def tune_command(
-    recipe_file: Path | None = typer.Argument(None, help="recipe of acc, path-cacc, ploeg-cacc or dwoc"),
+    recipe_file: Path | None = typer.Argument(None, help="recipe of acc, path-cacc, ploeg-cacc, dwoc or dcacc"),
     resume: str | None = typer.Option(None, "--resume", help="continue this tuning study (run id or prefix)"),
     overrides: Overrides = None,
     trials: int | None = typer.Option(

@@ -4,6 +4,10 @@ Each received predecessor state is extrapolated over its age (constant accelerat
 for each predecessor j = i-1 .. i-K, the multi-hop errors of eq. 4 (desired distance approximated with
 its own speed for the vehicles in between, which it cannot observe) and combines them with weights
 w_j ∝ hop_decay^(hop-1) · exp(-age_j / age_scale) · (1 - recent loss of link j->i).
+
+With no usable link (every weight 0) the follower drives its degraded mode: `acc`, the ACC fallback
+law; or `kalman` (Ploeg et al., IEEE T-ITS 16(1), 2015), the one-hop law on radar with the radar Kalman
+estimate of the predecessor's acceleration, u = k_p e + k_v Δv + k_a â_{i-1} (dct/controllers/kalman.py).
 """
 
 from __future__ import annotations
@@ -12,7 +16,8 @@ import numpy as np
 
 from dct.controllers.acc import acc_law
 from dct.controllers.adjacency import received_adjacency
-from dct.platoon.dynamics import multi_hop_spacing_error_m
+from dct.controllers.kalman import PredecessorAccelEstimator
+from dct.platoon.dynamics import desired_gap_m, multi_hop_spacing_error_m
 from dct.platoon.observe import A, Observation, P, T, V, extrapolate
 from dct.recipe import DwocConfig, PlatoonConfig
 
@@ -22,6 +27,7 @@ class Dwoc:
         self.cfg, self.platoon = cfg, platoon
         self.loss_rate: np.ndarray | None = None  # (E, K, N-1) running estimate per link
         self.last_t: np.ndarray | None = None  # (E, K, N-1) sample time last seen
+        self.estimator = PredecessorAccelEstimator(cfg.kalman, platoon.dt_s) if cfg.degraded == "kalman" else None
 
     def reset(self, n_envs: int, n_vehicles: int, env_mask: np.ndarray | None = None) -> None:
         shape = (n_envs, self.cfg.predecessors, n_vehicles - 1)
@@ -31,6 +37,8 @@ class Dwoc:
         else:
             self.loss_rate[env_mask] = 0.0
             self.last_t[env_mask] = np.nan
+        if self.estimator is not None:
+            self.estimator.reset(n_envs, n_vehicles, env_mask)
 
     def act(self, obs: Observation) -> tuple[np.ndarray, np.ndarray]:
         cfg, p = self.cfg, self.platoon
@@ -62,6 +70,14 @@ class Dwoc:
         u = np.where(
             total > 0,
             (w_all * np.stack(feedback)).sum(axis=0) / np.where(total > 0, total, 1.0),
-            acc_law(obs, cfg.fallback, p),
+            self._degraded(obs),
         )
         return u, received_adjacency(obs.n_envs, obs.n_vehicles, used)
+
+    def _degraded(self, obs: Observation) -> np.ndarray:
+        """The command of a follower without a usable link, (E, N-1)."""
+        cfg, p = self.cfg, self.platoon
+        if self.estimator is None:
+            return acc_law(obs, cfg.fallback, p)
+        e_p = obs.radar_gap_m[:, 1:] - desired_gap_m(obs.speed_mps[:, 1:], p)
+        return cfg.kp * e_p + cfg.kv * obs.radar_rel_speed_mps[:, 1:] + cfg.ka * self.estimator.estimate(obs)

@@ -26,6 +26,16 @@ def _fallback(prefix: str = "algo.fallback") -> tuple[Param, ...]:
     return (Param(f"{prefix}.kp", 0.05, 1.5, log=True), Param(f"{prefix}.kv", 0.1, 2.5, log=True))
 
 
+def _kalman(prefix: str = "algo.kalman") -> tuple[Param, ...]:
+    """The radar Kalman filter's noise model (dCACC, and the `kalman` degraded mode of the V2V controllers)."""
+    return (
+        Param(f"{prefix}.jerk_std_mps3", 0.2, 20.0, log=True),
+        Param(f"{prefix}.maneuver_time_s", 0.2, 20.0, log=True),
+        Param(f"{prefix}.gap_std_m", 0.01, 2.0, log=True),
+        Param(f"{prefix}.rel_speed_std_mps", 0.01, 2.0, log=True),
+    )
+
+
 # max_age_ms stops at 500 ms: the recipes' channel.max_age_ms drops older samples before any controller sees them
 SPACES: dict[str, tuple[Param, ...]] = {
     "acc": _fallback("algo"),
@@ -35,12 +45,14 @@ SPACES: dict[str, tuple[Param, ...]] = {
         Param("algo.omega_n", 0.2, 3.0, log=True),
         Param("algo.max_age_ms", 50.0, 500.0),
         *_fallback(),
+        *_kalman(),
     ),
     "ploeg-cacc": (
         Param("algo.kp", 0.05, 1.5, log=True),
         Param("algo.kd", 0.1, 2.5, log=True),
         Param("algo.max_age_ms", 50.0, 500.0),
         *_fallback(),
+        *_kalman(),
     ),
     "dwoc": (
         Param("algo.predecessors", 1, 4, integer=True),
@@ -52,9 +64,22 @@ SPACES: dict[str, tuple[Param, ...]] = {
         Param("algo.hop_decay", 0.05, 1.0),
         Param("algo.max_age_ms", 50.0, 500.0),
         *_fallback(),
+        *_kalman(),
+    ),
+    "dcacc": (
+        Param("algo.kp", 0.05, 1.5, log=True),
+        Param("algo.kd", 0.1, 2.5, log=True),
+        *_kalman(),
     ),
 }
 TUNABLE = tuple(SPACES)
+
+
+def space_for(algo) -> tuple[Param, ...]:
+    """The fields a study of this algo section tunes: its method's space less the degraded mode it does not
+    drive (`degraded: acc` leaves the Kalman filter unused, `kalman` the ACC fallback gains)."""
+    unused = {"acc": ".kalman.", "kalman": ".fallback."}.get(getattr(algo, "degraded", None))
+    return tuple(p for p in SPACES[algo.name] if unused is None or unused not in p.path)
 
 
 def round_sig(x: float, digits: int = 4) -> float:

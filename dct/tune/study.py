@@ -26,7 +26,7 @@ from dct.errors import DctError
 from dct.recipe import Recipe, apply_overrides, parse_override, parse_yaml, recipe_from_dict, recipe_to_yaml
 from dct.registry import Run, create_run, find_run
 from dct.tune.objective import evaluate_trial
-from dct.tune.space import SPACES, defaults, suggest, with_params
+from dct.tune.space import SPACES, defaults, space_for, suggest, with_params
 
 STUDY_NAME = "dct-tune"
 DEFAULT_TRIALS = 64
@@ -81,7 +81,7 @@ def check_tunable(recipe: Recipe) -> tuple:
             f"algo {recipe.algo.name} has no search space: dct tune takes {', '.join(SPACES)} "
             "(learning methods are trained, not tuned)"
         )
-    return SPACES[recipe.algo.name]
+    return space_for(recipe.algo)
 
 
 def start_study(recipe: Recipe, recipe_text: str, runs_dir: Path, settings: TuneSettings) -> Run:
