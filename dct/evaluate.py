@@ -169,9 +169,12 @@ def eval_batches(recipe: Recipe) -> list[EvalBatch]:
 
 
 def run_episodes(
-    recipe: Recipe, controller, recorder, progress: ProgressFn | None = None, time_offset_ns: int = 0
+    recipe: Recipe, controller, recorder, progress: ProgressFn | None = None, time_offset_ns: int = 0,
+    on_trace: Callable[[EpisodeTrace], None] | None = None,
 ) -> int:
-    """Drive `controller` over every eval episode, logging each step; returns the last log time (ns)."""
+    """Drive `controller` over every eval episode, logging each step; returns the last log time (ns).
+
+    on_trace sees every finished episode's trace (the blackout suite's re-convergence times)."""
     dt_ns = int(round(recipe.platoon.dt_s * 1e9))
     log_ns = time_offset_ns
     # episode numbers stay unique across the seed batches of one run
@@ -194,6 +197,8 @@ def run_episodes(
 
         def log_end(trace: EpisodeTrace) -> None:
             recorder.write("/train/episode", episode_summary(trace, recipe), log_ns)
+            if on_trace:
+                on_trace(trace)
 
         drive_batch(batch_recipe, controller, stream, specs, first_episode=first_episode, on_step=log_step,
                     on_end=log_end, where=f"seed {seed}")  # fmt: skip

@@ -1,0 +1,178 @@
+"""Graceful degradation: the radar Kalman filter, dCACC, the CACCs' switch rule and the blackout suite."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from dct.blackout import BLACKOUT_CASES, blackout_recipe, reconverge_s
+from dct.controllers import kalman
+from dct.controllers.dcacc import ploeg_law
+from dct.controllers.factory import make_controller
+from dct.errors import RecipeError
+from dct.platoon.observe import A, Observation
+from dct.recipe import KalmanConfig
+from tests.helpers import constant_leader, make_recipe
+from tests.test_cli import dct
+from tests.test_controllers import NGSIM, rollout
+
+
+def _radar_obs(step: int, gap: np.ndarray, rel: np.ndarray, own_accel: np.ndarray) -> Observation:
+    """An Observation of E envs x 2 vehicles carrying only what the filter reads (radar, own acceleration)."""
+    e = len(gap)
+    nan = np.full((e, 1), np.nan)
+    return Observation(
+        step=np.full(e, step), position_m=np.zeros((e, 2)), speed_mps=np.zeros((e, 2)),
+        accel_mps2=np.hstack([nan, own_accel[:, None]]), last_command_mps2=np.zeros((e, 2)),
+        radar_gap_m=np.hstack([nan, gap[:, None]]), radar_rel_speed_mps=np.hstack([nan, rel[:, None]]),
+        held=np.full((e, 2, 2, 4), np.nan), age_ms=np.full((e, 2, 2), np.nan), available=np.zeros((e, 2, 2), bool),
+    )
+
+
+def _sinusoid_run(cfg: KalmanConfig, seconds: float = 40.0, dt: float = 0.01, noise: float = 0.0, seed: int = 0):
+    """Predecessor acceleration 1.0 sin(0.5 t) (follower: 0.4 sin(0.3 t)), exact kinematics at dt; the filter
+    samples the radar every 0.1 s. Returns (t, true a_{i-1}, estimate) at the control instants."""
+    rng = np.random.default_rng(seed)
+    est = kalman.PredecessorAccelEstimator(cfg, 0.1)
+    est.reset(2, 2)
+    gap, rel, ts, truth, out = 20.0, 0.0, [], [], []
+    every = int(round(0.1 / dt))
+    for k in range(int(seconds / dt)):
+        t = k * dt
+        a_pred, a_own = np.sin(0.5 * t), 0.4 * np.sin(0.3 * t)
+        if k % every == 0:
+            z_gap = np.array([gap, gap]) + noise * rng.standard_normal(2)
+            z_rel = np.array([rel, rel]) + noise * rng.standard_normal(2)
+            a_hat = est.estimate(_radar_obs(k // every, z_gap, z_rel, np.array([a_own, a_own])))
+            ts.append(t), truth.append(a_pred), out.append(a_hat[:, 0])
+        gap += rel * dt + 0.5 * (a_pred - a_own) * dt**2
+        rel += (a_pred - a_own) * dt
+    return np.array(ts), np.array(truth), np.array(out)
+
+
+def test_kalman_estimate_converges_to_a_sinusoidal_predecessor_acceleration():
+    cfg = KalmanConfig()
+    t, truth, est = _sinusoid_run(cfg)
+    assert abs(est[0, 0]) < 1e-12  # it starts knowing nothing of the acceleration
+    late = t > 10.0
+    rms = np.sqrt(np.mean((est[late, 0] - truth[late]) ** 2))
+    assert rms < 0.1  # amplitude 1 m/s²: within 10 % once converged
+    np.testing.assert_array_equal(est[:, 0], est[:, 1])  # the envs are filtered independently and alike
+    # with radar noise it still tracks, less closely
+    _, truth_n, est_n = _sinusoid_run(cfg, noise=0.05)
+    assert np.sqrt(np.mean((est_n[late, 0] - truth_n[late]) ** 2)) < 0.35
+
+
+def test_kalman_repeated_step_is_idempotent_and_a_new_episode_restarts():
+    est = kalman.PredecessorAccelEstimator(KalmanConfig(), 0.1)
+    est.reset(1, 2)
+    one = np.ones(1)
+    for k in range(20):
+        a = est.estimate(_radar_obs(k, 20.0 + 0.01 * k**2 * one, 0.2 * k * one, 0 * one))
+    again = est.estimate(_radar_obs(19, 20.0 + 0.01 * 19**2 * one, 0.2 * 19 * one, 0 * one))
+    np.testing.assert_array_equal(a, again)
+    assert a[0, 0] > 0.5  # Δv grows 2 m/s² ... the filter sees a braking-free accelerating predecessor
+    assert est.estimate(_radar_obs(0, 20.0 * one, 0 * one, 0 * one))[0, 0] == 0.0  # step went back: restart
+
+
+def test_kalman_update_shrinks_the_covariance_and_pure_functions_batch():
+    f, b, q = kalman.singer_model(0.1, 2.0, 1.0)
+    r = kalman.measurement_cov(0.1, 0.1)
+    x, p = kalman.kf_init(np.zeros((4, 3, 2)), r)
+    xp, pp = kalman.kf_predict(x, p, f, b, np.zeros((4, 3)), q)
+    xu, pu = kalman.kf_update(xp, pp, np.ones((4, 3, 2)), r)
+    assert xu.shape == (4, 3, 3) and pu.shape == (4, 3, 3, 3)
+    assert np.all(np.trace(pu, axis1=-2, axis2=-1) < np.trace(pp, axis1=-2, axis2=-1))
+    np.testing.assert_allclose(pu, np.swapaxes(pu, -1, -2))
+
+
+def _fresh_obs(algo: dict):
+    r = make_recipe(algo=algo)
+    trace = rollout(r, NGSIM, steps=30)
+    return r, trace[-1][0]
+
+
+@pytest.mark.parametrize("algo", ["ploeg-cacc", "path-cacc"])
+def test_switch_flips_exactly_when_the_held_sample_is_older_than_max_age(algo):
+    max_age = 250.0
+    r, obs = _fresh_obs({"name": algo, "max_age_ms": max_age, "degraded": "kalman"})
+    ctl = make_controller(r)
+    ctl.reset(1, obs.n_vehicles)
+
+    def act(age_ms: float, step: int):
+        age = np.full_like(obs.age_ms, age_ms)
+        return ctl.act(replace(obs, age_ms=age, step=np.full_like(obs.step, step)))
+
+    u_fresh, adj_fresh = act(max_age, 30)  # exactly max_age_ms: still fresh
+    u_stale, adj_stale = act(np.nextafter(max_age, np.inf), 31)
+    a_hat = ctl.estimator.x[..., kalman.ACCEL].copy()  # the estimate the stale step used
+    u_back, adj_back = act(max_age, 32)
+    for r_ in range(1, obs.n_vehicles):
+        assert adj_fresh[0, r_ - 1, r_] == 1 and adj_back[0, r_ - 1, r_] == 1
+        assert adj_stale[0, r_ - 1, r_] == 0
+    assert adj_stale.sum() == 0
+    # stale: the Kalman law, not ACC and not the V2V law
+    if algo == "ploeg-cacc":
+        np.testing.assert_allclose(u_stale, ploeg_law(obs, r.algo.kp, r.algo.kd, a_hat, r.platoon))
+        np.testing.assert_allclose(u_fresh, ploeg_law(obs, r.algo.kp, r.algo.kd,
+                                                      obs.from_sender(-1)[0][..., A], r.platoon))
+    assert not np.allclose(u_stale, u_fresh)
+    np.testing.assert_allclose(u_back, u_fresh)
+
+
+def test_degraded_acc_is_the_acc_fallback_and_kalman_is_dcacc_in_a_blackout():
+    from dct.controllers.acc import acc_law
+
+    blackout = {"model": "abstract", "abstract": {"loss": {"kind": "bernoulli", "p": 1.0}}}
+    acc = make_recipe(algo={"name": "ploeg-cacc", "degraded": "acc"}, channel=blackout)
+    obs, u, *_ = rollout(acc, NGSIM, steps=50)[-1]
+    np.testing.assert_allclose(u, acc_law(obs, acc.algo.fallback, acc.platoon))
+    # in a blackout Ploeg CACC's kalman mode drives exactly dCACC with the same gains and filter
+    gains = {"kp": 0.4, "kd": 0.9, "kalman": {"jerk_std_mps3": 3.0}}
+    ploeg = rollout(make_recipe(algo={"name": "ploeg-cacc", "degraded": "kalman", **gains}, channel=blackout), NGSIM, 200)
+    dcacc = rollout(make_recipe(algo={"name": "dcacc", **gains}, channel=blackout), NGSIM, 200)
+    np.testing.assert_array_equal(np.array([u for _, u, *_ in ploeg]), np.array([u for _, u, *_ in dcacc]))
+    assert not np.allclose(ploeg[-1][1], acc_law(ploeg[-1][0], acc.algo.fallback, acc.platoon))
+
+
+def test_dcacc_follows_without_v2v():
+    r = make_recipe(algo={"name": "dcacc"})
+    trace = rollout(r, constant_leader(), steps=200)
+    assert all(adj.sum() == 0 for _, _, adj, _ in trace)
+    errs = np.array([res.arrays.spacing_error_m[0, 1:] for *_, res in trace])
+    assert np.abs(errs[-1]).max() < 0.5
+
+
+@pytest.mark.parametrize("bad", ["algo.kalman.gap_std_m=-1", "algo.kalman.jerk_std_mps3=0",
+                                 "algo.kalman.maneuver_time_s=-2", "algo.degraded=radar"])
+def test_bad_degraded_settings_are_recipe_errors_and_exit_2(bad, runs_dir):
+    from dct.recipe import apply_overrides, recipe_from_dict
+
+    algo = "dcacc" if "kalman" in bad else "path-cacc"
+    with pytest.raises(RecipeError):
+        recipe_from_dict(apply_overrides({"name": "t", "algo": {"name": algo}}, [bad]))
+    res = dct("eval", "recipes/demo/path-cacc.yaml", "--set", f"algo.name={algo}", "--set", bad, code=2)
+    assert len(res.output.strip().splitlines()) == 1 and "Traceback" not in res.output
+    assert not runs_dir.exists() or not any(runs_dir.iterdir())
+
+
+def test_reconverge_time_counts_from_the_outage_end():
+    on = np.zeros((100, 2))
+    on[:, 0] = 1.0  # radio-on RMS 1 m: tolerance 0.15 m
+    off = on.copy()
+    off[50:70, 1] = 0.5  # away until step 69
+    assert reconverge_s(off, on, 50, 0.1) == pytest.approx(2.0)
+    assert reconverge_s(on, on, 50, 0.1) == 0.0
+    off[:, 1] = 0.5  # never back
+    assert reconverge_s(off, on, 50, 0.1) is None
+
+
+def test_blackout_cases_impair_only_the_loss():
+    r = make_recipe(algo={"name": "dcacc"}, sim={"backend": "numpy"})
+    total = blackout_recipe(r, "total", "brake")
+    assert total.channel.impair.loss.kind == "bernoulli" and total.channel.impair.loss.p == 1.0
+    assert total.eval.profiles == ["stress-brake-20-2"] and total.eval.seeds == [0, 1, 2]
+    outage = blackout_recipe(r, "outage-5s", "test")
+    assert outage.channel.impair.loss.outage_steps == 50 and outage.eval.splits == ["test"]
+    assert blackout_recipe(r, "outage-5s", "test", radio_on=True).channel.impair.loss.outage_steps == 0
+    assert set(BLACKOUT_CASES) == {"total", "brake-blackout", "outage-5s", "loss50", "loss90"}
