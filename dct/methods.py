@@ -57,7 +57,7 @@ class PathCaccConfig(Section):
     omega_n: float = Field(1.25, gt=0, le=100, description="closed-loop bandwidth, rad/s (Plexe: 0.2 Hz)")
     max_age_ms: float = Field(300.0, gt=0, description="older received data -> degraded mode, ms")
     fallback: AccConfig = Field(default_factory=lambda: AccConfig(name="acc"))
-    degraded: Degraded = Field("acc", description=_DEGRADED_DOC)
+    degraded: Degraded = Field("kalman", description=_DEGRADED_DOC)
     kalman: KalmanConfig = Field(default_factory=KalmanConfig)
 
 
@@ -69,7 +69,7 @@ class PloegCaccConfig(Section):
     kd: float = Field(0.7, description="gain on the spacing-error rate, 1/s")
     max_age_ms: float = Field(300.0, gt=0, description="older received data -> degraded mode, ms")
     fallback: AccConfig = Field(default_factory=lambda: AccConfig(name="acc"))
-    degraded: Degraded = Field("acc", description=_DEGRADED_DOC)
+    degraded: Degraded = Field("kalman", description=_DEGRADED_DOC)
     kalman: KalmanConfig = Field(default_factory=KalmanConfig)
 
 
@@ -86,7 +86,7 @@ class DwocConfig(Section):
     hop_decay: float = Field(0.5, gt=0, le=1, description="prior weight factor per extra hop")
     max_age_ms: float = Field(500.0, gt=0, description="samples older than this get no weight, ms")
     fallback: AccConfig = Field(default_factory=lambda: AccConfig(name="acc"))
-    degraded: Degraded = Field("acc", description=_DEGRADED_DOC)
+    degraded: Degraded = Field("kalman", description=_DEGRADED_DOC)
     kalman: KalmanConfig = Field(default_factory=KalmanConfig)
 
 

@@ -28,6 +28,7 @@ from dct.methods import (  # noqa: F401 - the algo sections are part of a recipe
 from dct.section import Section as _Section
 from dct.textfile import read_text
 
+DEGRADABLE_ALGOS = ("path-cacc", "ploeg-cacc", "dwoc")  # the classical controllers with a `degraded` mode
 MAX_SEED = 2**32 - 1  # seeds are uint32 everywhere they go (numpy, torch, SUMO)
 MAX_DELAY_MS = 60_000.0  # a minute: longer delays or ages are not a radio any more
 MAX_SYNTHETIC_COUNT = 1000
@@ -579,7 +580,16 @@ def upgrade_stored(data: dict) -> dict:
     if isinstance(algo, dict) and algo.get("name") in METHODS:
         fields = METHODS[algo["name"]].config.model_fields
         out["algo"] = {k: v for k, v in algo.items() if k in fields}
+        residual = out["algo"].get("residual")
+        for section in (out["algo"], residual.get("base") if isinstance(residual, dict) else None):
+            _pin_acc_degraded(section)
     return out
+
+
+def _pin_acc_degraded(section: dict | None) -> None:
+    """A stored CACC section without `degraded` was resolved before the kalman mode: it drove ACC when stale."""
+    if isinstance(section, dict) and section.get("name") in DEGRADABLE_ALGOS and "degraded" not in section:
+        section["degraded"] = "acc"
 
 
 def load_recipe(path: str | Path, overrides: list[str] | None = None) -> Recipe:

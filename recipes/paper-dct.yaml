@@ -35,7 +35,7 @@ algo:
   # a residual of +-1 m/s^2 on the dct-tuned PATH CACC (recipes/paper/tuned/path-cacc.yaml)
   residual:
     range_mps2: 1.0
-    base: {name: path-cacc, c1: 0.05197, xi: 0.9559, omega_n: 0.6764, max_age_ms: 488.3,
+    base: {name: path-cacc, c1: 0.05197, xi: 0.9559, omega_n: 0.6764, max_age_ms: 488.3, degraded: acc,
            fallback: {name: acc, kp: 0.1441, kv: 1.105}}
   own_speed: false        # inputs relative to the vehicle: nothing the policy sees grows with cruising speed
   extrapolate_held: true  # a sample tau old is predicted over tau, not used as if fresh

@@ -26,7 +26,7 @@ channel:
 algo:
   name: dct-marl
   gate_fixes: true
-  residual: {base: {name: path-cacc, c1: 0.0}, range_mps2: 1.0}
+  residual: {base: {name: path-cacc, c1: 0.0, degraded: acc}, range_mps2: 1.0}
   own_speed: false        # inputs relative to the vehicle: nothing the policy sees grows with cruising speed
   extrapolate_held: true  # a sample tau old is predicted over tau, not used as if fresh
 train:

@@ -51,7 +51,7 @@ def test_path_cacc_uses_leader_and_predecessor_and_falls_back_to_acc_under_total
     for r in range(1, 6):
         assert adj[0, 0, r] == 1 and adj[0, r - 1, r] == 1
     lossy = make_recipe(
-        algo={"name": "path-cacc"},
+        algo={"name": "path-cacc", "degraded": "acc"},
         channel={"model": "abstract", "abstract": {"loss": {"kind": "bernoulli", "p": 1.0}}},
     )
     obs, u, adj, _ = rollout(lossy, NGSIM, steps=5)[-1]

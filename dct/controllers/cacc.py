@@ -24,7 +24,7 @@ from dct.controllers.dcacc import ploeg_law
 from dct.controllers.kalman import PredecessorAccelEstimator
 from dct.platoon.dynamics import desired_gap_m
 from dct.platoon.observe import A, Observation, V
-from dct.recipe import PathCaccConfig, PlatoonConfig, PloegCaccConfig
+from dct.recipe import PathCaccConfig, PlatoonConfig
 
 
 def _fresh(avail: np.ndarray, age_ms: np.ndarray, max_age_ms: float) -> np.ndarray:

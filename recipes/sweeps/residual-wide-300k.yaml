@@ -18,7 +18,7 @@ set:
   algo.gate_fixes: true
   algo.residual:
     range_mps2: 1.0
-    base: {name: path-cacc, c1: 0.05197, xi: 0.9559, omega_n: 0.6764, max_age_ms: 488.3,
+    base: {name: path-cacc, c1: 0.05197, xi: 0.9559, omega_n: 0.6764, max_age_ms: 488.3, degraded: acc,
            fallback: {name: acc, kp: 0.1441, kv: 1.105}}
   sim.road_length_m: 2500
   leader.source: mixed

@@ -27,6 +27,7 @@ algo:
   xi: 1.073
   omega_n: 1.843
   max_age_ms: 353.3
+  degraded: acc  # the degraded mode these gains were tuned with
 train: {total_steps: 100000, gamma: 0.95, warmup_steps: 4000, batch_size: 256, updates_per_step: 1.0, shaping: dct,
   smooth_weight: 0.05}
 eval:

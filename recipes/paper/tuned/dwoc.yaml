@@ -33,6 +33,7 @@ algo:
   loss_window_steps: 22
   hop_decay: 0.7365
   max_age_ms: 468.6
+  degraded: acc  # the degraded mode these gains were tuned with
 train: {total_steps: 1000000, gamma: 0.95, lr_actor: 0.0003, lr_critic: 0.00025, batch_size: 256}
 eval:
   profiles: [i80_0400_veh2139, i80_0400_veh2441, i80_0400_veh368, i80_0400_veh232, i80_0400_veh2337, i80_0400_veh348]

@@ -29,6 +29,7 @@ algo:
   xi: 0.9559
   omega_n: 0.6764
   max_age_ms: 488.3
+  degraded: acc  # the degraded mode these gains were tuned with
 train: {total_steps: 1000000, gamma: 0.95, lr_actor: 0.0003, lr_critic: 0.00025, batch_size: 256}
 eval:
   profiles: [i80_0400_veh2139, i80_0400_veh2441, i80_0400_veh368, i80_0400_veh232, i80_0400_veh2337, i80_0400_veh348]
