@@ -138,17 +138,20 @@ def summarise_case(episodes: list[dict], reconverge: list[float | None] | None =
 
 
 def blackout_rows(
-    methods: Sequence[tuple[str, Recipe]], make_controller: Callable[[Recipe], object], *,
+    methods: Sequence[tuple[str, Recipe, Callable[[Recipe], object]]], *,
     cases: Sequence[str] = tuple(BLACKOUT_CASES), episode_sets: Sequence[str] = tuple(EPISODE_SETS),
     backend: str | None = "numpy", progress: Callable[[str], None] | None = None,
 ) -> list[dict]:
-    """One row per (episode set, case, method): summarise_case's figures and, for every method after the
-    first (the reference, tuned ACC), its ratio to the reference's on the same episodes."""
+    """One row per (episode set, case, method): summarise_case's figures and each method's ratio to the
+    first method's (the reference, tuned ACC) on the same episodes.
+
+    methods: (label, recipe, make_controller) with make_controller(recipe) a fresh controller for a case's
+    recipe. Nothing is written to the registry."""
     rows = []
     for episodes in episode_sets:
         for case in cases:
             reference: dict | None = None
-            for label, recipe in methods:
+            for label, recipe, make_controller in methods:
                 if progress:
                     progress(f"{episodes} {case} {label}")
                 r = blackout_recipe(recipe, case, episodes, backend)

@@ -1,5 +1,6 @@
 """Graceful degradation: the radar Kalman filter, dCACC, the CACCs' switch rule and the blackout suite."""
 
+import json
 from dataclasses import replace
 
 import numpy as np
@@ -176,3 +177,17 @@ def test_blackout_cases_impair_only_the_loss():
     assert outage.channel.impair.loss.outage_steps == 50 and outage.eval.splits == ["test"]
     assert blackout_recipe(r, "outage-5s", "test", radio_on=True).channel.impair.loss.outage_steps == 0
     assert set(BLACKOUT_CASES) == {"total", "brake-blackout", "outage-5s", "loss50", "loss90"}
+
+
+def test_stress_blackout_prints_the_table_against_the_reference(runs_dir, tmp_path):
+    out = tmp_path / "blackout.json"
+    res = dct("stress", "recipes/paper/tuned/path-cacc.yaml", "--blackout", "--case", "total", "--episodes", "brake",
+              "--set", "eval.seeds=[0]", "--out", str(out), "-q")
+    assert "dct stress --blackout" in res.output
+    rows = json.loads(out.read_text())
+    assert [r["method"] for r in rows] == ["reference paper-acc-tuned", "paper-path-cacc-tuned"]
+    assert rows[0]["ratio"]["s_i"] == 1.0 and rows[1]["ratio"]["s_i"] == rows[1]["s_i"] / rows[0]["s_i"]
+    assert all(r["episodes"] == 3 for r in rows)  # the brake set's three channel seeds, whatever the recipe says
+    assert not runs_dir.exists() or not list(runs_dir.iterdir())
+    lines = dct("stress", "recipes/paper/tuned/path-cacc.yaml", "--blackout", "--reference", "nope.yaml", code=2).output
+    assert len(lines.strip().splitlines()) == 1 and "nope.yaml" in lines

@@ -8,6 +8,7 @@ import orjson
 import typer
 from rich.table import Table
 
+from dct.blackout import BLACKOUT_CASES, EPISODE_SETS
 from dct.cli.common import Overrides, RunsDir, choices, console, resolve_source, runs_dir_default, user_errors
 from dct.cli.progress import step_progress
 from dct.stress import STRESS_CONDITIONS, stress_rows, stress_steps
@@ -15,6 +16,31 @@ from dct.stress import STRESS_CONDITIONS, stress_rows, stress_steps
 SAFETY_CHOICES = {"both": (True, False), "on": (True,), "off": (False,)}
 StressCondition = choices("StressCondition", STRESS_CONDITIONS)
 SafetySwitch = choices("SafetySwitch", SAFETY_CHOICES)
+BlackoutCase = choices("BlackoutCase", BLACKOUT_CASES)
+EpisodeSet = choices("EpisodeSet", EPISODE_SETS)
+REFERENCE_RECIPE = Path("recipes/paper/tuned/acc.yaml")
+
+
+def _ratio_cell(x: float | None, ratio: float | None, spec: str) -> str:
+    return _cell(x, spec) + ("" if ratio is None else f" ({ratio:.2f}×)")
+
+
+def blackout_table(rows: list[dict]) -> Table:
+    """One line per (episode set, case, method), each figure beside its ratio to the reference (the first method)."""
+    table = Table(title="dct stress --blackout (ratios: × the reference on the same episodes)")
+    for col in ("episodes", "case", "method", "S_i", "worst RMS jerk", "min gap m", "collisions", "re-converge s"):
+        table.add_column(col, justify="left" if col in ("episodes", "case", "method") else "right", no_wrap=True)
+    for r in rows:
+        q = r["ratio"]
+        rec = "—" if "reconverge_s" not in r else (
+            f"never ({r['not_reconverged']} ep.)" if r["reconverge_s"] is None else f"{r['reconverge_s']:.1f}")
+        table.add_row(
+            f"{r['episodes_set']} ({r['episodes']})", r["case"], r["method"], _ratio_cell(r["s_i"], q.get("s_i"), ".4f"),
+            _ratio_cell(r["worst_rms_jerk_mps3"], q.get("worst_rms_jerk_mps3"), ".3f"),
+            _ratio_cell(r["min_gap_m"], q.get("min_gap_m"), ".2f"), str(r["collisions"]), rec,
+            style="red" if r["collisions"] else "",
+        )
+    return table
 
 
 def _cell(x: float | None, spec: str) -> str:
@@ -51,17 +77,33 @@ def stress_command(
     seed: list[int] | None = typer.Option(None, "--seed", help="channel seeds (repeatable; default 0)"),
     safety: SafetySwitch = typer.Option("both", "--safety", help="safety layer: both, on or off"),
     out: Path | None = typer.Option(None, "--out", help="also write the rows as JSON here"),
+    blackout: bool = typer.Option(
+        False, "--blackout", help="the blackout suite instead: the test split and the emergency brake under a "
+        "total blackout, one from the middle of the brake, a 5 s outage, 50 % and 90 % loss, numpy backend, "
+        "each line beside the reference's (--reference) on the same episodes",
+    ),
+    case: list[BlackoutCase] | None = typer.Option(None, "--case", help="--blackout: cases to run (repeatable; default: all)"),
+    episodes: list[EpisodeSet] | None = typer.Option(
+        None, "--episodes", help="--blackout: episode sets (repeatable; default: test and brake)"
+    ),
+    reference: Path = typer.Option(
+        REFERENCE_RECIPE, "--reference", help="--blackout: the recipe every line is compared with (tuned ACC)"
+    ),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar"),
     runs_dir: RunsDir = None,
 ) -> None:
     """Emergency brakes at -3 m/s² (20->0, 20->2, 30->0), stop-and-go from 0 and highway waves, plus the
     recipe's eval leaders, each under: the recipe's channel, a blackout (100 % loss), 60 % bursty loss with
-    300 ms extra delay, and an 8 s outage over the brake (stale, then sudden data). Nothing is registered."""
+    300 ms extra delay, and an 8 s outage over the brake (stale, then sudden data). Nothing is registered.
+
+    With --blackout: the blackout suite (dct/blackout.py) of the recipe against --reference."""
     from dct.cli.eval_cmd import build_controller
 
     runs_dir = runs_dir or runs_dir_default()
     with user_errors():
         recipe, _, source = resolve_source(recipe_file, run, overrides, runs_dir, "--run")
+        if blackout:
+            return _blackout(recipe, source, checkpoint, case, episodes, reference, out, quiet, runs_dir)
         conditions = tuple(c.value for c in condition) if condition else tuple(STRESS_CONDITIONS)
         parent = source.id if source else None
         seeds = tuple(seed or (0,))
@@ -73,6 +115,27 @@ def stress_command(
                 safety=switch, leaders=leader, seeds=seeds, progress=advance,
             )
     console.print(stress_table(rows))
+    if out:
+        out.write_bytes(orjson.dumps(rows, option=orjson.OPT_INDENT_2))
+        console.print(f"rows -> {out}")
+
+
+def _blackout(recipe, source, checkpoint, case, episodes, reference, out, quiet, runs_dir) -> None:
+    from dct.blackout import blackout_rows
+    from dct.cli.eval_cmd import build_controller
+    from dct.recipe import load_recipe
+
+    ref = load_recipe(reference)
+    parent = source.id if source else None
+    methods = [
+        (f"reference {ref.name}", ref, lambda r: build_controller(r, runs_dir, None, None)),
+        (recipe.name, recipe, lambda r: build_controller(r, runs_dir, parent, checkpoint)),
+    ]
+    cases = tuple(c.value for c in case) if case else tuple(BLACKOUT_CASES)
+    sets = tuple(e.value for e in episodes) if episodes else tuple(EPISODE_SETS)
+    progress = None if quiet else (lambda what: console.print(f"[dim]{what}[/dim]"))
+    rows = blackout_rows(methods, cases=cases, episode_sets=sets, progress=progress)
+    console.print(blackout_table(rows))
     if out:
         out.write_bytes(orjson.dumps(rows, option=orjson.OPT_INDENT_2))
         console.print(f"rows -> {out}")
