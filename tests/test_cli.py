@@ -117,8 +117,9 @@ def test_sumo_fcd_writes_one_file_per_seed_batch(runs_dir, tmp_path):
 
 def test_stress_prints_the_table_and_writes_rows(runs_dir, tmp_path):
     out = tmp_path / "stress.json"
+    # the ACC fallback (degraded: acc) collides behind this brake without the safety layer; the kalman mode does not
     res = dct("stress", "recipes/demo/path-cacc.yaml", "--leader", "stress-brake-30-0", "--condition", "blackout",
-              "--out", str(out), "-q")
+              "--set", "algo.degraded=acc", "--out", str(out), "-q")
     assert "blackout" in res.output
     rows = json.loads(out.read_text())
     assert [(r["condition"], r["safety"]) for r in rows] == [("blackout", True), ("blackout", False)]

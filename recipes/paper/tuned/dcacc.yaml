@@ -1,0 +1,39 @@
+# dcacc tuned by `dct tune` (study run 20261223-232720-paper-dcacc-s0-9957d0): trial 17 of 24, seeded TPE (study seed 0).
+# Objective on the TRAINING profiles x 4 random windows each, recipe channel: mean S_i
+#   0.1212 (default 0.4677); no collision; worst CAV RMS jerk 0.279 m/s^3 <= 0.351
+#   (1.2 x the default's).
+# Tuned with --set sim.backend=numpy (not applied below).
+# Tuned fields: algo.kp, algo.kd, algo.kalman.jerk_std_mps3, algo.kalman.maneuver_time_s, algo.kalman.gap_std_m, algo.kalman.rel_speed_std_mps. Everything else is the source recipe's.
+name: paper-dcacc-tuned
+seed: 0
+platoon: {n_vehicles: 6, dt_s: 0.1, tau_s: 0.5, headway_s: 1.0, standstill_m: 2.0, length_m: 4.5, d_safe_m: 2.0,
+  accel_min_mps2: -3.0, accel_max_mps2: 3.0, speed_max_mps: 30.0}
+reward: {w_gap: 1.0, w_speed: 1.0, w_jerk: 0.1, w_safe: 10.0}
+leader:
+  source: ngsim
+  profiles: [i80_0400_veh2139, i80_0400_veh2441, i80_0400_veh368, i80_0400_veh232, i80_0400_veh2337, i80_0400_veh348]
+  window_steps: 600
+  random_offset: true
+sim:
+  backend: sumo
+  road_length_m: 1000
+  envs: 16
+  background: {per_km: 75}
+channel:
+  model: cv2x
+  max_age_ms: 500
+  cv2x: {tx_power_dbm: 23, bandwidth_mhz: 10, subchannels: 4, rbs_per_subchannel: 10, packet_bytes: 190, interval_ms: 100,
+    pathloss_exponent: 2.15, shadowing_std_db: 3.0}
+  impair:
+    loss: {kind: gilbert-elliott, p_good_to_bad: 0.05, p_bad_to_good: 0.3, loss_good: 0.0, loss_bad: 1.0}
+algo:
+  name: dcacc
+  kalman: {jerk_std_mps3: 8.256, maneuver_time_s: 12.82, gap_std_m: 0.0447, rel_speed_std_mps: 0.02718}
+  kp: 1.415
+  kd: 1.947
+train: {total_steps: 1000000, gamma: 0.95, lr_actor: 0.0003, lr_critic: 0.00025, batch_size: 256}
+eval:
+  profiles: [i80_0400_veh2139, i80_0400_veh2441, i80_0400_veh368, i80_0400_veh232, i80_0400_veh2337, i80_0400_veh348]
+  splits: [test]
+  seeds: [0, 1, 2]
+record: {every_step: true, checkpoint_every_steps: 50000}
