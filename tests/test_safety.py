@@ -90,6 +90,7 @@ def test_intervention_rate_counts_the_steps_the_command_was_cut() -> None:
 
 def _blackout_brake(**sections):
     return make_recipe(
+        algo={"name": "path-cacc", "degraded": "acc"},  # the ACC fallback (the kalman mode holds this brake)
         platoon={"n_vehicles": 6},
         leader={"source": "synthetic", "window_steps": 600},
         channel={"model": "ideal"},
