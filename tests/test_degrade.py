@@ -191,3 +191,14 @@ def test_stress_blackout_prints_the_table_against_the_reference(runs_dir, tmp_pa
     assert not runs_dir.exists() or not list(runs_dir.iterdir())
     lines = dct("stress", "recipes/paper/tuned/path-cacc.yaml", "--blackout", "--reference", "nope.yaml", code=2).output
     assert len(lines.strip().splitlines()) == 1 and "nope.yaml" in lines
+
+
+def test_a_study_tunes_only_the_degraded_mode_the_recipe_drives():
+    from dct.tune.space import SPACES, space_for
+
+    acc = {p.path for p in space_for(make_recipe(algo={"name": "path-cacc", "degraded": "acc"}).algo)}
+    kal = {p.path for p in space_for(make_recipe(algo={"name": "path-cacc", "degraded": "kalman"}).algo)}
+    assert "algo.fallback.kp" in acc and not any(".kalman." in p for p in acc)
+    assert "algo.kalman.jerk_std_mps3" in kal and not any(".fallback." in p for p in kal)
+    assert acc | kal == {p.path for p in SPACES["path-cacc"]}
+    assert space_for(make_recipe(algo={"name": "dcacc"}).algo) == SPACES["dcacc"]
