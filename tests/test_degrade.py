@@ -191,6 +191,8 @@ def test_stress_blackout_prints_the_table_against_the_reference(runs_dir, tmp_pa
     assert not runs_dir.exists() or not list(runs_dir.iterdir())
     lines = dct("stress", "recipes/paper/tuned/path-cacc.yaml", "--blackout", "--reference", "nope.yaml", code=2).output
     assert len(lines.strip().splitlines()) == 1 and "nope.yaml" in lines
+    lines = dct("stress", "recipes/paper/tuned/path-cacc.yaml", "--blackout", "--seed", "3", code=2).output
+    assert len(lines.strip().splitlines()) == 1 and "--blackout" in lines
 
 
 def test_a_study_tunes_only_the_degraded_mode_the_recipe_drives():

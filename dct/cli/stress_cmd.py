@@ -11,6 +11,7 @@ from rich.table import Table
 from dct.blackout import BLACKOUT_CASES, EPISODE_SETS
 from dct.cli.common import Overrides, RunsDir, choices, console, resolve_source, runs_dir_default, user_errors
 from dct.cli.progress import step_progress
+from dct.errors import RecipeError
 from dct.stress import STRESS_CONDITIONS, stress_rows, stress_steps
 
 SAFETY_CHOICES = {"both": (True, False), "on": (True,), "off": (False,)}
@@ -103,6 +104,9 @@ def stress_command(
     with user_errors():
         recipe, _, source = resolve_source(recipe_file, run, overrides, runs_dir, "--run")
         if blackout:
+            if condition or leader or seed or safety.value != "both":
+                raise RecipeError("--condition, --leader, --seed and --safety do not apply to --blackout "
+                                  "(its cases: --case, its episodes: --episodes)")
             return _blackout(recipe, source, checkpoint, case, episodes, reference, out, quiet, runs_dir)
         conditions = tuple(c.value for c in condition) if condition else tuple(STRESS_CONDITIONS)
         parent = source.id if source else None
