@@ -362,7 +362,10 @@ class RecordConfig(_Section):
 
     every_step: bool = Field(True, description="log every env step (state, delays, drops, adjacency)")
     checkpoint_every_steps: int = Field(50_000, ge=1, description="attach a checkpoint every this many steps")
-    scene: bool = Field(False, description="also log the 3D view (/scene/env<e>, /tf) for Foxglove's 3D panel")
+    scene: bool | None = Field(
+        None, description="also log the 3D view (/scene/env<e>, /tf) for Foxglove's 3D panel; "
+        "unset: on for evaluation logs, off for training logs (which run far longer)",
+    )
 
 
 class Recipe(_Section):

@@ -1,5 +1,6 @@
-"""Logs open in Foxglove: the viewers' JSON-Schema rules on every schema of a real log, documented message
-paths resolve, and logs written before schema v2 read as v2 with the same numbers."""
+"""Logs open in Foxglove: every message of every topic of a real eval log (the 3D scene, on by default,
+included) validates against the schema the viewer uses, documented message paths resolve, and logs
+written before schema v2 read as v2 with the same numbers."""
 
 from __future__ import annotations
 
@@ -7,9 +8,9 @@ import json
 import re
 from pathlib import Path
 
-import jsonschema
 import numpy as np
 import pytest
+from foxglove import messages as fm
 
 from dct.analysis.episodes import episodes_from_messages
 from dct.analysis.metrics import run_metrics
@@ -18,23 +19,26 @@ from dct.evaluate import evaluate
 from dct.loaders import load_traces
 from dct.recipe import load_recipe
 from dct.record.foxglove_rules import violations
-from dct.record.options import run_start_ns
+from dct.record.options import recorder_options, run_start_ns
 from dct.record.reader import read_log
 from dct.record.scene import error_colors
 from dct.record.schemas import SCHEMA_PREFIX, STEP_TOPICS, TOPICS
 from dct.record.writer import McapRecorder
+from tests.foxglove_check import log_problems
 from tests.helpers import make_arrays
 
 FIXTURES = Path(__file__).parent / "fixtures" / "v1"
 README = Path(__file__).parents[1] / "README.md"
-LAYOUT = Path(__file__).parents[1] / "dct" / "data" / "foxglove" / "platoon-layout.json"
+LAYOUT = Path(__file__).parents[1] / "docs" / "foxglove-layout.json"
 STEP_NS = 100_000_000
 
 
 @pytest.fixture(scope="module")
 def real_run(tmp_path_factory):
-    """The v1 fixture's eval (60 steps, cv2x, 2 seeds) run again by this code, with the 3D scene on."""
-    recipe = load_recipe(FIXTURES / "eval-cv2x" / "resolved.yaml", ["record.scene=true"])
+    """The v1 fixture's eval (60 steps, cv2x, 2 seeds) run again by this code; record.scene unset, as
+    a user leaves it (the fixture predates the option)."""
+    recipe = load_recipe(FIXTURES / "eval-cv2x" / "resolved.yaml", ["record.scene=null"])
+    assert recipe.record.scene is None
     return evaluate(recipe, tmp_path_factory.mktemp("runs"), make_controller(recipe))
 
 
@@ -50,18 +54,17 @@ def test_rules_catch_what_the_v1_schemas_had() -> None:
     assert violations({"type": "object", "properties": {"e": {"type": ["number", "null"]}}})
 
 
-def test_every_schema_of_a_real_log_obeys_the_rules_and_every_message_its_schema(real_run) -> None:
-    data = read_log(real_run.log_path)
-    assert set(TOPICS) <= set(data.schemas)
-    assert {"/scene/env0", "/tf"} <= set(data.schemas)  # seeds run one after another: one env
-    for topic, schema in data.schemas.items():
-        assert violations(schema) == [], topic
-        validator = jsonschema.Draft202012Validator(schema)
-        for msg in data.topic(topic):
-            validator.validate(msg)
+def test_every_message_of_every_topic_of_an_eval_log_validates_against_the_viewers_schema(real_run) -> None:
+    """The scene is on by default in eval logs, and every topic (scene included) passes foxglove_check."""
+    counts, problems = log_problems(real_run.log_path)
+    assert problems == []
+    assert set(counts) == {*TOPICS, "/scene/env0", "/tf"} - {"/train/update"}  # seeds run one after another
+    assert counts["/scene/env0"] == counts["/platoon/state"] == counts["/tf"] > 0
+    data = read_log(real_run.log_path, ["/platoon/state"])
     names = data.schema_names
     assert names["/platoon/state"] == SCHEMA_PREFIX + "PlatoonState"
     assert names["/scene/env0"] == "foxglove.SceneUpdate" and names["/tf"] == "foxglove.FrameTransforms"
+    assert data.binary_schemas["/scene/env0"] == ("protobuf", bytes(fm.SceneUpdate.get_schema().data))
     # log_time: the run's wall-clock start + simulation time (the viewer's clock reads the run's date)
     start_ns = int(data.metadata["log"]["time_base_ns"])
     assert start_ns > 1.7e18
@@ -69,19 +72,88 @@ def test_every_schema_of_a_real_log_obeys_the_rules_and_every_message_its_schema
     assert first_ns == start_ns + round(first["t_s"] * 1e9)
 
 
-def test_scene_draws_every_vehicle_and_the_links_used(real_run) -> None:
-    data = read_log(real_run.log_path, ["/scene/env0", "/comm/adjacency", "/comm/drop", "/platoon/state"])
+def _tiny_log(path: Path, topic: str, name: str, encoding: str, schema: bytes, messages: list[bytes]) -> Path:
+    from mcap.writer import Writer
+
+    with open(path, "wb") as f:
+        w = Writer(f)
+        w.start()
+        schema_id = w.register_schema(name=name, encoding=encoding, data=schema)
+        channel = w.register_channel(topic=topic, message_encoding=encoding.replace("jsonschema", "json"),
+                                     schema_id=schema_id)
+        for data in messages:
+            w.add_message(channel, 5_000_000_000, data, 0)
+        w.finish()
+    return path
+
+
+def test_the_check_rejects_what_the_viewer_cannot_draw(tmp_path: Path) -> None:
+    """The scene dct wrote before (JSON, its own partial schema: lines without colors and indices), a
+    zero quaternion (protobuf's default orientation), per-point colours that miss points, a stamp off
+    the log time and a frame /tf never publishes are each reported."""
+    pose = {"position": {"x": 0.0, "y": 0.0, "z": 0.0}, "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}
+    color = {"r": 1.0, "g": 0.0, "b": 0.0, "a": 1.0}
+    old_line = {"type": 2, "pose": pose, "thickness": 0.1, "scale_invariant": False,
+                "points": [pose["position"]] * 2, "color": color}
+    old_entity = {"timestamp": {"sec": 5, "nsec": 0}, "frame_id": "env0", "id": "platoon",
+                  "lifetime": {"sec": 0, "nsec": 0}, "frame_locked": False, "lines": [old_line],
+                  **{k: [] for k in ("metadata", "arrows", "cubes", "spheres", "cylinders", "triangles", "texts",
+                                     "models")}}
+    old = _tiny_log(tmp_path / "old.mcap", "/scene/env0", "foxglove.SceneUpdate", "jsonschema", b"{}",
+                    [json.dumps({"deletions": [], "entities": [old_entity]}).encode()])
+    _, problems = log_problems(old)
+    assert any("'colors' is a required property" in p for p in problems)
+    assert any("'indices' is a required property" in p for p in problems)
+
+    bad = fm.SceneUpdate(entities=[fm.SceneEntity(
+        timestamp=fm.Timestamp(sec=4, nsec=0), frame_id="env7", id="x",
+        cubes=[fm.CubePrimitive(pose=fm.Pose(position=fm.Vector3(x=1.0, y=0.0, z=0.0)))],
+        lines=[fm.LinePrimitive(type=fm.LinePrimitiveLineType.LineList, points=[fm.Point3(), fm.Point3()],
+                                colors=[fm.Color()])],
+    )])
+    schema = fm.SceneUpdate.get_schema()
+    log = _tiny_log(tmp_path / "bad.mcap", "/scene/env0", schema.name, schema.encoding, bytes(schema.data),
+                    [bad.encode()])
+    _, problems = log_problems(log, max_per_topic=100)
+    text = "\n".join(problems)
+    assert "not a unit quaternion" in text and "1 colours for 2 points" in text
+    assert "logged at 5000000000 ns" in text and "'env7' is published by no /tf" in text
+    foreign = _tiny_log(tmp_path / "foreign.mcap", "/scene/env0", schema.name, "protobuf", b"",
+                        [fm.SceneUpdate().encode()])
+    assert log_problems(foreign)[1] == ["/scene/env0: its schema is not foxglove-sdk's foxglove.SceneUpdate"]
+
+
+def test_scene_draws_the_road_every_vehicle_its_gap_and_the_links_used(real_run) -> None:
+    data = read_log(real_run.log_path, ["/scene/env0", "/comm/adjacency", "/comm/drop", "/platoon/state", "/tf"])
     scene = data.topic("/scene/env0")
     adjacency = [m for m in data.topic("/comm/adjacency") if m["env"] == 0]
+    drops = [m for m in data.topic("/comm/drop") if m["env"] == 0]
     state = [m for m in data.topic("/platoon/state") if m["env"] == 0]
-    assert len(scene) == len(adjacency) == len(state) > 0
-    for update, adj, st in zip(scene, adjacency, state, strict=True):
-        (entity,) = update["entities"]
-        assert entity["frame_id"] == "env0" and len(entity["cubes"]) == len(st["position_m"])
-        centre = [c["pose"]["position"]["x"] for c in entity["cubes"]]
-        assert np.allclose(np.array(st["position_m"]) - np.array(centre), 4.5 / 2)
-        segments = sum(len(line["points"]) for line in entity["lines"]) // 4
-        assert segments == len(adj["edges"])
+    assert len(scene) == len(adjacency) == len(state) == len(data.topic("/tf")) > 0
+    n_lost = 0
+    for update, adj, drop, st in zip(scene, adjacency, drops, state, strict=True):
+        entities = {e["id"]: e for e in update["entities"]}
+        assert set(entities) == {"road", "platoon", "gaps", "links"}
+        assert {e["frame_id"] for e in entities.values()} == {"env0"}
+        front = np.array(st["position_m"])
+        (road,) = entities["road"]["cubes"]
+        lo = road["pose"]["position"]["x"] - road["size"]["x"] / 2
+        assert lo < front[-1] - 4.5 and road["pose"]["position"]["x"] + road["size"]["x"] / 2 > front[0]
+        cubes = entities["platoon"]["cubes"]
+        assert len(cubes) == len(front) and {c["size"]["x"] for c in cubes} == {4.5}  # the recipe's length
+        centre = [c["pose"]["position"]["x"] for c in cubes]
+        assert np.allclose(front - np.array(centre), 4.5 / 2)
+        (gaps,) = entities["gaps"]["lines"]
+        xs = np.array([p["x"] for p in gaps["points"]]).reshape(-1, 2)
+        assert np.allclose(xs[:, 1] - xs[:, 0], st["gap_m"][1:], atol=1e-5)  # front bumper to the rear ahead
+        assert len(gaps["colors"]) == len(gaps["points"])
+        lines = entities["links"]["lines"]
+        assert sum(len(line["points"]) for line in lines) // 4 == len(adj["edges"])
+        lost = sum(drop["rows"][e["receiver"]]["dropped"][e["sender"]] for e in adj["edges"])
+        red = [line for line in lines if line["color"]["r"] > 0.9]
+        assert sum(len(line["points"]) for line in red) // 4 == lost
+        n_lost += lost
+    assert n_lost > 0, "the cv2x run lost no packet a receiver used: the red links are untested"
 
 
 # ----------------------------------------------------------------------------- documented paths
@@ -128,13 +200,15 @@ def test_the_shipped_layout_plots_and_tables_resolve(real_run, tmp_path: Path) -
     panels = layout["configById"]
     plotted = [p["value"] for cfg in panels.values() for p in cfg.get("paths", [])]
     paths = [(t, env, f) for t, _, env, f in _PATH.findall(" ".join(f"`{p}`" for p in plotted))]
-    assert len(paths) == len(plotted) == 11
+    assert len(paths) == len(plotted) == 11  # speed of the 6 vehicles, gap of the 5 CAVs
     messages = _messages_of_a_run_and_a_training_log(real_run, tmp_path)
     _numbers_at(paths, messages)
-    (table,) = [cfg["topicPath"] for cfg in panels.values() if "topicPath" in cfg]
-    topic, env, field = re.fullmatch(r"(/[a-z/]+)\{env==(\d+)\}\.([a-z]+)", table).groups()
-    rows = [m for m in messages[topic] if m["env"] == int(env)][-1][field]
-    assert len(rows) == 6 and all(len(r["delay_ms"]) == 6 for r in rows)
+    tables = sorted(cfg["topicPath"] for cfg in panels.values() if "topicPath" in cfg)
+    assert tables == ["/comm/adjacency{env==0}.rows", "/comm/delay{env==0}.rows"]
+    for table, column in zip(tables, ("adjacency", "delay_ms"), strict=True):
+        topic, env, field = re.fullmatch(r"(/[a-z/]+)\{env==(\d+)\}\.([a-z]+)", table).groups()
+        rows = [m for m in messages[topic] if m["env"] == int(env)][-1][field]
+        assert len(rows) == 6 and all(len(r[column]) == 6 for r in rows)
     (scene,) = [cfg for cfg in panels.values() if "followTf" in cfg]
     assert scene["followTf"] == "env0/leader" and set(scene["topics"]) <= set(messages)
 
@@ -218,6 +292,18 @@ def _before_splits(metrics: dict) -> dict:
     return out
 
 
+def test_the_scene_is_on_for_eval_logs_and_opt_in_for_training_logs() -> None:
+    recipe = load_recipe("recipes/quickstart.yaml")
+    assert recipe.record.scene is None
+    assert recorder_options(recipe, {"kind": "eval"})["scene"] is not None
+    assert recorder_options(recipe, {"kind": "train"})["scene"] is None
+    for kind in ("eval", "train"):
+        assert recorder_options(load_recipe("recipes/quickstart.yaml", ["record.scene=false"]), {"kind": kind})[
+            "scene"] is None
+        assert recorder_options(load_recipe("recipes/quickstart.yaml", ["record.scene=true"]), {"kind": kind})[
+            "scene"] is not None
+
+
 def test_error_colours_run_green_yellow_red_and_the_time_base_is_the_run_start() -> None:
     rgb = error_colors(np.array([0.0, -1.5, 3.0, 10.0]), full_scale_m=3.0)
     np.testing.assert_allclose(rgb, [[0, 1, 0], [1, 1, 0], [1, 0, 0], [1, 0, 0]])
@@ -239,11 +325,7 @@ def test_training_logs_obey_the_rules_and_a_resumed_run_keeps_its_clock(algo, ru
     dct("train", "--resume", run.id, "--max-steps", "200", "-q")
     first, second = read_log(run.dir / "log.mcap"), read_log(run.dir / "log-001.mcap")
     assert first.topic("/train/update") and {"/scene/env0", "/scene/env1"} <= set(first.schemas)
-    for data in (first, second):
-        for topic, schema in data.schemas.items():
-            assert violations(schema) == [], topic
-            validator = jsonschema.Draft202012Validator(schema)
-            for msg in data.topic(topic):
-                validator.validate(msg)
+    for segment in ("log.mcap", "log-001.mcap"):
+        assert log_problems(run.dir / segment)[1] == [], segment
     assert first.metadata["log"]["time_base_ns"] == second.metadata["log"]["time_base_ns"]
     assert second.messages["/platoon/state"][0][0] > first.messages["/platoon/state"][-1][0]

@@ -16,8 +16,19 @@ def run_start_ns(run_info: dict) -> int:
     return int(dt.datetime.fromisoformat(str(created).replace("Z", "+00:00")).timestamp() * 1000) * 1_000_000
 
 
+def scene_on(recipe: Recipe, kind: str | None) -> bool:
+    """record.scene, or where the recipe leaves it unset: on for eval runs, off for training runs."""
+    return recipe.record.scene if recipe.record.scene is not None else kind == "eval"
+
+
+def scene_painter(recipe: Recipe) -> ScenePainter:
+    """The 3D scene of the recipe's platoon."""
+    return ScenePainter(length_m=recipe.platoon.length_m)
+
+
 def recorder_options(recipe: Recipe, run_info: dict) -> dict:
     """McapRecorder keyword arguments: log_time = the run's start + simulation time; the scene if
-    record.scene. Every segment of a resumed run shares the base, so its clock runs on."""
-    scene = ScenePainter(length_m=recipe.platoon.length_m) if recipe.record.scene else None
+    scene_on (run.json `kind` says eval or train). Every segment of a resumed run shares the base,
+    so its clock runs on."""
+    scene = scene_painter(recipe) if scene_on(recipe, run_info.get("kind")) else None
     return {"time_base_ns": run_start_ns(run_info), "scene": scene}

@@ -23,6 +23,7 @@ from mcap.records import Attachment, Channel, Metadata, Schema
 
 from dct.errors import LogCorrupt
 from dct.record.legacy import UPGRADES
+from dct.record.protobuf import decoder as protobuf_decoder
 
 MAGIC = b"\x89MCAP0\r\n"
 _RECORD_HEAD = struct.Struct("<BQ")  # opcode, body length
@@ -62,6 +63,8 @@ class LogData:
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     schemas: dict[str, dict] = field(default_factory=dict)  # topic -> JSON Schema
     schema_names: dict[str, str] = field(default_factory=dict)  # topic -> schema name as written
+    # topic -> (schema encoding, schema bytes) of the topics not in JSON (the 3D scene's protobuf)
+    binary_schemas: dict[str, tuple[str, bytes]] = field(default_factory=dict)
     complete: bool = True
     recovered: str | None = None  # why and how much was recovered from an unfinished or damaged file
     bytes_unread: int = 0  # bytes after the last readable record, over all segments
@@ -79,8 +82,12 @@ class _Scan:
         self.wanted = None if topics is None else set(topics)
         self.topic_of: dict[int, str] = {}  # channel id -> topic
         self.schema_by_id: dict[int, tuple[str, dict]] = {}
+        self.binary_schema_by_id: dict[int, tuple[str, str, bytes]] = {}  # id -> (name, encoding, data)
         self.schemas: dict[str, dict] = {}
         self.schema_names: dict[str, str] = {}
+        self.binary_schemas: dict[str, tuple[str, bytes]] = {}
+        # topic -> message bytes -> dict, for channels not encoded in JSON; absent: orjson.loads
+        self.decode: dict[str, Callable[[bytes | memoryview], dict]] = {}
         # topic -> how its messages become v2 (logs written before schema v2); absent: already v2
         self.upgrade: dict[str, Callable[[dict], dict]] = {}
         self.attachments: dict[str, bytes] = {}
@@ -97,6 +104,8 @@ class _Scan:
         schema = Schema.read(ReadDataStream(BytesIO(body)))
         if schema.encoding == "jsonschema":
             self.schema_by_id[schema.id] = (schema.name, orjson.loads(schema.data))
+        else:
+            self.binary_schema_by_id[schema.id] = (schema.name, schema.encoding, bytes(schema.data))
 
     def _channel(self, body: bytes | memoryview) -> None:
         channel = Channel.read(ReadDataStream(BytesIO(body)))
@@ -106,6 +115,20 @@ class _Scan:
             self.schemas[channel.topic], self.schema_names[channel.topic] = schema, name
             if name in UPGRADES:
                 self.upgrade[channel.topic] = UPGRADES[name]
+        elif channel.schema_id in self.binary_schema_by_id:
+            name, encoding, data = self.binary_schema_by_id[channel.schema_id]
+            self.schema_names[channel.topic], self.binary_schemas[channel.topic] = name, (encoding, data)
+            if channel.message_encoding == "protobuf" and (self.wanted is None or channel.topic in self.wanted):
+                self.decode[channel.topic] = protobuf_decoder(name, data)
+
+    def load(self, topic: str, data: memoryview) -> dict:
+        """One message of `topic` as a dict, in the v2 layout."""
+        decode = self.decode.get(topic)
+        if decode is not None:
+            return decode(data)
+        msg = orjson.loads(data)
+        upgrade = self.upgrade.get(topic)
+        return msg if upgrade is None else upgrade(msg)
 
     def _attachment(self, body: memoryview) -> None:
         (crc,) = struct.unpack_from("<I", body, len(body) - 4)
@@ -251,9 +274,7 @@ def iter_messages(
     scan = _Scan(Path(path), topics)
     for batch in _scan_file(scan):
         for topic, log_time_ns, data in batch:
-            msg = orjson.loads(data)
-            upgrade = scan.upgrade.get(topic)
-            yield topic, log_time_ns, msg if upgrade is None else upgrade(msg)
+            yield topic, log_time_ns, scan.load(topic, data)
     if health is not None:
         health.append(scan.health())
 
@@ -268,9 +289,7 @@ def read_log(path: str | Path, topics: Iterable[str] | None = None) -> LogData:
             for topic, log_time_ns, data in batch:
                 if topic not in messages:
                     messages[topic] = []
-                msg = orjson.loads(data)
-                upgrade = scan.upgrade.get(topic)
-                messages[topic].append((log_time_ns, msg if upgrade is None else upgrade(msg)))
+                messages[topic].append((log_time_ns, scan.load(topic, data)))
     if not scan.complete and scan.n_messages == 0 and not scan.metadata and not scan.attachments:
         raise LogCorrupt(f"{scan.path}: nothing readable (it ends at byte {scan.stopped_at})")
     return LogData(
@@ -280,6 +299,7 @@ def read_log(path: str | Path, topics: Iterable[str] | None = None) -> LogData:
         metadata=scan.metadata,
         schemas=scan.schemas,
         schema_names=scan.schema_names,
+        binary_schemas=scan.binary_schemas,
         complete=scan.complete,
         recovered=scan.recovered(),
         bytes_unread=scan.health().bytes_unread,
@@ -328,6 +348,7 @@ def read_run_logs(run_dir: str | Path, topics: Iterable[str] | None = None) -> L
         merged.metadata.update(part.metadata)
         merged.schemas.update(part.schemas)
         merged.schema_names.update(part.schema_names)
+        merged.binary_schemas.update(part.binary_schemas)
         merged.complete &= part.complete
         merged.bytes_unread += part.bytes_unread
         if part.recovered:

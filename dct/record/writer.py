@@ -18,9 +18,9 @@ from mcap.writer import CompressionType, Writer
 
 from dct import __version__
 from dct.errors import DctError
-from dct.record.foxglove_schemas import FOXGLOVE_SCHEMAS
 from dct.record.messages import episode_message, train_update_message
-from dct.record.scene import ScenePainter
+from dct.record.scene import ENCODING as SCENE_ENCODING
+from dct.record.scene import ScenePainter, published_schema
 from dct.record.schemas import (
     NO_SAMPLE_MS,
     PREDECESSOR_VECTORS,
@@ -334,6 +334,17 @@ class McapRecorder:
             )
         return self._writer.register_channel(topic=topic, message_encoding="json", schema_id=self._schema_ids[name])
 
+    def _new_scene_channel(self, topic: str, name: str) -> int:
+        """A channel of a foxglove.* type, with the schema foxglove-sdk publishes for it (protobuf)."""
+        if name not in self._schema_ids:
+            schema = published_schema(name)
+            self._schema_ids[name] = self._writer.register_schema(
+                name=schema.name, encoding=schema.encoding, data=bytes(schema.data)
+            )
+        return self._writer.register_channel(
+            topic=topic, message_encoding=SCENE_ENCODING, schema_id=self._schema_ids[name]
+        )
+
     # ------------------------------------------------------------------ writing
     def _check_time(self, topic: str, log_time_ns: int) -> int:
         if self._closed:
@@ -371,7 +382,7 @@ class McapRecorder:
                 channel = self._channels.get(topic)
                 if channel is None:
                     self._flush_steps()  # a new channel's record follows the messages before it
-                    channel = self._channels[topic] = self._new_channel(topic, name, FOXGLOVE_SCHEMAS[name])
+                    channel = self._channels[topic] = self._new_scene_channel(topic, name)
                 self._pending.append((None, stamp_ns, publish_ns, (channel, data)))
         if len(self._pending) >= self._block_steps:
             self._flush_steps()
