@@ -329,3 +329,33 @@ def test_training_logs_obey_the_rules_and_a_resumed_run_keeps_its_clock(algo, ru
         assert log_problems(run.dir / segment)[1] == [], segment
     assert first.metadata["log"]["time_base_ns"] == second.metadata["log"]["time_base_ns"]
     assert second.messages["/platoon/state"][0][0] > first.messages["/platoon/state"][-1][0]
+
+
+def test_dct_scene_draws_a_run_recorded_without_one(tmp_path: Path) -> None:
+    """`dct scene` on an eval run recorded with record.scene false: a sidecar the viewer accepts, one
+    scene per logged step at its log time, the same boxes as a run that recorded its scene; asked
+    again, or of a run that has its scene, one red line and nothing written."""
+    from tests.helpers import CACC, SMALL, assert_one_red_line, run_cli
+
+    runs = tmp_path / "runs"
+    run_cli("eval", CACC, *SMALL, "--set", "record.scene=false", "-q", "--runs-dir", runs)
+    run_cli("eval", CACC, *SMALL, "-q", "--runs-dir", runs)
+    bare, drawn = sorted((p for p in runs.iterdir() if p.is_dir()), key=lambda p: p.name)
+    assert "/scene/env0" not in read_log(bare / "log.mcap", ["/scene/env0"]).schema_names
+    res = run_cli("scene", bare.name, "-q", "--runs-dir", runs)
+    assert res.exit_code == 0 and "scene: 200 env steps" in res.output
+    counts, problems = log_problems(bare / "scene.mcap")
+    assert problems == [] and counts == {"/scene/env0": 200, "/tf": 200}
+    sidecar = read_log(bare / "scene.mcap")
+    state_ns = [ns for ns, _ in read_log(bare / "log.mcap", ["/platoon/state"]).messages["/platoon/state"]]
+    assert [ns for ns, _ in sidecar.messages["/scene/env0"]] == state_ns
+    recorded = read_log(drawn / "log.mcap", ["/scene/env0"]).topic("/scene/env0")
+    for a, b in zip(sidecar.topic("/scene/env0"), recorded, strict=True):
+        boxes = [[c["pose"]["position"]["x"] for c in e["cubes"]] for e in (a["entities"][1], b["entities"][1])]
+        np.testing.assert_allclose(*boxes, atol=1e-5)  # the log keeps 6 decimals
+        assert [len(e["lines"]) for e in a["entities"]] == [len(e["lines"]) for e in b["entities"]]
+    before = (bare / "scene.mcap").read_bytes()
+    assert_one_red_line(run_cli("scene", bare.name, "--runs-dir", runs))
+    assert (bare / "scene.mcap").read_bytes() == before
+    assert_one_red_line(run_cli("scene", drawn.name, "--runs-dir", runs))
+    assert not (drawn / "scene.mcap").exists() and not (drawn / "scene.mcap.partial").exists()

@@ -17,6 +17,7 @@ from dct.cli import (
     recipe_cmd,
     replay_cmd,
     runs_cmd,
+    scene_cmd,
     stress_cmd,
     sweep_cmd,
     train_cmd,
@@ -76,6 +77,7 @@ app.command("curves")(analysis_cmd.curves_command)
 app.command("tune")(tune_cmd.tune_command)
 app.command("replay")(replay_cmd.replay_command)
 app.command("export")(export_cmd.export_command)
+app.command("scene")(scene_cmd.scene_command)
 app.command("stress")(stress_cmd.stress_command)
 app.add_typer(policies_cmd.app, name="policies")
 

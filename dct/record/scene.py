@@ -75,27 +75,34 @@ class ScenePainter:
         """(topic, schema name, protobuf bytes) of the scene and transforms of every active env."""
         n_envs = arrays.episode.shape[0]
         active = range(n_envs) if arrays.active is None else np.flatnonzero(arrays.active).tolist()
-        sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
-        stamp = fm.Timestamp(sec=sec, nsec=nsec)
         position = np.asarray(arrays.position_m, dtype=np.float64)
-        centre_x = (position - self.length_m / 2).tolist()
-        front_x, leader_x = position.tolist(), position[:, 0].tolist()
         error = np.asarray(arrays.spacing_error_m, dtype=np.float64)
-        rgb = error_colors(np.nan_to_num(error, nan=0.0), self.error_full_scale_m).tolist()
-        tracked = (~np.isnan(error)).tolist()
         used = np.asarray(arrays.adjacency) != 0
         lost = np.asarray(arrays.dropped, dtype=bool)
         out = []
         for e in active:
-            frame = f"env{e}"
-            update = self._update(frame, stamp, centre_x[e], front_x[e], rgb[e], tracked[e], used[e], lost[e])
-            out.append((SCENE_TOPIC.format(e), SCENE_SCHEMA, update.encode()))
-            transforms = fm.FrameTransforms(transforms=[
-                self._transform(stamp, "world", frame, 0.0, e * self.lane_spacing_m),
-                self._transform(stamp, frame, f"{frame}/leader", leader_x[e], 0.0),
-            ])
-            out.append((TF_TOPIC, TF_SCHEMA, transforms.encode()))
+            out += self.env_messages(e, position[e], error[e], used[e], lost[e], stamp_ns)
         return out
+
+    def env_messages(
+        self, env: int, position_m: np.ndarray, spacing_error_m: np.ndarray, used: np.ndarray, lost: np.ndarray,
+        stamp_ns: int,
+    ) -> list[tuple[str, str, bytes]]:
+        """The SceneUpdate and FrameTransforms of one env: front-bumper positions and spacing errors per
+        vehicle (NaN: no predecessor), which links each receiver used and which were lost ([sender, receiver])."""
+        sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+        stamp = fm.Timestamp(sec=sec, nsec=nsec)
+        front_x = position_m.tolist()
+        centre_x = (position_m - self.length_m / 2).tolist()
+        rgb = error_colors(np.nan_to_num(spacing_error_m, nan=0.0), self.error_full_scale_m).tolist()
+        tracked = (~np.isnan(spacing_error_m)).tolist()
+        frame = f"env{env}"
+        update = self._update(frame, stamp, centre_x, front_x, rgb, tracked, used, lost)
+        transforms = fm.FrameTransforms(transforms=[
+            self._transform(stamp, "world", frame, 0.0, env * self.lane_spacing_m),
+            self._transform(stamp, frame, f"{frame}/leader", front_x[0], 0.0),
+        ])
+        return [(SCENE_TOPIC.format(env), SCENE_SCHEMA, update.encode()), (TF_TOPIC, TF_SCHEMA, transforms.encode())]
 
     @staticmethod
     def _transform(stamp: fm.Timestamp, parent: str, child: str, x: float, y: float) -> fm.FrameTransform:

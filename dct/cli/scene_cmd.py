@@ -1,0 +1,37 @@
+"""`dct scene`: the 3D scene of a run recorded without one, as a sidecar MCAP beside its log."""
+
+from __future__ import annotations
+
+import typer
+
+from dct.cli.common import RunsDir, console, runs_dir_default, user_errors
+
+
+def scene_command(
+    run_id: str = typer.Argument(..., help="run id or unique prefix"),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar"),
+    runs_dir: RunsDir = None,
+) -> None:
+    """Draw the 3D scene (/scene/env<e>, /tf) of a run's logged steps into runs/<id>/scene.mcap.
+
+    For runs recorded without it (training runs, or record.scene: false). Open log.mcap and scene.mcap
+    together in Foxglove (select both in Open local file): they share one clock. Eval runs record the
+    scene in their log already."""
+    from dct.cli.progress import step_progress
+    from dct.loaders import run_recipe
+    from dct.record.options import scene_painter
+    from dct.record.sidecar import check_drawable, write_scene_sidecar
+    from dct.registry import find_run
+
+    with user_errors():
+        run = find_run(runs_dir or runs_dir_default(), run_id)
+        check_drawable(run.dir)  # before the progress bar: a refusal is one line
+        recipe = run_recipe(run)
+        if recipe is None:
+            from dct.errors import InputError
+
+            raise InputError(f"{run.id}: resolved.yaml cannot be read, so the vehicle length is unknown")
+        with step_progress("scene", None, quiet) as advance:
+            path, steps = write_scene_sidecar(run.dir, scene_painter(recipe), advance)
+    console.print(f"scene: {steps:,} env steps -> {path} (open it in Foxglove together with the log)",
+                  soft_wrap=True)
