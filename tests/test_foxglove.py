@@ -134,11 +134,12 @@ def test_scene_draws_the_road_every_vehicle_its_gap_and_the_links_used(real_run)
     for update, adj, drop, st in zip(scene, adjacency, drops, state, strict=True):
         entities = {e["id"]: e for e in update["entities"]}
         assert set(entities) == {"road", "platoon", "gaps", "links"}
+        assert entities.pop("road")["frame_id"] == "env0/leader"  # the road moves with the platoon
         assert {e["frame_id"] for e in entities.values()} == {"env0"}
         front = np.array(st["position_m"])
-        (road,) = entities["road"]["cubes"]
+        (road,) = update["entities"][0]["cubes"]  # x from the leader's front bumper
         lo = road["pose"]["position"]["x"] - road["size"]["x"] / 2
-        assert lo < front[-1] - 4.5 and road["pose"]["position"]["x"] + road["size"]["x"] / 2 > front[0]
+        assert lo < front[-1] - 4.5 - front[0] and road["pose"]["position"]["x"] + road["size"]["x"] / 2 > 0
         cubes = entities["platoon"]["cubes"]
         assert len(cubes) == len(front) and {c["size"]["x"] for c in cubes} == {4.5}  # the recipe's length
         centre = [c["pose"]["position"]["x"] for c in cubes]

@@ -26,6 +26,8 @@ TF_TOPIC = "/tf"
 SCENE_SCHEMA, TF_SCHEMA = "foxglove.SceneUpdate", "foxglove.FrameTransforms"
 ENCODING = "protobuf"  # the encoding of foxglove-sdk's schemas and of what its types encode to
 _ROAD_MARGIN_M = 40.0  # road drawn beyond the leader's front and the last vehicle's rear
+_ROAD_PER_VEHICLE_M = 40.0  # road behind the leader per follower: more than a vehicle and its gap take
+_LEVELS = 61  # shades of the spacing-error colour scale
 _ROAD_WIDTH_M = 3.7  # one lane
 
 _IDENTITY = fm.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)  # the protobuf default (all 0) is no rotation at all
@@ -58,30 +60,45 @@ def _point(x: float, z: float) -> fm.Point3:
 
 @dataclass(frozen=True)
 class ScenePainter:
-    """Turns StepArrays into the scene messages of every active env (see the module docstring)."""
+    """Turns StepArrays into the scene messages of every active env (see the module docstring).
+
+    Building the sdk's objects is most of the cost, so what does not move is built once: the error
+    colours are `_LEVELS` shades (|spacing error| steps of full scale / (_LEVELS - 1), 5 cm at 3 m), the
+    road is a strip in the leader's frame, and every box shares one size."""
 
     length_m: float
     width_m: float = 1.8
     height_m: float = 1.5
     lane_spacing_m: float = 6.0
     error_full_scale_m: float = 3.0  # |spacing error| drawn full red
-    _size: fm.Vector3 = field(init=False, repr=False, compare=False)
+    _cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        # one Vector3 shared by every vehicle box: the sdk's types are immutable, so sharing is safe
-        object.__setattr__(self, "_size", fm.Vector3(x=self.length_m, y=self.width_m, z=self.height_m))
+        # the sdk's types are immutable, so one object may sit in many messages
+        rgb = error_colors(np.linspace(0.0, self.error_full_scale_m, _LEVELS), self.error_full_scale_m).tolist()
+        self._cache["shades"] = [fm.Color(r=r, g=g, b=b, a=1.0) for r, g, b in rgb] + [_UNTRACKED, _LEADER]
+        self._cache["size"] = fm.Vector3(x=self.length_m, y=self.width_m, z=self.height_m)
+
+    def shade_indices(self, spacing_error_m: np.ndarray) -> np.ndarray:
+        """(..., N) spacing errors -> index into the shades: 0.._LEVELS-1 by |error|, _LEVELS where
+        NaN (no predecessor), _LEVELS + 1 for the leader (index 0 of the last axis)."""
+        x = np.abs(np.asarray(spacing_error_m, dtype=np.float64)) / self.error_full_scale_m
+        level = np.rint(np.minimum(x, 1.0) * (_LEVELS - 1))
+        level = np.where(np.isnan(x), _LEVELS, level).astype(np.int64)
+        level[..., 0] = _LEVELS + 1
+        return level
 
     def encode(self, arrays: StepArrays, stamp_ns: int) -> list[tuple[str, str, bytes]]:
         """(topic, schema name, protobuf bytes) of the scene and transforms of every active env."""
         n_envs = arrays.episode.shape[0]
         active = range(n_envs) if arrays.active is None else np.flatnonzero(arrays.active).tolist()
-        position = np.asarray(arrays.position_m, dtype=np.float64)
-        error = np.asarray(arrays.spacing_error_m, dtype=np.float64)
+        position = np.asarray(arrays.position_m, dtype=np.float64).tolist()
+        shade = self.shade_indices(arrays.spacing_error_m).tolist()
         used = np.asarray(arrays.adjacency) != 0
         lost = np.asarray(arrays.dropped, dtype=bool)
         out = []
         for e in active:
-            out += self.env_messages(e, position[e], error[e], used[e], lost[e], stamp_ns)
+            out += self._env(e, position[e], shade[e], used[e], lost[e], stamp_ns)
         return out
 
     def env_messages(
@@ -90,14 +107,16 @@ class ScenePainter:
     ) -> list[tuple[str, str, bytes]]:
         """The SceneUpdate and FrameTransforms of one env: front-bumper positions and spacing errors per
         vehicle (NaN: no predecessor), which links each receiver used and which were lost ([sender, receiver])."""
+        shade = self.shade_indices(spacing_error_m).tolist()
+        return self._env(env, np.asarray(position_m, dtype=np.float64).tolist(), shade, used, lost, stamp_ns)
+
+    def _env(
+        self, env: int, front_x: list, shade: list, used: np.ndarray, lost: np.ndarray, stamp_ns: int
+    ) -> list[tuple[str, str, bytes]]:
         sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
         stamp = fm.Timestamp(sec=sec, nsec=nsec)
-        front_x = position_m.tolist()
-        centre_x = (position_m - self.length_m / 2).tolist()
-        rgb = error_colors(np.nan_to_num(spacing_error_m, nan=0.0), self.error_full_scale_m).tolist()
-        tracked = (~np.isnan(spacing_error_m)).tolist()
         frame = f"env{env}"
-        update = self._update(frame, stamp, centre_x, front_x, rgb, tracked, used, lost)
+        update = self._update(frame, stamp, front_x, shade, used, lost)
         transforms = fm.FrameTransforms(transforms=[
             self._transform(stamp, "world", frame, 0.0, env * self.lane_spacing_m),
             self._transform(stamp, frame, f"{frame}/leader", front_x[0], 0.0),
@@ -111,40 +130,40 @@ class ScenePainter:
             translation=fm.Vector3(x=x, y=y, z=0.0), rotation=_IDENTITY,
         )
 
-    def _entity(self, frame: str, stamp: fm.Timestamp, name: str, **primitives) -> fm.SceneEntity:
-        return fm.SceneEntity(timestamp=stamp, frame_id=frame, id=name, lifetime=_FOREVER, **primitives)
+    @staticmethod
+    def _entity(frame: str, stamp: fm.Timestamp, name: str, locked: bool = False, **primitives) -> fm.SceneEntity:
+        return fm.SceneEntity(timestamp=stamp, frame_id=frame, id=name, lifetime=_FOREVER, frame_locked=locked,
+                              **primitives)
 
-    def _road(self, frame: str, stamp: fm.Timestamp, front_x: list) -> fm.SceneEntity:
-        """A strip of lane under the platoon (the road has no end: it is redrawn around it every step)."""
-        lo, hi = front_x[-1] - self.length_m - _ROAD_MARGIN_M, front_x[0] + _ROAD_MARGIN_M
-        surface = fm.CubePrimitive(
-            pose=fm.Pose(position=fm.Vector3(x=(lo + hi) / 2, y=0.0, z=-0.03), orientation=_IDENTITY),
-            size=fm.Vector3(x=hi - lo, y=_ROAD_WIDTH_M, z=0.05), color=_ROAD,
-        )
-        edge = _ROAD_WIDTH_M / 2
-        markings = fm.LinePrimitive(
-            type=_LINE_LIST, pose=_ORIGIN, thickness=0.12, scale_invariant=False, color=_MARKING,
-            points=[fm.Point3(x=x, y=y, z=0.0) for y in (-edge, edge) for x in (lo, hi)],
-        )
-        return self._entity(frame, stamp, "road", cubes=[surface], lines=[markings])
+    def _road(self, n_vehicles: int) -> dict:
+        """The road's primitives in the leader's frame: a strip of lane from _ROAD_MARGIN_M ahead of the
+        leader to _ROAD_PER_VEHICLE_M per follower behind it, with its edge markings."""
+        key = ("road", n_vehicles)
+        if key not in self._cache:
+            lo, hi = -self.length_m - (n_vehicles - 1) * _ROAD_PER_VEHICLE_M - _ROAD_MARGIN_M, _ROAD_MARGIN_M
+            surface = fm.CubePrimitive(
+                pose=fm.Pose(position=fm.Vector3(x=(lo + hi) / 2, y=0.0, z=-0.03), orientation=_IDENTITY),
+                size=fm.Vector3(x=hi - lo, y=_ROAD_WIDTH_M, z=0.05), color=_ROAD,
+            )
+            edge = _ROAD_WIDTH_M / 2
+            markings = fm.LinePrimitive(
+                type=_LINE_LIST, pose=_ORIGIN, thickness=0.12, scale_invariant=False, color=_MARKING,
+                points=[fm.Point3(x=x, y=y, z=0.0) for y in (-edge, edge) for x in (lo, hi)],
+            )
+            self._cache[key] = {"cubes": [surface], "lines": [markings]}
+        return self._cache[key]
 
     def _update(
-        self, frame: str, stamp: fm.Timestamp, centre_x: list, front_x: list, rgb: list, tracked: list,
-        used: np.ndarray, lost: np.ndarray,
+        self, frame: str, stamp: fm.Timestamp, front_x: list, shade: list, used: np.ndarray, lost: np.ndarray
     ) -> fm.SceneUpdate:
-        z = self.height_m / 2
-        colors, cubes, texts = [], [], []
+        shades, size, half, roof = self._cache["shades"], self._cache["size"], self.length_m / 2, self.height_m
+        centre_x = [x - half for x in front_x]
+        colors = [shades[k] for k in shade]
+        cubes, texts = [], []
         for i, x in enumerate(centre_x):
-            if i == 0:
-                color = _LEADER
-            elif tracked[i]:
-                color = fm.Color(r=rgb[i][0], g=rgb[i][1], b=rgb[i][2], a=1.0)
-            else:
-                color = _UNTRACKED
-            colors.append(color)
-            pose = fm.Pose(position=fm.Vector3(x=x, y=0.0, z=z), orientation=_IDENTITY)
-            cubes.append(fm.CubePrimitive(pose=pose, size=self._size, color=color))
-            label = fm.Pose(position=fm.Vector3(x=x, y=0.0, z=self.height_m + 0.6), orientation=_IDENTITY)
+            pose = fm.Pose(position=fm.Vector3(x=x, y=0.0, z=roof / 2), orientation=_IDENTITY)
+            cubes.append(fm.CubePrimitive(pose=pose, size=size, color=colors[i]))
+            label = fm.Pose(position=fm.Vector3(x=x, y=0.0, z=roof + 0.6), orientation=_IDENTITY)
             texts.append(fm.TextPrimitive(pose=label, billboard=True, font_size=14.0, scale_invariant=True,
                                           color=_WHITE, text="L" if i == 0 else f"CAV{i}"))
         # each follower's gap: its front bumper to its predecessor's rear, in the follower's colour
@@ -154,12 +173,11 @@ class ScenePainter:
             gap_colors += [colors[i], colors[i]]
         senders, receivers = np.nonzero(used)
         delivered_pts, lost_pts = [], []
+        roofs = [_point(x, roof) for x in centre_x]
         for s, r in zip(senders.tolist(), receivers.tolist(), strict=True):
             # an arc over the road from the sender's roof to the receiver's, higher for longer hops
-            xs, xr = centre_x[s], centre_x[r]
-            top = _point((xs + xr) / 2, self.height_m + 0.5 + 0.4 * abs(s - r))
-            (lost_pts if lost[s, r] else delivered_pts).extend((_point(xs, self.height_m), top, top,
-                                                                _point(xr, self.height_m)))
+            top = _point((centre_x[s] + centre_x[r]) / 2, roof + 0.5 + 0.4 * abs(s - r))
+            (lost_pts if lost[s, r] else delivered_pts).extend((roofs[s], top, top, roofs[r]))
         links = [
             fm.LinePrimitive(type=_LINE_LIST, pose=_ORIGIN, thickness=0.15, scale_invariant=False, points=pts,
                              color=c)
@@ -169,7 +187,7 @@ class ScenePainter:
         gaps = fm.LinePrimitive(type=_LINE_LIST, pose=_ORIGIN, thickness=0.25, scale_invariant=False,
                                 points=gap_points, color=_WHITE, colors=gap_colors)
         return fm.SceneUpdate(entities=[
-            self._road(frame, stamp, front_x),
+            self._entity(f"{frame}/leader", stamp, "road", locked=True, **self._road(len(front_x))),
             self._entity(frame, stamp, "platoon", cubes=cubes, texts=texts),
             self._entity(frame, stamp, "gaps", lines=[gaps]),
             self._entity(frame, stamp, "links", lines=links),

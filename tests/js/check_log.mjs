@@ -35,7 +35,7 @@ function compare(ours, theirs, where, problems) {
 
 const problems = [];
 for (const schema of reader.schemasById.values()) {
-  if (!schema.name.startsWith("foxglove.")) continue;
+  if (!schema.name.startsWith("foxglove.") || schema.encoding !== "jsonschema") continue; // protobuf: the sdk's own
   const theirs = published[schema.name.slice("foxglove.".length)];
   if (!theirs) { problems.push(`${schema.name}: no such published schema`); continue; }
   compare(JSON.parse(new TextDecoder().decode(schema.data)), theirs, schema.name, problems);
@@ -49,6 +49,7 @@ for await (const msg of reader.readMessages({ validateCrcs: true })) {
   const schema = reader.schemasById.get(channel.schemaId);
   const key = `${channel.topic} (${schema.name})`;
   counts[key] = (counts[key] ?? 0) + 1;
+  if (channel.messageEncoding !== "json") continue; // the 3D scene (protobuf) has no paths to print
   const value = JSON.parse(decoder.decode(msg.data));
   (last[channel.topic] ??= {})[value.env ?? 0] = value;
 }
