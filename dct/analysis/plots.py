@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import textwrap
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -11,6 +12,7 @@ from dct.analysis.episodes import EpisodeTrace
 from dct.analysis.figures import new_figure, save_figure
 from dct.analysis.heatmap import heatmap_png, vehicle_labels
 from dct.analysis.metrics import METRICS, cav_labels
+from dct.analysis.palette import looks
 
 __all__ = [
     "episode_caption",
@@ -52,6 +54,7 @@ def metric_bars_png(
     fig = new_figure(4.2 * len(metrics), 3.5)
     x = np.arange(n_cavs)
     width = 0.8 / max(len(runs), 1)
+    styles = looks([label for label, _ in runs])
     for p, name in enumerate(metrics):
         ax = fig.add_subplot(1, len(metrics), p + 1)
         lows, highs = [], []
@@ -61,23 +64,32 @@ def metric_bars_png(
             ci = np.array([0.0 if v is None else v for v in cell.get("ci95", [])], float)
             mean = np.pad(mean, (0, n_cavs - mean.size), constant_values=np.nan)
             ci = np.pad(ci, (0, n_cavs - ci.size))
-            ax.bar(x + (k - (len(runs) - 1) / 2) * width, mean, width, yerr=ci, capsize=2, label=label)
+            ax.bar(x + (k - (len(runs) - 1) / 2) * width, mean, width, yerr=ci, capsize=2, label=label,
+                   **styles[k].bar())
             lows.append(mean - ci)
             highs.append(mean + ci)
         spec = METRICS.get(name)
         band = _zoom_band(np.concatenate(lows) if lows else np.zeros(0), np.concatenate(highs) if highs else np.zeros(0))
         if band is not None:
             ax.set_ylim(*band)
-        ax.set_title((spec.label if spec else name) + (" (axis not from 0)" if band is not None else ""))
+        ax.set_title((spec.label if spec else name) + ("\n(axis not from 0)" if band is not None else ""),
+                     fontsize=10)
         ax.set_xticks(x, cav_labels(n_cavs))
         if spec and spec.unit:
             ax.set_ylabel(spec.unit)
         ax.grid(axis="y", alpha=0.3)
     if runs:
-        fig.legend(
-            *ax.get_legend_handles_labels(), loc="outside upper center", ncol=min(len(runs), 6), fontsize=8
-        )
+        fig.legend(*ax.get_legend_handles_labels(), loc="outside upper center", fontsize=8,
+                   ncol=legend_columns([label for label, _ in runs], fig.get_figwidth()))
     return save_figure(fig, path, dpi)
+
+
+def legend_columns(labels: Sequence[str], width_in: float, fontsize: float = 8.0) -> int:
+    """As many legend columns as fit across `width_in` inches: each entry takes its handle, padding
+    and about 0.6 em per character of the longest label."""
+    longest = max((len(label) for label in labels), default=1)
+    entry_in = (0.6 * longest + 4.0) * fontsize / 72
+    return max(1, min(len(labels), int(width_in * 0.95 // entry_in)))
 
 
 def episode_caption(tr: EpisodeTrace) -> str:
@@ -93,17 +105,20 @@ def episode_caption(tr: EpisodeTrace) -> str:
 def traces_png(traces: Sequence[tuple[str, EpisodeTrace]], path: str | Path, dpi: int | None = None) -> Path:
     """Speed and acceleration vs time of one episode per run (rows), one line per vehicle incl. the leader;
     each row's title names the run and the episode shown."""
-    fig = new_figure(10.0, 2.6 * max(len(traces), 1))
+    fig = new_figure(10.0, 2.8 * max(len(traces), 1))
+    # one subfigure per run: its title (run and episode, wrapped to the width) spans both panels
+    rows = fig.subfigures(max(len(traces), 1), 1, squeeze=False)[:, 0]
     for k, (label, tr) in enumerate(traces):
         names = vehicle_labels(tr.n_vehicles)
+        rows[k].suptitle("\n".join(textwrap.wrap(f"{label}: {episode_caption(tr)}", 110)), fontsize=9)
         for c, (field, ylabel) in enumerate(((tr.speed_mps, "speed [m/s]"), (tr.accel_mps2, "accel [m/s²]"))):
-            ax = fig.add_subplot(len(traces), 2, 2 * k + c + 1)
+            ax = rows[k].add_subplot(1, 2, c + 1)
             for v in range(tr.n_vehicles):
                 ax.plot(
                     tr.t_s, field[:, v], lw=1.6 if v == 0 else 1.0, ls="--" if v == 0 else "-", label=names[v]
                 )
             ax.set_ylabel(ylabel)
-            ax.set_title(f"{label} ({episode_caption(tr)}): {'velocity' if c == 0 else 'acceleration'}", fontsize=9)
+            ax.set_title("velocity" if c == 0 else "acceleration", fontsize=9)
             ax.grid(alpha=0.3)
             if k == len(traces) - 1:
                 ax.set_xlabel("time [s]")
@@ -150,13 +165,13 @@ def reward_curve_png(
     fig = new_figure(6.0, 3.6)
     ax = fig.add_subplot()
     shown = []
-    for label, summaries in curves:
+    for (label, summaries), look in zip(curves, looks([label for label, _ in curves]), strict=True):
         steps, returns = reward_curve_data(summaries)
         if steps.size == 0:
             continue
         w = window or max(1, steps.size // 20)
-        (line,) = ax.plot(steps, smooth(returns, w), lw=1.6, label=label)
-        ax.plot(steps, returns, lw=0.6, alpha=0.25, color=line.get_color())
+        ax.plot(steps, smooth(returns, w), lw=1.6, label=label, **look.line())
+        ax.plot(steps, returns, lw=0.6, alpha=0.25, color=look.color)
         shown.append(returns)
     symlog_if_wide(ax, shown)
     ax.set_xlabel("training env steps")

@@ -79,13 +79,15 @@ def reward_curves_png(series: Sequence[tuple[str, list]], path: Path) -> Path:
 
     fig = new_figure(6.4, 3.8)
     ax = fig.add_subplot()
-    for label, (x, mean, low, high) in series:
-        (line,) = ax.plot(x, mean, lw=1.6, label=label)
-        ax.fill_between(x, low, high, color=line.get_color(), alpha=0.2, lw=0)
+    from dct.analysis.palette import looks
+
+    for (label, (x, mean, low, high)), look in zip(series, looks([label for label, _ in series]), strict=True):
+        ax.plot(x, mean, lw=1.6, label=label, **look.line())
+        ax.fill_between(x, low, high, color=look.color, alpha=0.2, lw=0)
     symlog_if_wide(ax, [low for _, (_, _, low, _) in series])
     ax.set_xlabel("training env steps")
     ax.set_ylabel("episode return (mean over agents)")
-    ax.set_title("Average episode reward vs training steps (band: min-max over seeds)", fontsize=9)
+    ax.set_title("Average episode reward vs training steps\n(band: min-max over seeds)", fontsize=9)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     return save_figure(fig, path)
