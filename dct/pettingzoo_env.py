@@ -61,6 +61,7 @@ class PlatoonParallelEnv(ParallelEnv):
         self._weights = draw_weights(recipe.leader, self._pool)
         self._rng = np.random.default_rng(recipe.seed)
         self._env: VecPlatoonEnv | None = None
+        self._last_accel = np.zeros(p.n_vehicles)  # every vehicle's acceleration after the previous step
 
     @functools.cache  # noqa: B019 - one space object per agent, as the API requires
     def observation_space(self, agent: str) -> Box:
@@ -92,6 +93,7 @@ class PlatoonParallelEnv(ParallelEnv):
             self._env = VecPlatoonEnv(self.recipe, n_envs=1, seed=s)
         obs = self._env.reset([self._spec()])
         self.agents = list(self.possible_agents)
+        self._last_accel = np.asarray(obs.accel_mps2[0], dtype=np.float64).copy()
         return self._observe(obs), {a: {} for a in self.agents}
 
     def step(self, actions: dict[str, np.ndarray]):
@@ -103,7 +105,9 @@ class PlatoonParallelEnv(ParallelEnv):
         term, trunc = bool(res.terminated[0]), bool(res.truncated[0])
         terminations = dict.fromkeys(live, term)
         truncations = dict.fromkeys(live, trunc)
-        infos = {a: {} for a in live}
+        infos = step_infos(res.arrays, self._last_accel, self.recipe.platoon.dt_s, self.recipe.channel.max_age_ms,
+                           self.possible_agents, live)
+        self._last_accel = np.asarray(res.arrays.accel_mps2[0], dtype=np.float64).copy()
         observations = {a: obs[a] for a in live}
         if term or trunc:
             self.agents = []
@@ -127,6 +131,44 @@ class PlatoonParallelEnv(ParallelEnv):
         if self._env is not None:
             self._env.close()
             self._env = None
+
+
+def step_infos(
+    arrays, last_accel_mps2: np.ndarray, dt_s: float, max_age_ms: float, agents: Sequence[str],
+    live: Sequence[str],
+) -> dict[str, dict[str, Any]]:
+    """Per live agent what the step did (env 0 of `arrays`; agent k is vehicle k + 1):
+
+    - `s_i`: its term of eq. 18 this step, spacing error² + (v_{i-1} - v_i)² (the episode's S_i is the
+      mean of these over its steps);
+    - `jerk_mps3`: (a_t - a_{t-1}) / dt;
+    - `held_age_ms`: (N,) age of the newest sample it holds from each sender (0 = leader), NaN where
+      it holds none;
+    - `dropped_from`: (N,) which senders' packets of this step's broadcast it lost; `drops`: how many;
+    - `fallback`: it holds no sample of its predecessor younger than channel.max_age_ms, the case in
+      which the V2V controllers (PATH, Ploeg) drive by their ACC fallback.
+    """
+    error = np.asarray(arrays.spacing_error_m[0], dtype=np.float64)
+    speed = np.asarray(arrays.speed_mps[0], dtype=np.float64)
+    accel = np.asarray(arrays.accel_mps2[0], dtype=np.float64)
+    delay = np.asarray(arrays.delay_ms[0], dtype=np.float64)  # [sender, receiver]
+    dropped = np.asarray(arrays.dropped[0], dtype=bool)
+    jerk = (accel - np.asarray(last_accel_mps2, dtype=np.float64)) / dt_s
+    out = {}
+    for k, agent in enumerate(agents):
+        if agent not in live:
+            continue
+        i = k + 1
+        age = delay[i - 1, i]
+        out[agent] = {
+            "s_i": float(error[i] ** 2 + (speed[i - 1] - speed[i]) ** 2),
+            "jerk_mps3": float(jerk[i]),
+            "held_age_ms": delay[:, i].copy(),
+            "dropped_from": dropped[:, i].copy(),
+            "drops": int(dropped[:, i].sum()),
+            "fallback": bool(np.isnan(age) or age > max_age_ms),
+        }
+    return out
 
 
 def make_env(

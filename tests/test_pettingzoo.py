@@ -87,3 +87,52 @@ def test_supersuit_vector_env_drives_the_platoon():
         assert np.isfinite(obs).all() and (rew <= 0).all()
         ended.append(bool((term | trunc).all()))
     assert ended.count(True) == 2 and ended[19] and ended[39]  # every agent ends together, then auto-reset
+
+
+def test_infos_hold_each_agents_cost_jerk_ages_drops_and_fallback():
+    """Over a lossy episode the infos agree with the step arrays: the s_i terms average to the
+    episode's S_i (eq. 18), jerk is the acceleration's change over dt, ages and drops are the
+    agent's column of the logged matrices, and fallback marks a stale or missing predecessor sample."""
+    from dct.analysis.metrics import string_stability
+
+    recipe = make_recipe(algo={"name": "dct-marl"}, leader={"window_steps": 60},
+                         channel={"impair": {"loss": {"kind": "bernoulli", "p": 0.6}}})
+    env = PlatoonParallelEnv(recipe)
+    _, infos = env.reset(seed=1)
+    assert infos == {a: {} for a in env.agents}
+    arrays, steps = [], []
+    inner = env._env
+    real_step = inner.step
+
+    def recording_step(commands):
+        res = real_step(commands)
+        arrays.append(res.arrays)
+        return res
+
+    inner.step = recording_step
+    accel0 = env._last_accel.copy()
+    while env.agents:
+        *_, infos = env.step({a: np.zeros(1, dtype=np.float32) for a in env.agents})
+        steps.append(infos)
+    n = recipe.platoon.n_vehicles
+    assert len(steps) == 60 and all(set(info) == set(env.possible_agents) for info in steps)
+    assert set(steps[0]["cav_1"]) == {"s_i", "jerk_mps3", "held_age_ms", "dropped_from", "drops", "fallback"}
+    error = np.stack([a.spacing_error_m[0] for a in arrays])
+    speed = np.stack([a.speed_mps[0] for a in arrays])
+    accel = np.stack([accel0, *[a.accel_mps2[0] for a in arrays]])
+    s_i = np.array([[info[f"cav_{i}"]["s_i"] for i in range(1, n)] for info in steps])
+    np.testing.assert_allclose(s_i.mean(axis=0), string_stability(error, speed), rtol=1e-12)
+    jerk = np.array([[info[f"cav_{i}"]["jerk_mps3"] for i in range(1, n)] for info in steps])
+    np.testing.assert_allclose(jerk, np.diff(accel, axis=0)[:, 1:] / recipe.platoon.dt_s, rtol=1e-12)
+    fallbacks = drops = 0
+    for info, a in zip(steps, arrays, strict=True):
+        for i in range(1, n):
+            mine = info[f"cav_{i}"]
+            np.testing.assert_array_equal(mine["held_age_ms"], a.delay_ms[0][:, i])
+            np.testing.assert_array_equal(mine["dropped_from"], a.dropped[0][:, i])
+            assert mine["drops"] == int(a.dropped[0][:, i].sum())
+            age = a.delay_ms[0][i - 1, i]
+            assert mine["fallback"] == bool(np.isnan(age) or age > recipe.channel.max_age_ms)
+            fallbacks += mine["fallback"]
+            drops += mine["drops"]
+    assert drops > 0 and 0 < fallbacks < 60 * (n - 1), "the lossy channel must both hold and lose samples"
