@@ -80,6 +80,12 @@ def run_recipe(run: Run):
         return None
 
 
+def run_method(run: Run) -> str:
+    """The registry name of the run's method (algo.name of its resolved recipe); "" when unreadable."""
+    recipe = run_recipe(run)
+    return "" if recipe is None else recipe.algo.name
+
+
 def traces_metrics(run: Run, traces: list[EpisodeTrace]) -> dict:
     """run_metrics of some of a run's traces with the run's own dt and comfort norm (as metrics.json)."""
     from dct.analysis.metrics import A_NORM_MPS2, run_metrics

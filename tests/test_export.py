@@ -41,16 +41,16 @@ def test_step_table_rows_are_receiver_vehicles_with_per_sender_comm_columns():
             msgs.setdefault(topic, []).append((k, m))
     (trace,) = episodes_from_messages(msgs)
     cols = step_columns(trace)
-    assert len(cols["vehicle"]) == 3 * 4
+    assert len(cols["cav"]) == 3 * 4
     row = 2 * 4 + 3  # third step, receiver CAV3
-    assert cols["step"][row] == 3 and cols["vehicle"][row] == 3
+    assert cols["step"][row] == 3 and cols["cav"][row] == 3
     assert cols["speed_mps"][row] == pytest.approx(arrays[2].speed_mps[0, 3], abs=1e-6)
     for s in range(4):
         expect = arrays[2].delay_ms[0, s, 3]  # [sender][receiver]
         got = cols[f"delay_ms_from_{s}"][row]
         assert (math.isnan(got) and math.isnan(expect)) or got == pytest.approx(expect, abs=1e-3)
         assert cols[f"dropped_from_{s}"][row] == arrays[2].dropped[0, s, 3]
-        assert cols[f"used_{s}"][row] == bool(arrays[2].adjacency[0, s, 3])
+        assert cols[f"used_from_{s}"][row] == bool(arrays[2].adjacency[0, s, 3])
     assert np.isnan(cols["gap_m"][0]) and cols["is_leader"][0]  # the leader has no predecessor
 
 
@@ -69,9 +69,9 @@ def test_export_parquet_and_csv_match_the_log_and_metrics(eval_run, tmp_path):
     assert len(steps["t_s"]) == sum(tr.n_steps for tr in traces) * n
     second = traces[1]
     k = (traces[0].n_steps + 5) * n + 2  # second episode, 6th step, CAV2
-    assert (steps["episode"][k], steps["vehicle"][k]) == (second.episode, 2)
+    assert (steps["episode"][k], steps["cav"][k]) == (second.episode, 2)
     assert steps["position_m"][k] == pytest.approx(second.position_m[5, 2])
-    assert steps["used_1"][k] == bool(second.adjacency[5, 1, 2])
+    assert steps["used_from_1"][k] == bool(second.adjacency[5, 1, 2])
     episodes = pq.read_table(run_dir / "export" / "episodes.parquet").to_pydict()
     metrics = orjson.loads((run_dir / "metrics.json").read_bytes())
     assert len(episodes["cav"]) == 2 * (n - 1)
@@ -151,3 +151,36 @@ def test_export_tensorboard_cli_on_an_eval_run_is_one_line(eval_run, tmp_path):
     runs, run_dir = eval_run
     res = RUNNER.invoke(app, ["export", run_dir.name, "--runs-dir", str(runs), "--tensorboard", str(tmp_path)])
     assert res.exit_code == 2 and "not a training run" in res.output and res.output.count("\n") == 1
+
+
+def test_exported_tables_of_several_runs_group_by_method_and_split(tmp_path):
+    """Two methods, episodes of the train and test splits: the tables concatenate across runs and
+    pandas groups them by method and split; identity columns lead; one name (`cav`) per vehicle."""
+    pd = pytest.importorskip("pandas")
+    from tests.helpers import run_cli
+
+    runs = tmp_path / "runs"
+    profiles = "eval.profiles=[i80_0400_veh2139, i80_0400_veh1165]"  # one train leader, one test leader
+    for recipe in ("recipes/demo/path-cacc.yaml", "recipes/paper/acc.yaml"):
+        run_cli("eval", recipe, "--set", profiles, "--set", "eval.seeds=[0]", "--set", "eval.splits=[]",
+                "--set", "leader.window_steps=40", "--set", "record.scene=false", "-q", "--runs-dir", runs)
+    steps, episodes = [], []
+    for run_dir in sorted(p for p in runs.iterdir() if p.is_dir()):
+        res = run_cli("export", run_dir.name, "--format", "csv", "-q", "--runs-dir", runs)
+        assert res.exit_code == 0, res.output
+        steps.append(pd.read_csv(run_dir / "export" / "steps.csv"))
+        episodes.append(pd.read_csv(run_dir / "export" / "episodes.csv"))
+    steps, episodes = pd.concat(steps), pd.concat(episodes)
+    lead = ["run_id", "method", "split", "env", "episode"]
+    assert list(steps.columns[:5]) == lead and list(episodes.columns[:5]) == lead
+    assert {"cav", "t_s"} <= set(steps.columns) and "cav" in episodes.columns
+    assert not any("vehicle" in c for c in [*steps.columns, *episodes.columns])
+    assert all(c.endswith(tuple(f"_from_{s}" for s in range(6))) for c in steps.columns if "_from" in c or "used" in c)
+    assert sorted(steps.groupby(["method", "split"]).groups) == [
+        ("acc", "test"), ("acc", "train"), ("path-cacc", "test"), ("path-cacc", "train")]
+    per_group = steps.groupby(["method", "split"]).size()
+    assert (per_group == 40 * 6).all()  # one episode of 40 steps x 6 vehicles each
+    assert steps.groupby("run_id").ngroups == 2
+    s_i = episodes.groupby(["method", "split"])["string_stability"].mean()
+    assert len(s_i) == 4 and s_i.notna().all()
+    assert set(episodes["cav"]) == {1, 2, 3, 4, 5} and set(steps["cav"]) == {0, 1, 2, 3, 4, 5}

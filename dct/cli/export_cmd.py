@@ -32,13 +32,14 @@ def export_command(
 ) -> None:
     """Export a run as pandas-ready tables (parquet or csv) and/or TensorBoard scalars.
 
-    steps.<fmt> has one row per env, episode, step and vehicle: its state, and the delay, loss and use of
-    every sender's information as that vehicle received it (delay_ms_from_<s>, dropped_from_<s>, used_<s>;
-    s = 0 is the leader). episodes.<fmt> has one row per episode and CAV with every metric. Read them with
-    pandas.read_parquet or pandas.read_csv."""
+    Both tables lead with run_id, method, split, env and episode. steps.<fmt> has one row per env,
+    episode, step and vehicle (cav, 0 = the leader): its state, and the delay, loss and use of every
+    sender's information as that vehicle received it (delay_ms_from_<s>, dropped_from_<s>,
+    used_from_<s>; s = 0 is the leader). episodes.<fmt> has one row per episode and CAV with every
+    metric. Read them with pandas.read_parquet or pandas.read_csv."""
     from dct.cli.progress import step_progress
     from dct.export import export_tables, write_tensorboard
-    from dct.loaders import load_traces, traces_metrics
+    from dct.loaders import load_traces, run_method, traces_metrics
     from dct.registry import find_run
 
     with user_errors():
@@ -54,6 +55,7 @@ def export_command(
         per_episode = traces_metrics(run, traces)["per_episode"]
         target = out or run.dir / "export"
         with step_progress("export", sum(tr.n_steps for tr in traces), quiet) as advance:
-            written = export_tables(traces, per_episode, target, (fmt or TableFormat.parquet).value, advance)
+            written = export_tables(traces, per_episode, target, (fmt or TableFormat.parquet).value, advance,
+                                    run_id=run.id, method=run_method(run))
     for name, (path, rows) in written.items():
         console.print(f"{name}: {rows:,} rows -> {path}", soft_wrap=True)

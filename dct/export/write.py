@@ -88,15 +88,17 @@ def write_table(batches: Iterable[dict[str, np.ndarray]], path: str | Path, fmt:
 
 def export_tables(
     traces: Sequence[EpisodeTrace], per_episode: list[dict], out_dir: str | Path, fmt: str,
-    progress: Callable[[int], None] | None = None,
+    progress: Callable[[int], None] | None = None, *, run_id: str = "", method: str = "",
 ) -> dict[str, tuple[Path, int]]:
     """steps.<fmt> (one row per env/episode/step/vehicle) and episodes.<fmt> (one row per episode and CAV)
-    in out_dir; returns name -> (path, rows). `progress(n)` is told the steps of each episode written."""
+    in out_dir, both led by run_id, method (registry name) and split; returns name -> (path, rows).
+    `progress(n)` is told the steps of each episode written."""
     out_dir = Path(out_dir)
+    split_of = {(ep["env"], ep["episode"]): ep.get("split") or "" for ep in per_episode}
 
     def step_batches():
         for tr in traces:
-            yield step_columns(tr)
+            yield step_columns(tr, run_id, method, split_of.get((tr.env, tr.episode), ""))
             if progress:
                 progress(tr.n_steps)
 
@@ -104,5 +106,5 @@ def export_tables(
     episodes = out_dir / f"episodes.{fmt}"
     return {
         "steps": (steps, write_table(step_batches(), steps, fmt)),
-        "episodes": (episodes, write_table([episode_columns(per_episode)], episodes, fmt)),
+        "episodes": (episodes, write_table([episode_columns(per_episode, run_id, method)], episodes, fmt)),
     }
