@@ -152,7 +152,7 @@ def train(
     recipe: Recipe, runs_dir, *, recipe_text: str | None = None, resume: Run | None = None,
     progress: ProgressFn | None = None, max_steps: int | None = None, tags: dict | None = None,
     on_start: Callable[[int], None] | None = None, start_from: StartPoint | None = None,
-    buffer_on_stop: bool = True,
+    buffer_on_stop: bool = True, tensorboard: bool = False,
 ) -> Run:
     """Train the recipe's learner; returns the run (status done, or interrupted on SIGINT/SIGTERM).
 
@@ -164,7 +164,8 @@ def train(
     with an empty buffer (the checkpoint holds networks and optimisers, not transitions). `start_from`: a
     new run continues a training state from elsewhere (a shipped policy's state.pt, which has no buffer)
     exactly as `resume` would continue the run that wrote it without its buffer.npz. `buffer_on_stop`
-    off: no buffer.npz (a Ray node's temporary copy of the run, which is deleted with the node's folder)."""
+    off: no buffer.npz (a Ray node's temporary copy of the run, which is deleted with the node's folder).
+    `tensorboard`: also write the logged training scalars live to runs/<id>/tensorboard (TensorBoardTee)."""
     from dct.agents.learner import make_learner
 
     if not recipe.is_learning:
@@ -247,6 +248,10 @@ def train(
         recorder = McapRecorder(
             log_path, meta, {"recipe.yaml": resolved.encode()}, **recorder_options(recipe, run.info)
         )
+        if tensorboard:
+            from dct.export.tensorboard import TENSORBOARD_FOLDER, TensorBoardTee
+
+            recorder = TensorBoardTee(recorder, run.dir / TENSORBOARD_FOLDER)
 
         dt_ns = int(round(recipe.platoon.dt_s * 1e9))
         next_ckpt = (env_steps // recipe.record.checkpoint_every_steps + 1) * recipe.record.checkpoint_every_steps

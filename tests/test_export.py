@@ -184,3 +184,30 @@ def test_exported_tables_of_several_runs_group_by_method_and_split(tmp_path):
     s_i = episodes.groupby(["method", "split"])["string_stability"].mean()
     assert len(s_i) == 4 and s_i.notna().all()
     assert set(episodes["cav"]) == {1, 2, 3, 4, 5} and set(steps["cav"]) == {0, 1, 2, 3, 4, 5}
+
+
+def test_train_tensorboard_writes_the_exported_scalars_live(tmp_path, one_torch_thread):
+    """dct train --tensorboard: event files under runs/<id>/tensorboard while it trains, read back by
+    tensorboard's event reader, with the same tags, steps and values as `dct export --tensorboard`."""
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    from dct.export import write_tensorboard
+    from tests.helpers import run_cli
+    from tests.test_train import TINY
+
+    runs = tmp_path / "runs"
+    res = run_cli("train", "recipes/quickstart.yaml", *TINY, "--max-steps", "200", "--tensorboard", "-q",
+                  "--runs-dir", runs)
+    assert res.exit_code == 0, res.output
+    assert f"tensorboard --logdir {runs}" in res.output.replace("\n", "")
+    (run_dir,) = [p for p in runs.iterdir() if p.is_dir()]
+    live = EventAccumulator(str(run_dir / "tensorboard"))
+    live.Reload()
+    exported_folder, _ = write_tensorboard(run_dir, tmp_path / "tb", "run")
+    exported = EventAccumulator(str(exported_folder))
+    exported.Reload()
+    tags = live.Tags()["scalars"]
+    assert "episode/return_mean" in tags and any(t.startswith("losses/") for t in tags)
+    assert sorted(tags) == sorted(exported.Tags()["scalars"])
+    for tag in tags:
+        assert [(e.step, e.value) for e in live.Scalars(tag)] == [(e.step, e.value) for e in exported.Scalars(tag)]

@@ -305,6 +305,22 @@ def test_the_scene_is_on_for_eval_logs_and_opt_in_for_training_logs() -> None:
             "scene"] is not None
 
 
+def test_logging_the_scene_or_not_is_the_same_experiment_and_method() -> None:
+    """Shipped policies and older runs resolved record.scene to false; unset (now the default) or true
+    must still match them when sweeps reuse trainings and compare groups runs by method."""
+    from dct.analysis.compare import method_key
+    from dct.recipe import recipe_to_yaml
+    from dct.sweep import comparable_recipe
+
+    dumps = [load_recipe("recipes/quickstart.yaml", [f"record.scene={v}"]).model_dump(mode="json")
+             for v in ("null", "false", "true")]
+    assert len({json.dumps(comparable_recipe(d), sort_keys=True) for d in dumps}) == 1
+    assert len({method_key(d) for d in dumps}) == 1
+    other = load_recipe("recipes/quickstart.yaml", ["record.every_step=false"]).model_dump(mode="json")
+    assert method_key(other) != method_key(dumps[0])  # only the scene is left out
+    assert "scene: null" in recipe_to_yaml(load_recipe("recipes/quickstart.yaml"))
+
+
 def test_error_colours_run_green_yellow_red_and_the_time_base_is_the_run_start() -> None:
     rgb = error_colors(np.array([0.0, -1.5, 3.0, 10.0]), full_scale_m=3.0)
     np.testing.assert_allclose(rgb, [[0, 1, 0], [1, 1, 0], [1, 0, 0], [1, 0, 0]])

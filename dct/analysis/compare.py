@@ -184,12 +184,14 @@ STATS = ("mean", "iqm")
 
 
 def method_key(resolved: dict) -> str:
-    """What makes two runs the same method: the resolved recipe without its root seed."""
+    """What makes two runs the same method: the resolved recipe without its root seed and without
+    record.scene (logging the 3D view changes no number)."""
     import orjson
 
-    return orjson.dumps(
-        {k: v for k, v in resolved.items() if k != "seed"}, option=orjson.OPT_SORT_KEYS
-    ).decode()
+    same = {k: v for k, v in resolved.items() if k != "seed"}
+    if isinstance(same.get("record"), dict):
+        same["record"] = {k: v for k, v in same["record"].items() if k != "scene"}
+    return orjson.dumps(same, option=orjson.OPT_SORT_KEYS).decode()
 
 
 def _dotted(data, prefix: str = "") -> dict[str, object]:

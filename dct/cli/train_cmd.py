@@ -34,6 +34,10 @@ def train_command(
         None, "--max-steps", help="stop after this many env steps in all (at least 1; default: train.total_steps)"
     ),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar"),
+    tensorboard: bool = typer.Option(
+        False, "--tensorboard", help="also write the training scalars live as TensorBoard event files under "
+        "runs/<id>/tensorboard (the tags of dct export --tensorboard); prints the tensorboard command to run",
+    ),
     runs_dir: RunsDir = None,
 ) -> None:
     """Train; every env step, update and episode goes to runs/<id>/log.mcap, checkpoints as attachments.
@@ -59,12 +63,14 @@ def train_command(
 
             def on_start(start: int) -> None:
                 # the bar appears once the run is this process's to write (a refusal prints only its line)
+                if tensorboard:  # TensorBoard finds every run's runs/<id>/tensorboard under the registry
+                    console.print(f"live view: tensorboard --logdir {root}", soft_wrap=True)
                 bar.append(stack.enter_context(step_progress(f"train {recipe.name}", total, quiet)))
                 if start:
                     bar[0](start)
 
             result = train(recipe, root, recipe_text=text, resume=run, max_steps=max_steps, on_start=on_start,
-                           progress=lambda n, **fields: bar[0](n, **fields))
+                           progress=lambda n, **fields: bar[0](n, **fields), tensorboard=tensorboard)
     console.print(f"train run [bold]{result.id}[/] ({result.status}) -> {result.dir}")
     if result.status == "interrupted":
         console.print(f"continue with: dct train --resume {result.id}")

@@ -84,3 +84,45 @@ def write_tensorboard(run_dir: str | Path, out_dir: str | Path, run_name: str) -
     finally:
         writer.close()
     return folder, len(scalars)
+
+
+TENSORBOARD_FOLDER = "tensorboard"  # runs/<id>/tensorboard: the live event files of a training run
+
+
+class TensorBoardTee:
+    """A recorder that also writes the training scalars to TensorBoard event files as they are logged:
+    the tags of `dct export --tensorboard` (update_scalars, episode_scalars) at the same env steps, so
+    the live and the exported views match. Everything else goes to the wrapped recorder unchanged."""
+
+    def __init__(self, recorder, folder: str | Path):
+        try:
+            from torch.utils.tensorboard import SummaryWriter
+        except ImportError:
+            raise DctError("--tensorboard needs the tensorboard package: pip install tensorboard") from None
+        self._recorder = recorder
+        self.folder = Path(folder)
+        self._writer = SummaryWriter(log_dir=str(self.folder), flush_secs=10)
+
+    def write(self, topic: str, msg: dict, log_time_ns: int) -> None:
+        from dct.record.messages import episode_message, train_update_message
+
+        self._recorder.write(topic, msg, log_time_ns)
+        if topic == UPDATE_TOPIC:
+            msg, scalars = train_update_message(msg), update_scalars
+        elif topic == EPISODE_TOPIC:
+            msg, scalars = episode_message(msg), episode_scalars
+        else:
+            return
+        step = int(msg.get("env_steps", 0))
+        for tag, value in scalars(msg):
+            if _finite(value):
+                self._writer.add_scalar(tag, float(value), global_step=step)
+
+    def close(self) -> None:
+        try:
+            self._recorder.close()
+        finally:
+            self._writer.close()
+
+    def __getattr__(self, name: str):
+        return getattr(self._recorder, name)
