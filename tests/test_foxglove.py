@@ -341,7 +341,7 @@ def test_training_logs_obey_the_rules_and_a_resumed_run_keeps_its_clock(algo, ru
     run = find_run(runs_dir, list_runs(runs_dir, kind="train")[0]["id"])
     dct("train", "--resume", run.id, "--max-steps", "200", "-q")
     first, second = read_log(run.dir / "log.mcap"), read_log(run.dir / "log-001.mcap")
-    assert first.topic("/train/update") and {"/scene/env0", "/scene/env1"} <= set(first.schemas)
+    assert first.topic("/train/update") and {"/scene/env0", "/scene/env1"} <= set(first.schema_names)
     for segment in ("log.mcap", "log-001.mcap"):
         assert log_problems(run.dir / segment)[1] == [], segment
     assert first.metadata["log"]["time_base_ns"] == second.metadata["log"]["time_base_ns"]
