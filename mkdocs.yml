@@ -60,6 +60,7 @@ nav:
       - Model choices: model-choices.md
   - How-tos:
       - Train a learner: how-to/train.md
+      - The PettingZoo face: pettingzoo.md
       - Evaluate your own controller: how-to/own-controller.md
       - Sweep on Ray: how-to/ray.md
       - Reproduce the paper tables: how-to/paper-tables.md
