@@ -104,6 +104,13 @@ class DecisionTimer:
         self._n_envs = n_envs
         self.inner.reset(n_envs, n_vehicles, env_mask)
 
+    @property
+    def wants_preview(self) -> bool:
+        return bool(getattr(self.inner, "wants_preview", False))
+
+    def preview(self, *args) -> None:
+        self.inner.preview(*args)
+
     def act(self, obs):
         t0 = time.perf_counter_ns()
         out = self.inner.act(obs)
@@ -217,6 +224,10 @@ def drive_batch(
     try:
         obs = env.reset(specs)
         controller.reset(env.E, env.N)
+        if getattr(controller, "wants_preview", False):
+            # privileged references (oracle-preview) see the leader's whole window; no deployable method does
+            names = [f"{spec.profile.name} (seed {spec.seed}{', ' + where if where else ''})" for spec in specs]
+            controller.preview(env.leader_speed.copy(), env.leader_accel.copy(), names)
         acc = EpisodeAccumulator()
         done = np.zeros(env.E, dtype=bool)
         for _ in range(env.T):

@@ -65,9 +65,58 @@ class DwocConfig(Section):
     fallback: AccConfig = Field(default_factory=lambda: AccConfig(name="acc"))
 
 
+class LqrCaccConfig(Section):
+    """lqr-cacc: discrete LQR on [spacing error, relative speed, own accel, predecessor accel], ACC fallback."""
+
+    name: Literal["lqr-cacc"]
+    q_spacing: float = Field(1.0, gt=0, le=1e6, description="weight of the squared spacing error, 1/m^2")
+    q_speed: float = Field(1.0, gt=0, le=1e6, description="weight of the squared relative speed, s^2/m^2")
+    q_accel: float = Field(0.0, ge=0, le=1e6, description="weight of the squared own acceleration, s^4/m^2")
+    r_input: float = Field(0.03, gt=0, le=1e6, description="lambda, weight of the squared command: the jerk "
+                           "trade-off (larger: smoother, looser tracking), s^4/m^2")
+    pred_accel_decay: float = Field(0.9, ge=0, lt=1, description="rho per step of the predecessor-acceleration "
+                                    "model a' = rho a (how long a received acceleration is expected to last)")
+    max_age_ms: float = Field(300.0, gt=0, description="older received data -> fall back to ACC, ms")
+    fallback: AccConfig = Field(default_factory=lambda: AccConfig(name="acc"))
+
+
+class DmpcCaccConfig(Section):
+    """dmpc-cacc: per-CAV receding-horizon QP on the predecessor's broadcast plan (OSQP), ACC fallback."""
+
+    name: Literal["dmpc-cacc"]
+    horizon_steps: int = Field(20, ge=1, le=200, description="prediction horizon, steps of dt_s")
+    q_spacing: float = Field(1.0, gt=0, le=1e6, description="weight of the squared predicted spacing error, 1/m^2")
+    q_speed: float = Field(1.0, gt=0, le=1e6, description="weight of the squared predicted relative speed, s^2/m^2")
+    r_input: float = Field(0.03, gt=0, le=1e6, description="weight of the squared command, s^4/m^2")
+    r_delta: float = Field(0.0, ge=0, le=1e6, description="weight of the squared command change per step, s^4/m^2")
+    min_gap_m: float = Field(1.0, ge=0, le=1000, description="hard lower bound on every predicted gap, m")
+    pred_accel_decay: float = Field(0.9, ge=0, lt=1, description="rho of the acceleration extrapolation where "
+                                    "no plan was received (the leader, lost plans): a' = rho a per step")
+    max_age_ms: float = Field(300.0, gt=0, description="older received data -> fall back to ACC, ms")
+    solver: Literal["osqp"] = Field("osqp", description="QP solver (OSQP, pip package osqp)")
+    fallback: AccConfig = Field(default_factory=lambda: AccConfig(name="acc"))
+
+
+class OracleLqrConfig(Section):
+    """oracle-lqr: causal centralised LQR with perfect information (a reference, not deployable)."""
+
+    name: Literal["oracle-lqr"]
+    r_input: float = Field(0.01, gt=0, le=1e6, description="weight of each squared command, s^4/m^2")
+    leader_accel_decay: float = Field(0.9, ge=0, lt=1, description="rho of the leader-acceleration model a' = rho a")
+
+
+class OraclePreviewConfig(Section):
+    """oracle-preview: the perfect-preview centralised optimum, one QP per episode (a lower bound)."""
+
+    name: Literal["oracle-preview"]
+    min_gap_m: float = Field(0.1, ge=0, le=1000, description="lower bound on every gap of the plan, m")
+    tolerance: float = Field(1e-7, gt=0, le=1e-2, description="OSQP's absolute and relative tolerance")
+    max_iter: int = Field(200000, ge=100, le=10_000_000, description="OSQP iteration limit per episode")
+
+
 # --------------------------------------------------------------------------- learners: shared field groups
 BaseControllerConfig = Annotated[
-    Union[AccConfig, PathCaccConfig, PloegCaccConfig, DwocConfig], Field(discriminator="name")  # noqa: UP007
+    Union[AccConfig, PathCaccConfig, PloegCaccConfig, DwocConfig, LqrCaccConfig], Field(discriminator="name")  # noqa: UP007
 ]
 
 
@@ -75,7 +124,7 @@ class ResidualConfig(Section):
     """dct's residual policy: the learner adds a bounded correction to a classical controller's command."""
 
     base: BaseControllerConfig = Field(..., description="the classical controller the policy corrects "
-                                       "(acc, path-cacc, ploeg-cacc or dwoc, with its gains)")
+                                       "(acc, path-cacc, ploeg-cacc, dwoc or lqr-cacc, with its gains)")
     range_mps2: float = Field(1.0, gt=0, le=6, description="the policy's correction lies in ±range, m/s^2")
 
 
@@ -171,6 +220,8 @@ class Method:
     gate: Gate = "none"  # keys: learned multi-key gate; fixed: leader + predecessor; prior: I2C threshold
     uses_prior: bool = False  # a prior net trained on causal labels (eq. 13, 22-24)
     deterministic: bool = False  # deterministic policy (DDPG head, no entropy coefficient)
+    yardstick: bool = False  # a reference every result stands beside (lqr-cacc, dmpc-cacc, the oracles)
+    oracle: bool = False  # privileged information (true state of every vehicle, or the leader's future)
 
     def build(self):
         """The implementing class (or factory function)."""
@@ -191,10 +242,18 @@ _ENTRIES = (
     Method("acc", "ACC", AccConfig, False, "dct.controllers.acc:Acc"),
     Method("path-cacc", "PATH CACC", PathCaccConfig, False, "dct.controllers.cacc:PathCacc"),
     Method("ploeg-cacc", "Ploeg CACC", PloegCaccConfig, False, "dct.controllers.cacc:PloegCacc"),
+    Method("lqr-cacc", "LQR-CACC", LqrCaccConfig, False, "dct.controllers.lqr:LqrCacc", yardstick=True),
+    Method("dmpc-cacc", "DMPC-CACC", DmpcCaccConfig, False, "dct.controllers.dmpc:DmpcCacc", yardstick=True),
+    Method("oracle-lqr", "oracle: centralised LQR", OracleLqrConfig, False, "dct.controllers.lqr:OracleLqr",
+           yardstick=True, oracle=True),
+    Method("oracle-preview", "oracle: preview bound", OraclePreviewConfig, False,
+           "dct.controllers.preview:PreviewOptimum", yardstick=True, oracle=True),
 )  # fmt: skip
 METHODS: dict[str, Method] = {m.name: m for m in _ENTRIES}
 METHOD_NAMES: tuple[str, ...] = tuple(METHODS)  # report order: learners first
 LEARNING_ALGOS: tuple[str, ...] = tuple(m.name for m in _ENTRIES if m.learns)
+YARDSTICKS: tuple[str, ...] = tuple(m.name for m in _ENTRIES if m.yardstick)
+ORACLES: tuple[str, ...] = tuple(m.name for m in _ENTRIES if m.oracle)
 CLASSICAL_ALGOS: tuple[str, ...] = tuple(m.name for m in _ENTRIES if not m.learns)
 METHOD_LABELS: dict[str, str] = {m.name: m.label for m in _ENTRIES}
 

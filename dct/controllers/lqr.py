@@ -1,0 +1,202 @@
+"""LQR-CACC: a discrete-time LQR on the follower's error model, run distributed over the V2V channel.
+
+The error model of one follower i (the discrete CAV model of `dct.platoon.dynamics.step_vehicles`,
+DESIGN section 6) has the state
+
+    x = [e, e_v, a_i, a_{i-1}]
+
+with e = gap - (d0 + h v_i) the CTHP spacing error, e_v = v_{i-1} - v_i, a_i the own acceleration
+(first-order lag tau) and a_{i-1} the predecessor's acceleration, modelled as a stable first-order
+Gauss-Markov process a' = rho a (the predecessor is not ours to command: rho < 1 keeps the pair
+stabilisable and says how long a received acceleration is expected to persist). The gain minimises
+
+    J = sum_k  x_k' Q x_k + r u_k^2,   Q = diag(q_spacing, q_speed, q_accel, 0)
+
+which with q_spacing = q_speed = 1 is the per-step S_i of eq. 18 plus an input penalty. Each follower
+applies u = -K x to what it knows: its own state, the radar gap and relative speed, and the
+predecessor's acceleration from the newest V2V sample (zero-order hold over its age). Without a fresh
+sample it falls back to ACC, as the other CACCs do.
+
+The centralised model (`platoon_error_model`) stacks every follower's [e, e_v, a] with the leader's
+acceleration; the oracle-lqr reference applies its gain to the true state of the whole platoon.
+
+References
+----------
+B. D. O. Anderson and J. B. Moore, *Optimal Control: Linear Quadratic Methods*, Prentice Hall, 1990
+(the discrete-time regulator and its Riccati equation).
+J. Ploeg, N. van de Wouw and H. Nijmeijer, "Lp string stability of cascaded systems: application to
+vehicle platooning", IEEE Transactions on Control Systems Technology 22(2), 786-793, 2014 (the error
+state with the predecessor's acceleration as the coupling input).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg
+
+from dct.controllers.acc import acc_law
+from dct.controllers.adjacency import received_adjacency
+from dct.errors import RecipeError
+from dct.methods import LqrCaccConfig, OracleLqrConfig
+from dct.platoon.dynamics import desired_gap_m
+from dct.platoon.observe import A, Observation
+from dct.recipe import PlatoonConfig
+
+
+def follower_error_model(
+    dt_s: float, tau_s: float, headway_s: float, pred_accel_decay: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """(A, B) of one follower's error state [e, e_v, a_i, a_{i-1}] for the discrete model of eq. 1.
+
+    v' = v + dt a, p' = p + dt v', a' = (1 - dt/tau) a + dt/tau u, so over one step the gap changes by
+    dt (e_v + dt (a_{i-1} - a_i)) and the desired gap by h dt a_i.
+    """
+    lag = dt_s / tau_s
+    a = np.array([
+        [1.0, dt_s, -dt_s * dt_s - headway_s * dt_s, dt_s * dt_s],
+        [0.0, 1.0, -dt_s, dt_s],
+        [0.0, 0.0, 1.0 - lag, 0.0],
+        [0.0, 0.0, 0.0, pred_accel_decay],
+    ])  # fmt: skip
+    b = np.array([[0.0], [0.0], [lag], [0.0]])
+    return a, b
+
+
+def platoon_error_model(
+    n_followers: int, dt_s: float, tau_s: float, headway_s: float, leader_accel_decay: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """(A, B) of the whole platoon: [e_1, e_v1, a_1, ..., e_M, e_vM, a_M, a_0], inputs u_1..u_M."""
+    m, lag = n_followers, dt_s / tau_s
+    n = 3 * m + 1
+    a = np.zeros((n, n))
+    b = np.zeros((n, m))
+    lead = n - 1
+    for i in range(m):
+        e, ev, acc = 3 * i, 3 * i + 1, 3 * i + 2
+        pred_acc = lead if i == 0 else 3 * (i - 1) + 2
+        a[e, e], a[e, ev], a[e, acc] = 1.0, dt_s, -dt_s * dt_s - headway_s * dt_s
+        a[e, pred_acc] += dt_s * dt_s
+        a[ev, ev], a[ev, acc] = 1.0, -dt_s
+        a[ev, pred_acc] += dt_s
+        a[acc, acc] = 1.0 - lag
+        b[acc, i] = lag
+    a[lead, lead] = leader_accel_decay
+    return a, b
+
+
+def dlqr(a: np.ndarray, b: np.ndarray, q: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Discrete-time LQR: the gain K of u = -K x minimising sum x'Qx + u'Ru subject to x' = Ax + Bu.
+
+    Parameters
+    ----------
+    a : (n, n) state matrix
+    b : (n, m) input matrix
+    q : (n, n) state weight, symmetric positive semidefinite
+    r : (m, m) input weight, symmetric positive definite
+
+    Returns
+    -------
+    k : (m, n) gain, K = (R + B'PB)^-1 B'PA
+    p : (n, n) stabilising solution of the discrete algebraic Riccati equation
+        P = A'PA - A'PB (R + B'PB)^-1 B'PA + Q
+    poles : (n,) closed-loop eigenvalues of A - BK
+
+    Raises RecipeError when the Riccati equation has no stabilising solution (the weights or the model
+    make the pair unstabilisable).
+    """
+    try:
+        p = scipy.linalg.solve_discrete_are(a, b, q, r)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise RecipeError(f"LQR: the Riccati equation has no stabilising solution ({exc})") from None
+    k = np.linalg.solve(r + b.T @ p @ b, b.T @ p @ a)
+    poles = np.linalg.eigvals(a - b @ k)
+    if not np.all(np.isfinite(k)) or np.max(np.abs(poles)) >= 1.0:
+        raise RecipeError("LQR: the closed loop is not stable for these weights")
+    return k, p, poles
+
+
+def follower_gain(cfg: LqrCaccConfig, platoon: PlatoonConfig) -> np.ndarray:
+    """The (4,) gain row of lqr-cacc for this platoon: u = -K [e, e_v, a_i, a_{i-1}]."""
+    a, b = follower_error_model(platoon.dt_s, platoon.tau_s, platoon.headway_s, cfg.pred_accel_decay)
+    q = np.diag([cfg.q_spacing, cfg.q_speed, cfg.q_accel, 0.0])
+    k, _, _ = dlqr(a, b, q, np.array([[cfg.r_input]]))
+    return k[0]
+
+
+def lqr_law(gain: np.ndarray, state: np.ndarray) -> np.ndarray:
+    """u = -K x for a batch of error states (..., 4) -> (...)."""
+    return -(state @ gain)
+
+
+class LqrCacc:
+    """lqr-cacc: u = -K [e, e_v, a_i, a_{i-1}] on radar and the held V2V acceleration, ACC when stale.
+
+    K comes from `follower_gain` (the discrete Riccati equation, computed once). The predecessor's
+    acceleration is the newest held sample's (a zero-order hold over its age, which is what a constant-
+    acceleration extrapolation gives for the acceleration itself); a sample older than max_age_ms (or
+    none) hands the follower to the ACC fallback.
+    """
+
+    def __init__(self, cfg: LqrCaccConfig, platoon: PlatoonConfig):
+        self.cfg, self.platoon = cfg, platoon
+        self.gain = follower_gain(cfg, platoon)
+
+    def reset(self, n_envs: int, n_vehicles: int, env_mask: np.ndarray | None = None) -> None:
+        pass
+
+    def act(self, obs: Observation) -> tuple[np.ndarray, np.ndarray]:
+        p = self.platoon
+        speed, accel = obs.speed_mps[:, 1:], obs.accel_mps2[:, 1:]
+        pred, pred_age, pred_avail = obs.from_sender(-1)
+        ok = pred_avail & (np.nan_to_num(pred_age, nan=np.inf) <= self.cfg.max_age_ms)
+        state = np.stack([
+            obs.radar_gap_m[:, 1:] - desired_gap_m(speed, p),
+            obs.radar_rel_speed_mps[:, 1:],
+            accel,
+            np.nan_to_num(pred[..., A]),
+        ], axis=-1)  # fmt: skip
+        u = np.where(ok, lqr_law(self.gain, state), acc_law(obs, self.cfg.fallback, p))
+        return u, received_adjacency(obs.n_envs, obs.n_vehicles, {-1: ok})
+
+
+def platoon_gain(cfg: OracleLqrConfig, platoon: PlatoonConfig) -> np.ndarray:
+    """The (M, 3M+1) centralised gain of oracle-lqr for a platoon of M = n_vehicles - 1 followers."""
+    m = platoon.n_vehicles - 1
+    a, b = platoon_error_model(m, platoon.dt_s, platoon.tau_s, platoon.headway_s, cfg.leader_accel_decay)
+    q = np.zeros(3 * m + 1)
+    q[0 : 3 * m : 3], q[1 : 3 * m : 3] = 1.0, 1.0
+    k, _, _ = dlqr(a, b, np.diag(q), cfg.r_input * np.eye(m))
+    return k
+
+
+def platoon_state(obs: Observation, platoon: PlatoonConfig) -> np.ndarray:
+    """The true centralised error state (E, 3M+1) from every vehicle's own state (perfect information)."""
+    pos, speed, accel = obs.position_m, obs.speed_mps, obs.accel_mps2
+    gap = pos[:, :-1] - pos[:, 1:] - platoon.length_m
+    e = gap - desired_gap_m(speed[:, 1:], platoon)
+    ev = speed[:, :-1] - speed[:, 1:]
+    per_follower = np.stack([e, ev, accel[:, 1:]], axis=-1).reshape(obs.n_envs, -1)
+    return np.concatenate([per_follower, accel[:, :1]], axis=1)
+
+
+class OracleLqr:
+    """oracle-lqr: the causal centralised LQR with perfect information (the value of perfect communication).
+
+    Every follower's command is the centralised gain applied to the true state of the whole platoon,
+    read without delay or loss (it ignores the channel: its adjacency marks every predecessor as used).
+    Not deployable; a reference for what a causal controller can do with full knowledge of the present.
+    """
+
+    def __init__(self, cfg: OracleLqrConfig, platoon: PlatoonConfig):
+        if platoon.n_vehicles < 2:
+            raise RecipeError("oracle-lqr needs at least one follower")
+        self.cfg, self.platoon = cfg, platoon
+        self.gain = platoon_gain(cfg, platoon)
+
+    def reset(self, n_envs: int, n_vehicles: int, env_mask: np.ndarray | None = None) -> None:
+        pass
+
+    def act(self, obs: Observation) -> tuple[np.ndarray, np.ndarray]:
+        u = -(platoon_state(obs, self.platoon) @ self.gain.T)
+        every = np.ones((obs.n_envs, obs.n_vehicles - 1), dtype=bool)
+        return u, received_adjacency(obs.n_envs, obs.n_vehicles, {-1: every})

@@ -1,0 +1,221 @@
+"""oracle-preview: the perfect-preview centralised optimum of an episode, a lower bound on every controller.
+
+Knowing the leader's whole speed trajectory in advance, one quadratic program per episode chooses every
+follower's command sequence u_{i,0..T-1} to minimise the sum over steps k = 1..T and followers i of
+
+    (gap_{i,k} - d0 - h v_{i,k})^2 + (v_{i-1,k} - v_{i,k})^2
+
+which is T x M times the all-CAV mean S_i of eq. 18, subject to the discrete CAV model of eq. 1 (lag tau,
+the same Euler step as the simulator), u and acceleration within [accel_min, accel_max], speed within
+[0, speed_max] and every gap at least min_gap_m. No causal controller, whatever it receives, can do
+better on the same episode: it is a lower bound (up to the solver tolerance) and the optimum of a
+relaxation of what every method faces (no channel, no safety filter). The plan is then played open loop
+through the same environment, so its run is logged and analysed like any other.
+
+Solving: the equality-constrained problem (dynamics only) is solved exactly as one sparse KKT system;
+where its minimiser meets every bound it is the optimum of the whole QP. Otherwise OSQP solves the full
+QP, warm-started there. A QP that fails raises a DctError naming the episode: a partial bound is never
+reported as a bound.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg
+
+from dct.controllers.adjacency import received_adjacency
+from dct.errors import DctError, RecipeError
+from dct.methods import OraclePreviewConfig
+from dct.platoon.observe import Observation
+from dct.recipe import PlatoonConfig
+
+_BOUND_SLACK = 1e-9  # a bound met within this is met (round-off of the KKT solve)
+
+
+@dataclass(frozen=True)
+class PreviewSolution:
+    """One episode's optimum: commands (T, M) in m/s^2, the objective's all-CAV mean S_i, how it was found."""
+
+    command_mps2: np.ndarray
+    mean_s: float
+    method: str  # "kkt" (no bound active) or "osqp"
+    iterations: int
+
+
+def _qp(
+    platoon: PlatoonConfig, leader_position_m: np.ndarray, leader_speed_mps: np.ndarray,
+    position_m: np.ndarray, speed_mps: np.ndarray, accel_mps2: np.ndarray, min_gap_m: float,
+):
+    """The sparse QP in z = [u, q, v, a] (each M x T, follower-major), q = p - p_leader (metres behind).
+
+    leader_*: (T+1,) from the episode's start; position/speed/accel: (M,) the followers' initial state.
+    Returns P, q, the equality system (Aeq, beq), the bound rows (G, lo, hi) and the residual map (C, d)
+    whose squared norm is the objective.
+    """
+    m, t = len(position_m), len(leader_speed_mps) - 1
+    dt, lag = platoon.dt_s, platoon.dt_s / platoon.tau_s
+    n = m * t
+    iu, iq, iv, ia = 0, n, 2 * n, 3 * n
+
+    def idx(base: int, i: int, k: int) -> int:  # state k is the state after step k (k = 1..T)
+        return base + i * t + (k - 1)
+
+    rows, cols, vals, beq = [], [], [], np.zeros(3 * n)
+    q0 = position_m - leader_position_m[0]
+    for i in range(m):
+        for k in range(1, t + 1):
+            r_v, r_a, r_q = 3 * (i * t + k - 1), 3 * (i * t + k - 1) + 1, 3 * (i * t + k - 1) + 2
+            # v_k = v_{k-1} + dt a_{k-1}
+            rows += [r_v]; cols += [idx(iv, i, k)]; vals += [1.0]  # noqa: E702
+            # a_k = (1 - lag) a_{k-1} + lag u_{k-1}
+            rows += [r_a, r_a]; cols += [idx(ia, i, k), iu + i * t + k - 1]; vals += [1.0, -lag]  # noqa: E702
+            # q_k = q_{k-1} + dt v_k - dt v0_k   (p_k = p_{k-1} + dt v_k, leader's likewise)
+            rows += [r_q, r_q]; cols += [idx(iq, i, k), idx(iv, i, k)]; vals += [1.0, -dt]  # noqa: E702
+            beq[r_q] = -dt * leader_speed_mps[k]
+            if k == 1:
+                beq[r_v] = speed_mps[i] + dt * accel_mps2[i]
+                beq[r_a] = (1.0 - lag) * accel_mps2[i]
+                beq[r_q] += q0[i]
+            else:
+                rows += [r_v, r_v]; cols += [idx(iv, i, k - 1), idx(ia, i, k - 1)]; vals += [-1.0, -dt]  # noqa: E702
+                rows += [r_a]; cols += [idx(ia, i, k - 1)]; vals += [-(1.0 - lag)]  # noqa: E702
+                rows += [r_q]; cols += [idx(iq, i, k - 1)]; vals += [-1.0]  # noqa: E702
+    aeq = sp.csc_matrix((vals, (rows, cols)), shape=(3 * n, 4 * n))
+
+    # residuals: e_{i,k} = q_{i-1,k} - q_{i,k} - L - d0 - h v_{i,k} (q of the leader is 0), v_{i-1,k} - v_{i,k}
+    rows, cols, vals, d = [], [], [], np.zeros(2 * n)
+    fixed = platoon.length_m + platoon.standstill_m
+    for i in range(m):
+        for k in range(1, t + 1):
+            r_e, r_s = 2 * (i * t + k - 1), 2 * (i * t + k - 1) + 1
+            rows += [r_e, r_e]; cols += [idx(iq, i, k), idx(iv, i, k)]; vals += [-1.0, -platoon.headway_s]  # noqa: E702
+            rows += [r_s]; cols += [idx(iv, i, k)]; vals += [-1.0]  # noqa: E702
+            if i == 0:
+                d[r_s] = -leader_speed_mps[k]
+            else:
+                rows += [r_e, r_s]; cols += [idx(iq, i - 1, k), idx(iv, i - 1, k)]; vals += [1.0, 1.0]  # noqa: E702
+            d[r_e] = fixed
+    c = sp.csc_matrix((vals, (rows, cols)), shape=(2 * n, 4 * n))
+
+    # bounds on u, a, v; gaps q_{i-1} - q_i - L >= min_gap
+    lo = np.concatenate([np.full(n, platoon.accel_min_mps2), np.full(n, -np.inf), np.zeros(n),
+                         np.full(n, platoon.accel_min_mps2)])  # fmt: skip
+    hi = np.concatenate([np.full(n, platoon.accel_max_mps2), np.full(n, np.inf), np.full(n, platoon.speed_max_mps),
+                         np.full(n, platoon.accel_max_mps2)])  # fmt: skip
+    rows, cols, vals = [], [], []
+    for i in range(m):
+        for k in range(1, t + 1):
+            r = i * t + k - 1
+            rows.append(r); cols.append(idx(iq, i, k)); vals.append(-1.0)  # noqa: E702
+            if i > 0:
+                rows.append(r); cols.append(idx(iq, i - 1, k)); vals.append(1.0)  # noqa: E702
+    g = sp.csc_matrix((vals, (rows, cols)), shape=(n, 4 * n))
+    g_lo = np.full(n, platoon.length_m + min_gap_m)
+    return aeq, beq, c, d, lo, hi, g, g_lo
+
+
+def solve_preview(
+    platoon: PlatoonConfig, cfg: OraclePreviewConfig, leader_position_m: np.ndarray, leader_speed_mps: np.ndarray,
+    position_m: np.ndarray, speed_mps: np.ndarray, accel_mps2: np.ndarray, where: str = "",
+) -> PreviewSolution:
+    """The perfect-preview optimum of one episode (see the module docstring); DctError if it cannot be found."""
+    aeq, beq, c, d, lo, hi, g, g_lo = _qp(
+        platoon, leader_position_m, leader_speed_mps, position_m, speed_mps, accel_mps2, cfg.min_gap_m
+    )
+    m, t = len(position_m), len(leader_speed_mps) - 1
+    nz = aeq.shape[1]
+    hess = (2.0 * (c.T @ c)).tocsc()
+    lin = -2.0 * (c.T @ d)
+    # exact minimiser under the dynamics alone: [H Aeq'; Aeq 0] [z; y] = [-lin; beq]
+    kkt = sp.bmat([[hess + 1e-12 * sp.eye(nz), aeq.T], [aeq, None]], format="csc")
+    z = scipy.sparse.linalg.spsolve(kkt, np.concatenate([-lin, beq]))[:nz]
+    gaps = g @ z
+    inside = (
+        np.all(np.isfinite(z)) and np.all(z >= lo - _BOUND_SLACK) and np.all(z <= hi + _BOUND_SLACK)
+        and np.all(gaps >= g_lo - _BOUND_SLACK)
+    )
+    method, iterations = "kkt", 0
+    if not inside:
+        z, iterations = _osqp(hess, lin, aeq, beq, lo, hi, g, g_lo, z, cfg, where)
+        method = "osqp"
+    r = c @ z - d
+    u = z[: m * t].reshape(m, t).T
+    return PreviewSolution(np.clip(u, platoon.accel_min_mps2, platoon.accel_max_mps2), float(r @ r) / (m * t),
+                           method, iterations)  # fmt: skip
+
+
+def _osqp(hess, lin, aeq, beq, lo, hi, g, g_lo, warm, cfg: OraclePreviewConfig, where: str):
+    try:
+        import osqp
+    except ImportError:
+        raise RecipeError("oracle-preview needs the QP solver OSQP: pip install osqp") from None
+    nz = aeq.shape[1]
+    a = sp.vstack([aeq, sp.eye(nz), g], format="csc")
+    low = np.concatenate([beq, lo, g_lo])
+    high = np.concatenate([beq, hi, np.full(g.shape[0], np.inf)])
+    prob = osqp.OSQP()
+    prob.setup(sp.triu(hess, format="csc"), lin, a, low, high, verbose=False, eps_abs=cfg.tolerance,
+               eps_rel=cfg.tolerance, max_iter=cfg.max_iter, polishing=True)  # fmt: skip
+    prob.warm_start(x=np.clip(warm, lo, hi))
+    res = prob.solve()
+    status = str(res.info.status)
+    if status != "solved":
+        raise DctError(f"oracle-preview: the QP of {where or 'an episode'} was not solved (OSQP: {status}); "
+                       "no bound is reported for it")  # fmt: skip
+    return np.asarray(res.x), int(res.info.iter)
+
+
+class PreviewOptimum:
+    """Plays each episode's perfect-preview optimum open loop (see the module docstring).
+
+    It needs the leader's whole window before the episode starts: the episode driver hands it over
+    through `preview(leader_speed_mps, leader_accel_mps2)` right after every reset (dct.evaluate.drive_batch).
+    The plan is solved at the episode's first observation, from the followers' initial state.
+    """
+
+    wants_preview = True
+
+    def __init__(self, cfg: OraclePreviewConfig, platoon: PlatoonConfig):
+        self.cfg, self.platoon = cfg, platoon
+        self._leader_speed: np.ndarray | None = None
+        self._plan: np.ndarray | None = None  # (E, T, M)
+        self.solutions: list[PreviewSolution] = []
+        self.where: list[str] = []
+
+    def reset(self, n_envs: int, n_vehicles: int, env_mask: np.ndarray | None = None) -> None:
+        if env_mask is not None:
+            raise DctError("oracle-preview plans whole episodes: it cannot restart single envs (training)")
+        self._leader_speed, self._plan = None, None
+
+    def preview(self, leader_speed_mps: np.ndarray, leader_accel_mps2: np.ndarray, where: list[str] | None = None) -> None:
+        """The leader's speeds (E, T+1) of the episodes about to run, from their first state on."""
+        self._leader_speed = np.asarray(leader_speed_mps, dtype=np.float64)
+        self.where = list(where or [])
+
+    def act(self, obs: Observation) -> tuple[np.ndarray, np.ndarray]:
+        if self._leader_speed is None:
+            raise DctError("oracle-preview needs the leader's future: run it through dct eval or dct oracle")
+        if self._plan is None:
+            self._plan = self._solve(obs)
+        steps = np.minimum(obs.step.astype(np.int64), self._plan.shape[1] - 1)
+        u = self._plan[np.arange(obs.n_envs), steps]
+        none = np.zeros((obs.n_envs, obs.n_vehicles - 1), dtype=bool)
+        return u, received_adjacency(obs.n_envs, obs.n_vehicles, {-1: none})
+
+    def _solve(self, obs: Observation) -> np.ndarray:
+        if np.any(obs.step != 0):
+            raise DctError("oracle-preview must see each episode from its first step")
+        dt = self.platoon.dt_s
+        plans = []
+        for e in range(obs.n_envs):
+            speed0 = self._leader_speed[e]
+            leader_pos = obs.position_m[e, 0] + dt * np.concatenate([[0.0], np.cumsum(speed0[1:])])
+            where = self.where[e] if e < len(self.where) else f"env {e}"
+            sol = solve_preview(self.platoon, self.cfg, leader_pos, speed0, obs.position_m[e, 1:],
+                                obs.speed_mps[e, 1:], obs.accel_mps2[e, 1:], where)  # fmt: skip
+            self.solutions.append(sol)
+            plans.append(sol.command_mps2)
+        return np.stack(plans)
