@@ -12,10 +12,10 @@ better on the same episode: it is a lower bound (up to the solver tolerance) and
 relaxation of what every method faces (no channel, no safety filter). The plan is then played open loop
 through the same environment, so its run is logged and analysed like any other.
 
-Solving: the equality-constrained problem (dynamics only) is solved exactly as one sparse KKT system;
-where its minimiser meets every bound it is the optimum of the whole QP. Otherwise OSQP solves the full
-QP, warm-started there. A QP that fails raises a DctError naming the episode: a partial bound is never
-reported as a bound.
+Solving: a primal-dual active-set loop over sparse KKT systems finds the exact optimum (it checks the
+KKT conditions, so what it returns is the optimum); the bounds bind rarely (a hard start or brake), so it
+takes a few rounds. Where it does not settle, OSQP solves the full QP. A QP that fails raises a DctError
+naming the episode: a partial bound is never reported as a bound.
 """
 
 from __future__ import annotations
@@ -100,21 +100,21 @@ def _qp(
             d[r_e] = fixed
     c = sp.csc_matrix((vals, (rows, cols)), shape=(2 * n, 4 * n))
 
-    # bounds on u, a, v; gaps q_{i-1} - q_i - L >= min_gap
-    lo = np.concatenate([np.full(n, platoon.accel_min_mps2), np.full(n, -np.inf), np.zeros(n),
-                         np.full(n, platoon.accel_min_mps2)])  # fmt: skip
-    hi = np.concatenate([np.full(n, platoon.accel_max_mps2), np.full(n, np.inf), np.full(n, platoon.speed_max_mps),
-                         np.full(n, platoon.accel_max_mps2)])  # fmt: skip
-    rows, cols, vals = [], [], []
+    # bound rows: u within the command limits, v within [0, speed_max], every gap q_{i-1} - q_i - L >= min_gap.
+    # The acceleration needs no row: it is a convex combination of bounded commands (lag <= 1).
+    rows, cols, vals = list(range(2 * n)), [*range(iu, iu + n), *range(iv, iv + n)], [1.0] * (2 * n)
+    lo = [np.full(n, platoon.accel_min_mps2), np.zeros(n)]
+    hi = [np.full(n, platoon.accel_max_mps2), np.full(n, platoon.speed_max_mps)]
     for i in range(m):
         for k in range(1, t + 1):
-            r = i * t + k - 1
+            r = 2 * n + i * t + k - 1
             rows.append(r); cols.append(idx(iq, i, k)); vals.append(-1.0)  # noqa: E702
             if i > 0:
                 rows.append(r); cols.append(idx(iq, i - 1, k)); vals.append(1.0)  # noqa: E702
-    g = sp.csc_matrix((vals, (rows, cols)), shape=(n, 4 * n))
-    g_lo = np.full(n, platoon.length_m + min_gap_m)
-    return aeq, beq, c, d, lo, hi, g, g_lo
+    g = sp.csc_matrix((vals, (rows, cols)), shape=(3 * n, 4 * n))
+    lo.append(np.full(n, platoon.length_m + min_gap_m))
+    hi.append(np.full(n, np.inf))
+    return aeq, beq, c, d, g, np.concatenate(lo), np.concatenate(hi)
 
 
 def solve_preview(
@@ -122,24 +122,17 @@ def solve_preview(
     position_m: np.ndarray, speed_mps: np.ndarray, accel_mps2: np.ndarray, where: str = "",
 ) -> PreviewSolution:
     """The perfect-preview optimum of one episode (see the module docstring); DctError if it cannot be found."""
-    aeq, beq, c, d, lo, hi, g, g_lo = _qp(
+    aeq, beq, c, d, g, lo, hi = _qp(
         platoon, leader_position_m, leader_speed_mps, position_m, speed_mps, accel_mps2, cfg.min_gap_m
     )
     m, t = len(position_m), len(leader_speed_mps) - 1
     nz = aeq.shape[1]
     hess = (2.0 * (c.T @ c)).tocsc()
     lin = -2.0 * (c.T @ d)
-    # exact minimiser under the dynamics alone: [H Aeq'; Aeq 0] [z; y] = [-lin; beq]
-    kkt = sp.bmat([[hess + 1e-12 * sp.eye(nz), aeq.T], [aeq, None]], format="csc")
-    z = scipy.sparse.linalg.spsolve(kkt, np.concatenate([-lin, beq]))[:nz]
-    gaps = g @ z
-    inside = (
-        np.all(np.isfinite(z)) and np.all(z >= lo - _BOUND_SLACK) and np.all(z <= hi + _BOUND_SLACK)
-        and np.all(gaps >= g_lo - _BOUND_SLACK)
-    )
-    method, iterations = "kkt", 0
-    if not inside:
-        z, iterations = _osqp(hess, lin, aeq, beq, lo, hi, g, g_lo, z, cfg, where)
+    z, iterations = _active_set(hess, lin, aeq, beq, g, lo, hi)
+    method = "kkt"
+    if z is None:
+        z, iterations = _osqp(hess, lin, aeq, beq, g, lo, hi, cfg, where)
         method = "osqp"
     r = c @ z - d
     u = z[: m * t].reshape(m, t).T
@@ -147,19 +140,50 @@ def solve_preview(
                            method, iterations)  # fmt: skip
 
 
-def _osqp(hess, lin, aeq, beq, lo, hi, g, g_lo, warm, cfg: OraclePreviewConfig, where: str):
+def _active_set(hess, lin, aeq, beq, g, lo, hi, max_rounds: int = 20):
+    """The QP's exact optimum by a primal-dual active-set loop on sparse KKT systems, or (None, rounds).
+
+    Each round solves the equality-constrained problem with the current active bounds held as
+    equalities; bounds the solution violates join, active bounds whose multiplier has the wrong sign
+    leave. It stops when the solution is feasible and every active multiplier has the right sign: the
+    KKT conditions of the convex QP hold, so the point is its optimum. Bounds bind rarely here (a hard
+    start, a hard brake), so this takes a few rounds; when it does not settle, OSQP takes over.
+    """
+    nz, neq = aeq.shape[1], aeq.shape[0]
+    upper = np.zeros(g.shape[0], dtype=bool)  # active at hi
+    lower = np.zeros(g.shape[0], dtype=bool)  # active at lo
+    reg = 1e-12 * sp.eye(nz)  # the states enter the cost only through the residuals: keep the block regular
+    for rounds in range(1, max_rounds + 1):
+        act = np.flatnonzero(upper | lower)
+        b_act = g[act]
+        kkt = sp.bmat([[hess + reg, aeq.T, b_act.T], [aeq, None, None], [b_act, None, None]], format="csc")
+        rhs = np.concatenate([-lin, beq, np.where(upper[act], hi[act], lo[act])])
+        sol = scipy.sparse.linalg.spsolve(kkt, rhs)
+        if not np.all(np.isfinite(sol)):
+            return None, rounds
+        z, mu = sol[:nz], sol[nz + neq :]
+        bounded = g @ z
+        over, under = bounded > hi + _BOUND_SLACK, bounded < lo - _BOUND_SLACK
+        # stationarity H z + lin + Aeq' y + B' mu = 0: an active upper bound needs mu >= 0, a lower one mu <= 0
+        wrong = np.zeros_like(upper)
+        wrong[act] = np.where(upper[act], mu < -_BOUND_SLACK, mu > _BOUND_SLACK)
+        if not over.any() and not under.any() and not wrong.any():
+            return z, rounds
+        upper = (upper & ~wrong) | over
+        lower = (lower & ~wrong) | under
+    return None, max_rounds
+
+
+def _osqp(hess, lin, aeq, beq, g, lo, hi, cfg: OraclePreviewConfig, where: str):
     try:
         import osqp
     except ImportError:
         raise RecipeError("oracle-preview needs the QP solver OSQP: pip install osqp") from None
-    nz = aeq.shape[1]
-    a = sp.vstack([aeq, sp.eye(nz), g], format="csc")
-    low = np.concatenate([beq, lo, g_lo])
-    high = np.concatenate([beq, hi, np.full(g.shape[0], np.inf)])
+    a = sp.vstack([aeq, g], format="csc")
+    low, high = np.concatenate([beq, lo]), np.concatenate([beq, hi])
     prob = osqp.OSQP()
     prob.setup(sp.triu(hess, format="csc"), lin, a, low, high, verbose=False, eps_abs=cfg.tolerance,
                eps_rel=cfg.tolerance, max_iter=cfg.max_iter, polishing=True)  # fmt: skip
-    prob.warm_start(x=np.clip(warm, lo, hi))
     res = prob.solve()
     status = str(res.info.status)
     if status != "solved":
