@@ -226,8 +226,8 @@ def drive_batch(
         controller.reset(env.E, env.N)
         if getattr(controller, "wants_preview", False):
             # privileged references (oracle-preview) see the leader's whole window; no deployable method does
-            names = [f"{spec.profile.name} (seed {spec.seed}{', ' + where if where else ''})" for spec in specs]
-            controller.preview(env.leader_speed.copy(), env.leader_accel.copy(), names)
+            episodes = [(spec.profile.name, spec.seed) for spec in specs]
+            controller.preview(env.leader_speed.copy(), env.leader_accel.copy(), episodes)
         acc = EpisodeAccumulator()
         done = np.zeros(env.E, dtype=bool)
         for _ in range(env.T):

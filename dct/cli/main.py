@@ -13,6 +13,7 @@ from dct.cli import (
     checkpoints_cmd,
     eval_cmd,
     export_cmd,
+    oracle_cmd,
     policies_cmd,
     recipe_cmd,
     replay_cmd,
@@ -74,6 +75,7 @@ app.command("heatmap")(analysis_cmd.heatmap_command)
 app.command("compare")(analysis_cmd.compare_command)
 app.command("curves")(analysis_cmd.curves_command)
 app.command("tune")(tune_cmd.tune_command)
+app.command("oracle")(oracle_cmd.oracle_command)
 app.command("replay")(replay_cmd.replay_command)
 app.command("export")(export_cmd.export_command)
 app.command("stress")(stress_cmd.stress_command)

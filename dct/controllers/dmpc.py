@@ -35,7 +35,7 @@ from dct.controllers.acc import acc_law
 from dct.controllers.adjacency import received_adjacency
 from dct.errors import RecipeError
 from dct.methods import DmpcCaccConfig
-from dct.platoon.observe import A, P, V, Observation
+from dct.platoon.observe import A, Observation, P, V
 from dct.recipe import PlatoonConfig
 
 _BOUND_SLACK = 1e-9
@@ -189,7 +189,7 @@ class DmpcCacc:
         import osqp
         import scipy.sparse as sp
 
-        cfg, p, h = self.cfg, self.platoon, self.cfg.horizon_steps
+        p, h = self.platoon, self.cfg.horizon_steps
         low = np.concatenate([np.full(h, p.accel_min_mps2), np.full(h, -np.inf), speed_floor])
         high = np.concatenate([np.full(h, p.accel_max_mps2), gap_room, np.full(h, np.inf)])
         if self._prob is None:

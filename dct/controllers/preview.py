@@ -20,7 +20,7 @@ naming the episode: a partial bound is never reported as a bound.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import scipy.sparse as sp
@@ -41,8 +41,10 @@ class PreviewSolution:
 
     command_mps2: np.ndarray
     mean_s: float
-    method: str  # "kkt" (no bound active) or "osqp"
-    iterations: int
+    method: str  # "kkt" (the active-set loop) or "osqp"
+    iterations: int  # active-set rounds, or OSQP iterations
+    profile: str = ""
+    seed: int = 0
 
 
 def _qp(
@@ -126,7 +128,6 @@ def solve_preview(
         platoon, leader_position_m, leader_speed_mps, position_m, speed_mps, accel_mps2, cfg.min_gap_m
     )
     m, t = len(position_m), len(leader_speed_mps) - 1
-    nz = aeq.shape[1]
     hess = (2.0 * (c.T @ c)).tocsc()
     lin = -2.0 * (c.T @ d)
     z, iterations = _active_set(hess, lin, aeq, beq, g, lo, hi)
@@ -207,17 +208,20 @@ class PreviewOptimum:
         self._leader_speed: np.ndarray | None = None
         self._plan: np.ndarray | None = None  # (E, T, M)
         self.solutions: list[PreviewSolution] = []
-        self.where: list[str] = []
+        self.episodes: list[tuple[str, int]] = []
 
     def reset(self, n_envs: int, n_vehicles: int, env_mask: np.ndarray | None = None) -> None:
         if env_mask is not None:
             raise DctError("oracle-preview plans whole episodes: it cannot restart single envs (training)")
         self._leader_speed, self._plan = None, None
 
-    def preview(self, leader_speed_mps: np.ndarray, leader_accel_mps2: np.ndarray, where: list[str] | None = None) -> None:
-        """The leader's speeds (E, T+1) of the episodes about to run, from their first state on."""
+    def preview(
+        self, leader_speed_mps: np.ndarray, leader_accel_mps2: np.ndarray, episodes: list[tuple[str, int]] | None = None
+    ) -> None:
+        """The leader's speeds (E, T+1) of the episodes about to run, from their first state on, and each
+        episode's (profile name, seed) for messages and metrics.json."""
         self._leader_speed = np.asarray(leader_speed_mps, dtype=np.float64)
-        self.where = list(where or [])
+        self.episodes = list(episodes or [])
 
     def act(self, obs: Observation) -> tuple[np.ndarray, np.ndarray]:
         if self._leader_speed is None:
@@ -237,9 +241,10 @@ class PreviewOptimum:
         for e in range(obs.n_envs):
             speed0 = self._leader_speed[e]
             leader_pos = obs.position_m[e, 0] + dt * np.concatenate([[0.0], np.cumsum(speed0[1:])])
-            where = self.where[e] if e < len(self.where) else f"env {e}"
+            profile, seed = self.episodes[e] if e < len(self.episodes) else (f"env {e}", 0)
             sol = solve_preview(self.platoon, self.cfg, leader_pos, speed0, obs.position_m[e, 1:],
-                                obs.speed_mps[e, 1:], obs.accel_mps2[e, 1:], where)  # fmt: skip
+                                obs.speed_mps[e, 1:], obs.accel_mps2[e, 1:], f"{profile} (seed {seed})")  # fmt: skip
+            sol = replace(sol, profile=profile, seed=seed)
             self.solutions.append(sol)
             plans.append(sol.command_mps2)
         return np.stack(plans)
