@@ -42,6 +42,23 @@ SPACES: dict[str, tuple[Param, ...]] = {
         Param("algo.max_age_ms", 50.0, 500.0),
         *_fallback(),
     ),
+    "lqr-cacc": (
+        Param("algo.q_speed", 0.1, 10.0, log=True),
+        Param("algo.q_accel", 0.0, 1.0),
+        Param("algo.r_input", 0.003, 1.0, log=True),
+        Param("algo.pred_accel_decay", 0.0, 0.98),
+        Param("algo.max_age_ms", 50.0, 500.0),
+        *_fallback(),
+    ),
+    "dmpc-cacc": (
+        Param("algo.horizon_steps", 5, 40, integer=True),
+        Param("algo.q_speed", 0.1, 10.0, log=True),
+        Param("algo.r_input", 0.003, 1.0, log=True),
+        Param("algo.r_delta", 0.0, 1.0),
+        Param("algo.pred_accel_decay", 0.0, 0.98),
+        Param("algo.max_age_ms", 50.0, 500.0),
+        *_fallback(),
+    ),
     "dwoc": (
         Param("algo.predecessors", 1, 4, integer=True),
         Param("algo.kp", 0.05, 1.5, log=True),
