@@ -19,6 +19,8 @@ def rollout(recipe, profile, steps=600):
     obs = env.reset([EpisodeSpec(profile, 0)])
     ctl = make_controller(recipe)
     ctl.reset(1, env.N)
+    if getattr(ctl, "wants_preview", False):  # oracle-preview plans the episode from the leader's window
+        ctl.preview(env.leader_speed, env.leader_accel, [(profile.name, 0)])
     out = []
     for _ in range(steps):
         u, adj = ctl.act(obs)

@@ -199,7 +199,7 @@ class DmpcCacc:
                              eps_abs=1e-6, eps_rel=1e-6, polishing=True, max_iter=4000)  # fmt: skip
         else:
             self._prob.update(q=lin, l=low, u=high)
-        res = self._prob.solve()
+        res = self._prob.solve(raise_error=False)
         self.qp_solves += 1
         if str(res.info.status) not in ("solved", "solved inaccurate") or res.x is None:
             return np.zeros(h), False

@@ -20,6 +20,7 @@ naming the episode: a partial bound is never reported as a bound.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -159,7 +160,10 @@ def _active_set(hess, lin, aeq, beq, g, lo, hi, max_rounds: int = 20):
         b_act = g[act]
         kkt = sp.bmat([[hess + reg, aeq.T, b_act.T], [aeq, None, None], [b_act, None, None]], format="csc")
         rhs = np.concatenate([-lin, beq, np.where(upper[act], hi[act], lo[act])])
-        sol = scipy.sparse.linalg.spsolve(kkt, rhs)
+        with warnings.catch_warnings():
+            # a singular system (contradictory active bounds) gives NaNs: the loop hands over to OSQP
+            warnings.simplefilter("ignore", scipy.sparse.linalg.MatrixRankWarning)
+            sol = scipy.sparse.linalg.spsolve(kkt, rhs)
         if not np.all(np.isfinite(sol)):
             return None, rounds
         z, mu = sol[:nz], sol[nz + neq :]
@@ -185,7 +189,7 @@ def _osqp(hess, lin, aeq, beq, g, lo, hi, cfg: OraclePreviewConfig, where: str):
     prob = osqp.OSQP()
     prob.setup(sp.triu(hess, format="csc"), lin, a, low, high, verbose=False, eps_abs=cfg.tolerance,
                eps_rel=cfg.tolerance, max_iter=cfg.max_iter, polishing=True)  # fmt: skip
-    res = prob.solve()
+    res = prob.solve(raise_error=False)
     status = str(res.info.status)
     if status != "solved":
         raise DctError(f"oracle-preview: the QP of {where or 'an episode'} was not solved (OSQP: {status}); "
