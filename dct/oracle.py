@@ -54,12 +54,12 @@ def run_oracles(
         tags = {"oracle_for": reference_of or recipe.name}
         run = evaluate(sub, runs_dir, controller, parent=None, progress=progress(name) if progress else None, tags=tags)
         if getattr(controller, "solutions", None):
-            _record_preview(run, controller)
+            record_preview(run, controller)
         runs.append(run)
     return runs
 
 
-def _record_preview(run: Run, controller) -> None:
+def record_preview(run: Run, controller) -> None:
     """Add each episode's QP objective to metrics.json and check the log reproduces it."""
     path = run.dir / "metrics.json"
     metrics = orjson.loads(path.read_bytes())

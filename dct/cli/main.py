@@ -22,6 +22,7 @@ from dct.cli import (
     sweep_cmd,
     train_cmd,
     tune_cmd,
+    yardsticks_cmd,
 )
 from dct.cli.help_text import hide_flag_types, unwrap_commands
 
@@ -76,6 +77,7 @@ app.command("compare")(analysis_cmd.compare_command)
 app.command("curves")(analysis_cmd.curves_command)
 app.command("tune")(tune_cmd.tune_command)
 app.command("oracle")(oracle_cmd.oracle_command)
+app.command("yardsticks")(yardsticks_cmd.yardsticks_command)
 app.command("replay")(replay_cmd.replay_command)
 app.command("export")(export_cmd.export_command)
 app.command("stress")(stress_cmd.stress_command)

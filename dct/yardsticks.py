@@ -1,0 +1,109 @@
+"""`dct yardsticks`: contenders and the yardsticks evaluated on the same episodes, each run cached in the registry.
+
+The episodes are the base recipe's: its eval profiles, splits, seeds, leader windows, channel, platoon
+and simulator. A contender is a recipe (its `algo` section, and `platoon.radar`, the information it
+drives with, move into the base recipe) or a shipped policy (run on the base recipe with the policy's
+algo and radar; its networks must fit). The yardsticks join every table: lqr-cacc and dmpc-cacc at their
+defaults, and the two oracles. Each evaluation is an ordinary eval run tagged `yardstick_key` (a hash of
+the resolved recipe it ran and the policy it ran), so a later call on the same episodes reuses it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import orjson
+
+from dct.errors import RecipeError
+from dct.evaluate import evaluate
+from dct.methods import YARDSTICKS
+from dct.recipe import Recipe, load_recipe, recipe_from_dict, recipe_to_yaml
+from dct.registry import Run, find_run, list_runs
+
+
+@dataclass(frozen=True)
+class Contender:
+    """One row-to-be: what runs (a recipe on the base episodes, or a shipped policy) and where it came from."""
+
+    recipe: Recipe
+    source: str  # the recipe file, the policy's name, or "default" for a yardstick at its defaults
+    policy: str | None = None
+
+
+def on_episodes(base: Recipe, algo: dict, radar: bool, name: str) -> Recipe:
+    """The base recipe's episodes driven by `algo` with `radar` (what the method senses)."""
+    data = base.model_dump(mode="json")
+    data["algo"] = algo
+    data["platoon"]["radar"] = radar
+    data["name"] = name
+    return recipe_from_dict(data, source=f"{name} on the episodes of {base.name}")
+
+
+def contenders(base: Recipe, recipe_files: list[Path], policies: list[str]) -> list[Contender]:
+    """The yardsticks at their defaults, then every recipe and policy given, each on the base episodes."""
+    from dct.policies.catalog import find_policy
+    from dct.policies.load import policy_recipe
+
+    out = [Contender(on_episodes(base, {"name": m}, True, f"{base.name}-{m}"), "default") for m in YARDSTICKS]
+    for path in recipe_files:
+        own = load_recipe(path)
+        if own.is_learning:
+            raise RecipeError(f"{path}: a learning recipe needs its trained policy: pass --policy NAME instead")
+        out.append(Contender(on_episodes(base, own.algo.model_dump(mode="json"), own.platoon.radar, own.name), str(path)))
+    for name in policies:
+        policy = find_policy(name)
+        own, _ = policy_recipe(policy)
+        recipe = on_episodes(base, own.algo.model_dump(mode="json"), own.platoon.radar, policy.name)
+        out.append(Contender(recipe, policy.name, policy.name))
+    return out
+
+
+def cache_key(c: Contender) -> str:
+    """The registry tag naming what an eval run computed: the resolved recipe and the policy it ran."""
+    text = recipe_to_yaml(c.recipe) + f"\npolicy: {c.policy or ''}\n"
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def cached_runs(runs_dir: Path) -> dict[str, Run]:
+    """Done eval runs by their yardstick_key (the newest where two share one)."""
+    out: dict[str, Run] = {}
+    for info in reversed(list_runs(runs_dir, status="done", kind="eval")) if Path(runs_dir).is_dir() else []:
+        key = (info.get("tags") or {}).get("yardstick_key")
+        if key:
+            run = find_run(runs_dir, info["id"])
+            if (run.dir / "metrics.json").exists():
+                out[key] = run
+    return out
+
+
+def evaluate_contenders(
+    items: list[Contender], runs_dir: Path, *, progress: Callable[[Contender], Callable[[int], None] | None] | None = None,
+    on_cached: Callable[[Contender, Run], None] | None = None,
+) -> list[tuple[Contender, Run, dict]]:
+    """(contender, its eval run, metrics.json) for each; runs already in the registry are reused."""
+    from dct.controllers.factory import classical_controller, load_shipped_controller
+    from dct.oracle import record_preview
+    from dct.policies.catalog import find_policy
+
+    cache = cached_runs(runs_dir)
+    out = []
+    for c in items:
+        key = cache_key(c)
+        run = cache.get(key)
+        if run is not None:
+            if on_cached:
+                on_cached(c, run)
+        else:
+            if c.policy is not None:
+                controller = load_shipped_controller(find_policy(c.policy), c.recipe)
+            else:
+                controller = classical_controller(c.recipe.algo, c.recipe.platoon)
+            tags = {"yardstick_key": key, **({"policy": c.policy} if c.policy else {})}
+            run = evaluate(c.recipe, runs_dir, controller, progress=progress(c) if progress else None, tags=tags)
+            if getattr(controller, "solutions", None):
+                record_preview(run, controller)
+        out.append((c, run, orjson.loads((run.dir / "metrics.json").read_bytes())))
+    return out
