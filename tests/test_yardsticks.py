@@ -278,3 +278,40 @@ def test_the_gap_to_the_bound():
     assert mean_s(metrics, "train") == pytest.approx(0.1)
     assert mean_s(metrics, "train", first_cav=2) == pytest.approx(0.05)
     assert mean_s(metrics, "test") is None
+
+
+# --------------------------------------------------------------------------- dct yardsticks
+def test_dct_yardsticks_tabulates_every_contender_beside_the_bound_and_reuses_its_runs(runs_dir, tmp_path):
+    from dct.registry import list_runs
+
+    out = tmp_path / "page"
+    args = ("yardsticks", "recipes/quickstart-dct.yaml", "--with", "recipes/tuned/quickstart-path-cacc.yaml",
+            "--set", "eval.profiles=[i80_0400_veh2139, i80_0400_veh232]", "--set", "eval.splits=[]",
+            "--set", "leader.window_steps=120", "--runs-dir", runs_dir, "--out", out, "-q")  # fmt: skip
+    res = run_cli(*args)
+    assert res.exit_code == 0, res.output
+    records = orjson.loads((out / "records.json").read_bytes())
+    rows = {r["method"]: r for r in records}
+    assert set(rows) == {"lqr-cacc", "dmpc-cacc", "oracle-lqr", "oracle-preview", "path-cacc"}
+    bound = rows["oracle-preview"]["splits"]["train"]["s_all"]
+    for r in records:
+        assert r["splits"]["train"]["s_all"] >= bound - 1e-12
+    # one cell re-derived from its run's metrics.json: PATH's all-CAV mean and its gap to the bound
+    (path_run,) = rows["path-cacc"]["run_ids"]
+    metrics = orjson.loads((runs_dir / path_run / "metrics.json").read_bytes())
+    s = mean_s(metrics, "train")
+    assert rows["path-cacc"]["splits"]["train"]["s_all"] == pytest.approx(s)
+    assert rows["path-cacc"]["splits"]["train"]["gap_to_bound"] == pytest.approx(gap_to_bound(s, bound))
+    page = (out / "README.md").read_text()
+    assert "dct yardsticks recipes/quickstart-dct.yaml" in page and "CAV2–5" in page and "secondary" in page
+    assert (out / "gap_to_bound.png").stat().st_size > 0
+    before = len(list_runs(runs_dir))
+    assert run_cli(*args).exit_code == 0
+    assert len(list_runs(runs_dir)) == before  # every evaluation came from the registry
+
+
+def test_dct_yardsticks_refuses_a_learning_recipe_and_writes_nothing(runs_dir, tmp_path):
+    refused("yardsticks", "recipes/quickstart-dct.yaml", "--with", "recipes/quickstart-dct.yaml", "--runs-dir", runs_dir,
+            "--out", tmp_path / "x", match="--policy")  # fmt: skip
+    assert not (tmp_path / "x").exists()
+    assert not runs_dir.exists() or not any(runs_dir.iterdir())

@@ -21,7 +21,7 @@ from dct.cli.common import (
     with_fcd,
 )
 from dct.cli.progress import step_progress
-from dct.cli.tables import metrics_table, read_metrics
+from dct.cli.tables import headline_table, metrics_table, read_metrics
 from dct.evaluate import evaluate, total_eval_steps
 from dct.registry import ensure_root, find_run
 from dct.validate import check_recipe
@@ -82,7 +82,9 @@ def eval_command(
             result = evaluate(recipe, runs_dir, controller, recipe_text=text, parent=parent, progress=advance,
                               tags=tags)
     if not quiet:
-        console.print(metrics_table(result, read_metrics(result)))
+        metrics = read_metrics(result)
+        console.print(metrics_table(result, metrics))
+        console.print(headline_table(metrics))
     used = f" with checkpoint {result.info['checkpoint']}" if result.info.get("checkpoint") is not None else ""
     used += f" of policy {escape(tags['policy'])}" if tags else ""
     console.print(f"eval run [bold]{result.id}[/]{used} -> {result.dir}")
