@@ -44,7 +44,9 @@ def on_episodes(base: Recipe, algo: dict, radar: bool, name: str) -> Recipe:
 
 def contenders(base: Recipe, recipe_files: list[Path], policies: list[str]) -> list[Contender]:
     """The yardsticks at their defaults, then every recipe and policy given, each on the base episodes."""
+    from dct.errors import PolicyError
     from dct.policies.catalog import find_policy
+    from dct.policies.compat import incompatibilities
     from dct.policies.load import policy_recipe
 
     out = [Contender(on_episodes(base, {"name": m}, True, f"{base.name}-{m}"), "default") for m in YARDSTICKS]
@@ -57,6 +59,9 @@ def contenders(base: Recipe, recipe_files: list[Path], policies: list[str]) -> l
         policy = find_policy(name)
         own, _ = policy_recipe(policy)
         recipe = on_episodes(base, own.algo.model_dump(mode="json"), own.platoon.radar, policy.name)
+        problems = incompatibilities(own, recipe)
+        if problems:
+            raise PolicyError(f"policy {policy.name} does not fit the episodes of {base.name}: {'; '.join(problems)}")
         out.append(Contender(recipe, policy.name, policy.name))
     return out
 
