@@ -315,3 +315,13 @@ def test_dct_yardsticks_refuses_a_learning_recipe_and_writes_nothing(runs_dir, t
             "--out", tmp_path / "x", match="--policy")  # fmt: skip
     assert not (tmp_path / "x").exists()
     assert not runs_dir.exists() or not any(runs_dir.iterdir())
+
+
+def test_dct_methods_lists_the_registry_with_kinds():
+    res = run_cli("methods", "--json")
+    assert res.exit_code == 0
+    rows = [orjson.loads(line) for line in res.output.splitlines() if line.strip().startswith("{")]
+    kinds = {r["name"]: r["kind"] for r in rows}
+    assert set(kinds) == set(METHODS)
+    assert kinds["lqr-cacc"] == kinds["dmpc-cacc"] == "yardstick" and kinds["oracle-preview"] == "oracle"
+    assert "lqr-cacc" in " ".join(run_cli("eval", "--help").output.split())

@@ -23,13 +23,15 @@ from dct.cli.common import (
 from dct.cli.progress import step_progress
 from dct.cli.tables import headline_table, metrics_table, read_metrics
 from dct.evaluate import evaluate, total_eval_steps
+from dct.methods import CLASSICAL_ALGOS
 from dct.registry import ensure_root, find_run
 from dct.validate import check_recipe
 
 
 def eval_command(
     recipe_file: Path | None = typer.Argument(
-        None, help="recipe of a non-learning controller; with --policy, the recipe (eval set) to run it on"
+        None, help=f"recipe of a non-learning controller ({', '.join(CLASSICAL_ALGOS)}; `dct methods` says what each "
+        "is); with --policy, the recipe (eval set) to run it on"
     ),
     run: str | None = typer.Option(None, "--run", help="evaluate this run (id or unique prefix)"),
     checkpoint: str | None = typer.Option(

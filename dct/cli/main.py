@@ -13,6 +13,7 @@ from dct.cli import (
     checkpoints_cmd,
     eval_cmd,
     export_cmd,
+    methods_cmd,
     oracle_cmd,
     policies_cmd,
     recipe_cmd,
@@ -77,6 +78,7 @@ app.command("compare")(analysis_cmd.compare_command)
 app.command("curves")(analysis_cmd.curves_command)
 app.command("tune")(tune_cmd.tune_command)
 app.command("oracle")(oracle_cmd.oracle_command)
+app.command("methods")(methods_cmd.methods_command)
 app.command("yardsticks")(yardsticks_cmd.yardsticks_command)
 app.command("replay")(replay_cmd.replay_command)
 app.command("export")(export_cmd.export_command)

@@ -1,0 +1,46 @@
+"""`dct methods`: the method registry as a table (names, labels, what each learns and knows)."""
+
+from __future__ import annotations
+
+import typer
+from rich.table import Table
+
+from dct.cli.common import console
+
+
+def methods_command(
+    as_json: bool = typer.Option(False, "--json", help="one JSON object per method instead of the table"),
+) -> None:
+    """Every method dct knows: its recipe name (`algo.name`), label, kind and flags.
+
+    Kinds: learned (trained with `dct train`, evaluated as a policy), classical (a control law with gains,
+    tuned by `dct tune`), yardstick (lqr-cacc, dmpc-cacc: the references every table stands beside) and
+    oracle (privileged information, not deployable: oracle-lqr sees every vehicle's true state,
+    oracle-preview the leader's whole future; `dct oracle` runs both).
+    """
+    import orjson
+
+    from dct.methods import METHODS
+
+    rows = []
+    for m in METHODS.values():
+        kind = "oracle" if m.oracle else "yardstick" if m.yardstick else "learned" if m.learns else "classical"
+        rows.append({"name": m.name, "label": m.label, "kind": kind, "learns": m.learns, "gate": m.gate,
+                     "delay_features": m.with_delay, "tunable": _tunable(m.name)})  # fmt: skip
+    if as_json:
+        for row in rows:
+            console.print_json(orjson.dumps(row).decode())
+        return
+    table = Table(title=f"{len(rows)} methods (algo.name in a recipe)")
+    for col in ("name", "label", "kind", "gate", "delay features", "dct tune"):
+        table.add_column(col)
+    for r in rows:
+        table.add_row(r["name"], r["label"], r["kind"], r["gate"], "yes" if r["delay_features"] else "",
+                      "yes" if r["tunable"] else "")  # fmt: skip
+    console.print(table)
+
+
+def _tunable(name: str) -> bool:
+    from dct.tune.space import SPACES
+
+    return name in SPACES
