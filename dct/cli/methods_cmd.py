@@ -29,7 +29,7 @@ def methods_command(
                      "delay_features": m.with_delay, "tunable": _tunable(m.name)})  # fmt: skip
     if as_json:
         for row in rows:
-            console.print_json(orjson.dumps(row).decode())
+            typer.echo(orjson.dumps(row).decode())
         return
     table = Table(title=f"{len(rows)} methods (algo.name in a recipe)")
     for col in ("name", "label", "kind", "gate", "delay features", "dct tune"):
