@@ -54,6 +54,7 @@ nav:
       - The platoon model: concepts/platoon.md
       - The channel: concepts/channel.md
       - The methods: concepts/methods.md
+      - Yardsticks and the bound: concepts/yardsticks.md
       - The registry and the MCAP log: concepts/registry.md
       - Foxglove: concepts/foxglove.md
       - Model choices: model-choices.md
@@ -71,6 +72,7 @@ nav:
       - Development: reference/development.md
   - Results:
       - results/README.md
+      - Yardsticks (quickstart episodes): results/yardsticks/README.md
       - 1M sweep (paper budget): results/paper-1m-sweep/README.md
       - 300k fair comparison: results/fair/README.md
       - dct's DCT-MARL (residual): results/residual/README.md
