@@ -228,6 +228,8 @@ class Method:
     # never ranked as one of the paper's anchors
     yardstick: bool = False
     oracle: bool = False  # privileged information (true state of every vehicle, or the leader's future): not deployable
+    bound: bool = False  # the lower bound every table's "gap to bound" is measured against
+    senses: str = "radar + V2V"  # what it drives on, for the tables' information column (learners: per recipe)
 
     def build(self):
         """The implementing class (or factory function)."""
@@ -245,20 +247,22 @@ _ENTRIES = (
     Method("d3pg", "D3PG", D3pgConfig, True, "dct.agents.d3pg:D3pg",
            with_delay=True, gate="keys", deterministic=True, paper_table=("II",)),
     Method("dwoc", "DWOC", DwocConfig, False, "dct.controllers.dwoc:Dwoc", paper_table=("II",)),
-    Method("acc", "ACC", AccConfig, False, "dct.controllers.acc:Acc"),
+    Method("acc", "ACC", AccConfig, False, "dct.controllers.acc:Acc", senses="radar"),
     Method("path-cacc", "PATH CACC", PathCaccConfig, False, "dct.controllers.cacc:PathCacc"),
     Method("ploeg-cacc", "Ploeg CACC", PloegCaccConfig, False, "dct.controllers.cacc:PloegCacc"),
     Method("lqr-cacc", "LQR-CACC", LqrCaccConfig, False, "dct.controllers.lqr:LqrCacc", yardstick=True),
     Method("dmpc-cacc", "DMPC-CACC", DmpcCaccConfig, False, "dct.controllers.dmpc:DmpcCacc", yardstick=True),
     Method("oracle-lqr", "oracle: centralised LQR", OracleLqrConfig, False, "dct.controllers.lqr:OracleLqr",
-           yardstick=True, oracle=True),
+           yardstick=True, oracle=True, senses="every vehicle's true state now"),
     Method("oracle-preview", "oracle: preview bound", OraclePreviewConfig, False,
-           "dct.controllers.preview:PreviewOptimum", yardstick=True, oracle=True),
+           "dct.controllers.preview:PreviewOptimum", yardstick=True, oracle=True, bound=True,
+           senses="the leader's whole future, every vehicle's state"),
 )  # fmt: skip
 METHODS: dict[str, Method] = {m.name: m for m in _ENTRIES}
 METHOD_NAMES: tuple[str, ...] = tuple(METHODS)  # report order: learners first
 LEARNING_ALGOS: tuple[str, ...] = tuple(m.name for m in _ENTRIES if m.learns)
 YARDSTICKS: tuple[str, ...] = tuple(m.name for m in _ENTRIES if m.yardstick)
+BOUND: str = next(m.name for m in _ENTRIES if m.bound)  # the perfect-preview optimum
 ORACLES: tuple[str, ...] = tuple(m.name for m in _ENTRIES if m.oracle)
 CLASSICAL_ALGOS: tuple[str, ...] = tuple(m.name for m in _ENTRIES if not m.learns)
 METHOD_LABELS: dict[str, str] = {m.name: m.label for m in _ENTRIES}

@@ -89,9 +89,10 @@ def evaluate_contenders(
     on_cached: Callable[[Contender, Run], None] | None = None,
 ) -> list[tuple[Contender, Run, dict]]:
     """(contender, its eval run, metrics.json) for each; runs already in the registry are reused."""
-    from dct.controllers.factory import classical_controller, load_shipped_controller
+    from dct.controllers.factory import classical_controller
     from dct.oracle import record_preview
     from dct.policies.catalog import find_policy
+    from dct.policies.load import load_shipped_controller
 
     cache = cached_runs(runs_dir)
     out = []

@@ -34,7 +34,7 @@ def oracle_command(
     from dct.analysis.bound import TEST, TRAIN, gap_to_bound, mean_s
     from dct.errors import RecipeError
     from dct.evaluate import total_eval_steps
-    from dct.methods import ORACLES, label
+    from dct.methods import BOUND, ORACLES, label
     from dct.oracle import oracle_recipe, run_oracles
     from dct.registry import ensure_root
     from dct.validate import check_recipe
@@ -56,8 +56,8 @@ def oracle_command(
     rows = [(label(name), orjson.loads((r.dir / "metrics.json").read_bytes()), r.id) for name, r in zip(which, runs, strict=True)]
     if source is not None and (source.dir / "metrics.json").exists():
         rows.insert(0, (source.id, orjson.loads((source.dir / "metrics.json").read_bytes()), source.id))
-    bound = {split: mean_s(rows[-len(runs) + which.index("oracle-preview")][1], split) if "oracle-preview" in which
-             else None for split in (TRAIN, TEST)}  # fmt: skip
+    bound = {split: mean_s(rows[-len(runs) + which.index(BOUND)][1], split) if BOUND in which else None
+             for split in (TRAIN, TEST)}  # fmt: skip
     if not quiet:
         table = Table(title=f"references on the episodes of {source.id if source else recipe.name}")
         table.add_column("method")

@@ -22,7 +22,7 @@ import numpy as np
 
 from dct.analysis.bound import TEST, TRAIN, gap_to_bound
 from dct.analysis.stats import bootstrap_aggregate
-from dct.methods import METHODS, label
+from dct.methods import BOUND, METHODS, label
 
 SPLITS = (TRAIN, TEST)
 
@@ -59,13 +59,10 @@ class YardstickRecord:
 
 def information(method: str, radar: bool) -> str:
     """What the method senses, for the table's information column (the same information for all, or said)."""
-    if method == "oracle-preview":
-        return "the leader's whole future, every vehicle's state"
-    if method == "oracle-lqr":
-        return "every vehicle's true state now"
-    if method == "acc":
-        return "radar"
-    return "radar + V2V" if (radar or not METHODS[method].learns) else "V2V only (no radar)"
+    m = METHODS[method]
+    if not m.learns:
+        return m.senses
+    return "radar + V2V" if radar else "V2V only (no radar)"
 
 
 def _family(source: str) -> str:
@@ -126,7 +123,7 @@ def yardstick_records(evaluated: Sequence[tuple[object, object, dict]]) -> list[
             row=row, method=method, kind=_kind(method), information=information(method, c0.recipe.platoon.radar),
             sources=[it[0].source for it in items], run_ids=[it[1].id for it in items], seeds=len(items), splits=splits,
         ))  # fmt: skip
-    bound = next((r for r in records if r.method == "oracle-preview"), None)
+    bound = next((r for r in records if r.method == BOUND), None)
     out = []
     for r in records:
         splits = {}
