@@ -37,7 +37,7 @@ def yardsticks_command(
     from dct.registry import ensure_root, write_bytes_atomic, write_text_atomic
     from dct.report.yardsticks import render_figure, render_markdown, yardstick_records
     from dct.validate import check_recipe
-    from dct.yardsticks import contenders, evaluate_contenders
+    from dct.yardsticks import cache_key, cached_runs, contenders, evaluate_contenders
 
     runs_dir = runs_dir or runs_dir_default()
     with user_errors():
@@ -48,10 +48,11 @@ def yardsticks_command(
         for c in items:
             check_recipe(c.recipe)
         ensure_root(runs_dir)
-        total = total_eval_steps(base)
+        total, cache = total_eval_steps(base), cached_runs(runs_dir)
         evaluated = []
         for c in items:
-            with step_progress(f"{c.recipe.algo.name} {c.source}", total, quiet) as advance:
+            cached = cache_key(c) in cache  # a reused run needs no bar
+            with step_progress(f"{c.recipe.algo.name} {c.source}", total, quiet or cached) as advance:
                 evaluated += evaluate_contenders([c], runs_dir, progress=lambda _c, adv=advance: adv)
         records = yardstick_records(evaluated)
     if not quiet:
