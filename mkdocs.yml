@@ -55,6 +55,7 @@ nav:
       - The channel: concepts/channel.md
       - The methods: concepts/methods.md
       - Yardsticks and the bound: concepts/yardsticks.md
+      - Graceful degradation: concepts/degradation.md
       - The registry and the MCAP log: concepts/registry.md
       - Foxglove: concepts/foxglove.md
       - Model choices: model-choices.md
@@ -73,6 +74,7 @@ nav:
   - Results:
       - results/README.md
       - Yardsticks (quickstart episodes): results/yardsticks/README.md
+      - Blackout suite: results/blackout/README.md
       - 1M sweep (paper budget): results/paper-1m-sweep/README.md
       - 300k fair comparison: results/fair/README.md
       - dct's DCT-MARL (residual): results/residual/README.md
