@@ -41,6 +41,7 @@ class KalmanConfig(Section):
 
 
 Degraded = Literal["acc", "kalman"]
+DEGRADED_ACC, DEGRADED_KALMAN = "acc", "kalman"  # the two modes, by name for the modules that test them
 _DEGRADED_DOC = (
     "without fresh V2V data (held sample older than max_age_ms, or none): acc = the ACC fallback law; kalman = "
     "the controller's own law on radar, its predecessor-acceleration feed-forward the Kalman estimate (Ploeg et "
@@ -299,6 +300,7 @@ METHOD_NAMES: tuple[str, ...] = tuple(METHODS)  # report order: learners first
 LEARNING_ALGOS: tuple[str, ...] = tuple(m.name for m in _ENTRIES if m.learns)
 YARDSTICKS: tuple[str, ...] = tuple(m.name for m in _ENTRIES if m.yardstick)
 BOUND: str = next(m.name for m in _ENTRIES if m.bound)  # the perfect-preview optimum
+DEGRADABLE_ALGOS: tuple[str, ...] = tuple(m.name for m in _ENTRIES if "degraded" in m.config.model_fields)
 ORACLES: tuple[str, ...] = tuple(m.name for m in _ENTRIES if m.oracle)
 CLASSICAL_ALGOS: tuple[str, ...] = tuple(m.name for m in _ENTRIES if not m.learns)
 METHOD_LABELS: dict[str, str] = {m.name: m.label for m in _ENTRIES}

@@ -11,6 +11,8 @@ from pydantic import Field, ValidationError, model_validator
 
 from dct.errors import RecipeError
 from dct.methods import (  # noqa: F401 - the algo sections are part of a recipe's public names
+    DEGRADABLE_ALGOS,
+    DEGRADED_ACC,
     LEARNING_ALGOS,
     METHODS,
     AccConfig,
@@ -28,7 +30,6 @@ from dct.methods import (  # noqa: F401 - the algo sections are part of a recipe
 from dct.section import Section as _Section
 from dct.textfile import read_text
 
-DEGRADABLE_ALGOS = ("path-cacc", "ploeg-cacc", "dwoc")  # the classical controllers with a `degraded` mode
 MAX_SEED = 2**32 - 1  # seeds are uint32 everywhere they go (numpy, torch, SUMO)
 MAX_DELAY_MS = 60_000.0  # a minute: longer delays or ages are not a radio any more
 MAX_SYNTHETIC_COUNT = 1000
@@ -589,7 +590,7 @@ def upgrade_stored(data: dict) -> dict:
 def _pin_acc_degraded(section: dict | None) -> None:
     """A stored CACC section without `degraded` was resolved before the kalman mode: it drove ACC when stale."""
     if isinstance(section, dict) and section.get("name") in DEGRADABLE_ALGOS and "degraded" not in section:
-        section["degraded"] = "acc"
+        section["degraded"] = DEGRADED_ACC
 
 
 def load_recipe(path: str | Path, overrides: list[str] | None = None) -> Recipe:

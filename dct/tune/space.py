@@ -10,8 +10,11 @@ import math
 from dataclasses import dataclass
 
 from dct.methods import (
+    DEGRADED_ACC,
+    DEGRADED_KALMAN,
     METHODS,
     AccConfig,
+    DcaccConfig,
     DmpcCaccConfig,
     DwocConfig,
     LqrCaccConfig,
@@ -93,7 +96,7 @@ _BY_SECTION: dict[type, tuple[Param, ...]] = {
         *_fallback(),
         *_kalman(),
     ),
-    "dcacc": (
+    DcaccConfig: (
         Param("algo.kp", 0.05, 1.5, log=True),
         Param("algo.kd", 0.1, 2.5, log=True),
         *_kalman(),
@@ -109,7 +112,7 @@ TUNABLE = tuple(SPACES)
 def space_for(algo) -> tuple[Param, ...]:
     """The fields a study of this algo section tunes: its method's space less the degraded mode it does not
     drive (`degraded: acc` leaves the Kalman filter unused, `kalman` the ACC fallback gains)."""
-    unused = {"acc": ".kalman.", "kalman": ".fallback."}.get(getattr(algo, "degraded", None))
+    unused = {DEGRADED_ACC: ".kalman.", DEGRADED_KALMAN: ".fallback."}.get(getattr(algo, "degraded", None))
     return tuple(p for p in SPACES[algo.name] if unused is None or unused not in p.path)
 
 
