@@ -63,7 +63,7 @@ def headline_mismatches(readme_text: str, root: Path) -> list[str]:
     tables = markdown_tables(block)
     assert len(tables) == 1, "the headline holds one table"
     header, body = tables[0]
-    assert {"Method", "Split"} <= set(header) and len(body) >= 4
+    assert "Method" in header and len(body) >= 4
     sources = [
         _keyed_rows(h, b) for h, b in markdown_tables(page.read_text(encoding="utf-8")) if set(header) <= set(h)
     ]
@@ -79,7 +79,7 @@ def headline_mismatches(readme_text: str, root: Path) -> list[str]:
             if column in ("Method", "Split"):
                 continue
             mine, theirs = _NUMBER.findall(cells[column]), _NUMBER.findall(source[column])
-            if not mine or mine != theirs:
+            if mine != theirs or (not mine and cells[column] != source[column]):  # a text cell: equal text
                 problems.append(f"{method} / {split} / {column}: README {cells[column]!r}, page {source[column]!r}")
     return problems
 
@@ -88,16 +88,21 @@ def test_the_readme_headline_equals_its_generated_page() -> None:
     assert headline_mismatches(README.read_text(encoding="utf-8"), ROOT) == []
 
 
-def test_the_headline_names_the_main_methods() -> None:
-    _, body = markdown_tables(headline_block(README.read_text(encoding="utf-8")))[0]
-    methods = {cells[0] for cells in body}
-    assert {"DCT-MARL", "PATH CACC tuned"} <= methods
+def test_the_headline_names_the_main_methods_beside_the_bound() -> None:
+    header, body = markdown_tables(headline_block(README.read_text(encoding="utf-8")))[0]
+    methods = " ".join(cells[0] for cells in body)
+    for name in ("DCT-MARL", "PATH CACC", "LQR-CACC", "DMPC-CACC", "preview bound"):
+        assert name in methods
+    assert any("all CAVs" in h for h in header) and any("gap to bound" in h for h in header)
 
 
 def test_a_drifted_number_is_caught() -> None:
     text = README.read_text(encoding="utf-8")
     block = headline_block(text)
-    drifted_block = re.sub(r"\| 0\.124 \[", "| 0.123 [", block, count=1)
+    row = next(line for line in block.splitlines() if line.startswith("| DCT-MARL"))
+    first = _NUMBER.search(row.split("|")[4])  # the all-CAV S_i of the first DCT-MARL row
+    drifted_row = row.replace(first.group(0), f"{float(first.group(0)) + 0.001:.4f}", 1)
+    drifted_block = block.replace(row, drifted_row, 1)
     assert drifted_block != block
     problems = headline_mismatches(text.replace(block, drifted_block), ROOT)
     assert len(problems) == 1 and "DCT-MARL" in problems[0]
@@ -106,10 +111,10 @@ def test_a_drifted_number_is_caught() -> None:
 def test_a_row_the_page_does_not_have_is_caught() -> None:
     text = README.read_text(encoding="utf-8")
     block = headline_block(text)
-    renamed = block.replace("| D3PG |", "| D4PG |", 1)
-    assert headline_mismatches(text.replace(block, renamed), ROOT) == [
-        "D4PG / test split: no such row in " + _LINK.findall(block)[0]
-    ]
+    renamed = block.replace("| PATH CACC: ", "| PATH CACD: ", 1)
+    assert renamed != block
+    (problem,) = headline_mismatches(text.replace(block, renamed), ROOT)
+    assert problem.startswith("PATH CACD: ") and "no such row" in problem
 
 
 def test_the_readme_fits_one_screenful_of_sections() -> None:
