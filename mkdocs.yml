@@ -54,6 +54,7 @@ nav:
       - The platoon model: concepts/platoon.md
       - The channel: concepts/channel.md
       - The methods: concepts/methods.md
+      - Yardsticks and the bound: concepts/yardsticks.md
       - Graceful degradation: concepts/degradation.md
       - The registry and the MCAP log: concepts/registry.md
       - Foxglove: concepts/foxglove.md
@@ -73,6 +74,7 @@ nav:
       - Development: reference/development.md
   - Results:
       - results/README.md
+      - Yardsticks (quickstart episodes): results/yardsticks/README.md
       - Blackout suite: results/blackout/README.md
       - 1M sweep (paper budget): results/paper-1m-sweep/README.md
       - 300k fair comparison: results/fair/README.md

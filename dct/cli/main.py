@@ -13,6 +13,8 @@ from dct.cli import (
     checkpoints_cmd,
     eval_cmd,
     export_cmd,
+    methods_cmd,
+    oracle_cmd,
     policies_cmd,
     recipe_cmd,
     replay_cmd,
@@ -22,6 +24,7 @@ from dct.cli import (
     sweep_cmd,
     train_cmd,
     tune_cmd,
+    yardsticks_cmd,
 )
 from dct.cli.help_text import hide_flag_types, unwrap_commands
 
@@ -75,6 +78,9 @@ app.command("heatmap")(analysis_cmd.heatmap_command)
 app.command("compare")(analysis_cmd.compare_command)
 app.command("curves")(analysis_cmd.curves_command)
 app.command("tune")(tune_cmd.tune_command)
+app.command("oracle")(oracle_cmd.oracle_command)
+app.command("methods")(methods_cmd.methods_command)
+app.command("yardsticks")(yardsticks_cmd.yardsticks_command)
 app.command("replay")(replay_cmd.replay_command)
 app.command("export")(export_cmd.export_command)
 app.command("scene")(scene_cmd.scene_command)

@@ -9,7 +9,18 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from dct.methods import METHODS, AccConfig, DwocConfig, PathCaccConfig, PloegCaccConfig
+from dct.methods import (
+    DEGRADED_ACC,
+    DEGRADED_KALMAN,
+    METHODS,
+    AccConfig,
+    DcaccConfig,
+    DmpcCaccConfig,
+    DwocConfig,
+    LqrCaccConfig,
+    PathCaccConfig,
+    PloegCaccConfig,
+)
 
 
 @dataclass(frozen=True)
@@ -56,6 +67,23 @@ _BY_SECTION: dict[type, tuple[Param, ...]] = {
         *_fallback(),
         *_kalman(),
     ),
+    LqrCaccConfig: (
+        Param("algo.q_speed", 0.1, 10.0, log=True),
+        Param("algo.q_accel", 0.0, 1.0),
+        Param("algo.r_input", 0.003, 1.0, log=True),
+        Param("algo.pred_accel_decay", 0.0, 0.98),
+        Param("algo.max_age_ms", 50.0, 500.0),
+        *_fallback(),
+    ),
+    DmpcCaccConfig: (
+        Param("algo.horizon_steps", 5, 40, integer=True),
+        Param("algo.q_speed", 0.1, 10.0, log=True),
+        Param("algo.r_input", 0.003, 1.0, log=True),
+        Param("algo.r_delta", 0.0, 1.0),
+        Param("algo.pred_accel_decay", 0.0, 0.98),
+        Param("algo.max_age_ms", 50.0, 500.0),
+        *_fallback(),
+    ),
     DwocConfig: (
         Param("algo.predecessors", 1, 4, integer=True),
         Param("algo.kp", 0.05, 1.5, log=True),
@@ -68,7 +96,7 @@ _BY_SECTION: dict[type, tuple[Param, ...]] = {
         *_fallback(),
         *_kalman(),
     ),
-    "dcacc": (
+    DcaccConfig: (
         Param("algo.kp", 0.05, 1.5, log=True),
         Param("algo.kd", 0.1, 2.5, log=True),
         *_kalman(),
@@ -84,7 +112,7 @@ TUNABLE = tuple(SPACES)
 def space_for(algo) -> tuple[Param, ...]:
     """The fields a study of this algo section tunes: its method's space less the degraded mode it does not
     drive (`degraded: acc` leaves the Kalman filter unused, `kalman` the ACC fallback gains)."""
-    unused = {"acc": ".kalman.", "kalman": ".fallback."}.get(getattr(algo, "degraded", None))
+    unused = {DEGRADED_ACC: ".kalman.", DEGRADED_KALMAN: ".fallback."}.get(getattr(algo, "degraded", None))
     return tuple(p for p in SPACES[algo.name] if unused is None or unused not in p.path)
 
 
