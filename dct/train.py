@@ -253,7 +253,7 @@ def train(
             log_path, meta, {"recipe.yaml": resolved.encode()}, **recorder_options(recipe, run.info)
         )
         if tensorboard:
-            from dct.export.tensorboard import TENSORBOARD_FOLDER, TensorBoardTee
+            from dct.record.tensorboard import TENSORBOARD_FOLDER, TensorBoardTee
 
             recorder = TensorBoardTee(recorder, run.dir / TENSORBOARD_FOLDER)
 

@@ -1,7 +1,7 @@
 """Standard outputs of a run: long tables (parquet/csv) and TensorBoard scalars."""
 
 from dct.export.tables import episode_columns, step_columns
-from dct.export.tensorboard import tensorboard_scalars, write_tensorboard
+from dct.record.tensorboard import tensorboard_scalars, write_tensorboard
 from dct.export.write import FORMATS, export_tables, write_table
 
 __all__ = [

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 from mcap.writer import CompressionType, Writer
 
-from dct import __version__
+from dct.version import __version__
 from dct.errors import InputError
 from dct.record.reader import iter_messages, log_segments, read_log
 from dct.record.scene import ENCODING, SCENE_TOPIC, ScenePainter, published_schema

@@ -1,4 +1,4 @@
-"""A training run's /train/update and /train/episode messages -> TensorBoard scalars (event files)."""
+"""TensorBoard event files from a run's log messages: written live beside training (TensorBoardTee) or afterwards by `dct export --tensorboard`; it sits with the recorder so the train loop may use it."""
 
 from __future__ import annotations
 
