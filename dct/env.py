@@ -63,6 +63,9 @@ class VecPlatoonEnv:
         self.channel.reset(self.E, self.N, seeding.rng(self.seed, "channel"))
         self.mailbox = Mailbox(self.E, self.N, 4, self.cfg.dt_s, recipe.channel.max_age_ms)
         self._init_rng = seeding.rng(self.seed, "sim")
+        # a stream of its own: drawing lags leaves every other stream (and so the default platoon) as it was
+        self._tau_rng = seeding.rng(self.seed, "tau")
+        self.tau_s = np.full((self.E, self.N), self.cfg.tau_s)  # each vehicle's driveline lag this episode
         self.tick = 0  # global step counter (channel time), monotonic across episodes
         self.step_in_episode = np.zeros(self.E, dtype=np.int64)
         self.episode = np.full(self.E, first_episode - 1, dtype=np.int64)
@@ -112,6 +115,9 @@ class VecPlatoonEnv:
         accel[:, 0] = self.leader_accel[:, 0]
         self.accel = np.where(rows, accel, self.accel)
         self.command = np.where(rows, 0.0, self.command)
+        if cfg.tau_range_s is not None:
+            low, high = cfg.tau_range_s
+            self.tau_s = np.where(rows, self._tau_rng.uniform(low, high, size=(self.E, self.N)), self.tau_s)
         self.step_in_episode[mask] = 0
         self.episode[mask] += 1
         self.sim.reset(mask, self.position, self.speed)
@@ -135,7 +141,8 @@ class VecPlatoonEnv:
         command[:, 1:] = np.clip(command_mps2, cfg.accel_min_mps2, cfg.accel_max_mps2)
         safety_delta = self._apply_safety(command) if self.recipe.safety.enabled else None
         command[:, 0] = self.leader_accel[rows, k + 1]
-        _, speed_next, accel_next = step_vehicles(self.position, self.speed, self.accel, command, cfg)
+        tau = None if cfg.tau_range_s is None else self.tau_s
+        _, speed_next, accel_next = step_vehicles(self.position, self.speed, self.accel, command, cfg, tau)
         speed_next[:, 0] = self.leader_speed[rows, k + 1]
         accel_next[:, 0] = self.leader_accel[rows, k + 1]
         accel_prev = self.accel
@@ -198,6 +205,7 @@ class VecPlatoonEnv:
         safe, delta = filter_command(
             command[:, 1:], obs.radar_gap_m[:, 1:], obs.radar_rel_speed_mps[:, 1:], obs.speed_mps[:, 1:],
             obs.accel_mps2[:, 1:], self.cfg, self.recipe.safety,
+            None if self.cfg.tau_range_s is None else self.tau_s[:, 1:],
         )
         command[:, 1:] = safe
         return np.concatenate([np.full((self.E, 1), np.nan), delta], axis=1)

@@ -48,6 +48,10 @@ class PlatoonConfig(_Section):
     n_vehicles: int = Field(6, ge=2, le=32, description="vehicles incl. the leader (index 0)")
     dt_s: float = Field(0.1, ge=0.001, le=1.0, description="control and simulation step, s")
     tau_s: float = Field(0.5, gt=0, le=60, description="driveline time constant tau, s (at least dt_s)")
+    tau_range_s: tuple[Annotated[float, Field(gt=0, le=60)], Annotated[float, Field(gt=0, le=60)]] | None = Field(
+        None, description="if set, each follower's tau is drawn uniformly from [low, high] s when its episode "
+        "starts and kept for the episode (heterogeneous actuators; low >= dt_s); unset: every follower has tau_s"
+    )
     headway_s: float = Field(1.0, ge=0, le=60, description="constant time headway h, s")
     standstill_m: float = Field(2.0, ge=0, le=1000, description="standstill distance d0, m")
     length_m: float = Field(4.5, gt=0, le=100, description="vehicle length l, m")
@@ -387,6 +391,12 @@ class Recipe(_Section):
         if p.tau_s < p.dt_s:
             raise ValueError(f"platoon.tau_s ({p.tau_s} s) must be at least platoon.dt_s ({p.dt_s} s): "
                              "a faster driveline than the control step is not simulated stably")
+        if p.tau_range_s is not None:
+            low, high = p.tau_range_s
+            if low > high:
+                raise ValueError("platoon.tau_range_s is a range [low, high] with low <= high")
+            if low < p.dt_s:
+                raise ValueError(f"platoon.tau_range_s: low ({low} s) must be at least platoon.dt_s ({p.dt_s} s)")
         if self.leader.synthetic.share is not None and (self.leader.source != "mixed" or not self.leader.profiles):
             raise ValueError("leader.synthetic.share weighs synthetic against recorded profiles: "
                              "it needs leader.source: mixed and at least one of leader.profiles")

@@ -16,13 +16,15 @@ def clip_command(command_mps2: np.ndarray, cfg: PlatoonConfig) -> np.ndarray:
 
 def step_vehicles(
     position_m: np.ndarray, speed_mps: np.ndarray, accel_mps2: np.ndarray, command_mps2: np.ndarray,
-    cfg: PlatoonConfig,
+    cfg: PlatoonConfig, tau_s: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """One Euler step of eq. 1 for any array shape; position takes the new speed (SUMO's Euler update)."""
+    """One Euler step of eq. 1 for any array shape; position takes the new speed (SUMO's Euler update).
+
+    tau_s: each vehicle's driveline time constant (broadcast against the state), cfg.tau_s if None."""
     dt = cfg.dt_s
     u = clip_command(command_mps2, cfg)
     speed_next = np.clip(speed_mps + dt * accel_mps2, 0.0, cfg.speed_max_mps)
-    lag = dt / cfg.tau_s
+    lag = dt / (cfg.tau_s if tau_s is None else tau_s)
     accel_next = np.clip((1.0 - lag) * accel_mps2 + lag * u, cfg.accel_min_mps2, cfg.accel_max_mps2)
     position_next = position_m + dt * speed_next
     return position_next, speed_next, accel_next

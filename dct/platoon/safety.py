@@ -35,24 +35,29 @@ def predecessor_stop_m(speed_mps: np.ndarray, brake_mps2: float, dt_s: float) ->
     return np.maximum(v * v / (2.0 * brake_mps2) - 0.5 * v * dt_s, 0.0)
 
 
-def follower_stop_m(speed_mps: np.ndarray, accel_mps2: np.ndarray, cfg: PlatoonConfig) -> np.ndarray:
-    """D_f: an upper bound on the distance to standstill when commanding accel_min from now (lag included)."""
+def follower_stop_m(
+    speed_mps: np.ndarray, accel_mps2: np.ndarray, cfg: PlatoonConfig, tau_s: np.ndarray | None = None
+) -> np.ndarray:
+    """D_f: an upper bound on the distance to standstill when commanding accel_min from now (lag included);
+    tau_s: the follower's own time constant (cfg.tau_s if None)."""
     brake = -cfg.accel_min_mps2
-    v_eff = np.maximum(speed_mps + (accel_mps2 - cfg.accel_min_mps2) * cfg.tau_s, 0.0)
+    tau = cfg.tau_s if tau_s is None else tau_s
+    v_eff = np.maximum(speed_mps + (accel_mps2 - cfg.accel_min_mps2) * tau, 0.0)
     # standing with a non-positive acceleration: braking keeps it standing (the lag's speed credit is void)
     return np.where((speed_mps <= 0.0) & (accel_mps2 <= 0.0), 0.0, v_eff * v_eff / (2.0 * brake))
 
 
 def command_bound_mps2(
     gap_m: np.ndarray, rel_speed_mps: np.ndarray, speed_mps: np.ndarray, accel_mps2: np.ndarray,
-    cfg: PlatoonConfig, safety: SafetyConfig,
+    cfg: PlatoonConfig, safety: SafetyConfig, tau_s: np.ndarray | None = None,
 ) -> np.ndarray:
     """The largest command u that keeps the invariant after this step; -inf where even braking cannot.
 
     All arrays share one shape (e.g. (E, N-1)): radar gap to the predecessor, its speed minus ours,
-    our speed and our actual acceleration, at the instant the command is applied.
+    our speed and our actual acceleration, at the instant the command is applied; tau_s (same shape or
+    None for cfg.tau_s) is each follower's own driveline time constant, which it knows.
     """
-    dt, tau = cfg.dt_s, cfg.tau_s
+    dt, tau = cfg.dt_s, (cfg.tau_s if tau_s is None else tau_s)
     lag = dt / tau
     brake_f = -cfg.accel_min_mps2
     brake_p = safety.brake_mps2 if safety.brake_mps2 is not None else brake_f
@@ -71,14 +76,14 @@ def command_bound_mps2(
 
 def filter_command(
     command_mps2: np.ndarray, gap_m: np.ndarray, rel_speed_mps: np.ndarray, speed_mps: np.ndarray,
-    accel_mps2: np.ndarray, cfg: PlatoonConfig, safety: SafetyConfig,
+    accel_mps2: np.ndarray, cfg: PlatoonConfig, safety: SafetyConfig, tau_s: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """(safe command, safe - requested) for commands already within the actuator limits; delta <= 0.
 
     Where no command keeps the invariant (it was already broken, e.g. by the initial state) the
     follower brakes at the limit: the best it can do.
     """
-    bound = command_bound_mps2(gap_m, rel_speed_mps, speed_mps, accel_mps2, cfg, safety)
+    bound = command_bound_mps2(gap_m, rel_speed_mps, speed_mps, accel_mps2, cfg, safety, tau_s)
     safe = np.clip(np.minimum(command_mps2, bound), cfg.accel_min_mps2, cfg.accel_max_mps2)
     # the radar sees nothing (NaN) only without a predecessor; leave such commands alone
     safe = np.where(np.isnan(bound), command_mps2, safe)

@@ -1,0 +1,84 @@
+"""The regime suite: per-vehicle actuator lags, the regime recipes, the radio weight, the regimes sweep."""
+
+from __future__ import annotations
+
+import hashlib
+
+import numpy as np
+import pytest
+
+from dct.controllers.factory import make_controller
+from dct.env import EpisodeSpec, VecPlatoonEnv
+from dct.errors import RecipeError
+from dct.leaders import resolve_profile
+from dct.recipe import recipe_from_dict
+
+# sha256 of _trajectory_digest at the default platoon, computed by dct before platoon.tau_range_s existed:
+# the field's default must leave every existing result bit-identical
+DEFAULT_DIGEST = "5ffd03e1b62a9ff3769e79c46d06ba2cf33a56da2697adedeb70b0705a970aae"
+
+
+def _recipe(**platoon):
+    return recipe_from_dict({"name": "t", "algo": {"name": "path-cacc"}, "channel": {"model": "abstract"},
+                             "platoon": {"radar": True, **platoon}})  # fmt: skip
+
+
+def _run(recipe, steps=300):
+    """(digest, env, positions) of PATH CACC over two NGSIM windows, safety filter on."""
+    prof = resolve_profile("i80_0400_veh368", recipe.leader, 0.1)
+    env = VecPlatoonEnv(recipe, n_envs=2, seed=7)
+    obs = env.reset([EpisodeSpec(prof, 0), EpisodeSpec(prof, 15)])
+    ctl = make_controller(recipe)
+    ctl.reset(2, env.N)
+    h = hashlib.sha256()
+    positions = []
+    for _ in range(steps):
+        u, adj = ctl.act(obs)
+        res = env.step(u, adj)
+        for name in ("position_m", "speed_mps", "accel_mps2", "command_mps2", "safety_delta_mps2"):
+            h.update(np.ascontiguousarray(getattr(res.arrays, name)).tobytes())
+        positions.append(res.arrays.position_m)
+        obs = res.obs
+    return h.hexdigest(), env, np.stack(positions)
+
+
+def test_default_platoon_reproduces_the_trajectory_of_dct_before_per_vehicle_lags():
+    assert _run(_recipe())[0] == DEFAULT_DIGEST
+
+
+def test_a_degenerate_lag_range_is_the_scalar_lag_bit_for_bit():
+    # uniform(0.8, 0.8) is exactly 0.8: array and scalar lags must then take the same arithmetic path
+    assert _run(_recipe(tau_range_s=[0.8, 0.8]))[0] == _run(_recipe(tau_s=0.8))[0]
+
+
+def test_lags_are_drawn_per_vehicle_within_the_range_and_held_for_the_episode():
+    recipe = _recipe(tau_range_s=[0.2, 0.8])
+    digest, env, positions = _run(recipe, steps=50)
+    first = env.tau_s.copy()
+    assert first.shape == (2, 6)
+    assert np.all((first >= 0.2) & (first <= 0.8))
+    assert np.unique(first[:, 1:]).size == 10  # every follower its own lag
+    prof = resolve_profile("i80_0400_veh368", recipe.leader, 0.1)
+    for _ in range(20):
+        env.step(np.zeros((2, 5)))
+    np.testing.assert_array_equal(env.tau_s, first)  # fixed within the episode
+    env.reset([EpisodeSpec(prof, 0), EpisodeSpec(prof, 0)], env_mask=np.array([True, False]))
+    assert not np.array_equal(env.tau_s[0], first[0]) and np.array_equal(env.tau_s[1], first[1])
+    # the same seed draws the same lags (the weight's two channels drive the same platoons)
+    assert _run(recipe, steps=50)[0] == digest
+    assert digest != _run(_recipe(), steps=50)[0]
+
+
+def test_per_vehicle_lag_changes_the_response_of_each_vehicle():
+    from dct.platoon.dynamics import step_vehicles
+
+    cfg = _recipe().platoon
+    tau = np.array([0.2, 0.8])
+    _, _, accel = step_vehicles(np.zeros(2), np.full(2, 10.0), np.zeros(2), np.full(2, 1.0), cfg, tau)
+    np.testing.assert_allclose(accel, [0.1 / 0.2, 0.1 / 0.8])
+
+
+@pytest.mark.parametrize(("bad", "why"), [([0.8, 0.2], "low <= high"), ([0.05, 0.8], "at least platoon.dt_s")])
+def test_lag_range_is_validated(bad, why):
+    with pytest.raises(RecipeError, match=why):
+        _recipe(tau_range_s=bad)
