@@ -15,6 +15,7 @@ from dct.cli import (
     export_cmd,
     policies_cmd,
     recipe_cmd,
+    regimes_cmd,
     replay_cmd,
     runs_cmd,
     stress_cmd,
@@ -78,6 +79,7 @@ app.command("replay")(replay_cmd.replay_command)
 app.command("export")(export_cmd.export_command)
 app.command("stress")(stress_cmd.stress_command)
 app.add_typer(policies_cmd.app, name="policies")
+app.add_typer(regimes_cmd.app, name="regimes")
 
 
 @app.command("leaders")

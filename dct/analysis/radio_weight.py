@@ -1,0 +1,158 @@
+"""The radio weight of a regime: how much its channel costs the recipe's controller, against a perfect one.
+
+    weight = S(recipe's controller, recipe's channel) / S(same controller, channel.model ideal)
+
+S is the all-CAV mean string stability: the mean over CAVs of each CAV's mean S_i over the episodes
+(the tuning objective's statistic). Both sides drive exactly the same episodes: the recipe's evaluation
+batches (profiles x eval.seeds, the same env seeds and so the same leader windows, initial gaps and
+actuator lags); only the channel differs, its impairment layer switched off on the perfect side. A
+weight near 1 says the radio does not matter in this regime; the regime suite wants >= 1.25.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from dct import seeding
+from dct.analysis.metrics import collisions, string_stability
+from dct.errors import RecipeError
+from dct.recipe import Recipe
+
+PERFECT_CHANNEL = {"model": "ideal", "impair": {}}  # the reference: every packet arrives at once
+WEIGHT_TARGET = 1.25  # a regime where the radio matters (issue 32)
+
+
+@dataclass(frozen=True)
+class ChannelScore:
+    """One side of the weight: the controller's string stability over the episodes on one channel."""
+
+    mean_s: float  # all-CAV mean S_i
+    s_per_cav: list[float]
+    collisions: int  # collision onsets over every episode and CAV
+    episodes: int
+    per_episode: dict[str, list[float]]  # "<profile>@<eval seed>" -> S_i per CAV
+
+
+@dataclass(frozen=True)
+class RadioWeight:
+    recipe: str
+    algo: str
+    regime: ChannelScore
+    perfect: ChannelScore
+    profiles: list[str]
+    seeds: list[int]
+
+    @property
+    def weight(self) -> float:
+        if self.perfect.mean_s <= 0 or not math.isfinite(self.perfect.mean_s):
+            return math.nan
+        return self.regime.mean_s / self.perfect.mean_s
+
+    def as_dict(self) -> dict:
+        return {**asdict(self), "weight": self.weight}
+
+
+def weight_recipes(recipe: Recipe, profiles: list[str] | None = None) -> tuple[Recipe, Recipe]:
+    """(regime, perfect-channel) recipes evaluating the test split (eval.splits [test]), or just `profiles`
+    (a subset, for a quick check) when given; everything else is the recipe's."""
+    evaluation = recipe.eval.model_copy(update={"profiles": list(profiles), "splits": []} if profiles
+                                        else {"profiles": [], "splits": ["test"]})  # fmt: skip
+    regime = recipe.model_copy(update={"eval": evaluation})
+    data = regime.model_dump(mode="json")
+    data["channel"] = {**data["channel"], **PERFECT_CHANNEL}
+    from dct.recipe import recipe_from_dict
+
+    return regime, recipe_from_dict(data, source=f"{recipe.name} (perfect channel)")
+
+
+def episode_seed(root_seed: int, profile: str, eval_seed: int) -> int:
+    """The env seed of one weight episode: its own stream per (profile, eval seed), so an episode's draws
+    (channel, initial gaps, lags) do not depend on which other episodes are weighed beside it."""
+    return seeding.stream_seed(root_seed, f"radio-weight:{profile}", eval_seed)
+
+
+def channel_score(recipe: Recipe) -> ChannelScore:
+    """The recipe's controller over every eval episode of the recipe (numpy or SUMO, as it says), each
+    episode alone in its own env (episode_seed): a subset of profiles reproduces its share of the whole."""
+    from dct.controllers.factory import make_controller
+    from dct.evaluate import drive_batch, eval_batches
+
+    if recipe.is_learning:
+        raise RecipeError(f"{recipe.name}: the radio weight is measured with a classical controller "
+                          f"(algo {recipe.algo.name} learns)")  # fmt: skip
+    controller = make_controller(recipe)
+    per_episode: dict[str, list[float]] = {}
+    hits = 0
+    for batch in eval_batches(recipe):
+        batch_recipe = recipe
+        if batch.window_steps != recipe.leader.window_steps:
+            leader = recipe.leader.model_copy(update={"window_steps": batch.window_steps})
+            batch_recipe = recipe.model_copy(update={"leader": leader})
+        for spec in batch.specs:
+            seed = episode_seed(recipe.seed, spec.profile.name, batch.seed)
+            (trace,) = drive_batch(batch_recipe, controller, seed, [spec], check_finite=False)
+            per_episode[f"{spec.profile.name}@{batch.seed}"] = [
+                float(v) for v in string_stability(trace.spacing_error_m, trace.speed_mps)]
+            hits += int(collisions(trace.gap_m).sum())
+    s_cav = np.nanmean(np.array(list(per_episode.values()), dtype=np.float64), axis=0)
+    return ChannelScore(float(np.mean(s_cav)), [float(v) for v in s_cav], hits, len(per_episode), per_episode)
+
+
+def mean_s_of(per_episode: dict[str, list[float]]) -> float:
+    """The all-CAV mean S_i of recorded per-episode values (ChannelScore.per_episode)."""
+    return float(np.mean(np.nanmean(np.array(list(per_episode.values()), dtype=np.float64), axis=0)))
+
+
+def radio_weight(recipe: Recipe, profiles: list[str] | None = None) -> RadioWeight:
+    """The regime's radio weight for its own (classical) controller; see the module docstring."""
+    regime, perfect = weight_recipes(recipe, profiles)
+    refs = list(profiles) if profiles else None
+    if refs is None:
+        from dct.splits import eval_refs
+
+        refs = eval_refs([], ["test"])
+    return RadioWeight(recipe.name, recipe.algo.name, channel_score(regime), channel_score(perfect), refs,
+                       list(recipe.eval.seeds))  # fmt: skip
+
+
+def recipe_header(text: str) -> str:
+    """The comment paragraph a recipe file opens with (what the regime stresses), '#' marks removed."""
+    lines = []
+    for line in text.splitlines():
+        if not line.startswith("#"):
+            break
+        lines.append(line[1:].strip())
+    return " ".join(lines).strip()
+
+
+def weights_page(rows: list[tuple[str, str, RadioWeight]], command: str) -> str:
+    """docs/results/regimes/README.md: one row per regime (file name, its header, its weight)."""
+    hit = [name for name, _, w in rows if w.weight >= WEIGHT_TARGET]
+    out = [
+        "# Regimes where the radio matters: the radio weight of each",
+        "",
+        "The radio weight of a regime is S(PATH CACC, the regime's channel) / S(PATH CACC, a perfect channel),",
+        "S the all-CAV mean string stability S_i over the 42 test-split leaders (eval.splits [test], seed 0),",
+        "both sides driving the same episodes (same leader windows, env seeds and actuator lags; only the",
+        "channel differs). PATH CACC runs with the gains `dct tune` found for the quickstart",
+        "(recipes/tuned/quickstart-path-cacc.yaml), not gains retuned per regime. Regenerated by",
+        "",
+        f"    {command}",
+        "",
+        f"{len(hit)} of {len(rows)} regimes reach a weight of at least {WEIGHT_TARGET}: "
+        f"{', '.join(hit) or 'none'}. The others are kept as negative results: the stressor alone does "
+        "not make the radio matter for this controller.",
+        "",
+        "| regime | weight | S regime | S perfect | collisions (regime / perfect) | episodes |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
+    for name, _, w in rows:
+        out.append(f"| {name} | {w.weight:.3f} | {w.regime.mean_s:.4f} | {w.perfect.mean_s:.4f} | "
+                   f"{w.regime.collisions} / {w.perfect.collisions} | {w.regime.episodes} |")  # fmt: skip
+    out += ["", "## What each regime stresses", ""]
+    for name, header, w in rows:
+        out += [f"**{name}** (`recipes/regimes/{name}.yaml`, weight {w.weight:.3f}): {header}", ""]
+    return "\n".join(out).rstrip() + "\n"
