@@ -68,15 +68,19 @@ def weight_recipes(recipe: Recipe, profiles: list[str] | None = None) -> tuple[R
     return regime, recipe_from_dict(data, source=f"{recipe.name} (perfect channel)")
 
 
-def episode_seed(root_seed: int, profile: str, eval_seed: int) -> int:
-    """The env seed of one weight episode: its own stream per (profile, eval seed), so an episode's draws
-    (channel, initial gaps, lags) do not depend on which other episodes are weighed beside it."""
-    return seeding.stream_seed(root_seed, f"radio-weight:{profile}", eval_seed)
+CHUNK_EPISODES = 6  # episodes side by side in one env: vectorised, yet a chunk reproduces on its own
+
+
+def chunk_seed(root_seed: int, profiles: list[str], eval_seed: int) -> int:
+    """The env seed of one chunk of weight episodes: a stream of its own per (member profiles, eval seed), so
+    a chunk's draws (channel, initial gaps, lags) do not depend on the other chunks weighed beside it."""
+    return seeding.stream_seed(root_seed, "radio-weight:" + ",".join(profiles), eval_seed)
 
 
 def channel_score(recipe: Recipe) -> ChannelScore:
-    """The recipe's controller over every eval episode of the recipe (numpy or SUMO, as it says), each
-    episode alone in its own env (episode_seed): a subset of profiles reproduces its share of the whole."""
+    """The recipe's controller over every eval episode of the recipe (numpy or SUMO, as it says), in chunks
+    of CHUNK_EPISODES consecutive profiles, each chunk in its own seeded env (chunk_seed): weighing one
+    chunk's profiles alone reproduces their share of the whole exactly."""
     from dct.controllers.factory import make_controller
     from dct.evaluate import drive_batch, eval_batches
 
@@ -91,12 +95,14 @@ def channel_score(recipe: Recipe) -> ChannelScore:
         if batch.window_steps != recipe.leader.window_steps:
             leader = recipe.leader.model_copy(update={"window_steps": batch.window_steps})
             batch_recipe = recipe.model_copy(update={"leader": leader})
-        for spec in batch.specs:
-            seed = episode_seed(recipe.seed, spec.profile.name, batch.seed)
-            (trace,) = drive_batch(batch_recipe, controller, seed, [spec], check_finite=False)
-            per_episode[f"{spec.profile.name}@{batch.seed}"] = [
-                float(v) for v in string_stability(trace.spacing_error_m, trace.speed_mps)]
-            hits += int(collisions(trace.gap_m).sum())
+        for start in range(0, len(batch.specs), CHUNK_EPISODES):
+            specs = batch.specs[start:start + CHUNK_EPISODES]
+            seed = chunk_seed(recipe.seed, [sp.profile.name for sp in specs], batch.seed)
+            for spec, trace in zip(specs, drive_batch(batch_recipe, controller, seed, specs, check_finite=False),
+                                   strict=True):  # fmt: skip
+                per_episode[f"{spec.profile.name}@{batch.seed}"] = [
+                    float(v) for v in string_stability(trace.spacing_error_m, trace.speed_mps)]
+                hits += int(collisions(trace.gap_m).sum())
     s_cav = np.nanmean(np.array(list(per_episode.values()), dtype=np.float64), axis=0)
     return ChannelScore(float(np.mean(s_cav)), [float(v) for v in s_cav], hits, len(per_episode), per_episode)
 

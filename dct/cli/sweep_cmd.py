@@ -100,6 +100,10 @@ def sweep_command(
         "a sweep survives a lost registry through the policies it shipped",
     ),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress display"),
+    dry_run: bool = typer.Option(
+        False, "--dry-run", help="validate the sweep file and every cell's recipes, list the cells, run and "
+        "write nothing"
+    ),
     runs_dir: RunsDir = None,
 ) -> None:
     """Run every cell of a sweep (methods x seeds x conditions); each cell is an ordinary run tagged
@@ -121,6 +125,11 @@ def sweep_command(
             raise RecipeError(f"--ray-storage {ray_storage!r}: choose one of {', '.join(STORAGES)}")
         if ray is None and ray_storage != "auto":
             raise RecipeError("--ray-storage needs --ray (local processes write into the runs dir)")
+        if dry_run:
+            if sweep_file is None:
+                raise RecipeError("--dry-run checks a SWEEP file (not --resume)")
+            _dry_run(sweep_file, overrides, axes)
+            return
         if resume is not None:
             if overrides or axes or trained_from:
                 raise RecipeError("--set, --axis and --trained-from are fixed when a sweep is created, not on --resume")
@@ -165,6 +174,27 @@ def sweep_command(
         return
     console.print(f"continue with: dct sweep --resume {state.id}")
     raise typer.Exit(130 if state.data["status"] == "interrupted" else 1)
+
+
+def _dry_run(sweep_file: Path, overrides: list[str] | None, axes: list[str] | None) -> None:
+    """Every cell of the file validated (as `dct sweep` does before creating anything) and listed."""
+    from rich.table import Table
+
+    from dct.recipe import recipe_from_dict
+    from dct.sweep import cell_recipes, expand_cells, load_sweep_file
+    from dct.sweep.cells import validate_cells
+
+    spec, base, _ = load_sweep_file(sweep_file, overrides, axes)
+    learning = validate_cells(spec, base)
+    table = Table(title=f"sweep {spec.name}: {len(expand_cells(spec))} cell(s), "
+                        f"{sum(learning.values())} training(s) (dry run: nothing ran)")  # fmt: skip
+    for col in ("cell", "recipe name", "trains", "train steps"):
+        table.add_column(col)
+    for cell in expand_cells(spec):
+        train = recipe_from_dict(cell_recipes(spec, base, cell)[0], source=cell.key)
+        learns = learning[cell.group]
+        table.add_row(cell.key, train.name, "yes" if learns else "no", f"{train.train.total_steps:,}" if learns else "-")
+    console.print(table)
 
 
 def report_command(

@@ -9,7 +9,7 @@ from typing import Any
 
 from dct.errors import DctError, RecipeError
 from dct.recipe import recipe_from_dict, set_path
-from dct.sweep.spec import SweepSpec, cell_key
+from dct.sweep.spec import REGIME_AXIS, SweepSpec, cell_key, format_value
 
 
 @dataclass(frozen=True)
@@ -28,29 +28,38 @@ class Cell:
 
 
 def expand_cells(spec: SweepSpec) -> list[Cell]:
-    """The cartesian product of axes x eval_axes, in file order (the last axis varies fastest)."""
+    """The cartesian product of axes x eval_axes, in file order (the last axis varies fastest), less the
+    cells an `exclude` rule matches."""
     names, evals = list(spec.axes), list(spec.eval_axes)
     cells: list[Cell] = []
     for point in itertools.product(*spec.axes.values()):
         values = dict(zip(names, point, strict=True))
         for eval_point in itertools.product(*spec.eval_axes.values()):
             eval_values = dict(zip(evals, eval_point, strict=True))
+            if spec.excluded({**values, **eval_values}):
+                continue
             cells.append(Cell(len(cells), cell_key({**values, **eval_values}), cell_key(values), values, eval_values))
     return cells
 
 
 def cell_recipes(spec: SweepSpec, base: dict, cell: Cell) -> tuple[dict, dict]:
     """(training recipe dict, evaluation recipe dict) of a cell, not yet validated."""
-    data = copy.deepcopy(base)
+    regime = cell.values.get(REGIME_AXIS)
+    data = copy.deepcopy(base if regime is None else spec.regimes[regime])
     for path, value in spec.overrides.items():
         set_path(data, path, value)
     for path, value in cell.values.items():
-        set_path(data, path, spec.algo_section(value) if path == "algo" else value)
+        if path != REGIME_AXIS:  # not a recipe field: it chose the recipe above
+            set_path(data, path, spec.algo_section(value) if path == "algo" else value)
+    if "algo" in cell.values:
+        for path, value in spec.algo_set.get(format_value(cell.values["algo"]), {}).items():
+            set_path(data, path, value)
     algo = data.get("algo")
     algo_name = algo.get("name") if isinstance(algo, dict) else None
     if spec.algo_variant(cell.values.get("algo")) is not None:
         algo_name = cell.values["algo"]  # acc-tuned: its runs say which variant they are
-    data["name"] = f"{spec.name}-{algo_name}" if isinstance(algo_name, str) else spec.name
+    stem = spec.name if regime is None else f"{spec.name}-{regime}"
+    data["name"] = f"{stem}-{algo_name}" if isinstance(algo_name, str) else stem
     evaluation = copy.deepcopy(data)
     for path, value in {**spec.eval_overrides, **cell.eval_values}.items():
         set_path(evaluation, path, value)

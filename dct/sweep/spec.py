@@ -13,6 +13,7 @@ from dct.errors import RecipeError
 from dct.recipe import FIELD_PATH, load_recipe_dict, parse_overrides, parse_yaml
 
 _EVAL_FORBIDDEN = ("algo", "name")  # a trained policy is evaluated with the method it was trained as
+REGIME_AXIS = "regime"  # the axis whose values name `regimes` entries: a whole recipe per value
 
 
 class SweepSpec(BaseModel):
@@ -37,6 +38,23 @@ class SweepSpec(BaseModel):
         description="`<algo name>-<variant>` -> recipe file (relative to the sweep file): an `algo` axis value "
         "of that name is the file's algo section (e.g. acc-tuned: ../paper/tuned/acc.yaml); once loaded, "
         "the section itself, so sweep.json keeps what ran",
+    )
+
+    regimes: dict[str, str | dict[str, Any]] = Field(
+        default_factory=dict,
+        description="regime name -> recipe file (relative to the sweep file): a `regime` axis value of that "
+        "name is the cell's base recipe instead of `base` (its algo section replaced by the algo axis); once "
+        "loaded, the recipe itself, so sweep.json keeps what ran",
+    )
+    algo_set: dict[str, dict[str, Any]] = Field(
+        default_factory=dict,
+        description="`algo` axis value -> overrides of its cells only, after `set` and the axes (e.g. a "
+        "smaller training budget for one method, named by an algo_files variant such as leb-marl-100k)",
+    )
+    exclude: list[dict[str, list[Any]]] = Field(
+        default_factory=list,
+        description="cells left out of the grid: each entry maps axes to values, and a cell whose value of "
+        "every named axis is among them is dropped (e.g. {algo: [d3pg-100k], seed: [1, 2]})",
     )
 
     @field_validator("axes", "eval_axes", "overrides", "eval_overrides")
@@ -80,6 +98,43 @@ class SweepSpec(BaseModel):
         """The variant an `algo` axis value names (`acc-tuned` -> `tuned`), None for a method or section."""
         section = self.algo_files.get(value) if isinstance(value, str) else None
         return value[len(section["name"]) + 1:] if isinstance(section, dict) else None
+
+    @model_validator(mode="after")
+    def _regimes(self) -> SweepSpec:
+        if REGIME_AXIS in self.eval_axes:
+            raise ValueError("the regime axis changes the whole recipe: put it in axes, not eval_axes")
+        if REGIME_AXIS in self.axes:
+            unknown = [v for v in self.axes[REGIME_AXIS] if not isinstance(v, str) or v not in self.regimes]
+            if unknown:
+                raise ValueError(f"axis regime: {', '.join(map(str, unknown))} not in regimes "
+                                 f"({', '.join(self.regimes) or 'none given'})")  # fmt: skip
+        elif self.regimes:
+            raise ValueError("regimes are named by a `regime` axis: add one to axes")
+        for name in self.regimes:
+            if not re.fullmatch(r"[a-z0-9][a-z0-9_.-]*", name):
+                raise ValueError(f"regimes: {name!r} is not a slug (lower case, digits, . _ -)")
+        algos = [format_value(v) for v in self.axes.get("algo", [])]
+        for key in self.algo_set:
+            if key not in algos:
+                raise ValueError(f"algo_set: {key!r} is not a value of the algo axis")
+            for path in self.algo_set[key]:
+                if not FIELD_PATH.match(path) or path.split(".")[0] in ("name", "algo"):
+                    raise ValueError(f"algo_set {key}: {path!r} is not a field path other than name and algo")
+        for rule in self.exclude:
+            for path, values in rule.items():
+                if path not in self.axes and path not in self.eval_axes:
+                    raise ValueError(f"exclude: {path!r} is not an axis")
+                if not isinstance(values, list) or not values:
+                    raise ValueError(f"exclude: {path} needs a list of values")
+        return self
+
+    def excluded(self, values: dict[str, Any]) -> bool:
+        """Whether a cell with these axis values is left out of the grid (an `exclude` rule matches it)."""
+        return any(
+            all(path in values and format_value(values[path]) in {format_value(v) for v in wanted}
+                for path, wanted in rule.items())
+            for rule in self.exclude
+        )  # fmt: skip
 
     @model_validator(mode="after")
     def _disjoint(self) -> SweepSpec:
@@ -158,7 +213,18 @@ def load_sweep_file(
         sections = {key: _algo_of_file(p.parent / ref, key) if isinstance(ref, str) else ref
                     for key, ref in spec.algo_files.items()}  # fmt: skip
         spec = _validate({**spec.model_dump(by_alias=True), "algo_files": sections}, str(p))
+    if spec.regimes:
+        recipes = {name: _recipe_of_file(p.parent / ref, name) if isinstance(ref, str) else ref
+                   for name, ref in spec.regimes.items()}  # fmt: skip
+        spec = _validate({**spec.model_dump(by_alias=True), "regimes": recipes}, str(p))
     return spec, base, text
+
+
+def _recipe_of_file(path: Path, name: str) -> dict:
+    """A regime's recipe (a dict, not yet validated: each cell validates its own)."""
+    if not path.is_file():
+        raise RecipeError(f"regimes: {name}: recipe file not found: {path}")
+    return load_recipe_dict(path.resolve())
 
 
 def _algo_of_file(path: Path, key: str) -> dict:

@@ -1,0 +1,58 @@
+# Every method on every regime of recipes/regimes/ (issue 32), judged on the 42-leader test split (each
+# regime recipe has eval.splits [test]) beside its six training profiles. A `regime` value makes that
+# regime's recipe the cell's base; the algo axis then replaces its algo section. Each regime's radio
+# weight is in docs/results/regimes/ (`dct regimes weigh`).
+# Methods, and what labels them in run names and tables:
+#   classical, seeds 0-2 (evaluation only; the seed seeds the channel and traffic draws, as the learners'):
+#     path-cacc-tuned  the gains `dct tune` found for the quickstart (the gains the radio weights use)
+#     acc-tuned, ploeg-cacc-tuned, dwoc-tuned  the gains tuned in the paper setting (recipes/paper/tuned/);
+#     retuned per regime they would be `dct tune recipes/regimes/<regime>.yaml --set algo=<method>`
+#   dct-marl-residual  the project's best DCT-MARL recipe (recipes/quickstart-dct.yaml's algo section:
+#                      residual on PATH CACC c1 = 0), 300k steps x seeds 0-2
+#   dec-marl           300k steps x seeds 0-2
+#   leb-marl-100k, d3pg-100k  100k steps x seed 0 only: they trail everywhere today (a lower budget,
+#                      labelled by the variant name in every run and table)
+# lqr-cacc, dmpc-cacc, dcacc and the oracle references are not in the method registry of this branch
+# (dct/methods.py), and every cell's recipe is validated against it: add them to the algo axis (and a
+# residual DCT-MARL on lqr-cacc to algo_files) once they land.
+# About 12 regimes x (6 x 3 + 2) = 240 cells, 96 of them trainings: far beyond 2 CPU cores; run it on Ray.
+#   dct sweep recipes/sweeps/regimes.yaml --dry-run    # validate and list the cells, run nothing
+#   dct sweep recipes/sweeps/regimes.yaml --ray auto;  dct sweep --resume <sweep-id>
+name: regimes
+description: every method on every regime of recipes/regimes/ (short headway, long platoon, mixed lags, congested
+  C-V2X, burst loss, large delay, combinations), test split
+base: ../regimes/burst-2s.yaml
+regimes:
+  headway-0.5: ../regimes/headway-0.5.yaml
+  headway-0.3: ../regimes/headway-0.3.yaml
+  platoon-10: ../regimes/platoon-10.yaml
+  platoon-20: ../regimes/platoon-20.yaml
+  lag-0.2-0.8: ../regimes/lag-0.2-0.8.yaml
+  cv2x-150: ../regimes/cv2x-150.yaml
+  cv2x-300: ../regimes/cv2x-300.yaml
+  burst-2s: ../regimes/burst-2s.yaml
+  delay-100-300: ../regimes/delay-100-300.yaml
+  headway-0.5-burst-2s: ../regimes/headway-0.5-burst-2s.yaml
+  headway-0.3-delay-100-300: ../regimes/headway-0.3-delay-100-300.yaml
+  headway-0.3-cv2x-300: ../regimes/headway-0.3-cv2x-300.yaml
+algo_files:
+  path-cacc-tuned: ../tuned/quickstart-path-cacc.yaml
+  acc-tuned: ../paper/tuned/acc.yaml
+  ploeg-cacc-tuned: ../paper/tuned/ploeg-cacc.yaml
+  dwoc-tuned: ../paper/tuned/dwoc.yaml
+  dct-marl-residual: ../quickstart-dct.yaml
+  leb-marl-100k: {name: leb-marl}
+  d3pg-100k: {name: d3pg}
+axes:
+  regime: [headway-0.5, headway-0.3, platoon-10, platoon-20, lag-0.2-0.8, cv2x-150, cv2x-300, burst-2s,
+           delay-100-300, headway-0.5-burst-2s, headway-0.3-delay-100-300, headway-0.3-cv2x-300]
+  seed: [0, 1, 2]
+  algo: [path-cacc-tuned, acc-tuned, ploeg-cacc-tuned, dwoc-tuned, dct-marl-residual, dec-marl, leb-marl-100k,
+         d3pg-100k]
+set:
+  train.total_steps: 300000
+algo_set:
+  leb-marl-100k: {train.total_steps: 100000}
+  d3pg-100k: {train.total_steps: 100000}
+exclude:
+  - {algo: [leb-marl-100k, d3pg-100k], seed: [1, 2]}
