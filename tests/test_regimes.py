@@ -82,3 +82,81 @@ def test_per_vehicle_lag_changes_the_response_of_each_vehicle():
 def test_lag_range_is_validated(bad, why):
     with pytest.raises(RecipeError, match=why):
         _recipe(tau_range_s=bad)
+
+
+# --------------------------------------------------------------------------- sweep: regimes, algo_set, exclude
+def _write(path, text):
+    path.write_text(text)
+    return path
+
+
+def test_regime_axis_makes_each_regime_recipe_the_cells_base_and_algo_set_and_exclude_apply(tmp_path):
+    from dct.sweep import cell_recipes, expand_cells, load_sweep_file
+
+    _write(tmp_path / "a.yaml", "name: a\nalgo: {name: acc}\nplatoon: {headway_s: 0.5}\n")
+    _write(tmp_path / "b.yaml", "name: b\nalgo: {name: acc}\nplatoon: {n_vehicles: 11}\n")
+    sweep = _write(tmp_path / "s.yaml", "name: s\nbase: a.yaml\nregimes: {short: a.yaml, long: b.yaml}\n"
+                   "algo_files: {d3pg-100k: {name: d3pg}}\n"
+                   "axes:\n  regime: [short, long]\n  seed: [0, 1]\n  algo: [dwoc, d3pg-100k]\n"
+                   "set: {train.total_steps: 300}\nalgo_set: {d3pg-100k: {train.total_steps: 100}}\n"
+                   "exclude: [{algo: [d3pg-100k], seed: [1]}]\n")  # fmt: skip
+    spec, base, _ = load_sweep_file(sweep)
+    cells = expand_cells(spec)
+    assert [c.key for c in cells] == [
+        "regime=short,seed=0,algo=dwoc", "regime=short,seed=0,algo=d3pg-100k", "regime=short,seed=1,algo=dwoc",
+        "regime=long,seed=0,algo=dwoc", "regime=long,seed=0,algo=d3pg-100k", "regime=long,seed=1,algo=dwoc"]
+    recipes = {c.key: recipe_from_dict(cell_recipes(spec, base, c)[0]) for c in cells}
+    long_d3pg = recipes["regime=long,seed=0,algo=d3pg-100k"]
+    assert long_d3pg.platoon.n_vehicles == 11 and long_d3pg.platoon.headway_s == 1.0
+    assert long_d3pg.algo.name == "d3pg" and long_d3pg.train.total_steps == 100
+    assert long_d3pg.name == "s-long-d3pg-100k"
+    short = recipes["regime=short,seed=1,algo=dwoc"]
+    assert short.platoon.headway_s == 0.5 and short.train.total_steps == 300 and short.seed == 1
+    assert "regime" not in cell_recipes(spec, base, cells[0])[0]  # the axis is not a recipe field
+
+
+@pytest.mark.parametrize(("extra", "needle"), [
+    ("axes: {regime: [nope]}\n", "not in regimes"),
+    ("axes: {seed: [0]}\n", "add one to axes"),
+    ("axes: {regime: [short], algo: [acc]}\nalgo_set: {dwoc: {train.total_steps: 1}}\n", "not a value of the algo"),
+    ("axes: {regime: [short], algo: [acc]}\nexclude: [{seed: [1]}]\n", "not an axis"),
+])  # fmt: skip
+def test_bad_regime_sweeps_are_refused(tmp_path, extra, needle):
+    from dct.sweep import load_sweep_file
+
+    _write(tmp_path / "a.yaml", "name: a\nalgo: {name: acc}\n")
+    sweep = _write(tmp_path / "s.yaml", "name: s\nbase: a.yaml\nregimes: {short: a.yaml}\n" + extra)
+    with pytest.raises(RecipeError, match=needle):
+        load_sweep_file(sweep)
+
+
+def test_regimes_sweep_names_every_regime_recipe_and_labels_the_lower_budgets():
+    from pathlib import Path
+
+    from dct.sweep import cell_recipes, expand_cells, load_sweep_file
+
+    repo = Path(__file__).resolve().parents[1]
+    spec, base, _ = load_sweep_file(repo / "recipes" / "sweeps" / "regimes.yaml")
+    assert set(spec.regimes) == {p.stem for p in (repo / "recipes" / "regimes").glob("*.yaml")}
+    budgets = {}
+    for cell in expand_cells(spec):
+        if cell.values["regime"] != "platoon-20":
+            continue
+        r = recipe_from_dict(cell_recipes(spec, base, cell)[0])
+        assert r.platoon.n_vehicles == 21 and r.eval.splits == ["test"]
+        budgets.setdefault(cell.values["algo"], set()).add((r.train.total_steps, r.seed))
+    assert budgets["dct-marl-residual"] == {(300_000, s) for s in (0, 1, 2)}
+    assert budgets["dec-marl"] == {(300_000, s) for s in (0, 1, 2)}
+    assert budgets["leb-marl-100k"] == {(100_000, 0)} and budgets["d3pg-100k"] == {(100_000, 0)}
+
+
+def test_sweep_dry_run_lists_cells_and_writes_nothing(tmp_path):
+    from tests.helpers import run_cli
+
+    _write(tmp_path / "a.yaml", "name: a\nalgo: {name: acc}\n")
+    sweep = _write(tmp_path / "s.yaml", "name: s\nbase: a.yaml\nregimes: {short: a.yaml}\n"
+                   "axes: {regime: [short], algo: [acc, dwoc]}\n")  # fmt: skip
+    result = run_cli("sweep", sweep, "--dry-run", "--runs-dir", tmp_path / "runs")
+    assert result.exit_code == 0, result.output
+    assert "2 cell(s)" in result.output and "regime=short,algo=dwoc" in result.output
+    assert not (tmp_path / "runs").exists()

@@ -9,7 +9,7 @@ from pathlib import Path
 import typer
 from rich.table import Table
 
-from dct.cli.common import console, user_errors
+from dct.cli.common import Overrides, console, user_errors
 
 app = typer.Typer(help="The regime suite: where the radio matters.", no_args_is_help=True)
 
@@ -22,6 +22,7 @@ def weigh(
     ),
     json_out: Path | None = typer.Option(None, "--json", help="also write every weight here as JSON"),
     page: Path | None = typer.Option(None, "--page", help="also write the results page (Markdown) here"),
+    overrides: Overrides = None,
 ) -> None:
     """S_i(recipe's controller, recipe's channel) / S_i(same, perfect channel) on the test split, same episodes.
 
@@ -36,9 +37,9 @@ def weigh(
     subset = [p.strip() for p in profiles.split(",") if p.strip()] if profiles else None
     rows = []
     with user_errors():
-        if page is not None and subset:
-            raise RecipeError("--page records the test split's weights: leave out --profiles")
-        recipes = [(f, load_recipe(f)) for f in files]  # every file validated before anything runs
+        if page is not None and (subset or overrides):
+            raise RecipeError("--page records the recipes' own test-split weights: leave out --profiles and --set")
+        recipes = [(f, load_recipe(f, overrides)) for f in files]  # every file validated before anything runs
         for f, recipe in recipes:
             w = radio_weight(recipe, subset)
             rows.append((f.stem, recipe_header(read_text(f, "recipe", error=RecipeError)), w))
