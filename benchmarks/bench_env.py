@@ -1,7 +1,10 @@
 """Vector-env throughput, numpy vs SUMO backend, E = 1 and 16, with the bare libsumo cost as the floor.
 
-Usage: python benchmarks/bench_env.py [--steps 3000] [--envs 1 16] [--repeats 3]
+Usage: python benchmarks/bench_env.py [--steps 3000] [--envs 1 16] [--repeats 3] [--cavs 5 20]
 Zero-action controller, ideal channel, 6 vehicles, 600-step NGSIM windows with automatic resets.
+The last table is the cost per step by platoon size, N = 5 and N = 20 CAVs behind the leader (the
+long-platoon regime, recipes/regimes/platoon-20.yaml), both backends at the first --envs value, with
+the ratio to the first size measured in the same run.
 env-steps/s counts every platoon (E per vector step), as DESIGN section 8 does. The floor rows drive
 the same E x 6 vehicles of the same SUMO network through libsumo directly: simulationStep only (speeds
 set once) and setSpeed of every vehicle + simulationStep, with the backend's resets left untimed.
@@ -23,16 +26,16 @@ PROFILE = "i80_0400_veh2139"
 WINDOW = 600
 
 
-def make(backend: str, n_envs: int):
+def make(backend: str, n_envs: int, n_cavs: int = 5):
     return recipe_from_dict(
         {"name": "bench", "algo": {"name": "acc"}, "sim": {"backend": backend, "envs": n_envs},
-         "leader": {"profiles": [PROFILE], "window_steps": WINDOW}}
+         "leader": {"profiles": [PROFILE], "window_steps": WINDOW}, "platoon": {"n_vehicles": n_cavs + 1}}
     )
 
 
-def time_env(backend: str, n_envs: int, steps: int, repeats: int) -> float:
+def time_env(backend: str, n_envs: int, steps: int, repeats: int, n_cavs: int = 5) -> float:
     """Best vector steps per second of VecPlatoonEnv.step with zero commands."""
-    recipe = make(backend, n_envs)
+    recipe = make(backend, n_envs, n_cavs)
     prof = resolve_profile(PROFILE, recipe.leader, recipe.platoon.dt_s)
     specs = [EpisodeSpec(prof, 0) for _ in range(n_envs)]
     env = VecPlatoonEnv(recipe, n_envs=n_envs, seed=0)
@@ -96,8 +99,29 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=3000, help="vector steps per measurement")
     parser.add_argument("--envs", type=int, nargs="+", default=[1, 16])
     parser.add_argument("--repeats", type=int, default=3, help="best of this many")
+    parser.add_argument("--cavs", type=int, nargs="+", default=[5, 20], help="platoon sizes (CAVs) of the size table")
+    parser.add_argument("--sizes-only", action="store_true", help="only the cost-per-step-by-size table")
     args = parser.parse_args()
+    if not args.sizes_only:
+        backends_table(args)
+    sizes_table(args)
 
+
+def sizes_table(args) -> None:
+    """us per vector step at each platoon size, and its ratio to the first size, measured in this run."""
+    n_envs = args.envs[0]
+    header = f"{'CAVs':>4}  {'backend':<8} {'E':>3} {'us/vec step':>12} {'us/platoon step':>16} {'x first size':>13}"
+    print(header)
+    print("-" * len(header))
+    for backend in ("numpy", "sumo"):
+        first = None
+        for n_cavs in args.cavs:
+            us = 1e6 / time_env(backend, n_envs, args.steps, args.repeats, n_cavs)
+            first = first or us
+            print(f"{n_cavs:>4}  {backend:<8} {n_envs:>3} {us:>12.1f} {us / n_envs:>16.1f} {us / first:>12.2f}x")
+
+
+def backends_table(args) -> None:
     header = f"{'E':>3}  {'what':<38} {'vec steps/s':>12} {'env-steps/s':>12} {'us/vec step':>12}"
     print(header)
     print("-" * len(header))
@@ -121,6 +145,7 @@ def main() -> None:
     print()
     for line in summary:
         print(line)
+    print()
 
 
 if __name__ == "__main__":
