@@ -130,8 +130,32 @@ def recipe_header(text: str) -> str:
     for line in text.splitlines():
         if not line.startswith("#"):
             break
-        lines.append(line[1:].strip())
+        if not line.startswith(WEIGHT_LINE):
+            lines.append(line[1:].strip())
     return " ".join(lines).strip()
+
+
+WEIGHT_LINE = "# Radio weight:"
+
+
+def weight_line(w: RadioWeight) -> str:
+    """The header line a regime recipe records its measured weight in."""
+    return (f"{WEIGHT_LINE} {w.weight:.3f} = S {w.regime.mean_s:.4f} / {w.perfect.mean_s:.4f} (perfect channel), "
+            f"all-CAV mean S_i, {w.regime.episodes} test-split episodes, quickstart-tuned PATH CACC gains "
+            f"(`dct regimes weigh`; docs/results/regimes/)")  # fmt: skip
+
+
+def record_weight(text: str, w: RadioWeight) -> str:
+    """The recipe text with its header's weight line replaced (or added at the end of the header)."""
+    lines = text.splitlines()
+    for i, line in enumerate(lines):
+        if line.startswith(WEIGHT_LINE):
+            lines[i] = weight_line(w)
+            break
+        if not line.startswith("#"):
+            lines.insert(i, weight_line(w))
+            break
+    return "\n".join(lines) + "\n"
 
 
 def weights_page(rows: list[tuple[str, str, RadioWeight]], command: str) -> str:

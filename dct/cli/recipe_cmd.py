@@ -17,17 +17,20 @@ app = typer.Typer(help="Validate recipes and show their schema.", no_args_is_hel
 
 @app.command("check")
 def check(
-    file: Path = typer.Argument(..., help="recipe YAML file"),
+    files: list[Path] = typer.Argument(..., help="recipe YAML file(s)"),
     overrides: Overrides = None,
 ) -> None:
-    """Validate FILE (with --set overrides) and print the resolved recipe, every default spelled out."""
-    with user_errors():
-        recipe = load_recipe(file, overrides)
-        notes = check_recipe(recipe)
-    console.print(Syntax(recipe_to_yaml(recipe), "yaml", theme="ansi_dark", background_color="default"))
-    for note in notes:
-        console.print(f"[dim]{note}[/]")
-    console.print(f"[green]ok[/] {file}")
+    """Validate FILE (with --set overrides) and print the resolved recipe, every default spelled out; with
+    several files, validate each (stopping at the first bad one) and print one ok line per file."""
+    for file in files:
+        with user_errors():
+            recipe = load_recipe(file, overrides)
+            notes = check_recipe(recipe)
+        if len(files) == 1:
+            console.print(Syntax(recipe_to_yaml(recipe), "yaml", theme="ansi_dark", background_color="default"))
+        for note in notes:
+            console.print(f"[dim]{note}[/]")
+        console.print(f"[green]ok[/] {file}")
 
 
 @app.command("schema")

@@ -22,6 +22,9 @@ def weigh(
     ),
     json_out: Path | None = typer.Option(None, "--json", help="also write every weight here as JSON"),
     page: Path | None = typer.Option(None, "--page", help="also write the results page (Markdown) here"),
+    record: bool = typer.Option(
+        False, "--record", help="also write each measured weight into its recipe's header (the `# Radio weight:` line)"
+    ),
     overrides: Overrides = None,
 ) -> None:
     """S_i(recipe's controller, recipe's channel) / S_i(same, perfect channel) on the test split, same episodes.
@@ -29,7 +32,7 @@ def weigh(
     S is the all-CAV mean string stability; the perfect side is channel.model ideal without impairment.
     Nothing is registered: the weight is recomputed from the recipe alone.
     """
-    from dct.analysis.radio_weight import radio_weight, recipe_header, weights_page
+    from dct.analysis.radio_weight import radio_weight, recipe_header, record_weight, weights_page
     from dct.errors import RecipeError
     from dct.recipe import load_recipe
     from dct.textfile import read_text
@@ -37,12 +40,16 @@ def weigh(
     subset = [p.strip() for p in profiles.split(",") if p.strip()] if profiles else None
     rows = []
     with user_errors():
-        if page is not None and (subset or overrides):
-            raise RecipeError("--page records the recipes' own test-split weights: leave out --profiles and --set")
+        if (page is not None or record) and (subset or overrides):
+            raise RecipeError("--page and --record keep the recipes' own test-split weights: leave out --profiles "
+                              "and --set")
         recipes = [(f, load_recipe(f, overrides)) for f in files]  # every file validated before anything runs
         for f, recipe in recipes:
             w = radio_weight(recipe, subset)
-            rows.append((f.stem, recipe_header(read_text(f, "recipe", error=RecipeError)), w))
+            text = read_text(f, "recipe", error=RecipeError)
+            rows.append((f.stem, recipe_header(text), w))
+            if record:
+                f.write_text(record_weight(text, w))
             console.print(f"{f.stem}: weight {w.weight:.3f} (S {w.regime.mean_s:.4f} / {w.perfect.mean_s:.4f})",
                           highlight=False)  # fmt: skip
     table = Table(title="radio weight: S(regime channel) / S(perfect channel), all-CAV mean S_i")
@@ -56,7 +63,18 @@ def weigh(
         json_out.parent.mkdir(parents=True, exist_ok=True)
         json_out.write_text(json.dumps({name: w.as_dict() for name, _, w in rows}, indent=2) + "\n")
     if page is not None:
-        command = " ".join(["dct", "regimes", "weigh", *(shlex.quote(str(f)) for f in files), "--page",
-                            shlex.quote(str(page))] + (["--json", shlex.quote(str(json_out))] if json_out else []))  # fmt: skip
+        command = " ".join(["dct", "regimes", "weigh", *_file_words(files), "--page",
+                            shlex.quote(str(page))] + (["--json", shlex.quote(str(json_out))] if json_out else [])
+                           + (["--record"] if record else []))  # fmt: skip
         page.parent.mkdir(parents=True, exist_ok=True)
         page.write_text(weights_page(rows, command))
+
+
+def _file_words(files: list[Path]) -> list[str]:
+    """The files as a user types them: `<dir>/*.yaml` when they are every recipe of one folder."""
+    folders = {f.parent for f in files}
+    if len(folders) == 1:
+        folder = folders.pop()
+        if sorted(folder.glob("*.yaml")) == sorted(files):
+            return [shlex.quote(str(folder)) + "/*.yaml"]
+    return [shlex.quote(str(f)) for f in files]

@@ -1,4 +1,7 @@
-# HEADER
+# A congested radio: C-V2X mode 4 with the paper's link parameters and 150 background vehicles/km on each of
+# the two neighbouring lanes (drawn by the channel around the platoon), no extra impairment layer: every loss
+# is the model's own (SPS collisions and half-duplex misses that grow with density, path loss, shadowing).
+# Radio weight: not measured yet
 name: regime-cv2x-150
 seed: 0
 platoon: {radar: true}

@@ -1,4 +1,7 @@
-# HEADER
+# Large delay: every packet is delayed uniformly 100-300 ms (the quickstart's 10-150 ms), with the
+# quickstart's bursty loss kept. channel.max_age_ms 500 keeps such samples usable; PATH CACC's own max_age_ms
+# (353 ms) drops the oldest and falls back to ACC.
+# Radio weight: not measured yet
 name: regime-delay-100-300
 seed: 0
 platoon: {radar: true}

@@ -1,4 +1,8 @@
-# HEADER
+# Two stressors combined: the short headway of headway-0.3.yaml (h = 0.3 s, d0 = 2 m) and the large delay of
+# delay-100-300.yaml (100-300 ms, the quickstart's bursty loss). The safety filter is off: its radar-only
+# worst case needs a gap of about 0.65 v + 1.9 m at tau 0.5 s and would hold any shorter headway there,
+# whatever the radio; collisions count instead.
+# Radio weight: not measured yet
 name: regime-headway-0.3-delay-100-300
 seed: 0
 platoon: {radar: true, headway_s: 0.3, standstill_m: 2.0}

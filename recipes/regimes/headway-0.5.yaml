@@ -1,4 +1,10 @@
-# HEADER
+# Short time headway: h = 0.5 s (the quickstart's 1.0 s), the quickstart's lossy, delayed channel (Gilbert-
+# Elliott loss, 14 % of packets in bursts of 0.33 s on average; 10-150 ms delay). At short headways a
+# predecessor-following controller stays string stable only with the predecessor's acceleration, which only
+# the radio brings, so every lost or stale packet should cost more. The safety filter is off: its radar-only
+# worst case needs a gap of about 0.65 v + 1.9 m at tau 0.5 s and would hold any shorter headway there,
+# whatever the radio; collisions count instead.
+# Radio weight: not measured yet
 name: regime-headway-0.5
 seed: 0
 platoon: {radar: true, headway_s: 0.5}

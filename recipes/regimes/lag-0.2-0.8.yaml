@@ -1,4 +1,9 @@
-# HEADER
+# Heterogeneous actuators: each follower's driveline lag tau is drawn uniformly from 0.2-0.8 s when its
+# episode starts and kept for the episode (platoon.tau_range_s; the safety filter uses each vehicle's own
+# lag), the quickstart's lossy, delayed channel (Gilbert-Elliott loss, 14 % of packets in bursts of 0.33 s on
+# average; 10-150 ms delay). The controllers are tuned for tau = 0.5 s and are not told the lags; a slow
+# vehicle behind a fast one is where the predecessor's broadcast acceleration helps most.
+# Radio weight: not measured yet
 name: regime-lag-0.2-0.8
 seed: 0
 platoon: {radar: true, tau_range_s: [0.2, 0.8]}

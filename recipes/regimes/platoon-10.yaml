@@ -1,4 +1,7 @@
-# HEADER
+# A long platoon: N = 10 CAVs behind the leader (11 vehicles), the quickstart's lossy, delayed channel
+# (Gilbert-Elliott loss, 14 % of packets in bursts of 0.33 s on average; 10-150 ms delay). Spacing errors a
+# CAV passes on can amplify down the string; the mean S_i covers all ten CAVs.
+# Radio weight: not measured yet
 name: regime-platoon-10
 seed: 0
 platoon: {radar: true, n_vehicles: 11}

@@ -1,4 +1,9 @@
-# HEADER
+# A long platoon: N = 20 CAVs behind the leader (21 vehicles) on the paper's radio: C-V2X mode 4 with 75
+# background vehicles/km drawn by the channel and the paper's Gilbert-Elliott layer on top. Numpy twin here;
+# `--set sim.backend=sumo` runs it on SUMO (the 2000 m road holds every eval, test and training leader; `dct
+# recipe check` passes from 1000 m). Twenty CAVs broadcasting fill more of the SPS resource pool, and errors
+# amplify over twenty hops.
+# Radio weight: not measured yet
 name: regime-platoon-20
 seed: 0
 platoon: {radar: true, n_vehicles: 21}
