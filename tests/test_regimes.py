@@ -160,3 +160,60 @@ def test_sweep_dry_run_lists_cells_and_writes_nothing(tmp_path):
     assert result.exit_code == 0, result.output
     assert "2 cell(s)" in result.output and "regime=short,algo=dwoc" in result.output
     assert not (tmp_path / "runs").exists()
+
+
+# --------------------------------------------------------------------------- radio weight
+REPO = __import__("pathlib").Path(__file__).resolve().parents[1]
+WEIGHTS = REPO / "docs" / "results" / "regimes" / "weights.json"
+
+
+def _recorded() -> dict:
+    import json
+
+    return json.loads(WEIGHTS.read_text())
+
+
+def test_recorded_weights_follow_from_their_episodes_and_the_headers_quote_them():
+    from dct.analysis.radio_weight import WEIGHT_TARGET, mean_s_of
+
+    recorded = _recorded()
+    assert set(recorded) == {p.stem for p in (REPO / "recipes" / "regimes").glob("*.yaml")}
+    for name, w in recorded.items():
+        derived = mean_s_of(w["regime"]["per_episode"]) / mean_s_of(w["perfect"]["per_episode"])
+        assert derived == pytest.approx(w["weight"], rel=1e-12), name
+        assert w["regime"]["episodes"] == 42 and w["perfect"]["per_episode"].keys() == w["regime"]["per_episode"].keys()
+        header = (REPO / "recipes" / "regimes" / f"{name}.yaml").read_text()
+        assert f"# Radio weight: {w['weight']:.3f} = S {w['regime']['mean_s']:.4f}" in header, name
+    assert sum(w["weight"] >= WEIGHT_TARGET for w in recorded.values()) >= 3
+
+
+def test_one_regimes_weight_is_reproduced_from_its_recipe_on_one_chunk_of_the_test_split():
+    from dct.analysis.radio_weight import CHUNK_EPISODES, mean_s_of, radio_weight
+    from dct.recipe import load_recipe
+    from dct.splits import split_profiles
+
+    recorded = _recorded()["headway-0.3"]
+    chunk = list(split_profiles("test"))[:CHUNK_EPISODES]  # the chunk the full weight drove these in
+    w = radio_weight(load_recipe(REPO / "recipes" / "regimes" / "headway-0.3.yaml"), chunk)
+    for side in ("regime", "perfect"):
+        want = {k: v for k, v in recorded[side]["per_episode"].items() if k.split("@")[0] in chunk}
+        got = getattr(w, side).per_episode
+        assert got.keys() == want.keys()
+        for key in want:
+            np.testing.assert_allclose(got[key], want[key], rtol=0.05)
+    subset = mean_s_of({k: v for k, v in recorded["regime"]["per_episode"].items() if k.split("@")[0] in chunk})
+    subset /= mean_s_of({k: v for k, v in recorded["perfect"]["per_episode"].items() if k.split("@")[0] in chunk})
+    assert w.weight == pytest.approx(subset, rel=0.05)
+
+
+def test_record_weight_replaces_the_header_line_and_the_header_leaves_it_out():
+    from dct.analysis.radio_weight import ChannelScore, RadioWeight, recipe_header, record_weight
+
+    score = lambda s: ChannelScore(s, [s], 0, 42, {})  # noqa: E731
+    w = RadioWeight("r", "path-cacc", score(0.5), score(0.25), [], [0])
+    text = "# What it stresses.\n# Radio weight: not measured yet\nname: r\n"
+    out = record_weight(text, w)
+    assert out.splitlines()[1].startswith("# Radio weight: 2.000 = S 0.5000 / 0.2500") and out.endswith("name: r\n")
+    assert record_weight(out, w) == out
+    assert recipe_header(out) == "What it stresses."
+    assert record_weight("# only\nname: r\n", w).splitlines()[1].startswith("# Radio weight: 2.000")
