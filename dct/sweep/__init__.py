@@ -14,6 +14,10 @@ A sweep file names a base recipe and the axes to vary:
       channel.abstract.loss.p: [0.0, 0.2]   # one training run
     set: {train.total_steps: 200000} # applied to every cell (train and eval) before the axes
     eval_overrides: {channel.model: abstract}  # applied to the evaluation recipe of every cell
+    regimes: {short: ../regimes/headway-0.3.yaml}  # with a `regime` axis: each value's recipe is the
+                                     #   cell's base instead of `base` (read at creation, kept in sweep.json)
+    algo_set: {d3pg-100k: {train.total_steps: 100000}}  # one algo axis value's own overrides, applied last
+    exclude: [{algo: [d3pg-100k], seed: [1, 2]}]  # cells matching every axis of a rule are left out
 
 Paths and values follow the `--set` grammar of every command (dct.recipe.set_path). A cell of a
 learning method = train (one run per distinct `axes` point) then evaluate the trained policy (one eval
@@ -21,7 +25,8 @@ run); a cell of a classical controller = one eval run. Every run is tagged in it
 (`tags: {sweep, cell, group, role, axes}`), and runs/sweeps/<sweep-id>/sweep.json lists the cells,
 their status and run ids (only the parent process writes it, atomically). The registry is the source of
 truth on resume: a cell whose tagged eval run is done counts as done even if sweep.json missed it.
-Each cell's recipe is named `<sweep name>-<algo name>` (`<sweep name>-acc-tuned` for an algo_files value).
+Each cell's recipe is named `<sweep name>-<algo name>` (`<sweep name>-acc-tuned` for an algo_files value;
+`<sweep name>-<regime>-<algo name>` with a regime axis). `dct sweep FILE --dry-run` validates and lists the cells.
 
 Modules: spec (the file), cells (the grid), store (sweep.json), reconcile (against the registry), jobs,
 worker (the child side), backends (local / Ray), scheduler (the parent loop), runner (run_sweep);
