@@ -189,7 +189,7 @@ def _dry_run(sweep_file: Path, overrides: list[str] | None, axes: list[str] | No
     table = Table(title=f"sweep {spec.name}: {len(expand_cells(spec))} cell(s), "
                         f"{sum(learning.values())} training(s) (dry run: nothing ran)")  # fmt: skip
     for col in ("cell", "recipe name", "trains", "train steps"):
-        table.add_column(col)
+        table.add_column(col, overflow="fold")
     for cell in expand_cells(spec):
         train = recipe_from_dict(cell_recipes(spec, base, cell)[0], source=cell.key)
         learns = learning[cell.group]
