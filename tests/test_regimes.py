@@ -217,3 +217,22 @@ def test_record_weight_replaces_the_header_line_and_the_header_leaves_it_out():
     assert record_weight(out, w) == out
     assert recipe_header(out) == "What it stresses."
     assert record_weight("# only\nname: r\n", w).splitlines()[1].startswith("# Radio weight: 2.000")
+
+
+def test_dct_regimes_weigh_writes_json_and_refuses_a_page_of_a_subset(tmp_path):
+    import json
+
+    from tests.helpers import run_cli
+
+    recipe = REPO / "recipes" / "regimes" / "burst-2s.yaml"
+    out = tmp_path / "w.json"
+    res = run_cli("regimes", "weigh", recipe, "--profiles", "i80_0400_veh2139", "--set", "leader.window_steps=60",
+                  "--json", out)  # fmt: skip
+    assert res.exit_code == 0, res.output
+    w = json.loads(out.read_text())["burst-2s"]
+    assert w["regime"]["episodes"] == 1 and list(w["regime"]["per_episode"]) == ["i80_0400_veh2139@0"]
+    assert w["weight"] == pytest.approx(w["regime"]["mean_s"] / w["perfect"]["mean_s"])
+    refused = run_cli("regimes", "weigh", recipe, "--profiles", "i80_0400_veh2139", "--page", tmp_path / "p.md")
+    assert refused.exit_code == 2 and not (tmp_path / "p.md").exists()
+    learner = run_cli("regimes", "weigh", recipe, "--set", "algo=dct-marl", "--profiles", "i80_0400_veh2139")
+    assert learner.exit_code == 2 and "classical controller" in learner.output
