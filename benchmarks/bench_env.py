@@ -33,8 +33,8 @@ def make(backend: str, n_envs: int, n_cavs: int = 5):
     )
 
 
-def time_env(backend: str, n_envs: int, steps: int, repeats: int, n_cavs: int = 5) -> float:
-    """Best vector steps per second of VecPlatoonEnv.step with zero commands."""
+def time_env(backend: str, n_envs: int, steps: int, repeats: int, n_cavs: int = 5, clock=time.perf_counter) -> float:
+    """Best vector steps per second of VecPlatoonEnv.step with zero commands (per second of `clock`)."""
     recipe = make(backend, n_envs, n_cavs)
     prof = resolve_profile(PROFILE, recipe.leader, recipe.platoon.dt_s)
     specs = [EpisodeSpec(prof, 0) for _ in range(n_envs)]
@@ -44,10 +44,10 @@ def time_env(backend: str, n_envs: int, steps: int, repeats: int, n_cavs: int = 
     try:
         for _ in range(repeats):
             env.reset(specs)
-            t0 = time.perf_counter()
+            t0 = clock()
             for _ in range(steps):
                 env.step(zero, next_specs=specs)
-            best = max(best, steps / (time.perf_counter() - t0))
+            best = max(best, steps / (clock() - t0))
     finally:
         env.close()
     return best
@@ -108,17 +108,18 @@ def main() -> None:
 
 
 def sizes_table(args) -> None:
-    """us per vector step at each platoon size, and its ratio to the first size, measured in this run."""
+    """CPU us per vector step at each platoon size, and its ratio to the first size, measured in this run
+    (CPU time of this process, libsumo included: the ratio holds on a busy machine)."""
     n_envs = args.envs[0]
-    header = f"{'CAVs':>4}  {'backend':<8} {'E':>3} {'us/vec step':>12} {'us/platoon step':>16} {'x first size':>13}"
+    header = f"{'CAVs':>4}  {'backend':<8} {'E':>3} {'CPU us/vec step':>16} {'us/platoon step':>16} {'x first size':>13}"
     print(header)
     print("-" * len(header))
     for backend in ("numpy", "sumo"):
         first = None
         for n_cavs in args.cavs:
-            us = 1e6 / time_env(backend, n_envs, args.steps, args.repeats, n_cavs)
+            us = 1e6 / time_env(backend, n_envs, args.steps, args.repeats, n_cavs, clock=time.process_time)
             first = first or us
-            print(f"{n_cavs:>4}  {backend:<8} {n_envs:>3} {us:>12.1f} {us / n_envs:>16.1f} {us / first:>12.2f}x")
+            print(f"{n_cavs:>4}  {backend:<8} {n_envs:>3} {us:>16.1f} {us / n_envs:>16.1f} {us / first:>12.2f}x")
 
 
 def backends_table(args) -> None:
