@@ -1,10 +1,10 @@
 # Shorter time headway: h = 0.3 s with the standstill gap d0 = 2 m kept (the desired gap at 10 m/s is 5 m
 # instead of 12 m), the quickstart's lossy, delayed channel (Gilbert-Elliott loss, 14 % of packets in bursts
-# of 0.33 s on average; 10-150 ms delay). Without the predecessor's acceleration PATH CACC falls back to ACC,
-# which is not string stable at this headway. The safety filter is off: its radar-only worst case needs a gap
-# of about 0.65 v + 1.9 m at tau 0.5 s and would hold any shorter headway there, whatever the radio;
-# collisions count instead.
-# Radio weight: not measured yet
+# of 0.33 s on average; 10-150 ms delay). With a lost or stale packet PATH CACC falls back to ACC on radar
+# alone, at a third of the headway ACC was tuned for. The safety filter is off: its radar-only worst case
+# needs a gap of about 0.65 v + 1.9 m at tau 0.5 s and would hold any shorter headway there, whatever the
+# radio; collisions count instead.
+# Radio weight: 2.229 = S 0.0430 / 0.0193 (perfect channel), all-CAV mean S_i, 42 test-split episodes, quickstart-tuned PATH CACC gains (`dct regimes weigh`; docs/results/regimes/)
 name: regime-headway-0.3
 seed: 0
 platoon: {radar: true, headway_s: 0.3, standstill_m: 2.0}
