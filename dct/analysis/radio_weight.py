@@ -191,3 +191,17 @@ def weights_page(rows: list[tuple[str, str, RadioWeight]], command: str) -> str:
     for name, header, w in rows:
         out += [f"**{name}** (`recipes/regimes/{name}.yaml`, weight {w.weight:.3f}): {header}", ""]
     return "\n".join(out).rstrip() + "\n"
+
+
+def weights_json(weights: dict[str, RadioWeight]) -> str:
+    """The weights as JSON, one line per list (an episode's S_i per CAV stays on one line of the diff)."""
+    import json
+
+    def dump(value, depth: int) -> str:
+        pad = "  " * (depth + 1)
+        if isinstance(value, dict) and value:
+            items = [f"{pad}{json.dumps(k)}: {dump(v, depth + 1)}" for k, v in value.items()]
+            return "{\n" + ",\n".join(items) + "\n" + "  " * depth + "}"
+        return json.dumps(value)
+
+    return dump({name: w.as_dict() for name, w in weights.items()}, 0) + "\n"

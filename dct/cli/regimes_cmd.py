@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import shlex
 from pathlib import Path
 
@@ -32,7 +31,13 @@ def weigh(
     S is the all-CAV mean string stability; the perfect side is channel.model ideal without impairment.
     Nothing is registered: the weight is recomputed from the recipe alone.
     """
-    from dct.analysis.radio_weight import radio_weight, recipe_header, record_weight, weights_page
+    from dct.analysis.radio_weight import (
+        radio_weight,
+        recipe_header,
+        record_weight,
+        weights_json,
+        weights_page,
+    )
     from dct.errors import RecipeError
     from dct.recipe import load_recipe
     from dct.textfile import read_text
@@ -61,7 +66,7 @@ def weigh(
     console.print(table)
     if json_out is not None:
         json_out.parent.mkdir(parents=True, exist_ok=True)
-        json_out.write_text(json.dumps({name: w.as_dict() for name, _, w in rows}, indent=2) + "\n")
+        json_out.write_text(weights_json({name: w for name, _, w in rows}))
     if page is not None:
         command = " ".join(["dct", "regimes", "weigh", *_file_words(files), "--page",
                             shlex.quote(str(page))] + (["--json", shlex.quote(str(json_out))] if json_out else [])
