@@ -3,10 +3,11 @@
     weight = S(recipe's controller, recipe's channel) / S(same controller, channel.model ideal)
 
 S is the all-CAV mean string stability: the mean over CAVs of each CAV's mean S_i over the episodes
-(the tuning objective's statistic). Both sides drive exactly the same episodes: the recipe's evaluation
-batches (profiles x eval.seeds, the same env seeds and so the same leader windows, initial gaps and
-actuator lags); only the channel differs, its impairment layer switched off on the perfect side. A
-weight near 1 says the radio does not matter in this regime; the regime suite wants >= 1.25.
+(the tuning objective's statistic), over the test split's leaders x eval.seeds in dct eval's windows.
+Both sides drive exactly the same episodes: chunks of CHUNK_EPISODES leaders, each chunk with the same
+env seed on both sides (chunk_seed), so the same leader windows, initial gaps and actuator lags; only the
+channel differs, its impairment layer switched off on the perfect side. A weight near 1 says the radio
+does not matter in this regime; the regime suite wants >= 1.25.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import numpy as np
 from dct import seeding
 from dct.analysis.metrics import collisions, string_stability
 from dct.errors import RecipeError
-from dct.recipe import Recipe
+from dct.recipe import Recipe, recipe_from_dict
 
 PERFECT_CHANNEL = {"model": "ideal", "impair": {}}  # the reference: every packet arrives at once
 WEIGHT_TARGET = 1.25  # a regime where the radio matters (issue 32)
@@ -63,8 +64,6 @@ def weight_recipes(recipe: Recipe, profiles: list[str] | None = None) -> tuple[R
     regime = recipe.model_copy(update={"eval": evaluation})
     data = regime.model_dump(mode="json")
     data["channel"] = {**data["channel"], **PERFECT_CHANNEL}
-    from dct.recipe import recipe_from_dict
-
     return regime, recipe_from_dict(data, source=f"{recipe.name} (perfect channel)")
 
 
