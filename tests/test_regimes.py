@@ -177,14 +177,16 @@ def test_recorded_weights_follow_from_their_episodes_and_the_headers_quote_them(
     from dct.analysis.radio_weight import WEIGHT_TARGET, mean_s_of
 
     recorded = _recorded()
-    assert set(recorded) == {p.stem for p in (REPO / "recipes" / "regimes").glob("*.yaml")}
+    folder = REPO / "recipes" / "regimes"
+    files = {p.stem: p for p in folder.glob("*.yaml")} | {f"tuned/{p.stem}": p for p in folder.glob("tuned/*.yaml")}
+    assert set(recorded) == set(files)
     for name, w in recorded.items():
         derived = mean_s_of(w["regime"]["per_episode"]) / mean_s_of(w["perfect"]["per_episode"])
         assert derived == pytest.approx(w["weight"], rel=1e-12), name
         assert w["regime"]["episodes"] == 42 and w["perfect"]["per_episode"].keys() == w["regime"]["per_episode"].keys()
-        header = (REPO / "recipes" / "regimes" / f"{name}.yaml").read_text()
-        assert f"# Radio weight: {w['weight']:.3f} = S {w['regime']['mean_s']:.4f}" in header, name
-    assert sum(w["weight"] >= WEIGHT_TARGET for w in recorded.values()) >= 3
+        assert f"# Radio weight: {w['weight']:.3f} = S {w['regime']['mean_s']:.4f}" in files[name].read_text(), name
+    regimes = [w for name, w in recorded.items() if not name.startswith("tuned/")]
+    assert sum(w["weight"] >= WEIGHT_TARGET for w in regimes) >= 3
 
 
 def test_one_regimes_weight_is_reproduced_from_its_recipe_on_one_chunk_of_the_test_split():

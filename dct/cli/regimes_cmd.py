@@ -52,7 +52,7 @@ def weigh(
         for f, recipe in recipes:
             w = radio_weight(recipe, subset)
             text = read_text(f, "recipe", error=RecipeError)
-            rows.append((f.stem, recipe_header(text), w))
+            rows.append((regime_name(f), recipe_header(text), w))
             if record:
                 f.write_text(record_weight(text, w))
             console.print(f"{f.stem}: weight {w.weight:.3f} (S {w.regime.mean_s:.4f} / {w.perfect.mean_s:.4f})",
@@ -75,11 +75,18 @@ def weigh(
         page.write_text(weights_page(rows, command))
 
 
+def regime_name(path: Path) -> str:
+    """A regime's name in tables: its file stem, `tuned/<stem>` for a retuned copy in a tuned/ folder."""
+    return f"tuned/{path.stem}" if path.parent.name == "tuned" else path.stem
+
+
 def _file_words(files: list[Path]) -> list[str]:
-    """The files as a user types them: `<dir>/*.yaml` when they are every recipe of one folder."""
-    folders = {f.parent for f in files}
-    if len(folders) == 1:
-        folder = folders.pop()
-        if sorted(folder.glob("*.yaml")) == sorted(files):
-            return [shlex.quote(str(folder)) + "/*.yaml"]
-    return [shlex.quote(str(f)) for f in files]
+    """The files as a user types them: `<dir>/*.yaml` for every recipe of a folder, in the order given."""
+    words: list[str] = []
+    for folder in dict.fromkeys(f.parent for f in files):
+        mine = [f for f in files if f.parent == folder]
+        if sorted(folder.glob("*.yaml")) == sorted(mine):
+            words.append(shlex.quote(str(folder)) + "/*.yaml")
+        else:
+            words += [shlex.quote(str(f)) for f in mine]
+    return words

@@ -1,7 +1,7 @@
 # Burst loss: Gilbert-Elliott with P(good -> bad) 0.02 and P(bad -> good) 0.05 per 0.1 s step, so a bad state
 # lasts 2 s on average (at least 1 s) and loses every packet (29 % loss in all); delay 10-150 ms as the
 # quickstart's. A burst outlasts PATH CACC's max_age_ms (353 ms): it drives on ACC for seconds at a time.
-# Radio weight: 1.466 = S 0.1818 / 0.1240 (perfect channel), all-CAV mean S_i, 42 test-split episodes, quickstart-tuned PATH CACC gains (`dct regimes weigh`; docs/results/regimes/)
+# Radio weight: 1.466 = S 0.1818 / 0.1240 (perfect channel), all-CAV mean S_i, 42 test-split episodes, with this file's path-cacc gains (`dct regimes weigh`; docs/results/regimes/)
 name: regime-burst-2s
 seed: 0
 platoon: {radar: true}

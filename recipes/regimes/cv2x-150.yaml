@@ -1,7 +1,7 @@
 # A congested radio: C-V2X mode 4 with the paper's link parameters and 150 background vehicles/km on each of
 # the two neighbouring lanes (drawn by the channel around the platoon), no extra impairment layer: every loss
 # is the model's own (SPS collisions and half-duplex misses that grow with density, path loss, shadowing).
-# Radio weight: 1.003 = S 0.1244 / 0.1240 (perfect channel), all-CAV mean S_i, 42 test-split episodes, quickstart-tuned PATH CACC gains (`dct regimes weigh`; docs/results/regimes/)
+# Radio weight: 1.003 = S 0.1244 / 0.1240 (perfect channel), all-CAV mean S_i, 42 test-split episodes, with this file's path-cacc gains (`dct regimes weigh`; docs/results/regimes/)
 name: regime-cv2x-150
 seed: 0
 platoon: {radar: true}

@@ -1,7 +1,7 @@
 # Large delay: every packet is delayed uniformly 100-300 ms (the quickstart's 10-150 ms), with the
 # quickstart's bursty loss kept. channel.max_age_ms 500 keeps such samples usable; PATH CACC's own max_age_ms
 # (353 ms) drops the oldest and falls back to ACC.
-# Radio weight: 0.995 = S 0.1235 / 0.1240 (perfect channel), all-CAV mean S_i, 42 test-split episodes, quickstart-tuned PATH CACC gains (`dct regimes weigh`; docs/results/regimes/)
+# Radio weight: 0.995 = S 0.1235 / 0.1240 (perfect channel), all-CAV mean S_i, 42 test-split episodes, with this file's path-cacc gains (`dct regimes weigh`; docs/results/regimes/)
 name: regime-delay-100-300
 seed: 0
 platoon: {radar: true}

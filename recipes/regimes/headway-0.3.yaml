@@ -4,7 +4,7 @@
 # alone, at a third of the headway ACC was tuned for. The safety filter is off: its radar-only worst case
 # needs a gap of about 0.65 v + 1.9 m at tau 0.5 s and would hold any shorter headway there, whatever the
 # radio; collisions count instead.
-# Radio weight: 2.229 = S 0.0430 / 0.0193 (perfect channel), all-CAV mean S_i, 42 test-split episodes, quickstart-tuned PATH CACC gains (`dct regimes weigh`; docs/results/regimes/)
+# Radio weight: 2.229 = S 0.0430 / 0.0193 (perfect channel), all-CAV mean S_i, 42 test-split episodes, with this file's path-cacc gains (`dct regimes weigh`; docs/results/regimes/)
 name: regime-headway-0.3
 seed: 0
 platoon: {radar: true, headway_s: 0.3, standstill_m: 2.0}

@@ -4,7 +4,7 @@
 # the radio brings, so every lost or stale packet should cost more. The safety filter is off: its radar-only
 # worst case needs a gap of about 0.65 v + 1.9 m at tau 0.5 s and would hold any shorter headway there,
 # whatever the radio; collisions count instead.
-# Radio weight: 1.099 = S 0.0478 / 0.0435 (perfect channel), all-CAV mean S_i, 42 test-split episodes, quickstart-tuned PATH CACC gains (`dct regimes weigh`; docs/results/regimes/)
+# Radio weight: 1.099 = S 0.0478 / 0.0435 (perfect channel), all-CAV mean S_i, 42 test-split episodes, with this file's path-cacc gains (`dct regimes weigh`; docs/results/regimes/)
 name: regime-headway-0.5
 seed: 0
 platoon: {radar: true, headway_s: 0.5}

@@ -3,7 +3,7 @@
 # lag), the quickstart's lossy, delayed channel (Gilbert-Elliott loss, 14 % of packets in bursts of 0.33 s on
 # average; 10-150 ms delay). The controllers are tuned for tau = 0.5 s and are not told the lags; a slow
 # vehicle behind a fast one is where the predecessor's broadcast acceleration helps most.
-# Radio weight: 0.995 = S 0.1261 / 0.1268 (perfect channel), all-CAV mean S_i, 42 test-split episodes, quickstart-tuned PATH CACC gains (`dct regimes weigh`; docs/results/regimes/)
+# Radio weight: 0.995 = S 0.1261 / 0.1268 (perfect channel), all-CAV mean S_i, 42 test-split episodes, with this file's path-cacc gains (`dct regimes weigh`; docs/results/regimes/)
 name: regime-lag-0.2-0.8
 seed: 0
 platoon: {radar: true, tau_range_s: [0.2, 0.8]}

@@ -1,7 +1,7 @@
 # A long platoon: N = 10 CAVs behind the leader (11 vehicles), the quickstart's lossy, delayed channel
 # (Gilbert-Elliott loss, 14 % of packets in bursts of 0.33 s on average; 10-150 ms delay). Spacing errors a
 # CAV passes on can amplify down the string; the mean S_i covers all ten CAVs.
-# Radio weight: 0.996 = S 0.0948 / 0.0952 (perfect channel), all-CAV mean S_i, 42 test-split episodes, quickstart-tuned PATH CACC gains (`dct regimes weigh`; docs/results/regimes/)
+# Radio weight: 0.996 = S 0.0948 / 0.0952 (perfect channel), all-CAV mean S_i, 42 test-split episodes, with this file's path-cacc gains (`dct regimes weigh`; docs/results/regimes/)
 name: regime-platoon-10
 seed: 0
 platoon: {radar: true, n_vehicles: 11}

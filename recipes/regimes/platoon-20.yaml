@@ -3,7 +3,7 @@
 # `--set sim.backend=sumo` runs it on SUMO (the 2000 m road holds every eval, test and training leader; `dct
 # recipe check` passes from 1000 m). Twenty CAVs broadcasting fill more of the SPS resource pool, and errors
 # amplify over twenty hops.
-# Radio weight: 1.011 = S 0.0656 / 0.0649 (perfect channel), all-CAV mean S_i, 42 test-split episodes, quickstart-tuned PATH CACC gains (`dct regimes weigh`; docs/results/regimes/)
+# Radio weight: 1.011 = S 0.0656 / 0.0649 (perfect channel), all-CAV mean S_i, 42 test-split episodes, with this file's path-cacc gains (`dct regimes weigh`; docs/results/regimes/)
 name: regime-platoon-20
 seed: 0
 platoon: {radar: true, n_vehicles: 21}
