@@ -161,6 +161,9 @@ def weights_page(rows: list[tuple[str, str, RadioWeight]], command: str) -> str:
     """docs/results/regimes/README.md: one row per regime (file name, its header, its weight)."""
     hit = [name for name, _, w in rows if w.weight >= WEIGHT_TARGET and not name.startswith("tuned/")]
     n_regimes = sum(not name.startswith("tuned/") for name, _, _ in rows)
+    tuned = [name.removeprefix("tuned/") for name, _, _ in rows if name.startswith("tuned/")]
+    kept = [name for name in tuned
+            if next(w for n, _, w in rows if n == f"tuned/{name}").weight >= WEIGHT_TARGET]  # fmt: skip
     out = [
         "# Regimes where the radio matters: the radio weight of each",
         "",
@@ -179,7 +182,9 @@ def weights_page(rows: list[tuple[str, str, RadioWeight]], command: str) -> str:
         "",
         f"{len(hit)} of {n_regimes} regimes reach a weight of at least {WEIGHT_TARGET}: "
         f"{', '.join(hit) or 'none'}. The others are kept as negative results: the stressor alone does "
-        "not make the radio matter for this controller.",
+        "not make the radio matter for this controller."
+        + (f" Retuned on its regime, PATH CACC keeps a weight of at least {WEIGHT_TARGET} in "
+           f"{len(kept)} of {len(tuned)} regimes: {', '.join(kept) or 'none'} (details at the end)." if tuned else ""),
         "",
         "| regime | weight | S regime | S perfect | collisions (regime / perfect) | episodes |",
         "|---|---:|---:|---:|---:|---:|",
