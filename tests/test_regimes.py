@@ -238,3 +238,20 @@ def test_dct_regimes_weigh_writes_json_and_refuses_a_page_of_a_subset(tmp_path):
     assert refused.exit_code == 2 and not (tmp_path / "p.md").exists()
     learner = run_cli("regimes", "weigh", recipe, "--set", "algo=dct-marl", "--profiles", "i80_0400_veh2139")
     assert learner.exit_code == 2 and "classical controller" in learner.output
+
+
+def test_every_regime_recipe_checks_and_says_what_it_stresses_and_the_long_platoon_fits_sumo():
+    from dct.analysis.radio_weight import recipe_header
+    from dct.recipe import load_recipe
+    from dct.validate import check_recipe
+
+    files = sorted((REPO / "recipes" / "regimes").glob("*.yaml")) + sorted((REPO / "recipes" / "regimes").glob("tuned/*.yaml"))
+    assert len(files) >= 12
+    for f in files:
+        recipe = load_recipe(f)
+        check_recipe(recipe)
+        assert recipe.algo.name == "path-cacc" and recipe.eval.splits == ["test"], f.name
+        assert len(recipe_header(f.read_text())) > 100, f.name
+    long = load_recipe(REPO / "recipes" / "regimes" / "platoon-20.yaml", ["sim.backend=sumo", "algo=dct-marl"])
+    assert long.n_agents == 20 and long.channel.model == "cv2x"
+    assert any("holds every profile" in note for note in check_recipe(long))  # training pool and eval leaders
