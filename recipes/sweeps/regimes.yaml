@@ -4,7 +4,9 @@
 # weight is in docs/results/regimes/ (`dct regimes weigh`).
 # Methods, and what labels them in run names and tables:
 #   classical, seeds 0-2 (evaluation only; the seed seeds the channel and traffic draws, as the learners'):
-#     path-cacc-tuned  the gains `dct tune` found for the quickstart (the gains the radio weights use)
+#     path-cacc-tuned  the gains `dct tune` found for the quickstart (the gains the radio weights use); PATH
+#                      retuned per regime exists for four regimes (recipes/regimes/tuned/), but algo_files
+#                      name one section for every regime, so this sweep runs the quickstart gains everywhere
 #     acc-tuned, ploeg-cacc-tuned, dwoc-tuned  the gains tuned in the paper setting (recipes/paper/tuned/);
 #     retuned per regime they would be `dct tune recipes/regimes/<regime>.yaml --set algo=<method>`
 #   dct-marl-residual  the project's best DCT-MARL recipe (recipes/quickstart-dct.yaml's algo section:
