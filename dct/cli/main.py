@@ -17,6 +17,7 @@ from dct.cli import (
     oracle_cmd,
     policies_cmd,
     recipe_cmd,
+    regimes_cmd,
     replay_cmd,
     runs_cmd,
     scene_cmd,
@@ -86,6 +87,7 @@ app.command("export")(export_cmd.export_command)
 app.command("scene")(scene_cmd.scene_command)
 app.command("stress")(stress_cmd.stress_command)
 app.add_typer(policies_cmd.app, name="policies")
+app.add_typer(regimes_cmd.app, name="regimes")
 
 
 @app.command("leaders")
