@@ -5,9 +5,10 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-from dct.leaders import STRESS_LEADERS
-from dct.recipe import Recipe, apply_overrides, recipe_from_dict
+if TYPE_CHECKING:  # the recipe models and the leaders (numpy) load when a suite runs: `dct --help` reads
+    from dct.recipe import Recipe  # only STRESS_CONDITIONS
 
 # 60 % average loss in bursts: stationary bad share 0.15 / (0.15 + 0.10) = 0.6, bursts of 1 s on average
 _BURSTY = "{kind: gilbert-elliott, p_good_to_bad: 0.15, p_bad_to_good: 0.10, loss_good: 0.0, loss_bad: 1.0}"
@@ -23,7 +24,19 @@ STRESS_CONDITIONS: dict[str, tuple[str, ...]] = {
         f"channel.impair.loss={{kind: outage, outage_from_step: {_STALE_FROM_STEP}, outage_steps: {_STALE_STEPS}}}",
     ),
 }
-STRESS_LEADER_NAMES = tuple(STRESS_LEADERS)
+
+
+def _stress_leader_names() -> tuple[str, ...]:
+    from dct.leaders import STRESS_LEADERS
+
+    return tuple(STRESS_LEADERS)
+
+
+def __getattr__(name: str):
+    # STRESS_LEADER_NAMES loads dct.leaders only when asked for
+    if name == "STRESS_LEADER_NAMES":
+        return _stress_leader_names()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def stress_recipe(
@@ -32,8 +45,10 @@ def stress_recipe(
 ) -> Recipe:
     """The recipe evaluated on one stress condition: its channel impaired, the stress leaders (plus its own
     eval leaders unless `leaders` is given), full 60 s windows from their start."""
+    from dct.recipe import apply_overrides, recipe_from_dict
+
     data = recipe.model_dump(mode="json")
-    profiles = list(leaders) if leaders is not None else [*STRESS_LEADER_NAMES, *recipe.eval.profiles]
+    profiles = list(leaders) if leaders is not None else [*_stress_leader_names(), *recipe.eval.profiles]
     window = min(recipe.leader.window_steps, 600)  # a stress leader is 60 s long
     overrides = [
         *STRESS_CONDITIONS[condition],

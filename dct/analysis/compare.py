@@ -8,6 +8,7 @@ from rich.table import Table
 from rich.text import Text
 
 from dct.analysis.metrics import METRICS, cav_labels, headline_episodes
+from dct.analysis.names import STATS as STATS  # the CLI reads it there, without this module
 
 DEFAULT_METRICS = ("string_stability", "comfort")
 
@@ -179,8 +180,6 @@ def compare_table(
     ]  # fmt: skip
     return metric_blocks_table(blocks, ("Run",), data["cavs"], title=title, width=width)
 
-
-STATS = ("mean", "iqm")
 
 
 def method_key(resolved: dict) -> str:

@@ -6,10 +6,6 @@ from pathlib import Path
 
 import typer
 
-from dct.analysis.compare import extra_splits, headline_view, split_view
-from dct.analysis.figures import figure_format
-from dct.analysis.heatmap import communication_frequency, heatmap_png, render_terminal, vehicle_labels
-from dct.analysis.plots import episode_caption, metric_bars_png, traces_png
 from dct.cli.common import (
     Dpi,
     FigureFormat,
@@ -23,8 +19,6 @@ from dct.cli.common import (
     say_damage,
     user_errors,
 )
-from dct.loaders import load_traces, run_label, traces_metrics
-from dct.registry import find_run
 
 FIGURE_OUT = "figure path; its suffix picks the format: .png, .pdf or .svg"
 
@@ -38,6 +32,11 @@ def heatmap_command(
     runs_dir: RunsDir = None,
 ) -> None:
     """Communication heatmap: how often each receiver used each sender's information (from /comm/adjacency)."""
+    from dct.analysis.figures import figure_format
+    from dct.analysis.heatmap import communication_frequency, heatmap_png, render_terminal, vehicle_labels
+    from dct.loaders import load_traces, run_label
+    from dct.registry import find_run
+
     with user_errors():
         run = find_run(runs_dir or runs_dir_default(), run_id)
         target = out or run.dir / "figures" / "heatmap.png"
@@ -86,16 +85,22 @@ def compare_command(
     one gives the probability that each method improves on each other on S_i.
     """
     from dct.analysis.compare import (
+        extra_splits,
         group_methods,
+        headline_view,
         improvement_data,
         improvement_table,
         method_entries,
         seed_compare_data,
         seed_compare_table,
+        split_view,
         view_methods,
     )
+    from dct.analysis.plots import episode_caption, metric_bars_png, traces_png
     from dct.analysis.summary import split_methods, summary_data, summary_table
     from dct.cli.tables import table_metrics
+    from dct.loaders import load_traces, run_label, traces_metrics
+    from dct.registry import find_run
 
     with user_errors():
         root = runs_dir or runs_dir_default()
@@ -158,8 +163,11 @@ def curves_command(
     runs_dir: RunsDir = None,
 ) -> None:
     """Learning curves: episode return (mean over agents) versus training env steps, from /train/episode."""
+    from dct.analysis.figures import figure_format
     from dct.analysis.plots import reward_curve_data, reward_curve_png
+    from dct.loaders import run_label
     from dct.record.reader import read_run_logs
+    from dct.registry import find_run
 
     if label and len(label) != len(run_ids):
         raise typer.BadParameter(f"given {len(label)} time(s) for {len(run_ids)} run(s)", param_hint="--label")

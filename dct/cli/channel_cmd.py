@@ -8,7 +8,6 @@ import typer
 from rich.table import Table
 
 from dct.cli.common import Dpi, Overrides, RunsDir, console, dump_json, runs_dir_default, user_errors
-from dct.recipe import load_recipe
 
 PDR_DISTANCES_M = (25, 50, 100, 200, 300, 500)
 
@@ -35,6 +34,7 @@ def channel_command(
     from dct.analysis.figures import figure_format
     from dct.analysis.plots import channel_png
     from dct.channel.report import channel_report
+    from dct.recipe import load_recipe
 
     with user_errors():
         recipe = load_recipe(recipe_file, overrides)

@@ -4,6 +4,7 @@ path of `dct eval --checkpoint all|FIRST:LAST`."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import typer
 from rich import box
@@ -11,7 +12,9 @@ from rich.table import Table
 from rich.text import Text
 
 from dct.cli.common import Dpi, RunsDir, console, dump_json, runs_dir_default, say_damage, user_errors
-from dct.registry import Run, find_run
+
+if TYPE_CHECKING:
+    from dct.registry import Run
 
 _DASH = "—"
 
@@ -92,6 +95,7 @@ def checkpoints_command(
     from dct.analysis.checkpoint_curve import curve_png, curve_rows
     from dct.analysis.figures import figure_format
     from dct.checkpoint_evals import require_training_run
+    from dct.registry import find_run
 
     with user_errors():
         if png is not None:

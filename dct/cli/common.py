@@ -67,10 +67,10 @@ def choices(name: str, values: Iterable[str]) -> type[enum.Enum]:
     return enum.StrEnum(name, {v: v for v in values})
 
 
-def _metric_names() -> list[str]:
-    from dct.analysis.metrics import METRICS
+def _metric_names() -> tuple[str, ...]:
+    from dct.analysis.names import METRIC_NAMES  # not dct.analysis.metrics: it loads numpy and the recipe
 
-    return list(METRICS)
+    return METRIC_NAMES
 
 
 MetricName = choices("name", _metric_names())  # the class name shows in --help: <list[name]>
@@ -87,7 +87,7 @@ FigureFormat = choices("FigureFormat", ("png", "pdf", "svg"))
 
 
 def _stat_names() -> tuple[str, ...]:
-    from dct.analysis.compare import STATS
+    from dct.analysis.names import STATS
 
     return STATS
 

@@ -7,8 +7,6 @@ from pathlib import Path
 import typer
 from rich.markup import escape
 
-from dct.checkpoint_evals import parse_checkpoints
-from dct.cli.checkpoints_cmd import eval_checkpoint_set
 from dct.cli.common import (
     Overrides,
     RunsDir,
@@ -20,11 +18,6 @@ from dct.cli.common import (
     user_errors,
     with_fcd,
 )
-from dct.cli.progress import step_progress
-from dct.cli.tables import metrics_table, read_metrics
-from dct.evaluate import evaluate, total_eval_steps
-from dct.registry import ensure_root, find_run
-from dct.validate import check_recipe
 
 
 def eval_command(
@@ -61,6 +54,14 @@ def eval_command(
     With --checkpoint all (or FIRST:LAST) every (selected) checkpoint is evaluated, each as its own eval
     run, and --set applies to every one (e.g. --set sim.backend=numpy: bit-exact with SUMO, and cheaper).
     """
+    from dct.checkpoint_evals import parse_checkpoints
+    from dct.cli.checkpoints_cmd import eval_checkpoint_set
+    from dct.cli.progress import step_progress
+    from dct.cli.tables import metrics_table, read_metrics
+    from dct.evaluate import evaluate, total_eval_steps
+    from dct.registry import ensure_root
+    from dct.validate import check_recipe
+
     runs_dir = runs_dir or runs_dir_default()
     with user_errors():
         selection = parse_checkpoints(checkpoint) if checkpoint is not None else None
@@ -91,6 +92,7 @@ def eval_command(
 def build_controller(recipe, runs_dir, parent_id, checkpoint):
     """A classical controller, or the trained policy of `parent_id` for learning recipes."""
     from dct.controllers.factory import build_controller as build
+    from dct.registry import find_run
 
     if recipe.is_learning and parent_id is not None:
         torch_single_thread()
@@ -104,6 +106,7 @@ def shipped_source(name, recipe_file, run, checkpoint, overrides):
     from dct.errors import RecipeError
     from dct.policies.catalog import find_policy
     from dct.policies.load import policy_recipe
+    from dct.validate import check_recipe
 
     if run is not None or checkpoint is not None:
         raise RecipeError("--policy evaluates a shipped policy: it takes no --run or --checkpoint")

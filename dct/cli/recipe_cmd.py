@@ -6,11 +6,8 @@ import json
 from pathlib import Path
 
 import typer
-from rich.syntax import Syntax
 
 from dct.cli.common import Overrides, console, user_errors
-from dct.recipe import load_recipe, recipe_schema, recipe_to_yaml
-from dct.validate import check_recipe
 
 app = typer.Typer(help="Validate recipes and show their schema.", no_args_is_help=True)
 
@@ -21,6 +18,11 @@ def check(
     overrides: Overrides = None,
 ) -> None:
     """Validate FILE (with --set overrides) and print the resolved recipe, every default spelled out."""
+    from rich.syntax import Syntax
+
+    from dct.recipe import load_recipe, recipe_to_yaml
+    from dct.validate import check_recipe
+
     with user_errors():
         recipe = load_recipe(file, overrides)
         notes = check_recipe(recipe)
@@ -33,4 +35,6 @@ def check(
 @app.command("schema")
 def schema() -> None:
     """Print the JSON Schema of a recipe (for editors and tooling)."""
+    from dct.recipe import recipe_schema
+
     typer.echo(json.dumps(recipe_schema(), indent=2))

@@ -19,8 +19,6 @@ from dct.cli.common import (
     say_warning,
     user_errors,
 )
-from dct.cli.tables import metrics_table, read_metrics
-from dct.registry import find_run, list_runs
 
 STATUS_STYLE = {"done": "green", "running": "cyan", "failed": "red", "interrupted": "yellow", "stale": "magenta",
                 "corrupt": "bold red"}
@@ -36,6 +34,8 @@ def runs_command(
     runs_dir: RunsDir = None,
 ) -> None:
     """List runs, newest first."""
+    from dct.registry import list_runs
+
     with user_errors():
         rows = list_runs(runs_dir or runs_dir_default(), status=status and status.value, kind=kind and kind.value,
                          recipe=recipe)
@@ -67,6 +67,9 @@ def show_command(
     runs_dir: RunsDir = None,
 ) -> None:
     """One run: its record, files and metrics."""
+    from dct.cli.tables import metrics_table, read_metrics
+    from dct.registry import find_run
+
     with user_errors():
         run = find_run(runs_dir or runs_dir_default(), run_id)
         info = run.info

@@ -4,13 +4,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import orjson
 import typer
 from rich.table import Table
 
 from dct.cli.common import Overrides, RunsDir, choices, console, resolve_source, runs_dir_default, user_errors
-from dct.cli.progress import step_progress
-from dct.stress import STRESS_CONDITIONS, stress_rows, stress_steps
+from dct.stress import STRESS_CONDITIONS
 
 SAFETY_CHOICES = {"both": (True, False), "on": (True,), "off": (False,)}
 StressCondition = choices("StressCondition", STRESS_CONDITIONS)
@@ -57,7 +55,11 @@ def stress_command(
     """Emergency brakes at -3 m/s² (20->0, 20->2, 30->0), stop-and-go from 0 and highway waves, plus the
     recipe's eval leaders, each under: the recipe's channel, a blackout (100 % loss), 60 % bursty loss with
     300 ms extra delay, and an 8 s outage over the brake (stale, then sudden data). Nothing is registered."""
+    import orjson
+
     from dct.cli.eval_cmd import build_controller
+    from dct.cli.progress import step_progress
+    from dct.stress import stress_rows, stress_steps
 
     runs_dir = runs_dir or runs_dir_default()
     with user_errors():

@@ -5,13 +5,16 @@ from __future__ import annotations
 import shlex
 import shutil
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import typer
 from rich.markup import escape
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from dct.cli.common import Overrides, RunsDir, console, err_console, runs_dir_default, say_damage, user_errors
 from dct.errors import DctError, RecipeError
+
+if TYPE_CHECKING:
+    from rich.progress import Progress
 
 
 class RichSweepDisplay:
@@ -64,6 +67,8 @@ def _runs_dir_part(runs_dir: Path | None) -> tuple[str, object]:
 
 
 def _progress() -> Progress:
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
     return Progress(
         TextColumn("{task.description}"), BarColumn(bar_width=24), MofNCompleteColumn(), TimeElapsedColumn(),
         TextColumn("{task.fields[info]}"), console=err_console, refresh_per_second=4,

@@ -17,10 +17,7 @@ from dct.cli.common import (
     user_errors,
     with_fcd,
 )
-from dct.cli.progress import step_progress
 from dct.errors import RecipeError
-from dct.registry import ensure_root
-from dct.validate import check_recipe
 
 
 def train_command(
@@ -43,7 +40,10 @@ def train_command(
     (runs/<id>/buffer.npz; empty after a kill, which writes none). One process writes a run at a time:
     a second --resume of a live run is refused, naming the live pid.
     """
+    from dct.cli.progress import step_progress
+    from dct.registry import ensure_root
     from dct.train import steps_target, train
+    from dct.validate import check_recipe
 
     root = runs_dir or runs_dir_default()
     torch_single_thread()

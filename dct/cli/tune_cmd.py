@@ -8,14 +8,6 @@ import re
 from pathlib import Path
 
 import typer
-from rich.progress import (
-    BarColumn,
-    MofNCompleteColumn,
-    Progress,
-    TextColumn,
-    TimeElapsedColumn,
-    TimeRemainingColumn,
-)
 from rich.table import Table
 
 from dct.cli.common import Overrides, RunsDir, console, err_console, runs_dir_default, user_errors
@@ -35,6 +27,15 @@ def parse_duration_s(text: str) -> float:
 @contextlib.contextmanager
 def trial_progress(total: int, done: int, quiet: bool):
     """Yields on_trial(report) for run_study; renders trials done, elapsed, ETA and the best so far."""
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
     if quiet:
         yield lambda report: None
         return

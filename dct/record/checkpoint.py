@@ -8,8 +8,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
 
-import torch
-
 from dct.errors import CheckpointError
 from dct.record.reader import read_run_logs
 
@@ -28,6 +26,8 @@ def checkpoint_name(env_steps: int) -> str:
 
 def checkpoint_bytes(learner, meta: dict) -> bytes:
     """The attachment body: {"learner": learner.state_dict(), "meta": meta}."""
+    import torch  # here, not at the top: `dct runs` and `dct --help` reach this module and need no torch
+
     buf = io.BytesIO()
     torch.save({"learner": learner.state_dict(), "meta": meta}, buf)
     return buf.getvalue()
@@ -72,6 +72,8 @@ def _decode(run: _RunLike, step: int, data: bytes) -> dict:
 def decode_checkpoint(owner: str, step: int, data: bytes) -> dict:
     """The checkpoint dict of one attachment body (or a policy's state.pt); CheckpointError, naming
     `owner`, when it is damaged or not dct's."""
+    import torch
+
     try:
         ckpt = torch.load(io.BytesIO(data), weights_only=True)
     except pickle.UnpicklingError:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import subprocess
 import sys
-from importlib import metadata as importlib_metadata
 from pathlib import Path
 from typing import Any
 
@@ -34,6 +33,8 @@ def git_state() -> dict[str, Any]:
 
 def package_versions() -> dict[str, str | None]:
     """Python and the versions of the packages a run's results depend on (None: not installed)."""
+    from importlib import metadata as importlib_metadata  # slow to import; only a new run needs it
+
     versions: dict[str, str | None] = {"python": sys.version.split()[0]}
     for name in _PACKAGES:
         try:

@@ -9,7 +9,6 @@ from pathlib import Path
 from typing import Any, Literal
 
 from dct.errors import DctError, RunCorrupt
-from dct.record.reader import log_segments, segment_number
 from dct.registry.atomic import write_json_atomic
 from dct.registry.clock import iso, now_utc, parse_iso
 from dct.registry.ids import create_entry_dir, is_plain_name, new_id
@@ -97,11 +96,16 @@ class Run:
 
     def log_segments(self) -> list[Path]:
         """log.mcap, log-001.mcap, ... (finished or .partial) in order."""
+        # the log reader (mcap, numpy) loads with the first run that needs its logs, not with the registry
+        from dct.record.reader import log_segments
+
         return log_segments(self.dir)
 
     def next_log_path(self) -> Path:
         """Where the next segment goes: log.mcap for a new run, log-001.mcap, log-002.mcap ... on resume."""
-        numbers = [segment_number(p) for p in log_segments(self.dir)]
+        from dct.record.reader import segment_number
+
+        numbers = [segment_number(p) for p in self.log_segments()]
         if not numbers:
             return self.log_path
         return self.dir / f"log-{max(numbers) + 1:03d}.mcap"
