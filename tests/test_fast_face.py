@@ -1,0 +1,93 @@
+"""The fast face: `dct --help`, `dct runs` and tab completion load none of the heavy packages."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+# what only training, evaluation, figures, sweeps, tuning or SUMO need
+HEAVY = ("torch", "ray", "matplotlib", "pandas", "pyarrow", "optuna", "libsumo", "traci", "sumolib")
+# not heavy packages, but each costs a large share of the --help budget (3x `import typer, rich, pydantic`)
+SLOW = ("numpy", "dct.recipe", "dct.record.reader")
+
+
+def imported_modules(args: list[str], tmp_path: Path, env: dict[str, str] | None = None) -> tuple[set[str], str]:
+    """The modules `python -X importtime -c <dct's console script> ARGS` imports, and its stdout."""
+    script = "import sys; sys.argv[0] = 'dct'; from dct.cli.main import main; main()"
+    run_env = {**os.environ, "PYTHONPATH": str(ROOT), "DCT_RUNS_DIR": str(tmp_path / "runs"), **(env or {})}
+    done = subprocess.run([sys.executable, "-X", "importtime", "-c", script, *args], capture_output=True,
+                          text=True, env=run_env, cwd=tmp_path, timeout=120)
+    assert done.returncode == 0, done.stderr[-2000:]
+    names = {line.rsplit("|", 1)[1].strip() for line in done.stderr.splitlines() if line.startswith("import time:")}
+    return names, done.stdout
+
+
+def loaded(names: set[str], wanted: tuple[str, ...]) -> list[str]:
+    return sorted(w for w in wanted if any(n == w or n.startswith(w + ".") for n in names))
+
+
+@pytest.mark.slow  # processes
+@pytest.mark.parametrize("args", [["--help"], ["runs"], ["runs", "--json"]], ids=" ".join)
+def test_cheap_commands_import_no_heavy_package(args, tmp_path):
+    names, out = imported_modules(args, tmp_path)
+    assert "typer" in names and "dct.cli.main" in names  # the parse saw the imports at all
+    assert loaded(names, HEAVY) == []
+    assert loaded(names, SLOW) == []
+    assert ("Commands" in out) if args == ["--help"] else ("0 run(s)" in out or out.strip() == "[]")
+
+
+@pytest.mark.slow  # a process
+def test_python_dash_m_dct_help_imports_no_heavy_package(tmp_path):
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    done = subprocess.run([sys.executable, "-X", "importtime", "-m", "dct", "--help"], capture_output=True,
+                          text=True, env=env, cwd=tmp_path, timeout=120)
+    assert done.returncode == 0 and "runs" in done.stdout
+    names = {line.rsplit("|", 1)[1].strip() for line in done.stderr.splitlines() if line.startswith("import time:")}
+    assert "dct.cli.main" in names
+    assert loaded(names, HEAVY) == []
+
+
+@pytest.mark.slow  # processes
+def test_tab_completion_works_and_stays_light(tmp_path):
+    names, out = imported_modules([], tmp_path, {"_DCT_COMPLETE": "complete_bash", "COMP_WORDS": "dct ru",
+                                                 "COMP_CWORD": "1"})
+    assert out.split() == ["runs"]
+    assert loaded(names, HEAVY) == [] and loaded(names, SLOW) == []
+    names, out = imported_modules([], tmp_path, {"_DCT_COMPLETE": "complete_bash",
+                                                 "COMP_WORDS": "dct compare --stat ", "COMP_CWORD": "3"})
+    assert out.split() == ["mean", "iqm"]
+    assert loaded(names, HEAVY) == []
+
+
+@pytest.mark.slow  # a process
+def test_recipe_check_imports_no_heavy_package(tmp_path):
+    names, out = imported_modules(["recipe", "check", str(ROOT / "recipes" / "quickstart.yaml")], tmp_path)
+    assert "algo:" in out
+    assert loaded(names, HEAVY) == []
+
+
+def test_cli_choice_names_are_the_analysis_names():
+    from dct.analysis.compare import STATS
+    from dct.analysis.metrics import METRICS
+    from dct.analysis.names import METRIC_NAMES
+    from dct.analysis.names import STATS as CLI_STATS
+    from dct.cli.common import MetricName, StatName
+
+    assert tuple(METRICS) == METRIC_NAMES
+    assert STATS == CLI_STATS == tuple(s.value for s in StatName)
+    assert tuple(m.value for m in MetricName) == tuple(METRICS)
+
+
+def test_stress_leader_names_load_on_demand():
+    import dct.stress
+    from dct.leaders import STRESS_LEADERS
+    from dct.stress import STRESS_LEADER_NAMES
+
+    assert tuple(STRESS_LEADERS) == STRESS_LEADER_NAMES and len(STRESS_LEADER_NAMES) >= 5
+    with pytest.raises(AttributeError):
+        dct.stress.NO_SUCH_NAME  # noqa: B018 - the module's __getattr__ still refuses other names
