@@ -6,12 +6,18 @@ DCT    := $(VENV)/bin/dct
 
 .PHONY: demo test setup lint bench clean
 
+# two stamps: `make demo` installs dct alone (what train, eval and report need); test, lint and bench add
+# the dev and ray extras to the same venv
 $(VENV)/.installed: pyproject.toml
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "need $(PYTHON) on PATH"; exit 1; }
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	# torch first and pinned: an open range would pull a multi-GB CUDA build
 	$(PY) -m pip install --quiet torch==2.13.0
+	$(PY) -m pip install --quiet -e .
+	touch $@
+
+$(VENV)/.installed-dev: $(VENV)/.installed
 	$(PY) -m pip install --quiet -e '.[dev,ray]'
 	touch $@
 
@@ -20,13 +26,13 @@ setup: $(VENV)/.installed
 demo: setup
 	$(VENV)/bin/python -m dct.cli.demo
 
-test: setup
+test: $(VENV)/.installed-dev
 	$(VENV)/bin/python -m pytest
 
-lint: setup
+lint: $(VENV)/.installed-dev
 	$(VENV)/bin/ruff check dct tests benchmarks
 
-bench: setup
+bench: $(VENV)/.installed-dev
 	$(VENV)/bin/python benchmarks/run_all.py
 
 clean:

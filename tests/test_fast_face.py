@@ -91,3 +91,22 @@ def test_stress_leader_names_load_on_demand():
     assert tuple(STRESS_LEADERS) == STRESS_LEADER_NAMES and len(STRESS_LEADER_NAMES) >= 5
     with pytest.raises(AttributeError):
         dct.stress.NO_SUCH_NAME  # noqa: B018 - the module's __getattr__ still refuses other names
+
+
+def test_sweep_with_ray_but_no_ray_installed_is_one_line_naming_the_extra(tmp_path, monkeypatch):
+    from typer.testing import CliRunner
+
+    from dct.cli.main import app
+    from dct.errors import DctError
+    from dct.sweep.backends import RayBackend
+
+    monkeypatch.setitem(sys.modules, "ray", None)  # as if not installed: importing and looking it up both fail
+    runs = tmp_path / "runs"
+    result = CliRunner().invoke(app, ["sweep", str(ROOT / "recipes" / "sweeps" / "tiny.yaml"), "--ray", "local",
+                                      "--runs-dir", str(runs)])
+    assert result.exit_code == 1
+    assert result.output.strip().splitlines() == ["error: --ray needs Ray, which a plain install leaves out: "
+                                                  "pip install 'dct[ray]'"]
+    assert not (runs / "sweeps").exists()  # checked before the sweep is created
+    with pytest.raises(DctError, match=r"pip install 'dct\[ray\]'"):
+        RayBackend("local", 1)

@@ -126,6 +126,10 @@ def sweep_command(
             raise RecipeError(f"--ray-storage {ray_storage!r}: choose one of {', '.join(STORAGES)}")
         if ray is None and ray_storage != "auto":
             raise RecipeError("--ray-storage needs --ray (local processes write into the runs dir)")
+        if ray is not None:
+            from dct.sweep.backends import require_ray
+
+            require_ray()  # before the sweep is created: without Ray nothing is written
         if resume is not None:
             if overrides or axes or trained_from:
                 raise RecipeError("--set, --axis and --trained-from are fixed when a sweep is created, not on --resume")

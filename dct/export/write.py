@@ -49,8 +49,8 @@ class _ParquetSink:
         try:
             import pyarrow as pa
             import pyarrow.parquet as pq
-        except ImportError:  # pragma: no cover - pyarrow is a dependency
-            raise ExportError("--format parquet needs pyarrow (pip install pyarrow); csv needs nothing") from None
+        except ImportError:  # the parquet extra: its pyarrow matches the libarrow libsumo bundles
+            raise ExportError("--format parquet needs pyarrow: pip install 'dct[parquet]' (csv needs nothing)") from None
         self._pa = pa
         self._schema = pa.table(first).schema
         self._writer = pq.ParquetWriter(path, self._schema, compression="zstd")

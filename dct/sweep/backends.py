@@ -3,12 +3,21 @@ face: submit, poll events, finished? (and was its machine lost?), cancel, kill, 
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import queue as queue_mod
 import signal
 
 from dct.errors import DctError
 from dct.sweep.worker import error_text, process_main, run_job
+
+RAY_MISSING = "--ray needs Ray, which a plain install leaves out: pip install 'dct[ray]'"
+
+
+def require_ray() -> None:
+    """DctError naming the ray extra when Ray is not installed (looked up, not imported: seconds saved)."""
+    if importlib.util.find_spec("ray") is None:
+        raise DctError(RAY_MISSING)
 
 
 class LocalBackend:
@@ -78,7 +87,7 @@ class RayBackend:
             from ray.util.queue import Queue
             from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
         except ImportError:
-            raise DctError("--ray needs Ray: pip install -e '.[ray]'") from None
+            raise DctError(RAY_MISSING) from None
         self.ray = ray
         self.started = False
         if not ray.is_initialized():
