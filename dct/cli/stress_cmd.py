@@ -4,15 +4,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import orjson
 import typer
 from rich.table import Table
 
 from dct.blackout import BLACKOUT_CASES, EPISODE_SETS
 from dct.cli.common import Overrides, RunsDir, choices, console, resolve_source, runs_dir_default, user_errors
-from dct.cli.progress import step_progress
 from dct.errors import RecipeError
-from dct.stress import STRESS_CONDITIONS, stress_rows, stress_steps
+from dct.stress import STRESS_CONDITIONS
 
 SAFETY_CHOICES = {"both": (True, False), "on": (True,), "off": (False,)}
 StressCondition = choices("StressCondition", STRESS_CONDITIONS)
@@ -98,7 +96,11 @@ def stress_command(
     300 ms extra delay, and an 8 s outage over the brake (stale, then sudden data). Nothing is registered.
 
     With --blackout: the blackout suite (dct/blackout.py) of the recipe against --reference."""
+    import orjson
+
     from dct.cli.eval_cmd import build_controller
+    from dct.cli.progress import step_progress
+    from dct.stress import stress_rows, stress_steps
 
     runs_dir = runs_dir or runs_dir_default()
     with user_errors():
@@ -125,6 +127,8 @@ def stress_command(
 
 
 def _blackout(recipe, source, checkpoint, case, episodes, reference, out, quiet, runs_dir) -> None:
+    import orjson
+
     from dct.blackout import blackout_rows
     from dct.cli.eval_cmd import build_controller
     from dct.recipe import load_recipe
