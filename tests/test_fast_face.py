@@ -110,3 +110,10 @@ def test_sweep_with_ray_but_no_ray_installed_is_one_line_naming_the_extra(tmp_pa
     assert not (runs / "sweeps").exists()  # checked before the sweep is created
     with pytest.raises(DctError, match=r"pip install 'dct\[ray\]'"):
         RayBackend("local", 1)
+
+
+def test_the_blackout_choice_names_equal_the_suite():
+    from dct.analysis.names import BLACKOUT_CASE_NAMES, EPISODE_SET_NAMES
+    from dct.blackout import BLACKOUT_CASES, EPISODE_SETS
+
+    assert tuple(BLACKOUT_CASES) == BLACKOUT_CASE_NAMES and tuple(EPISODE_SETS) == EPISODE_SET_NAMES

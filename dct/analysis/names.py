@@ -10,3 +10,7 @@ METRIC_NAMES = (
     "safety_mean_delta_mps2",
 )
 STATS = ("mean", "iqm")  # how dct compare aggregates seeds in a cell
+
+# dct stress --blackout's choices (dct.blackout.BLACKOUT_CASES and EPISODE_SETS hold what each means)
+BLACKOUT_CASE_NAMES: tuple[str, ...] = ("total", "brake-blackout", "outage-5s", "loss50", "loss90")
+EPISODE_SET_NAMES: tuple[str, ...] = ("test", "brake")

@@ -7,7 +7,7 @@ from pathlib import Path
 import typer
 from rich.table import Table
 
-from dct.blackout import BLACKOUT_CASES, EPISODE_SETS
+from dct.analysis.names import BLACKOUT_CASE_NAMES, EPISODE_SET_NAMES
 from dct.cli.common import Overrides, RunsDir, choices, console, resolve_source, runs_dir_default, user_errors
 from dct.errors import RecipeError
 from dct.stress import STRESS_CONDITIONS
@@ -15,8 +15,8 @@ from dct.stress import STRESS_CONDITIONS
 SAFETY_CHOICES = {"both": (True, False), "on": (True,), "off": (False,)}
 StressCondition = choices("StressCondition", STRESS_CONDITIONS)
 SafetySwitch = choices("SafetySwitch", SAFETY_CHOICES)
-BlackoutCase = choices("BlackoutCase", BLACKOUT_CASES)
-EpisodeSet = choices("EpisodeSet", EPISODE_SETS)
+BlackoutCase = choices("BlackoutCase", BLACKOUT_CASE_NAMES)
+EpisodeSet = choices("EpisodeSet", EPISODE_SET_NAMES)
 REFERENCE_RECIPE = Path("recipes/paper/tuned/acc.yaml")
 
 
@@ -139,8 +139,8 @@ def _blackout(recipe, source, checkpoint, case, episodes, reference, out, quiet,
         (f"reference {ref.name}", ref, lambda r: build_controller(r, runs_dir, None, None)),
         (recipe.name, recipe, lambda r: build_controller(r, runs_dir, parent, checkpoint)),
     ]
-    cases = tuple(c.value for c in case) if case else tuple(BLACKOUT_CASES)
-    sets = tuple(e.value for e in episodes) if episodes else tuple(EPISODE_SETS)
+    cases = tuple(c.value for c in case) if case else BLACKOUT_CASE_NAMES
+    sets = tuple(e.value for e in episodes) if episodes else EPISODE_SET_NAMES
     progress = None if quiet else (lambda what: console.print(f"[dim]{what}[/dim]"))
     rows = blackout_rows(methods, cases=cases, episode_sets=sets, progress=progress)
     console.print(blackout_table(rows))
