@@ -174,7 +174,7 @@ def _recorded() -> dict:
 
 
 def test_recorded_weights_follow_from_their_episodes_and_the_headers_quote_them():
-    from dct.analysis.radio_weight import WEIGHT_TARGET, mean_s_of
+    from dct.radio_weight import WEIGHT_TARGET, mean_s_of
 
     recorded = _recorded()
     folder = REPO / "recipes" / "regimes"
@@ -190,7 +190,7 @@ def test_recorded_weights_follow_from_their_episodes_and_the_headers_quote_them(
 
 
 def test_one_regimes_weight_is_reproduced_from_its_recipe_on_one_chunk_of_the_test_split():
-    from dct.analysis.radio_weight import CHUNK_EPISODES, mean_s_of, radio_weight
+    from dct.radio_weight import CHUNK_EPISODES, mean_s_of, radio_weight
     from dct.recipe import load_recipe
     from dct.splits import split_profiles
 
@@ -209,7 +209,7 @@ def test_one_regimes_weight_is_reproduced_from_its_recipe_on_one_chunk_of_the_te
 
 
 def test_record_weight_replaces_the_header_line_and_the_header_leaves_it_out():
-    from dct.analysis.radio_weight import ChannelScore, RadioWeight, recipe_header, record_weight
+    from dct.radio_weight import ChannelScore, RadioWeight, recipe_header, record_weight
 
     score = lambda s: ChannelScore(s, [s], 0, 42, {})  # noqa: E731
     w = RadioWeight("r", "path-cacc", score(0.5), score(0.25), [], [0])
@@ -241,7 +241,7 @@ def test_dct_regimes_weigh_writes_json_and_refuses_a_page_of_a_subset(tmp_path):
 
 
 def test_every_regime_recipe_checks_and_says_what_it_stresses_and_the_long_platoon_fits_sumo():
-    from dct.analysis.radio_weight import recipe_header
+    from dct.radio_weight import recipe_header
     from dct.recipe import load_recipe
     from dct.validate import check_recipe
 

@@ -31,7 +31,7 @@ def weigh(
     S is the all-CAV mean string stability; the perfect side is channel.model ideal without impairment.
     Nothing is registered: the weight is recomputed from the recipe alone.
     """
-    from dct.analysis.radio_weight import (
+    from dct.radio_weight import (
         radio_weight,
         recipe_header,
         record_weight,
