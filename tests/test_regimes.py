@@ -19,7 +19,8 @@ DEFAULT_DIGEST = "5ffd03e1b62a9ff3769e79c46d06ba2cf33a56da2697adedeb70b0705a970a
 
 
 def _recipe(**platoon):
-    return recipe_from_dict({"name": "t", "algo": {"name": "path-cacc"}, "channel": {"model": "abstract"},
+    # degraded: acc pins the fallback the digest was recorded with (the kalman mode is the default since)
+    return recipe_from_dict({"name": "t", "algo": {"name": "path-cacc", "degraded": "acc"}, "channel": {"model": "abstract"},
                              "platoon": {"radar": True, **platoon}})  # fmt: skip
 
 

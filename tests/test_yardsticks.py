@@ -324,4 +324,4 @@ def test_dct_methods_lists_the_registry_with_kinds():
     kinds = {r["name"]: r["kind"] for r in rows}
     assert set(kinds) == set(METHODS)
     assert kinds["lqr-cacc"] == kinds["dmpc-cacc"] == "yardstick" and kinds["oracle-preview"] == "oracle"
-    assert "lqr-cacc" in " ".join(run_cli("eval", "--help").output.split())
+    assert "dct methods" in " ".join(run_cli("eval", "--help").output.split())

@@ -20,6 +20,7 @@ channel:
     delay: {kind: uniform, low_ms: 100, high_ms: 300}
 algo:  # PATH CACC with the gains `dct tune` found for the quickstart (recipes/tuned/quickstart-path-cacc.yaml)
   name: path-cacc
+  degraded: acc  # the degraded mode these gains were tuned (and the weight measured) with
   fallback: {name: acc, kp: 0.07487, kv: 1.511}
   c1: 0.005125
   xi: 1.073

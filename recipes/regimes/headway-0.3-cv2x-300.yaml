@@ -24,6 +24,7 @@ channel:
          interval_ms: 100, pathloss_exponent: 2.15, shadowing_std_db: 3.0}
 algo:  # PATH CACC with the gains `dct tune` found for the quickstart (recipes/tuned/quickstart-path-cacc.yaml)
   name: path-cacc
+  degraded: acc  # the degraded mode these gains were tuned (and the weight measured) with
   fallback: {name: acc, kp: 0.07487, kv: 1.511}
   c1: 0.005125
   xi: 1.073

@@ -23,6 +23,7 @@ channel:
     loss: {kind: gilbert-elliott, p_good_to_bad: 0.05, p_bad_to_good: 0.3, loss_good: 0.0, loss_bad: 1.0}
 algo:  # PATH CACC with the gains `dct tune` found for the quickstart (recipes/tuned/quickstart-path-cacc.yaml)
   name: path-cacc
+  degraded: acc  # the degraded mode these gains were tuned (and the weight measured) with
   fallback: {name: acc, kp: 0.07487, kv: 1.511}
   c1: 0.005125
   xi: 1.073

@@ -22,6 +22,7 @@ channel:
     delay: {kind: uniform, low_ms: 10, high_ms: 150}
 algo:
   name: path-cacc
+  degraded: acc  # the degraded mode these gains were tuned (and the weight measured) with
   fallback: {name: acc, kp: 0.1149, kv: 0.8847}
   c1: 0.3697
   xi: 0.6742

@@ -23,6 +23,7 @@ channel:
     delay: {kind: uniform, low_ms: 100, high_ms: 300}
 algo:
   name: path-cacc
+  degraded: acc  # the degraded mode these gains were tuned (and the weight measured) with
   fallback: {name: acc, kp: 0.1668, kv: 1.863}
   c1: 0.08345
   xi: 2.321

@@ -23,6 +23,7 @@ channel:
     delay: {kind: uniform, low_ms: 10, high_ms: 150}
 algo:
   name: path-cacc
+  degraded: acc  # the degraded mode these gains were tuned (and the weight measured) with
   fallback: {name: acc, kp: 0.1493, kv: 1.689}
   c1: 0.04859
   xi: 0.9376
