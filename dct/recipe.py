@@ -23,6 +23,8 @@ from dct.methods import (  # noqa: F401 - the algo sections are part of a recipe
     PathCaccConfig,
     PloegCaccConfig,
 )
+from dct.safeload import MAX_YAML_CHARS, load_yaml
+from dct.section import BOOL_NUMBER
 from dct.section import Section as _Section
 from dct.textfile import read_text
 
@@ -414,41 +416,10 @@ class Recipe(_Section):
 
 
 # --------------------------------------------------------------------------- strict YAML
-class _StrictLoader(yaml.SafeLoader):
-    """SafeLoader that refuses duplicate keys and reads `1e-3` as a float (YAML 1.2 style)."""
-
-
-def _construct_mapping(loader: _StrictLoader, node: yaml.MappingNode, deep: bool = False) -> dict:
-    seen: dict[Any, Any] = {}
-    for key_node, value_node in node.value:
-        key = loader.construct_object(key_node, deep=deep)
-        if key in seen:
-            raise RecipeError(f"duplicate key {key!r} at line {key_node.start_mark.line + 1}")
-        seen[key] = loader.construct_object(value_node, deep=deep)
-    return seen
-
-
-_StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
-_StrictLoader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(
-        r"^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?"
-        r"|[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)"
-        r"|\.[0-9_]+(?:[eE][-+][0-9]+)?"
-        r"|[-+]?\.(?:inf|Inf|INF)|\.(?:nan|NaN|NAN))$"
-    ),
-    list("-+0123456789."),
-)
-
-
 def parse_yaml(text: str, source: str = "<recipe>") -> Any:
-    """Parse YAML strictly; a syntax error or duplicate key becomes a RecipeError naming `source`."""
-    try:
-        return yaml.load(text, Loader=_StrictLoader)  # noqa: S506 - SafeLoader subclass
-    except RecipeError as exc:
-        raise RecipeError(f"{source}: {exc}") from None
-    except yaml.YAMLError as exc:
-        raise RecipeError(f"{source}: not valid YAML: {str(exc).splitlines()[0]}") from None
+    """Parse YAML strictly (dct.safeload: plain data, no duplicate keys, `1e-3` a float, depth, size and
+    integer length bounded); any problem is a RecipeError naming `source` and where."""
+    return load_yaml(text, source, RecipeError)
 
 
 # --------------------------------------------------------------------------- --set overrides
@@ -513,6 +484,8 @@ def _format_validation(exc: ValidationError, source: str) -> str:
     for err in exc.errors():
         loc = ".".join(str(p) for p in err["loc"] if not (isinstance(p, str) and p in _ALGO_TAGS))
         msg = err["msg"]
+        if err["type"] == BOOL_NUMBER:  # raised by the section, about one of its fields
+            loc = ".".join(p for p in (loc, str(err["ctx"]["field"])) if p)
         tag = err["loc"][1] if len(err["loc"]) > 2 and err["loc"][0] == "algo" else None
         if err["type"] == "extra_forbidden" and tag in _ALGO_TAGS:
             msg = f"{tag} does not use this field ({METHODS[tag].config.__name__} has no {err['loc'][-1]!r})"
@@ -543,7 +516,7 @@ def load_recipe_dict(path: str | Path, overrides: list[str] | None = None) -> di
     p = Path(path)
     if not p.is_file():
         raise RecipeError(f"recipe file not found: {p}")
-    data = parse_yaml(read_text(p, "recipe", error=RecipeError), source=str(p))
+    data = parse_yaml(read_text(p, "recipe", max_bytes=MAX_YAML_CHARS, error=RecipeError), source=str(p))
     if not isinstance(data, dict):
         raise RecipeError(f"{p}: a recipe is a mapping of sections")
     if p.name == STORED_RECIPE:
