@@ -17,6 +17,9 @@ from dct.textfile import read_text
 
 FT_TO_M = 0.3048
 NGSIM_FRAME_S = 0.1
+# the recipe's own limits (platoon.speed_max_mps, platoon.accel_*_mps2): beyond them the numbers are not a car
+MAX_LEADER_SPEED_MPS = 200.0
+MAX_LEADER_ACCEL_MPS2 = 100.0
 MAX_PROFILE_STEPS = 1_000_000  # samples on the control grid (28 h at 0.1 s); more is a wrong time column
 
 
@@ -67,6 +70,12 @@ def _resample(name: str, t_s: np.ndarray, speed: np.ndarray, accel: np.ndarray |
             raise LeaderProfileError(f"{name}: {column} holds a value that is not finite (nan or inf)")
     if len(t_s) < 2 or np.any(np.diff(t_s) <= 0):
         raise LeaderProfileError(f"{name}: time column must increase strictly and hold 2+ rows")
+    for column, values, limit, unit in (("speed_mps", speed, MAX_LEADER_SPEED_MPS, "m/s"),
+                                        ("accel_mps2", accel, MAX_LEADER_ACCEL_MPS2, "m/s^2")):
+        if values is not None and np.any(np.abs(values) > limit):
+            k = int(np.argmax(np.abs(values) > limit))
+            raise LeaderProfileError(f"{name}: {column} is {values[k]:.4g} {unit} at t_s = {t_s[k]:.4g}; "
+                                     f"a leader profile stays within +-{limit:g} {unit}")
     if (t_s[-1] - t_s[0]) / dt_s > MAX_PROFILE_STEPS:
         raise LeaderProfileError(
             f"{name}: {t_s[-1] - t_s[0]:.4g} s long; a leader profile is at most {MAX_PROFILE_STEPS * dt_s:.0f} s"

@@ -389,6 +389,9 @@ class Recipe(_Section):
         if p.tau_s < p.dt_s:
             raise ValueError(f"platoon.tau_s ({p.tau_s} s) must be at least platoon.dt_s ({p.dt_s} s): "
                              "a faster driveline than the control step is not simulated stably")
+        if self.leader.source in ("ngsim", "csv") and not self.leader.profiles:
+            raise ValueError(f"leader.profiles is empty: leader.source {self.leader.source} draws every training "
+                             "episode from these (name one, or use leader.source: synthetic)")
         if self.leader.synthetic.share is not None and (self.leader.source != "mixed" or not self.leader.profiles):
             raise ValueError("leader.synthetic.share weighs synthetic against recorded profiles: "
                              "it needs leader.source: mixed and at least one of leader.profiles")
@@ -489,6 +492,9 @@ def _format_validation(exc: ValidationError, source: str) -> str:
         tag = err["loc"][1] if len(err["loc"]) > 2 and err["loc"][0] == "algo" else None
         if err["type"] == "extra_forbidden" and tag in _ALGO_TAGS:
             msg = f"{tag} does not use this field ({METHODS[tag].config.__name__} has no {err['loc'][-1]!r})"
+        if not loc and msg.startswith("Value error, "):  # a check across sections: its message names the fields
+            parts.append(msg.removeprefix("Value error, "))
+            continue
         parts.append(f"{loc or '(top)'}: {msg}")
     return f"{source}: " + "; ".join(parts)
 

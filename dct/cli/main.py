@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
+import os
 import sys
 
 import typer
@@ -103,8 +106,40 @@ unwrap_commands(app)
 hide_flag_types()
 
 
+def _tolerant_streams() -> None:
+    """Output a terminal or pipe cannot encode (`PYTHONIOENCODING=ascii`, a C locale) shows as `?`
+    instead of ending the command."""
+    for stream in (sys.stdout, sys.stderr):
+        if isinstance(stream, io.TextIOWrapper):
+            stream.reconfigure(errors="replace")
+
+
+def _output_lost(exc: OSError) -> int:
+    """stdout cannot take the output (a full device, a closed pipe): one line on stderr, exit 2, and
+    stdout pointed at /dev/null so the interpreter's last flush does not fail again."""
+    from dct.cli.common import say_error
+
+    with contextlib.suppress(OSError, ValueError):
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    with contextlib.suppress(OSError, ValueError):
+        say_error(f"cannot write the output to stdout: {exc.strerror or exc.__class__.__name__}")
+    return 2
+
+
 def main() -> None:
-    app()
+    _tolerant_streams()
+    try:
+        app()
+        code = 0
+    except SystemExit as exc:
+        code = exc.code
+    except OSError as exc:  # a write to stdout outside a command's error boundary (a table printed at its end)
+        code = _output_lost(exc)
+    try:
+        sys.stdout.flush()
+    except OSError as exc:
+        code = _output_lost(exc)
+    sys.exit(code)
 
 
 if __name__ == "__main__":

@@ -27,6 +27,13 @@ def new_id(created: dt.datetime, *parts: object) -> str:
     return "-".join([f"{created:%Y%m%d-%H%M%S}", *(str(p) for p in parts), secrets.token_hex(3)])
 
 
+def not_a_folder(root: Path) -> None:
+    """InputError when `root` exists but is not a folder (a file, a dangling link): a registry there is
+    a mistake in --runs-dir or DCT_RUNS_DIR, never an empty registry."""
+    if not Path(root).is_dir() and (Path(root).exists() or Path(root).is_symlink()):
+        raise InputError(f"the registry {root} is not a folder (check --runs-dir / DCT_RUNS_DIR)")
+
+
 def ensure_root(root: Path) -> Path:
     """The registry folder, created if missing; InputError when it cannot hold entries (a file, a path
     under a file, /proc, not writable)."""

@@ -6,7 +6,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from dct.errors import AmbiguousRunId, RunNotFound
-from dct.registry.ids import is_plain_name
+from dct.registry.ids import is_plain_name, not_a_folder
 
 MAX_CANDIDATES = 10  # an ambiguous prefix lists at most this many matches
 MAX_ID_CHARS = 255  # one path component on every file system dct runs on
@@ -24,6 +24,7 @@ def find_entry(
         raise not_found(f"not a {noun} id: {len(key)} characters, at most {MAX_ID_CHARS}")
     if not key or not is_plain_name(key):
         raise not_found(f"not a {noun} id: {id_or_prefix!r}")
+    not_a_folder(root)
     exact = root / key
     if exact.is_dir() and is_entry(exact):
         return exact

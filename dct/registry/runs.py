@@ -12,7 +12,7 @@ from dct.errors import DctError, RunCorrupt
 from dct.record.reader import log_segments, segment_number
 from dct.registry.atomic import write_json_atomic
 from dct.registry.clock import iso, now_utc, parse_iso
-from dct.registry.ids import create_entry_dir, is_plain_name, new_id
+from dct.registry.ids import create_entry_dir, is_plain_name, new_id, not_a_folder
 from dct.registry.liveness import RunLock, acquire_run_lock, lock_state, pid_alive, this_process
 from dct.registry.lookup import find_entry
 from dct.registry.provenance import git_state, package_versions
@@ -247,7 +247,8 @@ def read_info(run_dir: Path) -> dict | None:
 
 def _run_dirs(runs_dir: Path) -> list[Path]:
     if not runs_dir.is_dir():
-        return []
+        not_a_folder(runs_dir)
+        return []  # no registry yet: no runs
     try:
         return [p for p in runs_dir.iterdir() if p.is_dir() and not p.name.startswith(".")]
     except OSError as exc:
