@@ -207,9 +207,9 @@ def load_json(data: bytes | str, source: str, error: type[Exception]) -> Any:
     except UnicodeDecodeError as exc:
         raise error(f"{source}: not UTF-8 text (byte {exc.start}: {exc.reason})") from None
     except json.JSONDecodeError as exc:
-        raise error(f"{source}: not valid JSON ({exc.msg} at byte {exc.pos})") from None
+        raise error(f"{source} is not JSON ({exc.msg} at byte {exc.pos})") from None
     except ValueError as exc:  # an integer too long to convert
-        raise error(f"{source}: not valid JSON ({str(exc).split(';')[0]})") from None
+        raise error(f"{source} is not JSON ({str(exc).split(';')[0]})") from None
     problem = json_depth_problem(value)
     if problem:
         raise error(f"{source}: {problem}")

@@ -13,8 +13,10 @@ import hashlib
 import io
 import os
 import pickle
+import re
 import secrets
 import shutil
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -23,6 +25,7 @@ import orjson
 from dct.errors import PolicyError
 from dct.recipe import STORED_RECIPE
 from dct.registry import is_plain_name
+from dct.safeload import load_json
 
 FORMAT = 1
 WEIGHTS_FILE, META_FILE, RECIPE_FILE, CURVE_FILE = "policy.pt", "meta.json", STORED_RECIPE, "curve.json"
@@ -114,18 +117,69 @@ def write_policy(folder: Path, weights: bytes, recipe_text: str, meta: dict, *, 
     return read_policy(folder)
 
 
+_INT, _NUM, _STR, _DICT, _NONE = (int,), (int, float), (str,), (dict,), (type(None),)
+# the type of every meta.json field dct reads (a bool is never an int here); fields beyond are kept as they are
+META_TYPES: dict[str, tuple[type, ...]] = {
+    "name": _STR, "format": _INT, "method": _STR, "seed": _INT, "env_steps": _INT, "sha256": _STR,
+    "label": _STR, "recipe": _STR, "channel": _STR, "nets": (list,), "bytes": _INT, "state_sha256": _STR,
+    "source_run": _STR + _NONE, "source_git": _DICT + _NONE, "exported": _STR, "training": _DICT + _NONE,
+    "eval": _DICT + _NONE,
+}  # fmt: skip
+SUB_TYPES: dict[str, dict[str, tuple[type, ...]]] = {
+    "training": {"env_steps": _INT + _NONE, "updates": _INT + _NONE, "wall_s": _NUM + _NONE, "resumes": (list,),
+                 "run_status": _STR + _NONE},
+    "eval": {"eval_run": _STR, "episodes": _INT, "collided_episodes": _INT, "string_stability": (list,),
+             "mean_string_stability": _NUM + _NONE, "test": _DICT + _NONE},
+}  # fmt: skip
+_HEX64 = re.compile(r"^[0-9a-f]{64}$")
+
+
+def _type_name(types: tuple[type, ...]) -> str:
+    names = {int: "an integer", float: "a number", str: "a string", dict: "a mapping", list: "a list",
+             type(None): "null"}  # fmt: skip
+    return " or ".join(dict.fromkeys(names[t] for t in types if not (t is int and float in types)))
+
+
+def _meta_problem(meta: dict) -> str | None:
+    """The first field of meta.json that has the wrong type or value, as `field: what it should be`."""
+    checks = [(k, meta[k], t) for k, t in META_TYPES.items() if k in meta]
+    for sub, fields in SUB_TYPES.items():
+        if isinstance(meta.get(sub), dict):
+            checks += [(f"{sub}.{k}", meta[sub][k], t) for k, t in fields.items() if k in meta[sub]]
+    if isinstance((meta.get("eval") or {}).get("test"), dict):
+        test = meta["eval"]["test"]
+        checks += [(f"eval.test.{k}", test[k], _NUM + _NONE) for k in ("mean_string_stability",) if k in test]
+    for key, value, types in checks:
+        if isinstance(value, bool) or not isinstance(value, types):
+            return f"{key} is {type(value).__name__}, expected {_type_name(types)}"
+    for key in ("seed", "env_steps", "bytes"):
+        if key in meta and not 0 <= meta[key] < 2**63:
+            return f"{key} is {meta[key]}, expected 0 to 2**63"
+    for key in ("sha256", "state_sha256"):
+        if key in meta and not _HEX64.match(meta[key]):
+            return f"{key} is not 64 hex digits"
+    return None
+
+
 def read_policy(folder: Path) -> ShippedPolicy:
-    """The policy in `folder` (its meta.json checked for the fields every policy has)."""
+    """The policy in `folder`: its meta.json, every field dct reads checked for its type."""
     folder = Path(folder)
+    path = folder / META_FILE
     try:
-        meta = orjson.loads((folder / META_FILE).read_bytes())
+        raw = path.read_bytes()
     except FileNotFoundError:
         raise PolicyError(f"{folder} is not a policy folder (no {META_FILE})") from None
-    except orjson.JSONDecodeError as exc:
-        raise PolicyError(f"{folder / META_FILE} is not JSON ({exc})") from None
-    missing = [k for k in META_KEYS if not isinstance(meta, dict) or k not in meta]
+    except OSError as exc:
+        raise PolicyError(f"cannot read {path}: {exc.strerror or exc.__class__.__name__}") from None
+    meta = load_json(raw, str(path), PolicyError)
+    if not isinstance(meta, dict):
+        raise PolicyError(f"{path} is not a JSON object")
+    missing = [k for k in META_KEYS if k not in meta]
     if missing:
-        raise PolicyError(f"{folder / META_FILE} lacks {', '.join(missing)}")
+        raise PolicyError(f"{path} lacks {', '.join(missing)}")
+    problem = _meta_problem(meta)
+    if problem:
+        raise PolicyError(f"{path}: {problem}")
     if meta["format"] != FORMAT:
         raise PolicyError(f"policy {folder.name}: format {meta['format']!r}, this dct reads format {FORMAT}")
     return ShippedPolicy(folder.name, folder, meta)
@@ -139,16 +193,69 @@ def load_nets(policy: ShippedPolicy) -> dict[str, dict]:
         data = policy.weights_path.read_bytes()
     except FileNotFoundError:
         raise PolicyError(f"policy {policy.name}: {WEIGHTS_FILE} is missing") from None
-    if sha256(data) != policy.meta["sha256"]:
+    digest = sha256(data)
+    if digest != policy.meta["sha256"]:
         raise PolicyError(f"policy {policy.name}: {WEIGHTS_FILE} does not match the sha256 in {META_FILE} (damaged?)")
+    listed = listed_sha256(policy)
+    if listed is not None and digest != listed:
+        raise PolicyError(f"policy {policy.name}: {WEIGHTS_FILE} is not the one the package lists in {SUMS_FILE} "
+                          "(altered, with its meta.json sha256 recomputed)")
+    archive_problem = zip_problem(data)
+    if archive_problem:
+        raise PolicyError(f"policy {policy.name}: {WEIGHTS_FILE} is damaged ({archive_problem}); refused")
     try:
         payload = torch.load(io.BytesIO(data), weights_only=True)
     except pickle.UnpicklingError:
         raise PolicyError(f"policy {policy.name}: {WEIGHTS_FILE} holds objects other than tensors; refused") from None
+    except (RuntimeError, ValueError, EOFError, OSError) as exc:  # what torch says of a malformed archive
+        raise PolicyError(f"policy {policy.name}: {WEIGHTS_FILE} does not load ({str(exc).splitlines()[0][:200]})") from None
     nets = payload.get("nets") if isinstance(payload, dict) else None
     if not isinstance(nets, dict) or payload.get("algo") != policy.meta["method"]:
         raise PolicyError(f"policy {policy.name}: {WEIGHTS_FILE} is not a {policy.meta['method']} policy")
     return nets
+
+
+SUMS_FILE = "SHA256SUMS"  # in the package's policies folder: `<sha256>  <name>/policy.pt` per shipped policy
+
+
+def zip_problem(data: bytes) -> str | None:
+    """What is wrong with a torch archive (a zip): not a zip, or a member whose bytes fail its CRC-32.
+    torch.load reads members without checking their CRCs, so altered weights would load."""
+    try:
+        with zipfile.ZipFile(io.BytesIO(data)) as archive:
+            bad = archive.testzip()
+    except (zipfile.BadZipFile, zipfile.LargeZipFile, EOFError, OSError, ValueError, NotImplementedError) as exc:
+        return f"not a readable zip archive: {exc}"
+    return f"member {bad} fails its CRC-32" if bad else None
+
+
+def shipped_sums(root: Path) -> dict[str, str]:
+    """{"<name>/policy.pt": sha256} of the hash list in `root` (empty when it has none)."""
+    try:
+        text = (Path(root) / SUMS_FILE).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        return {}
+    sums = {}
+    for line in text.splitlines():
+        digest, _, path = line.strip().partition("  ")
+        if digest and path:
+            sums[path] = digest
+    return sums
+
+
+def listed_sha256(policy: ShippedPolicy) -> str | None:
+    """The sha256 the hash list of the policy's parent folder records for its weights, or None when the
+    folder has no list or the list does not name it (a user's own export)."""
+    return shipped_sums(policy.folder.parent).get(f"{policy.name}/{WEIGHTS_FILE}")
+
+
+def record_sum(root: Path, name: str, digest: str) -> None:
+    """Add or replace a policy's line in `root`'s hash list (export into a folder that keeps one)."""
+    from dct.registry import write_text_atomic
+
+    sums = shipped_sums(root)
+    sums[f"{name}/{WEIGHTS_FILE}"] = digest
+    write_text_atomic(Path(root) / SUMS_FILE, "".join(f"{d}  {p}\n" for p, d in sorted(sums.items())))
 
 
 def load_state(policy: ShippedPolicy) -> tuple[int, dict]:

@@ -9,7 +9,16 @@ import orjson
 
 from dct.errors import PolicyError, RecipeError
 from dct.methods import label
-from dct.policies.bundle import FORMAT, ShippedPolicy, check_name, sha256, weights_bytes, write_policy
+from dct.policies.bundle import (
+    FORMAT,
+    SUMS_FILE,
+    ShippedPolicy,
+    check_name,
+    record_sum,
+    sha256,
+    weights_bytes,
+    write_policy,
+)
 from dct.policies.catalog import locate_policy, shipped_root
 from dct.recipe import STORED_RECIPE, Recipe, load_recipe_dict, recipe_from_dict, recipe_to_yaml
 from dct.registry import Run, find_run, list_runs, now_iso
@@ -74,7 +83,10 @@ def export_policy(run: Run, name: str, runs_dir: Path, *, step: int | None = Non
     if state is not None:
         meta["state_sha256"] = sha256(state)
     curve = training_curve(run, upto=step)
-    return write_policy(folder, weights, recipe_to_yaml(recipe), meta, force=force, curve=curve, state=state)
+    policy = write_policy(folder, weights, recipe_to_yaml(recipe), meta, force=force, curve=curve, state=state)
+    if to_dir is None or (folder.parent / SUMS_FILE).is_file():  # the package's policies keep a hash list
+        record_sum(folder.parent, name, meta["sha256"])
+    return policy
 
 
 def checkpoint_body(ckpt: dict) -> bytes:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from dct.errors import PolicyError
+from dct.errors import PolicyError, RecipeError
 from dct.policies.bundle import ShippedPolicy
 from dct.policies.compat import incompatibilities
 from dct.recipe import Recipe, load_recipe, load_recipe_dict, recipe_from_dict
@@ -15,7 +15,10 @@ def policy_recipe(policy: ShippedPolicy, recipe_file: Path | None = None,
                   overrides: list[str] | None = None) -> tuple[Recipe, str]:
     """(recipe, its text): the policy's own resolved recipe, or `recipe_file`, with overrides; a recipe
     the policy's networks do not fit is a PolicyError naming every field that differs."""
-    own = recipe_from_dict(load_recipe_dict(policy.recipe_path), source=f"policy {policy.name}")
+    try:
+        own = recipe_from_dict(load_recipe_dict(policy.recipe_path), source=f"policy {policy.name}")
+    except RecipeError as exc:  # the policy's own file is damaged: the policy is, not the user's input
+        raise PolicyError(f"policy {policy.name}: {exc}") from None
     if recipe_file is None:
         recipe = recipe_from_dict(load_recipe_dict(policy.recipe_path, overrides), source=f"policy {policy.name}")
         text = read_text(policy.recipe_path)
