@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 from dct.errors import DctError
+from dct.safeload import load_json
 
 LOCK_FILE = ".lock"
 # A reader probing a lock (dct runs) holds it for microseconds; a writer retries this long before it
@@ -83,7 +84,7 @@ def _open_lock_file(path: Path, flags: int) -> int:
 def lock_holder(run_dir: Path) -> dict:
     """What the lock file says about its holder (pid, host, since); {} when unreadable."""
     try:
-        data = json.loads((Path(run_dir) / LOCK_FILE).read_text())
+        data = load_json((Path(run_dir) / LOCK_FILE).read_bytes(), LOCK_FILE, ValueError)
     except (OSError, ValueError):
         return {}
     return data if isinstance(data, dict) else {}

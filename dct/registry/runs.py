@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import datetime as dt
-import json
 import os
 from pathlib import Path
 from typing import Any, Literal
@@ -16,6 +15,7 @@ from dct.registry.ids import create_entry_dir, is_plain_name, new_id, not_a_fold
 from dct.registry.liveness import RunLock, acquire_run_lock, lock_state, pid_alive, this_process
 from dct.registry.lookup import find_entry
 from dct.registry.provenance import git_state, package_versions
+from dct.safeload import load_json
 
 RunKind = Literal["train", "eval"]
 STATUSES = ("running", "done", "failed", "interrupted")
@@ -206,9 +206,9 @@ def info_problem(run_dir: Path) -> tuple[dict | None, str | None]:
     except OSError as exc:
         return None, f"{RUN_JSON} cannot be read: {exc.strerror}"
     try:
-        info = json.loads(raw.decode("utf-8"))
-    except (UnicodeDecodeError, ValueError) as exc:
-        return None, f"{RUN_JSON} is not valid JSON ({exc.__class__.__name__})"
+        info = load_json(raw, RUN_JSON, ValueError)
+    except ValueError as exc:
+        return None, str(exc)
     if not isinstance(info, dict):
         return None, f"{RUN_JSON} is not a JSON object"
     if info.get("id") != run_dir.name:
@@ -230,8 +230,8 @@ def _corrupt_row(run_dir: Path, problem: str | None) -> dict:
     """The listing's row of a damaged run: its id, status "corrupt", why, and the text fields that survived."""
     row: dict[str, Any] = {"id": run_dir.name, "kind": "?", "recipe": "?", "status": "corrupt", "error": problem}
     try:
-        raw = json.loads((run_dir / RUN_JSON).read_bytes().decode("utf-8"))
-    except (OSError, UnicodeDecodeError, ValueError):
+        raw = load_json((run_dir / RUN_JSON).read_bytes(), RUN_JSON, ValueError)
+    except (OSError, ValueError):
         return row
     if isinstance(raw, dict):
         for key in ("kind", "recipe", "created"):

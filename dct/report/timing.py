@@ -2,18 +2,18 @@
 
 from __future__ import annotations
 
-import json
 from collections.abc import Sequence
 
 from dct.registry import Run
 from dct.report.markdown import NOT_RUN, md_table
 from dct.report.paper import PAPER_DECISION_MS
 from dct.report.rows import ReportInputs, Row
+from dct.safeload import load_json
 
 
 def _timing(run: Run) -> dict | None:
     try:
-        return json.loads((run.dir / "timing.json").read_text())
+        return load_json((run.dir / "timing.json").read_bytes(), "timing.json", ValueError)
     except (OSError, ValueError):
         return None
 

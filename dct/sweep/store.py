@@ -3,7 +3,6 @@ lookup by id or prefix, listing."""
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +19,7 @@ from dct.registry import (
     write_json_atomic,
     write_text_atomic,
 )
+from dct.safeload import load_json
 from dct.sweep.cells import Cell, cell_recipes, expand_cells, validate_cells
 from dct.sweep.spec import SweepSpec, load_sweep_file
 
@@ -196,7 +196,7 @@ def find_sweep_dir(runs_dir: str | Path, id_or_prefix: str) -> Path:
 
 
 def _read(sweep_dir: Path) -> SweepState:
-    return SweepState(sweep_dir, json.loads((sweep_dir / "sweep.json").read_text()))
+    return SweepState(sweep_dir, load_json((sweep_dir / "sweep.json").read_bytes(), "sweep.json", ValueError))
 
 
 def open_sweep(runs_dir: str | Path, id_or_prefix: str) -> SweepState:
