@@ -171,8 +171,8 @@ def load_yaml(text: str, source: str, error: type[Exception]) -> Any:
     loader = StrictLoader(text)
     try:
         return loader.get_single_data()
-    except Refused as exc:
-        raise error(f"{source}: {exc}") from None
+    except Refused as exc:  # "[2]: ..." of a document that is a list reads best as source[2]
+        raise error(f"{source}{'' if str(exc).startswith('[') else ': '}{exc}") from None
     except yaml.YAMLError as exc:
         if "flow level" in str(exc):  # libyaml's own nesting limit, met before the guard's
             raise error(f"{source}: nested deeper than {MAX_DEPTH} levels") from None

@@ -142,16 +142,21 @@ def _type_name(types: tuple[type, ...]) -> str:
 
 def _meta_problem(meta: dict) -> str | None:
     """The first field of meta.json that has the wrong type or value, as `field: what it should be`."""
-    checks = [(k, meta[k], t) for k, t in META_TYPES.items() if k in meta]
+    def wrong(prefix: str, data: dict, types: dict[str, tuple[type, ...]]) -> str | None:
+        for key, want in types.items():
+            if key in data and (isinstance(data[key], bool) or not isinstance(data[key], want)):
+                return f"{prefix}{key} is {type(data[key]).__name__}, expected {_type_name(want)}"
+        return None
+
+    problem = wrong("", meta, META_TYPES)  # the sections' own types first: the fields below read into them
     for sub, fields in SUB_TYPES.items():
-        if isinstance(meta.get(sub), dict):
-            checks += [(f"{sub}.{k}", meta[sub][k], t) for k, t in fields.items() if k in meta[sub]]
-    if isinstance((meta.get("eval") or {}).get("test"), dict):
-        test = meta["eval"]["test"]
-        checks += [(f"eval.test.{k}", test[k], _NUM + _NONE) for k in ("mean_string_stability",) if k in test]
-    for key, value, types in checks:
-        if isinstance(value, bool) or not isinstance(value, types):
-            return f"{key} is {type(value).__name__}, expected {_type_name(types)}"
+        problem = problem or (wrong(f"{sub}.", meta[sub], fields) if isinstance(meta.get(sub), dict) else None)
+    if problem:
+        return problem
+    test = (meta.get("eval") or {}).get("test")
+    problem = wrong("eval.test.", test, {"mean_string_stability": _NUM + _NONE}) if isinstance(test, dict) else None
+    if problem:
+        return problem
     for key in ("seed", "env_steps", "bytes"):
         if key in meta and not 0 <= meta[key] < 2**63:
             return f"{key} is {meta[key]}, expected 0 to 2**63"

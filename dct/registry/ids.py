@@ -38,6 +38,7 @@ def ensure_root(root: Path) -> Path:
     """The registry folder, created if missing; InputError when it cannot hold entries (a file, a path
     under a file, /proc, not writable)."""
     root = Path(root)
+    not_a_folder(root)
     try:
         root.mkdir(parents=True, exist_ok=True)
         if not os.access(root, os.W_OK | os.X_OK):
