@@ -282,7 +282,7 @@ def evaluate(
     resolved = recipe_to_yaml(recipe)
     run = create_run(
         runs_dir, recipe.name, recipe.seed, "eval", recipe_text or resolved, resolved, parent=parent, tags=tags,
-        locked=True,
+        locked=True, method=recipe.algo.name,
     )
     checkpoint = getattr(controller, "checkpoint_step", None)  # which checkpoint a trained policy came from
     status, error, recorder = "failed", None, None

@@ -10,6 +10,7 @@ import json
 import re
 from typing import Any
 
+import orjson
 import yaml
 from yaml.composer import Composer
 from yaml.constructor import SafeConstructor
@@ -184,22 +185,48 @@ def load_yaml(text: str, source: str, error: type[Exception]) -> Any:
 
 
 def json_depth_problem(value: Any) -> str | None:
-    """Why a parsed JSON value is too deep, or None (walked without recursion)."""
-    stack = [(value, 1)]
+    """Why a parsed JSON value is too deep, or None (walked without recursion, containers only)."""
+    stack = [(value, 1)] if isinstance(value, dict | list) else []
     while stack:
         item, depth = stack.pop()
-        if isinstance(item, dict | list):
-            if depth > MAX_DEPTH:
-                return f"nested deeper than {MAX_DEPTH} levels"
-            stack.extend((child, depth + 1) for child in (item.values() if isinstance(item, dict) else item))
+        if depth > MAX_DEPTH:
+            return f"nested deeper than {MAX_DEPTH} levels"
+        children = item.values() if isinstance(item, dict) else item
+        stack.extend((c, depth + 1) for c in children if isinstance(c, dict | list))
     return None
 
 
 def load_json(data: bytes | str, source: str, error: type[Exception]) -> Any:
     """The data of one JSON document (NaN and Infinity read as Python writes them), or `error` saying
     "`source`: what is wrong"."""
-    if len(data) > MAX_JSON_BYTES:
-        raise error(f"{source}: {len(data):,} bytes of JSON, at most {MAX_JSON_BYTES:,}")
+    raw = data.encode("utf-8", "surrogatepass") if isinstance(data, str) else bytes(data)
+    if len(raw) > MAX_JSON_BYTES:
+        raise error(f"{source}: {len(raw):,} bytes of JSON, at most {MAX_JSON_BYTES:,}")
+    try:
+        value = orjson.loads(raw)  # ~5x faster than json; refuses NaN, Infinity and integers past 64 bits
+    except orjson.JSONDecodeError:
+        return _json_loads(raw, source, error)  # json reads those as Python writes them, or says what is wrong
+    # fewer brackets than MAX_DEPTH cannot nest deeper: most records skip the count
+    if raw.count(b"[") + raw.count(b"{") > MAX_DEPTH and _bracket_depth(raw) > MAX_DEPTH:
+        raise error(f"{source}: nested deeper than {MAX_DEPTH} levels")
+    return value
+
+
+_JSON_STRING = re.compile(rb'"(?:[^"\\]|\\.)*"')
+
+
+def _bracket_depth(raw: bytes) -> int:
+    """How deep the brackets of a valid JSON text nest, its strings taken out first (in C, not a Python
+    walk over every value: a metrics record holds thousands)."""
+    import numpy as np
+
+    step = np.zeros(256, dtype=np.int32)
+    step[[0x5B, 0x7B]], step[[0x5D, 0x7D]] = 1, -1  # [ { open, ] } close
+    codes = np.frombuffer(_JSON_STRING.sub(b"", raw), dtype=np.uint8)
+    return int(np.cumsum(step[codes]).max(initial=0))
+
+
+def _json_loads(data: bytes | str, source: str, error: type[Exception]) -> Any:
     try:
         value = json.loads(data)
     except RecursionError:

@@ -183,7 +183,8 @@ def train(
                                   "nothing to continue")  # fmt: skip
             log_ns, segment = int(ckpt["meta"]["log_ns"]), int(ckpt["meta"].get("segment", 0)) + 1
         run = create_run(
-            runs_dir, recipe.name, recipe.seed, "train", recipe_text or resolved, resolved, tags=tags, locked=True
+            runs_dir, recipe.name, recipe.seed, "train", recipe_text or resolved, resolved, tags=tags, locked=True,
+            method=recipe.algo.name,
         )
         log_path = run.log_path
         if start_from is not None:

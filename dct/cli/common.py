@@ -74,15 +74,22 @@ def _metric_names() -> list[str]:
 
 
 MetricName = choices("name", _metric_names())  # the class name shows in --help: <list[name]>
+def _method_names() -> list[str]:
+    from dct.methods import METHODS
+
+    return list(METHODS)
+
+
 def _registry_choices() -> tuple[type[enum.Enum], type[enum.Enum]]:
     from typing import get_args
 
     from dct.registry import STATUSES, RunKind
 
-    return choices("RunStatus", (*STATUSES, "stale")), choices("RunKindName", get_args(RunKind))
+    return choices("RunStatus", (*STATUSES, "stale", "damaged", "corrupt")), choices("RunKindName", get_args(RunKind))
 
 
 RunStatus, RunKindName = _registry_choices()
+MethodName = choices("MethodName", _method_names())
 FigureFormat = choices("FigureFormat", ("png", "pdf", "svg"))
 
 

@@ -9,6 +9,7 @@ from rich.table import Table
 from rich.text import Text
 
 from dct.cli.common import (
+    MethodName,
     RunKindName,
     RunsDir,
     RunStatus,
@@ -23,7 +24,7 @@ from dct.cli.tables import metrics_table, read_metrics
 from dct.registry import find_run, list_runs
 
 STATUS_STYLE = {"done": "green", "running": "cyan", "failed": "red", "interrupted": "yellow", "stale": "magenta",
-                "corrupt": "bold red"}
+                "corrupt": "bold red", "damaged": "red"}
 
 
 def runs_command(
@@ -32,13 +33,14 @@ def runs_command(
     ),
     kind: RunKindName | None = typer.Option(None, help="only train or eval runs"),
     recipe: str | None = typer.Option(None, help="only runs of this recipe name"),
+    method: MethodName | None = typer.Option(None, help="only runs of this method (algo.name)"),
     as_json: bool = typer.Option(False, "--json", help="machine-readable output"),
     runs_dir: RunsDir = None,
 ) -> None:
     """List runs, newest first."""
     with user_errors():
         rows = list_runs(runs_dir or runs_dir_default(), status=status and status.value, kind=kind and kind.value,
-                         recipe=recipe)
+                         recipe=recipe, method=method and method.value)
     if as_json:
         typer.echo(json.dumps(rows, indent=2, default=str))
         return
@@ -56,9 +58,10 @@ def runs_command(
                       Text(str(r.get("seed", "")))]
         table.add_row(*cells)
     console.print(table)
-    corrupt = [r for r in rows if r.get("status") == "corrupt"]
-    if corrupt:
-        say_warning(f"{len(corrupt)} run(s) corrupt: " + "; ".join(f"{r['id']}: {r.get('error')}" for r in corrupt))
+    for state in ("corrupt", "damaged"):
+        bad = [r for r in rows if r.get("status") == state]
+        if bad:
+            say_warning(f"{len(bad)} run(s) {state}: " + "; ".join(f"{r['id']}: {r.get('error')}" for r in bad))
 
 
 def show_command(

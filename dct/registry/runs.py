@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import datetime as dt
 import os
+import re
 from pathlib import Path
 from typing import Any, Literal
+
+import orjson
 
 from dct.errors import DctError, RunCorrupt
 from dct.record.reader import log_segments, segment_number
@@ -15,7 +18,7 @@ from dct.registry.ids import create_entry_dir, is_plain_name, new_id, not_a_fold
 from dct.registry.liveness import RunLock, acquire_run_lock, lock_state, pid_alive, this_process
 from dct.registry.lookup import find_entry
 from dct.registry.provenance import git_state, package_versions
-from dct.safeload import load_json
+from dct.safeload import MAX_JSON_BYTES, load_json
 
 RunKind = Literal["train", "eval"]
 STATUSES = ("running", "done", "failed", "interrupted")
@@ -26,6 +29,7 @@ RUN_JSON = "run.json"
 _FIELD_TYPES: dict[str, tuple[type, ...]] = {
     "id": (str,), "kind": (str,), "status": (str,), "created": (str,), "heartbeat": (str,),
     "pid": (int, type(None)), "host": (str, type(None)), "seed": (int,), "recipe": (str,),
+    "method": (str, type(None)),
 }
 
 
@@ -147,6 +151,7 @@ def create_run(
     parent: str | None = None,
     tags: dict | None = None,
     locked: bool = False,
+    method: str | None = None,
 ) -> Run:
     """Create a run folder atomically: it is built as runs/.tmp-<hex> and renamed into place, so a
     run folder either holds run.json, recipe.yaml and resolved.yaml or does not exist. With `locked`
@@ -167,6 +172,7 @@ def create_run(
         "started": iso(created),
         "ended": None,
         "recipe": recipe_name,
+        "method": method,
         "seed": seed,
         "tags": dict(tags or {}),
         **this_process(),
@@ -197,7 +203,7 @@ def create_run(
 def info_problem(run_dir: Path) -> tuple[dict | None, str | None]:
     """(run.json, None) of a sound run folder, else (None, what is wrong with it)."""
     run_dir = Path(run_dir)
-    if run_dir.is_symlink() or Path(os.path.realpath(run_dir)).parent != Path(os.path.realpath(run_dir.parent)):
+    if run_dir.is_symlink():  # a run folder that is no link lies where it is listed: inside the registry
         return None, "the run folder is a link that leaves the registry"
     try:
         raw = (run_dir / RUN_JSON).read_bytes()
@@ -249,8 +255,9 @@ def _run_dirs(runs_dir: Path) -> list[Path]:
     if not runs_dir.is_dir():
         not_a_folder(runs_dir)
         return []  # no registry yet: no runs
-    try:
-        return [p for p in runs_dir.iterdir() if p.is_dir() and not p.name.startswith(".")]
+    try:  # scandir: the entry's type comes with the listing (no stat per folder)
+        with os.scandir(runs_dir) as entries:
+            return [runs_dir / e.name for e in entries if not e.name.startswith(".") and e.is_dir()]
     except OSError as exc:
         raise DctError(f"cannot list the registry {runs_dir}: {exc.strerror}") from None
 
@@ -265,27 +272,93 @@ def find_run(runs_dir: Path, id_or_prefix: str) -> Run:
     return Run(run_dir, info)
 
 
+_STORED_METHOD = re.compile(r"^algo:\n  name: ([A-Za-z0-9_.-]+)$", re.M)
+
+
+def run_method(run_dir: Path, info: dict) -> str | None:
+    """The run's method (algo.name): run.json's, or for a run recorded before run.json kept it, read off
+    its resolved.yaml (written by recipe_to_yaml: `algo:` then `  name: NAME`) without parsing the YAML."""
+    if info.get("method"):
+        return info["method"]
+    try:
+        found = _STORED_METHOD.search((Path(run_dir) / "resolved.yaml").read_text(encoding="utf-8", errors="replace"))
+    except OSError:
+        return None
+    return found.group(1) if found else None
+
+
+def run_damage(run_dir: Path, info: dict, names: set[str]) -> str | None:
+    """Why a finished run cannot be analysed as whole, or None: a done run's log that never finished or
+    is gone, a done eval run's metrics.json missing, not JSON or not a metrics record. `names`: the files
+    of the run folder."""
+    if info.get("status") != "done":
+        return None
+    finished = [n for n in names if n.endswith(".mcap") and n.startswith("log")]
+    partial = [n for n in names if n.endswith(".mcap.partial") and n.startswith("log")]
+    if not finished and partial:
+        return f"its log never finished (only {sorted(partial)[0]})"
+    has_metrics = "metrics.json" in names
+    if not finished and (info.get("kind") == "train" or has_metrics):
+        return "its log is missing (no log.mcap)"
+    if info.get("kind") == "eval" and finished and not has_metrics:
+        return "metrics.json is missing"
+    if has_metrics:
+        try:  # orjson alone (no depth count): the listing only looks at the top level, and it is 2,000 of them
+            raw = (Path(run_dir) / "metrics.json").read_bytes()
+            metrics = orjson.loads(raw) if len(raw) <= MAX_JSON_BYTES else None
+        except OSError as exc:
+            return f"metrics.json cannot be read: {exc.strerror}"
+        except orjson.JSONDecodeError as exc:
+            return f"metrics.json is not JSON ({exc.msg} at byte {exc.pos}; truncated?)"
+        if not isinstance(metrics, dict) or not isinstance(metrics.get("metrics"), dict):
+            return "metrics.json is not a metrics record (no `metrics` mapping)"
+        for key in ("episodes", "collided_episodes"):
+            if key in metrics and (isinstance(metrics[key], bool) or not isinstance(metrics[key], int)):
+                return f"metrics.json field {key!r} has a wrong type ({type(metrics[key]).__name__})"
+    return None
+
+
 def list_runs(
-    runs_dir: Path, status: str | None = None, kind: str | None = None, recipe: str | None = None
+    runs_dir: Path, status: str | None = None, kind: str | None = None, recipe: str | None = None,
+    method: str | None = None,
 ) -> list[dict]:
     """run.json of every run, newest first, with `status` as effective_status shows it (a dead
-    "running" run is "stale"; run.json itself is not rewritten). A run whose run.json is damaged is a
-    row with status "corrupt" and `error` saying why; it never hides the others. Filters match exactly."""
+    "running" run is "stale"; run.json itself is not rewritten) and `method`. A run whose run.json is
+    damaged is a row with status "corrupt", a finished run whose log or metrics are damaged one with
+    status "damaged", each with `error` saying why; neither hides the others. Filters match exactly."""
     now = now_utc()
     rows = []
-    for run_dir in _run_dirs(Path(runs_dir)):
+    runs_dir = Path(runs_dir)
+    for run_dir in _run_dirs(runs_dir):
         info, problem = info_problem(run_dir)
         if info is None:
             if not (run_dir / RUN_JSON).exists() and not run_dir.is_symlink():
                 continue  # not a run folder (a stray folder in the registry)
             row = _corrupt_row(run_dir, problem)
         else:
-            row = {**info, "status": effective_status(info, now, lock_state(run_dir))}
+            if kind is not None and info.get("kind") != kind or recipe is not None and info.get("recipe") != recipe:
+                continue
+            run_meth = run_method(run_dir, info)
+            if method is not None and run_meth != method:
+                continue
+            # only a "running" run needs its lock probed (a done one is done whoever holds what)
+            locked = lock_state(run_dir) if info.get("status") == "running" else None
+            row = {**info, "status": effective_status(info, now, locked), "method": run_meth}
+            try:
+                names = set(os.listdir(run_dir))
+            except OSError as exc:
+                names, damage = set(), f"the run folder cannot be listed: {exc.strerror}"
+            else:
+                damage = run_damage(run_dir, info, names)
+            if damage:
+                row.update(status="damaged", error=damage)
         if status is not None and row["status"] != status:
             continue
         if kind is not None and row.get("kind") != kind:
             continue
         if recipe is not None and row.get("recipe") != recipe:
+            continue
+        if method is not None and row.get("method") != method:
             continue
         rows.append(row)
     rows.sort(key=lambda r: (r.get("created") or "", r["id"]), reverse=True)

@@ -89,7 +89,8 @@ def start_study(recipe: Recipe, recipe_text: str, runs_dir: Path, settings: Tune
     check_tunable(recipe)
     resolved = recipe_to_yaml(recipe)
     run = create_run(
-        runs_dir, recipe.name, recipe.seed, "eval", recipe_text, resolved, tags={"tune": settings.algo}
+        runs_dir, recipe.name, recipe.seed, "eval", recipe_text, resolved, tags={"tune": settings.algo},
+        method=recipe.algo.name,
     )
     _save_settings(run, settings)
     return run
