@@ -144,7 +144,7 @@ def test_a_runs_dir_that_is_a_file_is_an_error(tmp_path) -> None:
     afile = tmp_path / "afile"
     afile.write_text("not a registry")
     for command in (["runs"], ["show", "abc"], ["eval", CACC, *ONE_EPISODE, "-q"]):
-        refused(*command, env={"DCT_RUNS_DIR": str(afile)}, match=f"the registry {afile} is not a folder")
+        refused(*command, env={"DCT_RUNS_DIR": str(afile)}, match=f"the registry {afile} cannot hold runs: it is not a folder")
     assert afile.read_text() == "not a registry"
 
 

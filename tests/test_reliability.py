@@ -373,7 +373,7 @@ def test_runs_dir_that_cannot_hold_runs_is_one_red_line(tmp_path) -> None:
     for bad in (a_file, Path("/proc/dct-runs"), a_file / "below"):
         refused("eval", CACC, *SMALL, "--runs-dir", bad, match="cannot hold runs")  # before any progress bar
         refused("train", "recipes/quickstart.yaml", "--runs-dir", bad, match="cannot hold runs")
-    refused("heatmap", "x", "--runs-dir", a_file, match="no run matches")
+    refused("heatmap", "x", "--runs-dir", a_file, match="is not a folder")  # a file is no registry, not an empty one
 
 
 def test_out_under_proc_is_one_red_line(eval_run, tmp_path) -> None:

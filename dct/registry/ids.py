@@ -31,7 +31,7 @@ def not_a_folder(root: Path) -> None:
     """InputError when `root` exists but is not a folder (a file, a dangling link): a registry there is
     a mistake in --runs-dir or DCT_RUNS_DIR, never an empty registry."""
     if not Path(root).is_dir() and (Path(root).exists() or Path(root).is_symlink()):
-        raise InputError(f"the registry {root} is not a folder (check --runs-dir / DCT_RUNS_DIR)")
+        raise InputError(f"the registry {root} cannot hold runs: it is not a folder (check --runs-dir / DCT_RUNS_DIR)")
 
 
 def ensure_root(root: Path) -> Path:

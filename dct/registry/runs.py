@@ -298,8 +298,8 @@ def run_damage(run_dir: Path, info: dict, names: set[str]) -> str | None:
     if not finished and partial:
         return f"its log never finished (only {sorted(partial)[0]})"
     has_metrics = "metrics.json" in names
-    if not finished and (info.get("kind") == "train" or has_metrics):
-        return "its log is missing (no log.mcap)"
+    if not finished and has_metrics:  # metrics are derived from the log: they had one
+        return "its log is missing (metrics.json without log.mcap)"
     if info.get("kind") == "eval" and finished and not has_metrics:
         return "metrics.json is missing"
     if has_metrics:
