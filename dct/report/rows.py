@@ -2,14 +2,15 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from dct.analysis.metrics import pool_run_metrics
-from dct.errors import RunNotFound
+from dct.errors import RunCorrupt, RunNotFound
 from dct.loaders import load_traces, run_label, run_recipe, traces_metrics
-from dct.registry import Run, find_run
+from dct.registry import Run, find_run, run_damage
 from dct.report.labels import METHOD_LABELS, METHODS, label, method_order
 from dct.sweep import SweepState, format_value
 
@@ -68,13 +69,29 @@ class ReportInputs:
         return [(r.label, r.metrics) for r in self.rows if r.metrics is not None]
 
 
-def find_or_none(runs_dir: Path, run_id: str | None) -> Run | None:
+def find_or_none(runs_dir: Path, run_id: str | None, skipped: list[str] | None = None) -> Run | None:
+    """The run, or None when it is gone; a corrupt run, or a done one whose log or metrics are damaged
+    (registry.run_damage), is None too, with why appended to `skipped` (the report says it, never
+    drops a run silently)."""
     if not run_id:
         return None
     try:
-        return find_run(runs_dir, run_id)
+        run = find_run(runs_dir, run_id)
+    except RunCorrupt as exc:
+        if skipped is not None:
+            skipped.append(f"skipped {exc}")
+        return None
     except RunNotFound:
         return None
+    if skipped is not None:
+        try:
+            why = run_damage(run.dir, run.info, set(os.listdir(run.dir)))
+        except OSError as exc:
+            why = f"the run folder cannot be listed: {exc.strerror}"
+        if why:
+            skipped.append(f"skipped run {run.id}: {why}")
+            return None
+    return run
 
 
 def _method_of(state: SweepState, cell: dict) -> str:
@@ -93,7 +110,7 @@ def _row_key(state: SweepState, cell: dict, method: str) -> tuple[str, str, str 
     return f"{method}{'@' + variant if variant else ''}|{'|'.join(parts)}", name + suffix, variant, not parts
 
 
-def collect_rows(states: Sequence[SweepState], runs_dir: Path) -> list[Row]:
+def collect_rows(states: Sequence[SweepState], runs_dir: Path, skipped: list[str] | None = None) -> list[Row]:
     """Rows of the tables from the `tables` sweeps: every method of recipes/paper/ appears (empty
     rows are "not run"), then any other method or condition found. A row that sweeps of two names both
     fill is one row per sweep name, its label naming it; sweeps of one name (e.g. a spec's seeds run as
@@ -109,7 +126,7 @@ def collect_rows(states: Sequence[SweepState], runs_dir: Path) -> list[Row]:
         if len(sweeps_of[key]) > 1:
             key, row_label = f"{state.spec.name}|{key}", f"{row_label} [{state.spec.name}]"
         row = rows.setdefault(key, Row(key, method, row_label, variant, plain))
-        if cell["status"] == "done" and (run := find_or_none(runs_dir, cell["run"])) is not None:
+        if cell["status"] == "done" and (run := find_or_none(runs_dir, cell["run"], skipped)) is not None:
             row.eval_runs.append(run)
         group = state.groups.get(cell["group"], {})
         train = find_or_none(runs_dir, group.get("train_run")) if group.get("learning") else None
@@ -168,7 +185,9 @@ def load_row_metrics(inputs: ReportInputs) -> None:
 
 def gather(states: Sequence[SweepState], runs_dir: Path, out_dir: Path, stress: bool = False) -> ReportInputs:
     """The rows of the sweeps with every metric loaded."""
-    rows = collect_rows(states, runs_dir)
+    skipped: list[str] = []
+    rows = collect_rows(states, runs_dir, skipped)
     inputs = ReportInputs(list(states), runs_dir, out_dir, rows, held_in_profile(rows), stress=stress)
+    inputs.damage.extend(skipped)  # said with the damaged logs: one warning line
     load_row_metrics(inputs)
     return inputs
