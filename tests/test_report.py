@@ -446,3 +446,21 @@ def test_reward_axes_go_symlog_only_when_a_return_reaches_beyond_minus_1e4():
     assert symlog_if_wide(ax, [tracking, diverged]) and ax.get_yscale() == "symlog"
     ax = new_figure(3, 2).add_subplot()
     assert not symlog_if_wide(ax, [tracking, np.full(3, np.nan)]) and ax.get_yscale() == "linear"
+
+
+@pytest.mark.slow  # the tiny fixture runs a sweep
+def test_a_report_skips_a_damaged_or_corrupt_run_with_a_warning(tiny, tmp_path):
+    """Issue 37: a run with a truncated metrics.json, or a corrupt run.json, is left out of the tables
+    with one note each for the caller's warning, never dropped without a word."""
+    import shutil
+
+    runs_dir, sweep_id = tiny
+    copy = Path(shutil.copytree(runs_dir, tmp_path / "runs"))
+    state = open_sweep(copy, sweep_id)
+    damaged, corrupt = [c["run"] for c in state.data["cells"] if c.get("run")][:2]
+    (copy / damaged / "metrics.json").write_bytes((copy / damaged / "metrics.json").read_bytes()[:50])
+    (copy / corrupt / "run.json").write_text("{")
+    damage: list[str] = []
+    write_report([sweep_id], copy, tmp_path / "out", damage=damage)
+    assert any(f"skipped run {damaged}: metrics.json is not JSON" in d for d in damage), damage
+    assert any(f"skipped run {corrupt} is corrupt" in d for d in damage), damage
