@@ -57,7 +57,9 @@ def load_traces(
     traces = episodes_from_run(run.dir, topics, health)
     if not traces:
         raise LogCorrupt(f"run {run.id}: its log holds no /platoon/state messages")
-    damaged = tuple(h for h in health if not h.complete)
+    # a .partial segment never got its finishing rename, even where every byte reads (a done run's
+    # log.mcap.partial): its numbers are said to come from an unfinished log, never shown as whole
+    damaged = tuple(h for h in health if not h.complete or h.name.endswith(".partial"))
     if not damaged:
         return traces, None
     fragments = sum(not t.finished for t in traces)

@@ -217,3 +217,13 @@ def test_listing_grows_at_most_linearly_with_the_registry(tmp_path) -> None:
         small = _best_of(lambda: list_runs(tmp_path / "small", **kwargs))  # noqa: B023
         large = _best_of(lambda: list_runs(tmp_path / "large", **kwargs))  # noqa: B023
         assert large <= 1.5 * 100 * small + 0.05, (kwargs, small, large)
+
+
+def test_a_done_run_whose_only_log_is_partial_is_analysed_with_a_warning(tmp_path) -> None:
+    runs_dir = tmp_path / "runs"
+    run_dir = _eval(runs_dir)
+    (run_dir / "log.mcap").rename(run_dir / "log.mcap.partial")
+    for command, out in (("compare", tmp_path / "compare"), ("heatmap", tmp_path / "heatmap.png")):
+        res = run_cli(command, run_dir.name, "--out", out, "--runs-dir", runs_dir)
+        assert res.exit_code == 0, res.output
+        assert res.stderr.count("warning:") == 1 and "log.mcap.partial damaged or unfinished" in res.stderr, res.stderr
