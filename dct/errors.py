@@ -72,6 +72,13 @@ class CheckpointError(DctError):
     exit_code = 2
 
 
+class RayAuthError(DctError):
+    """`--ray ADDRESS` with Ray's token authentication on: no token on this machine, or one the cluster
+    refuses; the message says where Ray looked and how to get the cluster's token."""
+
+    exit_code = 2
+
+
 class PolicyError(DctError):
     """A shipped policy is unknown, damaged, or does not fit the recipe it is evaluated on."""
 

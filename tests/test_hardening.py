@@ -310,3 +310,24 @@ def test_a_run_record_nested_too_deep_is_listed_as_corrupt(tmp_path) -> None:
     res = run_cli("runs", "--runs-dir", runs_dir, "--json")
     (row,) = json.loads(res.stdout)
     assert row["status"] == "corrupt" and "nested deeper than 100 levels" in row["error"], row
+
+
+# --------------------------------------------------------------------------- Ray token authentication
+def test_a_ray_cluster_address_without_a_token_is_one_line_before_anything_is_written(tmp_path, monkeypatch) -> None:
+    pytest.importorskip("ray")
+    from ray._raylet import AuthenticationMode, get_authentication_mode
+
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))  # no ~/.ray/auth_token
+    monkeypatch.delenv("RAY_AUTH_TOKEN", raising=False)
+    monkeypatch.delenv("RAY_AUTH_TOKEN_PATH", raising=False)
+    monkeypatch.delenv("RAY_AUTH_MODE", raising=False)
+    if get_authentication_mode() != AuthenticationMode.TOKEN:
+        pytest.skip("this Ray does not turn token authentication on by default")
+    runs_dir = tmp_path / "runs"
+    refused("sweep", "recipes/sweeps/classical.yaml", "--ray", "127.0.0.1:6399", "--runs-dir", runs_dir,
+            match="--ray 127.0.0.1:6399: Ray's token authentication is on and no token was found "
+                  "(looked in ~/.ray/auth_token); copy the cluster's token")  # fmt: skip
+    monkeypatch.setenv("RAY_AUTH_TOKEN_PATH", str(tmp_path / "missing-token"))
+    refused("sweep", "recipes/sweeps/classical.yaml", "--ray", "127.0.0.1:6399", "--runs-dir", runs_dir,
+            match=f"(looked in $RAY_AUTH_TOKEN_PATH ({tmp_path / 'missing-token'}))")
+    nothing_written(runs_dir)

@@ -121,6 +121,10 @@ def sweep_command(
             raise RecipeError(f"--ray-storage {ray_storage!r}: choose one of {', '.join(STORAGES)}")
         if ray is None and ray_storage != "auto":
             raise RecipeError("--ray-storage needs --ray (local processes write into the runs dir)")
+        if ray is not None:  # before the sweep is created: a missing token writes nothing
+            from dct.sweep.backends import check_ray_token
+
+            check_ray_token(ray)
         if resume is not None:
             if overrides or axes or trained_from:
                 raise RecipeError("--set, --axis and --trained-from are fixed when a sweep is created, not on --resume")

@@ -7,7 +7,7 @@ import os
 import queue as queue_mod
 import signal
 
-from dct.errors import DctError
+from dct.errors import DctError, RayAuthError
 from dct.sweep.worker import error_text, process_main, run_job
 
 
@@ -67,6 +67,43 @@ def _lost_errors(ray) -> tuple[type, ...]:
             ex.OwnerDiedError, ex.RaySystemError)  # fmt: skip
 
 
+_TOKEN_HOWTO = ("copy the cluster's token (`ray get-auth-token` on its head) to ~/.ray/auth_token here, or point "
+                "RAY_AUTH_TOKEN_PATH at it; a new cluster's token comes from `ray get-auth-token --generate` "
+                "(docs/ray/cluster.yaml)")
+
+
+def token_source() -> str:
+    """Where Ray reads this machine's token from, first match wins: $RAY_AUTH_TOKEN, the file
+    $RAY_AUTH_TOKEN_PATH names, else ~/.ray/auth_token."""
+    if os.environ.get("RAY_AUTH_TOKEN"):
+        return "$RAY_AUTH_TOKEN"
+    if os.environ.get("RAY_AUTH_TOKEN_PATH"):
+        return f"$RAY_AUTH_TOKEN_PATH ({os.environ['RAY_AUTH_TOKEN_PATH']})"
+    return "~/.ray/auth_token"
+
+
+def check_ray_token(address: str) -> None:
+    """RayAuthError, before anything is dispatched, when `address` is a cluster (not "local", which
+    makes its own token), Ray's token authentication is on and Ray's own loader finds no token here."""
+    if address == "local":
+        return
+    try:
+        from ray._raylet import AuthenticationMode, AuthenticationTokenLoader, get_authentication_mode
+    except ImportError:  # a Ray without token authentication (or none: RayBackend says so)
+        return
+    if get_authentication_mode() != AuthenticationMode.TOKEN:
+        return
+    loader = AuthenticationTokenLoader.instance()
+    loader.reset_cache()
+    try:
+        found = loader.has_token(ignore_auth_mode=True)
+    except Exception:  # noqa: BLE001 - an unreadable RAY_AUTH_TOKEN_PATH file: no token either
+        found = False
+    if not found:
+        raise RayAuthError(f"--ray {address}: Ray's token authentication is on and no token was found "
+                           f"(looked in {token_source()}); {_TOKEN_HOWTO}")
+
+
 class RayBackend:
     """One Ray task per job, asking for as many CPUs as its torch threads (a fresh worker process each:
     max_calls=1; Ray's own retries off, the scheduler retries lost cells itself). Events travel through
@@ -82,12 +119,16 @@ class RayBackend:
         self.ray = ray
         self.started = False
         if not ray.is_initialized():
+            check_ray_token(address)
             try:
                 if address == "local":
                     # address="local": a new instance, never a cluster another user started on this machine
                     ray.init(address="local", num_cpus=n_cpus, include_dashboard=False, log_to_driver=False)
                 else:
                     ray.init(address=address, log_to_driver=False)
+            except ray.exceptions.AuthenticationError:
+                raise RayAuthError(f"--ray {address}: the cluster refused the token from {token_source()} "
+                                   f"(not this cluster's); {_TOKEN_HOWTO}") from None
             except (ConnectionError, RuntimeError, ValueError) as exc:
                 raise DctError(f"--ray {address}: cannot start or reach Ray: {error_text(exc)}") from None
             self.started = True
