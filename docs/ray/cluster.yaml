@@ -2,6 +2,10 @@
 # /home/ray/dct/runs there) and CPU workers the autoscaler adds while cells wait and removes when idle.
 # Run from the repository root:  ray up docs/ray/cluster.yaml   (README: "Running on a Ray cluster").
 # The AWS provider is an example; any Ray cluster launcher provider (gcp, azure, kuberay) works alike.
+# Ray 2.61 (what dct's tests cover; pyproject bounds it) turns token authentication on: every node and
+# the driver need the same token. Create it once on the machine you run `ray up` from:
+#   ray get-auth-token --generate        (writes ~/.ray/auth_token)
+# file_mounts below copies it to every node, and the start commands name it (RAY_AUTH_TOKEN_PATH).
 cluster_name: dct
 max_workers: 16
 idle_timeout_minutes: 10
@@ -42,6 +46,7 @@ head_node_type: head
 # the checkout `ray up` runs from, on every node (cells import dct from it)
 file_mounts:
   /home/ray/dct: .
+  ~/.ray/auth_token: ~/.ray/auth_token   # the cluster's token (see the top of this file)
 rsync_exclude: [".venv", "runs", "**/__pycache__"]
 
 # the same packages as `make setup`: torch pinned and CPU-only, then dct with its Ray extra
@@ -51,8 +56,8 @@ setup_commands:
 
 head_start_ray_commands:
   - ray stop
-  - ray start --head --port=6379 --num-cpus=0 --autoscaling-config=~/ray_bootstrap_config.yaml --disable-usage-stats
+  - RAY_AUTH_MODE=token RAY_AUTH_TOKEN_PATH=~/.ray/auth_token ray start --head --port=6379 --num-cpus=0 --autoscaling-config=~/ray_bootstrap_config.yaml --disable-usage-stats
 
 worker_start_ray_commands:
   - ray stop
-  - ray start --address=$RAY_HEAD_IP:6379 --disable-usage-stats
+  - RAY_AUTH_MODE=token RAY_AUTH_TOKEN_PATH=~/.ray/auth_token ray start --address=$RAY_HEAD_IP:6379 --disable-usage-stats
