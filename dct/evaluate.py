@@ -299,7 +299,7 @@ def evaluate(
     resolved = recipe_to_yaml(recipe)
     run = create_run(
         runs_dir, recipe.name, recipe.seed, "eval", recipe_text or resolved, resolved, parent=parent, tags=tags,
-        locked=True,
+        locked=True, method=recipe.algo.name,
     )
     checkpoint = getattr(controller, "checkpoint_step", None)  # which checkpoint a trained policy came from
     with run_lifecycle(run, finish_done=False) as life:  # done once metrics.json is written (below)

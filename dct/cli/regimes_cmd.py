@@ -31,6 +31,7 @@ def weigh(
     S is the all-CAV mean string stability; the perfect side is channel.model ideal without impairment.
     Nothing is registered: the weight is recomputed from the recipe alone.
     """
+    from dct.errors import RecipeError
     from dct.radio_weight import (
         radio_weight,
         recipe_header,
@@ -38,7 +39,6 @@ def weigh(
         weights_json,
         weights_page,
     )
-    from dct.errors import RecipeError
     from dct.recipe import load_recipe
     from dct.textfile import read_text
 

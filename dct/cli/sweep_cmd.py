@@ -134,6 +134,9 @@ def sweep_command(
             from dct.sweep.backends import require_ray
 
             require_ray()  # before the sweep is created: without Ray nothing is written
+            from dct.sweep.backends import check_ray_token
+
+            check_ray_token(ray)  # and a missing or refused token writes nothing either
         if dry_run:
             if sweep_file is None:
                 raise RecipeError("--dry-run checks a SWEEP file (not --resume)")

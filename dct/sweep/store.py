@@ -3,7 +3,6 @@ id or prefix, listing (creation, which links other sweeps' trainings, is dct.swe
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 from pydantic import ValidationError
@@ -14,6 +13,7 @@ from dct.registry import (
     now_iso,
     write_json_atomic,
 )
+from dct.safeload import load_json
 from dct.sweep.cells import Cell, cell_recipes, expand_cells
 from dct.sweep.spec import SweepSpec
 
@@ -119,7 +119,7 @@ def find_sweep_dir(runs_dir: str | Path, id_or_prefix: str) -> Path:
 
 
 def _read(sweep_dir: Path) -> SweepState:
-    return SweepState(sweep_dir, json.loads((sweep_dir / "sweep.json").read_text()))
+    return SweepState(sweep_dir, load_json((sweep_dir / "sweep.json").read_bytes(), "sweep.json", ValueError))
 
 
 def open_sweep(runs_dir: str | Path, id_or_prefix: str) -> SweepState:
