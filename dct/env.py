@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from dct import seeding
+from dct.channel.abstract import off_diagonal
 from dct.channel.factory import make_channel
 from dct.channel.mailbox import Mailbox
 from dct.leaders import LeaderProfile
@@ -26,6 +27,8 @@ class EpisodeSpec:
     profile: LeaderProfile
     offset: int
     seed: int = 0
+    # V2V blackout of this episode (training's blackout mix): broadcasts of episode steps [first, end) are lost
+    blackout_steps: tuple[int, int] | None = None
 
 
 @dataclass(frozen=True)
@@ -86,7 +89,7 @@ class VecPlatoonEnv:
         """Start new episodes in the envs of env_mask (default: all) from specs (one per env, by index)."""
         mask = np.ones(self.E, dtype=bool) if env_mask is None else np.asarray(env_mask, dtype=bool)
         self._place(specs, mask)
-        tx = self._transmit()
+        tx = self._black_out(self._transmit())
         self.mailbox.post(self.tick, self._samples(), tx)
         obs = self._observe(tx)
         self.tick += 1
@@ -174,21 +177,25 @@ class VecPlatoonEnv:
             sinr_db=sinr_used,
             safety_delta_mps2=safety_delta,
         )
-        tx = self._transmit()
+        raw = self._transmit()
+        tx = self._black_out(raw)
         self.mailbox.post(self.tick, self._samples(), tx)
         obs = final_obs = self._observe(tx)
         done = terminated | truncated
         if next_specs is not None and done.any():
             self._place(next_specs, done)
             # the new episode's first broadcast shares this tick's channel outcome, for the reset envs only
+            # (under the new episode's blackout window)
             only_reset = done[:, None, None]
-            fresh = type(tx)(
-                delivered=tx.delivered & only_reset,
-                delay_ms=np.where(only_reset, tx.delay_ms, np.nan),
-                sinr_db=tx.sinr_db,
-            )
+            fresh = self._black_out(type(raw)(
+                delivered=raw.delivered & only_reset,
+                delay_ms=np.where(only_reset, raw.delay_ms, np.nan),
+                sinr_db=raw.sinr_db,
+            ))
             self.mailbox.post(self.tick, self._samples(), fresh)
-            obs = self._observe(tx)
+            seen = type(raw)(delivered=np.where(only_reset, fresh.delivered, tx.delivered), delay_ms=tx.delay_ms,
+                             sinr_db=tx.sinr_db)
+            obs = self._observe(seen)
         self.tick += 1
         return StepResult(
             obs=obs, final_obs=final_obs, reward=r[:, 1:], terminated=terminated, truncated=truncated,
@@ -214,6 +221,23 @@ class VecPlatoonEnv:
         # only the cv2x model has interferers; skip collecting background traffic otherwise
         background = self.sim.background() if self.recipe.channel.model == "cv2x" else None
         return self.channel.transmit(self.tick, self.position, background)
+
+    def _black_out(self, tx):
+        """tx with nothing delivered in the envs whose episode is inside its blackout window now.
+
+        Deterministic (it draws nothing), and tx itself when no env is dark, so episodes without a
+        window see the channel exactly as they would without the blackout mix."""
+        dark = np.zeros(self.E, dtype=bool)
+        for e, spec in enumerate(self.specs):
+            if spec is not None and spec.blackout_steps is not None:
+                first, end = spec.blackout_steps
+                dark[e] = first <= self.step_in_episode[e] < end
+        if not dark.any():
+            return tx
+        # a vehicle still has its own state: the diagonal stays delivered (Transmission's contract)
+        rows = dark[:, None, None] & off_diagonal(self.E, self.N)
+        return type(tx)(delivered=tx.delivered & ~rows, delay_ms=np.where(rows, np.nan, tx.delay_ms),
+                        sinr_db=tx.sinr_db)
 
     def _samples(self) -> np.ndarray:
         """X_j = {p, v, acc, t} of every vehicle at the current tick, (E, N, 4)."""

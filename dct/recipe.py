@@ -305,6 +305,37 @@ class ChannelConfig(_Section):
 
 
 # --------------------------------------------------------------------------- train / eval / record
+MAX_BLACKOUT_S = 1.0e7  # an upper bound on onset and duration (longer than any episode)
+_Seconds = Annotated[float, Field(ge=0, le=MAX_BLACKOUT_S)]
+
+
+class BlackoutMixConfig(_Section):
+    """Training episodes in which V2V goes dark for a while, so a learner meets stale and missing samples.
+
+    Each training episode draws, with probability `fraction`, one window of its own (onset and duration
+    uniform in their ranges, on the random stream `blackout`) in which no packet reaches any vehicle of
+    that platoon; the mailbox's held samples then age out as they do in a real outage. Evaluation never
+    draws windows, and a fraction of 0 draws nothing, so every other random draw stays as it was.
+    """
+
+    fraction: float = Field(0.0, ge=0, le=1, description="share of training episodes that get a blackout window")
+    onset_s: tuple[_Seconds, _Seconds] = Field(
+        (0.0, 0.0), description="range [low, high] of the window's start, s into the episode (high within it)"
+    )
+    duration_s: tuple[_Seconds, _Seconds] | None = Field(
+        None, description="range [low, high] of the window's length, s (cut at the episode's end); "
+        "null: the window lasts the rest of the episode"
+    )
+
+    @model_validator(mode="after")
+    def _ranges(self) -> BlackoutMixConfig:
+        for name in ("onset_s", "duration_s"):
+            pair = getattr(self, name)
+            if pair is not None and pair[0] > pair[1]:
+                raise ValueError(f"{name} is a range [low, high] with low <= high")
+        return self
+
+
 class TrainConfig(_Section):
     """Training budget and optimiser settings (paper sec. V-A)."""
 
@@ -346,6 +377,7 @@ class TrainConfig(_Section):
         0.0, ge=0, description="CAPS-style temporal smoothness of the actor: weight on the squared command "
         "rate (m/s^3)^2 of the policy mean between consecutive replayed states (0: the paper's actor loss)"
     )
+    blackout: BlackoutMixConfig = Field(default_factory=BlackoutMixConfig)
 
 
 class EvalConfig(_Section):
@@ -406,6 +438,10 @@ class Recipe(_Section):
                 raise ValueError("platoon.tau_range_s is a range [low, high] with low <= high")
             if low < p.dt_s:
                 raise ValueError(f"platoon.tau_range_s: low ({low} s) must be at least platoon.dt_s ({p.dt_s} s)")
+        episode_s = self.leader.window_steps * p.dt_s
+        if self.train.blackout.onset_s[1] >= episode_s:
+            raise ValueError(f"train.blackout.onset_s: high ({self.train.blackout.onset_s[1]} s) is not inside the "
+                             f"episode (leader.window_steps x platoon.dt_s = {episode_s:g} s)")
         if self.leader.source in ("ngsim", "csv") and not self.leader.profiles:
             raise ValueError(f"leader.profiles is empty: leader.source {self.leader.source} draws every training "
                              "episode from these (name one, or use leader.source: synthetic)")

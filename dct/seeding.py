@@ -1,4 +1,4 @@
-"""One root seed -> independent, named random streams (leader, channel, sim, torch, SUMO)."""
+"""One root seed -> independent, named random streams (leader, channel, sim, torch, SUMO, blackout, ...)."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import hashlib
 
 import numpy as np
 
-STREAMS = ("leader", "channel", "sim", "torch", "sumo", "policy", "buffer")
+STREAMS = ("leader", "channel", "sim", "torch", "sumo", "policy", "buffer", "blackout")
 
 
 def stream_seed(root_seed: int, stream: str, *extra: int) -> int:

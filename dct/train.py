@@ -18,7 +18,7 @@ from dct.evaluate import EpisodeAccumulator, episode_summary
 from dct.leaders import LeaderProfile, draw_profile, draw_weights, training_profiles
 from dct.loaders import resume_history
 from dct.platoon.safety import learner_transition
-from dct.recipe import Recipe, recipe_to_yaml
+from dct.recipe import BlackoutMixConfig, Recipe, recipe_to_yaml
 from dct.record.checkpoint import (
     checkpoint_bytes,
     checkpoint_name,
@@ -40,18 +40,38 @@ NOT_LOSSES = {"alpha", "prior_accuracy"}  # learner statistics with their own /t
 
 
 # --------------------------------------------------------------------------- episode draws
-class EpisodeSampler:
-    """Draws leader windows for training episodes: a random profile of the pool, a random offset."""
+def blackout_window(cfg: BlackoutMixConfig, window_steps: int, dt_s: float, rng) -> tuple[int, int] | None:
+    """One training episode's V2V blackout, episode steps [first, end) (None: no window this episode).
 
-    def __init__(self, pool: list[LeaderProfile], window_steps: int, random_offset: bool, rng, weights=None):
+    A fraction of 0 draws nothing from rng; otherwise one draw decides the window and two more give its
+    onset and duration (uniform in seconds, rounded to steps, cut at the episode's end)."""
+    if cfg.fraction <= 0 or rng.random() >= cfg.fraction:
+        return None
+    first = min(int(round(rng.uniform(*cfg.onset_s) / dt_s)), window_steps)
+    if cfg.duration_s is None:
+        return first, window_steps + 1  # the rest of the episode, its final broadcast included
+    steps = int(round(rng.uniform(*cfg.duration_s) / dt_s))
+    return first, min(first + steps, window_steps + 1)
+
+
+class EpisodeSampler:
+    """Draws leader windows for training episodes: a random profile of the pool, a random offset, and
+    (train.blackout) a V2V blackout window from a random stream of its own."""
+
+    def __init__(self, pool: list[LeaderProfile], window_steps: int, random_offset: bool, rng, weights=None,
+                 blackout: BlackoutMixConfig | None = None, blackout_rng=None, dt_s: float = 0.1):
         self.pool, self.window, self.random_offset, self.rng = pool, window_steps, random_offset, rng
         self.weights = weights
+        self.blackout, self.blackout_rng, self.dt_s = blackout, blackout_rng, dt_s
 
     def draw(self) -> EpisodeSpec:
         prof = draw_profile(self.pool, self.weights, self.rng)
         high = prof.max_offset(self.window)
         offset = int(self.rng.integers(high + 1)) if self.random_offset and high > 0 else 0
-        return EpisodeSpec(profile=prof, offset=offset)
+        dark = None
+        if self.blackout is not None:
+            dark = blackout_window(self.blackout, self.window, self.dt_s, self.blackout_rng)
+        return EpisodeSpec(profile=prof, offset=offset, blackout_steps=dark)
 
     def specs(self, n: int) -> list[EpisodeSpec]:
         return [self.draw() for _ in range(n)]
@@ -246,7 +266,8 @@ def train(
         pool = training_profiles(recipe.leader, recipe.platoon.dt_s, recipe.seed)
         sampler = EpisodeSampler(
             pool, recipe.leader.window_steps, recipe.leader.random_offset, seeding.rng(seed, "leader"),
-            draw_weights(recipe.leader, pool),
+            draw_weights(recipe.leader, pool), blackout=cfg.blackout, blackout_rng=seeding.rng(seed, "blackout"),
+            dt_s=recipe.platoon.dt_s,
         )
         env = VecPlatoonEnv(recipe, n_envs=E, seed=seed, first_episode=int(ckpt["meta"]["episodes"]) if ckpt else 0)
         meta = {k: str(v) for k, v in run.info.items()}
