@@ -76,3 +76,11 @@ class PolicyError(DctError):
     """A shipped policy is unknown, damaged, or does not fit the recipe it is evaluated on."""
 
     exit_code = 2
+
+
+class ControllerError(DctError):
+    """A controller outside dct (a plugin) cannot be loaded or built, or returned an unusable action: the
+    message names the plugin and what is wrong (missing module, class or method, its constructor's error,
+    the env, episode and step of a non-finite command)."""
+
+    exit_code = 2

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 import socket
 import time
 from collections import deque
@@ -16,7 +17,9 @@ import orjson
 from dct import seeding
 from dct.analysis.episodes import EpisodeTrace
 from dct.analysis.metrics import episode_metrics, run_metrics
+from dct.controllers.plugin import controller_provenance
 from dct.env import EpisodeSpec, VecPlatoonEnv
+from dct.errors import ControllerError
 from dct.leaders import resolve_profile
 from dct.loaders import load_traces
 from dct.recipe import Recipe, recipe_to_yaml
@@ -222,8 +225,9 @@ def drive_batch(
     (its window or a collision); returns their traces in the order of `specs`.
 
     on_step sees every step's arrays (`active`: the envs whose episode still runs), on_end each finished
-    episode's trace, right after that step. With check_finite a non-finite state raises PhysicsDiverged
-    naming env, episode, step and vehicle (`where` adds context, e.g. the eval seed).
+    episode's trace, right after that step. With check_finite a command of the wrong shape or a non-finite
+    one raises ControllerError, and a non-finite state PhysicsDiverged, naming env, episode, step and
+    vehicle (`where` adds context, e.g. the eval seed).
     """
     env = VecPlatoonEnv(recipe, n_envs=len(specs), seed=env_seed, first_episode=first_episode)
     traces: list = [None] * len(specs)
@@ -238,6 +242,8 @@ def drive_batch(
         done = np.zeros(env.E, dtype=bool)
         for _ in range(env.T):
             command, adjacency = controller.act(obs)
+            if check_finite:
+                raise_if_bad_command(command, env, ~done, where)
             result = env.step(command, adjacency)
             arrays = _with_active(result.arrays, ~done)
             if check_finite:
@@ -257,6 +263,21 @@ def drive_batch(
     finally:
         env.close()
     return traces
+
+
+def raise_if_bad_command(command, env: VecPlatoonEnv, active: np.ndarray, where: str = "") -> None:
+    """ControllerError when a controller's commands are not (E, N-1) finite numbers for the running envs:
+    the env, episode, step and vehicle of the first bad one (an outside controller's bug, not physics)."""
+    context = f" ({where})" if where else ""
+    shape = getattr(command, "shape", None)
+    if shape != (env.E, env.N - 1):
+        raise ControllerError(f"the controller's act() returned commands of shape {shape}, expected "
+                              f"{(env.E, env.N - 1)} (envs, followers){context}")
+    bad = ~np.isfinite(np.asarray(command, dtype=np.float64)) & active[:, None]
+    if bad.any():
+        e, i = (int(x) for x in np.argwhere(bad)[0])
+        raise ControllerError(f"the controller's command is {command[e, i]} at env {e} episode "
+                              f"{int(env.episode[e])} step {int(env.step_in_episode[e])}: vehicle {i + 1}{context}")
 
 
 def _fcd_per_seed(recipe: Recipe, seed: int, tag: str = "") -> Recipe:
@@ -295,14 +316,28 @@ def evaluate(
     progress: ProgressFn | None = None, tags: dict | None = None, log: bool = True, parallel_jobs: int = 1,
 ) -> Run:
     """A new eval run: every episode logged to runs/<id>/log.mcap, then metrics.json derived from it and
-    timing.json with the controller's decision latency."""
+    timing.json with the controller's decision latency. run.json's `method` says what evaluated (name,
+    import path, distribution, version, editable, source hash: dct.controllers.plugin.controller_provenance);
+    a controller that returns unusable commands (ControllerError) leaves no run behind."""
+    provenance = controller_provenance(controller, recipe)
     resolved = recipe_to_yaml(recipe)
     run = create_run(
         runs_dir, recipe.name, recipe.seed, "eval", recipe_text or resolved, resolved, parent=parent, tags=tags,
         locked=True,
     )
     checkpoint = getattr(controller, "checkpoint_step", None)  # which checkpoint a trained policy came from
+    try:
+        return _evaluate_into(run, recipe, controller, provenance, checkpoint, resolved, progress, log, parallel_jobs)
+    except ControllerError:
+        # the controller's fault, found mid-run: its partial log measures nothing, so no run stays
+        shutil.rmtree(run.dir, ignore_errors=True)
+        raise
+
+
+def _evaluate_into(run: Run, recipe: Recipe, controller, provenance: dict, checkpoint, resolved: str,
+                   progress: ProgressFn | None, log: bool, parallel_jobs: int) -> Run:
     with run_lifecycle(run, finish_done=False) as life:  # done once metrics.json is written (below)
+        run.update(method=provenance)
         if checkpoint is not None:
             run.update(checkpoint=checkpoint)
         meta = {k: str(v) for k, v in run.info.items()}

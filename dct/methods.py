@@ -12,10 +12,12 @@ for D3PG, the gate's keys/gumbel_tau for DEC-MARL, the causal prior's settings f
 from __future__ import annotations
 
 import importlib
+import re
 from dataclasses import dataclass
-from typing import Annotated, Literal, Union
+from importlib import metadata as importlib_metadata
+from typing import Annotated, Any, Literal, Union
 
-from pydantic import Field
+from pydantic import ConfigDict, Discriminator, Field, Tag, field_validator
 
 from dct.section import Section
 
@@ -305,8 +307,58 @@ ORACLES: tuple[str, ...] = tuple(m.name for m in _ENTRIES if m.oracle)
 CLASSICAL_ALGOS: tuple[str, ...] = tuple(m.name for m in _ENTRIES if not m.learns)
 METHOD_LABELS: dict[str, str] = {m.name: m.label for m in _ENTRIES}
 
-# the recipe's `algo` section: one of the registry's config classes, told apart by `name`
-AlgoConfig = Annotated[Union[tuple(m.config for m in _ENTRIES)], Field(discriminator="name")]  # noqa: UP007
+# --------------------------------------------------------------------------- plugins (outside controllers)
+PLUGIN_GROUP = "dct.methods"  # the entry-point group a package registers its controllers in
+# `package.module:Class` (nested classes allowed after the colon)
+PLUGIN_PATH = re.compile(r"^[A-Za-z_]\w*(\.[A-Za-z_]\w*)*:[A-Za-z_]\w*(\.[A-Za-z_]\w*)*$")
+
+
+def plugin_entry_points() -> dict[str, Any]:
+    """The installed `dct.methods` entry points by name (read on every call: a test or a fresh install
+    adds distributions to sys.path at run time)."""
+    return {ep.name: ep for ep in importlib_metadata.entry_points(group=PLUGIN_GROUP)}
+
+
+def is_plugin(name: str) -> bool:
+    """Whether an algo name is an outside controller (not a registry method)."""
+    return name not in METHODS
+
+
+class PluginConfig(Section):
+    """An outside controller: `name` is `module:Class` or a `dct.methods` entry-point name; every other key
+    of the section is the plugin's own setting, validated by the class (its `Config` model, or its
+    constructor) when the controller is built (dct/controllers/plugin.py)."""
+
+    model_config = ConfigDict(extra="allow", frozen=True, allow_inf_nan=False)
+
+    name: str = Field(..., description=f"module:Class, or a name registered in the {PLUGIN_GROUP} entry-point group")
+
+    @field_validator("name")
+    @classmethod
+    def _resolvable(cls, name: str) -> str:
+        if PLUGIN_PATH.match(name) or name in plugin_entry_points():
+            return name
+        raise ValueError(f"{name!r} is not a method ({', '.join(METHODS)}), a module:Class path or a "
+                         f"{PLUGIN_GROUP} entry point")
+
+    @property
+    def settings(self) -> dict[str, Any]:
+        """The plugin's own keys (the section without `name`)."""
+        return dict(self.model_extra or {})
+
+
+def _algo_kind(section: Any) -> str:
+    name = section.get("name") if isinstance(section, dict) else getattr(section, "name", None)
+    return "plugin" if isinstance(name, str) and is_plugin(name) else "builtin"
+
+
+ALGO_KINDS = ("builtin", "plugin")  # the outer tags of AlgoConfig (validation errors leave them out)
+BuiltinAlgoConfig = Annotated[Union[tuple(m.config for m in _ENTRIES)], Field(discriminator="name")]  # noqa: UP007
+# the recipe's `algo` section: one of the registry's config classes, told apart by `name`, or a plugin
+AlgoConfig = Annotated[
+    Union[Annotated[BuiltinAlgoConfig, Tag("builtin")], Annotated[PluginConfig, Tag("plugin")]],  # noqa: UP007
+    Discriminator(_algo_kind),
+]
 
 
 def method(name: str) -> Method:
@@ -314,6 +366,9 @@ def method(name: str) -> Method:
     from dct.errors import RecipeError
 
     if name not in METHODS:
+        if name in plugin_entry_points() or PLUGIN_PATH.match(name):
+            raise RecipeError(f"algo.name: {name!r} is a plugin controller: it has no registry entry (it does "
+                              "not learn, and takes no part in the paper's tables)")
         raise RecipeError(f"algo.name: {name!r} is not a method ({', '.join(METHODS)})")
     return METHODS[name]
 

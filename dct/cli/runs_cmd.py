@@ -32,13 +32,17 @@ def runs_command(
     ),
     kind: RunKindName | None = typer.Option(None, help="only train or eval runs"),
     recipe: str | None = typer.Option(None, help="only runs of this recipe name"),
+    method: str | None = typer.Option(
+        None, help="only runs of this method: its algo.name (a registry method, a plugin's entry-point name or "
+        "module:Class) or the import path run.json records"
+    ),
     as_json: bool = typer.Option(False, "--json", help="machine-readable output"),
     runs_dir: RunsDir = None,
 ) -> None:
     """List runs, newest first."""
     with user_errors():
         rows = list_runs(runs_dir or runs_dir_default(), status=status and status.value, kind=kind and kind.value,
-                         recipe=recipe)
+                         recipe=recipe, method=method)
     if as_json:
         typer.echo(json.dumps(rows, indent=2, default=str))
         return

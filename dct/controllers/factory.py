@@ -8,11 +8,16 @@ dct.policies.load.load_shipped_controller (the policies layer sits above this on
 from __future__ import annotations
 
 from dct.errors import RecipeError
-from dct.methods import method
+from dct.methods import is_plugin, method
 
 
 def make_controller(recipe):
-    """A non-learning controller for the recipe's algo section."""
+    """A non-learning controller for the recipe's algo section: a registry method's, or a plugin's
+    (dct/controllers/plugin.py)."""
+    if is_plugin(recipe.algo.name):
+        from dct.controllers.plugin import make_plugin_controller
+
+        return make_plugin_controller(recipe)
     return classical_controller(recipe.algo, recipe.platoon)
 
 

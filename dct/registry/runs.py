@@ -8,6 +8,8 @@ import os
 from pathlib import Path
 from typing import Any, Literal
 
+import yaml
+
 from dct.errors import DctError, RunCorrupt
 from dct.record.reader import log_segments, segment_number
 from dct.registry.atomic import write_json_atomic
@@ -264,12 +266,27 @@ def find_run(runs_dir: Path, id_or_prefix: str) -> Run:
     return Run(run_dir, info)
 
 
+def run_method_names(run_dir: Path, info: dict) -> set[str]:
+    """The names a run's method goes by: run.json's `method` name and import path (an eval run), else its
+    resolved recipe's algo.name (a train run, or an eval run older than `method`)."""
+    method = info.get("method")
+    if isinstance(method, dict):
+        return {str(method[k]) for k in ("name", "import_path") if method.get(k)}
+    try:
+        algo = (yaml.safe_load((run_dir / "resolved.yaml").read_text(encoding="utf-8")) or {}).get("algo") or {}
+    except (OSError, ValueError, AttributeError, yaml.YAMLError):
+        return set()
+    return {str(algo["name"])} if isinstance(algo, dict) and algo.get("name") else set()
+
+
 def list_runs(
-    runs_dir: Path, status: str | None = None, kind: str | None = None, recipe: str | None = None
+    runs_dir: Path, status: str | None = None, kind: str | None = None, recipe: str | None = None,
+    method: str | None = None,
 ) -> list[dict]:
     """run.json of every run, newest first, with `status` as effective_status shows it (a dead
     "running" run is "stale"; run.json itself is not rewritten). A run whose run.json is damaged is a
-    row with status "corrupt" and `error` saying why; it never hides the others. Filters match exactly."""
+    row with status "corrupt" and `error` saying why; it never hides the others. Filters match exactly;
+    `method` matches a method's name or import path (run_method_names)."""
     now = now_utc()
     rows = []
     for run_dir in _run_dirs(Path(runs_dir)):
@@ -285,6 +302,8 @@ def list_runs(
         if kind is not None and row.get("kind") != kind:
             continue
         if recipe is not None and row.get("recipe") != recipe:
+            continue
+        if method is not None and (info is None or method not in run_method_names(run_dir, info)):
             continue
         rows.append(row)
     rows.sort(key=lambda r: (r.get("created") or "", r["id"]), reverse=True)

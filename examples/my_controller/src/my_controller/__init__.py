@@ -1,0 +1,1 @@
+"""An example controller for dct, outside the dct package (see README.md)."""
