@@ -331,7 +331,9 @@ class PluginConfig(Section):
 
     model_config = ConfigDict(extra="allow", frozen=True, allow_inf_nan=False)
 
-    name: str = Field(..., description=f"module:Class, or a name registered in the {PLUGIN_GROUP} entry-point group")
+    # `not` keeps the JSON Schema's oneOf exclusive: a registry name is never read as a plugin
+    name: str = Field(..., description=f"module:Class, or a name registered in the {PLUGIN_GROUP} entry-point group",
+                      json_schema_extra={"not": {"enum": list(METHODS)}})
 
     @field_validator("name")
     @classmethod
@@ -347,17 +349,20 @@ class PluginConfig(Section):
         return dict(self.model_extra or {})
 
 
-def _algo_kind(section: Any) -> str:
+def _algo_tag(section: Any) -> str | None:
     name = section.get("name") if isinstance(section, dict) else getattr(section, "name", None)
-    return "plugin" if isinstance(name, str) and is_plugin(name) else "builtin"
+    if not isinstance(name, str):
+        return None
+    return PLUGIN_TAG if is_plugin(name) else name
 
 
-ALGO_KINDS = ("builtin", "plugin")  # the outer tags of AlgoConfig (validation errors leave them out)
-BuiltinAlgoConfig = Annotated[Union[tuple(m.config for m in _ENTRIES)], Field(discriminator="name")]  # noqa: UP007
+PLUGIN_TAG = "plugin"  # the tag of PluginConfig in AlgoConfig (validation errors leave it out of the field path)
 # the recipe's `algo` section: one of the registry's config classes, told apart by `name`, or a plugin
 AlgoConfig = Annotated[
-    Union[Annotated[BuiltinAlgoConfig, Tag("builtin")], Annotated[PluginConfig, Tag("plugin")]],  # noqa: UP007
-    Discriminator(_algo_kind),
+    Union[tuple(Annotated[m.config, Tag(m.name)] for m in _ENTRIES) + (Annotated[PluginConfig, Tag(PLUGIN_TAG)],)],  # noqa: UP007
+    Discriminator(_algo_tag, custom_error_type="missing_name",
+                  custom_error_message="needs a name: a method (`dct methods`), module:Class or a "
+                  f"{PLUGIN_GROUP} entry point"),
 ]
 
 

@@ -11,11 +11,11 @@ from pydantic import Field, ValidationError, model_validator
 
 from dct.errors import RecipeError
 from dct.methods import (  # noqa: F401 - the algo sections are part of a recipe's public names
-    ALGO_KINDS,
     DEGRADABLE_ALGOS,
     DEGRADED_ACC,
     LEARNING_ALGOS,
     METHODS,
+    PLUGIN_TAG,
     AccConfig,
     AlgoConfig,
     D3pgConfig,
@@ -520,19 +520,16 @@ def apply_overrides(data: dict, overrides: list[str] | None) -> dict:
 def _format_validation(exc: ValidationError, source: str) -> str:
     parts = []
     for err in exc.errors():
-        # the algo union's outer tag (builtin / plugin) says nothing to the user
-        full = tuple(p for i, p in enumerate(err["loc"]) if not (i == 1 and err["loc"][0] == "algo"
-                                                                   and p in ALGO_KINDS))
-        loc = ".".join(str(p) for p in full if not (isinstance(p, str) and p in _ALGO_TAGS))
+        loc = ".".join(str(p) for p in err["loc"] if not (isinstance(p, str) and p in _ALGO_TAGS))
         msg = err["msg"]
-        tag = full[1] if len(full) > 2 and full[0] == "algo" else None
+        tag = err["loc"][1] if len(err["loc"]) > 2 and err["loc"][0] == "algo" else None
         if err["type"] == "extra_forbidden" and tag in _ALGO_TAGS:
             msg = f"{tag} does not use this field ({METHODS[tag].config.__name__} has no {err['loc'][-1]!r})"
         parts.append(f"{loc or '(top)'}: {msg}")
     return f"{source}: " + "; ".join(parts)
 
 
-_ALGO_TAGS = set(METHODS)
+_ALGO_TAGS = {*METHODS, PLUGIN_TAG}
 
 
 def recipe_from_dict(data: Any, source: str = "<recipe>") -> Recipe:

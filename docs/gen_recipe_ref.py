@@ -77,7 +77,7 @@ def _type_of(p: dict, defs: dict) -> str:
         return " or ".join(kinds)
     if "oneOf" in p:
         mapping = p.get("discriminator", {}).get("mapping", {})
-        names = list(mapping) or [_ref_name(o) for o in p["oneOf"]]
+        names = list(mapping) or _union_names(p, defs)
         return "one of " + ", ".join(f"`{n}`" for n in names) + " (by `name`)"
     ref = _ref_name(p)
     if ref:
@@ -164,8 +164,9 @@ def _render_section(out: list[str], title: str, anchor: str, d: dict, defaults: 
 
 
 def _union_names(p: dict, defs: dict) -> list[str]:
-    """The choices of a discriminated union, in the models' own order (the method registry's)."""
-    return [defs[_ref_name(o)]["properties"]["name"]["const"] for o in p["oneOf"]]
+    """The choices of a discriminated union, in the models' own order (the method registry's); a choice whose
+    name is free (an outside controller, dct/controllers/plugin.py) is `plugin`."""
+    return [defs[_ref_name(o)]["properties"]["name"].get("const", "plugin") for o in p["oneOf"]]
 
 
 def _render_union(out: list[str], path: str, p: dict, defs: dict, level: int, seen: set[str]) -> None:

@@ -106,9 +106,10 @@ def test_plugin_settings_are_validated_by_its_config_model(runs_dir, tmp_path, e
 
 
 def test_evaluate_with_a_custom_controller_records_that_controller(runs_dir, example_on_path):
+    from my_controller.law import PdConfig, PdController
+
     from dct.evaluate import evaluate
     from dct.methods import METHODS
-    from my_controller.law import PdConfig, PdController
 
     recipe = recipe_from_dict(recipe_dict({"name": next(n for n, m in METHODS.items() if m.builder.endswith(
         ":PathCacc"))}))
@@ -201,8 +202,9 @@ def test_a_bad_plugin_is_one_line_exit_2_and_writes_nothing(runs_dir, tmp_path, 
 
 def test_the_example_law_closes_the_gap(example_on_path):
     """The example is a working controller: a follower behind its spacing target accelerates, ahead of it brakes."""
-    from dct.env import VecPlatoonEnv
     from my_controller.law import PdConfig, PdController
+
+    from dct.env import VecPlatoonEnv
 
     recipe = recipe_from_dict(recipe_dict({"name": IMPORT_PATH}))
     controller = PdController(PdConfig(ka=0.0), recipe)
