@@ -31,7 +31,8 @@ from dct.validate import check_recipe
 def eval_command(
     recipe_file: Path | None = typer.Argument(
         None, help=f"recipe of a non-learning controller ({', '.join(CLASSICAL_ALGOS)}; `dct methods` says what each "
-        "is); with --policy, the recipe (eval set) to run it on"
+        "is), or of a plugin (algo.name module:Class or a dct.methods entry point); with --policy, the recipe "
+        "(eval set) to run it on"
     ),
     run: str | None = typer.Option(None, "--run", help="evaluate this run (id or unique prefix)"),
     checkpoint: str | None = typer.Option(

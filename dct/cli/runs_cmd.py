@@ -81,7 +81,7 @@ def show_command(
         dump_json({"run": {**info, "status": run.status}, "dir": str(run.dir), "files": files, "metrics": metrics})
         return
     table = Table(show_header=False, title=run.id)
-    for key in ("kind", "status", "parent", "recipe", "seed", "created", "started", "ended", "heartbeat",
+    for key in ("kind", "status", "parent", "recipe", "method", "seed", "created", "started", "ended", "heartbeat",
                 "checkpoint", "error", "git"):
         if key in info:
             value = run.status if key == "status" else info[key]

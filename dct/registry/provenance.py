@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import hashlib
+import json
 import subprocess
 import sys
 from importlib import metadata as importlib_metadata
@@ -43,15 +45,51 @@ def package_versions() -> dict[str, str | None]:
     return versions
 
 
+def _distribution_of(module_name: str) -> Any:
+    """The installed distribution that holds the module's top-level package, or None. The distribution of
+    the same name first (dct, most plugins: one lookup); else those whose metadata sits in the folder the
+    package was imported from (an installed package's metadata lies beside it: a folder that merely is on
+    sys.path has none, and costs nothing)."""
+    top = module_name.split(".")[0]
+    if top == "__main__":
+        return None
+    try:
+        dist = importlib_metadata.distribution(top)
+        listed = dist.read_text("top_level.txt")
+        if listed is None or top in listed.split():
+            return dist
+    except importlib_metadata.PackageNotFoundError:
+        pass
+    root = _import_root(top)
+    if root is None:
+        return None
+    dists = list(importlib_metadata.distributions(path=[str(root)]))
+    for dist in dists:  # top_level.txt first: one small file, where RECORD is a long one
+        if top in (dist.read_text("top_level.txt") or "").split():
+            return dist
+    for dist in dists:
+        files = {Path(str(f)).parts[0] for f in (dist.files or [])}
+        if top in files or f"{top}.py" in files:
+            return dist
+    return None
+
+
+def _import_root(top: str) -> Path | None:
+    """The sys.path folder a top-level package or module was imported from."""
+    module = sys.modules.get(top)
+    file = getattr(module, "__file__", None)
+    if not file:
+        return None
+    path = Path(file).resolve()
+    return path.parent.parent if path.name == "__init__.py" else path.parent
+
+
 def code_provenance(cls: type, distribution: Any = None) -> dict[str, Any]:
     """Where a class's code comes from: its import path (module:qualname), the distribution that holds its
     module with that distribution's version (None: not part of an installed distribution, e.g. a folder on
     sys.path), whether that distribution is installed editable (direct_url.json's dir_info.editable: the
     code may differ from any release), and the sha256 of its source file (None: no file, e.g. a builtin).
     `distribution`: the importlib.metadata Distribution known to hold it (an entry point's), else looked up."""
-    import hashlib
-    import json
-
     module = sys.modules.get(cls.__module__)
     path = getattr(module, "__file__", None)
     source_sha256 = None
@@ -60,23 +98,15 @@ def code_provenance(cls: type, distribution: Any = None) -> dict[str, Any]:
             source_sha256 = hashlib.sha256(Path(path).read_bytes()).hexdigest()
         except OSError:
             source_sha256 = None
-    top = cls.__module__.split(".")[0]
     dist_name = version = editable = None
-    candidates = [distribution] if distribution is not None else []
-    for name in importlib_metadata.packages_distributions().get(top, []):
-        try:
-            candidates.append(importlib_metadata.distribution(name))
-        except importlib_metadata.PackageNotFoundError:
-            continue
-    for dist in candidates:
-        name = dist.metadata["Name"]
-        dist_name, version = name, dist.version
+    dist = distribution if distribution is not None else _distribution_of(cls.__module__)
+    if dist is not None:
+        dist_name, version = dist.metadata["Name"], dist.version
         direct_url = dist.read_text("direct_url.json")
         try:
             editable = bool(json.loads(direct_url).get("dir_info", {}).get("editable", False)) if direct_url else False
         except (ValueError, AttributeError):
             editable = None
-        break
     return {
         "import_path": f"{cls.__module__}:{cls.__qualname__}",
         "distribution": dist_name,
