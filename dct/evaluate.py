@@ -181,11 +181,12 @@ def eval_batches(recipe: Recipe) -> list[EvalBatch]:
 
 def run_episodes(
     recipe: Recipe, controller, recorder, progress: ProgressFn | None = None, time_offset_ns: int = 0,
-    on_trace: Callable[[EpisodeTrace], None] | None = None,
+    on_trace: Callable[[EpisodeTrace], None] | None = None, check_commands: bool = False,
 ) -> int:
     """Drive `controller` over every eval episode, logging each step; returns the last log time (ns).
 
-    on_trace sees every finished episode's trace (the blackout suite's re-convergence times)."""
+    on_trace sees every finished episode's trace (the blackout suite's re-convergence times); check_commands:
+    see drive_batch."""
     dt_ns = int(round(recipe.platoon.dt_s * 1e9))
     log_ns = time_offset_ns
     # episode numbers stay unique across the seed batches of one run
@@ -212,22 +213,23 @@ def run_episodes(
                 on_trace(trace)
 
         drive_batch(batch_recipe, controller, stream, specs, first_episode=first_episode, on_step=log_step,
-                    on_end=log_end, where=f"seed {seed}")  # fmt: skip
+                    on_end=log_end, where=f"seed {seed}", check_commands=check_commands)  # fmt: skip
     return log_ns
 
 
 def drive_batch(
     recipe: Recipe, controller, env_seed: int, specs: list[EpisodeSpec], *, first_episode: int = 0,
     on_step: Callable[[StepArrays], None] | None = None, on_end: Callable[[EpisodeTrace], None] | None = None,
-    where: str = "", check_finite: bool = True,
+    where: str = "", check_finite: bool = True, check_commands: bool = False,
 ) -> list[EpisodeTrace]:
     """Drive `controller` over one batch of episodes side by side in one vector env until each has ended
     (its window or a collision); returns their traces in the order of `specs`.
 
     on_step sees every step's arrays (`active`: the envs whose episode still runs), on_end each finished
-    episode's trace, right after that step. With check_finite a command of the wrong shape or a non-finite
-    one raises ControllerError, and a non-finite state PhysicsDiverged, naming env, episode, step and
-    vehicle (`where` adds context, e.g. the eval seed).
+    episode's trace, right after that step. With check_finite a non-finite state raises PhysicsDiverged
+    naming env, episode, step and vehicle (`where` adds context, e.g. the eval seed). With check_commands
+    (a plugin's controller, whose bugs are not dct's physics) a command of the wrong shape or a non-finite
+    one raises ControllerError first, with the same context.
     """
     env = VecPlatoonEnv(recipe, n_envs=len(specs), seed=env_seed, first_episode=first_episode)
     traces: list = [None] * len(specs)
@@ -242,7 +244,7 @@ def drive_batch(
         done = np.zeros(env.E, dtype=bool)
         for _ in range(env.T):
             command, adjacency = controller.act(obs)
-            if check_finite:
+            if check_commands:
                 raise_if_bad_command(command, env, ~done, where)
             result = env.step(command, adjacency)
             arrays = _with_active(result.arrays, ~done)
@@ -318,7 +320,8 @@ def evaluate(
     """A new eval run: every episode logged to runs/<id>/log.mcap, then metrics.json derived from it and
     timing.json with the controller's decision latency. run.json's `method` says what evaluated (name,
     import path, distribution, version, editable, source hash: dct.controllers.plugin.controller_provenance);
-    a controller that returns unusable commands (ControllerError) leaves no run behind."""
+    A recipe's plugin (algo.name module:Class or an entry point) that returns unusable commands
+    (ControllerError) leaves no run behind; any other controller's divergence is a failed run."""
     provenance = controller_provenance(controller, recipe)
     resolved = recipe_to_yaml(recipe)
     run = create_run(
@@ -349,7 +352,8 @@ def _evaluate_into(run: Run, recipe: Recipe, controller, provenance: dict, check
         life.on_exit(recorder.close)
         timer = DecisionTimer(controller)
         t0 = time.perf_counter()
-        run_episodes(recipe, timer, recorder, life.beating(progress))
+        plugin = provenance["plugin"] and provenance["name"] == recipe.algo.name
+        run_episodes(recipe, timer, recorder, life.beating(progress), check_commands=plugin)
         life.status = "done"
     try:
         timing = timer.summary(time.perf_counter() - t0, total_eval_steps(recipe), parallel_jobs)

@@ -221,3 +221,16 @@ def test_the_example_law_closes_the_gap(example_on_path):
     expected = 0.2 * (obs.radar_gap_m[:, 1:] - target) + 0.7 * obs.radar_rel_speed_mps[:, 1:]
     np.testing.assert_allclose(command, expected)
     assert adjacency.shape == (1, obs.n_vehicles, obs.n_vehicles)
+
+
+def test_runs_without_a_method_record_are_found_by_their_recipes_algo(tmp_path):
+    """A train run's run.json has no `method`: --method falls back to its resolved recipe's algo.name."""
+    from dct.methods import LEARNING_ALGOS
+    from dct.registry import create_run, list_runs
+
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    text = yaml.safe_dump({"name": "r", "algo": {"name": LEARNING_ALGOS[0]}})
+    run = create_run(runs, "r", 0, "train", text, text)
+    assert [r["id"] for r in list_runs(runs, method=LEARNING_ALGOS[0])] == [run.id]
+    assert list_runs(runs, method=LEARNING_ALGOS[1]) == []
