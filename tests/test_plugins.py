@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +19,7 @@ EXAMPLE_SRC = ROOT / "examples" / "my_controller" / "src"
 LAW = EXAMPLE_SRC / "my_controller" / "law.py"
 IMPORT_PATH = "my_controller.law:PdController"
 ENTRY_NAME = "my-pd"
+PYPROJECT = tomllib.loads((EXAMPLE_SRC.parent / "pyproject.toml").read_text())
 
 
 def recipe_dict(algo: dict) -> dict:
@@ -48,11 +50,13 @@ def example_on_path(monkeypatch):
 def example_installed(tmp_path, monkeypatch, example_on_path):
     """The example package as an editable install looks to importlib.metadata: a dist-info folder on
     sys.path with its entry point and a direct_url.json that says editable."""
+    project = PYPROJECT["project"]
     site = tmp_path / "site"
-    info = site / "my_controller-0.1.0.dist-info"
+    info = site / f"{project['name'].replace('-', '_')}-{project['version']}.dist-info"
     info.mkdir(parents=True)
-    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: my-controller\nVersion: 0.1.0\n")
-    (info / "entry_points.txt").write_text(f"[dct.methods]\n{ENTRY_NAME} = {IMPORT_PATH}\n")
+    (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {project['name']}\nVersion: {project['version']}\n")
+    entries = "".join(f"{k} = {v}\n" for k, v in project["entry-points"]["dct.methods"].items())
+    (info / "entry_points.txt").write_text(f"[dct.methods]\n{entries}")
     (info / "top_level.txt").write_text("my_controller\n")
     (info / "direct_url.json").write_text(json.dumps({"url": EXAMPLE_SRC.parent.as_uri(),
                                                       "dir_info": {"editable": True}}))
@@ -234,3 +238,8 @@ def test_runs_without_a_method_record_are_found_by_their_recipes_algo(tmp_path):
     run = create_run(runs, "r", 0, "train", text, text)
     assert [r["id"] for r in list_runs(runs, method=LEARNING_ALGOS[0])] == [run.id]
     assert list_runs(runs, method=LEARNING_ALGOS[1]) == []
+
+
+def test_the_example_package_registers_its_class_under_its_entry_point():
+    """The fake install above mirrors the package: its pyproject names the class the tests run."""
+    assert PYPROJECT["project"]["entry-points"]["dct.methods"] == {ENTRY_NAME: IMPORT_PATH}
