@@ -148,7 +148,7 @@ class Neither:
 
 class Boom:
     def __init__(self, settings, recipe):
-        raise ValueError("gain must be positive, got " + str(settings.get("gain")))
+        raise ValueError("gain must be positive,\\n got " + str(settings.get("gain")))
 
     def reset(self, n_envs, n_vehicles, env_mask=None):
         pass
@@ -243,3 +243,12 @@ def test_runs_without_a_method_record_are_found_by_their_recipes_algo(tmp_path):
 def test_the_example_package_registers_its_class_under_its_entry_point():
     """The fake install above mirrors the package: its pyproject names the class the tests run."""
     assert PYPROJECT["project"]["entry-points"]["dct.methods"] == {ENTRY_NAME: IMPORT_PATH}
+
+
+def test_dct_methods_lists_installed_plugins(example_installed):
+    res = run_cli("methods", "--json")
+    rows = [json.loads(line) for line in res.output.splitlines()]
+    assert {"name": ENTRY_NAME, "label": IMPORT_PATH, "kind": "plugin"}.items() <= rows[-1].items()
+    from dct.methods import METHODS
+
+    assert [r["name"] for r in rows[:-1]] == list(METHODS)

@@ -16,17 +16,22 @@ def methods_command(
     Kinds: learned (trained with `dct train`, evaluated as a policy), classical (a control law with gains,
     tuned by `dct tune`), yardstick (lqr-cacc, dmpc-cacc: the references every table stands beside) and
     oracle (privileged information, not deployable: oracle-lqr sees every vehicle's true state,
-    oracle-preview the leader's whole future; `dct oracle` runs both).
+    oracle-preview the leader's whole future; `dct oracle` runs both) and plugin (a controller another
+    installed package registers in the dct.methods entry-point group; its label is its import path).
     """
     import orjson
 
-    from dct.methods import METHODS
+    from dct.methods import METHODS, plugin_entry_points
 
     rows = []
     for m in METHODS.values():
         kind = "oracle" if m.oracle else "yardstick" if m.yardstick else "learned" if m.learns else "classical"
         rows.append({"name": m.name, "label": m.label, "kind": kind, "learns": m.learns, "gate": m.gate,
                      "delay_features": m.with_delay, "tunable": _tunable(m.name)})  # fmt: skip
+    for name, entry in sorted(plugin_entry_points().items()):
+        if name not in METHODS:  # a registry name always means the registry's method
+            rows.append({"name": name, "label": entry.value, "kind": "plugin", "learns": False, "gate": "",
+                         "delay_features": False, "tunable": False})
     if as_json:
         for row in rows:
             typer.echo(orjson.dumps(row).decode())

@@ -30,6 +30,11 @@ from dct.registry.provenance import code_provenance
 PROTOCOL = ("reset", "act")  # the methods a plugin class must define
 
 
+def _one_line(exc: BaseException) -> str:
+    """An outside exception as one line: its type and its message with the line breaks folded."""
+    return f"{type(exc).__name__}: {' '.join(str(exc).split())}"
+
+
 def plugin_target(name: str) -> tuple[str, Any]:
     """(module:Class path, the distribution that registers it or None) of an algo name."""
     entry = plugin_entry_points().get(name)
@@ -51,7 +56,7 @@ def plugin_class(name: str) -> type:
         where = "" if exc.name == module_name else f" (it imports {exc.name!r}, which is missing)"
         raise ControllerError(f"algo.name {name!r}: no module {module_name!r} can be imported{where}") from None
     except Exception as exc:  # the plugin's own import-time error, shown as its message
-        raise ControllerError(f"algo.name {name!r}: importing {module_name} failed: {type(exc).__name__}: {exc}") from None
+        raise ControllerError(f"algo.name {name!r}: importing {module_name} failed: {_one_line(exc)}") from None
     obj: Any = module
     for part in attr.split("."):
         if not hasattr(obj, part):
@@ -74,7 +79,7 @@ def plugin_settings(cls: type, name: str, settings: dict) -> Any:
     try:
         return config.model_validate(settings)
     except ValidationError as exc:
-        reasons = "; ".join(f"algo.{'.'.join(str(p) for p in e['loc']) or '(section)'}: {e['msg']}"
+        reasons = "; ".join(f"algo.{'.'.join(str(p) for p in e['loc']) or '(section)'}: {' '.join(e['msg'].split())}"
                             for e in exc.errors())
         raise ControllerError(f"algo.name {name!r}: {reasons}") from None
 
@@ -91,7 +96,7 @@ def make_plugin_controller(recipe) -> Any:
         raise
     except Exception as exc:  # any constructor error is the plugin's: one line, with its message
         raise ControllerError(f"algo.name {name!r}: {cls.__module__}:{cls.__qualname__}(settings, recipe) "
-                              f"failed: {type(exc).__name__}: {exc}") from None
+                              f"failed: {_one_line(exc)}") from None
 
 
 def controller_provenance(controller: Any, recipe) -> dict[str, Any]:
