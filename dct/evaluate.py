@@ -19,7 +19,7 @@ from dct.analysis.episodes import EpisodeTrace
 from dct.analysis.metrics import episode_metrics, run_metrics
 from dct.controllers.plugin import controller_provenance
 from dct.env import EpisodeSpec, VecPlatoonEnv
-from dct.errors import ControllerError
+from dct.errors import ControllerError, DctError
 from dct.leaders import resolve_profile
 from dct.loaders import load_traces
 from dct.recipe import Recipe, recipe_to_yaml
@@ -243,9 +243,11 @@ def drive_batch(
         acc = EpisodeAccumulator()
         done = np.zeros(env.E, dtype=bool)
         for _ in range(env.T):
-            command, adjacency = controller.act(obs)
             if check_commands:
+                command, adjacency = _checked_act(controller, obs, env, where)
                 raise_if_bad_command(command, env, ~done, where)
+            else:
+                command, adjacency = controller.act(obs)
             result = env.step(command, adjacency)
             arrays = _with_active(result.arrays, ~done)
             if check_finite:
@@ -265,6 +267,20 @@ def drive_batch(
     finally:
         env.close()
     return traces
+
+
+def _checked_act(controller, obs, env: VecPlatoonEnv, where: str):
+    """A plugin's act(obs): its exception becomes a ControllerError naming the step (one line, exit 2)."""
+    try:
+        command, adjacency = controller.act(obs)
+    except DctError:
+        raise
+    except Exception as exc:  # the plugin's bug, not dct's: shown as its message
+        context = f" ({where})" if where else ""
+        message = " ".join(str(exc).split())
+        raise ControllerError(f"the controller's act() failed at episode {int(env.episode[0])} step "
+                              f"{int(env.step_in_episode[0])}: {type(exc).__name__}: {message}{context}") from None
+    return command, adjacency
 
 
 def raise_if_bad_command(command, env: VecPlatoonEnv, active: np.ndarray, where: str = "") -> None:

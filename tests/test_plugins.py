@@ -173,6 +173,13 @@ class NanAt3:
         return command, np.zeros((e, n, n))
 
 
+class RaisesAt2(NanAt3):
+    def act(self, obs):
+        if self.calls == 2:
+            raise KeyError("lost my gains")
+        return super().act(obs)
+
+
 class WrongShape(NanAt3):
     def act(self, obs):
         e, n = obs.position_m.shape
@@ -195,6 +202,7 @@ def bad_plugins(tmp_path, monkeypatch, example_on_path):
     ({"name": "bad_plugins:Neither"}, "no reset() and no act() method"),
     ({"name": "bad_plugins:Boom", "gain": -2}, "failed: ValueError: gain must be positive, got -2"),
     ({"name": "bad_plugins:NanAt3"}, "the controller's command is nan at env 0 episode 0 step 3: vehicle 2"),
+    ({"name": "bad_plugins:RaisesAt2"}, "act() failed at episode 0 step 2: KeyError: 'lost my gains' (seed 0)"),
     ({"name": "bad_plugins:WrongShape"}, "returned commands of shape (1, 6), expected (1, 5)"),
     ({"name": "not-a-plugin"}, "'not-a-plugin' is not a method"),
 ])  # fmt: skip
