@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 import socket
 import time
 from collections import deque
@@ -16,7 +17,9 @@ import orjson
 from dct import seeding
 from dct.analysis.episodes import EpisodeTrace
 from dct.analysis.metrics import episode_metrics, run_metrics
+from dct.controllers.plugin import controller_provenance
 from dct.env import EpisodeSpec, VecPlatoonEnv
+from dct.errors import ControllerError, DctError
 from dct.leaders import resolve_profile
 from dct.loaders import load_traces
 from dct.recipe import Recipe, recipe_to_yaml
@@ -178,11 +181,12 @@ def eval_batches(recipe: Recipe) -> list[EvalBatch]:
 
 def run_episodes(
     recipe: Recipe, controller, recorder, progress: ProgressFn | None = None, time_offset_ns: int = 0,
-    on_trace: Callable[[EpisodeTrace], None] | None = None,
+    on_trace: Callable[[EpisodeTrace], None] | None = None, check_commands: bool = False,
 ) -> int:
     """Drive `controller` over every eval episode, logging each step; returns the last log time (ns).
 
-    on_trace sees every finished episode's trace (the blackout suite's re-convergence times)."""
+    on_trace sees every finished episode's trace (the blackout suite's re-convergence times); check_commands:
+    see drive_batch."""
     dt_ns = int(round(recipe.platoon.dt_s * 1e9))
     log_ns = time_offset_ns
     # episode numbers stay unique across the seed batches of one run
@@ -209,21 +213,23 @@ def run_episodes(
                 on_trace(trace)
 
         drive_batch(batch_recipe, controller, stream, specs, first_episode=first_episode, on_step=log_step,
-                    on_end=log_end, where=f"seed {seed}")  # fmt: skip
+                    on_end=log_end, where=f"seed {seed}", check_commands=check_commands)  # fmt: skip
     return log_ns
 
 
 def drive_batch(
     recipe: Recipe, controller, env_seed: int, specs: list[EpisodeSpec], *, first_episode: int = 0,
     on_step: Callable[[StepArrays], None] | None = None, on_end: Callable[[EpisodeTrace], None] | None = None,
-    where: str = "", check_finite: bool = True,
+    where: str = "", check_finite: bool = True, check_commands: bool = False,
 ) -> list[EpisodeTrace]:
     """Drive `controller` over one batch of episodes side by side in one vector env until each has ended
     (its window or a collision); returns their traces in the order of `specs`.
 
     on_step sees every step's arrays (`active`: the envs whose episode still runs), on_end each finished
     episode's trace, right after that step. With check_finite a non-finite state raises PhysicsDiverged
-    naming env, episode, step and vehicle (`where` adds context, e.g. the eval seed).
+    naming env, episode, step and vehicle (`where` adds context, e.g. the eval seed). With check_commands
+    (a plugin's controller, whose bugs are not dct's physics) a command of the wrong shape or a non-finite
+    one raises ControllerError first, with the same context.
     """
     env = VecPlatoonEnv(recipe, n_envs=len(specs), seed=env_seed, first_episode=first_episode)
     traces: list = [None] * len(specs)
@@ -237,7 +243,11 @@ def drive_batch(
         acc = EpisodeAccumulator()
         done = np.zeros(env.E, dtype=bool)
         for _ in range(env.T):
-            command, adjacency = controller.act(obs)
+            if check_commands:
+                command, adjacency = _checked_act(controller, obs, env, where)
+                raise_if_bad_command(command, env, ~done, where)
+            else:
+                command, adjacency = controller.act(obs)
             result = env.step(command, adjacency)
             arrays = _with_active(result.arrays, ~done)
             if check_finite:
@@ -257,6 +267,35 @@ def drive_batch(
     finally:
         env.close()
     return traces
+
+
+def _checked_act(controller, obs, env: VecPlatoonEnv, where: str):
+    """A plugin's act(obs): its exception becomes a ControllerError naming the step (one line, exit 2)."""
+    try:
+        command, adjacency = controller.act(obs)
+    except DctError:
+        raise
+    except Exception as exc:  # the plugin's bug, not dct's: shown as its message
+        context = f" ({where})" if where else ""
+        message = " ".join(str(exc).split())
+        raise ControllerError(f"the controller's act() failed at episode {int(env.episode[0])} step "
+                              f"{int(env.step_in_episode[0])}: {type(exc).__name__}: {message}{context}") from None
+    return command, adjacency
+
+
+def raise_if_bad_command(command, env: VecPlatoonEnv, active: np.ndarray, where: str = "") -> None:
+    """ControllerError when a controller's commands are not (E, N-1) finite numbers for the running envs:
+    the env, episode, step and vehicle of the first bad one (an outside controller's bug, not physics)."""
+    context = f" ({where})" if where else ""
+    shape = getattr(command, "shape", None)
+    if shape != (env.E, env.N - 1):
+        raise ControllerError(f"the controller's act() returned commands of shape {shape}, expected "
+                              f"{(env.E, env.N - 1)} (envs, followers){context}")
+    bad = ~np.isfinite(np.asarray(command, dtype=np.float64)) & active[:, None]
+    if bad.any():
+        e, i = (int(x) for x in np.argwhere(bad)[0])
+        raise ControllerError(f"the controller's command is {command[e, i]} at env {e} episode "
+                              f"{int(env.episode[e])} step {int(env.step_in_episode[e])}: vehicle {i + 1}{context}")
 
 
 def _fcd_per_seed(recipe: Recipe, seed: int, tag: str = "") -> Recipe:
@@ -295,14 +334,29 @@ def evaluate(
     progress: ProgressFn | None = None, tags: dict | None = None, log: bool = True, parallel_jobs: int = 1,
 ) -> Run:
     """A new eval run: every episode logged to runs/<id>/log.mcap, then metrics.json derived from it and
-    timing.json with the controller's decision latency."""
+    timing.json with the controller's decision latency. run.json's `method` says what evaluated (name,
+    import path, distribution, version, editable, source hash: dct.controllers.plugin.controller_provenance);
+    A recipe's plugin (algo.name module:Class or an entry point) that returns unusable commands
+    (ControllerError) leaves no run behind; any other controller's divergence is a failed run."""
+    provenance = controller_provenance(controller, recipe)
     resolved = recipe_to_yaml(recipe)
     run = create_run(
         runs_dir, recipe.name, recipe.seed, "eval", recipe_text or resolved, resolved, parent=parent, tags=tags,
-        locked=True, method=recipe.algo.name,
+        locked=True, method=provenance["name"],
     )
     checkpoint = getattr(controller, "checkpoint_step", None)  # which checkpoint a trained policy came from
+    try:
+        return _evaluate_into(run, recipe, controller, provenance, checkpoint, resolved, progress, log, parallel_jobs)
+    except ControllerError:
+        # the controller's fault, found mid-run: its partial log measures nothing, so no run stays
+        shutil.rmtree(run.dir, ignore_errors=True)
+        raise
+
+
+def _evaluate_into(run: Run, recipe: Recipe, controller, provenance: dict, checkpoint, resolved: str,
+                   progress: ProgressFn | None, log: bool, parallel_jobs: int) -> Run:
     with run_lifecycle(run, finish_done=False) as life:  # done once metrics.json is written (below)
+        run.update(code=provenance)
         if checkpoint is not None:
             run.update(checkpoint=checkpoint)
         meta = {k: str(v) for k, v in run.info.items()}
@@ -314,7 +368,8 @@ def evaluate(
         life.on_exit(recorder.close)
         timer = DecisionTimer(controller)
         t0 = time.perf_counter()
-        run_episodes(recipe, timer, recorder, life.beating(progress))
+        plugin = provenance["plugin"] and provenance["name"] == recipe.algo.name
+        run_episodes(recipe, timer, recorder, life.beating(progress), check_commands=plugin)
         life.status = "done"
     try:
         timing = timer.summary(time.perf_counter() - t0, total_eval_steps(recipe), parallel_jobs)

@@ -12,10 +12,12 @@ for D3PG, the gate's keys/gumbel_tau for DEC-MARL, the causal prior's settings f
 from __future__ import annotations
 
 import importlib
+import re
 from dataclasses import dataclass
-from typing import Annotated, Literal, Union
+from importlib import metadata as importlib_metadata
+from typing import Annotated, Any, Literal, Union
 
-from pydantic import Field
+from pydantic import ConfigDict, Discriminator, Field, Tag, field_validator
 
 from dct.section import Section
 
@@ -305,8 +307,63 @@ ORACLES: tuple[str, ...] = tuple(m.name for m in _ENTRIES if m.oracle)
 CLASSICAL_ALGOS: tuple[str, ...] = tuple(m.name for m in _ENTRIES if not m.learns)
 METHOD_LABELS: dict[str, str] = {m.name: m.label for m in _ENTRIES}
 
-# the recipe's `algo` section: one of the registry's config classes, told apart by `name`
-AlgoConfig = Annotated[Union[tuple(m.config for m in _ENTRIES)], Field(discriminator="name")]  # noqa: UP007
+# --------------------------------------------------------------------------- plugins (outside controllers)
+PLUGIN_GROUP = "dct.methods"  # the entry-point group a package registers its controllers in
+# `package.module:Class` (nested classes allowed after the colon)
+PLUGIN_PATH = re.compile(r"^[A-Za-z_]\w*(\.[A-Za-z_]\w*)*:[A-Za-z_]\w*(\.[A-Za-z_]\w*)*$")
+
+
+def plugin_entry_points() -> dict[str, Any]:
+    """The installed `dct.methods` entry points by name (read on every call: a test or a fresh install
+    adds distributions to sys.path at run time)."""
+    return {ep.name: ep for ep in importlib_metadata.entry_points(group=PLUGIN_GROUP)}
+
+
+def is_plugin(name: str) -> bool:
+    """Whether an algo name is an outside controller (not a registry method)."""
+    return name not in METHODS
+
+
+class PluginConfig(Section):
+    """An outside controller: `name` is `module:Class` or a `dct.methods` entry-point name; every other key
+    of the section is the plugin's own setting, validated by the class (its `Config` model, or its
+    constructor) when the controller is built (dct/controllers/plugin.py)."""
+
+    model_config = ConfigDict(extra="allow", frozen=True, allow_inf_nan=False)
+
+    # `not` keeps the JSON Schema's oneOf exclusive: a registry name is never read as a plugin
+    name: str = Field(..., description=f"module:Class, or a name registered in the {PLUGIN_GROUP} entry-point group",
+                      json_schema_extra={"not": {"enum": list(METHODS)}})
+
+    @field_validator("name")
+    @classmethod
+    def _resolvable(cls, name: str) -> str:
+        if PLUGIN_PATH.match(name) or name in plugin_entry_points():
+            return name
+        raise ValueError(f"{name!r} is not a method ({', '.join(METHODS)}), a module:Class path or a "
+                         f"{PLUGIN_GROUP} entry point")
+
+    @property
+    def settings(self) -> dict[str, Any]:
+        """The plugin's own keys (the section without `name`)."""
+        return dict(self.model_extra or {})
+
+
+def _algo_tag(section: Any) -> str | None:
+    name = section.get("name") if isinstance(section, dict) else getattr(section, "name", None)
+    if not isinstance(name, str):
+        return None
+    return PLUGIN_TAG if is_plugin(name) else name
+
+
+PLUGIN_TAG = "plugin"  # the tag of PluginConfig in AlgoConfig (validation errors leave it out of the field path)
+# the recipe's `algo` section: one of the registry's config classes, told apart by `name`, or a plugin
+AlgoConfig = Annotated[
+    Union[tuple(Annotated[m.config, Tag(m.name)] for m in _ENTRIES) + (Annotated[PluginConfig, Tag(PLUGIN_TAG)],)],  # noqa: UP007
+    Discriminator(_algo_tag, custom_error_type="missing_name",
+                  custom_error_message="needs a name: a method (`dct methods`), module:Class or a "
+                  f"{PLUGIN_GROUP} entry point"),
+]
 
 
 def method(name: str) -> Method:
@@ -314,6 +371,9 @@ def method(name: str) -> Method:
     from dct.errors import RecipeError
 
     if name not in METHODS:
+        if name in plugin_entry_points() or PLUGIN_PATH.match(name):
+            raise RecipeError(f"algo.name: {name!r} is a plugin controller: it has no registry entry (it does "
+                              "not learn, and takes no part in the paper's tables)")
         raise RecipeError(f"algo.name: {name!r} is not a method ({', '.join(METHODS)})")
     return METHODS[name]
 

@@ -15,6 +15,7 @@ from dct.methods import (  # noqa: F401 - the algo sections are part of a recipe
     DEGRADED_ACC,
     LEARNING_ALGOS,
     METHODS,
+    PLUGIN_TAG,
     AccConfig,
     AlgoConfig,
     D3pgConfig,
@@ -460,7 +461,8 @@ class Recipe(_Section):
 
     @property
     def is_learning(self) -> bool:
-        return METHODS[self.algo.name].learns
+        # a plugin is judged as a frozen policy: dct never trains it
+        return self.algo.name in METHODS and METHODS[self.algo.name].learns
 
     @property
     def n_agents(self) -> int:
@@ -552,7 +554,7 @@ def _format_validation(exc: ValidationError, source: str) -> str:
     return f"{source}: " + "; ".join(parts)
 
 
-_ALGO_TAGS = set(METHODS)
+_ALGO_TAGS = {*METHODS, PLUGIN_TAG}
 
 
 def recipe_from_dict(data: Any, source: str = "<recipe>") -> Recipe:

@@ -74,10 +74,6 @@ def _metric_names() -> tuple[str, ...]:
 
 
 MetricName = choices("name", _metric_names())  # the class name shows in --help: <list[name]>
-def _method_names() -> list[str]:
-    from dct.methods import METHODS
-
-    return list(METHODS)
 
 
 def _registry_choices() -> tuple[type[enum.Enum], type[enum.Enum]]:
@@ -89,7 +85,6 @@ def _registry_choices() -> tuple[type[enum.Enum], type[enum.Enum]]:
 
 
 RunStatus, RunKindName = _registry_choices()
-MethodName = choices("MethodName", _method_names())
 FigureFormat = choices("FigureFormat", ("png", "pdf", "svg"))
 
 

@@ -22,8 +22,9 @@ from dct.cli.common import (
 
 def eval_command(
     recipe_file: Path | None = typer.Argument(
-        None, help="recipe of a non-learning controller (classical, yardstick or oracle: `dct methods` lists them); "
-        "with --policy, the recipe (eval set) to run it on"
+        None, help="recipe of a non-learning controller (classical, yardstick or oracle: `dct methods` lists them), "
+        "or of a plugin (algo.name module:Class or a dct.methods entry point); with --policy, the recipe (eval set) "
+        "to run it on"
     ),
     run: str | None = typer.Option(None, "--run", help="evaluate this run (id or unique prefix)"),
     checkpoint: str | None = typer.Option(

@@ -9,7 +9,6 @@ from rich.table import Table
 from rich.text import Text
 
 from dct.cli.common import (
-    MethodName,
     RunKindName,
     RunsDir,
     RunStatus,
@@ -31,7 +30,10 @@ def runs_command(
     ),
     kind: RunKindName | None = typer.Option(None, help="only train or eval runs"),
     recipe: str | None = typer.Option(None, help="only runs of this recipe name"),
-    method: MethodName | None = typer.Option(None, help="only runs of this method (algo.name)"),
+    method: str | None = typer.Option(
+        None, help="only runs of this method: its algo.name (a registry method, a plugin's entry-point name or "
+        "module:Class) or the import path run.json records"
+    ),
     as_json: bool = typer.Option(False, "--json", help="machine-readable output"),
     runs_dir: RunsDir = None,
 ) -> None:
@@ -40,7 +42,7 @@ def runs_command(
 
     with user_errors():
         rows = list_runs(runs_dir or runs_dir_default(), status=status and status.value, kind=kind and kind.value,
-                         recipe=recipe, method=method and method.value)
+                         recipe=recipe, method=method)
     if as_json:
         typer.echo(json.dumps(rows, indent=2, default=str))
         return
@@ -83,7 +85,7 @@ def show_command(
         dump_json({"run": {**info, "status": run.status}, "dir": str(run.dir), "files": files, "metrics": metrics})
         return
     table = Table(show_header=False, title=run.id)
-    for key in ("kind", "status", "parent", "recipe", "seed", "created", "started", "ended", "heartbeat",
+    for key in ("kind", "status", "parent", "recipe", "method", "code", "seed", "created", "started", "ended", "heartbeat",
                 "checkpoint", "error", "git"):
         if key in info:
             value = run.status if key == "status" else info[key]

@@ -322,6 +322,16 @@ def run_damage(run_dir: Path, info: dict, names: set[str]) -> str | None:
     return None
 
 
+def run_method_names(run_dir: Path, info: dict) -> set[str]:
+    """The names a run's method goes by: its name (run_method), and for an eval run the name and import
+    path of the code that ran (run.json `code`, dct.registry.provenance.code_provenance)."""
+    names = {run_method(run_dir, info)} - {None}
+    code = info.get("code")
+    if isinstance(code, dict):
+        names |= {str(code[k]) for k in ("name", "import_path") if code.get(k)}
+    return names
+
+
 def list_runs(
     runs_dir: Path, status: str | None = None, kind: str | None = None, recipe: str | None = None,
     method: str | None = None,
@@ -329,7 +339,8 @@ def list_runs(
     """run.json of every run, newest first, with `status` as effective_status shows it (a dead
     "running" run is "stale"; run.json itself is not rewritten) and `method`. A run whose run.json is
     damaged is a row with status "corrupt", a finished run whose log or metrics are damaged one with
-    status "damaged", each with `error` saying why; neither hides the others. Filters match exactly."""
+    status "damaged", each with `error` saying why; neither hides the others. Filters match exactly;
+    `method` matches a method's name or the import path of its code (run_method_names)."""
     now = now_utc()
     rows = []
     runs_dir = Path(runs_dir)
@@ -343,8 +354,6 @@ def list_runs(
             if kind is not None and info.get("kind") != kind or recipe is not None and info.get("recipe") != recipe:
                 continue
             run_meth = run_method(run_dir, info)
-            if method is not None and run_meth != method:
-                continue
             # only a "running" run needs its lock probed (a done one is done whoever holds what)
             locked = lock_state(run_dir) if info.get("status") == "running" else None
             row = {**info, "status": effective_status(info, now, locked), "method": run_meth}
@@ -362,7 +371,7 @@ def list_runs(
             continue
         if recipe is not None and row.get("recipe") != recipe:
             continue
-        if method is not None and row.get("method") != method:
+        if method is not None and (info is None or method not in run_method_names(run_dir, info)):
             continue
         rows.append(row)
     rows.sort(key=lambda r: (r.get("created") or "", r["id"]), reverse=True)
