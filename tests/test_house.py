@@ -1,9 +1,11 @@
-"""The house rules the code itself can be held to: method identity from the registry only, and an import
-graph without cycles (imports inside functions counted)."""
+"""The house rules the code itself can be held to: method identity from the registry only, an import
+graph without cycles (imports inside functions counted), and a package map in the docs that matches the
+tree."""
 
 from __future__ import annotations
 
 import ast
+import re
 import shutil
 import subprocess
 import sys
@@ -81,3 +83,53 @@ def test_the_layers_contract_holds():
     done = subprocess.run([exe, "--no-cache"], cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stdout[-3000:]
     assert "1 kept, 0 broken" in done.stdout
+
+
+DEVELOPMENT = ROOT / "docs" / "reference" / "development.md"
+ROOT_MODULES_MAX = 4  # besides __init__ and __main__ (issue 29: the root holds the public API only)
+
+
+def house_tree(package_dir: Path) -> set[str]:
+    """`dct/x/` for each package and `dct/x.py` for each module directly under package_dir (the entry
+    points __init__ and __main__ aside), as the map of the house names them."""
+    out = set()
+    for p in package_dir.iterdir():
+        if p.is_dir() and (p / "__init__.py").exists():
+            out.add(f"dct/{p.name}/")
+        elif p.suffix == ".py" and p.stem not in ("__init__", "__main__"):
+            out.add(f"dct/{p.name}")
+    return out
+
+
+def house_map(markdown: str) -> set[str]:
+    """The `dct/...` entries in the first column of the table under **Map of the house.**"""
+    section = markdown.split("**Map of the house.**", 1)[1]
+    entries = set()
+    for line in section.splitlines():
+        if line.startswith("|") and not line.startswith("|---"):
+            first = line.split("|")[1]
+            entries |= set(re.findall(r"`(dct/[\w/.]+)`", first))
+        elif entries and not line.startswith("|"):
+            break  # the table ended
+    return entries
+
+
+def test_the_house_map_lists_exactly_the_packages_and_root_modules():
+    assert house_map(DEVELOPMENT.read_text(encoding="utf-8")) == house_tree(ROOT / "dct")
+
+
+def test_the_house_map_check_sees_a_missing_and_a_stale_entry(tmp_path):
+    pkg = tmp_path / "dct"
+    (pkg / "loops").mkdir(parents=True)
+    (pkg / "loops" / "__init__.py").write_text("")
+    (pkg / "data").mkdir()  # a folder without __init__ is no package
+    for name in ("__init__.py", "__main__.py", "methods.py"):
+        (pkg / name).write_text("")
+    doc = "**Map of the house.**\n\n| folder | owns |\n|---|---|\n| `dct/methods.py`, `dct/loops/env.py` | x |\n\nafter\n"
+    assert house_tree(pkg) == {"dct/loops/", "dct/methods.py"}
+    assert house_map(doc) == {"dct/methods.py", "dct/loops/env.py"}
+
+
+def test_few_modules_sit_at_the_root():
+    loose = sorted(p.name for p in (ROOT / "dct").glob("*.py") if p.stem not in ("__init__", "__main__"))
+    assert len(loose) <= ROOT_MODULES_MAX, loose
