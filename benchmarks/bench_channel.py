@@ -15,7 +15,7 @@ import numpy as np
 from dct.channel.factory import make_channel
 from dct.channel.mailbox import Mailbox
 from dct.channel.report import cruise_positions_m
-from dct.recipe import BackgroundConfig, ChannelConfig
+from dct.core.recipe import BackgroundConfig, ChannelConfig
 
 CALIBRATED_BACKGROUND_PER_KM = 75.0  # 150 veh/km on two lanes: a dense, physical highway
 SPACING_M = 13.5  # 2 m + 1.0 s x 7 m/s gap + 4.5 m length

@@ -17,9 +17,9 @@ import time
 
 import numpy as np
 
-from dct.env import EpisodeSpec, VecPlatoonEnv
-from dct.leaders import resolve_profile
-from dct.recipe import recipe_from_dict
+from dct.core.recipe import recipe_from_dict
+from dct.data.leaders import resolve_profile
+from dct.loops.env import EpisodeSpec, VecPlatoonEnv
 from dct.sim import sumo_backend
 
 PROFILE = "i80_0400_veh2139"

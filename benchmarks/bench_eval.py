@@ -29,8 +29,8 @@ import numpy as np
 
 from dct.agents.threads import set_torch_threads
 from dct.controllers.factory import make_controller
-from dct.evaluate import run_episodes
-from dct.recipe import load_recipe, recipe_from_dict
+from dct.core.recipe import load_recipe, recipe_from_dict
+from dct.loops.evaluate import run_episodes
 from dct.record.scene import ScenePainter
 from dct.record.writer import McapRecorder, NullRecorder
 
@@ -72,7 +72,7 @@ def budget_parts() -> list[tuple[object, str, str]]:
     from dct.agents.numpy_policy import NumpyPolicy
     from dct.channel.cv2x import Cv2xChannel
     from dct.channel.mailbox import Mailbox
-    from dct.env import VecPlatoonEnv
+    from dct.loops.env import VecPlatoonEnv
     from dct.platoon.features import FeatureBuilder
     from dct.sim.sumo_backend import SumoSimulator
 

@@ -35,9 +35,9 @@ import torch
 
 from dct.agents.threads import set_torch_threads
 from dct.controllers.factory import load_policy_controller
-from dct.evaluate import evaluate
-from dct.recipe import load_recipe, recipe_from_dict
-from dct.train import train
+from dct.core.recipe import load_recipe, recipe_from_dict
+from dct.loops.evaluate import evaluate
+from dct.loops.train import train
 
 sys.path.insert(0, str(Path(__file__).parent))
 from update_fixture import PAPER_RECIPE  # noqa: E402
@@ -88,7 +88,7 @@ class _CountingRecorder:
 
 def logging_share(args) -> None:
     """Share of the training loop's CPU time spent writing MCAP and checkpoints (the loop runs in one thread)."""
-    import dct.train as train_module
+    import dct.loops.train as train_module
 
     sets = [*(args.set or []), "sim.backend=numpy", "channel.model=abstract", "sim.background.per_km=0"]
     recipe = load_recipe(args.recipe, sets)
@@ -151,7 +151,7 @@ def probe_quality(learner, eval_recipe, step: int) -> float:
     """Mean S_i of the learner's current deterministic policy over the eval set (a copy: training is untouched)."""
     from dct.agents.learner import make_learner
     from dct.agents.policy import PolicyController
-    from dct.evaluate import run_episodes
+    from dct.loops.evaluate import run_episodes
 
     copy = make_learner(eval_recipe, len(eval_recipe.eval.profiles) * len(eval_recipe.eval.seeds))
     copy.load_state_dict(learner.state_dict())
@@ -224,7 +224,7 @@ def to_quality(args) -> None:
 def from_run(args) -> None:
     """Time to quality read off an existing run's checkpoint evals (nothing is trained or evaluated)."""
     from dct.analysis.checkpoint_curve import curve_rows, first_at_quality
-    from dct.checkpoint_evals import require_training_run
+    from dct.loops.checkpoint_evals import require_training_run
     from dct.registry import default_runs_dir, find_run
 
     root = args.runs_dir or default_runs_dir()

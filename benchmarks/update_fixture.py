@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 
 from dct.agents.learner import make_learner
-from dct.env import EpisodeSpec, VecPlatoonEnv
-from dct.leaders import training_profiles
-from dct.recipe import Recipe, load_recipe
+from dct.core.recipe import Recipe, load_recipe
+from dct.data.leaders import training_profiles
+from dct.loops.env import EpisodeSpec, VecPlatoonEnv
 
 PAPER_RECIPE = Path(__file__).resolve().parents[1] / "recipes" / "paper" / "dct-marl.yaml"
 

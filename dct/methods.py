@@ -19,7 +19,7 @@ from typing import Annotated, Any, Literal, Union
 
 from pydantic import ConfigDict, Discriminator, Field, Tag, field_validator
 
-from dct.section import Section
+from dct.core.section import Section
 
 
 # --------------------------------------------------------------------------- classical controllers
@@ -368,7 +368,7 @@ AlgoConfig = Annotated[
 
 def method(name: str) -> Method:
     """The registry entry of `name`; a RecipeError lists the known methods."""
-    from dct.errors import RecipeError
+    from dct.core.errors import RecipeError
 
     if name not in METHODS:
         if name in plugin_entry_points() or PLUGIN_PATH.match(name):

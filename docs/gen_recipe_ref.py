@@ -1,7 +1,7 @@
 """The recipe reference page, generated from the recipe's pydantic models through their JSON Schema.
 
 mkdocs runs this file as a hook (mkdocs.yml `hooks:`): `on_files` adds `reference/recipe.md` to the site,
-rendered from `dct.recipe.Recipe` at build time. No page holds the field list, so a field added to a
+rendered from `dct.core.recipe.Recipe` at build time. No page holds the field list, so a field added to a
 recipe section, with its `description`, appears in the reference on the next `make docs`.
 
 `python docs/gen_recipe_ref.py` prints the page (what the site shows) without building the site.
@@ -37,9 +37,9 @@ class WithFactoryDefaults(GenerateJsonSchema):
 
 
 def recipe_json_schema(model: Any = None) -> dict:
-    """The JSON Schema of `model` (default: `dct.recipe.Recipe`) with every default spelled out."""
+    """The JSON Schema of `model` (default: `dct.core.recipe.Recipe`) with every default spelled out."""
     if model is None:
-        from dct.recipe import Recipe
+        from dct.core.recipe import Recipe
 
         model = Recipe
     return model.model_json_schema(schema_generator=WithFactoryDefaults)

@@ -28,13 +28,13 @@ def one_torch_thread():
 @pytest.fixture(scope="module")
 def eval_run(tmp_path_factory):
     """One real classical eval run folder (2 episodes of 100 steps); tests copy it before damaging it."""
-    import dct.evaluate
+    import dct.loops.evaluate
 
     runs = tmp_path_factory.mktemp("runs")
-    options = dct.evaluate.recorder_options
+    options = dct.loops.evaluate.recorder_options
     with pytest.MonkeyPatch.context() as mp:
         # small chunks (a long run's log has many): a cut then leaves whole episodes and a fragment
-        mp.setattr(dct.evaluate, "recorder_options", lambda r, i: {**options(r, i), "chunk_size": 1 << 14})
+        mp.setattr(dct.loops.evaluate, "recorder_options", lambda r, i: {**options(r, i), "chunk_size": 1 << 14})
         run_cli("eval", CACC, *SMALL, "-q", "--runs-dir", runs)
     (run_dir,) = [p for p in runs.iterdir() if p.is_dir()]
     return run_dir

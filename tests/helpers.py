@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 from typer.testing import CliRunner
 
-from dct.leaders import LeaderProfile
-from dct.recipe import recipe_from_dict
+from dct.core.recipe import recipe_from_dict
+from dct.data.leaders import LeaderProfile
 
 
 def make_recipe(**sections):
@@ -26,7 +26,7 @@ def constant_leader(speed_mps: float = 10.0, steps: int = 700, dt_s: float = 0.1
 def make_arrays(n_envs: int = 2, n_vehicles: int = 3, seed: int = 0, step: int = 0):
     """Random StepArrays of one vector-env step, with every null the writer must handle (leader
     fields, nothing held, no SINR on the diagonal)."""
-    from dct.step_arrays import StepArrays
+    from dct.core.step_arrays import StepArrays
 
     rng = np.random.default_rng(seed)
     shape, links = (n_envs, n_vehicles), (n_envs, n_vehicles, n_vehicles)

@@ -19,7 +19,7 @@ from dct.agents.nets import (
     distance_weights,
     gumbel_select,
 )
-from dct.env import EpisodeSpec, VecPlatoonEnv
+from dct.loops.env import EpisodeSpec, VecPlatoonEnv
 from dct.methods import LEARNING_ALGOS, METHODS
 from dct.platoon.features import FeatureBuilder, candidate_table
 from tests.helpers import collect, constant_leader, make_recipe
@@ -288,7 +288,7 @@ def test_checkpoint_round_trip_through_bytes_gives_identical_actions_and_updates
 
 
 def test_loading_a_checkpoint_of_another_method_is_refused():
-    from dct.errors import CheckpointError
+    from dct.core.errors import CheckpointError
 
     sd = make_learner(_recipe(algo={"name": "dec-marl", "hidden": 32}), 1).state_dict()
     with pytest.raises(CheckpointError):
@@ -298,7 +298,7 @@ def test_loading_a_checkpoint_of_another_method_is_refused():
 def test_a_checkpoint_that_does_not_fit_the_networks_is_one_line_naming_run_and_file():
     from types import SimpleNamespace
 
-    from dct.errors import CheckpointError
+    from dct.core.errors import CheckpointError
     from dct.record.checkpoint import restore_learner
 
     run = SimpleNamespace(id="20260101-000000-t-s0-abcdef", dir=None)

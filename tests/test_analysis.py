@@ -11,9 +11,9 @@ from rich.console import Console
 from dct.analysis import compare, episodes, heatmap, plots
 from dct.analysis.episodes import episodes_from_messages
 from dct.analysis.metrics import run_metrics
-from dct.errors import LogCorrupt
+from dct.core.errors import LogCorrupt
+from dct.core.step_arrays import StepArrays
 from dct.record.messages import step_messages
-from dct.step_arrays import StepArrays
 
 N = 3
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"

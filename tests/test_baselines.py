@@ -15,8 +15,8 @@ from dct.agents.dec_marl import DecMarl
 from dct.agents.learner import make_learner
 from dct.agents.leb_marl import LebMarl
 from dct.agents.nets import AttentionCritic
-from dct.env import EpisodeSpec, VecPlatoonEnv
-from dct.errors import RecipeError
+from dct.core.errors import RecipeError
+from dct.loops.env import EpisodeSpec, VecPlatoonEnv
 from dct.methods import LEARNING_ALGOS
 from dct.methods import METHODS as REGISTRY
 from tests.helpers import collect, constant_leader, make_recipe

@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 import torch
 
-import dct.train as train_module
-from dct.env import VecPlatoonEnv
-from dct.recipe import BlackoutMixConfig, load_recipe
+import dct.loops.train as train_module
+from dct.core.recipe import BlackoutMixConfig, load_recipe
+from dct.loops.env import VecPlatoonEnv
+from dct.loops.train import blackout_window, train
 from dct.record.checkpoint import load_checkpoint
 from dct.record.reader import read_run_logs
 from dct.registry import list_runs
-from dct.train import blackout_window, train
 from tests.helpers import refused
 
 QUICKSTART = "recipes/quickstart.yaml"

@@ -18,7 +18,7 @@ from dct.channel.report import (
     mean_burst_length,
     pdr_by_distance,
 )
-from dct.recipe import (
+from dct.core.recipe import (
     AbstractChannelConfig,
     ChannelConfig,
     DelayConfig,

@@ -13,13 +13,13 @@ import pytest
 import torch
 
 from dct.analysis.checkpoint_curve import SET_TAG, collision_free_from, first_at_quality
-from dct.checkpoint_evals import CheckpointSelection, parse_checkpoints
-from dct.errors import CheckpointError
-from dct.evaluate import total_eval_steps
+from dct.core.errors import CheckpointError
+from dct.loops.checkpoint_evals import CheckpointSelection, parse_checkpoints
+from dct.loops.evaluate import total_eval_steps
+from dct.loops.stress import stress_recipe, stress_steps
 from dct.record.checkpoint import checkpoint_times, load_checkpoint
 from dct.record.writer import McapRecorder
 from dct.registry import create_run, find_run, list_runs
-from dct.stress import stress_recipe, stress_steps
 from tests.helpers import make_recipe
 from tests.test_cli import dct
 

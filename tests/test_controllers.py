@@ -7,8 +7,8 @@ import pytest
 
 from dct.controllers.acc import acc_law
 from dct.controllers.factory import make_controller
-from dct.env import EpisodeSpec, VecPlatoonEnv
-from dct.leaders import resolve_profile
+from dct.data.leaders import resolve_profile
+from dct.loops.env import EpisodeSpec, VecPlatoonEnv
 from dct.methods import CLASSICAL_ALGOS
 from dct.platoon.observe import P
 from tests.helpers import constant_leader, make_recipe

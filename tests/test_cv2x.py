@@ -17,8 +17,8 @@ from dct.channel.cv2x_radio import (
     shadowing_step,
 )
 from dct.channel.cv2x_sps import Sps, choose_by_sensing, draw_counters
-from dct.errors import RecipeError
-from dct.recipe import BackgroundConfig, Cv2xConfig
+from dct.core.errors import RecipeError
+from dct.core.recipe import BackgroundConfig, Cv2xConfig
 
 Z = 4.5  # z of the statistical checks
 

@@ -6,13 +6,13 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from dct.blackout import BLACKOUT_CASES, blackout_recipe, reconverge_s
 from dct.controllers import kalman
 from dct.controllers.dcacc import ploeg_law
 from dct.controllers.factory import make_controller
-from dct.errors import RecipeError
+from dct.core.errors import RecipeError
+from dct.core.recipe import KalmanConfig
+from dct.loops.blackout import BLACKOUT_CASES, blackout_recipe, reconverge_s
 from dct.platoon.observe import A, Observation
-from dct.recipe import KalmanConfig
 from tests.helpers import constant_leader, make_recipe
 from tests.test_cli import dct
 from tests.test_controllers import NGSIM, rollout
@@ -147,7 +147,7 @@ def test_dcacc_follows_without_v2v():
 @pytest.mark.parametrize("bad", ["algo.kalman.gap_std_m=-1", "algo.kalman.jerk_std_mps3=0",
                                  "algo.kalman.maneuver_time_s=-2", "algo.degraded=radar"])
 def test_bad_degraded_settings_are_recipe_errors_and_exit_2(bad, runs_dir):
-    from dct.recipe import apply_overrides, recipe_from_dict
+    from dct.core.recipe import apply_overrides, recipe_from_dict
 
     algo = "dcacc" if "kalman" in bad else "path-cacc"
     with pytest.raises(RecipeError):

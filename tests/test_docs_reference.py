@@ -10,8 +10,8 @@ import pytest
 import yaml
 from pydantic import Field
 
-import dct.recipe
-from dct.recipe import PlatoonConfig, Recipe
+import dct.core.recipe
+from dct.core.recipe import PlatoonConfig, Recipe
 
 ROOT = Path(__file__).parents[1]
 GENERATOR = ROOT / "docs" / "gen_recipe_ref.py"
@@ -55,7 +55,7 @@ class _RecipeWithBrakeLights(Recipe):
 def test_a_new_field_with_a_description_appears_in_the_built_reference(gen, monkeypatch) -> None:
     before = _generated_page(gen)
     assert "brake_light_delay_ms" not in before
-    monkeypatch.setattr(dct.recipe, "Recipe", _RecipeWithBrakeLights)  # as if the field were in dct/recipe.py
+    monkeypatch.setattr(dct.core.recipe, "Recipe", _RecipeWithBrakeLights)  # as if the field were in dct/core/recipe.py
     after = _generated_page(gen)
     row = next(line for line in after.splitlines() if line.startswith("| `brake_light_delay_ms` |"))
     assert row == "| `brake_light_delay_ms` | float (≥ 0) | `120.0` | ms | time from a brake command to its light, ms |"

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from dct.core.recipe import PlatoonConfig, RewardConfig
 from dct.platoon.dynamics import (
     collided,
     desired_gap_m,
@@ -14,7 +15,6 @@ from dct.platoon.dynamics import (
     tracking_errors,
 )
 from dct.platoon.reward import jerk_term, reward
-from dct.recipe import PlatoonConfig, RewardConfig
 
 CFG = PlatoonConfig()
 

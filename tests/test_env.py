@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from dct.controllers.factory import make_controller
-from dct.env import EpisodeSpec, VecPlatoonEnv
-from dct.leaders import resolve_profile
+from dct.data.leaders import resolve_profile
+from dct.loops.env import EpisodeSpec, VecPlatoonEnv
 from tests.helpers import constant_leader, make_recipe
 
 NGSIM = resolve_profile("i80_0400_veh368", make_recipe().leader, 0.1)

@@ -89,7 +89,7 @@ def test_export_parquet_and_csv_match_the_log_and_metrics(eval_run, tmp_path):
 
 
 def test_write_table_rejects_unknown_format_and_mismatched_batches(tmp_path):
-    from dct.errors import DctError
+    from dct.core.errors import DctError
 
     with pytest.raises(DctError, match="unknown format"):
         write_table([{"a": np.zeros(1)}], tmp_path / "x.xls", "xls")

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from dct.analysis.summary import SCALARS, summary_data, verdict_lines, verdicts
-from dct.errors import RecipeError
-from dct.recipe import load_recipe_dict, recipe_from_dict
+from dct.core.errors import RecipeError
+from dct.core.recipe import load_recipe_dict, recipe_from_dict
 from dct.sweep import cell_recipes, create_sweep, expand_cells, load_sweep_file, open_sweep
 
 REPO = Path(__file__).resolve().parents[1]
@@ -183,7 +183,7 @@ def fair_sweeps(tmp_path_factory):
     sweep (PATH CACC default and tuned x 2 seeds) on 2 training profiles and the 42-leader test split,
     numpy backend, 100-step windows: every cell evaluated in-process in seconds."""
     from dct.controllers.factory import build_controller
-    from dct.evaluate import evaluate
+    from dct.loops.evaluate import evaluate
     from tests.test_report import _fake_training
 
     root = tmp_path_factory.mktemp("fair")

@@ -13,7 +13,7 @@ ROOT = Path(__file__).resolve().parents[1]
 # what only training, evaluation, figures, sweeps, tuning or SUMO need
 HEAVY = ("torch", "ray", "matplotlib", "pandas", "pyarrow", "optuna", "libsumo", "traci", "sumolib")
 # not heavy packages, but each costs a large share of the --help budget (3x `import typer, rich, pydantic`)
-SLOW = ("numpy", "dct.recipe", "dct.record.reader")
+SLOW = ("numpy", "dct.core.recipe", "dct.record.reader")
 
 
 def imported_modules(args: list[str], tmp_path: Path, env: dict[str, str] | None = None) -> tuple[set[str], str]:
@@ -84,20 +84,20 @@ def test_cli_choice_names_are_the_analysis_names():
 
 
 def test_stress_leader_names_load_on_demand():
-    import dct.stress
-    from dct.leaders import STRESS_LEADERS
-    from dct.stress import STRESS_LEADER_NAMES
+    import dct.loops.stress
+    from dct.data.leaders import STRESS_LEADERS
+    from dct.loops.stress import STRESS_LEADER_NAMES
 
     assert tuple(STRESS_LEADERS) == STRESS_LEADER_NAMES and len(STRESS_LEADER_NAMES) >= 5
     with pytest.raises(AttributeError):
-        dct.stress.NO_SUCH_NAME  # noqa: B018 - the module's __getattr__ still refuses other names
+        dct.loops.stress.NO_SUCH_NAME  # noqa: B018 - the module's __getattr__ still refuses other names
 
 
 def test_sweep_with_ray_but_no_ray_installed_is_one_line_naming_the_extra(tmp_path, monkeypatch):
     from typer.testing import CliRunner
 
     from dct.cli.main import app
-    from dct.errors import DctError
+    from dct.core.errors import DctError
     from dct.sweep.backends import RayBackend
 
     monkeypatch.setitem(sys.modules, "ray", None)  # as if not installed: importing and looking it up both fail
@@ -114,6 +114,6 @@ def test_sweep_with_ray_but_no_ray_installed_is_one_line_naming_the_extra(tmp_pa
 
 def test_the_blackout_choice_names_equal_the_suite():
     from dct.analysis.names import BLACKOUT_CASE_NAMES, EPISODE_SET_NAMES
-    from dct.blackout import BLACKOUT_CASES, EPISODE_SETS
+    from dct.loops.blackout import BLACKOUT_CASES, EPISODE_SETS
 
     assert tuple(BLACKOUT_CASES) == BLACKOUT_CASE_NAMES and tuple(EPISODE_SETS) == EPISODE_SET_NAMES

@@ -20,9 +20,9 @@ import pytest
 
 from dct.agents.learner import make_learner
 from dct.agents.policy import PolicyController
-from dct.env import VecPlatoonEnv
+from dct.interop.pettingzoo import PlatoonParallelEnv
+from dct.loops.env import VecPlatoonEnv
 from dct.methods import LEARNING_ALGOS
-from dct.pettingzoo_env import PlatoonParallelEnv
 from dct.policies.catalog import find_policy
 from dct.policies.load import policy_recipe
 from tests.helpers import make_recipe

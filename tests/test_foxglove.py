@@ -13,11 +13,11 @@ import pytest
 from foxglove import messages as fm
 
 from dct.analysis.episodes import episodes_from_messages
+from dct.analysis.loaders import load_traces
 from dct.analysis.metrics import run_metrics
 from dct.controllers.factory import make_controller
-from dct.evaluate import evaluate
-from dct.loaders import load_traces
-from dct.recipe import load_recipe
+from dct.core.recipe import load_recipe
+from dct.loops.evaluate import evaluate
 from dct.record.foxglove_rules import violations
 from dct.record.options import recorder_options, run_start_ns
 from dct.record.reader import read_log
@@ -309,7 +309,7 @@ def test_logging_the_scene_or_not_is_the_same_experiment_and_method() -> None:
     """Shipped policies and older runs resolved record.scene to false; unset (now the default) or true
     must still match them when sweeps reuse trainings and compare groups runs by method."""
     from dct.analysis.compare import method_key
-    from dct.recipe import recipe_to_yaml
+    from dct.core.recipe import recipe_to_yaml
     from dct.sweep import comparable_recipe
 
     dumps = [load_recipe("recipes/quickstart.yaml", [f"record.scene={v}"]).model_dump(mode="json")

@@ -20,10 +20,10 @@ from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 from pydantic import BaseModel
 
-from dct.errors import DctError
+from dct.core.errors import DctError
+from dct.core.recipe import Recipe, load_recipe
+from dct.loops.validate import check_recipe
 from dct.methods import METHODS
-from dct.recipe import Recipe, load_recipe
-from dct.validate import check_recipe
 from tests.helpers import CACC, accepted_or_one_red_line, registry_is_whole
 
 SETTINGS = settings(deadline=None, derandomize=True,

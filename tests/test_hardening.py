@@ -15,10 +15,10 @@ from pathlib import Path
 
 import pytest
 
-from dct.errors import PolicyError, RecipeError
+from dct.core.errors import PolicyError, RecipeError
+from dct.core.safeload import MAX_DEPTH, MAX_YAML_CHARS, load_json, load_yaml
 from dct.policies.bundle import META_FILE, RECIPE_FILE, SUMS_FILE, WEIGHTS_FILE, sha256
 from dct.policies.catalog import shipped_root
-from dct.safeload import MAX_DEPTH, MAX_YAML_CHARS, load_json, load_yaml
 from tests.helpers import CACC, refused, run_cli
 
 BASE = "name: x\nalgo: {name: path-cacc}\n"

@@ -3,8 +3,9 @@
 import numpy as np
 import pytest
 
-from dct.errors import LeaderProfileError
-from dct.leaders import (
+from dct.core.errors import LeaderProfileError
+from dct.core.recipe import LeaderConfig, SyntheticLeaderConfig
+from dct.data.leaders import (
     FT_TO_M,
     bundled_profiles,
     load_csv,
@@ -12,7 +13,6 @@ from dct.leaders import (
     resolve_profile,
     synthetic_profiles,
 )
-from dct.recipe import LeaderConfig, SyntheticLeaderConfig
 
 FIXTURE = "tests/fixtures/ngsim_raw_small.csv"
 
@@ -104,8 +104,8 @@ def test_synthetic_wide_distribution_covers_speeds_and_brakes_hard():
 
 
 def test_synthetic_share_weighs_the_draw_and_unset_keeps_the_uniform_stream():
-    from dct.errors import RecipeError
-    from dct.leaders import draw_profile, draw_weights, training_profiles
+    from dct.core.errors import RecipeError
+    from dct.data.leaders import draw_profile, draw_weights, training_profiles
     from tests.helpers import make_recipe
 
     def leader(**synthetic):

@@ -11,7 +11,7 @@ import torch
 from dct.agents import shaping
 from dct.agents.learner import make_learner
 from dct.agents.nets import MultiKeyGate, gate_entropy, gumbel_select
-from dct.env import EpisodeSpec, VecPlatoonEnv
+from dct.loops.env import EpisodeSpec, VecPlatoonEnv
 from dct.platoon.features import SPACING_SCALE_M
 from tests.helpers import constant_leader, make_recipe
 

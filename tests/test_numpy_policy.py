@@ -9,7 +9,7 @@ import torch
 from dct.agents.learner import make_learner
 from dct.agents.numpy_policy import NumpyPolicy, logsigmoid, sigmoid
 from dct.agents.policy import PolicyController
-from dct.env import EpisodeSpec, VecPlatoonEnv
+from dct.loops.env import EpisodeSpec, VecPlatoonEnv
 from dct.methods import LEARNING_ALGOS
 from dct.platoon.features import nan_to_num
 from tests.helpers import constant_leader, make_recipe

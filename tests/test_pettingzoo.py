@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from pettingzoo.test import parallel_api_test
 
-from dct.pettingzoo_env import PlatoonParallelEnv
+from dct.interop.pettingzoo import PlatoonParallelEnv
 from tests.helpers import make_recipe
 
 
@@ -43,7 +43,7 @@ def test_observations_fit_the_space_and_rewards_come_per_agent():
 
 def test_make_env_overrides_state_and_render():
     import dct
-    from dct.errors import RecipeError
+    from dct.core.errors import RecipeError
     from dct.platoon.features import SPACING_SCALE_M
 
     env = dct.make_env("recipes/quickstart.yaml", ["leader.window_steps=25", "platoon.n_vehicles=4"],

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import yaml
 
-from dct.recipe import recipe_from_dict
+from dct.core.recipe import recipe_from_dict
 from tests.helpers import refused, registry_is_whole, run_cli
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -114,7 +114,7 @@ def test_plugin_settings_are_validated_by_its_config_model(runs_dir, tmp_path, e
 def test_evaluate_with_a_custom_controller_records_that_controller(runs_dir, example_on_path):
     from my_controller.law import PdConfig, PdController
 
-    from dct.evaluate import evaluate
+    from dct.loops.evaluate import evaluate
     from dct.methods import METHODS
 
     recipe = recipe_from_dict(recipe_dict({"name": next(n for n, m in METHODS.items() if m.builder.endswith(
@@ -218,13 +218,13 @@ def test_the_example_law_closes_the_gap(example_on_path):
     """The example is a working controller: a follower behind its spacing target accelerates, ahead of it brakes."""
     from my_controller.law import PdConfig, PdController
 
-    from dct.env import VecPlatoonEnv
+    from dct.loops.env import VecPlatoonEnv
 
     recipe = recipe_from_dict(recipe_dict({"name": IMPORT_PATH}))
     controller = PdController(PdConfig(ka=0.0), recipe)
     env = VecPlatoonEnv(recipe, n_envs=1, seed=0)
     try:
-        from dct.evaluate import eval_batches
+        from dct.loops.evaluate import eval_batches
 
         obs = env.reset(eval_batches(recipe)[0].specs)
     finally:

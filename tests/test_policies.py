@@ -100,8 +100,8 @@ def test_the_shipped_headline_is_what_eval_policy_gives(runs_dir):
                                                 for a in ("dec-marl", "leb-marl", "d3pg"))])  # fmt: skip
 def test_export_then_load_acts_as_the_source_runs_restored_learner(runs_dir, tmp_path, algo, one_torch_thread):
     from dct.controllers.factory import load_policy_controller
-    from dct.env import EpisodeSpec, VecPlatoonEnv
-    from dct.leaders import resolve_profile
+    from dct.data.leaders import resolve_profile
+    from dct.loops.env import EpisodeSpec, VecPlatoonEnv
     from dct.policies.catalog import find_policy
     from dct.policies.export import run_recipe
     from dct.policies.load import load_shipped_controller, policy_recipe

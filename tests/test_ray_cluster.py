@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from dct.recipe import recipe_from_dict
+from dct.core.recipe import recipe_from_dict
 from dct.record.reader import read_run_logs
 from dct.sweep import build_controller, create_sweep, run_sweep
 from tests.helpers import wait_for
@@ -60,7 +60,7 @@ def _kill_mid_cell(state, node: WorkerNode) -> str:
 
 def _local_metrics(state, key: str, folder: Path) -> dict:
     """metrics.json of the same cell evaluated here, in-process (the reference a shipped run must match)."""
-    from dct.evaluate import evaluate
+    from dct.loops.evaluate import evaluate
 
     recipe = recipe_from_dict(state.recipes(key)[1])
     controller, parent = build_controller(recipe, str(folder), None)

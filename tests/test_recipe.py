@@ -6,9 +6,8 @@ import pytest
 import yaml
 from pydantic import ValidationError
 
-from dct.errors import RecipeError
-from dct.methods import CLASSICAL_ALGOS, LEARNING_ALGOS, METHOD_LABELS, METHODS
-from dct.recipe import (
+from dct.core.errors import RecipeError
+from dct.core.recipe import (
     apply_overrides,
     load_recipe,
     parse_yaml,
@@ -17,7 +16,8 @@ from dct.recipe import (
     recipe_to_yaml,
     upgrade_stored,
 )
-from dct.validate import check_recipe
+from dct.loops.validate import check_recipe
+from dct.methods import CLASSICAL_ALGOS, LEARNING_ALGOS, METHOD_LABELS, METHODS
 
 RECIPES = sorted(p for p in Path("recipes").rglob("*.yaml") if "sweeps" not in p.parts)
 

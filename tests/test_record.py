@@ -12,7 +12,7 @@ import orjson
 import pytest
 from mcap.reader import make_reader
 
-from dct.errors import DctError, LogCorrupt
+from dct.core.errors import DctError, LogCorrupt
 from dct.record.messages import step_messages, train_update_message
 from dct.record.reader import iter_messages, log_segments, read_log, read_run_logs
 from dct.record.schemas import STEP_TOPICS, TOPICS, schema_name

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from dct.controllers.factory import make_controller
-from dct.env import EpisodeSpec, VecPlatoonEnv
-from dct.errors import RecipeError
-from dct.leaders import resolve_profile
-from dct.recipe import recipe_from_dict
+from dct.core.errors import RecipeError
+from dct.core.recipe import recipe_from_dict
+from dct.data.leaders import resolve_profile
+from dct.loops.env import EpisodeSpec, VecPlatoonEnv
 
 # sha256 of _trajectory_digest at the default platoon, computed by dct before platoon.tau_range_s existed:
 # the field's default must leave every existing result bit-identical
@@ -175,7 +175,7 @@ def _recorded() -> dict:
 
 
 def test_recorded_weights_follow_from_their_episodes_and_the_headers_quote_them():
-    from dct.radio_weight import WEIGHT_TARGET, mean_s_of
+    from dct.loops.radio_weight import WEIGHT_TARGET, mean_s_of
 
     recorded = _recorded()
     folder = REPO / "recipes" / "regimes"
@@ -191,9 +191,9 @@ def test_recorded_weights_follow_from_their_episodes_and_the_headers_quote_them(
 
 
 def test_one_regimes_weight_is_reproduced_from_its_recipe_on_one_chunk_of_the_test_split():
-    from dct.radio_weight import CHUNK_EPISODES, mean_s_of, radio_weight
-    from dct.recipe import load_recipe
-    from dct.splits import split_profiles
+    from dct.core.recipe import load_recipe
+    from dct.data.splits import split_profiles
+    from dct.loops.radio_weight import CHUNK_EPISODES, mean_s_of, radio_weight
 
     recorded = _recorded()["headway-0.3"]
     chunk = list(split_profiles("test"))[:CHUNK_EPISODES]  # the chunk the full weight drove these in
@@ -210,7 +210,7 @@ def test_one_regimes_weight_is_reproduced_from_its_recipe_on_one_chunk_of_the_te
 
 
 def test_record_weight_replaces_the_header_line_and_the_header_leaves_it_out():
-    from dct.radio_weight import ChannelScore, RadioWeight, recipe_header, record_weight
+    from dct.loops.radio_weight import ChannelScore, RadioWeight, recipe_header, record_weight
 
     score = lambda s: ChannelScore(s, [s], 0, 42, {})  # noqa: E731
     w = RadioWeight("r", "path-cacc", score(0.5), score(0.25), [], [0])
@@ -242,9 +242,9 @@ def test_dct_regimes_weigh_writes_json_and_refuses_a_page_of_a_subset(tmp_path):
 
 
 def test_every_regime_recipe_checks_and_says_what_it_stresses_and_the_long_platoon_fits_sumo():
-    from dct.radio_weight import recipe_header
-    from dct.recipe import load_recipe
-    from dct.validate import check_recipe
+    from dct.core.recipe import load_recipe
+    from dct.loops.radio_weight import recipe_header
+    from dct.loops.validate import check_recipe
 
     files = sorted((REPO / "recipes" / "regimes").glob("*.yaml")) + sorted((REPO / "recipes" / "regimes").glob("tuned/*.yaml"))
     assert len(files) >= 12

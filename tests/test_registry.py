@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from dct import registry
-from dct.errors import AmbiguousRunId, DctError, RunNotFound
+from dct.core.errors import AmbiguousRunId, DctError, RunNotFound
 from dct.registry import create_run, default_runs_dir, find_run, list_runs
 from dct.registry import runs as registry_runs
 

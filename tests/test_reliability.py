@@ -18,12 +18,12 @@ import pytest
 import torch
 
 from dct import registry
-from dct.errors import DctError, PhysicsDiverged
-from dct.evaluate import evaluate
-from dct.recipe import load_recipe
+from dct.core.errors import DctError, PhysicsDiverged
+from dct.core.recipe import load_recipe
+from dct.core.step_arrays import first_nonfinite, raise_if_diverged
+from dct.loops.evaluate import evaluate
 from dct.record.writer import McapRecorder
 from dct.registry import RunLocked, acquire_run_lock, create_run, find_run, list_runs, lock_state
-from dct.step_arrays import first_nonfinite, raise_if_diverged
 from tests.helpers import CACC, SMALL, copy_run, refused, registry_is_whole, run_cli, wait_for
 
 TINY_TRAIN = [
@@ -156,7 +156,7 @@ def test_a_log_cut_in_half_is_analysed_with_one_warning_and_without_its_fragment
     assert res.exit_code == 0 and len(warnings) == 1 and warnings[0].startswith("warning: ")
     text = " ".join(res.stderr.split())
     assert "bytes unreadable" in text and "1 unfinished episode(s) left out" in text
-    from dct.loaders import load_traces
+    from dct.analysis.loaders import load_traces
 
     traces, damage = load_traces(find_run(runs_dir, run_dir.name), topics=())
     assert len(traces) == 1 and all(t.finished for t in traces) and damage.fragments == 1
@@ -172,7 +172,7 @@ def test_metrics_json_records_log_damage_and_the_checkpoint(eval_run) -> None:
     metrics = json.loads((eval_run / "metrics.json").read_text())
     assert metrics["log_damage"] is None and metrics["checkpoint"] is None and metrics["episodes"] == 2
     assert all(isinstance(reason, str) for reason in metrics["undefined"].values())
-    from dct.evaluate import write_metrics
+    from dct.loops.evaluate import write_metrics
 
     run = find_run(eval_run.parent, eval_run.name)
     copy = eval_run.parent.parent / "metrics-copy"
@@ -234,8 +234,8 @@ def test_synthetic_samples_are_bounded_together() -> None:
 
 
 def test_first_nonfinite_names_env_episode_step_and_vehicle(eval_run) -> None:
-    from dct.env import VecPlatoonEnv
-    from dct.evaluate import eval_batches
+    from dct.loops.env import VecPlatoonEnv
+    from dct.loops.evaluate import eval_batches
 
     recipe = load_recipe(eval_run / "resolved.yaml")
     env = VecPlatoonEnv(recipe, n_envs=1, seed=0)
@@ -295,7 +295,7 @@ def test_non_finite_physics_stops_the_episode_and_fails_the_run_with_step_and_ve
 
 def test_non_finite_physics_in_training_fails_the_run_with_step_and_vehicle(tmp_path, monkeypatch) -> None:
     import dct.agents.learner
-    from dct.train import train
+    from dct.loops.train import train
 
     build = dct.agents.learner.make_learner
 
@@ -423,7 +423,7 @@ def _torch_bytes(obj) -> bytes:
 
 
 def test_checkpoint_attachments_that_are_not_dct_checkpoints_are_refused(tmp_path) -> None:
-    from dct.errors import CheckpointError
+    from dct.core.errors import CheckpointError
     from dct.record.checkpoint import load_checkpoint
 
     good = _torch_bytes({"learner": {}, "meta": {"env_steps": 100, "log_ns": 1}})
@@ -444,7 +444,7 @@ def test_checkpoint_attachments_that_are_not_dct_checkpoints_are_refused(tmp_pat
 
 
 def test_a_damaged_newest_checkpoint_is_refused_unless_another_is_named(tmp_path) -> None:
-    from dct.errors import CheckpointError
+    from dct.core.errors import CheckpointError
     from dct.record.checkpoint import load_checkpoint
 
     ok = _torch_bytes({"learner": {}, "meta": {"env_steps": 50, "log_ns": 1}})

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from dct.agents.learner import make_learner
-from dct.errors import DctError
-from dct.recipe import load_recipe
+from dct.core.errors import DctError
+from dct.core.recipe import load_recipe
 from dct.record.replay_buffer import BUFFER_FILE, drop_buffer, load_buffer, save_buffer
 
 SMALL = ["train.buffer_size=50", "sim.envs=4"]

@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 from dct.analysis.compare import compare_data
+from dct.analysis.loaders import load_traces
 from dct.analysis.metrics import METRICS, run_metrics
 from dct.controllers.cacc import PathCacc
-from dct.evaluate import DecisionTimer, evaluate, total_eval_steps
-from dct.loaders import load_traces
-from dct.recipe import PathCaccConfig, recipe_from_dict, recipe_to_yaml
+from dct.core.recipe import PathCaccConfig, recipe_from_dict, recipe_to_yaml
+from dct.loops.evaluate import DecisionTimer, evaluate, total_eval_steps
 from dct.record.writer import McapRecorder
 from dct.registry import create_run, find_run, list_runs
 from dct.report import ALL_METRICS, build_report, grid_point, reward_band, write_report
@@ -300,7 +300,7 @@ def test_stress_section_only_when_asked_and_one_row_per_method_condition_and_lay
 
     def two_conditions(recipe, make, **kw):  # the suite cut to one leader and two conditions: seconds
         calls.append(kw["label"])
-        from dct.stress import stress_rows
+        from dct.loops.stress import stress_rows
 
         rows = stress_rows(recipe, make, leaders=["stress-brake-20-2"], conditions=("nominal", "blackout"), **kw)
         on_rows.append({"method": kw["label"], "episodes": sum(r["episodes"] for r in rows if r["safety"])})

@@ -9,8 +9,8 @@ import torch
 from dct.agents.learner import make_learner
 from dct.agents.policy import PolicyController
 from dct.controllers.cacc import PathCacc
-from dct.env import EpisodeSpec, VecPlatoonEnv
-from dct.errors import RecipeError
+from dct.core.errors import RecipeError
+from dct.loops.env import EpisodeSpec, VecPlatoonEnv
 from dct.methods import LEARNING_ALGOS
 from tests.helpers import constant_leader, make_recipe
 

@@ -2,7 +2,7 @@
 
 from pathlib import Path
 
-from dct.loaders import describe_resumes, resume_history
+from dct.analysis.loaders import describe_resumes, resume_history
 
 
 class _Run:

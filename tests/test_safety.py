@@ -9,10 +9,10 @@ import pytest
 
 from dct.analysis.metrics import safety_intervention_rate
 from dct.controllers.factory import make_controller
+from dct.core.recipe import PlatoonConfig, SafetyConfig
+from dct.loops.stress import stress_rows
 from dct.platoon.dynamics import step_vehicles
 from dct.platoon.safety import command_bound_mps2, filter_command
-from dct.recipe import PlatoonConfig, SafetyConfig
-from dct.stress import stress_rows
 from tests.helpers import make_recipe
 
 SAFETY = SafetyConfig()
@@ -111,7 +111,7 @@ def test_blackout_emergency_brake_collides_without_the_layer_and_not_with_it(bac
 
 
 def test_the_stress_progress_total_is_the_steps_the_suite_runs() -> None:
-    from dct.stress import stress_steps
+    from dct.loops.stress import stress_steps
 
     recipe = _blackout_brake(safety={"enabled": True})
     recipe = recipe.model_copy(update={"leader": recipe.leader.model_copy(update={"window_steps": 40})})
@@ -127,8 +127,8 @@ def test_the_stress_progress_total_is_the_steps_the_suite_runs() -> None:
 
 
 def test_the_env_logs_the_cut_only_when_the_layer_is_on() -> None:
-    from dct.env import EpisodeSpec, VecPlatoonEnv
-    from dct.leaders import stress_profile
+    from dct.data.leaders import stress_profile
+    from dct.loops.env import EpisodeSpec, VecPlatoonEnv
 
     spec = [EpisodeSpec(stress_profile("stress-brake-20-0", 0.1), 0)]
     for enabled in (True, False):
@@ -145,8 +145,8 @@ def test_the_env_logs_the_cut_only_when_the_layer_is_on() -> None:
 def test_the_env_filters_on_the_true_state_at_the_decision_instant_across_autoresets() -> None:
     # the env reads the observation's radar fields; they must be the state the command is applied in,
     # also right after an autoreset (the new episode's first observation, not the last one's)
-    from dct.env import EpisodeSpec, VecPlatoonEnv
-    from dct.leaders import stress_profile
+    from dct.data.leaders import stress_profile
+    from dct.loops.env import EpisodeSpec, VecPlatoonEnv
     from dct.platoon.dynamics import tracking_errors
 
     recipe = make_recipe(leader={"source": "synthetic", "window_steps": 150}, channel={"model": "ideal"})
@@ -181,7 +181,7 @@ def test_the_learner_stores_the_proposal_or_the_executed_command_and_pays_for_th
 
 @pytest.mark.parametrize("name", ["stress-brake-20-0", "stress-brake-20-2", "stress-brake-30-0"])
 def test_emergency_brake_leaders_brake_at_the_limit_to_their_target(name: str) -> None:
-    from dct.leaders import stress_profile
+    from dct.data.leaders import stress_profile
 
     p = stress_profile(name, 0.1)
     v_to = float(name.rsplit("-", 1)[1])
@@ -191,7 +191,7 @@ def test_emergency_brake_leaders_brake_at_the_limit_to_their_target(name: str) -
 
 
 def test_stop_and_go_starts_from_standstill_and_waves_stay_at_highway_speed() -> None:
-    from dct.leaders import stress_profile
+    from dct.data.leaders import stress_profile
 
     stop_go, waves = stress_profile("stress-stop-go", 0.1), stress_profile("stress-highway-waves", 0.1)
     assert stop_go.speed_mps[0] == 0.0 and stop_go.speed_mps.max() > 11.9 and np.isclose(stop_go.accel_mps2.min(), -3)
@@ -201,7 +201,7 @@ def test_stop_and_go_starts_from_standstill_and_waves_stay_at_highway_speed() ->
 
 def test_outage_loses_every_packet_in_its_window_only() -> None:
     from dct.channel.abstract import LossProcess
-    from dct.recipe import LossConfig
+    from dct.core.recipe import LossConfig
 
     loss = LossProcess(LossConfig(kind="outage", outage_from_step=5, outage_steps=3))
     rng = np.random.default_rng(0)

@@ -5,15 +5,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dct import splits
 from dct.analysis.compare import extra_splits, split_view
 from dct.analysis.metrics import run_metrics
-from dct.errors import RecipeError
-from dct.evaluate import TEST_WINDOW_STEPS, eval_batches, total_eval_steps
-from dct.leaders import bundled_profiles, resolve_profile
-from dct.recipe import LeaderConfig
+from dct.core.errors import RecipeError
+from dct.core.recipe import LeaderConfig
+from dct.data import splits
+from dct.data.leaders import bundled_profiles, resolve_profile
+from dct.loops.evaluate import TEST_WINDOW_STEPS, eval_batches, total_eval_steps
+from dct.loops.train import train
 from dct.registry import list_runs
-from dct.train import train
 from tests.helpers import make_recipe
 from tests.test_metrics import make_trace
 
@@ -43,17 +43,17 @@ def test_eval_runs_the_test_split_in_batches_of_its_own_window():
 
 
 def test_an_eval_loads_each_profile_once_and_its_step_count_loads_none(tmp_path, monkeypatch):
-    import dct.evaluate
+    import dct.loops.evaluate
     from dct.controllers.factory import make_controller
 
     loaded: list[str] = []
-    resolve = dct.evaluate.resolve_profile
-    monkeypatch.setattr(dct.evaluate, "resolve_profile", lambda ref, *a: loaded.append(ref) or resolve(ref, *a))
+    resolve = dct.loops.evaluate.resolve_profile
+    monkeypatch.setattr(dct.loops.evaluate, "resolve_profile", lambda ref, *a: loaded.append(ref) or resolve(ref, *a))
     recipe = make_recipe(
         eval={"profiles": ["i80_0400_veh2139", "stress-brake-20-0"], "seeds": [0, 1, 2]}, leader={"window_steps": 30}
     )
     assert total_eval_steps(recipe) == 3 * 2 * 30 and loaded == []
-    dct.evaluate.evaluate(recipe, tmp_path, make_controller(recipe), log=False)
+    dct.loops.evaluate.evaluate(recipe, tmp_path, make_controller(recipe), log=False)
     assert loaded == ["i80_0400_veh2139", "stress-brake-20-0"]
     with_test = make_recipe(eval={"profiles": ["i80_0400_veh1165"], "seeds": [0, 1]}, leader={"window_steps": 700})
     assert total_eval_steps(with_test) == sum(b.window_steps * len(b.specs) for b in eval_batches(with_test)) == 1000

@@ -8,13 +8,13 @@ import pytest
 libsumo = pytest.importorskip("libsumo")
 
 from dct.controllers.factory import make_controller  # noqa: E402
-from dct.env import EpisodeSpec, VecPlatoonEnv  # noqa: E402
-from dct.errors import RecipeError, SimCrashed  # noqa: E402
-from dct.leaders import resolve_profile  # noqa: E402
+from dct.core.errors import RecipeError, SimCrashed  # noqa: E402
+from dct.data.leaders import resolve_profile  # noqa: E402
+from dct.loops.env import EpisodeSpec, VecPlatoonEnv  # noqa: E402
+from dct.loops.validate import check_recipe  # noqa: E402
 from dct.record.messages import step_messages  # noqa: E402
 from dct.sim.sumo_backend import SumoSimulator  # noqa: E402
 from dct.sim.sumo_net import RoadLayout, TrafficSpec, build_network  # noqa: E402
-from dct.validate import check_recipe  # noqa: E402
 from tests.helpers import make_recipe  # noqa: E402
 
 pytestmark = pytest.mark.sumo

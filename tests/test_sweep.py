@@ -16,8 +16,8 @@ import pytest
 import typer
 from typer.testing import CliRunner
 
-from dct.errors import RecipeError
-from dct.recipe import AccConfig, DwocConfig, load_recipe, load_recipe_dict, recipe_from_dict
+from dct.core.errors import RecipeError
+from dct.core.recipe import AccConfig, DwocConfig, load_recipe, load_recipe_dict, recipe_from_dict
 from dct.registry import create_run, list_runs
 from dct.sweep import (
     SweepNotFound,
@@ -479,10 +479,10 @@ def test_a_training_whose_node_dies_resumes_from_its_last_checkpoint(tmp_path, m
     """retried: the sweep runs it again at once; resumed: no retries left, so the cell fails and
     `dct sweep --resume` (a new driver) takes it up from the staged copy, as after a lost driver;
     shared: the run was written straight into the registry, and the retry resumes that run."""
+    from dct.loops.train import load_checkpoint
     from dct.registry import find_run
     from dct.sweep import runner
     from dct.sweep.node import SCRATCH_ENV
-    from dct.train import load_checkpoint
 
     monkeypatch.setenv(SCRATCH_ENV, str(tmp_path / "node"))
     backend = _LosingNodeBackend()
@@ -524,7 +524,7 @@ def test_a_training_whose_node_dies_resumes_from_its_last_checkpoint(tmp_path, m
 def test_a_user_leader_csv_travels_with_a_ray_cell(tmp_path, monkeypatch, storage):
     import queue
 
-    from dct.leaders import resolve_profile
+    from dct.data.leaders import resolve_profile
     from dct.sweep.home import RunsHome
     from dct.sweep.node import SCRATCH_ENV, NodeHome
 

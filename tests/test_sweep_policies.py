@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from dct.analysis.loaders import train_summaries
 from dct.analysis.plots import reward_curve_data
-from dct.loaders import train_summaries
 from dct.policies.catalog import shipped_policies
 from dct.policies.export import export_policy
 from dct.registry import find_run, list_runs
@@ -79,7 +79,7 @@ def test_a_new_registry_evaluates_the_shipped_policies_instead_of_training(tmp_p
 
 
 def test_trained_from_policies_means_the_packages_own_and_a_path_must_exist(tmp_path):
-    from dct.errors import RecipeError
+    from dct.core.errors import RecipeError
     from dct.sweep.store import policies_to_reuse
 
     good, bad = policies_to_reuse("policies")
@@ -112,7 +112,7 @@ def _shas() -> dict[str, str]:
 def test_an_unreadable_policy_is_skipped_and_a_swapped_one_refused(tmp_path):
     import shutil
 
-    from dct.errors import PolicyError
+    from dct.core.errors import PolicyError
     from dct.policies.catalog import locate_policy
 
     shelf = tmp_path / "shelf"
@@ -150,10 +150,10 @@ def test_a_ray_job_carries_its_policy_folder_to_the_node(tmp_path):
 def test_a_shipped_training_state_continues_on_a_new_machine_exactly_as_resume_would(tmp_path, one_torch_thread):
     import torch
 
-    from dct.recipe import recipe_from_dict
+    from dct.core.recipe import recipe_from_dict
+    from dct.loops.train import train
     from dct.record.checkpoint import load_checkpoint
     from dct.record.replay_buffer import drop_buffer
-    from dct.train import train
 
     (tmp_path / "s.yaml").write_text(SWEEP)
     here = tmp_path / "here"

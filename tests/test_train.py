@@ -12,7 +12,7 @@ import pytest
 import torch
 
 from dct.analysis.episodes import episodes_from_run
-from dct.loaders import describe_resumes, resume_history
+from dct.analysis.loaders import describe_resumes, resume_history
 from dct.policies.export import export_policy
 from dct.record.checkpoint import load_checkpoint
 from dct.record.reader import read_run_logs

@@ -9,7 +9,7 @@ import optuna
 import pytest
 from pydantic import BaseModel
 
-from dct.recipe import (
+from dct.core.recipe import (
     AccConfig,
     DcaccConfig,
     DwocConfig,

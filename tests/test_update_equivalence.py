@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from dct.agents.learner import make_learner
-from dct.env import EpisodeSpec, VecPlatoonEnv
+from dct.loops.env import EpisodeSpec, VecPlatoonEnv
 from tests import reference_update
 from tests.helpers import collect, constant_leader, make_recipe
 

@@ -17,10 +17,10 @@ from dct.controllers.lqr import (
     platoon_error_model,
 )
 from dct.controllers.preview import _osqp, _qp, solve_preview
-from dct.env import EpisodeSpec
-from dct.errors import DctError, RecipeError
-from dct.evaluate import drive_batch
-from dct.leaders import LeaderProfile, resolve_profile
+from dct.core.errors import DctError, RecipeError
+from dct.data.leaders import LeaderProfile, resolve_profile
+from dct.loops.env import EpisodeSpec
+from dct.loops.evaluate import drive_batch
 from dct.methods import CLASSICAL_ALGOS, METHODS, ORACLES, YARDSTICKS
 from dct.platoon.dynamics import step_vehicles
 from tests.helpers import make_recipe, refused, registry_is_whole, run_cli

@@ -9,15 +9,15 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from dct import seeding
 from dct.agents import shaping
 from dct.agents.buffer import ReplayBuffer
 from dct.agents.nets import ActorOut
-from dct.errors import CheckpointError
+from dct.core import seeding
+from dct.core.errors import CheckpointError
+from dct.core.recipe import Recipe
 from dct.methods import method
 from dct.platoon.features import TRUE_STATE_DIM, Features, features_for
 from dct.platoon.observe import Observation
-from dct.recipe import Recipe
 
 
 def grad_norm(params) -> float:

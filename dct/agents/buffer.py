@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dct.errors import DctError
+from dct.core.errors import DctError
 
 
 class ReplayBuffer:

@@ -6,10 +6,10 @@ from typing import Protocol
 
 import numpy as np
 
-from dct.errors import RecipeError
+from dct.core.errors import RecipeError
+from dct.core.recipe import Recipe
 from dct.methods import LEARNING_ALGOS, method
 from dct.platoon.observe import Observation
-from dct.recipe import Recipe
 
 
 class Learner(Protocol):

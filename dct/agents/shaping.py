@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from dct.recipe import PlatoonConfig, RewardConfig
+from dct.core.recipe import PlatoonConfig, RewardConfig
 
 
 def compress_log1p(reward: torch.Tensor, knee: float) -> torch.Tensor:

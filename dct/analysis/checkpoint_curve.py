@@ -7,12 +7,12 @@ import math
 from pathlib import Path
 
 from dct.analysis.compare import headline_view, split_view
-from dct.loaders import read_metrics, run_recipe
+from dct.analysis.loaders import read_metrics, run_recipe
+from dct.data.splits import TEST_SPLIT
 from dct.record.checkpoint import checkpoint_times
 from dct.registry import Run, list_runs
-from dct.splits import TEST_SPLIT
 
-SET_TAG = "checkpoint_set"  # the tag an eval run of a checkpoint set carries (dct/checkpoint_evals.py): its set
+SET_TAG = "checkpoint_set"  # the tag an eval run of a checkpoint set carries (dct/loops/checkpoint_evals.py): its set
 EVAL_SET, STRESS_SET = "eval", "stress"
 # the curve's sets: the eval set's headline (the recipe's eval profiles: the training profiles in the paper
 # recipes), its test split, and the stress leaders' eval run

@@ -31,7 +31,7 @@ def headline_view(run_metrics: dict) -> dict:
 
 def extra_splits(runs: Sequence[tuple[str, dict]]) -> list[str]:
     """Splits besides the headline that some run reports (today: `test`), for a table each."""
-    from dct.splits import TEST_SPLIT
+    from dct.data.splits import TEST_SPLIT
 
     return [TEST_SPLIT] if any(split_view(rm, TEST_SPLIT) for _, rm in runs) else []
 
@@ -205,8 +205,8 @@ def _dotted(data, prefix: str = "") -> dict[str, object]:
 def method_entries(runs: Sequence[tuple[object, dict]]) -> list[tuple[str, dict | None, tuple[object, dict]]]:
     """group_methods' input from (registry Run, run_metrics) pairs: the recipe name, the resolved recipe
     (None when unreadable) and (root seed, metrics) of each run."""
-    from dct.errors import DctError
-    from dct.recipe import parse_yaml
+    from dct.core.errors import DctError
+    from dct.core.recipe import parse_yaml
 
     out = []
     for run, rm in runs:

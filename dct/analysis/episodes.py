@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dct.errors import LogCorrupt
+from dct.core.errors import LogCorrupt
 from dct.record.schemas import NO_SAMPLE_MS
 
 _chain = itertools.chain.from_iterable

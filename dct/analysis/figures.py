@@ -6,7 +6,7 @@ from __future__ import annotations
 import io
 from pathlib import Path
 
-from dct.errors import DctError
+from dct.core.errors import DctError
 from dct.registry.atomic import write_bytes_atomic
 
 DPI = 100

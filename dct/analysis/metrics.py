@@ -9,8 +9,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from dct.analysis.episodes import EpisodeTrace
-from dct.recipe import EvalConfig
-from dct.splits import TEST_SPLIT, split_of
+from dct.core.recipe import EvalConfig
+from dct.data.splits import TEST_SPLIT, split_of
 
 # Every array function below takes (T, N) arrays over all vehicles (0 = leader) and returns (N-1,)
 # values for CAV1..CAV(N-1); NaN means "not defined for this CAV" (reported as None).

@@ -11,6 +11,6 @@ METRIC_NAMES = (
 )
 STATS = ("mean", "iqm")  # how dct compare aggregates seeds in a cell
 
-# dct stress --blackout's choices (dct.blackout.BLACKOUT_CASES and EPISODE_SETS hold what each means)
+# dct stress --blackout's choices (dct.loops.blackout.BLACKOUT_CASES and EPISODE_SETS hold what each means)
 BLACKOUT_CASE_NAMES: tuple[str, ...] = ("total", "brake-blackout", "outage-5s", "loss50", "loss90")
 EPISODE_SET_NAMES: tuple[str, ...] = ("test", "brake")

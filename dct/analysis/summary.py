@@ -18,7 +18,7 @@ from dct.analysis.compare import (
     view_methods,
 )
 from dct.analysis.metrics import headline_episodes
-from dct.splits import TEST_SPLIT
+from dct.data.splits import TEST_SPLIT
 
 
 def _finite(values) -> list[float]:

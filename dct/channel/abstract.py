@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from dct.channel.base import Background, Transmission
-from dct.recipe import AbstractChannelConfig, DelayConfig, LossConfig
+from dct.core.recipe import AbstractChannelConfig, DelayConfig, LossConfig
 
 
 def off_diagonal(n_envs: int, n_vehicles: int) -> np.ndarray:

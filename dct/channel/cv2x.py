@@ -18,8 +18,8 @@ from dct.channel.cv2x_radio import (
     sinr_db,
 )
 from dct.channel.cv2x_sps import SUBFRAME_MS, Sps
-from dct.errors import DctError, RecipeError
-from dct.recipe import BackgroundConfig, Cv2xConfig
+from dct.core.errors import DctError, RecipeError
+from dct.core.recipe import BackgroundConfig, Cv2xConfig
 
 BACKGROUND_WINDOW_M = 1000.0  # numpy background lives on a stretch this long centred on the platoon
 RBS_PER_MHZ = 5  # LTE: 10 MHz = 50 resource blocks

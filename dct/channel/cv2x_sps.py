@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from dct.channel.cv2x_radio import rx_power_mw
-from dct.recipe import Cv2xConfig
+from dct.core.recipe import Cv2xConfig
 
 SUBFRAME_MS = 1.0  # LTE subframe
 

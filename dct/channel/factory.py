@@ -7,8 +7,8 @@ from dct.channel.base import Channel
 from dct.channel.cv2x import Cv2xChannel
 from dct.channel.ideal import IdealChannel
 from dct.channel.impair import ImpairedChannel, impair_active
-from dct.errors import RecipeError
-from dct.recipe import BackgroundConfig, ChannelConfig
+from dct.core.errors import RecipeError
+from dct.core.recipe import BackgroundConfig, ChannelConfig
 
 
 def make_channel(channel_cfg: ChannelConfig, dt_s: float, background: BackgroundConfig | None = None) -> Channel:

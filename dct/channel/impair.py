@@ -6,7 +6,7 @@ import numpy as np
 
 from dct.channel.abstract import LossProcess, off_diagonal, sample_delay_ms
 from dct.channel.base import Background, Channel, Transmission
-from dct.recipe import ImpairConfig
+from dct.core.recipe import ImpairConfig
 
 
 def impair_active(cfg: ImpairConfig) -> bool:

@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from dct.channel.base import Transmission
-from dct.errors import DctError
+from dct.core.errors import DctError
 
 _EPS = 1e-9  # float slack so that a delay of exactly k steps counts as k steps
 _FRESH = -(2**62)  # "nothing delivered yet": the first delivery sweeps the whole ring

@@ -8,9 +8,9 @@ import numpy as np
 
 from dct.channel.base import Channel
 from dct.channel.factory import make_channel
+from dct.core.recipe import Recipe
+from dct.core.seeding import rng as stream_rng
 from dct.platoon.dynamics import desired_gap_m
-from dct.recipe import Recipe
-from dct.seeding import rng as stream_rng
 
 PROBE_DISTANCES_M = (5.0, 10.0, 20.0, 30.0, 50.0, 75.0, 100.0, 150.0, 200.0, 250.0, 300.0, 350.0, 400.0,
                      450.0, 500.0)

@@ -34,7 +34,7 @@ def heatmap_command(
     """Communication heatmap: how often each receiver used each sender's information (from /comm/adjacency)."""
     from dct.analysis.figures import figure_format
     from dct.analysis.heatmap import communication_frequency, heatmap_png, render_terminal, vehicle_labels
-    from dct.loaders import load_traces, run_label
+    from dct.analysis.loaders import load_traces, run_label
     from dct.registry import find_run
 
     with user_errors():
@@ -96,10 +96,10 @@ def compare_command(
         split_view,
         view_methods,
     )
+    from dct.analysis.loaders import load_traces, run_label, traces_metrics
     from dct.analysis.plots import episode_caption, metric_bars_png, traces_png
     from dct.analysis.summary import split_methods, summary_data, summary_table
     from dct.cli.tables import table_metrics
-    from dct.loaders import load_traces, run_label, traces_metrics
     from dct.registry import find_run
 
     with user_errors():
@@ -164,8 +164,8 @@ def curves_command(
 ) -> None:
     """Learning curves: episode return (mean over agents) versus training env steps, from /train/episode."""
     from dct.analysis.figures import figure_format
+    from dct.analysis.loaders import run_label
     from dct.analysis.plots import reward_curve_data, reward_curve_png
-    from dct.loaders import run_label
     from dct.record.reader import read_run_logs
     from dct.registry import find_run
 

@@ -34,7 +34,7 @@ def channel_command(
     from dct.analysis.figures import figure_format
     from dct.analysis.plots import channel_png
     from dct.channel.report import channel_report
-    from dct.recipe import load_recipe
+    from dct.core.recipe import load_recipe
 
     with user_errors():
         recipe = load_recipe(recipe_file, overrides)

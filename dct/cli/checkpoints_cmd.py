@@ -94,7 +94,7 @@ def checkpoints_command(
     """
     from dct.analysis.checkpoint_curve import curve_png, curve_rows
     from dct.analysis.figures import figure_format
-    from dct.checkpoint_evals import require_training_run
+    from dct.loops.checkpoint_evals import require_training_run
     from dct.registry import find_run
 
     with user_errors():
@@ -118,20 +118,20 @@ def eval_checkpoint_set(
     """`dct eval --run ID --checkpoint all|FIRST:LAST`: one eval run per selected checkpoint and set, then
     the curve table."""
     from dct.analysis.checkpoint_curve import curve_rows
-    from dct.checkpoint_evals import (
+    from dct.cli.common import resolve_source, torch_single_thread
+    from dct.cli.progress import step_progress
+    from dct.controllers.factory import build_controller
+    from dct.core.errors import CheckpointError
+    from dct.loops.checkpoint_evals import (
         checkpoint_eval_steps,
         eval_sets,
         evaluate_checkpoints,
         require_training_run,
         select_checkpoints,
     )
-    from dct.cli.common import resolve_source, torch_single_thread
-    from dct.cli.progress import step_progress
-    from dct.controllers.factory import build_controller
-    from dct.errors import CheckpointError
+    from dct.loops.validate import check_recipe
     from dct.record.checkpoint import checkpoint_steps
     from dct.registry import ensure_root
-    from dct.validate import check_recipe
 
     with user_errors():
         if run_id is None or sumo_fcd is not None:

@@ -13,8 +13,8 @@ import typer
 from rich.console import Console
 from rich.text import Text
 
-from dct.errors import DctError, InputError
-from dct.textfile import read_text
+from dct.core.errors import DctError, InputError
+from dct.core.textfile import read_text
 
 console = Console()
 err_console = Console(stderr=True)
@@ -146,8 +146,8 @@ def runs_dir_default() -> Path:
 
 def resolve_source(recipe_file, run_id: str | None, overrides, runs_dir: Path, option: str):
     """Either a recipe file or a run to reuse (its resolved.yaml), never both: (recipe, text, run or None)."""
-    from dct.errors import RecipeError
-    from dct.recipe import load_recipe, load_recipe_dict, recipe_from_dict
+    from dct.core.errors import RecipeError
+    from dct.core.recipe import load_recipe, load_recipe_dict, recipe_from_dict
     from dct.registry import find_run
 
     if (recipe_file is None) == (run_id is None):

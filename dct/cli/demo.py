@@ -111,7 +111,7 @@ def main() -> int:
     budget = []  # `python -m dct.cli.demo --train-steps N` shortens the training (a quick look at the flow)
     if "--train-steps" in sys.argv:
         budget = ["--max-steps", sys.argv[sys.argv.index("--train-steps") + 1]]
-    from dct.recipe import load_recipe
+    from dct.core.recipe import load_recipe
 
     quickstart = load_recipe(QUICKSTART_RECIPE).name
     _dct("train", QUICKSTART_RECIPE, *budget)

@@ -56,13 +56,13 @@ def eval_command(
     With --checkpoint all (or FIRST:LAST) every (selected) checkpoint is evaluated, each as its own eval
     run, and --set applies to every one (e.g. --set sim.backend=numpy: bit-exact with SUMO, and cheaper).
     """
-    from dct.checkpoint_evals import parse_checkpoints
     from dct.cli.checkpoints_cmd import eval_checkpoint_set
     from dct.cli.progress import step_progress
     from dct.cli.tables import headline_table, metrics_table, read_metrics
-    from dct.evaluate import evaluate, total_eval_steps
+    from dct.loops.checkpoint_evals import parse_checkpoints
+    from dct.loops.evaluate import evaluate, total_eval_steps
+    from dct.loops.validate import check_recipe
     from dct.registry import ensure_root
-    from dct.validate import check_recipe
 
     runs_dir = runs_dir or runs_dir_default()
     with user_errors():
@@ -106,10 +106,10 @@ def build_controller(recipe, runs_dir, parent_id, checkpoint):
 
 def shipped_source(name, recipe_file, run, checkpoint, overrides):
     """(recipe, text, controller, tags) of `dct eval --policy NAME [RECIPE]`, checked before anything is written."""
-    from dct.errors import RecipeError
+    from dct.core.errors import RecipeError
+    from dct.loops.validate import check_recipe
     from dct.policies.catalog import find_policy
     from dct.policies.load import load_shipped_controller, policy_recipe
-    from dct.validate import check_recipe
 
     if run is not None or checkpoint is not None:
         raise RecipeError("--policy evaluates a shipped policy: it takes no --run or --checkpoint")

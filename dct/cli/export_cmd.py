@@ -37,9 +37,9 @@ def export_command(
     sender's information as that vehicle received it (delay_ms_from_<s>, dropped_from_<s>,
     used_from_<s>; s = 0 is the leader). episodes.<fmt> has one row per episode and CAV with every
     metric. Read them with pandas.read_parquet or pandas.read_csv."""
+    from dct.analysis.loaders import load_traces, run_method, traces_metrics
     from dct.cli.progress import step_progress
     from dct.export import export_tables, write_tensorboard
-    from dct.loaders import load_traces, run_method, traces_metrics
     from dct.registry import find_run
 
     with user_errors():

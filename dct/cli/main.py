@@ -99,8 +99,8 @@ def leaders_command() -> None:
     from rich.table import Table
 
     from dct.cli.common import console
-    from dct.leaders import STRESS_LEADERS, bundled_profiles, resolve_profile
-    from dct.recipe import LeaderConfig
+    from dct.core.recipe import LeaderConfig
+    from dct.data.leaders import STRESS_LEADERS, bundled_profiles, resolve_profile
 
     table = Table(title="bundled leader profiles (NGSIM I-80 and stress-*, 0.1 s)")
     for col in ("name", "duration s", "mean m/s", "min m/s", "max m/s"):

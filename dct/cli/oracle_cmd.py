@@ -32,12 +32,12 @@ def oracle_command(
     like any method. A QP that fails names its episode and no bound is recorded.
     """
     from dct.analysis.bound import TEST, TRAIN, gap_to_bound, mean_s
-    from dct.errors import RecipeError
-    from dct.evaluate import total_eval_steps
+    from dct.core.errors import RecipeError
+    from dct.loops.evaluate import total_eval_steps
+    from dct.loops.oracle import oracle_recipe, run_oracles
+    from dct.loops.validate import check_recipe
     from dct.methods import BOUND, ORACLES, label
-    from dct.oracle import oracle_recipe, run_oracles
     from dct.registry import ensure_root
-    from dct.validate import check_recipe
 
     runs_dir = runs_dir or runs_dir_default()
     with user_errors():

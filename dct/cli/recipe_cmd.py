@@ -21,8 +21,8 @@ def check(
     several files, validate each (stopping at the first bad one) and print one ok line per file."""
     from rich.syntax import Syntax
 
-    from dct.recipe import load_recipe, recipe_to_yaml
-    from dct.validate import check_recipe
+    from dct.core.recipe import load_recipe, recipe_to_yaml
+    from dct.loops.validate import check_recipe
 
     for file in files:
         with user_errors():
@@ -38,6 +38,6 @@ def check(
 @app.command("schema")
 def schema() -> None:
     """Print the JSON Schema of a recipe (for editors and tooling)."""
-    from dct.recipe import recipe_schema
+    from dct.core.recipe import recipe_schema
 
     typer.echo(json.dumps(recipe_schema(), indent=2))

@@ -31,16 +31,16 @@ def weigh(
     S is the all-CAV mean string stability; the perfect side is channel.model ideal without impairment.
     Nothing is registered: the weight is recomputed from the recipe alone.
     """
-    from dct.errors import RecipeError
-    from dct.radio_weight import (
+    from dct.core.errors import RecipeError
+    from dct.core.recipe import load_recipe
+    from dct.core.textfile import read_text
+    from dct.loops.radio_weight import (
         radio_weight,
         recipe_header,
         record_weight,
         weights_json,
         weights_page,
     )
-    from dct.recipe import load_recipe
-    from dct.textfile import read_text
 
     subset = [p.strip() for p in profiles.split(",") if p.strip()] if profiles else None
     rows = []

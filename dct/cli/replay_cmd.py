@@ -27,7 +27,7 @@ def replay_command(
     Writes a network, vehicle types, floating-car data made from log.mcap and replay.sumocfg (SUMO's
     fcd-replay device moves the vehicles): one road per episode, side by side, every episode starting at
     time 0. Without --gui, it prints the sumo-gui command to run where there is a screen."""
-    from dct.loaders import load_traces, run_recipe
+    from dct.analysis.loaders import load_traces, run_recipe
     from dct.registry import find_run
     from dct.sim.replay import ReplayError, check_display, sumo_command, sumo_env, write_replay
 

@@ -17,8 +17,8 @@ def scene_command(
     For runs recorded without it (training runs, or record.scene: false). Open log.mcap and scene.mcap
     together in Foxglove (select both in Open local file): they share one clock. Eval runs record the
     scene in their log already."""
+    from dct.analysis.loaders import run_recipe
     from dct.cli.progress import step_progress
-    from dct.loaders import run_recipe
     from dct.record.options import scene_painter
     from dct.record.sidecar import check_drawable, write_scene_sidecar
     from dct.registry import find_run
@@ -28,7 +28,7 @@ def scene_command(
         check_drawable(run.dir)  # before the progress bar: a refusal is one line
         recipe = run_recipe(run)
         if recipe is None:
-            from dct.errors import InputError
+            from dct.core.errors import InputError
 
             raise InputError(f"{run.id}: resolved.yaml cannot be read, so the vehicle length is unknown")
         with step_progress("scene", None, quiet) as advance:

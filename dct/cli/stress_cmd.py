@@ -9,8 +9,8 @@ from rich.table import Table
 
 from dct.analysis.names import BLACKOUT_CASE_NAMES, EPISODE_SET_NAMES
 from dct.cli.common import Overrides, RunsDir, choices, console, resolve_source, runs_dir_default, user_errors
-from dct.errors import RecipeError
-from dct.stress import STRESS_CONDITIONS
+from dct.core.errors import RecipeError
+from dct.loops.stress import STRESS_CONDITIONS
 
 SAFETY_CHOICES = {"both": (True, False), "on": (True,), "off": (False,)}
 StressCondition = choices("StressCondition", STRESS_CONDITIONS)
@@ -95,12 +95,12 @@ def stress_command(
     recipe's eval leaders, each under: the recipe's channel, a blackout (100 % loss), 60 % bursty loss with
     300 ms extra delay, and an 8 s outage over the brake (stale, then sudden data). Nothing is registered.
 
-    With --blackout: the blackout suite (dct/blackout.py) of the recipe against --reference."""
+    With --blackout: the blackout suite (dct/loops/blackout.py) of the recipe against --reference."""
     import orjson
 
     from dct.cli.eval_cmd import build_controller
     from dct.cli.progress import step_progress
-    from dct.stress import stress_rows, stress_steps
+    from dct.loops.stress import stress_rows, stress_steps
 
     runs_dir = runs_dir or runs_dir_default()
     with user_errors():
@@ -129,9 +129,9 @@ def stress_command(
 def _blackout(recipe, source, checkpoint, case, episodes, reference, out, quiet, runs_dir) -> None:
     import orjson
 
-    from dct.blackout import blackout_rows
     from dct.cli.eval_cmd import build_controller
-    from dct.recipe import load_recipe
+    from dct.core.recipe import load_recipe
+    from dct.loops.blackout import blackout_rows
 
     ref = load_recipe(reference)
     parent = source.id if source else None

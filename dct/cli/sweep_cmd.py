@@ -11,7 +11,7 @@ import typer
 from rich.markup import escape
 
 from dct.cli.common import Overrides, RunsDir, console, err_console, runs_dir_default, say_damage, user_errors
-from dct.errors import DctError, RecipeError
+from dct.core.errors import DctError, RecipeError
 
 if TYPE_CHECKING:
     from rich.progress import Progress
@@ -192,7 +192,7 @@ def _dry_run(sweep_file: Path, overrides: list[str] | None, axes: list[str] | No
     """Every cell of the file validated (as `dct sweep` does before creating anything) and listed."""
     from rich.table import Table
 
-    from dct.recipe import recipe_from_dict
+    from dct.core.recipe import recipe_from_dict
     from dct.sweep import cell_recipes, expand_cells, load_sweep_file
     from dct.sweep.cells import validate_cells
 

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 from dct.analysis.compare import compare_table
+from dct.analysis.loaders import read_metrics as read_metrics  # the commands take it from here
+from dct.analysis.loaders import run_label
 from dct.cli.common import console
-from dct.loaders import read_metrics as read_metrics  # the commands take it from here
-from dct.loaders import run_label
 from dct.registry import Run
 
 TABLE_METRICS = (

@@ -17,7 +17,7 @@ from dct.cli.common import (
     user_errors,
     with_fcd,
 )
-from dct.errors import RecipeError
+from dct.core.errors import RecipeError
 
 
 def train_command(
@@ -45,9 +45,9 @@ def train_command(
     a second --resume of a live run is refused, naming the live pid.
     """
     from dct.cli.progress import step_progress
+    from dct.loops.train import steps_target, train
+    from dct.loops.validate import check_recipe
     from dct.registry import ensure_root
-    from dct.train import steps_target, train
-    from dct.validate import check_recipe
 
     root = runs_dir or runs_dir_default()
     torch_single_thread()

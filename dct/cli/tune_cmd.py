@@ -11,7 +11,7 @@ import typer
 from rich.table import Table
 
 from dct.cli.common import Overrides, RunsDir, console, err_console, runs_dir_default, user_errors
-from dct.errors import RecipeError
+from dct.core.errors import RecipeError
 
 _DURATION = re.compile(r"^\s*(\d+(?:\.\d+)?)\s*([smh]?)\s*$")
 
@@ -92,7 +92,7 @@ def tune_command(
     is kept in a registry run (study.db, trials.csv/json, importance.json, summary.json, best.yaml); Ctrl-C
     stops it and `dct tune --resume ID` continues. The best feasible trial is written as a recipe.
     """
-    from dct.recipe import load_recipe
+    from dct.core.recipe import load_recipe
     from dct.tune.study import DEFAULT_TRIALS, TuneSettings, open_study_run, run_study, start_study
 
     budget_s = parse_duration_s(time_budget) if time_budget else None

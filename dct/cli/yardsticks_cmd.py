@@ -31,13 +31,13 @@ def yardsticks_command(
     the mean S_i over all CAVs; CAV2-5 is a secondary column. Every evaluation is a registry run, reused
     by later calls on the same episodes.
     """
-    from dct.errors import RecipeError
-    from dct.evaluate import total_eval_steps
-    from dct.recipe import load_recipe
+    from dct.core.errors import RecipeError
+    from dct.core.recipe import load_recipe
+    from dct.loops.evaluate import total_eval_steps
+    from dct.loops.validate import check_recipe
+    from dct.loops.yardsticks import cache_key, cached_runs, contenders, evaluate_contenders
     from dct.registry import ensure_root, write_bytes_atomic, write_text_atomic
     from dct.report.yardsticks import render_figure, render_markdown, yardstick_records
-    from dct.validate import check_recipe
-    from dct.yardsticks import cache_key, cached_runs, contenders, evaluate_contenders
 
     runs_dir = runs_dir or runs_dir_default()
     with user_errors():

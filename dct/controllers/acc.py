@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from dct.core.recipe import AccConfig, PlatoonConfig
 from dct.platoon.dynamics import desired_gap_m
 from dct.platoon.observe import Observation
-from dct.recipe import AccConfig, PlatoonConfig
 
 
 def acc_law(obs: Observation, gains: AccConfig, platoon: PlatoonConfig) -> np.ndarray:

@@ -22,9 +22,9 @@ from dct.controllers.acc import acc_law
 from dct.controllers.adjacency import leader_adjacency, received_adjacency
 from dct.controllers.dcacc import ploeg_law
 from dct.controllers.kalman import PredecessorAccelEstimator
+from dct.core.recipe import PathCaccConfig, PlatoonConfig
 from dct.platoon.dynamics import desired_gap_m
 from dct.platoon.observe import A, Observation, V
-from dct.recipe import PathCaccConfig, PlatoonConfig
 
 
 def _fresh(avail: np.ndarray, age_ms: np.ndarray, max_age_ms: float) -> np.ndarray:

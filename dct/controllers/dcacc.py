@@ -16,9 +16,9 @@ from __future__ import annotations
 import numpy as np
 
 from dct.controllers.kalman import PredecessorAccelEstimator
+from dct.core.recipe import DcaccConfig, PlatoonConfig
 from dct.platoon.dynamics import desired_gap_m
 from dct.platoon.observe import Observation
-from dct.recipe import DcaccConfig, PlatoonConfig
 
 
 def ploeg_law(obs: Observation, kp: float, kd: float, feed_forward_mps2: np.ndarray, platoon: PlatoonConfig) -> np.ndarray:

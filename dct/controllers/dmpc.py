@@ -33,10 +33,10 @@ import numpy as np
 
 from dct.controllers.acc import acc_law
 from dct.controllers.adjacency import received_adjacency
-from dct.errors import RecipeError
+from dct.core.errors import RecipeError
+from dct.core.recipe import PlatoonConfig
 from dct.methods import DmpcCaccConfig
 from dct.platoon.observe import A, Observation, P, V
-from dct.recipe import PlatoonConfig
 
 _BOUND_SLACK = 1e-9
 

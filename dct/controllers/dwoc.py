@@ -17,9 +17,9 @@ import numpy as np
 from dct.controllers.acc import acc_law
 from dct.controllers.adjacency import received_adjacency
 from dct.controllers.kalman import PredecessorAccelEstimator
+from dct.core.recipe import DwocConfig, PlatoonConfig
 from dct.platoon.dynamics import desired_gap_m, multi_hop_spacing_error_m
 from dct.platoon.observe import A, Observation, P, T, V, extrapolate
-from dct.recipe import DwocConfig, PlatoonConfig
 
 
 class Dwoc:

@@ -7,7 +7,7 @@ dct.policies.load.load_shipped_controller (the policies layer sits above this on
 
 from __future__ import annotations
 
-from dct.errors import RecipeError
+from dct.core.errors import RecipeError
 from dct.methods import is_plugin, method
 
 

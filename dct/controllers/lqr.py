@@ -36,11 +36,11 @@ import scipy.linalg
 
 from dct.controllers.acc import acc_law
 from dct.controllers.adjacency import received_adjacency
-from dct.errors import RecipeError
+from dct.core.errors import RecipeError
+from dct.core.recipe import PlatoonConfig
 from dct.methods import LqrCaccConfig, OracleLqrConfig
 from dct.platoon.dynamics import desired_gap_m
 from dct.platoon.observe import A, Observation
-from dct.recipe import PlatoonConfig
 
 
 def follower_error_model(

@@ -12,7 +12,7 @@ dct.platoon.observe.Observation (own state, radar, and the V2V samples each vehi
 and the return value (commands (E, N-1) in m/s², adjacency (E, N, N) [sender][receiver] of the links the
 decision used). It is built as `Class(settings, recipe)`: `settings` is the algo section without `name`,
 validated by the class's own pydantic model when the class declares one as `Config` (else a plain dict,
-which the constructor checks itself); `recipe` is the whole dct.recipe.Recipe (platoon, channel, safety ...).
+which the constructor checks itself); `recipe` is the whole dct.core.recipe.Recipe (platoon, channel, safety ...).
 dct never trains a plugin: a learned one is judged as a frozen policy.
 """
 
@@ -23,7 +23,7 @@ from typing import Any
 
 from pydantic import BaseModel, ValidationError
 
-from dct.errors import ControllerError, DctError
+from dct.core.errors import ControllerError, DctError
 from dct.methods import METHODS, plugin_entry_points
 from dct.registry.provenance import code_provenance
 

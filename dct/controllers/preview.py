@@ -28,10 +28,10 @@ import scipy.sparse as sp
 import scipy.sparse.linalg
 
 from dct.controllers.adjacency import received_adjacency
-from dct.errors import DctError, RecipeError
+from dct.core.errors import DctError, RecipeError
+from dct.core.recipe import PlatoonConfig
 from dct.methods import OraclePreviewConfig
 from dct.platoon.observe import Observation
-from dct.recipe import PlatoonConfig
 
 _BOUND_SLACK = 1e-9  # a bound met within this is met (round-off of the KKT solve)
 
@@ -201,7 +201,7 @@ class PreviewOptimum:
     """Plays each episode's perfect-preview optimum open loop (see the module docstring).
 
     It needs the leader's whole window before the episode starts: the episode driver hands it over
-    through `preview(leader_speed_mps, leader_accel_mps2)` right after every reset (dct.evaluate.drive_batch).
+    through `preview(leader_speed_mps, leader_accel_mps2)` right after every reset (dct.loops.evaluate.drive_batch).
     The plan is solved at the episode's first observation, from the followers' initial state.
     """
 

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from dct.analysis.episodes import EpisodeTrace
-from dct.errors import DctError
+from dct.core.errors import DctError
 from dct.export.tables import episode_columns, step_columns
 
 FORMATS = ("parquet", "csv")

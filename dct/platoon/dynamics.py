@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dct.recipe import PlatoonConfig
+from dct.core.recipe import PlatoonConfig
 
 # the rear of the platoon starts this far from the start of the road (env layout, SUMO road, road check)
 START_MARGIN_M = 20.0

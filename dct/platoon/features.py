@@ -12,11 +12,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dct.errors import RecipeError
+from dct.core.errors import RecipeError
+from dct.core.recipe import PlatoonConfig, Recipe
 from dct.methods import method
 from dct.platoon.dynamics import desired_gap_m, multi_hop_spacing_error_m
 from dct.platoon.observe import A, Observation, P, V, extrapolate
-from dct.recipe import PlatoonConfig, Recipe
 
 # Typical magnitudes: they bring every feature to O(1) without hiding the range the reward cares about.
 SPEED_SCALE_MPS = 10.0

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dct.recipe import PlatoonConfig, RewardConfig
+from dct.core.recipe import PlatoonConfig, RewardConfig
 
 
 def jerk_term(accel_prev_mps2: np.ndarray, accel_mps2: np.ndarray, cfg: PlatoonConfig) -> np.ndarray:

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dct.recipe import PlatoonConfig, SafetyConfig
+from dct.core.recipe import PlatoonConfig, SafetyConfig
 
 
 def predecessor_stop_m(speed_mps: np.ndarray, brake_mps2: float, dt_s: float) -> np.ndarray:

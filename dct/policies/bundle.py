@@ -22,10 +22,10 @@ from pathlib import Path
 
 import orjson
 
-from dct.errors import PolicyError
-from dct.recipe import STORED_RECIPE
+from dct.core.errors import PolicyError
+from dct.core.recipe import STORED_RECIPE
+from dct.core.safeload import load_json
 from dct.registry import is_plain_name
-from dct.safeload import load_json
 
 FORMAT = 1
 WEIGHTS_FILE, META_FILE, RECIPE_FILE, CURVE_FILE = "policy.pt", "meta.json", STORED_RECIPE, "curve.json"

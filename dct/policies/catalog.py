@@ -5,7 +5,7 @@ from __future__ import annotations
 from importlib import resources
 from pathlib import Path
 
-from dct.errors import PolicyError
+from dct.core.errors import PolicyError
 from dct.policies.bundle import META_FILE, ShippedPolicy, read_policy
 
 

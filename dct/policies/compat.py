@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dct.recipe import Recipe
+from dct.core.recipe import Recipe
 
 # beyond the whole `algo` section (the method and its networks): agent count, observation features and
 # their scales, the action range

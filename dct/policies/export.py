@@ -7,7 +7,8 @@ from pathlib import Path
 import numpy as np
 import orjson
 
-from dct.errors import PolicyError, RecipeError
+from dct.core.errors import PolicyError, RecipeError
+from dct.core.recipe import STORED_RECIPE, Recipe, load_recipe_dict, recipe_from_dict, recipe_to_yaml
 from dct.methods import label
 from dct.policies.bundle import (
     FORMAT,
@@ -20,7 +21,6 @@ from dct.policies.bundle import (
     write_policy,
 )
 from dct.policies.catalog import locate_policy, shipped_root
-from dct.recipe import STORED_RECIPE, Recipe, load_recipe_dict, recipe_from_dict, recipe_to_yaml
 from dct.registry import Run, find_run, list_runs, now_iso
 
 
@@ -107,7 +107,7 @@ def training_record(run: Run, ckpt_meta: dict) -> dict:
               "wall_s": ckpt_meta.get("wall_s"), "run_status": run.status}  # fmt: skip
     if run.info.get("started_from"):
         record["started_from"] = run.info["started_from"]
-    from dct.loaders import resume_history
+    from dct.analysis.loaders import resume_history
 
     resumes = [r for r in resume_history(run) if not isinstance(r.get("from_step"), int) or r["from_step"] < record["env_steps"]]
     if resumes:  # the resumes before the exported checkpoint
@@ -118,8 +118,8 @@ def training_record(run: Run, ckpt_meta: dict) -> dict:
 def training_curve(run: Run, upto: int | None = None) -> dict | None:
     """The run's episode returns against env steps up to `upto` (the report's reward curve), preceded by
     the curve of the shipped state it started from; None without any episode."""
+    from dct.analysis.loaders import train_summaries
     from dct.analysis.plots import reward_curve_data
-    from dct.loaders import train_summaries
 
     steps, returns = reward_curve_data(train_summaries(run))
     keep = steps <= upto if upto is not None else np.ones(steps.size, bool)

@@ -5,11 +5,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from dct.errors import PolicyError, RecipeError
+from dct.core.errors import PolicyError, RecipeError
+from dct.core.recipe import Recipe, load_recipe, load_recipe_dict, recipe_from_dict
+from dct.core.textfile import read_text
 from dct.policies.bundle import ShippedPolicy, load_nets
 from dct.policies.compat import incompatibilities
-from dct.recipe import Recipe, load_recipe, load_recipe_dict, recipe_from_dict
-from dct.textfile import read_text
 
 
 def policy_recipe(policy: ShippedPolicy, recipe_file: Path | None = None,

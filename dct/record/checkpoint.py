@@ -8,7 +8,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
 
-from dct.errors import CheckpointError
+from dct.core.errors import CheckpointError
 from dct.record.reader import read_run_logs
 
 PREFIX, SUFFIX = "checkpoint-", ".pt"

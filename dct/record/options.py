@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import datetime as dt
 
-from dct.recipe import Recipe
+from dct.core.recipe import Recipe
 from dct.record.scene import ScenePainter
 
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 import base64
 from collections.abc import Callable
 
-from dct.errors import LogCorrupt
+from dct.core.errors import LogCorrupt
 
 _TIME_TYPES = ("google.protobuf.Timestamp", "google.protobuf.Duration")
 

@@ -21,7 +21,7 @@ from mcap.exceptions import McapError
 from mcap.opcode import Opcode
 from mcap.records import Attachment, Channel, Metadata, Schema
 
-from dct.errors import LogCorrupt
+from dct.core.errors import LogCorrupt
 from dct.record.legacy import UPGRADES
 from dct.record.protobuf import decoder as protobuf_decoder
 

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dct.errors import DctError
+from dct.core.errors import DctError
 from dct.record.checkpoint import error_line
 
 BUFFER_FILE = "buffer.npz"

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from foxglove import messages as fm
 
-from dct.step_arrays import StepArrays
+from dct.core.step_arrays import StepArrays
 
 SCENE_TOPIC = "/scene/env{}"
 TF_TOPIC = "/tf"

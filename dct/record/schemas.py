@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dct.step_arrays import StepArrays  # noqa: F401 - the arrays the step topics carry
+from dct.core.step_arrays import StepArrays  # noqa: F401 - the arrays the step topics carry
 
 # Wire layout v2 (the Foxglove rules: one primitive type per array item, objects with properties, no
 # nested arrays, no null items):

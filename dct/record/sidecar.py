@@ -14,11 +14,11 @@ from pathlib import Path
 import numpy as np
 from mcap.writer import CompressionType, Writer
 
-from dct.errors import InputError
+from dct.core.errors import InputError
+from dct.core.version import __version__
 from dct.record.reader import iter_messages, log_segments, read_log
 from dct.record.scene import ENCODING, SCENE_TOPIC, ScenePainter, published_schema
 from dct.record.writer import partial_path
-from dct.version import __version__
 
 SIDECAR = "scene.mcap"
 _TOPICS = ("/platoon/state", "/comm/drop", "/comm/adjacency")

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dct.errors import DctError
+from dct.core.errors import DctError
 from dct.record.messages import episode_metrics_lists
 
 UPDATE_TOPIC = "/train/update"

@@ -16,7 +16,8 @@ from mcap.opcode import Opcode
 from mcap.records import MessageIndex
 from mcap.writer import CompressionType, Writer
 
-from dct.errors import DctError
+from dct.core.errors import DctError
+from dct.core.version import __version__
 from dct.record.messages import episode_message, train_update_message
 from dct.record.scene import ENCODING as SCENE_ENCODING
 from dct.record.scene import ScenePainter, published_schema
@@ -31,7 +32,6 @@ from dct.record.schemas import (
     json_schemas,
     schema_name,
 )
-from dct.version import __version__
 
 _NUMPY = orjson.OPT_SERIALIZE_NUMPY
 # /platoon/state's float vectors, kept to 6 decimals (delays 3, SINR 2) as messages.step_messages does.

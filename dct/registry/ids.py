@@ -11,7 +11,7 @@ import shutil
 from collections.abc import Callable
 from pathlib import Path
 
-from dct.errors import DctError, InputError
+from dct.core.errors import DctError, InputError
 
 ID_CHARS = re.compile(r"^[A-Za-z0-9._-]+$")
 _ATTEMPTS = 100

@@ -11,8 +11,8 @@ import socket
 import time
 from pathlib import Path
 
-from dct.errors import DctError
-from dct.safeload import load_json
+from dct.core.errors import DctError
+from dct.core.safeload import load_json
 
 LOCK_FILE = ".lock"
 # A reader probing a lock (dct runs) holds it for microseconds; a writer retries this long before it

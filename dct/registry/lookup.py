@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
-from dct.errors import AmbiguousRunId, RunNotFound
+from dct.core.errors import AmbiguousRunId, RunNotFound
 from dct.registry.ids import is_plain_name, not_a_folder
 
 MAX_CANDIDATES = 10  # an ambiguous prefix lists at most this many matches

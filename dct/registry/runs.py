@@ -10,14 +10,14 @@ from typing import Any, Literal
 
 import orjson
 
-from dct.errors import DctError, RunCorrupt
+from dct.core.errors import DctError, RunCorrupt
+from dct.core.safeload import MAX_JSON_BYTES, load_json
 from dct.registry.atomic import write_json_atomic
 from dct.registry.clock import iso, now_utc, parse_iso
 from dct.registry.ids import create_entry_dir, is_plain_name, new_id, not_a_folder
 from dct.registry.liveness import RunLock, acquire_run_lock, lock_state, pid_alive, this_process
 from dct.registry.lookup import find_entry
 from dct.registry.provenance import git_state, package_versions
-from dct.safeload import MAX_JSON_BYTES, load_json
 
 RunKind = Literal["train", "eval"]
 STATUSES = ("running", "done", "failed", "interrupted")

@@ -6,7 +6,7 @@ import json
 from collections.abc import Sequence
 from pathlib import Path
 
-from dct.loaders import describe_resumes, resume_history, run_recipe
+from dct.analysis.loaders import describe_resumes, resume_history, run_recipe
 from dct.report.markdown import NOT_RUN
 from dct.report.rows import ReportInputs, Row, find_or_none, shipped_or_none
 from dct.sweep import SweepState

@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-from dct.errors import DctError
+from dct.core.errors import DctError
 from dct.registry import now_utc, write_text_atomic
 from dct.report.budget import budget_section
 from dct.report.curves import reward_section

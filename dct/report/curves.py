@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 
 from dct.analysis.figures import save_figure
-from dct.loaders import train_summaries
-from dct.recipe import LEARNING_ALGOS
+from dct.analysis.loaders import train_summaries
+from dct.core.recipe import LEARNING_ALGOS
 from dct.report.figure import new_figure
 from dct.report.labels import METHOD_LABELS
 from dct.report.markdown import NOT_RUN, md_table
@@ -38,7 +38,7 @@ def run_curve(run) -> tuple[np.ndarray, np.ndarray]:
 def policy_curve(policy) -> tuple[np.ndarray, np.ndarray] | None:
     """A shipped policy's training curve (curve.json) as reward_curve_data gives a run's; None when it
     ships none or an unreadable one (the report says which)."""
-    from dct.errors import PolicyError
+    from dct.core.errors import PolicyError
 
     try:
         curve = policy.curve()

@@ -15,8 +15,8 @@ from dct.analysis.summary import (
     summary_lines,
     verdict_lines,
 )
+from dct.core.recipe import LEARNING_ALGOS
 from dct.methods import is_proposed
-from dct.recipe import LEARNING_ALGOS
 from dct.report.markdown import md_table
 from dct.report.rows import ReportInputs, Row
 from dct.report.seed_stats import row_methods

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dct.loaders import ADJACENCY, load_traces
+from dct.analysis.loaders import ADJACENCY, load_traces
 from dct.methods import proposed_method
 from dct.report.markdown import NOT_RUN, md_table
 from dct.report.rows import ReportInputs

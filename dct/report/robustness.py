@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 
 from dct.analysis.figures import save_figure
+from dct.analysis.loaders import run_recipe
 from dct.analysis.metrics import pool_run_metrics
-from dct.loaders import run_recipe
-from dct.recipe import Recipe
+from dct.core.recipe import Recipe
 from dct.registry import Run
 from dct.report.figure import new_figure
 from dct.report.labels import METHOD_LABELS, METHODS, label, method_order

@@ -7,9 +7,9 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from dct.analysis.loaders import load_traces, run_label, run_recipe, traces_metrics
 from dct.analysis.metrics import pool_run_metrics
-from dct.errors import RunCorrupt, RunNotFound
-from dct.loaders import load_traces, run_label, run_recipe, traces_metrics
+from dct.core.errors import RunCorrupt, RunNotFound
 from dct.registry import Run, find_run, run_damage
 from dct.report.labels import METHOD_LABELS, METHODS, label, method_order
 from dct.sweep import SweepState, format_value
@@ -144,7 +144,7 @@ def collect_rows(states: Sequence[SweepState], runs_dir: Path, skipped: list[str
 def shipped_or_none(group: dict):
     """The shipped policy a sweep group reuses for its training (`--trained-from policies`), or None
     (none, or no longer readable here)."""
-    from dct.errors import PolicyError
+    from dct.core.errors import PolicyError
     from dct.policies.catalog import locate_policy
 
     if not group.get("policy"):

@@ -13,9 +13,9 @@ from dct.analysis.compare import (
     split_view,
     view_methods,
 )
+from dct.data.splits import TEST_SPLIT
 from dct.report.markdown import md_table
 from dct.report.rows import ReportInputs, Row
-from dct.splits import TEST_SPLIT
 
 SEED_METRICS = ("string_stability", "comfort", "rms_jerk_mps3", "min_gap_m", "collisions")
 

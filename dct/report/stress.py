@@ -4,12 +4,12 @@ from __future__ import annotations
 
 from functools import partial
 
+from dct.analysis.loaders import run_recipe
 from dct.controllers.factory import build_controller, make_controller
-from dct.loaders import run_recipe
+from dct.loops.stress import STRESS_CONDITIONS, stress_rows
 from dct.policies.load import load_shipped_controller
 from dct.report.markdown import md_table
 from dct.report.rows import ReportInputs, Row
-from dct.stress import STRESS_CONDITIONS, stress_rows
 
 STRESS_BACKEND = "numpy"  # the bit-exact twin of the SUMO backend: the suite in seconds per method
 

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+from dct.core.safeload import load_json
 from dct.methods import is_proposed
 from dct.registry import Run
 from dct.report.markdown import NOT_RUN, md_table
 from dct.report.paper import PAPER_DECISION_MS
 from dct.report.rows import ReportInputs, Row
-from dct.safeload import load_json
 
 
 def _timing(run: Run) -> dict | None:

@@ -94,7 +94,7 @@ def _episode_scores(metrics: dict, split: str) -> tuple[list[str], list[float], 
 
 
 def yardstick_records(evaluated: Sequence[tuple[object, object, dict]]) -> list[YardstickRecord]:
-    """Records from dct.yardsticks.evaluate_contenders' (contender, run, metrics.json) triples."""
+    """Records from dct.loops.yardsticks.evaluate_contenders' (contender, run, metrics.json) triples."""
     groups: dict[str, list[tuple[object, object, dict]]] = {}
     for item in evaluated:
         c = item[0]

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from dct.core.recipe import PlatoonConfig
 from dct.platoon.dynamics import collided, gaps_m
-from dct.recipe import PlatoonConfig
 from dct.sim.base import Background
 
 

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from dct.analysis.episodes import EpisodeTrace
-from dct.errors import DctError, SimCrashed
+from dct.core.errors import DctError, SimCrashed
 from dct.sim.sumo_net import PLATOON_CLASS, PLATOON_TYPE, RoadLayout, TrafficSpec, build_network, sumo_binary
 
 CONFIG_FILE = "replay.sumocfg"
@@ -169,7 +169,7 @@ def write_replay(traces: Sequence[EpisodeTrace], folder: str | Path, recipe=None
     logged position.
     """
     from dct.analysis.metrics import infer_dt_s
-    from dct.recipe import Cv2xConfig, PlatoonConfig, SimConfig
+    from dct.core.recipe import Cv2xConfig, PlatoonConfig, SimConfig
 
     if not traces:
         raise ReplayError("no episodes to replay")

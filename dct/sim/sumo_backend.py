@@ -9,8 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from dct import seeding
-from dct.errors import RecipeError, SimCrashed
+from dct.core import seeding
+from dct.core.errors import RecipeError, SimCrashed
 from dct.sim.base import Background
 from dct.sim.sumo_net import (
     BACKGROUND_TYPE,

@@ -11,7 +11,7 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from dct.errors import SimCrashed
+from dct.core.errors import SimCrashed
 
 NET_FILE = "roads.net.xml"
 ROUTE_FILE = "roads.rou.xml"

@@ -19,7 +19,7 @@ A sweep file names a base recipe and the axes to vary:
     algo_set: {d3pg-100k: {train.total_steps: 100000}}  # one algo axis value's own overrides, applied last
     exclude: [{algo: [d3pg-100k], seed: [1, 2]}]  # cells matching every axis of a rule are left out
 
-Paths and values follow the `--set` grammar of every command (dct.recipe.set_path). A cell of a
+Paths and values follow the `--set` grammar of every command (dct.core.recipe.set_path). A cell of a
 learning method = train (one run per distinct `axes` point) then evaluate the trained policy (one eval
 run); a cell of a classical controller = one eval run. Every run is tagged in its run.json
 (`tags: {sweep, cell, group, role, axes}`), and runs/sweeps/<sweep-id>/sweep.json lists the cells,

@@ -8,7 +8,7 @@ import os
 import queue as queue_mod
 import signal
 
-from dct.errors import DctError, RayAuthError
+from dct.core.errors import DctError, RayAuthError
 from dct.sweep.worker import error_text, process_main, run_job
 
 RAY_MISSING = "--ray needs Ray, which a plain install leaves out: pip install 'dct[ray]'"

@@ -7,8 +7,8 @@ import itertools
 from dataclasses import dataclass
 from typing import Any
 
-from dct.errors import DctError, RecipeError
-from dct.recipe import recipe_from_dict, set_path
+from dct.core.errors import DctError, RecipeError
+from dct.core.recipe import recipe_from_dict, set_path
 from dct.sweep.spec import REGIME_AXIS, SweepSpec, cell_key, format_value
 
 
@@ -69,7 +69,7 @@ def cell_recipes(spec: SweepSpec, base: dict, cell: Cell) -> tuple[dict, dict]:
 def validate_cells(spec: SweepSpec, base: dict) -> dict[str, bool]:
     """Validate every cell's recipes (schema and runnability); returns group -> learns. Raises
     RecipeError naming the first bad cell, before anything is written."""
-    from dct.validate import check_recipe
+    from dct.loops.validate import check_recipe
 
     learning: dict[str, bool] = {}
     for cell in expand_cells(spec):

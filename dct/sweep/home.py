@@ -36,7 +36,7 @@ def describe_storage(mode: str, runs_dir: Path) -> str:
 
 def _user_files(recipe: dict) -> dict[str, bytes]:
     """The CSV files a recipe names by path (bundled profile names stay names)."""
-    from dct.leaders import bundled_profiles
+    from dct.data.leaders import bundled_profiles
 
     bundled = set(bundled_profiles())
     files = {}
@@ -87,10 +87,10 @@ class RunsHome:
         """The training run an evaluation loads its policy from, cut down to its record files and a log
         holding only its latest checkpoint (the full log of a 1M-step run is gigabytes; each evaluation
         cell would carry it). Built once per run."""
+        from dct.loops.train import checkpoint_name, load_checkpoint
         from dct.record.reader import read_run_logs
         from dct.record.writer import McapRecorder
         from dct.registry import find_run
-        from dct.train import checkpoint_name, load_checkpoint
 
         copy = self.incoming / POLICIES / run_id
         if (copy / "run.json").is_file():

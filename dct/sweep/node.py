@@ -12,7 +12,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from dct.errors import DctError
+from dct.core.errors import DctError
 from dct.sweep.shipping import SMALL_BYTES, FolderSync, apply_ops
 
 SCRATCH_ENV = "DCT_NODE_SCRATCH"  # where a node keeps a cell's run until it is home (default: the temp dir)

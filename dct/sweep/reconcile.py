@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from dct.errors import RecipeError, RunNotFound
+from dct.core.errors import RecipeError, RunNotFound
 from dct.registry import find_run, list_runs
 from dct.sweep.cells import comparable_recipe
 
@@ -72,7 +72,7 @@ def link_policies(state: SweepState, policies: list[ShippedPolicy]) -> int:
     trained); else the furthest one that ships its training state (state.pt) is where the group's
     training resumes. A policy exported at an earlier checkpoint without its state is of no use.
     Returns how many groups were linked."""
-    from dct.recipe import load_recipe_dict
+    from dct.core.recipe import load_recipe_dict
 
     by_key: dict[str, list[ShippedPolicy]] = {}
     for policy in policies:

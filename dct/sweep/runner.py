@@ -7,7 +7,7 @@ import signal
 import threading
 from pathlib import Path
 
-from dct.errors import DctError
+from dct.core.errors import DctError
 from dct.registry import list_runs, pid_alive, this_process
 from dct.sweep.backends import LocalBackend, RayBackend
 from dct.sweep.display import NullDisplay, SweepDisplay

@@ -8,7 +8,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from dct.errors import DctError
+from dct.core.errors import DctError
 from dct.registry import list_runs, now_iso
 from dct.sweep.jobs import pending_jobs
 from dct.sweep.store import SweepState

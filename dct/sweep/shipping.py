@@ -9,7 +9,7 @@ import secrets
 import shutil
 from pathlib import Path
 
-from dct.errors import DctError
+from dct.core.errors import DctError
 from dct.record.replay_buffer import BUFFER_FILE
 from dct.registry import is_plain_name
 

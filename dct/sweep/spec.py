@@ -9,8 +9,8 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from dct.errors import RecipeError
-from dct.recipe import FIELD_PATH, load_recipe_dict, parse_overrides, parse_yaml
+from dct.core.errors import RecipeError
+from dct.core.recipe import FIELD_PATH, load_recipe_dict, parse_overrides, parse_yaml
 
 _EVAL_FORBIDDEN = ("algo", "name")  # a trained policy is evaluated with the method it was trained as
 REGIME_AXIS = "regime"  # the axis whose values name `regimes` entries: a whole recipe per value

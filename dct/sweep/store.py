@@ -7,13 +7,13 @@ from pathlib import Path
 
 from pydantic import ValidationError
 
-from dct.errors import DctError, RecipeError, RunNotFound
+from dct.core.errors import DctError, RecipeError, RunNotFound
+from dct.core.safeload import load_json
 from dct.registry import (
     find_entry,
     now_iso,
     write_json_atomic,
 )
-from dct.safeload import load_json
 from dct.sweep.cells import Cell, cell_recipes, expand_cells
 from dct.sweep.spec import SweepSpec
 

@@ -9,8 +9,8 @@ import threading
 import time
 import traceback
 
-from dct.errors import DctError
-from dct.recipe import Recipe, recipe_from_dict
+from dct.core.errors import DctError
+from dct.core.recipe import Recipe, recipe_from_dict
 
 PROGRESS_EVERY_S = 0.25  # children batch progress events so the queue carries a few per second
 
@@ -117,9 +117,9 @@ def run_job(job: dict, events) -> str:
 def _train_job(job: dict, events, on_checkpoint=None) -> dict:
     import inspect
 
+    from dct.loops.train import train
     from dct.record.checkpoint import load_checkpoint
     from dct.registry import find_run
-    from dct.train import train
 
     _torch_threads(job.get("threads", 1), job.get("parallel_jobs", 1))
     recipe = recipe_from_dict(job["recipe"], source=f"group {job['group']}")
@@ -154,9 +154,9 @@ def _train_job(job: dict, events, on_checkpoint=None) -> dict:
 
 def start_point(origin: dict):
     """The StartPoint of a shipped policy's training state ({"name", "folder"} as a sweep group holds it)."""
+    from dct.loops.train import StartPoint
     from dct.policies.bundle import load_state
     from dct.policies.catalog import locate_policy
-    from dct.train import StartPoint
 
     policy = locate_policy(origin["name"], origin.get("folder"), origin.get("sha256"))
     steps, ckpt = load_state(policy)
@@ -181,7 +181,7 @@ def build_controller(recipe: Recipe, runs_dir: str, train_run: str | None, polic
 
 
 def _eval_job(job: dict, events) -> dict:
-    from dct.evaluate import evaluate, total_eval_steps
+    from dct.loops.evaluate import evaluate, total_eval_steps
 
     recipe = recipe_from_dict(job["recipe"], source=f"cell {job['key']}")
     if recipe.is_learning:

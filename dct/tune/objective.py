@@ -12,12 +12,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dct import seeding
 from dct.analysis.metrics import rms_jerk, string_stability
-from dct.env import EpisodeSpec
-from dct.evaluate import drive_batch
-from dct.leaders import training_profiles
-from dct.recipe import Recipe, recipe_from_dict
+from dct.core import seeding
+from dct.core.recipe import Recipe, recipe_from_dict
+from dct.data.leaders import training_profiles
+from dct.loops.env import EpisodeSpec
+from dct.loops.evaluate import drive_batch
 
 
 def tuning_batches(

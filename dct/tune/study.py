@@ -21,9 +21,16 @@ from pathlib import Path
 
 import orjson
 
-from dct import seeding
-from dct.errors import DctError
-from dct.recipe import Recipe, apply_overrides, parse_override, parse_yaml, recipe_from_dict, recipe_to_yaml
+from dct.core import seeding
+from dct.core.errors import DctError
+from dct.core.recipe import (
+    Recipe,
+    apply_overrides,
+    parse_override,
+    parse_yaml,
+    recipe_from_dict,
+    recipe_to_yaml,
+)
 from dct.registry import Run, create_run, find_run
 from dct.registry.lifecycle import run_lifecycle
 from dct.tune.objective import evaluate_trial

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from dct.errors import LeaderProfileError, RecipeError
-from dct.leaders import LeaderProfile, resolve_profile, training_profiles
+from dct.core.errors import LeaderProfileError, RecipeError
+from dct.core.recipe import Recipe
+from dct.data.leaders import LeaderProfile, resolve_profile, training_profiles
 from dct.platoon.dynamics import START_MARGIN_M, desired_gap_m
-from dct.recipe import Recipe
 
 
 def platoon_length_m(recipe: Recipe, speed_mps: float) -> float:

@@ -14,21 +14,21 @@ from pathlib import Path
 import numpy as np
 import orjson
 
-from dct import seeding
 from dct.analysis.episodes import EpisodeTrace
+from dct.analysis.loaders import load_traces
 from dct.analysis.metrics import episode_metrics, run_metrics
 from dct.controllers.plugin import controller_provenance
-from dct.env import EpisodeSpec, VecPlatoonEnv
-from dct.errors import ControllerError, DctError
-from dct.leaders import resolve_profile
-from dct.loaders import load_traces
-from dct.recipe import Recipe, recipe_to_yaml
+from dct.core import seeding
+from dct.core.errors import ControllerError, DctError
+from dct.core.recipe import Recipe, recipe_to_yaml
+from dct.core.step_arrays import StepArrays, raise_if_diverged
+from dct.data.leaders import resolve_profile
+from dct.data.splits import TEST_SPLIT, eval_refs, split_of
+from dct.loops.env import EpisodeSpec, VecPlatoonEnv
 from dct.record.options import recorder_options
 from dct.record.writer import McapRecorder, NullRecorder
 from dct.registry import Run, create_run, write_bytes_atomic
 from dct.registry.lifecycle import run_lifecycle
-from dct.splits import TEST_SPLIT, eval_refs, split_of
-from dct.step_arrays import StepArrays, raise_if_diverged
 
 TEST_WINDOW_STEPS = 500  # every test-split leader holds at least 501 samples (50 s); README there
 

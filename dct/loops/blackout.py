@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dct.recipe import Recipe, apply_overrides, recipe_from_dict
+from dct.core.recipe import Recipe, apply_overrides, recipe_from_dict
 
 BRAKE_LEADER = "stress-brake-20-2"
 BRAKE_MID_STEP = 180  # the brake runs 15-21 s at 0.1 s steps
@@ -83,7 +83,7 @@ class _Collector:
 
 
 def _run(recipe: Recipe, make_controller: Callable[[Recipe], object]) -> tuple[list[dict], list]:
-    from dct.evaluate import run_episodes
+    from dct.loops.evaluate import run_episodes
 
     collector, traces = _Collector([]), []
     run_episodes(recipe, make_controller(recipe), collector, on_trace=traces.append)

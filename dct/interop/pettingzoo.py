@@ -11,10 +11,10 @@ import numpy as np
 from gymnasium.spaces import Box
 from pettingzoo import ParallelEnv
 
-from dct.env import EpisodeSpec, VecPlatoonEnv
-from dct.leaders import draw_profile, draw_weights, training_profiles
+from dct.core.recipe import Recipe
+from dct.data.leaders import draw_profile, draw_weights, training_profiles
+from dct.loops.env import EpisodeSpec, VecPlatoonEnv
 from dct.platoon.features import FEATURE_CLIP, TRUE_STATE_DIM, features_for
-from dct.recipe import Recipe
 
 RENDER_MODES = ("ansi",)
 
@@ -37,7 +37,7 @@ class PlatoonParallelEnv(ParallelEnv):
     metadata = {"name": "dct_platoon_v0", "render_modes": list(RENDER_MODES), "render_fps": 10}
 
     def __init__(self, recipe: Recipe, render_mode: str | None = None):
-        from dct.errors import RecipeError
+        from dct.core.errors import RecipeError
 
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise RecipeError(f"render_mode {render_mode!r}: one of {', '.join(RENDER_MODES)} (or None)")
@@ -187,7 +187,7 @@ def make_env(
     """A PettingZoo ParallelEnv of one platoon from a recipe (a Recipe, a recipe file, or a dict of
     sections) with overrides as `dct --set` takes them: ["leader.window_steps=100"] or
     {"leader.window_steps": 100}. Raises RecipeError naming the field when the result is invalid."""
-    from dct.recipe import apply_overrides, load_recipe_dict, recipe_from_dict, set_path
+    from dct.core.recipe import apply_overrides, load_recipe_dict, recipe_from_dict, set_path
 
     if isinstance(recipe, Recipe):
         data, source = recipe.model_dump(mode="json"), recipe.name

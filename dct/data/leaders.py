@@ -10,10 +10,10 @@ from pathlib import Path
 
 import numpy as np
 
-from dct.errors import LeaderProfileError
-from dct.recipe import LeaderConfig, SyntheticLeaderConfig
-from dct.splits import bundled_file, bundled_split, split_profiles
-from dct.textfile import read_text
+from dct.core.errors import LeaderProfileError
+from dct.core.recipe import LeaderConfig, SyntheticLeaderConfig
+from dct.core.textfile import read_text
+from dct.data.splits import bundled_file, bundled_split, split_profiles
 
 FT_TO_M = 0.3048
 NGSIM_FRAME_S = 0.1
@@ -56,7 +56,7 @@ class LeaderProfile:
 
 
 def bundled_profiles() -> list[str]:
-    """Names of the NGSIM I-80 training profiles shipped with the package (the test split: dct.splits)."""
+    """Names of the NGSIM I-80 training profiles shipped with the package (the test split: dct.data.splits)."""
     return list(split_profiles("train"))
 
 

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # the recipe models and the leaders (numpy) load when a suite runs: `dct --help` reads
-    from dct.recipe import Recipe  # only STRESS_CONDITIONS
+    from dct.core.recipe import Recipe  # only STRESS_CONDITIONS
 
 # 60 % average loss in bursts: stationary bad share 0.15 / (0.15 + 0.10) = 0.6, bursts of 1 s on average
 _BURSTY = "{kind: gilbert-elliott, p_good_to_bad: 0.15, p_bad_to_good: 0.10, loss_good: 0.0, loss_bad: 1.0}"
@@ -27,13 +27,13 @@ STRESS_CONDITIONS: dict[str, tuple[str, ...]] = {
 
 
 def _stress_leader_names() -> tuple[str, ...]:
-    from dct.leaders import STRESS_LEADERS
+    from dct.data.leaders import STRESS_LEADERS
 
     return tuple(STRESS_LEADERS)
 
 
 def __getattr__(name: str):
-    # STRESS_LEADER_NAMES loads dct.leaders only when asked for
+    # STRESS_LEADER_NAMES loads dct.data.leaders only when asked for
     if name == "STRESS_LEADER_NAMES":
         return _stress_leader_names()
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
@@ -45,7 +45,7 @@ def stress_recipe(
 ) -> Recipe:
     """The recipe evaluated on one stress condition: its channel impaired, the stress leaders (plus its own
     eval leaders unless `leaders` is given), full 60 s windows from their start."""
-    from dct.recipe import apply_overrides, recipe_from_dict
+    from dct.core.recipe import apply_overrides, recipe_from_dict
 
     data = recipe.model_dump(mode="json")
     profiles = list(leaders) if leaders is not None else [*_stress_leader_names(), *recipe.eval.profiles]
@@ -112,7 +112,7 @@ def stress_rows(
     worst values under "per_leader" (profile -> collisions, min gap); `keep_episodes` adds each
     episode's record (profile, per-CAV metrics) under "records".
     """
-    from dct.evaluate import run_episodes
+    from dct.loops.evaluate import run_episodes
 
     rows = []
     for condition, on, r in stress_suite(recipe, conditions, safety, leaders, seeds, backend):
@@ -145,6 +145,6 @@ def stress_suite(
 def stress_steps(recipe: Recipe, conditions: Sequence[str], safety: Sequence[bool],
                  leaders: Sequence[str] | None, seeds: Sequence[int]) -> int:
     """Platoon steps stress_rows runs with the same arguments (for a progress bar)."""
-    from dct.evaluate import total_eval_steps
+    from dct.loops.evaluate import total_eval_steps
 
     return sum(total_eval_steps(r) for _, _, r in stress_suite(recipe, conditions, safety, leaders, seeds))

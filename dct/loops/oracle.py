@@ -21,10 +21,10 @@ from pathlib import Path
 import numpy as np
 import orjson
 
-from dct.errors import DctError
-from dct.evaluate import evaluate
+from dct.core.errors import DctError
+from dct.core.recipe import Recipe, recipe_from_dict
+from dct.loops.evaluate import evaluate
 from dct.methods import ORACLES, method
-from dct.recipe import Recipe, recipe_from_dict
 from dct.registry import Run, write_bytes_atomic
 
 # the logged all-CAV S_i of a preview episode may differ from its QP objective by round-off of the KKT solve

@@ -9,7 +9,11 @@ from typing import Annotated, Any, Literal
 import yaml
 from pydantic import Field, ValidationError, model_validator
 
-from dct.errors import RecipeError
+from dct.core.errors import RecipeError
+from dct.core.safeload import MAX_YAML_CHARS, load_yaml
+from dct.core.section import BOOL_NUMBER
+from dct.core.section import Section as _Section
+from dct.core.textfile import read_text
 from dct.methods import (  # noqa: F401 - the algo sections are part of a recipe's public names
     DEGRADABLE_ALGOS,
     DEGRADED_ACC,
@@ -28,10 +32,6 @@ from dct.methods import (  # noqa: F401 - the algo sections are part of a recipe
     PathCaccConfig,
     PloegCaccConfig,
 )
-from dct.safeload import MAX_YAML_CHARS, load_yaml
-from dct.section import BOOL_NUMBER
-from dct.section import Section as _Section
-from dct.textfile import read_text
 
 MAX_SEED = 2**32 - 1  # seeds are uint32 everywhere they go (numpy, torch, SUMO)
 MAX_DELAY_MS = 60_000.0  # a minute: longer delays or ages are not a radio any more
@@ -475,7 +475,7 @@ class Recipe(_Section):
 
 # --------------------------------------------------------------------------- strict YAML
 def parse_yaml(text: str, source: str = "<recipe>") -> Any:
-    """Parse YAML strictly (dct.safeload: plain data, no duplicate keys, `1e-3` a float, depth, size and
+    """Parse YAML strictly (dct.core.safeload: plain data, no duplicate keys, `1e-3` a float, depth, size and
     integer length bounded); any problem is a RecipeError naming `source` and where."""
     return load_yaml(text, source, RecipeError)
 

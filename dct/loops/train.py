@@ -10,15 +10,17 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from dct import seeding
 from dct.agents.schedule import lr_scale
-from dct.env import EpisodeSpec, VecPlatoonEnv
-from dct.errors import RecipeError, RunFinished
-from dct.evaluate import EpisodeAccumulator, episode_summary
-from dct.leaders import LeaderProfile, draw_profile, draw_weights, training_profiles
-from dct.loaders import resume_history
+from dct.analysis.loaders import resume_history
+from dct.core import seeding
+from dct.core.errors import RecipeError, RunFinished
+from dct.core.recipe import BlackoutMixConfig, Recipe, recipe_to_yaml
+from dct.core.step_arrays import raise_if_diverged
+from dct.data.leaders import LeaderProfile, draw_profile, draw_weights, training_profiles
+from dct.data.splits import test_split_refs
+from dct.loops.env import EpisodeSpec, VecPlatoonEnv
+from dct.loops.evaluate import EpisodeAccumulator, episode_summary
 from dct.platoon.safety import learner_transition
-from dct.recipe import BlackoutMixConfig, Recipe, recipe_to_yaml
 from dct.record.checkpoint import (
     checkpoint_bytes,
     checkpoint_name,
@@ -31,8 +33,6 @@ from dct.record.replay_buffer import drop_buffer, load_buffer, save_buffer
 from dct.record.writer import McapRecorder
 from dct.registry import Run, create_run
 from dct.registry.lifecycle import run_lifecycle, stop_on_signals
-from dct.splits import test_split_refs
-from dct.step_arrays import raise_if_diverged
 
 ProgressFn = Callable[..., None]
 UPDATE_LOG_EVERY = 50  # /train/update carries the mean of this many updates (keeps the log small)

@@ -17,10 +17,10 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from dct import seeding
 from dct.analysis.metrics import collisions, string_stability
-from dct.errors import RecipeError
-from dct.recipe import Recipe, recipe_from_dict
+from dct.core import seeding
+from dct.core.errors import RecipeError
+from dct.core.recipe import Recipe, recipe_from_dict
 
 PERFECT_CHANNEL = {"model": "ideal", "impair": {}}  # the reference: every packet arrives at once
 WEIGHT_TARGET = 1.25  # a regime where the radio matters (issue 32)
@@ -81,7 +81,7 @@ def channel_score(recipe: Recipe) -> ChannelScore:
     of CHUNK_EPISODES consecutive profiles, each chunk in its own seeded env (chunk_seed): weighing one
     chunk's profiles alone reproduces their share of the whole exactly."""
     from dct.controllers.factory import make_controller
-    from dct.evaluate import drive_batch, eval_batches
+    from dct.loops.evaluate import drive_batch, eval_batches
 
     if recipe.is_learning:
         raise RecipeError(f"{recipe.name}: the radio weight is measured with a classical controller "
@@ -116,7 +116,7 @@ def radio_weight(recipe: Recipe, profiles: list[str] | None = None) -> RadioWeig
     regime, perfect = weight_recipes(recipe, profiles)
     refs = list(profiles) if profiles else None
     if refs is None:
-        from dct.splits import eval_refs
+        from dct.data.splits import eval_refs
 
         refs = eval_refs([], ["test"])
     return RadioWeight(recipe.name, recipe.algo.name, channel_score(regime), channel_score(perfect), refs,

@@ -6,18 +6,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dct import seeding
 from dct.channel.abstract import off_diagonal
 from dct.channel.factory import make_channel
 from dct.channel.mailbox import Mailbox
-from dct.leaders import LeaderProfile
+from dct.core import seeding
+from dct.core.recipe import Recipe
+from dct.core.step_arrays import StepArrays
+from dct.data.leaders import LeaderProfile
 from dct.platoon.dynamics import START_MARGIN_M, desired_gap_m, step_vehicles, tracking_errors
 from dct.platoon.observe import Observation
 from dct.platoon.reward import reward as reward_fn
 from dct.platoon.safety import filter_command
-from dct.recipe import Recipe
 from dct.sim.factory import make_simulator
-from dct.step_arrays import StepArrays
 
 
 @dataclass(frozen=True)

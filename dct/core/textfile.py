@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from dct.errors import InputError
+from dct.core.errors import InputError
 
 MAX_TEXT_BYTES = 64 * 1024 * 1024  # no recipe or leader profile comes near; a bigger file is a mistake
 

@@ -17,10 +17,10 @@ from pathlib import Path
 
 import orjson
 
-from dct.errors import RecipeError
-from dct.evaluate import evaluate
+from dct.core.errors import RecipeError
+from dct.core.recipe import Recipe, load_recipe, recipe_from_dict, recipe_to_yaml
+from dct.loops.evaluate import evaluate
 from dct.methods import YARDSTICKS
-from dct.recipe import Recipe, load_recipe, recipe_from_dict, recipe_to_yaml
 from dct.registry import Run, find_run, list_runs
 
 
@@ -44,7 +44,7 @@ def on_episodes(base: Recipe, algo: dict, radar: bool, name: str) -> Recipe:
 
 def contenders(base: Recipe, recipe_files: list[Path], policies: list[str]) -> list[Contender]:
     """The yardsticks at their defaults, then every recipe and policy given, each on the base episodes."""
-    from dct.errors import PolicyError
+    from dct.core.errors import PolicyError
     from dct.policies.catalog import find_policy
     from dct.policies.compat import incompatibilities
     from dct.policies.load import policy_recipe
@@ -90,7 +90,7 @@ def evaluate_contenders(
 ) -> list[tuple[Contender, Run, dict]]:
     """(contender, its eval run, metrics.json) for each; runs already in the registry are reused."""
     from dct.controllers.factory import classical_controller
-    from dct.oracle import record_preview
+    from dct.loops.oracle import record_preview
     from dct.policies.catalog import find_policy
     from dct.policies.load import load_shipped_controller
 

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import orjson
 
 from dct.analysis.episodes import EpisodeTrace, episodes_from_run
-from dct.errors import LogCorrupt
+from dct.core.errors import LogCorrupt
 from dct.record.reader import SegmentHealth
 from dct.registry import Run
 
@@ -73,8 +73,8 @@ def load_traces(
 
 def run_recipe(run: Run):
     """The run's resolved recipe, or None when it cannot be read (analysis then infers dt from the log)."""
-    from dct.errors import DctError
-    from dct.recipe import load_recipe
+    from dct.core.errors import DctError
+    from dct.core.recipe import load_recipe
 
     try:
         return load_recipe(run.dir / "resolved.yaml")

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dct.errors import PhysicsDiverged
+from dct.core.errors import PhysicsDiverged
 
 
 @dataclass(frozen=True)

@@ -8,12 +8,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from dct.analysis.checkpoint_curve import EVAL_SET, SET_TAG, STRESS_SET
-from dct.errors import CheckpointError
-from dct.evaluate import ProgressFn, evaluate, total_eval_steps
-from dct.recipe import Recipe
+from dct.core.errors import CheckpointError
+from dct.core.recipe import Recipe
+from dct.data.splits import TEST_SPLIT
+from dct.loops.evaluate import ProgressFn, evaluate, total_eval_steps
+from dct.loops.stress import STRESS_LEADER_NAMES, stress_recipe
 from dct.registry import Run
-from dct.splits import TEST_SPLIT
-from dct.stress import STRESS_LEADER_NAMES, stress_recipe
 
 CHECKPOINT_SYNTAX = (
     "STEP (one checkpoint), `all`, or a range FIRST:LAST of env steps, both ends included and either one "
@@ -81,7 +81,7 @@ def select_checkpoints(run: Run, available: Sequence[int], selection: Checkpoint
 def eval_sets(recipe: Recipe, stress: bool = True) -> dict[str, Recipe]:
     """What each checkpoint is evaluated on: the recipe's eval set with the test split added (the
     training profiles stay its headline), and unless `stress` is off the stress leaders on the recipe's
-    own channel (the nominal condition of dct/stress.py, the recipe's safety layer setting)."""
+    own channel (the nominal condition of dct/loops/stress.py, the recipe's safety layer setting)."""
     splits = recipe.eval.splits if TEST_SPLIT in recipe.eval.splits else [*recipe.eval.splits, TEST_SPLIT]
     sets = {EVAL_SET: recipe.model_copy(update={"eval": recipe.eval.model_copy(update={"splits": splits})})}
     if stress:
@@ -101,7 +101,7 @@ def evaluate_checkpoints(
     make_controller: Callable[[Recipe, int], object], *, progress: ProgressFn | None = None,
     on_start: Callable[[int, str], None] | None = None, on_done: Callable[[int, str, Run], None] | None = None,
 ) -> list[Run]:
-    """For every step and set, one eval run (dct.evaluate.evaluate, every step logged) of the policy
+    """For every step and set, one eval run (dct.loops.evaluate.evaluate, every step logged) of the policy
     `make_controller(recipe, step)`, its parent the training run, tagged with the set (SET_TAG) and
     holding the checkpoint step in run.json `checkpoint`. on_start / on_done see each (step, set)."""
     runs = []

@@ -1,0 +1,1 @@
+"""Faces for other libraries' APIs: PettingZoo."""

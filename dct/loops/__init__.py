@@ -1,0 +1,1 @@
+"""What drives episodes: the vector env, evaluate, train, checkpoint evals, stress, oracle, yardsticks."""
