@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 DCT    := $(VENV)/bin/dct
 
-.PHONY: demo test setup lint bench docs docs-serve clean
+.PHONY: demo test setup setup-dev lint bench docs docs-serve clean
 
 # two stamps: `make demo` installs dct alone (what train, eval and report need); test, lint and bench add
 # the dev and ray extras to the same venv
@@ -22,6 +22,8 @@ $(VENV)/.installed-dev: $(VENV)/.installed
 	touch $@
 
 setup: $(VENV)/.installed
+
+setup-dev: $(VENV)/.installed-dev
 
 demo: setup
 	$(VENV)/bin/python -m dct.cli.demo
