@@ -74,6 +74,7 @@ nav:
       - Development: reference/development.md
   - Results:
       - results/README.md
+      - Yardsticks (paper setting): results/yardsticks-paper/README.md
       - Yardsticks (quickstart episodes): results/yardsticks/README.md
       - Blackout suite: results/blackout/README.md
       - Regimes and radio weights: results/regimes/README.md

@@ -18,7 +18,7 @@ from pathlib import Path
 import orjson
 
 from dct.core.errors import RecipeError
-from dct.core.recipe import Recipe, load_recipe, recipe_from_dict, recipe_to_yaml
+from dct.core.recipe import Recipe, load_recipe, parse_yaml, recipe_from_dict, recipe_to_yaml
 from dct.loops.evaluate import evaluate
 from dct.methods import YARDSTICKS
 from dct.registry import Run, find_run, list_runs
@@ -66,21 +66,39 @@ def contenders(base: Recipe, recipe_files: list[Path], policies: list[str]) -> l
     return out
 
 
-def cache_key(c: Contender) -> str:
-    """The registry tag naming what an eval run computed: the resolved recipe and the policy it ran."""
-    text = recipe_to_yaml(c.recipe) + f"\npolicy: {c.policy or ''}\n"
+def _without_nulls(node):
+    """A field at null is a field at its unset default: a field added later reads null in old runs' absence."""
+    if isinstance(node, dict):
+        return {k: _without_nulls(v) for k, v in node.items() if v is not None}
+    return [_without_nulls(v) for v in node] if isinstance(node, list) else node
+
+
+def _key(resolved_yaml: str, policy: str | None) -> str:
+    """What an eval run computed: its resolved recipe without `train` (an evaluation never reads it) and
+    `record` (what is logged, not what happens), nulls dropped, and the policy it ran; so a field added to
+    those sections later does not hide the runs made before it."""
+    data = _without_nulls(parse_yaml(resolved_yaml, source="resolved.yaml"))
+    data.pop("train", None)
+    data.pop("record", None)
+    text = orjson.dumps(data, option=orjson.OPT_SORT_KEYS).decode() + f"\npolicy: {policy or ''}\n"
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
+def cache_key(c: Contender) -> str:
+    """The registry tag naming what an eval run computed (see _key)."""
+    return _key(recipe_to_yaml(c.recipe), c.policy)
+
+
 def cached_runs(runs_dir: Path) -> dict[str, Run]:
-    """Done eval runs by their yardstick_key (the newest where two share one)."""
+    """Done eval runs that dct yardsticks made, by what they computed (the newest where two share one); the
+    key is recomputed from each run's resolved.yaml, so it follows _key, not the tag of the day it ran."""
     out: dict[str, Run] = {}
     for info in reversed(list_runs(runs_dir, status="done", kind="eval")) if Path(runs_dir).is_dir() else []:
-        key = (info.get("tags") or {}).get("yardstick_key")
-        if key:
+        tags = info.get("tags") or {}
+        if "yardstick_key" in tags:
             run = find_run(runs_dir, info["id"])
             if (run.dir / "metrics.json").exists():
-                out[key] = run
+                out[_key((run.dir / "resolved.yaml").read_text(encoding="utf-8"), tags.get("policy"))] = run
     return out
 
 
