@@ -86,7 +86,7 @@ def test_a_plugin_by_import_path_runs_under_dct_eval(runs_dir, tmp_path, example
     metrics = json.loads((runs_dir / info["id"] / "metrics.json").read_text())
     assert metrics["episodes"] == 1
     assert found_by_method(IMPORT_PATH) == [info["id"]]
-    assert found_by_method(ENTRY_NAME) == []
+    refused("runs", "--method", ENTRY_NAME, match=ENTRY_NAME)  # not installed here: a name nothing has
 
 
 def test_a_plugin_by_entry_point_records_its_distribution(runs_dir, tmp_path, example_installed):

@@ -24,6 +24,18 @@ STATUS_STYLE = {"done": "green", "running": "cyan", "failed": "red", "interrupte
                 "corrupt": "bold red", "damaged": "red"}
 
 
+def _known_method(name: str) -> None:
+    """A --method that no registry method or installed plugin has is a typo: say so (a module:Class path
+    or an import path is taken as given, its code may be gone)."""
+    from dct.controllers.plugin import plugin_entry_points
+    from dct.core.errors import RecipeError
+    from dct.methods import METHODS
+
+    if name not in METHODS and name not in plugin_entry_points():
+        raise RecipeError(f"--method: no method named {name!r} ({', '.join(METHODS)}, a plugin's entry-point name "
+                          "or module:Class)")
+
+
 def runs_command(
     status: RunStatus | None = typer.Option(
         None, help="only runs with this status (stale: 'running' but its process is gone)"
@@ -41,6 +53,8 @@ def runs_command(
     from dct.registry import list_runs
 
     with user_errors():
+        if method is not None and ":" not in method:
+            _known_method(method)
         rows = list_runs(runs_dir or runs_dir_default(), status=status and status.value, kind=kind and kind.value,
                          recipe=recipe, method=method)
     if as_json:
