@@ -21,11 +21,11 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 
 import numpy as np
 
 from dct.core.recipe import Recipe, apply_overrides, recipe_from_dict
+from dct.loops.stress import SummaryCollector
 
 BRAKE_LEADER = "stress-brake-20-2"
 BRAKE_MID_STEP = 180  # the brake runs 15-21 s at 0.1 s steps
@@ -70,22 +70,10 @@ def blackout_recipe(recipe: Recipe, case: str, episodes: str, backend: str | Non
     return recipe_from_dict(apply_overrides(recipe.model_dump(mode="json"), overrides), source=f"blackout {case}")
 
 
-@dataclass
-class _Collector:
-    episodes: list[dict]
-
-    def write_step(self, arrays, log_ns: int) -> None:
-        pass
-
-    def write(self, topic: str, message: dict, log_ns: int) -> None:
-        if topic == "/train/episode":
-            self.episodes.append(message)
-
-
 def _run(recipe: Recipe, make_controller: Callable[[Recipe], object]) -> tuple[list[dict], list]:
     from dct.loops.evaluate import run_episodes
 
-    collector, traces = _Collector([]), []
+    collector, traces = SummaryCollector([]), []
     run_episodes(recipe, make_controller(recipe), collector, on_trace=traces.append)
     return collector.episodes, traces
 

@@ -66,7 +66,7 @@ def stress_recipe(
 
 
 @dataclass
-class _SummaryCollector:
+class SummaryCollector:
     """A recorder that keeps only the /train/episode summaries (each carries the episode's metrics)."""
 
     episodes: list[dict]
@@ -116,7 +116,7 @@ def stress_rows(
 
     rows = []
     for condition, on, r in stress_suite(recipe, conditions, safety, leaders, seeds, backend):
-        collector = _SummaryCollector([])
+        collector = SummaryCollector([])
         run_episodes(r, make_controller(r), collector, progress)
         per_leader: dict[str, dict] = {}
         for ep in collector.episodes:  # several seeds drive each leader: sum the collisions, keep the worst gap
