@@ -53,11 +53,11 @@ def oracle_command(
             with step_progress(f"{name} {recipe.name}", total, quiet) as advance:
                 runs += run_oracles(recipe, runs_dir, reference_of=source.id if source else recipe.name,
                                     which=(name,), progress=lambda _name, adv=advance: adv)  # fmt: skip
-    rows = [(label(name), orjson.loads((r.dir / "metrics.json").read_bytes()), r.id) for name, r in zip(which, runs, strict=True)]
+    by_name = {name: orjson.loads((r.dir / "metrics.json").read_bytes()) for name, r in zip(which, runs, strict=True)}
+    rows = [(label(name), metrics, r.id) for (name, metrics), r in zip(by_name.items(), runs, strict=True)]
     if source is not None and (source.dir / "metrics.json").exists():
         rows.insert(0, (source.id, orjson.loads((source.dir / "metrics.json").read_bytes()), source.id))
-    bound = {split: mean_s(rows[-len(runs) + which.index(BOUND)][1], split) if BOUND in which else None
-             for split in (TRAIN, TEST)}  # fmt: skip
+    bound = {split: mean_s(by_name[BOUND], split) if BOUND in by_name else None for split in (TRAIN, TEST)}
     if not quiet:
         table = Table(title=f"references on the episodes of {source.id if source else recipe.name}")
         table.add_column("method")

@@ -24,17 +24,12 @@ from dct.controllers.dcacc import ploeg_law
 from dct.controllers.kalman import PredecessorAccelEstimator
 from dct.core.recipe import PathCaccConfig, PlatoonConfig
 from dct.platoon.dynamics import desired_gap_m
-from dct.platoon.observe import A, Observation, V
+from dct.platoon.observe import A, Observation, V, fresh
 
 
-def _fresh(avail: np.ndarray, age_ms: np.ndarray, max_age_ms: float) -> np.ndarray:
-    """Held (available) and no older than max_age_ms; NaN (nothing held) is never fresh."""
-    return avail & (np.nan_to_num(age_ms, nan=np.inf) <= max_age_ms)
-
-
-def degraded_mask(*fresh: np.ndarray) -> np.ndarray:
+def degraded_mask(*fresh_masks: np.ndarray) -> np.ndarray:
     """The followers that drive their degraded mode: some sample their CACC law needs is not fresh."""
-    return ~np.logical_and.reduce(fresh)
+    return ~np.logical_and.reduce(fresh_masks)
 
 
 class _Degradable:
@@ -73,8 +68,8 @@ class PathCacc(_Degradable):
         speed, accel = obs.speed_mps[:, 1:], obs.accel_mps2[:, 1:]
         pred, pred_age, pred_avail = obs.from_sender(-1)
         lead, lead_age, lead_avail = obs.from_leader()
-        pred_ok = _fresh(pred_avail, pred_age, cfg.max_age_ms)
-        lead_ok = _fresh(lead_avail, lead_age, cfg.max_age_ms)
+        pred_ok = fresh(pred_avail, pred_age, cfg.max_age_ms)
+        lead_ok = fresh(lead_avail, lead_age, cfg.max_age_ms)
         degraded = degraded_mask(pred_ok, lead_ok)
         ok = ~degraded
         eps = desired_gap_m(speed, self.platoon) - obs.radar_gap_m[:, 1:]
@@ -108,7 +103,7 @@ class PloegCacc(_Degradable):
     def act(self, obs: Observation) -> tuple[np.ndarray, np.ndarray]:
         cfg, p = self.cfg, self.platoon
         pred, pred_age, pred_avail = obs.from_sender(-1)
-        ok = ~degraded_mask(_fresh(pred_avail, pred_age, cfg.max_age_ms))
+        ok = ~degraded_mask(fresh(pred_avail, pred_age, cfg.max_age_ms))
         u = ploeg_law(obs, cfg.kp, cfg.kd, np.nan_to_num(pred[..., A]), p)
         a_hat = self._accel_estimate(obs)
         fallback = acc_law(obs, cfg.fallback, p) if a_hat is None else ploeg_law(obs, cfg.kp, cfg.kd, a_hat, p)

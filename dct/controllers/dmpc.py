@@ -36,7 +36,7 @@ from dct.controllers.adjacency import received_adjacency
 from dct.core.errors import RecipeError
 from dct.core.recipe import PlatoonConfig
 from dct.methods import DmpcCaccConfig
-from dct.platoon.observe import A, Observation, P, V
+from dct.platoon.observe import A, Observation, P, V, fresh
 
 _BOUND_SLACK = 1e-9
 
@@ -127,7 +127,7 @@ class DmpcCacc:
         if self._plans.shape[:3] != (self.ring, e_n, n):
             self.reset(e_n, n)
         pred, pred_age, pred_avail = obs.from_sender(-1)
-        ok = pred_avail & (np.nan_to_num(pred_age, nan=np.inf) <= cfg.max_age_ms)
+        ok = fresh(pred_avail, pred_age, cfg.max_age_ms)
         age_steps = np.where(ok, np.round(np.nan_to_num(pred_age) / (1000.0 * p.dt_s)), 0).astype(np.int64)
         step = obs.step.astype(np.int64)[:, None]  # (E, 1)
 

@@ -39,8 +39,8 @@ from dct.controllers.adjacency import received_adjacency
 from dct.core.errors import RecipeError
 from dct.core.recipe import PlatoonConfig
 from dct.methods import LqrCaccConfig, OracleLqrConfig
-from dct.platoon.dynamics import desired_gap_m
-from dct.platoon.observe import A, Observation
+from dct.platoon.dynamics import desired_gap_m, tracking_errors
+from dct.platoon.observe import A, Observation, fresh
 
 
 def follower_error_model(
@@ -148,7 +148,7 @@ class LqrCacc:
         p = self.platoon
         speed, accel = obs.speed_mps[:, 1:], obs.accel_mps2[:, 1:]
         pred, pred_age, pred_avail = obs.from_sender(-1)
-        ok = pred_avail & (np.nan_to_num(pred_age, nan=np.inf) <= self.cfg.max_age_ms)
+        ok = fresh(pred_avail, pred_age, self.cfg.max_age_ms)
         state = np.stack([
             obs.radar_gap_m[:, 1:] - desired_gap_m(speed, p),
             obs.radar_rel_speed_mps[:, 1:],
@@ -171,11 +171,9 @@ def platoon_gain(cfg: OracleLqrConfig, platoon: PlatoonConfig) -> np.ndarray:
 
 def platoon_state(obs: Observation, platoon: PlatoonConfig) -> np.ndarray:
     """The true centralised error state (E, 3M+1) from every vehicle's own state (perfect information)."""
-    pos, speed, accel = obs.position_m, obs.speed_mps, obs.accel_mps2
-    gap = pos[:, :-1] - pos[:, 1:] - platoon.length_m
-    e = gap - desired_gap_m(speed[:, 1:], platoon)
-    ev = speed[:, :-1] - speed[:, 1:]
-    per_follower = np.stack([e, ev, accel[:, 1:]], axis=-1).reshape(obs.n_envs, -1)
+    _, spacing, speed_err = tracking_errors(obs.position_m, obs.speed_mps, platoon)
+    accel = obs.accel_mps2
+    per_follower = np.stack([spacing[:, 1:], speed_err[:, 1:], accel[:, 1:]], axis=-1).reshape(obs.n_envs, -1)
     return np.concatenate([per_follower, accel[:, :1]], axis=1)
 
 

@@ -62,6 +62,12 @@ class Observation:
         return self.held[:, 0, receivers], self.age_ms[:, 0, receivers], self.available[:, 0, receivers]
 
 
+def fresh(available: np.ndarray, age_ms: np.ndarray, max_age_ms: float) -> np.ndarray:
+    """Held (available) and no older than max_age_ms; NaN (nothing held) is never fresh. The one staleness
+    rule of the controllers that fall back when their V2V data go stale."""
+    return available & (np.nan_to_num(age_ms, nan=np.inf) <= max_age_ms)
+
+
 def extrapolate(sample: np.ndarray, age_s: np.ndarray) -> np.ndarray:
     """Constant-acceleration prediction of a held sample over its age: (..., 4) -> (..., 4) at 'now'."""
     age = np.nan_to_num(age_s)[..., None]

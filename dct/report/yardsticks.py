@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -126,13 +126,11 @@ def yardstick_records(evaluated: Sequence[tuple[object, object, dict]]) -> list[
             sources=[it[0].source for it in items], run_ids=[it[1].id for it in items], seeds=len(items), splits=splits,
         ))  # fmt: skip
     bound = next((r for r in records if r.method == BOUND), None)
-    out = []
-    for r in records:
-        splits = {}
+    for r in records:  # the gap needs the bound's row, so it is filled once every row is computed
         for split, f in r.splits.items():
             b = bound.splits.get(split) if bound else None
-            splits[split] = SplitFigures(**{**asdict(f), "gap_to_bound": gap_to_bound(f.s_all, b.s_all if b else None)})
-        out.append(YardstickRecord(**{**asdict(r), "splits": splits}))
+            r.splits[split] = replace(f, gap_to_bound=gap_to_bound(f.s_all, b.s_all if b else None))
+    out = records
     order = {"oracle": 0, "yardstick": 1, "classical": 2, "learned": 3}
     return sorted(out, key=lambda r: (order[r.kind], r.splits.get(TEST, r.splits.get(TRAIN)).s_all if r.splits else 0))
 
