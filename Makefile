@@ -7,7 +7,7 @@ DCT    := $(VENV)/bin/dct
 .PHONY: demo test setup setup-dev lint bench docs docs-serve clean
 
 # two stamps: `make demo` installs dct alone (what train, eval and report need); test, lint and bench add
-# the dev and ray extras to the same venv
+# the dev, ray and docs extras to the same venv (the docs-reference tests build pages with mkdocs)
 $(VENV)/.installed: pyproject.toml
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "need $(PYTHON) on PATH"; exit 1; }
 	$(PYTHON) -m venv $(VENV)
@@ -18,7 +18,7 @@ $(VENV)/.installed: pyproject.toml
 	touch $@
 
 $(VENV)/.installed-dev: $(VENV)/.installed
-	$(PY) -m pip install --quiet -e '.[dev,ray]'
+	$(PY) -m pip install --quiet -e '.[dev,ray,docs]'
 	touch $@
 
 setup: $(VENV)/.installed

@@ -356,8 +356,10 @@ def test_dct_scene_draws_a_run_recorded_without_one(tmp_path: Path) -> None:
 
     runs = tmp_path / "runs"
     run_cli("eval", CACC, *SMALL, "--set", "record.scene=false", "-q", "--runs-dir", runs)
+    (bare,) = [p for p in runs.iterdir() if p.is_dir()]
     run_cli("eval", CACC, *SMALL, "-q", "--runs-dir", runs)
-    bare, drawn = sorted((p for p in runs.iterdir() if p.is_dir()), key=lambda p: p.name)
+    # two runs in one second differ only in their hash suffix, so the names do not sort by age
+    (drawn,) = [p for p in runs.iterdir() if p.is_dir() and p != bare]
     assert "/scene/env0" not in read_log(bare / "log.mcap", ["/scene/env0"]).schema_names
     res = run_cli("scene", bare.name, "-q", "--runs-dir", runs)
     assert res.exit_code == 0 and "scene: 200 env steps" in res.output
