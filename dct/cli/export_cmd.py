@@ -25,7 +25,8 @@ def export_command(
     out: Path | None = typer.Option(None, "--out", help="folder for the tables (default: runs/<id>/export)"),
     tensorboard: Path | None = typer.Option(
         None, "--tensorboard", help="also write the run's training scalars as TensorBoard event files under "
-        "DIR/<run id> (view with: tensorboard --logdir DIR)",
+        "DIR/<run id>, its checkpoint evals' S_i under DIR/<run id>/checkpoint_evals (view with: tensorboard "
+        "--logdir DIR)",
     ),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar"),
     runs_dir: RunsDir = None,
@@ -39,13 +40,14 @@ def export_command(
     metric. Read them with pandas.read_parquet or pandas.read_csv."""
     from dct.analysis.loaders import load_traces, run_method, traces_metrics
     from dct.cli.progress import step_progress
-    from dct.export import export_tables, write_tensorboard
+    from dct.export import export_tables, export_tensorboard
     from dct.registry import find_run
 
     with user_errors():
-        run = find_run(runs_dir or runs_dir_default(), run_id)
+        root = runs_dir or runs_dir_default()
+        run = find_run(root, run_id)
         if tensorboard is not None:
-            folder, n = write_tensorboard(run.dir, tensorboard, run.id)
+            folder, n = export_tensorboard(root, run, tensorboard)
             console.print(f"tensorboard: {n:,} scalars -> {folder} (tensorboard --logdir {tensorboard})",
                           soft_wrap=True)
         if fmt is None and tensorboard is not None:

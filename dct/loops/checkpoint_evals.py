@@ -7,12 +7,13 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from dct.analysis.checkpoint_curve import EVAL_SET, SET_TAG, STRESS_SET
+from dct.analysis.checkpoint_curve import EVAL_SET, SET_TAG, STRESS_SET, curve_rows
 from dct.core.errors import CheckpointError
 from dct.core.recipe import Recipe
 from dct.data.splits import TEST_SPLIT
 from dct.loops.evaluate import ProgressFn, evaluate, total_eval_steps
 from dct.loops.stress import STRESS_LEADER_NAMES, stress_recipe
+from dct.record.tensorboard import TENSORBOARD_FOLDER, checkpoint_eval_scalars, write_checkpoint_evals
 from dct.registry import Run
 
 CHECKPOINT_SYNTAX = (
@@ -103,7 +104,9 @@ def evaluate_checkpoints(
 ) -> list[Run]:
     """For every step and set, one eval run (dct.loops.evaluate.evaluate, every step logged) of the policy
     `make_controller(recipe, step)`, its parent the training run, tagged with the set (SET_TAG) and
-    holding the checkpoint step in run.json `checkpoint`. on_start / on_done see each (step, set)."""
+    holding the checkpoint step in run.json `checkpoint`. on_start / on_done see each (step, set). A
+    training run with live TensorBoard events (`dct train --tensorboard`) gets each checkpoint's S_i there
+    as soon as its sets are evaluated (live_tensorboard)."""
     runs = []
     for step in steps:
         for name, recipe in sets.items():
@@ -114,4 +117,14 @@ def evaluate_checkpoints(
             runs.append(run)
             if on_done:
                 on_done(step, name, run)
+        live_tensorboard(runs_dir, source)
     return runs
+
+
+def live_tensorboard(runs_dir: Path, source: Run) -> int:
+    """The S_i of every checkpoint eval of `source` rewritten below its live TensorBoard events
+    (runs/<id>/tensorboard/checkpoint_evals), where it has them; returns the scalars written (0: none)."""
+    folder = source.dir / TENSORBOARD_FOLDER
+    if not folder.is_dir():
+        return 0
+    return write_checkpoint_evals(folder, checkpoint_eval_scalars(curve_rows(runs_dir, source)))

@@ -98,7 +98,7 @@ class UpdateLog:
     def add(self, stats: dict[str, float]) -> None:
         self.rows.append(stats)
 
-    def flush(self, env_steps: int, updates: int) -> dict | None:
+    def flush(self, env_steps: int, updates: int, env_steps_per_s: float | None = None) -> dict | None:
         if not self.rows:
             return None
         keys = {k for r in self.rows for k in r}
@@ -111,7 +111,29 @@ class UpdateLog:
             "alpha": mean.get("alpha"),
             "prior_accuracy": mean.get("prior_accuracy"),
             "grad_norms": {k[5:]: v for k, v in mean.items() if k.startswith("grad_")},
+            "env_steps_per_s": env_steps_per_s,
         }
+
+
+class StepRate:
+    """Env steps per wall-clock second since the previous call (the first: since the segment began), read
+    when a /train/update is written: the log's own times are simulated, so the throughput is logged."""
+
+    def __init__(self, env_steps: int):
+        self.steps, self.t = env_steps, time.monotonic()
+
+    def __call__(self, env_steps: int) -> float | None:
+        now = time.monotonic()
+        steps, seconds = env_steps - self.steps, now - self.t
+        self.steps, self.t = env_steps, now
+        return steps / seconds if steps > 0 and seconds > 0 else None
+
+
+def progress_info(warm: bool, recent_returns) -> str:
+    """The progress bar's note: the warm-up (random actions, train.warmup_steps) named while it lasts, and
+    the mean return of the recent episodes once there are some."""
+    ret = f"return {np.mean(recent_returns):8.1f}" if recent_returns else ""
+    return " · ".join(x for x in ("warm-up" if warm else "", ret) if x) or "learning"
 
 
 def refuse_test_split(recipe: Recipe) -> None:
@@ -247,7 +269,7 @@ def train(
         def last_checkpoint() -> None:
             if life.status != "failed":
                 save(env_steps)
-            pending = update_log.flush(env_steps, updates) if recorder is not None else None
+            pending = update_log.flush(env_steps, updates, rate(env_steps)) if recorder is not None else None
             if pending:
                 recorder.write("/train/update", pending, log_ns)
 
@@ -271,6 +293,7 @@ def train(
         )
         env = VecPlatoonEnv(recipe, n_envs=E, seed=seed, first_episode=int(ckpt["meta"]["episodes"]) if ckpt else 0)
         meta = {k: str(v) for k, v in run.info.items()}
+        rate = StepRate(env_steps)
         recorder = McapRecorder(
             log_path, meta, {"recipe.yaml": resolved.encode()}, **recorder_options(recipe, run.info)
         )
@@ -330,13 +353,12 @@ def train(
                         updates += 1
                         update_credit -= 1.0
                         if updates % UPDATE_LOG_EVERY == 0:
-                            recorder.write("/train/update", update_log.flush(env_steps, updates), log_ns)
+                            recorder.write("/train/update", update_log.flush(env_steps, updates, rate(env_steps)), log_ns)
                 if env_steps >= next_ckpt:
                     save(env_steps)
                     next_ckpt += recipe.record.checkpoint_every_steps
                 life.beat(env_steps=env_steps)
                 if progress:
-                    info = f"return {np.mean(recent_returns):8.1f}" if recent_returns else "warm-up"
-                    progress(E, info=info)
+                    progress(E, info=progress_info(env_steps < cfg.warmup_steps, recent_returns))
             life.status = "interrupted" if flag["stop"] else "done"
     return run

@@ -137,9 +137,11 @@ def _train_update() -> dict:
             "alpha": _t("number", "entropy coefficient (absent for learners without one)"),
             "prior_accuracy": _t("number", "prior-net accuracy (absent for learners without one)"),
             "grad_norms": _object({k: _t("number") for k in GRAD_NETS}, optional=GRAD_NETS),
+            "env_steps_per_s": _t("number", "training throughput since the previous /train/update, env steps per "
+                                  "wall-clock second (absent in logs written before it was recorded)"),
         },
         "Mean statistics of a few gradient updates.",
-        optional=("alpha", "prior_accuracy"),
+        optional=("alpha", "prior_accuracy", "env_steps_per_s"),
     )
 
 

@@ -25,12 +25,12 @@ def _finite(v) -> bool:
 
 
 def update_scalars(msg: dict) -> Iterator[tuple[str, float]]:
-    """(tag, value) of one /train/update: losses/*, grad_norm/*, alpha, prior_accuracy."""
+    """(tag, value) of one /train/update: losses/*, grad_norm/*, alpha, prior_accuracy, env_steps_per_s."""
     for k, v in msg.get("losses", {}).items():
         yield f"losses/{k}", v
     for k, v in msg.get("grad_norms", {}).items():
         yield f"grad_norm/{k}", v
-    for k in ("alpha", "prior_accuracy"):
+    for k in ("alpha", "prior_accuracy", "env_steps_per_s"):
         if k in msg:
             yield f"train/{k}", msg[k]
 
@@ -61,6 +61,55 @@ def tensorboard_scalars(messages: dict[str, list[tuple[int, dict]]]) -> list[tup
     return out
 
 
+# the checkpoint evals' S_i sit in a folder of their own below the training scalars' (TensorBoard shows it as a
+# run beside them): TensorBoard follows only the newest events file of a folder, so a second file beside the
+# live training events would stop their curves
+CHECKPOINT_EVALS_FOLDER = "checkpoint_evals"
+
+
+def checkpoint_eval_scalars(rows: list[dict]) -> list[tuple[str, float, int]]:
+    """(tag, value, env step) of a training run's checkpoint evals, from the rows of
+    dct.analysis.checkpoint_curve.curve_rows: per set (train, test, stress) the mean S_i over every CAV
+    (checkpoint_eval/s_i_<set>, the headline) and over CAV2 on (checkpoint_eval/s_i_from_cav2_<set>)."""
+    out = []
+    for row in rows:
+        for name, summary in row["sets"].items():
+            for key, tag in (("mean_s_i", f"checkpoint_eval/s_i_{name}"),
+                             ("mean_s_i_from_cav2", f"checkpoint_eval/s_i_from_cav2_{name}")):  # fmt: skip
+                if _finite(summary.get(key)):
+                    out.append((tag, float(summary[key]), int(row["env_steps"])))
+    return out
+
+
+def _summary_writer(folder: Path, flush_secs: int = 120):
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+    except ImportError:
+        raise DctError("--tensorboard needs the tensorboard package: pip install tensorboard") from None
+    return SummaryWriter(log_dir=str(folder), flush_secs=flush_secs)
+
+
+def _clear_events(folder: Path) -> None:
+    for old in folder.glob("events.out.tfevents.*"):  # a rewrite replaces the curves, never doubles them
+        old.unlink()
+
+
+def write_checkpoint_evals(folder: str | Path, scalars: list[tuple[str, float, int]]) -> int:
+    """The checkpoint evals' scalars (checkpoint_eval_scalars) as the one events file of
+    folder/CHECKPOINT_EVALS_FOLDER, replacing what it held; returns how many were written."""
+    target = Path(folder) / CHECKPOINT_EVALS_FOLDER
+    _clear_events(target)
+    if not scalars:
+        return 0
+    writer = _summary_writer(target)
+    try:
+        for tag, value, step in scalars:
+            writer.add_scalar(tag, value, global_step=step)
+    finally:
+        writer.close()
+    return len(scalars)
+
+
 def write_tensorboard(run_dir: str | Path, out_dir: str | Path, run_name: str) -> tuple[Path, int]:
     """Event files of the run's training scalars under out_dir/run_name (TensorBoard's one-folder-per-run
     layout, so `tensorboard --logdir out_dir` compares several exported runs); returns (folder, scalars)."""
@@ -69,15 +118,10 @@ def write_tensorboard(run_dir: str | Path, out_dir: str | Path, run_name: str) -
     messages = read_run_logs(run_dir, topics=(UPDATE_TOPIC, EPISODE_TOPIC)).messages
     if not messages.get(UPDATE_TOPIC):
         raise NotATrainingRun(f"{Path(run_dir).name} logged no /train/update messages: not a training run")
-    try:
-        from torch.utils.tensorboard import SummaryWriter
-    except ImportError:
-        raise DctError("--tensorboard needs the tensorboard package: pip install tensorboard") from None
     scalars = tensorboard_scalars(messages)
     folder = Path(out_dir) / run_name
-    for old in folder.glob("events.out.tfevents.*"):  # a re-export replaces the run's curves, never doubles them
-        old.unlink()
-    writer = SummaryWriter(log_dir=str(folder))
+    _clear_events(folder)
+    writer = _summary_writer(folder)
     try:
         for tag, value, step, wall_s in scalars:
             writer.add_scalar(tag, value, global_step=step, walltime=wall_s)
@@ -95,13 +139,9 @@ class TensorBoardTee:
     the live and the exported views match. Everything else goes to the wrapped recorder unchanged."""
 
     def __init__(self, recorder, folder: str | Path):
-        try:
-            from torch.utils.tensorboard import SummaryWriter
-        except ImportError:
-            raise DctError("--tensorboard needs the tensorboard package: pip install tensorboard") from None
-        self._recorder = recorder
         self.folder = Path(folder)
-        self._writer = SummaryWriter(log_dir=str(self.folder), flush_secs=10)
+        self._writer = _summary_writer(self.folder, flush_secs=10)
+        self._recorder = recorder
 
     def write(self, topic: str, msg: dict, log_time_ns: int) -> None:
         from dct.record.messages import episode_message, train_update_message
