@@ -268,6 +268,9 @@ class Method:
     oracle: bool = False  # privileged information (true state of every vehicle, or the leader's future): not deployable
     bound: bool = False  # the lower bound every table's "gap to bound" is measured against
     senses: str = "radar + V2V"  # what it drives on, for the tables' information column (learners: per recipe)
+    # beside a trained policy in `dct train`'s end-of-training summary: "tuned" (the dct-tuned recipe of the
+    # run's setting, recipes/**/tuned/), "default" (at its defaults, as `dct yardsticks` runs it), "" not shown
+    train_summary: Literal["", "tuned", "default"] = ""
 
     def build(self):
         """The implementing class (or factory function)."""
@@ -286,10 +289,11 @@ _ENTRIES = (
            with_delay=True, gate="keys", deterministic=True, paper_table=("II",)),
     Method("dwoc", "DWOC", DwocConfig, False, "dct.controllers.dwoc:Dwoc", paper_table=("II",)),
     Method("acc", "ACC", AccConfig, False, "dct.controllers.acc:Acc", senses="radar"),
-    Method("path-cacc", "PATH CACC", PathCaccConfig, False, "dct.controllers.cacc:PathCacc"),
+    Method("path-cacc", "PATH CACC", PathCaccConfig, False, "dct.controllers.cacc:PathCacc", train_summary="tuned"),
     Method("ploeg-cacc", "Ploeg CACC", PloegCaccConfig, False, "dct.controllers.cacc:PloegCacc"),
     Method("dcacc", "dCACC", DcaccConfig, False, "dct.controllers.dcacc:Dcacc", senses="radar"),
-    Method("lqr-cacc", "LQR-CACC", LqrCaccConfig, False, "dct.controllers.lqr:LqrCacc", yardstick=True),
+    Method("lqr-cacc", "LQR-CACC", LqrCaccConfig, False, "dct.controllers.lqr:LqrCacc", yardstick=True,
+           train_summary="default"),
     Method("dmpc-cacc", "DMPC-CACC", DmpcCaccConfig, False, "dct.controllers.dmpc:DmpcCacc", yardstick=True),
     Method("oracle-lqr", "oracle: centralised LQR", OracleLqrConfig, False, "dct.controllers.lqr:OracleLqr",
            yardstick=True, oracle=True, senses="every vehicle's true state now"),
@@ -306,6 +310,7 @@ DEGRADABLE_ALGOS: tuple[str, ...] = tuple(m.name for m in _ENTRIES if "degraded"
 ORACLES: tuple[str, ...] = tuple(m.name for m in _ENTRIES if m.oracle)
 CLASSICAL_ALGOS: tuple[str, ...] = tuple(m.name for m in _ENTRIES if not m.learns)
 METHOD_LABELS: dict[str, str] = {m.name: m.label for m in _ENTRIES}
+TRAIN_SUMMARY: tuple[tuple[str, str], ...] = tuple((m.name, m.train_summary) for m in _ENTRIES if m.train_summary)
 
 # --------------------------------------------------------------------------- plugins (outside controllers)
 PLUGIN_GROUP = "dct.methods"  # the entry-point group a package registers its controllers in

@@ -30,7 +30,10 @@ def train_command(
     max_steps: int | None = typer.Option(
         None, "--max-steps", help="stop after this many env steps in all (at least 1; default: train.total_steps)"
     ),
-    quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar"),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar and no summary (nothing evaluated)"),
+    no_eval: bool = typer.Option(
+        False, "--no-eval", help="the end-of-training summary without its evaluations (times and paths only)"
+    ),
     tensorboard: bool = typer.Option(
         False, "--tensorboard", help="also write the training scalars live as TensorBoard event files under "
         "runs/<id>/tensorboard (the tags of dct export --tensorboard); prints the tensorboard command to run",
@@ -43,7 +46,15 @@ def train_command(
     `dct train --resume ID` continues it in a new log segment, with the replay buffer it stopped with
     (runs/<id>/buffer.npz; empty after a kill, which writes none). One process writes a run at a time:
     a second --resume of a live run is refused, naming the live pid.
+
+    A finished training ends with a summary: the final checkpoint's all-CAV mean S_i on the recipe's eval
+    set and test split (a checkpoint eval, as `dct eval --run ID --checkpoint N` makes) beside tuned PATH
+    CACC (the recipes/**/tuned/ recipe of the same setting) and lqr-cacc on the same episodes (the runs `dct
+    yardsticks` caches, reused when present; evaluated on the numpy twin when not), the wall time, env steps/s
+    and the paths of the run.
     """
+    import time
+
     from dct.cli.progress import step_progress
     from dct.loops.train import steps_target, train
     from dct.loops.validate import check_recipe
@@ -58,10 +69,17 @@ def train_command(
         check_recipe(recipe)
         ensure_root(root)
         total = steps_target(recipe, max_steps)
+        steps = [0, 0]  # the first and the last env step this process trains
+
+        def advance(n: int, **fields) -> None:
+            steps[1] += n
+            bar[0](n, **fields)
+
         with contextlib.ExitStack() as stack:
             bar = []
 
             def on_start(start: int) -> None:
+                steps[:] = [start, start]
                 # the bar appears once the run is this process's to write (a refusal prints only its line)
                 if tensorboard:  # TensorBoard finds every run's runs/<id>/tensorboard under the registry
                     console.print(f"live view: tensorboard --logdir {root}", soft_wrap=True)
@@ -69,8 +87,15 @@ def train_command(
                 if start:
                     bar[0](start)
 
+            t0 = time.monotonic()
             result = train(recipe, root, recipe_text=text, resume=run, max_steps=max_steps, on_start=on_start,
-                           progress=lambda n, **fields: bar[0](n, **fields), tensorboard=tensorboard)
+                           progress=advance, tensorboard=tensorboard)
+            wall_s = time.monotonic() - t0
+        if not quiet:
+            from dct.cli.train_summary import print_summary
+
+            print_summary(result, recipe, root, steps=(steps[0], steps[1]), wall_s=wall_s, tensorboard=tensorboard,
+                          evaluate=not no_eval)
     console.print(f"train run [bold]{result.id}[/] ({result.status}) -> {result.dir}")
     if result.status == "interrupted":
         console.print(f"continue with: dct train --resume {result.id}")

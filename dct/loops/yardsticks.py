@@ -42,6 +42,19 @@ def on_episodes(base: Recipe, algo: dict, radar: bool, name: str) -> Recipe:
     return recipe_from_dict(data, source=f"{name} on the episodes of {base.name}")
 
 
+def default_contender(base: Recipe, method: str) -> Contender:
+    """A registry method at its defaults, with radar, on the base episodes."""
+    return Contender(on_episodes(base, {"name": method}, True, f"{base.name}-{method}"), "default")
+
+
+def recipe_contender(base: Recipe, path: Path, own: Recipe) -> Contender:
+    """The classical controller of the recipe `own` (read from `path`) on the base episodes: its algo section
+    and radar setting, its name."""
+    if own.is_learning:
+        raise RecipeError(f"{path}: a learning recipe needs its trained policy: pass --policy NAME instead")
+    return Contender(on_episodes(base, own.algo.model_dump(mode="json"), own.platoon.radar, own.name), str(path))
+
+
 def contenders(base: Recipe, recipe_files: list[Path], policies: list[str]) -> list[Contender]:
     """The yardsticks at their defaults, then every recipe and policy given, each on the base episodes."""
     from dct.core.errors import PolicyError
@@ -49,12 +62,8 @@ def contenders(base: Recipe, recipe_files: list[Path], policies: list[str]) -> l
     from dct.policies.compat import incompatibilities
     from dct.policies.load import policy_recipe
 
-    out = [Contender(on_episodes(base, {"name": m}, True, f"{base.name}-{m}"), "default") for m in YARDSTICKS]
-    for path in recipe_files:
-        own = load_recipe(path)
-        if own.is_learning:
-            raise RecipeError(f"{path}: a learning recipe needs its trained policy: pass --policy NAME instead")
-        out.append(Contender(on_episodes(base, own.algo.model_dump(mode="json"), own.platoon.radar, own.name), str(path)))
+    out = [default_contender(base, m) for m in YARDSTICKS]
+    out += [recipe_contender(base, path, load_recipe(path)) for path in recipe_files]
     for name in policies:
         policy = find_policy(name)
         own, _ = policy_recipe(policy)
