@@ -112,7 +112,8 @@ def _train_log(run_dir):
     with McapRecorder(run_dir / "log.mcap", {}) as rec:
         for k in range(3):
             rec.write("/train/update", {"env_steps": 100 * (k + 1), "update": k, "alpha": 0.5 / (k + 1),
-                                        "losses": {"actor": -1.0 * k, "critic": 2.0 + k}, "grad_norms": {"actor": 1.5}},
+                                        "losses": {"actor": -1.0 * k, "critic": 2.0 + k}, "grad_norms": {"actor": 1.5},
+                                        **({"env_steps_per_s": 40.0 * k} if k else {})},  # the first: no rate
                       (k + 1) * 10**9)
             rec.write("/train/episode", {"env": 0, "episode": k, "step": 50, "profile": "p", "seed": 0,
                                          "length_steps": 50, "terminated": False, "returns": [-1.0 - k, -3.0 - k],
@@ -137,6 +138,7 @@ def test_tensorboard_scalars_read_back_with_event_accumulator(tmp_path):
     ret = acc.Scalars("episode/return_mean")
     assert [(e.step, e.value) for e in ret] == [(150, -2.0), (250, -3.0), (350, -4.0)]
     assert [e.value for e in acc.Scalars("metrics/comfort")] == [0.5, 0.5, 0.5]  # mean over defined CAVs
+    assert [(e.step, e.value) for e in acc.Scalars("train/env_steps_per_s")] == [(200, 40.0), (300, 80.0)]
     assert len(list(folder.glob("events.out.tfevents.*"))) == 1
     assert n == sum(len(acc.Scalars(t)) for t in acc.Tags()["scalars"])
 
@@ -208,6 +210,7 @@ def test_train_tensorboard_writes_the_exported_scalars_live(tmp_path, one_torch_
     exported.Reload()
     tags = live.Tags()["scalars"]
     assert "episode/return_mean" in tags and any(t.startswith("losses/") for t in tags)
+    assert all(e.value > 0 for e in live.Scalars("train/env_steps_per_s"))  # the throughput, live and exported
     assert sorted(tags) == sorted(exported.Tags()["scalars"])
     for tag in tags:
         assert [(e.step, e.value) for e in live.Scalars(tag)] == [(e.step, e.value) for e in exported.Scalars(tag)]

@@ -19,7 +19,14 @@ from dct.analysis.loaders import read_metrics
 from dct.core.errors import DctError
 from dct.core.recipe import Recipe, load_recipe
 from dct.loops.checkpoint_evals import eval_sets, evaluate_checkpoints
-from dct.loops.yardsticks import Contender, cache_key, cached_runs, default_contender, evaluate_contenders, recipe_contender
+from dct.loops.yardsticks import (
+    Contender,
+    cache_key,
+    cached_runs,
+    default_contender,
+    evaluate_contenders,
+    recipe_contender,
+)
 from dct.methods import TRAIN_SUMMARY
 from dct.record.checkpoint import checkpoint_steps
 from dct.registry import Run
