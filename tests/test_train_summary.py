@@ -50,8 +50,12 @@ def test_the_tuned_reference_is_the_tuned_recipe_of_the_same_setting(tmp_path):
 
 
 def test_a_sumo_recipe_leaves_uncached_references_unevaluated(tmp_path):
-    recipe = load_recipe("recipes/quickstart.yaml", ["sim.backend=sumo"])
-    refs = references(summary_episodes(recipe), tmp_path / "runs", [tmp_path])
+    recipe = load_recipe("recipes/quickstart.yaml", ["sim.backend=sumo", f"sim.sumo.fcd_path={tmp_path / 'fcd.xml'}",
+                                                     "eval.splits=[]"])  # fmt: skip
+    base = summary_episodes(recipe)
+    assert base.sim.sumo.fcd_path is None and recipe.sim.sumo.fcd_path  # no evaluation overwrites the training's FCD
+    assert base.eval.splits == ["test"] and base.eval.profiles == recipe.eval.profiles  # the test split joins
+    refs = references(base, tmp_path / "runs", [tmp_path])
     by_method = {r.method: r for r in refs}
     assert set(by_method) == {TUNED, DEFAULT}
     assert by_method[TUNED].contender is None and "no tuned recipe" in by_method[TUNED].why_missing
@@ -127,3 +131,28 @@ def test_quiet_prints_no_panel_and_evaluates_nothing_and_no_eval_keeps_times_and
     res = run_cli("train", "recipes/quickstart.yaml", *TINY, "--max-steps", "100", "--no-eval", "--runs-dir", runs)
     assert res.exit_code == 0 and "not evaluated (--no-eval)" in res.output and "env steps/s" in res.output
     assert list_runs(runs, kind="eval") == []
+
+
+def test_the_fill_hint_names_the_episodes_of_the_summary(tmp_path):
+    """The `dct yardsticks` call the panel prints for missing references caches them under the keys the
+    summary looks them up by: same episodes (the test split joined, no FCD file), same tuned recipe."""
+    import shlex
+    from types import SimpleNamespace
+
+    from dct.cli.train_summary import _fill_hint
+    from dct.loops.yardsticks import cache_key, contenders
+
+    recipe = load_recipe("recipes/quickstart.yaml", ["sim.backend=sumo", f"sim.sumo.fcd_path={tmp_path / 'f.xml'}",
+                                                     "eval.splits=[]"])  # fmt: skip
+    (tmp_path / "resolved.yaml").write_text(recipe_to_yaml(recipe))
+    tuned = _tuned_copy(recipe, tmp_path / "recipes", "sumo-path-tuned")
+    base = summary_episodes(recipe)
+    refs = references(base, tmp_path / "runs", [tmp_path / "recipes"])
+    assert all(r.contender is not None and r.run is None for r in refs)
+    hint = _fill_hint(SimpleNamespace(dir=tmp_path), recipe, base, ["--with", str(tuned)])
+    args = shlex.split(hint.split(": ", 1)[1])
+    assert args[:3] == ["dct", "yardsticks", str(tmp_path / "resolved.yaml")]
+    overrides = [args[i + 1] for i, a in enumerate(args) if a == "--set"]
+    with_files = [args[i + 1] for i, a in enumerate(args) if a == "--with"]
+    items = contenders(load_recipe(args[2], overrides), [__import__("pathlib").Path(f) for f in with_files], [])
+    assert {cache_key(r.contender) for r in refs} <= {cache_key(c) for c in items}

@@ -88,6 +88,8 @@ def _fill_hint(run: Run, recipe: Recipe, base: Recipe, fill: list[str]) -> str:
     args = ["dct", "yardsticks", str(run.dir / "resolved.yaml"), *fill]
     if base.eval.splits != recipe.eval.splits:
         args += ["--set", f"eval.splits=[{', '.join(base.eval.splits)}]"]
+    if recipe.sim.sumo.fcd_path:  # the training's FCD file is no part of the episodes (summary_episodes)
+        args += ["--set", "sim.sumo.fcd_path=null"]
     return "fill the cache with: " + shlex.join(args)
 
 

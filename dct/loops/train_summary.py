@@ -38,7 +38,11 @@ _NOT_SETTING = {"platoon": ("radar",), "sim": ("envs",)}
 
 
 def summary_episodes(recipe: Recipe) -> Recipe:
-    """The episodes of the summary: the recipe's eval set with its test split (a checkpoint eval's set)."""
+    """The episodes of the summary: the recipe's eval set with its test split (a checkpoint eval's set),
+    without the training's SUMO floating-car-data file (an evaluation would overwrite it)."""
+    if recipe.sim.sumo.fcd_path:
+        sim = recipe.sim.model_copy(update={"sumo": recipe.sim.sumo.model_copy(update={"fcd_path": None})})
+        recipe = recipe.model_copy(update={"sim": sim})
     return eval_sets(recipe, stress=False)[EVAL_SET]
 
 
@@ -62,6 +66,7 @@ def final_checkpoint_eval(run: Run, runs_dir: Path, base: Recipe, make_controlle
 
 def _setting(recipe: Recipe) -> dict:
     data = recipe.model_dump(mode="json")
+    data["sim"]["sumo"].pop("fcd_path", None)  # where SUMO writes its trace, not what it simulates
     return {k: {f: v for f, v in data[k].items() if f not in _NOT_SETTING.get(k, ())} for k in _SETTING}
 
 
