@@ -149,9 +149,10 @@ def test_the_fill_hint_names_the_episodes_of_the_summary(tmp_path):
     base = summary_episodes(recipe)
     refs = references(base, tmp_path / "runs", [tmp_path / "recipes"])
     assert all(r.contender is not None and r.run is None for r in refs)
-    hint = _fill_hint(SimpleNamespace(dir=tmp_path), recipe, base, ["--with", str(tuned)])
+    hint = _fill_hint(SimpleNamespace(dir=tmp_path), recipe, base, ["--with", str(tuned)], tmp_path / "runs")
     args = shlex.split(hint.split(": ", 1)[1])
     assert args[:3] == ["dct", "yardsticks", str(tmp_path / "resolved.yaml")]
+    assert args[args.index("--runs-dir") + 1] == str(tmp_path / "runs")  # the registry the summary reads
     overrides = [args[i + 1] for i, a in enumerate(args) if a == "--set"]
     with_files = [args[i + 1] for i, a in enumerate(args) if a == "--with"]
     items = contenders(load_recipe(args[2], overrides), [__import__("pathlib").Path(f) for f in with_files], [])

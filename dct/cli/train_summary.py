@@ -79,13 +79,18 @@ def _evaluate(run: Run, recipe: Recipe, root: Path) -> tuple[list, list[str]]:
                       "cached" if ref.cached else "new")  # fmt: skip
         runs.append(f"{label(ref.method)} {ref.run.id}")
     if missing:
-        lines.append(_fill_hint(run, recipe, base, fill))
+        lines.append(_fill_hint(run, recipe, base, fill, root))
     return [heading, table, *(Text(line, style="dim") for line in lines)], runs
 
 
-def _fill_hint(run: Run, recipe: Recipe, base: Recipe, fill: list[str]) -> str:
-    """The `dct yardsticks` call that evaluates the missing references on exactly the summary's episodes."""
+def _fill_hint(run: Run, recipe: Recipe, base: Recipe, fill: list[str], root: Path) -> str:
+    """The `dct yardsticks` call that evaluates the missing references on exactly the summary's episodes,
+    into the registry `root`."""
+    from dct.cli.common import runs_dir_default
+
     args = ["dct", "yardsticks", str(run.dir / "resolved.yaml"), *fill]
+    if Path(root).resolve() != Path(runs_dir_default()).resolve():
+        args += ["--runs-dir", str(root)]
     if base.eval.splits != recipe.eval.splits:
         args += ["--set", f"eval.splits=[{', '.join(base.eval.splits)}]"]
     if recipe.sim.sumo.fcd_path:  # the training's FCD file is no part of the episodes (summary_episodes)
@@ -125,6 +130,9 @@ def print_summary(run: Run, recipe: Recipe, root: Path, *, steps: tuple[int, int
         facts.add_row("tensorboard", f"{run.dir / TENSORBOARD_FOLDER}  (tensorboard --logdir {root})")
     for i, line in enumerate(eval_runs):
         facts.add_row("eval runs" if i == 0 else "", line)
+    facts.add_row("policy", f"the checkpoints attached to the log; dct policies export {run.id} --name NAME "
+                  "ships the last")  # fmt: skip
+    facts.add_row("figures", f"dct curves {run.id} draws them in {run.dir / 'figures'}")
     facts.add_row("next", f"dct checkpoints {run.id} · dct eval --run {run.id} --checkpoint all")
     console.print(Panel(Group(*parts, Text(""), facts), title=f"[bold]{recipe.name}[/] {run.id}: {run.status}",
                         title_align="left", expand=False))  # fmt: skip
