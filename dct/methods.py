@@ -412,3 +412,39 @@ PAPER_G: dict[str, tuple[float, ...]] = {
     "dec-marl": (0.681, 0.628, 0.538, 0.516, 0.505), "leb-marl": (0.739, 0.712, 0.6358, 0.673, 0.629),
     "dct-marl": (0.827, 0.816, 0.797, 0.771, 0.775),
 }  # fmt: skip
+
+
+# --------------------------------------------------------------------------- the yardstick rows of `dct eval`
+@dataclass(frozen=True)
+class TunedGains:
+    """A method's gains as `dct tune` found them in one setting: the tuned recipe's name (its row's label,
+    and with `algo` and `radar` what `dct yardsticks --with` that recipe caches the run under)."""
+
+    recipe: str
+    channel: str  # the channel.model it was tuned on
+    radar: bool
+    algo: dict
+
+
+# Under every `dct eval` table, on the same episodes: PATH CACC with the gains tuned on the recipe's channel
+# model (the first set where none was tuned on it) and lqr-cacc at its default weights.
+EVAL_YARDSTICKS: tuple[str, ...] = ("path-cacc", "lqr-cacc")
+# copied from recipes/paper/tuned/path-cacc.yaml and recipes/tuned/quickstart-path-cacc.yaml (tests/test_eval_yardsticks
+# checks they still match)
+TUNED: dict[str, tuple[TunedGains, ...]] = {
+    "path-cacc": (
+        TunedGains("paper-path-cacc-tuned", "cv2x", False, {
+            "name": "path-cacc", "c1": 0.05197, "xi": 0.9559, "omega_n": 0.6764, "max_age_ms": 488.3,
+            "fallback": {"name": "acc", "kp": 0.1441, "kv": 1.105}, "degraded": "acc"}),
+        TunedGains("quickstart-path-cacc-tuned", "abstract", True, {
+            "name": "path-cacc", "c1": 0.005125, "xi": 1.073, "omega_n": 1.843, "max_age_ms": 353.3,
+            "fallback": {"name": "acc", "kp": 0.07487, "kv": 1.511}, "degraded": "acc"}),
+    ),
+}  # fmt: skip
+
+
+def tuned_gains(name: str, channel_model: str) -> TunedGains | None:
+    """The gains of method `name` tuned on `channel_model` (the first tuned set where none was), None when
+    the method was never tuned."""
+    sets = TUNED.get(name, ())
+    return next((t for t in sets if t.channel == channel_model), sets[0] if sets else None)

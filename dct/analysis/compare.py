@@ -203,10 +203,13 @@ def _dotted(data, prefix: str = "") -> dict[str, object]:
 
 
 def method_entries(runs: Sequence[tuple[object, dict]]) -> list[tuple[str, dict | None, tuple[object, dict]]]:
-    """group_methods' input from (registry Run, run_metrics) pairs: the recipe name, the resolved recipe
-    (None when unreadable) and (root seed, metrics) of each run."""
+    """group_methods' input from (registry Run, run_metrics) pairs: the method's label
+    (dct.analysis.run_names.method_label), the resolved recipe (None when unreadable; an eval of a trained
+    policy adds the `checkpoint` it ran, so two checkpoints are two methods) and (root seed, metrics)."""
+    from dct.analysis.run_names import method_label
     from dct.core.errors import DctError
     from dct.core.recipe import parse_yaml
+    from dct.registry import run_method
 
     out = []
     for run, rm in runs:
@@ -215,9 +218,25 @@ def method_entries(runs: Sequence[tuple[object, dict]]) -> list[tuple[str, dict 
             resolved = parse_yaml(path.read_text(), source=str(path))
         except (OSError, DctError):
             resolved = None
-        out.append((str(run.info.get("recipe", "?")), resolved if isinstance(resolved, dict) else None,
+        if isinstance(resolved, dict) and run.info.get("checkpoint") is not None:
+            resolved = {**resolved, "checkpoint": run.info["checkpoint"]}
+        out.append((method_label(run_method(run.dir, run.info)), resolved if isinstance(resolved, dict) else None,
                     (run.info.get("seed"), rm)))  # fmt: skip
     return out
+
+
+# the fields that tell two runs of one method apart first, and how a label says them
+SALIENT = ("checkpoint", "train.total_steps", "channel.model", "name")
+
+
+def _salient_text(path: str, value) -> str:
+    from dct.analysis.run_names import steps_text
+
+    if path in ("checkpoint", "train.total_steps") and isinstance(value, int):
+        return steps_text(value)
+    if path == "channel.model":
+        return str(value)
+    return f"recipe {value}" if path == "name" else f"{path}={value}"
 
 
 def view_methods(methods: Sequence[tuple[str, Sequence[tuple[object, dict]]]],
@@ -233,11 +252,11 @@ def view_methods(methods: Sequence[tuple[str, Sequence[tuple[object, dict]]]],
 
 
 def group_methods(entries: Sequence[tuple[str, dict | None, object]]) -> list[tuple[str, list]]:
-    """Group (recipe name, resolved recipe dict or None, payload) by method_key, in first-seen order.
+    """Group (method label, resolved recipe dict or None, payload) by method_key, in first-seen order.
 
-    A method is labelled with its recipe name; methods sharing a name are told apart by the recipe fields
-    in which they differ (e.g. `paper-path-cacc (algo.c1=0)`). An entry without a readable recipe is a
-    method of its own.
+    Methods sharing a label are told apart by up to three fields in which they differ, the salient ones
+    first (SALIENT: steps, channel, recipe name; e.g. `DCT-MARL (1M steps, cv2x, recipe paper-dct)`, then
+    `PATH CACC (algo.c1=0)`). An entry without a readable recipe is a method of its own.
     """
     groups: dict[str, tuple[str, dict | None, list]] = {}
     for n, (name, resolved, payload) in enumerate(entries):
@@ -254,7 +273,8 @@ def group_methods(entries: Sequence[tuple[str, dict | None, object]]) -> list[tu
             mine = _dotted({k: v for k, v in resolved.items() if k != "seed"})
             others = [_dotted({k: v for k, v in s.items() if k != "seed"}) for s in siblings if s is not None]
             differ = [p for p, v in mine.items() if any(o.get(p, object()) != v for o in others)]
-            label = f"{name} ({', '.join(f'{p}={mine[p]}' for p in differ[:3])})" if differ else name
+            differ.sort(key=lambda p: SALIENT.index(p) if p in SALIENT else len(SALIENT))
+            label = f"{name} ({', '.join(_salient_text(p, mine[p]) for p in differ[:3])})" if differ else name
         out.append((label, payloads))
     return out
 

@@ -109,8 +109,11 @@ def train_summaries(run: Run) -> list[dict]:
 
 
 def run_label(run: Run) -> str:
-    """Short, still unique label of a run in tables and figures: recipe name and the id's random suffix."""
-    return f"{run.info.get('recipe', '?')}·{run.id[-6:]}"
+    """A run's label where it must be unique on its own (a per-run appendix, a figure title): its method
+    and salient settings (dct.analysis.run_names.run_title) and the id's random suffix."""
+    from dct.analysis.run_names import run_title
+
+    return f"{run_title(run)}·{run.id[-6:]}"
 
 
 def read_metrics(run: Run, required: bool = True) -> dict | None:

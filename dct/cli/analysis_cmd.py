@@ -96,8 +96,9 @@ def compare_command(
         split_view,
         view_methods,
     )
-    from dct.analysis.loaders import load_traces, run_label, traces_metrics
+    from dct.analysis.loaders import load_traces, traces_metrics
     from dct.analysis.plots import episode_caption, metric_bars_png, traces_png
+    from dct.analysis.run_names import unique_titles
     from dct.analysis.summary import split_methods, summary_data, summary_table
     from dct.cli.tables import table_metrics
     from dct.registry import find_run
@@ -113,8 +114,9 @@ def compare_command(
         say_damage(damages)
         # each resolved.yaml is parsed once and the methods grouped once; every split views the same methods
         entries = method_entries([(run, m) for run, _, m in loaded])
+        titles = unique_titles([run for run, _, _ in loaded])  # one per run: --no-group rows, figure legends
         if no_group:
-            entries = [(run_label(run), None, payload) for (run, _, _), (_, _, payload) in zip(loaded, entries, strict=True)]
+            entries = [(title, None, payload) for title, (_, _, payload) in zip(titles, entries, strict=True)]
         grouped = group_methods(entries)
         methods = view_methods(grouped, headline_view)
         names = tuple(m.value for m in metric) if metric else table_metrics([m for _, _, m in loaded])
@@ -124,15 +126,15 @@ def compare_command(
         # every split besides the headline (the test split: leaders never trained on) gets its own table
         split_data = {
             split: seed_compare_data(view_methods(grouped, lambda m, s=split: split_view(m, s)), names, stat.value)
-            for split in extra_splits([(run_label(run), m) for run, _, m in loaded])
+            for split in extra_splits([(title, m) for title, (_, _, m) in zip(titles, loaded, strict=True)])
         }
         summary = summary_data(split_methods(grouped), stat=stat.value)
         figures, first = [], []
         if out:
-            table_rows = [(run_label(run), m) for run, _, m in loaded]
+            table_rows = [(title, m) for title, (_, _, m) in zip(titles, loaded, strict=True)]
             out.mkdir(parents=True, exist_ok=True)
             figures.append(metric_bars_png(table_rows, out / f"metrics.{figure_fmt.value}", dpi=dpi))
-            first = [(run_label(run), traces[0]) for run, traces, _ in loaded if traces]
+            first = [(title, traces[0]) for title, (_, traces, _) in zip(titles, loaded, strict=True) if traces]
             figures.append(traces_png(first, out / f"traces.{figure_fmt.value}", dpi=dpi))
     if as_json:
         dump_json({**data, "run_ids": [run.id for run in runs], "improvement": improvement,
@@ -157,15 +159,16 @@ def curves_command(
         None, "--out", help=f"{FIGURE_OUT} (default: runs/<first run>/figures/reward-curves.png)"
     ),
     label: list[str] = typer.Option(
-        [], "--label", help="legend label of each run, in order (repeat once per run; default: name·suffix)"
+        [], "--label", help="legend label of each run, in order (repeat once per run; default: its method, "
+        "seed, steps and channel, with the recipe or id appended where two would read the same)"
     ),
     dpi: Dpi = None,
     runs_dir: RunsDir = None,
 ) -> None:
     """Learning curves: episode return (mean over agents) versus training env steps, from /train/episode."""
     from dct.analysis.figures import figure_format
-    from dct.analysis.loaders import run_label
     from dct.analysis.plots import reward_curve_data, reward_curve_png
+    from dct.analysis.run_names import unique_titles
     from dct.record.reader import read_run_logs
     from dct.registry import find_run
 
@@ -176,16 +179,16 @@ def curves_command(
             figure_format(out)
         root = runs_dir or runs_dir_default()
         curves, damages = [], []
-        for i, rid in enumerate(run_ids):
-            run = find_run(root, rid)
+        runs = [find_run(root, rid) for rid in run_ids]
+        titles = label or unique_titles(runs)
+        for i, run in enumerate(runs):
             log = read_run_logs(run.dir, topics=("/train/episode",))
             damages.append(f"run {run.id}: {log.recovered} ({log.bytes_unread:,} bytes unreadable; only the "
                            "episodes logged before the damage are drawn)" if log.recovered else None)
             summaries = [m for _, m in log.messages.get("/train/episode", [])]
-            curves.append((label[i] if label else run_label(run), summaries))
+            curves.append((titles[i], summaries))
         say_damage(damages)
-        first = find_run(root, run_ids[0])
-        path = reward_curve_png(curves, out or first.dir / "figures" / "reward-curves.png", dpi=dpi)
+        path = reward_curve_png(curves, out or runs[0].dir / "figures" / "reward-curves.png", dpi=dpi)
     for label, summaries in curves:
         steps, returns = reward_curve_data(summaries)
         if steps.size:

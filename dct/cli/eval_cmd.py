@@ -45,6 +45,10 @@ def eval_command(
         None, "--sumo-fcd", help="with sim.backend sumo: also write SUMO's floating-car data (FCD) to this file"
     ),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar and no table"),
+    yardstick: bool = typer.Option(
+        True, "--yardstick/--no-yardstick", help="under the tables, tuned PATH CACC and lqr-cacc on the same "
+        "episodes (registry runs: computed once, then reused)",
+    ),
     runs_dir: RunsDir = None,
 ) -> None:
     r"""Evaluate every eval profile x seed of a recipe; every step goes to a new eval run's log.mcap.
@@ -53,12 +57,19 @@ def eval_command(
     --set 'eval.profiles=\[my_leader.csv]'), and a trained run's policy is taken from its checkpoint.
     With --policy NAME, a shipped policy is evaluated the same way, without training.
 
+    The tables come one per split: the train profiles, the test split, and "custom: FILE" for leaders of
+    your own. An --set eval.profiles=... without an --set eval.splits=... evaluates those profiles alone
+    (eval.splits=[]): a recipe's test split is added only when asked for. Under each table, tuned PATH CACC
+    and lqr-cacc run on the same episodes (--no-yardstick skips them; the gap to the preview bound shows
+    once `dct yardsticks` or `dct oracle` has computed the bound there).
+
     With --checkpoint all (or FIRST:LAST) every (selected) checkpoint is evaluated, each as its own eval
     run, and --set applies to every one (e.g. --set sim.backend=numpy: bit-exact with SUMO, and cheaper).
     """
     from dct.cli.checkpoints_cmd import eval_checkpoint_set
     from dct.cli.progress import step_progress
-    from dct.cli.tables import headline_table, metrics_table, read_metrics
+    from dct.analysis.loaders import run_label
+    from dct.cli.tables import eval_headline_table, read_metrics, split_tables
     from dct.loops.checkpoint_evals import parse_checkpoints
     from dct.loops.evaluate import evaluate, total_eval_steps
     from dct.loops.validate import check_recipe
@@ -69,6 +80,7 @@ def eval_command(
         selection = parse_checkpoints(checkpoint) if checkpoint is not None else None
     if selection is not None and not selection.single and policy is None:
         return eval_checkpoint_set(run, selection, overrides, stress, quiet, runs_dir, sumo_fcd)
+    overrides = own_eval_set(overrides)
     with user_errors():
         if policy is not None:
             recipe, text, controller, tags = shipped_source(policy, recipe_file, run, checkpoint,
@@ -85,12 +97,51 @@ def eval_command(
             result = evaluate(recipe, runs_dir, controller, recipe_text=text, parent=parent, progress=advance,
                               tags=tags)
     if not quiet:
-        metrics = read_metrics(result)
-        console.print(metrics_table(result, metrics))
-        console.print(headline_table(metrics))
+        with user_errors():
+            metrics = read_metrics(result)
+            yardsticks, bound = eval_yardstick_rows(recipe, runs_dir) if yardstick else ([], None)
+        label, files = run_label(result), custom_files(recipe)
+        for table in split_tables(result, metrics, label, yardsticks, files):
+            console.print(table)
+        console.print(eval_headline_table(metrics, label, yardsticks, bound, files))
     used = f" with checkpoint {result.info['checkpoint']}" if result.info.get("checkpoint") is not None else ""
     used += f" of policy {escape(tags['policy'])}" if tags else ""
     console.print(f"eval run [bold]{result.id}[/]{used} -> {result.dir}")
+
+
+def own_eval_set(overrides: list[str] | None) -> list[str] | None:
+    """An --set eval.profiles=... names the eval set: without an --set eval.splits=... too, the recipe's
+    splits are dropped (eval.splits=[]), so leaders of one's own never bring the test split along."""
+    keys = [o.partition("=")[0].strip() for o in overrides or []]
+    if "eval.profiles" in keys and "eval.splits" not in keys and "eval" not in keys:
+        return [*overrides, "eval.splits=[]"]
+    return overrides
+
+
+def custom_files(recipe) -> list[str]:
+    """The file names (or names) of the eval leaders that belong to no bundled split, in eval order."""
+    from dct.data.splits import CUSTOM, eval_refs, split_of
+
+    return [Path(r).name for r in eval_refs(recipe.eval.profiles, recipe.eval.splits) if split_of(r) == CUSTOM]
+
+
+def eval_yardstick_rows(recipe, runs_dir: Path) -> tuple[list[tuple[str, dict]], dict | None]:
+    """(row label, metrics.json) of tuned PATH CACC and lqr-cacc on the recipe's episodes, each reused from
+    the registry where it ran before (a bar while one is computed), and the preview bound's metrics.json
+    where it has been computed there (else None)."""
+    from dct.cli.progress import step_progress
+    from dct.loops.evaluate import total_eval_steps
+    from dct.loops.yardsticks import cache_key, cached_bound, cached_runs, eval_yardsticks, evaluate_contenders
+    from dct.report.yardsticks import row_name
+
+    items, cache, total = eval_yardsticks(recipe), cached_runs(runs_dir), total_eval_steps(recipe)
+    rows = []
+    for c in items:
+        with step_progress(f"yardstick {row_name(c)}", total, cache_key(c) in cache) as advance:
+            ((_, _, metrics),) = evaluate_contenders([c], runs_dir, progress=lambda _c, adv=advance: adv)
+        rows.append((row_name(c), metrics))
+    bound = cached_bound(recipe, cached_runs(runs_dir))
+    return rows, (read_metrics(bound) if bound is not None else None)
 
 
 def build_controller(recipe, runs_dir, parent_id, checkpoint):

@@ -63,15 +63,18 @@ def runs_command(
     table = Table(title=f"{len(rows)} run(s)")
     wide = console.width >= 110  # ids stay whole and copyable; narrow terminals get fewer columns
     table.add_column("id", no_wrap=True)
-    for col in ("kind", "status", *(("parent", "created", "seed") if wide else ())):
-        table.add_column(col, no_wrap=True)
+    for col in ("kind", "status", "method", *(("recipe", "parent", "created") if wide else ())):
+        table.add_column(col, no_wrap=col != "method")
+    if rows:  # the registry's labels (pydantic) only when there is a row to label
+        from dct.analysis.run_names import method_title
     for r in rows:
         st = r.get("status", "?")
         # Text cells: whatever run.json holds is shown as written, never read as rich markup
-        cells = [Text(r["id"]), Text(str(r.get("kind", ""))), Text(st, style=STATUS_STYLE.get(st, "white"))]
+        cells = [Text(r["id"]), Text(str(r.get("kind", ""))), Text(st, style=STATUS_STYLE.get(st, "white")),
+                 Text("" if st == "corrupt" else method_title(r.get("method"), r.get("settings")))]
         if wide:
-            cells += [Text(str(r.get("parent") or "")[-6:]), Text(str(r.get("created", ""))[:16].replace("T", " ")),
-                      Text(str(r.get("seed", "")))]
+            cells += [Text(str(r.get("recipe") or "")), Text(str(r.get("parent") or "")[-6:]),
+                      Text(str(r.get("created", ""))[:16].replace("T", " "))]
         table.add_row(*cells)
     console.print(table)
     for state in ("corrupt", "damaged"):

@@ -6,6 +6,10 @@ drives with, move into the base recipe) or a shipped policy (run on the base rec
 algo and radar; its networks must fit). The yardsticks join every table: lqr-cacc and dmpc-cacc at their
 defaults, and the two oracles. Each evaluation is an ordinary eval run tagged `yardstick_key` (a hash of
 the resolved recipe it ran and the policy it ran), so a later call on the same episodes reuses it.
+
+`dct eval` prints the rows of `eval_yardsticks` under its tables: tuned PATH CACC and lqr-cacc
+(dct.methods.EVAL_YARDSTICKS) on the episodes just evaluated, cached the same way and shared with
+`dct yardsticks` (a tuned method runs as `--with` its tuned recipe would, an untuned one as the default row).
 """
 
 from __future__ import annotations
@@ -20,7 +24,7 @@ import orjson
 from dct.core.errors import RecipeError
 from dct.core.recipe import Recipe, load_recipe, parse_yaml, recipe_from_dict, recipe_to_yaml
 from dct.loops.evaluate import evaluate
-from dct.methods import YARDSTICKS
+from dct.methods import BOUND, EVAL_YARDSTICKS, YARDSTICKS, tuned_gains
 from dct.registry import Run, find_run, list_runs
 
 
@@ -66,6 +70,41 @@ def contenders(base: Recipe, recipe_files: list[Path], policies: list[str]) -> l
     return out
 
 
+def _episodes_only(base: Recipe) -> Recipe:
+    """The base recipe without what would make a yardstick's run write beside its own log (SUMO's FCD)."""
+    if not base.sim.sumo.fcd_path:
+        return base
+    sumo = base.sim.sumo.model_copy(update={"fcd_path": None})
+    return base.model_copy(update={"sim": base.sim.model_copy(update={"sumo": sumo})})
+
+
+def eval_yardsticks(base: Recipe) -> list[Contender]:
+    """The yardstick rows of `dct eval` on the base recipe's episodes (dct.methods.EVAL_YARDSTICKS): a
+    method with gains tuned for the recipe's channel model (dct.methods.tuned_gains) runs with them, as
+    `dct yardsticks --with` its tuned recipe runs it; an untuned one at its defaults, as that command's
+    default row. The same episodes give the same cache key in both commands."""
+    base = _episodes_only(base)
+    out = []
+    for name in EVAL_YARDSTICKS:
+        tuned = tuned_gains(name, base.channel.model)
+        if tuned is None:
+            out.append(Contender(on_episodes(base, {"name": name}, True, f"{base.name}-{name}"), "default"))
+        else:
+            out.append(Contender(on_episodes(base, dict(tuned.algo), tuned.radar, tuned.recipe), tuned.recipe))
+    return out
+
+
+def cached_bound(base: Recipe, cache: dict[str, Run]) -> Run | None:
+    """The perfect-preview bound's eval run on the base recipe's episodes from `cache` (cached_runs), where
+    `dct yardsticks` or `dct oracle` has computed it; None otherwise (never computed here: a QP per episode)."""
+    from dct.loops.oracle import oracle_recipe
+
+    base = _episodes_only(base)
+    keys = (_key(recipe_to_yaml(on_episodes(base, {"name": BOUND}, True, f"{base.name}-{BOUND}")), None),
+            _key(recipe_to_yaml(oracle_recipe(base, BOUND)), None))
+    return next((cache[k] for k in keys if k in cache), None)
+
+
 def _without_nulls(node):
     """A field at null is a field at its unset default: a field added later reads null in old runs' absence."""
     if isinstance(node, dict):
@@ -90,12 +129,13 @@ def cache_key(c: Contender) -> str:
 
 
 def cached_runs(runs_dir: Path) -> dict[str, Run]:
-    """Done eval runs that dct yardsticks made, by what they computed (the newest where two share one); the
-    key is recomputed from each run's resolved.yaml, so it follows _key, not the tag of the day it ran."""
+    """Done eval runs that dct yardsticks (or dct eval's yardstick rows, or dct oracle) made, by what they
+    computed (the newest where two share one); the key is recomputed from each run's resolved.yaml, so it
+    follows _key, not the tag of the day it ran."""
     out: dict[str, Run] = {}
     for info in reversed(list_runs(runs_dir, status="done", kind="eval")) if Path(runs_dir).is_dir() else []:
         tags = info.get("tags") or {}
-        if "yardstick_key" in tags:
+        if "yardstick_key" in tags or "oracle_for" in tags:
             run = find_run(runs_dir, info["id"])
             if (run.dir / "metrics.json").exists():
                 out[_key((run.dir / "resolved.yaml").read_text(encoding="utf-8"), tags.get("policy"))] = run

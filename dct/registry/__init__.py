@@ -31,6 +31,7 @@ from dct.registry.runs import (
     read_info,
     run_damage,
     run_method,
+    run_settings,
 )
 
 __all__ = [
@@ -38,5 +39,5 @@ __all__ = [
     "acquire_run_lock", "create_entry_dir", "create_run", "default_runs_dir", "effective_status",
     "ensure_root", "find_entry", "find_run", "git_state", "info_problem", "is_plain_name", "iso", "list_runs",
     "lock_state", "new_id", "new_run_id", "now_iso", "now_utc", "package_versions", "parse_iso", "pid_alive",
-    "read_info", "run_damage", "run_method", "this_process", "write_bytes_atomic", "write_json_atomic", "write_text_atomic",
+    "read_info", "run_damage", "run_method", "run_settings", "this_process", "write_bytes_atomic", "write_json_atomic", "write_text_atomic",
 ]  # fmt: skip

@@ -291,6 +291,29 @@ def run_method(run_dir: Path, info: dict) -> str | None:
     return found.group(1) if found else None
 
 
+def _section_field(text: str, section: str, key: str) -> str | None:
+    """`key`'s value in the top-level `section` of a resolved.yaml (recipe_to_yaml's block layout: a section
+    line, then its fields indented by two spaces), None when absent; read without parsing the YAML."""
+    block = re.search(rf"^{re.escape(section)}:\n((?:[ #].*\n?)*)", text, re.M)
+    found = block and re.search(rf"^  {re.escape(key)}: *([^\s#]+)", block.group(1), re.M)
+    return found.group(1) if found else None
+
+
+def run_settings(run_dir: Path, info: dict) -> dict[str, Any]:
+    """The settings that tell runs of one method apart, for their labels: `channel` (channel.model),
+    `train_steps` (the checkpoint's env step for an eval of a trained policy, else train.total_steps) and
+    the root `seed`; read off resolved.yaml (cheap enough for a listing), a value missing there is None."""
+    try:
+        text = (Path(run_dir) / "resolved.yaml").read_text(encoding="utf-8", errors="replace")
+    except OSError:
+        text = ""
+    steps = info.get("checkpoint")
+    if steps is None:
+        total = _section_field(text, "train", "total_steps")
+        steps = int(total) if total and total.isdigit() else None
+    return {"channel": _section_field(text, "channel", "model"), "train_steps": steps, "seed": info.get("seed")}
+
+
 def run_damage(run_dir: Path, info: dict, names: set[str]) -> str | None:
     """Why a finished run cannot be analysed as whole, or None: a done run's log that never finished or
     is gone, a done eval run's metrics.json missing, not JSON or not a metrics record. `names`: the files
@@ -337,7 +360,7 @@ def list_runs(
     method: str | None = None,
 ) -> list[dict]:
     """run.json of every run, newest first, with `status` as effective_status shows it (a dead
-    "running" run is "stale"; run.json itself is not rewritten) and `method`. A run whose run.json is
+    "running" run is "stale"; run.json itself is not rewritten), `method` and `settings` (run_settings). A run whose run.json is
     damaged is a row with status "corrupt", a finished run whose log or metrics are damaged one with
     status "damaged", each with `error` saying why; neither hides the others. Filters match exactly;
     `method` matches a method's name or the import path of its code (run_method_names)."""
@@ -356,7 +379,8 @@ def list_runs(
             run_meth = run_method(run_dir, info)
             # only a "running" run needs its lock probed (a done one is done whoever holds what)
             locked = lock_state(run_dir) if info.get("status") == "running" else None
-            row = {**info, "status": effective_status(info, now, locked), "method": run_meth}
+            row = {**info, "status": effective_status(info, now, locked), "method": run_meth,
+                   "settings": run_settings(run_dir, info)}
             try:
                 names = set(os.listdir(run_dir))
             except OSError as exc:

@@ -98,7 +98,7 @@ def yardstick_records(evaluated: Sequence[tuple[object, object, dict]]) -> list[
     groups: dict[str, list[tuple[object, object, dict]]] = {}
     for item in evaluated:
         c = item[0]
-        row = _row_name(c)
+        row = row_name(c)
         groups.setdefault(row, []).append(item)
     records = []
     for row, items in groups.items():
@@ -135,7 +135,8 @@ def yardstick_records(evaluated: Sequence[tuple[object, object, dict]]) -> list[
     return sorted(out, key=lambda r: (order[r.kind], r.splits.get(TEST, r.splits.get(TRAIN)).s_all if r.splits else 0))
 
 
-def _row_name(c) -> str:
+def row_name(c) -> str:
+    """A contender's row label: `LQR-CACC (default weights)`, `PATH CACC: paper-path-cacc-tuned`."""
     if c.source == "default":
         return label(c.recipe.algo.name) + ("" if METHODS[c.recipe.algo.name].oracle else " (default weights)")
     if c.policy is not None:
