@@ -20,6 +20,8 @@ from dct.cli.common import (
     user_errors,
 )
 
+STATUS_COLUMNS = ("id", "kind", "status", "method")
+OPTIONAL_COLUMNS = ("created", "recipe", "parent")  # shown in this order while the terminal is wide enough
 STATUS_STYLE = {"done": "green", "running": "cyan", "failed": "red", "interrupted": "yellow", "stale": "magenta",
                 "corrupt": "bold red", "damaged": "red"}
 
@@ -60,27 +62,41 @@ def runs_command(
     if as_json:
         typer.echo(json.dumps(rows, indent=2, default=str))
         return
-    table = Table(title=f"{len(rows)} run(s)")
-    wide = console.width >= 110  # ids stay whole and copyable; narrow terminals get fewer columns
-    table.add_column("id", no_wrap=True)
-    for col in ("kind", "status", "method", *(("recipe", "parent", "created") if wide else ())):
-        table.add_column(col, no_wrap=col != "method")
-    if rows:  # the registry's labels (pydantic) only when there is a row to label
-        from dct.analysis.run_names import method_title
-    for r in rows:
-        st = r.get("status", "?")
-        # Text cells: whatever run.json holds is shown as written, never read as rich markup
-        cells = [Text(r["id"]), Text(str(r.get("kind", ""))), Text(st, style=STATUS_STYLE.get(st, "white")),
-                 Text("" if st == "corrupt" else method_title(r.get("method"), r.get("settings")))]
-        if wide:
-            cells += [Text(str(r.get("recipe") or "")), Text(str(r.get("parent") or "")[-6:]),
-                      Text(str(r.get("created", ""))[:16].replace("T", " "))]
-        table.add_row(*cells)
-    console.print(table)
+    console.print(runs_table(rows, console.width))
     for state in ("corrupt", "damaged"):
         bad = [r for r in rows if r.get("status") == state]
         if bad:
             say_warning(f"{len(bad)} run(s) {state}: " + "; ".join(f"{r['id']}: {r.get('error')}" for r in bad))
+
+
+def runs_table(rows: list[dict], width: int) -> Table:
+    """The listing: id, kind, status and method (its label and salient settings) always; then created,
+    recipe and parent, each while the table still fits `width` (ids stay whole and copyable)."""
+    if rows:  # the registry's labels (pydantic) only when there is a row to label
+        from dct.analysis.run_names import method_title
+
+    def cells(r: dict) -> dict[str, Text]:
+        st = r.get("status", "?")
+        # Text cells: whatever run.json holds is shown as written, never read as rich markup
+        return {"id": Text(r["id"]), "kind": Text(str(r.get("kind", ""))),
+                "status": Text(st, style=STATUS_STYLE.get(st, "white")),
+                "method": Text("" if st == "corrupt" else method_title(r.get("method"), r.get("settings"))),
+                "created": Text(str(r.get("created", ""))[:16].replace("T", " ")),
+                "recipe": Text(str(r.get("recipe") or "")), "parent": Text(str(r.get("parent") or "")[-6:])}
+
+    table_rows = [cells(r) for r in rows]
+    widths = {c: max([len(c)] + [len(row[c].plain) for row in table_rows]) for c in STATUS_COLUMNS + OPTIONAL_COLUMNS}
+    shown = list(STATUS_COLUMNS)
+    for col in OPTIONAL_COLUMNS:
+        if sum(widths[c] + 3 for c in [*shown, col]) + 1 <= width:
+            shown.append(col)
+    table = Table(title=f"{len(rows)} run(s)")
+    for col in shown:
+        # the method wraps at its commas where the terminal is narrow; ids, times and names stay whole
+        table.add_column(col, no_wrap=col != "method", min_width=min(widths[col], 14) if col == "method" else None)
+    for row in table_rows:
+        table.add_row(*(row[c] for c in shown))
+    return table
 
 
 def show_command(
