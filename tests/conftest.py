@@ -7,6 +7,13 @@ import pytest
 from tests.helpers import CACC, SMALL, constant_leader, make_recipe, run_cli  # noqa: F401  (re-exported for older imports)
 
 
+@pytest.fixture(autouse=True)
+def no_yardstick_rows(monkeypatch):
+    """`dct eval` adds two yardstick evaluations to every table it prints: the suite's many evals are about
+    other things, so they skip them (DCT_YARDSTICK=0); tests/test_eval_tables.py turns them back on."""
+    monkeypatch.setenv("DCT_YARDSTICK", "0")
+
+
 @pytest.fixture
 def runs_dir(tmp_path, monkeypatch):
     d = tmp_path / "runs"

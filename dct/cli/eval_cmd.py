@@ -46,8 +46,9 @@ def eval_command(
     ),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar and no table"),
     yardstick: bool = typer.Option(
-        True, "--yardstick/--no-yardstick", help="under the tables, tuned PATH CACC and lqr-cacc on the same "
-        "episodes (registry runs: computed once, then reused)",
+        True, "--yardstick/--no-yardstick", envvar="DCT_YARDSTICK", help="under the tables, tuned PATH CACC "
+        "and lqr-cacc on the same episodes (registry runs: computed once, then reused); DCT_YARDSTICK=0 makes "
+        "--no-yardstick the default",
     ),
     runs_dir: RunsDir = None,
 ) -> None:
@@ -130,6 +131,7 @@ def eval_yardstick_rows(recipe, runs_dir: Path) -> tuple[list[tuple[str, dict]],
     the registry where it ran before (a bar while one is computed), and the preview bound's metrics.json
     where it has been computed there (else None)."""
     from dct.cli.progress import step_progress
+    from dct.cli.tables import read_metrics
     from dct.loops.evaluate import total_eval_steps
     from dct.loops.yardsticks import cache_key, cached_bound, cached_runs, eval_yardsticks, evaluate_contenders
     from dct.report.yardsticks import row_name
