@@ -12,10 +12,16 @@ import yaml
 
 from dct.core.recipe import load_recipe, recipe_from_dict, recipe_to_yaml
 from tests.helpers import run_cli
-from tests.test_plugins import IMPORT_PATH, example_on_path, recipe_dict, write_recipe  # noqa: F401 (a fixture)
+from tests.test_plugins import EXAMPLE_SRC, IMPORT_PATH, recipe_dict, write_recipe
 
 ROOT = Path(__file__).resolve().parents[1]
 TRAIN_CSV = ROOT / "dct" / "data" / "ngsim" / "i80_0400_veh2139.csv"
+
+
+@pytest.fixture
+def example_on_path(monkeypatch):
+    """The example plugin package importable (its src folder on sys.path)."""
+    monkeypatch.syspath_prepend(str(EXAMPLE_SRC))
 
 
 def eval_runs(runs_dir: Path) -> list[dict]:

@@ -287,6 +287,10 @@ def _build(ids, runs_dir, tmp_path):
     return build_report(ids, runs_dir, tmp_path / "out")
 
 
+# one method (PATH CACC) from two recipes: the recipe name tells them apart
+DEFAULT_ROW, TUNED_ROW = "PATH CACC (recipe classic-path-cacc-default)", "PATH CACC (recipe classic-path-cacc-tuned)"
+
+
 @pytest.mark.slow  # seconds: the fixture's evaluations
 def test_compare_json_has_the_side_by_side_summary_of_the_same_numbers(fair_sweeps, monkeypatch):
     from typer.testing import CliRunner
@@ -306,16 +310,15 @@ def test_compare_json_has_the_side_by_side_summary_of_the_same_numbers(fair_swee
     out = json.loads(result.output)
     rows = out["summary"]["rows"]
     assert [(r["method"], r["split"]) for r in rows] == [
-        ("classic-path-cacc-default", "train"), ("classic-path-cacc-default", "test"),
-        ("classic-path-cacc-tuned", "train"), ("classic-path-cacc-tuned", "test")]  # fmt: skip
+        (DEFAULT_ROW, "train"), (DEFAULT_ROW, "test"), (TUNED_ROW, "train"), (TUNED_ROW, "test")]
     assert all(r["size"]["n_seeds"] == 2 for r in rows)
     text = CliRunner().invoke(app, ["compare", *runs, "--runs-dir", str(runs_dir)], env={"COLUMNS": "200"}).output
     assert "training profiles and test split side by side" in text and "2×42" in text
-    assert "│ classic-path-cacc-tuned " in text  # labels whole on a wide terminal
+    assert f"│ {TUNED_ROW} " in text  # labels whole on a wide terminal
     narrow = CliRunner().invoke(app, ["compare", *runs, "--runs-dir", str(runs_dir)], env={"COLUMNS": "80"}).output
     head = narrow.split("dct compare ·")[1]  # the summary table and its caption
     assert max(len(line) for line in head.splitlines()) <= 80
-    assert "1. classic-path-cacc-default · 2. classic-path-cacc-tuned" in " ".join(head.split())
+    assert f"1. {DEFAULT_ROW} · 2. {TUNED_ROW}" in " ".join(head.split())
 
 
 def test_every_plain_dct_marl_row_of_a_report_gets_its_own_verdict():

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from dct.analysis.compare import compare_data
-from dct.analysis.loaders import load_traces
+from dct.analysis.loaders import load_traces, run_label
 from dct.analysis.metrics import METRICS, run_metrics
 from dct.controllers.cacc import PathCacc
 from dct.core.recipe import PathCaccConfig, recipe_from_dict, recipe_to_yaml
@@ -120,7 +120,7 @@ def test_report_of_the_tiny_sweep_has_every_section_and_compare_numbers(tiny, tm
     table2 = _parse_table(_section(md, "## Table II"))
     assert _check_against(table2, compare_data(pooled, ("string_stability", "comfort")), ["PATH CACC", "DWOC"])
     # per run: exactly what `dct compare` computes for each run
-    per_run = [(f"{r.info['recipe']}·{r.id[-6:]}", run_metrics(load_traces(r, topics=())[0], dt_s=0.1))
+    per_run = [(run_label(r), run_metrics(load_traces(r, topics=())[0], dt_s=0.1))
                for algo in ("path-cacc", "dwoc") for r in _eval_runs(runs_dir, sweep_id, algo)]  # fmt: skip
     appendix = _parse_table(_section(md, "## Appendix"))
     assert _check_against(appendix, compare_data(per_run, ALL_METRICS), [lab for lab, _ in per_run]) == 4 * 6 * 5

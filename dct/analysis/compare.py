@@ -254,9 +254,9 @@ def view_methods(methods: Sequence[tuple[str, Sequence[tuple[object, dict]]]],
 def group_methods(entries: Sequence[tuple[str, dict | None, object]]) -> list[tuple[str, list]]:
     """Group (method label, resolved recipe dict or None, payload) by method_key, in first-seen order.
 
-    Methods sharing a label are told apart by up to three fields in which they differ, the salient ones
-    first (SALIENT: steps, channel, recipe name; e.g. `DCT-MARL (1M steps, cv2x, recipe paper-dct)`, then
-    `PATH CACC (algo.c1=0)`). An entry without a readable recipe is a method of its own.
+    Methods sharing a label are told apart by the salient fields in which they differ (SALIENT: steps,
+    channel, recipe name; e.g. `DCT-MARL (1M steps, cv2x, recipe paper-dct)`), or where none differs by up
+    to three others (`PATH CACC (algo.c1=0)`). An entry without a readable recipe is a method of its own.
     """
     groups: dict[str, tuple[str, dict | None, list]] = {}
     for n, (name, resolved, payload) in enumerate(entries):
@@ -273,8 +273,8 @@ def group_methods(entries: Sequence[tuple[str, dict | None, object]]) -> list[tu
             mine = _dotted({k: v for k, v in resolved.items() if k != "seed"})
             others = [_dotted({k: v for k, v in s.items() if k != "seed"}) for s in siblings if s is not None]
             differ = [p for p, v in mine.items() if any(o.get(p, object()) != v for o in others)]
-            differ.sort(key=lambda p: SALIENT.index(p) if p in SALIENT else len(SALIENT))
-            label = f"{name} ({', '.join(_salient_text(p, mine[p]) for p in differ[:3])})" if differ else name
+            salient = [p for p in SALIENT if p in differ]
+            label = f"{name} ({', '.join(_salient_text(p, mine[p]) for p in salient or differ[:3])})" if differ else name
         out.append((label, payloads))
     return out
 

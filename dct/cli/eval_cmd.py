@@ -67,9 +67,9 @@ def eval_command(
     With --checkpoint all (or FIRST:LAST) every (selected) checkpoint is evaluated, each as its own eval
     run, and --set applies to every one (e.g. --set sim.backend=numpy: bit-exact with SUMO, and cheaper).
     """
+    from dct.analysis.loaders import run_label
     from dct.cli.checkpoints_cmd import eval_checkpoint_set
     from dct.cli.progress import step_progress
-    from dct.analysis.loaders import run_label
     from dct.cli.tables import eval_headline_table, read_metrics, split_tables
     from dct.loops.checkpoint_evals import parse_checkpoints
     from dct.loops.evaluate import evaluate, total_eval_steps
@@ -133,7 +133,13 @@ def eval_yardstick_rows(recipe, runs_dir: Path) -> tuple[list[tuple[str, dict]],
     from dct.cli.progress import step_progress
     from dct.cli.tables import read_metrics
     from dct.loops.evaluate import total_eval_steps
-    from dct.loops.yardsticks import cache_key, cached_bound, cached_runs, eval_yardsticks, evaluate_contenders
+    from dct.loops.yardsticks import (
+        cache_key,
+        cached_bound,
+        cached_runs,
+        eval_yardsticks,
+        evaluate_contenders,
+    )
     from dct.report.yardsticks import row_name
 
     items, cache, total = eval_yardsticks(recipe), cached_runs(runs_dir), total_eval_steps(recipe)
