@@ -177,6 +177,7 @@ def create_run(
         "ended": None,
         "recipe": recipe_name,
         "method": method,
+        "settings": recipe_settings(resolved_text),
         "seed": seed,
         "tags": dict(tags or {}),
         **this_process(),
@@ -293,25 +294,45 @@ def run_method(run_dir: Path, info: dict) -> str | None:
 
 def _section_field(text: str, section: str, key: str) -> str | None:
     """`key`'s value in the top-level `section` of a resolved.yaml (recipe_to_yaml's block layout: a section
-    line, then its fields indented by two spaces), None when absent; read without parsing the YAML."""
-    block = re.search(rf"^{re.escape(section)}:\n((?:[ #].*\n?)*)", text, re.M)
-    found = block and re.search(rf"^  {re.escape(key)}: *([^\s#]+)", block.group(1), re.M)
-    return found.group(1) if found else None
+    line, then its fields indented by two spaces), None when absent; read without parsing the YAML (string
+    search, not a regex: the listing does this for every run)."""
+    head = f"{section}:\n"
+    at = 0 if text.startswith(head) else text.find("\n" + head) + 1
+    if at == 0 and not text.startswith(head):
+        return None
+    at += len(head)
+    needle = f"  {key}: "
+    while at < len(text) and text[at] in " #":
+        end = text.find("\n", at)
+        end = len(text) if end < 0 else end
+        if text.startswith(needle, at):
+            return text[at + len(needle):end].split("#", 1)[0].strip() or None
+        at = end + 1
+    return None
+
+
+def recipe_settings(resolved_text: str) -> dict[str, Any]:
+    """What a run's label says of its recipe (run.json `settings`, written at creation): `channel`
+    (channel.model) and `train_steps` (train.total_steps), None where the text holds none."""
+    total = _section_field(resolved_text, "train", "total_steps")
+    return {"channel": _section_field(resolved_text, "channel", "model"),
+            "train_steps": int(total) if total and total.isdigit() else None}
 
 
 def run_settings(run_dir: Path, info: dict) -> dict[str, Any]:
-    """The settings that tell runs of one method apart, for their labels: `channel` (channel.model),
-    `train_steps` (the checkpoint's env step for an eval of a trained policy, else train.total_steps) and
-    the root `seed`; read off resolved.yaml (cheap enough for a listing), a value missing there is None."""
-    try:
-        text = (Path(run_dir) / "resolved.yaml").read_text(encoding="utf-8", errors="replace")
-    except OSError:
-        text = ""
+    """The settings that tell runs of one method apart, for their labels: `channel`, `train_steps` (the
+    checkpoint's env step for an eval of a trained policy, else train.total_steps) and the root `seed`.
+    From run.json `settings`; a run made before run.json kept them has them read off its resolved.yaml."""
+    settings = info.get("settings")
+    if not isinstance(settings, dict):
+        try:
+            text = (Path(run_dir) / "resolved.yaml").read_text(encoding="utf-8", errors="replace")
+        except OSError:
+            text = ""
+        settings = recipe_settings(text)
     steps = info.get("checkpoint")
-    if steps is None:
-        total = _section_field(text, "train", "total_steps")
-        steps = int(total) if total and total.isdigit() else None
-    return {"channel": _section_field(text, "channel", "model"), "train_steps": steps, "seed": info.get("seed")}
+    return {"channel": settings.get("channel"), "train_steps": settings.get("train_steps") if steps is None else steps,
+            "seed": info.get("seed")}
 
 
 def run_damage(run_dir: Path, info: dict, names: set[str]) -> str | None:
