@@ -115,23 +115,3 @@ def eval_headline_table(metrics: dict, label: str, yardsticks: list[tuple[str, d
                      fmt(mean_s(m, split, first_cav=2))]  # fmt: skip
             table.add_row(*[Text(c) for c in cells])
     return table
-
-
-def headline_table(metrics: dict):
-    """Per split: episodes, the all-CAV mean S_i (the headline) and the CAV2-5 mean (secondary)."""
-    from rich.table import Table
-
-    from dct.analysis.bound import TEST, TRAIN, mean_s, split_metrics
-
-    table = Table(title="headline: mean S_i over all CAVs (CAV2–5: secondary, it can hide a sacrificed CAV1)")
-    for col in ("split", "episodes", "S_i all CAVs", "S_i CAV2–5 (secondary)"):
-        table.add_column(col, justify="left" if col == "split" else "right")
-    splits = metrics.get("splits") or {}
-    for split in (TRAIN, TEST):
-        if split_metrics(metrics, split) is None:
-            continue
-        n = (splits.get(split) or {}).get("episodes", metrics.get("episodes") if split == TRAIN else None)
-        s_all, s_rest = mean_s(metrics, split), mean_s(metrics, split, first_cav=2)
-        table.add_row(split, str(n if n is not None else "—"), "—" if s_all is None else f"{s_all:.4f}",
-                      "—" if s_rest is None else f"{s_rest:.4f}")  # fmt: skip
-    return table
