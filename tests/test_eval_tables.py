@@ -15,6 +15,7 @@ from tests.helpers import run_cli
 from tests.test_plugins import EXAMPLE_SRC, IMPORT_PATH, recipe_dict, write_recipe
 
 ROOT = Path(__file__).resolve().parents[1]
+WIDE = {"COLUMNS": "200"}  # at invoke time only: the console outlives a test (set before its import, it would stay)
 TRAIN_CSV = ROOT / "dct" / "data" / "ngsim" / "i80_0400_veh2139.csv"
 
 
@@ -40,9 +41,8 @@ def mean_s_all(metrics: dict, split: str) -> float:
 def test_a_plugins_eval_shows_tuned_path_and_lqr_on_the_same_episodes_cached_on_the_second_call(
         runs_dir, tmp_path, example_on_path, monkeypatch):  # fmt: skip
     monkeypatch.setenv("DCT_YARDSTICK", "1")
-    monkeypatch.setenv("COLUMNS", "200")
     recipe = write_recipe(tmp_path, {"name": IMPORT_PATH, "kp": 0.25})
-    first = run_cli("eval", str(recipe))
+    first = run_cli("eval", str(recipe), env=WIDE)
     assert first.exit_code == 0, first.output
     runs = eval_runs(runs_dir)
     yard = [r for r in runs if "yardstick_key" in r["tags"]]
@@ -64,27 +64,26 @@ def test_a_plugins_eval_shows_tuned_path_and_lqr_on_the_same_episodes_cached_on_
                                / "resolved.yaml").read_text())  # fmt: skip
     assert resolved["algo"]["c1"] == tuned_gains("path-cacc", "abstract").algo["c1"]
 
-    second = run_cli("eval", str(recipe))
+    second = run_cli("eval", str(recipe), env=WIDE)
     assert second.exit_code == 0, second.output
     assert len(eval_runs(runs_dir)) == len(runs) + 1  # only the plugin ran again: the yardsticks came cached
     for r in yard:
         assert f"{mean_s_all(metrics_of(runs_dir, r['id']), 'train'):.4f}" in second.output
 
-    quiet = run_cli("eval", str(recipe), "--no-yardstick")
+    quiet = run_cli("eval", str(recipe), "--no-yardstick", env=WIDE)
     assert quiet.exit_code == 0 and "LQR-CACC" not in quiet.output and "PdController" in quiet.output
 
 
 def test_the_gap_to_the_bound_shows_once_the_bound_is_in_the_registry(runs_dir, tmp_path, monkeypatch):
     monkeypatch.setenv("DCT_YARDSTICK", "1")
-    monkeypatch.setenv("COLUMNS", "200")
     recipe = write_recipe(tmp_path, {"name": "acc"})
-    before = run_cli("eval", str(recipe)).output
+    before = run_cli("eval", str(recipe), env=WIDE).output
     assert "gap to bound" not in before and "once `dct yardsticks` or `dct oracle` has computed it" in before
     from dct.loops.oracle import run_oracles
     from dct.methods import BOUND
 
     run_oracles(load_recipe(recipe), runs_dir, which=(BOUND,))
-    res = run_cli("eval", str(recipe))
+    res = run_cli("eval", str(recipe), env=WIDE)
     assert res.exit_code == 0 and "gap to bound" in res.output and "has computed it" not in res.output
     assert res.output.count(" %") >= 3  # the run's row and both yardsticks' carry a gap
 
@@ -104,7 +103,7 @@ def source_run(runs_dir):
 def test_custom_leaders_get_their_own_table_and_never_the_test_split(runs_dir, tmp_path, source_run, monkeypatch):
     monkeypatch.chdir(tmp_path)
     shutil.copy(TRAIN_CSV, tmp_path / "my.csv")  # a copy under its own name: no bundled split claims it
-    res = run_cli("eval", "--run", source_run.id, "--set", "eval.profiles=[my.csv]", "--runs-dir", runs_dir)
+    res = run_cli("eval", "--run", source_run.id, "--set", "eval.profiles=[my.csv]", "--runs-dir", runs_dir, env=WIDE)
     assert res.exit_code == 0, res.output
     assert "custom: my.csv: 1 episode(s)" in res.output
     assert "train profiles" not in res.output and "test split" not in res.output
@@ -147,12 +146,11 @@ def test_a_method_is_labelled_by_registry_label_entry_point_or_class_name():
     assert method_title("path-cacc", {"seed": 3, "train_steps": 100_000, "channel": "cv2x"}) == "PATH CACC, cv2x"
 
 
-def test_runs_are_listed_by_method_with_the_recipe_in_its_own_column(runs_dir, tmp_path, example_on_path, monkeypatch):
+def test_runs_are_listed_by_method_with_the_recipe_in_its_own_column(runs_dir, tmp_path, example_on_path):
     assert run_cli("eval", write_recipe(tmp_path, {"name": IMPORT_PATH}), "-q").exit_code == 0
     (row,) = json.loads(run_cli("runs", "--json").output)
     assert row["settings"] == {"channel": "abstract", "train_steps": 1_000_000, "seed": 0}
-    monkeypatch.setenv("COLUMNS", "200")
-    table = run_cli("runs").output
+    table = run_cli("runs", env=WIDE).output
     header = next(line for line in table.splitlines() if "method" in line)
     assert "recipe" in header
     line = next(line for line in table.splitlines() if row["id"] in line)
