@@ -51,12 +51,13 @@ def split_part(metrics: dict, split: str) -> dict | None:
     return split_view(metrics, split)
 
 
-def split_title(split: str, custom_files: list[str] | None = None) -> str:
-    """`train profiles`, `test split`, `custom: my.csv, other.csv` (the user's own leaders, by file name)."""
+def split_title(split: str, custom_files: list[str] | None = None, short: bool = False) -> str:
+    """`train profiles`, `test split`, `custom: my.csv, other.csv` (the user's own leaders, by file name);
+    `short`: train, test, custom: ... (a column of the headline table)."""
     if split == "train":
-        return "train profiles"
+        return "train" if short else "train profiles"
     if split == "test":
-        return "test split (leaders never trained on)"
+        return "test" if short else "test split (leaders never trained on)"
     if split == "custom" and custom_files:
         return f"custom: {', '.join(custom_files)}"
     return split
@@ -110,7 +111,7 @@ def eval_headline_table(metrics: dict, label: str, yardsticks: list[tuple[str, d
                 continue
             s_all = mean_s(m, split)
             gap = gap_to_bound(s_all, lower)
-            cells = [split_title(split, custom_files) if j == 0 else "", str(mine.get("episodes", "—")) if j == 0 else "",
+            cells = [split_title(split, custom_files, short=True) if j == 0 else "", str(mine.get("episodes", "—")) if j == 0 else "",
                      name, fmt(s_all), *([("—" if gap is None else f"{100 * gap:+.1f} %")] if bound is not None else []),
                      fmt(mean_s(m, split, first_cav=2))]  # fmt: skip
             table.add_row(*[Text(c) for c in cells])
