@@ -177,6 +177,7 @@ def create_run(
         "ended": None,
         "recipe": recipe_name,
         "method": method,
+        "settings": recipe_settings(resolved_text),
         "seed": seed,
         "tags": dict(tags or {}),
         **this_process(),
@@ -291,6 +292,49 @@ def run_method(run_dir: Path, info: dict) -> str | None:
     return found.group(1) if found else None
 
 
+def _section_field(text: str, section: str, key: str) -> str | None:
+    """`key`'s value in the top-level `section` of a resolved.yaml (recipe_to_yaml's block layout: a section
+    line, then its fields indented by two spaces), None when absent; read without parsing the YAML (string
+    search, not a regex: the listing does this for every run)."""
+    head = f"{section}:\n"
+    at = 0 if text.startswith(head) else text.find("\n" + head) + 1
+    if at == 0 and not text.startswith(head):
+        return None
+    at += len(head)
+    needle = f"  {key}: "
+    while at < len(text) and text[at] in " #":
+        end = text.find("\n", at)
+        end = len(text) if end < 0 else end
+        if text.startswith(needle, at):
+            return text[at + len(needle):end].split("#", 1)[0].strip() or None
+        at = end + 1
+    return None
+
+
+def recipe_settings(resolved_text: str) -> dict[str, Any]:
+    """What a run's label says of its recipe (run.json `settings`, written at creation): `channel`
+    (channel.model) and `train_steps` (train.total_steps), None where the text holds none."""
+    total = _section_field(resolved_text, "train", "total_steps")
+    return {"channel": _section_field(resolved_text, "channel", "model"),
+            "train_steps": int(total) if total and total.isdigit() else None}
+
+
+def run_settings(run_dir: Path, info: dict) -> dict[str, Any]:
+    """The settings that tell runs of one method apart, for their labels: `channel`, `train_steps` (the
+    checkpoint's env step for an eval of a trained policy, else train.total_steps) and the root `seed`.
+    From run.json `settings`; a run made before run.json kept them has them read off its resolved.yaml."""
+    settings = info.get("settings")
+    if not isinstance(settings, dict):
+        try:
+            text = (Path(run_dir) / "resolved.yaml").read_text(encoding="utf-8", errors="replace")
+        except OSError:
+            text = ""
+        settings = recipe_settings(text)
+    steps = info.get("checkpoint")
+    return {"channel": settings.get("channel"), "train_steps": settings.get("train_steps") if steps is None else steps,
+            "seed": info.get("seed")}
+
+
 def run_damage(run_dir: Path, info: dict, names: set[str]) -> str | None:
     """Why a finished run cannot be analysed as whole, or None: a done run's log that never finished or
     is gone, a done eval run's metrics.json missing, not JSON or not a metrics record. `names`: the files
@@ -337,7 +381,7 @@ def list_runs(
     method: str | None = None,
 ) -> list[dict]:
     """run.json of every run, newest first, with `status` as effective_status shows it (a dead
-    "running" run is "stale"; run.json itself is not rewritten) and `method`. A run whose run.json is
+    "running" run is "stale"; run.json itself is not rewritten), `method` and `settings` (run_settings). A run whose run.json is
     damaged is a row with status "corrupt", a finished run whose log or metrics are damaged one with
     status "damaged", each with `error` saying why; neither hides the others. Filters match exactly;
     `method` matches a method's name or the import path of its code (run_method_names)."""
@@ -356,7 +400,8 @@ def list_runs(
             run_meth = run_method(run_dir, info)
             # only a "running" run needs its lock probed (a done one is done whoever holds what)
             locked = lock_state(run_dir) if info.get("status") == "running" else None
-            row = {**info, "status": effective_status(info, now, locked), "method": run_meth}
+            row = {**info, "status": effective_status(info, now, locked), "method": run_meth,
+                   "settings": run_settings(run_dir, info)}
             try:
                 names = set(os.listdir(run_dir))
             except OSError as exc:
