@@ -116,3 +116,36 @@ class Mailbox:
         available = held & (age_ms <= self.max_age_ms + _EPS)
         available[:, self._diag, self._diag] = True
         return samples, age_ms, available
+
+
+class NumbaMailbox(Mailbox):
+    """The Mailbox with post and read compiled by numba (dct.channel.numba_kernels): the same numbers."""
+
+    def __init__(self, n_envs: int, n_vehicles: int, n_features: int, dt_s: float, max_age_ms: float):
+        super().__init__(n_envs, n_vehicles, n_features, dt_s, max_age_ms)
+        from dct.channel import numba_kernels  # numba is optional: imported only when this kernel runs
+
+        self._kernels = numba_kernels
+
+    def post(self, step: int | np.ndarray, samples: np.ndarray, tx: Transmission) -> None:
+        # fresh arrays for what the reference replaces each post, so no caller sees them change later
+        self._own = np.empty_like(self._own)
+        self.last_drop = np.empty_like(self.last_drop)
+        self._kernels.post(
+            self._steps(step), np.asarray(samples, dtype=float), np.asarray(tx.delivered, dtype=bool),
+            np.asarray(tx.delay_ms, dtype=float), self.dt_ms, self.max_lag_steps, self.ring, self._held,
+            self._held_step, self._own, self._pend, self._pend_step, self._upto, self.last_drop,
+        )
+
+    def read(self, step: int | np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return self._kernels.read(
+            self._steps(step), self.dt_ms, self.max_age_ms, self.ring, self._held, self._held_step, self._own,
+            self._pend, self._pend_step, self._upto,
+        )
+
+
+def make_mailbox(kernel: str, n_envs: int, n_vehicles: int, n_features: int, dt_s: float,
+                 max_age_ms: float) -> Mailbox:
+    """The mailbox of a resolved sim.kernel (dct.channel.kernel.resolve_kernel): numpy or numba."""
+    cls = NumbaMailbox if kernel == "numba" else Mailbox
+    return cls(n_envs, n_vehicles, n_features, dt_s, max_age_ms)
