@@ -6,6 +6,10 @@ import numpy as np
 
 from dct.channel.base import Background, Transmission
 from dct.channel.cv2x_radio import (
+    _DB_TO_NEPER,
+    MIN_DISTANCE_M,
+    PER_SINR_DB,
+    PER_VALUES,
     cochannel_pairs,
     dbm_to_mw,
     half_duplex_blocked,
@@ -93,7 +97,7 @@ class Cv2xChannel:
 
     def __init__(
         self, cfg: Cv2xConfig, dt_s: float, background: BackgroundConfig | None = None,
-        background_window_m: float = BACKGROUND_WINDOW_M,
+        background_window_m: float = BACKGROUND_WINDOW_M, kernel: str = "numpy",
     ):
         if cfg.subchannels * cfg.rbs_per_subchannel > cfg.bandwidth_mhz * RBS_PER_MHZ:
             raise RecipeError(
@@ -113,6 +117,11 @@ class Cv2xChannel:
         self.sps = Sps(cfg)
         traffic = BackgroundConfig() if background is None else background
         self.numpy_background = NumpyBackground(traffic, cfg.lane_width_m, dt_s, background_window_m)
+        self._kernels = None  # kernel numpy: the reference _links; numba: dct.channel.numba_kernels
+        if kernel == "numba":
+            from dct.channel import numba_kernels  # numba is optional: imported only when this kernel runs
+
+            self._kernels = numba_kernels
 
     # ------------------------------------------------------------------ episode
     def reset(self, n_envs: int, n_vehicles: int, rng: np.random.Generator) -> None:
@@ -201,33 +210,11 @@ class Cv2xChannel:
         fading = rayleigh_power_gain(dist_m.shape, self._rng)
         return rx_power_mw(dist_m, shadow_db, fading, **self._radio)
 
-    # ------------------------------------------------------------------ step
-    def transmit(
-        self, step: int, position_m: np.ndarray, background: Background | None = None
-    ) -> Transmission:
+    def _links(
+        self, position_m: np.ndarray, tx_x_m: np.ndarray, tx_y_m: np.ndarray, active: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(delivered, delay_ms, sinr_db), each (E, N, N), of this step's platoon links: the numpy reference."""
         cfg, n, rng, idx = self.cfg, self.n_vehicles, self._rng, self._idx
-        if position_m.shape != (self.n_envs, n):
-            raise DctError(f"cv2x: positions of shape {position_m.shape}, expected {(self.n_envs, n)}")
-        if background is None:
-            centre_m = position_m.mean(axis=1)
-            if self._scene is None:
-                self._scene = self.numpy_background.reset(centre_m, rng)
-                self._scene_y_m, self._scene_active = self._stack_lateral(self._scene)
-            else:
-                self._scene = self.numpy_background.step(centre_m)
-            background = self._scene
-            tx_y_m, active = self._scene_y_m, self._scene_active  # numpy lanes and slots never change
-        else:
-            tx_y_m, active = self._stack_lateral(background)
-        tx_x_m = np.concatenate([position_m, background.x_m], axis=1)
-
-        if self._prev_x_m is None:
-            self._start_scene(tx_x_m, tx_y_m, active)
-        else:
-            if self._prev_x_m.shape != tx_x_m.shape:
-                self._resize_background(tx_x_m, tx_y_m)
-            self._follow_scene(tx_x_m, tx_y_m, active)
-
         # Platoon -> platoon signal power, (E, N, N) [sender][receiver].
         dist_m = np.abs(position_m[:, :, None] - position_m[:, None, :])
         fading = rayleigh_power_gain(dist_m.shape, rng)
@@ -256,6 +243,61 @@ class Cv2xChannel:
         delay_ms = np.where(delivered, sent_ms, np.nan)
         delay_ms[:, idx, idx] = 0.0
         sinr[:, idx, idx] = np.nan
+        return delivered, delay_ms, sinr
+
+    def _links_numba(
+        self, position_m: np.ndarray, tx_x_m: np.ndarray, tx_y_m: np.ndarray, active: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """_links compiled (dct.channel.numba_kernels): the same draws in the same order, the same numbers."""
+        cfg, n, rng, k = self.cfg, self.n_vehicles, self._rng, self._kernels
+        radio = self._radio
+        fading = rayleigh_power_gain((self.n_envs, n, n), rng)
+        budget0_db = radio["tx_power_dbm"] + 2.0 * radio["antenna_gain_db"] - radio["a0_db"]
+        resource = self.sps.resource
+        signal_mw, pair_env, pair_sender, pair_k, bg_env, bg_slot, bg_index = k.cv2x_signal(
+            position_m, self.shadow_pp_db, fading, resource, active, budget0_db, _DB_TO_NEPER, radio["exponent"],
+            MIN_DISTANCE_M,
+        )
+        bg_rows = (self._background_rx_mw(bg_env, bg_slot, tx_x_m, tx_y_m, position_m) if bg_env.size
+                   else np.zeros((0, n)))
+        subframe = resource[:, :n] // self.sps.n_subchannels
+        u = rng.random((self.n_envs, n, n))
+        return k.cv2x_deliver(
+            signal_mw, pair_env, pair_sender, pair_k, bg_index, bg_rows, self._noise_mw, PER_SINR_DB, PER_VALUES,
+            subframe, u, cfg.processing_ms, SUBFRAME_MS,
+        )
+
+    # ------------------------------------------------------------------ step
+    def transmit(
+        self, step: int, position_m: np.ndarray, background: Background | None = None
+    ) -> Transmission:
+        n, rng = self.n_vehicles, self._rng
+        if position_m.shape != (self.n_envs, n):
+            raise DctError(f"cv2x: positions of shape {position_m.shape}, expected {(self.n_envs, n)}")
+        if background is None:
+            centre_m = position_m.mean(axis=1)
+            if self._scene is None:
+                self._scene = self.numpy_background.reset(centre_m, rng)
+                self._scene_y_m, self._scene_active = self._stack_lateral(self._scene)
+            else:
+                self._scene = self.numpy_background.step(centre_m)
+            background = self._scene
+            tx_y_m, active = self._scene_y_m, self._scene_active  # numpy lanes and slots never change
+        else:
+            tx_y_m, active = self._stack_lateral(background)
+        tx_x_m = np.concatenate([position_m, background.x_m], axis=1)
+
+        if self._prev_x_m is None:
+            self._start_scene(tx_x_m, tx_y_m, active)
+        else:
+            if self._prev_x_m.shape != tx_x_m.shape:
+                self._resize_background(tx_x_m, tx_y_m)
+            self._follow_scene(tx_x_m, tx_y_m, active)
+
+        if self._kernels is None:
+            delivered, delay_ms, sinr = self._links(position_m, tx_x_m, tx_y_m, active)
+        else:
+            delivered, delay_ms, sinr = self._links_numba(position_m, tx_x_m, tx_y_m, active)
 
         self.sps.advance(active, tx_x_m, tx_y_m, rng)
         self._prev_x_m, self._prev_y_m, self._prev_active = tx_x_m, tx_y_m, active

@@ -72,7 +72,7 @@ def post(steps, samples, delivered, delay_ms, dt_ms, max_lag_steps, ring, held, 
 def read(steps, dt_ms, max_age_ms, ring, held, held_step, own, pend, pend_step, upto):
     """Mailbox.read: (samples (E, N, N, F), age_ms (E, N, N), available (E, N, N))."""
     deliver_through(steps, upto, ring, held, held_step, pend, pend_step)
-    n_envs, n, n_features = held.shape[0], held.shape[1], held.shape[3]
+    n_envs, n = held.shape[0], held.shape[1]
     samples = held.copy()
     age_ms = np.empty((n_envs, n, n))
     available = np.empty((n_envs, n, n), dtype=np.bool_)
@@ -91,3 +91,94 @@ def read(steps, dt_ms, max_age_ms, ring, held, held_step, own, pend, pend_step, 
                     age_ms[e, s, r] = np.nan
                     available[e, s, r] = False
     return samples, age_ms, available
+
+
+# --------------------------------------------------------------------------- C-V2X links
+@numba.njit(**_JIT)
+def cv2x_signal(position_m, shadow_db, fading, resource, active, budget0_db, db_to_neper, exponent, min_dist_m):
+    """The platoon's signal power and its co-channel pairs, as Cv2xChannel.transmit computes them.
+
+    signal_mw (E, N, N) [sender][receiver], 0 on the diagonal: rx_power_mw of |x_s - x_r|, where
+    budget0_db = Tx power + both antenna gains - A0. Pairs (env, sender, interferer) in np.nonzero's order
+    (cochannel_pairs); the background interferers among them once each, sorted by (env, slot), with
+    bg_index[e, k] their row (-1: none).
+    """
+    n_envs, n = position_m.shape
+    n_tx = resource.shape[1]
+    signal = np.empty((n_envs, n, n))
+    for e in range(n_envs):
+        for s in range(n):
+            for r in range(n):
+                if s == r:
+                    signal[e, s, r] = 0.0
+                    continue
+                log_d = np.log(max(abs(position_m[e, s] - position_m[e, r]), min_dist_m))
+                budget_db = budget0_db - shadow_db[e, s, r]
+                signal[e, s, r] = fading[e, s, r] * np.exp(db_to_neper * budget_db - exponent * log_d)
+    n_pairs = 0
+    for e in range(n_envs):
+        for s in range(n):
+            for k in range(n_tx):
+                if k != s and active[e, k] and resource[e, k] >= 0 and resource[e, s] == resource[e, k]:
+                    n_pairs += 1
+    pair_env = np.empty(n_pairs, dtype=np.int64)
+    pair_sender = np.empty(n_pairs, dtype=np.int64)
+    pair_k = np.empty(n_pairs, dtype=np.int64)
+    bg_index = np.full((n_envs, n_tx), -1, dtype=np.int64)
+    p = 0
+    for e in range(n_envs):
+        for s in range(n):
+            for k in range(n_tx):
+                if k != s and active[e, k] and resource[e, k] >= 0 and resource[e, s] == resource[e, k]:
+                    pair_env[p], pair_sender[p], pair_k[p] = e, s, k
+                    p += 1
+                    if k >= n:
+                        bg_index[e, k] = 0
+    n_bg = 0
+    for e in range(n_envs):
+        for k in range(n, n_tx):
+            if bg_index[e, k] >= 0:
+                n_bg += 1
+    bg_env = np.empty(n_bg, dtype=np.int64)
+    bg_slot = np.empty(n_bg, dtype=np.int64)
+    i = 0
+    for e in range(n_envs):
+        for k in range(n, n_tx):
+            if bg_index[e, k] >= 0:
+                bg_index[e, k] = i
+                bg_env[i], bg_slot[i] = e, k - n
+                i += 1
+    return signal, pair_env, pair_sender, pair_k, bg_env, bg_slot, bg_index
+
+
+@numba.njit(**_JIT)
+def cv2x_deliver(signal, pair_env, pair_sender, pair_k, bg_index, bg_rows, noise_mw, per_sinr_db, per_values,
+                 subframe, u, sent_offset_ms, subframe_ms):
+    """SINR, delivery and delay of every platoon link, as Cv2xChannel.transmit computes them from the
+    signal and pairs of cv2x_signal, the background rows (P, N) and the receive uniforms u (E, N, N)."""
+    n_envs, n = signal.shape[0], signal.shape[1]
+    interference = np.zeros((n_envs, n, n))
+    for p in range(pair_env.size):  # in pair order: the order of np.bincount's sums
+        e, s, k = pair_env[p], pair_sender[p], pair_k[p]
+        for r in range(n):
+            if k < n:
+                interference[e, s, r] += signal[e, k, r]
+            else:
+                interference[e, s, r] += bg_rows[bg_index[e, k], r]
+    sinr = np.empty((n_envs, n, n))
+    delivered = np.empty((n_envs, n, n), dtype=np.bool_)
+    delay_ms = np.empty((n_envs, n, n))
+    for e in range(n_envs):
+        for s in range(n):
+            for r in range(n):
+                if s == r:
+                    sinr[e, s, r] = np.nan
+                    delivered[e, s, r] = True
+                    delay_ms[e, s, r] = 0.0
+                    continue
+                x = 10.0 * np.log10(signal[e, s, r] / (interference[e, s, r] + noise_mw))
+                sinr[e, s, r] = x
+                ok = u[e, s, r] >= np.interp(x, per_sinr_db, per_values) and subframe[e, s] != subframe[e, r]
+                delivered[e, s, r] = ok
+                delay_ms[e, s, r] = (subframe[e, s] + 1) * subframe_ms + sent_offset_ms if ok else np.nan
+    return delivered, delay_ms, sinr

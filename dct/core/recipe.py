@@ -209,6 +209,11 @@ class SimConfig(_Section):
     """Which simulator moves the vehicles and how many platoons run at once."""
 
     backend: Literal["numpy", "sumo"] = Field("numpy", description="numpy twin or SUMO via libsumo")
+    kernel: Literal["numpy", "numba"] | None = Field(
+        None,
+        description="who computes the per-step mailbox and C-V2X link arithmetic: the numpy reference or its "
+        "numba twin (the same numbers bit for bit, faster; the `fast` extra); null: numba when it imports",
+    )
     road_length_m: float = Field(1000.0, gt=0, le=1_000_000, description="length of the road, m")
     envs: int = Field(1, ge=1, le=256, description="E: platoons simulated at once (vector env)")
     background: BackgroundConfig = Field(default_factory=BackgroundConfig)

@@ -8,7 +8,8 @@ import numpy as np
 
 from dct.channel.abstract import off_diagonal
 from dct.channel.factory import make_channel
-from dct.channel.mailbox import Mailbox
+from dct.channel.kernel import resolve_kernel
+from dct.channel.mailbox import make_mailbox
 from dct.core import seeding
 from dct.core.recipe import Recipe
 from dct.core.step_arrays import StepArrays
@@ -59,12 +60,14 @@ class VecPlatoonEnv:
         self.N = self.cfg.n_vehicles
         self.T = recipe.leader.window_steps
         self.seed = recipe.seed if seed is None else seed
+        # before the simulator starts: an explicit numba that does not import stops here, nothing to close
+        self.kernel = resolve_kernel(recipe.sim.kernel)  # numpy or numba: the same numbers either way
         self.sim = make_simulator(recipe, self.E, self.seed)
         traffic = recipe.sim.background
         # background the channel draws itself; SUMO's own background vehicles come with every transmit
-        self.channel = make_channel(recipe.channel, self.cfg.dt_s, None if traffic.in_sumo else traffic)
+        self.channel = make_channel(recipe.channel, self.cfg.dt_s, None if traffic.in_sumo else traffic, self.kernel)
         self.channel.reset(self.E, self.N, seeding.rng(self.seed, "channel"))
-        self.mailbox = Mailbox(self.E, self.N, 4, self.cfg.dt_s, recipe.channel.max_age_ms)
+        self.mailbox = make_mailbox(self.kernel, self.E, self.N, 4, self.cfg.dt_s, recipe.channel.max_age_ms)
         self._init_rng = seeding.rng(self.seed, "sim")
         # a stream of its own: drawing lags leaves every other stream (and so the default platoon) as it was
         self._tau_rng = seeding.rng(self.seed, "tau")
