@@ -1,0 +1,177 @@
+"""sim.kernel: the numba twin of the mailbox and the C-V2X links gives the numpy reference's numbers bit for bit,
+and a machine without numba runs the reference (or says in one line why an explicit numba cannot run)."""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import fields, is_dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dct.analysis.metrics import run_metrics
+from dct.channel.base import Transmission
+from dct.channel.kernel import KernelUnavailable, resolve_kernel
+from dct.channel.mailbox import Mailbox, NumbaMailbox
+from dct.controllers.factory import make_controller
+from dct.core.errors import DctError, RecipeError
+from dct.core.recipe import load_recipe, recipe_from_dict
+from dct.data.leaders import resolve_profile
+from dct.loops.env import EpisodeSpec, VecPlatoonEnv
+from dct.loops.evaluate import run_episodes
+from dct.record.writer import NullRecorder
+
+pytest.importorskip("numba")  # the dev extra installs it; the numba-less tests below block its import
+
+ROOT = Path(__file__).resolve().parents[1]
+PROFILE = "i80_0400_veh2139"
+
+
+def arrays_of(x):
+    """Every array of (nested) dataclasses, tuples and lists, in order; None as an empty array."""
+    if is_dataclass(x):
+        for f in fields(x):
+            yield from arrays_of(getattr(x, f.name))
+    elif isinstance(x, tuple | list):
+        for item in x:
+            yield from arrays_of(item)
+    elif x is None:
+        yield np.array([])
+    else:
+        yield np.asarray(x)
+
+
+def assert_bit_identical(a, b):
+    left, right = list(arrays_of(a)), list(arrays_of(b))
+    assert len(left) == len(right)
+    for u, v in zip(left, right, strict=True):
+        assert u.dtype == v.dtype and u.shape == v.shape
+        # bit for bit: the same bytes (NaN included), not merely close
+        assert u.tobytes() == v.tobytes()
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_numba_mailbox_is_bit_identical_over_loss_delay_staleness_and_resets(seed):
+    e, n, f, steps = 3, 5, 4, 1500
+    rng = np.random.default_rng(seed)
+    ref, fast = Mailbox(e, n, f, 0.1, 450.0), NumbaMailbox(e, n, f, 0.1, 450.0)
+    held_from_flight = 0
+    for t in range(steps):
+        delivered = rng.random((e, n, n)) < 0.6
+        delay_ms = np.where(delivered, rng.uniform(0.0, 700.0, (e, n, n)), np.nan)  # some beyond max_age
+        if t % 5 == 0:  # whole steps of delay: the EPS edge of the arrival step
+            delay_ms = np.round(delay_ms / 100.0) * 100.0
+        tx = Transmission(delivered=delivered, delay_ms=delay_ms)
+        samples = rng.standard_normal((e, n, f))
+        if t % 211 == 0:
+            mask = rng.random(e) < 0.5
+            ref.reset(mask)
+            fast.reset(mask)
+        step = t if t % 3 else np.full(e, t)  # one tick for all envs, or an (E,) array
+        ref.post(step, samples, tx)
+        fast.post(step, samples, tx)
+        assert ref.last_drop.tobytes() == fast.last_drop.tobytes()
+        if t % 2:  # reads skip steps too: several ring slots fall due in one read
+            a, b = ref.read(t), fast.read(t)
+            assert_bit_identical(a, b)
+            held_from_flight += int((a[2] & (a[1] > 0)).sum())
+    assert held_from_flight > 1000  # delayed samples were held, so the ring was exercised
+
+
+def env_recipe(kernel: str, channel: dict, n_envs: int, background_per_km: float = 0.0):
+    return recipe_from_dict({
+        "name": "kernel", "algo": {"name": "acc"}, "channel": channel,
+        "sim": {"backend": "numpy", "envs": n_envs, "kernel": kernel, "background": {"per_km": background_per_km}},
+        "leader": {"profiles": [PROFILE], "window_steps": 120},
+    })
+
+
+def drive(recipe, seed: int, steps: int) -> list:
+    """Every observation and StepResult of `steps` steps of random commands, episodes resetting."""
+    prof = resolve_profile(PROFILE, recipe.leader, recipe.platoon.dt_s)
+    specs = [EpisodeSpec(prof, 15 * e, seed=e) for e in range(recipe.sim.envs)]
+    env = VecPlatoonEnv(recipe, seed=seed)
+    rng = np.random.default_rng(seed)
+    out = [env.reset(specs)]
+    for _ in range(steps):
+        out.append(env.step(rng.normal(0.0, 1.5, (recipe.sim.envs, recipe.n_agents)), next_specs=specs))
+    env.close()
+    return out
+
+
+CV2X = {"model": "cv2x"}
+LOSSY = {"model": "abstract", "max_age_ms": 400, "abstract": {
+    "loss": {"kind": "gilbert-elliott", "p_good_to_bad": 0.1, "p_bad_to_good": 0.3, "loss_bad": 1.0},
+    "delay": {"kind": "uniform", "low_ms": 0, "high_ms": 350}}}
+
+
+@pytest.mark.parametrize(("channel", "per_km"), [(CV2X, 75.0), (CV2X, 0.0), (LOSSY, 0.0)],
+                         ids=["cv2x-75-veh-km", "cv2x-alone", "abstract-lossy-delayed"])
+@pytest.mark.parametrize("seed", [0, 7])
+def test_env_steps_are_bit_identical_under_both_kernels(channel, per_km, seed):
+    n_envs = 3
+    ref = drive(env_recipe("numpy", channel, n_envs, per_km), seed, 300)
+    fast = drive(env_recipe("numba", channel, n_envs, per_km), seed, 300)
+    assert_bit_identical(ref, fast)
+    last = ref[-1].arrays
+    dropped = np.mean([r.arrays.dropped.mean() for r in ref[1:]])
+    assert 0.001 < dropped < 0.9  # packets were lost, not all
+    assert (ref[-1].obs.age_ms > 0).any()  # and samples were held while they aged
+    if channel is CV2X:
+        assert np.isfinite(last.sinr_db).sum() == n_envs * 6 * 5  # the links' SINR, NaN on the diagonal only
+
+
+def eval_metrics(recipe) -> dict:
+    traces = []
+    run_episodes(recipe, make_controller(recipe), NullRecorder(), on_trace=traces.append)
+    return run_metrics(traces, recipe.platoon.dt_s, recipe.eval.comfort_norm_mps2)
+
+
+@pytest.mark.parametrize("extra", [[], ["channel.model=cv2x", "sim.background.per_km=75"]],
+                         ids=["quickstart", "quickstart-cv2x"])
+def test_eval_metrics_are_identical_under_both_kernels(extra):
+    """The metrics an eval derives (metrics.json's numbers) do not depend on the kernel: the quickstart's
+    channel and a C-V2X one, a classical controller, two leaders of 300 steps."""
+    base = ["algo.name=path-cacc", f"eval.profiles=[{PROFILE},i80_0400_veh2441]", "eval.seeds=[0]", "eval.splits=[]",
+            "leader.window_steps=300", *extra]
+    ref = eval_metrics(load_recipe(ROOT / "recipes" / "quickstart.yaml", [*base, "sim.kernel=numpy"]))
+    fast = eval_metrics(load_recipe(ROOT / "recipes" / "quickstart.yaml", [*base, "sim.kernel=numba"]))
+    assert ref == fast
+    assert ref["episodes"] == 2
+
+
+def test_unknown_kernel_is_a_recipe_error():
+    with pytest.raises(RecipeError, match="kernel"):
+        env_recipe("cuda", CV2X, 1)
+
+
+@pytest.fixture
+def no_numba(monkeypatch):
+    """numba as if uninstalled: a None entry in sys.modules makes `import numba` raise ImportError."""
+    for name in [m for m in sys.modules if m == "numba" or m.startswith("numba.")]:
+        monkeypatch.delitem(sys.modules, name)
+    monkeypatch.setitem(sys.modules, "numba", None)
+    monkeypatch.delitem(sys.modules, "dct.channel.numba_kernels", raising=False)
+
+
+def test_without_numba_the_default_runs_the_numpy_reference(no_numba):
+    assert resolve_kernel(None) == "numpy"
+    env = VecPlatoonEnv(env_recipe(None, CV2X, 2))
+    assert env.kernel == "numpy"
+    assert type(env.mailbox) is Mailbox and env.channel._kernels is None
+    env.close()
+
+
+def test_without_numba_an_explicit_numba_kernel_is_one_clear_line(no_numba):
+    with pytest.raises(KernelUnavailable) as err:
+        VecPlatoonEnv(env_recipe("numba", CV2X, 1))
+    message = str(err.value)
+    assert isinstance(err.value, DctError) and err.value.exit_code == 2
+    assert "\n" not in message and "numba" in message and "sim.kernel: numpy" in message
+
+
+def test_with_numba_the_default_runs_numba():
+    env = VecPlatoonEnv(env_recipe(None, CV2X, 1))
+    assert env.kernel == "numba" and isinstance(env.mailbox, NumbaMailbox) and env.channel._kernels is not None
+    env.close()
