@@ -175,3 +175,13 @@ def test_with_numba_the_default_runs_numba():
     env = VecPlatoonEnv(env_recipe(None, CV2X, 1))
     assert env.kernel == "numba" and isinstance(env.mailbox, NumbaMailbox) and env.channel._kernels is not None
     env.close()
+
+
+def test_the_yardsticks_cache_key_ignores_the_kernel():
+    """An eval under either kernel computed the same numbers, so dct yardsticks reuses it under the other."""
+    from dct.core.recipe import recipe_to_yaml
+    from dct.loops.yardsticks import _key
+
+    keys = {k: _key(recipe_to_yaml(env_recipe(k, CV2X, 1)), None) for k in ("numpy", "numba", None)}
+    assert len(set(keys.values())) == 1
+    assert _key(recipe_to_yaml(env_recipe("numpy", LOSSY, 1)), None) != keys["numpy"]  # the key does see the channel

@@ -74,12 +74,14 @@ def _without_nulls(node):
 
 
 def _key(resolved_yaml: str, policy: str | None) -> str:
-    """What an eval run computed: its resolved recipe without `train` (an evaluation never reads it) and
-    `record` (what is logged, not what happens), nulls dropped, and the policy it ran; so a field added to
-    those sections later does not hide the runs made before it."""
+    """What an eval run computed: its resolved recipe without `train` (an evaluation never reads it),
+    `record` (what is logged, not what happens) and `sim.kernel` (numpy or numba: the same numbers), nulls
+    dropped, and the policy it ran; so a field added to those sections later does not hide the runs made
+    before it."""
     data = _without_nulls(parse_yaml(resolved_yaml, source="resolved.yaml"))
     data.pop("train", None)
     data.pop("record", None)
+    data.get("sim", {}).pop("kernel", None)  # who computes the step: the same numbers either way (test_kernel)
     text = orjson.dumps(data, option=orjson.OPT_SORT_KEYS).decode() + f"\npolicy: {policy or ''}\n"
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
