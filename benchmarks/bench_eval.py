@@ -1,9 +1,11 @@
 """Evaluation cost, as ratios measured in this process: a 600-step, 6-vehicle PATH CACC episode with MCAP
-logging, with logging plus the 3D scene, and without logging; act() of a DCT-MARL policy for one
+logging, with logging plus the 3D scene, and without logging; the same logging ratio at E = 42 (the
+quickstart's test split, 42 platoons in one batch; target <= 1.10); act() of a DCT-MARL policy for one
 platoon, torch against numpy (numpy_policy.py); and the budgeted case, a trained policy on SUMO + C-V2X
 (75 background veh/km), E = 1, one episode, every step logged (target <= 0.19 s), with a per-step table
 of its parts and the floor that no policy or logging change can go below (the same episode with a
-zero-cost controller and no logging).
+zero-cost controller and no logging), and the budgeted episode again under sim.kernel numpy (the default
+is numba where it imports).
 
 Repetitions are interleaved (logged, scene, bare, logged, ...), figures are medians of process CPU
 time (time spent descheduled on a loaded machine does not count; the fsync at close does not either),
@@ -28,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from dct.agents.threads import set_torch_threads
+from dct.channel.kernel import resolve_kernel
 from dct.controllers.factory import make_controller
 from dct.core.recipe import load_recipe, recipe_from_dict
 from dct.loops.evaluate import run_episodes
@@ -71,7 +74,7 @@ def budget_parts() -> list[tuple[object, str, str]]:
 
     from dct.agents.numpy_policy import NumpyPolicy
     from dct.channel.cv2x import Cv2xChannel
-    from dct.channel.mailbox import Mailbox
+    from dct.channel.mailbox import Mailbox, NumbaMailbox
     from dct.loops.env import VecPlatoonEnv
     from dct.platoon.features import FeatureBuilder
     from dct.sim.sumo_backend import SumoSimulator
@@ -84,6 +87,7 @@ def budget_parts() -> list[tuple[object, str, str]]:
         (libsumo, "simulationStep", "    libsumo.simulationStep"),
         (Cv2xChannel, "transmit", "  C-V2X channel"),
         (Mailbox, "post", "  mailbox post"),
+        (NumbaMailbox, "post", "  mailbox post"),  # its own post (sim.kernel numba): the same row
         (VecPlatoonEnv, "_observe", "  observation (mailbox read, radar)"),
         (VecPlatoonEnv, "_apply_safety", "  safety layer"),
         (McapRecorder, "write_step", "MCAP write_step (encode, write)"),
@@ -130,6 +134,24 @@ def classical(args, tmp: Path) -> None:
     print(f"  with logging + scene {scene:7.3f} s   ({scene / 600 * 1e3:.3f} ms/step)")
     print(f"  logging overhead     {log / no:7.3f} x   (budget <= 1.10; {(log - no) / 600 * 1e6:.0f} us/step)")
     print(f"  scene overhead       {scene / log:7.3f} x   (on the logged eval)")
+
+
+def logging_at_e42(args, tmp: Path) -> None:
+    """Logging on vs off when 42 platoons run at once: the quickstart's test split (its 42 NGSIM leaders, one
+    batch), a classical controller, every step of every platoon logged."""
+    recipe = load_recipe(QUICKSTART, [f"algo.name={args.algo}", "eval.profiles=[]", "eval.splits=[test]",
+                                      "eval.seeds=[0]"])
+    logged, bare = [], []
+    for k in range(args.repeats):  # interleaved so machine noise hits both alike
+        logged.append(one_episode(recipe, make_controller(recipe), _fresh(tmp, f"e42-{k}"))[0])
+        bare.append(one_episode(recipe, make_controller(recipe), None)[0])
+    log, no = statistics.median(logged), statistics.median(bare)
+    print(f"E = 42 (the quickstart's test split in one batch), {args.algo}, {recipe.channel.model} channel, CPU s, "
+          f"median of {args.repeats}; {_load()}")
+    print(f"  with MCAP logging    {log:7.3f} s")
+    print(f"  without logging      {no:7.3f} s")
+    verdict = "met" if log / no <= 1.10 else "missed"
+    print(f"  logging overhead     {log / no:7.3f} x   (target <= 1.10: {verdict})")
 
 
 def policy_controllers(args, recipe):
@@ -190,20 +212,24 @@ def act_alone(fast, slow, observations, repeats: int) -> tuple[float, float]:
 
 
 def budgeted(args, tmp: Path) -> None:
-    recipe = load_recipe(QUICKSTART, BUDGETED)
+    kernel = resolve_kernel(None)  # numba where it imports: the default
+    recipe = load_recipe(QUICKSTART, [*BUDGETED, f"sim.kernel={kernel}"])
+    reference = load_recipe(QUICKSTART, [*BUDGETED, "sim.kernel=numpy"])
     fast, slow, source = policy_controllers(args, recipe)
     recorded = _Recorded(fast)
-    one_episode(recipe, recorded, None)  # warm-up: SUMO's network files, imports, and the observations
-    runs, torch_runs, floors = [], [], []
-    for k in range(args.budget_repeats):  # interleaved: numpy policy (with its table), torch policy, floor
+    one_episode(recipe, recorded, None)  # warm-up: SUMO's network files, imports, numba, the observations
+    runs, torch_runs, floors, numpy_kernel = [], [], [], []
+    for k in range(args.budget_repeats):  # interleaved: numpy policy (with its table), torch, numpy kernel, floor
         spent: dict[str, float] = {}
         with timed(spent, budget_parts()):
             cpu, wall = one_episode(recipe, fast, _fresh(tmp, f"b{k}"))
         runs.append((cpu, wall, spent))
         torch_runs.append(one_episode(recipe, slow, _fresh(tmp, f"t{k}"))[0])
+        numpy_kernel.append(one_episode(reference, fast, _fresh(tmp, f"n{k}"))[0])
         floors.append(one_episode(recipe, _Idle(recipe.n_agents), None)[0])
     cpu, wall, spent = sorted(runs, key=lambda r: r[0])[len(runs) // 2]
     torch_cpu, floor = statistics.median(torch_runs), statistics.median(floors)
+    numpy_kernel_cpu = statistics.median(numpy_kernel)
     steps = len(recorded.seen)
     act_torch, act_numpy = act_alone(fast, slow, recorded.seen, args.repeats)
     print(f"act() alone, one platoon (E = 1, 5 agents), the budgeted episode's {steps} observations, median of "
@@ -211,13 +237,15 @@ def budgeted(args, tmp: Path) -> None:
     print(f"  torch (reference)    {act_torch * 1e6:7.0f} us/step")
     print(f"  numpy                {act_numpy * 1e6:7.0f} us/step   ({act_torch / act_numpy:.1f}x faster)")
     print(f"budgeted case: DCT-MARL policy ({source}), SUMO + C-V2X, 75 background veh/km, E = 1, one episode, "
-          f"every step logged; median of {args.budget_repeats}; {steps} steps; {_load()}")
+          f"every step logged, sim.kernel {kernel}; median of {args.budget_repeats}; {steps} steps; {_load()}")
     print(f"  episode, numpy policy {cpu:7.3f} s CPU, {wall:.3f} s wall   (target <= {BUDGET_S:.3f} s: "
           f"{cpu / BUDGET_S:.1f}x over; paper {PAPER_S} s: {PAPER_S / cpu:.1f}x faster)")
     print(f"  episode, torch policy {torch_cpu:7.3f} s CPU   (numpy {torch_cpu / cpu:.2f}x faster)")
+    print(f"  episode, numpy policy, sim.kernel numpy {numpy_kernel_cpu:7.3f} s CPU   "
+          f"(sim.kernel {kernel} {numpy_kernel_cpu / cpu:.2f}x faster)")
     print(f"  floor: zero-cost controller, no logging {floor:7.3f} s CPU   ({floor / BUDGET_S:.1f}x the target)")
     print("  per step (CPU us; indented rows are part of the row above; timer overhead ~1 us a row):")
-    for _, _, label in budget_parts():
+    for label in dict.fromkeys(label for _, _, label in budget_parts()):
         print(f"    {label:38s} {spent.get(label, 0.0) / steps * 1e6:7.0f}")
     top = ("act() (numpy policy)", "env.step", "MCAP write_step (encode, write)", "MCAP close")
     rest = cpu - sum(spent.get(k, 0.0) for k in top)
@@ -236,11 +264,14 @@ def main() -> None:
                     help="the shipped policy of the budgeted case when no --run is given (dct policies)")
     ap.add_argument("--runs-dir", type=Path, default=Path(os.environ.get("DCT_RUNS_DIR", "runs")))
     ap.add_argument("--budget-repeats", type=int, default=3)
-    ap.add_argument("--skip-budgeted", action="store_true", help="only the classical episode")
+    ap.add_argument("--skip-budgeted", action="store_true", help="no budgeted case")
+    ap.add_argument("--skip-e42", action="store_true", help="no logging overhead at E = 42")
     args = ap.parse_args()
     set_torch_threads(1)
     with tempfile.TemporaryDirectory() as tmp:
         classical(args, Path(tmp))
+        if not args.skip_e42:
+            logging_at_e42(args, Path(tmp))
         if not args.skip_budgeted:
             budgeted(args, Path(tmp))
 
