@@ -79,10 +79,11 @@ def test_numba_mailbox_is_bit_identical_over_loss_delay_staleness_and_resets(see
     assert held_from_flight > 1000  # delayed samples were held, so the ring was exercised
 
 
-def env_recipe(kernel: str, channel: dict, n_envs: int, background_per_km: float = 0.0):
+def env_recipe(kernel: str, channel: dict, n_envs: int, background_per_km: float = 0.0, lanes: int = 2):
     return recipe_from_dict({
         "name": "kernel", "algo": {"name": "acc"}, "channel": channel,
-        "sim": {"backend": "numpy", "envs": n_envs, "kernel": kernel, "background": {"per_km": background_per_km}},
+        "sim": {"backend": "numpy", "envs": n_envs, "kernel": kernel,
+                "background": {"per_km": background_per_km, "lanes": lanes}},
         "leader": {"profiles": [PROFILE], "window_steps": 120},
     })
 
@@ -106,13 +107,26 @@ LOSSY = {"model": "abstract", "max_age_ms": 400, "abstract": {
     "delay": {"kind": "uniform", "low_ms": 0, "high_ms": 350}}}
 
 
-@pytest.mark.parametrize(("channel", "per_km"), [(CV2X, 75.0), (CV2X, 0.0), (LOSSY, 0.0)],
-                         ids=["cv2x-75-veh-km", "cv2x-alone", "abstract-lossy-delayed"])
+@pytest.mark.parametrize(("channel", "per_km", "lanes"),
+                         [(CV2X, 75.0, 2), (CV2X, 0.0, 2), (CV2X, 110.0, 4), (LOSSY, 0.0, 2)],
+                         ids=["cv2x-75-veh-km", "cv2x-alone", "cv2x-crowded", "abstract-lossy-delayed"])
 @pytest.mark.parametrize("seed", [0, 7])
-def test_env_steps_are_bit_identical_under_both_kernels(channel, per_km, seed):
+def test_env_steps_are_bit_identical_under_both_kernels(channel, per_km, lanes, seed, monkeypatch):
+    """Every observation and step record; on C-V2X with its SPS reselections (the crowded scene, 440
+    background transmitters on 400 resources, makes them sense energies) and background interferers."""
+    from dct.channel import numba_kernels
+
+    kernel_advance, finished = numba_kernels.sps_advance, []
+
+    def spy(*args):  # did the kernel finish the step, or leave crowded rows to numpy's sensing?
+        out = kernel_advance(*args)
+        finished.append(out[-1])
+        return out
+
+    monkeypatch.setattr(numba_kernels, "sps_advance", spy)
     n_envs = 3
-    ref = drive(env_recipe("numpy", channel, n_envs, per_km), seed, 300)
-    fast = drive(env_recipe("numba", channel, n_envs, per_km), seed, 300)
+    ref = drive(env_recipe("numpy", channel, n_envs, per_km, lanes), seed, 300)
+    fast = drive(env_recipe("numba", channel, n_envs, per_km, lanes), seed, 300)
     assert_bit_identical(ref, fast)
     last = ref[-1].arrays
     dropped = np.mean([r.arrays.dropped.mean() for r in ref[1:]])
@@ -120,6 +134,8 @@ def test_env_steps_are_bit_identical_under_both_kernels(channel, per_km, seed):
     assert (ref[-1].obs.age_ms > 0).any()  # and samples were held while they aged
     if channel is CV2X:
         assert np.isfinite(last.sinr_db).sum() == n_envs * 6 * 5  # the links' SINR, NaN on the diagonal only
+        assert any(finished)  # the kernel reselected on its own...
+        assert (not all(finished)) == (lanes == 4)  # ...and, in the crowded scene only, handed rows to sensing
 
 
 def eval_metrics(recipe) -> dict:

@@ -21,7 +21,7 @@ from dct.channel.cv2x_radio import (
     shadowing_step,
     sinr_db,
 )
-from dct.channel.cv2x_sps import SUBFRAME_MS, Sps
+from dct.channel.cv2x_sps import SUBFRAME_MS, NumbaSps, Sps
 from dct.core.errors import DctError, RecipeError
 from dct.core.recipe import BackgroundConfig, Cv2xConfig
 
@@ -114,7 +114,7 @@ class Cv2xChannel:
             tx_power_dbm=cfg.tx_power_dbm, antenna_gain_db=cfg.antenna_gain_db,
             a0_db=cfg.pathloss_a0_db, exponent=cfg.pathloss_exponent,
         )
-        self.sps = Sps(cfg)
+        self.sps = NumbaSps(cfg) if kernel == "numba" else Sps(cfg)
         traffic = BackgroundConfig() if background is None else background
         self.numpy_background = NumpyBackground(traffic, cfg.lane_width_m, dt_s, background_window_m)
         self._kernels = None  # kernel numpy: the reference _links; numba: dct.channel.numba_kernels

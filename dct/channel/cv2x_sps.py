@@ -168,3 +168,30 @@ class Sps:
             self.resource[env[move], tx[move]] = self._choose(env[move], tx[move], x_m, y_m, rng)
         # Kept or moved, every expired reservation starts a fresh counter.
         self.counter[env, tx] = draw_counters(env.size, self.cfg.reselection_min, self.cfg.reselection_max, rng)
+
+
+class NumbaSps(Sps):
+    """Sps with advance compiled by numba (dct.channel.numba_kernels.sps_advance): the same draws from the
+    same stream in the same order, so the same reservations; crowded choices still sense in numpy."""
+
+    def __init__(self, cfg: Cv2xConfig):
+        super().__init__(cfg)
+        from dct.channel import numba_kernels  # numba is optional: imported only when this kernel runs
+
+        self._kernels = numba_kernels
+        self._n_cand = max(1, math.ceil(cfg.candidate_fraction * self.n_resources))
+
+    def advance(self, active: np.ndarray, x_m: np.ndarray, y_m: np.ndarray, rng: np.random.Generator) -> None:
+        cfg = self.cfg
+        env, tx, movers, choice, crowded, done = self._kernels.sps_advance(
+            rng, np.ascontiguousarray(active, dtype=bool), self.resource, self.counter, self.n_resources,
+            self._n_cand, cfg.keep_probability, cfg.reselection_min, cfg.reselection_max,
+        )
+        if done:
+            return
+        # rows with fewer free resources than candidates: sensing as in Sps._choose, then the counters
+        m_env, m_tx = env[movers], tx[movers]
+        energy = sensed_energy_mw(x_m, y_m, self.resource, m_env[crowded], m_tx[crowded], self.n_resources, cfg)
+        choice[crowded] = choose_by_sensing(energy, cfg.candidate_fraction, rng)
+        self.resource[m_env, m_tx] = choice
+        self.counter[env, tx] = draw_counters(env.size, cfg.reselection_min, cfg.reselection_max, rng)

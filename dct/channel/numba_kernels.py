@@ -182,3 +182,102 @@ def cv2x_deliver(signal, pair_env, pair_sender, pair_k, bg_index, bg_rows, noise
                 delivered[e, s, r] = ok
                 delay_ms[e, s, r] = (subframe[e, s] + 1) * subframe_ms + sent_offset_ms if ok else np.nan
     return delivered, delay_ms, sinr
+
+
+# --------------------------------------------------------------------------- SPS
+@numba.njit(**_JIT)
+def sps_advance(rng, active, resource, counter, n_resources, n_cand, keep_probability, reselection_min,
+                reselection_max):
+    """Sps.advance without its crowded branch, drawing from `rng` (numba shares the Generator's stream)
+    exactly what the reference draws, in its order.
+
+    Returns (env, tx) of the expired reservations, the index of the moving ones among them, their choices
+    and which of those rows are crowded (fewer free resources than candidates: the reference senses
+    energies there, which this kernel leaves to the caller, -1 in choice). With no crowded row the new
+    resources and counters are written here (done True); otherwise nothing is written past the counters'
+    decrement and the draws up to the crowded rows', and the caller finishes (done False).
+    """
+    n_envs, n_tx = resource.shape
+    n_expired = 0
+    for e in range(n_envs):
+        for t in range(n_tx):
+            if active[e, t]:
+                counter[e, t] -= 1
+                if counter[e, t] <= 0:
+                    n_expired += 1
+    env = np.empty(n_expired, dtype=np.int64)
+    tx = np.empty(n_expired, dtype=np.int64)
+    i = 0
+    for e in range(n_envs):
+        for t in range(n_tx):
+            if active[e, t] and counter[e, t] <= 0:
+                env[i], tx[i] = e, t
+                i += 1
+    n_move = 0
+    moving = np.zeros(n_expired, dtype=np.bool_)
+    for i in range(n_expired):
+        if rng.random() >= keep_probability:
+            moving[i] = True
+            n_move += 1
+    movers = np.flatnonzero(moving)
+    choice = np.full(n_move, -1, dtype=np.int64)
+    crowded = np.zeros(n_move, dtype=np.bool_)
+    if n_move:
+        # _choose: occupancy of the last interval's reservations, seen alike by every chooser
+        occupancy = np.zeros((n_envs, n_resources), dtype=np.int64)
+        for e in range(n_envs):
+            for t in range(n_tx):
+                if resource[e, t] >= 0:
+                    occupancy[e, resource[e, t]] += 1
+        n_zero = np.zeros(n_envs, dtype=np.int64)
+        for e in range(n_envs):
+            for k in range(n_resources):
+                if occupancy[e, k] == 0:
+                    n_zero[e] += 1
+        own = np.empty(n_move, dtype=np.int64)
+        alone = np.empty(n_move, dtype=np.bool_)
+        todo = np.empty(n_move, dtype=np.int64)
+        n_todo = 0
+        for j in range(n_move):
+            e, t = env[movers[j]], tx[movers[j]]
+            own[j] = max(resource[e, t], 0)
+            alone[j] = resource[e, t] >= 0 and occupancy[e, own[j]] == 1
+            if n_zero[e] + alone[j] >= n_cand:
+                todo[n_todo] = j
+                n_todo += 1
+            else:
+                crowded[j] = True
+        for _ in range(2):  # two blind tries, then the nth free resource
+            left = 0
+            for i in range(n_todo):
+                j = todo[i]
+                c = np.int64(rng.random() * n_resources)
+                if occupancy[env[movers[j]], c] == (1 if (c == own[j] and alone[j]) else 0):
+                    choice[j] = c
+                else:
+                    todo[left] = j
+                    left += 1
+            n_todo = left
+        for i in range(n_todo):
+            j = todo[i]
+            e = env[movers[j]]
+            n_free = 0
+            for k in range(n_resources):
+                if occupancy[e, k] == 0 or (k == own[j] and alone[j]):
+                    n_free += 1
+            nth = np.int64(rng.random() * n_free)
+            seen = 0
+            for k in range(n_resources):
+                if occupancy[e, k] == 0 or (k == own[j] and alone[j]):
+                    seen += 1
+                    if seen > nth:
+                        choice[j] = k
+                        break
+    if crowded.any():
+        return env, tx, movers, choice, crowded, False
+    for j in range(n_move):
+        resource[env[movers[j]], tx[movers[j]]] = choice[j]
+    span = reselection_max - reselection_min + 1
+    for i in range(n_expired):  # draw_counters
+        counter[env[i], tx[i]] = reselection_min + np.int64(rng.random() * span)
+    return env, tx, movers, choice, crowded, True
