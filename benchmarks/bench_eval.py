@@ -146,8 +146,8 @@ def logging_at_e42(args, tmp: Path) -> None:
         logged.append(one_episode(recipe, make_controller(recipe), _fresh(tmp, f"e42-{k}"))[0])
         bare.append(one_episode(recipe, make_controller(recipe), None)[0])
     log, no = statistics.median(logged), statistics.median(bare)
-    print(f"E = 42 (the quickstart's test split in one batch), {args.algo}, {recipe.channel.model} channel, CPU s, "
-          f"median of {args.repeats}; {_load()}")
+    print(f"E = 42 (the quickstart's test split in one batch), {args.algo}, {recipe.channel.model} channel, "
+          f"sim.kernel {resolve_kernel(recipe.sim.kernel)}, CPU s, median of {args.repeats}; {_load()}")
     print(f"  with MCAP logging    {log:7.3f} s")
     print(f"  without logging      {no:7.3f} s")
     verdict = "met" if log / no <= 1.10 else "missed"

@@ -201,3 +201,28 @@ def test_the_yardsticks_cache_key_ignores_the_kernel():
     keys = {k: _key(recipe_to_yaml(env_recipe(k, CV2X, 1)), None) for k in ("numpy", "numba", None)}
     assert len(set(keys.values())) == 1
     assert _key(recipe_to_yaml(env_recipe("numpy", LOSSY, 1)), None) != keys["numpy"]  # the key does see the channel
+
+
+SMALL = ["--set", "eval.profiles=[i80_0400_veh2139]", "--set", "eval.seeds=[0]", "--set", "leader.window_steps=60"]
+
+
+def test_cli_without_numba_an_explicit_numba_is_one_line_and_writes_no_run(no_numba, runs_dir):
+    from typer.testing import CliRunner
+
+    from dct.cli.main import app
+
+    res = CliRunner().invoke(app, ["eval", "recipes/demo/path-cacc.yaml", *SMALL, "--set", "sim.kernel=numba", "-q"])
+    assert res.exit_code == 2, res.output
+    lines = res.output.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: sim.kernel numba") and "Traceback" not in res.output
+    assert not runs_dir.exists() or not any(runs_dir.iterdir())
+
+
+def test_cli_without_numba_the_default_runs_and_says_it_is_slower(no_numba, runs_dir):
+    from typer.testing import CliRunner
+
+    from dct.cli.main import app
+
+    res = CliRunner().invoke(app, ["eval", "recipes/demo/path-cacc.yaml", *SMALL])
+    assert res.exit_code == 0, res.output
+    assert res.output.count("numba is not installed") == 1 and "slower" in res.output

@@ -43,6 +43,16 @@ def say_warning(message: str) -> None:
     err_console.print(Text(f"warning: {message}", style="yellow"), highlight=False, soft_wrap=True)
 
 
+def check_kernel(recipe, quiet: bool = False) -> None:
+    """sim.kernel, before any run is written: an explicit numba that does not import is one line (exit 2);
+    the default without numba runs the numpy reference and says so once (the same numbers, slower)."""
+    from dct.channel.kernel import NUMPY, resolve_kernel
+
+    if resolve_kernel(recipe.sim.kernel) == NUMPY and recipe.sim.kernel is None and not quiet:
+        say_warning("numba is not installed: the env step runs its numpy reference (the same numbers, slower; "
+                    "pip install 'dct[fast]')")
+
+
 def say_damage(notes) -> None:
     """What damaged or unfinished logs lost, as ONE yellow warning line (nothing when all were whole)."""
     notes = [str(n) for n in notes if n]

@@ -10,6 +10,7 @@ from rich.markup import escape
 from dct.cli.common import (
     Overrides,
     RunsDir,
+    check_kernel,
     console,
     resolve_source,
     runs_dir_default,
@@ -79,6 +80,7 @@ def eval_command(
             parent, tags = (source.id if source else None), None
             check_recipe(recipe)
             controller = build_controller(recipe, runs_dir, parent, selection and selection.first)
+        check_kernel(recipe, quiet)
         ensure_root(runs_dir)
         say_damage(getattr(controller, "source_damage", []))
         with step_progress(f"eval {recipe.name}", total_eval_steps(recipe), quiet) as advance:

@@ -10,6 +10,7 @@ import typer
 from dct.cli.common import (
     Overrides,
     RunsDir,
+    check_kernel,
     console,
     resolve_source,
     runs_dir_default,
@@ -56,6 +57,7 @@ def train_command(
         if run is not None and run.info.get("kind") != "train":
             raise RecipeError(f"run {run.id} is not a training run")
         check_recipe(recipe)
+        check_kernel(recipe, quiet)
         ensure_root(root)
         total = steps_target(recipe, max_steps)
         with contextlib.ExitStack() as stack:
