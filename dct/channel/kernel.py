@@ -1,4 +1,4 @@
-"""Which implementation runs the per-step channel and mailbox arithmetic: the numpy reference or numba.
+"""Which implementation runs the per-step mailbox and C-V2X arithmetic: the numpy reference or numba.
 
 The numba kernels (dct.channel.numba_kernels) compute the same numbers bit for bit (tests/test_kernel.py
 holds them to it); they only take less time. numba is optional (the `fast` extra), so this module never

@@ -1,4 +1,4 @@
-"""numba twins of the mailbox's post / read and of the C-V2X link arithmetic (signal power to delivery).
+"""numba twins of the mailbox's post / read, the C-V2X link arithmetic (signal power to delivery) and SPS advance.
 
 Each function repeats its numpy reference operation by operation, in the same order and with the same
 float expressions (no fastmath, so no reassociation or fused multiply-adds), which makes the results
