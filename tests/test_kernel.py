@@ -226,3 +226,21 @@ def test_cli_without_numba_the_default_runs_and_says_it_is_slower(no_numba, runs
     res = CliRunner().invoke(app, ["eval", "recipes/demo/path-cacc.yaml", *SMALL])
     assert res.exit_code == 0, res.output
     assert res.output.count("numba is not installed") == 1 and "slower" in res.output
+
+
+@pytest.mark.sumo
+def test_sumo_driven_background_is_bit_identical_under_both_kernels():
+    """SUMO's background vehicles come and go (slots turn valid and invalid): the compiled SPS counts only
+    the active ones and the platoon's reservations survive, as in the reference."""
+    pytest.importorskip("libsumo")
+
+    def sumo_recipe(kernel):
+        return recipe_from_dict({
+            "name": "kernel", "algo": {"name": "acc"}, "channel": CV2X,
+            "sim": {"backend": "sumo", "envs": 1, "kernel": kernel,
+                    "background": {"per_km": 60, "lanes": 2, "in_sumo": True}},
+            "leader": {"profiles": [PROFILE], "window_steps": 150},
+        })
+
+    ref, fast = drive(sumo_recipe("numpy"), 3, 150), drive(sumo_recipe("numba"), 3, 150)
+    assert_bit_identical(ref, fast)
