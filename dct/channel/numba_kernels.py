@@ -1,0 +1,283 @@
+"""numba twins of the mailbox's post / read, the C-V2X link arithmetic (signal power to delivery) and SPS advance.
+
+Each function repeats its numpy reference operation by operation, in the same order and with the same
+float expressions (no fastmath, so no reassociation or fused multiply-adds), which makes the results
+bit-identical; random numbers are drawn by the caller from the same numpy Generator in the same order,
+so the streams stay those of the reference. tests/test_kernel.py holds the two to it.
+Importing this module imports numba: dct.channel.kernel decides whether to.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+_EPS = 1e-9  # dct.channel.mailbox._EPS
+_JIT = dict(cache=True, nogil=True)
+
+
+# --------------------------------------------------------------------------- mailbox
+@numba.njit(**_JIT)
+def _accept(held, held_step, e, s, r, sample, sample_step):
+    """Mailbox._accept for one link: hold `sample` (F,) if it is newer than what is held."""
+    if sample_step > held_step[e, s, r]:
+        held[e, s, r, :] = sample
+        held_step[e, s, r] = sample_step
+
+
+@numba.njit(**_JIT)
+def deliver_through(target, upto, ring, held, held_step, pend, pend_step):
+    """Mailbox._deliver_through: move the in-flight packets arriving by target[e] into the held buffer."""
+    n_envs, n = held_step.shape[0], held_step.shape[1]
+    for e in range(n_envs):
+        gap = min(target[e] - upto[e], ring)
+        for k in range(1, gap + 1):
+            slot = (upto[e] + k) % ring
+            for s in range(n):
+                for r in range(n):
+                    step = pend_step[slot, e, s, r]
+                    if step >= 0:
+                        _accept(held, held_step, e, s, r, pend[slot, e, s, r], step)
+                        pend_step[slot, e, s, r] = -1
+        upto[e] = max(upto[e], target[e])
+
+
+@numba.njit(**_JIT)
+def post(steps, samples, delivered, delay_ms, dt_ms, max_lag_steps, ring, held, held_step, own, pend,
+         pend_step, upto, last_drop):
+    """Mailbox.post in place: samples (E, N, F) of step steps[e] go out with the channel outcome."""
+    deliver_through(steps, upto, ring, held, held_step, pend, pend_step)
+    own[:] = samples
+    n_envs, n = delivered.shape[0], delivered.shape[1]
+    for e in range(n_envs):
+        for s in range(n):
+            for r in range(n):
+                if s == r:
+                    last_drop[e, s, r] = False
+                    continue
+                lag = np.ceil(delay_ms[e, s, r] / dt_ms - _EPS)  # nan (not delivered) fails every comparison
+                ok = delivered[e, s, r] and lag <= max_lag_steps
+                last_drop[e, s, r] = not ok
+                if not ok:
+                    continue
+                if lag <= 0:
+                    _accept(held, held_step, e, s, r, own[e, s], steps[e])
+                else:
+                    slot = (steps[e] + np.int64(lag)) % ring
+                    pend[slot, e, s, r, :] = own[e, s]
+                    pend_step[slot, e, s, r] = steps[e]
+
+
+@numba.njit(**_JIT)
+def read(steps, dt_ms, max_age_ms, ring, held, held_step, own, pend, pend_step, upto):
+    """Mailbox.read: (samples (E, N, N, F), age_ms (E, N, N), available (E, N, N))."""
+    deliver_through(steps, upto, ring, held, held_step, pend, pend_step)
+    n_envs, n = held.shape[0], held.shape[1]
+    samples = held.copy()
+    age_ms = np.empty((n_envs, n, n))
+    available = np.empty((n_envs, n, n), dtype=np.bool_)
+    for e in range(n_envs):
+        for s in range(n):
+            for r in range(n):
+                if s == r:
+                    samples[e, s, s, :] = own[e, s]
+                    age_ms[e, s, r] = 0.0
+                    available[e, s, r] = True
+                elif held_step[e, s, r] >= 0:
+                    age = (steps[e] - held_step[e, s, r]) * dt_ms
+                    age_ms[e, s, r] = age
+                    available[e, s, r] = age <= max_age_ms + _EPS
+                else:
+                    age_ms[e, s, r] = np.nan
+                    available[e, s, r] = False
+    return samples, age_ms, available
+
+
+# --------------------------------------------------------------------------- C-V2X links
+@numba.njit(**_JIT)
+def cv2x_signal(position_m, shadow_db, fading, resource, active, budget0_db, db_to_neper, exponent, min_dist_m):
+    """The platoon's signal power and its co-channel pairs, as Cv2xChannel.transmit computes them.
+
+    signal_mw (E, N, N) [sender][receiver], 0 on the diagonal: rx_power_mw of |x_s - x_r|, where
+    budget0_db = Tx power + both antenna gains - A0. Pairs (env, sender, interferer) in np.nonzero's order
+    (cochannel_pairs); the background interferers among them once each, sorted by (env, slot), with
+    bg_index[e, k] their row (-1: none).
+    """
+    n_envs, n = position_m.shape
+    n_tx = resource.shape[1]
+    signal = np.empty((n_envs, n, n))
+    for e in range(n_envs):
+        for s in range(n):
+            for r in range(n):
+                if s == r:
+                    signal[e, s, r] = 0.0
+                    continue
+                log_d = np.log(max(abs(position_m[e, s] - position_m[e, r]), min_dist_m))
+                budget_db = budget0_db - shadow_db[e, s, r]
+                signal[e, s, r] = fading[e, s, r] * np.exp(db_to_neper * budget_db - exponent * log_d)
+    n_pairs = 0
+    for e in range(n_envs):
+        for s in range(n):
+            for k in range(n_tx):
+                if k != s and active[e, k] and resource[e, k] >= 0 and resource[e, s] == resource[e, k]:
+                    n_pairs += 1
+    pair_env = np.empty(n_pairs, dtype=np.int64)
+    pair_sender = np.empty(n_pairs, dtype=np.int64)
+    pair_k = np.empty(n_pairs, dtype=np.int64)
+    bg_index = np.full((n_envs, n_tx), -1, dtype=np.int64)
+    p = 0
+    for e in range(n_envs):
+        for s in range(n):
+            for k in range(n_tx):
+                if k != s and active[e, k] and resource[e, k] >= 0 and resource[e, s] == resource[e, k]:
+                    pair_env[p], pair_sender[p], pair_k[p] = e, s, k
+                    p += 1
+                    if k >= n:
+                        bg_index[e, k] = 0
+    n_bg = 0
+    for e in range(n_envs):
+        for k in range(n, n_tx):
+            if bg_index[e, k] >= 0:
+                n_bg += 1
+    bg_env = np.empty(n_bg, dtype=np.int64)
+    bg_slot = np.empty(n_bg, dtype=np.int64)
+    i = 0
+    for e in range(n_envs):
+        for k in range(n, n_tx):
+            if bg_index[e, k] >= 0:
+                bg_index[e, k] = i
+                bg_env[i], bg_slot[i] = e, k - n
+                i += 1
+    return signal, pair_env, pair_sender, pair_k, bg_env, bg_slot, bg_index
+
+
+@numba.njit(**_JIT)
+def cv2x_deliver(signal, pair_env, pair_sender, pair_k, bg_index, bg_rows, noise_mw, per_sinr_db, per_values,
+                 subframe, u, sent_offset_ms, subframe_ms):
+    """SINR, delivery and delay of every platoon link, as Cv2xChannel.transmit computes them from the
+    signal and pairs of cv2x_signal, the background rows (P, N) and the receive uniforms u (E, N, N)."""
+    n_envs, n = signal.shape[0], signal.shape[1]
+    interference = np.zeros((n_envs, n, n))
+    for p in range(pair_env.size):  # in pair order: the order of np.bincount's sums
+        e, s, k = pair_env[p], pair_sender[p], pair_k[p]
+        for r in range(n):
+            if k < n:
+                interference[e, s, r] += signal[e, k, r]
+            else:
+                interference[e, s, r] += bg_rows[bg_index[e, k], r]
+    sinr = np.empty((n_envs, n, n))
+    delivered = np.empty((n_envs, n, n), dtype=np.bool_)
+    delay_ms = np.empty((n_envs, n, n))
+    for e in range(n_envs):
+        for s in range(n):
+            for r in range(n):
+                if s == r:
+                    sinr[e, s, r] = np.nan
+                    delivered[e, s, r] = True
+                    delay_ms[e, s, r] = 0.0
+                    continue
+                x = 10.0 * np.log10(signal[e, s, r] / (interference[e, s, r] + noise_mw))
+                sinr[e, s, r] = x
+                ok = u[e, s, r] >= np.interp(x, per_sinr_db, per_values) and subframe[e, s] != subframe[e, r]
+                delivered[e, s, r] = ok
+                delay_ms[e, s, r] = (subframe[e, s] + 1) * subframe_ms + sent_offset_ms if ok else np.nan
+    return delivered, delay_ms, sinr
+
+
+# --------------------------------------------------------------------------- SPS
+@numba.njit(**_JIT)
+def sps_advance(rng, active, resource, counter, n_resources, n_cand, keep_probability, reselection_min,
+                reselection_max):
+    """Sps.advance without its crowded branch, drawing from `rng` (numba shares the Generator's stream)
+    exactly what the reference draws, in its order.
+
+    Returns (env, tx) of the expired reservations, the index of the moving ones among them, their choices
+    and which of those rows are crowded (fewer free resources than candidates: the reference senses
+    energies there, which this kernel leaves to the caller, -1 in choice). With no crowded row the new
+    resources and counters are written here (done True); otherwise nothing is written past the counters'
+    decrement and the draws up to the crowded rows', and the caller finishes (done False).
+    """
+    n_envs, n_tx = resource.shape
+    n_expired = 0
+    for e in range(n_envs):
+        for t in range(n_tx):
+            if active[e, t]:
+                counter[e, t] -= 1
+                if counter[e, t] <= 0:
+                    n_expired += 1
+    env = np.empty(n_expired, dtype=np.int64)
+    tx = np.empty(n_expired, dtype=np.int64)
+    i = 0
+    for e in range(n_envs):
+        for t in range(n_tx):
+            if active[e, t] and counter[e, t] <= 0:
+                env[i], tx[i] = e, t
+                i += 1
+    n_move = 0
+    moving = np.zeros(n_expired, dtype=np.bool_)
+    for i in range(n_expired):
+        if rng.random() >= keep_probability:
+            moving[i] = True
+            n_move += 1
+    movers = np.flatnonzero(moving)
+    choice = np.full(n_move, -1, dtype=np.int64)
+    crowded = np.zeros(n_move, dtype=np.bool_)
+    if n_move:
+        # _choose: occupancy of the last interval's reservations, seen alike by every chooser
+        occupancy = np.zeros((n_envs, n_resources), dtype=np.int64)
+        for e in range(n_envs):
+            for t in range(n_tx):
+                if resource[e, t] >= 0:
+                    occupancy[e, resource[e, t]] += 1
+        n_zero = np.zeros(n_envs, dtype=np.int64)
+        for e in range(n_envs):
+            for k in range(n_resources):
+                if occupancy[e, k] == 0:
+                    n_zero[e] += 1
+        own = np.empty(n_move, dtype=np.int64)
+        alone = np.empty(n_move, dtype=np.bool_)
+        todo = np.empty(n_move, dtype=np.int64)
+        n_todo = 0
+        for j in range(n_move):
+            e, t = env[movers[j]], tx[movers[j]]
+            own[j] = max(resource[e, t], 0)
+            alone[j] = resource[e, t] >= 0 and occupancy[e, own[j]] == 1
+            if n_zero[e] + alone[j] >= n_cand:
+                todo[n_todo] = j
+                n_todo += 1
+            else:
+                crowded[j] = True
+        for _ in range(2):  # two blind tries, then the nth free resource
+            left = 0
+            for i in range(n_todo):
+                j = todo[i]
+                c = np.int64(rng.random() * n_resources)
+                if occupancy[env[movers[j]], c] == (1 if (c == own[j] and alone[j]) else 0):
+                    choice[j] = c
+                else:
+                    todo[left] = j
+                    left += 1
+            n_todo = left
+        for i in range(n_todo):
+            j = todo[i]
+            e = env[movers[j]]
+            n_free = 0
+            for k in range(n_resources):
+                if occupancy[e, k] == 0 or (k == own[j] and alone[j]):
+                    n_free += 1
+            nth = np.int64(rng.random() * n_free)
+            seen = 0
+            for k in range(n_resources):
+                if occupancy[e, k] == 0 or (k == own[j] and alone[j]):
+                    seen += 1
+                    if seen > nth:
+                        choice[j] = k
+                        break
+    if crowded.any():
+        return env, tx, movers, choice, crowded, False
+    for j in range(n_move):
+        resource[env[movers[j]], tx[movers[j]]] = choice[j]
+    span = reselection_max - reselection_min + 1
+    for i in range(n_expired):  # draw_counters
+        counter[env[i], tx[i]] = reselection_min + np.int64(rng.random() * span)
+    return env, tx, movers, choice, crowded, True
