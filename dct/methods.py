@@ -242,6 +242,12 @@ class D3pgConfig(_Gumbel, _Keys, LearnerConfig):
 Gate = Literal["none", "keys", "fixed", "prior"]
 
 
+# what a method drives on (`senses`): the sensors column of every table that lists methods
+RADAR_AND_V2V = "radar + V2V"
+V2V_ONLY = "V2V only (paper-faithful)"  # no radar: blind when the radio dies
+V2V_RADAR_BASE = "V2V + base's radar"  # a residual policy: its base controller reads the radar
+
+
 @dataclass(frozen=True)
 class Method:
     """One control method. `builder` is "module:attribute", imported on use (torch only for learners).
@@ -267,7 +273,7 @@ class Method:
     yardstick: bool = False
     oracle: bool = False  # privileged information (true state of every vehicle, or the leader's future): not deployable
     bound: bool = False  # the lower bound every table's "gap to bound" is measured against
-    senses: str = "radar + V2V"  # what it drives on, for the tables' information column (learners: per recipe)
+    senses: str = RADAR_AND_V2V  # what it drives on, for the tables' sensors column (learners: per recipe, `senses`)
 
     def build(self):
         """The implementing class (or factory function)."""
@@ -381,6 +387,19 @@ def method(name: str) -> Method:
 def label(name: str) -> str:
     """The printed label of a method (the name itself for an unknown one)."""
     return METHODS[name].label if name in METHODS else name
+
+
+def senses(name: str, radar: bool = False, residual: bool = False) -> str:
+    """What a method drives on, for every table's sensors column: a classical or oracle method's own
+    (`Method.senses`); a learner's from its recipe: radar + V2V with platoon.radar, else V2V only (the
+    paper's learners, blind when the radio dies) or, for a residual policy, V2V plus the radar its base
+    controller reads (the base, not the network, sees the gap)."""
+    m = METHODS.get(name)
+    if m is None:
+        return "its plugin's own"
+    if not m.learns:
+        return m.senses
+    return RADAR_AND_V2V if radar else V2V_RADAR_BASE if residual else V2V_ONLY
 
 
 def is_proposed(name: str) -> bool:

@@ -38,7 +38,8 @@ def eval_command(
     ),
     policy: str | None = typer.Option(
         None, "--policy", help="evaluate this shipped policy (`dct policies`, or a policy folder) on its own "
-        "recipe, or on RECIPE; the recipe must fit its networks (method, vehicles, features)",
+        "recipe, or on RECIPE; the recipe must fit its networks (method, vehicles, features). A learning method's "
+        "name evaluates its recommended family (marked in `dct policies`): every seed, one eval run each",
     ),
     overrides: Overrides = None,
     sumo_fcd: Path | None = typer.Option(
@@ -51,7 +52,9 @@ def eval_command(
 
     With --run, the run's resolved recipe is reused (with --set overrides, e.g.
     --set 'eval.profiles=\[my_leader.csv]'), and a trained run's policy is taken from its checkpoint.
-    With --policy NAME, a shipped policy is evaluated the same way, without training.
+    With --policy NAME, a shipped policy is evaluated the same way, without training; with --policy
+    METHOD (e.g. the proposed method's name), every seed of that method's recommended policy family, one
+    eval run each, and a table of the seeds' headlines.
 
     With --checkpoint all (or FIRST:LAST) every (selected) checkpoint is evaluated, each as its own eval
     run, and --set applies to every one (e.g. --set sim.backend=numpy: bit-exact with SUMO, and cheaper).
@@ -69,11 +72,14 @@ def eval_command(
         selection = parse_checkpoints(checkpoint) if checkpoint is not None else None
     if selection is not None and not selection.single and policy is None:
         return eval_checkpoint_set(run, selection, overrides, stress, quiet, runs_dir, sumo_fcd)
+    if policy is not None:
+        with user_errors():
+            sources = shipped_sources(policy, recipe_file, run, checkpoint, with_fcd(overrides, sumo_fcd))
+        if len(sources) > 1:
+            return _eval_family(policy, sources, quiet, runs_dir)
     with user_errors():
         if policy is not None:
-            recipe, text, controller, tags = shipped_source(policy, recipe_file, run, checkpoint,
-                                                            with_fcd(overrides, sumo_fcd))
-            parent = None
+            (recipe, text, controller, tags), parent = sources[0], None
         else:
             recipe, text, source = resolve_source(recipe_file, run, with_fcd(overrides, sumo_fcd), runs_dir, "--run")
             parent, tags = (source.id if source else None), None
@@ -104,17 +110,54 @@ def build_controller(recipe, runs_dir, parent_id, checkpoint):
     return build(recipe, source, checkpoint)
 
 
-def shipped_source(name, recipe_file, run, checkpoint, overrides):
-    """(recipe, text, controller, tags) of `dct eval --policy NAME [RECIPE]`, checked before anything is written."""
+def shipped_sources(name, recipe_file, run, checkpoint, overrides):
+    """[(recipe, text, controller, tags)] of `dct eval --policy NAME|METHOD [RECIPE]`, one per policy (a
+    method's recommended family: every seed), all checked before anything is written."""
     from dct.core.errors import RecipeError
     from dct.loops.validate import check_recipe
-    from dct.policies.catalog import find_policy
+    from dct.policies.catalog import resolve_policies
     from dct.policies.load import load_shipped_controller, policy_recipe
 
     if run is not None or checkpoint is not None:
         raise RecipeError("--policy evaluates a shipped policy: it takes no --run or --checkpoint")
-    policy = find_policy(name)
-    recipe, text = policy_recipe(policy, recipe_file, overrides)
-    check_recipe(recipe)
-    torch_single_thread()
-    return recipe, text, load_shipped_controller(policy, recipe), {"policy": policy.name, "source_run": policy.meta.get("source_run")}
+    out = []
+    for policy in resolve_policies(name):
+        recipe, text = policy_recipe(policy, recipe_file, overrides)
+        check_recipe(recipe)
+        torch_single_thread()
+        tags = {"policy": policy.name, "source_run": policy.meta.get("source_run")}
+        out.append((recipe, text, load_shipped_controller(policy, recipe), tags))
+    return out
+
+
+def _eval_family(name, sources, quiet, runs_dir) -> None:
+    """`dct eval --policy METHOD`: one eval run per seed of the recommended family, then the seeds' headlines."""
+    from rich.table import Table
+
+    from dct.analysis.bound import TEST, TRAIN, mean_s
+    from dct.cli.progress import step_progress
+    from dct.cli.tables import read_metrics
+    from dct.loops.evaluate import evaluate, total_eval_steps
+    from dct.registry import ensure_root
+
+    rows = []
+    with user_errors():
+        ensure_root(runs_dir)
+        for recipe, text, controller, tags in sources:
+            with step_progress(f"eval {tags['policy']}", total_eval_steps(recipe), quiet) as advance:
+                result = evaluate(recipe, runs_dir, controller, recipe_text=text, progress=advance, tags=tags)
+            console.print(f"eval run [bold]{result.id}[/] of policy {escape(tags['policy'])} -> {result.dir}")
+            metrics = read_metrics(result)
+            rows.append((tags["policy"], mean_s(metrics, TRAIN), mean_s(metrics, TEST)))
+    if quiet:
+        return
+    table = Table(title=f"{name}: its recommended policy, {len(rows)} seeds (mean S_i over all CAVs)")
+    for col in ("policy", "train", "test"):
+        table.add_column(col, justify="left" if col == "policy" else "right")
+    fmt = lambda x: "—" if x is None else f"{x:.4f}"  # noqa: E731
+    for policy, train, test in rows:
+        table.add_row(escape(policy), fmt(train), fmt(test))
+    mean = lambda xs: None if any(x is None for x in xs) else sum(xs) / len(xs)  # noqa: E731
+    table.add_row("mean over seeds", fmt(mean([r[1] for r in rows])), fmt(mean([r[2] for r in rows])))
+    console.print(table)
+    console.print(f"[dim]seed-level intervals beside the yardsticks: dct yardsticks RECIPE --policy {escape(name)}[/dim]")

@@ -17,12 +17,16 @@ from dct.cli.common import (
     torch_single_thread,
     user_errors,
 )
+from dct.methods import RADAR_AND_V2V, V2V_ONLY, V2V_RADAR_BASE
 
 app = typer.Typer(
     help="The trained policies shipped with dct (evaluate one with `dct eval --policy NAME`), and "
     "`dct policies export` to ship a training run's checkpoint in the same format.",
     invoke_without_command=True,
 )
+
+
+_SHORT = {RADAR_AND_V2V: "radar", V2V_ONLY: "V2V only", V2V_RADAR_BASE: "base radar"}  # narrow terminals
 
 
 def _num(x) -> str:
@@ -35,35 +39,55 @@ def policies_command(
     folder: Path | None = typer.Option(None, "--dir", help="list the policies in this folder instead of the package's"),
     as_json: bool = typer.Option(False, "--json", help="machine-readable output (every meta.json)"),
 ) -> None:
-    """List the shipped policies: method, seed, env steps, recipe and channel, and the mean S_i over CAVs
-    (lower is better) of the source run's own eval (training profiles; test: the held-out split)."""
+    """List the shipped policies: method, sensors, seed, env steps, recipe and channel, and the mean S_i
+    over CAVs (lower is better) of the source run's own eval (training profiles; test: the held-out split).
+
+    `*` (after the method) marks each learning method's recommended policy family (recommended.yaml in the policies folder):
+    what `dct eval --policy METHOD` and `dct yardsticks --policy METHOD` run, every seed."""
     if ctx.invoked_subcommand is not None:
         return
-    from dct.policies.catalog import shipped_policies, shipped_root
+    from dct.policies.catalog import (
+        policy_senses,
+        recommended,
+        recommended_policies,
+        shipped_policies,
+        shipped_root,
+    )
 
     with user_errors():
         policies = shipped_policies(folder)
+        families = recommended(folder)
+        chosen = recommended_policies(folder)
+        senses = {p.name: policy_senses(p) for p in policies}
+    marked = {p.name: method for method, members in chosen.items() for p in members}
     if as_json:
-        dump_json([p.meta for p in policies])
+        dump_json([{**p.meta, "sensors": senses[p.name], "recommended_for": marked.get(p.name)} for p in policies])
         return
     table = Table(title=f"{len(policies)} shipped polic{'y' if len(policies) == 1 else 'ies'}")
-    wide = console.width >= 110  # narrow terminals: the seed is in the name, recipe and channel in --json
+    wide = console.width >= 110  # narrow terminals: seed and steps are in the name, the rest in --json
     # the name is what users type: never truncated
     table.add_column("name", no_wrap=True, min_width=max((len(p.name) for p in policies), default=4))
-    for col in ("method", *(("seed",) if wide else ()), "env steps", *(("recipe", "channel") if wide else ())):
-        table.add_column(col, no_wrap=col != "channel")
+    for col in ("method", "sensors", *(("seed", "env steps", "recipe", "channel") if wide else ())):
+        table.add_column(col, no_wrap=col not in ("channel", "sensors"))
     table.add_column("S_i train / test", no_wrap=True)
     for p in policies:
         m, ev = p.meta, p.meta.get("eval") or {}
         test = ev.get("test") or {}
-        cells = [p.name, m.get("label", m["method"]), *((m["seed"],) if wide else ()), f"{m['env_steps']:,}{' +state' if p.has_state else ''}",
-                 *((m.get("recipe", ""), m.get("channel", "")) if wide else ()),
+        star = " *" if p.name in marked else ""  # its method's recommended family: what --policy METHOD runs
+        cells = [p.name, m.get("label", m["method"]) + star, senses[p.name] if wide else _SHORT.get(senses[p.name], senses[p.name]),
+                 *((m["seed"], f"{m['env_steps']:,}{' +state' if p.has_state else ''}", m.get("recipe", ""),
+                    m.get("channel", "")) if wide else ()),
                  f"{_num(ev.get('mean_string_stability'))} / {_num(test.get('mean_string_stability'))}" if ev else ""]
         table.add_row(*(Text(str(c)) for c in cells))
     console.print(table)
+    for method, members in chosen.items():
+        seeds = ", ".join(p.name for p in members)
+        console.print(Text(f"* recommended {method}: dct eval --policy {method} runs {families[method]} "
+                           f"({len(members)} seed{'s' if len(members) != 1 else ''}: {seeds})"), soft_wrap=True)
     console.print(Text(f"in {folder or shipped_root()}; S_i: mean over CAVs of the source run's eval (training "
-                       "profiles / test split); evaluate one: dct eval --policy NAME [RECIPE] [--set ...]",
-                       style="dim"), soft_wrap=True)
+                       "profiles / test split); sensors: what the policy drives on (the paper-faithful learners "
+                       "have no radar, so they are blind when V2V dies); evaluate one: dct eval --policy NAME "
+                       "[RECIPE] [--set ...]", style="dim"), soft_wrap=True)
 
 
 @app.command("export")

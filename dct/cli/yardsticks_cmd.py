@@ -18,7 +18,8 @@ def yardsticks_command(
     with_recipes: list[Path] = typer.Option([], "--with", help="a classical controller's recipe (its algo section "
                                             "and radar setting run on the base episodes); repeatable"),
     policies: list[str] = typer.Option([], "--policy", help="a shipped policy (`dct policies`) run on the base "
-                                       "episodes; policies differing only in -sN are one row with seed-level CIs"),
+                                       "episodes; policies differing only in -sN are one row with seed-level CIs; a "
+                                       "learning method's name (dct-marl) runs its recommended family, every seed"),
     out: Path | None = typer.Option(None, "--out", help="write README.md, records.json and gap_to_bound.png here"),
     overrides: Overrides = None,
     quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bars and no table"),

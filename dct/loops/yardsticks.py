@@ -43,9 +43,10 @@ def on_episodes(base: Recipe, algo: dict, radar: bool, name: str) -> Recipe:
 
 
 def contenders(base: Recipe, recipe_files: list[Path], policies: list[str]) -> list[Contender]:
-    """The yardsticks at their defaults, then every recipe and policy given, each on the base episodes."""
+    """The yardsticks at their defaults, then every recipe and policy given, each on the base episodes (a
+    learning method's name stands for its recommended family, every seed)."""
     from dct.core.errors import PolicyError
-    from dct.policies.catalog import find_policy
+    from dct.policies.catalog import resolve_policies
     from dct.policies.compat import incompatibilities
     from dct.policies.load import policy_recipe
 
@@ -55,8 +56,7 @@ def contenders(base: Recipe, recipe_files: list[Path], policies: list[str]) -> l
         if own.is_learning:
             raise RecipeError(f"{path}: a learning recipe needs its trained policy: pass --policy NAME instead")
         out.append(Contender(on_episodes(base, own.algo.model_dump(mode="json"), own.platoon.radar, own.name), str(path)))
-    for name in policies:
-        policy = find_policy(name)
+    for policy in (p for name in policies for p in resolve_policies(name)):
         own, _ = policy_recipe(policy)
         recipe = on_episodes(base, own.algo.model_dump(mode="json"), own.platoon.radar, policy.name)
         problems = incompatibilities(own, recipe)

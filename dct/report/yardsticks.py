@@ -14,7 +14,6 @@ one (dct.analysis.stats).
 from __future__ import annotations
 
 import math
-import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
@@ -22,7 +21,8 @@ import numpy as np
 
 from dct.analysis.bound import TEST, TRAIN, gap_to_bound
 from dct.analysis.stats import bootstrap_aggregate
-from dct.methods import BOUND, METHODS, label
+from dct.methods import BOUND, METHODS, label, senses
+from dct.policies.catalog import family_name  # policies differing only in -sN are one row
 
 SPLITS = (TRAIN, TEST)
 
@@ -58,17 +58,9 @@ class YardstickRecord:
     splits: dict[str, SplitFigures] = field(default_factory=dict)
 
 
-def information(method: str, radar: bool) -> str:
-    """What the method senses, for the table's information column (the same information for all, or said)."""
-    m = METHODS[method]
-    if not m.learns:
-        return m.senses
-    return "radar + V2V" if radar else "V2V only (no radar)"
-
-
-def _family(source: str) -> str:
-    """Shipped policies that differ only in their seed suffix (-s0, -s1, ...) are one row."""
-    return re.sub(r"-s\d+$", "", source)
+def information(recipe) -> str:
+    """What the recipe's method senses, for the table's information column (methods.senses)."""
+    return senses(recipe.algo.name, recipe.platoon.radar, getattr(recipe.algo, "residual", None) is not None)
 
 
 def _kind(method: str) -> str:
@@ -122,7 +114,7 @@ def yardstick_records(evaluated: Sequence[tuple[object, object, dict]]) -> list[
                 episode_s={k: float(v) for k, v in zip(keys, np.nanmean(matrix, axis=0), strict=True)},
             )  # fmt: skip
         records.append(YardstickRecord(
-            row=row, method=method, kind=_kind(method), information=information(method, c0.recipe.platoon.radar),
+            row=row, method=method, kind=_kind(method), information=information(c0.recipe),
             sources=[it[0].source for it in items], run_ids=[it[1].id for it in items], seeds=len(items), splits=splits,
         ))  # fmt: skip
     bound = next((r for r in records if r.method == BOUND), None)
@@ -139,7 +131,7 @@ def _row_name(c) -> str:
     if c.source == "default":
         return label(c.recipe.algo.name) + ("" if METHODS[c.recipe.algo.name].oracle else " (default weights)")
     if c.policy is not None:
-        return f"{label(c.recipe.algo.name)}: {_family(c.source)}"
+        return f"{label(c.recipe.algo.name)}: {family_name(c.source)}"
     return f"{label(c.recipe.algo.name)}: {c.recipe.name}"
 
 
