@@ -221,3 +221,67 @@ def test_the_demo_prefers_a_shipped_paper_policy_and_prints_both_headlines(runs_
     assert learned in out and shipped in out and out.count("on training profiles") == 4
     assert f"PATH CACC c1 = 0 on the same recipe ({learned})" in out
     assert json.loads((runs_dir / shipped / "metrics.json").read_text())["episodes"] == 6
+
+
+# --------------------------------------------------------------------------- recommended policies
+def test_each_recommended_family_is_shipped_and_a_method_name_resolves_to_every_seed_of_it():
+    from dct.methods import METHODS, proposed_method
+    from dct.policies.catalog import recommended, recommended_policies, resolve_policies
+
+    families = recommended()
+    assert set(families) == {m.name for m in METHODS.values() if m.learns}  # one per learning method
+    chosen = recommended_policies()
+    proposed = proposed_method().name
+    assert [p.name for p in resolve_policies(proposed)] == [f"{families[proposed]}-s{s}" for s in (0, 1, 2)]
+    assert [p.name for p in resolve_policies(proposed)] == [p.name for p in chosen[proposed]]
+    for method, members in chosen.items():
+        assert members and {p.meta["method"] for p in members} == {method}
+    assert [p.name for p in resolve_policies(QUICKSTART)] == [QUICKSTART]  # a policy's own name is itself
+
+
+def test_dct_policies_marks_the_recommended_families_and_says_what_they_resolve_to():
+    from dct.methods import V2V_ONLY, V2V_RADAR_BASE, proposed_method
+    from dct.policies.catalog import recommended
+
+    proposed, family = proposed_method().name, recommended()[proposed_method().name]
+    rows = {r["name"]: r for r in json.loads(dct("policies", "--json").output)}
+    assert {n for n, r in rows.items() if r["recommended_for"] == proposed} == {f"{family}-s{s}" for s in (0, 1, 2)}
+    assert rows[QUICKSTART]["recommended_for"] is None and rows[QUICKSTART]["sensors"] == "radar + V2V"
+    assert rows["paper-1m-dct-marl-s0"]["sensors"] == V2V_ONLY  # the paper's learners have no radar
+    assert rows[f"{family}-s0"]["sensors"] == V2V_RADAR_BASE  # a residual policy: its base reads the radar
+    out = dct("policies").output
+    assert f"dct eval --policy {proposed} runs {family} (3 seeds: {family}-s0, {family}-s1, {family}-s2)" in out
+    assert "V2V only" in out and "paper-faithful learners have no radar" in out
+
+
+def test_eval_policy_method_evaluates_every_seed_of_its_recommended_family(runs_dir):
+    from dct.methods import proposed_method
+    from dct.policies.catalog import recommended
+
+    proposed = proposed_method().name
+    family = recommended()[proposed]
+    res = dct("eval", "--policy", proposed, *ONE_EPISODE)
+    runs = [find_run(runs_dir, r["id"]) for r in list_runs(runs_dir, kind="eval")]
+    assert sorted(r.info["tags"]["policy"] for r in runs) == [f"{family}-s{s}" for s in (0, 1, 2)]
+    assert all(r.id in res.output for r in runs) and "mean over seeds" in res.output
+    s_i = [np.mean(json.loads((r.dir / "metrics.json").read_text())["metrics"]["string_stability"]["mean"])
+           for r in sorted(runs, key=lambda r: r.info["tags"]["policy"])]
+    assert f"{np.mean(s_i):.4f}" in res.output  # the seeds' mean of the all-CAV S_i
+
+
+def test_a_bad_recommendation_is_one_line_exit_2(runs_dir, tmp_path):
+    from dct.core.errors import PolicyError
+    from dct.methods import proposed_method
+    from dct.policies.catalog import RECOMMENDED_FILE, resolve_policies
+
+    shutil.copytree(shipped_root() / QUICKSTART, tmp_path / QUICKSTART)
+    proposed = proposed_method().name
+    with pytest.raises(PolicyError, match="has no recommended shipped policy"):
+        resolve_policies(proposed, tmp_path)  # the folder recommends nothing
+    for text, match in ((f"{proposed}: nope\n", "no shipped policy nope"), ("acc: x\n", "'acc' is not a learning method"),
+                        (f"{proposed}: [1]\n", "the recommended family is a policy name")):  # fmt: skip
+        (tmp_path / RECOMMENDED_FILE).write_text(text)
+        out = dct("policies", "--dir", str(tmp_path), code=2).output
+        assert len(out.strip().splitlines()) == 1 and match in out, out
+    (tmp_path / RECOMMENDED_FILE).write_text(f"{proposed}: {QUICKSTART}\n")
+    assert [p.name for p in resolve_policies(proposed, tmp_path)] == [QUICKSTART]  # a family may be one policy
