@@ -204,3 +204,19 @@ def test_a_study_tunes_only_the_degraded_mode_the_recipe_drives():
     assert "algo.kalman.jerk_std_mps3" in kal and not any(".fallback." in p for p in kal)
     assert acc | kal == {p.path for p in SPACES["path-cacc"]}
     assert space_for(make_recipe(algo={"name": "dcacc"}).algo) == SPACES["dcacc"]
+
+
+@pytest.mark.parametrize(("loss", "match"), [
+    ("{kind: outage, outage_from_step: 600, outage_steps: 50}", "outage_from_step (600) is not inside the episode"),
+    ("{kind: outage, outage_from_step: 100, outage_steps: -5}", "outage_steps: Input should be greater than or equal to 0"),
+    ("{kind: outage, outage_from_step: -1, outage_steps: 5}", "outage_from_step: Input should be greater than or equal to 0"),
+    ("{kind: bernoulli, p: 1.5}", "p: Input should be less than or equal to 1"),
+])
+def test_an_outage_past_the_episode_or_negative_is_one_line_exit_2(loss, match, runs_dir):
+    for where in ("channel.impair.loss", "channel.abstract.loss"):
+        setting = ["--set", f"{where}={loss}", "--set", "leader.window_steps=600"]
+        res = dct("eval", "recipes/demo/path-cacc.yaml", *setting, code=2)
+        assert len(res.output.strip().splitlines()) == 1 and match in res.output and where in res.output, res.output
+    assert not runs_dir.exists() or not any(runs_dir.iterdir())
+    ok = blackout_recipe(make_recipe(algo={"name": "dcacc"}, leader={"window_steps": 600}), "outage-5s", "test")
+    assert ok.channel.impair.loss.outage_from_step == 200  # the suite's own outage is inside its episodes

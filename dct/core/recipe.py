@@ -443,6 +443,10 @@ class Recipe(_Section):
         if self.train.blackout.onset_s[1] >= episode_s:
             raise ValueError(f"train.blackout.onset_s: high ({self.train.blackout.onset_s[1]} s) is not inside the "
                              f"episode (leader.window_steps x platoon.dt_s = {episode_s:g} s)")
+        for where, loss in (("channel.abstract.loss", self.channel.abstract.loss), ("channel.impair.loss", self.channel.impair.loss)):
+            if loss.kind == "outage" and loss.outage_from_step >= self.leader.window_steps:
+                raise ValueError(f"{where}.outage_from_step ({loss.outage_from_step}) is not inside the episode "
+                                 f"(leader.window_steps = {self.leader.window_steps} steps): the outage never starts")
         if self.leader.source in ("ngsim", "csv") and not self.leader.profiles:
             raise ValueError(f"leader.profiles is empty: leader.source {self.leader.source} draws every training "
                              "episode from these (name one, or use leader.source: synthetic)")
