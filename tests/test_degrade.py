@@ -220,3 +220,53 @@ def test_an_outage_past_the_episode_or_negative_is_one_line_exit_2(loss, match, 
     assert not runs_dir.exists() or not any(runs_dir.iterdir())
     ok = blackout_recipe(make_recipe(algo={"name": "dcacc"}, leader={"window_steps": 600}), "outage-5s", "test")
     assert ok.channel.impair.loss.outage_from_step == 200  # the suite's own outage is inside its episodes
+
+
+# each classical method as it degrades when shipped: its tuned gains (yardsticks: defaults) and its kalman
+# degraded mode, the default (the shipped PATH and DWOC recipes pin acc, the mode their gains were tuned with)
+AS_DEGRADED = {
+    "acc": ("recipes/paper/tuned/acc.yaml", []),
+    "path-cacc": ("recipes/paper/tuned/path-cacc.yaml", ["algo.degraded=kalman"]),
+    "ploeg-cacc": ("recipes/paper/tuned/ploeg-cacc-kalman.yaml", []),
+    "dwoc": ("recipes/paper/tuned/dwoc.yaml", ["algo.degraded=kalman"]),
+    "dcacc": ("recipes/paper/tuned/dcacc.yaml", []),
+    "lqr-cacc": ("recipes/paper/lqr-cacc.yaml", []),
+    "dmpc-cacc": ("recipes/paper/dmpc-cacc.yaml", []),
+}
+LEARNERS = ("dct-marl", "dec-marl", "d3pg", "leb-marl")
+ONE_BRAKE = ("eval.seeds=[0]",)  # one profile: the emergency brake (20 -> 2 m/s from 15 s), channel seed 0
+
+
+def _outage_controller(method: str):
+    """(recipe, make_controller) of a method after a 5 s outage: a classical one's AS_DEGRADED recipe, a
+    learner's recommended policy (seed 0) on its own recipe."""
+    from dct.core.recipe import load_recipe
+    from dct.policies.catalog import recommended_policies
+    from dct.policies.load import load_shipped_controller, policy_recipe
+
+    if method in AS_DEGRADED:
+        path, overrides = AS_DEGRADED[method]
+        return load_recipe(path, overrides), make_controller
+    policy = recommended_policies()[method][0]
+    return policy_recipe(policy)[0], lambda r: load_shipped_controller(policy, r)
+
+
+def test_the_reconverge_test_covers_every_method_that_uses_the_radio():
+    from dct.methods import METHODS
+
+    assert set(AS_DEGRADED) | set(LEARNERS) == {m.name for m in METHODS.values() if not m.oracle}
+
+
+@pytest.mark.parametrize("method", [
+    "ploeg-cacc",  # the fast subset keeps the one whose gains were retuned for it
+    *(pytest.param(m, marks=pytest.mark.slow) for m in AS_DEGRADED if m != "ploeg-cacc"),
+    *(pytest.param(m, marks=pytest.mark.slow) for m in LEARNERS if m != "leb-marl"),
+    pytest.param("leb-marl", marks=[pytest.mark.slow, pytest.mark.xfail(
+        strict=True, reason="the paper's LEB-MARL (1M, no radar, no sample ages) is still away at the episode's end")]),
+])
+def test_every_method_is_back_within_10_s_of_a_5_s_outage(method):
+    from dct.loops.blackout import outage_reconverge_s
+
+    recipe, make = _outage_controller(method)
+    (seconds,) = outage_reconverge_s(recipe, make, "brake", narrow=ONE_BRAKE)
+    assert seconds is not None and seconds <= 10.0, seconds

@@ -59,11 +59,13 @@ EPISODE_SETS: dict[str, tuple[str, ...]] = {
 
 
 def blackout_recipe(recipe: Recipe, case: str, episodes: str, backend: str | None = "numpy",
-                    radio_on: bool = False) -> Recipe:
-    """The recipe of one blackout case on one episode set (radio_on: outage-5s's pair without the outage)."""
+                    radio_on: bool = False, narrow: Sequence[str] = ()) -> Recipe:
+    """The recipe of one blackout case on one episode set (radio_on: outage-5s's pair without the outage;
+    narrow: further overrides after the set's, e.g. eval.seeds=[0] for one episode of the brake)."""
     overrides = [
         *(_RADIO_ON_OUTAGE if radio_on else BLACKOUT_CASES[case]),
         *EPISODE_SETS[episodes],
+        *narrow,
         f"name={recipe.name[:40]}-blackout-{case}",
         *([f"sim.backend={backend}"] if backend else []),
     ]
@@ -94,6 +96,20 @@ def reconverge_s(errors: np.ndarray, errors_on: np.ndarray, end_step: int, dt_s:
     if last == n - 1:
         return None
     return (last + 1 - end_step) * dt_s
+
+
+def outage_reconverge_s(recipe: Recipe, make_controller: Callable[[Recipe], object], episodes: str,
+                        backend: str | None = "numpy", narrow: Sequence[str] = (),
+                        traces: list | None = None) -> list[float | None]:
+    """Per episode of outage-5s on `episodes`: the re-convergence time (reconverge_s) after the outage, against
+    the same controller's radio-on run of the same episodes. traces: the outage run's, when already run."""
+    if traces is None:
+        _, traces = _run(blackout_recipe(recipe, "outage-5s", episodes, backend, narrow=narrow), make_controller)
+    _, traces_on = _run(blackout_recipe(recipe, "outage-5s", episodes, backend, radio_on=True, narrow=narrow),
+                        make_controller)
+    end = OUTAGE_FROM_STEP + OUTAGE_STEPS
+    return [reconverge_s(tr.spacing_error_m[:, 1:], on.spacing_error_m[:, 1:], end, recipe.platoon.dt_s)
+            for tr, on in zip(traces, traces_on, strict=True)]
 
 
 def _cav_mean(values: list[list[float | None]]) -> list[float | None]:
@@ -146,12 +162,7 @@ def blackout_rows(
                 summaries, traces = _run(r, make_controller)
                 reconverge = None
                 if case == "outage-5s":
-                    _, traces_on = _run(blackout_recipe(recipe, case, episodes, backend, radio_on=True), make_controller)
-                    end = OUTAGE_FROM_STEP + OUTAGE_STEPS
-                    reconverge = [
-                        reconverge_s(tr.spacing_error_m[:, 1:], on.spacing_error_m[:, 1:], end, r.platoon.dt_s)
-                        for tr, on in zip(traces, traces_on, strict=True)
-                    ]
+                    reconverge = outage_reconverge_s(recipe, make_controller, episodes, backend, traces=traces)
                 row = {"episodes_set": episodes, "case": case, "method": label,
                        **summarise_case(summaries, reconverge)}
                 if reference is None:
