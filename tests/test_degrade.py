@@ -186,6 +186,7 @@ def test_stress_blackout_prints_the_table_against_the_reference(runs_dir, tmp_pa
     assert "dct stress --blackout" in res.output
     rows = json.loads(out.read_text())
     assert [r["method"] for r in rows] == ["reference paper-acc-tuned", "paper-path-cacc-tuned"]
+    assert [r["sensors"] for r in rows] == ["radar", "radar + V2V"]  # every line says which method has the radio
     assert rows[0]["ratio"]["s_i"] == 1.0 and rows[1]["ratio"]["s_i"] == rows[1]["s_i"] / rows[0]["s_i"]
     assert all(r["episodes"] == 3 for r in rows)  # the brake set's three channel seeds, whatever the recipe says
     assert not runs_dir.exists() or not list(runs_dir.iterdir())

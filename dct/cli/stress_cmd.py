@@ -27,14 +27,15 @@ def _ratio_cell(x: float | None, ratio: float | None, spec: str) -> str:
 def blackout_table(rows: list[dict]) -> Table:
     """One line per (episode set, case, method), each figure beside its ratio to the reference (the first method)."""
     table = Table(title="dct stress --blackout (ratios: × the reference on the same episodes)")
-    for col in ("episodes", "case", "method", "S_i", "worst RMS jerk", "min gap m", "collisions", "re-converge s"):
-        table.add_column(col, justify="left" if col in ("episodes", "case", "method") else "right", no_wrap=True)
+    for col in ("episodes", "case", "method", "sensors", "S_i", "worst RMS jerk", "min gap m", "collisions", "re-converge s"):
+        table.add_column(col, justify="left" if col in ("episodes", "case", "method", "sensors") else "right",
+                         no_wrap=col != "sensors")
     for r in rows:
         q = r["ratio"]
         rec = "—" if "reconverge_s" not in r else (
             f"never ({r['not_reconverged']} ep.)" if r["reconverge_s"] is None else f"{r['reconverge_s']:.1f}")
         table.add_row(
-            f"{r['episodes_set']} ({r['episodes']})", r["case"], r["method"], _ratio_cell(r["s_i"], q.get("s_i"), ".4f"),
+            f"{r['episodes_set']} ({r['episodes']})", r["case"], r["method"], r.get("sensors", ""), _ratio_cell(r["s_i"], q.get("s_i"), ".4f"),
             _ratio_cell(r["worst_rms_jerk_mps3"], q.get("worst_rms_jerk_mps3"), ".3f"),
             _ratio_cell(r["min_gap_m"], q.get("min_gap_m"), ".2f"), str(r["collisions"]), rec,
             style="red" if r["collisions"] else "",

@@ -32,6 +32,7 @@ from dct.methods import (  # noqa: F401 - the algo sections are part of a recipe
     PathCaccConfig,
     PloegCaccConfig,
 )
+from dct.methods import senses as method_senses
 
 MAX_SEED = 2**32 - 1  # seeds are uint32 everywhere they go (numpy, torch, SUMO)
 MAX_DELAY_MS = 60_000.0  # a minute: longer delays or ages are not a radio any more
@@ -462,6 +463,11 @@ class Recipe(_Section):
                     f"at most {MAX_SYNTHETIC_SAMPLES:,} (lower count or duration_s)"
                 )
         return self
+
+    @property
+    def senses(self) -> str:
+        """What its method drives on (methods.senses: radar, V2V, a residual base's radar), for the tables."""
+        return method_senses(self.algo.name, self.platoon.radar, getattr(self.algo, "residual", None) is not None)
 
     @property
     def is_learning(self) -> bool:

@@ -163,7 +163,7 @@ def blackout_rows(
                 reconverge = None
                 if case == "outage-5s":
                     reconverge = outage_reconverge_s(recipe, make_controller, episodes, backend, traces=traces)
-                row = {"episodes_set": episodes, "case": case, "method": label,
+                row = {"episodes_set": episodes, "case": case, "method": label, "sensors": recipe.senses,
                        **summarise_case(summaries, reconverge)}
                 if reference is None:
                     reference = row

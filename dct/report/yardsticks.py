@@ -21,7 +21,7 @@ import numpy as np
 
 from dct.analysis.bound import TEST, TRAIN, gap_to_bound
 from dct.analysis.stats import bootstrap_aggregate
-from dct.methods import BOUND, METHODS, label, senses
+from dct.methods import BOUND, METHODS, label
 from dct.policies.catalog import family_name  # policies differing only in -sN are one row
 
 SPLITS = (TRAIN, TEST)
@@ -56,11 +56,6 @@ class YardstickRecord:
     run_ids: list[str]
     seeds: int
     splits: dict[str, SplitFigures] = field(default_factory=dict)
-
-
-def information(recipe) -> str:
-    """What the recipe's method senses, for the table's information column (methods.senses)."""
-    return senses(recipe.algo.name, recipe.platoon.radar, getattr(recipe.algo, "residual", None) is not None)
 
 
 def _kind(method: str) -> str:
@@ -114,7 +109,7 @@ def yardstick_records(evaluated: Sequence[tuple[object, object, dict]]) -> list[
                 episode_s={k: float(v) for k, v in zip(keys, np.nanmean(matrix, axis=0), strict=True)},
             )  # fmt: skip
         records.append(YardstickRecord(
-            row=row, method=method, kind=_kind(method), information=information(c0.recipe),
+            row=row, method=method, kind=_kind(method), information=c0.recipe.senses,
             sources=[it[0].source for it in items], run_ids=[it[1].id for it in items], seeds=len(items), splits=splits,
         ))  # fmt: skip
     bound = next((r for r in records if r.method == BOUND), None)
