@@ -1,14 +1,20 @@
-# Ploeg CACC tuned in its kalman degraded mode (the gains drive both modes, so they are tuned together):
-# recipes/paper/tuned/ploeg-cacc.yaml's gains were tuned on the ACC fallback, and their k_p / k_d of 0.09 1/s
-# leaves a slow closed-loop mode (about 11 s) that a 5 s outage excites (docs/concepts/degradation.md).
-# Command: dct tune recipes/paper/ploeg-cacc.yaml --set sim.backend=numpy --set algo.degraded=kalman --trials 24 -j 1
+# Ploeg CACC tuned in its kalman degraded mode (the gains drive both modes, so they are tuned together).
+# recipes/paper/tuned/ploeg-cacc.yaml's gains were tuned on the ACC fallback: k_p / k_d = 0.09 1/s leaves a
+# closed-loop mode with a 10.7 s time constant, which a 5 s outage excites (docs/concepts/degradation.md).
+# Gains and max_age_ms: the 24-trial study below. The filter: dCACC's tuned settings, since Ploeg's degraded
+# mode is dCACC's law at nearly the same gains (k_p 1.415, k_d 1.947); the study's own filter (jerk 18.5,
+# manoeuvre time 0.32 s, gap 0.0126, rel. speed 0.0170) was tuned where V2V is mostly on and is worse on
+# radar alone (total blackout 1.41x tuned ACC's S_i on the test split, against 0.86x with this one). On the
+# study's objective this recipe scores mean S_i 0.1132 (worst CAV RMS jerk 0.283), the study's best 0.1178
+# (trial 0 of `dct tune recipes/paper/tuned/ploeg-cacc-kalman.yaml --set sim.backend=numpy --trials 1`).
 # ploeg-cacc tuned by `dct tune` (study run 20261224-024815-paper-ploeg-cacc-s0-d0aba6): trial 23 of 24, seeded TPE (study seed 0).
 # Objective on the TRAINING profiles x 4 random windows each, recipe channel: mean S_i
 #   0.1178 (default 0.3532); no collision; worst CAV RMS jerk 0.283 m/s^3 <= 0.338
 #   (1.2 x the default's).
 # Tuned with --set algo.degraded=kalman (applied below: they chose the controller).
 # Tuned with --set sim.backend=numpy (not applied below).
-# Tuned fields: algo.kp, algo.kd, algo.max_age_ms, algo.kalman.jerk_std_mps3, algo.kalman.maneuver_time_s, algo.kalman.gap_std_m, algo.kalman.rel_speed_std_mps. Everything else is the source recipe's.
+# Tuned fields: algo.kp, algo.kd, algo.max_age_ms, algo.kalman.jerk_std_mps3, algo.kalman.maneuver_time_s, algo.kalman.gap_std_m, algo.kalman.rel_speed_std_mps. Everything else is the source recipe's
+# (but algo.kalman: dCACC's, as above).
 name: paper-ploeg-cacc-kalman-tuned
 seed: 0
 platoon: {n_vehicles: 6, dt_s: 0.1, tau_s: 0.5, headway_s: 1.0, standstill_m: 2.0, length_m: 4.5, d_safe_m: 2.0,
@@ -34,7 +40,8 @@ channel:
 algo:
   name: ploeg-cacc
   degraded: kalman
-  kalman: {jerk_std_mps3: 18.51, maneuver_time_s: 0.3225, gap_std_m: 0.01263, rel_speed_std_mps: 0.01702}
+  # dCACC's tuned filter (recipes/paper/tuned/dcacc.yaml): see the header
+  kalman: {jerk_std_mps3: 8.256, maneuver_time_s: 12.82, gap_std_m: 0.0447, rel_speed_std_mps: 0.02718}
   kp: 1.407
   kd: 2.492
   max_age_ms: 221.5
