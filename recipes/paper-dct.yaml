@@ -4,6 +4,8 @@
 # over 300k steps. 3 seeds x 300k (recipes/sweeps/residual-extrap-smooth-300k.yaml): S_i CAV2-5 0.090 / 0.109
 # / 0.958 on the training profiles / test split / stress leaders against tuned PATH CACC's 0.091 / 0.110 /
 # 0.974, every CAV's RMS jerk <= 1.19x PATH's (mean over seeds), no collision.
+# Sensing: the policy network senses V2V only (platoon.radar: false, as in the paper); its PATH base reads the
+# radar (dct policies: "V2V + base's radar").
 name: paper-dct
 seed: 0
 platoon: {n_vehicles: 6, dt_s: 0.1, tau_s: 0.5, headway_s: 1.0, standstill_m: 2.0, length_m: 4.5,

@@ -1,5 +1,7 @@
 # The paper's setting (sec. V-A, Table I): 6 vehicles, NGSIM I-80 leader, SUMO, C-V2X mode 4.
 # Every recipe in this folder is identical except `algo` (and the name), so `dct compare` is fair.
+# Paper-faithful sensing: the learners sense no radar (platoon.radar: false), so V2V only: blind when it dies
+# (dct policies: "V2V only (paper-faithful)"; recipes/blackout/ has radar-equipped learner recipes).
 name: paper-leb-marl
 seed: 0
 platoon: {n_vehicles: 6, dt_s: 0.1, tau_s: 0.5, headway_s: 1.0, standstill_m: 2.0, length_m: 4.5,
