@@ -285,3 +285,15 @@ def test_a_bad_recommendation_is_one_line_exit_2(runs_dir, tmp_path):
         assert len(out.strip().splitlines()) == 1 and match in out, out
     (tmp_path / RECOMMENDED_FILE).write_text(f"{proposed}: {QUICKSTART}\n")
     assert [p.name for p in resolve_policies(proposed, tmp_path)] == [QUICKSTART]  # a family may be one policy
+
+
+def test_yardsticks_policy_method_is_one_contender_per_seed_of_its_recommended_family():
+    from dct.core.recipe import load_recipe
+    from dct.loops.yardsticks import contenders
+    from dct.methods import proposed_method
+    from dct.policies.catalog import recommended
+
+    proposed = proposed_method().name
+    family = recommended()[proposed]
+    items = contenders(load_recipe("recipes/paper/path-cacc.yaml"), [], [proposed])
+    assert [c.policy for c in items if c.policy] == [f"{family}-s{s}" for s in (0, 1, 2)]  # one row, seed-level CIs
