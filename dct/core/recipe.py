@@ -32,6 +32,7 @@ from dct.methods import (  # noqa: F401 - the algo sections are part of a recipe
     PathCaccConfig,
     PloegCaccConfig,
 )
+from dct.methods import senses as method_senses
 
 MAX_SEED = 2**32 - 1  # seeds are uint32 everywhere they go (numpy, torch, SUMO)
 MAX_DELAY_MS = 60_000.0  # a minute: longer delays or ages are not a radio any more
@@ -448,6 +449,10 @@ class Recipe(_Section):
         if self.train.blackout.onset_s[1] >= episode_s:
             raise ValueError(f"train.blackout.onset_s: high ({self.train.blackout.onset_s[1]} s) is not inside the "
                              f"episode (leader.window_steps x platoon.dt_s = {episode_s:g} s)")
+        for where, loss in (("channel.abstract.loss", self.channel.abstract.loss), ("channel.impair.loss", self.channel.impair.loss)):
+            if loss.kind == "outage" and loss.outage_from_step >= self.leader.window_steps:
+                raise ValueError(f"{where}.outage_from_step ({loss.outage_from_step}) is not inside the episode "
+                                 f"(leader.window_steps = {self.leader.window_steps} steps): the outage never starts")
         if self.leader.source in ("ngsim", "csv") and not self.leader.profiles:
             raise ValueError(f"leader.profiles is empty: leader.source {self.leader.source} draws every training "
                              "episode from these (name one, or use leader.source: synthetic)")
@@ -463,6 +468,11 @@ class Recipe(_Section):
                     f"at most {MAX_SYNTHETIC_SAMPLES:,} (lower count or duration_s)"
                 )
         return self
+
+    @property
+    def senses(self) -> str:
+        """What its method drives on (methods.senses: radar, V2V, a residual base's radar), for the tables."""
+        return method_senses(self.algo.name, self.platoon.radar, getattr(self.algo, "residual", None) is not None)
 
     @property
     def is_learning(self) -> bool:

@@ -60,16 +60,16 @@ def recipe_contender(base: Recipe, path: Path, own: Recipe) -> Contender:
 
 
 def contenders(base: Recipe, recipe_files: list[Path], policies: list[str]) -> list[Contender]:
-    """The yardsticks at their defaults, then every recipe and policy given, each on the base episodes."""
+    """The yardsticks at their defaults, then every recipe and policy given, each on the base episodes (a
+    learning method's name stands for its recommended family, every seed)."""
     from dct.core.errors import PolicyError
-    from dct.policies.catalog import find_policy
+    from dct.policies.catalog import resolve_policies
     from dct.policies.compat import incompatibilities
     from dct.policies.load import policy_recipe
 
     out = [default_contender(base, m) for m in YARDSTICKS]
     out += [recipe_contender(base, path, load_recipe(path)) for path in recipe_files]
-    for name in policies:
-        policy = find_policy(name)
+    for policy in (p for name in policies for p in resolve_policies(name)):
         own, _ = policy_recipe(policy)
         recipe = on_episodes(base, own.algo.model_dump(mode="json"), own.platoon.radar, policy.name)
         problems = incompatibilities(own, recipe)
