@@ -268,9 +268,10 @@ class Method:
     oracle: bool = False  # privileged information (true state of every vehicle, or the leader's future): not deployable
     bound: bool = False  # the lower bound every table's "gap to bound" is measured against
     senses: str = "radar + V2V"  # what it drives on, for the tables' information column (learners: per recipe)
-    # beside a trained policy in `dct train`'s end-of-training summary: "tuned" (the dct-tuned recipe of the
-    # run's setting, recipes/**/tuned/), "default" (at its defaults, as `dct yardsticks` runs it), "" not shown
-    train_summary: Literal["", "tuned", "default"] = ""
+    # beside every result (`dct eval`'s tables, `dct train`'s end-of-training panel), on the same episodes:
+    # "tuned" (with the gains of the shipped `dct tune` result of the result's setting, dct/data/tuned/),
+    # "default" (at its defaults, as `dct yardsticks` runs it), "" not shown
+    beside_result: Literal["", "tuned", "default"] = ""
 
     def build(self):
         """The implementing class (or factory function)."""
@@ -289,11 +290,11 @@ _ENTRIES = (
            with_delay=True, gate="keys", deterministic=True, paper_table=("II",)),
     Method("dwoc", "DWOC", DwocConfig, False, "dct.controllers.dwoc:Dwoc", paper_table=("II",)),
     Method("acc", "ACC", AccConfig, False, "dct.controllers.acc:Acc", senses="radar"),
-    Method("path-cacc", "PATH CACC", PathCaccConfig, False, "dct.controllers.cacc:PathCacc", train_summary="tuned"),
+    Method("path-cacc", "PATH CACC", PathCaccConfig, False, "dct.controllers.cacc:PathCacc", beside_result="tuned"),
     Method("ploeg-cacc", "Ploeg CACC", PloegCaccConfig, False, "dct.controllers.cacc:PloegCacc"),
     Method("dcacc", "dCACC", DcaccConfig, False, "dct.controllers.dcacc:Dcacc", senses="radar"),
     Method("lqr-cacc", "LQR-CACC", LqrCaccConfig, False, "dct.controllers.lqr:LqrCacc", yardstick=True,
-           train_summary="default"),
+           beside_result="default"),
     Method("dmpc-cacc", "DMPC-CACC", DmpcCaccConfig, False, "dct.controllers.dmpc:DmpcCacc", yardstick=True),
     Method("oracle-lqr", "oracle: centralised LQR", OracleLqrConfig, False, "dct.controllers.lqr:OracleLqr",
            yardstick=True, oracle=True, senses="every vehicle's true state now"),
@@ -310,7 +311,8 @@ DEGRADABLE_ALGOS: tuple[str, ...] = tuple(m.name for m in _ENTRIES if "degraded"
 ORACLES: tuple[str, ...] = tuple(m.name for m in _ENTRIES if m.oracle)
 CLASSICAL_ALGOS: tuple[str, ...] = tuple(m.name for m in _ENTRIES if not m.learns)
 METHOD_LABELS: dict[str, str] = {m.name: m.label for m in _ENTRIES}
-TRAIN_SUMMARY: tuple[tuple[str, str], ...] = tuple((m.name, m.train_summary) for m in _ENTRIES if m.train_summary)
+# (method, "tuned" / "default") of the methods every result stands beside (dct.loops.yardsticks.beside_result)
+BESIDE_RESULT: tuple[tuple[str, str], ...] = tuple((m.name, m.beside_result) for m in _ENTRIES if m.beside_result)
 
 # --------------------------------------------------------------------------- plugins (outside controllers)
 PLUGIN_GROUP = "dct.methods"  # the entry-point group a package registers its controllers in
@@ -417,39 +419,3 @@ PAPER_G: dict[str, tuple[float, ...]] = {
     "dec-marl": (0.681, 0.628, 0.538, 0.516, 0.505), "leb-marl": (0.739, 0.712, 0.6358, 0.673, 0.629),
     "dct-marl": (0.827, 0.816, 0.797, 0.771, 0.775),
 }  # fmt: skip
-
-
-# --------------------------------------------------------------------------- the yardstick rows of `dct eval`
-@dataclass(frozen=True)
-class TunedGains:
-    """A method's gains as `dct tune` found them in one setting: the tuned recipe's name (its row's label,
-    and with `algo` and `radar` what `dct yardsticks --with` that recipe caches the run under)."""
-
-    recipe: str
-    channel: str  # the channel.model it was tuned on
-    radar: bool
-    algo: dict
-
-
-# Under every `dct eval` table, on the same episodes: PATH CACC with the gains tuned on the recipe's channel
-# model (the first set where none was tuned on it) and lqr-cacc at its default weights.
-EVAL_YARDSTICKS: tuple[str, ...] = ("path-cacc", "lqr-cacc")
-# copied from recipes/paper/tuned/path-cacc.yaml and recipes/tuned/quickstart-path-cacc.yaml (tests/test_eval_yardsticks
-# checks they still match)
-TUNED: dict[str, tuple[TunedGains, ...]] = {
-    "path-cacc": (
-        TunedGains("paper-path-cacc-tuned", "cv2x", False, {
-            "name": "path-cacc", "c1": 0.05197, "xi": 0.9559, "omega_n": 0.6764, "max_age_ms": 488.3,
-            "fallback": {"name": "acc", "kp": 0.1441, "kv": 1.105}, "degraded": "acc"}),
-        TunedGains("quickstart-path-cacc-tuned", "abstract", True, {
-            "name": "path-cacc", "c1": 0.005125, "xi": 1.073, "omega_n": 1.843, "max_age_ms": 353.3,
-            "fallback": {"name": "acc", "kp": 0.07487, "kv": 1.511}, "degraded": "acc"}),
-    ),
-}  # fmt: skip
-
-
-def tuned_gains(name: str, channel_model: str) -> TunedGains | None:
-    """The gains of method `name` tuned on `channel_model` (the first tuned set where none was), None when
-    the method was never tuned."""
-    sets = TUNED.get(name, ())
-    return next((t for t in sets if t.channel == channel_model), sets[0] if sets else None)

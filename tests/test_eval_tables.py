@@ -4,6 +4,7 @@ and runs labelled by their method wherever a user sees them."""
 from __future__ import annotations
 
 import json
+import re
 import shutil
 from pathlib import Path
 
@@ -38,10 +39,22 @@ def mean_s_all(metrics: dict, split: str) -> float:
     return sum(means) / len(means)
 
 
+def quickstart_setting(tmp_path: Path, algo: dict) -> Path:
+    """A one-episode recipe (100 steps, one leader, one seed) in the quickstart's setting that runs `algo`."""
+    from dct.core.recipe import load_recipe_dict
+
+    data = load_recipe_dict(ROOT / "recipes" / "quickstart.yaml")
+    data.update(name="plugin-test", algo=algo, eval={"profiles": ["i80_0400_veh2139"], "seeds": [0], "splits": []})
+    data["leader"].update(profiles=["i80_0400_veh2139"], window_steps=100)  # the episodes: no part of the setting
+    path = tmp_path / "plugin.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
 def test_a_plugins_eval_shows_tuned_path_and_lqr_on_the_same_episodes_cached_on_the_second_call(
         runs_dir, tmp_path, example_on_path, monkeypatch):  # fmt: skip
     monkeypatch.setenv("DCT_YARDSTICK", "1")
-    recipe = write_recipe(tmp_path, {"name": IMPORT_PATH, "kp": 0.25})
+    recipe = quickstart_setting(tmp_path, {"name": IMPORT_PATH, "kp": 0.25})
     first = run_cli("eval", str(recipe), env=WIDE)
     assert first.exit_code == 0, first.output
     runs = eval_runs(runs_dir)
@@ -57,12 +70,10 @@ def test_a_plugins_eval_shows_tuned_path_and_lqr_on_the_same_episodes_cached_on_
     assert all(episodes(r["id"]) == episodes(mine["id"]) for r in yard)
     for r in yard:
         assert f"{mean_s_all(metrics_of(runs_dir, r['id']), 'train'):.4f}" in first.output
-    # tuned PATH runs with the gains tuned on this channel (abstract: the quickstart's)
-    from dct.methods import tuned_gains
-
+    # tuned PATH runs with the gains the shipped quickstart tuning found, in the quickstart's setting
     resolved = yaml.safe_load((runs_dir / next(r["id"] for r in yard if r["method"] == "path-cacc")
                                / "resolved.yaml").read_text())  # fmt: skip
-    assert resolved["algo"]["c1"] == tuned_gains("path-cacc", "abstract").algo["c1"]
+    assert resolved["algo"]["c1"] == load_recipe(ROOT / "recipes" / "tuned" / "quickstart-path-cacc.yaml").algo.c1
 
     second = run_cli("eval", str(recipe), env=WIDE)
     assert second.exit_code == 0, second.output
@@ -72,6 +83,18 @@ def test_a_plugins_eval_shows_tuned_path_and_lqr_on_the_same_episodes_cached_on_
 
     quiet = run_cli("eval", str(recipe), "--no-yardstick", env=WIDE)
     assert quiet.exit_code == 0 and "LQR-CACC" not in quiet.output and "PdController" in quiet.output
+
+
+def test_a_setting_nobody_tuned_gets_a_row_that_says_so_and_no_gains_from_elsewhere(runs_dir, tmp_path, monkeypatch):
+    monkeypatch.setenv("DCT_YARDSTICK", "1")
+    recipe = write_recipe(tmp_path, {"name": "acc"})  # the abstract channel at its defaults: no shipped tuning
+    res = run_cli("eval", str(recipe), env=WIDE)
+    assert res.exit_code == 0, res.output
+    assert "PATH CACC: no tuned gains for this setting" in res.output and "LQR-CACC (default weights)" in res.output
+    yard = [r for r in eval_runs(runs_dir) if "yardstick_key" in r["tags"]]
+    assert [r["method"] for r in yard] == ["lqr-cacc"]  # nothing ran for the row without gains
+    line = next(ln for ln in res.output.splitlines() if "no tuned gains for this setting" in ln)
+    assert not re.search(r"\d\.\d{4}", line)  # dashes, not figures
 
 
 def test_the_gap_to_the_bound_shows_once_the_bound_is_in_the_registry(runs_dir, tmp_path, monkeypatch):
@@ -119,19 +142,6 @@ def test_an_eval_profiles_override_drops_the_recipes_splits_unless_they_are_set_
     assert own_eval_set(["eval.profiles=[a.csv]", "eval.splits=[test]"]) == ["eval.profiles=[a.csv]",
                                                                              "eval.splits=[test]"]  # fmt: skip
     assert own_eval_set(["eval.seeds=[1]"]) == ["eval.seeds=[1]"] and own_eval_set(None) is None
-
-
-def test_the_tuned_gains_are_the_tuned_recipes():
-    from dct.methods import TUNED
-
-    files = {"paper-path-cacc-tuned": "recipes/paper/tuned/path-cacc.yaml",
-             "quickstart-path-cacc-tuned": "recipes/tuned/quickstart-path-cacc.yaml"}
-    for method, sets in TUNED.items():
-        for tuned in sets:
-            recipe = load_recipe(ROOT / files[tuned.recipe])
-            assert recipe.algo.name == method and recipe.name == tuned.recipe
-            assert (recipe.channel.model, recipe.platoon.radar) == (tuned.channel, tuned.radar)
-            assert recipe.algo.model_dump(mode="json") == type(recipe.algo).model_validate(tuned.algo).model_dump(mode="json")
 
 
 # --------------------------------------------------------------------------- labels

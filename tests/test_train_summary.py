@@ -2,18 +2,21 @@
 checkpoint evals' S_i in TensorBoard live and exported."""
 
 import re
+from pathlib import Path
 
 import pytest
 
 from dct.core.recipe import load_recipe, recipe_to_yaml
+from dct.loops import yardsticks
 from dct.loops.train import progress_info
-from dct.loops.train_summary import references, set_summaries, summary_episodes, tuned_recipe
-from dct.methods import TRAIN_SUMMARY
+from dct.loops.train_summary import references, set_summaries, summary_episodes
+from dct.loops.yardsticks import NO_TUNED, tuned_recipe
+from dct.methods import BESIDE_RESULT
 from tests.helpers import run_cli
 from tests.test_train import TINY
 
-TUNED = next(m for m, variant in TRAIN_SUMMARY if variant == "tuned")
-DEFAULT = next(m for m, variant in TRAIN_SUMMARY if variant == "default")
+TUNED = next(m for m, variant in BESIDE_RESULT if variant == "tuned")
+DEFAULT = next(m for m, variant in BESIDE_RESULT if variant == "default")
 
 
 def _tuned_copy(recipe, folder, name, **sections):
@@ -21,7 +24,7 @@ def _tuned_copy(recipe, folder, name, **sections):
     data = recipe.model_dump(mode="json")
     data.update(name=name, algo={"name": TUNED, "c1": 0.2}, **sections)
     data["platoon"]["radar"] = True  # the controller's own: not part of the setting
-    path = folder / "tuned" / f"{name}.yaml"
+    path = folder / f"{name}.yaml"
     path.parent.mkdir(parents=True, exist_ok=True)
     from dct.core.recipe import recipe_from_dict
 
@@ -39,14 +42,32 @@ def test_the_progress_note_names_the_warm_up_while_it_lasts():
 def test_the_tuned_reference_is_the_tuned_recipe_of_the_same_setting(tmp_path):
     recipe = load_recipe("recipes/quickstart.yaml", [s for s in TINY if s != "--set"])
     other = _tuned_copy(recipe, tmp_path / "a", "other-channel", channel={"model": "ideal"})
-    same = _tuned_copy(recipe, tmp_path / "b", "same-setting", sim={**recipe.sim.model_dump(mode="json"), "envs": 1})
-    assert tuned_recipe(recipe, TUNED, [tmp_path / "a"]) is None  # another channel is another setting
-    path, own = tuned_recipe(recipe, TUNED, [tmp_path / "a", tmp_path / "b"])
+    # the env count and the leaders are no part of the setting (the leaders are the episodes)
+    same = _tuned_copy(recipe, tmp_path / "b", "same-setting", sim={**recipe.sim.model_dump(mode="json"), "envs": 1},
+                       leader={**recipe.leader.model_dump(mode="json"), "window_steps": 300})  # fmt: skip
+    assert tuned_recipe(recipe, TUNED, (tmp_path / "a",)) is None  # another channel is another setting
+    path, own = tuned_recipe(recipe, TUNED, (tmp_path / "a", tmp_path / "b"))
     assert path == same and own.name == "same-setting" and path != other
-    assert tuned_recipe(recipe, DEFAULT, [tmp_path]) is None  # the method must match too
-    # the shipped quickstart tuning is found for the quickstart itself
-    path, _ = tuned_recipe(load_recipe("recipes/quickstart.yaml"), TUNED, [__import__("pathlib").Path("recipes")])
-    assert path.name == "quickstart-path-cacc.yaml"
+    assert tuned_recipe(recipe, DEFAULT, (tmp_path / "b",)) is None  # the method must match too
+    headway = load_recipe("recipes/quickstart.yaml", ["platoon.headway_s=0.5"])
+    assert tuned_recipe(headway, TUNED, (tmp_path / "b",)) is None  # another platoon is another setting
+
+
+def test_the_shipped_tunings_are_package_data_and_found_for_their_own_settings():
+    """The quickstart's and the paper's recipes find their tuned PATH CACC in dct/data/tuned (no recipes/
+    checkout needed); a regime of its own has none; recipes/ links to the very same files."""
+    (folder,) = yardsticks.TUNED_DIRS
+    assert folder.parent.name == "data" and folder.parent.parent.name == "dct"
+    for recipe, tuned in (("recipes/quickstart.yaml", "quickstart-path-cacc.yaml"),
+                          ("recipes/quickstart-dct.yaml", "quickstart-path-cacc.yaml"),
+                          ("recipes/paper-dct.yaml", "paper-path-cacc.yaml"),
+                          ("recipes/paper/lqr-cacc.yaml", "paper-path-cacc.yaml")):  # fmt: skip
+        path, own = tuned_recipe(load_recipe(recipe), TUNED)
+        assert path == folder / tuned and own.algo.name == TUNED, recipe
+    assert tuned_recipe(load_recipe("recipes/regimes/burst-2s.yaml"), TUNED) is None
+    for link, target in (("recipes/tuned/quickstart-path-cacc.yaml", "quickstart-path-cacc.yaml"),
+                         ("recipes/paper/tuned/path-cacc.yaml", "paper-path-cacc.yaml")):  # fmt: skip
+        assert Path(link).is_symlink() and Path(link).resolve() == (folder / target).resolve(), link
 
 
 def test_a_sumo_recipe_leaves_uncached_references_unevaluated(tmp_path):
@@ -55,10 +76,11 @@ def test_a_sumo_recipe_leaves_uncached_references_unevaluated(tmp_path):
     base = summary_episodes(recipe)
     assert base.sim.sumo.fcd_path is None and recipe.sim.sumo.fcd_path  # no evaluation overwrites the training's FCD
     assert base.eval.splits == ["test"] and base.eval.profiles == recipe.eval.profiles  # the test split joins
-    refs = references(base, tmp_path / "runs", [tmp_path])
+    refs = references(base, tmp_path / "runs")
     by_method = {r.method: r for r in refs}
     assert set(by_method) == {TUNED, DEFAULT}
-    assert by_method[TUNED].contender is None and "no tuned recipe" in by_method[TUNED].why_missing
+    # the quickstart's gains were tuned on the numpy twin: none stand in for SUMO's
+    assert by_method[TUNED].contender is None and by_method[TUNED].why_missing == NO_TUNED
     assert by_method[DEFAULT].run is None and "not cached" in by_method[DEFAULT].why_missing
 
 
@@ -75,13 +97,12 @@ def test_the_summary_panel_sets_the_final_checkpoint_beside_the_references(tmp_p
     reach the run's live TensorBoard events, and `dct export --tensorboard` writes the same."""
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-    import dct.cli.train_summary as panel
     from dct.registry import list_runs
 
     runs = tmp_path / "runs"
     recipe = load_recipe("recipes/quickstart.yaml", [s for s in TINY if s != "--set"])
     tuned = _tuned_copy(recipe, tmp_path / "recipes", "tiny-path-tuned")
-    monkeypatch.setattr(panel, "RECIPE_DIRS", [tmp_path / "recipes"])
+    monkeypatch.setattr(yardsticks, "TUNED_DIRS", (tmp_path / "recipes",))
     monkeypatch.setenv("COLUMNS", "200")
     res = run_cli("train", "recipes/quickstart.yaml", *TINY, "--max-steps", "200", "--tensorboard", "--runs-dir", runs)
     assert res.exit_code == 0, res.output
@@ -96,12 +117,12 @@ def test_the_summary_panel_sets_the_final_checkpoint_beside_the_references(tmp_p
     for name, row in (("quickstart", "DCT-MARL"), ("tiny-path-tuned", "PATH CACC"), (f"quickstart-{DEFAULT}", "LQR-CACC")):
         sets = set_summaries(find_run(runs, evals[name]["id"]))
         assert _panel_number(out, row) == (f"{sets['train']['mean_s_i']:.4f}", f"{sets['test']['mean_s_i']:.4f}")
-    assert "checkpoint 200" in out and str(tuned) in out
+    assert "checkpoint 200" in out and "tuned: tiny-path-tuned" in out and tuned.exists()
     assert re.search(r"0 → 200 env steps in [\d.]+ s, [\d,]+ env steps/s", out)
     for path in (runs / train_run["id"], runs / train_run["id"] / "log.mcap", runs / train_run["id"] / "tensorboard"):
         assert str(path) in out
     # the references now come from the yardsticks cache
-    assert all(r.cached for r in references(summary_episodes(recipe), runs, [tmp_path / "recipes"]))
+    assert all(r.cached for r in references(summary_episodes(recipe), runs))
 
     # the final checkpoint's S_i, live below the run's TensorBoard events and exported alike
     run_dir = runs / train_run["id"]
@@ -133,7 +154,7 @@ def test_quiet_prints_no_panel_and_evaluates_nothing_and_no_eval_keeps_times_and
     assert list_runs(runs, kind="eval") == []
 
 
-def test_the_fill_hint_names_the_episodes_of_the_summary(tmp_path):
+def test_the_fill_hint_names_the_episodes_of_the_summary(tmp_path, monkeypatch):
     """The `dct yardsticks` call the panel prints for missing references caches them under the keys the
     summary looks them up by: same episodes (the test split joined, no FCD file), same tuned recipe."""
     import shlex
@@ -147,7 +168,8 @@ def test_the_fill_hint_names_the_episodes_of_the_summary(tmp_path):
     (tmp_path / "resolved.yaml").write_text(recipe_to_yaml(recipe))
     tuned = _tuned_copy(recipe, tmp_path / "recipes", "sumo-path-tuned")
     base = summary_episodes(recipe)
-    refs = references(base, tmp_path / "runs", [tmp_path / "recipes"])
+    monkeypatch.setattr(yardsticks, "TUNED_DIRS", (tmp_path / "recipes",))
+    refs = references(base, tmp_path / "runs")
     assert all(r.contender is not None and r.run is None for r in refs)
     hint = _fill_hint(SimpleNamespace(dir=tmp_path), recipe, base, ["--with", str(tuned)], tmp_path / "runs")
     args = shlex.split(hint.split(": ", 1)[1])

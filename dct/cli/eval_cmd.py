@@ -127,24 +127,31 @@ def custom_files(recipe) -> list[str]:
 
 
 def eval_yardstick_rows(recipe, runs_dir: Path) -> tuple[list[tuple[str, dict]], dict | None]:
-    """(row label, metrics.json) of tuned PATH CACC and lqr-cacc on the recipe's episodes, each reused from
-    the registry where it ran before (a bar while one is computed), and the preview bound's metrics.json
-    where it has been computed there (else None)."""
+    """(row label, metrics.json) of the methods beside a result (dct.loops.yardsticks.beside_result: tuned
+    PATH CACC, lqr-cacc) on the recipe's episodes, each reused from the registry where it ran before (a bar
+    while one is computed); a tuned method without gains tuned in the recipe's setting is a row that says so
+    (metrics {}). Then the preview bound's metrics.json where it has been computed there (else None)."""
     from dct.cli.progress import step_progress
     from dct.cli.tables import read_metrics
     from dct.loops.evaluate import total_eval_steps
     from dct.loops.yardsticks import (
+        NO_TUNED,
+        beside_result,
         cache_key,
         cached_bound,
         cached_runs,
-        eval_yardsticks,
         evaluate_contenders,
     )
+    from dct.methods import label
     from dct.report.yardsticks import row_name
 
-    items, cache, total = eval_yardsticks(recipe), cached_runs(runs_dir), total_eval_steps(recipe)
+    items, cache, total = beside_result(recipe), cached_runs(runs_dir), total_eval_steps(recipe)
     rows = []
-    for c in items:
+    for b in items:
+        c = b.contender
+        if c is None:
+            rows.append((f"{label(b.method)}: {NO_TUNED}", {}))
+            continue
         with step_progress(f"yardstick {row_name(c)}", total, cache_key(c) in cache) as advance:
             ((_, _, metrics),) = evaluate_contenders([c], runs_dir, progress=lambda _c, adv=advance: adv)
         rows.append((row_name(c), metrics))

@@ -73,7 +73,7 @@ def split_tables(run: Run, metrics: dict, label: str, yardsticks: list[tuple[str
         mine = split_part(metrics, split)
         if mine is None:
             continue
-        rows = [(label, mine)] + [(y, v) for y, ym in yardsticks if (v := split_part(ym, split)) is not None]
+        rows = [(label, mine)] + [(y, v) for y, ym in yardsticks if ym and (v := split_part(ym, split)) is not None]
         beside = "; yardsticks on the same episodes below" if len(rows) > 1 else ""
         title = (f"{run.id} · {split_title(split, custom_files)}: {mine.get('episodes', 0)} episode(s), "
                  f"mean ± 95 % CI{beside}")  # fmt: skip
@@ -84,7 +84,8 @@ def split_tables(run: Run, metrics: dict, label: str, yardsticks: list[tuple[str
 def eval_headline_table(metrics: dict, label: str, yardsticks: list[tuple[str, dict]], bound: dict | None,
                         custom_files: list[str] | None = None):
     """Per split: episodes, then for the run and each yardstick the all-CAV mean S_i (the headline), the
-    gap to the preview bound (where `bound`, its metrics.json, is known) and the CAV2-5 mean (secondary)."""
+    gap to the preview bound (where `bound`, its metrics.json, is known) and the CAV2-5 mean (secondary);
+    a yardstick without a run (metrics {}: nothing to run in this setting) is its label beside dashes."""
     from rich.table import Table
 
     from dct.analysis.bound import gap_to_bound, mean_s
@@ -107,12 +108,12 @@ def eval_headline_table(metrics: dict, label: str, yardsticks: list[tuple[str, d
             table.add_section()
         lower = mean_s(bound, split) if bound is not None and split_part(bound, split) is not None else None
         for j, (name, m) in enumerate([(label, metrics), *yardsticks]):
-            if split_part(m, split) is None:
+            if m and split_part(m, split) is None:
                 continue
-            s_all = mean_s(m, split)
+            s_all = mean_s(m, split) if m else None
             gap = gap_to_bound(s_all, lower)
             cells = [split_title(split, custom_files, short=True) if j == 0 else "", str(mine.get("episodes", "—")) if j == 0 else "",
                      name, fmt(s_all), *([("—" if gap is None else f"{100 * gap:+.1f} %")] if bound is not None else []),
-                     fmt(mean_s(m, split, first_cav=2))]  # fmt: skip
+                     fmt(mean_s(m, split, first_cav=2) if m else None)]  # fmt: skip
             table.add_row(*[Text(c) for c in cells])
     return table

@@ -19,7 +19,6 @@ if TYPE_CHECKING:
     from dct.core.recipe import Recipe
     from dct.registry import Run
 
-RECIPE_DIRS = [Path("recipes")]  # where the tuned references are looked for (dct tune writes beside the recipe)
 _DASH = "—"
 
 
@@ -62,16 +61,19 @@ def _evaluate(run: Run, recipe: Recipe, root: Path) -> tuple[list, list[str]]:
     table.add_row(Text(label(recipe.algo.name), style="bold"), f"checkpoint {step:,}", _s_i(own, "train"),
                   Text(_s_i(own, "test"), style="bold"), "reused" if reused else "new")  # fmt: skip
     lines, runs, fill, missing = [], [f"{label(recipe.algo.name)} {ev.id}"], [], False
-    for ref in references(base, root, RECIPE_DIRS):
+    for ref in references(base, root):
         if ref.run is None and not ref.why_missing:
             with step_progress(f"eval {ref.method} {ref.variant}", total) as advance:
                 ref = evaluate_reference(ref, root, advance)
         from_file = ref.contender is not None and ref.contender.source != "default"
-        setting = ref.contender.source if from_file else ref.variant
+        setting = f"{ref.variant}: {ref.contender.recipe.name}" if from_file else ref.variant
+        if ref.contender is None:  # no gains tuned in this setting: said in the row, nothing runs
+            table.add_row(label(ref.method), ref.why_missing, _DASH, _DASH, _DASH)
+            continue
         if ref.run is None:
             table.add_row(label(ref.method), setting, _DASH, _DASH, "missing")
             lines.append(f"{label(ref.method)} {ref.variant}: {ref.why_missing}")
-            missing |= ref.contender is not None
+            missing = True
             fill += ["--with", ref.contender.source] if from_file else []
             continue
         sets = set_summaries(ref.run)

@@ -7,9 +7,13 @@ algo and radar; its networks must fit). The yardsticks join every table: lqr-cac
 defaults, and the two oracles. Each evaluation is an ordinary eval run tagged `yardstick_key` (a hash of
 the resolved recipe it ran and the policy it ran), so a later call on the same episodes reuses it.
 
-`dct eval` prints the rows of `eval_yardsticks` under its tables: tuned PATH CACC and lqr-cacc
-(dct.methods.EVAL_YARDSTICKS) on the episodes just evaluated, cached the same way and shared with
-`dct yardsticks` (a tuned method runs as `--with` its tuned recipe would, an untuned one as the default row).
+Every result stands beside the methods of dct.methods.BESIDE_RESULT (tuned PATH CACC, lqr-cacc at its
+defaults) on its own episodes: `beside_result` gives them, for `dct eval`'s tables and `dct train`'s
+end-of-training panel alike. A tuned method runs with the gains of the shipped `dct tune` result
+(dct/data/tuned/, which recipes/tuned/ and recipes/paper/tuned/ link to) tuned in the result's setting
+(SETTING), as `dct yardsticks --with` that file runs it; where none was tuned in that setting the row says
+so and nothing runs. An untuned method runs as `dct yardsticks`' default row. The same episodes give the
+same cache key in every command.
 """
 
 from __future__ import annotations
@@ -17,14 +21,15 @@ from __future__ import annotations
 import hashlib
 from collections.abc import Callable
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
 
 import orjson
 
-from dct.core.errors import RecipeError
+from dct.core.errors import DctError, RecipeError
 from dct.core.recipe import Recipe, load_recipe, parse_yaml, recipe_from_dict, recipe_to_yaml
 from dct.loops.evaluate import evaluate
-from dct.methods import BOUND, EVAL_YARDSTICKS, YARDSTICKS, tuned_gains
+from dct.methods import BESIDE_RESULT, BOUND, YARDSTICKS
 from dct.registry import Run, find_run, list_runs
 
 
@@ -79,7 +84,7 @@ def contenders(base: Recipe, recipe_files: list[Path], policies: list[str]) -> l
     return out
 
 
-def _episodes_only(base: Recipe) -> Recipe:
+def episodes_only(base: Recipe) -> Recipe:
     """The base recipe without what would make a yardstick's run write beside its own log (SUMO's FCD)."""
     if not base.sim.sumo.fcd_path:
         return base
@@ -87,19 +92,61 @@ def _episodes_only(base: Recipe) -> Recipe:
     return base.model_copy(update={"sim": base.sim.model_copy(update={"sumo": sumo})})
 
 
-def eval_yardsticks(base: Recipe) -> list[Contender]:
-    """The yardstick rows of `dct eval` on the base recipe's episodes (dct.methods.EVAL_YARDSTICKS): a
-    method with gains tuned for the recipe's channel model (dct.methods.tuned_gains) runs with them, as
-    `dct yardsticks --with` its tuned recipe runs it; an untuned one at its defaults, as that command's
-    default row. The same episodes give the same cache key in both commands."""
-    base = _episodes_only(base)
+# the shipped `dct tune` results a tuned row takes its gains from (package data: no recipes/ checkout needed)
+TUNED_DIRS: tuple[Path, ...] = (Path(str(resources.files("dct.data") / "tuned")),)
+# what a tuned recipe must share with a result to stand beside it: the platoon (its radar aside: the
+# controller's own), the simulator (its env count and SUMO's FCD file aside: how many run at once, where a
+# trace goes), the channel and the safety layer. The leaders are not part of it: they are the episodes,
+# which every row shares with the result anyway.
+SETTING = ("platoon", "sim", "channel", "safety")
+_NOT_SETTING = {"platoon": ("radar",), "sim": ("envs",)}
+NO_TUNED = "no tuned gains for this setting"
+
+
+def setting_of(recipe: Recipe) -> dict:
+    """The recipe's setting (SETTING): what tuned gains are tuned for."""
+    data = recipe.model_dump(mode="json")
+    data["sim"]["sumo"].pop("fcd_path", None)
+    return {k: {f: v for f, v in data[k].items() if f not in _NOT_SETTING.get(k, ())} for k in SETTING}
+
+
+def tuned_recipe(recipe: Recipe, method: str, folders: tuple[Path, ...] | None = None) -> tuple[Path, Recipe] | None:
+    """The first `dct tune` result (*.yaml in each folder, default TUNED_DIRS, in name order) of `method`
+    tuned in the recipe's setting (setting_of), with its path; None where there is none."""
+    want = setting_of(recipe)
+    for folder in TUNED_DIRS if folders is None else folders:
+        for path in sorted(Path(folder).glob("*.yaml")):
+            try:
+                own = load_recipe(path)
+            except DctError:
+                continue  # not a recipe of this version: not a match either
+            if own.algo.name == method and setting_of(own) == want:
+                return path, own
+    return None
+
+
+@dataclass(frozen=True)
+class Beside:
+    """One method a result stands beside: how it is set ("tuned" / "default") and what runs (None: no
+    gains tuned in the result's setting)."""
+
+    method: str
+    variant: str
+    contender: Contender | None
+
+
+def beside_result(base: Recipe, folders: tuple[Path, ...] | None = None) -> list[Beside]:
+    """The methods of dct.methods.BESIDE_RESULT on the base recipe's episodes: a tuned one with the gains
+    of its tuned recipe of the base's setting (tuned_recipe over `folders`), run as `dct yardsticks --with`
+    that file runs it, or no contender where there is none; a default one as `dct yardsticks`' default row."""
+    base = episodes_only(base)
     out = []
-    for name in EVAL_YARDSTICKS:
-        tuned = tuned_gains(name, base.channel.model)
-        if tuned is None:
-            out.append(Contender(on_episodes(base, {"name": name}, True, f"{base.name}-{name}"), "default"))
+    for method, variant in BESIDE_RESULT:
+        if variant == "tuned":
+            found = tuned_recipe(base, method, folders)
+            out.append(Beside(method, variant, None if found is None else recipe_contender(base, *found)))
         else:
-            out.append(Contender(on_episodes(base, dict(tuned.algo), tuned.radar, tuned.recipe), tuned.recipe))
+            out.append(Beside(method, variant, default_contender(base, method)))
     return out
 
 
@@ -108,7 +155,7 @@ def cached_bound(base: Recipe, cache: dict[str, Run]) -> Run | None:
     `dct yardsticks` or `dct oracle` has computed it; None otherwise (never computed here: a QP per episode)."""
     from dct.loops.oracle import oracle_recipe
 
-    base = _episodes_only(base)
+    base = episodes_only(base)
     keys = (_key(recipe_to_yaml(on_episodes(base, {"name": BOUND}, True, f"{base.name}-{BOUND}")), None),
             _key(recipe_to_yaml(oracle_recipe(base, BOUND)), None))
     return next((cache[k] for k in keys if k in cache), None)

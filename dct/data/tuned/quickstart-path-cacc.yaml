@@ -1,0 +1,37 @@
+# path-cacc tuned by `dct tune` (study run 20261220-070157-quickstart-path-cacc-s0-ec1538): trial 28 of 32, seeded TPE (study seed 0).
+# Objective on the TRAINING profiles x 4 random windows each, recipe channel: mean S_i
+#   0.1923 (default 0.3434); no collision; worst CAV RMS jerk 0.408 m/s^3 <= 0.448
+#   (1.2 x the default's).
+# Tuned with --set algo=path-cacc --set name=quickstart-path-cacc (applied below: they chose the controller).
+# Tuned fields: algo.c1, algo.xi, algo.omega_n, algo.max_age_ms, algo.fallback.kp, algo.fallback.kv. Everything else is the source recipe's.
+name: quickstart-path-cacc-tuned
+seed: 0
+platoon: {radar: true}
+leader:
+  source: mixed
+  profiles: [i80_0400_veh2139, i80_0400_veh2441, i80_0400_veh368, i80_0400_veh232, i80_0400_veh2337, i80_0400_veh348]
+  window_steps: 600
+  random_offset: true
+  synthetic: {count: 8, duration_s: 70.0}
+sim: {backend: numpy, envs: 8}
+channel:
+  model: abstract
+  max_age_ms: 500
+  abstract:
+    loss: {kind: gilbert-elliott, p_good_to_bad: 0.05, p_bad_to_good: 0.3, loss_good: 0.0, loss_bad: 1.0}
+    delay: {kind: uniform, low_ms: 10, high_ms: 150}
+algo:
+  name: path-cacc
+  fallback: {name: acc, kp: 0.07487, kv: 1.511}
+  c1: 0.005125
+  xi: 1.073
+  omega_n: 1.843
+  max_age_ms: 353.3
+  degraded: acc  # the degraded mode these gains were tuned with
+train: {total_steps: 100000, gamma: 0.95, warmup_steps: 4000, batch_size: 256, updates_per_step: 1.0, shaping: dct,
+  smooth_weight: 0.05}
+eval:
+  profiles: [i80_0400_veh2139, i80_0400_veh2441, i80_0400_veh368, i80_0400_veh232, i80_0400_veh2337, i80_0400_veh348]
+  splits: [test]
+  seeds: [0]
+record: {every_step: true, checkpoint_every_steps: 20000}
