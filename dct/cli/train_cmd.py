@@ -49,7 +49,7 @@ def train_command(
 
     A finished training ends with a summary: the final checkpoint's all-CAV mean S_i on the recipe's eval
     set and test split (a checkpoint eval, as `dct eval --run ID --checkpoint N` makes) beside tuned PATH
-    CACC (the recipes/**/tuned/ recipe of the same setting) and lqr-cacc on the same episodes (the runs `dct
+    CACC (the shipped gains tuned in the same setting) and lqr-cacc on the same episodes (the runs `dct
     yardsticks` caches, reused when present; evaluated on the numpy twin when not), the wall time, env steps/s
     and the paths of the run.
     """

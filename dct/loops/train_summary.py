@@ -1,7 +1,7 @@
 """What a training reached, for `dct train`'s end-of-training summary: the final checkpoint's S_i on the
-recipe's eval set with its test split, beside the methods every result stands beside (dct.loops.yardsticks
-.beside_result: PATH CACC with the shipped gains tuned in the run's setting, lqr-cacc at its defaults) on the
-same episodes.
+recipe's eval set with its test split, beside the methods every result stands beside (beside_result in
+dct.loops.yardsticks: PATH CACC with the shipped gains tuned in the run's setting, lqr-cacc at its defaults)
+on the same episodes.
 
 Every number is a registry eval run: the final checkpoint's is a checkpoint eval (`dct checkpoints` shows
 it), the references' are the eval runs `dct yardsticks` caches, reused whenever one of the same episodes
