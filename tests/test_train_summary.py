@@ -56,8 +56,14 @@ def test_the_tuned_reference_is_the_tuned_recipe_of_the_same_setting(tmp_path):
 def test_the_shipped_tunings_are_package_data_and_found_for_their_own_settings():
     """The quickstart's and the paper's recipes find their tuned PATH CACC in dct/data/tuned (no recipes/
     checkout needed); a regime of its own has none; recipes/ links to the very same files."""
+    import fnmatch
+    import tomllib
+
     (folder,) = yardsticks.TUNED_DIRS
     assert folder.parent.name == "data" and folder.parent.parent.name == "dct"
+    patterns = tomllib.loads(Path("pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]["dct.data"]
+    files = [f"tuned/{f.name}" for f in folder.iterdir()]
+    assert files and all(any(fnmatch.fnmatch(f, pat) for pat in patterns) for f in files), files  # in the wheel
     for recipe, tuned in (("recipes/quickstart.yaml", "quickstart-path-cacc.yaml"),
                           ("recipes/quickstart-dct.yaml", "quickstart-path-cacc.yaml"),
                           ("recipes/paper-dct.yaml", "paper-path-cacc.yaml"),
