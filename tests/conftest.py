@@ -2,9 +2,36 @@
 
 from __future__ import annotations
 
+import sys
+
 import pytest
 
 from tests.helpers import CACC, SMALL, constant_leader, make_recipe, run_cli  # noqa: F401  (re-exported for older imports)
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _dct_click_command_built_once():
+    """typer's CliRunner.invoke rebuilds the click command of `dct` from every command's signature on each
+    call (~40 ms, most of a cheap command's cost, and the suite makes well over a thousand calls); the app
+    does not change while the tests run, so the command is built once (again if a command is added)."""
+    import typer.main
+    import typer.testing
+
+    build, built = typer.main.get_command, {}
+
+    def get_command(app):
+        main = sys.modules.get("dct.cli.main")
+        if main is None or app is not main.app:
+            return build(app)  # a test's own Typer app: as typer does it
+        key = (len(app.registered_commands), len(app.registered_groups))
+        if key not in built:
+            built.clear()
+            built[key] = build(app)
+        return built[key]
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(typer.testing, "_get_command", get_command)
+        yield
 
 
 @pytest.fixture

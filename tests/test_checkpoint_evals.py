@@ -240,16 +240,17 @@ def test_time_to_quality_while_training_on_sumo_probes_the_learner_as_it_trains(
     """The live harness on a SUMO recipe: its probes must not open a second libsumo (that closed the
     training's simulation at the first probe), and each probe must see the weights trained so far (a probe's
     own learner copy used to replace the trained one, so every later probe re-read the first copy)."""
-    sets = ["sim.backend=sumo", "sim.envs=2", "train.total_steps=1500", "train.warmup_steps=300",
-            "train.batch_size=32", "leader.window_steps=100"]  # fmt: skip
+    # three probes, each after updates began: enough to tell a live learner from a stale copy
+    sets = ["sim.backend=sumo", "sim.envs=2", "train.total_steps=600", "train.warmup_steps=100",
+            "train.batch_size=32", "leader.window_steps=50"]  # fmt: skip
     res = subprocess.run(
         [sys.executable, str(ROOT / "benchmarks" / "bench_train.py"), "--to-quality", "--recipe",
          str(ROOT / "recipes" / "quickstart-dct.yaml"), *[a for kv in sets for a in ("--set", kv)],
-         "--eval-every", "500", "--eval-profiles", "1", "--bar", "0", "--out", str(tmp_path), "--name", "live"],
+         "--eval-every", "200", "--eval-profiles", "1", "--bar", "0", "--out", str(tmp_path), "--name", "live"],
         capture_output=True, text=True, timeout=300, cwd=ROOT,
     )  # fmt: skip
     assert res.returncode == 0, res.stderr[-2000:]
     curve = json.loads((tmp_path / "live.json").read_text())["curve"]
-    assert [c["env_steps"] // 500 for c in curve] == [1, 2, 3]
+    assert [c["env_steps"] // 200 for c in curve] == [1, 2, 3]
     probed = [c["mean_S_i"] for c in curve if c["mean_S_i"] is not None]
     assert len(probed) >= 2 and len(set(probed)) == len(probed), curve
