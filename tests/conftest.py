@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -65,3 +66,16 @@ def eval_run(tmp_path_factory):
         run_cli("eval", CACC, *SMALL, "-q", "--runs-dir", runs)
     (run_dir,) = [p for p in runs.iterdir() if p.is_dir()]
     return run_dir
+
+
+@pytest.fixture(scope="session")
+def tiny(tmp_path_factory):
+    """recipes/sweeps/tiny.yaml run once (spawned cell processes) for every report test that reads it:
+    (runs_dir, sweep id). Tests that alter its sweep.json put it back or work on a copy."""
+    from dct.sweep import create_sweep, run_sweep
+
+    runs_dir = tmp_path_factory.mktemp("tiny") / "runs"
+    spec = Path(__file__).resolve().parents[1] / "recipes" / "sweeps" / "tiny.yaml"
+    state = run_sweep(create_sweep(spec, runs_dir), runs_dir, jobs=2)
+    assert state.data["status"] == "done"
+    return runs_dir, state.id

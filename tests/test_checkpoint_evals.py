@@ -27,6 +27,7 @@ TINY = [
     "--set", "train.warmup_steps=64", "--set", "train.batch_size=32", "--set", "sim.envs=2",
     "--set", "leader.window_steps=50", "--set", "record.checkpoint_every_steps=100",
     "--set", "eval.profiles=[i80_0400_veh2139]", "--set", "leader.synthetic.count=2",
+    "--set", "algo.hidden=16",  # small nets: a quarter less CPU a run; no test here reads their width
 ]  # fmt: skip
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -17,7 +17,7 @@ from dct.loops.evaluate import DecisionTimer, evaluate, total_eval_steps
 from dct.record.writer import McapRecorder
 from dct.registry import create_run, find_run, list_runs
 from dct.report import ALL_METRICS, build_report, grid_point, reward_band, write_report
-from dct.sweep import create_sweep, open_sweep, run_sweep
+from dct.sweep import create_sweep, open_sweep
 
 REPO = Path(__file__).resolve().parents[1]
 TINY = REPO / "recipes" / "sweeps" / "tiny.yaml"
@@ -29,14 +29,6 @@ SECTIONS = (
     "## Appendix: every eval run",
 )  # fmt: skip
 LABEL_TO_METRIC = {m.label: name for name, m in METRICS.items()}
-
-
-@pytest.fixture(scope="module")
-def tiny(tmp_path_factory):
-    runs_dir = tmp_path_factory.mktemp("tiny") / "runs"
-    state = run_sweep(create_sweep(TINY, runs_dir), runs_dir, jobs=2)
-    assert state.data["status"] == "done"
-    return runs_dir, state.id
 
 
 def _section(md: str, title: str) -> list[str]:

@@ -8,8 +8,6 @@ from pathlib import Path
 
 import pytest
 
-from tests.test_report import tiny  # noqa: F401 - the tiny sweep fixture, shared
-
 ROOT = Path(__file__).parents[1]
 RESULTS = ROOT / "docs" / "results"
 PAGES = sorted(p for p in RESULTS.rglob("README.md") if p != RESULTS / "README.md")
@@ -50,7 +48,7 @@ def _shape(md: str) -> tuple[list[str], str]:
 
 
 @pytest.mark.slow  # the tiny fixture runs a sweep: spawned cell processes
-def test_a_report_of_the_tiny_sweep_has_the_shape_of_every_generated_page(tiny, tmp_path):  # noqa: F811
+def test_a_report_of_the_tiny_sweep_has_the_shape_of_every_generated_page(tiny, tmp_path):
     from dct.report import build_report
 
     runs_dir, sweep_id = tiny
