@@ -28,8 +28,10 @@ setup-dev: $(VENV)/.installed-dev
 demo: setup
 	$(VENV)/bin/python -m dct.cli.demo
 
+# PYTEST_ARGS passes options through: `make test PYTEST_ARGS='-m "not slow"'` is the fast subset
+PYTEST_ARGS ?=
 test: $(VENV)/.installed-dev
-	$(VENV)/bin/python -m pytest
+	$(VENV)/bin/python -m pytest $(PYTEST_ARGS)
 
 lint: $(VENV)/.installed-dev
 	$(VENV)/bin/ruff check dct tests benchmarks

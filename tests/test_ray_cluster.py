@@ -18,7 +18,7 @@ from dct.sweep import build_controller, create_sweep, run_sweep
 from tests.helpers import wait_for
 from tests.ray_nodes import WorkerNode, unshare_problem, wait_for_cpus
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("ray")]
 REPO = Path(__file__).resolve().parents[1]
 TINY = REPO / "recipes" / "sweeps" / "tiny.yaml"
 

@@ -342,6 +342,7 @@ def test_trained_from_reuses_finished_training_of_the_same_experiment(tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("ray")
 @pytest.mark.skipif(importlib.util.find_spec("ray") is None, reason="ray is not installed (pip install -e .[ray])")
 def test_tiny_sweep_through_a_local_ray_with_two_cpus(tmp_path):
     runs_dir = tmp_path / "runs"
