@@ -35,6 +35,23 @@ def _dct_click_command_built_once():
         yield
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _provenance_read_once():
+    """A new run records the git state (two git processes) and the package versions (a metadata file
+    each): ~30 ms a run, over a thousand runs in the suite. Neither changes while the tests run, so
+    create_run gets a copy of one real answer each (test_registry checks both functions themselves)."""
+    import copy
+    import functools
+
+    import dct.registry.runs as runs
+
+    with pytest.MonkeyPatch.context() as mp:
+        for name in ("git_state", "package_versions"):
+            once = functools.cache(getattr(runs, name))
+            mp.setattr(runs, name, lambda once=once: copy.deepcopy(once()))
+        yield
+
+
 @pytest.fixture
 def runs_dir(tmp_path, monkeypatch):
     d = tmp_path / "runs"
