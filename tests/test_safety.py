@@ -19,22 +19,29 @@ SAFETY = SafetyConfig()
 HORIZON_STEPS = 300  # 30 s: every case of the grid has come to rest
 
 
-def worst_case_min_gap(v0: float, gap0: float, tau_s: float, a0: float, brake_at_step: int, shielded: bool):
-    """The follower commands +3 m/s^2 throughout (through the filter if shielded); the predecessor cruises at v0,
-    then from brake_at_step brakes at the physical limit to standstill. Returns the smallest gap seen."""
-    cfg = PlatoonConfig(tau_s=tau_s)
-    brake = -cfg.accel_min_mps2
-    xp, vp = gap0 + cfg.length_m, v0
-    xf, vf, af = np.array(0.0), np.array(v0), np.array(a0)
-    smallest = gap0
-    for k in range(HORIZON_STEPS):
-        u = np.array(cfg.accel_max_mps2)
-        if shielded:
-            u, _ = filter_command(u, np.array(xp - xf - cfg.length_m), np.array(vp - vf), vf, af, cfg, SAFETY)
-        vp = max(vp - brake * cfg.dt_s, 0.0) if k >= brake_at_step else vp
-        xp += cfg.dt_s * vp
-        xf, vf, af = step_vehicles(xf, vf, af, u, cfg)
-        smallest = min(smallest, float(xp - xf - cfg.length_m))
+def worst_case_min_gaps(cases: list[tuple], shielded: bool) -> np.ndarray:
+    """For each case (v0, gap0, tau_s, a0, brake_at_step): the follower commands +3 m/s^2 throughout
+    (through the filter if shielded); the predecessor cruises at v0, then from brake_at_step brakes at the
+    physical limit to standstill. Returns the smallest gap each case sees. The cases of one tau_s run side
+    by side as arrays: elementwise, so each case's numbers are those of running it alone."""
+    smallest = np.empty(len(cases))
+    for tau_s in sorted({case[2] for case in cases}):
+        index = [i for i, case in enumerate(cases) if case[2] == tau_s]
+        v0, gap0, _, a0, brake_at_step = (np.array([cases[i][j] for i in index], dtype=float) for j in range(5))
+        cfg = PlatoonConfig(tau_s=tau_s)
+        brake = -cfg.accel_min_mps2
+        xp, vp = gap0 + cfg.length_m, v0.copy()
+        xf, vf, af = np.zeros_like(v0), v0.copy(), a0
+        seen = gap0.copy()
+        for k in range(HORIZON_STEPS):
+            u = np.full_like(v0, cfg.accel_max_mps2)
+            if shielded:
+                u, _ = filter_command(u, xp - xf - cfg.length_m, vp - vf, vf, af, cfg, SAFETY)
+            vp = np.where(k >= brake_at_step, np.maximum(vp - brake * cfg.dt_s, 0.0), vp)
+            xp = xp + cfg.dt_s * vp
+            xf, vf, af = step_vehicles(xf, vf, af, u, cfg)
+            seen = np.minimum(seen, xp - xf - cfg.length_m)
+        smallest[index] = seen
     return smallest
 
 
@@ -52,11 +59,11 @@ def _starts_safe(v0: float, gap0: float, tau_s: float, a0: float) -> bool:
 def test_filter_keeps_min_gap_behind_a_predecessor_braking_at_the_limit_for_a_grid_of_states() -> None:
     safe_starts = [case for case in GRID if _starts_safe(*case[:4])]
     assert len(safe_starts) > len(GRID) / 2  # the guarantee is checked on most of the grid, not a corner of it
-    worst = min(worst_case_min_gap(*case, shielded=True) for case in safe_starts)
+    worst = worst_case_min_gaps(safe_starts, shielded=True).min()
     assert worst >= SAFETY.min_gap_m - 1e-9
     # the same full-throttle follower without the filter runs into the predecessor in most of these cases
-    unshielded = [worst_case_min_gap(*case, shielded=False) for case in safe_starts]
-    assert sum(g <= 0 for g in unshielded) > len(safe_starts) / 2
+    unshielded = worst_case_min_gaps(safe_starts, shielded=False)
+    assert sum(unshielded <= 0) > len(safe_starts) / 2
 
 
 @pytest.mark.parametrize("tau_s", [0.1, 0.3, 0.5])
