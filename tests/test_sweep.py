@@ -491,7 +491,7 @@ def test_a_training_whose_node_dies_resumes_from_its_last_checkpoint(tmp_path, m
     sweep = _write(tmp_path / "learn.yaml", f"name: learn\nbase: {REPO / 'recipes' / 'quickstart.yaml'}\n"
                    "axes: {seed: [0]}\nset: {train.total_steps: 200, train.warmup_steps: 64, train.batch_size: 32,"
                    " sim.envs: 2, leader.window_steps: 50, record.checkpoint_every_steps: 100,"
-                   " eval.profiles: [i80_0400_veh2139], leader.synthetic.count: 2}\n")  # fmt: skip
+                   " eval.profiles: [i80_0400_veh2139], eval.splits: [], leader.synthetic.count: 2}\n")  # fmt: skip
     runs = tmp_path / "runs"
     state = create_sweep(sweep, runs)
     options = {"ray_address": "cluster", "storage": storage}
