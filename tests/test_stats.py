@@ -95,8 +95,10 @@ def test_improvement_interval_agrees_with_rliable():
     from rliable import metrics as rlm
 
     x, y = _matrix(4, 3, 6) * 0.8, _matrix(5, 3, 6)
+    # rliable's reference at 1,000 reps: its Mann-Whitney per task and rep is a minute of CPU at 5,000; the
+    # intervals move in steps of 1/54 here (3 x 3 runs x 6 tasks), and one step is inside the tolerance
     _, rl = rly.get_interval_estimates(
-        {"xy": [-x, -y]}, rlm.probability_of_improvement, reps=5000, random_state=np.random.RandomState(0)
+        {"xy": [-x, -y]}, rlm.probability_of_improvement, reps=1000, random_state=np.random.RandomState(0)
     )
     mine = st.bootstrap_improvement(x, y, lower_is_better=True, reps=5000, seed=0)
     lo, hi = np.ravel(rl["xy"])
