@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
 import pytest
 
 from tests.helpers import CACC, SMALL, constant_leader, make_recipe, run_cli  # noqa: F401  (re-exported for older imports)
@@ -12,6 +15,48 @@ def no_yardstick_rows(monkeypatch):
     """`dct eval` adds two yardstick evaluations to every table it prints: the suite's many evals are about
     other things, so they skip them (DCT_YARDSTICK=0); tests/test_eval_tables.py turns them back on."""
     monkeypatch.setenv("DCT_YARDSTICK", "0")
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _dct_click_command_built_once():
+    """typer's CliRunner.invoke rebuilds the click command of `dct` from every command's signature on each
+    call (~40 ms, most of a cheap command's cost, and the suite makes well over a thousand calls); the app
+    does not change while the tests run, so the command is built once (again if a command is added)."""
+    import typer.main
+    import typer.testing
+
+    build, built = typer.main.get_command, {}
+
+    def get_command(app):
+        main = sys.modules.get("dct.cli.main")
+        if main is None or app is not main.app:
+            return build(app)  # a test's own Typer app: as typer does it
+        key = (len(app.registered_commands), len(app.registered_groups))
+        if key not in built:
+            built.clear()
+            built[key] = build(app)
+        return built[key]
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(typer.testing, "_get_command", get_command)
+        yield
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _provenance_read_once():
+    """A new run records the git state (two git processes) and the package versions (a metadata file
+    each): ~30 ms a run, over a thousand runs in the suite. Neither changes while the tests run, so
+    create_run gets a copy of one real answer each (test_registry checks both functions themselves)."""
+    import copy
+    import functools
+
+    import dct.registry.runs as runs
+
+    with pytest.MonkeyPatch.context() as mp:
+        for name in ("git_state", "package_versions"):
+            once = functools.cache(getattr(runs, name))
+            mp.setattr(runs, name, lambda once=once: copy.deepcopy(once()))
+        yield
 
 
 @pytest.fixture
@@ -45,3 +90,16 @@ def eval_run(tmp_path_factory):
         run_cli("eval", CACC, *SMALL, "-q", "--runs-dir", runs)
     (run_dir,) = [p for p in runs.iterdir() if p.is_dir()]
     return run_dir
+
+
+@pytest.fixture(scope="session")
+def tiny(tmp_path_factory):
+    """recipes/sweeps/tiny.yaml run once (spawned cell processes) for every report test that reads it:
+    (runs_dir, sweep id). Tests that alter its sweep.json put it back or work on a copy."""
+    from dct.sweep import create_sweep, run_sweep
+
+    runs_dir = tmp_path_factory.mktemp("tiny") / "runs"
+    spec = Path(__file__).resolve().parents[1] / "recipes" / "sweeps" / "tiny.yaml"
+    state = run_sweep(create_sweep(spec, runs_dir), runs_dir, jobs=2)
+    assert state.data["status"] == "done"
+    return runs_dir, state.id
