@@ -7,19 +7,27 @@
 #     path-cacc-tuned  the gains `dct tune` found for the quickstart (the gains the radio weights use); PATH
 #                      retuned per regime exists for four regimes (recipes/regimes/tuned/), but algo_files
 #                      name one section for every regime, so this sweep runs the quickstart gains everywhere
-#     acc-tuned, ploeg-cacc-tuned, dwoc-tuned  the gains tuned in the paper setting (recipes/paper/tuned/);
-#     retuned per regime they would be `dct tune recipes/regimes/<regime>.yaml --set algo=<method>`
+#     acc-tuned, ploeg-cacc-tuned, dwoc-tuned, dcacc-tuned  the gains tuned in the paper setting
+#                      (recipes/paper/tuned/); retuned per regime they would be
+#                      `dct tune recipes/regimes/<regime>.yaml --set algo=<method>`
+#   the yardsticks, at their default weights (as docs/results/yardsticks* run them): lqr-cacc, dmpc-cacc
+#   the references (not deployable: privileged information), seed 0 only: oracle-lqr (every vehicle's
+#     true state) and oracle-preview (the leader's whole future: the bound every "gap to bound" is
+#     measured against); the seed draws only the channel, which neither listens to
 #   dct-marl-residual  the project's best DCT-MARL recipe (recipes/quickstart-dct.yaml's algo section:
 #                      residual on PATH CACC c1 = 0), 300k steps x seeds 0-2
+#   dct-marl-residual-lqr  the same recipe with lqr-cacc (default weights) as the base it corrects: the
+#                      learner's best chance to beat the yardstick it stands on, 300k steps x seeds 0-2
 #   dec-marl           300k steps x seeds 0-2
 #   leb-marl-100k, d3pg-100k  100k steps x seed 0 only: they trail everywhere today (a lower budget,
 #                      labelled by the variant name in every run and table)
-# lqr-cacc, dmpc-cacc, dcacc and the oracle references are not in the method registry of this branch
-# (dct/methods.py), and every cell's recipe is validated against it: add them to the algo axis (and a
-# residual DCT-MARL on lqr-cacc to algo_files) once they land.
-# About 12 regimes x (6 x 3 + 2) = 240 cells, 96 of them trainings: far beyond 2 CPU cores; run it on Ray.
+# 12 regimes x (7 classical x 3 + 2 oracles + 3 learners x 3 + 2) = 408 cells, 132 of them trainings: far
+# beyond 2 CPU cores; run it on Ray. The evaluation-only cells (classical and oracle) run without any
+# training with --no-train; a later --resume without it runs the trainings and their evaluations.
 #   dct sweep recipes/sweeps/regimes.yaml --dry-run    # validate and list the cells, run nothing
-#   dct sweep recipes/sweeps/regimes.yaml --ray auto;  dct sweep --resume <sweep-id>
+#   dct sweep recipes/sweeps/regimes.yaml --no-train --jobs 1   # the 276 evaluation-only cells
+#   dct sweep --resume <sweep-id> --ray auto           # the trainings and their evaluations
+#   dct report <sweep-id> --out docs/results/regimes-sweep
 name: regimes
 description: every method on every regime of recipes/regimes/ (short headway, long platoon, mixed lags, congested
   C-V2X, burst loss, large delay, combinations), test split
@@ -42,15 +50,19 @@ algo_files:
   acc-tuned: ../paper/tuned/acc.yaml
   ploeg-cacc-tuned: ../paper/tuned/ploeg-cacc.yaml
   dwoc-tuned: ../paper/tuned/dwoc.yaml
+  dcacc-tuned: ../paper/tuned/dcacc.yaml
   dct-marl-residual: ../quickstart-dct.yaml
+  # recipes/quickstart-dct.yaml's algo section with lqr-cacc at its default weights as the base
+  dct-marl-residual-lqr: {name: dct-marl, gate_fixes: true, residual: {base: {name: lqr-cacc}, range_mps2: 1.0},
+                          own_speed: false, extrapolate_held: true}
   leb-marl-100k: {name: leb-marl}
   d3pg-100k: {name: d3pg}
 axes:
   regime: [headway-0.5, headway-0.3, platoon-10, platoon-20, lag-0.2-0.8, cv2x-150, cv2x-300, burst-2s,
            delay-100-300, headway-0.5-burst-2s, headway-0.3-delay-100-300, headway-0.3-cv2x-300]
   seed: [0, 1, 2]
-  algo: [path-cacc-tuned, acc-tuned, ploeg-cacc-tuned, dwoc-tuned, dct-marl-residual, dec-marl, leb-marl-100k,
-         d3pg-100k]
+  algo: [oracle-preview, oracle-lqr, lqr-cacc, dmpc-cacc, path-cacc-tuned, acc-tuned, ploeg-cacc-tuned, dwoc-tuned,
+         dcacc-tuned, dct-marl-residual, dct-marl-residual-lqr, dec-marl, leb-marl-100k, d3pg-100k]
 set:
   train.total_steps: 300000
 algo_set:
@@ -58,3 +70,4 @@ algo_set:
   d3pg-100k: {train.total_steps: 100000}
 exclude:
   - {algo: [leb-marl-100k, d3pg-100k], seed: [1, 2]}
+  - {algo: [oracle-preview, oracle-lqr], seed: [1, 2]}
