@@ -576,3 +576,31 @@ def test_a_finished_trainings_cells_are_evaluated_before_the_next_training_start
     scheduler._dispatch()
     # seed 0's evaluation first, then the trainings still to start, the classical cells last
     assert Backend.submitted == ["eval:algo=dct-marl,seed=0", "train:algo=dct-marl,seed=1", "train:algo=dct-marl,seed=2"]
+
+
+def test_no_train_runs_only_the_cells_that_need_no_training_and_resume_runs_the_rest(tmp_path):
+    from dct.sweep.jobs import pending_jobs
+
+    base = _write(tmp_path / "b.yaml", "name: b\nalgo: {name: dct-marl}\nsim: {backend: numpy, envs: 1}\n"
+                  "leader: {window_steps: 30}\neval: {profiles: [i80_0400_veh2139], seeds: [0]}\n")  # fmt: skip
+    sweep = _write(tmp_path / "s.yaml", f"name: s\nbase: {base.name}\naxes: {{algo: [dct-marl, path-cacc], seed: [0, 1]}}\n")
+    runs_dir = tmp_path / "runs"
+    result = CliRunner().invoke(_app(), ["sweep", str(sweep), "--no-train", "--jobs", "1", "-q",
+                                         "--runs-dir", str(runs_dir)])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    assert "trainings left: dct sweep --resume" in result.output
+    state = open_sweep(runs_dir, "2")
+    assert state.data["status"] == "training-pending" and "--no-train" in state.data["commands"][0]
+    status = {c["key"]: c["status"] for c in state.cells}
+    assert status == {"algo=dct-marl,seed=0": "pending", "algo=dct-marl,seed=1": "pending",
+                      "algo=path-cacc,seed=0": "done", "algo=path-cacc,seed=1": "done"}  # fmt: skip
+    assert all(r["kind"] == "eval" for r in list_runs(runs_dir))  # nothing trained
+    assert all(g["train_status"] == "pending" for g in state.groups.values() if g["learning"])
+    # a learner whose training is done is evaluated by a --no-train run too; the others wait
+    run = create_run(runs_dir, "s-dct-marl", 0, "train", "x", "x")
+    run.finish("done")
+    state.groups["algo=dct-marl,seed=0"].update(train_run=run.id, train_status="done")
+    jobs = pending_jobs(state, runs_dir, 1, 1, train=False)
+    assert [j["id"] for j in jobs] == ["eval:algo=dct-marl,seed=0"]
+    assert [j["id"] for j in pending_jobs(state, runs_dir, 1, 1)] == ["train:algo=dct-marl,seed=1",
+                                                                     "eval:algo=dct-marl,seed=0", "eval:algo=dct-marl,seed=1"]  # fmt: skip

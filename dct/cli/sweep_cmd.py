@@ -104,6 +104,10 @@ def sweep_command(
         "folder of policy folders) reuses the shipped policies (`dct policies`) of such trainings instead: "
         "a sweep survives a lost registry through the policies it shipped",
     ),
+    no_train: bool = typer.Option(
+        False, "--no-train", help="run only the cells that need no training (classical controllers, oracles, "
+        "learners already trained); the other cells stay pending and `dct sweep --resume ID` runs them"
+    ),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress display"),
     dry_run: bool = typer.Option(
         False, "--dry-run", help="validate the sweep file and every cell's recipes, list the cells, run and "
@@ -117,12 +121,13 @@ def sweep_command(
     """
     from dct.sweep import create_sweep, open_sweep, run_sweep
     from dct.sweep.home import STORAGES, describe_storage, storage_mode
+    from dct.sweep.runner import TRAINING_PENDING
 
     root = runs_dir or runs_dir_default()
     command = _command(("", "sweep"), ("", sweep_file), ("--resume", resume), ("--jobs", jobs), ("--ray", ray),
                        ("--ray-storage", None if ray_storage == "auto" else ray_storage),
                        ("--set", overrides or []), ("--axis", axes or []), ("--trained-from", trained_from),
-                       _runs_dir_part(runs_dir))
+                       ("--no-train", no_train), _runs_dir_part(runs_dir))
     with user_errors():
         if (sweep_file is None) == (resume is None):
             raise RecipeError("give either a SWEEP file or --resume ID")
@@ -163,7 +168,7 @@ def sweep_command(
             for why in state.skipped_policies:
                 err_console.print(f"[yellow]skipped[/] unreadable policy {why}", highlight=False)
         options = {"jobs": jobs, "ray_address": ray, "command": command, "threads": threads,
-                   "storage": ray_storage, "retries": retries}  # fmt: skip
+                   "storage": ray_storage, "retries": retries, "train": not no_train}  # fmt: skip
         try:
             if quiet:
                 state = run_sweep(state, root, **options)
@@ -181,7 +186,9 @@ def sweep_command(
     for cell in state.cells:
         if cell["status"] == "failed":
             err_console.print(f"[red]failed[/] {cell['key']}: {cell.get('error')}", highlight=False)
-    if state.data["status"] == "done":
+    if state.data["status"] in ("done", TRAINING_PENDING):
+        if state.data["status"] == TRAINING_PENDING:
+            console.print(f"trainings left: dct sweep --resume {state.id}")
         console.print(f"report with: dct report {state.id} --out docs/results/{state.spec.name}")
         return
     console.print(f"continue with: dct sweep --resume {state.id}")

@@ -21,9 +21,17 @@ def cell_tags(state: SweepState, cell: dict) -> dict:
             "axes": {**cell["values"], **cell["eval_values"]}}  # fmt: skip
 
 
-def pending_jobs(state: SweepState, runs_dir: Path, threads: int, parallel_jobs: int) -> list[dict]:
+def needs_training(state: SweepState, cell: dict) -> bool:
+    """Whether a cell cannot be evaluated before a training run of its group finishes."""
+    group = state.groups[cell["group"]]
+    return bool(group["learning"]) and group["train_status"] != "done"
+
+
+def pending_jobs(state: SweepState, runs_dir: Path, threads: int, parallel_jobs: int, train: bool = True) -> list[dict]:
     """Trainings (in group order), then evaluations (in cell order); the scheduler starts a learner's
-    evaluation as soon as its group's training is done, before the trainings still pending."""
+    evaluation as soon as its group's training is done, before the trainings still pending. train=False:
+    only the cells that need no training (classical controllers, oracles), and the evaluations of
+    learners whose training is already done; the other learning cells stay pending for a later run."""
 
     def base(kind: str, job_id: str) -> dict:
         return {"kind": kind, "id": job_id, "sweep": state.id, "sweep_dir": str(state.dir.resolve()),
@@ -31,7 +39,7 @@ def pending_jobs(state: SweepState, runs_dir: Path, threads: int, parallel_jobs:
                 "parallel_jobs": parallel_jobs}  # fmt: skip
 
     jobs = []
-    todo = [c for c in state.cells if c["status"] != "done"]
+    todo = [c for c in state.cells if c["status"] != "done" and (train or not needs_training(state, c))]
     for group, info in state.groups.items():
         if info["learning"] and info["train_status"] != "done" and any(c["group"] == group for c in todo):
             key = next(c["key"] for c in todo if c["group"] == group)

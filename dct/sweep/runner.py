@@ -12,6 +12,7 @@ from dct.registry import list_runs, pid_alive, this_process
 from dct.sweep.backends import LocalBackend, RayBackend
 from dct.sweep.display import NullDisplay, SweepDisplay
 from dct.sweep.home import RunsHome, storage_mode
+from dct.sweep.jobs import needs_training
 from dct.sweep.reconcile import reconcile
 from dct.sweep.scheduler import Scheduler
 from dct.sweep.store import SweepState
@@ -32,13 +33,20 @@ def _check_not_running(state: SweepState, runs_dir: Path) -> None:
                            "wait for it to stop")
 
 
-def _final_status(state: SweepState, stopped: bool) -> str:
+TRAINING_PENDING = "training-pending"  # a --no-train run ended with every cell it could run done
+
+
+def _final_status(state: SweepState, stopped: bool, train: bool = True) -> str:
     counts = state.counts()
     if stopped:
         return "interrupted"
     if counts.get("done", 0) == len(state.cells):
         return "done"
-    return "failed" if counts.get("failed") else "interrupted"
+    if counts.get("failed"):
+        return "failed"
+    if not train and all(c["status"] == "done" or needs_training(state, c) for c in state.cells):
+        return TRAINING_PENDING
+    return "interrupted"
 
 
 def _run_until_done_or_stopped(scheduler: Scheduler) -> None:
@@ -67,7 +75,7 @@ DEFAULT_RETRIES = 2  # how often a cell whose node was lost is run again before 
 def run_sweep(
     state: SweepState, runs_dir: str | Path, *, jobs: int | None = None, ray_address: str | None = None,
     display: SweepDisplay | None = None, command: str | None = None, threads: int = 1,
-    storage: str = "auto", retries: int = DEFAULT_RETRIES,
+    storage: str = "auto", retries: int = DEFAULT_RETRIES, train: bool = True,
 ) -> SweepState:
     """Run every cell of the sweep that is not done yet (a fresh sweep, or a resumed one).
 
@@ -82,7 +90,9 @@ def run_sweep(
     stop the sweep: running cells finish as interrupted and the sweep's status says so; `run_sweep`
     again (dct sweep --resume) runs what is left. `threads`: torch and BLAS threads per cell; the nets
     are small, and a cell with more threads than it has free cores stalls in spin-waits (a DCT-MARL
-    cell next to a busy core: 43 env steps/s at 2 threads, ~380 at 1).
+    cell next to a busy core: 43 env steps/s at 2 threads, ~380 at 1). train=False runs only the cells
+    that need no training (jobs.pending_jobs); the sweep then ends `training-pending` when those are done,
+    and a later run with train=True (dct sweep --resume) runs the trainings and their evaluations.
     """
     runs_dir = Path(runs_dir)
     _check_not_running(state, runs_dir)
@@ -100,7 +110,7 @@ def run_sweep(
             parallel = min(limit, max(1, backend.cpus() // max(1, threads)))
         home = RunsHome(state.dir, runs_dir, ship=mode == "ship") if mode != "local" else None
         scheduler = Scheduler(state, runs_dir, backend, limit, display or NullDisplay(), threads,
-                              storage=mode, home=home, retries=retries, parallel=parallel)  # fmt: skip
+                              storage=mode, home=home, retries=retries, parallel=parallel, train=train)  # fmt: skip
         state.data.update(status="running", **this_process(),
                           backend="local" if ray_address is None else f"ray:{ray_address}", jobs=parallel,
                           storage=mode, retries=retries)  # fmt: skip
@@ -108,7 +118,7 @@ def run_sweep(
         _run_until_done_or_stopped(scheduler)
     finally:
         backend.close()
-    state.data["status"] = _final_status(state, scheduler is not None and scheduler.stop)
+    state.data["status"] = _final_status(state, scheduler is not None and scheduler.stop, train)
     if state.data["status"] == "done" and mode == "ship":
         RunsHome(state.dir, runs_dir).clear()
     state.save()

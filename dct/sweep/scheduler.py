@@ -20,7 +20,8 @@ class Scheduler:
     """Runs the pending jobs of a sweep on a backend, at most `limit` at once, recording every end."""
 
     def __init__(self, state: SweepState, runs_dir: Path, backend, limit: int, display, threads: int,
-                 *, storage: str = "local", home=None, retries: int = 0, parallel: int | None = None):  # fmt: skip
+                 *, storage: str = "local", home=None, retries: int = 0, parallel: int | None = None,
+                 train: bool = True):  # fmt: skip
         self.state, self.runs_dir, self.backend, self.limit = state, runs_dir, backend, limit
         self.display, self.threads = display, threads
         self.home, self.retries = home, retries
@@ -28,7 +29,7 @@ class Scheduler:
         self.ended: set[str] = set()
         self.stop = False
         # `parallel`: how many cells will really run at once (Ray may be handed more than it runs)
-        self.pending = pending_jobs(state, runs_dir, threads, parallel or limit)
+        self.pending = pending_jobs(state, runs_dir, threads, parallel or limit, train)
         for job in self.pending:
             job.update(storage=storage, attempt=1, token=f"{job['id']}#1")
 

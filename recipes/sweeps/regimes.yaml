@@ -11,9 +11,10 @@
 #                      (recipes/paper/tuned/); retuned per regime they would be
 #                      `dct tune recipes/regimes/<regime>.yaml --set algo=<method>`
 #   the yardsticks, at their default weights (as docs/results/yardsticks* run them): lqr-cacc, dmpc-cacc
-#   the references (not deployable: privileged information), seed 0 only: oracle-lqr (every vehicle's
-#     true state) and oracle-preview (the leader's whole future: the bound every "gap to bound" is
-#     measured against); the seed draws only the channel, which neither listens to
+#   the references (not deployable: privileged information), seeds 0-2 like every other method (the seed
+#     also draws the initial gaps and, in lag-0.2-0.8, the lags, so the bound is taken on the same
+#     episodes): oracle-lqr (every vehicle's true state) and oracle-preview (the leader's whole future:
+#     the bound every "gap to bound" is measured against)
 #   dct-marl-residual  the project's best DCT-MARL recipe (recipes/quickstart-dct.yaml's algo section:
 #                      residual on PATH CACC c1 = 0), 300k steps x seeds 0-2
 #   dct-marl-residual-lqr  the same recipe with lqr-cacc (default weights) as the base it corrects: the
@@ -21,11 +22,11 @@
 #   dec-marl           300k steps x seeds 0-2
 #   leb-marl-100k, d3pg-100k  100k steps x seed 0 only: they trail everywhere today (a lower budget,
 #                      labelled by the variant name in every run and table)
-# 12 regimes x (7 classical x 3 + 2 oracles + 3 learners x 3 + 2) = 408 cells, 132 of them trainings: far
+# 12 regimes x (9 classical and oracle x 3 + 3 learners x 3 + 2) = 456 cells, 132 of them trainings: far
 # beyond 2 CPU cores; run it on Ray. The evaluation-only cells (classical and oracle) run without any
 # training with --no-train; a later --resume without it runs the trainings and their evaluations.
 #   dct sweep recipes/sweeps/regimes.yaml --dry-run    # validate and list the cells, run nothing
-#   dct sweep recipes/sweeps/regimes.yaml --no-train --jobs 1   # the 276 evaluation-only cells
+#   dct sweep recipes/sweeps/regimes.yaml --no-train --jobs 1   # the 324 evaluation-only cells
 #   dct sweep --resume <sweep-id> --ray auto           # the trainings and their evaluations
 #   dct report <sweep-id> --out docs/results/regimes-sweep
 name: regimes
@@ -58,9 +59,11 @@ algo_files:
   leb-marl-100k: {name: leb-marl}
   d3pg-100k: {name: d3pg}
 axes:
-  regime: [headway-0.5, headway-0.3, platoon-10, platoon-20, lag-0.2-0.8, cv2x-150, cv2x-300, burst-2s,
-           delay-100-300, headway-0.5-burst-2s, headway-0.3-delay-100-300, headway-0.3-cv2x-300]
+  # seed first: a partial run has every regime at seed 0 before any at seed 1; the regimes where the radio
+  # weighs >= 1.25 first, the long platoons (the dearest cells) last
   seed: [0, 1, 2]
+  regime: [headway-0.3-delay-100-300, headway-0.3, headway-0.5-burst-2s, burst-2s, headway-0.3-cv2x-300, headway-0.5,
+           cv2x-150, cv2x-300, delay-100-300, lag-0.2-0.8, platoon-10, platoon-20]
   algo: [oracle-preview, oracle-lqr, lqr-cacc, dmpc-cacc, path-cacc-tuned, acc-tuned, ploeg-cacc-tuned, dwoc-tuned,
          dcacc-tuned, dct-marl-residual, dct-marl-residual-lqr, dec-marl, leb-marl-100k, d3pg-100k]
 set:
@@ -70,4 +73,3 @@ algo_set:
   d3pg-100k: {train.total_steps: 100000}
 exclude:
   - {algo: [leb-marl-100k, d3pg-100k], seed: [1, 2]}
-  - {algo: [oracle-preview, oracle-lqr], seed: [1, 2]}
