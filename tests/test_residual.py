@@ -11,7 +11,7 @@ from dct.agents.policy import PolicyController
 from dct.controllers.cacc import PathCacc
 from dct.core.errors import RecipeError
 from dct.loops.env import EpisodeSpec, VecPlatoonEnv
-from dct.methods import LEARNING_ALGOS
+from dct.methods import LEARNING_ALGOS, PathCaccConfig
 from tests.helpers import constant_leader, make_recipe
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
@@ -19,6 +19,7 @@ pytestmark = pytest.mark.usefixtures("one_torch_thread")
 LOSSY = {"model": "abstract", "abstract": {"loss": {"kind": "bernoulli", "p": 0.3},
                                            "delay": {"kind": "uniform", "low_ms": 10, "high_ms": 250}}}
 BASE = {"name": "path-cacc", "c1": 0.0}
+BASE_CFG = PathCaccConfig(**BASE)
 
 
 def _recipe(algo: str = "dct-marl", range_mps2: float = 0.5, **sections):
@@ -98,3 +99,20 @@ def test_a_learning_base_is_refused():
         make_recipe(algo={"name": "dct-marl", "residual": {"base": {"name": "dec-marl"}}})
     with pytest.raises(RecipeError, match="range_mps2"):
         make_recipe(algo={"name": "dct-marl", "residual": {"base": BASE, "range_mps2": 0}})
+
+
+def test_lqr_cacc_is_a_base_a_residual_policy_drives_exactly():
+    """The regimes sweep's dct-marl-residual-lqr: with a zero correction the policy is lqr-cacc, in the
+    learner's act and in the numpy act of evaluation alike."""
+    from dct.controllers.lqr import LqrCacc
+
+    recipe = make_recipe(algo={"name": "dct-marl", "residual": {"base": {"name": "lqr-cacc"}, "range_mps2": 1.0}},
+                         channel=LOSSY, sim={"backend": "numpy", "envs": 2}, platoon={"radar": True})  # fmt: skip
+    learner = make_learner(recipe, 2)
+    _, obs = _driven(_recipe(platoon={"radar": True}))
+    _zero_head(learner)
+    base = np.clip(LqrCacc(recipe.algo.residual.base, recipe.platoon).act(obs)[0], -3.0, 3.0)
+    assert np.abs(base - np.clip(PathCacc(BASE_CFG, recipe.platoon).act(obs)[0], -3.0, 3.0)).max() > 1e-3
+    command, _, extras = learner.act(obs, explore=False)
+    np.testing.assert_allclose(command, base, atol=1e-12)
+    np.testing.assert_allclose(PolicyController(learner, 0).act(obs)[0], base, atol=1e-12)
