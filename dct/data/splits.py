@@ -44,6 +44,15 @@ def eval_refs(profiles: list[str], splits: list[str]) -> list[str]:
     return refs
 
 
+TEST_WINDOW_STEPS = 500  # every test-split leader holds at least 501 samples (50 s); README there
+
+
+def eval_window_steps(ref: str, window_steps: int) -> int:
+    """The steps an eval episode of `ref` lasts: the test split's leaders are 50-59 s long, so theirs is
+    TEST_WINDOW_STEPS at most, whether the split or the recipe's eval.profiles names them."""
+    return min(window_steps, TEST_WINDOW_STEPS) if split_of(ref) == TEST_SPLIT else window_steps
+
+
 def test_split_refs(refs: list[str]) -> list[str]:
     """The refs (names or paths) that are test-split profiles (what training must refuse)."""
     return [r for r in refs if split_of(r) == TEST_SPLIT]

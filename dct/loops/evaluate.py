@@ -23,14 +23,13 @@ from dct.core.errors import ControllerError, DctError
 from dct.core.recipe import Recipe, recipe_to_yaml
 from dct.core.step_arrays import StepArrays, raise_if_diverged
 from dct.data.leaders import resolve_profile
-from dct.data.splits import TEST_SPLIT, eval_refs, split_of
+from dct.data.splits import TEST_WINDOW_STEPS, eval_refs, eval_window_steps
 from dct.loops.env import EpisodeSpec, VecPlatoonEnv
 from dct.record.options import recorder_options
 from dct.record.writer import McapRecorder, NullRecorder
 from dct.registry import Run, create_run, write_bytes_atomic
 from dct.registry.lifecycle import run_lifecycle
 
-TEST_WINDOW_STEPS = 500  # every test-split leader holds at least 501 samples (50 s); README there
 
 ProgressFn = Callable[[int], None]
 
@@ -159,7 +158,7 @@ def _refs_by_window(recipe: Recipe) -> dict[int, list[str]]:
     window = recipe.leader.window_steps
     groups: dict[int, list[str]] = {}
     for ref in eval_refs(recipe.eval.profiles, recipe.eval.splits):
-        steps = min(window, TEST_WINDOW_STEPS) if split_of(ref) == TEST_SPLIT else window
+        steps = eval_window_steps(ref, window)
         groups.setdefault(steps, []).append(ref)
     return groups
 

@@ -7,6 +7,7 @@ import numpy as np
 from dct.core.errors import LeaderProfileError, RecipeError
 from dct.core.recipe import Recipe
 from dct.data.leaders import LeaderProfile, resolve_profile, training_profiles
+from dct.data.splits import eval_window_steps
 from dct.platoon.dynamics import START_MARGIN_M, desired_gap_m
 
 
@@ -33,14 +34,16 @@ def check_recipe(recipe: Recipe) -> list[str]:
         pool = training_profiles(recipe.leader, dt, recipe.seed) if recipe.is_learning else []
     except LeaderProfileError as exc:
         raise RecipeError(str(exc)) from None
-    for prof in profiles:
-        if prof.max_offset(window) < recipe.eval.offset_steps:
+    for ref, prof in zip(recipe.eval.profiles, profiles, strict=True):
+        steps = eval_window_steps(ref, window)  # what evaluation drives (a test-split leader: shorter)
+        if prof.max_offset(steps) < recipe.eval.offset_steps:
             raise RecipeError(
                 f"eval.profiles: {prof.name} has {prof.steps} samples, eval needs "
-                f"{recipe.eval.offset_steps + window + 1} (offset_steps + window_steps + 1)"
+                f"{recipe.eval.offset_steps + steps + 1} (offset_steps + window_steps + 1)"
             )
     if recipe.sim.backend == "sumo":
-        needs = [(p, p.travel_m(window, recipe.eval.offset_steps)) for p in profiles]
+        needs = [(p, p.travel_m(eval_window_steps(ref, window), recipe.eval.offset_steps))
+                 for ref, p in zip(recipe.eval.profiles, profiles, strict=True)]
         needs += [(p, max_travel_m(p, window)) for p in pool]
         for prof, travel in needs:
             need = START_MARGIN_M + platoon_length_m(recipe, float(prof.speed_mps.max())) + travel

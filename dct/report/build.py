@@ -6,11 +6,12 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from dct.core.errors import DctError
-from dct.registry import now_utc, write_text_atomic
+from dct.registry import now_utc, write_bytes_atomic, write_text_atomic
 from dct.report.budget import budget_section
 from dct.report.curves import reward_section
 from dct.report.fair import fair_section
 from dct.report.figure_sections import comparison_section, heatmap_section, traces_section
+from dct.report.regimes import is_regime_sweep
 from dct.report.robustness import robustness_section
 from dct.report.rows import ReportInputs, gather
 from dct.report.seed_stats import seed_section
@@ -50,6 +51,8 @@ def build_report(sweep_ids: Sequence[str], runs_dir: str | Path, out_dir: str | 
     states = [open_sweep(runs_dir, sid) for sid in sweep_ids]
     for state in states:  # what finished counts, even where sweep.json missed it
         adopt_finished(state, runs_dir)
+    if any(is_regime_sweep(s) for s in states):
+        return regime_page(states, runs_dir, out_dir, command)
     inputs = gather(states, runs_dir, out_dir, stress)
     md = header(inputs, command)
     for section in SECTIONS:
@@ -58,6 +61,21 @@ def build_report(sweep_ids: Sequence[str], runs_dir: str | Path, out_dir: str | 
             "profile": inputs.profile, "fair": inputs.fair,
             "log_damage": [str(d) for d in inputs.damage]}  # fmt: skip
     return "\n".join(md).rstrip() + "\n", data
+
+
+def regime_page(states, runs_dir: Path, out_dir: Path, command: str | None) -> tuple[str, dict]:
+    """A regime sweep's page (dct.report.regimes) and its records; gap_to_bound.png is written into out_dir."""
+    from dct.analysis.bound import TEST
+    from dct.report.regimes import records_json, regime_report, render_figure, render_markdown
+
+    skipped: list[str] = []
+    report = regime_report(states, runs_dir, skipped)
+    commands = [c for s in states for c in s.data.get("commands") or [f"dct sweep {s.data.get('sweep_file')}"]]
+    commands.append(command or f"dct report {' '.join(s.id for s in states)} --out {out_dir}")
+    render_figure(report, out_dir / "gap_to_bound.png")
+    split_name = "test split" if report.split == TEST else "eval profiles (no test split ran)"
+    md = render_markdown(report, commands, split_name=split_name)
+    return md, {"records_json": records_json(report), "log_damage": skipped}
 
 
 def write_report(sweep_ids: Sequence[str], runs_dir: str | Path, out_dir: str | Path,
@@ -69,5 +87,7 @@ def write_report(sweep_ids: Sequence[str], runs_dir: str | Path, out_dir: str | 
     if damage is not None:
         damage.extend(data["log_damage"])
     path = Path(out_dir) / "README.md"
+    if "records_json" in data:  # a regime page's rows as data, beside it
+        write_bytes_atomic(Path(out_dir) / "records.json", data["records_json"])
     write_text_atomic(path, text)
     return path

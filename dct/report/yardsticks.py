@@ -71,7 +71,8 @@ def _family(source: str) -> str:
     return re.sub(r"-s\d+$", "", source)
 
 
-def _kind(method: str) -> str:
+def kind_of(method: str) -> str:
+    """oracle | yardstick | learned | classical, from the method registry."""
     m = METHODS[method]
     return "oracle" if m.oracle else "yardstick" if m.yardstick else "learned" if m.learns else "classical"
 
@@ -93,46 +94,70 @@ def _episode_scores(metrics: dict, split: str) -> tuple[list[str], list[float], 
     return keys, s_all, s_rest, jerk, gap, hits
 
 
+@dataclass(frozen=True)
+class RowRuns:
+    """The eval runs of one table row: which method, what it senses, and each run's (source, id, metrics.json)."""
+
+    method: str
+    information: str
+    runs: list[tuple[str, str, dict]]
+
+
 def yardstick_records(evaluated: Sequence[tuple[object, object, dict]]) -> list[YardstickRecord]:
     """Records from dct.loops.yardsticks.evaluate_contenders' (contender, run, metrics.json) triples."""
-    groups: dict[str, list[tuple[object, object, dict]]] = {}
-    for item in evaluated:
-        c = item[0]
+    groups: dict[str, RowRuns] = {}
+    for c, run, metrics in evaluated:
         row = _row_name(c)
-        groups.setdefault(row, []).append(item)
+        if row not in groups:
+            method = c.recipe.algo.name
+            groups[row] = RowRuns(method, information(method, c.recipe.platoon.radar), [])
+        groups[row].runs.append((c.source, run.id, metrics))
+    return sort_records(records_of(groups))
+
+
+def split_figures(metrics_list: Sequence[dict], split: str) -> SplitFigures | None:
+    """One row's figures on one split from its runs' metrics.json (each run one seed), the gap to the
+    bound left unset; None when the first run has no episode of that split."""
+    per = [_episode_scores(metrics, split) for metrics in metrics_list]
+    if not per or not per[0][0]:
+        return None
+    keys = per[0][0]
+    matrix = np.array([[dict(zip(p[0], p[1], strict=True)).get(k, math.nan) for k in keys] for p in per])
+    rest = np.array([[dict(zip(p[0], p[2], strict=True)).get(k, math.nan) for k in keys] for p in per])
+    # one seed: its episodes are the resampled runs (one task); several: seeds within each episode
+    est = bootstrap_aggregate(matrix.T if len(per) == 1 else matrix)
+    return SplitFigures(
+        episodes=len(keys), s_all=est.value, s_lo=est.lo, s_hi=est.hi,
+        s_cav2_5=float(np.nanmean(rest)), per_seed=[float(np.nanmean(r)) for r in matrix],
+        gap_to_bound=None, worst_jerk_mps3=float(np.nanmean([np.nanmean(p[3]) for p in per])),
+        min_gap_m=float(np.nanmin([np.nanmin(p[4]) for p in per])), collisions=int(sum(p[5] for p in per)),
+        episode_s={k: float(v) for k, v in zip(keys, np.nanmean(matrix, axis=0), strict=True)},
+    )  # fmt: skip
+
+
+def records_of(groups: dict[str, RowRuns]) -> list[YardstickRecord]:
+    """One record per row, in the order given, each split's gap to the bound filled from the bound's row
+    (the registry's bound method) among them."""
     records = []
-    for row, items in groups.items():
-        c0 = items[0][0]
-        method = c0.recipe.algo.name
-        splits = {}
-        for split in SPLITS:
-            per = [_episode_scores(metrics, split) for _, _, metrics in items]
-            if not per or not per[0][0]:
-                continue
-            keys = per[0][0]
-            matrix = np.array([[dict(zip(p[0], p[1], strict=True)).get(k, math.nan) for k in keys] for p in per])
-            rest = np.array([[dict(zip(p[0], p[2], strict=True)).get(k, math.nan) for k in keys] for p in per])
-            # one seed: its episodes are the resampled runs (one task); several: seeds within each episode
-            est = bootstrap_aggregate(matrix.T if len(items) == 1 else matrix)
-            splits[split] = SplitFigures(
-                episodes=len(keys), s_all=est.value, s_lo=est.lo, s_hi=est.hi,
-                s_cav2_5=float(np.nanmean(rest)), per_seed=[float(np.nanmean(r)) for r in matrix],
-                gap_to_bound=None, worst_jerk_mps3=float(np.nanmean([np.nanmean(p[3]) for p in per])),
-                min_gap_m=float(np.nanmin([np.nanmin(p[4]) for p in per])), collisions=int(sum(p[5] for p in per)),
-                episode_s={k: float(v) for k, v in zip(keys, np.nanmean(matrix, axis=0), strict=True)},
-            )  # fmt: skip
+    for row, g in groups.items():
+        splits = {split: f for split in SPLITS if (f := split_figures([m for _, _, m in g.runs], split)) is not None}
         records.append(YardstickRecord(
-            row=row, method=method, kind=_kind(method), information=information(method, c0.recipe.platoon.radar),
-            sources=[it[0].source for it in items], run_ids=[it[1].id for it in items], seeds=len(items), splits=splits,
+            row=row, method=g.method, kind=kind_of(g.method), information=g.information,
+            sources=[source for source, _, _ in g.runs], run_ids=[rid for _, rid, _ in g.runs], seeds=len(g.runs),
+            splits=splits,
         ))  # fmt: skip
     bound = next((r for r in records if r.method == BOUND), None)
     for r in records:  # the gap needs the bound's row, so it is filled once every row is computed
         for split, f in r.splits.items():
             b = bound.splits.get(split) if bound else None
             r.splits[split] = replace(f, gap_to_bound=gap_to_bound(f.s_all, b.s_all if b else None))
-    out = records
+    return records
+
+
+def sort_records(records: Sequence[YardstickRecord]) -> list[YardstickRecord]:
+    """Oracles, yardsticks, classical controllers, learners; within each, best all-CAV S_i first."""
     order = {"oracle": 0, "yardstick": 1, "classical": 2, "learned": 3}
-    return sorted(out, key=lambda r: (order[r.kind], r.splits.get(TEST, r.splits.get(TRAIN)).s_all if r.splits else 0))
+    return sorted(records, key=lambda r: (order[r.kind], r.splits.get(TEST, r.splits.get(TRAIN)).s_all if r.splits else 0))
 
 
 def _row_name(c) -> str:
