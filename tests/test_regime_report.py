@@ -1,0 +1,88 @@
+"""The regime report (`dct report` of a sweep with a regime axis): one cell re-derived from its runs."""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+
+import numpy as np
+import orjson
+
+from dct.registry import find_run
+from dct.report import write_report
+from dct.report.regimes import EVAL_PENDING, LOWER_BUDGET, TRAINING_PENDING, strip_runs_dir
+from dct.sweep import create_sweep, run_sweep
+
+TINY = {"sim": {"backend": "numpy", "envs": 1}, "leader": {"window_steps": 40},
+        "eval": {"profiles": ["i80_0400_veh2139", "i80_0400_veh2441"], "seeds": [0]},
+        "channel": {"model": "abstract", "abstract": {"loss": {"kind": "bernoulli", "p": 0.4},
+                                                      "delay": {"kind": "constant", "ms": 200}}}}  # fmt: skip
+
+
+def _regime(headway_s: float) -> str:
+    return json.dumps({**TINY, "name": f"h{headway_s}", "algo": {"name": "acc"}, "platoon": {"headway_s": headway_s}})
+
+
+def _sweep(tmp_path, seeds: str = "[0, 1]"):
+    sweep = tmp_path / "s.yaml"
+    sweep.write_text(f"name: s\nbase: a.yaml\nregimes: {{short: {_regime(0.6)}, long: {_regime(1.0)}}}\n"
+                     f"axes:\n  regime: [short, long]\n  seed: {seeds}\n  algo: [oracle-preview, path-cacc, dct-marl]\n")  # fmt: skip
+    (tmp_path / "a.yaml").write_text(_regime(1.0))
+    return sweep
+
+
+def _all_cav_s(metrics: dict) -> float:
+    """The all-CAV mean S_i of one run, by hand: per episode the mean over its CAVs, then over episodes."""
+    return float(np.mean([np.mean(ep["metrics"]["string_stability"]) for ep in metrics["per_episode"]]))
+
+
+def test_a_regime_page_cell_is_re_derived_from_its_runs_and_learners_read_training_pending(tmp_path):
+    runs_dir, out = tmp_path / "runs", tmp_path / "page"
+    state = create_sweep(_sweep(tmp_path), runs_dir)
+    state = run_sweep(state, runs_dir, jobs=1, train=False, command="dct sweep s.yaml --no-train --runs-dir /x/runs")
+    assert state.data["status"] == "training-pending"
+    # one evaluation-only cell that never ran (its run gone from the registry, so reconciling cannot find it)
+    left = next(c for c in state.cells if c["key"] == "regime=long,seed=1,algo=path-cacc")
+    shutil.rmtree(find_run(runs_dir, left["run"]).dir)
+    left.update(status="pending", run=None)
+    state.save()
+    write_report([state.id], runs_dir, out, command=f"dct report {state.id} --out page")
+    page = (out / "README.md").read_text()
+    rows = {(r["regime"], r["algo"]): r for r in orjson.loads((out / "records.json").read_bytes())["rows"]}
+
+    def runs_of(key_part: str) -> list[dict]:
+        return [orjson.loads((find_run(runs_dir, c["run"]).dir / "metrics.json").read_bytes())
+                for c in state.cells if c["key"].startswith(key_part) and c["status"] == "done"]  # fmt: skip
+
+    # the short regime's PATH CACC: mean over its two seeds of each seed's all-CAV mean S_i
+    path = rows[("short", "path-cacc")]["record"]["splits"]["train"]
+    mine = [_all_cav_s(m) for m in runs_of("regime=short,seed=0,algo=path-cacc") + runs_of("regime=short,seed=1,algo=path-cacc")]
+    assert len(mine) == 2 and math.isclose(path["s_all"], np.mean(mine), rel_tol=1e-12)
+    bound = [_all_cav_s(m) for m in runs_of("regime=short,seed=0,algo=oracle-preview") + runs_of("regime=short,seed=1,algo=oracle-preview")]
+    assert math.isclose(path["gap_to_bound"], (np.mean(mine) - np.mean(bound)) / np.mean(bound), rel_tol=1e-9)
+    assert path["s_lo"] <= path["s_all"] <= path["s_hi"]
+    assert path["s_lo"] < path["s_hi"]  # two seeds that differ: a seed-level interval
+    assert f"| PATH CACC | classical | radar + V2V | 2 × 2 | {path['s_all']:.4f} [{path['s_lo']:.4f}, {path['s_hi']:.4f}] |" in page
+    # the learner never trained: "training pending", no number; the stopped cell: a labelled lower budget
+    assert rows[("short", "dct-marl")]["pending"] == TRAINING_PENDING and rows[("short", "dct-marl")]["record"] is None
+    assert TRAINING_PENDING in page and "DCT-MARL: not run (training pending)." in page
+    long_path = rows[("long", "path-cacc")]
+    assert long_path["lower_budget"] and long_path["record"]["seeds"] == 1 and long_path["planned_seeds"] == 2
+    assert "1 of 2 seeds × 2 " + LOWER_BUDGET in page
+    # the gap on the long regime is against the bound's seed-0 run only (the seed the row ran)
+    long_bound = _all_cav_s(runs_of("regime=long,seed=0,algo=oracle-preview")[0])
+    long_mine = _all_cav_s(runs_of("regime=long,seed=0,algo=path-cacc")[0])
+    assert math.isclose(long_path["record"]["splits"]["train"]["gap_to_bound"], (long_mine - long_bound) / long_bound, rel_tol=1e-9)
+    # the page names the commands that regenerate it, without the machine's runs dir; the figure is there
+    assert f"dct report {state.id} --out page" in page and "dct sweep s.yaml --no-train" in page and "/x/runs" not in page
+    assert (out / "gap_to_bound.png").stat().st_size > 1000
+    assert "## short" in page and "## long" in page and "No DCT-MARL cell has run yet" in page
+
+
+def test_a_row_nothing_finished_of_reads_evaluation_pending():
+    from dct.report.regimes import RegimeRow
+
+    row = RegimeRow("r", "acc", "ACC", "acc", "classical", 3, 42, "test", None, EVAL_PENDING)
+    assert row.figures is None and not row.lower_budget and row.budget == "0 of 3"
+    assert strip_runs_dir("dct sweep x.yaml --jobs 1 --runs-dir /a/b -q") == "dct sweep x.yaml --jobs 1 -q"
