@@ -11,7 +11,8 @@ from dct.core.errors import RecipeError
 from dct.core.recipe import LeaderConfig
 from dct.data import splits
 from dct.data.leaders import bundled_profiles, resolve_profile
-from dct.loops.evaluate import TEST_WINDOW_STEPS, eval_batches, total_eval_steps
+from dct.data.splits import TEST_WINDOW_STEPS
+from dct.loops.evaluate import eval_batches, total_eval_steps
 from dct.loops.train import train
 from dct.registry import list_runs
 from tests.helpers import make_recipe
@@ -78,3 +79,14 @@ def test_training_refuses_test_split_leaders_before_any_run_exists(runs_dir, ref
     with pytest.raises(RecipeError, match="test split"):
         train(recipe, runs_dir)
     assert not runs_dir.exists() or not list_runs(runs_dir)
+
+
+def test_a_test_leader_named_in_eval_profiles_is_checked_against_the_window_it_is_driven():
+    from dct.loops.validate import check_recipe
+
+    test_leader = splits.split_profiles("test")[0]  # 50-59 s long: shorter than a 600-step window
+    recipe = make_recipe(eval={"profiles": [test_leader]}, leader={"window_steps": 600})
+    assert eval_batches(recipe)[0].window_steps == TEST_WINDOW_STEPS
+    check_recipe(recipe)  # evaluation drives it for TEST_WINDOW_STEPS, which it holds
+    with pytest.raises(RecipeError, match="eval.profiles"):  # 100 + 500 + 1 samples: more than it holds
+        check_recipe(make_recipe(eval={"profiles": [test_leader], "offset_steps": 100}, leader={"window_steps": 600}))

@@ -23,13 +23,12 @@ from dct.core.errors import ControllerError, DctError
 from dct.core.recipe import Recipe, recipe_to_yaml
 from dct.core.step_arrays import StepArrays, raise_if_diverged
 from dct.data.leaders import resolve_profile
-from dct.data.splits import TEST_WINDOW_STEPS, eval_refs, eval_window_steps
+from dct.data.splits import eval_refs, eval_window_steps
 from dct.loops.env import EpisodeSpec, VecPlatoonEnv
 from dct.record.options import recorder_options
 from dct.record.writer import McapRecorder, NullRecorder
 from dct.registry import Run, create_run, write_bytes_atomic
 from dct.registry.lifecycle import run_lifecycle
-
 
 ProgressFn = Callable[[int], None]
 
