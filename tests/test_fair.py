@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dct.analysis.summary import SCALARS, summary_data, verdict_lines, verdicts
+from dct.analysis.summary import SCALARS, summary_cells, summary_data, verdict_lines, verdicts
 from dct.core.errors import RecipeError
 from dct.core.recipe import load_recipe_dict, recipe_from_dict
 from dct.sweep import cell_recipes, create_sweep, expand_cells, load_sweep_file, open_sweep
@@ -113,6 +113,7 @@ def test_summary_cells_are_per_seed_means_then_the_mean_over_seeds():
     assert (train["split"], test["split"]) == ("train", "test")
     assert train["size"]["n_seeds"] == 3 and train["size"]["episodes_per_seed"] == [3, 3, 3]
     by_hand = {
+        "s_all": lambda ep: np.mean(ep["metrics"]["string_stability"]),  # every CAV: the headline
         "s_mean": lambda ep: np.mean(ep["metrics"]["string_stability"][1:]),  # CAV2.. only
         "jerk_max": lambda ep: max(ep["metrics"]["rms_jerk_mps3"]),
         "min_gap": lambda ep: min(ep["metrics"]["min_gap_m"]),
@@ -124,8 +125,9 @@ def test_summary_cells_are_per_seed_means_then_the_mean_over_seeds():
             est = row["mean"][name]
             assert est["value"] == pytest.approx(np.mean(seeds)), (split, name)
             assert min(seeds) - 1e-12 <= est["lo"] <= est["value"] <= est["hi"] <= max(seeds) + 1e-12
-        assert row["iqm"]["s_mean"]["value"] == pytest.approx(row["mean"]["s_mean"]["value"])  # symmetric values: IQM = mean
-    assert [m["key"] for m in data["scalars"]][:2] == ["s_mean", "s_mean.iqm"]
+        assert row["iqm"]["s_all"]["value"] == pytest.approx(row["mean"]["s_all"]["value"])  # symmetric values: IQM = mean
+    assert [m["key"] for m in data["scalars"]][:3] == ["s_all", "s_all.iqm", "s_mean"]  # the headline first
+    assert "gap" not in {m["key"] for m in data["scalars"]}  # no bound row: no gap column
     assert "min_ttc" not in {m["name"] for m in data["scalars"]}  # no episode has a TTC: left out
     assert "cut_pct" not in {m["name"] for m in data["scalars"]}
     assert test["collisions"] == 0 and train["collided_episodes"] == 0
@@ -135,14 +137,27 @@ def _methods(spec: dict[str, tuple[float, float]]) -> dict:
     """summary_data of methods whose S_i are offset (centre) ± spread over three seeds, train split only."""
     per_split = {"train": [(label, [(s, _split(_run(centre + spread * (s - 1)), "train")) for s in range(3)])
                            for label, (centre, spread) in spec.items()]}  # fmt: skip
-    return summary_data(per_split, scalars=("s_mean", "jerk_max"), reps=300)
+    return summary_data(per_split, scalars=("s_all", "jerk_max"), reps=300)
 
 
 def test_bold_only_where_the_best_interval_clears_every_other():
     data = _methods({"A": (0.10, 0.001), "B": (0.40, 0.001), "C": (0.41, 0.001)})
-    assert data["best"]["train"]["s_mean"] == [0]
+    assert data["best"]["train"]["s_all"] == [0]
     close = _methods({"A": (0.10, 0.05), "B": (0.12, 0.05)})
-    assert close["best"]["train"]["s_mean"] == []
+    assert close["best"]["train"]["s_all"] == []
+
+
+def test_a_bound_row_gives_every_row_its_gap_after_the_headline_and_is_no_verdict():
+    data = summary_data({"train": [(label, [(s, _split(_run(centre + 0.001 * (s - 1)), "train")) for s in range(3)])
+                                   for label, centre in (("bound", 0.10), ("DCT-MARL", 0.20), ("PATH", 0.30))]},
+                        scalars=("s_all", "jerk_max"), reps=200, bound="bound")  # fmt: skip
+    assert [m["key"] for m in data["scalars"]] == ["s_all", "s_all.iqm", "gap", "jerk_max"]
+    s = {r["method"]: r["mean"]["s_all"]["value"] for r in data["rows"]}
+    for row in data["rows"]:
+        assert row["gap_to_bound"] == pytest.approx((s[row["method"]] - s["bound"]) / s["bound"])
+    assert summary_cells(data, 1)[2] == (f"{100 * (s['DCT-MARL'] - s['bound']) / s['bound']:+.1f} %", False)
+    assert summary_cells(data, 0)[2][0] == "+0.0 %"
+    assert {v.scalar for v in verdicts(data, "DCT-MARL", ["PATH"])} == {"s_all", "jerk_max"}  # the gap is derived
 
 
 def test_verdicts_win_tie_lose_against_the_best_opponent_by_ci_separation():
@@ -151,8 +166,8 @@ def test_verdicts_win_tie_lose_against_the_best_opponent_by_ci_separation():
     found = {(v.split, v.scalar): v for v in verdicts(data, "DCT-MARL", ["ACC tuned", "PATH CACC tuned"])}
     assert verdict_lines(data, "DCT-MARL", ["ACC tuned"], "tuned classical controller")[0] == (
         "**DCT-MARL beats the best tuned classical controller on string stability on every split.**")
-    assert found[("train", "s_mean")].outcome == "wins"
-    assert found[("train", "s_mean")].opponent == "PATH CACC tuned"  # the best opponent on that metric
+    assert found[("train", "s_all")].outcome == "wins"
+    assert found[("train", "s_all")].opponent == "PATH CACC tuned"  # the best opponent on that metric
     assert found[("train", "jerk_max")].outcome == "wins"  # jerk = 2 + offset: lower offset, lower jerk
     worse = _methods({"DCT-MARL": (0.50, 0.001), "PATH CACC tuned": (0.20, 0.001)})
     assert {v.outcome for v in verdicts(worse, "DCT-MARL", ["PATH CACC tuned"])} == {"loses"}
@@ -163,7 +178,7 @@ def test_verdicts_win_tie_lose_against_the_best_opponent_by_ci_separation():
                         "training profiles.**")
     assert lines[1] == ("Against the best tuned classical controller on each metric and split (by 95 % CI "
                         "separation), DCT-MARL wins 0, ties 0 and loses 2 of 2 comparisons.")  # fmt: skip
-    assert lines[2].startswith("On S_i CAV2–5 on the training profiles, DCT-MARL is beaten by PATH CACC tuned: ")
+    assert lines[2].startswith("On S_i all CAVs on the training profiles, DCT-MARL is beaten by PATH CACC tuned: ")
     assert sum(line.startswith("- **loses** · training profiles · ") for line in lines) == 2
     assert verdict_lines(worse, "DCT-MARL", [], "x") == ["DCT-MARL or every x has no finished evaluation: no verdict."]
 
@@ -173,7 +188,7 @@ def test_every_scalar_has_a_direction_and_a_heading():
 
     heads = [scalar_heading({"label": s.label, "unit": s.unit, "lower_is_better": s.lower_is_better})
              for s in SCALARS.values()]  # fmt: skip
-    assert heads[0] == "S_i CAV2–5 ↓" and "min gap [m] ↑" in heads and json.dumps(heads)
+    assert heads[:2] == ["S_i all CAVs ↓", "S_i CAV2–5 (secondary) ↓"] and "min gap [m] ↑" in heads and json.dumps(heads)
 
 
 # --------------------------------------------------------------------------- the report's fair page
@@ -243,7 +258,7 @@ def test_fair_page_leads_with_the_tuned_vs_learner_table_whose_numbers_are_the_r
     table = _md_rows(md, "## The fair comparison")
     assert [r[:3] for r in table] == [["PATH CACC tuned", "training profiles", "2 × 2"], ["", "test split", "2 × 42"],
                                       ["DCT-MARL", "training profiles", "2 × 2"], ["", "test split", "2 × 42"]]  # fmt: skip
-    # every S_i cell by hand: each run's metrics.json, per episode the mean over CAV2-5, per seed the mean,
+    # every S_i cell by hand: each run's metrics.json, per episode the mean over every CAV, per seed the mean,
     # then the mean over the seeds
     for label, (algo, sweep) in {"PATH CACC tuned": ("path-cacc-tuned", ids[1]), "DCT-MARL": ("dct-marl", ids[0])}.items():
         state = open_sweep(runs_dir, sweep)
@@ -253,26 +268,26 @@ def test_fair_page_leads_with_the_tuned_vs_learner_table_whose_numbers_are_the_r
             per_seed = []
             for run in runs:
                 eps = json.loads((run.dir / "metrics.json").read_text())["per_episode"]
-                per_seed.append(np.mean([np.mean(ep["metrics"]["string_stability"][1:]) for ep in eps
+                per_seed.append(np.mean([np.mean(ep["metrics"]["string_stability"]) for ep in eps
                                          if (ep["split"] == "test") == (split == "test")]))  # fmt: skip
             k = next(i for i, r in enumerate(data["fair"]["rows"]) if r["method"] == label and r["split"] == split)
-            est = data["fair"]["rows"][k]["mean"]["s_mean"]
+            est = data["fair"]["rows"][k]["mean"]["s_all"]
             assert est["value"] == pytest.approx(np.mean(per_seed))
             shown = table[[i for i, r in enumerate(table) if r[0] == label][0] + row][3]
             assert shown == format_interval(est)
     # the verdicts: one per scalar and split, each the CI separation of the two rows it names
     found = verdicts(data["fair"], "DCT-MARL", ["PATH CACC tuned"])
     assert len(found) == 2 * len([m for m in data["fair"]["scalars"] if m["stat"] == "mean"])
-    iqm = data["fair"]["rows"][0]["iqm"]["s_mean"]  # S_i's IQM beside its mean
-    assert table[0][4] == format_interval(iqm) and "S_i CAV2–5 IQM ↓" in md
-    s_test = next(v for v in found if v.split == "test" and v.scalar == "s_mean")
+    iqm = data["fair"]["rows"][0]["iqm"]["s_all"]  # S_i's IQM beside its mean
+    assert table[0][4] == format_interval(iqm) and "S_i all CAVs IQM ↓" in md and "S_i CAV2–5 (secondary) ↓" in md
+    s_test = next(v for v in found if v.split == "test" and v.scalar == "s_all")
     assert s_test.outcome == ("wins" if s_test.mine["hi"] < s_test.theirs["lo"] else
                               "loses" if s_test.theirs["hi"] < s_test.mine["lo"] else "ties")  # fmt: skip
-    beaten = any(v.outcome != "wins" for v in found if v.scalar == "s_mean")
+    beaten = any(v.outcome != "wins" for v in found if v.scalar == "s_all")
     assert ("**DCT-MARL does not beat the best tuned classical controller on string stability" in first_section) == beaten
     phrase = {"wins": "beats", "ties": "does not separate from", "loses": "is beaten by"}[s_test.outcome]
-    assert f"On S_i CAV2–5 on the test split, DCT-MARL {phrase} PATH CACC tuned" in first_section
-    assert f"- **{s_test.outcome}** · test split · S_i CAV2–5: DCT-MARL {format_interval(s_test.mine)}" in first_section
+    assert f"On S_i all CAVs on the test split, DCT-MARL {phrase} PATH CACC tuned" in first_section
+    assert f"- **{s_test.outcome}** · test split · S_i all CAVs: DCT-MARL {format_interval(s_test.mine)}" in first_section
     # the defaults join in the table of every method; names say tuned and default
     every = _md_rows(md, "### Every method, default gains too")
     assert {r[0] for r in every if r[0]} == {"PATH CACC default", "PATH CACC tuned", "DCT-MARL"}

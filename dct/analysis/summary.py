@@ -1,5 +1,6 @@
-"""One line per method and split: scalar episode metrics (mean S_i over CAV2–5, worst RMS jerk, min gap
-and TTC, collisions, safety cut share) with seed-level statistics, and where methods win, tie and lose."""
+"""One line per method and split: scalar episode metrics (the headline mean S_i over all CAVs, the secondary
+mean over CAV2–5, worst RMS jerk, min gap and TTC, collisions, safety cut share) with seed-level statistics,
+the gap to the preview bound where the bound's row is there, and where methods win, tie and lose."""
 
 from __future__ import annotations
 
@@ -53,7 +54,8 @@ class Scalar:
 SCALARS: dict[str, Scalar] = {
     s.name: s
     for s in (
-        Scalar("s_mean", "S_i CAV2–5", "", True, _reduce("string_stability", _mean, first_cav=1)),
+        Scalar("s_all", "S_i all CAVs", "", True, _reduce("string_stability", _mean)),
+        Scalar("s_mean", "S_i CAV2–5 (secondary)", "", True, _reduce("string_stability", _mean, first_cav=1)),
         Scalar("jerk_max", "worst RMS jerk", "m/s³", True, _reduce("rms_jerk_mps3", max)),
         Scalar("min_gap", "min gap", "m", False, _reduce("min_gap_m", min)),
         Scalar("min_ttc", "min TTC", "s", False, _reduce("min_ttc_s", min)),
@@ -62,13 +64,17 @@ SCALARS: dict[str, Scalar] = {
                _reduce("safety_intervention_rate", lambda v: 100.0 * _mean(v))),
     )
 }  # fmt: skip
-SCALAR_NOTES = ("S_i CAV2–5: each episode's mean S_i over CAV2..CAV5 (CAV1 follows the leader itself); worst RMS "
+SCALAR_NOTES = ("S_i all CAVs: each episode's mean S_i over every CAV, the headline; S_i CAV2–5: the mean over "
+                "CAV2 onwards, secondary (it can be lowered by sacrificing CAV1); gap to bound: (S - S_bound) / "
+                "S_bound of the mean S_i all CAVs against the preview bound's row of the same split; worst RMS "
                 "jerk: the episode's largest per-CAV RMS jerk; min gap / min TTC: the episode's smallest over the "
                 "CAVs (an episode where no CAV closes in has no TTC); collisions / ep.: collision onsets of all "
                 "CAVs per episode; safety cut %: share of steps the safety layer lowered a CAV's command, mean "
                 "over CAVs.")  # fmt: skip
 
-SECOND_STAT = ("s_mean",)  # scalars shown with both aggregates (mean and IQM over seeds x profiles)
+HEADLINE = "s_all"  # the scalar the verdicts lead with and the gap to the bound is taken on
+SECOND_STAT = (HEADLINE,)  # scalars shown with both aggregates (mean and IQM over seeds x profiles)
+GAP = "gap"  # the derived column: not a per-episode scalar, so never a verdict
 TRAIN, TEST, STRESS = "train", TEST_SPLIT, "stress"
 SPLIT_LABELS = {TRAIN: "training profiles", TEST: "test split", STRESS: "stress suite"}
 
@@ -106,6 +112,7 @@ def summary_data(
     stat: str = "mean",
     reps: int | None = None,
     seed: int | None = None,
+    bound: str | None = None,
 ) -> dict:
     """Seed-level numbers of every method on every split: per seed the mean over episodes (per eval
     profile), then across seeds the mean and IQM with 95 % stratified bootstrap intervals.
@@ -116,7 +123,9 @@ def summary_data(
     {scalar: est}, "iqm": {scalar: est}}], "best": {split: {scalar: [row indices]}}}: rows come method by
     method (first-seen order), a method's splits side by side, none where a split has no run of it.
     "best" names a row only where its interval clears every other row's of the split. A scalar no row
-    has (e.g. safety cut % without the safety layer) is left out.
+    has (e.g. safety cut % without the safety layer) is left out. `bound`: the label of the preview
+    bound's row; where it has a split, every row of that split gets "gap_to_bound" (on the headline's
+    `stat`) and a "gap to bound" column follows the headline.
     """
     from dct.analysis import stats as st
 
@@ -155,7 +164,26 @@ def summary_data(
         ks = [k for k, r in enumerate(rows) if r["split"] == split]
         best[split] = {m["key"]: [ks[j] for j in clear_best([rows[k][m["stat"]][m["name"]] for k in ks],
                                                             m["lower_is_better"])] for m in meta}  # fmt: skip
-    return {"splits": list(splits), "stat": stat, "scalars": meta, "rows": rows, "best": best}
+    if bound is not None and HEADLINE in present and _fill_gaps(rows, bound, stat):
+        at = max(i for i, m in enumerate(meta) if m["name"] == HEADLINE) + 1  # after the headline and its IQM
+        meta.insert(at, {"key": GAP, "name": GAP, "stat": stat, "label": "gap to bound", "unit": "",
+                         "lower_is_better": True, "derived": True})  # fmt: skip
+        for split in splits:
+            best[split][GAP] = []  # the headline's bold says it
+    return {"splits": list(splits), "stat": stat, "scalars": meta, "rows": rows, "best": best, "bound": bound}
+
+
+def _fill_gaps(rows: list[dict], bound: str, stat: str) -> bool:
+    """Each row's gap_to_bound against the bound's row of its split; whether any was filled."""
+    from dct.analysis.bound import gap_to_bound
+
+    ref = {r["split"]: (r[stat].get(HEADLINE) or {}).get("value") for r in rows if r["method"] == bound}
+    filled = False
+    for r in rows:
+        est = r[stat].get(HEADLINE)
+        r["gap_to_bound"] = gap_to_bound(est["value"] if est else None, ref.get(r["split"]))
+        filled |= r["gap_to_bound"] is not None
+    return filled
 
 
 def scalar_heading(meta: dict) -> str:
@@ -171,6 +199,10 @@ def summary_cells(data: dict, k: int) -> list[tuple[str, bool]]:
     cells = []
     for meta in data["scalars"]:
         name = meta["name"]
+        if meta.get("derived"):
+            gap = row.get("gap_to_bound")
+            cells.append(("—" if gap is None else f"{100 * gap:+.1f} %", False))
+            continue
         text = format_interval(row[meta["stat"]][name])
         if name == "collisions":
             text += f" ({row['collisions']} total; {row['collided_episodes']} ep. with any)"
@@ -210,7 +242,7 @@ def verdicts(data: dict, subject: str, opponents: Sequence[str]) -> list[Verdict
         rivals = [rows[o] for o in opponents if o in rows]
         if mine_row is None or not rivals:
             continue
-        for meta in (m for m in data["scalars"] if m["stat"] == data["stat"]):
+        for meta in (m for m in data["scalars"] if m["stat"] == data["stat"] and not m.get("derived")):
             name, lower = meta["name"], meta["lower_is_better"]
             mine = mine_row[data["stat"]][name]
             theirs = [(r["method"], r[data["stat"]][name]) for r in rivals if r[data["stat"]][name] is not None]
@@ -232,12 +264,12 @@ def verdict_lines(data: dict, subject: str, opponents: Sequence[str], opponent_k
         return [f"{subject} or every {opponent_kind} has no finished evaluation: no verdict."]
     labels = {m["name"]: m["label"] for m in data["scalars"] if m["stat"] == data["stat"]}
     count = {o: sum(v.outcome == o for v in found) for o in ("wins", "ties", "loses")}
-    lines = [_headline(found, subject, opponent_kind)] if any(v.scalar == "s_mean" for v in found) else []
+    lines = [_headline(found, subject, opponent_kind)] if any(v.scalar == HEADLINE for v in found) else []
     lines += [f"Against the best {opponent_kind} on each metric and split (by 95 % CI separation), {subject} "
              f"wins {count['wins']}, ties {count['ties']} and loses {count['loses']} of {len(found)} comparisons."]  # fmt: skip
     for v in found:
-        if v.scalar == "s_mean":
-            lines.append(f"On {labels['s_mean']} on the {SPLIT_LABELS.get(v.split, v.split)}, {subject} "
+        if v.scalar == HEADLINE:
+            lines.append(f"On {labels[HEADLINE]} on the {SPLIT_LABELS.get(v.split, v.split)}, {subject} "
                          f"{_outcome_phrase(v)} {v.opponent}: {format_interval(v.mine)} vs {format_interval(v.theirs)}.")  # fmt: skip
     lines.append("")
     for outcome in ("wins", "ties", "loses"):
@@ -249,7 +281,7 @@ def verdict_lines(data: dict, subject: str, opponents: Sequence[str], opponent_k
 
 def _headline(found: Sequence[Verdict], subject: str, opponent_kind: str) -> str:
     """The bold first sentence: whether the subject beats the opponents on S_i, split by split."""
-    on_s = [v for v in found if v.scalar == "s_mean"]
+    on_s = [v for v in found if v.scalar == HEADLINE]
     short = [SPLIT_LABELS.get(v.split, v.split) for v in on_s if v.outcome != "wins"]
     if not short:
         return f"**{subject} beats the best {opponent_kind} on string stability on every split.**"
@@ -274,7 +306,7 @@ def summary_lines(data: dict) -> list[tuple[str, str, str, list[tuple[str, bool]
     return out
 
 
-SHORT_HEADINGS = {"s_mean": "S_i 2–5", "s_mean.iqm": "IQM", "s_mean.mean": "mean", "jerk_max": "jerk max", "min_gap": "gap min", "min_ttc": "TTC min",
+SHORT_HEADINGS = {"s_all": "S_i all", "s_all.iqm": "IQM", "s_all.mean": "mean", GAP: "gap", "s_mean": "S_i 2–5", "jerk_max": "jerk max", "min_gap": "gap min", "min_ttc": "TTC min",
                   "collisions": "coll.", "cut_pct": "cut %"}
 
 

@@ -16,7 +16,7 @@ from dct.analysis.summary import (
     verdict_lines,
 )
 from dct.core.recipe import LEARNING_ALGOS
-from dct.methods import is_proposed
+from dct.methods import BOUND, is_proposed
 from dct.report.markdown import md_table
 from dct.report.rows import ReportInputs, Row
 from dct.report.seed_stats import row_methods
@@ -33,14 +33,22 @@ def fair_rows(rows: Sequence[Row]) -> tuple[list[Row], list[Row]]:
             [r for r in ran if r.method in LEARNING_ALGOS])  # fmt: skip
 
 
+def bound_rows(rows: Sequence[Row]) -> list[Row]:
+    """The preview bound's rows with finished eval runs (the reference of the gap column)."""
+    return [r for r in rows if r.eval_runs and r.method == BOUND]
+
+
 def rows_summary(inputs: ReportInputs, rows: Sequence[Row]) -> dict:
     """summary_data of these rows: training profiles, test split and, when the report ran it, the stress
-    suite (safety layer on, every condition; one seed's policy, so its CIs are over episodes)."""
+    suite (safety layer on, every condition; one seed's policy, so its CIs are over episodes). Where the
+    preview bound has a finished cell it leads the table as the reference, and every row gets its gap to it."""
+    bounds = bound_rows(inputs.rows)
+    rows = [*bounds[:1], *(r for r in rows if not bounds or r is not bounds[0])]
     per_split = split_methods(row_methods(rows))
     stress = stress_results(inputs)
     if stress:
         per_split[STRESS] = [(r.label, [(0, view)]) for r in rows if (view := stress_view(stress.get(r.key, [])))]
-    return summary_data(per_split)
+    return summary_data(per_split, bound=bounds[0].label if bounds else None)
 
 
 def summary_md(data: dict) -> list[str]:
