@@ -86,3 +86,23 @@ def test_a_row_nothing_finished_of_reads_evaluation_pending():
     row = RegimeRow("r", "acc", "ACC", "acc", "classical", 3, 42, "test", None, EVAL_PENDING)
     assert row.figures is None and not row.lower_budget and row.budget == "0 of 3"
     assert strip_runs_dir("dct sweep x.yaml --jobs 1 --runs-dir /a/b -q") == "dct sweep x.yaml --jobs 1 -q"
+
+
+def test_a_sweep_created_with_fewer_leaders_is_a_lower_budget_in_every_table(tmp_path):
+    from dct.report.regimes import budget_lines, regime_report, render_markdown
+
+    sweep = tmp_path / "s.yaml"
+    sweep.write_text(f"name: s\nbase: a.yaml\nregimes: {{short: {_regime(0.6)}}}\naxes:\n  regime: [short]\n"
+                     "  seed: [0]\n  algo: [path-cacc]\n")  # fmt: skip
+    (tmp_path / "a.yaml").write_text(_regime(1.0))
+    runs_dir = tmp_path / "runs"
+    state = create_sweep(sweep, runs_dir, overrides=["eval.profiles=[i80_0400_veh2139]"])
+    state = run_sweep(state, runs_dir, jobs=1)
+    report = regime_report([state], runs_dir)
+    row = report.row("short", "path-cacc")
+    assert row.planned_episodes == 2 and row.figures.episodes == 1 and row.lower_budget
+    assert row.budget == "1 × 1 of 2 ep. " + LOWER_BUDGET
+    lines = budget_lines([state])
+    assert len(lines) == 1 and "`--set eval.profiles=[i80_0400_veh2139]`" in lines[0]
+    page = render_markdown(report, ["dct sweep s.yaml"], split_name="eval profiles", budget=lines)
+    assert lines[0] in page and f"{row.figures.s_all:.4f} {LOWER_BUDGET}" in page  # the matrix marks it too

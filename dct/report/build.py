@@ -66,7 +66,7 @@ def build_report(sweep_ids: Sequence[str], runs_dir: str | Path, out_dir: str | 
 def regime_page(states, runs_dir: Path, out_dir: Path, command: str | None) -> tuple[str, dict]:
     """A regime sweep's page (dct.report.regimes) and its records; gap_to_bound.png is written into out_dir."""
     from dct.analysis.bound import TEST
-    from dct.report.regimes import records_json, regime_report, render_figure, render_markdown
+    from dct.report.regimes import budget_lines, records_json, regime_report, render_figure, render_markdown
 
     skipped: list[str] = []
     report = regime_report(states, runs_dir, skipped)
@@ -74,7 +74,7 @@ def regime_page(states, runs_dir: Path, out_dir: Path, command: str | None) -> t
     commands.append(command or f"dct report {' '.join(s.id for s in states)} --out {out_dir}")
     render_figure(report, out_dir / "gap_to_bound.png")
     split_name = "test split" if report.split == TEST else "eval profiles (no test split ran)"
-    md = render_markdown(report, commands, split_name=split_name)
+    md = render_markdown(report, commands, split_name=split_name, budget=budget_lines(states))
     return md, {"records_json": records_json(report), "log_damage": skipped}
 
 

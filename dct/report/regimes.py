@@ -56,7 +56,7 @@ class RegimeRow:
     method: str
     kind: str
     planned_seeds: int
-    planned_episodes: int  # test (or, without a test split, eval) episodes per seed the recipe plans
+    planned_episodes: int  # test (or, without a test split, eval) episodes per seed the regime's recipe plans
     split: str
     record: YardstickRecord | None
     pending: str | None  # TRAINING_PENDING / EVAL_PENDING where nothing finished
@@ -101,7 +101,9 @@ def _algo_label(state: SweepState, algo_value, method: str) -> str:
 
 
 def _planned_episodes(recipe: dict, split: str) -> int:
-    """Episodes per seed the evaluation recipe plans on `split` (test: the test split's leaders it lists or names)."""
+    """Episodes per seed a recipe plans on `split` (test: the test split's leaders it lists or names). The plan
+    is the regime's own recipe, as the sweep file names it: a `--set` given when the sweep was created (fewer
+    leaders, say) is a lower budget, not a new plan."""
     from dct.data.splits import eval_refs, split_of
 
     ev = recipe.get("eval") or {}
@@ -133,7 +135,7 @@ def regime_report(states: Sequence[SweepState], runs_dir: Path, skipped: list[st
             algos += [algo] if algo not in algos else []
             entry = found.setdefault((regime, algo), {
                 "method": method, "label": _algo_label(state, algo_value, method), "seeds": set(), "runs": [],
-                "training": False, "recipe": eval_recipe,
+                "training": False, "plan": state.spec.regimes.get(regime, eval_recipe),
                 "radar": bool((eval_recipe.get("platoon") or {}).get("radar", False)),
             })  # fmt: skip
             entry["seeds"].add(format_value(cell["values"].get("seed", 0)))
@@ -163,7 +165,7 @@ def regime_report(states: Sequence[SweepState], runs_dir: Path, skipped: list[st
             pending = None if rec is not None else TRAINING_PENDING if e["training"] else EVAL_PENDING
             rows[(regime, algo)] = RegimeRow(
                 regime=regime, algo=algo, label=e["label"], method=e["method"], kind=kind_of(e["method"]),
-                planned_seeds=len(e["seeds"]), planned_episodes=_planned_episodes(e["recipe"], split), split=split,
+                planned_seeds=len(e["seeds"]), planned_episodes=_planned_episodes(e["plan"], split), split=split,
                 record=rec, pending=pending,
             )  # fmt: skip
     return RegimeReport([s.id for s in states], regimes, algos, rows, split)
@@ -334,7 +336,21 @@ def strip_runs_dir(command: str) -> str:
     return re.sub(r"\s--runs-dir(=|\s+)\S+", "", command)
 
 
-def render_markdown(report: RegimeReport, commands: Sequence[str], *, split_name: str) -> str:
+def budget_lines(states: Sequence[SweepState]) -> list[str]:
+    """What each sweep changed of its file's plan when it was created (its --set and --axis), said plainly."""
+    out = []
+    for state in states:
+        given = [*(f"--set {o}" for o in state.data.get("cli_overrides") or []),
+                 *(f"--axis {a}" for a in state.data.get("cli_axes") or [])]  # fmt: skip
+        if given:
+            out.append(f"Sweep {state.id} ran at a lower budget than {state.data.get('sweep_file')} plans: "
+                       f"{'; '.join(f'`{g}`' for g in given)}. Its rows are marked {LOWER_BUDGET}, with the seeds "
+                       "and episodes they have against the plan.")  # fmt: skip
+    return out
+
+
+def render_markdown(report: RegimeReport, commands: Sequence[str], *, split_name: str,
+                    budget: Sequence[str] = ()) -> str:  # fmt: skip
     """The results page: verdict, the two methods × regimes matrices, the figure, a section per regime."""
     labels = _labels(report)
     out = ["# Regimes where the radio matters: every method on every regime", "",
@@ -351,7 +367,7 @@ def render_markdown(report: RegimeReport, commands: Sequence[str], *, split_name
            f"\"{TRAINING_PENDING}\"; cells whose evaluation has not run yet \"{EVAL_PENDING}\". "
            f"{LOWER_BUDGET}: the row ran below the sweep's plan (fewer seeds or test episodes; each regime's table "
            "gives seeds × episodes). The radio weight of each regime: [docs/results/regimes](../regimes/README.md).",
-           "", verdict_line(report), ""]  # fmt: skip
+           "", *(line for b in budget for line in (b, "")), verdict_line(report), ""]  # fmt: skip
     header = ["Method", *report.regimes]
     out += [f"## All-CAV mean S_i, {split_name} [95 % CI]", ""]
     out += md_table(header, [[labels[a], *(_cell(report.rows.get((g, a)), "s") for g in report.regimes)]
