@@ -1,10 +1,13 @@
 """Vector-env throughput, numpy vs SUMO backend, E = 1 and 16, with the bare libsumo cost as the floor.
 
 Usage: python benchmarks/bench_env.py [--steps 3000] [--envs 1 16] [--repeats 3] [--cavs 5 20]
+                                     [--channel ideal cv2x]
 Zero-action controller, ideal channel, 6 vehicles, 600-step NGSIM windows with automatic resets.
 The last table is the cost per step by platoon size, N = 5 and N = 20 CAVs behind the leader (the
 long-platoon regime, recipes/regimes/platoon-20.yaml), both backends at the first --envs value, with
-the ratio to the first size measured in the same run.
+the ratio to the first size measured in the same run; `--channel cv2x` measures it on that regime's
+own radio too (C-V2X mode 4, 75 background vehicles/km, the Gilbert-Elliott layer), where the channel's
+cost grows with the number of broadcasters.
 env-steps/s counts every platoon (E per vector step), as DESIGN section 8 does. The floor rows drive
 the same E x 6 vehicles of the same SUMO network through libsumo directly: simulationStep only (speeds
 set once) and setSpeed of every vehicle + simulationStep, with the backend's resets left untimed.
@@ -14,10 +17,11 @@ from __future__ import annotations
 
 import argparse
 import time
+from pathlib import Path
 
 import numpy as np
 
-from dct.core.recipe import recipe_from_dict
+from dct.core.recipe import load_recipe_dict, recipe_from_dict
 from dct.data.leaders import resolve_profile
 from dct.loops.env import EpisodeSpec, VecPlatoonEnv
 from dct.sim import sumo_backend
@@ -26,16 +30,24 @@ PROFILE = "i80_0400_veh2139"
 WINDOW = 600
 
 
-def make(backend: str, n_envs: int, n_cavs: int = 5):
-    return recipe_from_dict(
-        {"name": "bench", "algo": {"name": "acc"}, "sim": {"backend": backend, "envs": n_envs},
-         "leader": {"profiles": [PROFILE], "window_steps": WINDOW}, "platoon": {"n_vehicles": n_cavs + 1}}
-    )
+REGIME = Path(__file__).resolve().parents[1] / "recipes" / "regimes" / "platoon-20.yaml"
 
 
-def time_env(backend: str, n_envs: int, steps: int, repeats: int, n_cavs: int = 5, clock=time.perf_counter) -> float:
+def make(backend: str, n_envs: int, n_cavs: int = 5, channel: str = "ideal"):
+    data = {"name": "bench", "algo": {"name": "acc"}, "sim": {"backend": backend, "envs": n_envs},
+            "leader": {"profiles": [PROFILE], "window_steps": WINDOW}, "platoon": {"n_vehicles": n_cavs + 1}}  # fmt: skip
+    if channel == "cv2x":  # the long-platoon regime's radio and its background traffic, as that recipe has them
+        regime = load_recipe_dict(REGIME)
+        data["channel"] = regime["channel"]
+        data["sim"]["background"] = regime["sim"]["background"]
+        data["sim"]["road_length_m"] = regime["sim"]["road_length_m"]
+    return recipe_from_dict(data)
+
+
+def time_env(backend: str, n_envs: int, steps: int, repeats: int, n_cavs: int = 5, clock=time.perf_counter,
+             channel: str = "ideal") -> float:  # fmt: skip
     """Best vector steps per second of VecPlatoonEnv.step with zero commands (per second of `clock`)."""
-    recipe = make(backend, n_envs, n_cavs)
+    recipe = make(backend, n_envs, n_cavs, channel)
     prof = resolve_profile(PROFILE, recipe.leader, recipe.platoon.dt_s)
     specs = [EpisodeSpec(prof, 0) for _ in range(n_envs)]
     env = VecPlatoonEnv(recipe, n_envs=n_envs, seed=0)
@@ -101,6 +113,10 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3, help="best of this many")
     parser.add_argument("--cavs", type=int, nargs="+", default=[5, 20], help="platoon sizes (CAVs) of the size table")
     parser.add_argument("--sizes-only", action="store_true", help="only the cost-per-step-by-size table")
+    parser.add_argument("--channel", nargs="+", choices=("ideal", "cv2x"), default=["ideal"],
+                        help="channels of the size table (cv2x: the platoon-20 regime's radio)")
+    parser.add_argument("--backends", nargs="+", choices=("numpy", "sumo"), default=["numpy", "sumo"],
+                        help="backends of the size table")
     args = parser.parse_args()
     if not args.sizes_only:
         backends_table(args)
@@ -111,15 +127,19 @@ def sizes_table(args) -> None:
     """CPU us per vector step at each platoon size, and its ratio to the first size, measured in this run
     (CPU time of this process, libsumo included: the ratio holds on a busy machine)."""
     n_envs = args.envs[0]
-    header = f"{'CAVs':>4}  {'backend':<8} {'E':>3} {'CPU us/vec step':>16} {'us/platoon step':>16} {'x first size':>13}"
+    header = (f"{'CAVs':>4}  {'backend':<8} {'channel':<8} {'E':>3} {'CPU us/vec step':>16} {'us/platoon step':>16} "
+              f"{'x first size':>13}")  # fmt: skip
     print(header)
     print("-" * len(header))
-    for backend in ("numpy", "sumo"):
-        first = None
-        for n_cavs in args.cavs:
-            us = 1e6 / time_env(backend, n_envs, args.steps, args.repeats, n_cavs, clock=time.process_time)
-            first = first or us
-            print(f"{n_cavs:>4}  {backend:<8} {n_envs:>3} {us:>16.1f} {us / n_envs:>16.1f} {us / first:>12.2f}x")
+    for channel in args.channel:
+        for backend in args.backends:
+            first = None
+            for n_cavs in args.cavs:
+                rate = time_env(backend, n_envs, args.steps, args.repeats, n_cavs, clock=time.process_time, channel=channel)
+                us = 1e6 / rate
+                first = first or us
+                print(f"{n_cavs:>4}  {backend:<8} {channel:<8} {n_envs:>3} {us:>16.1f} {us / n_envs:>16.1f} "
+                      f"{us / first:>12.2f}x")  # fmt: skip
 
 
 def backends_table(args) -> None:
