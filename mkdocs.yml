@@ -78,6 +78,7 @@ nav:
       - Yardsticks (quickstart episodes): results/yardsticks/README.md
       - Blackout suite: results/blackout/README.md
       - Regimes and radio weights: results/regimes/README.md
+      - Every method on every regime: results/regimes-sweep/README.md
       - 1M sweep (paper budget): results/paper-1m-sweep/README.md
       - 300k fair comparison: results/fair/README.md
       - dct's DCT-MARL (residual): results/residual/README.md

@@ -24,7 +24,7 @@ import orjson
 
 from dct.analysis.bound import TEST, TRAIN, gap_to_bound
 from dct.core.errors import DctError
-from dct.methods import BOUND, METHODS, is_proposed, label
+from dct.methods import BOUND, METHODS, YARDSTICKS, is_proposed, label
 from dct.report.markdown import md_table
 from dct.report.rows import find_or_none
 from dct.report.yardsticks import (
@@ -43,7 +43,8 @@ from dct.sweep.spec import REGIME_AXIS
 TRAINING_PENDING = "not run (training pending)"
 EVAL_PENDING = "not run (evaluation pending)"
 LOWER_BUDGET = "†"  # after a figure: fewer seeds or test episodes than the sweep plans
-YARDSTICK_NAMES = ("lqr-cacc", "dmpc-cacc")  # what the verdict measures DCT-MARL against
+# what the verdict measures DCT-MARL against: the deployable yardsticks (lqr-cacc, dmpc-cacc)
+YARDSTICK_NAMES = tuple(m for m in YARDSTICKS if not METHODS[m].oracle)
 
 
 @dataclass(frozen=True)
