@@ -78,6 +78,7 @@ def test_a_regime_page_cell_is_re_derived_from_its_runs_and_learners_read_traini
     assert f"dct report {state.id} --out page" in page and "dct sweep s.yaml --no-train" in page and "/x/runs" not in page
     assert (out / "gap_to_bound.png").stat().st_size > 1000
     assert "## short" in page and "## long" in page and "No DCT-MARL cell has run yet" in page
+    assert "On short, **PATH CACC** has the lowest all-CAV mean S_i" in page  # the only deployable that ran
 
 
 def test_a_row_nothing_finished_of_reads_evaluation_pending():
@@ -106,3 +107,38 @@ def test_a_sweep_created_with_fewer_leaders_is_a_lower_budget_in_every_table(tmp
     assert len(lines) == 1 and "`--set eval.profiles=[i80_0400_veh2139]`" in lines[0]
     page = render_markdown(report, ["dct sweep s.yaml"], split_name="eval profiles", budget=lines)
     assert lines[0] in page and f"{row.figures.s_all:.4f} {LOWER_BUDGET}" in page  # the matrix marks it too
+
+
+def _row(regime: str, algo: str, method: str, s: float, half: float, kind: str = "classical"):
+    from dct.report.regimes import RegimeRow
+    from dct.report.yardsticks import SplitFigures, YardstickRecord
+
+    f = SplitFigures(episodes=42, s_all=s, s_lo=s - half, s_hi=s + half, s_cav2_5=s, per_seed=[s] * 3,
+                     gap_to_bound=None, worst_jerk_mps3=0.3, min_gap_m=3.0, collisions=0, episode_s={})
+    rec = YardstickRecord(row=algo, method=method, kind=kind, information="", sources=["0", "1", "2"],
+                          run_ids=["a", "b", "c"], seeds=3, splits={"test": f})
+    return RegimeRow(regime, algo, algo, method, kind, 3, 42, "test", rec, None)
+
+
+def test_the_verdict_says_where_dct_marl_beats_both_yardsticks_with_separated_cis_or_nowhere():
+    from dct.methods import METHODS, YARDSTICKS, proposed_method
+    from dct.report.regimes import RegimeReport, regime_paragraph, verdict_line
+
+    lqr, dmpc = (m for m in YARDSTICKS if not METHODS[m].oracle)
+    mine = proposed_method().name
+
+    def report(dct_s: float) -> RegimeReport:
+        rows = {}
+        for regime, s in (("a", dct_s), ("b", 0.30)):
+            for algo, method, value, kind in ((lqr, lqr, 0.20, "yardstick"), (dmpc, dmpc, 0.21, "yardstick"),
+                                              ("dct", mine, s, "learned")):  # fmt: skip
+                rows[(regime, algo)] = _row(regime, algo, method, value, 0.01, kind)
+        return RegimeReport(["x"], ["a", "b"], [lqr, dmpc, "dct"], rows, "test")
+
+    wins = report(0.10)  # clear of both on regime a; far worse on b
+    assert verdict_line(wins).startswith(f"**DCT-MARL beats {lqr} and {dmpc} with separated CIs on a (dct)**")
+    assert "**dct beats" in regime_paragraph(wins, "a") and "dct does not beat" in regime_paragraph(wins, "b")
+    assert "On a, **dct** has the lowest all-CAV mean S_i" in regime_paragraph(wins, "a")
+    close = report(0.195)  # inside lqr-cacc's interval: no separation anywhere
+    assert verdict_line(close).startswith(f"**DCT-MARL beats {lqr} and {dmpc} with separated CIs nowhere** (of 2 regimes")
+    assert "the 95 % CIs overlap" in regime_paragraph(close, "a")

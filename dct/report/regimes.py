@@ -226,15 +226,18 @@ def beats(a: RegimeRow, b: RegimeRow) -> bool:
 
 
 def _versus(a: RegimeRow, b: RegimeRow) -> str:
-    """`0.0123 lower (-21.4 %); the CIs separate` (a against b, a the better)."""
+    """`0.0123 (21.4 %) below LABEL (0.0575 [...]); the 95 % CIs separate (paired difference ...)`: a, the
+    better, against b."""
     fa, fb = a.figures, b.figures
     diff = fb.s_all - fa.s_all
-    rel = f" ({-100 * diff / fb.s_all:+.1f} %)" if fb.s_all > 0 else ""
-    out = f"{diff:.4f} lower{rel}; the seed-level CIs {'separate' if beats(a, b) else 'overlap'}"
+    rel = f" ({100 * diff / fb.s_all:.1f} %)" if fb.s_all > 0 else ""
+    out = f"{diff:.4f}{rel} below the runner-up, {b.label} ({_interval(fb)}); the 95 % CIs {'separate' if beats(a, b) else 'overlap'}"
     if a.record.sources == b.record.sources:
         d = paired_difference(fa, fb)
         if d is not None:
-            out += f" (paired difference over the same {fa.episodes} episodes {d.value:+.4f} [{d.lo:+.4f}, {d.hi:+.4f}])"
+            zero = "excludes" if d.hi < 0 or d.lo > 0 else "includes"
+            out += (f" (paired difference over the same {fa.episodes} episodes {d.value:+.4f} [{d.lo:+.4f}, "
+                    f"{d.hi:+.4f}], which {zero} zero)")  # fmt: skip
     return out
 
 
@@ -251,8 +254,7 @@ def regime_paragraph(report: RegimeReport, regime: str) -> str:
         text = f"On {regime}, **{w.label}** has the lowest all-CAV mean S_i, {_interval(w.figures)}"
         text += f" ({_gap(w.figures)} from the bound)" if w.figures.gap_to_bound is not None else ""
         if len(deployable) > 1:
-            r = deployable[1]
-            text += f"; the runner-up, {r.label} ({_interval(r.figures)}), is beaten by {_versus(w, r)}"
+            text += ", " + _versus(w, deployable[1])
         parts.append(text + ".")
     bound = next((r for r in ran if r.method == BOUND), None)
     if bound is not None:
