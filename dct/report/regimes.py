@@ -409,21 +409,22 @@ def records_json(report: RegimeReport) -> bytes:
 
 
 def render_figure(report: RegimeReport, path) -> Path:
-    """Methods × regimes, each cell's colour its gap to the bound (log scale), its text the gap in %;
-    grey where the cell has no gap yet."""
+    """Methods × regimes (the bound itself left out), each cell's colour its gap to the bound (log scale),
+    its text the gap in %; grey where the cell has no gap yet."""
     import numpy as np
     from matplotlib.colors import LogNorm
 
     from dct.analysis.figures import new_figure, save_figure
 
     labels = _labels(report)
-    gaps = np.full((len(report.algos), len(report.regimes)), np.nan)
-    for i, a in enumerate(report.algos):
+    algos = [a for a in report.algos if not any(r.method == BOUND for (_, x), r in report.rows.items() if x == a)]
+    gaps = np.full((len(algos), len(report.regimes)), np.nan)
+    for i, a in enumerate(algos):
         for j, g in enumerate(report.regimes):
             f = report.rows[(g, a)].figures if (g, a) in report.rows else None
             if f is not None and f.gap_to_bound is not None:
                 gaps[i, j] = 100 * f.gap_to_bound
-    fig = new_figure(1.0 * len(report.regimes) + 3.0, 0.42 * len(report.algos) + 2.2)
+    fig = new_figure(1.0 * len(report.regimes) + 3.0, 0.42 * len(algos) + 2.2)
     ax = fig.add_subplot()
     ax.set_facecolor("0.85")
     shown = np.where(np.isfinite(gaps), np.maximum(gaps, 0.1), np.nan)
@@ -433,15 +434,15 @@ def render_figure(report: RegimeReport, path) -> Path:
     image = ax.imshow(np.ma.masked_invalid(shown), cmap="viridis_r", norm=norm, aspect="auto")
     for i in range(gaps.shape[0]):
         for j in range(gaps.shape[1]):
-            row = report.rows.get((report.regimes[j], report.algos[i]))
+            row = report.rows.get((report.regimes[j], algos[i]))
             if np.isfinite(gaps[i, j]):
                 text = f"{gaps[i, j]:.0f}" + (LOWER_BUDGET if row is not None and row.lower_budget else "")
             else:
                 text = "train" if row is not None and row.pending == TRAINING_PENDING else "·"
             ax.text(j, i, text, ha="center", va="center", fontsize=7,
-                    color="white" if np.isfinite(gaps[i, j]) and norm(shown[i, j]) < 0.5 else "black")  # fmt: skip
+                    color="white" if np.isfinite(gaps[i, j]) and norm(shown[i, j]) > 0.6 else "black")  # fmt: skip
     ax.set_xticks(range(len(report.regimes)), report.regimes, rotation=40, ha="right", fontsize=8)
-    ax.set_yticks(range(len(report.algos)), [labels[a] for a in report.algos], fontsize=8)
+    ax.set_yticks(range(len(algos)), [labels[a] for a in algos], fontsize=8)
     fig.colorbar(image, ax=ax, label="gap to the preview bound [%] (log scale)")
     ax.set_title(f"Gap to the perfect-preview bound per regime, all-CAV mean S_i ({report.split} split)\n"
                  f"'train': training pending; '·': not run yet; {LOWER_BUDGET}: below the planned budget", fontsize=9)
