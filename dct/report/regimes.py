@@ -260,6 +260,10 @@ def regime_paragraph(report: RegimeReport, regime: str) -> str:
     if bound is not None:
         others = [f"{r.label} {_gap(r.figures)}" for r in ran if r.kind == "oracle" and r.method != BOUND]
         parts.append(f"The preview bound is {_interval(bound.figures)}" + (f" ({', '.join(others)})." if others else "."))
+        below = [r.label for r in ran if r.method != BOUND and r.figures.s_all < bound.figures.s_all]
+        if below:
+            parts.append(f"**Here the preview plan is no lower bound**: {', '.join(below)} drive below it (the "
+                         "plan's model is not this regime's platoon), so the gaps here are not distances to an optimum.")  # fmt: skip
     else:
         parts.append("The preview bound has not run here: no gap to it.")
     parts += _learner_sentences(report, regime)

@@ -12,9 +12,10 @@
 #                      `dct tune recipes/regimes/<regime>.yaml --set algo=<method>`
 #   the yardsticks, at their default weights (as docs/results/yardsticks* run them): lqr-cacc, dmpc-cacc
 #   the references (not deployable: privileged information), seeds 0-2 like every other method (the seed
-#     also draws the initial gaps and, in lag-0.2-0.8, the lags, so the bound is taken on the same
-#     episodes): oracle-lqr (every vehicle's true state) and oracle-preview (the leader's whole future:
-#     the bound every "gap to bound" is measured against)
+#     draws the lags in lag-0.2-0.8, and the initial gaps where platoon.init_gap_noise_m > 0, so the bound
+#     is taken on the same episodes): oracle-lqr (every vehicle's true state) and oracle-preview (the
+#     leader's whole future: the bound every "gap to bound" is measured against; it plans with the nominal
+#     platoon.tau_s, so under lag-0.2-0.8's per-vehicle lags it is no bound)
 #   dct-marl-residual  the project's best DCT-MARL recipe (recipes/quickstart-dct.yaml's algo section:
 #                      residual on PATH CACC c1 = 0), 300k steps x seeds 0-2
 #   dct-marl-residual-lqr  the same recipe with lqr-cacc (default weights) as the base it corrects: the
