@@ -62,6 +62,12 @@ def _off_diagonal(msg) -> list[float]:
     return [rows[i][j] for i in range(len(rows)) for j in range(len(rows)) if i != j]
 
 
+def _without_wall_clock(messages: list[dict]) -> list[dict]:
+    """The messages less their wall-clock rate (/train/update's env_steps_per_s), the one field two runs of
+    the same training cannot share."""
+    return [{k: v for k, v in m.items() if k != "env_steps_per_s"} for m in messages]
+
+
 def test_fraction_zero_reproduces_the_training_without_the_mix(runs_dir, monkeypatch, one_torch_thread):
     """Field absent on the code path without the mix (no window drawn, the channel as it comes) against
     fraction 0 with its ranges set: the same states, drops, episodes and checkpoint tensors, bit for bit."""
@@ -72,7 +78,7 @@ def test_fraction_zero_reproduces_the_training_without_the_mix(runs_dir, monkeyp
     after = _train(runs_dir / "after", [*LEARNING, WINDOW % 0.0])
     logs = [read_run_logs(r.dir) for r in (before, after)]
     for topic in ("/platoon/state", "/comm/drop", "/comm/delay", "/train/episode", "/train/update"):
-        assert logs[0].topic(topic) == logs[1].topic(topic), topic
+        assert _without_wall_clock(logs[0].topic(topic)) == _without_wall_clock(logs[1].topic(topic)), topic
     assert logs[0].topic("/train/update"), "the short training must include updates"
     (step0, ckpt0), (step1, ckpt1) = load_checkpoint(before), load_checkpoint(after)
     assert step0 == step1 == 300

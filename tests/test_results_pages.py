@@ -25,6 +25,13 @@ def _generated_by_report(text: str) -> bool:
     return "## The fair comparison" in text and "Produced by these commands" in text
 
 
+# pages written by an earlier `dct report` layout whose registries are not kept: each says so at its top
+# (STALE_NOTE) until its commands are rerun; a page that goes stale without the note, or keeps the note
+# once regenerated, fails below
+STALE_NOTE = "**Stale layout:**"
+STALE = {"paper-1m-sweep/README.md", "fair/README.md", "residual/report/README.md"}
+
+
 @pytest.mark.parametrize("page", PAGES, ids=lambda p: str(p.relative_to(RESULTS)))
 def test_every_results_page_names_the_commands_that_regenerate_it(page: Path) -> None:
     commands = _commands(page.read_text(encoding="utf-8"))
@@ -56,4 +63,10 @@ def test_a_report_of_the_tiny_sweep_has_the_shape_of_every_generated_page(tiny, 
     generated = [p for p in PAGES if _generated_by_report(p.read_text(encoding="utf-8"))]
     assert {p.relative_to(RESULTS).as_posix() for p in generated} >= {"paper-1m-sweep/README.md", "fair/README.md"}
     for page in generated:
-        assert _shape(page.read_text(encoding="utf-8")) == _shape(md), page.relative_to(RESULTS)
+        name, text = page.relative_to(RESULTS).as_posix(), page.read_text(encoding="utf-8")
+        if name in STALE:
+            assert STALE_NOTE in text.split("\n## ", 1)[0], name
+            assert _shape(text) != _shape(md), f"{name} has today's shape: drop its stale note and its STALE entry"
+        else:
+            assert STALE_NOTE not in text, name
+            assert _shape(text) == _shape(md), name
