@@ -373,7 +373,7 @@ def render_markdown(report: RegimeReport, commands: Sequence[str], *, split_name
            "oracle-preview on the same seeds. Learner cells not trained yet read "
            f"\"{TRAINING_PENDING}\"; cells whose evaluation has not run yet \"{EVAL_PENDING}\". "
            f"{LOWER_BUDGET}: the row ran below the sweep's plan (fewer seeds or test episodes; each regime's table "
-           "gives seeds × episodes). The radio weight of each regime: [docs/results/regimes](../regimes/README.md).",
+           "gives seeds × episodes). The radio weight of each regime: `docs/results/regimes/`.",
            "", *(line for b in budget for line in (b, "")), verdict_line(report), ""]  # fmt: skip
     header = ["Method", *report.regimes]
     out += [f"## All-CAV mean S_i, {split_name} [95 % CI]", ""]
