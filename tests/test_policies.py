@@ -208,11 +208,16 @@ def test_the_demo_prefers_a_shipped_paper_policy_and_prints_both_headlines(runs_
     meta = json.loads((paper / META_FILE).read_text())
     (paper / META_FILE).write_text(json.dumps({**meta, "name": paper.name, "recipe": "paper-dct-marl"}))
     assert demo.demo_policy() == paper.name
-    preferred = tmp_path / demo.DEMO_POLICY  # dct's paper-setting policy, where it ships, before any other
-    shutil.copytree(tmp_path / QUICKSTART, preferred)
-    (preferred / META_FILE).write_text(json.dumps({**meta, "name": preferred.name, "recipe": "resid-300k-dct-marl"}))
-    assert demo.demo_policy() == demo.DEMO_POLICY
-    shutil.rmtree(preferred)
+    for seed in (1, 0):  # the recommended DCT-MARL family's first seed, before any other policy
+        preferred = tmp_path / f"blackout-dct-s{seed}"
+        shutil.copytree(tmp_path / QUICKSTART, preferred)
+        (preferred / META_FILE).write_text(json.dumps({**meta, "name": preferred.name, "recipe": "blackout-dct"}))
+    assert demo.demo_policy() == paper.name  # shipped but not recommended: not preferred
+    (tmp_path / "recommended.yaml").write_text("dct-marl: blackout-dct\n")
+    assert demo.demo_policy() == "blackout-dct-s0"
+    (tmp_path / "recommended.yaml").unlink()
+    for seed in (1, 0):
+        shutil.rmtree(tmp_path / f"blackout-dct-s{seed}")
 
     dct("eval", "--policy", QUICKSTART, *ONE_EPISODE, "-q")
     learned = _only_run(runs_dir, "eval").id

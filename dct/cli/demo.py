@@ -8,9 +8,8 @@ from pathlib import Path
 
 from dct.cli.main import app
 
-# the shipped policy the demo evaluates when it ships: DCT-MARL with dct's improvements in the paper setting;
-# otherwise the first paper DCT-MARL policy, else QUICKSTART_POLICY
-DEMO_POLICY = "paper-dct-s0"  # recipes/paper-dct.yaml, seed 0, 300k steps
+# the demo evaluates the first seed of the recommended DCT-MARL family (dct/data/policies/recommended.yaml);
+# where none is recommended, the first paper DCT-MARL policy, else QUICKSTART_POLICY
 QUICKSTART_POLICY = "quickstart-dct-marl-s0"
 QUICKSTART_RECIPE = "recipes/quickstart-dct.yaml"  # the quickstart with dct's improvements
 BASELINE_NAME = "quickstart-path-cacc-c1-0"  # PATH CACC c1 = 0 on QUICKSTART_RECIPE, the issue-15 yardstick
@@ -33,14 +32,15 @@ def _latest(recipe_name: str, runs_dir: Path, kind: str = "eval") -> str:
 
 
 def demo_policy() -> str:
-    """The shipped policy the demo evaluates: DEMO_POLICY where it ships, else the first paper-recipe
-    DCT-MARL policy, else the quickstart one."""
-    from dct.methods import is_proposed
-    from dct.policies.catalog import shipped_policies
+    """The shipped policy the demo evaluates: the recommended DCT-MARL family's first seed (what `dct eval
+    --policy dct-marl` leads with), else the first paper-recipe DCT-MARL policy, else the quickstart one."""
+    from dct.methods import is_proposed, proposed_method
+    from dct.policies.catalog import recommended_policies, shipped_policies
 
+    family = recommended_policies().get(proposed_method().name)
+    if family:
+        return family[0].name
     shipped = shipped_policies()
-    if any(p.name == DEMO_POLICY for p in shipped):
-        return DEMO_POLICY
     paper = [p.name for p in shipped
              if is_proposed(p.meta["method"]) and str(p.meta.get("recipe", "")).startswith("paper")]
     return paper[0] if paper else QUICKSTART_POLICY
