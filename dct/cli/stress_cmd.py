@@ -35,12 +35,19 @@ def blackout_table(rows: list[dict]) -> Table:
         rec = "—" if "reconverge_s" not in r else (
             f"never ({r['not_reconverged']} ep.)" if r["reconverge_s"] is None else f"{r['reconverge_s']:.1f}")
         table.add_row(
-            f"{r['episodes_set']} ({r['episodes']})", r["case"], r["method"], r.get("sensors", ""), _ratio_cell(r["s_i"], q.get("s_i"), ".4f"),
+            f"{r['episodes_set']} ({r['episodes']})", r["case"], r["method"], r.get("sensors", ""), _s_i_cell(r),
             _ratio_cell(r["worst_rms_jerk_mps3"], q.get("worst_rms_jerk_mps3"), ".3f"),
             _ratio_cell(r["min_gap_m"], q.get("min_gap_m"), ".2f"), str(r["collisions"]), rec,
             style="red" if r["collisions"] else "",
         )
     return table
+
+
+def _s_i_cell(row: dict) -> str:
+    """S_i, its seed-level interval where the row is a mean over seeds, and its ratio to the reference."""
+    interval = f" [{row['s_i_lo']:.4f}, {row['s_i_hi']:.4f}]" if row.get("s_i_lo") is not None else ""
+    q = row["ratio"].get("s_i")
+    return _cell(row["s_i"], ".4f") + interval + ("" if q is None else f" ({q:.2f}×)")
 
 
 def _cell(x: float | None, spec: str) -> str:
@@ -66,6 +73,10 @@ def stress_table(rows: list[dict]) -> Table:
 def stress_command(
     recipe_file: Path | None = typer.Argument(None, help="recipe of a classical controller"),
     run: str | None = typer.Option(None, "--run", help="a trained run (id or unique prefix): its policy"),
+    policy: str | None = typer.Option(
+        None, "--policy", help="--blackout: a shipped policy (`dct policies`, or a policy folder) on its own recipe, "
+        "or on RECIPE; a learning method's name runs its recommended family, every seed, with the mean over seeds",
+    ),
     checkpoint: int | None = typer.Option(None, "--checkpoint", help="checkpoint step (default: the last)"),
     overrides: Overrides = None,
     condition: list[StressCondition] | None = typer.Option(
@@ -76,7 +87,9 @@ def stress_command(
     ),
     seed: list[int] | None = typer.Option(None, "--seed", help="channel seeds (repeatable; default 0)"),
     safety: SafetySwitch = typer.Option("both", "--safety", help="safety layer: both, on or off"),
-    out: Path | None = typer.Option(None, "--out", help="also write the rows as JSON here"),
+    out: Path | None = typer.Option(
+        None, "--out", help="also write the rows as JSON here; with --blackout-page: the page's folder"
+    ),
     blackout: bool = typer.Option(
         False, "--blackout", help="the blackout suite instead: the test split and the emergency brake under a "
         "total blackout, one from the middle of the brake, a 5 s outage, 50 % and 90 % loss, numpy backend, "
@@ -89,6 +102,10 @@ def stress_command(
     reference: Path = typer.Option(
         REFERENCE_RECIPE, "--reference", help="--blackout: the recipe every line is compared with (tuned ACC)"
     ),
+    blackout_page: list[Path] | None = typer.Option(
+        None, "--blackout-page", help="render the blackout results page from these rows files (`--blackout --out`'s; "
+        "repeatable) into --out: README.md and rows.json, every row; nothing runs",
+    ),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar"),
     runs_dir: RunsDir = None,
 ) -> None:
@@ -96,7 +113,8 @@ def stress_command(
     recipe's eval leaders, each under: the recipe's channel, a blackout (100 % loss), 60 % bursty loss with
     300 ms extra delay, and an 8 s outage over the brake (stale, then sudden data). Nothing is registered.
 
-    With --blackout: the blackout suite (dct/loops/blackout.py) of the recipe against --reference."""
+    With --blackout: the blackout suite (dct/loops/blackout.py) of the recipe, run or --policy against
+    --reference. With --blackout-page ROWS --out DIR: its results page from rows files."""
     import orjson
 
     from dct.cli.eval_cmd import build_controller
@@ -105,12 +123,31 @@ def stress_command(
 
     runs_dir = runs_dir or runs_dir_default()
     with user_errors():
-        recipe, _, source = resolve_source(recipe_file, run, overrides, runs_dir, "--run")
+        if blackout_page:
+            if out is None:
+                raise RecipeError("--blackout-page needs --out DIR: the page's folder")
+            if blackout or recipe_file or run or policy:
+                raise RecipeError("--blackout-page renders rows files, nothing runs: it takes no RECIPE, --run, "
+                                  "--policy or --blackout")
+            return _blackout_page(blackout_page, out)
+        if policy is not None and not blackout:
+            raise RecipeError("--policy runs the blackout suite: add --blackout")
         if blackout:
             if condition or leader or seed or safety.value != "both":
                 raise RecipeError("--condition, --leader, --seed and --safety do not apply to --blackout "
                                   "(its cases: --case, its episodes: --episodes)")
-            return _blackout(recipe, source, checkpoint, case, episodes, reference, out, quiet, runs_dir)
+            if policy is not None:
+                if run is not None or checkpoint is not None:
+                    raise RecipeError("--policy runs a shipped policy: it takes no --run or --checkpoint")
+                methods = _policy_methods(policy, recipe_file, overrides)
+            else:
+                recipe, _, source = resolve_source(recipe_file, run, overrides, runs_dir, "--run")
+                parent = source.id if source else None
+                methods = [(recipe.name, recipe, lambda r: build_controller(r, runs_dir, parent, checkpoint),
+                            {"run": parent} if parent else {})]
+            command = _blackout_command(recipe_file, run, checkpoint, policy, overrides, case, episodes, reference)
+            return _blackout(methods, case, episodes, reference, out, quiet, runs_dir, command)
+        recipe, _, source = resolve_source(recipe_file, run, overrides, runs_dir, "--run")
         conditions = tuple(c.value for c in condition) if condition else tuple(STRESS_CONDITIONS)
         parent = source.id if source else None
         seeds = tuple(seed or (0,))
@@ -127,24 +164,81 @@ def stress_command(
         console.print(f"rows -> {out}")
 
 
-def _blackout(recipe, source, checkpoint, case, episodes, reference, out, quiet, runs_dir) -> None:
+def _policy_methods(name, recipe_file, overrides) -> list[tuple]:
+    """(label, recipe, make_controller, row fields) of each policy `--policy NAME|METHOD` names (a method's
+    recommended family: every seed), all loaded and checked before anything runs."""
+    from dct.cli.common import torch_single_thread
+    from dct.loops.validate import check_recipe
+    from dct.policies.catalog import family_name, resolve_policies
+    from dct.policies.load import load_shipped_controller, policy_recipe
+
+    methods = []
+    for p in resolve_policies(name):
+        recipe, _ = policy_recipe(p, recipe_file, overrides)
+        check_recipe(recipe)
+        fields = {"policy": p.name, "family": family_name(p.name), "seed": p.meta.get("seed"), "seeds": 1,
+                  "learner": p.meta["method"]}
+        methods.append((p.name, recipe, lambda r, p=p: load_shipped_controller(p, r), fields))
+    torch_single_thread()
+    return methods
+
+
+def _blackout_command(recipe_file, run, checkpoint, policy, overrides, case, episodes, reference) -> str:
+    """The `dct stress --blackout` command line that makes these rows (less --out and -q), for each row's
+    `command`: the results page lists it."""
+    import shlex
+
+    words = ["dct", "stress", *([str(recipe_file)] if recipe_file else []), "--blackout"]
+    words += ["--run", run] if run else []
+    words += ["--checkpoint", str(checkpoint)] if checkpoint is not None else []
+    words += ["--policy", policy] if policy else []
+    for flag, values in (("--set", overrides or []), ("--case", [c.value for c in case or []]),
+                         ("--episodes", [e.value for e in episodes or []])):
+        words += [w for v in values for w in (flag, v)]
+    words += ["--reference", str(reference)] if Path(reference) != REFERENCE_RECIPE else []
+    return shlex.join(words)
+
+
+def _blackout(methods, case, episodes, reference, out, quiet, runs_dir, command) -> None:
+    """The blackout suite of `methods` ((label, recipe, make_controller, row fields) each) after the
+    reference's line, with the mean over seeds of each policy family that has >= 2; every row but the
+    reference's records `command`."""
     import orjson
 
+    from dct.analysis.blackout import with_family_means
     from dct.cli.eval_cmd import build_controller
     from dct.core.recipe import load_recipe
     from dct.loops.blackout import blackout_rows
 
     ref = load_recipe(reference)
-    parent = source.id if source else None
-    methods = [
-        (f"reference {ref.name}", ref, lambda r: build_controller(r, runs_dir, None, None)),
-        (recipe.name, recipe, lambda r: build_controller(r, runs_dir, parent, checkpoint)),
-    ]
+    suite = [(f"reference {ref.name}", ref, lambda r: build_controller(r, runs_dir, None, None)),
+             *((label, recipe, make) for label, recipe, make, _ in methods)]
+    fields = {label: extra for label, _, _, extra in methods}
     cases = tuple(c.value for c in case) if case else BLACKOUT_CASE_NAMES
     sets = tuple(e.value for e in episodes) if episodes else EPISODE_SET_NAMES
     progress = None if quiet else (lambda what: console.print(f"[dim]{what}[/dim]"))
-    rows = blackout_rows(methods, cases=cases, episode_sets=sets, progress=progress)
+    rows = blackout_rows(suite, cases=cases, episode_sets=sets, progress=progress)
+    rows = with_family_means([r if r["reference"] else {**r, **fields.get(r["method"], {}), "command": command}
+                              for r in rows])
     console.print(blackout_table(rows))
     if out:
         out.write_bytes(orjson.dumps(rows, option=orjson.OPT_INDENT_2))
         console.print(f"rows -> {out}")
+
+
+def _blackout_page(files: list[Path], out: Path) -> None:
+    """`dct stress --blackout-page ROWS... --out DIR`: every file read and merged before DIR is written."""
+    import orjson
+
+    from dct.core.errors import InputError
+    from dct.core.textfile import read_text
+    from dct.report.blackout import write_blackout_page
+
+    loaded = []
+    for f in files:
+        try:
+            loaded.append((str(f), orjson.loads(read_text(f, "rows file", error=InputError))))
+        except orjson.JSONDecodeError as exc:
+            raise InputError(f"{f}: not JSON ({exc})") from None
+    page = write_blackout_page(loaded, out)
+    console.print(f"blackout page -> {page}")

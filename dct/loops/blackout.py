@@ -24,6 +24,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from dct.analysis.blackout import RATIO_KEYS, ratio
 from dct.core.recipe import Recipe, apply_overrides, recipe_from_dict
 from dct.loops.stress import SummaryCollector
 
@@ -147,7 +148,7 @@ def blackout_rows(
     backend: str | None = "numpy", progress: Callable[[str], None] | None = None,
 ) -> list[dict]:
     """One row per (episode set, case, method): summarise_case's figures and each method's ratio to the
-    first method's (the reference, tuned ACC) on the same episodes.
+    first method's (the reference, tuned ACC, its row marked `reference: true`) on the same episodes.
 
     methods: (label, recipe, make_controller) with make_controller(recipe) a fresh controller for a case's
     recipe. Nothing is written to the registry."""
@@ -164,17 +165,9 @@ def blackout_rows(
                 if case == "outage-5s":
                     reconverge = outage_reconverge_s(recipe, make_controller, episodes, backend, traces=traces)
                 row = {"episodes_set": episodes, "case": case, "method": label, "sensors": recipe.senses,
-                       **summarise_case(summaries, reconverge)}
+                       "reference": reference is None, **summarise_case(summaries, reconverge)}
                 if reference is None:
                     reference = row
-                row["ratio"] = {k: _ratio(row.get(k), reference.get(k))
-                                for k in ("s_i", "worst_rms_jerk_mps3", "min_gap_m", "reconverge_s")
-                                if k in row}
+                row["ratio"] = {k: ratio(row.get(k), reference.get(k)) for k in RATIO_KEYS if k in row}
                 rows.append(row)
     return rows
-
-
-def _ratio(x: float | None, ref: float | None) -> float | None:
-    if x is None or ref is None or ref == 0:
-        return None
-    return x / ref
