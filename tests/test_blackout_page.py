@@ -130,3 +130,26 @@ def test_policy_resolves_a_shipped_policy_to_its_seed_rows_fields():
     assert label == "blackout-dct-s0" and recipe.senses == "radar + V2V"
     assert fields["policy"] == "blackout-dct-s0" and fields["family"] == "blackout-dct" and fields["seed"] == 0
     assert fields["seeds"] == 1
+
+
+def test_policy_method_runs_every_seed_of_its_family_and_adds_their_mean(tmp_path, monkeypatch):
+    """The CLI's glue with the suite itself stubbed: each seed's rows carry its policy, and the family's
+    mean follows them."""
+    import dct.loops.blackout as suite
+    from dct.policies.catalog import recommended, recommended_policies
+
+    method = next(iter(recommended()))
+    seeds = recommended_policies()[method]
+    assert len(seeds) >= 2
+
+    def fake_rows(methods, **_):
+        return [_row(name, s_i=0.1 + 0.01 * i, reference=i == 0) for i, (name, _, _) in enumerate(methods)]
+
+    monkeypatch.setattr(suite, "blackout_rows", fake_rows)
+    out = tmp_path / "rows.json"
+    dct("stress", "--blackout", "--policy", method, "--out", str(out), "-q")
+    rows = json.loads(out.read_text())
+    assert [r.get("policy") for r in rows] == [None, *(p.name for p in seeds), None]
+    family = rows[-1]
+    assert family["seeds"] == len(seeds) and family["s_i_lo"] <= family["s_i"] <= family["s_i_hi"]
+    assert all(r["command"] == f"dct stress --blackout --policy {method}" for r in rows[1:-1])

@@ -188,6 +188,10 @@ def test_stress_blackout_prints_the_table_against_the_reference(runs_dir, tmp_pa
     assert [r["method"] for r in rows] == ["reference paper-acc-tuned", "paper-path-cacc-tuned"]
     assert [r["sensors"] for r in rows] == ["radar", "radar + V2V"]  # every line says which method has the radio
     assert rows[0]["ratio"]["s_i"] == 1.0 and rows[1]["ratio"]["s_i"] == rows[1]["s_i"] / rows[0]["s_i"]
+    assert [r["reference"] for r in rows] == [True, False] and "command" not in rows[0]
+    # the command that remakes the line, as the results page lists it (no --out, no -q)
+    assert rows[1]["command"] == ("dct stress recipes/paper/tuned/path-cacc.yaml --blackout --set 'eval.seeds=[0]' "
+                                  "--case total --episodes brake")
     assert all(r["episodes"] == 3 for r in rows)  # the brake set's three channel seeds, whatever the recipe says
     assert not runs_dir.exists() or not list(runs_dir.iterdir())
     lines = dct("stress", "recipes/paper/tuned/path-cacc.yaml", "--blackout", "--reference", "nope.yaml", code=2).output
