@@ -11,18 +11,19 @@ import pytest
 
 from dct.analysis.blackout import merge_rows, shown_rows, verdict, with_family_means
 from dct.core.errors import InputError
-from dct.report.blackout import render_blackout_page, rows_json, verdict_line
+from dct.report.blackout import page_folder, render_blackout_page, rows_json, verdict_line
 from tests.test_cli import dct
 
 ROOT = Path(__file__).resolve().parents[1]
 PAGE = ROOT / "docs" / "results" / "blackout"
 
 
-def test_the_committed_page_is_its_rows_rendered_byte_for_byte(monkeypatch):
-    monkeypatch.chdir(ROOT)  # the page names its folder relative to the checkout
+def test_the_committed_page_is_its_rows_rendered_byte_for_byte():
     data = (PAGE / "rows.json").read_bytes()
     rows = merge_rows([("rows.json", json.loads(data))])
-    assert render_blackout_page(rows, Path("docs/results/blackout")) == (PAGE / "README.md").read_text(encoding="utf-8")
+    folder = page_folder(PAGE, ROOT)  # the page names its folder relative to the checkout
+    assert folder == "docs/results/blackout"
+    assert render_blackout_page(rows, folder) == (PAGE / "README.md").read_text(encoding="utf-8")
     assert rows_json(rows) == data  # re-rendering rewrites rows.json unchanged
 
 

@@ -240,5 +240,5 @@ def _blackout_page(files: list[Path], out: Path) -> None:
             loaded.append((str(f), orjson.loads(read_text(f, "rows file", error=InputError))))
         except orjson.JSONDecodeError as exc:
             raise InputError(f"{f}: not JSON ({exc})") from None
-    page = write_blackout_page(loaded, out)
+    page = write_blackout_page(loaded, out, Path.cwd())
     console.print(f"blackout page -> {page}")

@@ -1,7 +1,7 @@
 """The blackout results page (docs/results/blackout/README.md) from blackout-suite rows files: the verdict
 line, the prose that defines the suite, the commands that made the rows and re-render the page, and one
 table per (case, episode set) headed by the reference. `render_blackout_page` is pure: the same rows and
-folder give the same bytes (tests re-render the committed rows.json and compare)."""
+folder name give the same bytes (tests re-render the committed rows.json and compare)."""
 
 from __future__ import annotations
 
@@ -127,9 +127,10 @@ def _commands(rows: Sequence[dict]) -> list[str]:
     return list(dict.fromkeys(r["command"] for r in rows if not r.get("reference") and r.get("command")))
 
 
-def _page_path(out: Path) -> str:
-    """The page's folder as the regenerate command names it: relative to here where it lies below."""
-    rel = os.path.relpath(Path(out).resolve(), Path.cwd())
+def page_folder(out: Path, here: Path) -> str:
+    """The page's folder as its regenerate command names it: relative to `here` (the checkout one runs
+    from) where it lies below it, else as given."""
+    rel = os.path.relpath(Path(out).resolve(), Path(here).resolve())
     return Path(rel if not rel.startswith("..") else out).as_posix()
 
 
@@ -173,10 +174,10 @@ def _safety_prose(rows: Sequence[dict]) -> str:
     return ("Nothing collides anywhere; " if hits == 0 else f"{hits} collisions in all; ") + smallest + "."
 
 
-def render_blackout_page(rows: Sequence[dict], out: Path) -> str:
-    """The page's Markdown from merged rows (dct.analysis.blackout.merge_rows) for the folder `out`."""
+def render_blackout_page(rows: Sequence[dict], folder: str) -> str:
+    """The page's Markdown from merged rows (dct.analysis.blackout.merge_rows), its regenerate command
+    naming `folder` (page_folder)."""
     shown = shown_rows(rows)
-    folder = _page_path(out)
     measured = "\n".join([_TUNE_COMMAND, *_commands(rows)])
     lines = [
         "# Blackout suite: every method when V2V dies", "",
@@ -209,11 +210,12 @@ def rows_json(rows: Sequence[dict]) -> bytes:
     return orjson.dumps(list(rows), option=orjson.OPT_INDENT_2) + b"\n"
 
 
-def write_blackout_page(files: Sequence[tuple[str, Sequence[dict]]], out: Path) -> Path:
-    """Merge rows files ((name, rows) each), then write out/README.md and out/rows.json (every merged row);
-    nothing is written when a file does not fit (merge_rows' InputError)."""
+def write_blackout_page(files: Sequence[tuple[str, Sequence[dict]]], out: Path, here: Path) -> Path:
+    """Merge rows files ((name, rows) each), then write out/README.md and out/rows.json (every merged row),
+    the page naming `out` relative to `here`; nothing is written when a file does not fit (merge_rows'
+    InputError)."""
     rows = merge_rows(files)
-    page, data = render_blackout_page(rows, out), rows_json(rows)
+    page, data = render_blackout_page(rows, page_folder(out, here)), rows_json(rows)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     (out / ROWS_FILE).write_bytes(data)
