@@ -104,6 +104,16 @@ class Mailbox:
             self._accept(due, self._pend[slot, self._envs], pend_step)
             self._pend_step[slot, self._envs] = np.where(due, -1, pend_step)
 
+    def post_read(
+        self, step: int, position_m: np.ndarray, speed_mps: np.ndarray, accel_mps2: np.ndarray, t_s: float,
+        tx: Transmission,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """What the env does with every broadcast: post each vehicle's sample X_j = {p, v, acc, t} (E, N, 4)
+        taken at `step` (sample time t_s), then read at that step; read's result."""
+        samples = np.stack([position_m, speed_mps, accel_mps2, np.full(position_m.shape, t_s)], axis=-1)
+        self.post(step, samples, tx)
+        return self.read(step)
+
     def read(self, step: int | np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(samples (E, N, N, F) [sender][receiver], age_ms (E, N, N) nan where none, available (E, N, N))."""
         steps = self._steps(step)
@@ -135,6 +145,19 @@ class NumbaMailbox(Mailbox):
             self._steps(step), np.asarray(samples, dtype=float), np.asarray(tx.delivered, dtype=bool),
             np.asarray(tx.delay_ms, dtype=float), self.dt_ms, self.max_lag_steps, self.ring, self._held,
             self._held_step, self._own, self._pend, self._pend_step, self._upto, self.last_drop,
+        )
+
+    def post_read(
+        self, step: int, position_m: np.ndarray, speed_mps: np.ndarray, accel_mps2: np.ndarray, t_s: float,
+        tx: Transmission,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        # one compiled call instead of the samples' stack, post and read (three calls and their copies)
+        self._own = np.empty_like(self._own)
+        self.last_drop = np.empty_like(self.last_drop)
+        return self._kernels.broadcast(
+            self._steps(step), position_m, speed_mps, accel_mps2, float(t_s), np.asarray(tx.delivered, dtype=bool),
+            np.asarray(tx.delay_ms, dtype=float), self.dt_ms, self.max_lag_steps, self.max_age_ms, self.ring,
+            self._held, self._held_step, self._own, self._pend, self._pend_step, self._upto, self.last_drop,
         )
 
     def read(self, step: int | np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -93,6 +93,24 @@ def read(steps, dt_ms, max_age_ms, ring, held, held_step, own, pend, pend_step, 
     return samples, age_ms, available
 
 
+@numba.njit(**_JIT)
+def broadcast(steps, position_m, speed_mps, accel_mps2, t_s, delivered, delay_ms, dt_ms, max_lag_steps, max_age_ms,
+              ring, held, held_step, own, pend, pend_step, upto, last_drop):
+    """Mailbox.post_read in one call: every vehicle's sample X_j = {p, v, acc, t} (observe.SAMPLE_FIELDS) of
+    step steps[e] goes out with the channel outcome, then the receivers read at that step."""
+    n_envs, n = position_m.shape
+    samples = np.empty((n_envs, n, 4))
+    for e in range(n_envs):
+        for i in range(n):
+            samples[e, i, 0] = position_m[e, i]
+            samples[e, i, 1] = speed_mps[e, i]
+            samples[e, i, 2] = accel_mps2[e, i]
+            samples[e, i, 3] = t_s
+    post(steps, samples, delivered, delay_ms, dt_ms, max_lag_steps, ring, held, held_step, own, pend, pend_step, upto,
+         last_drop)
+    return read(steps, dt_ms, max_age_ms, ring, held, held_step, own, pend, pend_step, upto)
+
+
 # --------------------------------------------------------------------------- C-V2X links
 @numba.njit(**_JIT)
 def cv2x_signal(position_m, shadow_db, fading, resource, active, budget0_db, db_to_neper, exponent, min_dist_m):

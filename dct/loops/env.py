@@ -8,7 +8,7 @@ import numpy as np
 
 from dct.channel.abstract import off_diagonal
 from dct.channel.factory import make_channel
-from dct.channel.kernel import resolve_kernel
+from dct.channel.kernel import NUMBA, resolve_kernel
 from dct.channel.mailbox import make_mailbox
 from dct.core import seeding
 from dct.core.recipe import Recipe
@@ -19,6 +19,33 @@ from dct.platoon.observe import Observation
 from dct.platoon.reward import reward as reward_fn
 from dct.platoon.safety import filter_command
 from dct.sim.factory import make_simulator
+
+
+@dataclass(frozen=True)
+class _KernelConstants:
+    """The recipe's numbers the compiled step takes, as plain floats read once (not per step)."""
+
+    accel_min_mps2: float
+    accel_max_mps2: float
+    safety_on: bool
+    dynamics: tuple  # dynamics_step's trailing arguments, dt_s .. brake_pred_mps2
+    reward: tuple  # errors_and_reward's trailing arguments, length_m .. w_safe
+    radar: tuple  # observe_state's trailing arguments, length_m .. headway_s
+
+
+def _kernel_constants(recipe: Recipe) -> _KernelConstants:
+    cfg, safety, w = recipe.platoon, recipe.safety, recipe.reward
+    brake_f = -cfg.accel_min_mps2
+    radar = (float(cfg.length_m), float(cfg.standstill_m), float(cfg.headway_s))
+    return _KernelConstants(
+        accel_min_mps2=float(cfg.accel_min_mps2), accel_max_mps2=float(cfg.accel_max_mps2),
+        safety_on=bool(safety.enabled),
+        dynamics=(float(cfg.dt_s), float(cfg.accel_min_mps2), float(cfg.accel_max_mps2), float(cfg.speed_max_mps),
+                  float(safety.min_gap_m), float(safety.brake_mps2 if safety.brake_mps2 is not None else brake_f)),
+        reward=(*radar, float(cfg.dt_s), float(cfg.accel_min_mps2), float(cfg.accel_max_mps2), float(cfg.d_safe_m),
+                float(w.w_gap), float(w.w_speed), float(w.w_jerk), float(w.w_safe)),
+        radar=radar,
+    )
 
 
 @dataclass(frozen=True)
@@ -62,7 +89,13 @@ class VecPlatoonEnv:
         self.seed = recipe.seed if seed is None else seed
         # before the simulator starts: an explicit numba that does not import stops here, nothing to close
         self.kernel = resolve_kernel(recipe.sim.kernel)  # numpy or numba: the same numbers either way
-        self.sim = make_simulator(recipe, self.E, self.seed)
+        self._fast = None  # kernel numpy: the reference functions; numba: dct.platoon.numba_kernels
+        if self.kernel == NUMBA:
+            from dct.platoon import numba_kernels  # numba is optional: imported only when this kernel runs
+
+            self._fast = numba_kernels
+            self._consts = _kernel_constants(recipe)
+        self.sim = make_simulator(recipe, self.E, self.seed, self.kernel)
         traffic = recipe.sim.background
         # background the channel draws itself; SUMO's own background vehicles come with every transmit
         self.channel = make_channel(recipe.channel, self.cfg.dt_s, None if traffic.in_sumo else traffic, self.kernel)
@@ -76,6 +109,9 @@ class VecPlatoonEnv:
         self.step_in_episode = np.zeros(self.E, dtype=np.int64)
         self.episode = np.full(self.E, first_episode - 1, dtype=np.int64)
         self.specs: list[EpisodeSpec | None] = [None] * self.E
+        # each env's blackout window [first, end) of episode steps, [-1, -1) (never) without one
+        self._dark_first = np.full(self.E, -1, dtype=np.int64)
+        self._dark_end = np.full(self.E, -1, dtype=np.int64)
         self.leader_speed = np.zeros((self.E, self.T + 1))
         self.leader_accel = np.zeros((self.E, self.T + 1))
         self.speed = np.zeros((self.E, self.N))
@@ -92,9 +128,7 @@ class VecPlatoonEnv:
         """Start new episodes in the envs of env_mask (default: all) from specs (one per env, by index)."""
         mask = np.ones(self.E, dtype=bool) if env_mask is None else np.asarray(env_mask, dtype=bool)
         self._place(specs, mask)
-        tx = self._black_out(self._transmit())
-        self.mailbox.post(self.tick, self._samples(), tx)
-        obs = self._observe(tx)
+        obs = self._broadcast(self._black_out(self._transmit()))
         self.tick += 1
         return obs
 
@@ -105,6 +139,7 @@ class VecPlatoonEnv:
             spec = specs[e]
             self.leader_speed[e], self.leader_accel[e] = spec.profile.window(self.T, spec.offset)
             self.specs[e] = spec
+            self._dark_first[e], self._dark_end[e] = spec.blackout_steps or (-1, -1)
         v0 = self.leader_speed[:, :1] * np.ones((1, self.N))
         gaps = desired_gap_m(v0[:, 1:], cfg)
         if cfg.init_gap_noise_m > 0:
@@ -142,22 +177,21 @@ class VecPlatoonEnv:
         cfg, E, N = self.cfg, self.E, self.N
         decided_on, drop_used, sinr_used = self._last_obs, self._obs_drop, self._obs_sinr
         k = self.step_in_episode
-        rows = np.arange(E)
-        command = np.zeros((E, N))
-        command[:, 1:] = np.clip(command_mps2, cfg.accel_min_mps2, cfg.accel_max_mps2)
-        safety_delta = self._apply_safety(command) if self.recipe.safety.enabled else None
-        command[:, 0] = self.leader_accel[rows, k + 1]
-        tau = None if cfg.tau_range_s is None else self.tau_s
-        _, speed_next, accel_next = step_vehicles(self.position, self.speed, self.accel, command, cfg, tau)
-        speed_next[:, 0] = self.leader_speed[rows, k + 1]
-        accel_next[:, 0] = self.leader_accel[rows, k + 1]
+        if self._fast is None:
+            command, speed_next, accel_next, safety_delta = self._dynamics(command_mps2)
+        else:
+            command, speed_next, accel_next, safety_delta = self._dynamics_numba(command_mps2)
         accel_prev = self.accel
         position_next, hit = self.sim.step(speed_next)
         self.position, self.speed, self.accel, self.command = position_next, speed_next, accel_next, command
         self.step_in_episode = k + 1
-        gap, spacing, speed_err = tracking_errors(position_next, speed_next, cfg)
-        r = reward_fn(spacing, speed_err, accel_prev, accel_next, gap, cfg, self.recipe.reward)
-        r[:, 0] = np.nan
+        if self._fast is None:
+            gap, spacing, speed_err = tracking_errors(position_next, speed_next, cfg)
+            r = reward_fn(spacing, speed_err, accel_prev, accel_next, gap, cfg, self.recipe.reward)
+            r[:, 0] = np.nan
+        else:
+            gap, spacing, speed_err, r = self._fast.errors_and_reward(
+                position_next, speed_next, accel_prev, accel_next, *self._consts.reward)
         terminated = hit.copy()
         truncated = (self.step_in_episode >= self.T) & ~terminated
         adj = np.zeros((E, N, N), dtype=np.int8) if adjacency is None else adjacency.astype(np.int8)
@@ -182,8 +216,7 @@ class VecPlatoonEnv:
         )
         raw = self._transmit()
         tx = self._black_out(raw)
-        self.mailbox.post(self.tick, self._samples(), tx)
-        obs = final_obs = self._observe(tx)
+        obs = final_obs = self._broadcast(tx)
         done = terminated | truncated
         if next_specs is not None and done.any():
             self._place(next_specs, done)
@@ -195,15 +228,47 @@ class VecPlatoonEnv:
                 delay_ms=np.where(only_reset, raw.delay_ms, np.nan),
                 sinr_db=raw.sinr_db,
             ))
-            self.mailbox.post(self.tick, self._samples(), fresh)
             seen = type(raw)(delivered=np.where(only_reset, fresh.delivered, tx.delivered), delay_ms=tx.delay_ms,
                              sinr_db=tx.sinr_db)
-            obs = self._observe(seen)
+            obs = self._broadcast(fresh, seen)
         self.tick += 1
         return StepResult(
             obs=obs, final_obs=final_obs, reward=r[:, 1:], terminated=terminated, truncated=truncated,
             arrays=arrays,
         )
+
+    def _dynamics(self, command_mps2: np.ndarray):
+        """(command, speed_next, accel_next, safety delta or None), each (E, N): the followers' commands
+        clipped and filtered, the leader's from its profile, one step of the lag model (the reference)."""
+        cfg, E, N = self.cfg, self.E, self.N
+        k = self.step_in_episode
+        rows = np.arange(E)
+        command = np.zeros((E, N))
+        command[:, 1:] = np.clip(command_mps2, cfg.accel_min_mps2, cfg.accel_max_mps2)
+        safety_delta = self._apply_safety(command) if self.recipe.safety.enabled else None
+        command[:, 0] = self.leader_accel[rows, k + 1]
+        tau = None if cfg.tau_range_s is None else self.tau_s
+        _, speed_next, accel_next = step_vehicles(self.position, self.speed, self.accel, command, cfg, tau)
+        speed_next[:, 0] = self.leader_speed[rows, k + 1]
+        accel_next[:, 0] = self.leader_accel[rows, k + 1]
+        return command, speed_next, accel_next, safety_delta
+
+    def _dynamics_numba(self, command_mps2: np.ndarray):
+        """_dynamics in one compiled call (dct.platoon.numba_kernels.dynamics_step): the same numbers."""
+        c = self._consts
+        u = np.asarray(command_mps2)
+        clip_here = u.dtype == np.float64 and u.shape == (self.E, self.N - 1)
+        if not clip_here:  # float32 or broadcast commands: clipped as the reference does, in their own dtype
+            u = np.broadcast_to(np.clip(u, c.accel_min_mps2, c.accel_max_mps2), (self.E, self.N - 1)).astype(float)
+        # the state the command was decided on (only read with the safety layer on; before any reset: none)
+        obs = self._last_obs
+        seen = (self.position, self.speed, self.speed, self.accel) if obs is None else (
+            obs.radar_gap_m, obs.radar_rel_speed_mps, obs.speed_mps, obs.accel_mps2)
+        command, speed_next, accel_next, delta = self._fast.dynamics_step(
+            u, clip_here, self.leader_speed, self.leader_accel, self.step_in_episode, self.speed, self.accel,
+            self.tau_s, c.safety_on, *seen, *c.dynamics,
+        )
+        return command, speed_next, accel_next, (delta if c.safety_on else None)
 
     def _apply_safety(self, command: np.ndarray) -> np.ndarray:
         """Cap the followers' commands in place (every controller, every backend); (E, N) change, NaN at the leader.
@@ -230,11 +295,7 @@ class VecPlatoonEnv:
 
         Deterministic (it draws nothing), and tx itself when no env is dark, so episodes without a
         window see the channel exactly as they would without the blackout mix."""
-        dark = np.zeros(self.E, dtype=bool)
-        for e, spec in enumerate(self.specs):
-            if spec is not None and spec.blackout_steps is not None:
-                first, end = spec.blackout_steps
-                dark[e] = first <= self.step_in_episode[e] < end
+        dark = (self._dark_first <= self.step_in_episode) & (self.step_in_episode < self._dark_end)
         if not dark.any():
             return tx
         # a vehicle still has its own state: the diagonal stays delivered (Transmission's contract)
@@ -242,24 +303,32 @@ class VecPlatoonEnv:
         return type(tx)(delivered=tx.delivered & ~rows, delay_ms=np.where(rows, np.nan, tx.delay_ms),
                         sinr_db=tx.sinr_db)
 
-    def _samples(self) -> np.ndarray:
-        """X_j = {p, v, acc, t} of every vehicle at the current tick, (E, N, 4)."""
-        t_s = np.full((self.E, self.N), self.tick * self.cfg.dt_s)
-        return np.stack([self.position, self.speed, self.accel, t_s], axis=-1)
+    def _broadcast(self, tx, seen=None) -> Observation:
+        """Every vehicle broadcasts X_j = {p, v, acc, t} of the current tick with the channel outcome tx;
+        the observation that follows, logging the drops / SINR of `seen` (default tx)."""
+        held, age_ms, available = self.mailbox.post_read(
+            self.tick, self.position, self.speed, self.accel, self.tick * self.cfg.dt_s, tx)
+        return self._observe(tx if seen is None else seen, held, age_ms, available)
 
-    def _observe(self, tx) -> Observation:
+    def _observe(self, tx, held: np.ndarray, age_ms: np.ndarray, available: np.ndarray) -> Observation:
         """What every vehicle knows now; remembers the drops / SINR behind it for the next step's log."""
-        held, age_ms, available = self.mailbox.read(self.tick)
-        dropped = ~tx.delivered.astype(bool)
-        dropped[:, np.arange(self.N), np.arange(self.N)] = False
+        if self._fast is None:
+            dropped = ~tx.delivered.astype(bool)
+            dropped[:, np.arange(self.N), np.arange(self.N)] = False
+            gap, _, rel_speed = tracking_errors(self.position, self.speed, self.cfg)
+            position, speed, accel, command = self.position.copy(), self.speed.copy(), self.accel.copy(), \
+                self.command.copy()
+        else:
+            position, speed, accel, command, gap, rel_speed, dropped = self._fast.observe_state(
+                self.position, self.speed, self.accel, self.command, np.asarray(tx.delivered, dtype=bool),
+                *self._consts.radar)
         self._obs_drop, self._obs_sinr = dropped, tx.sinr_db
-        gap, _, rel_speed = tracking_errors(self.position, self.speed, self.cfg)
         obs = Observation(
             step=self.step_in_episode.copy(),
-            position_m=self.position.copy(),
-            speed_mps=self.speed.copy(),
-            accel_mps2=self.accel.copy(),
-            last_command_mps2=self.command.copy(),
+            position_m=position,
+            speed_mps=speed,
+            accel_mps2=accel,
+            last_command_mps2=command,
             radar_gap_m=gap,
             radar_rel_speed_mps=rel_speed,
             held=held,
