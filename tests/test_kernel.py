@@ -114,16 +114,15 @@ LOSSY = {"model": "abstract", "max_age_ms": 400, "abstract": {
 def test_env_steps_are_bit_identical_under_both_kernels(channel, per_km, lanes, seed, monkeypatch):
     """Every observation and step record; on C-V2X with its SPS reselections (the crowded scene, 440
     background transmitters on 400 resources, makes them sense energies) and background interferers."""
-    from dct.channel import numba_kernels
+    from dct.channel.cv2x_sps import NumbaSps
 
-    kernel_advance, finished = numba_kernels.sps_advance, []
+    settle, finished = NumbaSps.settle, []
 
-    def spy(*args):  # did the kernel finish the step, or leave crowded rows to numpy's sensing?
-        out = kernel_advance(*args)
-        finished.append(out[-1])
-        return out
+    def spy(self, *args):  # did the kernel finish the step, or leave crowded rows to numpy's sensing?
+        finished.append(args[5])  # sps_advance's `done`
+        return settle(self, *args)
 
-    monkeypatch.setattr(numba_kernels, "sps_advance", spy)
+    monkeypatch.setattr(NumbaSps, "settle", spy)
     n_envs = 3
     ref = drive(env_recipe("numpy", channel, n_envs, per_km, lanes), seed, 300)
     fast = drive(env_recipe("numba", channel, n_envs, per_km, lanes), seed, 300)

@@ -122,6 +122,8 @@ class Cv2xChannel:
             from dct.channel import numba_kernels  # numba is optional: imported only when this kernel runs
 
             self._kernels = numba_kernels
+            # rx_power_mw's Tx power + both antenna gains - A0, in its order of operations
+            self._budget0_db = cfg.tx_power_dbm + 2.0 * cfg.antenna_gain_db - cfg.pathloss_a0_db
 
     # ------------------------------------------------------------------ episode
     def reset(self, n_envs: int, n_vehicles: int, rng: np.random.Generator) -> None:
@@ -252,10 +254,9 @@ class Cv2xChannel:
         cfg, n, rng, k = self.cfg, self.n_vehicles, self._rng, self._kernels
         radio = self._radio
         fading = rayleigh_power_gain((self.n_envs, n, n), rng)
-        budget0_db = radio["tx_power_dbm"] + 2.0 * radio["antenna_gain_db"] - radio["a0_db"]
         resource = self.sps.resource
         signal_mw, pair_env, pair_sender, pair_k, bg_env, bg_slot, bg_index = k.cv2x_signal(
-            position_m, self.shadow_pp_db, fading, resource, active, budget0_db, _DB_TO_NEPER, radio["exponent"],
+            position_m, self.shadow_pp_db, fading, resource, active, self._budget0_db, _DB_TO_NEPER, radio["exponent"],
             MIN_DISTANCE_M,
         )
         bg_rows = (self._background_rx_mw(bg_env, bg_slot, tx_x_m, tx_y_m, position_m) if bg_env.size
@@ -267,6 +268,25 @@ class Cv2xChannel:
             subframe, u, cfg.processing_ms, SUBFRAME_MS,
         )
 
+    def _transmit_fused(self, position_m: np.ndarray) -> Transmission:
+        """transmit of a running numpy-background scene as one compiled call (numba_kernels.cv2x_step): the
+        background's motion, the scene's shadowing, the links and SPS, the same draws in the same order."""
+        cfg, bg, sps, radio = self.cfg, self.numpy_background, self.sps, self._radio
+        centre_m = position_m.mean(axis=1)
+        out = self._kernels.cv2x_step(
+            self._rng, position_m, centre_m, bg._x_m, bg.traffic.speed_mps * bg.dt_s, bg.window_m, self._scene_y_m,
+            self._prev_x_m, self._prev_y_m, self._scene_active, self._upper, self._odometer_m, self.shadow_pp_db,
+            self._shadow_bg_db, self._seen_at_m, sps.resource, sps.counter, sps.n_subchannels,
+            cfg.shadowing_std_db, cfg.shadowing_decorrelation_m, self._budget0_db, _DB_TO_NEPER, radio["exponent"],
+            MIN_DISTANCE_M, self._noise_mw, PER_SINR_DB, PER_VALUES, cfg.processing_ms, SUBFRAME_MS,
+            sps.n_resources, sps.n_cand, cfg.keep_probability, cfg.reselection_min, cfg.reselection_max,
+        )
+        tx_x_m, bg._x_m, self.shadow_pp_db, delivered, delay_ms, sinr = out[:6]
+        self._scene = Background(x_m=bg._x_m, y_m=bg._y_m, valid=bg._valid)
+        sps.settle(*out[6:], tx_x_m, self._scene_y_m, self._rng)
+        self._prev_x_m = tx_x_m
+        return Transmission(delivered=delivered, delay_ms=delay_ms, sinr_db=sinr)
+
     # ------------------------------------------------------------------ step
     def transmit(
         self, step: int, position_m: np.ndarray, background: Background | None = None
@@ -274,6 +294,8 @@ class Cv2xChannel:
         n, rng = self.n_vehicles, self._rng
         if position_m.shape != (self.n_envs, n):
             raise DctError(f"cv2x: positions of shape {position_m.shape}, expected {(self.n_envs, n)}")
+        if self._kernels is not None and background is None and self._prev_x_m is not None:
+            return self._transmit_fused(position_m)
         if background is None:
             centre_m = position_m.mean(axis=1)
             if self._scene is None:

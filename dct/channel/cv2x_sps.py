@@ -179,16 +179,21 @@ class NumbaSps(Sps):
         from dct.channel import numba_kernels  # numba is optional: imported only when this kernel runs
 
         self._kernels = numba_kernels
-        self._n_cand = max(1, math.ceil(cfg.candidate_fraction * self.n_resources))
+        self.n_cand = max(1, math.ceil(cfg.candidate_fraction * self.n_resources))
 
     def advance(self, active: np.ndarray, x_m: np.ndarray, y_m: np.ndarray, rng: np.random.Generator) -> None:
         cfg = self.cfg
-        env, tx, movers, choice, crowded, done = self._kernels.sps_advance(
+        self.settle(*self._kernels.sps_advance(
             rng, np.ascontiguousarray(active, dtype=bool), self.resource, self.counter, self.n_resources,
-            self._n_cand, cfg.keep_probability, cfg.reselection_min, cfg.reselection_max,
-        )
+            self.n_cand, cfg.keep_probability, cfg.reselection_min, cfg.reselection_max,
+        ), x_m, y_m, rng)
+
+    def settle(self, env: np.ndarray, tx: np.ndarray, movers: np.ndarray, choice: np.ndarray, crowded: np.ndarray,
+               done: bool, x_m: np.ndarray, y_m: np.ndarray, rng: np.random.Generator) -> None:
+        """Finish what sps_advance (its six results first) left undone: nothing when done."""
         if done:
             return
+        cfg = self.cfg
         # rows with fewer free resources than candidates: sensing as in Sps._choose, then the counters
         m_env, m_tx = env[movers], tx[movers]
         energy = sensed_energy_mw(x_m, y_m, self.resource, m_env[crowded], m_tx[crowded], self.n_resources, cfg)

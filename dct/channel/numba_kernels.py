@@ -202,6 +202,92 @@ def cv2x_deliver(signal, pair_env, pair_sender, pair_k, bg_index, bg_rows, noise
     return delivered, delay_ms, sinr
 
 
+@numba.njit(**_JIT)
+def _ar1_shadow_db(shadow_db, travelled_m, std_db, decorrelation_m, z):
+    """cv2x_radio.shadowing_step of one link: a X + sqrt(1 - a^2) sigma z, a = exp(-travelled / d_corr)."""
+    a = np.exp(-travelled_m / decorrelation_m)
+    return a * shadow_db + np.sqrt(1.0 - a * a) * std_db * z
+
+
+@numba.njit(**_JIT)
+def cv2x_step(rng, position_m, centre_m, bg_x_m, bg_step_m, window_m, tx_y_m, prev_x_m, prev_y_m, active,
+              upper, odometer_m, shadow_pp_db, shadow_bg_db, seen_at_m, resource, counter, n_subchannels,
+              std_db, decorrelation_m, budget0_db, db_to_neper, exponent, min_dist_m, noise_mw, per_sinr_db,
+              per_values, processing_ms, subframe_ms, n_resources, n_cand, keep_probability, reselection_min,
+              reselection_max):
+    """Cv2xChannel.transmit of a running numpy-background scene in one call: the background moves and wraps
+    (NumpyBackground.step), odometers and platoon shadowing advance (_follow_scene), the links are
+    evaluated (_links_numba) and SPS counts down and reselects (sps_advance), with every draw from `rng`
+    in the reference's order (numba's Generator methods give numpy's numbers from the same stream).
+
+    odometer_m, shadow_bg_db, seen_at_m, resource and counter are updated in place. Returns (tx_x_m,
+    bg_x_m, shadow_pp_db, delivered, delay_ms, sinr_db) and sps_advance's six results: done False leaves
+    the crowded reselections to the caller, as NumbaSps.advance does.
+    """
+    n_envs, n = position_m.shape
+    n_tx = prev_x_m.shape[1]
+    # NumpyBackground.step, then the transmitters' x: the platoon followed by the background
+    bg_new = np.empty_like(bg_x_m)
+    tx_x = np.empty((n_envs, n_tx))
+    for e in range(n_envs):
+        for i in range(n):
+            tx_x[e, i] = position_m[e, i]
+        for b in range(bg_x_m.shape[1]):
+            moved = bg_x_m[e, b] + bg_step_m
+            rel = moved - centre_m[e] + 0.5 * window_m
+            x = moved - window_m * np.floor(rel / window_m)
+            bg_new[e, b] = x
+            tx_x[e, n + b] = x
+    # _follow_scene: a wrap decorrelates (its jump counts as travel)
+    travelled = np.empty((n_envs, n_tx))
+    for e in range(n_envs):
+        for t in range(n_tx):
+            travelled[e, t] = np.hypot(tx_x[e, t] - prev_x_m[e, t], tx_y_m[e, t] - prev_y_m[e, t])
+            odometer_m[e, t] += travelled[e, t]
+    normals = rng.standard_normal((n_envs, n, n))  # _symmetric_normals: the upper triangle mirrored
+    shadow_new = np.empty((n_envs, n, n))
+    for e in range(n_envs):
+        for s in range(n):
+            for r in range(n):
+                z = normals[e, s, r] * upper[s, r] + normals[e, r, s] * upper[r, s]
+                link_m = 0.5 * (travelled[e, s] + travelled[e, r])
+                shadow_new[e, s, r] = _ar1_shadow_db(shadow_pp_db[e, s, r], link_m, std_db, decorrelation_m, z)
+    # _links_numba
+    fading = rng.exponential(1.0, (n_envs, n, n))
+    signal, pair_env, pair_sender, pair_k, bg_env, bg_slot, bg_index = cv2x_signal(
+        position_m, shadow_new, fading, resource, active, budget0_db, db_to_neper, exponent, min_dist_m)
+    n_bg = bg_env.size
+    bg_rows = np.zeros((n_bg, n))
+    if n_bg:  # _background_rx_mw of each co-channel background transmitter, once
+        z_bg = rng.standard_normal((n_bg, n))
+        for p in range(n_bg):
+            e, b = bg_env[p], bg_slot[p]
+            for r in range(n):
+                link_odo_m = 0.5 * (odometer_m[e, n + b] + odometer_m[e, r])
+                sh = _ar1_shadow_db(shadow_bg_db[e, b, r], link_odo_m - seen_at_m[e, b, r], std_db, decorrelation_m,
+                                    z_bg[p, r])
+                shadow_bg_db[e, b, r] = sh
+                seen_at_m[e, b, r] = link_odo_m
+                bg_rows[p, r] = sh  # the shadowing until the fading is drawn (the reference's order)
+        fading_bg = rng.exponential(1.0, (n_bg, n))
+        for p in range(n_bg):
+            e, b = bg_env[p], bg_slot[p]
+            for r in range(n):
+                dist_m = np.hypot(tx_x[e, n + b] - position_m[e, r], tx_y_m[e, n + b])
+                log_d = np.log(dist_m if (dist_m >= min_dist_m or dist_m != dist_m) else min_dist_m)
+                bg_rows[p, r] = fading_bg[p, r] * np.exp(db_to_neper * (budget0_db - bg_rows[p, r]) - exponent * log_d)
+    subframe = np.empty((n_envs, n), dtype=np.int64)
+    for e in range(n_envs):
+        for i in range(n):
+            subframe[e, i] = resource[e, i] // n_subchannels
+    u = rng.random((n_envs, n, n))
+    delivered, delay_ms, sinr = cv2x_deliver(signal, pair_env, pair_sender, pair_k, bg_index, bg_rows, noise_mw,
+                                             per_sinr_db, per_values, subframe, u, processing_ms, subframe_ms)
+    sps = sps_advance(rng, active, resource, counter, n_resources, n_cand, keep_probability, reselection_min,
+                      reselection_max)
+    return (tx_x, bg_new, shadow_new, delivered, delay_ms, sinr) + sps
+
+
 # --------------------------------------------------------------------------- SPS
 @numba.njit(**_JIT)
 def sps_advance(rng, active, resource, counter, n_resources, n_cand, keep_probability, reselection_min,
