@@ -5,9 +5,10 @@ Usage: python benchmarks/bench_kernel.py [--steps 1200] [--repeats 5]
 Each case drives VecPlatoonEnv on the numpy backend with zero commands over 600-step NGSIM windows with
 automatic resets, once per kernel per repetition, interleaved (numpy, numba, numpy, ...) so that machine
 noise hits both alike. Figures are medians of process CPU time (time spent descheduled on a loaded machine
-does not count), with the load average beside them. Rows: the whole env.step, and inside it what the
-kernel compiles: the channel's transmit (the C-V2X links; SPS scheduling and shadowing stay numpy in both),
-the mailbox post and the observation (mailbox read, radar). The numba functions are compiled (or loaded
+does not count), with the load average beside them. Rows: the whole env.step, and inside it the safety
+layer with the lag model, the simulator step, the channel's transmit, the mailbox's post and read, and the
+observation's own state and radar; the rest of env.step is the tracking errors, the reward and the step
+record (one compiled call under numba) and the step's own Python. The numba functions are compiled (or loaded
 from numba's cache) before timing; the first-call compile time is printed on its own.
 """
 
@@ -50,13 +51,17 @@ def recipe(kernel: str, channel: dict, per_km: float, n_envs: int):
 
 def parts():
     from dct.channel.mailbox import Mailbox, NumbaMailbox
+    from dct.sim.numpy_backend import NumpySimulator
 
     return [
         (VecPlatoonEnv, "step", "env.step"),
+        (VecPlatoonEnv, "_dynamics", "  safety layer + lag model"),
+        (VecPlatoonEnv, "_dynamics_numba", "  safety layer + lag model"),  # its compiled twin: the same row
+        (NumpySimulator, "step", "  simulator step (positions, collisions)"),
         (VecPlatoonEnv, "_transmit", "  channel transmit"),
-        (Mailbox, "post", "  mailbox post"),
-        (NumbaMailbox, "post", "  mailbox post"),  # its own post: the same row
-        (VecPlatoonEnv, "_observe", "  observation (mailbox read, radar)"),
+        (Mailbox, "post_read", "  mailbox post + read"),
+        (NumbaMailbox, "post_read", "  mailbox post + read"),
+        (VecPlatoonEnv, "_observe", "  observation (own state, radar)"),
     ]
 
 

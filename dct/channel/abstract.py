@@ -70,11 +70,25 @@ class LossProcess:
 
 
 class AbstractChannel:
-    """Loss and delay drawn per packet and directed link, independent of positions."""
+    """Loss and delay drawn per packet and directed link, independent of positions.
 
-    def __init__(self, cfg: AbstractChannelConfig):
+    Under the numba kernel, Bernoulli and Gilbert-Elliott loss combine their draws in one compiled call
+    (numba_kernels.lossy_links): the same draws from the same stream in the same order, the same numbers.
+    """
+
+    def __init__(self, cfg: AbstractChannelConfig, kernel: str = "numpy"):
         self.cfg = cfg
         self._loss = LossProcess(cfg.loss)
+        self._kernels = None  # kernel numpy, or a loss kind with nothing to compile: the reference transmit
+        if kernel == "numba" and cfg.loss.kind in ("bernoulli", "gilbert-elliott"):
+            from dct.channel import numba_kernels  # numba is optional: imported only when this kernel runs
+
+            self._kernels = numba_kernels
+            loss = cfg.loss
+            ge = loss.kind == "gilbert-elliott"
+            # Bernoulli(p) is the good state's loss of a chain that never leaves it
+            self._loss_args = (ge, float(loss.loss_good if ge else loss.p), float(loss.loss_bad),
+                               float(loss.p_bad_to_good), float(loss.p_good_to_bad))
 
     def reset(self, n_envs: int, n_vehicles: int, rng: np.random.Generator) -> None:
         self._rng = rng
@@ -85,7 +99,23 @@ class AbstractChannel:
     def transmit(
         self, step: int, position_m: np.ndarray, background: Background | None = None
     ) -> Transmission:
+        if self._kernels is not None:
+            return self._transmit_numba()
         lost = self._loss.sample(self._rng, step)
         delay_ms = np.where(self._links, sample_delay_ms(self.cfg.delay, self._shape, self._rng), 0.0)
         delay_ms[lost] = np.nan
         return Transmission(delivered=~lost, delay_ms=delay_ms)
+
+    def _transmit_numba(self) -> Transmission:
+        """transmit's draws as LossProcess.sample and sample_delay_ms make them, combined compiled."""
+        loss, rng = self._loss, self._rng
+        u_loss = rng.random(self._shape)
+        if loss.cfg.kind == "gilbert-elliott":
+            u_flip, bad = rng.random(self._shape), loss._bad
+        else:  # not read: a Bernoulli link has no state
+            u_flip, bad = np.zeros(self._shape), np.zeros(self._shape, dtype=bool)
+        delay_draw_ms = sample_delay_ms(self.cfg.delay, self._shape, rng)
+        delivered, delay_ms, bad_next = self._kernels.lossy_links(u_loss, u_flip, bad, delay_draw_ms, *self._loss_args)
+        if loss.cfg.kind == "gilbert-elliott":
+            loss._bad = bad_next
+        return Transmission(delivered=delivered, delay_ms=delay_ms)

@@ -18,12 +18,13 @@ def make_channel(
 
     background (the recipe's sim.background) is the traffic the cv2x channel draws when the simulator
     provides none (the numpy backend); None: no background. kernel (a resolved sim.kernel, numpy or
-    numba) picks who computes the cv2x links; the other models have no per-step arithmetic to compile.
+    numba) picks who computes the cv2x links and the abstract model's loss and delays (the ideal model and
+the impairment layer have no per-step arithmetic worth compiling).
     """
     if channel_cfg.model == "ideal":
         base: Channel = IdealChannel()
     elif channel_cfg.model == "abstract":
-        base = AbstractChannel(channel_cfg.abstract)
+        base = AbstractChannel(channel_cfg.abstract, kernel)
     elif channel_cfg.model == "cv2x":
         base = Cv2xChannel(channel_cfg.cv2x, dt_s, background, kernel=kernel)
     else:  # unreachable: the recipe validates the literal

@@ -111,6 +111,35 @@ def broadcast(steps, position_m, speed_mps, accel_mps2, t_s, delivered, delay_ms
     return read(steps, dt_ms, max_age_ms, ring, held, held_step, own, pend, pend_step, upto)
 
 
+# --------------------------------------------------------------------------- abstract channel
+@numba.njit(**_JIT)
+def lossy_links(u_loss, u_flip, bad, delay_draw_ms, gilbert_elliott, loss_good, loss_bad, p_bad_to_good,
+                p_good_to_bad):
+    """AbstractChannel.transmit after its draws: LossProcess.sample (Bernoulli(loss_good) when not
+    gilbert_elliott; else the loss of each link's state, then the chain steps on u_flip) and the delays.
+
+    Returns (delivered, delay_ms, bad after the step), each (E, N, N); the diagonal is delivered with
+    no delay and never lost, a lost packet's delay is NaN.
+    """
+    n_envs, n = u_loss.shape[0], u_loss.shape[1]
+    delivered = np.empty((n_envs, n, n), dtype=np.bool_)
+    delay_ms = np.empty((n_envs, n, n))
+    bad_next = bad.copy()
+    for e in range(n_envs):
+        for s in range(n):
+            for r in range(n):
+                if gilbert_elliott:
+                    lost = u_loss[e, s, r] < (loss_bad if bad[e, s, r] else loss_good)
+                    flip = u_flip[e, s, r] < (p_bad_to_good if bad[e, s, r] else p_good_to_bad)
+                    bad_next[e, s, r] = bad[e, s, r] != flip
+                else:
+                    lost = u_loss[e, s, r] < loss_good
+                lost = lost and s != r
+                delivered[e, s, r] = not lost
+                delay_ms[e, s, r] = np.nan if lost else (delay_draw_ms[e, s, r] if s != r else 0.0)
+    return delivered, delay_ms, bad_next
+
+
 # --------------------------------------------------------------------------- C-V2X links
 @numba.njit(**_JIT)
 def cv2x_signal(position_m, shadow_db, fading, resource, active, budget0_db, db_to_neper, exponent, min_dist_m):

@@ -29,7 +29,7 @@ class _KernelConstants:
     accel_max_mps2: float
     safety_on: bool
     dynamics: tuple  # dynamics_step's trailing arguments, dt_s .. brake_pred_mps2
-    reward: tuple  # errors_and_reward's trailing arguments, length_m .. w_safe
+    reward: tuple  # step_record's trailing arguments, length_m .. w_safe
     radar: tuple  # observe_state's trailing arguments, length_m .. headway_s
 
 
@@ -184,21 +184,24 @@ class VecPlatoonEnv:
         accel_prev = self.accel
         position_next, hit = self.sim.step(speed_next)
         self.position, self.speed, self.accel, self.command = position_next, speed_next, accel_next, command
-        self.step_in_episode = k + 1
         if self._fast is None:
+            self.step_in_episode = k + 1
             gap, spacing, speed_err = tracking_errors(position_next, speed_next, cfg)
             r = reward_fn(spacing, speed_err, accel_prev, accel_next, gap, cfg, self.recipe.reward)
             r[:, 0] = np.nan
+            terminated = hit.copy()
+            truncated = (self.step_in_episode >= self.T) & ~terminated
+            step, t_s = self.step_in_episode.copy(), self.step_in_episode * cfg.dt_s
+            delay_ms = np.where(decided_on.available, decided_on.age_ms, np.nan)
         else:
-            gap, spacing, speed_err, r = self._fast.errors_and_reward(
-                position_next, speed_next, accel_prev, accel_next, *self._consts.reward)
-        terminated = hit.copy()
-        truncated = (self.step_in_episode >= self.T) & ~terminated
+            gap, spacing, speed_err, r, self.step_in_episode, step, t_s, terminated, truncated, delay_ms = \
+                self._fast.step_record(position_next, speed_next, accel_prev, accel_next, hit, k, self.T,
+                                       decided_on.available, decided_on.age_ms, *self._consts.reward)
         adj = np.zeros((E, N, N), dtype=np.int8) if adjacency is None else adjacency.astype(np.int8)
         arrays = StepArrays(
             episode=self.episode.copy(),
-            step=self.step_in_episode.copy(),
-            t_s=self.step_in_episode * cfg.dt_s,
+            step=step,
+            t_s=t_s,
             position_m=position_next,
             speed_mps=speed_next,
             accel_mps2=accel_next,
@@ -208,7 +211,7 @@ class VecPlatoonEnv:
             speed_error_mps=speed_err,
             reward=r,
             collided=hit,
-            delay_ms=np.where(decided_on.available, decided_on.age_ms, np.nan),
+            delay_ms=delay_ms,
             dropped=drop_used,
             adjacency=adj,
             sinr_db=sinr_used,

@@ -112,10 +112,17 @@ def radar(position_m, speed_mps, length_m, standstill_m, headway_s):
 
 
 @numba.njit(**_JIT)
-def errors_and_reward(position_m, speed_mps, accel_prev_mps2, accel_mps2, length_m, standstill_m, headway_s,
-                      dt_s, accel_min_mps2, accel_max_mps2, d_safe_m, w_gap, w_speed, w_jerk, w_safe):
-    """tracking_errors after the step and reward.reward (eq. 15-16) on them: (gap, spacing, speed error,
-    reward), each (E, N), NaN at the leader."""
+def step_record(position_m, speed_mps, accel_prev_mps2, accel_mps2, hit, step_in_episode, window_steps,
+                decided_available, decided_age_ms, length_m, standstill_m, headway_s, dt_s, accel_min_mps2,
+                accel_max_mps2, d_safe_m, w_gap, w_speed, w_jerk, w_safe):
+    """What VecPlatoonEnv.step derives after the simulator moved the vehicles: tracking_errors, reward.reward
+    (eq. 15-16), the episode counters and the delays the decision was taken on, in one call.
+
+    Returns (gap, spacing error, speed error, reward), each (E, N) with NaN at the leader; the next step in
+    episode (E,) and a copy of it for the record, t_s (E,), terminated (E,) (a collision), truncated (E,)
+    (the window exhausted, not collided), and delay_ms (E, N, N): the decision's sample ages, NaN where
+    nothing was available.
+    """
     gap, spacing, speed_err = radar(position_m, speed_mps, length_m, standstill_m, headway_s)
     n_envs, n = position_m.shape
     r = np.empty((n_envs, n))
@@ -128,7 +135,15 @@ def errors_and_reward(position_m, speed_mps, accel_prev_mps2, accel_mps2, length
             sp, se = spacing[e, i], speed_err[e, i]
             safety = _maximum(d_safe_m - gap[e, i], 0.0)
             r[e, i] = -(w_gap * (sp * sp) + w_speed * (se * se) + w_jerk * (jerk_norm * jerk_norm) + w_safe * safety)
-    return gap, spacing, speed_err, r
+    step_next = step_in_episode + 1
+    t_s = np.empty(n_envs)
+    terminated = hit.copy()
+    truncated = np.empty(n_envs, dtype=np.bool_)
+    for e in range(n_envs):
+        t_s[e] = step_next[e] * dt_s
+        truncated[e] = step_next[e] >= window_steps and not hit[e]
+    delay_ms = np.where(decided_available, decided_age_ms, np.nan)
+    return gap, spacing, speed_err, r, step_next, step_next.copy(), t_s, terminated, truncated, delay_ms
 
 
 @numba.njit(**_JIT)
