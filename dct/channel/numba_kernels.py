@@ -218,14 +218,17 @@ def cv2x_deliver(signal, pair_env, pair_sender, pair_k, bg_index, bg_rows, noise
     for e in range(n_envs):
         for s in range(n):
             for r in range(n):
+                sinr[e, s, r] = np.nan if s == r else 10.0 * np.log10(signal[e, s, r] / (interference[e, s, r] + noise_mw))
+    # one interp over every link: numba's scalar np.interp allocates per call, the array form once
+    per = np.interp(sinr.ravel(), per_sinr_db, per_values).reshape(sinr.shape)
+    for e in range(n_envs):
+        for s in range(n):
+            for r in range(n):
                 if s == r:
-                    sinr[e, s, r] = np.nan
                     delivered[e, s, r] = True
                     delay_ms[e, s, r] = 0.0
                     continue
-                x = 10.0 * np.log10(signal[e, s, r] / (interference[e, s, r] + noise_mw))
-                sinr[e, s, r] = x
-                ok = u[e, s, r] >= np.interp(x, per_sinr_db, per_values) and subframe[e, s] != subframe[e, r]
+                ok = u[e, s, r] >= per[e, s, r] and subframe[e, s] != subframe[e, r]
                 delivered[e, s, r] = ok
                 delay_ms[e, s, r] = (subframe[e, s] + 1) * subframe_ms + sent_offset_ms if ok else np.nan
     return delivered, delay_ms, sinr
