@@ -79,24 +79,29 @@ def test_numba_mailbox_is_bit_identical_over_loss_delay_staleness_and_resets(see
     assert held_from_flight > 1000  # delayed samples were held, so the ring was exercised
 
 
-def env_recipe(kernel: str, channel: dict, n_envs: int, background_per_km: float = 0.0, lanes: int = 2):
+def env_recipe(kernel: str, channel: dict, n_envs: int, background_per_km: float = 0.0, lanes: int = 2,
+               **sections):
     return recipe_from_dict({
         "name": "kernel", "algo": {"name": "acc"}, "channel": channel,
         "sim": {"backend": "numpy", "envs": n_envs, "kernel": kernel,
                 "background": {"per_km": background_per_km, "lanes": lanes}},
         "leader": {"profiles": [PROFILE], "window_steps": 120},
+        **sections,
     })
 
 
-def drive(recipe, seed: int, steps: int) -> list:
-    """Every observation and StepResult of `steps` steps of random commands, episodes resetting."""
+def drive(recipe, seed: int, steps: int, dtype=float, blackout_steps=None, scale_mps2: float = 1.5) -> list:
+    """Every observation and StepResult of `steps` steps of random commands (of `dtype`, spread
+    `scale_mps2`), episodes resetting; the odd envs' episodes black out over `blackout_steps`."""
     prof = resolve_profile(PROFILE, recipe.leader, recipe.platoon.dt_s)
-    specs = [EpisodeSpec(prof, 15 * e, seed=e) for e in range(recipe.sim.envs)]
+    specs = [EpisodeSpec(prof, 15 * e, seed=e, blackout_steps=blackout_steps if e % 2 else None)
+             for e in range(recipe.sim.envs)]
     env = VecPlatoonEnv(recipe, seed=seed)
     rng = np.random.default_rng(seed)
     out = [env.reset(specs)]
     for _ in range(steps):
-        out.append(env.step(rng.normal(0.0, 1.5, (recipe.sim.envs, recipe.n_agents)), next_specs=specs))
+        command = rng.normal(0.0, scale_mps2, (recipe.sim.envs, recipe.n_agents)).astype(dtype)
+        out.append(env.step(command, next_specs=specs))
     env.close()
     return out
 
@@ -135,6 +140,40 @@ def test_env_steps_are_bit_identical_under_both_kernels(channel, per_km, lanes, 
         assert np.isfinite(last.sinr_db).sum() == n_envs * 6 * 5  # the links' SINR, NaN on the diagonal only
         assert any(finished)  # the kernel reselected on its own...
         assert (not all(finished)) == (lanes == 4)  # ...and, in the crowded scene only, handed rows to sensing
+
+
+BERNOULLI = {"model": "abstract", "max_age_ms": 300, "abstract": {
+    "loss": {"kind": "bernoulli", "p": 0.3}, "delay": {"kind": "exponential", "mean_ms": 60}}}
+
+
+@pytest.mark.parametrize(("sections", "channel", "drive_kw"), [
+    ({"safety": {"enabled": False}}, LOSSY, {}),
+    ({"platoon": {"tau_range_s": [0.2, 0.9]}, "safety": {"brake_mps2": 4.0, "min_gap_m": 3.0}}, CV2X, {}),
+    ({}, BERNOULLI, {"dtype": np.float32, "blackout_steps": (20, 45)}),
+    ({"platoon": {"n_vehicles": 9, "init_gap_noise_m": 2.0}, "safety": {"enabled": False}}, LOSSY,
+     {"scale_mps2": 6.0}),
+], ids=["safety-off", "lag-range-cv2x", "bernoulli-float32-blackout", "nine-vehicles-hard-commands"])
+def test_compiled_dynamics_safety_reward_and_record_are_bit_identical(sections, channel, drive_kw):
+    """What the compiled step fuses besides the channel (safety filter, lag model with per-vehicle lags,
+    simulator step, reward, step record, radar, blackout) across the recipe's switches: filter off,
+    drawn lags and a stricter filter, float32 commands through the clip, unfiltered commands far past
+    the limits (collisions and terminations) in a longer platoon."""
+    n_envs = 4
+    recipes = [env_recipe(k, channel, n_envs, 30.0 if channel is CV2X else 0.0, **sections) for k in ("numpy", "numba")]
+    ref, fast = (drive(r, 3, 260, **drive_kw) for r in recipes)
+    assert_bit_identical(ref, fast)
+    records = [r.arrays for r in ref[1:]]
+    cut = np.concatenate([a.safety_delta_mps2[:, 1:] for a in records]) if records[0].safety_delta_mps2 is not None \
+        else None
+    if "safety" in sections and not sections["safety"].get("enabled", True):
+        assert cut is None
+    else:
+        assert (cut < 0).mean() > 0.01  # the filter did cut commands
+    if drive_kw.get("scale_mps2"):
+        assert any(r.terminated.any() for r in ref[1:])  # some platoons collided and restarted
+    if "blackout_steps" in drive_kw:
+        dark = [a.dropped[1][~np.eye(recipes[0].platoon.n_vehicles, dtype=bool)].all() for a in records]
+        assert any(dark) and not all(dark)  # the odd env's broadcasts were lost in its window only
 
 
 def eval_metrics(recipe) -> dict:
