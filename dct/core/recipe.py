@@ -212,8 +212,9 @@ class SimConfig(_Section):
     backend: Literal["numpy", "sumo"] = Field("numpy", description="numpy twin or SUMO via libsumo")
     kernel: Literal["numpy", "numba"] | None = Field(
         None,
-        description="who computes the env step's mailbox, C-V2X links and SPS reselections: the numpy reference "
-        "or its numba twin (the same numbers bit for bit, faster; the `fast` extra); null: numba when it imports",
+        description="who computes the env step (safety filter, lag model, reward, mailbox, C-V2X and abstract "
+        "channel; SUMO keeps its own step): the numpy reference or its numba twin (the same numbers bit for bit, "
+        "faster; the `fast` extra); null: numba when it imports",
     )
     road_length_m: float = Field(1000.0, gt=0, le=1_000_000, description="length of the road, m")
     envs: int = Field(1, ge=1, le=256, description="E: platoons simulated at once (vector env)")
