@@ -229,6 +229,12 @@ def test_the_demo_prefers_a_shipped_paper_policy_and_prints_both_headlines(runs_
 
 
 # --------------------------------------------------------------------------- recommended policies
+def _family_seeds(family: str) -> list[int]:
+    """The seeds of a shipped policy family, from the package's folder names."""
+    return sorted(int(d.name.rsplit("-s", 1)[1]) for d in shipped_root().iterdir()
+                  if d.is_dir() and d.name.rsplit("-s", 1)[0] == family)
+
+
 def test_each_recommended_family_is_shipped_and_a_method_name_resolves_to_every_seed_of_it():
     from dct.methods import METHODS, proposed_method
     from dct.policies.catalog import recommended, recommended_policies, resolve_policies
@@ -237,7 +243,9 @@ def test_each_recommended_family_is_shipped_and_a_method_name_resolves_to_every_
     assert set(families) == {m.name for m in METHODS.values() if m.learns}  # one per learning method
     chosen = recommended_policies()
     proposed = proposed_method().name
-    assert [p.name for p in resolve_policies(proposed)] == [f"{families[proposed]}-s{s}" for s in (0, 1, 2)]
+    seeds = _family_seeds(families[proposed])
+    assert len(seeds) >= 2  # seed-level intervals need several
+    assert [p.name for p in resolve_policies(proposed)] == [f"{families[proposed]}-s{s}" for s in seeds]
     assert [p.name for p in resolve_policies(proposed)] == [p.name for p in chosen[proposed]]
     for method, members in chosen.items():
         assert members and {p.meta["method"] for p in members} == {method}
@@ -250,12 +258,14 @@ def test_dct_policies_marks_the_recommended_families_and_says_what_they_resolve_
 
     proposed, family = proposed_method().name, recommended()[proposed_method().name]
     rows = {r["name"]: r for r in json.loads(dct("policies", "--json").output)}
-    assert {n for n, r in rows.items() if r["recommended_for"] == proposed} == {f"{family}-s{s}" for s in (0, 1, 2)}
+    members = [f"{family}-s{s}" for s in _family_seeds(family)]
+    assert {n for n, r in rows.items() if r["recommended_for"] == proposed} == set(members)
     assert rows[QUICKSTART]["recommended_for"] is None and rows[QUICKSTART]["sensors"] == "radar + V2V"
     assert rows["paper-1m-dct-marl-s0"]["sensors"] == V2V_ONLY  # the paper's learners have no radar
-    assert rows[f"{family}-s0"]["sensors"] == V2V_RADAR_BASE  # a residual policy: its base reads the radar
+    assert rows["paper-dct-s0"]["sensors"] == V2V_RADAR_BASE  # a residual policy: its base reads the radar
+    assert rows["blackout-dct-s0"]["sensors"] == "radar + V2V"  # platoon.radar: the network reads it too
     out = dct("policies").output
-    assert f"dct eval --policy {proposed} runs {family} (3 seeds: {family}-s0, {family}-s1, {family}-s2)" in out
+    assert f"dct eval --policy {proposed} runs {family} ({len(members)} seeds: {', '.join(members)})" in out
     assert "V2V only" in out and "paper-faithful learners have no radar" in out
 
 
@@ -267,7 +277,7 @@ def test_eval_policy_method_evaluates_every_seed_of_its_recommended_family(runs_
     family = recommended()[proposed]
     res = dct("eval", "--policy", proposed, *ONE_EPISODE)
     runs = [find_run(runs_dir, r["id"]) for r in list_runs(runs_dir, kind="eval")]
-    assert sorted(r.info["tags"]["policy"] for r in runs) == [f"{family}-s{s}" for s in (0, 1, 2)]
+    assert sorted(r.info["tags"]["policy"] for r in runs) == [f"{family}-s{s}" for s in _family_seeds(family)]
     assert all(r.id in res.output for r in runs) and "mean over seeds" in res.output
     s_i = [np.mean(json.loads((r.dir / "metrics.json").read_text())["metrics"]["string_stability"]["mean"])
            for r in sorted(runs, key=lambda r: r.info["tags"]["policy"])]
@@ -301,4 +311,4 @@ def test_yardsticks_policy_method_is_one_contender_per_seed_of_its_recommended_f
     proposed = proposed_method().name
     family = recommended()[proposed]
     items = contenders(load_recipe("recipes/paper/path-cacc.yaml"), [], [proposed])
-    assert [c.policy for c in items if c.policy] == [f"{family}-s{s}" for s in (0, 1, 2)]  # one row, seed-level CIs
+    assert [c.policy for c in items if c.policy] == [f"{family}-s{s}" for s in _family_seeds(family)]  # one row, seed-level CIs
