@@ -42,10 +42,24 @@ def _features(learner, n: int, seed: int) -> dict[str, np.ndarray]:
             "mask": (rng.random((n, a, k)) < 0.6) & f.valid}
 
 
+def _numba() -> bool:
+    try:
+        import numba  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+# the numpy layers (the reference) and the numba kernels (numba_policy.py), where numba imports
+PATHS = [False, pytest.param(True, marks=pytest.mark.skipif(not _numba(), reason="numba is not installed"))]
+
+
+@pytest.mark.parametrize("compiled", PATHS)
 @pytest.mark.parametrize(("algo", "fields"), VARIANTS)
-def test_numpy_policy_matches_torch_on_random_features(algo, fields):
+def test_numpy_policy_matches_torch_on_random_features(algo, fields, compiled):
     _, learner = _learner(algo, 1, **fields)
-    fast = NumpyPolicy(learner)
+    fast = NumpyPolicy(learner, compiled=compiled)
+    assert fast.compiled is compiled
     x = _features(learner, 512, seed=1)
     with torch.inference_mode():
         ref = learner.policy({k: torch.from_numpy(v) for k, v in x.items()}, explore=False)
@@ -58,10 +72,12 @@ def test_numpy_policy_matches_torch_on_random_features(algo, fields):
     assert len(patterns) >= 3  # the gate really chose between candidates here
 
 
+@pytest.mark.parametrize("compiled", PATHS)
 @pytest.mark.parametrize(("algo", "fields"), VARIANTS)
-def test_numpy_controller_matches_torch_act_on_env_observations(algo, fields):
+def test_numpy_controller_matches_torch_act_on_env_observations(algo, fields, compiled):
     recipe, learner = _learner(algo, 3, **fields)
     fast = PolicyController(learner, 0)
+    fast.fast = NumpyPolicy(learner, compiled=compiled)
     env = VecPlatoonEnv(recipe, n_envs=3)
     obs = env.reset([EpisodeSpec(constant_leader(12.0), 0) for _ in range(3)])
     adjacencies = set()
@@ -106,3 +122,42 @@ def test_features_for_acting_are_the_training_features_without_the_critic_state(
     for name in ("own", "nbr", "mask"):
         np.testing.assert_array_equal(getattr(lean, name), getattr(full, name))
     assert lean.true.shape == (2, recipe.n_agents, 0) and full.true.shape == (2, recipe.n_agents, 4)
+
+
+FEATURE_SWITCHES = [
+    {}, {"share_actor": False}, {"own_speed": False}, {"extrapolate_held": True}, {"max_neighbours": 2},
+    {"residual": {"base": {"name": "path-cacc"}}},
+]
+
+
+@pytest.mark.skipif(not _numba(), reason="numba is not installed")
+@pytest.mark.parametrize("algo", ["dct-marl", "leb-marl"])  # with the delay features and without
+@pytest.mark.parametrize("fields", FEATURE_SWITCHES)
+def test_compiled_features_are_the_numpy_features_bit_for_bit(algo, fields):
+    from dct.agents.numba_policy import CompiledFeatures
+
+    recipe, learner = _learner(algo, 3, **fields)
+    compiled = CompiledFeatures(learner.features)
+    env = VecPlatoonEnv(recipe, n_envs=3)
+    obs = env.reset([EpisodeSpec(constant_leader(12.0 + 2 * e), 0) for e in range(3)])
+    rng, usable = np.random.default_rng(0), 0
+    for _ in range(40):
+        ref = learner.features(obs, with_true=False)
+        own, nbr, mask, base = compiled(obs)
+        for name, value in (("own", own), ("nbr", nbr), ("mask", mask)):
+            assert value.dtype == getattr(ref, name).dtype
+            np.testing.assert_array_equal(value, getattr(ref, name), err_msg=name)
+        assert (base is None) == (ref.base_mps2 is None)
+        if base is not None:
+            np.testing.assert_array_equal(base, ref.base_mps2)
+        usable += int(mask.sum())
+        obs = env.step(rng.uniform(-2.0, 2.0, (3, recipe.n_agents))).obs
+    assert usable > 0  # the lossy channel delivered: the candidates' features were computed, not zeros
+
+
+@pytest.mark.skipif(not _numba(), reason="numba is not installed")
+def test_the_compiled_act_is_the_default_where_numba_imports_and_sim_kernel_numpy_opts_out():
+    recipe, learner = _learner("dct-marl", 1)
+    assert NumpyPolicy(learner).compiled is (recipe.sim.kernel != "numpy")
+    learner.recipe = recipe.model_copy(update={"sim": recipe.sim.model_copy(update={"kernel": "numpy"})})
+    assert NumpyPolicy(learner).compiled is False

@@ -117,9 +117,10 @@ class LearnerBackbone:
         """(logit bias, fixed selection) for the actor; (None, None): the learned gate decides alone."""
         return None, None
 
-    def numpy_gate(self):
+    def numpy_gate(self, compiled: bool = False):
         """gate_inputs in numpy for evaluation (numpy_policy.py): a function (own, nbr, mask) -> (bias,
-        selection) on the weights of now, or None where the learned gate decides alone."""
+        selection) on the weights of now, or None where the learned gate decides alone; compiled: its
+        nets run as numba kernels (numba_policy.py)."""
         return None
 
     def with_gate_inputs(self, obs: dict[str, torch.Tensor], prefix: str = "") -> None:

@@ -31,8 +31,8 @@ class DctMarl(CausalPrior, MaSac):
                 bias = torch.where(self.candidates == 0, LOG_HALF, bias)
             return bias, None
 
-    def numpy_gate(self):
-        prior, fixes, leader = PriorNp(self.prior), self.gate_fixes, self.candidates.numpy() == 0
+    def numpy_gate(self, compiled: bool = False):
+        prior, fixes, leader = PriorNp(self.prior, compiled), self.gate_fixes, self.candidates.numpy() == 0
 
         def gate(own, nbr, mask):
             bias = logsigmoid(prior(own, nbr))

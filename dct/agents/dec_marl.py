@@ -20,6 +20,6 @@ class DecMarl(MaSac):
         # usable = held and fresh enough (the mailbox keeps the last sample on loss: zero-order hold)
         return None, (mask & self.fixed_partners).float()
 
-    def numpy_gate(self):
+    def numpy_gate(self, compiled: bool = False):  # no net: nothing to compile
         fixed = self.fixed_partners.numpy().copy()
         return lambda own, nbr, mask: (None, (mask & fixed).astype(np.float32))

@@ -22,8 +22,8 @@ class LebMarl(CausalPrior, MaSac):
             top = torch.zeros_like(score).scatter_(-1, score.topk(m, dim=-1).indices, 1.0)
             return None, top * (score > self.cfg.prior_threshold)
 
-    def numpy_gate(self):
-        prior, keys, threshold = PriorNp(self.prior), self.cfg.keys, self.cfg.prior_threshold
+    def numpy_gate(self, compiled: bool = False):
+        prior, keys, threshold = PriorNp(self.prior, compiled), self.cfg.keys, self.cfg.prior_threshold
 
         def gate(own, nbr, mask):
             score = np.where(mask, sigmoid(prior(own, nbr)), np.float32(-1.0))

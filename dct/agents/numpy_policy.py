@@ -55,14 +55,24 @@ def sigmoid(x: np.ndarray) -> np.ndarray:
 
 
 class PriorNp:
-    """nets.PriorNet: b_i(o_i, j) logits (B, A, K) from own (B, A, Fo) and nbr (B, A, K, Fn)."""
+    """nets.PriorNet: b_i(o_i, j) logits (B, A, K) from own (B, A, Fo) and nbr (B, A, K, Fn).
 
-    def __init__(self, prior):
-        self.w_own, self.b_own = _array(prior.fc_own.weight).T, _array(prior.fc_own.bias)
-        self.w_nbr = _array(prior.fc_nbr.weight).T
+    compiled: one numba call (numba_policy.prior_logits) instead of the numpy layers, equal within float
+    tolerance."""
+
+    def __init__(self, prior, compiled: bool = False):
+        self.w_own, self.b_own = np.ascontiguousarray(_array(prior.fc_own.weight).T), _array(prior.fc_own.bias)
+        self.w_nbr = np.ascontiguousarray(_array(prior.fc_nbr.weight).T)
         self.w_out, self.b_out = _array(prior.fc_out.weight)[0], _array(prior.fc_out.bias)[0]
+        self._compiled = None
+        if compiled:
+            from dct.agents.numba_policy import prior_logits
+
+            self._compiled = prior_logits
 
     def __call__(self, own: np.ndarray, nbr: np.ndarray) -> np.ndarray:
+        if self._compiled is not None:
+            return self._compiled(own, nbr, self.w_own, self.b_own, self.w_nbr, self.w_out, self.b_out)
         hidden = nbr @ self.w_nbr
         hidden += (own @ self.w_own + self.b_own)[..., None, :]
         return _relu(hidden) @ self.w_out + self.b_out
@@ -100,7 +110,14 @@ class ActorNp:
     is added to every key's logits.
     """
 
-    def __init__(self, actor, tau: float, hop_weight: np.ndarray):
+    def __init__(self, actor, tau: float, hop_weight: np.ndarray, compiled: bool = False,
+                 candidates: np.ndarray | None = None):
+        self._compiled = None
+        if compiled:  # numba kernels (numba_policy.actor): equal within float tolerance
+            from dct.agents.numba_policy import CompiledActor
+
+            table = np.full(np.shape(hop_weight), -1) if candidates is None else candidates  # (A, K) senders
+            self._compiled = CompiledActor(actor, tau, hop_weight, table)
         self.groups, self.stochastic, self.silence, self.tau = actor.groups, actor.stochastic, actor.silence, tau
         self.mid, self.half = 0.5 * (actor.u_max + actor.u_min), 0.5 * (actor.u_max - actor.u_min)
         g = actor.gate
@@ -124,6 +141,8 @@ class ActorNp:
     def __call__(
         self, own: np.ndarray, nbr: np.ndarray, mask: np.ndarray, gate_bias: np.ndarray | None = None, selection: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
+        if self._compiled is not None:
+            return self._compiled(own, nbr, mask, gate_bias, selection)
         b, a = own.shape[:2]
         h, h2 = self.hidden, self.msg_dim
         own_h, nbr_h = self.own_in(self._in(own)), self.nbr_in(self._in(nbr))
@@ -152,18 +171,47 @@ class ActorNp:
 
 class NumpyPolicy:
     """A learner's deterministic act (backbone.act with explore=False) in numpy: (commands (E, A) m/s²
-    float64, adjacency (E, N, N) int8). The weights are the learner's when this is built."""
+    float64, adjacency (E, N, N) int8). The weights are the learner's when this is built.
 
-    def __init__(self, learner):
+    compiled (default: where the recipe's sim.kernel resolves to numba) runs the features, the prior net
+    and the actor as numba kernels (numba_policy.py): a few calls per decision instead of ~60 numpy
+    calls. False keeps the numpy layers, the reference the kernels are tested against.
+    """
+
+    def __init__(self, learner, compiled: bool | None = None):
         self.features = learner.features
-        self.actor = ActorNp(learner.actor, learner.gumbel_tau, self.features.hop_weight)
-        self.gate = learner.numpy_gate()  # the method's gate_inputs in numpy, None: the learned gate alone
+        if compiled is None:
+            compiled = default_compiled(learner.recipe)
+        self.compiled = compiled
+        f = self.features
+        self.actor = ActorNp(learner.actor, learner.gumbel_tau, f.hop_weight, compiled, f.candidates)
+        self.gate = learner.numpy_gate(compiled)  # the method's gate_inputs in numpy, None: the learned gate alone
+        self._features = None
+        if compiled:
+            from dct.agents.numba_policy import CompiledFeatures
+
+            self._features = CompiledFeatures(self.features)
 
     def __call__(self, obs) -> tuple[np.ndarray, np.ndarray]:
-        f = self.features(obs, with_true=False)
-        bias, selection = (None, None) if self.gate is None else self.gate(f.own, f.nbr, f.mask)
-        command, selection = self.actor(f.own, f.nbr, f.mask, bias, selection)
+        if self._features is not None:  # compiled: the kernels also give the adjacency
+            own, nbr, mask, base_mps2 = self._features(obs)
+            bias, selection = (None, None) if self.gate is None else self.gate(own, nbr, mask)
+            command, _, adjacency = self.actor._compiled.act(own, nbr, mask, bias, selection)
+        else:
+            f = self.features(obs, with_true=False)
+            own, nbr, mask, base_mps2 = f.own, f.nbr, f.mask, f.base_mps2
+            bias, selection = (None, None) if self.gate is None else self.gate(own, nbr, mask)
+            command, selection = self.actor(own, nbr, mask, bias, selection)
+            adjacency = self.features.adjacency(selection > 0.5)
         command = command.astype(np.float64)
-        if f.base_mps2 is not None:  # a residual policy corrects its base controller's command
-            command += f.base_mps2
-        return command, self.features.adjacency(selection > 0.5)
+        if base_mps2 is not None:  # a residual policy corrects its base controller's command
+            command += base_mps2
+        return command, adjacency
+
+
+def default_compiled(recipe) -> bool:
+    """Whether the numpy act runs compiled for this recipe: where its sim.kernel resolves to numba (numba
+    imports and the recipe does not ask for numpy)."""
+    from dct.channel.kernel import NUMBA, resolve_kernel
+
+    return resolve_kernel(recipe.sim.kernel) == NUMBA

@@ -132,9 +132,8 @@ class FeatureBuilder:
         if self.radar:
             radar_spacing = obs.radar_gap_m[:, 1:] - desired_gap_m(speed, cfg)
             own_cols += [radar_spacing / SPACING_SCALE_M, obs.radar_rel_speed_mps[:, 1:] / SPEED_ERR_SCALE_MPS]
-        base_mps2 = None
-        if self.base is not None:
-            base_mps2 = np.clip(self.base.act(obs)[0], p.accel_min_mps2, p.accel_max_mps2)
+        base_mps2 = self.base_command(obs)
+        if base_mps2 is not None:
             own_cols.append(base_mps2 / p.accel_max_mps2)
         own_core = np.stack(own_cols, axis=-1)  # (E, A, F)
 
@@ -177,6 +176,12 @@ class FeatureBuilder:
             true=self._true_state(obs).astype(np.float32) if with_true else np.zeros((E, self.n_agents, 0), np.float32),
             base_mps2=base_mps2,
         )
+
+    def base_command(self, obs: Observation) -> np.ndarray | None:
+        """A residual policy's base command (E, A) m/s², clipped to the platoon's limits; None without a base."""
+        if self.base is None:
+            return None
+        return np.clip(self.base.act(obs)[0], self.platoon.accel_min_mps2, self.platoon.accel_max_mps2)
 
     def _true_state(self, obs: Observation) -> np.ndarray:
         """What only the centralised critic sees: true spacing error, relative speed, leader speed / accel."""
