@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -39,8 +40,12 @@ _STATE_FIELDS = ("position_m", "speed_mps", "accel_mps2", "command_mps2")
 def first_nonfinite(arrays: StepArrays) -> str | None:
     """Where the first NaN or infinite vehicle state of this step is ("env 0 episode 3 step 17: vehicle 2
     speed_mps = nan"), or None when every state is finite. Logged envs only (`active`)."""
-    if all(np.isfinite(getattr(arrays, name)).all() for name in _STATE_FIELDS):
-        return None  # the common case, in half the calls
+    # the common case in four reductions: a NaN or an infinity makes the sum non-finite (so does an overflow
+    # of huge finite values, which the exact search below then clears)
+    with np.errstate(over="ignore", invalid="ignore"):
+        total = arrays.position_m.sum() + arrays.speed_mps.sum() + arrays.accel_mps2.sum() + arrays.command_mps2.sum()
+    if math.isfinite(total):
+        return None
     active = np.ones(arrays.episode.shape[0], bool) if arrays.active is None else arrays.active
     for name in _STATE_FIELDS:
         bad = ~np.isfinite(getattr(arrays, name)) & active[:, None]
@@ -50,6 +55,15 @@ def first_nonfinite(arrays: StepArrays) -> str | None:
             return (f"env {e} episode {int(arrays.episode[e])} step {int(arrays.step[e])}: "
                     f"vehicle {i} {name} = {value}")
     return None
+
+
+def with_active(arrays: StepArrays, active: np.ndarray) -> StepArrays:
+    """`arrays` with `active` replaced (the same arrays otherwise, not copied): dataclasses.replace
+    without its field-by-field re-initialisation, which costs more than the rest of an eval step's loop."""
+    new = object.__new__(StepArrays)
+    new.__dict__.update(arrays.__dict__)
+    new.__dict__["active"] = active
+    return new
 
 
 def raise_if_diverged(arrays: StepArrays, where: str = "") -> None:

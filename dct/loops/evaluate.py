@@ -8,7 +8,7 @@ import socket
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +21,7 @@ from dct.controllers.plugin import controller_provenance
 from dct.core import seeding
 from dct.core.errors import ControllerError, DctError
 from dct.core.recipe import Recipe, recipe_to_yaml
-from dct.core.step_arrays import StepArrays, raise_if_diverged
+from dct.core.step_arrays import StepArrays, raise_if_diverged, with_active
 from dct.data.leaders import resolve_profile
 from dct.data.splits import eval_refs, eval_window_steps
 from dct.loops.env import EpisodeSpec, VecPlatoonEnv
@@ -48,30 +48,39 @@ class EpisodeAccumulator:
             self.steps.popleft()
 
     def trace(self, e: int, spec: EpisodeSpec) -> EpisodeTrace:
-        rows = [s for s in self.steps if s.episode[e] == self.steps[-1].episode[e]]
-        pick = lambda name: np.stack([getattr(s, name)[e] for s in rows])  # noqa: E731
-        return EpisodeTrace(
-            env=e,
-            episode=int(rows[-1].episode[e]),
-            profile=spec.profile.name,
-            seed=spec.seed,
-            step=pick("step"),
-            t_s=pick("t_s"),
-            position_m=pick("position_m"),
-            speed_mps=pick("speed_mps"),
-            accel_mps2=pick("accel_mps2"),
-            command_mps2=pick("command_mps2"),
-            gap_m=pick("gap_m"),
-            spacing_error_m=pick("spacing_error_m"),
-            speed_error_mps=pick("speed_error_mps"),
-            reward=pick("reward"),
-            collided=pick("collided"),
-            delay_ms=pick("delay_ms"),
-            dropped=pick("dropped"),
-            adjacency=pick("adjacency"),
-            adjacency_logged=np.ones(len(rows), dtype=bool),
-            safety_delta_mps2=None if rows[-1].safety_delta_mps2 is None else pick("safety_delta_mps2"),
-        )
+        """The trace of env e's current episode (its steps since it began)."""
+        return self.traces([e], {e: spec})[e]
+
+    def traces(self, envs, specs) -> dict[int, EpisodeTrace]:
+        """trace(e, specs[e]) of each env in `envs`. Envs whose episodes began at the same step (an eval
+        batch: all of them) share one np.stack per field over the steps, so E envs ending together cost
+        one pass over the steps instead of E."""
+        steps = list(self.steps)
+        episodes = np.stack([s.episode for s in steps])  # (T, E)
+        current = episodes == episodes[-1]
+        # each env's episode is a suffix of the steps (episode numbers only grow): where it starts
+        begins = np.where(current.all(axis=0), 0, len(steps) - np.argmin(current[::-1], axis=0))
+        groups: dict[int, list[int]] = {}
+        for e in envs:
+            groups.setdefault(int(begins[e]), []).append(int(e))
+        out = {}
+        for begin, members in groups.items():
+            rows = steps[begin:]
+            safety = rows[-1].safety_delta_mps2 is not None
+            stacked = {name: np.stack([getattr(s, name) for s in rows]) for name in (*_TRACED, *(("safety_delta_mps2",) * safety))}
+            for e in members:
+                pick = {name: np.ascontiguousarray(a[:, e]) for name, a in stacked.items()}
+                spec = specs[e]
+                out[e] = EpisodeTrace(
+                    env=e, episode=int(rows[-1].episode[e]), profile=spec.profile.name, seed=spec.seed,
+                    adjacency_logged=np.ones(len(rows), dtype=bool),
+                    safety_delta_mps2=pick.pop("safety_delta_mps2", None), **pick,
+                )
+        return out
+
+
+_TRACED = ("step", "t_s", "position_m", "speed_mps", "accel_mps2", "command_mps2", "gap_m", "spacing_error_m",
+           "speed_error_mps", "reward", "collided", "delay_ms", "dropped", "adjacency")  # EpisodeTrace's arrays
 
 
 def episode_summary(trace: EpisodeTrace, recipe: Recipe, env_steps: int = 0) -> dict:
@@ -247,19 +256,24 @@ def drive_batch(
             else:
                 command, adjacency = controller.act(obs)
             result = env.step(command, adjacency)
-            arrays = _with_active(result.arrays, ~done)
+            running = ~done
+            arrays = with_active(result.arrays, running)  # a fresh mask each step: the recorder keeps it
             if check_finite:
                 raise_if_diverged(arrays, where)
             if on_step:
                 on_step(arrays)
             acc.add(arrays)
-            ended = (result.terminated | result.truncated) & ~done
-            for e in np.flatnonzero(ended):
-                traces[e] = acc.trace(e, specs[e])
+            obs = result.obs
+            ended = (result.terminated | result.truncated) & running
+            if not ended.any():
+                continue
+            envs = np.flatnonzero(ended).tolist()
+            finished = acc.traces(envs, specs)
+            for e in envs:
+                traces[e] = finished[e]
                 if on_end:
                     on_end(traces[e])
             done |= ended
-            obs = result.obs
             if done.all():
                 break
     finally:
@@ -304,10 +318,6 @@ def _fcd_per_seed(recipe: Recipe, seed: int, tag: str = "") -> Recipe:
     p = Path(path)
     sumo = recipe.sim.sumo.model_copy(update={"fcd_path": str(p.with_name(f"{p.stem}.seed{seed}{tag}{p.suffix}"))})
     return recipe.model_copy(update={"sim": recipe.sim.model_copy(update={"sumo": sumo})})
-
-
-def _with_active(arrays: StepArrays, active: np.ndarray) -> StepArrays:
-    return replace(arrays, active=active.copy())
 
 
 def total_eval_steps(recipe: Recipe) -> int:
