@@ -7,13 +7,13 @@ from collections import deque
 import numpy as np
 import pytest
 
-pytestmark = pytest.mark.filterwarnings("error")  # an overflow warning of the fast finite check fails
-
 from dct.core.errors import PhysicsDiverged
 from dct.core.step_arrays import StepArrays, first_nonfinite, raise_if_diverged, with_active
 from dct.loops.env import EpisodeSpec
 from dct.loops.evaluate import EpisodeAccumulator
 from tests.helpers import constant_leader
+
+pytestmark = pytest.mark.filterwarnings("error")  # an overflow warning of the fast finite check fails
 
 E, N = 3, 4
 
