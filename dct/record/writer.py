@@ -51,6 +51,11 @@ def _rows_by_env(fields: dict[str, np.ndarray]) -> list[bytes]:
     step_messages makes: one orjson call per field for all envs, then cut at the brackets (numbers
     hold none) and filled into a row template, several times faster than a dict per row."""
     n_envs, n_rows = next(iter(fields.values())).shape[:2]
+    if len(fields) == 1:  # one field: the rows are the matrix's own rows, renamed by two bulk replaces
+        ((name, a),) = fields.items()
+        cell = b'{"%s":[' % name.encode()
+        text = orjson.dumps(a, option=_NUMPY)[3:-3].replace(b"]],[[", b"|").replace(b"],[", b"]}," + cell)
+        return [b"[" + cell + env + b"]}]" for env in text.split(b"|")]  # numbers and names hold no "|"
     template = b"{" + b",".join(b'"%s":[%%b]' % name.encode() for name in fields) + b"}"
     columns = [
         orjson.dumps(a, option=_NUMPY)[3:-3].replace(b"]],[[", b"],[").split(b"],[") for a in fields.values()
