@@ -79,9 +79,15 @@ def budget_parts() -> list[tuple[object, str, str]]:
     from dct.platoon.features import FeatureBuilder
     from dct.sim.sumo_backend import SumoSimulator
 
+    compiled = []
+    if resolve_kernel(None) == "numba":  # the numpy act's default then: its features as one kernel call
+        from dct.agents.numba_policy import CompiledFeatures
+
+        compiled = [(CompiledFeatures, "__call__", "  features (eq. 17)")]
     return [
         (NumpyPolicy, "__call__", "act() (numpy policy)"),
         (FeatureBuilder, "__call__", "  features (eq. 17)"),
+        *compiled,
         (VecPlatoonEnv, "step", "env.step"),
         (SumoSimulator, "step", "  SUMO (setSpeed, step, positions)"),
         (libsumo, "simulationStep", "    libsumo.simulationStep"),
@@ -199,16 +205,28 @@ class _Idle:
         return self._command, self._adjacency
 
 
-def act_alone(fast, slow, observations, repeats: int) -> tuple[float, float]:
-    """Median CPU s per act() over the episode's observations, (torch, numpy), interleaved."""
-    torch_s, numpy_s = [], []
+def act_alone(controllers, observations, repeats: int) -> list[float]:
+    """Median CPU s per act() over the episode's observations of each controller, interleaved."""
+    spent: list[list[float]] = [[] for _ in controllers]
     for _ in range(repeats):
-        for controller, out in ((slow, torch_s), (fast, numpy_s)):
+        for controller, out in zip(controllers, spent, strict=True):
             t0 = time.process_time()
             for obs in observations:
                 controller.act(obs)
             out.append((time.process_time() - t0) / len(observations))
-    return statistics.median(torch_s), statistics.median(numpy_s)
+    return [statistics.median(s) for s in spent]
+
+
+class _Layers:
+    """The numpy act without its kernels (NumpyPolicy(compiled=False)): the reference the kernels match."""
+
+    def __init__(self, learner):
+        from dct.agents.numpy_policy import NumpyPolicy
+
+        self.policy = NumpyPolicy(learner, compiled=False)
+
+    def act(self, obs):
+        return self.policy(obs)
 
 
 def budgeted(args, tmp: Path) -> None:
@@ -231,11 +249,14 @@ def budgeted(args, tmp: Path) -> None:
     torch_cpu, floor = statistics.median(torch_runs), statistics.median(floors)
     numpy_kernel_cpu = statistics.median(numpy_kernel)
     steps = len(recorded.seen)
-    act_torch, act_numpy = act_alone(fast, slow, recorded.seen, args.repeats)
+    act_torch, act_layers, act_numpy = act_alone([slow, _Layers(fast.learner), fast], recorded.seen, args.repeats)
+    mode = "numba kernels" if fast.fast.compiled else "numpy layers"
     print(f"act() alone, one platoon (E = 1, 5 agents), the budgeted episode's {steps} observations, median of "
           f"{args.repeats}; {_load()}")
     print(f"  torch (reference)    {act_torch * 1e6:7.0f} us/step")
-    print(f"  numpy                {act_numpy * 1e6:7.0f} us/step   ({act_torch / act_numpy:.1f}x faster)")
+    print(f"  numpy layers         {act_layers * 1e6:7.0f} us/step   ({act_torch / act_layers:.1f}x faster)")
+    print(f"  numpy act ({mode}) {act_numpy * 1e6:7.0f} us/step   ({act_torch / act_numpy:.1f}x faster than "
+          f"torch, {act_layers / act_numpy:.1f}x than the layers)")
     print(f"budgeted case: DCT-MARL policy ({source}), SUMO + C-V2X, 75 background veh/km, E = 1, one episode, "
           f"every step logged, sim.kernel {kernel}; median of {args.budget_repeats}; {steps} steps; {_load()}")
     print(f"  episode, numpy policy {cpu:7.3f} s CPU, {wall:.3f} s wall   (target <= {BUDGET_S:.3f} s: "

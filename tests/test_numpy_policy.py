@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 import pytest
 import torch
@@ -156,8 +158,26 @@ def test_compiled_features_are_the_numpy_features_bit_for_bit(algo, fields):
 
 
 @pytest.mark.skipif(not _numba(), reason="numba is not installed")
-def test_the_compiled_act_is_the_default_where_numba_imports_and_sim_kernel_numpy_opts_out():
+@pytest.mark.parametrize("kernel", [None, "numpy", "numba"])
+def test_the_compiled_act_is_the_default_where_numba_imports_whatever_the_sim_kernel(kernel):
+    # sim.kernel promises the same env numbers either way: it must not switch the policy's arithmetic
     recipe, learner = _learner("dct-marl", 1)
-    assert NumpyPolicy(learner).compiled is (recipe.sim.kernel != "numpy")
-    learner.recipe = recipe.model_copy(update={"sim": recipe.sim.model_copy(update={"kernel": "numpy"})})
-    assert NumpyPolicy(learner).compiled is False
+    learner.recipe = recipe.model_copy(update={"sim": recipe.sim.model_copy(update={"kernel": kernel})})
+    assert NumpyPolicy(learner).compiled is True
+
+
+def test_without_numba_the_numpy_act_runs_its_layers(monkeypatch):
+    _, learner = _learner("dct-marl", 1)
+    for name in [m for m in sys.modules if m == "numba" or m.startswith("numba.")]:
+        monkeypatch.delitem(sys.modules, name)
+    monkeypatch.setitem(sys.modules, "numba", None)  # `import numba` raises ImportError
+    monkeypatch.delitem(sys.modules, "dct.agents.numba_policy", raising=False)
+    policy = PolicyController(learner, 0).fast
+    assert policy.compiled is False and policy._features is None and policy.actor._compiled is None
+    u, adjacency = policy(_observation(learner))
+    assert u.shape == (1, learner.n_agents) and adjacency.shape == (1, learner.n_agents + 1, learner.n_agents + 1)
+
+
+def _observation(learner):
+    env = VecPlatoonEnv(learner.recipe, n_envs=1)
+    return env.reset([EpisodeSpec(constant_leader(12.0), 0)])

@@ -173,9 +173,9 @@ class NumpyPolicy:
     """A learner's deterministic act (backbone.act with explore=False) in numpy: (commands (E, A) m/s²
     float64, adjacency (E, N, N) int8). The weights are the learner's when this is built.
 
-    compiled (default: where the recipe's sim.kernel resolves to numba) runs the features, the prior net
-    and the actor as numba kernels (numba_policy.py): a few calls per decision instead of ~60 numpy
-    calls. False keeps the numpy layers, the reference the kernels are tested against.
+    compiled (default: where numba imports, default_compiled) runs the features, the prior net and the
+    actor as numba kernels (numba_policy.py): a few calls per decision instead of ~60 numpy calls. False
+    keeps the numpy layers, the reference the kernels are tested against.
     """
 
     def __init__(self, learner, compiled: bool | None = None):
@@ -210,8 +210,9 @@ class NumpyPolicy:
 
 
 def default_compiled(recipe) -> bool:
-    """Whether the numpy act runs compiled for this recipe: where its sim.kernel resolves to numba (numba
-    imports and the recipe does not ask for numpy)."""
-    from dct.channel.kernel import NUMBA, resolve_kernel
+    """Whether the numpy act runs compiled: wherever numba imports. Not tied to sim.kernel, which promises the
+    same environment numbers under numpy and numba; the compiled act equals the layers within float
+    tolerance only, so tying it to the kernel would make the kernel change a policy's metrics."""
+    from dct.channel.kernel import numba_importable
 
-    return resolve_kernel(recipe.sim.kernel) == NUMBA
+    return numba_importable()
