@@ -63,10 +63,12 @@ def follower_error_model(
 
 
 def platoon_error_model(
-    n_followers: int, dt_s: float, tau_s: float, headway_s: float, leader_accel_decay: float
+    n_followers: int, dt_s: float, tau_s: float | np.ndarray, headway_s: float, leader_accel_decay: float
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(A, B) of the whole platoon: [e_1, e_v1, a_1, ..., e_M, e_vM, a_M, a_0], inputs u_1..u_M."""
-    m, lag = n_followers, dt_s / tau_s
+    """(A, B) of the whole platoon: [e_1, e_v1, a_1, ..., e_M, e_vM, a_M, a_0], inputs u_1..u_M; tau_s is
+    one lag for every follower or each follower's own (M,)."""
+    m = n_followers
+    lags = np.broadcast_to(dt_s / np.asarray(tau_s, dtype=np.float64), (m,))
     n = 3 * m + 1
     a = np.zeros((n, n))
     b = np.zeros((n, m))
@@ -78,8 +80,8 @@ def platoon_error_model(
         a[e, pred_acc] += dt_s * dt_s
         a[ev, ev], a[ev, acc] = 1.0, -dt_s
         a[ev, pred_acc] += dt_s
-        a[acc, acc] = 1.0 - lag
-        b[acc, i] = lag
+        a[acc, acc] = 1.0 - lags[i]
+        b[acc, i] = lags[i]
     a[lead, lead] = leader_accel_decay
     return a, b
 
@@ -159,10 +161,12 @@ class LqrCacc:
         return u, received_adjacency(obs.n_envs, obs.n_vehicles, {-1: ok})
 
 
-def platoon_gain(cfg: OracleLqrConfig, platoon: PlatoonConfig) -> np.ndarray:
-    """The (M, 3M+1) centralised gain of oracle-lqr for a platoon of M = n_vehicles - 1 followers."""
+def platoon_gain(cfg: OracleLqrConfig, platoon: PlatoonConfig, tau_s: np.ndarray | None = None) -> np.ndarray:
+    """The (M, 3M+1) centralised gain of oracle-lqr for a platoon of M = n_vehicles - 1 followers whose lags
+    are tau_s (M,) (None: platoon.tau_s for all)."""
     m = platoon.n_vehicles - 1
-    a, b = platoon_error_model(m, platoon.dt_s, platoon.tau_s, platoon.headway_s, cfg.leader_accel_decay)
+    tau = platoon.tau_s if tau_s is None else tau_s
+    a, b = platoon_error_model(m, platoon.dt_s, tau, platoon.headway_s, cfg.leader_accel_decay)
     q = np.zeros(3 * m + 1)
     q[0 : 3 * m : 3], q[1 : 3 * m : 3] = 1.0, 1.0
     k, _, _ = dlqr(a, b, np.diag(q), cfg.r_input * np.eye(m))
@@ -182,19 +186,36 @@ class OracleLqr:
 
     Every follower's command is the centralised gain applied to the true state of the whole platoon,
     read without delay or loss (it ignores the channel: its adjacency marks every predecessor as used).
-    Not deployable; a reference for what a causal controller can do with full knowledge of the present.
+    Where the lags differ per vehicle, the episode driver hands each follower's lag of the episode over
+    (`lags`) and each platoon gets the gain of its own model. Not deployable; a reference for what a
+    causal controller can do with full knowledge of the present.
     """
+
+    wants_lags = True
 
     def __init__(self, cfg: OracleLqrConfig, platoon: PlatoonConfig):
         if platoon.n_vehicles < 2:
             raise RecipeError("oracle-lqr needs at least one follower")
         self.cfg, self.platoon = cfg, platoon
         self.gain = platoon_gain(cfg, platoon)
+        self._gains: np.ndarray | None = None  # (E, M, 3M+1) per platoon, where its lags are not all tau_s
 
     def reset(self, n_envs: int, n_vehicles: int, env_mask: np.ndarray | None = None) -> None:
-        pass
+        if env_mask is None:
+            self._gains = None
+
+    def lags(self, tau_s: np.ndarray) -> None:
+        """Each follower's driveline lag (E, M) in the episodes about to run: one Riccati solve per platoon
+        whose lags differ from platoon.tau_s (the nominal gain serves the others, unchanged)."""
+        tau = np.asarray(tau_s, dtype=np.float64)
+        if np.all(tau == self.platoon.tau_s):
+            self._gains = None
+            return
+        self._gains = np.stack([self.gain if np.all(row == self.platoon.tau_s) else platoon_gain(self.cfg, self.platoon, row)
+                                for row in tau])  # fmt: skip
 
     def act(self, obs: Observation) -> tuple[np.ndarray, np.ndarray]:
-        u = -(platoon_state(obs, self.platoon) @ self.gain.T)
+        state = platoon_state(obs, self.platoon)
+        u = -(state @ self.gain.T) if self._gains is None else -np.einsum("ekn,en->ek", self._gains, state)
         every = np.ones((obs.n_envs, obs.n_vehicles - 1), dtype=bool)
         return u, received_adjacency(obs.n_envs, obs.n_vehicles, {-1: every})

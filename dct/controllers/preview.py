@@ -5,12 +5,17 @@ follower's command sequence u_{i,0..T-1} to minimise the sum over steps k = 1..T
 
     (gap_{i,k} - d0 - h v_{i,k})^2 + (v_{i-1,k} - v_{i,k})^2
 
-which is T x M times the all-CAV mean S_i of eq. 18, subject to the discrete CAV model of eq. 1 (lag tau,
-the same Euler step as the simulator), u and acceleration within [accel_min, accel_max], speed within
+which is T x M times the all-CAV mean S_i of eq. 18, subject to the discrete CAV model of eq. 1 (each
+follower's own lag tau of the episode, the same Euler step as the simulator), u and acceleration within [accel_min, accel_max], speed within
 [0, speed_max] and every gap at least min_gap_m. No causal controller, whatever it receives, can do
 better on the same episode: it is a lower bound (up to the solver tolerance) and the optimum of a
-relaxation of what every method faces (no channel, no safety filter). The plan is then played open loop
-through the same environment, so its run is logged and analysed like any other.
+relaxation of what every method faces (no channel, no safety filter). Where the lags differ per vehicle
+(platoon.tau_range_s) the plan is made with the lags drawn for the episode, which the episode driver
+hands over (privileged, as the leader's future is): a plan on the nominal tau_s would not be the
+optimum of the platoon that drives it, and not a bound. The plan is then played open loop through the
+same environment, so its run is logged and analysed like any other, with the safety filter off for it
+(`plays_unfiltered`): the filter is no part of the relaxation, and a plan it capped would be neither the
+optimum nor a bound (a slow vehicle behind a fast one is where it would cap one).
 
 Solving: a primal-dual active-set loop over sparse KKT systems finds the exact optimum (it checks the
 KKT conditions, so what it returns is the optimum); the bounds bind rarely (a hard start or brake), so it
@@ -48,18 +53,28 @@ class PreviewSolution:
     seed: int = 0
 
 
+def follower_lags(platoon: PlatoonConfig, n_followers: int, tau_s: np.ndarray | None = None) -> np.ndarray:
+    """dt / tau of each follower (M,): from tau_s (M,), each follower's lag of the episode, else platoon.tau_s."""
+    tau = np.full(n_followers, platoon.tau_s) if tau_s is None else np.asarray(tau_s, dtype=np.float64)
+    if tau.shape != (n_followers,):
+        raise DctError(f"oracle-preview: {tau.shape} lags for {n_followers} followers")
+    return platoon.dt_s / tau
+
+
 def _qp(
     platoon: PlatoonConfig, leader_position_m: np.ndarray, leader_speed_mps: np.ndarray,
     position_m: np.ndarray, speed_mps: np.ndarray, accel_mps2: np.ndarray, min_gap_m: float,
+    tau_s: np.ndarray | None = None,
 ):
     """The sparse QP in z = [u, q, v, a] (each M x T, follower-major), q = p - p_leader (metres behind).
 
-    leader_*: (T+1,) from the episode's start; position/speed/accel: (M,) the followers' initial state.
+    leader_*: (T+1,) from the episode's start; position/speed/accel: (M,) the followers' initial state;
+    tau_s: (M,) each follower's driveline lag (None: platoon.tau_s for all).
     Returns P, q, the equality system (Aeq, beq), the bound rows (G, lo, hi) and the residual map (C, d)
     whose squared norm is the objective.
     """
     m, t = len(position_m), len(leader_speed_mps) - 1
-    dt, lag = platoon.dt_s, platoon.dt_s / platoon.tau_s
+    dt, lags = platoon.dt_s, follower_lags(platoon, len(position_m), tau_s)
     n = m * t
     iu, iq, iv, ia = 0, n, 2 * n, 3 * n
 
@@ -69,6 +84,7 @@ def _qp(
     rows, cols, vals, beq = [], [], [], np.zeros(3 * n)
     q0 = position_m - leader_position_m[0]
     for i in range(m):
+        lag = lags[i]
         for k in range(1, t + 1):
             r_v, r_a, r_q = 3 * (i * t + k - 1), 3 * (i * t + k - 1) + 1, 3 * (i * t + k - 1) + 2
             # v_k = v_{k-1} + dt a_{k-1}
@@ -123,10 +139,12 @@ def _qp(
 def solve_preview(
     platoon: PlatoonConfig, cfg: OraclePreviewConfig, leader_position_m: np.ndarray, leader_speed_mps: np.ndarray,
     position_m: np.ndarray, speed_mps: np.ndarray, accel_mps2: np.ndarray, where: str = "",
+    tau_s: np.ndarray | None = None,
 ) -> PreviewSolution:
-    """The perfect-preview optimum of one episode (see the module docstring); DctError if it cannot be found."""
+    """The perfect-preview optimum of one episode (see the module docstring); DctError if it cannot be found.
+    tau_s: (M,) each follower's driveline lag in this episode (None: platoon.tau_s for all)."""
     aeq, beq, c, d, g, lo, hi = _qp(
-        platoon, leader_position_m, leader_speed_mps, position_m, speed_mps, accel_mps2, cfg.min_gap_m
+        platoon, leader_position_m, leader_speed_mps, position_m, speed_mps, accel_mps2, cfg.min_gap_m, tau_s
     )
     m, t = len(position_m), len(leader_speed_mps) - 1
     hess = (2.0 * (c.T @ c)).tocsc()
@@ -201,23 +219,31 @@ class PreviewOptimum:
     """Plays each episode's perfect-preview optimum open loop (see the module docstring).
 
     It needs the leader's whole window before the episode starts: the episode driver hands it over
-    through `preview(leader_speed_mps, leader_accel_mps2)` right after every reset (dct.loops.evaluate.drive_batch).
+    through `preview(leader_speed_mps, leader_accel_mps2)` right after every reset (dct.loops.evaluate.drive_batch),
+    and each follower's lag of the episode through `lags(tau_s)` (without it the plan takes platoon.tau_s).
     The plan is solved at the episode's first observation, from the followers' initial state.
     """
 
     wants_preview = True
+    wants_lags = True
+    plays_unfiltered = True  # the episode driver turns the safety filter off for it (module docstring)
 
     def __init__(self, cfg: OraclePreviewConfig, platoon: PlatoonConfig):
         self.cfg, self.platoon = cfg, platoon
         self._leader_speed: np.ndarray | None = None
         self._plan: np.ndarray | None = None  # (E, T, M)
+        self._tau_s: np.ndarray | None = None  # (E, M) each follower's lag this episode; None: platoon.tau_s
         self.solutions: list[PreviewSolution] = []
         self.episodes: list[tuple[str, int]] = []
 
     def reset(self, n_envs: int, n_vehicles: int, env_mask: np.ndarray | None = None) -> None:
         if env_mask is not None:
             raise DctError("oracle-preview plans whole episodes: it cannot restart single envs (training)")
-        self._leader_speed, self._plan = None, None
+        self._leader_speed, self._plan, self._tau_s = None, None, None
+
+    def lags(self, tau_s: np.ndarray) -> None:
+        """Each follower's driveline lag (E, M) in the episodes about to run (privileged, like the preview)."""
+        self._tau_s = np.asarray(tau_s, dtype=np.float64)
 
     def preview(
         self, leader_speed_mps: np.ndarray, leader_accel_mps2: np.ndarray, episodes: list[tuple[str, int]] | None = None
@@ -246,8 +272,9 @@ class PreviewOptimum:
             speed0 = self._leader_speed[e]
             leader_pos = obs.position_m[e, 0] + dt * np.concatenate([[0.0], np.cumsum(speed0[1:])])
             profile, seed = self.episodes[e] if e < len(self.episodes) else (f"env {e}", 0)
+            tau = None if self._tau_s is None else self._tau_s[e]
             sol = solve_preview(self.platoon, self.cfg, leader_pos, speed0, obs.position_m[e, 1:],
-                                obs.speed_mps[e, 1:], obs.accel_mps2[e, 1:], f"{profile} (seed {seed})")  # fmt: skip
+                                obs.speed_mps[e, 1:], obs.accel_mps2[e, 1:], f"{profile} (seed {seed})", tau)  # fmt: skip
             sol = replace(sol, profile=profile, seed=seed)
             self.solutions.append(sol)
             plans.append(sol.command_mps2)

@@ -113,6 +113,17 @@ class DecisionTimer:
     def preview(self, *args) -> None:
         self.inner.preview(*args)
 
+    @property
+    def wants_lags(self) -> bool:
+        return bool(getattr(self.inner, "wants_lags", False))
+
+    @property
+    def plays_unfiltered(self) -> bool:
+        return bool(getattr(self.inner, "plays_unfiltered", False))
+
+    def lags(self, tau_s) -> None:
+        self.inner.lags(tau_s)
+
     def act(self, obs):
         t0 = time.perf_counter_ns()
         out = self.inner.act(obs)
@@ -229,11 +240,19 @@ def drive_batch(
     (a plugin's controller, whose bugs are not dct's physics) a command of the wrong shape or a non-finite
     one raises ControllerError first, with the same context.
     """
+    if getattr(controller, "plays_unfiltered", False) and recipe.safety.enabled:
+        # the preview bound's plan optimises a relaxation without the safety filter: capped, it would be
+        # neither its optimum nor a bound (dct.controllers.preview)
+        recipe = recipe.model_copy(update={"safety": recipe.safety.model_copy(update={"enabled": False})})
     env = VecPlatoonEnv(recipe, n_envs=len(specs), seed=env_seed, first_episode=first_episode)
     traces: list = [None] * len(specs)
     try:
         obs = env.reset(specs)
         controller.reset(env.E, env.N)
+        if getattr(controller, "wants_lags", False):
+            # privileged references (the oracles) model each follower with its own lag of the episode
+            # (drawn per vehicle under platoon.tau_range_s); no deployable method is told it
+            controller.lags(env.tau_s[:, 1:].copy())
         if getattr(controller, "wants_preview", False):
             # privileged references (oracle-preview) see the leader's whole window; no deployable method does
             episodes = [(spec.profile.name, spec.seed) for spec in specs]

@@ -9,8 +9,9 @@ Each is an ordinary eval run of the recipe with its `algo` replaced (same eval p
 channel and platoon), tagged `oracle_for` with what it is the reference of, so `compare`, `report` and the
 figures read it like any method. The preview run's metrics.json also carries every episode's QP objective
 (`oracle.qp_mean_s`), which its logged S_i must reproduce: the plan is played open loop through the same
-environment, so a difference means the environment did something the QP did not model (the safety
-filter, a collision) and the run fails rather than report a bound that is not one.
+environment (the safety filter off for it, each follower with its own lag of the episode), so a
+difference means the environment did something the QP did not model (a collision) and the run fails
+rather than report a bound that is not one. A sweep's oracle-preview cell is checked the same way.
 """
 
 from __future__ import annotations

@@ -196,6 +196,10 @@ def _eval_job(job: dict, events) -> dict:
         tags=tags, parallel_jobs=job.get("parallel_jobs", 1),
     )
     reporter.flush()
+    if getattr(controller, "solutions", None):
+        from dct.loops.oracle import record_preview
+
+        record_preview(run, controller)  # the preview bound's QP objectives, and the check its log follows them
     return {"status": "done", "run": run.id}
 
 

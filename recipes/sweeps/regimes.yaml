@@ -14,8 +14,8 @@
 #   the references (not deployable: privileged information), seeds 0-2 like every other method (the seed
 #     draws the lags in lag-0.2-0.8, and the initial gaps where platoon.init_gap_noise_m > 0, so the bound
 #     is taken on the same episodes): oracle-lqr (every vehicle's true state) and oracle-preview (the
-#     leader's whole future: the bound every "gap to bound" is measured against; it plans with the nominal
-#     platoon.tau_s, so under lag-0.2-0.8's per-vehicle lags it is no bound)
+#     leader's whole future: the bound every "gap to bound" is measured against); both model each
+#     follower with its own lag of the episode, so under lag-0.2-0.8's per-vehicle lags the bound holds
 #   dct-marl-residual  the project's best DCT-MARL recipe (recipes/quickstart-dct.yaml's algo section:
 #                      residual on PATH CACC c1 = 0), 300k steps x seeds 0-2
 #   dct-marl-residual-lqr  the same recipe with lqr-cacc (default weights) as the base it corrects: the
