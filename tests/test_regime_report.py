@@ -142,7 +142,7 @@ def test_the_verdict_says_where_dct_marl_beats_both_yardsticks_with_separated_ci
     close = report(0.195)  # inside lqr-cacc's interval: no separation anywhere
     assert verdict_line(close).startswith(f"**DCT-MARL beats {lqr} and {dmpc} with separated CIs nowhere** (of 2 regimes")
     assert "the 95 % CIs overlap" in regime_paragraph(close, "a")
-    assert "no lower bound" not in regime_paragraph(close, "a")
-    close.rows[("a", "bound")] = _row("a", "bound", BOUND, 0.25, 0.01, "oracle")  # above every method: said
+    assert "The preview bound has not run here" in regime_paragraph(close, "a")
+    close.rows[("a", "bound")] = _row("a", "bound", BOUND, 0.15, 0.0, "oracle")
     close.algos.append("bound")
-    assert f"**Here the preview plan is no lower bound**: {lqr}, {dmpc}, dct drive below it" in regime_paragraph(close, "a")
+    assert "The preview bound is 0.1500." in regime_paragraph(close, "a")

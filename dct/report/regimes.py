@@ -6,7 +6,10 @@ the secondary CAV2-5 mean, worst-CAV RMS jerk, min gap, collisions), computed fr
 metrics.json. The gap to the bound is against the regime's oracle-preview row on the same seeds (the
 seed also draws the initial gaps and the lags, so a gap is only taken where the bound ran every seed the
 row ran). A row nothing finished of says why: its training is pending, or its evaluation is. A row with
-fewer seeds or test episodes than the sweep plans is marked as a lower budget wherever it is shown.
+fewer seeds or test episodes than the sweep plans is marked as a lower budget wherever it is shown. A row
+whose gains come from a `dct tune` result says where they were tuned (the sweep's algo_origins): "tuned
+on this regime", or e.g. "paper-tuned gains" where they were tuned in another setting; the method itself
+is the registry's (its label), whatever the variant is called.
 
 `regime_report` returns the records (tests and the README read those, or records.json); `render_markdown`
 and `render_figure` draw them.
@@ -42,6 +45,8 @@ from dct.sweep.spec import REGIME_AXIS
 TRAINING_PENDING = "not run (training pending)"
 EVAL_PENDING = "not run (evaluation pending)"
 LOWER_BUDGET = "†"  # after a figure: fewer seeds or test episodes than the sweep plans
+ELSEWHERE = "‡"  # in a matrix row tuned per regime: this regime's gains were tuned in another setting
+TUNED_HERE = "tuned on this regime"
 # what the verdict measures DCT-MARL against: the deployable yardsticks (lqr-cacc, dmpc-cacc)
 YARDSTICK_NAMES = tuple(m for m in YARDSTICKS if not METHODS[m].oracle)
 
@@ -60,6 +65,8 @@ class RegimeRow:
     split: str
     record: YardstickRecord | None
     pending: str | None  # TRAINING_PENDING / EVAL_PENDING where nothing finished
+    # where its gains were tuned: TUNED_HERE, the other setting's name (`paper`), None: no `dct tune` result
+    gains: str | None = None
 
     @property
     def figures(self) -> SplitFigures | None:
@@ -95,9 +102,21 @@ class RegimeReport:
         return self.rows[(regime, algo)]
 
 
-def _algo_label(state: SweepState, algo_value, method: str) -> str:
-    variant = state.spec.algo_variant(algo_value)
-    return label(method) + (f" {variant}" if variant else "")
+def _gains(state: SweepState, algo_value, regime: str) -> str | None:
+    """TUNED_HERE, the setting the row's gains were tuned in (`paper`), or None (no `dct tune` result, or a
+    sweep created before its algo_origins were recorded)."""
+    origin = state.spec.algo_origin(algo_value, regime)
+    if origin is None or not origin.get("tuned"):
+        return None
+    return TUNED_HERE if origin.get("here") else str(origin.get("setting"))
+
+
+def row_label(method: str, variant: str | None, gains: str | None) -> str:
+    """`ACC, paper-tuned gains`, `PATH CACC, tuned on this regime`; without a known origin, the method's
+    registry label and its algo_files variant (`ACC tuned`)."""
+    if gains is None:
+        return label(method) + (f" {variant}" if variant else "")
+    return f"{label(method)}, {gains if gains == TUNED_HERE else f'{gains}-tuned gains'}"
 
 
 def _planned_episodes(recipe: dict, split: str) -> int:
@@ -133,8 +152,10 @@ def regime_report(states: Sequence[SweepState], runs_dir: Path, skipped: list[st
             algo = format_value(algo_value)
             regimes += [regime] if regime not in regimes else []
             algos += [algo] if algo not in algos else []
+            gains = _gains(state, algo_value, regime)
             entry = found.setdefault((regime, algo), {
-                "method": method, "label": _algo_label(state, algo_value, method), "seeds": set(), "runs": [],
+                "method": method, "label": row_label(method, state.spec.algo_variant(algo_value), gains),
+                "gains": gains, "seeds": set(), "runs": [],
                 "training": False, "plan": state.spec.regimes.get(regime, eval_recipe),
                 "radar": bool((eval_recipe.get("platoon") or {}).get("radar", False)),
                 "residual": (eval_recipe.get("algo") or {}).get("residual") is not None,
@@ -167,7 +188,7 @@ def regime_report(states: Sequence[SweepState], runs_dir: Path, skipped: list[st
             rows[(regime, algo)] = RegimeRow(
                 regime=regime, algo=algo, label=e["label"], method=e["method"], kind=kind_of(e["method"]),
                 planned_seeds=len(e["seeds"]), planned_episodes=_planned_episodes(e["plan"], split), split=split,
-                record=rec, pending=pending,
+                record=rec, pending=pending, gains=e["gains"],
             )  # fmt: skip
     return RegimeReport([s.id for s in states], regimes, algos, rows, split)
 
@@ -260,10 +281,6 @@ def regime_paragraph(report: RegimeReport, regime: str) -> str:
     if bound is not None:
         others = [f"{r.label} {_gap(r.figures)}" for r in ran if r.kind == "oracle" and r.method != BOUND]
         parts.append(f"The preview bound is {_interval(bound.figures)}" + (f" ({', '.join(others)})." if others else "."))
-        below = [r.label for r in ran if r.method != BOUND and r.figures.s_all < bound.figures.s_all]
-        if below:
-            parts.append(f"**Here the preview plan is no lower bound**: {', '.join(below)} drive below it (the "
-                         "plan's model is not this regime's platoon), so the gaps here are not distances to an optimum.")  # fmt: skip
     else:
         parts.append("The preview bound has not run here: no gap to it.")
     parts += _learner_sentences(report, regime)
@@ -321,20 +338,40 @@ def verdict_line(report: RegimeReport) -> str:
 
 
 # --------------------------------------------------------------------------- the page
-def _cell(row: RegimeRow | None, what: str) -> str:
+def _mixed(report: RegimeReport, algo: str) -> bool:
+    """The algo's gains were tuned on some regimes and come from another setting on others: its matrix row
+    marks the latter (ELSEWHERE)."""
+    gains = {r.gains for (_, a), r in report.rows.items() if a == algo}
+    return TUNED_HERE in gains and len(gains) > 1
+
+
+def _cell(row: RegimeRow | None, what: str, mixed: bool = False) -> str:
     if row is None:
         return "—"
     f = row.figures
     if f is None:
         return row.pending or EVAL_PENDING
     text = _interval(f) if what == "s" else _gap(f)
+    text += f" {ELSEWHERE}" if mixed and row.gains != TUNED_HERE else ""
     return text + (f" {LOWER_BUDGET}" if row.lower_budget else "")
 
 
 def _labels(report: RegimeReport) -> dict[str, str]:
-    out = {}
+    """Each algo's matrix label: its rows' label where they share one; for a method tuned per regime,
+    `PATH CACC, tuned on this regime (‡: quickstart-tuned gains)` (‡ marks the other regimes' cells)."""
+    rows: dict[str, list[RegimeRow]] = {}
     for (_, algo), row in report.rows.items():
-        out.setdefault(algo, row.label)
+        rows.setdefault(algo, []).append(row)
+    out = {}
+    for algo, mine in rows.items():
+        labels = list(dict.fromkeys(r.label for r in mine))
+        if len(labels) == 1 or not _mixed(report, algo):
+            out[algo] = labels[0]
+            continue
+        first = mine[0]
+        others = sorted({r.gains for r in mine if r.gains != TUNED_HERE}, key=str)
+        said = ", ".join("untuned gains" if g is None else f"{g}-tuned gains" for g in others)
+        out[algo] = f"{row_label(first.method, None, TUNED_HERE)} ({ELSEWHERE}: {said})"
     return out
 
 
@@ -373,14 +410,17 @@ def render_markdown(report: RegimeReport, commands: Sequence[str], *, split_name
            "oracle-preview on the same seeds. Learner cells not trained yet read "
            f"\"{TRAINING_PENDING}\"; cells whose evaluation has not run yet \"{EVAL_PENDING}\". "
            f"{LOWER_BUDGET}: the row ran below the sweep's plan (fewer seeds or test episodes; each regime's table "
-           "gives seeds × episodes). The radio weight of each regime: `docs/results/regimes/`.",
+           "gives seeds × episodes). A classical row says where its gains were tuned: \"tuned on this regime\" "
+           "(`dct tune` on that regime's recipe), or the setting they were tuned in (\"paper-tuned gains\"); in "
+           f"a row tuned on some regimes only, {ELSEWHERE} marks the regimes where its gains come from that other "
+           "setting. The radio weight of each regime: `docs/results/regimes/`.",
            "", *(line for b in budget for line in (b, "")), verdict_line(report), ""]  # fmt: skip
     header = ["Method", *report.regimes]
     out += [f"## All-CAV mean S_i, {split_name} [95 % CI]", ""]
-    out += md_table(header, [[labels[a], *(_cell(report.rows.get((g, a)), "s") for g in report.regimes)]
+    out += md_table(header, [[labels[a], *(_cell(report.rows.get((g, a)), "s", _mixed(report, a)) for g in report.regimes)]
                               for a in report.algos])  # fmt: skip
     out += ["## Gap to the preview bound (all-CAV mean S_i)", ""]
-    out += md_table(header, [[labels[a], *(_cell(report.rows.get((g, a)), "gap") for g in report.regimes)]
+    out += md_table(header, [[labels[a], *(_cell(report.rows.get((g, a)), "gap", _mixed(report, a)) for g in report.regimes)]
                               for a in report.algos])  # fmt: skip
     out += ["![gap to the preview bound per regime](gap_to_bound.png)", ""]
     for regime in report.regimes:
@@ -406,7 +446,8 @@ def records_json(report: RegimeReport) -> bytes:
     """Every row as data (tests and the README read this, never the Markdown)."""
     rows = [{"regime": r.regime, "algo": r.algo, "label": r.label, "method": r.method, "kind": r.kind,
              "planned_seeds": r.planned_seeds, "planned_episodes": r.planned_episodes, "split": r.split,
-             "lower_budget": r.lower_budget, "pending": r.pending, "record": asdict(r.record) if r.record else None}
+             "lower_budget": r.lower_budget, "pending": r.pending, "gains": r.gains,
+             "record": asdict(r.record) if r.record else None}
             for r in report.rows.values()]  # fmt: skip
     return orjson.dumps({"sweeps": report.sweeps, "split": report.split, "rows": rows},
                         option=orjson.OPT_INDENT_2 | orjson.OPT_SERIALIZE_NUMPY)

@@ -16,6 +16,9 @@ A sweep file names a base recipe and the axes to vary:
     eval_overrides: {channel.model: abstract}  # applied to the evaluation recipe of every cell
     regimes: {short: ../regimes/headway-0.3.yaml}  # with a `regime` axis: each value's recipe is the
                                      #   cell's base instead of `base` (read at creation, kept in sweep.json)
+    # with a regime axis an algo_files entry may map regimes to files, `default` for the others (gains
+    # tuned per regime; an unknown regime name is refused):
+    #   path-cacc-tuned: {short: ../regimes/tuned/headway-0.3.yaml, default: ../tuned/quickstart-path-cacc.yaml}
     algo_set: {d3pg-100k: {train.total_steps: 100000}}  # one algo axis value's own overrides, applied last
     exclude: [{algo: [d3pg-100k], seed: [1, 2]}]  # cells matching every axis of a rule are left out
 
@@ -27,6 +30,9 @@ their status and run ids (only the parent process writes it, atomically). The re
 truth on resume: a cell whose tagged eval run is done counts as done even if sweep.json missed it.
 Each cell's recipe is named `<sweep name>-<algo name>` (`<sweep name>-acc-tuned` for an algo_files value;
 `<sweep name>-<regime>-<algo name>` with a regime axis). `dct sweep FILE --dry-run` validates and lists the cells.
+sweep.json's spec also records, per algo_files entry read from a file and per regime, where its gains come
+from (`algo_origins`: the file, its recipe's name, whether `dct tune` wrote it and on which setting, and
+whether that setting is the regime's own), so a report can say "tuned on this regime" or "paper-tuned gains".
 
 Modules: spec (the file), cells (the grid), store (sweep.json), reconcile (against the registry), create
 (a new sweep), jobs, worker (the child side), backends (local / Ray), scheduler (the parent loop), runner (run_sweep);

@@ -50,7 +50,7 @@ def cell_recipes(spec: SweepSpec, base: dict, cell: Cell) -> tuple[dict, dict]:
         set_path(data, path, value)
     for path, value in cell.values.items():
         if path != REGIME_AXIS:  # not a recipe field: it chose the recipe above
-            set_path(data, path, spec.algo_section(value) if path == "algo" else value)
+            set_path(data, path, spec.algo_section(value, regime) if path == "algo" else value)
     if "algo" in cell.values:
         for path, value in spec.algo_set.get(format_value(cell.values["algo"]), {}).items():
             set_path(data, path, value)

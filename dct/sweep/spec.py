@@ -10,10 +10,26 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from dct.core.errors import RecipeError
-from dct.core.recipe import FIELD_PATH, load_recipe_dict, parse_overrides, parse_yaml
+from dct.core.recipe import (
+    FIELD_PATH,
+    load_recipe_dict,
+    parse_overrides,
+    parse_yaml,
+    recipe_from_dict,
+    set_path,
+)
 
 _EVAL_FORBIDDEN = ("algo", "name")  # a trained policy is evaluated with the method it was trained as
 REGIME_AXIS = "regime"  # the axis whose values name `regimes` entries: a whole recipe per value
+DEFAULT_REGIME = "default"  # in a per-regime algo_files entry: the file of every regime it does not name
+# what a recipe's gains were tuned on: everything but these (the seed and the budgets of training and
+# evaluation do not change the episodes' physics, channel or leaders)
+_NOT_SETTING = ("name", "algo", "seed", "train", "eval", "record")
+
+
+def is_per_regime(entry: Any) -> bool:
+    """An algo_files entry that maps regime names (and `default`) to files or sections, not one section."""
+    return isinstance(entry, dict) and "name" not in entry
 
 
 class SweepSpec(BaseModel):
@@ -36,8 +52,16 @@ class SweepSpec(BaseModel):
     algo_files: dict[str, str | dict[str, Any]] = Field(
         default_factory=dict,
         description="`<algo name>-<variant>` -> recipe file (relative to the sweep file): an `algo` axis value "
-        "of that name is the file's algo section (e.g. acc-tuned: ../paper/tuned/acc.yaml); once loaded, "
-        "the section itself, so sweep.json keeps what ran",
+        "of that name is the file's algo section (e.g. acc-tuned: ../paper/tuned/acc.yaml); with a regime "
+        "axis, also a mapping regime name -> file plus `default: file` for the regimes it does not name "
+        "(gains tuned per regime); once loaded, the sections themselves, so sweep.json keeps what ran",
+    )
+    algo_origins: dict[str, dict[str, dict[str, Any]]] = Field(
+        default_factory=dict,
+        description="written when the sweep file is read, not in it: per algo_files entry read from a file, "
+        "per regime (`default` without a regime axis), the recipe its gains come from: {file, recipe (its "
+        "name), tuned (a `dct tune` result), setting (what it was tuned on), here (tuned on this very "
+        "regime: the file's recipe is the regime's, algo, seed and budgets aside)}",
     )
 
     regimes: dict[str, str | dict[str, Any]] = Field(
@@ -81,23 +105,40 @@ class SweepSpec(BaseModel):
     @field_validator("algo_files")
     @classmethod
     def _algo_names(cls, value: dict) -> dict:
-        for key, section in value.items():
+        for key, entry in value.items():
             if not re.fullmatch(r"[a-z0-9][a-z0-9_.-]*-[a-z0-9_.]+", key):
                 raise ValueError(f"algo_files: {key!r} is not <algo name>-<variant> (e.g. acc-tuned)")
-            if isinstance(section, dict) and not key.startswith(f"{section.get('name')}-"):
-                raise ValueError(f"algo_files: {key!r} names a {section.get('name')!r} algo section; "
-                                 f"call it {section.get('name')}-<variant>")  # fmt: skip
+            if is_per_regime(entry) and not entry:
+                raise ValueError(f"algo_files: {key}: an empty mapping (regime name -> file, and default: file)")
+            for where, section in _entry_items(key, entry):
+                if isinstance(section, dict) and not isinstance(section.get("name"), str):
+                    raise ValueError(f"algo_files: {where}: neither a recipe file nor an algo section with a name")
+                if isinstance(section, dict) and not key.startswith(f"{section['name']}-"):
+                    raise ValueError(f"algo_files: {where} names a {section['name']!r} algo section; "
+                                     f"call it {section['name']}-<variant>")  # fmt: skip
+                if not isinstance(section, str | dict):
+                    raise ValueError(f"algo_files: {where}: neither a recipe file nor an algo section")
         return value
 
-    def algo_section(self, value: Any) -> Any:
-        """An `algo` axis value as set_path takes it: the named section of algo_files, else the value."""
+    def algo_section(self, value: Any, regime: str | None = None) -> Any:
+        """An `algo` axis value as set_path takes it: the named section of algo_files (for a per-regime
+        entry, the regime's, else its default), else the value itself."""
         named = self.algo_files.get(value) if isinstance(value, str) else None
-        return value if named is None else named
+        if named is None:
+            return value
+        return named.get(regime, named.get(DEFAULT_REGIME)) if is_per_regime(named) else named
 
     def algo_variant(self, value: Any) -> str | None:
         """The variant an `algo` axis value names (`acc-tuned` -> `tuned`), None for a method or section."""
-        section = self.algo_files.get(value) if isinstance(value, str) else None
-        return value[len(section["name"]) + 1:] if isinstance(section, dict) else None
+        entry = self.algo_files.get(value) if isinstance(value, str) else None
+        sections = [s for _, s in _entry_items(value, entry) if isinstance(s, dict)] if entry is not None else []
+        return value[len(sections[0]["name"]) + 1:] if sections else None
+
+    def algo_origin(self, value: Any, regime: str | None = None) -> dict[str, Any] | None:
+        """Where the gains of an `algo` axis value on `regime` come from (algo_origins), None where they
+        come from no file (a method at its defaults, an inline section) or the sweep predates the record."""
+        origins = self.algo_origins.get(value) if isinstance(value, str) else None
+        return None if origins is None else origins.get(regime if regime is not None else DEFAULT_REGIME)
 
     @model_validator(mode="after")
     def _regimes(self) -> SweepSpec:
@@ -113,6 +154,22 @@ class SweepSpec(BaseModel):
         for name in self.regimes:
             if not re.fullmatch(r"[a-z0-9][a-z0-9_.-]*", name):
                 raise ValueError(f"regimes: {name!r} is not a slug (lower case, digits, . _ -)")
+            if name == DEFAULT_REGIME:
+                raise ValueError(f"regimes: {name!r} is reserved (a per-regime algo_files entry's fallback)")
+        for key, entry in self.algo_files.items():
+            if not is_per_regime(entry):
+                continue
+            if REGIME_AXIS not in self.axes:
+                raise ValueError(f"algo_files: {key} maps regimes to files (a mapping without `name`), but the "
+                                 "sweep has no regime axis")  # fmt: skip
+            unknown = [r for r in entry if r != DEFAULT_REGIME and r not in self.regimes]
+            if unknown:
+                raise ValueError(f"algo_files: {key}: {', '.join(unknown)} not in regimes "
+                                 f"({', '.join(self.regimes) or 'none given'})")  # fmt: skip
+            missing = [r for r in self.axes[REGIME_AXIS] if r not in entry]
+            if missing and DEFAULT_REGIME not in entry:
+                raise ValueError(f"algo_files: {key}: no file for regime {', '.join(missing)} (name it, or give "
+                                 f"{DEFAULT_REGIME}: FILE)")  # fmt: skip
         algos = [format_value(v) for v in self.axes.get("algo", [])]
         for key in self.algo_set:
             if key not in algos:
@@ -145,6 +202,13 @@ class SweepSpec(BaseModel):
             if path.split(".")[0] in _EVAL_FORBIDDEN:
                 raise ValueError(f"{path}: algo cannot change at evaluation (put it in axes)")
         return self
+
+
+def _entry_items(key: str, entry: Any) -> list[tuple[str, Any]]:
+    """(where, file or section) of an algo_files entry: one, or one per regime of a per-regime entry."""
+    if is_per_regime(entry):
+        return [(f"{key}.{regime}", section) for regime, section in entry.items()]
+    return [(key, entry)]
 
 
 def format_value(value: Any) -> str:
@@ -202,6 +266,8 @@ def load_sweep_file(
     data = parse_yaml(text, source=str(p))
     if not isinstance(data, dict):
         raise RecipeError(f"{p}: a sweep file is a mapping (name, base, axes, ...)")
+    if "algo_origins" in data:
+        raise RecipeError(f"{p}: algo_origins is written by dct sweep from algo_files, not given in a sweep file")
     spec = _validate(data, str(p))
     extra = parse_overrides(overrides)
     if extra:
@@ -209,15 +275,70 @@ def load_sweep_file(
         spec = _validate(merged, f"{p} with --set")
     spec = narrow_axes(spec, axes, str(p))
     base = load_recipe_dict((p.parent / spec.base).resolve())
-    if spec.algo_files:
-        sections = {key: _algo_of_file(p.parent / ref, key) if isinstance(ref, str) else ref
-                    for key, ref in spec.algo_files.items()}  # fmt: skip
-        spec = _validate({**spec.model_dump(by_alias=True), "algo_files": sections}, str(p))
     if spec.regimes:
         recipes = {name: _recipe_of_file(p.parent / ref, name) if isinstance(ref, str) else ref
                    for name, ref in spec.regimes.items()}  # fmt: skip
         spec = _validate({**spec.model_dump(by_alias=True), "regimes": recipes}, str(p))
+    if spec.algo_files:
+        files: dict[str, dict] = {}  # each file read once: ref as written -> its recipe
+
+        def recipe_of(ref: str, where: str) -> dict:
+            if ref not in files:
+                files[ref] = _recipe_with_algo(p.parent / ref, where)
+            return files[ref]
+
+        sections = {
+            key: {regime: recipe_of(ref, f"{key}.{regime}")["algo"] if isinstance(ref, str) else ref
+                  for regime, ref in entry.items()} if is_per_regime(entry)
+            else recipe_of(entry, key)["algo"] if isinstance(entry, str) else entry
+            for key, entry in spec.algo_files.items()
+        }  # fmt: skip
+        origins = _origins(spec, base, files)
+        spec = _validate({**spec.model_dump(by_alias=True), "algo_files": sections, "algo_origins": origins}, str(p))
     return spec, base, text
+
+
+def _setting(recipe: dict, overrides: dict) -> dict | None:
+    """What a recipe's gains are tuned on (its resolved form less _NOT_SETTING), the sweep's `set` applied;
+    None where it does not resolve (the cell's own validation says why)."""
+    data = json.loads(json.dumps(recipe))
+    for path, value in overrides.items():
+        if path.split(".")[0] not in _NOT_SETTING:
+            set_path(data, path, value)
+    try:
+        dump = recipe_from_dict(data).model_dump(mode="json")
+    except RecipeError:
+        return None
+    return {k: v for k, v in dump.items() if k not in _NOT_SETTING}
+
+
+def setting_name(recipe_name: str, algo_name: str) -> str:
+    """What a tuned recipe's name says it was tuned on: `paper-acc-tuned` -> `paper`,
+    `regime-headway-0.3-tuned` -> `regime-headway-0.3` (the name less `-tuned` and the method's name)."""
+    stem = recipe_name.removesuffix("-tuned")
+    return stem.removesuffix(f"-{algo_name}") or stem
+
+
+def _origins(spec: SweepSpec, base: dict, files: dict[str, dict]) -> dict[str, dict[str, dict]]:
+    """algo_origins (see the field) of the entries read from files, against each regime's recipe (the
+    base without a regime axis), the sweep's `set` applied to both."""
+    regimes = list(spec.axes.get(REGIME_AXIS, [])) or [DEFAULT_REGIME]
+    settings = {r: _setting(spec.regimes.get(r, base), spec.overrides) for r in regimes}
+    out: dict[str, dict[str, dict]] = {}
+    for key, entry in spec.algo_files.items():
+        for regime in regimes:
+            ref = entry.get(regime, entry.get(DEFAULT_REGIME)) if is_per_regime(entry) else entry
+            if not isinstance(ref, str):
+                continue
+            recipe = files[ref]
+            name = str(recipe.get("name", ""))
+            mine = _setting(recipe, spec.overrides)
+            out.setdefault(key, {})[regime] = {
+                "file": ref, "recipe": name, "tuned": name.endswith("-tuned"),
+                "setting": setting_name(name, recipe["algo"]["name"]),
+                "here": mine is not None and mine == settings[regime],
+            }  # fmt: skip
+    return out
 
 
 def _recipe_of_file(path: Path, name: str) -> dict:
@@ -227,11 +348,12 @@ def _recipe_of_file(path: Path, name: str) -> dict:
     return load_recipe_dict(path.resolve())
 
 
-def _algo_of_file(path: Path, key: str) -> dict:
-    """The algo section of a recipe file named in algo_files."""
+def _recipe_with_algo(path: Path, key: str) -> dict:
+    """A recipe file named in algo_files (a dict, not yet validated), which has an algo section with a name."""
     if not path.is_file():
         raise RecipeError(f"algo_files: {key}: recipe file not found: {path}")
-    algo = load_recipe_dict(path.resolve()).get("algo")
+    recipe = load_recipe_dict(path.resolve())
+    algo = recipe.get("algo")
     if not isinstance(algo, dict) or not isinstance(algo.get("name"), str):
         raise RecipeError(f"algo_files: {key}: {path} has no algo section with a name")
-    return algo
+    return recipe

@@ -4,12 +4,14 @@
 # weight is in docs/results/regimes/ (`dct regimes weigh`).
 # Methods, and what labels them in run names and tables:
 #   classical, seeds 0-2 (evaluation only; the seed seeds the channel and traffic draws, as the learners'):
-#     path-cacc-tuned  the gains `dct tune` found for the quickstart (the gains the radio weights use); PATH
-#                      retuned per regime exists for four regimes (recipes/regimes/tuned/), but algo_files
-#                      name one section for every regime, so this sweep runs the quickstart gains everywhere
-#     acc-tuned, ploeg-cacc-tuned, dwoc-tuned, dcacc-tuned  the gains tuned in the paper setting
-#                      (recipes/paper/tuned/); retuned per regime they would be
-#                      `dct tune recipes/regimes/<regime>.yaml --set algo=<method>`
+#     path-cacc-tuned  PATH retuned on the regime where `dct tune` has done it (recipes/regimes/tuned/: four
+#                      regimes), the gains it found for the quickstart elsewhere (the gains the radio weights
+#                      use); the tables say which ("tuned on this regime" / "quickstart-tuned gains")
+#     acc-tuned        ACC retuned on headway-0.3 and headway-0.5 (recipes/regimes/tuned/acc/), the paper
+#                      setting's gains elsewhere
+#     ploeg-cacc-tuned, dwoc-tuned, dcacc-tuned  the gains tuned in the paper setting (recipes/paper/tuned/;
+#                      "paper-tuned gains" in the tables); retuned per regime they would be
+#                      `dct tune recipes/regimes/<regime>.yaml --set algo=<method> --set name=regime-<regime>-<method>`
 #   the yardsticks, at their default weights (as docs/results/yardsticks* run them): lqr-cacc, dmpc-cacc
 #   the references (not deployable: privileged information), seeds 0-2 like every other method (the seed
 #     draws the lags in lag-0.2-0.8, and the initial gaps where platoon.init_gap_noise_m > 0, so the bound
@@ -48,8 +50,16 @@ regimes:
   headway-0.3-delay-100-300: ../regimes/headway-0.3-delay-100-300.yaml
   headway-0.3-cv2x-300: ../regimes/headway-0.3-cv2x-300.yaml
 algo_files:
-  path-cacc-tuned: ../tuned/quickstart-path-cacc.yaml
-  acc-tuned: ../paper/tuned/acc.yaml
+  path-cacc-tuned:  # per regime: the file `dct tune` wrote for it, the quickstart's gains for the rest
+    default: ../tuned/quickstart-path-cacc.yaml
+    headway-0.3: ../regimes/tuned/headway-0.3.yaml
+    burst-2s: ../regimes/tuned/burst-2s.yaml
+    headway-0.3-delay-100-300: ../regimes/tuned/headway-0.3-delay-100-300.yaml
+    headway-0.5-burst-2s: ../regimes/tuned/headway-0.5-burst-2s.yaml
+  acc-tuned:
+    default: ../paper/tuned/acc.yaml
+    headway-0.3: ../regimes/tuned/acc/headway-0.3.yaml
+    headway-0.5: ../regimes/tuned/acc/headway-0.5.yaml
   ploeg-cacc-tuned: ../paper/tuned/ploeg-cacc.yaml
   dwoc-tuned: ../paper/tuned/dwoc.yaml
   dcacc-tuned: ../paper/tuned/dcacc.yaml
