@@ -151,6 +151,23 @@ def test_bad_blackout_refused_with_one_line(runs_dir, setting, match):
     assert not runs_dir.exists() or not list_runs(runs_dir)  # nothing written
 
 
+def test_the_onset_is_a_training_check_not_a_schema_rule(runs_dir):
+    """A recipe whose onsets reach past a short window loads and evaluates (evaluation draws no windows);
+    only training it is refused, by the library as by the CLI, before anything is written."""
+    from dct.core.errors import RecipeError
+    from dct.loops.validate import check_recipe, check_training
+
+    short = load_recipe(BLACKOUT_RECIPE, ["leader.window_steps=50"])  # 5 s episodes, onsets 5-50 s
+    check_recipe(short)
+    with pytest.raises(RecipeError, match=r"train.blackout.onset_s: high \(50.0 s\) is not inside the episode"):
+        check_training(short)
+    with pytest.raises(RecipeError, match="train.blackout.onset_s"):
+        train(short, runs_dir)
+    assert not runs_dir.exists() or not list_runs(runs_dir)
+    check_training(load_recipe(BLACKOUT_RECIPE, ["leader.window_steps=50", "train.blackout.fraction=0"]))
+    check_training(load_recipe(BLACKOUT_RECIPE))  # 60 s episodes hold onsets up to 50 s
+
+
 def test_shipped_blackout_recipe_is_quickstart_dct_with_the_mix():
     mix = load_recipe(BLACKOUT_RECIPE)
     assert mix.platoon.radar and mix.train.blackout.fraction == 0.3

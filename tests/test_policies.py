@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import torch
 
+from dct.core.errors import RecipeError
 from dct.policies.bundle import META_FILE, WEIGHTS_FILE, read_policy
 from dct.policies.catalog import shipped_policies, shipped_root
 from dct.record.reader import read_run_logs
@@ -282,6 +283,24 @@ def test_eval_policy_method_evaluates_every_seed_of_its_recommended_family(runs_
     s_i = [np.mean(json.loads((r.dir / "metrics.json").read_text())["metrics"]["string_stability"]["mean"])
            for r in sorted(runs, key=lambda r: r.info["tags"]["policy"])]
     assert f"{np.mean(s_i):.4f}" in res.output  # the seeds' mean of the all-CAV S_i
+
+
+def test_a_blackout_trained_policy_evaluates_on_windows_shorter_than_its_training_onsets():
+    """Evaluation never draws blackout windows: a short eval window is not refused for the training mix,
+    and the policy's recipe reaches the evaluation as it is (its mix included), on its own or the user's."""
+    from dct.loops.validate import check_recipe, check_training
+    from dct.policies.catalog import find_policy
+    from dct.policies.load import policy_recipe
+
+    policy = find_policy("blackout-dct-s0")
+    own, _ = policy_recipe(policy)
+    assert own.train.blackout.fraction > 0 and own.train.blackout.onset_s[1] > 10.0  # onsets past a 10 s window
+    for source in (None, Path("recipes/blackout/paper-dct-blackout.yaml")):
+        short, _ = policy_recipe(policy, source, ["leader.window_steps=100"])
+        assert short.leader.window_steps == 100 and short.train.blackout == own.train.blackout
+        check_recipe(short)  # what `dct eval --policy` checks
+        with pytest.raises(RecipeError, match="train.blackout.onset_s: high"):
+            check_training(short)  # training it on 10 s episodes is what is refused
 
 
 def test_a_bad_recommendation_is_one_line_exit_2(runs_dir, tmp_path):

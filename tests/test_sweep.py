@@ -125,6 +125,15 @@ def test_bad_sweep_files_are_refused_before_anything_is_written(tmp_path, body, 
     assert not (runs_dir / "sweeps").exists() or not any((runs_dir / "sweeps").iterdir())
 
 
+def test_a_learning_cell_whose_episodes_cannot_hold_its_blackout_onsets_is_refused(tmp_path):
+    _write(tmp_path / "b.yaml", "name: b\nalgo: {name: dct-marl}\n"
+           "train: {blackout: {fraction: 0.5, onset_s: [1.0, 8.0]}}\n")  # fmt: skip
+    sweep = _write(tmp_path / "s.yaml", "name: s\nbase: b.yaml\naxes: {leader.window_steps: [100, 50]}\n")
+    with pytest.raises(RecipeError, match=re.escape("cell leader.window_steps=50: train.blackout.onset_s: high (8.0 s)")):
+        create_sweep(sweep, tmp_path / "runs")
+    assert not (tmp_path / "runs" / "sweeps").exists() or not any((tmp_path / "runs" / "sweeps").iterdir())
+
+
 def test_axis_runs_a_slice_of_the_grid_and_the_slice_is_what_resumes(tmp_path):
     runs_dir = tmp_path / "runs"
     state = create_sweep(SWEEPS / "robustness.yaml", runs_dir,

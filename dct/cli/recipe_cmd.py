@@ -22,12 +22,14 @@ def check(
     from rich.syntax import Syntax
 
     from dct.core.recipe import load_recipe, recipe_to_yaml
-    from dct.loops.validate import check_recipe
+    from dct.loops.validate import check_recipe, check_training
 
     for file in files:
         with user_errors():
             recipe = load_recipe(file, overrides)
             notes = check_recipe(recipe)
+            if recipe.is_learning:  # a recipe `dct train` takes: its training mix fits its episodes too
+                check_training(recipe)
         if len(files) == 1:
             console.print(Syntax(recipe_to_yaml(recipe), "yaml", theme="ansi_dark", background_color="default"))
         for note in notes:

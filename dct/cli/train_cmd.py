@@ -58,7 +58,7 @@ def train_command(
 
     from dct.cli.progress import step_progress
     from dct.loops.train import steps_target, train
-    from dct.loops.validate import check_recipe
+    from dct.loops.validate import check_recipe, check_training
     from dct.registry import ensure_root
 
     root = runs_dir or runs_dir_default()
@@ -68,6 +68,7 @@ def train_command(
         if run is not None and run.info.get("kind") != "train":
             raise RecipeError(f"run {run.id} is not a training run")
         check_recipe(recipe)
+        check_training(recipe)
         check_kernel(recipe, quiet)
         ensure_root(root)
         total = steps_target(recipe, max_steps)

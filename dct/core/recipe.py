@@ -446,11 +446,6 @@ class Recipe(_Section):
                 raise ValueError("platoon.tau_range_s is a range [low, high] with low <= high")
             if low < p.dt_s:
                 raise ValueError(f"platoon.tau_range_s: low ({low} s) must be at least platoon.dt_s ({p.dt_s} s)")
-        episode_s = self.leader.window_steps * p.dt_s
-        # a mix that blacks out no episode has no window to place (and an evaluation turns the mix off)
-        if self.train.blackout.fraction > 0 and self.train.blackout.onset_s[1] >= episode_s:
-            raise ValueError(f"train.blackout.onset_s: high ({self.train.blackout.onset_s[1]} s) is not inside the "
-                             f"episode (leader.window_steps x platoon.dt_s = {episode_s:g} s)")
         for where, loss in (("channel.abstract.loss", self.channel.abstract.loss), ("channel.impair.loss", self.channel.impair.loss)):
             if loss.kind == "outage" and loss.outage_from_step >= self.leader.window_steps:
                 raise ValueError(f"{where}.outage_from_step ({loss.outage_from_step}) is not inside the episode "

@@ -20,6 +20,7 @@ from dct.data.leaders import LeaderProfile, draw_profile, draw_weights, training
 from dct.data.splits import test_split_refs
 from dct.loops.env import EpisodeSpec, VecPlatoonEnv
 from dct.loops.evaluate import EpisodeAccumulator, episode_summary
+from dct.loops.validate import check_training
 from dct.platoon.safety import learner_transition
 from dct.record.checkpoint import (
     checkpoint_bytes,
@@ -196,6 +197,7 @@ def train(
     if not recipe.is_learning:
         raise RecipeError(f"algo {recipe.algo.name} does not learn: use `dct eval RECIPE`")
     refuse_test_split(recipe)
+    check_training(recipe)
     cfg = recipe.train
     total = steps_target(recipe, max_steps)
     resolved = recipe_to_yaml(recipe)

@@ -1,4 +1,5 @@
-"""Checks of a recipe beyond its schema: profiles exist and are long enough, the platoon fits the road."""
+"""Checks of a recipe beyond its schema: profiles exist and are long enough, the platoon fits the road, and
+(for a training) the training episodes hold what the training mix places in them."""
 
 from __future__ import annotations
 
@@ -55,3 +56,15 @@ def check_recipe(recipe: Recipe) -> list[str]:
         notes.append(f"road {recipe.sim.road_length_m:.0f} m holds every profile's window")
     notes.append(f"{len(profiles)} eval profile(s) x {len(recipe.eval.seeds)} seed(s)")
     return notes
+
+
+def check_training(recipe: Recipe) -> None:
+    """Raise RecipeError on a recipe that evaluates but cannot train: settings only training episodes use.
+
+    Kept apart from the schema and from check_recipe so that an evaluation (a shipped policy's recipe
+    with a shorter `leader.window_steps`, say) is never refused for a training mix it does not run."""
+    mix, episode_s = recipe.train.blackout, recipe.leader.window_steps * recipe.platoon.dt_s
+    # a mix that blacks out no episode has no window to place
+    if mix.fraction > 0 and mix.onset_s[1] >= episode_s:
+        raise RecipeError(f"train.blackout.onset_s: high ({mix.onset_s[1]} s) is not inside the episode "
+                          f"(leader.window_steps x platoon.dt_s = {episode_s:g} s)")

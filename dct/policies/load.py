@@ -21,11 +21,7 @@ def policy_recipe(policy: ShippedPolicy, recipe_file: Path | None = None,
     except RecipeError as exc:  # the policy's own file is damaged: the policy is, not the user's input
         raise PolicyError(f"policy {policy.name}: {exc}") from None
     if recipe_file is None:
-        # evaluation never trains: the policy's blackout training mix is off, so a shorter evaluation window
-        # (--set leader.window_steps=...) is not refused for onsets that only training episodes draw
-        untrained = ["train.blackout.fraction=0"] if own.train.blackout.fraction > 0 else []
-        recipe = recipe_from_dict(load_recipe_dict(policy.recipe_path, [*untrained, *(overrides or [])]),
-                                  source=f"policy {policy.name}")
+        recipe = recipe_from_dict(load_recipe_dict(policy.recipe_path, overrides), source=f"policy {policy.name}")
         text = read_text(policy.recipe_path)
     else:
         recipe, text = load_recipe(recipe_file, overrides), read_text(recipe_file)

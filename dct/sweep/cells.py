@@ -69,7 +69,7 @@ def cell_recipes(spec: SweepSpec, base: dict, cell: Cell) -> tuple[dict, dict]:
 def validate_cells(spec: SweepSpec, base: dict) -> dict[str, bool]:
     """Validate every cell's recipes (schema and runnability); returns group -> learns. Raises
     RecipeError naming the first bad cell, before anything is written."""
-    from dct.loops.validate import check_recipe
+    from dct.loops.validate import check_recipe, check_training
 
     learning: dict[str, bool] = {}
     for cell in expand_cells(spec):
@@ -80,6 +80,7 @@ def validate_cells(spec: SweepSpec, base: dict) -> dict[str, bool]:
             check_recipe(eval_recipe)
             if train_recipe.is_learning:
                 check_recipe(train_recipe)
+                check_training(train_recipe)
         except DctError as exc:
             raise RecipeError(f"sweep {spec.name}, cell {cell.key}: {exc}") from None
         learning[cell.group] = train_recipe.is_learning
