@@ -83,9 +83,7 @@ def test_two_seeds_of_a_family_show_as_their_mean_with_a_seed_level_interval():
 
 
 def test_rows_files_merge_under_one_reference_and_refuse_what_does_not_fit():
-    legacy = [_row("acc-tuned"), _row("path")]  # written before the reference flag: the first row is it
-    for r in legacy:
-        del r["reference"]
+    legacy = [_row("acc-tuned", reference=True), _row("path")]
     other = [_row("reference paper-acc-tuned", reference=True), _seed(0, 0.1)]
     merged = merge_rows([("a.json", legacy), ("b.json", other)])
     assert [(r["method"], r["reference"]) for r in merged] == [("acc-tuned", True), ("path", False), ("fam-s0", False)]
@@ -96,6 +94,10 @@ def test_rows_files_merge_under_one_reference_and_refuse_what_does_not_fit():
         merge_rows([("a.json", legacy), ("d.json", [_row("acc-tuned", reference=True), _row("path")])])
     with pytest.raises(InputError, match="e.json: not blackout rows"):
         merge_rows([("e.json", {"rows": []})])
+    unflagged = [{k: v for k, v in r.items() if k != "reference"} for r in legacy]
+    for rows in (unflagged, [legacy[0], unflagged[1]]):  # which row is the reference is never guessed
+        with pytest.raises(InputError, match="f.json: its rows do not say which is the reference"):
+            merge_rows([("f.json", rows)])
 
 
 def test_blackout_page_writes_nothing_on_bad_input_and_refuses_a_bad_policy_in_one_line(tmp_path):

@@ -2,9 +2,9 @@
 shipped policies' seeds pooled into their family's mean with a seed-level interval, rows files merged, and
 the verdict of which methods degrade gracefully.
 
-A row is one (episode set, case, method) of the suite. The reference (tuned ACC) row has `reference: true`;
-rows written before that flag existed mark it by position, the first row of each (episode set, case) of a
-file (blackout_rows' contract: every ratio is to the first method's). A shipped policy's row carries
+A row is one (episode set, case, method) of the suite. The reference (tuned ACC) row has `reference: true`,
+every other method's row `reference: false`; a rows file with a row lacking the flag is refused (an older
+`dct stress --blackout --out` wrote it: it is run again, not guessed at). A shipped policy's row carries
 `policy`, `family` and `seed`; a family row (`seeds` >= 2) is the mean over its seeds' rows, computed here,
 never read: a rows file's family rows are dropped and recomputed from the seed rows it holds.
 """
@@ -35,20 +35,6 @@ def ratio(x: float | None, ref: float | None) -> float | None:
     if x is None or ref is None or ref == 0:
         return None
     return x / ref
-
-
-def mark_references(rows: Sequence[dict]) -> list[dict]:
-    """Copies of a rows file's rows with `reference` set on every row: a file with the flag keeps it, one
-    without it (written before the flag) has the first row of each (episode set, case) as its reference."""
-    flagged = any("reference" in r for r in rows)
-    seen: set[tuple[str, str]] = set()
-    out = []
-    for r in rows:
-        key = table_key(r)
-        first = key not in seen
-        seen.add(key)
-        out.append({**r, "reference": bool(r.get("reference")) if flagged else first})
-    return out
 
 
 def _seed_rows(rows: Sequence[dict]) -> list[dict]:
@@ -112,7 +98,10 @@ def merge_rows(files: Sequence[tuple[str, Sequence[dict]]]) -> list[dict]:
     for name, rows in files:
         if not isinstance(rows, list) or not all(isinstance(r, dict) and _is_row(r) for r in rows):
             raise InputError(f"{name}: not blackout rows (a JSON list of `dct stress --blackout --out` rows)")
-        for r in mark_references([r for r in rows if r.get("seeds", 1) < 2]):
+        if any("reference" not in r for r in rows if r.get("seeds", 1) < 2):
+            raise InputError(f"{name}: its rows do not say which is the reference (no `reference` flag; an "
+                             "older `dct stress --blackout --out` wrote them): run it again")
+        for r in (r for r in rows if r.get("seeds", 1) < 2):
             table = tables.setdefault(table_key(r), {"reference": None, "rows": []})
             where = "/".join(table_key(r))
             if r["reference"]:
