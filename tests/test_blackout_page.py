@@ -11,7 +11,7 @@ import pytest
 
 from dct.analysis.blackout import merge_rows, shown_rows, verdict, with_family_means
 from dct.core.errors import InputError
-from dct.report.blackout import page_folder, render_blackout_page, rows_json, verdict_line
+from dct.report.blackout import page_folder, render_blackout_page, rows_json, s_i_ratio_text, verdict_line
 from tests.test_cli import dct
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -55,6 +55,23 @@ def test_a_method_above_the_reference_in_one_case_does_not_degrade_gracefully():
     yes, no = line.split("Do not:")
     assert "good" in yes and "at-one" in yes and "slightly-over" not in yes
     assert "slightly-over (1.01× in total (brake))" in no
+
+
+def test_a_ratio_at_the_graceful_bound_prints_the_digits_that_decide_it():
+    """The verdict compares the unrounded ratio with 1.0; the page never prints 1.00× for a ratio that is
+    not exactly 1, so a method listed as not graceful never shows 1.00× (nor a graceful one above it)."""
+    rows = _suite({"just-over": {("test", "loss50"): 1.004}, "just-under": {("test", "total"): 0.996},
+                   "hair-over": {("brake", "total"): 1 + 1e-9}})
+    graceful, not_graceful = verdict(rows)
+    assert graceful == ["just-under"] and list(not_graceful) == ["just-over", "hair-over"]
+    line = verdict_line(rows)
+    assert "just-over (1.004× in loss50 (test))" in line and "hair-over (>1.000000× in total (brake))" in line
+    assert "1.00×" not in line
+    page = render_blackout_page(rows, "page")
+    assert "(1.004×)" in page and "(0.996×)" in page and "(>1.000000×)" in page
+    assert page.count("0.2000 (1.00×)") == 3  # S_i: only the reference's own rows, exactly 1
+    assert [s_i_ratio_text(q) for q in (1.0, 1.2345, 0.9951, 1.0049, 0.99996, 1 - 1e-9, float("nan"))] == [
+        "1.00", "1.23", "0.995", "1.005", "0.99996", "<1.000000", "nan"]
 
 
 def test_a_method_missing_a_case_is_not_listed_as_graceful():

@@ -11,12 +11,29 @@ from pathlib import Path
 
 import orjson
 
-from dct.analysis.blackout import merge_rows, shown_rows, table_key, verdict
+from dct.analysis.blackout import GRACEFUL_RATIO, merge_rows, shown_rows, table_key, verdict
 from dct.methods import label
 
 PAGE_FILE, ROWS_FILE = "README.md", "rows.json"
 SET_TITLES = {"test": "test split", "brake": "emergency brake"}
 RATIO_SPEC = ".2f"
+_MAX_RATIO_DIGITS = 6
+
+
+def s_i_ratio_text(q: float) -> str:
+    """An S_i ratio as the page prints it: two decimals, and more where two would print the graceful bound
+    (1.00) for a ratio that is not exactly it, so a printed 1.00× is always graceful and a ratio just above
+    the bound never reads as it (the verdict compares the unrounded ratio, dct.analysis.blackout.verdict)."""
+    bound = f"{GRACEFUL_RATIO:{RATIO_SPEC}}"
+    text = f"{q:{RATIO_SPEC}}"
+    if text != bound or q == GRACEFUL_RATIO:
+        return text
+    for digits in range(3, _MAX_RATIO_DIGITS + 1):
+        text = f"{q:.{digits}f}"
+        if float(text) != GRACEFUL_RATIO:
+            return text
+    # closer to the bound than the digits show: the side it is on, which is what the verdict reads
+    return f"{'>' if q > GRACEFUL_RATIO else '<'}{GRACEFUL_RATIO:.{_MAX_RATIO_DIGITS}f}"
 
 _INTRO_DCACC = """\
 dCACC (Ploeg et al., IEEE T-ITS 16(1), 2015) is Ploeg's CACC law with the predecessor's acceleration
@@ -67,7 +84,7 @@ def _with_ratio(x: float | None, q: float | None, spec: str) -> str:
 def _s_i(row: dict) -> str:
     interval = f" [{row['s_i_lo']:.4f}, {row['s_i_hi']:.4f}]" if row.get("s_i_lo") is not None else ""
     q = row["ratio"].get("s_i")
-    return _fmt(row["s_i"], ".4f") + interval + ("" if q is None else f" ({q:{RATIO_SPEC}}×)")
+    return _fmt(row["s_i"], ".4f") + interval + ("" if q is None else f" ({s_i_ratio_text(q)}×)")
 
 
 def _reconverge(row: dict) -> str:
@@ -110,8 +127,8 @@ def verdict_line(rows: Sequence[dict]) -> str:
     parts = []
     for m, bad in not_graceful.items():
         ratios = [q for _, q in bad if q is not None]
-        span = "" if not ratios else (f"{min(ratios):{RATIO_SPEC}}×" if f"{min(ratios):{RATIO_SPEC}}" == f"{max(ratios):{RATIO_SPEC}}"
-                                      else f"{min(ratios):{RATIO_SPEC}}–{max(ratios):{RATIO_SPEC}}×")
+        low, high = (s_i_ratio_text(min(ratios)), s_i_ratio_text(max(ratios))) if ratios else ("", "")
+        span = "" if not ratios else (f"{low}×" if low == high else f"{low}–{high}×")
         unmeasured = [t for t, q in bad if q is None]
         above = [t for t, q in bad if q is not None]
         what = [f"{span} in {'every case' if len(above) == len(tables) else _where(above)}"] if ratios else []
