@@ -11,7 +11,7 @@ import pytest
 
 from dct.analysis.blackout import merge_rows, shown_rows, verdict, with_family_means
 from dct.core.errors import InputError
-from dct.report.blackout import page_folder, render_blackout_page, rows_json, verdict_line
+from dct.report.blackout import page_folder, render_blackout_page, rows_json, s_i_ratio_text, verdict_line
 from tests.test_cli import dct
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -57,6 +57,23 @@ def test_a_method_above_the_reference_in_one_case_does_not_degrade_gracefully():
     assert "slightly-over (1.01× in total (brake))" in no
 
 
+def test_a_ratio_at_the_graceful_bound_prints_the_digits_that_decide_it():
+    """The verdict compares the unrounded ratio with 1.0; the page never prints 1.00× for a ratio that is
+    not exactly 1, so a method listed as not graceful never shows 1.00× (nor a graceful one above it)."""
+    rows = _suite({"just-over": {("test", "loss50"): 1.004}, "just-under": {("test", "total"): 0.996},
+                   "hair-over": {("brake", "total"): 1 + 1e-9}})
+    graceful, not_graceful = verdict(rows)
+    assert graceful == ["just-under"] and list(not_graceful) == ["just-over", "hair-over"]
+    line = verdict_line(rows)
+    assert "just-over (1.004× in loss50 (test))" in line and "hair-over (>1.000000× in total (brake))" in line
+    assert "1.00×" not in line
+    page = render_blackout_page(rows, "page")
+    assert "(1.004×)" in page and "(0.996×)" in page and "(>1.000000×)" in page
+    assert page.count("0.2000 (1.00×)") == 3  # S_i: only the reference's own rows, exactly 1
+    assert [s_i_ratio_text(q) for q in (1.0, 1.2345, 0.9951, 1.0049, 0.99996, 1 - 1e-9, float("nan"))] == [
+        "1.00", "1.23", "0.995", "1.005", "0.99996", "<1.000000", "nan"]
+
+
 def test_a_method_missing_a_case_is_not_listed_as_graceful():
     rows = [r for r in _suite({"good": {}, "partial": {}}) if not (r["method"] == "partial" and r["case"] == "loss50")]
     graceful, not_graceful = verdict(rows)
@@ -83,9 +100,7 @@ def test_two_seeds_of_a_family_show_as_their_mean_with_a_seed_level_interval():
 
 
 def test_rows_files_merge_under_one_reference_and_refuse_what_does_not_fit():
-    legacy = [_row("acc-tuned"), _row("path")]  # written before the reference flag: the first row is it
-    for r in legacy:
-        del r["reference"]
+    legacy = [_row("acc-tuned", reference=True), _row("path")]
     other = [_row("reference paper-acc-tuned", reference=True), _seed(0, 0.1)]
     merged = merge_rows([("a.json", legacy), ("b.json", other)])
     assert [(r["method"], r["reference"]) for r in merged] == [("acc-tuned", True), ("path", False), ("fam-s0", False)]
@@ -96,6 +111,10 @@ def test_rows_files_merge_under_one_reference_and_refuse_what_does_not_fit():
         merge_rows([("a.json", legacy), ("d.json", [_row("acc-tuned", reference=True), _row("path")])])
     with pytest.raises(InputError, match="e.json: not blackout rows"):
         merge_rows([("e.json", {"rows": []})])
+    unflagged = [{k: v for k, v in r.items() if k != "reference"} for r in legacy]
+    for rows in (unflagged, [legacy[0], unflagged[1]]):  # which row is the reference is never guessed
+        with pytest.raises(InputError, match="f.json: its rows do not say which is the reference"):
+            merge_rows([("f.json", rows)])
 
 
 def test_blackout_page_writes_nothing_on_bad_input_and_refuses_a_bad_policy_in_one_line(tmp_path):
