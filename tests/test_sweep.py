@@ -147,6 +147,17 @@ def test_axis_runs_a_slice_of_the_grid_and_the_slice_is_what_resumes(tmp_path):
     assert len(again.cells) == 16
 
 
+def test_an_algo_slice_drops_the_algo_set_of_the_values_it_leaves_out(tmp_path):
+    # regimes.yaml sets a lower budget for leb-marl-100k and d3pg-100k: a slice without them still runs
+    state = create_sweep(SWEEPS / "regimes.yaml", tmp_path / "runs",
+                         axes=["seed=[0]", "regime=[headway-0.3]", "algo=[oracle-lqr, leb-marl-100k]"])  # fmt: skip
+    assert state.spec.algo_set == {"leb-marl-100k": {"train.total_steps": 100000}}
+    assert {c["values"]["algo"] for c in state.cells} == {"oracle-lqr", "leb-marl-100k"}
+    state = create_sweep(SWEEPS / "regimes.yaml", tmp_path / "runs",
+                         axes=["seed=[0]", "regime=[headway-0.3]", "algo=[oracle-lqr]"])  # fmt: skip
+    assert state.spec.algo_set == {} and len(state.cells) == 1
+
+
 @pytest.mark.parametrize(
     ("axes", "needle"),
     [(["platoon.tau_s=[0.4]"], "no such axis (its axes: algo, seed, channel.abstract.loss.p"),

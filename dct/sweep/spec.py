@@ -249,8 +249,11 @@ def narrow_axes(spec: SweepSpec, items: list[str] | None, source: str) -> SweepS
             known = ", ".join([*spec.axes, *spec.eval_axes]) or "none"
             raise RecipeError(f"--axis {path}: {source} has no such axis (its axes: {known})")
         table[path] = [] if values is None else values if isinstance(values, list) else [values]
-    return _validate({**spec.model_dump(by_alias=True), "axes": axes, "eval_axes": eval_axes},
-                     f"{source} with --axis")  # fmt: skip
+    dumped = spec.model_dump(by_alias=True)
+    if "algo" in given:  # a slice of the algo axis leaves the settings of the values it drops unused
+        kept = {format_value(v) for v in axes.get("algo", [])}
+        dumped["algo_set"] = {k: v for k, v in dumped.get("algo_set", {}).items() if k in kept}
+    return _validate({**dumped, "axes": axes, "eval_axes": eval_axes}, f"{source} with --axis")
 
 
 def load_sweep_file(
