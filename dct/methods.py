@@ -49,6 +49,12 @@ _DEGRADED_DOC = (
     "the controller's own law on radar, its predecessor-acceleration feed-forward the Kalman estimate (Ploeg et "
     "al. 2015), the terms that need the leader's data dropped; back to V2V as soon as a fresh sample arrives"
 )
+# lqr-cacc and dmpc-cacc default to acc: their recipes, studies and yardstick pages were measured with the
+# ACC fallback, and this default reproduces every one of them bit for bit
+_DEGRADED_ACC_DEFAULT_DOC = (
+    _DEGRADED_DOC + "; the default is acc, not kalman as for PATH, Ploeg and DWOC: the yardstick pages "
+    "and studies of this method were measured on the ACC fallback and reproduce bit for bit"
+)
 
 
 class PathCaccConfig(Section):
@@ -104,7 +110,8 @@ class DcaccConfig(Section):
 
 
 class LqrCaccConfig(Section):
-    """lqr-cacc: discrete LQR on [spacing error, relative speed, own accel, predecessor accel], ACC fallback."""
+    """lqr-cacc: discrete LQR on [spacing error, relative speed, own accel, predecessor accel], ACC fallback
+    or (degraded: kalman) its own gain on the radar Kalman estimate of the predecessor's acceleration."""
 
     name: Literal["lqr-cacc"]
     q_spacing: float = Field(1.0, gt=0, le=1e6, description="weight of the squared spacing error, 1/m^2")
@@ -114,12 +121,15 @@ class LqrCaccConfig(Section):
                            "trade-off (larger: smoother, looser tracking), s^4/m^2")
     pred_accel_decay: float = Field(0.9, ge=0, lt=1, description="rho per step of the predecessor-acceleration "
                                     "model a' = rho a (how long a received acceleration is expected to last)")
-    max_age_ms: float = Field(300.0, gt=0, description="older received data -> fall back to ACC, ms")
+    max_age_ms: float = Field(300.0, gt=0, description="older received data -> degraded mode, ms")
     fallback: AccConfig = Field(default_factory=lambda: AccConfig(name="acc"))
+    degraded: Degraded = Field("acc", description=_DEGRADED_ACC_DEFAULT_DOC)
+    kalman: KalmanConfig = Field(default_factory=KalmanConfig)
 
 
 class DmpcCaccConfig(Section):
-    """dmpc-cacc: per-CAV receding-horizon QP on the predecessor's broadcast plan (OSQP), ACC fallback."""
+    """dmpc-cacc: per-CAV receding-horizon QP on the predecessor's broadcast plan (OSQP), ACC fallback or
+    (degraded: kalman) its QP on the predecessor extrapolated from radar and the Kalman estimate."""
 
     name: Literal["dmpc-cacc"]
     horizon_steps: int = Field(20, ge=1, le=200, description="prediction horizon, steps of dt_s")
@@ -130,9 +140,11 @@ class DmpcCaccConfig(Section):
     min_gap_m: float = Field(1.0, ge=0, le=1000, description="hard lower bound on every predicted gap, m")
     pred_accel_decay: float = Field(0.9, ge=0, lt=1, description="rho of the acceleration extrapolation where "
                                     "no plan was received (the leader, lost plans): a' = rho a per step")
-    max_age_ms: float = Field(300.0, gt=0, description="older received data -> fall back to ACC, ms")
+    max_age_ms: float = Field(300.0, gt=0, description="older received data -> degraded mode, ms")
     solver: Literal["osqp"] = Field("osqp", description="QP solver (OSQP, pip package osqp)")
     fallback: AccConfig = Field(default_factory=lambda: AccConfig(name="acc"))
+    degraded: Degraded = Field("acc", description=_DEGRADED_ACC_DEFAULT_DOC)
+    kalman: KalmanConfig = Field(default_factory=KalmanConfig)
 
 
 class OracleLqrConfig(Section):

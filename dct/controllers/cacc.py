@@ -32,7 +32,7 @@ def degraded_mask(*fresh_masks: np.ndarray) -> np.ndarray:
     return ~np.logical_and.reduce(fresh_masks)
 
 
-class _Degradable:
+class Degradable:
     """The degraded-mode state shared by the CACCs: a radar Kalman filter when `degraded: kalman`."""
 
     def __init__(self, cfg, platoon: PlatoonConfig):
@@ -47,7 +47,7 @@ class _Degradable:
         return None if self.estimator is None else self.estimator.estimate(obs)
 
 
-class PathCacc(_Degradable):
+class PathCacc(Degradable):
     """u = (1-C1) a_{i-1} + C1 a_0 - (2ξ - C1(ξ+√(ξ²-1))) ω ε̇ - (ξ+√(ξ²-1)) ω C1 (v_i - v_0) - ω² ε.
 
     ε = desired gap - gap (CTHP), ε̇ = v_i - v_{i-1} + h a_i. The held (zero-order hold) predecessor and
@@ -92,7 +92,7 @@ class PathCacc(_Degradable):
         return u, leader_adjacency(adj, ok)
 
 
-class PloegCacc(_Degradable):
+class PloegCacc(Degradable):
     """Ploeg et al. 2011: h u̇ = -u + k_p e + k_d ė + a_{i-1}, discretised with the step dt.
 
     e = gap - (d0 + h v_i), ė = v_{i-1} - v_i - h a_i; a_{i-1} is the held V2V sample (the predecessor

@@ -19,6 +19,12 @@ optimum. Only the rest go to OSQP (a few percent of the steps on the bundled pro
 each with warm-started workspaces. A QP OSQP cannot solve hands that follower to the ACC fallback for the
 step, and `qp_fallbacks` counts it.
 
+Without a fresh sample (the switch rule of dct/controllers/cacc.py, `degraded_mask`) a follower drives
+its degraded mode: `acc`, the ACC fallback law; or `kalman` (Ploeg et al., IEEE T-ITS 16(1), 2015), the
+same QP with the predecessor's state now taken from the radar (speed = own speed + relative speed) and
+the radar Kalman estimate of its acceleration (dct/controllers/kalman.py), extrapolated with the
+decaying acceleration as a predecessor without a plan is. Its plan is broadcast as any other.
+
 References
 ----------
 W. B. Dunbar and D. S. Caveney, "Distributed receding horizon control of vehicle platoons: stability and
@@ -33,6 +39,7 @@ import numpy as np
 
 from dct.controllers.acc import acc_law
 from dct.controllers.adjacency import received_adjacency
+from dct.controllers.cacc import Degradable, degraded_mask
 from dct.core.errors import RecipeError
 from dct.core.recipe import PlatoonConfig
 from dct.methods import DmpcCaccConfig
@@ -86,15 +93,15 @@ def roll_forward(
     return np.stack(ps, axis=-1), np.stack(vs, axis=-1)
 
 
-class DmpcCacc:
-    """dmpc-cacc (see the module docstring): receding-horizon QPs on broadcast plans, ACC when stale."""
+class DmpcCacc(Degradable):
+    """dmpc-cacc (see the module docstring): receding-horizon QPs on broadcast plans, degraded when stale."""
 
     def __init__(self, cfg: DmpcCaccConfig, platoon: PlatoonConfig):
         try:
             import osqp  # noqa: F401 - the solver must be there before the first episode
         except ImportError:
             raise RecipeError("dmpc-cacc needs the QP solver OSQP: pip install osqp") from None
-        self.cfg, self.platoon = cfg, platoon
+        super().__init__(cfg, platoon)
         h, dt, hw = cfg.horizon_steps, platoon.dt_s, platoon.headway_s
         self.phi_dp, self.gamma_dp, self.phi_v, self.gamma_v = prediction_matrices(dt, platoon.tau_s, h)
         m_e = self.gamma_dp + hw * self.gamma_v  # e_k = c_e - m_e U
@@ -114,6 +121,7 @@ class DmpcCacc:
 
     # ------------------------------------------------------------------ episode memory
     def reset(self, n_envs: int, n_vehicles: int, env_mask: np.ndarray | None = None) -> None:
+        super().reset(n_envs, n_vehicles, env_mask)
         if env_mask is None or self._plans.shape[:2] != (self.ring, n_envs):
             self._plans = np.zeros((self.ring, n_envs, n_vehicles, self.cfg.horizon_steps))
             self._plan_step = np.full((self.ring, n_envs, n_vehicles), -1, dtype=np.int64)
@@ -127,7 +135,10 @@ class DmpcCacc:
         if self._plans.shape[:3] != (self.ring, e_n, n):
             self.reset(e_n, n)
         pred, pred_age, pred_avail = obs.from_sender(-1)
-        ok = fresh(pred_avail, pred_age, cfg.max_age_ms)
+        ok = ~degraded_mask(fresh(pred_avail, pred_age, cfg.max_age_ms))
+        a_hat = self._accel_estimate(obs)
+        # who solves the QP: the followers with a fresh sample, and in kalman mode every follower
+        plans = ok if a_hat is None else np.ones_like(ok)
         age_steps = np.where(ok, np.round(np.nan_to_num(pred_age) / (1000.0 * p.dt_s)), 0).astype(np.int64)
         step = obs.step.astype(np.int64)[:, None]  # (E, 1)
 
@@ -141,8 +152,12 @@ class DmpcCacc:
         future = np.concatenate([plan[..., 1:], plan[..., -1:]], axis=-1)
         horizon = cfg.horizon_steps
         span = int(age_steps.max()) + horizon if age_steps.size else horizon
-        pp, pv = roll_forward(np.nan_to_num(pred[..., P]), np.nan_to_num(pred[..., V]), np.nan_to_num(pred[..., A]),
-                              future, has_plan, span, p.dt_s, p.tau_s, cfg.pred_accel_decay)  # fmt: skip
+        pred_p, pred_v, pred_a = np.nan_to_num(pred[..., P]), np.nan_to_num(pred[..., V]), np.nan_to_num(pred[..., A])
+        if a_hat is not None:  # degraded: the predecessor now, from radar (only displacements from now count)
+            pred_p = np.where(ok, pred_p, 0.0)
+            pred_v = np.where(ok, pred_v, obs.speed_mps[:, 1:] + np.nan_to_num(obs.radar_rel_speed_mps[:, 1:]))
+            pred_a = np.where(ok, pred_a, a_hat)
+        pp, pv = roll_forward(pred_p, pred_v, pred_a, future, has_plan, span, p.dt_s, p.tau_s, cfg.pred_accel_decay)
         # from the sample's instant to now (its age), then H more steps
         k = age_steps[..., None] + np.arange(horizon + 1)
         pp, pv = np.take_along_axis(pp, k, axis=-1), np.take_along_axis(pv, k, axis=-1)
@@ -167,7 +182,7 @@ class DmpcCacc:
             | (plan_new.min(axis=-1) < p.accel_min_mps2 - _BOUND_SLACK)
             | np.any(plan_new @ self.gamma_dp.T > gap_room + _BOUND_SLACK, axis=-1)
             | np.any(plan_new @ self.gamma_v.T < speed_floor - _BOUND_SLACK, axis=-1)
-        ) & ok
+        ) & plans
         failed = np.zeros_like(ok)
         for e, i in zip(*np.nonzero(bad), strict=True):
             u, solved = self._solve_qp(lin[e, i], gap_room[e, i], speed_floor[e, i])
@@ -175,14 +190,14 @@ class DmpcCacc:
             failed[e, i] = not solved
         self.qp_fallbacks += int(failed.sum())
 
-        use = ok & ~failed
+        use = plans & ~failed
         command = np.where(use, plan_new[..., 0], acc_law(obs, cfg.fallback, p))
         # broadcast: the plan rides with the sample the next step produces; a follower on ACC has none
         s = np.mod(obs.step.astype(np.int64), self.ring)
         rows = np.arange(e_n)
         self._plans[s, rows, 1:] = plan_new
         self._plan_step[s, rows, 1:] = np.where(use, obs.step.astype(np.int64)[:, None], -1)
-        return command, received_adjacency(e_n, n, {-1: use})
+        return command, received_adjacency(e_n, n, {-1: ok & ~failed})
 
     def _solve_qp(self, lin: np.ndarray, gap_room: np.ndarray, speed_floor: np.ndarray) -> tuple[np.ndarray, bool]:
         """One follower's QP with its bounds (OSQP, one workspace reused: the Hessian never changes)."""

@@ -15,7 +15,10 @@ stabilisable and says how long a received acceleration is expected to persist). 
 which with q_spacing = q_speed = 1 is the per-step S_i of eq. 18 plus an input penalty. Each follower
 applies u = -K x to what it knows: its own state, the radar gap and relative speed, and the
 predecessor's acceleration from the newest V2V sample (zero-order hold over its age). Without a fresh
-sample it falls back to ACC, as the other CACCs do.
+sample (the switch rule of dct/controllers/cacc.py, `degraded_mask`) it drives its degraded mode: `acc`,
+the ACC fallback law; or `kalman` (Ploeg et al., IEEE T-ITS 16(1), 2015), the same gain with a_{i-1}
+replaced by the radar Kalman estimate (dct/controllers/kalman.py), run every step so that it has
+converged when the radio goes quiet.
 
 The centralised model (`platoon_error_model`) stacks every follower's [e, e_v, a] with the leader's
 acceleration; the oracle-lqr reference applies its gain to the true state of the whole platoon.
@@ -36,6 +39,7 @@ import scipy.linalg
 
 from dct.controllers.acc import acc_law
 from dct.controllers.adjacency import received_adjacency
+from dct.controllers.cacc import Degradable, degraded_mask
 from dct.core.errors import RecipeError
 from dct.core.recipe import PlatoonConfig
 from dct.methods import LqrCaccConfig, OracleLqrConfig
@@ -130,34 +134,32 @@ def lqr_law(gain: np.ndarray, state: np.ndarray) -> np.ndarray:
     return -(state @ gain)
 
 
-class LqrCacc:
-    """lqr-cacc: u = -K [e, e_v, a_i, a_{i-1}] on radar and the held V2V acceleration, ACC when stale.
+class LqrCacc(Degradable):
+    """lqr-cacc: u = -K [e, e_v, a_i, a_{i-1}] on radar and the held V2V acceleration, degraded when stale.
 
     K comes from `follower_gain` (the discrete Riccati equation, computed once). The predecessor's
     acceleration is the newest held sample's (a zero-order hold over its age, which is what a constant-
     acceleration extrapolation gives for the acceleration itself); a sample older than max_age_ms (or
-    none) hands the follower to the ACC fallback.
+    none) hands the follower to its degraded mode: the ACC fallback, or u = -K [e, e_v, a_i, â_{i-1}].
     """
 
     def __init__(self, cfg: LqrCaccConfig, platoon: PlatoonConfig):
-        self.cfg, self.platoon = cfg, platoon
+        super().__init__(cfg, platoon)
         self.gain = follower_gain(cfg, platoon)
-
-    def reset(self, n_envs: int, n_vehicles: int, env_mask: np.ndarray | None = None) -> None:
-        pass
 
     def act(self, obs: Observation) -> tuple[np.ndarray, np.ndarray]:
         p = self.platoon
         speed, accel = obs.speed_mps[:, 1:], obs.accel_mps2[:, 1:]
         pred, pred_age, pred_avail = obs.from_sender(-1)
-        ok = fresh(pred_avail, pred_age, self.cfg.max_age_ms)
-        state = np.stack([
-            obs.radar_gap_m[:, 1:] - desired_gap_m(speed, p),
-            obs.radar_rel_speed_mps[:, 1:],
-            accel,
-            np.nan_to_num(pred[..., A]),
-        ], axis=-1)  # fmt: skip
-        u = np.where(ok, lqr_law(self.gain, state), acc_law(obs, self.cfg.fallback, p))
+        ok = ~degraded_mask(fresh(pred_avail, pred_age, self.cfg.max_age_ms))
+        errors = [obs.radar_gap_m[:, 1:] - desired_gap_m(speed, p), obs.radar_rel_speed_mps[:, 1:], accel]
+        u = lqr_law(self.gain, np.stack([*errors, np.nan_to_num(pred[..., A])], axis=-1))
+        a_hat = self._accel_estimate(obs)
+        if a_hat is None:
+            fallback = acc_law(obs, self.cfg.fallback, p)
+        else:
+            fallback = lqr_law(self.gain, np.stack([*errors, a_hat], axis=-1))
+        u = np.where(ok, u, fallback)
         return u, received_adjacency(obs.n_envs, obs.n_vehicles, {-1: ok})
 
 

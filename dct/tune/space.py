@@ -74,6 +74,7 @@ _BY_SECTION: dict[type, tuple[Param, ...]] = {
         Param("algo.pred_accel_decay", 0.0, 0.98),
         Param("algo.max_age_ms", 50.0, 500.0),
         *_fallback(),
+        *_kalman(),
     ),
     DmpcCaccConfig: (
         Param("algo.horizon_steps", 5, 40, integer=True),
@@ -83,6 +84,7 @@ _BY_SECTION: dict[type, tuple[Param, ...]] = {
         Param("algo.pred_accel_decay", 0.0, 0.98),
         Param("algo.max_age_ms", 50.0, 500.0),
         *_fallback(),
+        *_kalman(),
     ),
     DwocConfig: (
         Param("algo.predecessors", 1, 4, integer=True),
