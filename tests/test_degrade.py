@@ -2,16 +2,21 @@
 
 import json
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from dct.controllers import kalman
+from dct.controllers.acc import acc_law
 from dct.controllers.dcacc import ploeg_law
 from dct.controllers.factory import make_controller
+from dct.controllers.lqr import lqr_law
 from dct.core.errors import RecipeError
 from dct.core.recipe import KalmanConfig
 from dct.loops.blackout import BLACKOUT_CASES, blackout_recipe, reconverge_s
+from dct.loops.env import EpisodeSpec, VecPlatoonEnv
+from dct.platoon.dynamics import desired_gap_m
 from dct.platoon.observe import A, Observation
 from tests.helpers import constant_leader, make_recipe
 from tests.test_cli import dct
@@ -87,13 +92,19 @@ def test_kalman_update_shrinks_the_covariance_and_pure_functions_batch():
     np.testing.assert_allclose(pu, np.swapaxes(pu, -1, -2))
 
 
+def _lqr_state(obs: Observation, pred_accel: np.ndarray, platoon) -> np.ndarray:
+    """lqr-cacc's error state [e, e_v, a_i, a_{i-1}] (E, M, 4) with the given predecessor acceleration."""
+    gap_err = obs.radar_gap_m[:, 1:] - desired_gap_m(obs.speed_mps[:, 1:], platoon)
+    return np.stack([gap_err, obs.radar_rel_speed_mps[:, 1:], obs.accel_mps2[:, 1:], pred_accel], axis=-1)
+
+
 def _fresh_obs(algo: dict):
     r = make_recipe(algo=algo)
     trace = rollout(r, NGSIM, steps=30)
     return r, trace[-1][0]
 
 
-@pytest.mark.parametrize("algo", ["ploeg-cacc", "path-cacc"])
+@pytest.mark.parametrize("algo", ["ploeg-cacc", "path-cacc", "lqr-cacc", "dmpc-cacc"])
 def test_switch_flips_exactly_when_the_held_sample_is_older_than_max_age(algo):
     max_age = 250.0
     r, obs = _fresh_obs({"name": algo, "max_age_ms": max_age, "degraded": "kalman"})
@@ -117,13 +128,14 @@ def test_switch_flips_exactly_when_the_held_sample_is_older_than_max_age(algo):
         np.testing.assert_allclose(u_stale, ploeg_law(obs, r.algo.kp, r.algo.kd, a_hat, r.platoon))
         np.testing.assert_allclose(u_fresh, ploeg_law(obs, r.algo.kp, r.algo.kd,
                                                       obs.from_sender(-1)[0][..., A], r.platoon))
+    if algo == "lqr-cacc":  # its own gain, a_{i-1} the V2V sample when fresh, the estimate when stale
+        np.testing.assert_allclose(u_stale, lqr_law(ctl.gain, _lqr_state(obs, a_hat, r.platoon)))
+        np.testing.assert_allclose(u_fresh, lqr_law(ctl.gain, _lqr_state(obs, obs.from_sender(-1)[0][..., A], r.platoon)))
     assert not np.allclose(u_stale, u_fresh)
     np.testing.assert_allclose(u_back, u_fresh)
 
 
 def test_degraded_acc_is_the_acc_fallback_and_kalman_is_dcacc_in_a_blackout():
-    from dct.controllers.acc import acc_law
-
     blackout = {"model": "abstract", "abstract": {"loss": {"kind": "bernoulli", "p": 1.0}}}
     acc = make_recipe(algo={"name": "ploeg-cacc", "degraded": "acc"}, channel=blackout)
     obs, u, *_ = rollout(acc, NGSIM, steps=50)[-1]
@@ -275,3 +287,67 @@ def test_every_method_is_back_within_10_s_of_a_5_s_outage(method):
     recipe, make = _outage_controller(method)
     (seconds,) = outage_reconverge_s(recipe, make, "brake", narrow=ONE_BRAKE)
     assert seconds is not None and seconds <= 10.0, seconds
+
+
+_BLACKOUT = {"model": "abstract", "abstract": {"loss": {"kind": "bernoulli", "p": 1.0}}}
+_LOSSY = {"model": "abstract", "abstract": {"loss": {"kind": "bernoulli", "p": 0.5}}}
+
+
+@pytest.mark.parametrize("algo", ["lqr-cacc", "dmpc-cacc"])
+def test_lqr_and_dmpc_kalman_mode_differs_from_acc_and_tracks_in_a_total_blackout(algo):
+    acc = make_recipe(algo={"name": algo, "degraded": "acc"}, channel=_BLACKOUT)
+    acc_trace = rollout(acc, NGSIM, steps=300)
+    obs, u, *_ = acc_trace[-1]
+    np.testing.assert_allclose(u, acc_law(obs, acc.algo.fallback, acc.platoon))  # acc mode: the fallback law
+    r = make_recipe(algo={"name": algo, "degraded": "kalman"}, channel=_BLACKOUT)
+    ctl = make_controller(r)
+    env_trace, est = [], []
+    env = VecPlatoonEnv(r, n_envs=1)
+    obs = env.reset([EpisodeSpec(NGSIM, 0)])
+    ctl.reset(1, env.N)
+    for _ in range(300):
+        u, adj = ctl.act(obs)
+        assert adj.sum() == 0  # nothing is received, nothing is used
+        est.append((ctl.estimator.x[0, :, kalman.ACCEL].copy(), obs.accel_mps2[0, :-1].copy()))
+        res = env.step(u, adj)
+        env_trace.append((u, res))
+        obs = res.obs
+    u_kalman = np.array([u[0] for u, _ in env_trace])
+    u_acc = np.array([u[0] for _, u, *_ in acc_trace])
+    assert np.abs(u_kalman - u_acc).max() > 0.05  # the mode drives a different law
+    # the estimate follows each follower's true predecessor acceleration once converged (5 s on)
+    a_hat, truth = np.array([e for e, _ in est])[50:], np.array([t for _, t in est])[50:]
+    assert np.sqrt(np.mean((a_hat - truth) ** 2)) < 0.15 * np.sqrt(np.mean(truth**2)) + 0.02
+    gaps = np.array([res.arrays.gap_m[0, 1:] for _, res in env_trace])
+    errs = np.array([res.arrays.spacing_error_m[0, 1:] for _, res in env_trace])
+    assert gaps.min() > 2.0 and np.sqrt(np.mean(errs**2)) < 1.5  # it keeps following on radar alone
+
+
+def test_lqr_and_dmpc_default_reproduce_the_acc_fallback_actions_bit_for_bit():
+    """tests/fixtures/degraded_acc_actions.npz: 120 steps behind NGSIM at 50 % Bernoulli loss (so the ACC
+    fallback drives ~15 % of the follower-steps), made by the controllers before the kalman mode existed."""
+    stored = np.load(Path(__file__).parent / "fixtures" / "degraded_acc_actions.npz")
+    for algo in ("lqr-cacc", "dmpc-cacc"):
+        trace = rollout(make_recipe(algo={"name": algo}, channel=_LOSSY), NGSIM, steps=120)
+        adj = np.array([a[0] for _, _, a, _ in trace])
+        assert (adj[:, 0, 1] == 0).any() and (adj[:, 0, 1] == 1).any()  # both modes drove
+        np.testing.assert_array_equal(np.array([u[0] for _, u, *_ in trace]), stored[algo])
+        np.testing.assert_array_equal(adj, stored[f"{algo}-adj"])
+        assert make_recipe(algo={"name": algo}).algo.degraded == "acc"
+
+
+def test_dmpc_kalman_mode_plans_on_the_estimate_as_the_predecessor_acceleration():
+    r, obs = _fresh_obs({"name": "dmpc-cacc", "degraded": "kalman"})
+    ctl = make_controller(r)
+    ctl.reset(1, obs.n_vehicles)
+    stale = replace(obs, age_ms=np.full_like(obs.age_ms, np.inf))
+    ctl.act(stale)
+    a_hat = ctl.estimator.x[..., kalman.ACCEL].copy()
+
+    def command_with(estimate: np.ndarray) -> np.ndarray:
+        ctl._accel_estimate = lambda _obs: estimate
+        return ctl.act(stale)[0]
+
+    # a predecessor estimated to pull away harder is followed with a higher command, follower by follower
+    low, high = command_with(a_hat - 0.5), command_with(a_hat + 0.5)
+    assert np.all(high > low + 1e-3)
