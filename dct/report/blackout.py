@@ -47,6 +47,14 @@ slowest pole −0.69 1/s) and dCACC's tuned filter (the study's own filter, tune
 gives 1.41× tuned ACC in a total blackout on the test split; the recipe's header has the figures)."""
 
 
+_LQR = """\
+`lqr (acc)` is `recipes/paper/lqr-cacc.yaml` (default weights, the method's default `degraded: acc`),
+`lqr kalman` is `recipes/paper/tuned/lqr-cacc-kalman.yaml` (the same weights in the kalman mode, dCACC's
+tuned filter). Its line barely moves from case to case: the Kalman estimate of the predecessor's
+acceleration serves its gain as well as the held V2V sample does (radio on, test split, 3 channel seeds:
+all-CAV S_i 0.1155 in the kalman mode, 0.1166 on the ACC fallback)."""
+
+
 def display_name(row: dict) -> str:
     """A row's method in the tables and the verdict: a policy family with its learner and seed count."""
     if not row.get("family"):
@@ -196,6 +204,7 @@ def render_blackout_page(rows: Sequence[dict], folder: str) -> str:
         _DEFINITIONS + " " + _safety_prose(rows), "",
         _reconverge_prose(shown), "",
         _PLOEG, "",
+        _LQR, "",
     ]
     tables: dict[tuple[str, str], list[dict]] = {}
     for r in shown:
