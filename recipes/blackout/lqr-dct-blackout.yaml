@@ -4,8 +4,9 @@
 # predecessor's acceleration when V2V samples age out; the filter dCACC's tuned settings, as in
 # recipes/paper/tuned/lqr-cacc-kalman.yaml), instead of tuned PATH CACC. This is the learner's best chance:
 # its base is the best deployable yardstick of docs/results/yardsticks-paper (all-CAV S_i 0.1166 on the
-# test split with the radio on, against tuned PATH's 0.1218), and in a total blackout that base alone
-# scores 0.69x tuned ACC's S_i on the test split (docs/results/blackout). Trained on the numpy twin.
+# test split with the radio on, against tuned PATH's 0.1218; 0.1155 in its kalman mode, same episodes),
+# and in a total blackout that base alone scores 0.69x tuned ACC's S_i on the test split, 0.80x on the
+# emergency brake (docs/results/blackout). Trained on the numpy twin.
 #   dct train recipes/blackout/lqr-dct-blackout.yaml
 name: lqr-dct-blackout
 seed: 0
