@@ -4,7 +4,9 @@
 # estimate of the predecessor's acceleration (Ploeg et al., IEEE T-ITS 16(1), 2015), not the ACC fallback
 # that `degraded: acc`, the method's default, hands it to. Nothing is tuned: the weights and max_age_ms are
 # the defaults; the filter is dCACC's tuned settings (recipes/paper/tuned/dcacc.yaml), tuned on radar
-# alone, as recipes/paper/tuned/ploeg-cacc-kalman.yaml takes them.
+# alone, as recipes/paper/tuned/ploeg-cacc-kalman.yaml takes them. Radio on, test split (its eval set, 126
+# episodes, --set sim.backend=numpy): all-CAV S_i 0.1155 (0.1166 with `degraded: acc`); in every case of the
+# blackout suite 0.69x (test split) / 0.80x (emergency brake) tuned ACC's S_i (docs/results/blackout).
 name: paper-lqr-cacc-kalman
 seed: 0
 platoon: {n_vehicles: 6, dt_s: 0.1, tau_s: 0.5, headway_s: 1.0, standstill_m: 2.0, length_m: 4.5,
