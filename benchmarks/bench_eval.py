@@ -287,10 +287,12 @@ def main() -> None:
     ap.add_argument("--budget-repeats", type=int, default=3)
     ap.add_argument("--skip-budgeted", action="store_true", help="no budgeted case")
     ap.add_argument("--skip-e42", action="store_true", help="no logging overhead at E = 42")
+    ap.add_argument("--skip-e1", action="store_true", help="no E = 1 classical episode (logging, scene)")
     args = ap.parse_args()
     set_torch_threads(1)
     with tempfile.TemporaryDirectory() as tmp:
-        classical(args, Path(tmp))
+        if not args.skip_e1:
+            classical(args, Path(tmp))
         if not args.skip_e42:
             logging_at_e42(args, Path(tmp))
         if not args.skip_budgeted:

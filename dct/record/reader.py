@@ -1,5 +1,6 @@
 """Reading dct MCAP logs, finished or not: one sequential scan that stops at the first incomplete record;
-messages come out in the v2 layout whatever version wrote them."""
+messages come out in the v2 layout whatever version wrote them, /platoon/batch's rows as the v2 step
+messages they stand for (unless /platoon/batch itself is asked for: then as decoded arrays)."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ from dataclasses import dataclass, field
 from io import BytesIO
 from pathlib import Path
 
+import lz4.frame
 import orjson
 import zstandard
 from mcap.data_stream import ReadDataStream
@@ -22,8 +24,10 @@ from mcap.opcode import Opcode
 from mcap.records import Attachment, Channel, Metadata, Schema
 
 from dct.core.errors import LogCorrupt
+from dct.record.batch import BATCH_SCHEMA, BATCH_TOPIC, decode_batch, expand
 from dct.record.legacy import UPGRADES
 from dct.record.protobuf import decoder as protobuf_decoder
+from dct.record.schemas import STEP_TOPICS
 
 MAGIC = b"\x89MCAP0\r\n"
 _RECORD_HEAD = struct.Struct("<BQ")  # opcode, body length
@@ -35,6 +39,7 @@ _DAMAGE = (
     McapError,
     struct.error,
     zstandard.ZstdError,
+    RuntimeError,  # lz4.frame's error for a damaged frame
     UnicodeDecodeError,
     orjson.JSONDecodeError,
     ValueError,
@@ -80,6 +85,12 @@ class _Scan:
     def __init__(self, path: Path, topics: Iterable[str] | None):
         self.path = path
         self.wanted = None if topics is None else set(topics)
+        # /platoon/batch: its decoded arrays when asked for by name, else its rows as the step topics wanted
+        self.raw_batch = self.wanted is not None and BATCH_TOPIC in self.wanted
+        self.step_topics = None if self.wanted is None else frozenset(self.wanted & set(STEP_TOPICS))
+        if self.step_topics:
+            self.wanted.add(BATCH_TOPIC)
+        self.batch_topics: set[str] = set()  # the topics of channels of the batch schema
         self.topic_of: dict[int, str] = {}  # channel id -> topic
         self.schema_by_id: dict[int, tuple[str, dict]] = {}
         self.binary_schema_by_id: dict[int, tuple[str, str, bytes]] = {}  # id -> (name, encoding, data)
@@ -118,8 +129,19 @@ class _Scan:
         elif channel.schema_id in self.binary_schema_by_id:
             name, encoding, data = self.binary_schema_by_id[channel.schema_id]
             self.schema_names[channel.topic], self.binary_schemas[channel.topic] = name, (encoding, data)
-            if channel.message_encoding == "protobuf" and (self.wanted is None or channel.topic in self.wanted):
+            if name == BATCH_SCHEMA:
+                self.batch_topics.add(channel.topic)
+            elif channel.message_encoding == "protobuf" and (self.wanted is None or channel.topic in self.wanted):
                 self.decode[channel.topic] = protobuf_decoder(name, data)
+
+    def items(self, topic: str, log_time_ns: int, data: memoryview) -> list[tuple[str, int, object]]:
+        """The messages one record stands for: itself, or a batch's decoded arrays or its rows' messages."""
+        if topic not in self.batch_topics:
+            return [(topic, log_time_ns, self.load(topic, data))]
+        batch = decode_batch(data)
+        if self.raw_batch:
+            return [(topic, log_time_ns, batch)]
+        return [(t, log_time_ns, msg) for t, msg in expand(batch, self.step_topics)]
 
     def load(self, topic: str, data: memoryview) -> dict:
         """One message of `topic` as a dict, in the v2 layout."""
@@ -173,6 +195,8 @@ class _Scan:
         data = body[40 + name_len : 40 + name_len + data_len]
         if compression == "zstd":
             data = zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
+        elif compression == "lz4":
+            data = lz4.frame.decompress(data)
         elif compression:
             raise ValueError(f"unsupported chunk compression {compression!r}")
         if len(data) != size or (crc and zlib.crc32(data) != crc):
@@ -272,9 +296,13 @@ def iter_messages(
     or damaged file ends quietly at its last complete chunk. Once the stream is exhausted, the file's
     SegmentHealth (what was lost) is appended to `health` when given."""
     scan = _Scan(Path(path), topics)
+    batched = scan.batch_topics
     for batch in _scan_file(scan):
         for topic, log_time_ns, data in batch:
-            yield topic, log_time_ns, scan.load(topic, data)
+            if topic in batched:
+                yield from scan.items(topic, log_time_ns, data)
+            else:
+                yield topic, log_time_ns, scan.load(topic, data)
     if health is not None:
         health.append(scan.health())
 
@@ -287,9 +315,12 @@ def read_log(path: str | Path, topics: Iterable[str] | None = None) -> LogData:
     with _gc_paused():
         for batch in _scan_file(scan):
             for topic, log_time_ns, data in batch:
-                if topic not in messages:
-                    messages[topic] = []
-                messages[topic].append((log_time_ns, scan.load(topic, data)))
+                items = scan.items(topic, log_time_ns, data) if topic in scan.batch_topics else (
+                    (topic, log_time_ns, scan.load(topic, data)),)
+                for name, stamp_ns, msg in items:
+                    if name not in messages:
+                        messages[name] = []
+                    messages[name].append((stamp_ns, msg))
     if not scan.complete and scan.n_messages == 0 and not scan.metadata and not scan.attachments:
         raise LogCorrupt(f"{scan.path}: nothing readable (it ends at byte {scan.stopped_at})")
     return LogData(

@@ -1,4 +1,5 @@
-"""MCAP recorder: JSON messages with JSON Schemas, zstd chunks, written as <path>.partial until closed."""
+"""MCAP recorder: JSON messages with JSON Schemas (the watched envs' steps), every other env's steps
+batched in /platoon/batch (protobuf), lz4 chunks, written as <path>.partial until closed."""
 
 from __future__ import annotations
 
@@ -18,6 +19,7 @@ from mcap.writer import CompressionType, Writer
 
 from dct.core.errors import DctError
 from dct.core.version import __version__
+from dct.record.batch import BATCH_ENCODING, BATCH_SCHEMA, BATCH_TOPIC, encode_batches, file_descriptor_set
 from dct.record.messages import episode_message, train_update_message
 from dct.record.scene import ENCODING as SCENE_ENCODING
 from dct.record.scene import ScenePainter, published_schema
@@ -97,6 +99,13 @@ def _by_receiver(a: np.ndarray, dtype) -> np.ndarray:
     """(E, sender, receiver) -> C-contiguous (E, receiver, sender): row r of env e is a[e, :, r]
     (orjson serialises C-contiguous arrays only)."""
     return np.ascontiguousarray(np.swapaxes(a, 1, 2), dtype=dtype)
+
+
+def _first_envs(arrays: StepArrays, n: int) -> StepArrays:
+    """`arrays` of envs 0..n-1 only (views, not copies)."""
+    new = object.__new__(StepArrays)
+    new.__dict__.update({k: None if v is None else v[:n] for k, v in arrays.__dict__.items()})
+    return new
 
 
 def partial_path(path: Path) -> Path:
@@ -280,7 +289,11 @@ class McapRecorder:
     (plus the 3D scene's when `scene` is given), messages and attachments; `close()` finishes the
     file and renames `<path>.partial` to `path`.
 
-    Step messages are encoded in blocks of `block_steps` steps (encode_steps), and every other
+    The first `json_envs` envs of a step (the watched ones: the shipped Foxglove layout plots env 0)
+    go to the four JSON step topics (encode_steps); the others, in one /platoon/batch message per
+    step (batch.encode_batches), which costs a fraction of theirs at large E (issue 35).
+
+    Step messages are encoded in blocks of `block_steps` steps, and every other
     write, attachment and `close` first writes the pending block, so the file holds the records in
     the order they were given. write_step keeps references to the arrays until then: callers must
     not change them afterwards (the env makes fresh arrays every step).
@@ -300,6 +313,7 @@ class McapRecorder:
         time_base_ns: int = 0,
         scene: ScenePainter | None = None,
         block_steps: int = 100,
+        json_envs: int = 1,
     ):
         self.path = Path(path)
         self.partial_path = partial_path(self.path)
@@ -315,10 +329,13 @@ class McapRecorder:
             raise DctError(f"cannot create {self.partial_path}: {exc.strerror}") from None
         self.time_base_ns = int(time_base_ns)
         self._scene = scene
-        self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        # lz4, not zstd: zstd's default level compressed a 42-platoon step's arrays at a third of lz4's
+        # speed, which alone cost more than the 10 % logging may add to such an episode (issue 35)
+        self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.LZ4)
         self._writer.start(profile="", library=f"dct/{__version__}")
         self._sink = _MessageSink(self._writer)
         self._block_steps = max(1, int(block_steps))
+        self._json_envs = max(0, int(json_envs))
         # (arrays or None, stamp ns, publish ns, None or a ready (channel, data)), written by _flush_steps
         self._pending: list[tuple[StepArrays | None, int, int, tuple[int, bytes] | None]] = []
         self._schema_ids: dict[str, int] = {}
@@ -399,17 +416,37 @@ class McapRecorder:
         pending, self._pending = self._pending, []
         channels = [self._channels[topic] for topic in STEP_TOPICS]
         steps = [arrays for arrays, *_ in pending if arrays is not None]
-        encoded = iter(encode_steps(steps) if steps else ())
+        n_json = self._json_envs
+        watched = [a if a.episode.shape[0] <= n_json else _first_envs(a, n_json) for a in steps]
+        encoded = iter(encode_steps(watched) if watched and n_json else ())
+        batches = iter(encode_batches(steps, n_json) if steps else ())
         messages = []
         for arrays, stamp_ns, publish_ns, ready in pending:
             if arrays is None:
                 messages.append((ready[0], stamp_ns, ready[1], publish_ns))
                 continue
-            envs = arrays.episode.shape[0] if arrays.active is None else int(np.count_nonzero(arrays.active))
+            active = arrays.active
+            envs = min(n_json, arrays.episode.shape[0]) if active is None else int(np.count_nonzero(active[:n_json]))
             for _ in range(envs):
                 for channel in channels:  # encode_steps yields STEP_TOPICS in order, env by env
                     messages.append((channel, stamp_ns, next(encoded)[1], publish_ns))
+            batch = next(batches)
+            if batch is not None:
+                messages.append((self._batch_channel(), stamp_ns, batch, publish_ns))
         self._sink.add(messages)
+
+    def _batch_channel(self) -> int:
+        """/platoon/batch's channel, registered when its first message is written (a log of watched
+        envs only has none)."""
+        channel = self._channels.get(BATCH_TOPIC)
+        if channel is None:
+            schema = self._writer.register_schema(
+                name=BATCH_SCHEMA, encoding=BATCH_ENCODING, data=file_descriptor_set()
+            )
+            channel = self._channels[BATCH_TOPIC] = self._writer.register_channel(
+                topic=BATCH_TOPIC, message_encoding=BATCH_ENCODING, schema_id=schema
+            )
+        return channel
 
     def attach(
         self, name: str, data: bytes, log_time_ns: int, media_type: str = "application/octet-stream"
