@@ -13,6 +13,7 @@ import pytest
 from mcap.reader import make_reader
 
 from dct.core.errors import DctError, LogCorrupt
+from dct.record.batch import BATCH_SCHEMA, BATCH_TOPIC
 from dct.record.messages import step_messages, train_update_message
 from dct.record.reader import iter_messages, log_segments, read_log, read_run_logs
 from dct.record.schemas import STEP_TOPICS, TOPICS, schema_name
@@ -159,12 +160,14 @@ def test_official_mcap_reader_sees_dct_schemas_and_every_message(tmp_path: Path)
             for schema, channel, _ in reader.iter_messages()
         ]
     assert summary.statistics.chunk_count > 5
-    assert {s[2] for s in seen} == set(TOPICS)
+    assert {s[2] for s in seen} == {*TOPICS, BATCH_TOPIC}
     assert all(
         name == schema_name(topic) and enc == "jsonschema" and menc == "json"
-        for name, enc, topic, menc in seen
+        for name, enc, topic, menc in seen if topic != BATCH_TOPIC
     )
-    assert len(seen) == 30 * 2 * 4 + 2
+    assert {s for s in seen if s[2] == BATCH_TOPIC} == {(BATCH_SCHEMA, "protobuf", BATCH_TOPIC, "protobuf")}
+    # env 0 as four JSON messages a step, env 1 in the step's one batch message
+    assert len(seen) == 30 * (4 + 1) + 2
 
 
 # ----------------------------------------------------------------------------- round trip

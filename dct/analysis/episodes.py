@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from dct.core.errors import LogCorrupt
+from dct.record.batch import BATCH_TOPIC, Batch
 from dct.record.schemas import NO_SAMPLE_MS
 
 _chain = itertools.chain.from_iterable
@@ -161,36 +162,75 @@ def _columns(topic: str, dicts: list[dict]) -> dict[str, np.ndarray]:
     return cols
 
 
+def _batch_columns(batch: Batch, topics: set[str]) -> dict[str, dict[str, np.ndarray]]:
+    """A /platoon/batch message -> the columns _columns makes of the JSON messages of the same rows."""
+    a = batch.arrays
+    head = {"env": batch.env, "episode": a.episode, "step": a.step}
+    out: dict[str, dict[str, np.ndarray]] = {}
+    if STATE_TOPIC in topics:
+        state = {
+            **head,
+            "t_s": a.t_s,
+            "full": np.stack([getattr(a, k) for k in _FULL_VECTORS], axis=1),
+            "nullable": np.stack([getattr(a, k) for k in _NULLABLE_VECTORS], axis=1),
+            "collided": a.collided,
+        }
+        if a.safety_delta_mps2 is not None:
+            state[SAFETY_FIELD] = a.safety_delta_mps2
+        out[STATE_TOPIC] = state
+    for topic, (field, dtype, _) in _COMM.items():
+        if topic in topics:
+            out[topic] = {**head, "values": getattr(a, field).astype(dtype)}
+    return out
+
+
 class _Collector:
-    """Accumulates messages topic by topic and converts them to columns a batch at a time."""
+    """Accumulates messages topic by topic and converts them to columns a batch at a time.
+
+    Every row gets a sequence number in the order it was added (a column "seq"), so JSON messages
+    still waiting to be converted and /platoon/batch rows (converted at once) end up in log order."""
 
     def __init__(self, topics: Sequence[str]):
         self.wanted = {STATE_TOPIC, *(t for t in topics if t in _COMM)}
         self.pending: dict[str, list[dict]] = {t: [] for t in self.wanted}
+        self.pending_seq: dict[str, list[int]] = {t: [] for t in self.wanted}
         self.done: dict[str, list[dict[str, np.ndarray]]] = {t: [] for t in self.wanted}
         self.summaries: dict[tuple[int, int], dict] = {}
+        self.seq = 0
 
-    def add(self, topic: str, msg: dict) -> None:
+    def add(self, topic: str, msg) -> None:
         pending = self.pending.get(topic)
         if pending is not None:
             pending.append(msg)
+            self.pending_seq[topic].append(self.seq)
+            self.seq += 1
             if len(pending) >= _BATCH:
                 self.flush(topic)
+        elif topic == BATCH_TOPIC:
+            rows = int(msg.env.shape[0])
+            seq = np.arange(self.seq, self.seq + rows)
+            self.seq += rows
+            for name, cols in _batch_columns(msg, self.wanted).items():
+                self.done[name].append({**cols, "seq": seq})
         elif topic == EPISODE_TOPIC:
             self.summaries[(msg["env"], msg["episode"])] = msg
 
     def add_all(self, topic: str, msgs: Sequence[tuple[int, dict]]) -> None:
         if topic in self.wanted:
             for lo in range(0, len(msgs), _BATCH):
-                self.done[topic].append(_columns(topic, list(map(itemgetter(1), msgs[lo : lo + _BATCH]))))
+                part = list(map(itemgetter(1), msgs[lo : lo + _BATCH]))
+                seq = np.arange(self.seq, self.seq + len(part))
+                self.seq += len(part)
+                self.done[topic].append({**_columns(topic, part), "seq": seq})
         elif topic == EPISODE_TOPIC:
             for _, msg in msgs:
                 self.summaries[(msg["env"], msg["episode"])] = msg
 
     def flush(self, topic: str) -> None:
         if self.pending[topic]:
-            self.done[topic].append(_columns(topic, self.pending[topic]))
-            self.pending[topic] = []
+            seq = np.array(self.pending_seq[topic], dtype=np.int64)
+            self.done[topic].append({**_columns(topic, self.pending[topic]), "seq": seq})
+            self.pending[topic], self.pending_seq[topic] = [], []
 
     def traces(self) -> list[EpisodeTrace]:
         for topic in self.wanted:
@@ -198,10 +238,18 @@ class _Collector:
         merged = {}
         for topic, batches in self.done.items():
             if batches:
+                keys = set(batches[0])
+                if any(set(b) != keys for b in batches):  # e.g. the safety field in some rows only
+                    raise LogCorrupt(f"{topic}: messages disagree on their fields")
                 try:
-                    merged[topic] = {k: np.concatenate([b[k] for b in batches]) for k in batches[0]}
+                    cols = {k: np.concatenate([b[k] for b in batches]) for k in batches[0]}
                 except ValueError as exc:
                     raise LogCorrupt(f"{topic}: messages disagree on the number of vehicles") from exc
+                seq = cols.pop("seq")
+                if seq.size > 1 and (np.diff(seq) < 0).any():  # batch rows before JSON rows still pending
+                    order = np.argsort(seq, kind="stable")
+                    cols = {k: v[order] for k, v in cols.items()}
+                merged[topic] = cols
         self.done = {t: [] for t in self.wanted}
         if STATE_TOPIC not in merged:
             return []
@@ -251,7 +299,8 @@ def episodes_from_run(
     segments = log_segments(run_dir) if run_dir.is_dir() else []
     if not segments:
         raise LogCorrupt(f"no log.mcap in {run_dir}")
-    wanted = (STATE_TOPIC, EPISODE_TOPIC, *(t for t in topics if t in _COMM))
+    # /platoon/batch by name: its rows come as arrays, not as the JSON messages they stand for
+    wanted = (STATE_TOPIC, EPISODE_TOPIC, BATCH_TOPIC, *(t for t in topics if t in _COMM))
     return episodes_from_stream(_chain(iter_messages(seg, wanted, health) for seg in segments), topics)
 
 
