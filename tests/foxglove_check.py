@@ -2,6 +2,8 @@
 
 - dct's own topics (JSON + JSON Schema): the schema obeys the viewer's JSON-Schema rules and every
   message validates against the schema of its channel.
+- dct's own protobuf topic (/platoon/batch): every message decodes with the schema in the file and
+  re-encodes to the same bytes (what a protobuf decoder sees is all there is).
 - foxglove.* topics: the viewer ignores the schema in the file and uses the published definition of
   the name. That definition is foxglove-sdk's (`foxglove.messages.<Type>.get_schema()`, a protobuf
   FileDescriptorSet); every message, in either encoding, must validate against the JSON Schema this
@@ -71,6 +73,13 @@ def published(name: str) -> tuple[fm.Schema, type, dict]:
     return schema, cls, _message_schema(cls.DESCRIPTOR)
 
 
+@cache
+def own_protobuf(name: str, descriptor_set: bytes) -> tuple[type, dict]:
+    """The protobuf class of one of dct's own protobuf schemas, and the JSON Schema derived from it."""
+    cls = message_class(name, descriptor_set)
+    return cls, _message_schema(cls.DESCRIPTOR)
+
+
 def _quaternions(value, path: str):
     if isinstance(value, dict):
         if set(value) == {"x", "y", "z", "w"}:
@@ -135,6 +144,12 @@ def log_problems(path: Path, max_per_topic: int = 3) -> tuple[dict[str, int], li
                 else:
                     msg = orjson.loads(message.data)
                 key = id(json_schema)
+            elif channel.message_encoding == "protobuf":  # dct's own (/platoon/batch): the file's schema
+                cls, json_schema = own_protobuf(name, bytes(schema.data))
+                decoded = cls.FromString(message.data)
+                if decoded.SerializeToString() != message.data:
+                    problems.append(f"{where}: does not round-trip through its schema {name}")
+                msg, key = to_dict(decoded), id(json_schema)
             else:
                 msg = orjson.loads(message.data)
                 key = channel.schema_id

@@ -362,3 +362,143 @@ def test_read_run_logs_merges_segments_in_order(tmp_path: Path) -> None:
     live.close()
     done = read_run_logs(tmp_path)
     assert done.complete and done.recovered is None
+
+
+# ----------------------------------------------------------------------------- /platoon/batch
+def _batched_steps(n_steps: int = 12, n_envs: int = 4) -> list:
+    """Steps of a vector env whose values are already at the logs' precision (6 decimals, delays 3,
+    SINR 2), with the safety layer's field, and envs dropping out as evaluate marks finished ones."""
+    steps = []
+    for k in range(n_steps):
+        a = make_arrays(n_envs=n_envs, step=k, seed=k)
+        rounded = {name: np.round(getattr(a, name), 6) for name in (
+            "position_m", "speed_mps", "accel_mps2", "command_mps2", "gap_m", "spacing_error_m", "speed_error_mps",
+            "reward")}
+        safety = np.round(np.random.default_rng(k).uniform(-2, 0, (n_envs, 3)), 6)
+        safety[:, 0] = np.nan
+        steps.append(replace(a, **rounded, t_s=np.round(a.t_s, 6), delay_ms=np.round(a.delay_ms, 3),
+                             sinr_db=np.round(a.sinr_db, 2), safety_delta_mps2=safety,
+                             episode=np.arange(n_envs) + 10 * k, step=np.full(n_envs, 1000 + k)))
+    steps[3] = replace(steps[3], active=np.array([True, False, True, True]))
+    steps[4] = replace(steps[4], active=np.array([True, False, False, False]))  # the watched env alone
+    steps[5] = replace(steps[5], active=np.array([False, False, False, True]))
+    return steps
+
+
+def _write_steps(path: Path, steps: list, **kw) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with McapRecorder(path, {"id": "r"}, chunk_size=4096, **kw) as rec:
+        for k, arrays in enumerate(steps):
+            rec.write_step(arrays, k * STEP_NS)
+    return path
+
+
+def test_batch_reads_back_exactly_the_recorded_arrays(tmp_path: Path) -> None:
+    from dct.record.batch import Batch
+
+    steps = _batched_steps()
+    log = _write_steps(tmp_path / "log.mcap", steps)
+    batches = read_log(log, [BATCH_TOPIC]).messages[BATCH_TOPIC]
+    # one message per step that has an active env besides the watched env 0 (step 4 has none)
+    assert [t // STEP_NS for t, _ in batches] == [k for k in range(len(steps)) if k != 4]
+    for (log_ns, batch), k in zip(batches, (k for k in range(len(steps)) if k != 4), strict=True):
+        assert isinstance(batch, Batch)
+        arrays = steps[k]
+        rows = np.arange(1, 4) if arrays.active is None else np.flatnonzero(arrays.active[1:]) + 1
+        assert batch.env.tolist() == rows.tolist()
+        for name, got in batch.arrays.__dict__.items():
+            if name == "active":
+                assert got is None
+                continue
+            want = np.asarray(getattr(arrays, name))[rows]
+            assert got.shape == want.shape, name
+            assert np.array_equal(got, want, equal_nan=got.dtype.kind == "f"), name  # bit for bit, NaN as NaN
+
+
+def test_batch_rows_read_as_the_json_messages_an_all_json_log_holds(tmp_path: Path) -> None:
+    """Envs 1.. in /platoon/batch, or all four envs as JSON: every reader sees the same messages."""
+    steps = _batched_steps()
+    batched = _write_steps(tmp_path / "b" / "log.mcap", steps)
+    json_only = _write_steps(tmp_path / "j" / "log.mcap", steps, json_envs=4)
+    assert BATCH_TOPIC in read_log(batched, ()).schema_names
+    assert BATCH_TOPIC not in read_log(json_only, ()).schema_names
+    assert read_log(batched).messages == read_log(json_only).messages
+    wanted = ["/platoon/state", "/comm/adjacency"]
+    assert list(iter_messages(batched, wanted)) == list(iter_messages(json_only, wanted))
+    # raw values too, not only what the JSON rounding leaves: the unrounded arrays read the same way
+    raw = [make_arrays(n_envs=3, step=k, seed=k) for k in range(5)]
+    a = _write_steps(tmp_path / "rb" / "log.mcap", raw)
+    b = _write_steps(tmp_path / "rj" / "log.mcap", raw, json_envs=3)
+    assert read_log(a).messages == read_log(b).messages
+
+
+def test_episodes_of_a_batched_log_equal_those_of_an_all_json_log(tmp_path: Path) -> None:
+    from dataclasses import fields
+
+    from dct.analysis.episodes import episodes_from_messages, episodes_from_run
+
+    steps = _batched_steps()
+    _write_steps(tmp_path / "b" / "log.mcap", steps)
+    _write_steps(tmp_path / "j" / "log.mcap", steps, json_envs=4)
+    batched, json_only = episodes_from_run(tmp_path / "b"), episodes_from_run(tmp_path / "j")
+    via_dicts = episodes_from_messages(read_run_logs(tmp_path / "b").messages)
+    assert [(t.env, t.episode) for t in batched] == [(t.env, t.episode) for t in json_only]
+    assert len(batched) == sum(4 if s.active is None else int(s.active.sum()) for s in steps)
+    for x, y, z in zip(batched, json_only, via_dicts, strict=True):
+        for f in fields(x):
+            u, v, w = getattr(x, f.name), getattr(y, f.name), getattr(z, f.name)
+            if isinstance(u, np.ndarray):
+                assert u.dtype == v.dtype == w.dtype, f.name
+                assert np.array_equal(u, v, equal_nan=True) and np.array_equal(u, w, equal_nan=True), f.name
+            else:
+                assert u == v == w, f.name
+
+
+def test_batch_decodes_with_its_own_schema_as_any_protobuf_reader_would(tmp_path: Path) -> None:
+    """What Foxglove does with the channel: decode with the FileDescriptorSet in the file; it must see
+    the same numbers dct does, and nothing dct's hand-made encoding adds or leaves out."""
+    from dct.record.batch import decode_batch
+    from dct.record.protobuf import message_class
+
+    log = _write_steps(tmp_path / "log.mcap", _batched_steps())
+    with open(log, "rb") as f:
+        seen = list(make_reader(f).iter_messages(topics=[BATCH_TOPIC]))
+    assert seen
+    for schema, channel, message in seen:
+        decoded = message_class(schema.name, schema.data).FromString(message.data)
+        assert decoded.SerializeToString() == message.data
+        batch = decode_batch(message.data)
+        rows, n = batch.env.shape[0], decoded.n_vehicles
+        assert list(decoded.env) == batch.env.tolist() and n == 3
+        speed = np.array(decoded.speed_mps).reshape(rows, n)
+        delay = np.array(decoded.delay_ms).reshape(rows, n, n)  # [row][sender][receiver]
+        assert np.array_equal(speed, batch.arrays.speed_mps)
+        assert np.array_equal(delay, batch.arrays.delay_ms, equal_nan=True)
+
+
+@pytest.mark.parametrize("damage", ["cut", "garbage", "no-env"])
+def test_a_damaged_batch_message_raises_log_corrupt(damage: str) -> None:
+    from dct.record.batch import decode_batch, encode_batches
+
+    data = encode_batches([make_arrays(n_envs=3)], 1)[0]
+    bad = {"cut": data[: len(data) // 2], "garbage": b"\x0f\xff\xff", "no-env": data[data.index(b"\x1a"):]}[damage]
+    with pytest.raises(LogCorrupt, match="/platoon/batch"):
+        decode_batch(bad)
+
+
+def test_old_zstd_logs_still_read(tmp_path: Path) -> None:
+    """Logs written before /platoon/batch: every env as JSON, zstd chunks."""
+    from mcap.writer import CompressionType
+
+    import dct.record.writer as writer
+
+    steps = [make_arrays(n_envs=3, step=k, seed=k) for k in range(8)]
+    new = _write_steps(tmp_path / "new" / "log.mcap", steps, json_envs=3)
+    old = tmp_path / "old" / "log.mcap"
+    old.parent.mkdir()
+    real = writer.Writer
+    with pytest.MonkeyPatch.context() as mp:  # the writer as it was: zstd chunks
+        mp.setattr(writer, "Writer", lambda *a, **kw: real(*a, **{**kw, "compression": CompressionType.ZSTD}))
+        _write_steps(old, steps, json_envs=3)
+    assert b"zstd" in old.read_bytes() and b"zstd" not in new.read_bytes()
+    assert read_log(old).messages == read_log(new).messages

@@ -120,7 +120,8 @@ def _rounded_block(steps: list[StepArrays], lo: int) -> dict[str, np.ndarray | N
 def _message_layout(block: dict[str, np.ndarray | None], n_vehicles: int) -> tuple[np.ndarray, int]:
     """Every step's message of a block whose steps all hold the same rows, side by side: (S, bytes) uint8,
     row k the message of step k, filled field by field (a key and length prefix, then the array's bytes)."""
-    fields = [(name, a.reshape(a.shape[0], -1)) for name, a in block.items() if a is not None]
+    # in field-number order, as a protobuf encoder writes them (a decoder re-encodes the same bytes)
+    fields = [(name, block[name].reshape(block[name].shape[0], -1)) for name in _NUMBER if block.get(name) is not None]
     head = _varint(1 << 3) + _varint(n_vehicles)  # field 1, wire type 0
     prefixes = [_key(_NUMBER[name]) + _varint(a.shape[1] * a.itemsize) for name, a in fields]
     width = len(head) + sum(len(p) + a.shape[1] * a.itemsize for p, (_, a) in zip(prefixes, fields, strict=True))
