@@ -1,7 +1,8 @@
 // Optional dev check: read a dct log with the official TypeScript MCAP reader and compare its foxglove.*
-// schemas with the published ones. Needs @mcap/core, fzstd and @foxglove/schemas from npm (not a
-// dependency of dct; install them anywhere and point NODE_PATH at that node_modules):
-//   npm install --prefix /tmp/fox-npm @mcap/core fzstd @foxglove/schemas
+// schemas with the published ones. Needs @mcap/core, @foxglove/wasm-lz4 (dct's chunks), fzstd (older
+// logs and scene.mcap) and @foxglove/schemas from npm (not a dependency of dct; install them anywhere
+// and point NODE_PATH at that node_modules):
+//   npm install --prefix /tmp/fox-npm @mcap/core @foxglove/wasm-lz4 fzstd @foxglove/schemas
 //   NODE_PATH=/tmp/fox-npm/node_modules node tests/js/check_log.mjs runs/<id>/log.mcap '/comm/delay.rows[2].delay_ms[0]' ...
 import { readFile } from "node:fs/promises";
 import { createRequire } from "node:module";
@@ -9,6 +10,8 @@ import { createRequire } from "node:module";
 const require = createRequire(import.meta.url + "/../../../");
 const { McapIndexedReader } = require("@mcap/core");
 const fzstd = require("fzstd");
+const decompressLZ4 = require("@foxglove/wasm-lz4");
+await decompressLZ4.isLoaded;
 const published = require("@foxglove/schemas/jsonschema");
 
 const [logPath, ...paths] = process.argv.slice(2);
@@ -19,7 +22,10 @@ const readable = {
 };
 const reader = await McapIndexedReader.Initialize({
   readable,
-  decompressHandlers: { zstd: (data, size) => fzstd.decompress(data, new Uint8Array(Number(size))) },
+  decompressHandlers: {
+    lz4: (data, size) => decompressLZ4(data, Number(size)),
+    zstd: (data, size) => fzstd.decompress(data, new Uint8Array(Number(size))),
+  },
 });
 
 // Every declared property of ours must exist in the published schema with the same type.
