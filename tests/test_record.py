@@ -401,7 +401,7 @@ def test_batch_reads_back_exactly_the_recorded_arrays(tmp_path: Path) -> None:
     batches = read_log(log, [BATCH_TOPIC]).messages[BATCH_TOPIC]
     # one message per step that has an active env besides the watched env 0 (step 4 has none)
     assert [t // STEP_NS for t, _ in batches] == [k for k in range(len(steps)) if k != 4]
-    for (log_ns, batch), k in zip(batches, (k for k in range(len(steps)) if k != 4), strict=True):
+    for (_, batch), k in zip(batches, (k for k in range(len(steps)) if k != 4), strict=True):
         assert isinstance(batch, Batch)
         arrays = steps[k]
         rows = np.arange(1, 4) if arrays.active is None else np.flatnonzero(arrays.active[1:]) + 1
@@ -464,7 +464,7 @@ def test_batch_decodes_with_its_own_schema_as_any_protobuf_reader_would(tmp_path
     with open(log, "rb") as f:
         seen = list(make_reader(f).iter_messages(topics=[BATCH_TOPIC]))
     assert seen
-    for schema, channel, message in seen:
+    for schema, _, message in seen:
         decoded = message_class(schema.name, schema.data).FromString(message.data)
         assert decoded.SerializeToString() == message.data
         batch = decode_batch(message.data)
