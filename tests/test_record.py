@@ -502,3 +502,15 @@ def test_old_zstd_logs_still_read(tmp_path: Path) -> None:
         _write_steps(old, steps, json_envs=3)
     assert b"zstd" in old.read_bytes() and b"zstd" not in new.read_bytes()
     assert read_log(old).messages == read_log(new).messages
+
+
+def test_bools_a_kernel_left_as_other_nonzero_bytes_are_written_as_protobuf_bools() -> None:
+    """numpy copies a bool array's bytes as they are; a compiled kernel or a uint8 view may leave 2s."""
+    from dct.record.batch import BATCH_SCHEMA, decode_batch, encode_batches, file_descriptor_set
+    from dct.record.protobuf import message_class
+
+    a = make_arrays(n_envs=3)
+    odd = replace(a, dropped=(a.dropped.view(np.uint8) * 2).view(bool), collided=np.array([True, True, False]))
+    data = encode_batches([odd], 1)[0]
+    assert message_class(BATCH_SCHEMA, file_descriptor_set()).FromString(data).SerializeToString() == data
+    assert np.array_equal(decode_batch(data).arrays.dropped, a.dropped[1:])

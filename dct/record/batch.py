@@ -95,6 +95,17 @@ def _rounded_block(steps: list[StepArrays], lo: int) -> dict[str, np.ndarray | N
             out[k] = getattr(a, name)[lo:]
         return out
 
+    def flags(name: str) -> np.ndarray:
+        """A bool field as protobuf bools, 0 or 1: a bool array made by a compiled kernel or a view may
+        hold other nonzero bytes, which numpy copies as they are but a protobuf decoder reads as 1."""
+        first = np.asarray(getattr(steps[0], name))
+        if first.dtype != np.bool_:
+            return (stack(name, np.float64) != 0).view(np.uint8)
+        out = np.empty((len(steps), *first[lo:].shape), dtype=np.uint8)
+        for k, a in enumerate(steps):
+            out[k] = np.asarray(getattr(a, name))[lo:].view(np.uint8)
+        return (out != 0).view(np.uint8)
+
     vectors = np.empty((len(_VECTORS), len(steps), *steps[0].speed_mps[lo:].shape))  # (F, S, R, N)
     for k, name in enumerate(_VECTORS):
         stack(name, np.float64, vectors[k])
@@ -106,9 +117,9 @@ def _rounded_block(steps: list[StepArrays], lo: int) -> dict[str, np.ndarray | N
     # Python's round, as the JSON's t_s; once per distinct time (the envs of a step mostly share theirs)
     times, where = np.unique(stack("t_s", np.float64), return_inverse=True)
     block["t_s"] = np.array([round(t, 6) for t in times.tolist()], dtype="<f8")[where].reshape(vectors.shape[1:3])
-    block["collided"] = stack("collided", bool).view(np.uint8)
+    block["collided"] = flags("collided")
     block["delay_ms"] = _round(stack("delay_ms", np.float64), 3)
-    block["dropped"] = stack("dropped", bool).view(np.uint8)
+    block["dropped"] = flags("dropped")
     block["adjacency"] = (stack("adjacency", np.int64) != 0).view(np.uint8)
     block["sinr_db"] = None if steps[0].sinr_db is None else _round(stack("sinr_db", np.float64), 2)
     block["safety_delta_mps2"] = None
