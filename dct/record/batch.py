@@ -10,6 +10,7 @@ Values are the JSON topics' values: rounded as those round (6 decimals, delays 3
 log reads the same whichever topics carry an env. Undefined values stay NaN (no masks, no sentinels).
 Arrays are row-major over the message's rows (one row per env it holds, `env[row]` names it):
 per-vehicle fields are (rows, N), matrices (rows, N, N) indexed [row][sender][receiver], as in memory.
+The watched envs stay JSON because the shipped Foxglove layout's plots and tables read them.
 """
 
 from __future__ import annotations
@@ -46,6 +47,8 @@ _FIELDS: dict[int, tuple[str, str, str]] = {
 }
 _NUMBER = {name: number for number, (name, _, _) in _FIELDS.items()}
 _OPTIONAL = ("sinr_db", "safety_delta_mps2")  # absent: SINR not modelled / the safety layer off
+
+
 @cache
 def _varint(n: int) -> bytes:
     """A protobuf varint (cached: the same few lengths recur every step)."""
