@@ -294,7 +294,9 @@ def iter_messages(
 ) -> Iterator[tuple[str, int, dict]]:
     """Stream (topic, log_time_ns, message) of one log without holding it in memory; an unfinished
     or damaged file ends quietly at its last complete chunk. Once the stream is exhausted, the file's
-    SegmentHealth (what was lost) is appended to `health` when given."""
+    SegmentHealth (what was lost) is appended to `health` when given. A /platoon/batch message comes
+    out as the step messages of its rows (for the step topics asked for), or, when `topics` names
+    /platoon/batch, as one decoded batch.Batch."""
     scan = _Scan(Path(path), topics)
     batched = scan.batch_topics
     for batch in _scan_file(scan):
