@@ -12,6 +12,7 @@ time (time spent descheduled on a loaded machine does not count; the fsync at cl
 and the load average is printed with them.
 
     python benchmarks/bench_eval.py [--algo path-cacc] [--repeats 7] [--policy NAME | --run RUN_ID [--runs-dir DIR]]
+    python benchmarks/bench_eval.py --only-budgeted [--budget-repeats 3]   # the budgeted case alone
 
 The budgeted case's policy is the shipped `quickstart-dct-marl-s0` (the paper-faithful quickstart recipe
 at 100k steps) unless --run names a trained quickstart run or --policy another shipped policy.
@@ -287,11 +288,14 @@ def main() -> None:
     ap.add_argument("--budget-repeats", type=int, default=3)
     ap.add_argument("--skip-budgeted", action="store_true", help="no budgeted case")
     ap.add_argument("--skip-e42", action="store_true", help="no logging overhead at E = 42")
+    ap.add_argument("--only-budgeted", action="store_true",
+                    help="the budgeted case alone (and act() alone): no classical episodes, no E = 42")
     args = ap.parse_args()
     set_torch_threads(1)
     with tempfile.TemporaryDirectory() as tmp:
-        classical(args, Path(tmp))
-        if not args.skip_e42:
+        if not args.only_budgeted:
+            classical(args, Path(tmp))
+        if not args.skip_e42 and not args.only_budgeted:
             logging_at_e42(args, Path(tmp))
         if not args.skip_budgeted:
             budgeted(args, Path(tmp))

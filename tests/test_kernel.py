@@ -282,3 +282,44 @@ def test_sumo_driven_background_is_bit_identical_under_both_kernels():
 
     ref, fast = drive(sumo_recipe("numpy"), 3, 150), drive(sumo_recipe("numba"), 3, 150)
     assert_bit_identical(ref, fast)
+
+
+@pytest.mark.parametrize("n", [1, 5, 6, 7, 8, 9, 21, 64, 129, 300])
+def test_compiled_row_means_are_numpys_mean_bit_for_bit(n):
+    """cv2x_step takes the platoon's centre itself: numpy's pairwise order, not a plain running sum (which
+    differs from np.mean in the last bit for 8 and more vehicles)."""
+    from dct.channel.numba_kernels import row_means
+
+    rng = np.random.default_rng(n)
+    x = rng.uniform(0.0, 3000.0, (400, n)) * rng.choice([1e-6, 1.0, 1e6], (400, 1))
+    x[0] = -0.0
+    assert row_means(x).tobytes() == x.mean(axis=1).tobytes()
+    if n >= 8:
+        plain = np.array([sum(row.tolist()) / n for row in x])
+        assert plain.tobytes() != x.mean(axis=1).tobytes()  # the order matters at this size
+
+
+def test_a_boxed_stream_draws_the_generators_own_numbers():
+    """The kernels draw through an RngBox: the Generator's stream goes on where the box left it, and the
+    box follows the Generator it is asked for (compiled SPS against the reference on twin streams)."""
+    from dct.channel.cv2x_sps import NumbaSps, Sps
+    from dct.channel.numba_kernels import BoxedStream
+    from dct.core.recipe import Cv2xConfig
+
+    boxed = BoxedStream()
+    rng, twin = np.random.default_rng(5), np.random.default_rng(5)
+    assert boxed(rng) is boxed(rng) and boxed(twin) is not boxed(rng)
+    cfg = Cv2xConfig()
+    fast, ref = NumbaSps(cfg), Sps(cfg)
+    active = np.ones((2, 40), dtype=bool)
+    x, y = np.arange(80.0).reshape(2, 40), np.zeros((2, 40))
+    for sps, stream in ((fast, rng), (ref, twin)):
+        sps.reset(2, 40)
+        sps.initial_allocation(active, x, y, stream)
+    first = ref.resource.copy()
+    for _ in range(30):  # counters run out and reservations move: draws in both streams
+        fast.advance(active, x, y, rng)
+        ref.advance(active, x, y, twin)
+    assert fast.resource.tobytes() == ref.resource.tobytes() and fast.counter.tobytes() == ref.counter.tobytes()
+    assert (ref.resource != first).any()  # some reservations moved
+    assert rng.random(3).tobytes() == twin.random(3).tobytes()

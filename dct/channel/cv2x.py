@@ -122,6 +122,8 @@ class Cv2xChannel:
             from dct.channel import numba_kernels  # numba is optional: imported only when this kernel runs
 
             self._kernels = numba_kernels
+            self._boxed = numba_kernels.BoxedStream()  # the stream as the kernels take it
+            self._no_centre = np.empty(0)
             # rx_power_mw's Tx power + both antenna gains - A0, in its order of operations
             self._budget0_db = cfg.tx_power_dbm + 2.0 * cfg.antenna_gain_db - cfg.pathloss_a0_db
 
@@ -272,9 +274,10 @@ class Cv2xChannel:
         """transmit of a running numpy-background scene as one compiled call (numba_kernels.cv2x_step): the
         background's motion, the scene's shadowing, the links and SPS, the same draws in the same order."""
         cfg, bg, sps, radio = self.cfg, self.numpy_background, self.sps, self._radio
-        centre_m = position_m.mean(axis=1)
+        # the kernel takes the platoon's mean position itself, in np.mean's order, from C-contiguous rows
+        centre_m = self._no_centre if position_m.flags.c_contiguous else position_m.mean(axis=1)
         out = self._kernels.cv2x_step(
-            self._rng, position_m, centre_m, bg._x_m, bg.traffic.speed_mps * bg.dt_s, bg.window_m, self._scene_y_m,
+            self._boxed(self._rng), position_m, centre_m, bg._x_m, bg.traffic.speed_mps * bg.dt_s, bg.window_m, self._scene_y_m,
             self._prev_x_m, self._prev_y_m, self._scene_active, self._upper, self._odometer_m, self.shadow_pp_db,
             self._shadow_bg_db, self._seen_at_m, sps.resource, sps.counter, sps.n_subchannels,
             cfg.shadowing_std_db, cfg.shadowing_decorrelation_m, self._budget0_db, _DB_TO_NEPER, radio["exponent"],

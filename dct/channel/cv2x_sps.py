@@ -179,12 +179,13 @@ class NumbaSps(Sps):
         from dct.channel import numba_kernels  # numba is optional: imported only when this kernel runs
 
         self._kernels = numba_kernels
+        self._boxed = numba_kernels.BoxedStream()  # the stream as sps_advance takes it
         self.n_cand = max(1, math.ceil(cfg.candidate_fraction * self.n_resources))
 
     def advance(self, active: np.ndarray, x_m: np.ndarray, y_m: np.ndarray, rng: np.random.Generator) -> None:
         cfg = self.cfg
-        self.settle(*self._kernels.sps_advance(
-            rng, np.ascontiguousarray(active, dtype=bool), self.resource, self.counter, self.n_resources,
+        self.settle(*self._kernels.sps_advance_boxed(
+            self._boxed(rng), np.ascontiguousarray(active, dtype=bool), self.resource, self.counter, self.n_resources,
             self.n_cand, cfg.keep_probability, cfg.reselection_min, cfg.reselection_max,
         ), x_m, y_m, rng)
 

@@ -11,9 +11,46 @@ from __future__ import annotations
 
 import numba
 import numpy as np
+from numba.core import types
+from numba.experimental import structref
 
 _EPS = 1e-9  # dct.channel.mailbox._EPS
 _JIT = dict(cache=True, nogil=True)
+
+
+# --------------------------------------------------------------------------- the random stream
+@structref.register
+class _RngBoxType(types.StructRef):
+    def preprocess_fields(self, fields):
+        return tuple((name, types.unliteral(typ)) for name, typ in fields)
+
+
+class RngBox(structref.StructRefProxy):
+    """A numpy Generator as numba holds it natively, for kernels that draw on every step.
+
+    Handing a kernel the Generator itself costs tens of µs a call: numba builds the Generator's type
+    anew and casts its bit generator's three ctypes function pointers on every call. The box is
+    unboxed once, here; a kernel takes it for a few µs and draws through `box.rng`, which advances
+    the Generator's own bit generator state, so the stream is the one the Generator draws from.
+    """
+
+    def __new__(cls, rng: np.random.Generator):
+        return structref.StructRefProxy.__new__(cls, rng)
+
+
+structref.define_proxy(RngBox, _RngBoxType, ["rng"])
+
+
+class BoxedStream:
+    """The RngBox of the last Generator asked for (a channel's stream changes only at its reset)."""
+
+    def __init__(self):
+        self._rng, self._box = None, None
+
+    def __call__(self, rng: np.random.Generator) -> RngBox:
+        if rng is not self._rng:
+            self._rng, self._box = rng, RngBox(rng)
+        return self._box
 
 
 # --------------------------------------------------------------------------- mailbox
@@ -242,7 +279,50 @@ def _ar1_shadow_db(shadow_db, travelled_m, std_db, decorrelation_m, z):
 
 
 @numba.njit(**_JIT)
-def cv2x_step(rng, position_m, centre_m, bg_x_m, bg_step_m, window_m, tx_y_m, prev_x_m, prev_y_m, active,
+def _pairwise_sum(a, first, n):
+    """The sum of a[first:first + n] in numpy's own order (pairwise: eight accumulators within blocks of
+    up to 128, halves above), which np.add.reduce of a contiguous row adds to its identity 0.0."""
+    if n < 8:
+        res = -0.0
+        for i in range(first, first + n):
+            res += a[i]
+        return res
+    if n <= 128:
+        r0, r1, r2, r3 = a[first], a[first + 1], a[first + 2], a[first + 3]
+        r4, r5, r6, r7 = a[first + 4], a[first + 5], a[first + 6], a[first + 7]
+        i = 8
+        while i < n - n % 8:
+            j = first + i
+            r0 += a[j]
+            r1 += a[j + 1]
+            r2 += a[j + 2]
+            r3 += a[j + 3]
+            r4 += a[j + 4]
+            r5 += a[j + 5]
+            r6 += a[j + 6]
+            r7 += a[j + 7]
+            i += 8
+        res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+        while i < n:
+            res += a[first + i]
+            i += 1
+        return res
+    half = n // 2
+    half -= half % 8
+    return _pairwise_sum(a, first, half) + _pairwise_sum(a, first + half, n - half)
+
+
+@numba.njit(**_JIT)
+def row_means(x):
+    """np.mean(x, axis=1) of a C-contiguous (E, N) float array, bit for bit (what cv2x_step computes)."""
+    out = np.empty(x.shape[0])
+    for e in range(x.shape[0]):
+        out[e] = (0.0 + _pairwise_sum(x[e], 0, x.shape[1])) / x.shape[1]
+    return out
+
+
+@numba.njit(**_JIT)
+def cv2x_step(rng_box, position_m, centre_m, bg_x_m, bg_step_m, window_m, tx_y_m, prev_x_m, prev_y_m, active,
               upper, odometer_m, shadow_pp_db, shadow_bg_db, seen_at_m, resource, counter, n_subchannels,
               std_db, decorrelation_m, budget0_db, db_to_neper, exponent, min_dist_m, noise_mw, per_sinr_db,
               per_values, processing_ms, subframe_ms, n_resources, n_cand, keep_probability, reselection_min,
@@ -252,12 +332,17 @@ def cv2x_step(rng, position_m, centre_m, bg_x_m, bg_step_m, window_m, tx_y_m, pr
     evaluated (_links_numba) and SPS counts down and reselects (sps_advance), with every draw from `rng`
     in the reference's order (numba's Generator methods give numpy's numbers from the same stream).
 
+    rng_box is the stream's RngBox. centre_m (E,) is the platoon's mean position; empty, it is computed here
+    as np.mean(position_m, axis=1) computes it (position_m C-contiguous: each row summed pairwise).
     odometer_m, shadow_bg_db, seen_at_m, resource and counter are updated in place. Returns (tx_x_m,
     bg_x_m, shadow_pp_db, delivered, delay_ms, sinr_db) and sps_advance's six results: done False leaves
     the crowded reselections to the caller, as NumbaSps.advance does.
     """
+    rng = rng_box.rng
     n_envs, n = position_m.shape
     n_tx = prev_x_m.shape[1]
+    if centre_m.size == 0:
+        centre_m = row_means(position_m)
     # NumpyBackground.step, then the transmitters' x: the platoon followed by the background
     bg_new = np.empty_like(bg_x_m)
     tx_x = np.empty((n_envs, n_tx))
@@ -417,3 +502,11 @@ def sps_advance(rng, active, resource, counter, n_resources, n_cand, keep_probab
     for i in range(n_expired):  # draw_counters
         counter[env[i], tx[i]] = reselection_min + np.int64(rng.random() * span)
     return env, tx, movers, choice, crowded, True
+
+
+@numba.njit(**_JIT)
+def sps_advance_boxed(rng_box, active, resource, counter, n_resources, n_cand, keep_probability, reselection_min,
+                      reselection_max):
+    """sps_advance drawing from the stream of an RngBox (the call from Python; cv2x_step calls sps_advance)."""
+    return sps_advance(rng_box.rng, active, resource, counter, n_resources, n_cand, keep_probability, reselection_min,
+                       reselection_max)

@@ -37,14 +37,27 @@ class StepArrays:
 _STATE_FIELDS = ("position_m", "speed_mps", "accel_mps2", "command_mps2")
 
 
+_SMALL = 256  # states up to this many numbers are summed as Python floats: no numpy call per array
+
+
+def _state_total(arrays: StepArrays) -> float:
+    """The sum of every vehicle state of the step: finite exactly when each state is (or overflowed).
+
+    Python's float sum of a small step's few numbers costs a fraction of four numpy reductions and their
+    error-state guard, and it neither warns nor raises on an overflow or on inf - inf."""
+    states = [getattr(arrays, name) for name in _STATE_FIELDS]
+    if sum(a.size for a in states) <= _SMALL:
+        return sum(sum(a.ravel().tolist()) for a in states)
+    with np.errstate(over="ignore", invalid="ignore"):
+        return float(sum(a.sum() for a in states))
+
+
 def first_nonfinite(arrays: StepArrays) -> str | None:
     """Where the first NaN or infinite vehicle state of this step is ("env 0 episode 3 step 17: vehicle 2
     speed_mps = nan"), or None when every state is finite. Logged envs only (`active`)."""
-    # the common case in four reductions: a NaN or an infinity makes the sum non-finite (so does an overflow
-    # of huge finite values, which the exact search below then clears)
-    with np.errstate(over="ignore", invalid="ignore"):
-        total = arrays.position_m.sum() + arrays.speed_mps.sum() + arrays.accel_mps2.sum() + arrays.command_mps2.sum()
-    if math.isfinite(total):
+    # the common case in one sum: a NaN or an infinity makes it non-finite (so does an overflow of huge
+    # finite values, which the exact search below then clears)
+    if math.isfinite(_state_total(arrays)):
         return None
     active = np.ones(arrays.episode.shape[0], bool) if arrays.active is None else arrays.active
     for name in _STATE_FIELDS:

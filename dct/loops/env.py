@@ -112,6 +112,7 @@ class VecPlatoonEnv:
         # each env's blackout window [first, end) of episode steps, [-1, -1) (never) without one
         self._dark_first = np.full(self.E, -1, dtype=np.int64)
         self._dark_end = np.full(self.E, -1, dtype=np.int64)
+        self._any_window = False  # some env has a non-empty window: _black_out has something to test
         self.leader_speed = np.zeros((self.E, self.T + 1))
         self.leader_accel = np.zeros((self.E, self.T + 1))
         self.speed = np.zeros((self.E, self.N))
@@ -140,6 +141,7 @@ class VecPlatoonEnv:
             self.leader_speed[e], self.leader_accel[e] = spec.profile.window(self.T, spec.offset)
             self.specs[e] = spec
             self._dark_first[e], self._dark_end[e] = spec.blackout_steps or (-1, -1)
+        self._any_window = bool((self._dark_first < self._dark_end).any())
         v0 = self.leader_speed[:, :1] * np.ones((1, self.N))
         gaps = desired_gap_m(v0[:, 1:], cfg)
         if cfg.init_gap_noise_m > 0:
@@ -220,8 +222,8 @@ class VecPlatoonEnv:
         raw = self._transmit()
         tx = self._black_out(raw)
         obs = final_obs = self._broadcast(tx)
-        done = terminated | truncated
-        if next_specs is not None and done.any():
+        done = None if next_specs is None else terminated | truncated  # an eval batch resets nothing
+        if done is not None and done.any():
             self._place(next_specs, done)
             # the new episode's first broadcast shares this tick's channel outcome, for the reset envs only
             # (under the new episode's blackout window)
@@ -298,6 +300,8 @@ class VecPlatoonEnv:
 
         Deterministic (it draws nothing), and tx itself when no env is dark, so episodes without a
         window see the channel exactly as they would without the blackout mix."""
+        if not self._any_window:  # [first, end) empty in every env: nobody is dark, whatever the step
+            return tx
         dark = (self._dark_first <= self.step_in_episode) & (self.step_in_episode < self._dark_end)
         if not dark.any():
             return tx

@@ -283,6 +283,8 @@ def drive_batch(
                 on_step(arrays)
             acc.add(arrays)
             obs = result.obs
+            if not (result.terminated.any() or result.truncated.any()):  # the usual step: two tests, no arrays
+                continue
             ended = (result.terminated | result.truncated) & running
             if not ended.any():
                 continue

@@ -210,15 +210,18 @@ class SumoSimulator:
                     libsumo.vehicle.moveTo(vid, lane, pos)
         except SUMO_ERRORS as exc:
             raise self._crash("reset", exc) from None
-        # the speeds need not reach SUMO: the next step's setSpeed (speed mode 0) replaces them anyway
-        self.position_m[envs] = position_m[envs]
+        # the speeds need not reach SUMO: the next step's setSpeed (speed mode 0) replaces them anyway;
+        # a new array, as every step makes one: step hands its positions out without a copy
+        placed = self.position_m.copy()
+        placed[envs] = position_m[envs]
+        self.position_m = placed
 
     def step(self, speed_next_mps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         self._check_open()
         speed = np.asarray(speed_next_mps, dtype=float)
         if speed.shape != (self.E, self.N):
             raise SimCrashed(f"speeds of shape {speed.shape}, expected {(self.E, self.N)}", self.command, self.seed)
-        if not np.all(speed >= 0.0):  # setSpeed(<0) would hand the vehicle back to SUMO's car-following
+        if not (speed >= 0.0).all():  # setSpeed(<0) would hand the vehicle back to SUMO's car-following
             raise SimCrashed(f"negative or NaN speed commanded: {speed.min()}", self.command, self.seed)
         set_speed = libsumo.vehicle.setSpeed
         try:
@@ -239,7 +242,7 @@ class SumoSimulator:
                 e = env_of.get(vid)
                 if e is not None:
                     hit[e] = True
-        return self.position_m.copy(), hit
+        return self.position_m, hit  # _read_platoon's new array, never written after
 
     def background(self) -> Background | None:
         if not self.bg_enabled:
