@@ -284,7 +284,7 @@ def test_sumo_driven_background_is_bit_identical_under_both_kernels():
     assert_bit_identical(ref, fast)
 
 
-@pytest.mark.parametrize("n", [1, 5, 6, 7, 8, 9, 21, 64, 129, 300])
+@pytest.mark.parametrize("n", [1, 5, 6, 7, 8, 9, 21, 64, 127, 128])
 def test_compiled_row_means_are_numpys_mean_bit_for_bit(n):
     """cv2x_step takes the platoon's centre itself: numpy's pairwise order, not a plain running sum (which
     differs from np.mean in the last bit for 8 and more vehicles)."""

@@ -274,8 +274,9 @@ class Cv2xChannel:
         """transmit of a running numpy-background scene as one compiled call (numba_kernels.cv2x_step): the
         background's motion, the scene's shadowing, the links and SPS, the same draws in the same order."""
         cfg, bg, sps, radio = self.cfg, self.numpy_background, self.sps, self._radio
-        # the kernel takes the platoon's mean position itself, in np.mean's order, from C-contiguous rows
-        centre_m = self._no_centre if position_m.flags.c_contiguous else position_m.mean(axis=1)
+        # the kernel takes the platoon's mean position itself, in np.mean's order, from short contiguous rows
+        own_centre = position_m.flags.c_contiguous and position_m.shape[1] <= self._kernels.PAIRWISE_BLOCK
+        centre_m = self._no_centre if own_centre else position_m.mean(axis=1)
         out = self._kernels.cv2x_step(
             self._boxed(self._rng), position_m, centre_m, bg._x_m, bg.traffic.speed_mps * bg.dt_s, bg.window_m, self._scene_y_m,
             self._prev_x_m, self._prev_y_m, self._scene_active, self._upper, self._odometer_m, self.shadow_pp_db,

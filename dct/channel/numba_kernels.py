@@ -278,46 +278,45 @@ def _ar1_shadow_db(shadow_db, travelled_m, std_db, decorrelation_m, z):
     return a * shadow_db + np.sqrt(1.0 - a * a) * std_db * z
 
 
+PAIRWISE_BLOCK = 128  # numpy's pairwise blocksize: rows up to this long are summed without splitting
+
+
 @numba.njit(**_JIT)
-def _pairwise_sum(a, first, n):
-    """The sum of a[first:first + n] in numpy's own order (pairwise: eight accumulators within blocks of
-    up to 128, halves above), which np.add.reduce of a contiguous row adds to its identity 0.0."""
+def _pairwise_sum(a, n):
+    """The sum of a[:n], n <= PAIRWISE_BLOCK, in numpy's own order (eight accumulators), which np.add.reduce
+    of a contiguous row adds to its identity 0.0. (Longer rows split in halves, recursively: not here, as a
+    recursive kernel does not load from numba's cache.)"""
     if n < 8:
         res = -0.0
-        for i in range(first, first + n):
+        for i in range(n):
             res += a[i]
         return res
-    if n <= 128:
-        r0, r1, r2, r3 = a[first], a[first + 1], a[first + 2], a[first + 3]
-        r4, r5, r6, r7 = a[first + 4], a[first + 5], a[first + 6], a[first + 7]
-        i = 8
-        while i < n - n % 8:
-            j = first + i
-            r0 += a[j]
-            r1 += a[j + 1]
-            r2 += a[j + 2]
-            r3 += a[j + 3]
-            r4 += a[j + 4]
-            r5 += a[j + 5]
-            r6 += a[j + 6]
-            r7 += a[j + 7]
-            i += 8
-        res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
-        while i < n:
-            res += a[first + i]
-            i += 1
-        return res
-    half = n // 2
-    half -= half % 8
-    return _pairwise_sum(a, first, half) + _pairwise_sum(a, first + half, n - half)
+    r0, r1, r2, r3, r4, r5, r6, r7 = a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7]
+    i = 8
+    while i < n - n % 8:
+        r0 += a[i]
+        r1 += a[i + 1]
+        r2 += a[i + 2]
+        r3 += a[i + 3]
+        r4 += a[i + 4]
+        r5 += a[i + 5]
+        r6 += a[i + 6]
+        r7 += a[i + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[i]
+        i += 1
+    return res
 
 
 @numba.njit(**_JIT)
 def row_means(x):
-    """np.mean(x, axis=1) of a C-contiguous (E, N) float array, bit for bit (what cv2x_step computes)."""
+    """np.mean(x, axis=1) of a C-contiguous (E, N) float array, N <= PAIRWISE_BLOCK, bit for bit (what
+    cv2x_step computes)."""
     out = np.empty(x.shape[0])
     for e in range(x.shape[0]):
-        out[e] = (0.0 + _pairwise_sum(x[e], 0, x.shape[1])) / x.shape[1]
+        out[e] = (0.0 + _pairwise_sum(x[e], x.shape[1])) / x.shape[1]
     return out
 
 
@@ -333,7 +332,7 @@ def cv2x_step(rng_box, position_m, centre_m, bg_x_m, bg_step_m, window_m, tx_y_m
     in the reference's order (numba's Generator methods give numpy's numbers from the same stream).
 
     rng_box is the stream's RngBox. centre_m (E,) is the platoon's mean position; empty, it is computed here
-    as np.mean(position_m, axis=1) computes it (position_m C-contiguous: each row summed pairwise).
+    as np.mean(position_m, axis=1) computes it (row_means: position_m C-contiguous, N <= PAIRWISE_BLOCK).
     odometer_m, shadow_bg_db, seen_at_m, resource and counter are updated in place. Returns (tx_x_m,
     bg_x_m, shadow_pp_db, delivered, delay_ms, sinr_db) and sps_advance's six results: done False leaves
     the crowded reselections to the caller, as NumbaSps.advance does.
