@@ -135,6 +135,38 @@ def test_switch_flips_exactly_when_the_held_sample_is_older_than_max_age(algo):
     np.testing.assert_allclose(u_back, u_fresh)
 
 
+@pytest.mark.parametrize("mode", ["acc", "kalman"])
+@pytest.mark.parametrize("algo", ["ploeg-cacc", "lqr-cacc"])
+def test_one_law_per_follower_when_some_samples_are_fresh_and_some_stale(algo, mode):
+    """In one step, followers 2 and 4 hold a stale sample: kalman mode runs the law on the estimate there
+    and on the V2V sample elsewhere; acc mode drives the ACC fallback there; bit for bit."""
+    r, obs = _fresh_obs({"name": algo, "degraded": mode})
+    ctl = make_controller(r)
+    ctl.reset(1, obs.n_vehicles)
+    age = obs.age_ms.copy()
+    stale_receivers = [2, 4]
+    for rcv in stale_receivers:
+        age[:, rcv - 1, rcv] = np.inf
+    mixed = replace(obs, age_ms=age)
+    u, adj = ctl.act(mixed)
+    ok = np.ones((1, obs.n_vehicles - 1), dtype=bool)
+    ok[:, [rcv - 1 for rcv in stale_receivers]] = False
+    v2v = obs.from_sender(-1)[0][..., A]
+
+    def law(a_pred):
+        if algo == "lqr-cacc":
+            return lqr_law(ctl.gain, _lqr_state(obs, a_pred, r.platoon))
+        return ploeg_law(obs, r.algo.kp, r.algo.kd, a_pred, r.platoon)
+
+    if mode == "kalman":
+        expected = law(np.where(ok, v2v, ctl.estimator.x[..., kalman.ACCEL]))
+    else:
+        expected = np.where(ok, law(v2v), acc_law(obs, r.algo.fallback, r.platoon))
+    np.testing.assert_array_equal(u, expected)
+    assert not np.allclose(u, law(v2v))  # the stale followers do drive something else
+    np.testing.assert_array_equal(adj[0, np.arange(obs.n_vehicles - 1), np.arange(1, obs.n_vehicles)], ok[0])
+
+
 def test_degraded_acc_is_the_acc_fallback_and_kalman_is_dcacc_in_a_blackout():
     blackout = {"model": "abstract", "abstract": {"loss": {"kind": "bernoulli", "p": 1.0}}}
     acc = make_recipe(algo={"name": "ploeg-cacc", "degraded": "acc"}, channel=blackout)

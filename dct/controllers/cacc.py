@@ -46,6 +46,17 @@ class Degradable:
     def _accel_estimate(self, obs: Observation) -> np.ndarray | None:
         return None if self.estimator is None else self.estimator.estimate(obs)
 
+    def _feed_forward(self, obs: Observation, held_accel_mps2: np.ndarray, ok: np.ndarray) -> np.ndarray:
+        """The a_{i-1} a law with one feed-forward runs on: the held V2V sample where `ok`; in kalman mode the
+        estimate elsewhere. The filter runs here every step, so it has converged when the radio goes quiet."""
+        a_hat = self._accel_estimate(obs)
+        return held_accel_mps2 if a_hat is None else np.where(ok, held_accel_mps2, a_hat)
+
+    def _degrade(self, obs: Observation, u: np.ndarray, ok: np.ndarray) -> np.ndarray:
+        """The commands u of that law, with the ACC fallback where not `ok` in acc mode (in kalman mode u
+        already runs on the estimate there)."""
+        return u if self.estimator is not None else np.where(ok, u, acc_law(obs, self.cfg.fallback, self.platoon))
+
 
 class PathCacc(Degradable):
     """u = (1-C1) a_{i-1} + C1 a_0 - (2ξ - C1(ξ+√(ξ²-1))) ω ε̇ - (ξ+√(ξ²-1)) ω C1 (v_i - v_0) - ω² ε.
@@ -104,8 +115,5 @@ class PloegCacc(Degradable):
         cfg, p = self.cfg, self.platoon
         pred, pred_age, pred_avail = obs.from_sender(-1)
         ok = ~degraded_mask(fresh(pred_avail, pred_age, cfg.max_age_ms))
-        u = ploeg_law(obs, cfg.kp, cfg.kd, np.nan_to_num(pred[..., A]), p)
-        a_hat = self._accel_estimate(obs)
-        fallback = acc_law(obs, cfg.fallback, p) if a_hat is None else ploeg_law(obs, cfg.kp, cfg.kd, a_hat, p)
-        u = np.where(ok, u, fallback)
-        return u, received_adjacency(obs.n_envs, obs.n_vehicles, {-1: ok})
+        u = ploeg_law(obs, cfg.kp, cfg.kd, self._feed_forward(obs, np.nan_to_num(pred[..., A]), ok), p)
+        return self._degrade(obs, u, ok), received_adjacency(obs.n_envs, obs.n_vehicles, {-1: ok})

@@ -37,7 +37,6 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg
 
-from dct.controllers.acc import acc_law
 from dct.controllers.adjacency import received_adjacency
 from dct.controllers.cacc import Degradable, degraded_mask
 from dct.core.errors import RecipeError
@@ -152,15 +151,10 @@ class LqrCacc(Degradable):
         speed, accel = obs.speed_mps[:, 1:], obs.accel_mps2[:, 1:]
         pred, pred_age, pred_avail = obs.from_sender(-1)
         ok = ~degraded_mask(fresh(pred_avail, pred_age, self.cfg.max_age_ms))
-        errors = [obs.radar_gap_m[:, 1:] - desired_gap_m(speed, p), obs.radar_rel_speed_mps[:, 1:], accel]
-        u = lqr_law(self.gain, np.stack([*errors, np.nan_to_num(pred[..., A])], axis=-1))
-        a_hat = self._accel_estimate(obs)
-        if a_hat is None:
-            fallback = acc_law(obs, self.cfg.fallback, p)
-        else:
-            fallback = lqr_law(self.gain, np.stack([*errors, a_hat], axis=-1))
-        u = np.where(ok, u, fallback)
-        return u, received_adjacency(obs.n_envs, obs.n_vehicles, {-1: ok})
+        a_pred = self._feed_forward(obs, np.nan_to_num(pred[..., A]), ok)
+        gap_err = obs.radar_gap_m[:, 1:] - desired_gap_m(speed, p)
+        u = lqr_law(self.gain, np.stack([gap_err, obs.radar_rel_speed_mps[:, 1:], accel, a_pred], axis=-1))
+        return self._degrade(obs, u, ok), received_adjacency(obs.n_envs, obs.n_vehicles, {-1: ok})
 
 
 def platoon_gain(cfg: OracleLqrConfig, platoon: PlatoonConfig, tau_s: np.ndarray | None = None) -> np.ndarray:
