@@ -60,6 +60,27 @@ def test_autoreset_starts_new_episodes_and_keeps_final_observation():
     assert res.obs.available.all()  # the new episode's first broadcast arrived (ideal channel)
 
 
+def test_a_blackout_window_an_autoreset_brings_darkens_that_episode_only():
+    """Episodes without a window, then env 1 autoresets into one with steps [3, 6) dark: exactly those
+    broadcasts lose every packet between vehicles (ideal channel otherwise), in env 1's second episode."""
+    env = VecPlatoonEnv(make_recipe(leader={"window_steps": 10}), n_envs=2)
+    plain = [EpisodeSpec(constant_leader(), 0), EpisodeSpec(constant_leader(), 0)]
+    obs = env.reset(plain)
+    nxt = [plain[0], EpisodeSpec(constant_leader(), 0, blackout_steps=(3, 6))]
+    between = ~np.eye(env.N, dtype=bool)
+    dark = set()
+    for _ in range(30):  # three episodes of 10 steps
+        res = env.step(np.zeros((2, 5)), next_specs=nxt)
+        for e in range(2):  # res.arrays.dropped: the broadcast behind the observation `obs` decided on
+            drops = res.arrays.dropped[e]
+            assert not drops[~between].any()  # a vehicle always has its own state
+            assert drops[between].all() or not drops[between].any()  # dark or ideal, nothing between
+            if drops[between].all():
+                dark.add((e, int(res.arrays.episode[e]), int(obs.step[e])))
+        obs = res.obs
+    assert dark == {(1, 1, 3), (1, 1, 4), (1, 1, 5), (1, 2, 3), (1, 2, 4), (1, 2, 5)}
+
+
 def test_the_last_step_of_an_autoreset_episode_logs_that_episode_not_the_next_one():
     env = VecPlatoonEnv(make_recipe(leader={"window_steps": 20}, safety={"enabled": False}), n_envs=2)
     specs = [EpisodeSpec(constant_leader(10.0), 0), EpisodeSpec(constant_leader(5.0), 0)]

@@ -112,7 +112,10 @@ class VecPlatoonEnv:
         # each env's blackout window [first, end) of episode steps, [-1, -1) (never) without one
         self._dark_first = np.full(self.E, -1, dtype=np.int64)
         self._dark_end = np.full(self.E, -1, dtype=np.int64)
-        self._any_window = False  # some env has a non-empty window: _black_out has something to test
+        # (self._dark_first < self._dark_end).any(), cached for speed: _black_out runs on every step and
+        # reset, and outside blackout-mix training no env has a window; the flag skips its mask, which is
+        # 3-7 % of a numba-kernel step at 1-64 envs. _place, the window arrays' only writer, refreshes it.
+        self._any_window = False
         self.leader_speed = np.zeros((self.E, self.T + 1))
         self.leader_accel = np.zeros((self.E, self.T + 1))
         self.speed = np.zeros((self.E, self.N))
