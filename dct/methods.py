@@ -179,7 +179,7 @@ class ResidualConfig(Section):
 
 
 class LearnerConfig(Section):
-    """Network settings every learning method has (DESIGN section 7)."""
+    """Network settings every learning method has (docs/model-choices.md, Methods)."""
 
     hidden: int = Field(128, ge=8, le=4096, description="hidden units per layer")
     share_actor: bool = Field(True, description="one actor for all agents with an agent-id input")

@@ -117,3 +117,43 @@ def test_every_link_of_the_readme_resolves() -> None:
     targets = [m.group(1).split("#", 1)[0] for m in _MD_LINK.finditer(text)]
     assert targets, "the README links into the site"
     assert [t for t in targets if not (ROOT / t).exists()] == []
+
+
+# a document a reader's clone does not have: the maintainers' design and style notes beside the repository
+_OUTSIDE_DOC = re.compile(r"\bDESIGN\b|\bSTYLE\.md\b|\.\./shared\b")
+
+
+def _rendered_sources(root: Path = ROOT) -> list[Path]:
+    """The source files whose docstrings docs/reference/api.md renders into the site (`::: dotted.name`)."""
+    out = []
+    for name in re.findall(r"^::: ([\w.]+)", (root / "docs" / "reference" / "api.md").read_text(), re.M):
+        parts = name.split(".")
+        while parts:
+            base = root.joinpath(*parts)
+            found = next((p for p in (base.with_suffix(".py"), base / "__init__.py") if p.is_file()), None)
+            if found:
+                out.append(found)
+                break
+            parts.pop()  # a member of a module: its module's file
+    return out
+
+
+def user_material(root: Path = ROOT) -> list[Path]:
+    """What a user reads besides the pages: the rendered sources, the recipes, pyproject.toml."""
+    return [*_rendered_sources(root), *sorted((root / "recipes").rglob("*.yaml")), root / "pyproject.toml"]
+
+
+def test_the_api_page_renders_the_sources_the_scan_reads() -> None:
+    names = {p.relative_to(ROOT).as_posix() for p in _rendered_sources()}
+    assert {"dct/interop/pettingzoo.py", "dct/analysis/metrics.py", "dct/core/errors.py"} <= names
+
+
+@pytest.mark.parametrize("path", user_material(), ids=lambda p: str(p.relative_to(ROOT)))
+def test_user_material_names_no_document_outside_the_repository(path: Path) -> None:
+    lines = path.read_text(encoding="utf-8").splitlines()
+    assert [f"line {n}: {line.strip()[:80]}" for n, line in enumerate(lines, 1) if _OUTSIDE_DOC.search(line)] == []
+
+
+@pytest.mark.parametrize("text", ["metrics of DESIGN section 6", "see ../shared/notes", "as STYLE.md says"])
+def test_the_outside_document_pattern_catches_each_form(text: str) -> None:
+    assert _OUTSIDE_DOC.search(text)

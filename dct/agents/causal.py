@@ -1,7 +1,7 @@
 """Graph reasoning (Algorithm 1 line 12): a prior net b_i(o_i, j) trained on causal labels (eq. 13, 22-24).
 
 Shared by DCT-MARL (the prior biases the learned gate) and LEB-MARL (the prior is the gate).
-Interpretation choices where the paper is silent (DESIGN section 7):
+Interpretation choices where the paper is silent (docs/model-choices.md, Methods, collects them all):
 - The prior net is trained only by its binary cross-entropy (eq. 13) and enters every key's logits as
   log b_i(o_i, j) (detached).
 - Causal labels (eq. 22-24): Boltzmann distributions over a grid of u_i under the online critic,

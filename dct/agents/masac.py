@@ -5,7 +5,7 @@ samples the topology A, the actor samples u_i from π(u | c_i, o_i)), store (lin
 (lines 10-13): critic TD step, actor and entropy step, graph reasoning on its own schedule (the
 methods with a prior net, causal.py), Polyak targets.
 
-Interpretation choices where the paper is silent (DESIGN section 7):
+Interpretation choices where the paper is silent (docs/model-choices.md, Methods, collects them all):
 - The actor loss evaluates Q_i with agent i's fresh action and the others' replayed actions (MADDPG
   style); the critic sees the true local state of every agent besides the observations (training only).
 - The reward is compressed logarithmically above a knee before the TD target, and a collision costs a

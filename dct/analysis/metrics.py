@@ -1,4 +1,4 @@
-"""Per-CAV platoon metrics of DESIGN section 6 (string stability S_i, comfort G_i, safety) and their CIs."""
+"""Per-CAV platoon metrics (string stability S_i, comfort G_i, safety; docs/model-choices.md, Metrics) and their CIs."""
 
 from __future__ import annotations
 

@@ -1,7 +1,7 @@
 """LQR-CACC: a discrete-time LQR on the follower's error model, run distributed over the V2V channel.
 
 The error model of one follower i (the discrete CAV model of `dct.platoon.dynamics.step_vehicles`,
-DESIGN section 6) has the state
+docs/model-choices.md) has the state
 
     x = [e, e_v, a_i, a_{i-1}]
 

@@ -25,6 +25,6 @@ eval_overrides:
   # the grid asks how each policy degrades with the channel, on the paper's eval set; the test split's 126
   # leaders would make its 128 evaluations 8x dearer (the headline tables already judge every policy on them)
   eval.splits: []
-  # the numpy twin matches SUMO to round-off (DESIGN section 6) and the abstract channel ignores
+  # the numpy twin matches SUMO to round-off (docs/model-choices.md) and the abstract channel ignores
   # geometry and background traffic, so the 128 evaluations run on the fast backend
   sim.backend: numpy
