@@ -325,3 +325,16 @@ def test_dct_methods_lists_the_registry_with_kinds():
     assert set(kinds) == set(METHODS)
     assert kinds["lqr-cacc"] == kinds["dmpc-cacc"] == "yardstick" and kinds["oracle-preview"] == "oracle"
     assert "dct methods" in " ".join(run_cli("eval", "--help").output.split())
+
+
+def test_dct_methods_names_each_default_degraded_mode():
+    rows = [orjson.loads(line) for line in run_cli("methods", "--json").output.splitlines()
+            if line.strip().startswith("{")]  # fmt: skip
+    degraded = {r["name"]: r["degraded"] for r in rows if r["degraded"] is not None}
+    # the CACCs with the switch; the yardsticks keep the ACC fallback their pages were measured on
+    assert degraded == {"path-cacc": "kalman", "ploeg-cacc": "kalman", "dwoc": "kalman", "lqr-cacc": "acc",
+                        "dmpc-cacc": "acc"}
+    for name, mode in degraded.items():  # what a recipe naming only the method drives
+        assert make_recipe(algo={"name": name}).algo.degraded == mode
+    table = " ".join(run_cli("methods").output.split())
+    assert "degraded" in table and "kalman" in table

@@ -18,6 +18,8 @@ def methods_command(
     oracle (privileged information, not deployable: oracle-lqr sees every vehicle's true state,
     oracle-preview the leader's whole future; `dct oracle` runs both) and plugin (a controller another
     installed package registers in the dct.methods entry-point group; its label is its import path).
+    `degraded`: what a CACC drives by default without fresh V2V data (`algo.degraded`: acc, the ACC
+    fallback law; kalman, its own law on the radar Kalman estimate); empty for the methods without the switch.
     """
     import orjson
 
@@ -27,22 +29,29 @@ def methods_command(
     for m in METHODS.values():
         kind = "oracle" if m.oracle else "yardstick" if m.yardstick else "learned" if m.learns else "classical"
         rows.append({"name": m.name, "label": m.label, "kind": kind, "learns": m.learns, "gate": m.gate,
-                     "delay_features": m.with_delay, "tunable": _tunable(m.name)})  # fmt: skip
+                     "delay_features": m.with_delay, "tunable": _tunable(m.name),
+                     "degraded": _degraded_default(m.config)})  # fmt: skip
     for name, entry in sorted(plugin_entry_points().items()):
         if name not in METHODS:  # a registry name always means the registry's method
             rows.append({"name": name, "label": entry.value, "kind": "plugin", "learns": False, "gate": "",
-                         "delay_features": False, "tunable": False})
+                         "delay_features": False, "tunable": False, "degraded": None})
     if as_json:
         for row in rows:
             typer.echo(orjson.dumps(row).decode())
         return
     table = Table(title=f"{len(rows)} methods (algo.name in a recipe)")
-    for col in ("name", "label", "kind", "gate", "delay features", "dct tune"):
+    for col in ("name", "label", "kind", "gate", "delay features", "degraded", "dct tune"):
         table.add_column(col)
     for r in rows:
         table.add_row(r["name"], r["label"], r["kind"], r["gate"], "yes" if r["delay_features"] else "",
-                      "yes" if r["tunable"] else "")  # fmt: skip
+                      r["degraded"] or "", "yes" if r["tunable"] else "")  # fmt: skip
     console.print(table)
+
+
+def _degraded_default(config) -> str | None:
+    """The default of the config's `degraded` field (the registry's own), None where it has none."""
+    field = config.model_fields.get("degraded")
+    return None if field is None else field.default
 
 
 def _tunable(name: str) -> bool:

@@ -29,7 +29,7 @@ algo:
   extrapolate_held: true  # a sample tau old is predicted over tau, not used as if fresh
 train:
   total_steps: 100000
-  gamma: 0.95  # 2 s horizon: at the paper's 0.99 the critic does not converge in this budget (README)
+  gamma: 0.95  # 2 s horizon: at the paper's 0.99 the critic does not converge in this budget (docs/concepts/methods.md)
   warmup_steps: 4000
   batch_size: 256
   updates_per_step: 1.0

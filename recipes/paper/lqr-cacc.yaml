@@ -21,7 +21,7 @@ channel:
   max_age_ms: 500
   cv2x: {tx_power_dbm: 23, bandwidth_mhz: 10, subchannels: 4, rbs_per_subchannel: 10, packet_bytes: 190,
          interval_ms: 100, pathloss_exponent: 2.15, shadowing_std_db: 3.0}
-  # cv2x alone loses ~1 % at platoon spacings even on a dense highway (see README, "The channel");
+  # cv2x alone loses ~1 % at platoon spacings even on a dense highway (docs/concepts/channel.md);
   # a bursty Gilbert-Elliott layer brings the loss to the ~15 % regime the paper studies.
   impair:
     loss: {kind: gilbert-elliott, p_good_to_bad: 0.05, p_bad_to_good: 0.3, loss_good: 0.0, loss_bad: 1.0}

@@ -1,4 +1,4 @@
-# recipes/quickstart-dct.yaml with the paper setting's best input switches (README, "Learning methods"): no
+# recipes/quickstart-dct.yaml with the paper setting's best input switches (docs/concepts/methods.md, "Learning methods"): no
 # absolute own speed (algo.own_speed false) and held V2V samples predicted over their age
 # (algo.extrapolate_held). The quickstart-dct seeds beat PATH CACC c1 = 0 on S_i on every set, but the rear
 # CAV's RMS jerk on the test split is 1.23x PATH's (issue 15's bar: 1.2x); in the paper setting the two

@@ -1,5 +1,5 @@
 # dct's DCT-MARL in the paper's setting (recipes/paper/dct-marl.yaml: SUMO, C-V2X + Gilbert-Elliott loss,
-# NGSIM I-80), with every improvement of README "Learning methods" on: a residual policy on the tuned PATH
+# NGSIM I-80), with every improvement of docs/concepts/methods.md, "Learning methods", on: a residual policy on the tuned PATH
 # CACC (recipes/paper/tuned/path-cacc.yaml's gains, correction within ±1 m/s^2), shaping dct, dct's gate,
 # CAPS smoothness 0.02. Seeds 0-2 at 300k steps, the budget the learning targets are stated at.
 #   dct sweep recipes/sweeps/residual-300k.yaml --jobs 2
