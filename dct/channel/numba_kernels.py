@@ -55,10 +55,18 @@ class BoxedStream:
 
 # --------------------------------------------------------------------------- mailbox
 @numba.njit(**_JIT)
+def _copy_row(dst, src):
+    """dst[:] = src for two (F,) rows, element by element: a slice assignment's broadcasting checks cost
+    more than copying a sample's four numbers."""
+    for f in range(dst.shape[0]):
+        dst[f] = src[f]
+
+
+@numba.njit(**_JIT)
 def _accept(held, held_step, e, s, r, sample, sample_step):
     """Mailbox._accept for one link: hold `sample` (F,) if it is newer than what is held."""
     if sample_step > held_step[e, s, r]:
-        held[e, s, r, :] = sample
+        _copy_row(held[e, s, r], sample)
         held_step[e, s, r] = sample_step
 
 
@@ -101,7 +109,7 @@ def post(steps, samples, delivered, delay_ms, dt_ms, max_lag_steps, ring, held, 
                     _accept(held, held_step, e, s, r, own[e, s], steps[e])
                 else:
                     slot = (steps[e] + np.int64(lag)) % ring
-                    pend[slot, e, s, r, :] = own[e, s]
+                    _copy_row(pend[slot, e, s, r], own[e, s])
                     pend_step[slot, e, s, r] = steps[e]
 
 
@@ -117,7 +125,7 @@ def read(steps, dt_ms, max_age_ms, ring, held, held_step, own, pend, pend_step, 
         for s in range(n):
             for r in range(n):
                 if s == r:
-                    samples[e, s, s, :] = own[e, s]
+                    _copy_row(samples[e, s, s], own[e, s])
                     age_ms[e, s, r] = 0.0
                     available[e, s, r] = True
                 elif held_step[e, s, r] >= 0:
@@ -199,11 +207,16 @@ def cv2x_signal(position_m, shadow_db, fading, resource, active, budget0_db, db_
                 log_d = np.log(max(abs(position_m[e, s] - position_m[e, r]), min_dist_m))
                 budget_db = budget0_db - shadow_db[e, s, r]
                 signal[e, s, r] = fading[e, s, r] * np.exp(db_to_neper * budget_db - exponent * log_d)
+    # the co-channel test reads the sender's resource first: it is rarely shared, so most transmitters
+    # fail the first comparison (the same pairs as testing in cochannel_pairs' order, only fewer reads)
     n_pairs = 0
     for e in range(n_envs):
         for s in range(n):
+            own = resource[e, s]
+            if own < 0:
+                continue  # no resource: no transmitter shares it (resource[e, k] >= 0 fails)
             for k in range(n_tx):
-                if k != s and active[e, k] and resource[e, k] >= 0 and resource[e, s] == resource[e, k]:
+                if resource[e, k] == own and k != s and active[e, k]:
                     n_pairs += 1
     pair_env = np.empty(n_pairs, dtype=np.int64)
     pair_sender = np.empty(n_pairs, dtype=np.int64)
@@ -212,8 +225,11 @@ def cv2x_signal(position_m, shadow_db, fading, resource, active, budget0_db, db_
     p = 0
     for e in range(n_envs):
         for s in range(n):
+            own = resource[e, s]
+            if own < 0:
+                continue
             for k in range(n_tx):
-                if k != s and active[e, k] and resource[e, k] >= 0 and resource[e, s] == resource[e, k]:
+                if resource[e, k] == own and k != s and active[e, k]:
                     pair_env[p], pair_sender[p], pair_k[p] = e, s, k
                     p += 1
                     if k >= n:
@@ -444,16 +460,16 @@ def sps_advance(rng, active, resource, counter, n_resources, n_cand, keep_probab
     crowded = np.zeros(n_move, dtype=np.bool_)
     if n_move:
         # _choose: occupancy of the last interval's reservations, seen alike by every chooser
+        # the free resources counted as the reservations land (a resource's first one takes it off the
+        # free count), not by a pass over every env's n_resources
         occupancy = np.zeros((n_envs, n_resources), dtype=np.int64)
+        n_zero = np.full(n_envs, n_resources, dtype=np.int64)
         for e in range(n_envs):
             for t in range(n_tx):
                 if resource[e, t] >= 0:
+                    if occupancy[e, resource[e, t]] == 0:
+                        n_zero[e] -= 1
                     occupancy[e, resource[e, t]] += 1
-        n_zero = np.zeros(n_envs, dtype=np.int64)
-        for e in range(n_envs):
-            for k in range(n_resources):
-                if occupancy[e, k] == 0:
-                    n_zero[e] += 1
         own = np.empty(n_move, dtype=np.int64)
         alone = np.empty(n_move, dtype=np.bool_)
         todo = np.empty(n_move, dtype=np.int64)
