@@ -144,3 +144,28 @@ def test_the_regime_report_says_where_each_rows_gains_were_tuned(tmp_path):
     short, long = line.strip("|").split("|")[1:3]
     assert "‡" not in short and "‡" in long  # the long regime's cell ran gains tuned elsewhere
     assert "**ACC, paper-tuned gains**" in page or "| ACC, paper-tuned gains |" in page
+
+
+def test_an_inline_default_beside_tuned_files_is_labelled_untuned_gains(tmp_path):
+    """`default: {name: acc}` (the method at its defaults) beside a file tuned on one regime: the tuned
+    regime's row says "tuned on this regime", the default's "untuned gains", and the matrix row marks it ‡."""
+    from types import SimpleNamespace
+
+    from dct.report.regimes import TUNED_HERE, UNTUNED, RegimeReport, RegimeRow, _gains, _labels, row_label
+
+    spec, _, _ = load_sweep_file(_folder(tmp_path, "{short: short-acc.yaml, default: {name: acc}}"))
+    assert spec.algo_origin("acc-tuned", "long") == {"file": None, "recipe": None, "tuned": False,
+                                                     "setting": None, "here": False}  # fmt: skip
+    assert spec.algo_origin("acc-tuned", "short")["here"]
+    state = SimpleNamespace(spec=spec)
+    gains = {r: _gains(state, "acc-tuned", r) for r in ("short", "long")}
+    assert gains == {"short": TUNED_HERE, "long": UNTUNED}
+    assert _gains(state, "acc", "long") is None  # the method itself: no algo_files entry, no claim
+    labels = {r: row_label("acc", spec.algo_variant("acc-tuned"), g) for r, g in gains.items()}
+    assert labels == {"short": "ACC, tuned on this regime", "long": "ACC, untuned gains"}
+    rows = {(r, "acc-tuned"): RegimeRow(regime=r, algo="acc-tuned", label=labels[r], method="acc", kind="classical",
+                                        planned_seeds=1, planned_episodes=1, split="train", record=None,
+                                        pending=None, gains=g) for r, g in gains.items()}  # fmt: skip
+    report = RegimeReport(sweeps=["s"], regimes=["short", "long"], algos=["acc-tuned"], rows=rows,
+                          split="train")
+    assert _labels(report) == {"acc-tuned": "ACC, tuned on this regime (‡: untuned gains)"}

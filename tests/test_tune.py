@@ -18,10 +18,12 @@ from dct.core.recipe import (
     load_recipe_dict,
     recipe_from_dict,
 )
+from dct.methods import DmpcCaccConfig, LqrCaccConfig
 from dct.tune import objective, space, study
 
 CONFIGS = {"acc": AccConfig, "path-cacc": PathCaccConfig, "ploeg-cacc": PloegCaccConfig, "dwoc": DwocConfig,
-           "dcacc": DcaccConfig}
+           "dcacc": DcaccConfig, "lqr-cacc": LqrCaccConfig, "dmpc-cacc": DmpcCaccConfig}
+YARDSTICKS = ["lqr-cacc", "dmpc-cacc"]
 SMALL = ["leader.window_steps=100", "eval.seeds=[0]"]
 
 
@@ -45,12 +47,37 @@ def demo(algo: str, extra: list[str] | None = None) -> dict:
 @pytest.mark.parametrize("algo", list(CONFIGS))
 def test_space_covers_every_gain_and_its_bounds_are_valid(algo):
     params = space.SPACES[algo]
-    assert {p.path for p in params} == numeric_fields(CONFIGS[algo])
+    fixed = set(space.FIXED.get(CONFIGS[algo], {}))
+    searched = {p.path for p in params}
+    assert searched | fixed == numeric_fields(CONFIGS[algo]) and not searched & fixed  # searched or fixed, not both
     resolved = demo(algo)
     for p in params:
         assert p.low <= space.get_path(resolved, p.path) <= p.high, p.path  # the default is inside
     for end in ("low", "high"):  # both corners load as a recipe
         recipe_from_dict(space.with_params(resolved, {p.path: getattr(p, end) for p in params}))
+
+
+def test_every_tunable_method_is_tested_and_named_in_the_help():
+    import inspect
+
+    from dct.cli.tune_cmd import tune_command
+
+    assert set(space.TUNABLE) == set(CONFIGS)
+    help_text = inspect.signature(tune_command).parameters["recipe_file"].default.help
+    assert all(name in help_text for name in space.TUNABLE), help_text
+
+
+@pytest.mark.parametrize("algo", YARDSTICKS)
+def test_yardstick_space_tunes_the_weights_and_the_active_degraded_mode(algo):
+    """The cost weights (and DMPC's horizon) are searched; the degraded mode in use decides whether the ACC
+    fallback gains or the Kalman filter join them."""
+    acc = {p.path for p in space.space_for(recipe_from_dict(demo(algo)).algo)}
+    kalman = {p.path for p in space.space_for(recipe_from_dict(demo(algo, ["algo.degraded=kalman"])).algo)}
+    assert {"algo.q_speed", "algo.r_input", "algo.pred_accel_decay", "algo.max_age_ms"} <= acc & kalman
+    assert {"algo.fallback.kp", "algo.fallback.kv"} <= acc - kalman
+    assert "algo.kalman.jerk_std_mps3" in kalman - acc
+    assert ("algo.horizon_steps" in acc) == (algo == "dmpc-cacc")
+    assert "algo.q_spacing" not in acc | kalman
 
 
 def test_round_sig():
@@ -151,6 +178,45 @@ def test_cli_tune_writes_recipe_resumes_and_is_reproducible(runs_dir, tmp_path):
     assert "not a tuning study" in dct("tune", "--resume", plain, code=2).output
     assert "either a RECIPE" in dct("tune", code=2).output
     assert "has no search space" in dct("tune", "recipes/quickstart.yaml", code=2).output
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("algo", YARDSTICKS)
+def test_cli_tunes_a_yardstick_from_its_defaults(algo, runs_dir, tmp_path):
+    """A two-trial study of lqr-cacc / dmpc-cacc on the numpy backend: trial 0 is the default weights, the
+    study keeps the same artefacts as the other methods', and the tuned recipe loads as that method's."""
+    from tests.test_cli import dct
+
+    out = tmp_path / "tuned.yaml"
+    sets = ["--set", f"algo={algo}", "--set", f"name=demo-{algo}", *[a for kv in SMALL for a in ("--set", kv)]]
+    dct("tune", "recipes/demo/path-cacc.yaml", *sets, "--trials", "2", "-j", "1", "--episodes-per-profile", "1",
+        "--out", str(out), "-q")  # fmt: skip
+    [row] = json.loads(dct("runs", "--json").output)
+    run_dir = runs_dir / row["id"]
+    for name in ("study.db", "trials.csv", "trials.json", "importance.json", "summary.json", "best.yaml"):
+        assert (run_dir / name).is_file(), name
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["algo"] == algo and summary["trials_finished"] == 2
+    default = CONFIGS[algo](name=algo)
+    assert summary["default"]["params"]["algo.r_input"] == default.r_input
+    assert summary["default"]["params"]["algo.fallback.kp"] == default.fallback.kp
+    assert summary["default"]["collisions"] == 0 and summary["default"]["mean_s"] > 0
+    tuned = load_recipe_dict(out)
+    assert tuned["algo"]["name"] == algo and tuned["name"] == f"demo-{algo}-tuned"
+    recipe_from_dict(tuned)  # a valid recipe
+    for path, value in summary["best"]["params"].items():
+        assert space.get_path(tuned, path) == value
+
+
+def test_cli_tune_refuses_bad_yardstick_input_in_one_line(runs_dir, tmp_path):
+    from tests.test_cli import dct
+
+    sets = ["--set", "algo=lqr-cacc", "--set", "algo.r_input=-1"]
+    res = dct("tune", "recipes/demo/path-cacc.yaml", *sets, "--out", str(tmp_path / "t.yaml"), code=2)
+    assert "r_input" in res.output and len(res.output.strip().splitlines()) == 1, res.output
+    res = dct("tune", "recipes/demo/path-cacc.yaml", "--set", "algo=oracle-lqr", code=2)
+    assert "has no search space" in res.output and len(res.output.strip().splitlines()) == 1, res.output
+    assert not (tmp_path / "t.yaml").exists() and not (runs_dir.exists() and any(runs_dir.iterdir()))  # nothing half-written
 
 
 @pytest.mark.slow

@@ -54,7 +54,9 @@ def trial_progress(total: int, done: int, quiet: bool):
 
 
 def tune_command(
-    recipe_file: Path | None = typer.Argument(None, help="recipe of acc, path-cacc, ploeg-cacc, dwoc or dcacc"),
+    recipe_file: Path | None = typer.Argument(
+        None, help="recipe of acc, path-cacc, ploeg-cacc, dwoc, dcacc, lqr-cacc or dmpc-cacc"
+    ),
     resume: str | None = typer.Option(None, "--resume", help="continue this tuning study (run id or prefix)"),
     overrides: Overrides = None,
     trials: int | None = typer.Option(
@@ -85,6 +87,9 @@ def tune_command(
     runs_dir: RunsDir = None,
 ) -> None:
     """Tune every gain and weight of a classical controller on the recipe's TRAINING episodes.
+
+    The yardsticks lqr-cacc and dmpc-cacc tune their cost weights' ratios (q_spacing stays 1), DMPC its
+    horizon too, with the ACC fallback gains or the Kalman filter of the degraded mode they run.
 
     Objective: the mean S_i over CAVs on fixed episodes drawn from the recipe's training profiles (random
     windows, the recipe's channel; never its eval profiles). Feasible trials have no collision and a worst

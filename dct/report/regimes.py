@@ -47,6 +47,7 @@ EVAL_PENDING = "not run (evaluation pending)"
 LOWER_BUDGET = "†"  # after a figure: fewer seeds or test episodes than the sweep plans
 ELSEWHERE = "‡"  # in a matrix row tuned per regime: this regime's gains were tuned in another setting
 TUNED_HERE = "tuned on this regime"
+UNTUNED = "untuned gains"  # a per-regime entry's inline section (`default: {name: lqr-cacc}`): its defaults
 # what the verdict measures DCT-MARL against: the deployable yardsticks (lqr-cacc, dmpc-cacc)
 YARDSTICK_NAMES = tuple(m for m in YARDSTICKS if not METHODS[m].oracle)
 
@@ -103,9 +104,11 @@ class RegimeReport:
 
 
 def _gains(state: SweepState, algo_value, regime: str) -> str | None:
-    """TUNED_HERE, the setting the row's gains were tuned in (`paper`), or None (no `dct tune` result, or a
-    sweep created before its algo_origins were recorded)."""
+    """TUNED_HERE, the setting the row's gains were tuned in (`paper`), UNTUNED (a per-regime entry's inline
+    section), or None (no `dct tune` result, or a sweep created before its algo_origins were recorded)."""
     origin = state.spec.algo_origin(algo_value, regime)
+    if origin is not None and origin.get("file", "") is None:
+        return UNTUNED
     if origin is None or not origin.get("tuned"):
         return None
     return TUNED_HERE if origin.get("here") else str(origin.get("setting"))
@@ -116,7 +119,7 @@ def row_label(method: str, variant: str | None, gains: str | None) -> str:
     registry label and its algo_files variant (`ACC tuned`)."""
     if gains is None:
         return label(method) + (f" {variant}" if variant else "")
-    return f"{label(method)}, {gains if gains == TUNED_HERE else f'{gains}-tuned gains'}"
+    return f"{label(method)}, {gains if gains in (TUNED_HERE, UNTUNED) else f'{gains}-tuned gains'}"
 
 
 def _planned_episodes(recipe: dict, split: str) -> int:
@@ -370,7 +373,7 @@ def _labels(report: RegimeReport) -> dict[str, str]:
             continue
         first = mine[0]
         others = sorted({r.gains for r in mine if r.gains != TUNED_HERE}, key=str)
-        said = ", ".join("untuned gains" if g is None else f"{g}-tuned gains" for g in others)
+        said = ", ".join(UNTUNED if g in (None, UNTUNED) else f"{g}-tuned gains" for g in others)
         out[algo] = f"{row_label(first.method, None, TUNED_HERE)} ({ELSEWHERE}: {said})"
     return out
 

@@ -61,7 +61,8 @@ class SweepSpec(BaseModel):
         description="written when the sweep file is read, not in it: per algo_files entry read from a file, "
         "per regime (`default` without a regime axis), the recipe its gains come from: {file, recipe (its "
         "name), tuned (a `dct tune` result), setting (what it was tuned on), here (tuned on this very "
-        "regime: the file's recipe is the regime's, algo, seed and budgets aside)}",
+        "regime: the file's recipe is the regime's, algo, seed and budgets aside)}; an inline section of a "
+        "per-regime entry has file null and tuned false",
     )
 
     regimes: dict[str, str | dict[str, Any]] = Field(
@@ -136,7 +137,8 @@ class SweepSpec(BaseModel):
 
     def algo_origin(self, value: Any, regime: str | None = None) -> dict[str, Any] | None:
         """Where the gains of an `algo` axis value on `regime` come from (algo_origins), None where they
-        come from no file (a method at its defaults, an inline section) or the sweep predates the record."""
+        come from no file (a method at its defaults, an inline entry) or the sweep predates the record; a
+        per-regime entry's inline section has an origin with file None."""
         origins = self.algo_origins.get(value) if isinstance(value, str) else None
         return None if origins is None else origins.get(regime if regime is not None else DEFAULT_REGIME)
 
@@ -332,6 +334,9 @@ def _origins(spec: SweepSpec, base: dict, files: dict[str, dict]) -> dict[str, d
         for regime in regimes:
             ref = entry.get(regime, entry.get(DEFAULT_REGIME)) if is_per_regime(entry) else entry
             if not isinstance(ref, str):
+                if is_per_regime(entry):  # an inline section beside tuned files: gains nobody tuned
+                    out.setdefault(key, {})[regime] = {"file": None, "recipe": None, "tuned": False,
+                                                       "setting": None, "here": False}  # fmt: skip
                 continue
             recipe = files[ref]
             name = str(recipe.get("name", ""))

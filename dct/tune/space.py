@@ -104,6 +104,18 @@ _BY_SECTION: dict[type, tuple[Param, ...]] = {
         *_kalman(),
     ),
 }
+# Numeric fields a study leaves at the recipe's value, and why (tests/test_tune.py checks that every numeric
+# field of a tunable section is either searched or listed here).
+FIXED: dict[type, dict[str, str]] = {
+    # scaling every weight of a quadratic cost leaves its minimiser unchanged: q_spacing = 1 fixes the scale
+    # and the other weights search the ratios
+    LqrCaccConfig: {"algo.q_spacing": "the cost's scale (only the weights' ratios move the gain)"},
+    DmpcCaccConfig: {
+        "algo.q_spacing": "the cost's scale (only the weights' ratios move the plan)",
+        # a hard constraint of the QP, not a weight: tuning it down would trade safety for S_i
+        "algo.min_gap_m": "the hard gap constraint of every predicted step",
+    },
+}
 # per method name: the registry says which method's recipe section each range set tunes
 SPACES: dict[str, tuple[Param, ...]] = {
     m.name: params for section, params in _BY_SECTION.items() for m in METHODS.values() if m.config is section
