@@ -1,0 +1,40 @@
+# lqr-cacc tuned by `dct tune` (study run 20261224-132038-regime-burst-2s-lqr-cacc-s0-50d8d9): trial 13 of 16, seeded TPE (study seed 0).
+# Objective on the TRAINING profiles x 2 random windows each, recipe channel: mean S_i
+#   0.1844 (default 0.2092); no collision; worst CAV RMS jerk 0.220 m/s^3 <= 0.551
+#   (1.2 x the default's).
+# Tuned with --set algo=lqr-cacc --set name=regime-burst-2s-lqr-cacc (applied below: they chose the controller).
+# Tuned fields: algo.q_speed, algo.q_accel, algo.r_input, algo.pred_accel_decay, algo.max_age_ms, algo.fallback.kp, algo.fallback.kv. Everything else is the source recipe's.
+# Budget: reduced (PATH's regime studies ran 16 trials x 4 windows per training profile), numpy backend as the recipe says, one job at a time on a loaded 2-core machine:
+#   dct tune recipes/regimes/burst-2s.yaml --set algo=lqr-cacc --set name=regime-burst-2s-lqr-cacc \
+#     --trials 16 --episodes-per-profile 2 --time-budget 6m -j 1 --out recipes/regimes/tuned/lqr-cacc/burst-2s.yaml
+name: regime-burst-2s-lqr-cacc-tuned
+seed: 0
+platoon: {radar: true}
+leader:
+  source: mixed
+  profiles: [i80_0400_veh2139, i80_0400_veh2441, i80_0400_veh368, i80_0400_veh232, i80_0400_veh2337, i80_0400_veh348]
+  window_steps: 600
+  random_offset: true
+  synthetic: {count: 8, duration_s: 70.0}
+sim: {backend: numpy, envs: 8}
+channel:
+  model: abstract
+  max_age_ms: 500
+  abstract:
+    loss: {kind: gilbert-elliott, p_good_to_bad: 0.02, p_bad_to_good: 0.05, loss_good: 0.0, loss_bad: 1.0}
+    delay: {kind: uniform, low_ms: 10, high_ms: 150}
+algo:
+  name: lqr-cacc
+  fallback: {name: acc, kp: 1.236, kv: 1.308}
+  q_speed: 0.83
+  q_accel: 0.0119
+  r_input: 0.154
+  pred_accel_decay: 0.8661
+  max_age_ms: 366.5
+train: {total_steps: 100000, gamma: 0.95, warmup_steps: 4000, batch_size: 256, updates_per_step: 1.0, shaping: dct,
+  smooth_weight: 0.05}
+eval:
+  profiles: [i80_0400_veh2139, i80_0400_veh2441, i80_0400_veh368, i80_0400_veh232, i80_0400_veh2337, i80_0400_veh348]
+  splits: [test]
+  seeds: [0]
+record: {every_step: true, checkpoint_every_steps: 20000}
