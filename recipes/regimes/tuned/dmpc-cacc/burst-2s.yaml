@@ -1,0 +1,41 @@
+# dmpc-cacc tuned by `dct tune` (study run 20261224-132332-regime-burst-2s-dmpc-cacc-s0-3065d1): trial 18 of 24, seeded TPE (study seed 0).
+# Objective on the TRAINING profiles x 1 random windows each, recipe channel: mean S_i
+#   0.1869 (default 0.2114); no collision; worst CAV RMS jerk 0.237 m/s^3 <= 0.584
+#   (1.2 x the default's).
+# Tuned with --set algo=dmpc-cacc --set name=regime-burst-2s-dmpc-cacc (applied below: they chose the controller).
+# Tuned fields: algo.horizon_steps, algo.q_speed, algo.r_input, algo.r_delta, algo.pred_accel_decay, algo.max_age_ms, algo.fallback.kp, algo.fallback.kv. Everything else is the source recipe's.
+# Budget: reduced (PATH's regime studies ran 16 trials x 4 windows per training profile), numpy backend as the recipe says, one job at a time on a loaded 2-core machine:
+#   dct tune recipes/regimes/burst-2s.yaml --set algo=dmpc-cacc --set name=regime-burst-2s-dmpc-cacc \
+#     --trials 24 --episodes-per-profile 1 --time-budget 7m -j 1 --out recipes/regimes/tuned/dmpc-cacc/burst-2s.yaml
+name: regime-burst-2s-dmpc-cacc-tuned
+seed: 0
+platoon: {radar: true}
+leader:
+  source: mixed
+  profiles: [i80_0400_veh2139, i80_0400_veh2441, i80_0400_veh368, i80_0400_veh232, i80_0400_veh2337, i80_0400_veh348]
+  window_steps: 600
+  random_offset: true
+  synthetic: {count: 8, duration_s: 70.0}
+sim: {backend: numpy, envs: 8}
+channel:
+  model: abstract
+  max_age_ms: 500
+  abstract:
+    loss: {kind: gilbert-elliott, p_good_to_bad: 0.02, p_bad_to_good: 0.05, loss_good: 0.0, loss_bad: 1.0}
+    delay: {kind: uniform, low_ms: 10, high_ms: 150}
+algo:
+  name: dmpc-cacc
+  fallback: {name: acc, kp: 1.426, kv: 1.335}
+  horizon_steps: 30
+  q_speed: 1.201
+  r_input: 0.01698
+  r_delta: 0.4544
+  pred_accel_decay: 0.6375
+  max_age_ms: 312.4
+train: {total_steps: 100000, gamma: 0.95, warmup_steps: 4000, batch_size: 256, updates_per_step: 1.0, shaping: dct,
+  smooth_weight: 0.05}
+eval:
+  profiles: [i80_0400_veh2139, i80_0400_veh2441, i80_0400_veh368, i80_0400_veh232, i80_0400_veh2337, i80_0400_veh348]
+  splits: [test]
+  seeds: [0]
+record: {every_step: true, checkpoint_every_steps: 20000}
