@@ -151,7 +151,8 @@ def test_regimes_sweep_names_every_regime_recipe_and_labels_the_lower_budgets():
     assert budgets["leb-marl-100k"] == {(100_000, 0)} and budgets["d3pg-100k"] == {(100_000, 0)}
     assert budgets["dct-marl-residual-lqr"] == {(300_000, s) for s in (0, 1, 2)}
     # every evaluation-only method at seeds 0-2, the oracles too (the seed draws the initial gaps)
-    for algo in ("oracle-preview", "oracle-lqr", "lqr-cacc", "dmpc-cacc", "dcacc-tuned", "path-cacc-tuned"):
+    for algo in ("oracle-preview", "oracle-lqr", "lqr-cacc", "dmpc-cacc", "lqr-cacc-tuned", "dmpc-cacc-tuned",
+                 "dcacc-tuned", "path-cacc-tuned"):
         assert {seed for _, seed in budgets[algo]} == {0, 1, 2}, algo
     lqr_residual = next(recipe_from_dict(cell_recipes(spec, base, c)[0]) for c in expand_cells(spec)
                         if c.values["algo"] == "dct-marl-residual-lqr")  # fmt: skip

@@ -124,6 +124,16 @@ def test_the_regimes_sweep_runs_path_retuned_where_it_was_and_says_so():
         else:
             assert algo == quickstart and origin["setting"] == "quickstart" and not origin["here"], regime
     assert spec.algo_origin("dwoc-tuned", "headway-0.3")["setting"] == "paper"
+    # the yardsticks retuned on the four regimes where the radio weighs most, their default weights elsewhere
+    for key, method in (("lqr-cacc-tuned", "lqr-cacc"), ("dmpc-cacc-tuned", "dmpc-cacc")):
+        here = {p.stem for p in (REPO / "recipes" / "regimes" / "tuned" / method).glob("*.yaml")}
+        assert here == tuned, method
+        for regime in spec.axes["regime"]:
+            origin = spec.algo_origin(key, regime)
+            if regime in here:
+                assert origin["tuned"] and origin["here"], (key, regime)
+            else:
+                assert origin["file"] is None and not origin["tuned"], (key, regime)
 
 
 @pytest.mark.slow  # runs the tiny sweep's cells (spawned processes)

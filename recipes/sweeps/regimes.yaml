@@ -13,6 +13,10 @@
 #                      "paper-tuned gains" in the tables); retuned per regime they would be
 #                      `dct tune recipes/regimes/<regime>.yaml --set algo=<method> --set name=regime-<regime>-<method>`
 #   the yardsticks, at their default weights (as docs/results/yardsticks* run them): lqr-cacc, dmpc-cacc
+#     lqr-cacc-tuned, dmpc-cacc-tuned  the yardsticks retuned on the regime where `dct tune` has done it
+#                      (recipes/regimes/tuned/lqr-cacc/, .../dmpc-cacc/: the four regimes where the radio weighs
+#                      most, at the reduced budget each file's header states), their default weights elsewhere
+#                      ("untuned gains", ‡ in the matrices)
 #   the references (not deployable: privileged information), seeds 0-2 like every other method (the seed
 #     draws the lags in lag-0.2-0.8, and the initial gaps where platoon.init_gap_noise_m > 0, so the bound
 #     is taken on the same episodes): oracle-lqr (every vehicle's true state) and oracle-preview (the
@@ -25,11 +29,11 @@
 #   dec-marl           300k steps x seeds 0-2
 #   leb-marl-100k, d3pg-100k  100k steps x seed 0 only: they trail everywhere today (a lower budget,
 #                      labelled by the variant name in every run and table)
-# 12 regimes x (9 classical and oracle x 3 + 3 learners x 3 + 2) = 456 cells, 132 of them trainings: far
+# 12 regimes x (11 classical and oracle x 3 + 3 learners x 3 + 2) = 528 cells, 132 of them trainings: far
 # beyond 2 CPU cores; run it on Ray. The evaluation-only cells (classical and oracle) run without any
 # training with --no-train; a later --resume without it runs the trainings and their evaluations.
 #   dct sweep recipes/sweeps/regimes.yaml --dry-run    # validate and list the cells, run nothing
-#   dct sweep recipes/sweeps/regimes.yaml --no-train --jobs 1   # the 324 evaluation-only cells
+#   dct sweep recipes/sweeps/regimes.yaml --no-train --jobs 1   # the 396 evaluation-only cells
 #   dct sweep --resume <sweep-id> --ray auto           # the trainings and their evaluations
 #   dct report <sweep-id> --out docs/results/regimes-sweep
 name: regimes
@@ -60,6 +64,18 @@ algo_files:
     default: ../paper/tuned/acc.yaml
     headway-0.3: ../regimes/tuned/acc/headway-0.3.yaml
     headway-0.5: ../regimes/tuned/acc/headway-0.5.yaml
+  lqr-cacc-tuned:
+    default: {name: lqr-cacc}
+    headway-0.3-delay-100-300: ../regimes/tuned/lqr-cacc/headway-0.3-delay-100-300.yaml
+    headway-0.3: ../regimes/tuned/lqr-cacc/headway-0.3.yaml
+    headway-0.5-burst-2s: ../regimes/tuned/lqr-cacc/headway-0.5-burst-2s.yaml
+    burst-2s: ../regimes/tuned/lqr-cacc/burst-2s.yaml
+  dmpc-cacc-tuned:
+    default: {name: dmpc-cacc}
+    headway-0.3-delay-100-300: ../regimes/tuned/dmpc-cacc/headway-0.3-delay-100-300.yaml
+    headway-0.3: ../regimes/tuned/dmpc-cacc/headway-0.3.yaml
+    headway-0.5-burst-2s: ../regimes/tuned/dmpc-cacc/headway-0.5-burst-2s.yaml
+    burst-2s: ../regimes/tuned/dmpc-cacc/burst-2s.yaml
   ploeg-cacc-tuned: ../paper/tuned/ploeg-cacc.yaml
   dwoc-tuned: ../paper/tuned/dwoc.yaml
   dcacc-tuned: ../paper/tuned/dcacc.yaml
@@ -75,8 +91,8 @@ axes:
   seed: [0, 1, 2]
   regime: [headway-0.3-delay-100-300, headway-0.3, headway-0.5-burst-2s, burst-2s, headway-0.3-cv2x-300, headway-0.5,
            cv2x-150, cv2x-300, delay-100-300, lag-0.2-0.8, platoon-10, platoon-20]
-  algo: [oracle-preview, oracle-lqr, lqr-cacc, dmpc-cacc, path-cacc-tuned, acc-tuned, ploeg-cacc-tuned, dwoc-tuned,
-         dcacc-tuned, dct-marl-residual, dct-marl-residual-lqr, dec-marl, leb-marl-100k, d3pg-100k]
+  algo: [oracle-preview, oracle-lqr, lqr-cacc, dmpc-cacc, lqr-cacc-tuned, dmpc-cacc-tuned, path-cacc-tuned, acc-tuned,
+         ploeg-cacc-tuned, dwoc-tuned, dcacc-tuned, dct-marl-residual, dct-marl-residual-lqr, dec-marl, leb-marl-100k, d3pg-100k]
 set:
   train.total_steps: 300000
 algo_set:
