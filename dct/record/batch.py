@@ -15,6 +15,7 @@ The watched envs stay JSON because the shipped Foxglove layout's plots and table
 
 from __future__ import annotations
 
+import operator
 from dataclasses import dataclass
 from functools import cache
 
@@ -83,52 +84,54 @@ def file_descriptor_set() -> bytes:
     return descriptor_pb2.FileDescriptorSet(file=[file]).SerializeToString()
 
 
-def _round(values: np.ndarray, decimals: int) -> np.ndarray:
-    """As the JSON writer rounds (writer._round): rint(x * 10^d) / 10^d in float64."""
+def _round(values: np.ndarray, decimals: int, out: np.ndarray | None = None) -> np.ndarray:
+    """As the JSON writer rounds (writer._round): rint(x * 10^d) / 10^d in float64, into `out` (a new
+    array when None; `values` itself may be it): three passes over the block, no temporaries."""
     scale = 10.0**decimals
-    return np.rint(values * scale) / scale
+    out = np.multiply(values, scale, out=out, dtype=np.float64)
+    np.rint(out, out=out)
+    return np.divide(out, scale, out=out)
 
 
-def _rounded_block(steps: list[StepArrays], lo: int) -> dict[str, np.ndarray | None]:
-    """The fields of envs lo.. stacked over the steps, (S, R, ...), rounded as the JSON topics round."""
-    def stack(name: str, dtype, out: np.ndarray | None = None) -> np.ndarray:
-        if out is None:
-            out = np.empty((len(steps), *getattr(steps[0], name)[lo:].shape), dtype=dtype)
-        for k, a in enumerate(steps):  # cheaper than np.stack's checks, and no copy for the env offset
-            out[k] = getattr(a, name)[lo:]
-        return out
+def _flags(a: np.ndarray) -> np.ndarray:
+    """A bool field as protobuf bools, 0 or 1: a bool array made by a compiled kernel or a view may hold
+    other nonzero bytes, which numpy copies as they are but a protobuf decoder reads as 1."""
+    return (a != 0).view(np.uint8)
 
-    def flags(name: str) -> np.ndarray:
-        """A bool field as protobuf bools, 0 or 1: a bool array made by a compiled kernel or a view may
-        hold other nonzero bytes, which numpy copies as they are but a protobuf decoder reads as 1."""
-        first = np.asarray(getattr(steps[0], name))
-        if first.dtype != np.bool_:
-            return (stack(name, np.float64) != 0).view(np.uint8)
-        out = np.empty((len(steps), *first[lo:].shape), dtype=np.uint8)
-        for k, a in enumerate(steps):
-            out[k] = np.asarray(getattr(a, name))[lo:].view(np.uint8)
-        return (out != 0).view(np.uint8)
 
-    vectors = np.empty((len(_VECTORS), len(steps), *steps[0].speed_mps[lo:].shape))  # (F, S, R, N)
-    for k, name in enumerate(_VECTORS):
-        stack(name, np.float64, vectors[k])
+def _rounded_times(t_s: np.ndarray) -> np.ndarray:
+    """(S, R) times rounded by Python's round to 6 decimals, as the JSON's t_s; once per step when the
+    envs of each step share their time (the usual case), else once per distinct time."""
+    first = t_s[:, :1]
+    if (t_s == first).all():
+        return np.repeat(np.array([round(t, 6) for t in first.ravel().tolist()], dtype="<f8")[:, None],
+                         t_s.shape[1], axis=1)
+    times, where = np.unique(t_s, return_inverse=True)
+    return np.array([round(t, 6) for t in times.tolist()], dtype="<f8")[where].reshape(t_s.shape)
+
+
+def _rounded_block(block: dict[str, np.ndarray | None], lo: int) -> dict[str, np.ndarray | None]:
+    """The fields of envs lo.. of a stacked block (stack_steps: (S, E, ...)), rounded as the JSON topics
+    round, (S, R, ...)."""
+    # one copy and one rounding for the eight vectors together: numpy's per-call cost dominates here
+    vectors = np.array([block[name][:, lo:] for name in _VECTORS], dtype=np.float64)  # (F, S, R, N)
     undefined = np.isnan(vectors[len(STATE_VECTORS):]).all(axis=0)  # no predecessor (the leader)
-    vectors = _round(vectors, 6)
-    block: dict[str, np.ndarray | None] = {name: vectors[k] for k, name in enumerate(_VECTORS)}
-    block["env"] = np.broadcast_to(np.arange(lo, lo + vectors.shape[2], dtype="<u4"), vectors.shape[1:3])
-    block["episode"], block["step"] = stack("episode", "<u4"), stack("step", "<u4")
-    # Python's round, as the JSON's t_s; once per distinct time (the envs of a step mostly share theirs)
-    times, where = np.unique(stack("t_s", np.float64), return_inverse=True)
-    block["t_s"] = np.array([round(t, 6) for t in times.tolist()], dtype="<f8")[where].reshape(vectors.shape[1:3])
-    block["collided"] = flags("collided")
-    block["delay_ms"] = _round(stack("delay_ms", np.float64), 3)
-    block["dropped"] = flags("dropped")
-    block["adjacency"] = (stack("adjacency", np.int64) != 0).view(np.uint8)
-    block["sinr_db"] = None if steps[0].sinr_db is None else _round(stack("sinr_db", np.float64), 2)
-    block["safety_delta_mps2"] = None
-    if steps[0].safety_delta_mps2 is not None:  # undefined where the predecessor fields are, as in the JSON
-        block["safety_delta_mps2"] = np.where(undefined, np.nan, _round(stack("safety_delta_mps2", np.float64), 6))
-    return block
+    _round(vectors, 6, out=vectors)
+    out: dict[str, np.ndarray | None] = {name: vectors[k] for k, name in enumerate(_VECTORS)}
+    out["env"] = np.broadcast_to(np.arange(lo, lo + vectors.shape[2], dtype="<u4"), vectors.shape[1:3])
+    out["episode"], out["step"] = block["episode"][:, lo:].astype("<u4"), block["step"][:, lo:].astype("<u4")
+    out["t_s"] = _rounded_times(block["t_s"][:, lo:].astype(np.float64))
+    out["collided"] = _flags(block["collided"][:, lo:])
+    out["delay_ms"] = _round(block["delay_ms"][:, lo:], 3)
+    out["dropped"] = _flags(block["dropped"][:, lo:])
+    out["adjacency"] = _flags(block["adjacency"][:, lo:])
+    sinr = block["sinr_db"]
+    out["sinr_db"] = None if sinr is None else _round(sinr[:, lo:], 2)
+    out["safety_delta_mps2"] = None
+    if block["safety_delta_mps2"] is not None:  # undefined where the predecessor fields are, as in the JSON
+        safety = _round(block["safety_delta_mps2"][:, lo:], 6)
+        out["safety_delta_mps2"] = np.where(undefined, np.nan, safety)
+    return out
 
 
 def _message_layout(block: dict[str, np.ndarray | None], n_vehicles: int) -> tuple[np.ndarray, int]:
@@ -151,26 +154,105 @@ def _message_layout(block: dict[str, np.ndarray | None], n_vehicles: int) -> tup
     return out, width
 
 
+_STACKED = (
+    "episode", "step", "t_s", *_VECTORS, "collided", "delay_ms", "dropped", "adjacency", "sinr_db", "safety_delta_mps2",
+)
+
+
+def stack_steps(steps: list[StepArrays]) -> dict[str, np.ndarray | None]:
+    """Every logged field of a block of steps of one vector env, (S, E, ...): one np.concatenate per field
+    (np.stack costs a Python call per step). The steps share their shapes and optional fields (None in
+    the first step: None for the block). `active` is left out: its steps differ (None or a mask)."""
+    columns = zip(*map(operator.attrgetter(*_STACKED), steps), strict=True)
+    out: dict[str, np.ndarray | None] = {}
+    for name, parts in zip(_STACKED, columns, strict=True):
+        first = parts[0]
+        out[name] = None if first is None else np.concatenate(parts).reshape(len(parts), *np.shape(first))
+    return out
+
+
+class StepBlock:
+    """Pre-allocated (capacity, E, ...) buffers that a block's steps are copied into as they come, so the
+    block is stacked by then (what stack_steps makes) and the steps' own arrays are free at once.
+
+    A step fits when it has the first step's shapes, dtypes and optional fields; `add` says whether it
+    did (a step that does not fit starts a new block once this one is written)."""
+
+    def __init__(self, first: StepArrays, capacity: int):
+        self.capacity, self.shape = capacity, first.speed_mps.shape
+        self._absent = [name for name in _STACKED if getattr(first, name) is None]
+        present = [name for name in _STACKED if getattr(first, name) is not None]
+        self._get = operator.attrgetter(*present)
+        self._buffers = {name: np.empty((capacity, *np.shape(a)), dtype=np.asarray(a).dtype)
+                         for name, a in zip(present, self._get(first), strict=True)}
+        self._dtypes = tuple(b.dtype for b in self._buffers.values())
+        # one view per step and field, made once: copying a step is then one assignment per field
+        self._views = [[buffer[k] for buffer in self._buffers.values()] for k in range(capacity)]
+        self.actives: list[np.ndarray | None] = []
+
+    def __len__(self) -> int:
+        return len(self.actives)
+
+    def add(self, arrays: StepArrays) -> bool:
+        k = len(self.actives)
+        if k == self.capacity or arrays.speed_mps.shape != self.shape:
+            return False
+        if any(getattr(arrays, name) is not None for name in self._absent):
+            return False
+        parts = self._get(arrays)
+        if any(a is None for a in parts):  # an optional field the first step had
+            return False
+        try:
+            dtypes = tuple(a.dtype for a in parts)
+        except AttributeError:  # a field given as a list: as numpy reads it
+            parts = [np.asarray(a) for a in parts]
+            dtypes = tuple(a.dtype for a in parts)
+        if dtypes != self._dtypes:  # no silent cast: another dtype is another block
+            return False
+        for dst, src in zip(self._views[k], parts, strict=True):
+            dst[...] = src
+        self.actives.append(arrays.active)
+        return True
+
+    def stacked(self) -> dict[str, np.ndarray | None]:
+        """The steps added so far as stack_steps stacks them (views of the buffers, valid until clear)."""
+        n = len(self.actives)
+        return {name: None if name in self._absent else self._buffers[name][:n] for name in _STACKED}
+
+    def clear(self) -> None:
+        self.actives = []
+
+
 def encode_batches(steps: list[StepArrays], lo: int) -> list[bytes | None]:
     """One /platoon/batch message per step of a block of steps of one vector env, holding its active
     envs from index `lo` on (None where a step has none)."""
-    n_envs = steps[0].episode.shape[0]
-    if lo >= n_envs:
+    if lo >= steps[0].episode.shape[0]:
         return [None] * len(steps)
-    rows = [None if a.active is None else np.asarray(a.active[lo:], dtype=bool) for a in steps]
+    return [None if m is None else bytes(m) for m in encode_block(stack_steps(steps), [a.active for a in steps], lo)]
+
+
+def encode_block(
+    block: dict[str, np.ndarray | None], actives: list[np.ndarray | None], lo: int
+) -> list[memoryview | None]:
+    """encode_batches of a stacked block (stack_steps) with each step's `active`, as views of one buffer
+    (what the writer copies into its chunk)."""
+    n_steps, n_envs, n_vehicles = block["speed_mps"].shape
+    if lo >= n_envs:
+        return [None] * n_steps
+    rows = [None if r is None else np.asarray(r[lo:], dtype=bool) for r in actives]
     rows = [None if r is None or r.all() else r for r in rows]
-    block = _rounded_block(steps, lo)
-    n_vehicles = steps[0].speed_mps.shape[1]
+    rounded = _rounded_block(block, lo)
     if all(r is None for r in rows):  # the usual case: every step holds every env
-        layout, _ = _message_layout(block, n_vehicles)
-        return [message.tobytes() for message in layout]
-    out: list[bytes | None] = []
+        layout, _ = _message_layout(rounded, n_vehicles)
+        return [message.data for message in layout]
+    out: list[memoryview | None] = []
     for k, r in enumerate(rows):
         if r is not None and not r.any():
             out.append(None)
             continue
-        step = {name: None if a is None else (a[k : k + 1] if r is None else a[k : k + 1, r]) for name, a in block.items()}
-        out.append(_message_layout(step, n_vehicles)[0][0].tobytes())
+        step = {name: None if a is None else (a[k : k + 1] if r is None else a[k : k + 1, r])
+                for name, a in rounded.items()}
+        out.append(_message_layout(step, n_vehicles)[0][0].data)
     return out
 
 

@@ -3,8 +3,8 @@ batched in /platoon/batch (protobuf), lz4 chunks, written as <path>.partial unti
 
 from __future__ import annotations
 
+import collections
 import itertools
-import operator
 import os
 import struct
 import time
@@ -19,7 +19,15 @@ from mcap.writer import CompressionType, Writer
 
 from dct.core.errors import DctError
 from dct.core.version import __version__
-from dct.record.batch import BATCH_ENCODING, BATCH_SCHEMA, BATCH_TOPIC, encode_batches, file_descriptor_set
+from dct.record.batch import (
+    BATCH_ENCODING,
+    BATCH_SCHEMA,
+    BATCH_TOPIC,
+    StepBlock,
+    encode_block,
+    file_descriptor_set,
+    stack_steps,
+)
 from dct.record.messages import episode_message, train_update_message
 from dct.record.scene import ENCODING as SCENE_ENCODING
 from dct.record.scene import ScenePainter, published_schema
@@ -71,21 +79,6 @@ def _vectors(a: np.ndarray) -> list[bytes]:
     return orjson.dumps(a, option=_NUMPY)[2:-2].split(b"],[")
 
 
-_STACKED = (
-    *_STATE_FIELDS, "t_s", "delay_ms", "dropped", "sinr_db", "adjacency", "episode", "step", "collided",
-    "safety_delta_mps2",
-)
-
-
-def _stacked(steps: list[StepArrays]) -> dict[str, np.ndarray | None]:
-    """The fields encode_steps reads, each concatenated over the block's steps along the env axis."""
-    columns = zip(*map(operator.attrgetter(*_STACKED), steps), strict=True)
-    return {
-        name: parts[0] if len(parts) == 1 or parts[0] is None else np.concatenate(parts)
-        for name, parts in zip(_STACKED, columns, strict=True)
-    }
-
-
 _HEAD = b'{"env":%d,"episode":%d,"step":%d,'
 _STATE = (
     _HEAD + b'"t_s":%b,' + b"".join(b'"%s":[%%b],' % k.encode() for k in STATE_VECTORS) + b'"has_predecessor":[%b],'
@@ -99,13 +92,6 @@ def _by_receiver(a: np.ndarray, dtype) -> np.ndarray:
     """(E, sender, receiver) -> C-contiguous (E, receiver, sender): row r of env e is a[e, :, r]
     (orjson serialises C-contiguous arrays only)."""
     return np.ascontiguousarray(np.swapaxes(a, 1, 2), dtype=dtype)
-
-
-def _first_envs(arrays: StepArrays, n: int) -> StepArrays:
-    """`arrays` of envs 0..n-1 only (views, not copies)."""
-    new = object.__new__(StepArrays)
-    new.__dict__.update({k: None if v is None else v[:n] for k, v in arrays.__dict__.items()})
-    return new
 
 
 def partial_path(path: Path) -> Path:
@@ -158,7 +144,15 @@ def encode_steps(steps: list[StepArrays]) -> list[tuple[str, bytes]]:
     per field for the whole block and cut into per-message templates: numpy's and orjson's per-call
     overheads are paid once per block instead of once per message.
     """
-    n_envs, block = steps[0].episode.shape[0], _stacked(steps)
+    return encode_stacked(stack_steps(steps), [a.active for a in steps], steps[0].episode.shape[0])
+
+
+def encode_stacked(
+    stacked: dict[str, np.ndarray | None], actives: list[np.ndarray | None], n_envs: int
+) -> list[tuple[str, bytes]]:
+    """encode_steps of the first `n_envs` envs of a stacked block (batch.stack_steps) with each step's `active`."""
+    n_steps, n_envs = len(actives), min(n_envs, stacked["episode"].shape[1])
+    block = {k: None if v is None else v[:, :n_envs].reshape(n_steps * n_envs, *v.shape[2:]) for k, v in stacked.items()}
     # one rounding over all state fields at once: numpy's per-call overhead dominates at small E
     state = np.array([block[name] for name in _STATE_FIELDS], dtype=np.float64)  # (F, R, N)
     undefined = np.isnan(state[_N_FULL:]).all(axis=0)  # (R, N): no predecessor
@@ -190,7 +184,7 @@ def encode_steps(steps: list[StepArrays]) -> list[tuple[str, bytes]]:
         safety = np.where(undefined, 0.0, block["safety_delta_mps2"].astype(np.float64))
         extra, template = (_vectors(_round(safety, 6)),), _STATE_SAFETY
 
-    env_of_row = list(range(n_envs)) * len(steps)
+    env_of_row = list(range(n_envs)) * n_steps
     heads = list(zip(env_of_row, episode, step, strict=True))
     state_msgs = [
         template % row for row in zip(
@@ -200,9 +194,9 @@ def encode_steps(steps: list[StepArrays]) -> list[tuple[str, bytes]]:
     ]
     edges = [b",".join(edge_texts[lo:hi]) for lo, hi in zip(edge_cuts[:-1], edge_cuts[1:], strict=True)]
     rows = range(len(heads))
-    if any(arrays.active is not None for arrays in steps):
+    if any(active is not None for active in actives):
         rows = np.flatnonzero(np.concatenate([
-            np.ones(n_envs, dtype=bool) if arrays.active is None else arrays.active for arrays in steps
+            np.ones(n_envs, dtype=bool) if active is None else active[:n_envs] for active in actives
         ])).tolist()
     out: list[tuple[str, bytes]] = []
     for r in rows:
@@ -245,12 +239,12 @@ class _MessageSink:
             chunk = writer._Writer__chunk_builder
             self._packed = chunk is not None and hasattr(getattr(chunk, "record_writer", None), "_buffer")
 
-    def add(self, messages: list[tuple[int, int, bytes, int]]) -> None:
-        """(channel id, log time ns, data, publish time ns) in order."""
+    def add(self, messages: list[tuple[int, int, bytes | memoryview, int]]) -> None:
+        """(channel id, log time ns, data (bytes or a 1-byte-item view), publish time ns) in order."""
         w = self._writer
         if not self._packed:
             for channel, log_ns, data, publish_ns in messages:
-                w.add_message(channel, log_ns, data, publish_ns)
+                w.add_message(channel, log_ns, bytes(data), publish_ns)
             return
         stats, chunk, limit = w._Writer__statistics, w._Writer__chunk_builder, w._Writer__chunk_size
         counts, indices, pack = stats.channel_message_counts, chunk.message_indices, _MESSAGE_HEAD.pack
@@ -260,28 +254,40 @@ class _MessageSink:
             stats.message_start_time = first if stats.message_count == 0 else min(first, stats.message_start_time)
             stats.message_end_time = max(last, stats.message_end_time)
             stats.message_count += len(messages)
-        buf = chunk.record_writer._buffer
-        pos = buf.tell()
-        for channel, log_ns, data, publish_ns in messages:
-            counts[channel] += 1
+        k, n = 0, len(messages)
+        while k < n:  # one pass per chunk: the messages up to the one that fills it, then the chunk's books
+            buf = chunk.record_writer._buffer
+            pos = buf.tell()
+            first = k
+            offsets, parts = [], []
+            while k < n:
+                channel, log_ns, data, publish_ns = messages[k]
+                offsets.append(pos)
+                size = len(data)
+                # head and data apart: a batch's data is a view of the encoder's buffer, not copied here
+                parts += (pack(_MESSAGE_OPCODE, 22 + size, channel, 0, log_ns, publish_ns), data)
+                pos += 31 + size
+                k += 1
+                if pos > limit:
+                    break
+            buf.write(b"".join(parts))
+            segment = messages[first:k]
+            times = [m[1] for m in segment]
             if chunk.num_messages == 0:
-                chunk.message_start_time = chunk.message_end_time = log_ns
-            elif log_ns < chunk.message_start_time:
-                chunk.message_start_time = log_ns
-            elif log_ns > chunk.message_end_time:
-                chunk.message_end_time = log_ns
-            index = indices.get(channel)
-            if not index:
-                index = indices[channel] = _PackedIndex(channel_id=channel, records=[])
-            index.records.append((log_ns, pos))
-            chunk.num_messages += 1
-            record = pack(_MESSAGE_OPCODE, 22 + len(data), channel, 0, log_ns, publish_ns) + data
-            buf.write(record)
-            pos += len(record)
+                chunk.message_start_time, chunk.message_end_time = min(times), max(times)
+            else:
+                chunk.message_start_time = min(chunk.message_start_time, *times)
+                chunk.message_end_time = max(chunk.message_end_time, *times)
+            chunk.num_messages += len(segment)
+            for (channel, log_ns, _, _), offset in zip(segment, offsets, strict=True):
+                index = indices.get(channel)
+                if not index:
+                    index = indices[channel] = _PackedIndex(channel_id=channel, records=[])
+                index.records.append((log_ns, offset))
+            for channel, count in collections.Counter(m[0] for m in segment).items():
+                counts[channel] += count
             if pos > limit:
                 w._Writer__finalize_chunk()
-                buf = chunk.record_writer._buffer  # the builder starts a fresh buffer
-                pos = buf.tell()
 
 
 class McapRecorder:
@@ -291,12 +297,12 @@ class McapRecorder:
 
     The first `json_envs` envs of a step (the watched ones: the shipped Foxglove layout plots env 0)
     go to the four JSON step topics (encode_steps); the others, in one /platoon/batch message per
-    step (batch.encode_batches), which costs a fraction of theirs at large E (issue 35).
+    step (batch.encode_block), which costs a fraction of theirs at large E (issue 35).
 
-    Step messages are encoded in blocks of `block_steps` steps, and every other
-    write, attachment and `close` first writes the pending block, so the file holds the records in
-    the order they were given. write_step keeps references to the arrays until then: callers must
-    not change them afterwards (the env makes fresh arrays every step).
+    Step messages are encoded in blocks of `block_steps` steps: write_step copies the step's arrays
+    into the block's pre-allocated buffers (batch.StepBlock), so the caller may reuse them at once,
+    and every other write, attachment and `close` first writes the pending block, so the file holds
+    the records in the order they were given.
 
     Callers pass simulation times; every record is stamped `time_base_ns` (the run's wall-clock
     start) later, so the viewer's clock reads the date of the run. `chunk_size` (uncompressed bytes)
@@ -336,8 +342,10 @@ class McapRecorder:
         self._sink = _MessageSink(self._writer)
         self._block_steps = max(1, int(block_steps))
         self._json_envs = max(0, int(json_envs))
-        # (arrays or None, stamp ns, publish ns, None or a ready (channel, data)), written by _flush_steps
-        self._pending: list[tuple[StepArrays | None, int, int, tuple[int, bytes] | None]] = []
+        # (the step's env count or None, stamp ns, publish ns, None or a ready (channel, data)), in file
+        # order; the steps' arrays are copied into _block as they come (written by _flush_steps)
+        self._pending: list[tuple[int | None, int, int, tuple[int, bytes] | None]] = []
+        self._block: StepBlock | None = None
         self._schema_ids: dict[str, int] = {}
         self._channels: dict[str, int] = {}
         for topic, schema in json_schemas().items():
@@ -398,7 +406,13 @@ class McapRecorder:
         for topic in STEP_TOPICS:
             self._check_time(topic, log_time_ns)
         stamp_ns, publish_ns = self.time_base_ns + log_time_ns, time.time_ns()
-        self._pending.append((arrays, stamp_ns, publish_ns, None))
+        if self._block is None or not self._block.add(arrays):
+            self._flush_steps()  # another vector env (or a full block): the pending steps first
+            if self._block is None or not self._block.add(arrays):
+                self._block = StepBlock(arrays, self._block_steps)
+                if not self._block.add(arrays):
+                    raise DctError("a step's arrays do not match their own shapes (StepArrays fields of one step)")
+        self._pending.append((arrays.episode.shape[0], stamp_ns, publish_ns, None))
         if self._scene is not None:
             for topic, name, data in self._scene.encode(arrays, stamp_ns):
                 channel = self._channels.get(topic)
@@ -406,34 +420,45 @@ class McapRecorder:
                     self._flush_steps()  # a new channel's record follows the messages before it
                     channel = self._channels[topic] = self._new_scene_channel(topic, name)
                 self._pending.append((None, stamp_ns, publish_ns, (channel, data)))
-        if len(self._pending) >= self._block_steps:
+        if len(self._block) >= self._block_steps:
             self._flush_steps()
 
     def _flush_steps(self) -> None:
-        """Encode and write the pending block: step entries (arrays) and ready messages, in the order given."""
+        """Encode and write the pending block: step entries and ready messages, in the order given."""
         if not self._pending:
             return
         pending, self._pending = self._pending, []
-        channels = [self._channels[topic] for topic in STEP_TOPICS]
-        steps = [arrays for arrays, *_ in pending if arrays is not None]
-        n_json = self._json_envs
-        watched = [a if a.episode.shape[0] <= n_json else _first_envs(a, n_json) for a in steps]
-        encoded = iter(encode_steps(watched) if watched and n_json else ())
-        batches = iter(encode_batches(steps, n_json) if steps else ())
-        messages = []
-        for arrays, stamp_ns, publish_ns, ready in pending:
-            if arrays is None:
+        block = self._block
+        encoded: list = []
+        batches: list = []
+        if block is not None and len(block):
+            stacked, actives = block.stacked(), block.actives
+            if self._json_envs:
+                encoded = encode_stacked(stacked, actives, self._json_envs)
+            batches = encode_block(stacked, actives, self._json_envs)
+            self._sink.add(self._records(pending, actives, iter(encoded), iter(batches)))
+            block.clear()
+        else:
+            self._sink.add(self._records(pending, [], iter(()), iter(())))
+
+    def _records(self, pending: list, actives: list, encoded, batches) -> list[tuple[int, int, bytes | memoryview, int]]:
+        """The pending entries' messages as (channel, log ns, data, publish ns), in file order."""
+        n_json, channels = self._json_envs, [self._channels[topic] for topic in STEP_TOPICS]
+        steps = iter(actives)
+        messages: list[tuple[int, int, bytes | memoryview, int]] = []
+        for n_envs, stamp_ns, publish_ns, ready in pending:
+            if n_envs is None:
                 messages.append((ready[0], stamp_ns, ready[1], publish_ns))
                 continue
-            active = arrays.active
-            envs = min(n_json, arrays.episode.shape[0]) if active is None else int(np.count_nonzero(active[:n_json]))
+            active = next(steps)
+            envs = min(n_json, n_envs) if active is None else int(np.count_nonzero(active[:n_json]))
             for _ in range(envs):
-                for channel in channels:  # encode_steps yields STEP_TOPICS in order, env by env
+                for channel in channels:  # encode_stacked yields STEP_TOPICS in order, env by env
                     messages.append((channel, stamp_ns, next(encoded)[1], publish_ns))
             batch = next(batches)
             if batch is not None:
                 messages.append((self._batch_channel(), stamp_ns, batch, publish_ns))
-        self._sink.add(messages)
+        return messages
 
     def _batch_channel(self) -> int:
         """/platoon/batch's channel, registered when its first message is written (a log of watched
