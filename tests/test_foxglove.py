@@ -314,11 +314,45 @@ def test_logging_the_scene_or_not_is_the_same_experiment_and_method() -> None:
 
     dumps = [load_recipe("recipes/quickstart.yaml", [f"record.scene={v}"]).model_dump(mode="json")
              for v in ("null", "false", "true")]
+    dumps.append(load_recipe("recipes/quickstart.yaml", ["record.scene_envs=[0,3]"]).model_dump(mode="json"))
+    old = json.loads(json.dumps(dumps[0]))
+    del old["record"]["scene_envs"]  # a run resolved before the field existed
+    assert method_key(old) == method_key(dumps[0])
     assert len({json.dumps(comparable_recipe(d), sort_keys=True) for d in dumps}) == 1
     assert len({method_key(d) for d in dumps}) == 1
     other = load_recipe("recipes/quickstart.yaml", ["record.every_step=false"]).model_dump(mode="json")
     assert method_key(other) != method_key(dumps[0])  # only the scene is left out
     assert "scene: null" in recipe_to_yaml(load_recipe("recipes/quickstart.yaml"))
+
+
+def test_the_scene_draws_the_chosen_envs_only_whatever_the_env_count() -> None:
+    """At E = 42 the scene costs what it costs at E = 1: env 0 by default, or the envs chosen, each
+    only while it logs (active) and where the run has it."""
+    from dataclasses import replace
+
+    from dct.record.options import scene_painter
+    from dct.record.scene import ScenePainter
+
+    def topics(painter, arrays) -> list[str]:
+        return [topic for topic, _, _ in painter.encode(arrays, 0)]
+
+    wide, narrow = make_arrays(n_envs=42), make_arrays(n_envs=1)
+    default = scene_painter(load_recipe("recipes/quickstart.yaml"))
+    assert default.envs == (0,)
+    assert topics(default, wide) == topics(default, narrow) == ["/scene/env0", "/tf"]
+    chosen = scene_painter(load_recipe("recipes/quickstart.yaml", ["record.scene_envs=[3,0,3,50]"]))
+    assert chosen.envs == (3, 0, 50)
+    assert topics(chosen, wide) == ["/scene/env3", "/tf", "/scene/env0", "/tf"]  # no env 50 at E = 42
+    active = np.ones(42, dtype=bool)
+    active[3] = False
+    assert topics(chosen, replace(wide, active=active)) == ["/scene/env0", "/tf"]
+    # env 3's messages are those the painter makes of env 3 alone
+    one = ScenePainter(length_m=4.0, envs=(3,)).encode(wide, 5)
+    alone = ScenePainter(length_m=4.0).env_messages(
+        3, wide.position_m[3], wide.spacing_error_m[3], wide.adjacency[3] != 0, wide.dropped[3], 5)
+    assert one == alone
+    with pytest.raises(Exception, match="scene_envs"):
+        load_recipe("recipes/quickstart.yaml", ["record.scene_envs=[]"])
 
 
 def test_error_colours_run_green_yellow_red_and_the_time_base_is_the_run_start() -> None:
@@ -337,7 +371,7 @@ def test_training_logs_obey_the_rules_and_a_resumed_run_keeps_its_clock(algo, ru
     from tests.test_train import TINY
 
     dct("train", "recipes/quickstart.yaml", *TINY, "--set", f"algo.name={algo}", "--set", "record.scene=true",
-        "--max-steps", "100", "-q")
+        "--set", "record.scene_envs=[0,1]", "--max-steps", "100", "-q")
     run = find_run(runs_dir, list_runs(runs_dir, kind="train")[0]["id"])
     dct("train", "--resume", run.id, "--max-steps", "200", "-q")
     first, second = read_log(run.dir / "log.mcap"), read_log(run.dir / "log-001.mcap")

@@ -184,12 +184,12 @@ def compare_table(
 
 def method_key(resolved: dict) -> str:
     """What makes two runs the same method: the resolved recipe without its root seed and without
-    record.scene (logging the 3D view changes no number)."""
+    record.scene and record.scene_envs (logging the 3D view changes no number)."""
     import orjson
 
     same = {k: v for k, v in resolved.items() if k != "seed"}
     if isinstance(same.get("record"), dict):
-        same["record"] = {k: v for k, v in same["record"].items() if k != "scene"}
+        same["record"] = {k: v for k, v in same["record"].items() if k not in ("scene", "scene_envs")}
     return orjson.dumps(same, option=orjson.OPT_SORT_KEYS).decode()
 
 

@@ -416,6 +416,12 @@ class RecordConfig(_Section):
         None, description="also log the 3D view (/scene/env<e>, /tf) for Foxglove's 3D panel; "
         "unset: on for evaluation logs, off for training logs (which run far longer)",
     )
+    scene_envs: list[Annotated[int, Field(ge=0)]] = Field(
+        default_factory=lambda: [0], min_length=1, max_length=64,
+        description="the envs of a vector run the 3D view draws (default env 0, the one the shipped Foxglove "
+        "layout follows), so its cost does not grow with the run's env count; an index a run does not have "
+        "is not drawn; every env's steps are logged all the same, and `dct scene RUN --env E` draws any later",
+    )
 
 
 class Recipe(_Section):

@@ -21,9 +21,10 @@ def scene_on(recipe: Recipe, kind: str | None) -> bool:
     return recipe.record.scene if recipe.record.scene is not None else kind == "eval"
 
 
-def scene_painter(recipe: Recipe) -> ScenePainter:
-    """The 3D scene of the recipe's platoon."""
-    return ScenePainter(length_m=recipe.platoon.length_m)
+def scene_painter(recipe: Recipe, envs: list[int] | None = None) -> ScenePainter:
+    """The 3D scene of the recipe's platoon, drawing `envs` (None: the recipe's record.scene_envs)."""
+    chosen = recipe.record.scene_envs if envs is None else envs
+    return ScenePainter(length_m=recipe.platoon.length_m, envs=tuple(dict.fromkeys(int(e) for e in chosen)))
 
 
 def recorder_options(recipe: Recipe, run_info: dict) -> dict:

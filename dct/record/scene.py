@@ -6,8 +6,11 @@ The messages are built with foxglove-sdk's types and written protobuf-encoded wi
 package publishes (`foxglove.messages.<Type>.get_schema()`): the viewer reads them with the very
 definitions it knows, so a field it expects can never be missing.
 
+The painter draws the envs it is given (`envs`, record.scene_envs: env 0 unless a recipe picks
+others), not every env of a vector run, so the scene costs the same at E = 42 as at E = 1.
+
 Frames: `world` -> `env<e>` (the road of env e, x along the road, offset `lane_spacing_m` per env
-so a vector run's platoons lie side by side) -> `env<e>/leader` (moves with the leader: a 3D panel
+so the drawn platoons lie side by side) -> `env<e>/leader` (moves with the leader: a 3D panel
 that follows it keeps the platoon in view). Topics: `/scene/env<e>` (one SceneUpdate per env step)
 and `/tf` (one FrameTransforms per env step).
 """
@@ -60,13 +63,14 @@ def _point(x: float, z: float) -> fm.Point3:
 
 @dataclass(frozen=True)
 class ScenePainter:
-    """Turns StepArrays into the scene messages of every active env (see the module docstring).
+    """Turns StepArrays into the scene messages of the envs in `envs` (see the module docstring).
 
     Building the sdk's objects is most of the cost, so what does not move is built once: the error
     colours are `_LEVELS` shades (|spacing error| steps of full scale / (_LEVELS - 1), 5 cm at 3 m), the
     road is a strip in the leader's frame, and every box shares one size."""
 
     length_m: float
+    envs: tuple[int, ...] = (0,)  # the envs drawn (record.scene_envs): the cost does not grow with E
     width_m: float = 1.8
     height_m: float = 1.5
     lane_spacing_m: float = 6.0
@@ -88,17 +92,21 @@ class ScenePainter:
         level[..., 0] = _LEVELS + 1
         return level
 
+    def draws(self, env: int) -> bool:
+        """Whether env `env` is one the painter draws."""
+        return env in self.envs
+
     def encode(self, arrays: StepArrays, stamp_ns: int) -> list[tuple[str, str, bytes]]:
-        """(topic, schema name, protobuf bytes) of the scene and transforms of every active env."""
+        """(topic, schema name, protobuf bytes) of the scene and transforms of each drawn env (`envs`)
+        that the step has and logs (`active`); only those envs' arrays are read."""
         n_envs = arrays.episode.shape[0]
-        active = range(n_envs) if arrays.active is None else np.flatnonzero(arrays.active).tolist()
-        position = np.asarray(arrays.position_m, dtype=np.float64).tolist()
-        shade = self.shade_indices(arrays.spacing_error_m).tolist()
-        used = np.asarray(arrays.adjacency) != 0
-        lost = np.asarray(arrays.dropped, dtype=bool)
         out = []
-        for e in active:
-            out += self._env(e, position[e], shade[e], used[e], lost[e], stamp_ns)
+        for e in self.envs:
+            if e >= n_envs or (arrays.active is not None and not arrays.active[e]):
+                continue
+            out += self.env_messages(e, arrays.position_m[e], arrays.spacing_error_m[e],
+                                     np.asarray(arrays.adjacency[e]) != 0, np.asarray(arrays.dropped[e], dtype=bool),
+                                     stamp_ns)
         return out
 
     def env_messages(

@@ -53,8 +53,8 @@ def check_drawable(run_dir: Path) -> list[Path]:
 def write_scene_sidecar(
     run_dir: Path, painter: ScenePainter, advance: Callable[[int], None] | None = None
 ) -> tuple[Path, int]:
-    """Draw every logged env step of the run into run_dir/scene.mcap; (its path, steps drawn).
-    Raises InputError as check_drawable does, or when the log holds no env step."""
+    """Draw every logged step of the painter's envs (`painter.envs`) into run_dir/scene.mcap; (its path,
+    env steps drawn). Raises InputError as check_drawable does, or when the log holds no step of them."""
     run_dir = Path(run_dir)
     segments = check_drawable(run_dir)
     out = run_dir / SIDECAR
@@ -75,6 +75,8 @@ def write_scene_sidecar(
             pending: dict[int, dict[str, dict]] = {}  # env -> topic -> message of the step being gathered
             for segment in segments:
                 for topic, log_ns, msg in iter_messages(segment, _TOPICS):
+                    if not painter.draws(msg["env"]):
+                        continue
                     gathered = pending.setdefault(msg["env"], {})
                     gathered[topic] = msg
                     if topic != "/comm/adjacency":  # the last of an env step's messages
@@ -97,7 +99,9 @@ def write_scene_sidecar(
                         advance(1)
             writer.finish()
         if steps == 0:
-            raise InputError(f"{run_dir.name}: its log holds no env steps to draw (record.every_step was off?)")
+            envs = ", ".join(str(e) for e in painter.envs)
+            raise InputError(f"{run_dir.name}: its log holds no steps of env {envs} to draw "
+                             "(record.every_step was off, or the run has no such env?)")
         os.replace(partial, out)
     finally:
         partial.unlink(missing_ok=True)

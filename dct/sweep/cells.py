@@ -88,10 +88,11 @@ def validate_cells(spec: SweepSpec, base: dict) -> dict[str, bool]:
 
 
 def comparable_recipe(data: dict) -> dict:
-    """A recipe's resolved form without its name and record.scene (whether the 3D view was logged
-    changes no number): two training runs with equal forms are the same experiment (used to reuse
+    """A recipe's resolved form without its name, record.scene and record.scene_envs (whether and which
+    3D view was logged changes no number): two training runs with equal forms are the same experiment (used to reuse
     another sweep's training)."""
     dump = recipe_from_dict(data).model_dump(mode="json")
     dump.pop("name", None)
     dump.get("record", {}).pop("scene", None)
+    dump.get("record", {}).pop("scene_envs", None)
     return dump
