@@ -21,6 +21,9 @@ import tempfile
 import time
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from summary import add_row  # noqa: E402  (benchmarks/ is not a package)
+
 ROOT = Path(__file__).resolve().parents[1]
 RATIO_TARGET = 3.0  # x the typer/rich/pydantic import
 IDLE_TARGET_S = 0.8
@@ -89,8 +92,15 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=9)
     ap.add_argument("--json", action="store_true", help="print the figures as JSON")
+    ap.add_argument("--summary", type=Path, help="append the headline ratios to this file (run_all.py)")
     args = ap.parse_args()
     res = measure(max(1, args.repeats))
+    med = res["median_s"]
+    add_row(args.summary, "dct --help vs python -c pass (bench_cli.py)", res["ratio_to_python_pass"]["dct --help"], "",
+            None, f"{med['dct --help']:.3f} vs {med['python -c pass']:.3f} s wall, median of {res['repeats']}")
+    ratio = res["ratio_to_typer_rich_pydantic"]["dct --help"]
+    add_row(args.summary, "dct --help vs import typer, rich, pydantic (bench_cli.py)", ratio, "<= 3", ratio <= RATIO_TARGET,
+            f"{med['dct --help']:.3f} vs {med['import typer, rich, pydantic']:.3f} s wall, median of {res['repeats']}")
     if args.json:
         print(json.dumps(res, indent=2))
         return 0

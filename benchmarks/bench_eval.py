@@ -7,12 +7,14 @@ of its parts and the floor that no policy or logging change can go below (the sa
 zero-cost controller and no logging), and the budgeted episode again under sim.kernel numpy (the default
 is numba where it imports).
 
-Repetitions are interleaved (logged, scene, bare, logged, ...), figures are medians of process CPU
-time (time spent descheduled on a loaded machine does not count; the fsync at close does not either),
-and the load average is printed with them.
+Repetitions are interleaved (logged, scene, bare, logged, ...; at E = 42, pairs that take turns which
+goes first, after an untimed pair), figures are medians of process CPU time (time spent descheduled on
+a loaded machine does not count; the fsync at close does not either), printed with their spread and
+the load average.
 
-    python benchmarks/bench_eval.py [--algo path-cacc] [--repeats 7] [--policy NAME | --run RUN_ID [--runs-dir DIR]]
+    python benchmarks/bench_eval.py [--algo path-cacc] [--repeats 7] [--e42-repeats 9] [--policy NAME | --run RUN_ID]
     python benchmarks/bench_eval.py --only-budgeted [--budget-repeats 3]   # the budgeted case alone
+    python benchmarks/bench_eval.py --skip-e1 --skip-budgeted               # logging at E = 42 alone
 
 The budgeted case's policy is the shipped `quickstart-dct-marl-s0` (the paper-faithful quickstart recipe
 at 100k steps) unless --run names a trained quickstart run or --policy another shipped policy.
@@ -22,21 +24,26 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import gc
 import os
 import statistics
+import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-from dct.agents.threads import set_torch_threads
-from dct.channel.kernel import resolve_kernel
-from dct.controllers.factory import make_controller
-from dct.core.recipe import load_recipe, recipe_from_dict
-from dct.loops.evaluate import run_episodes
-from dct.record.scene import ScenePainter
-from dct.record.writer import McapRecorder, NullRecorder
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from summary import add_row  # noqa: E402  (benchmarks/ is not a package)
+
+from dct.agents.threads import set_torch_threads  # noqa: E402
+from dct.channel.kernel import resolve_kernel  # noqa: E402
+from dct.controllers.factory import make_controller  # noqa: E402
+from dct.core.recipe import load_recipe, recipe_from_dict  # noqa: E402
+from dct.loops.evaluate import run_episodes  # noqa: E402
+from dct.record.scene import ScenePainter  # noqa: E402
+from dct.record.writer import McapRecorder, NullRecorder  # noqa: E402
 
 PAPER_S = 3.7  # the paper's 600-step simulation on a quad-core i5 (sec. VI)
 BUDGET_S = PAPER_S / 20
@@ -69,8 +76,11 @@ def timed(spent: dict[str, float], targets: list[tuple[object, str, str]]):
             setattr(owner, name, original)
 
 
-def budget_parts() -> list[tuple[object, str, str]]:
-    """What the budgeted episode's table splits out; indentation = nested in the row above."""
+def budget_parts(kernel: str) -> list[tuple[object, str, str]]:
+    """What the budgeted episode's table splits out under sim.kernel `kernel`; indentation = nested in
+    the row above. Under numba the env calls compiled kernels in place of the numpy functions (the
+    mailbox's post and read are one compiled call, the safety filter runs inside the compiled
+    dynamics step), so the rows time those calls: no row stands for a function the kernel skips."""
     import libsumo
 
     from dct.agents.numpy_policy import NumpyPolicy
@@ -80,23 +90,27 @@ def budget_parts() -> list[tuple[object, str, str]]:
     from dct.platoon.features import FeatureBuilder
     from dct.sim.sumo_backend import SumoSimulator
 
-    compiled = []
-    if resolve_kernel(None) == "numba":  # the numpy act's default then: its features as one kernel call
+    if kernel == "numba":
         from dct.agents.numba_policy import CompiledFeatures
+        from dct.platoon import numba_kernels
 
-        compiled = [(CompiledFeatures, "__call__", "  features (eq. 17)")]
+        features = [(CompiledFeatures, "__call__", "  features (eq. 17)")]  # the numpy act's default then
+        mailbox = [(NumbaMailbox, "post_read", "  mailbox post + read (one compiled call)")]
+        dynamics = [(numba_kernels, "dynamics_step", "  safety layer + lag model (one compiled call)")]
+    else:
+        features = [(FeatureBuilder, "__call__", "  features (eq. 17)")]
+        mailbox = [(Mailbox, "post_read", "  mailbox post + read"), (Mailbox, "post", "    mailbox post")]
+        dynamics = [(VecPlatoonEnv, "_apply_safety", "  safety layer")]
     return [
         (NumpyPolicy, "__call__", "act() (numpy policy)"),
-        (FeatureBuilder, "__call__", "  features (eq. 17)"),
-        *compiled,
+        *features,
         (VecPlatoonEnv, "step", "env.step"),
         (SumoSimulator, "step", "  SUMO (setSpeed, step, positions)"),
         (libsumo, "simulationStep", "    libsumo.simulationStep"),
         (Cv2xChannel, "transmit", "  C-V2X channel"),
-        (Mailbox, "post", "  mailbox post"),
-        (NumbaMailbox, "post", "  mailbox post"),  # its own post (sim.kernel numba): the same row
-        (VecPlatoonEnv, "_observe", "  observation (mailbox read, radar)"),
-        (VecPlatoonEnv, "_apply_safety", "  safety layer"),
+        *mailbox,
+        (VecPlatoonEnv, "_observe", "  observation (own state, radar)"),
+        *dynamics,
         (McapRecorder, "write_step", "MCAP write_step (encode, write)"),
         (McapRecorder, "close", "MCAP close"),
     ]
@@ -143,22 +157,49 @@ def classical(args, tmp: Path) -> None:
     print(f"  scene overhead       {scene / log:7.3f} x   (on the logged eval)")
 
 
+def spread(values: list[float]) -> str:
+    """min / quartiles / max of a few figures, as the bench prints a spread."""
+    q1, q2, q3 = statistics.quantiles(values, n=4, method="inclusive") if len(values) > 1 else values * 3
+    return f"min {min(values):.3f}, quartiles {q1:.3f} / {q2:.3f} / {q3:.3f}, max {max(values):.3f}"
+
+
 def logging_at_e42(args, tmp: Path) -> None:
     """Logging on vs off when 42 platoons run at once: the quickstart's test split (its 42 NGSIM leaders, one
-    batch), a classical controller, every step of every platoon logged."""
+    batch), a classical controller, every step of every platoon logged. One untimed pair first (numba's
+    cache, imports), then `--e42-repeats` pairs taking turns which goes first (ABBA), a garbage collection
+    before each episode; the ratio is of the medians, and the pairs' own ratios give its spread."""
     recipe = load_recipe(QUICKSTART, [f"algo.name={args.algo}", "eval.profiles=[]", "eval.splits=[test]",
                                       "eval.seeds=[0]"])
+
+    def logged_episode(k: int) -> float:
+        gc.collect()
+        return one_episode(recipe, make_controller(recipe), _fresh(tmp, f"e42-{k}"))[0]
+
+    def bare_episode() -> float:
+        gc.collect()
+        return one_episode(recipe, make_controller(recipe), None)[0]
+
+    logged_episode(-1), bare_episode()  # warm-up, not timed
     logged, bare = [], []
-    for k in range(args.repeats):  # interleaved so machine noise hits both alike
-        logged.append(one_episode(recipe, make_controller(recipe), _fresh(tmp, f"e42-{k}"))[0])
-        bare.append(one_episode(recipe, make_controller(recipe), None)[0])
+    for k in range(args.e42_repeats):
+        if k % 2:
+            bare.append(bare_episode())
+            logged.append(logged_episode(k))
+        else:
+            logged.append(logged_episode(k))
+            bare.append(bare_episode())
     log, no = statistics.median(logged), statistics.median(bare)
+    pairs = [a / b for a, b in zip(logged, bare, strict=True)]
     print(f"E = 42 (the quickstart's test split in one batch), {args.algo}, {recipe.channel.model} channel, "
-          f"sim.kernel {resolve_kernel(recipe.sim.kernel)}, CPU s, median of {args.repeats}; {_load()}")
-    print(f"  with MCAP logging    {log:7.3f} s")
-    print(f"  without logging      {no:7.3f} s")
+          f"sim.kernel {resolve_kernel(recipe.sim.kernel)}, CPU s, median of {args.e42_repeats} pairs taking turns; "
+          f"{_load()}")
+    print(f"  with MCAP logging    {log:7.3f} s   ({spread(logged)})")
+    print(f"  without logging      {no:7.3f} s   ({spread(bare)})")
     verdict = "met" if log / no <= 1.10 else "missed"
-    print(f"  logging overhead     {log / no:7.3f} x   (target <= 1.10: {verdict})")
+    print(f"  logging overhead     {log / no:7.3f} x   (target <= 1.10: {verdict}; "
+          f"{(log - no) * 1e3:.0f} ms per episode; the pairs' own ratios: {spread(pairs)})")
+    add_row(args.summary, "logging on vs off, E = 42 (bench_eval.py)", log / no, "<= 1.10", log / no <= 1.10,
+            f"{log:.3f} vs {no:.3f} s CPU, median of {args.e42_repeats} pairs; pairs {min(pairs):.3f}-{max(pairs):.3f}x")
 
 
 def policy_controllers(args, recipe):
@@ -240,7 +281,7 @@ def budgeted(args, tmp: Path) -> None:
     runs, torch_runs, floors, numpy_kernel = [], [], [], []
     for k in range(args.budget_repeats):  # interleaved: numpy policy (with its table), torch, numpy kernel, floor
         spent: dict[str, float] = {}
-        with timed(spent, budget_parts()):
+        with timed(spent, budget_parts(kernel)):
             cpu, wall = one_episode(recipe, fast, _fresh(tmp, f"b{k}"))
         runs.append((cpu, wall, spent))
         torch_runs.append(one_episode(recipe, slow, _fresh(tmp, f"t{k}"))[0])
@@ -266,8 +307,10 @@ def budgeted(args, tmp: Path) -> None:
     print(f"  episode, numpy policy, sim.kernel numpy {numpy_kernel_cpu:7.3f} s CPU   "
           f"(sim.kernel {kernel} {numpy_kernel_cpu / cpu:.2f}x faster)")
     print(f"  floor: zero-cost controller, no logging {floor:7.3f} s CPU   ({floor / BUDGET_S:.1f}x the target)")
+    add_row(args.summary, "budgeted episode vs its 0.19 s target (bench_eval.py)", cpu / BUDGET_S, "<= 1",
+            cpu <= BUDGET_S, f"{cpu:.3f} s CPU, median of {args.budget_repeats}; sim.kernel {kernel}")
     print("  per step (CPU us; indented rows are part of the row above; timer overhead ~1 us a row):")
-    for label in dict.fromkeys(label for _, _, label in budget_parts()):
+    for label in dict.fromkeys(label for _, _, label in budget_parts(kernel)):
         print(f"    {label:38s} {spent.get(label, 0.0) / steps * 1e6:7.0f}")
     top = ("act() (numpy policy)", "env.step", "MCAP write_step (encode, write)", "MCAP close")
     rest = cpu - sum(spent.get(k, 0.0) for k in top)
@@ -286,6 +329,8 @@ def main() -> None:
                     help="the shipped policy of the budgeted case when no --run is given (dct policies)")
     ap.add_argument("--runs-dir", type=Path, default=Path(os.environ.get("DCT_RUNS_DIR", "runs")))
     ap.add_argument("--budget-repeats", type=int, default=3)
+    ap.add_argument("--summary", type=Path, help="append the headline ratios to this file (run_all.py)")
+    ap.add_argument("--e42-repeats", type=int, default=9, help="pairs (logged, bare) of the E = 42 part")
     ap.add_argument("--skip-budgeted", action="store_true", help="no budgeted case")
     ap.add_argument("--skip-e42", action="store_true", help="no logging overhead at E = 42")
     ap.add_argument("--skip-e1", action="store_true", help="no E = 1 classical episode (logging, scene)")

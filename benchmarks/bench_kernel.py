@@ -25,6 +25,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_eval import timed  # noqa: E402  (benchmarks/ is not a package)
+from summary import add_row  # noqa: E402
 
 from dct.core.recipe import recipe_from_dict  # noqa: E402
 from dct.data.leaders import resolve_profile  # noqa: E402
@@ -90,6 +91,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=1200, help="vector steps per measurement")
     ap.add_argument("--repeats", type=int, default=5, help="median of this many, interleaved")
+    ap.add_argument("--summary", type=Path, help="append the headline ratios to this file (run_all.py)")
     args = ap.parse_args()
     t0 = time.perf_counter()
     run_case("numba", {"model": "cv2x"}, 75.0, 1, 2)  # compiles, or loads numba's on-disk cache
@@ -106,6 +108,9 @@ def main() -> None:
             ref = statistics.median(r.get(label, 0.0) for r in runs["numpy"]) / args.steps * 1e6
             fast = statistics.median(r.get(label, 0.0) for r in runs["numba"]) / args.steps * 1e6
             print(f"  {label:36s} {ref:8.0f} {fast:8.0f} {ref / fast:13.2f}x")
+            if label == "env.step":
+                add_row(args.summary, f"compiled vs numpy env step, {name} (bench_kernel.py)", ref / fast, ">= 3",
+                        ref / fast >= 3, f"{ref:.0f} vs {fast:.0f} us CPU per vector step, median of {args.repeats}")
 
 
 if __name__ == "__main__":
