@@ -311,11 +311,11 @@ def budgeted(args, tmp: Path) -> None:
             cpu <= BUDGET_S, f"{cpu:.3f} s CPU, median of {args.budget_repeats}; sim.kernel {kernel}")
     print("  per step (CPU us; indented rows are part of the row above; timer overhead ~1 us a row):")
     for label in dict.fromkeys(label for _, _, label in budget_parts(kernel)):
-        print(f"    {label:38s} {spent.get(label, 0.0) / steps * 1e6:7.0f}")
+        print(f"    {label:46s} {spent.get(label, 0.0) / steps * 1e6:7.0f}")
     top = ("act() (numpy policy)", "env.step", "MCAP write_step (encode, write)", "MCAP close")
     rest = cpu - sum(spent.get(k, 0.0) for k in top)
-    print(f"    {'the rest (loop, finite check, traces)':38s} {rest / steps * 1e6:7.0f}")
-    print(f"    {'total':38s} {cpu / steps * 1e6:7.0f}")
+    print(f"    {'the rest (loop, finite check, traces)':46s} {rest / steps * 1e6:7.0f}")
+    print(f"    {'total':46s} {cpu / steps * 1e6:7.0f}")
 
 
 def main() -> None:

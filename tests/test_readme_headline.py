@@ -121,7 +121,21 @@ def test_the_readme_fits_one_screenful_of_sections() -> None:
     lines = README.read_text(encoding="utf-8").splitlines()
     assert len(lines) <= 220
     headings = [line for line in lines if line.startswith("## ")]
-    assert headings == ["## Two commands", "## Headline", "## A tour", "## Where to go next"]
+    assert headings == ["## Two commands", "## Headline", "## A tour", "## Performance", "## Where to go next"]
+
+
+def test_the_readme_performance_figures_are_the_performance_page_figures() -> None:
+    """The README quotes the performance page's table (issue 35): every figure in its table is in the
+    page's, so the two cannot drift apart."""
+    text = README.read_text(encoding="utf-8")
+    section = text.split("## Performance", 1)[1].split("\n## ", 1)[0]
+    ((header, rows),) = markdown_tables(section)
+    page = (ROOT / "docs" / "reference" / "performance.md").read_text(encoding="utf-8")
+    page_table = page.split("| what | figure | target | printed by |", 1)[1].split("\n\n", 1)[0]
+    page_figures = set(re.findall(r"\d[\d,.]*×", page_table))
+    quoted = {f for row in rows for f in re.findall(r"\d[\d,.]*×", row[1])}
+    assert header[:2] == ["what", "figure"] and len(quoted) >= 5
+    assert quoted <= page_figures, quoted - page_figures
 
 
 @pytest.mark.parametrize("marker", [START, END])
