@@ -113,8 +113,10 @@ def test_sigint_leaves_readable_log_last_checkpoint_and_interrupted_status(tmp_p
     env = {**os.environ, "DCT_RUNS_DIR": str(runs_dir)}
     cmd = [sys.executable, "-m", "dct.cli.main", "train", "recipes/quickstart.yaml", *TINY, "-q"]
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    writing = lambda: any(p.stat().st_size > 0 for p in runs_dir.glob("*/log.mcap.partial"))  # noqa: E731
-    wait_for(writing, 120, "the training to write its log", every_s=0.2)  # it is really training
+    # it is really training: its registry entry counts env steps (a log header alone can precede minutes
+    # of numba compilation on a cold cache, and a stop then leaves no step to read)
+    stepping = lambda: any((row.get("env_steps") or 0) > 0 for row in list_runs(runs_dir)) if runs_dir.is_dir() else False  # noqa: E731
+    wait_for(stepping, 600, "the training to take its first env steps", every_s=0.2)
     time.sleep(2.0)
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=120)
