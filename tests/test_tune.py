@@ -141,6 +141,19 @@ def test_constraints_decide_the_best_trial():
     assert len(study._finished(st)) == 6  # a trial's own error counts against the budget
 
 
+def _assert_study_artefacts(run_dir, out, trials: int) -> tuple[dict, dict]:
+    """A finished study's run directory holds every artefact, its summary counts `trials` finished trials,
+    and the tuned recipe at `out` carries the best trial's parameters; returns (summary, tuned recipe)."""
+    for name in ("study.db", "trials.csv", "trials.json", "importance.json", "summary.json", "best.yaml"):
+        assert (run_dir / name).is_file(), name
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["trials_finished"] == trials
+    tuned = load_recipe_dict(out)
+    for path, value in summary["best"]["params"].items():
+        assert space.get_path(tuned, path) == value
+    return summary, tuned
+
+
 @pytest.mark.slow
 def test_cli_tune_writes_recipe_resumes_and_is_reproducible(runs_dir, tmp_path):
     from tests.test_cli import dct
@@ -151,15 +164,10 @@ def test_cli_tune_writes_recipe_resumes_and_is_reproducible(runs_dir, tmp_path):
         "--out", str(out), "-q")  # fmt: skip
     [row] = json.loads(dct("runs", "--json").output)
     run_dir = runs_dir / row["id"]
-    for name in ("study.db", "trials.csv", "trials.json", "importance.json", "summary.json", "best.yaml"):
-        assert (run_dir / name).is_file(), name
-    summary = json.loads((run_dir / "summary.json").read_text())
-    assert summary["trials_finished"] == 3 and summary["default"]["number"] == 0
-    tuned = load_recipe_dict(out)
+    summary, tuned = _assert_study_artefacts(run_dir, out, trials=3)
+    assert summary["default"]["number"] == 0
     assert tuned["name"] == "demo-path-cacc-tuned"
     assert tuned["leader"]["window_steps"] == 600  # the source file's text: --set overrides are not baked in
-    for path, value in summary["best"]["params"].items():
-        assert space.get_path(tuned, path) == value
     assert len((run_dir / "trials.csv").read_text().splitlines()) == 1 + 3
     dct("tune", "--resume", row["id"][:24], "--trials", "5", "-j", "1", "--out", str(out), "-q")
     rows = json.loads((run_dir / "trials.json").read_text())
@@ -192,20 +200,14 @@ def test_cli_tunes_a_yardstick_from_its_defaults(algo, runs_dir, tmp_path):
     dct("tune", "recipes/demo/path-cacc.yaml", *sets, "--trials", "2", "-j", "1", "--episodes-per-profile", "1",
         "--out", str(out), "-q")  # fmt: skip
     [row] = json.loads(dct("runs", "--json").output)
-    run_dir = runs_dir / row["id"]
-    for name in ("study.db", "trials.csv", "trials.json", "importance.json", "summary.json", "best.yaml"):
-        assert (run_dir / name).is_file(), name
-    summary = json.loads((run_dir / "summary.json").read_text())
-    assert summary["algo"] == algo and summary["trials_finished"] == 2
+    summary, tuned = _assert_study_artefacts(runs_dir / row["id"], out, trials=2)
+    assert summary["algo"] == algo
     default = CONFIGS[algo](name=algo)
     assert summary["default"]["params"]["algo.r_input"] == default.r_input
     assert summary["default"]["params"]["algo.fallback.kp"] == default.fallback.kp
     assert summary["default"]["collisions"] == 0 and summary["default"]["mean_s"] > 0
-    tuned = load_recipe_dict(out)
     assert tuned["algo"]["name"] == algo and tuned["name"] == f"demo-{algo}-tuned"
     recipe_from_dict(tuned)  # a valid recipe
-    for path, value in summary["best"]["params"].items():
-        assert space.get_path(tuned, path) == value
 
 
 def test_cli_tune_refuses_bad_yardstick_input_in_one_line(runs_dir, tmp_path):
