@@ -14,7 +14,7 @@ import torch
 
 from dct.analysis.checkpoint_curve import SET_TAG, collision_free_from, first_at_quality
 from dct.core.errors import CheckpointError
-from dct.loops.checkpoint_evals import CheckpointSelection, parse_checkpoints
+from dct.loops.checkpoint_evals import EVAL_SET, CheckpointSelection, eval_sets, parse_checkpoints
 from dct.loops.evaluate import total_eval_steps
 from dct.loops.stress import stress_recipe, stress_steps
 from dct.record.checkpoint import checkpoint_times, load_checkpoint
@@ -80,6 +80,24 @@ def test_the_stress_suite_is_its_leaders_not_also_the_recipes_test_split():
     r = stress_recipe(recipe, "nominal", True)
     assert r.eval.splits == []
     assert total_eval_steps(r) == stress_steps(recipe, ["nominal"], [True], None, [0])
+
+
+@pytest.mark.parametrize("splits", [[], ["train"], ["test"], ["train", "test"]])
+def test_a_checkpoint_set_always_adds_the_test_split_and_its_help_says_so(splits):
+    import inspect
+
+    from dct.cli.eval_cmd import eval_command
+
+    recipe = make_recipe(eval={"profiles": ["i80_0400_veh2139"], "splits": splits}, leader={"window_steps": 50})
+    sets = eval_sets(recipe, stress=False)
+    assert list(sets) == [EVAL_SET]
+    evaluated = sets[EVAL_SET].eval
+    assert evaluated.splits.count("test") == 1 and [s for s in evaluated.splits if s != "test"] == [
+        s for s in splits if s != "test"
+    ]
+    assert evaluated.profiles == ["i80_0400_veh2139"]  # the recipe's own leaders stay
+    help_text = inspect.signature(eval_command).parameters["checkpoint"].default.help
+    assert "test split always added" in help_text, help_text
 
 
 # --------------------------------------------------------------------------- time to quality

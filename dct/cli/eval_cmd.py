@@ -32,7 +32,8 @@ def eval_command(
         None, "--checkpoint", help="with --run: which checkpoint(s). STEP: that one (default: the last; a damaged "
         "last one is refused, name another). `all`, or a range FIRST:LAST of env steps (both ends included, either "
         "optional: 100000: is every checkpoint from 100k on; 100k works too): one eval run per checkpoint on the "
-        "recipe's eval set plus its test split, and one on the stress leaders; then `dct checkpoints ID` shows the curve",
+        "recipe's eval set with the test split always added (--set eval.splits=[] or eval.profiles=... does not drop "
+        "it, unlike in a plain eval), and one on the stress leaders; then `dct checkpoints ID` shows the curve",
     ),
     stress: bool = typer.Option(
         True, "--stress/--no-stress", help="with a set of checkpoints: also evaluate each on the stress leaders"
@@ -70,6 +71,8 @@ def eval_command(
 
     With --checkpoint all (or FIRST:LAST) every (selected) checkpoint is evaluated, each as its own eval
     run, and --set applies to every one (e.g. --set sim.backend=numpy: bit-exact with SUMO, and cheaper).
+    Those evals always include the test split, whatever eval.splits or eval.profiles say, so that every
+    point of the curve in `dct checkpoints` has its test-split S_i.
     """
     from dct.analysis.loaders import run_label
     from dct.cli.checkpoints_cmd import eval_checkpoint_set
