@@ -154,6 +154,30 @@ def test_the_dmpc_qp_stays_feasible_on_the_bundled_profiles():
     assert min(np.nanmin(t.gap_m[:, 1:]) for t in traces) > recipe.algo.min_gap_m
 
 
+def test_dmpc_kalman_never_reaches_its_acc_fallback_so_tuning_leaves_those_gains_out():
+    """In `degraded: kalman` dmpc-cacc drives its QP on every step and its ACC fallback gains act only on a
+    QP that OSQP fails, so dct/tune/space.py does not search them there. That holds while the QP stays
+    feasible on the hardest stress case: a 30 m/s emergency brake to standstill in a total blackout, where
+    the fallback gains, however far apart, leave every step unchanged."""
+    from dct.loops.stress import stress_recipe
+    from dct.tune import space
+
+    base = make_recipe(algo={"name": "dmpc-cacc", "degraded": "kalman"}, leader={"window_steps": 300})
+    recipe = stress_recipe(base, "blackout", True, leaders=["stress-brake-30-0"])
+    spec = EpisodeSpec(resolve_profile("stress-brake-30-0", recipe.leader, recipe.platoon.dt_s), 0)
+    runs = []
+    for kp, kv in ((0.05, 0.1), (1.5, 2.5)):  # the corners of the fallback's search range
+        r = recipe.model_copy(update={"algo": recipe.algo.model_copy(update={
+            "fallback": recipe.algo.fallback.model_copy(update={"kp": kp, "kv": kv})})})  # fmt: skip
+        ctl = make_controller(r)
+        (trace,) = drive_batch(r, ctl, 0, [spec])
+        assert ctl.qp_solves > 0 and ctl.qp_fallbacks == 0  # the brake makes bounds bind, and OSQP solves them
+        assert trace.adjacency.sum() == 0 and not trace.collided.any()  # no packet all along, no collision
+        runs.append(trace)
+    np.testing.assert_array_equal(runs[0].gap_m, runs[1].gap_m)
+    assert not any(".fallback." in p.path for p in space.space_for(recipe.algo))
+
+
 def test_dmpc_uses_the_broadcast_plan_and_loses_it_with_the_packet():
     recipe = make_recipe(algo={"name": "dmpc-cacc"}, leader={"source": "ngsim", "profiles": BUNDLED[:1]})
     ctl = make_controller(recipe)

@@ -126,6 +126,9 @@ TUNABLE = tuple(SPACES)
 def space_for(algo) -> tuple[Param, ...]:
     """The fields a study of this algo section tunes: its method's space less the degraded mode it does not
     drive (`degraded: acc` leaves the Kalman filter unused, `kalman` the ACC fallback gains)."""
+    # under kalman the fallback gains drive nothing, except dmpc-cacc's on a QP that OSQP fails to solve: that
+    # never happens on the stress suite in any of its channel conditions (tests/test_yardsticks.py pins the
+    # hardest, an emergency brake in a total blackout), so a study there would search gains no trial uses
     unused = {DEGRADED_ACC: ".kalman.", DEGRADED_KALMAN: ".fallback."}.get(getattr(algo, "degraded", None))
     return tuple(p for p in SPACES[algo.name] if unused is None or unused not in p.path)
 
