@@ -49,32 +49,32 @@ def _kalman(prefix: str = "algo.kalman") -> tuple[Param, ...]:
     )
 
 
-# max_age_ms stops at 500 ms: the recipes' channel.max_age_ms drops older samples before any controller sees them
+def _switched() -> tuple[Param, ...]:
+    """What every V2V controller with the switch rule shares: the age at which it degrades, and both degraded
+    modes (space_for keeps the one a recipe drives)."""
+    # max_age_ms stops at 500 ms: the recipes' channel.max_age_ms drops older samples before any controller sees them
+    return (Param("algo.max_age_ms", 50.0, 500.0), *_fallback(), *_kalman())
+
+
 _BY_SECTION: dict[type, tuple[Param, ...]] = {
     AccConfig: _fallback("algo"),
     PathCaccConfig: (
         Param("algo.c1", 0.0, 1.0),
         Param("algo.xi", 0.5, 3.0),
         Param("algo.omega_n", 0.2, 3.0, log=True),
-        Param("algo.max_age_ms", 50.0, 500.0),
-        *_fallback(),
-        *_kalman(),
+        *_switched(),
     ),
     PloegCaccConfig: (
         Param("algo.kp", 0.05, 1.5, log=True),
         Param("algo.kd", 0.1, 2.5, log=True),
-        Param("algo.max_age_ms", 50.0, 500.0),
-        *_fallback(),
-        *_kalman(),
+        *_switched(),
     ),
     LqrCaccConfig: (
         Param("algo.q_speed", 0.1, 10.0, log=True),
         Param("algo.q_accel", 0.0, 1.0),
         Param("algo.r_input", 0.003, 1.0, log=True),
         Param("algo.pred_accel_decay", 0.0, 0.98),
-        Param("algo.max_age_ms", 50.0, 500.0),
-        *_fallback(),
-        *_kalman(),
+        *_switched(),
     ),
     DmpcCaccConfig: (
         Param("algo.horizon_steps", 5, 40, integer=True),
@@ -82,9 +82,7 @@ _BY_SECTION: dict[type, tuple[Param, ...]] = {
         Param("algo.r_input", 0.003, 1.0, log=True),
         Param("algo.r_delta", 0.0, 1.0),
         Param("algo.pred_accel_decay", 0.0, 0.98),
-        Param("algo.max_age_ms", 50.0, 500.0),
-        *_fallback(),
-        *_kalman(),
+        *_switched(),
     ),
     DwocConfig: (
         Param("algo.predecessors", 1, 4, integer=True),
@@ -94,9 +92,7 @@ _BY_SECTION: dict[type, tuple[Param, ...]] = {
         Param("algo.age_scale_ms", 20.0, 1000.0, log=True),
         Param("algo.loss_window_steps", 1, 50, log=True, integer=True),
         Param("algo.hop_decay", 0.05, 1.0),
-        Param("algo.max_age_ms", 50.0, 500.0),
-        *_fallback(),
-        *_kalman(),
+        *_switched(),
     ),
     DcaccConfig: (
         Param("algo.kp", 0.05, 1.5, log=True),
