@@ -222,6 +222,14 @@ class LearnerBackbone:
             penalty = penalty - (alpha * out.gate_entropy).mean()
         return penalty
 
+    def critic_step(self, b: dict[str, torch.Tensor], y: torch.Tensor, stats: dict[str, float]) -> None:
+        """One step of the twin critic on the TD targets y (B, A): the squared error's mean per twin, summed
+        over the twins; its loss and gradient norm go to `stats`."""
+        q = self.critic(b["critic"], b["action"])  # (twins, B, A)
+        critic_loss = ((q - y) ** 2).mean(dim=(1, 2)).sum()
+        stats["critic"] = critic_loss.item()
+        stats["grad_critic"] = self._step(self.opt_critic, critic_loss, self.critic.parameters())
+
     def _step(self, opt: torch.optim.Optimizer, loss: torch.Tensor, params, clip: bool = True) -> float:
         params = list(params)
         opt.zero_grad(set_to_none=True)

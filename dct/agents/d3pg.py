@@ -58,10 +58,7 @@ class D3pg(LearnerBackbone):
             ).action
             q_next = self.critic_target(b["next_critic"], nxt).min(dim=0).values
             y = self.reward(b) + self.train.gamma * self.bootstrap(b) * q_next
-        q = self.critic(b["critic"], b["action"])
-        critic_loss = ((q - y) ** 2).mean(dim=(1, 2)).sum()
-        stats["critic"] = critic_loss.item()
-        stats["grad_critic"] = self._step(self.opt_critic, critic_loss, self.critic.parameters())
+        self.critic_step(b, y, stats)
 
         # actor: deterministic policy gradient through the gate's chosen messages
         self.critic.requires_grad_(False)

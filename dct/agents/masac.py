@@ -56,10 +56,7 @@ class MaSac(LearnerBackbone):
             nxt = self.policy(b, explore=True, prefix="next_")
             q_next = self.critic_target(b["next_critic"], nxt.action).min(dim=0).values
             y = self.reward(b) + gamma * not_done * (q_next - self.log_alpha.exp() * nxt.log_prob)
-        q = self.critic(b["critic"], b["action"])  # (twins, B, A)
-        critic_loss = ((q - y) ** 2).mean(dim=(1, 2)).sum()
-        stats["critic"] = critic_loss.item()
-        stats["grad_critic"] = self._step(self.opt_critic, critic_loss, self.critic.parameters())
+        self.critic_step(b, y, stats)
 
         # line 11: actor (eq. 9-10) with agent i's fresh action, then the entropy coefficient
         self.critic.requires_grad_(False)
