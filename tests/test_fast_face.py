@@ -14,6 +14,10 @@ ROOT = Path(__file__).resolve().parents[1]
 HEAVY = ("torch", "ray", "matplotlib", "pandas", "pyarrow", "optuna", "libsumo", "traci", "sumolib")
 # not heavy packages, but each costs a large share of the --help budget (3x `import typer, rich, pydantic`)
 SLOW = ("numpy", "dct.core.recipe", "dct.record.reader")
+# what `dct runs` needs but listing the commands does not: the method registry builds the recipe's pydantic
+# models at import, the run registry loads YAML, hashing and sockets (dct.cli.common reads the choice names
+# of --status and --kind from dct.analysis.names instead)
+NOT_FOR_HELP = ("dct.methods", "dct.registry", "dct.core.section", "yaml", "pydantic.main", "rich.progress")
 
 
 def imported_modules(args: list[str], tmp_path: Path, env: dict[str, str] | None = None) -> tuple[set[str], str]:
@@ -39,6 +43,8 @@ def test_cheap_commands_import_no_heavy_package(args, tmp_path):
     assert loaded(names, HEAVY) == []
     assert loaded(names, SLOW) == []
     assert ("Commands" in out) if args == ["--help"] else ("0 run(s)" in out or out.strip() == "[]")
+    if args == ["--help"]:
+        assert loaded(names, NOT_FOR_HELP) == []
 
 
 @pytest.mark.slow  # a process
@@ -57,7 +63,7 @@ def test_tab_completion_works_and_stays_light(tmp_path):
     names, out = imported_modules([], tmp_path, {"_DCT_COMPLETE": "complete_bash", "COMP_WORDS": "dct ru",
                                                  "COMP_CWORD": "1"})
     assert out.split() == ["runs"]
-    assert loaded(names, HEAVY) == [] and loaded(names, SLOW) == []
+    assert loaded(names, HEAVY) == [] and loaded(names, SLOW) == [] and loaded(names, NOT_FOR_HELP) == []
     names, out = imported_modules([], tmp_path, {"_DCT_COMPLETE": "complete_bash",
                                                  "COMP_WORDS": "dct compare --stat ", "COMP_CWORD": "3"})
     assert out.split() == ["mean", "iqm"]
@@ -81,6 +87,19 @@ def test_cli_choice_names_are_the_analysis_names():
     assert tuple(METRICS) == METRIC_NAMES
     assert STATS == CLI_STATS == tuple(s.value for s in StatName)
     assert tuple(m.value for m in MetricName) == tuple(METRICS)
+
+
+def test_cli_run_status_and_kind_names_are_the_registry_names():
+    from typing import get_args
+
+    from dct.analysis.names import DERIVED_STATUS_NAMES, RUN_KIND_NAMES, RUN_STATUS_NAMES
+    from dct.cli.common import RunKindName, RunStatus
+    from dct.registry import STATUSES, RunKind
+
+    assert RUN_STATUS_NAMES == STATUSES and get_args(RunKind) == RUN_KIND_NAMES
+    assert not set(DERIVED_STATUS_NAMES) & set(STATUSES)
+    assert tuple(s.value for s in RunStatus) == (*STATUSES, *DERIVED_STATUS_NAMES)
+    assert tuple(k.value for k in RunKindName) == get_args(RunKind)
 
 
 def test_stress_leader_names_load_on_demand():

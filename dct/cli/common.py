@@ -87,11 +87,10 @@ MetricName = choices("name", _metric_names())  # the class name shows in --help:
 
 
 def _registry_choices() -> tuple[type[enum.Enum], type[enum.Enum]]:
-    from typing import get_args
+    # the names only: dct.registry itself loads YAML, hashing and sockets that --help does not need
+    from dct.analysis.names import DERIVED_STATUS_NAMES, RUN_KIND_NAMES, RUN_STATUS_NAMES
 
-    from dct.registry import STATUSES, RunKind
-
-    return choices("RunStatus", (*STATUSES, "stale", "damaged", "corrupt")), choices("RunKindName", get_args(RunKind))
+    return choices("RunStatus", (*RUN_STATUS_NAMES, *DERIVED_STATUS_NAMES)), choices("RunKindName", RUN_KIND_NAMES)
 
 
 RunStatus, RunKindName = _registry_choices()

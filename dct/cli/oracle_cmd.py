@@ -9,7 +9,6 @@ import typer
 from rich.table import Table
 
 from dct.cli.common import Overrides, RunsDir, console, resolve_source, runs_dir_default, user_errors
-from dct.cli.progress import step_progress
 
 
 def oracle_command(
@@ -32,6 +31,7 @@ def oracle_command(
     like any method. A QP that fails names its episode and no bound is recorded.
     """
     from dct.analysis.bound import TEST, TRAIN, gap_to_bound, mean_s
+    from dct.cli.progress import step_progress
     from dct.core.errors import RecipeError
     from dct.loops.evaluate import total_eval_steps
     from dct.loops.oracle import oracle_recipe, run_oracles

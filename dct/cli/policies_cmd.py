@@ -17,16 +17,12 @@ from dct.cli.common import (
     torch_single_thread,
     user_errors,
 )
-from dct.methods import RADAR_AND_V2V, V2V_ONLY, V2V_RADAR_BASE
 
 app = typer.Typer(
     help="The trained policies shipped with dct (evaluate one with `dct eval --policy NAME`), and "
     "`dct policies export` to ship a training run's checkpoint in the same format.",
     invoke_without_command=True,
 )
-
-
-_SHORT = {RADAR_AND_V2V: "radar", V2V_ONLY: "V2V only", V2V_RADAR_BASE: "base radar"}  # narrow terminals
 
 
 def _num(x) -> str:
@@ -46,6 +42,7 @@ def policies_command(
     what `dct eval --policy METHOD` and `dct yardsticks --policy METHOD` run, every seed."""
     if ctx.invoked_subcommand is not None:
         return
+    from dct.methods import RADAR_AND_V2V, V2V_ONLY, V2V_RADAR_BASE  # the recipe models: not at --help
     from dct.policies.catalog import (
         policy_senses,
         recommended,
@@ -54,6 +51,7 @@ def policies_command(
         shipped_root,
     )
 
+    short = {RADAR_AND_V2V: "radar", V2V_ONLY: "V2V only", V2V_RADAR_BASE: "base radar"}  # narrow terminals
     with user_errors():
         policies = shipped_policies(folder)
         families = recommended(folder)
@@ -74,7 +72,7 @@ def policies_command(
         m, ev = p.meta, p.meta.get("eval") or {}
         test = ev.get("test") or {}
         star = " *" if p.name in marked else ""  # its method's recommended family: what --policy METHOD runs
-        cells = [p.name, m.get("label", m["method"]) + star, senses[p.name] if wide else _SHORT.get(senses[p.name], senses[p.name]),
+        cells = [p.name, m.get("label", m["method"]) + star, senses[p.name] if wide else short.get(senses[p.name], senses[p.name]),
                  *((m["seed"], f"{m['env_steps']:,}{' +state' if p.has_state else ''}", m.get("recipe", ""),
                     m.get("channel", "")) if wide else ()),
                  f"{_num(ev.get('mean_string_stability'))} / {_num(test.get('mean_string_stability'))}" if ev else ""]

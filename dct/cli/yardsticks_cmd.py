@@ -9,7 +9,6 @@ import typer
 from rich.table import Table
 
 from dct.cli.common import Overrides, RunsDir, console, runs_dir_default, user_errors
-from dct.cli.progress import step_progress
 
 
 def yardsticks_command(
@@ -32,6 +31,7 @@ def yardsticks_command(
     the mean S_i over all CAVs; CAV2-5 is a secondary column. Every evaluation is a registry run, reused
     by later calls on the same episodes.
     """
+    from dct.cli.progress import step_progress
     from dct.core.errors import RecipeError
     from dct.core.recipe import load_recipe
     from dct.loops.evaluate import total_eval_steps
