@@ -14,10 +14,11 @@ ROOT = Path(__file__).resolve().parents[1]
 HEAVY = ("torch", "ray", "matplotlib", "pandas", "pyarrow", "optuna", "libsumo", "traci", "sumolib")
 # not heavy packages, but each costs a large share of the --help budget (3x `import typer, rich, pydantic`)
 SLOW = ("numpy", "dct.core.recipe", "dct.record.reader")
-# what `dct runs` needs but listing the commands does not: the method registry builds the recipe's pydantic
-# models at import, the run registry loads YAML, hashing and sockets (dct.cli.common reads the choice names
-# of --status and --kind from dct.analysis.names instead)
-NOT_FOR_HELP = ("dct.methods", "dct.registry", "dct.core.section", "yaml", "pydantic.main", "rich.progress")
+# what listing the commands does not need: the method registry builds the recipe's pydantic models at import
+# (dct.core.section), the run registry (which `dct runs` needs) loads YAML, hashing and sockets; dct.cli.common
+# reads the choice names of --status and --kind from dct.analysis.names instead. (pydantic.main is typer's own
+# business: its completion builds pydantic adapters for the options.)
+NOT_FOR_HELP = ("dct.methods", "dct.registry", "dct.core.section", "yaml", "rich.progress")
 
 
 def imported_modules(args: list[str], tmp_path: Path, env: dict[str, str] | None = None) -> tuple[set[str], str]:
