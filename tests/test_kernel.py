@@ -267,10 +267,20 @@ def test_cli_without_numba_the_default_runs_and_says_it_is_slower(no_numba, runs
 
 
 @pytest.mark.sumo
-def test_sumo_driven_background_is_bit_identical_under_both_kernels():
+def test_sumo_driven_background_is_bit_identical_under_both_kernels(monkeypatch):
     """SUMO's background vehicles come and go (slots turn valid and invalid): the compiled SPS counts only
-    the active ones and the platoon's reservations survive, as in the reference."""
+    the active ones and the platoon's reservations survive, as in the reference; the links and SPS of
+    every step are one compiled call (numba_links.links_and_sps), background interferers included."""
     pytest.importorskip("libsumo")
+    from dct.channel.cv2x import Cv2xChannel
+
+    rows, interferers = Cv2xChannel._background_rx_mw, []
+
+    def spy(self, env, *args):  # the reference's background rows: the compiled run must match them
+        interferers.append(env.size)
+        return rows(self, env, *args)
+
+    monkeypatch.setattr(Cv2xChannel, "_background_rx_mw", spy)
 
     def sumo_recipe(kernel):
         return recipe_from_dict({
@@ -280,7 +290,9 @@ def test_sumo_driven_background_is_bit_identical_under_both_kernels():
             "leader": {"profiles": [PROFILE], "window_steps": 150},
         })
 
-    ref, fast = drive(sumo_recipe("numpy"), 3, 150), drive(sumo_recipe("numba"), 3, 150)
+    ref = drive(sumo_recipe("numpy"), 3, 150)
+    assert sum(interferers) > 10  # background vehicles shared the platoon's resources on many steps
+    fast = drive(sumo_recipe("numba"), 3, 150)
     assert_bit_identical(ref, fast)
 
 

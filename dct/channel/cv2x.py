@@ -120,8 +120,10 @@ class Cv2xChannel:
         self._kernels = None  # kernel numpy: the reference _links; numba: dct.channel.numba_kernels
         if kernel == "numba":
             from dct.channel import numba_kernels  # numba is optional: imported only when this kernel runs
+            from dct.channel.numba_links import links_and_sps
 
             self._kernels = numba_kernels
+            self._links_and_sps = links_and_sps
             self._boxed = numba_kernels.BoxedStream()  # the stream as the kernels take it
             self._no_centre = np.empty(0)
             # rx_power_mw's Tx power + both antenna gains - A0, in its order of operations
@@ -252,23 +254,20 @@ class Cv2xChannel:
     def _links_numba(
         self, position_m: np.ndarray, tx_x_m: np.ndarray, tx_y_m: np.ndarray, active: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """_links compiled (dct.channel.numba_kernels): the same draws in the same order, the same numbers."""
-        cfg, n, rng, k = self.cfg, self.n_vehicles, self._rng, self._kernels
-        radio = self._radio
-        fading = rayleigh_power_gain((self.n_envs, n, n), rng)
-        resource = self.sps.resource
-        signal_mw, pair_env, pair_sender, pair_k, bg_env, bg_slot, bg_index = k.cv2x_signal(
-            position_m, self.shadow_pp_db, fading, resource, active, self._budget0_db, _DB_TO_NEPER, radio["exponent"],
-            MIN_DISTANCE_M,
+        """_links and then sps.advance in one compiled call (numba_links.links_and_sps): the same draws in the
+        same order, the same numbers. At E = 1 the ~25 numpy calls this replaces cost more than the links'
+        arithmetic."""
+        cfg, sps, radio = self.cfg, self.sps, self._radio
+        out = self._links_and_sps(
+            self._boxed(self._rng), position_m, tx_x_m, tx_y_m, np.ascontiguousarray(active, dtype=bool),
+            self.shadow_pp_db, self._odometer_m, self._shadow_bg_db, self._seen_at_m, sps.resource, sps.counter,
+            sps.n_subchannels, cfg.shadowing_std_db, cfg.shadowing_decorrelation_m, self._budget0_db, _DB_TO_NEPER,
+            radio["exponent"], MIN_DISTANCE_M, self._noise_mw, PER_SINR_DB, PER_VALUES, cfg.processing_ms,
+            SUBFRAME_MS, sps.n_resources, sps.n_cand, cfg.keep_probability, cfg.reselection_min,
+            cfg.reselection_max,
         )
-        bg_rows = (self._background_rx_mw(bg_env, bg_slot, tx_x_m, tx_y_m, position_m) if bg_env.size
-                   else np.zeros((0, n)))
-        subframe = resource[:, :n] // self.sps.n_subchannels
-        u = rng.random((self.n_envs, n, n))
-        return k.cv2x_deliver(
-            signal_mw, pair_env, pair_sender, pair_k, bg_index, bg_rows, self._noise_mw, PER_SINR_DB, PER_VALUES,
-            subframe, u, cfg.processing_ms, SUBFRAME_MS,
-        )
+        sps.settle(*out[3:], tx_x_m, tx_y_m, self._rng)
+        return out[:3]
 
     def _transmit_fused(self, position_m: np.ndarray) -> Transmission:
         """transmit of a running numpy-background scene as one compiled call (numba_kernels.cv2x_step): the
@@ -322,9 +321,8 @@ class Cv2xChannel:
 
         if self._kernels is None:
             delivered, delay_ms, sinr = self._links(position_m, tx_x_m, tx_y_m, active)
-        else:
+            self.sps.advance(active, tx_x_m, tx_y_m, rng)
+        else:  # SPS advances inside the same compiled call
             delivered, delay_ms, sinr = self._links_numba(position_m, tx_x_m, tx_y_m, active)
-
-        self.sps.advance(active, tx_x_m, tx_y_m, rng)
         self._prev_x_m, self._prev_y_m, self._prev_active = tx_x_m, tx_y_m, active
         return Transmission(delivered=delivered, delay_ms=delay_ms, sinr_db=sinr)

@@ -142,6 +142,7 @@ class SumoSimulator:
         self._bg_y = np.zeros((self.E, capacity))
         self._bg_valid = np.zeros((self.E, capacity), dtype=bool)
         self._bg_slot: dict[str, tuple[int, int]] = {}
+        self._bg_index: tuple[list[str], np.ndarray] | None = None  # _bg_ids' cache; None: stale
         self._bg_free: list[list[int]] = [list(range(capacity - 1, -1, -1)) for _ in range(self.E)]
         self._lane_offset_m = np.array([self.layout.lane_offset_m(k) for k in range(self.layout.n_lanes)])
         # the platoon lane is closed to background traffic, so it can change lanes only within one side
@@ -318,24 +319,38 @@ class SumoSimulator:
         return np.array(flat).reshape(self.E, self.N)
 
     def _read_background(self) -> None:
-        """Positions of the tracked background vehicles; lanes too where a side has 2+ lanes to change between."""
-        get_pos, x = libsumo.vehicle.getLanePosition, self._bg_x
-        for vid, (e, s) in self._bg_slot.items():
-            x[e, s] = get_pos(vid)
+        """Positions of the tracked background vehicles; lanes too where a side has 2+ lanes to change between.
+
+        One getter call per vehicle is libsumo's price; what this saves is the rest of the loop: the ids
+        and their flat slots are lists kept by _track_background, the values land in one fancy-index write
+        instead of a 2-d item assignment per vehicle (about half the cost of 150 vehicles at 75 veh/km)."""
+        ids, flat = self._bg_ids()
+        if not ids:
+            return
+        self._bg_x.reshape(-1)[flat] = list(map(libsumo.vehicle.getLanePosition, ids))
         if self._bg_can_change_lane:
-            get_lane, y, offset = libsumo.vehicle.getLaneIndex, self._bg_y, self._lane_offset_m
-            for vid, (e, s) in self._bg_slot.items():
-                y[e, s] = offset[get_lane(vid)]
+            lanes = list(map(libsumo.vehicle.getLaneIndex, ids))
+            self._bg_y.reshape(-1)[flat] = self._lane_offset_m[lanes]
+
+    def _bg_ids(self) -> tuple[list[str], np.ndarray]:
+        """The tracked background ids and their flat slot indices into the (E, capacity) arrays, in the
+        slot dict's order; rebuilt only after a vehicle came, left or the arrays grew."""
+        if self._bg_index is None:
+            width = self._bg_x.shape[1]
+            ids = list(self._bg_slot)
+            self._bg_index = ids, np.array([e * width + s for e, s in self._bg_slot.values()], dtype=np.int64)
+        return self._bg_index
 
     def _track_background(self) -> None:
         """Give each background vehicle that entered a fixed slot (the channel keeps its SPS state per slot)."""
-        for vid in libsumo.simulation.getArrivedIDList():
+        arrived, departed = libsumo.simulation.getArrivedIDList(), libsumo.simulation.getDepartedIDList()
+        for vid in arrived:
             slot = self._bg_slot.pop(vid, None)
             if slot is not None:
                 e, s = slot
                 self._bg_valid[e, s] = False
                 self._bg_free[e].append(s)
-        for vid in libsumo.simulation.getDepartedIDList():
+        for vid in departed:
             if not vid.startswith("bg"):
                 continue
             head = vid[2 : vid.index(".")]  # "bg{env}_{lane}.{n}"
@@ -347,6 +362,8 @@ class SumoSimulator:
             self._bg_valid[e, s] = True
             self._bg_y[e, s] = self._lane_offset_m[lane]  # its departure lane; see _read_background
         self._bg_steps = -1
+        if arrived or departed:
+            self._bg_index = None
 
     def _grow_background(self) -> None:
         old = self._bg_x.shape[1]
@@ -354,5 +371,6 @@ class SumoSimulator:
         self._bg_x = np.concatenate([self._bg_x, np.zeros((self.E, extra))], axis=1)
         self._bg_y = np.concatenate([self._bg_y, np.zeros((self.E, extra))], axis=1)
         self._bg_valid = np.concatenate([self._bg_valid, np.zeros((self.E, extra), dtype=bool)], axis=1)
+        self._bg_index = None  # the flat slots move with the width
         for free in self._bg_free:
             free[:0] = list(range(old + extra - 1, old - 1, -1))
