@@ -270,7 +270,8 @@ def test_cli_without_numba_the_default_runs_and_says_it_is_slower(no_numba, runs
 def test_sumo_driven_background_is_bit_identical_under_both_kernels(monkeypatch):
     """SUMO's background vehicles come and go (slots turn valid and invalid): the compiled SPS counts only
     the active ones and the platoon's reservations survive, as in the reference; the links and SPS of
-    every step are one compiled call (numba_links.links_and_sps), background interferers included."""
+    every step are one compiled call (numba_links.links_and_sps). A small resource pool (one subchannel
+    of 10 subframes) makes background vehicles share the platoon's resources, so their rows count too."""
     pytest.importorskip("libsumo")
     from dct.channel.cv2x import Cv2xChannel
 
@@ -284,14 +285,15 @@ def test_sumo_driven_background_is_bit_identical_under_both_kernels(monkeypatch)
 
     def sumo_recipe(kernel):
         return recipe_from_dict({
-            "name": "kernel", "algo": {"name": "acc"}, "channel": CV2X,
+            "name": "kernel", "algo": {"name": "acc"}, "channel": {"model": "cv2x",
+                                                                  "cv2x": {"subchannels": 1, "interval_ms": 10}},
             "sim": {"backend": "sumo", "envs": 1, "kernel": kernel,
                     "background": {"per_km": 60, "lanes": 2, "in_sumo": True}},
             "leader": {"profiles": [PROFILE], "window_steps": 150},
         })
 
     ref = drive(sumo_recipe("numpy"), 3, 150)
-    assert sum(interferers) > 10  # background vehicles shared the platoon's resources on many steps
+    assert len(interferers) > 10  # on many steps a background vehicle shared a platoon sender's resource
     fast = drive(sumo_recipe("numba"), 3, 150)
     assert_bit_identical(ref, fast)
 
