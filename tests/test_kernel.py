@@ -270,7 +270,7 @@ def test_cli_without_numba_the_default_runs_and_says_it_is_slower(no_numba, runs
 def test_sumo_driven_background_is_bit_identical_under_both_kernels(monkeypatch):
     """SUMO's background vehicles come and go (slots turn valid and invalid): the compiled SPS counts only
     the active ones and the platoon's reservations survive, as in the reference; the links and SPS of
-    every step are one compiled call (numba_links.links_and_sps). A small resource pool (one subchannel
+    every step are one compiled call (numba_kernels.links_and_sps). A small resource pool (one subchannel
     of 10 subframes) makes background vehicles share the platoon's resources, so their rows count too."""
     pytest.importorskip("libsumo")
     from dct.channel.cv2x import Cv2xChannel

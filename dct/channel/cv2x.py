@@ -120,10 +120,8 @@ class Cv2xChannel:
         self._kernels = None  # kernel numpy: the reference _links; numba: dct.channel.numba_kernels
         if kernel == "numba":
             from dct.channel import numba_kernels  # numba is optional: imported only when this kernel runs
-            from dct.channel.numba_links import links_and_sps
 
             self._kernels = numba_kernels
-            self._links_and_sps = links_and_sps
             self._boxed = numba_kernels.BoxedStream()  # the stream as the kernels take it
             self._no_centre = np.empty(0)
             # rx_power_mw's Tx power + both antenna gains - A0, in its order of operations
@@ -254,11 +252,10 @@ class Cv2xChannel:
     def _links_numba(
         self, position_m: np.ndarray, tx_x_m: np.ndarray, tx_y_m: np.ndarray, active: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """_links and then sps.advance in one compiled call (numba_links.links_and_sps): the same draws in the
-        same order, the same numbers. At E = 1 the ~25 numpy calls this replaces cost more than the links'
-        arithmetic."""
+        """_links and then sps.advance in one compiled call (numba_kernels.links_and_sps): the same draws in the
+        same order, the same numbers."""
         cfg, sps, radio = self.cfg, self.sps, self._radio
-        out = self._links_and_sps(
+        out = self._kernels.links_and_sps(
             self._boxed(self._rng), position_m, tx_x_m, tx_y_m, np.ascontiguousarray(active, dtype=bool),
             self.shadow_pp_db, self._odometer_m, self._shadow_bg_db, self._seen_at_m, sps.resource, sps.counter,
             sps.n_subchannels, cfg.shadowing_std_db, cfg.shadowing_decorrelation_m, self._budget0_db, _DB_TO_NEPER,

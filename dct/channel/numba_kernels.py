@@ -1,5 +1,8 @@
 """numba twins of the mailbox's post / read, the C-V2X link arithmetic (signal power to delivery) and SPS advance.
 
+One module, so that numba's cache (keyed on this file) never keeps a kernel compiled against an older
+version of another it calls.
+
 Each function repeats its numpy reference operation by operation, in the same order and with the same
 float expressions (no fastmath, so no reassociation or fused multiply-adds), which makes the results
 bit-identical; random numbers are drawn by the caller from the same numpy Generator in the same order,
@@ -337,6 +340,37 @@ def row_means(x):
 
 
 @numba.njit(**_JIT)
+def background_rows(rng, bg_env, bg_slot, position_m, tx_x_m, tx_y_m, odometer_m, shadow_bg_db, seen_at_m, std_db,
+                    decorrelation_m, budget0_db, db_to_neper, exponent, min_dist_m):
+    """Cv2xChannel._background_rx_mw: (P, N) power of the co-channel background transmitters (bg_env, bg_slot)
+    at every platoon receiver, their shadowing advanced lazily in place; the normals first, then the
+    fading, as the reference draws them."""
+    n = position_m.shape[1]
+    n_bg = bg_env.size
+    rows = np.zeros((n_bg, n))
+    if n_bg == 0:
+        return rows
+    z = rng.standard_normal((n_bg, n))
+    for p in range(n_bg):
+        e, b = bg_env[p], bg_slot[p]
+        for r in range(n):
+            link_odo_m = 0.5 * (odometer_m[e, n + b] + odometer_m[e, r])
+            sh = _ar1_shadow_db(shadow_bg_db[e, b, r], link_odo_m - seen_at_m[e, b, r], std_db, decorrelation_m,
+                                z[p, r])
+            shadow_bg_db[e, b, r] = sh
+            seen_at_m[e, b, r] = link_odo_m
+            rows[p, r] = sh  # the shadowing until the fading is drawn
+    fading = rng.exponential(1.0, (n_bg, n))
+    for p in range(n_bg):
+        e, b = bg_env[p], bg_slot[p]
+        for r in range(n):
+            dist_m = np.hypot(tx_x_m[e, n + b] - position_m[e, r], tx_y_m[e, n + b])
+            log_d = np.log(dist_m if (dist_m >= min_dist_m or dist_m != dist_m) else min_dist_m)  # np.maximum's NaN
+            rows[p, r] = fading[p, r] * np.exp(db_to_neper * (budget0_db - rows[p, r]) - exponent * log_d)
+    return rows
+
+
+@numba.njit(**_JIT)
 def cv2x_step(rng_box, position_m, centre_m, bg_x_m, bg_step_m, window_m, tx_y_m, prev_x_m, prev_y_m, active,
               upper, odometer_m, shadow_pp_db, shadow_bg_db, seen_at_m, resource, counter, n_subchannels,
               std_db, decorrelation_m, budget0_db, db_to_neper, exponent, min_dist_m, noise_mw, per_sinr_db,
@@ -388,26 +422,8 @@ def cv2x_step(rng_box, position_m, centre_m, bg_x_m, bg_step_m, window_m, tx_y_m
     fading = rng.exponential(1.0, (n_envs, n, n))
     signal, pair_env, pair_sender, pair_k, bg_env, bg_slot, bg_index = cv2x_signal(
         position_m, shadow_new, fading, resource, active, budget0_db, db_to_neper, exponent, min_dist_m)
-    n_bg = bg_env.size
-    bg_rows = np.zeros((n_bg, n))
-    if n_bg:  # _background_rx_mw of each co-channel background transmitter, once
-        z_bg = rng.standard_normal((n_bg, n))
-        for p in range(n_bg):
-            e, b = bg_env[p], bg_slot[p]
-            for r in range(n):
-                link_odo_m = 0.5 * (odometer_m[e, n + b] + odometer_m[e, r])
-                sh = _ar1_shadow_db(shadow_bg_db[e, b, r], link_odo_m - seen_at_m[e, b, r], std_db, decorrelation_m,
-                                    z_bg[p, r])
-                shadow_bg_db[e, b, r] = sh
-                seen_at_m[e, b, r] = link_odo_m
-                bg_rows[p, r] = sh  # the shadowing until the fading is drawn (the reference's order)
-        fading_bg = rng.exponential(1.0, (n_bg, n))
-        for p in range(n_bg):
-            e, b = bg_env[p], bg_slot[p]
-            for r in range(n):
-                dist_m = np.hypot(tx_x[e, n + b] - position_m[e, r], tx_y_m[e, n + b])
-                log_d = np.log(dist_m if (dist_m >= min_dist_m or dist_m != dist_m) else min_dist_m)
-                bg_rows[p, r] = fading_bg[p, r] * np.exp(db_to_neper * (budget0_db - bg_rows[p, r]) - exponent * log_d)
+    bg_rows = background_rows(rng, bg_env, bg_slot, position_m, tx_x, tx_y_m, odometer_m, shadow_bg_db, seen_at_m,
+                              std_db, decorrelation_m, budget0_db, db_to_neper, exponent, min_dist_m)
     subframe = np.empty((n_envs, n), dtype=np.int64)
     for e in range(n_envs):
         for i in range(n):
@@ -418,6 +434,36 @@ def cv2x_step(rng_box, position_m, centre_m, bg_x_m, bg_step_m, window_m, tx_y_m
     sps = sps_advance(rng, active, resource, counter, n_resources, n_cand, keep_probability, reselection_min,
                       reselection_max)
     return (tx_x, bg_new, shadow_new, delivered, delay_ms, sinr) + sps
+
+
+@numba.njit(**_JIT)
+def links_and_sps(rng_box, position_m, tx_x_m, tx_y_m, active, shadow_pp_db, odometer_m, shadow_bg_db, seen_at_m,
+                  resource, counter, n_subchannels, std_db, decorrelation_m, budget0_db, db_to_neper, exponent,
+                  min_dist_m, noise_mw, per_sinr_db, per_values, processing_ms, subframe_ms, n_resources, n_cand,
+                  keep_probability, reselection_min, reselection_max):
+    """Cv2xChannel._links then NumbaSps.advance's kernel in one call, for a scene the caller follows in numpy
+    (SUMO's background, whose vehicles come and go; a scene's first transmit): at E = 1 the ~25 numpy calls
+    and three kernel calls it replaces cost more than the arithmetic. On the scene of this step (tx_x_m, tx_y_m, active
+    (E, T), the platoon first; shadow_pp_db already advanced). shadow_bg_db, seen_at_m, resource and counter
+    are updated in place. Returns (delivered, delay_ms, sinr_db), each (E, N, N), then sps_advance's six
+    results (done False: the caller senses the crowded reselections, NumbaSps.settle)."""
+    rng = rng_box.rng
+    n_envs, n = position_m.shape
+    fading = rng.exponential(1.0, (n_envs, n, n))
+    signal, pair_env, pair_sender, pair_k, bg_env, bg_slot, bg_index = cv2x_signal(
+        position_m, shadow_pp_db, fading, resource, active, budget0_db, db_to_neper, exponent, min_dist_m)
+    bg_rows = background_rows(rng, bg_env, bg_slot, position_m, tx_x_m, tx_y_m, odometer_m, shadow_bg_db,
+                              seen_at_m, std_db, decorrelation_m, budget0_db, db_to_neper, exponent, min_dist_m)
+    subframe = np.empty((n_envs, n), dtype=np.int64)
+    for e in range(n_envs):
+        for i in range(n):
+            subframe[e, i] = resource[e, i] // n_subchannels
+    u = rng.random((n_envs, n, n))
+    delivered, delay_ms, sinr = cv2x_deliver(signal, pair_env, pair_sender, pair_k, bg_index, bg_rows, noise_mw,
+                                             per_sinr_db, per_values, subframe, u, processing_ms, subframe_ms)
+    sps = sps_advance(rng, active, resource, counter, n_resources, n_cand, keep_probability, reselection_min,
+                      reselection_max)
+    return (delivered, delay_ms, sinr) + sps
 
 
 # --------------------------------------------------------------------------- SPS
