@@ -108,7 +108,12 @@ def test_a_block_encodes_to_the_bytes_of_its_steps_one_by_one(tweak: dict) -> No
 def test_blocked_packed_writing_makes_the_file_the_per_step_writer_makes(tmp_path: Path, monkeypatch) -> None:
     import dct.record.writer as writer
 
+    import mcap.writer
+    from types import SimpleNamespace
+
     monkeypatch.setattr(writer.time, "time_ns", lambda: 1_700_000_000_000_000_000)
+    # mcap's own chunks at the recorder's lz4 level, so that every byte can be compared
+    monkeypatch.setattr(mcap.writer, "lz4", SimpleNamespace(frame=SimpleNamespace(compress=writer.compress_chunk)))
     steps = _block(230)  # 230 steps in blocks of 100, and a chunk boundary every few dozen steps
     files = {}
     for name, block_steps, packed in (("reference", 1, False), ("blocked", 100, True)):

@@ -8,14 +8,16 @@ import itertools
 import os
 import struct
 import time
+import zlib
 from pathlib import Path
 from types import TracebackType
 
+import lz4.frame
 import numpy as np
 import orjson
 from mcap.opcode import Opcode
-from mcap.records import MessageIndex
-from mcap.writer import CompressionType, Writer
+from mcap.records import ChunkIndex, MessageIndex
+from mcap.writer import CompressionType, IndexType, Writer
 
 from dct.core.errors import DctError
 from dct.core.version import __version__
@@ -211,33 +213,47 @@ def encode_stacked(
 
 _MESSAGE_HEAD = struct.Struct("<BQHIQQ")  # MCAP Message record: opcode, length, channel, sequence, log, publish
 _MESSAGE_OPCODE = Opcode.MESSAGE
+# MCAP Chunk record up to its data: opcode, length, start, end, uncompressed size, CRC, "lz4", data length
+_CHUNK_HEAD = struct.Struct("<BQQQQII3sQ")
+_INDEX_HEAD = struct.Struct("<BQHI")  # MCAP MessageIndex record: opcode, length, channel, records' length
+# lz4 at acceleration 8 with independent blocks: half the CPU of mcap's default lz4 frame on a
+# 42-platoon episode's chunks for files 6 % larger; the float64 arrays of /platoon/batch barely
+# compress, and lz4 spends most of its time looking for matches they do not hold (issue 35)
+_LZ4_LEVEL = -8
 
 
-class _PackedIndex(MessageIndex):
-    """mcap's MessageIndex record with its (log time, offset) pairs packed by one struct call, not two per message."""
-
-    def write(self, stream) -> None:
-        stream.start_record(Opcode.MESSAGE_INDEX)
-        stream.write(struct.pack("<HI", self.channel_id, len(self.records) * 16))
-        stream.write(struct.pack(f"<{2 * len(self.records)}Q", *itertools.chain.from_iterable(self.records)))
-        stream.finish_record()
+def compress_chunk(data: bytes | memoryview) -> bytes:
+    """A chunk's records as one lz4 frame, as a log's chunks are written (any lz4 frame reader reads it)."""
+    return lz4.frame.compress(data, compression_level=_LZ4_LEVEL, block_linked=False)
 
 
 class _MessageSink:
-    """Writer.add_message for many messages in one call: the same records, chunk boundaries, message
-    indices and statistics, packed with one struct call per message instead of mcap's seven.
+    """Writer.add_message for many messages in one call: the records, chunk boundaries, message indices
+    and statistics mcap's Writer makes, packed with one struct call per message instead of mcap's seven,
+    and each chunk finished here (compress_chunk, its CRC, written to the file from the chunk's own
+    buffer, without mcap's four copies of it).
 
-    Reaches into mcap.Writer's private chunk builder and statistics (mcap 1.x); where they are not
-    found it falls back to Writer.add_message. tests/test_record.py holds the files byte-identical.
+    Reaches into mcap.Writer's private chunk builder, statistics and summary lists (mcap 1.x); where they
+    are not found it falls back to Writer.add_message (mcap's own lz4 level then). tests/test_record.py
+    holds the files byte-identical to mcap's with compress_chunk.
     """
+
+    _NAMES = ("chunk_builder", "statistics", "chunk_size", "chunk_indices", "stream", "flush", "index_types",
+              "enable_crcs", "enable_data_crcs", "compression")
 
     def __init__(self, writer: Writer):
         self._writer = writer
-        names = ("_Writer__chunk_builder", "_Writer__statistics", "_Writer__chunk_size")
-        self._packed = all(hasattr(writer, n) for n in names) and hasattr(writer, "_Writer__finalize_chunk")
+        found = {n: getattr(writer, f"_Writer__{n}", None) for n in self._NAMES}
+        chunk = found["chunk_builder"]
+        self._packed = (
+            None not in found.values() and hasattr(getattr(chunk, "record_writer", None), "_buffer")
+            and found["index_types"] & IndexType.MESSAGE and found["compression"] == CompressionType.LZ4
+            and not found["enable_data_crcs"]  # the data section's CRC would need every byte written
+        )
         if self._packed:
-            chunk = writer._Writer__chunk_builder
-            self._packed = chunk is not None and hasattr(getattr(chunk, "record_writer", None), "_buffer")
+            self._chunk, self._stats, self._limit = chunk, found["statistics"], found["chunk_size"]
+            self._indices, self._stream, self._flush = found["chunk_indices"], found["stream"], found["flush"]
+            self._crcs = found["enable_crcs"]
 
     def add(self, messages: list[tuple[int, int, bytes | memoryview, int]]) -> None:
         """(channel id, log time ns, data (bytes or a 1-byte-item view), publish time ns) in order."""
@@ -246,7 +262,7 @@ class _MessageSink:
             for channel, log_ns, data, publish_ns in messages:
                 w.add_message(channel, log_ns, bytes(data), publish_ns)
             return
-        stats, chunk, limit = w._Writer__statistics, w._Writer__chunk_builder, w._Writer__chunk_size
+        stats, chunk, limit = self._stats, self._chunk, self._limit
         counts, indices, pack = stats.channel_message_counts, chunk.message_indices, _MESSAGE_HEAD.pack
         times = [m[1] for m in messages]
         if times:
@@ -270,7 +286,7 @@ class _MessageSink:
                 k += 1
                 if pos > limit:
                     break
-            buf.write(b"".join(parts))
+            buf.writelines(parts)
             segment = messages[first:k]
             times = [m[1] for m in segment]
             if chunk.num_messages == 0:
@@ -282,12 +298,48 @@ class _MessageSink:
             for (channel, log_ns, _, _), offset in zip(segment, offsets, strict=True):
                 index = indices.get(channel)
                 if not index:
-                    index = indices[channel] = _PackedIndex(channel_id=channel, records=[])
+                    index = indices[channel] = MessageIndex(channel_id=channel, records=[])
                 index.records.append((log_ns, offset))
             for channel, count in collections.Counter(m[0] for m in segment).items():
                 counts[channel] += count
             if pos > limit:
-                w._Writer__finalize_chunk()
+                self.finish_chunk()
+
+    def finish_chunk(self) -> None:
+        """Write the chunk being filled (if it holds a message) and its message indices, as mcap's
+        Writer finishes one, with compress_chunk."""
+        if not self._packed or self._chunk.num_messages == 0:
+            return
+        chunk = self._chunk
+        buf = chunk.record_writer._buffer
+        with buf.getbuffer() as records:
+            size = len(records)
+            data = compress_chunk(records)
+            crc = zlib.crc32(records) if self._crcs else 0
+        self._flush()  # records mcap's Writer left in its own builder go first, as it writes them
+        start = self._stream.tell()
+        head = _CHUNK_HEAD.pack(Opcode.CHUNK, 43 + len(data), chunk.message_start_time, chunk.message_end_time,
+                                size, crc, 3, b"lz4", len(data))
+        self._stream.write(head)
+        self._stream.write(data)
+        index_start, offsets, tables = self._stream.tell(), {}, []
+        for channel, index in chunk.message_indices.items():
+            offsets[channel] = index_start + sum(map(len, tables))
+            pairs = index.records
+            tables.append(_INDEX_HEAD.pack(Opcode.MESSAGE_INDEX, 6 + 16 * len(pairs), channel, 16 * len(pairs))
+                          + struct.pack(f"<{2 * len(pairs)}Q", *itertools.chain.from_iterable(pairs)))
+        tables = b"".join(tables)
+        self._stream.write(tables)
+        self._indices.append(ChunkIndex(
+            message_start_time=chunk.message_start_time, message_end_time=chunk.message_end_time,
+            chunk_start_offset=start, chunk_length=len(head) + len(data), message_index_offsets=offsets,
+            message_index_length=len(tables), compression="lz4", compressed_size=len(data), uncompressed_size=size,
+        ))
+        self._stats.chunk_count += 1
+        chunk.message_start_time = chunk.message_end_time = chunk.num_messages = 0
+        chunk.message_indices.clear()
+        buf.seek(0)
+        buf.truncate()
 
 
 class McapRecorder:
@@ -397,9 +449,7 @@ class McapRecorder:
             msg = train_update_message(msg)
         elif topic == "/train/episode":
             msg = episode_message(msg)
-        self._writer.add_message(
-            channel, self.time_base_ns + log_time_ns, orjson.dumps(msg, option=_NUMPY), time.time_ns()
-        )
+        self._sink.add([(channel, self.time_base_ns + log_time_ns, orjson.dumps(msg, option=_NUMPY), time.time_ns())])
 
     def write_step(self, arrays: StepArrays, log_time_ns: int) -> None:
         """The four per-step messages of every active env of one vector-env step (and its 3D scene)."""
@@ -494,7 +544,10 @@ class McapRecorder:
             try:
                 self._flush_steps()
             finally:
-                self._writer.finish()
+                try:
+                    self._sink.finish_chunk()  # the last chunk as the others (mcap's finish: its own lz4 level)
+                finally:
+                    self._writer.finish()
         finally:
             self._file.close()
         os.replace(self.partial_path, self.path)
