@@ -106,10 +106,11 @@ def test_a_block_encodes_to_the_bytes_of_its_steps_one_by_one(tweak: dict) -> No
 
 
 def test_blocked_packed_writing_makes_the_file_the_per_step_writer_makes(tmp_path: Path, monkeypatch) -> None:
-    import dct.record.writer as writer
+    from types import SimpleNamespace
 
     import mcap.writer
-    from types import SimpleNamespace
+
+    import dct.record.writer as writer
 
     monkeypatch.setattr(writer.time, "time_ns", lambda: 1_700_000_000_000_000_000)
     # mcap's own chunks at the recorder's lz4 level, so that every byte can be compared
