@@ -418,22 +418,11 @@ def cv2x_step(rng_box, position_m, centre_m, bg_x_m, bg_step_m, window_m, tx_y_m
                 z = normals[e, s, r] * upper[s, r] + normals[e, r, s] * upper[r, s]
                 link_m = 0.5 * (travelled[e, s] + travelled[e, r])
                 shadow_new[e, s, r] = _ar1_shadow_db(shadow_pp_db[e, s, r], link_m, std_db, decorrelation_m, z)
-    # _links_numba
-    fading = rng.exponential(1.0, (n_envs, n, n))
-    signal, pair_env, pair_sender, pair_k, bg_env, bg_slot, bg_index = cv2x_signal(
-        position_m, shadow_new, fading, resource, active, budget0_db, db_to_neper, exponent, min_dist_m)
-    bg_rows = background_rows(rng, bg_env, bg_slot, position_m, tx_x, tx_y_m, odometer_m, shadow_bg_db, seen_at_m,
-                              std_db, decorrelation_m, budget0_db, db_to_neper, exponent, min_dist_m)
-    subframe = np.empty((n_envs, n), dtype=np.int64)
-    for e in range(n_envs):
-        for i in range(n):
-            subframe[e, i] = resource[e, i] // n_subchannels
-    u = rng.random((n_envs, n, n))
-    delivered, delay_ms, sinr = cv2x_deliver(signal, pair_env, pair_sender, pair_k, bg_index, bg_rows, noise_mw,
-                                             per_sinr_db, per_values, subframe, u, processing_ms, subframe_ms)
-    sps = sps_advance(rng, active, resource, counter, n_resources, n_cand, keep_probability, reselection_min,
-                      reselection_max)
-    return (tx_x, bg_new, shadow_new, delivered, delay_ms, sinr) + sps
+    links = _links_then_sps(rng, position_m, tx_x, tx_y_m, active, shadow_new, odometer_m, shadow_bg_db, seen_at_m,
+                            resource, counter, n_subchannels, std_db, decorrelation_m, budget0_db, db_to_neper,
+                            exponent, min_dist_m, noise_mw, per_sinr_db, per_values, processing_ms, subframe_ms,
+                            n_resources, n_cand, keep_probability, reselection_min, reselection_max)
+    return (tx_x, bg_new, shadow_new) + links
 
 
 @numba.njit(**_JIT)
@@ -447,7 +436,20 @@ def links_and_sps(rng_box, position_m, tx_x_m, tx_y_m, active, shadow_pp_db, odo
     (E, T), the platoon first; shadow_pp_db already advanced). shadow_bg_db, seen_at_m, resource and counter
     are updated in place. Returns (delivered, delay_ms, sinr_db), each (E, N, N), then sps_advance's six
     results (done False: the caller senses the crowded reselections, NumbaSps.settle)."""
-    rng = rng_box.rng
+    return _links_then_sps(rng_box.rng, position_m, tx_x_m, tx_y_m, active, shadow_pp_db, odometer_m, shadow_bg_db,
+                           seen_at_m, resource, counter, n_subchannels, std_db, decorrelation_m, budget0_db,
+                           db_to_neper, exponent, min_dist_m, noise_mw, per_sinr_db, per_values, processing_ms,
+                           subframe_ms, n_resources, n_cand, keep_probability, reselection_min, reselection_max)
+
+
+@numba.njit(**_JIT)
+def _links_then_sps(rng, position_m, tx_x_m, tx_y_m, active, shadow_pp_db, odometer_m, shadow_bg_db, seen_at_m,
+                    resource, counter, n_subchannels, std_db, decorrelation_m, budget0_db, db_to_neper, exponent,
+                    min_dist_m, noise_mw, per_sinr_db, per_values, processing_ms, subframe_ms, n_resources, n_cand,
+                    keep_probability, reselection_min, reselection_max):
+    """The links of one step (_links_numba: fading, the platoon's signals, the background rows, delivery)
+    and then the SPS step, every draw from `rng` in the reference's order; shared by cv2x_step and
+    links_and_sps. Returns (delivered, delay_ms, sinr_db) and sps_advance's six results."""
     n_envs, n = position_m.shape
     fading = rng.exponential(1.0, (n_envs, n, n))
     signal, pair_env, pair_sender, pair_k, bg_env, bg_slot, bg_index = cv2x_signal(
