@@ -160,6 +160,23 @@ def test_a_runs_dir_on_a_read_only_mount_is_a_clear_error(tmp_path, monkeypatch)
             match=f"the registry {tmp_path / 'runs'} cannot hold runs: Read-only file system")  # fmt: skip
 
 
+def test_a_registry_made_by_a_concurrent_evaluation_mid_check_is_accepted(tmp_path, monkeypatch) -> None:
+    """The race CI once met with eight evaluations: another process creates the registry while this one
+    asks whether it exists; that is a folder, never 'not a folder'."""
+    import dct.registry.ids as ids
+
+    root = tmp_path / "runs"
+    real_exists = ids.Path.exists
+
+    def exists_while_another_process_creates_it(self, *args, **kwargs):
+        if self == root:
+            root.mkdir(exist_ok=True)
+        return real_exists(self, *args, **kwargs)
+
+    monkeypatch.setattr(ids.Path, "exists", exists_while_another_process_creates_it)
+    assert ids.ensure_root(root) == root and root.is_dir()
+
+
 def _eval_in_child(runs_dir: str) -> int:
     from typer.testing import CliRunner
 

@@ -29,8 +29,11 @@ def new_id(created: dt.datetime, *parts: object) -> str:
 
 def not_a_folder(root: Path) -> None:
     """InputError when `root` exists but is not a folder (a file, a dangling link): a registry there is
-    a mistake in --runs-dir or DCT_RUNS_DIR, never an empty registry."""
-    if not Path(root).is_dir() and (Path(root).exists() or Path(root).is_symlink()):
+    a mistake in --runs-dir or DCT_RUNS_DIR, never an empty registry. Existence is asked first: a
+    concurrent process may create the folder between the two questions, and a folder never turns back
+    into a file, so this order cannot refuse a registry that another evaluation has just made."""
+    root = Path(root)
+    if (root.exists() or root.is_symlink()) and not root.is_dir():
         raise InputError(f"the registry {root} cannot hold runs: it is not a folder (check --runs-dir / DCT_RUNS_DIR)")
 
 
