@@ -93,13 +93,13 @@ def test_cli_choice_names_are_the_analysis_names():
 def test_cli_run_status_and_kind_names_are_the_registry_names():
     from typing import get_args
 
-    from dct.analysis.names import DERIVED_STATUS_NAMES, RUN_KIND_NAMES, RUN_STATUS_NAMES
     from dct.cli.common import RunKindName, RunStatus
+    from dct.core.run_states import DERIVED_STATUSES, RUN_KINDS
     from dct.registry import STATUSES, RunKind
 
-    assert RUN_STATUS_NAMES == STATUSES and get_args(RunKind) == RUN_KIND_NAMES
-    assert not set(DERIVED_STATUS_NAMES) & set(STATUSES)
-    assert tuple(s.value for s in RunStatus) == (*STATUSES, *DERIVED_STATUS_NAMES)
+    assert get_args(RunKind) == RUN_KINDS  # the Literal type cannot be built from the tuple
+    assert not set(DERIVED_STATUSES) & set(STATUSES)
+    assert tuple(s.value for s in RunStatus) == (*STATUSES, *DERIVED_STATUSES)
     assert tuple(k.value for k in RunKindName) == get_args(RunKind)
 
 

@@ -15,8 +15,3 @@ STATS = ("mean", "iqm")  # how dct compare aggregates seeds in a cell
 BLACKOUT_CASE_NAMES: tuple[str, ...] = ("total", "brake-blackout", "outage-5s", "loss50", "loss90")
 EPISODE_SET_NAMES: tuple[str, ...] = ("test", "brake")
 
-# dct runs --status / --kind: dct.registry's STATUSES and RunKind (tests/test_fast_face.py holds them equal),
-# then what the listing derives (stale: 'running' but its process is gone; damaged, corrupt: its run.json)
-RUN_STATUS_NAMES: tuple[str, ...] = ("running", "done", "failed", "interrupted")
-RUN_KIND_NAMES: tuple[str, ...] = ("train", "eval")
-DERIVED_STATUS_NAMES: tuple[str, ...] = ("stale", "damaged", "corrupt")

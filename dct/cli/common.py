@@ -88,9 +88,9 @@ MetricName = choices("name", _metric_names())  # the class name shows in --help:
 
 def _registry_choices() -> tuple[type[enum.Enum], type[enum.Enum]]:
     # the names only: dct.registry itself loads YAML, hashing and sockets that --help does not need
-    from dct.analysis.names import DERIVED_STATUS_NAMES, RUN_KIND_NAMES, RUN_STATUS_NAMES
+    from dct.core.run_states import DERIVED_STATUSES, RUN_KINDS, RUN_STATUSES
 
-    return choices("RunStatus", (*RUN_STATUS_NAMES, *DERIVED_STATUS_NAMES)), choices("RunKindName", RUN_KIND_NAMES)
+    return choices("RunStatus", (*RUN_STATUSES, *DERIVED_STATUSES)), choices("RunKindName", RUN_KINDS)
 
 
 RunStatus, RunKindName = _registry_choices()

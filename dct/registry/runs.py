@@ -11,6 +11,7 @@ from typing import Any, Literal
 import orjson
 
 from dct.core.errors import DctError, RunCorrupt
+from dct.core.run_states import RUN_KINDS, RUN_STATUSES
 from dct.core.safeload import MAX_JSON_BYTES, load_json
 from dct.registry.atomic import write_json_atomic
 from dct.registry.clock import iso, now_utc, parse_iso
@@ -19,8 +20,8 @@ from dct.registry.liveness import RunLock, acquire_run_lock, lock_state, pid_ali
 from dct.registry.lookup import find_entry
 from dct.registry.provenance import git_state, package_versions
 
-RunKind = Literal["train", "eval"]
-STATUSES = ("running", "done", "failed", "interrupted")
+RunKind = Literal["train", "eval"]  # RUN_KINDS as a type (tests/test_fast_face.py holds the two equal)
+STATUSES = RUN_STATUSES
 HEARTBEAT_S = 10.0  # how often a writing loop refreshes run.json's heartbeat
 STALE_AFTER_S = 60.0  # another host's "running" run whose heartbeat is older is "stale"
 RUN_JSON = "run.json"
@@ -227,7 +228,7 @@ def info_problem(run_dir: Path) -> tuple[dict | None, str | None]:
     for key, types in _FIELD_TYPES.items():
         if key in info and (not isinstance(info[key], types) or isinstance(info[key], bool)):
             return None, f"{RUN_JSON} field {key!r} has a wrong type ({type(info[key]).__name__})"
-    if info.get("status") not in STATUSES or info.get("kind") not in ("train", "eval"):
+    if info.get("status") not in STATUSES or info.get("kind") not in RUN_KINDS:
         return None, f"{RUN_JSON} has status {str(info.get('status'))[:40]!r} / kind {str(info.get('kind'))[:40]!r}"
     for key in ("created", "heartbeat"):
         try:
