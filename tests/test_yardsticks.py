@@ -154,6 +154,7 @@ def test_the_dmpc_qp_stays_feasible_on_the_bundled_profiles():
     assert min(np.nanmin(t.gap_m[:, 1:]) for t in traces) > recipe.algo.min_gap_m
 
 
+@pytest.mark.slow  # two 300-step DMPC episodes with a QP a step, about 10 s CPU
 def test_dmpc_kalman_never_reaches_its_acc_fallback_so_tuning_leaves_those_gains_out():
     """In `degraded: kalman` dmpc-cacc drives its QP on every step and its ACC fallback gains act only on a
     QP that OSQP fails, so dct/tune/space.py does not search them there. That holds while the QP stays

@@ -322,12 +322,14 @@ class _MessageSink:
                                 size, crc, 3, b"lz4", len(data))
         self._stream.write(head)
         self._stream.write(data)
-        index_start, offsets, tables = self._stream.tell(), {}, []
+        offset, offsets, tables = self._stream.tell(), {}, []
         for channel, index in chunk.message_indices.items():
-            offsets[channel] = index_start + sum(map(len, tables))
             pairs = index.records
-            tables.append(_INDEX_HEAD.pack(Opcode.MESSAGE_INDEX, 6 + 16 * len(pairs), channel, 16 * len(pairs))
-                          + struct.pack(f"<{2 * len(pairs)}Q", *itertools.chain.from_iterable(pairs)))
+            table = (_INDEX_HEAD.pack(Opcode.MESSAGE_INDEX, 6 + 16 * len(pairs), channel, 16 * len(pairs))
+                     + struct.pack(f"<{2 * len(pairs)}Q", *itertools.chain.from_iterable(pairs)))
+            offsets[channel] = offset
+            offset += len(table)
+            tables.append(table)
         tables = b"".join(tables)
         self._stream.write(tables)
         self._indices.append(ChunkIndex(
