@@ -218,6 +218,24 @@ def test_dct_recipe_check_takes_set_algo_name(tmp_path):
     assert "name: acc" in result.output and "predecessors" not in result.output
 
 
+def test_dct_recipe_check_checks_a_sweep_file_cell_by_cell(tmp_path):
+    """A sweep file given to `dct recipe check` is checked as `dct sweep` checks it (not refused as a recipe
+    with extra fields): every cell's recipe, and a bad cell is one line naming it, exit 2."""
+    from dct.cli.main import app
+
+    _write(tmp_path / "b.yaml", "name: b\nalgo: {name: dct-marl}\n"
+           "train: {blackout: {fraction: 0.5, onset_s: [1.0, 8.0]}}\n")  # fmt: skip
+    good = _write(tmp_path / "good.yaml", "name: s\nbase: b.yaml\naxes: {seed: [0, 1], leader.window_steps: [100]}\n")
+    result = CliRunner().invoke(app, ["recipe", "check", str(good)])
+    assert result.exit_code == 0, result.output
+    assert f"ok {good} (sweep s: 2 cell(s), 2 training(s))" in " ".join(result.output.split())
+    bad = _write(tmp_path / "bad.yaml", "name: s\nbase: b.yaml\naxes: {leader.window_steps: [100, 50]}\n")
+    result = CliRunner().invoke(app, ["recipe", "check", str(bad)])
+    assert result.exit_code == 2
+    assert "cell leader.window_steps=50: train.blackout.onset_s" in result.output
+    assert "Extra inputs" not in result.output and "ok " not in result.output
+
+
 # --------------------------------------------------------------------------- sweep folders
 def _fake_sweep(root: Path, sweep_id: str) -> None:
     (root / sweep_id).mkdir(parents=True)

@@ -18,13 +18,19 @@ def check(
     overrides: Overrides = None,
 ) -> None:
     """Validate FILE (with --set overrides) and print the resolved recipe, every default spelled out; with
-    several files, validate each (stopping at the first bad one) and print one ok line per file."""
+    several files, validate each (stopping at the first bad one) and print one ok line per file. A sweep
+    file (recipes/sweeps/*.yaml) is checked as `dct sweep` checks it: every cell's training and evaluation
+    recipe, with the --set overrides applied to each."""
     from rich.syntax import Syntax
 
     from dct.core.recipe import load_recipe, recipe_to_yaml
     from dct.loops.validate import check_recipe, check_training
+    from dct.sweep.spec import is_sweep_file
 
     for file in files:
+        if is_sweep_file(file):
+            _check_sweep(file, overrides)
+            continue
         with user_errors():
             recipe = load_recipe(file, overrides)
             notes = check_recipe(recipe)
@@ -35,6 +41,18 @@ def check(
         for note in notes:
             console.print(f"[dim]{note}[/]")
         console.print(f"[green]ok[/] {file}")
+
+
+def _check_sweep(file: Path, overrides: list[str] | None) -> None:
+    from dct.sweep.cells import expand_cells, validate_cells
+    from dct.sweep.spec import load_sweep_file
+
+    with user_errors():
+        spec, base, _ = load_sweep_file(file, overrides)
+        with console.status(f"checking the cells of sweep {spec.name}"):
+            learning = validate_cells(spec, base)
+    cells, trainings = len(expand_cells(spec)), sum(learning.values())
+    console.print(f"[green]ok[/] {file} (sweep {spec.name}: {cells} cell(s), {trainings} training(s))")
 
 
 @app.command("schema")

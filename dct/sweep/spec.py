@@ -258,6 +258,17 @@ def narrow_axes(spec: SweepSpec, items: list[str] | None, source: str) -> SweepS
     return _validate({**dumped, "axes": axes, "eval_axes": eval_axes}, f"{source} with --axis")
 
 
+def is_sweep_file(path: str | Path) -> bool:
+    """Whether the YAML file at `path` is a sweep file rather than a recipe: a mapping with a `base`
+    recipe and no `algo` section (a recipe always has `algo` and never `base`). False for anything
+    unreadable, which the recipe loader then reports."""
+    try:
+        data = parse_yaml(Path(path).read_text(), source=str(path))
+    except (OSError, UnicodeDecodeError, RecipeError):
+        return False
+    return isinstance(data, dict) and "base" in data and "algo" not in data
+
+
 def load_sweep_file(
     path: str | Path, overrides: list[str] | None = None, axes: list[str] | None = None
 ) -> tuple[SweepSpec, dict, str]:
