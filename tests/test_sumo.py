@@ -224,6 +224,28 @@ def test_background_traffic_on_neighbouring_lanes_only():
     _assert_same(num, sumo)
 
 
+def test_a_dense_background_is_all_on_the_road_after_the_first_step():
+    """At 100 vehicles per km of a lane (a 10 m spacing, shorter than the gap a follower needs at 8 m/s)
+    SUMO inserts every initial vehicle; added back to front, all but the first on each lane stalled."""
+    recipe = _recipe("sumo", sim={"background": {"per_km": 100.0, "lanes": 2, "speed_mps": 8.0, "in_sumo": True}})
+    sim = SumoSimulator(recipe, 1, 0)
+    try:
+        on_road = [vid for vid in libsumo.vehicle.getIDList() if vid.startswith("bg")]
+        assert len(on_road) == 2 * 100 and not libsumo.simulation.getPendingVehicles()
+        assert sim.background().valid.sum() == 2 * 100
+    finally:
+        sim.close()
+
+
+def test_a_background_denser_than_a_jam_is_refused_before_sumo_starts():
+    recipe = _recipe("sumo", sim={"background": {"per_km": 150.0, "lanes": 2, "in_sumo": True}})
+    with pytest.raises(RecipeError, match=r"sim.background.per_km: 150 vehicles per km of a lane do not fit .*at most 143"):
+        SumoSimulator(recipe, 1, 0)
+    assert not libsumo.simulation.isLoaded()
+    with pytest.raises(RecipeError, match="do not fit"):
+        check_recipe(recipe)
+
+
 def test_background_lateral_offsets_follow_lane_changes():
     recipe = _recipe("sumo", sim={"background": {"per_km": 30.0, "lanes": 3, "in_sumo": True}})
     sim = SumoSimulator(recipe, 1, 0)

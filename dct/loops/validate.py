@@ -10,6 +10,7 @@ from dct.core.recipe import Recipe
 from dct.data.leaders import LeaderProfile, resolve_profile, training_profiles
 from dct.data.splits import eval_window_steps
 from dct.platoon.dynamics import START_MARGIN_M, desired_gap_m
+from dct.sim.sumo_net import refuse_overfull_background
 
 
 def platoon_length_m(recipe: Recipe, speed_mps: float) -> float:
@@ -43,6 +44,8 @@ def check_recipe(recipe: Recipe) -> list[str]:
                 f"{recipe.eval.offset_steps + steps + 1} (offset_steps + window_steps + 1)"
             )
     if recipe.sim.backend == "sumo":
+        if recipe.sim.background.in_sumo:
+            refuse_overfull_background(recipe.sim.background.per_km)
         needs = [(p, p.travel_m(eval_window_steps(ref, window), recipe.eval.offset_steps))
                  for ref, p in zip(recipe.eval.profiles, profiles, strict=True)]
         needs += [(p, max_travel_m(p, window)) for p in pool]

@@ -18,6 +18,7 @@ from dct.sim.sumo_net import (
     RoadLayout,
     TrafficSpec,
     build_network,
+    refuse_overfull_background,
     sumo_binary,
 )
 
@@ -84,6 +85,7 @@ class SumoSimulator:
             background_per_km=traffic.per_km if self.bg_enabled else 0.0,
             background_speed_mps=traffic.speed_mps,
         )
+        refuse_overfull_background(self.traffic.background_per_km, self.traffic)
         if self.N * (self.cfg.length_m + INSERT_SPACING_M) > self.layout.road_length_m:
             raise RecipeError(f"sim.road_length_m: {self.layout.road_length_m:.0f} m cannot hold {self.N} vehicles")
         files = build_network(self.layout, self.traffic, None if cache_dir is None else Path(cache_dir))
@@ -181,11 +183,16 @@ class SumoSimulator:
         if per_lane == 0:
             return
         spacing_m = road.road_length_m / per_lane
+        standstill_m = self.traffic.background_length_m + self.traffic.background_min_gap_m
+        jitter = min(0.25, max(0.0, 0.5 * (1.0 - standstill_m / spacing_m)))  # of a spacing, each way
         for e in range(self.E):
             for k in road.background_lane_indices:
-                # evenly spaced with jitter: random, yet always far enough apart to insert at once
-                x = (np.arange(per_lane) + 0.5 + rng.uniform(-0.25, 0.25, per_lane)) * spacing_m
-                for j, pos in enumerate(x):
+                # evenly spaced with jitter: random, yet always at least a standstill gap apart, so each one
+                # inserts at once. Front first: SUMO then fits each one's speed to the vehicle ahead, where
+                # inserting from the back must leave a newcomer the gap its follower needs at full speed,
+                # and at a dense lane's spacing that fails and stalls every later insertion on the road
+                x = (np.arange(per_lane) + 0.5 + rng.uniform(-jitter, jitter, per_lane)) * spacing_m
+                for j, pos in reversed(list(enumerate(x))):
                     libsumo.vehicle.add(
                         f"bg{e}_{k}.init{j}", road.route_id(e), typeID=BACKGROUND_TYPE, depart="now",
                         departLane=str(k), departPos=f"{pos:.3f}", departSpeed="max",

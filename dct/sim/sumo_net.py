@@ -11,7 +11,7 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from dct.core.errors import SimCrashed
+from dct.core.errors import RecipeError, SimCrashed
 
 NET_FILE = "roads.net.xml"
 ROUTE_FILE = "roads.rou.xml"
@@ -77,10 +77,26 @@ class TrafficSpec:
     background_per_km: float = 0.0  # per background lane
     background_speed_mps: float = 8.0
     background_length_m: float = 4.5
+    background_min_gap_m: float = 2.5  # SUMO's default standstill gap, written into the vType
+
+    def jam_per_km(self) -> float:
+        """The most background vehicles a km of one lane holds, bumper to bumper at their standstill gap."""
+        return 1000.0 / (self.background_length_m + self.background_min_gap_m)
 
     def inflow_per_s(self) -> float:
         """Vehicles per second entering each background lane to sustain the density at the desired speed."""
         return self.background_per_km / 1000.0 * self.background_speed_mps
+
+
+def refuse_overfull_background(per_km: float, traffic: TrafficSpec | None = None) -> None:
+    """RecipeError when `per_km` background vehicles per km of a lane cannot stand on it in SUMO (the
+    channel's own background, with in_sumo false, draws transmitters and has no such limit)."""
+    jam_per_km = (traffic or TrafficSpec()).jam_per_km()
+    if per_km > jam_per_km:
+        raise RecipeError(
+            f"sim.background.per_km: {per_km:g} vehicles per km of a lane do not fit on it in SUMO (at most "
+            f"{jam_per_km:.0f}, bumper to bumper); set sim.background.in_sumo false to let the channel draw them"
+        )
 
 
 @dataclass(frozen=True)
@@ -158,7 +174,8 @@ def routes_xml(layout: RoadLayout, traffic: TrafficSpec) -> str:
         f'minGap="{SUMO_NUMERICAL_EPS_M}" maxSpeed="{layout.speed_limit_mps:.3f}" speedFactor="1" speedDev="0" '
         'accel="100" decel="100" emergencyDecel="100" sigma="0"/>',
         f'  <vType id="{BACKGROUND_TYPE}" vClass="{BACKGROUND_CLASS}" '
-        f'length="{traffic.background_length_m:.6f}" maxSpeed="{traffic.background_speed_mps:.6f}" '
+        f'length="{traffic.background_length_m:.6f}" minGap="{traffic.background_min_gap_m:.6f}" '
+        f'maxSpeed="{traffic.background_speed_mps:.6f}" '
         'speedFactor="1" speedDev="0.05"/>',
     ]
     for e in range(layout.n_roads):
