@@ -5,6 +5,7 @@ from __future__ import annotations
 import atexit
 import contextlib
 import math
+from collections import deque
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +32,7 @@ SUMO_ERRORS = (TraCIException, FatalTraCIError)
 INSERT_SPACING_M = 1.0  # bumper gap of the parking slots platoon vehicles are inserted at before reset
 
 _ACTIVE: SumoSimulator | None = None  # libsumo holds one simulation per process
+_ZERO_AT_MOST = (0.0).__le__  # v -> 0.0 <= v: False for a negative speed and for NaN
 
 
 def _close_active_at_exit() -> None:
@@ -218,16 +220,19 @@ class SumoSimulator:
         self.position_m = placed
 
     def step(self, speed_next_mps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        self._check_open()
+        # the Python around SUMO's own step is most of this call's cost at a few platoons (E = 1: twelve
+        # libsumo calls): the checks read the flat list the setSpeed loop needs anyway
+        if self._closed_reason is not None or _ACTIVE is not self:
+            self._check_open()
         speed = np.asarray(speed_next_mps, dtype=float)
         if speed.shape != (self.E, self.N):
             raise SimCrashed(f"speeds of shape {speed.shape}, expected {(self.E, self.N)}", self.command, self.seed)
-        if not (speed >= 0.0).all():  # setSpeed(<0) would hand the vehicle back to SUMO's car-following
+        flat = speed.ravel().tolist()
+        # setSpeed(<0) would hand the vehicle back to SUMO's car-following; 0.0 <= NaN is False too
+        if not all(map(_ZERO_AT_MOST, flat)):
             raise SimCrashed(f"negative or NaN speed commanded: {speed.min()}", self.command, self.seed)
-        set_speed = libsumo.vehicle.setSpeed
         try:
-            for vid, v in zip(self._flat_ids, speed.ravel().tolist(), strict=True):
-                set_speed(vid, v)
+            deque(map(libsumo.vehicle.setSpeed, self._flat_ids, flat), maxlen=0)
             libsumo.simulationStep()
             collisions = libsumo.simulation.getCollisions()
             if self.bg_enabled:
@@ -237,12 +242,13 @@ class SumoSimulator:
         self._steps += 1
         self._read_platoon()
         hit = np.zeros(self.E, dtype=bool)
-        env_of = self._env_of
-        for c in collisions:
-            for vid in (c.collider, c.victim):
-                e = env_of.get(vid)
-                if e is not None:
-                    hit[e] = True
+        if collisions:
+            env_of = self._env_of
+            for c in collisions:
+                for vid in (c.collider, c.victim):
+                    e = env_of.get(vid)
+                    if e is not None:
+                        hit[e] = True
         return self.position_m, hit  # _read_platoon's new array, never written after
 
     def background(self) -> Background | None:
@@ -295,11 +301,12 @@ class SumoSimulator:
         """Lane positions of every platoon vehicle after the last step.
 
         Direct getters, not subscriptions: in libsumo (no socket to save) getLanePosition costs about
-        0.6 us a vehicle, while getAllSubscriptionResults builds a dict per vehicle at twice the cost.
+        0.6 us a vehicle, while getAllSubscriptionResults builds a dict per vehicle at twice the cost, and
+        every subscription adds to each simulationStep (at E = 1: 6 getters 4.5 us, the subscription
+        results 8.6 us, simulationStep about 10 us more with the 6 subscribed).
         """
-        get = libsumo.vehicle.getLanePosition
         try:
-            flat = [get(vid) for vid in self._flat_ids]
+            flat = list(map(libsumo.vehicle.getLanePosition, self._flat_ids))
         except TraCIException:
             present = set(libsumo.vehicle.getIDList())
             gone = next(vid for vid in self._flat_ids if vid not in present)
