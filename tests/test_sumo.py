@@ -290,6 +290,24 @@ def test_sumo_error_becomes_sim_crashed_with_command_and_seed():
     assert not libsumo.simulation.isLoaded()
 
 
+def test_negative_or_nan_speed_is_a_crash_before_sumo_moves():
+    sim = SumoSimulator(_recipe("sumo", platoon={"n_vehicles": 3}), 1, 0)
+    try:
+        pos = np.array([[300.0, 290.0, 280.0]])
+        sim.reset(np.array([True]), pos, np.zeros((1, 3)))
+        for bad in (-1e-9, np.nan, -np.inf):
+            with pytest.raises(SimCrashed, match="negative or NaN speed"):
+                sim.step(np.array([[10.0, 10.0, bad]]))
+        assert libsumo.simulation.getTime() == pytest.approx(sim.cfg.dt_s)  # only _populate's step ran
+        got, hit = sim.step(np.array([[0.0, -0.0, 10.0]]))  # zero of either sign is a valid stop
+        np.testing.assert_array_equal(got[0, :2], pos[0, :2])
+        assert got[0, 2] == pytest.approx(280.0 + 10.0 * sim.cfg.dt_s) and not hit.any()
+        with pytest.raises(SimCrashed, match="shape"):
+            sim.step(np.zeros((1, 2)))
+    finally:
+        sim.close()
+
+
 def test_vehicle_leaving_the_road_is_a_crash():
     sim = SumoSimulator(_recipe("sumo", sim={"road_length_m": 200}), 1, 3)
     try:
