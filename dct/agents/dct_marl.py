@@ -35,9 +35,7 @@ class DctMarl(CausalPrior, MaSac):
         prior, fixes, leader = PriorNp(self.prior, compiled), self.gate_fixes, self.candidates.numpy() == 0
 
         def gate(own, nbr, mask):
-            bias = logsigmoid(prior(own, nbr))  # a fresh array: the leader's fix goes in place
-            if fixes:
-                np.copyto(bias, np.float32(LOG_HALF), where=leader)
-            return bias, None
+            bias = logsigmoid(prior(own, nbr))
+            return (np.where(leader, np.float32(LOG_HALF), bias) if fixes else bias), None
 
         return gate

@@ -310,8 +310,7 @@ class CompiledActor:
         if selection is None:
             if self.gate is None:
                 raise ValueError("an actor without a learned gate needs its partners given")
-            pre = gate_pre(own, nbr, *self.gate)
-            gate_tanh = np.tanh(pre, out=pre)  # in place: the kernel's fresh array, one allocation fewer
+            gate_tanh = np.tanh(gate_pre(own, nbr, *self.gate))
         else:
             gate_tanh = self._no_tanh
         head, chosen, adjacency = actor(
@@ -319,12 +318,8 @@ class CompiledActor:
             self._none if selection is None else selection, selection is not None, self.hop_weight,
             self.candidates, self.n_vehicles, self.tau, self.silence, *self.weights,
         )
-        # the deterministic squashing to [u_min, u_max] (tanh-Gaussian mean or deterministic head), in
-        # place on the kernel's fresh array: the float32 operations of mid + half * tanh(head)
-        command = np.tanh(head, out=head)
-        command *= self.half
-        command += self.mid
-        return command, chosen, adjacency
+        # the deterministic squashing to [u_min, u_max] (tanh-Gaussian mean or deterministic head)
+        return self.mid + self.half * np.tanh(head), chosen, adjacency
 
     def __call__(self, own, nbr, mask, gate_bias=None, selection=None):
         command, chosen, _ = self.act(own, nbr, mask, gate_bias, selection)

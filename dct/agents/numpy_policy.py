@@ -44,10 +44,8 @@ def _relu(x: np.ndarray) -> np.ndarray:
 
 
 def logsigmoid(x: np.ndarray) -> np.ndarray:
-    """log σ(x) = -log(1 + e^-x), finite for every float32 x (F.logsigmoid). One new array, the rest in place."""
-    y = np.negative(x)
-    np.logaddexp(np.float32(0.0), y, out=y)
-    return np.negative(y, out=y)
+    """log σ(x) = -log(1 + e^-x), finite for every float32 x (F.logsigmoid)."""
+    return np.negative(np.logaddexp(np.float32(0.0), -x))
 
 
 def sigmoid(x: np.ndarray) -> np.ndarray:
