@@ -1,11 +1,13 @@
-# lqr-cacc tuned by `dct tune` (study run 20261224-125456-regime-headway-0.3-lqr-cacc-s0-c192a3): trial 0 of 16, seeded TPE (study seed 0).
+# lqr-cacc tuned by `dct tune` (study run 20261224-191817-regime-headway-0.3-lqr-cacc-s0-2c1a3b): trial 11 of 16, seeded TPE (study seed 0).
 # Objective on the TRAINING profiles x 2 random windows each, recipe channel: mean S_i
-#   0.0286 (default 0.0286); no collision; worst CAV RMS jerk 0.970 m/s^3 <= 1.165
+#   0.0225 (default 0.0232); no collision; worst CAV RMS jerk 0.348 m/s^3 <= 0.523
 #   (1.2 x the default's).
-# Tuned with --set algo=lqr-cacc --set name=regime-headway-0.3-lqr-cacc (applied below: they chose the controller).
-# Tuned fields: algo.q_speed, algo.q_accel, algo.r_input, algo.pred_accel_decay, algo.max_age_ms, algo.fallback.kp, algo.fallback.kv. Everything else is the source recipe's.
+# Tuned with --set algo=lqr-cacc --set name=regime-headway-0.3-lqr-cacc --set algo.degraded=kalman --set algo.kalman.jerk_std_mps3=8.256 --set algo.kalman.maneuver_time_s=12.82 --set algo.kalman.gap_std_m=0.0447 --set algo.kalman.rel_speed_std_mps=0.02718 (applied below: they chose the controller).
+# Tuned fields: algo.q_speed, algo.q_accel, algo.r_input, algo.pred_accel_decay, algo.max_age_ms, algo.kalman.jerk_std_mps3, algo.kalman.maneuver_time_s, algo.kalman.gap_std_m, algo.kalman.rel_speed_std_mps. Everything else is the source recipe's.
 # Budget: reduced (PATH's regime studies ran 16 trials x 4 windows per training profile), numpy backend as the recipe says, one job at a time on a loaded 2-core machine:
 #   dct tune recipes/regimes/headway-0.3.yaml --set algo=lqr-cacc --set name=regime-headway-0.3-lqr-cacc \
+#     --set algo.degraded=kalman --set algo.kalman.jerk_std_mps3=8.256 --set algo.kalman.maneuver_time_s=12.82 \
+#     --set algo.kalman.gap_std_m=0.0447 --set algo.kalman.rel_speed_std_mps=0.02718 \
 #     --trials 16 --episodes-per-profile 2 --time-budget 6m -j 1 --out recipes/regimes/tuned/lqr-cacc/headway-0.3.yaml
 name: regime-headway-0.3-lqr-cacc-tuned
 seed: 0
@@ -26,12 +28,13 @@ channel:
     delay: {kind: uniform, low_ms: 10, high_ms: 150}
 algo:
   name: lqr-cacc
-  fallback: {name: acc, kp: 0.3, kv: 0.8}
-  q_speed: 1.0
-  q_accel: 0.0
-  r_input: 0.03
-  pred_accel_decay: 0.9
-  max_age_ms: 300.0
+  degraded: kalman
+  kalman: {jerk_std_mps3: 11.79, maneuver_time_s: 9.523, gap_std_m: 0.01062, rel_speed_std_mps: 0.09801}
+  q_speed: 2.581
+  q_accel: 0.1978
+  r_input: 0.01049
+  pred_accel_decay: 0.698
+  max_age_ms: 273.9
 train: {total_steps: 100000, gamma: 0.95, warmup_steps: 4000, batch_size: 256, updates_per_step: 1.0, shaping: dct,
   smooth_weight: 0.05}
 eval:
