@@ -1,11 +1,13 @@
-# lqr-cacc tuned by `dct tune` (study run 20261224-130932-regime-headway-0.5-burst-2s-lqr-cacc-s0-35cf09): trial 7 of 16, seeded TPE (study seed 0).
+# lqr-cacc tuned by `dct tune` (study run 20261224-192122-regime-headway-0.5-burst-2s-lqr-cacc-s0-fb3473): trial 6 of 16, seeded TPE (study seed 0).
 # Objective on the TRAINING profiles x 2 random windows each, recipe channel: mean S_i
-#   0.0657 (default 0.2232); no collision; worst CAV RMS jerk 0.302 m/s^3 <= 1.111
+#   0.0577 (default 0.0581); no collision; worst CAV RMS jerk 0.296 m/s^3 <= 0.351
 #   (1.2 x the default's).
-# Tuned with --set algo=lqr-cacc --set name=regime-headway-0.5-burst-2s-lqr-cacc (applied below: they chose the controller).
-# Tuned fields: algo.q_speed, algo.q_accel, algo.r_input, algo.pred_accel_decay, algo.max_age_ms, algo.fallback.kp, algo.fallback.kv. Everything else is the source recipe's.
+# Tuned with --set algo=lqr-cacc --set name=regime-headway-0.5-burst-2s-lqr-cacc --set algo.degraded=kalman --set algo.kalman.jerk_std_mps3=8.256 --set algo.kalman.maneuver_time_s=12.82 --set algo.kalman.gap_std_m=0.0447 --set algo.kalman.rel_speed_std_mps=0.02718 (applied below: they chose the controller).
+# Tuned fields: algo.q_speed, algo.q_accel, algo.r_input, algo.pred_accel_decay, algo.max_age_ms, algo.kalman.jerk_std_mps3, algo.kalman.maneuver_time_s, algo.kalman.gap_std_m, algo.kalman.rel_speed_std_mps. Everything else is the source recipe's.
 # Budget: reduced (PATH's regime studies ran 16 trials x 4 windows per training profile), numpy backend as the recipe says, one job at a time on a loaded 2-core machine:
 #   dct tune recipes/regimes/headway-0.5-burst-2s.yaml --set algo=lqr-cacc --set name=regime-headway-0.5-burst-2s-lqr-cacc \
+#     --set algo.degraded=kalman --set algo.kalman.jerk_std_mps3=8.256 --set algo.kalman.maneuver_time_s=12.82 \
+#     --set algo.kalman.gap_std_m=0.0447 --set algo.kalman.rel_speed_std_mps=0.02718 \
 #     --trials 16 --episodes-per-profile 2 --time-budget 6m -j 1 --out recipes/regimes/tuned/lqr-cacc/headway-0.5-burst-2s.yaml
 name: regime-headway-0.5-burst-2s-lqr-cacc-tuned
 seed: 0
@@ -26,12 +28,13 @@ channel:
     delay: {kind: uniform, low_ms: 10, high_ms: 150}
 algo:
   name: lqr-cacc
-  fallback: {name: acc, kp: 0.1605, kv: 2.373}
-  q_speed: 5.206
-  q_accel: 0.2428
-  r_input: 0.1569
-  pred_accel_decay: 0.5498
-  max_age_ms: 343.7
+  degraded: kalman
+  kalman: {jerk_std_mps3: 3.725, maneuver_time_s: 3.277, gap_std_m: 1.827, rel_speed_std_mps: 0.1987}
+  q_speed: 1.324
+  q_accel: 0.6527
+  r_input: 0.02199
+  pred_accel_decay: 0.9641
+  max_age_ms: 296.1
 train: {total_steps: 100000, gamma: 0.95, warmup_steps: 4000, batch_size: 256, updates_per_step: 1.0, shaping: dct,
   smooth_weight: 0.05}
 eval:
