@@ -1,11 +1,13 @@
-# lqr-cacc tuned by `dct tune` (study run 20261224-132038-regime-burst-2s-lqr-cacc-s0-50d8d9): trial 13 of 16, seeded TPE (study seed 0).
+# lqr-cacc tuned by `dct tune` (study run 20261224-192357-regime-burst-2s-lqr-cacc-s0-a19a12): trial 7 of 16, seeded TPE (study seed 0).
 # Objective on the TRAINING profiles x 2 random windows each, recipe channel: mean S_i
-#   0.1844 (default 0.2092); no collision; worst CAV RMS jerk 0.220 m/s^3 <= 0.551
+#   0.1839 (default 0.1843); no collision; worst CAV RMS jerk 0.201 m/s^3 <= 0.261
 #   (1.2 x the default's).
-# Tuned with --set algo=lqr-cacc --set name=regime-burst-2s-lqr-cacc (applied below: they chose the controller).
-# Tuned fields: algo.q_speed, algo.q_accel, algo.r_input, algo.pred_accel_decay, algo.max_age_ms, algo.fallback.kp, algo.fallback.kv. Everything else is the source recipe's.
+# Tuned with --set algo=lqr-cacc --set name=regime-burst-2s-lqr-cacc --set algo.degraded=kalman --set algo.kalman.jerk_std_mps3=8.256 --set algo.kalman.maneuver_time_s=12.82 --set algo.kalman.gap_std_m=0.0447 --set algo.kalman.rel_speed_std_mps=0.02718 (applied below: they chose the controller).
+# Tuned fields: algo.q_speed, algo.q_accel, algo.r_input, algo.pred_accel_decay, algo.max_age_ms, algo.kalman.jerk_std_mps3, algo.kalman.maneuver_time_s, algo.kalman.gap_std_m, algo.kalman.rel_speed_std_mps. Everything else is the source recipe's.
 # Budget: reduced (PATH's regime studies ran 16 trials x 4 windows per training profile), numpy backend as the recipe says, one job at a time on a loaded 2-core machine:
 #   dct tune recipes/regimes/burst-2s.yaml --set algo=lqr-cacc --set name=regime-burst-2s-lqr-cacc \
+#     --set algo.degraded=kalman --set algo.kalman.jerk_std_mps3=8.256 --set algo.kalman.maneuver_time_s=12.82 \
+#     --set algo.kalman.gap_std_m=0.0447 --set algo.kalman.rel_speed_std_mps=0.02718 \
 #     --trials 16 --episodes-per-profile 2 --time-budget 6m -j 1 --out recipes/regimes/tuned/lqr-cacc/burst-2s.yaml
 name: regime-burst-2s-lqr-cacc-tuned
 seed: 0
@@ -25,12 +27,13 @@ channel:
     delay: {kind: uniform, low_ms: 10, high_ms: 150}
 algo:
   name: lqr-cacc
-  fallback: {name: acc, kp: 1.236, kv: 1.308}
-  q_speed: 0.83
-  q_accel: 0.0119
-  r_input: 0.154
-  pred_accel_decay: 0.8661
-  max_age_ms: 366.5
+  degraded: kalman
+  kalman: {jerk_std_mps3: 2.143, maneuver_time_s: 0.8999, gap_std_m: 0.1202, rel_speed_std_mps: 0.1187}
+  q_speed: 2.669
+  q_accel: 0.04646
+  r_input: 0.591
+  pred_accel_decay: 0.6517
+  max_age_ms: 408.5
 train: {total_steps: 100000, gamma: 0.95, warmup_steps: 4000, batch_size: 256, updates_per_step: 1.0, shaping: dct,
   smooth_weight: 0.05}
 eval:
