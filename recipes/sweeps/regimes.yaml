@@ -15,8 +15,9 @@
 #   the yardsticks, at their default weights (as docs/results/yardsticks* run them): lqr-cacc, dmpc-cacc
 #     lqr-cacc-tuned, dmpc-cacc-tuned  the yardsticks retuned on the regime where `dct tune` has done it
 #                      (recipes/regimes/tuned/lqr-cacc/, .../dmpc-cacc/: the four regimes where the radio weighs
-#                      most, at the reduced budget each file's header states), their default weights elsewhere
-#                      ("untuned gains", ‡ in the matrices)
+#                      most, at the reduced budget each file's header states; lqr-cacc in its kalman degraded
+#                      mode, from LQR-CACC kalman's defaults), their default weights elsewhere ("untuned gains",
+#                      ‡ in the matrices)
 #   the references (not deployable: privileged information), seeds 0-2 like every other method (the seed
 #     draws the lags in lag-0.2-0.8, and the initial gaps where platoon.init_gap_noise_m > 0, so the bound
 #     is taken on the same episodes): oracle-lqr (every vehicle's true state) and oracle-preview (the
