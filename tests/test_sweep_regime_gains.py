@@ -123,7 +123,14 @@ def test_the_regimes_sweep_runs_path_retuned_where_it_was_and_says_so():
             assert origin["here"], regime  # the tuned file's recipe is the regime's
         else:
             assert algo == quickstart and origin["setting"] == "quickstart" and not origin["here"], regime
-    assert spec.algo_origin("dwoc-tuned", "headway-0.3")["setting"] == "paper"
+    assert spec.algo_origin("dcacc-tuned", "headway-0.3")["setting"] == "paper"
+    # Ploeg and DWOC retuned on the same four regimes, their paper-tuned gains elsewhere
+    for key, method in (("ploeg-cacc-tuned", "ploeg-cacc"), ("dwoc-tuned", "dwoc")):
+        assert {p.stem for p in (REPO / "recipes" / "regimes" / "tuned" / method).glob("*.yaml")} == tuned, method
+        for regime in spec.axes["regime"]:
+            origin = spec.algo_origin(key, regime)
+            assert origin["tuned"] and origin["here"] == (regime in tuned), (key, regime)
+            assert regime in tuned or origin["setting"] == "paper", (key, regime)
     # the yardsticks retuned on the four regimes where the radio weighs most, their default weights elsewhere
     for key, method in (("lqr-cacc-tuned", "lqr-cacc"), ("dmpc-cacc-tuned", "dmpc-cacc")):
         here = {p.stem for p in (REPO / "recipes" / "regimes" / "tuned" / method).glob("*.yaml")}

@@ -9,9 +9,12 @@
 #                      use); the tables say which ("tuned on this regime" / "quickstart-tuned gains")
 #     acc-tuned        ACC retuned on headway-0.3 and headway-0.5 (recipes/regimes/tuned/acc/), the paper
 #                      setting's gains elsewhere
-#     ploeg-cacc-tuned, dwoc-tuned, dcacc-tuned  the gains tuned in the paper setting (recipes/paper/tuned/;
-#                      "paper-tuned gains" in the tables); retuned per regime they would be
-#                      `dct tune recipes/regimes/<regime>.yaml --set algo=<method> --set name=regime-<regime>-<method>`
+#     ploeg-cacc-tuned, dwoc-tuned  retuned on the regime where `dct tune` has done it (recipes/regimes/tuned/
+#                      ploeg-cacc/, .../dwoc/: the same four regimes and budget as the yardsticks', in their default
+#                      kalman degraded mode), the gains tuned in the paper setting elsewhere (recipes/paper/tuned/;
+#                      "paper-tuned gains" in the tables)
+#     dcacc-tuned      the gains tuned in the paper setting (recipes/paper/tuned/dcacc.yaml); retuned per regime
+#                      it would be `dct tune recipes/regimes/<regime>.yaml --set algo=dcacc --set name=regime-<regime>-dcacc`
 #   the yardsticks, at their default weights (as docs/results/yardsticks* run them): lqr-cacc, dmpc-cacc
 #     lqr-cacc-tuned, dmpc-cacc-tuned  the yardsticks retuned on the regime where `dct tune` has done it
 #                      (recipes/regimes/tuned/lqr-cacc/, .../dmpc-cacc/: the four regimes where the radio weighs
@@ -77,8 +80,18 @@ algo_files:
     headway-0.3: ../regimes/tuned/dmpc-cacc/headway-0.3.yaml
     headway-0.5-burst-2s: ../regimes/tuned/dmpc-cacc/headway-0.5-burst-2s.yaml
     burst-2s: ../regimes/tuned/dmpc-cacc/burst-2s.yaml
-  ploeg-cacc-tuned: ../paper/tuned/ploeg-cacc.yaml
-  dwoc-tuned: ../paper/tuned/dwoc.yaml
+  ploeg-cacc-tuned:
+    default: ../paper/tuned/ploeg-cacc.yaml
+    headway-0.3-delay-100-300: ../regimes/tuned/ploeg-cacc/headway-0.3-delay-100-300.yaml
+    headway-0.3: ../regimes/tuned/ploeg-cacc/headway-0.3.yaml
+    headway-0.5-burst-2s: ../regimes/tuned/ploeg-cacc/headway-0.5-burst-2s.yaml
+    burst-2s: ../regimes/tuned/ploeg-cacc/burst-2s.yaml
+  dwoc-tuned:
+    default: ../paper/tuned/dwoc.yaml
+    headway-0.3-delay-100-300: ../regimes/tuned/dwoc/headway-0.3-delay-100-300.yaml
+    headway-0.3: ../regimes/tuned/dwoc/headway-0.3.yaml
+    headway-0.5-burst-2s: ../regimes/tuned/dwoc/headway-0.5-burst-2s.yaml
+    burst-2s: ../regimes/tuned/dwoc/burst-2s.yaml
   dcacc-tuned: ../paper/tuned/dcacc.yaml
   dct-marl-residual: ../quickstart-dct.yaml
   # recipes/quickstart-dct.yaml's algo section with lqr-cacc at its default weights as the base
