@@ -166,6 +166,7 @@ def test_the_regime_report_says_where_each_rows_gains_were_tuned(tmp_path):
 def test_an_inline_default_beside_tuned_files_is_labelled_untuned_gains(tmp_path):
     """`default: {name: acc}` (the method at its defaults) beside a file tuned on one regime: the tuned
     regime's row says "tuned on this regime", the default's "untuned gains", and the matrix row marks it ‡."""
+    from dataclasses import replace
     from types import SimpleNamespace
 
     from dct.report.regimes import TUNED_HERE, UNTUNED, RegimeReport, RegimeRow, _gains, _labels, row_label
@@ -186,3 +187,8 @@ def test_an_inline_default_beside_tuned_files_is_labelled_untuned_gains(tmp_path
     report = RegimeReport(sweeps=["s"], regimes=["short", "long"], algos=["acc-tuned"], rows=rows,
                           split="train")
     assert _labels(report) == {"acc-tuned": "ACC, tuned on this regime (‡: untuned gains)"}
+    # a sweep that predates algo_origins says nothing of its cells' gains: the legend does not call them untuned
+    rows[("long", "acc-tuned")] = replace(rows[("long", "acc-tuned")], gains=None)
+    assert _labels(replace(report, rows=rows)) == {
+        "acc-tuned": "ACC, tuned on this regime (‡: gains from another setting)"
+    }

@@ -48,6 +48,7 @@ LOWER_BUDGET = "†"  # after a figure: fewer seeds or test episodes than the sw
 ELSEWHERE = "‡"  # in a matrix row tuned per regime: this regime's gains were tuned in another setting
 TUNED_HERE = "tuned on this regime"
 UNTUNED = "untuned gains"  # a per-regime entry's inline section (`default: {name: lqr-cacc}`): its defaults
+UNRECORDED = "gains from another setting"  # cells of a sweep that predates algo_origins
 # what the verdict measures DCT-MARL against: the deployable yardsticks (lqr-cacc, dmpc-cacc)
 YARDSTICK_NAMES = tuple(m for m in YARDSTICKS if not METHODS[m].oracle)
 
@@ -373,7 +374,9 @@ def _labels(report: RegimeReport) -> dict[str, str]:
             continue
         first = mine[0]
         others = sorted({r.gains for r in mine if r.gains != TUNED_HERE}, key=str)
-        said = ", ".join(UNTUNED if g in (None, UNTUNED) else f"{g}-tuned gains" for g in others)
+        # None: a sweep created before algo_origins were recorded, so where those gains come from is unknown
+        # (a paper-tuned file as often as a method's defaults): saying "untuned" would be a guess
+        said = ", ".join(UNRECORDED if g is None else g if g == UNTUNED else f"{g}-tuned gains" for g in others)
         out[algo] = f"{row_label(first.method, None, TUNED_HERE)} ({ELSEWHERE}: {said})"
     return out
 
