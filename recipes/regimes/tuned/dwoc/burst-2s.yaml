@@ -1,11 +1,14 @@
-# dwoc tuned by `dct tune` (study run 20261224-195433-regime-burst-2s-dwoc-s0-0c6a8f): trial 5 of 16, seeded TPE (study seed 0).
+# dwoc tuned by `dct tune` (study run 20261224-201346-regime-burst-2s-dwoc-s0-79bfee): trial 14 of 16, seeded TPE (study seed 0).
 # Objective on the TRAINING profiles x 2 random windows each, recipe channel: mean S_i
-#   0.3064 (default 0.5205); no collision; worst CAV RMS jerk 0.216 m/s^3 <= 0.279
+#   0.2084 (default 0.2659); no collision; worst CAV RMS jerk 0.216 m/s^3 <= 0.410
 #   (1.2 x the default's).
-# Tuned with --set algo=dwoc --set name=regime-burst-2s-dwoc (applied below: they chose the controller).
-# Tuned fields: algo.predecessors, algo.kp, algo.kv, algo.ka, algo.age_scale_ms, algo.loss_window_steps, algo.hop_decay, algo.max_age_ms, algo.kalman.jerk_std_mps3, algo.kalman.maneuver_time_s, algo.kalman.gap_std_m, algo.kalman.rel_speed_std_mps. Everything else is the source recipe's.
+# Tuned with --set algo=dwoc --set name=regime-burst-2s-dwoc --set algo.degraded=acc --set algo.fallback.name=acc --set algo.fallback.kp=0.1081 --set algo.fallback.kv=0.7632 --set algo.predecessors=2 --set algo.kp=1.031 --set algo.kv=0.2124 --set algo.ka=0.6078 --set algo.age_scale_ms=56.1 --set algo.loss_window_steps=22 --set algo.hop_decay=0.7365 --set algo.max_age_ms=468.6 (applied below: they chose the controller).
+# Tuned fields: algo.predecessors, algo.kp, algo.kv, algo.ka, algo.age_scale_ms, algo.loss_window_steps, algo.hop_decay, algo.max_age_ms, algo.fallback.kp, algo.fallback.kv. Everything else is the source recipe's.
 # Budget: reduced (PATH's regime studies ran 16 trials x 4 windows per training profile), numpy backend as the recipe says, one job at a time on a loaded 2-core machine:
 #   dct tune recipes/regimes/burst-2s.yaml --set algo=dwoc --set name=regime-burst-2s-dwoc \
+#     --set algo.degraded=acc --set algo.fallback.name=acc --set algo.fallback.kp=0.1081 --set algo.fallback.kv=0.7632 \
+#     --set algo.predecessors=2 --set algo.kp=1.031 --set algo.kv=0.2124 --set algo.ka=0.6078 --set algo.age_scale_ms=56.1 \
+#     --set algo.loss_window_steps=22 --set algo.hop_decay=0.7365 --set algo.max_age_ms=468.6 \
 #     --trials 16 --episodes-per-profile 2 --time-budget 6m -j 1 --out recipes/regimes/tuned/dwoc/burst-2s.yaml
 name: regime-burst-2s-dwoc-tuned
 seed: 0
@@ -25,15 +28,16 @@ channel:
     delay: {kind: uniform, low_ms: 10, high_ms: 150}
 algo:
   name: dwoc
-  kalman: {jerk_std_mps3: 13.18, maneuver_time_s: 4.276, gap_std_m: 0.6807, rel_speed_std_mps: 0.1531}
-  predecessors: 4
-  kp: 0.3212
-  kv: 0.7723
-  ka: 0.6072
-  age_scale_ms: 935.4
-  loss_window_steps: 7
-  hop_decay: 0.7275
-  max_age_ms: 70.91
+  degraded: acc
+  fallback: {name: acc, kp: 0.09386, kv: 1.059}
+  predecessors: 1
+  kp: 0.8531
+  kv: 0.3925
+  ka: 0.5887
+  age_scale_ms: 232.9
+  loss_window_steps: 8
+  hop_decay: 0.7395
+  max_age_ms: 474.3
 train: {total_steps: 100000, gamma: 0.95, warmup_steps: 4000, batch_size: 256, updates_per_step: 1.0, shaping: dct,
   smooth_weight: 0.05}
 eval:
