@@ -10,9 +10,9 @@
 #     acc-tuned        ACC retuned on headway-0.3 and headway-0.5 (recipes/regimes/tuned/acc/), the paper
 #                      setting's gains elsewhere
 #     ploeg-cacc-tuned, dwoc-tuned  retuned on the regime where `dct tune` has done it (recipes/regimes/tuned/
-#                      ploeg-cacc/, .../dwoc/: the same four regimes and budget as the yardsticks', in their default
-#                      kalman degraded mode), the gains tuned in the paper setting elsewhere (recipes/paper/tuned/;
-#                      "paper-tuned gains" in the tables)
+#                      ploeg-cacc/, .../dwoc/: the same four regimes and budget as the yardsticks', each study
+#                      command in its file's header), the gains tuned in the paper setting elsewhere
+#                      (recipes/paper/tuned/; "paper-tuned gains" in the tables)
 #     dcacc-tuned      the gains tuned in the paper setting (recipes/paper/tuned/dcacc.yaml); retuned per regime
 #                      it would be `dct tune recipes/regimes/<regime>.yaml --set algo=dcacc --set name=regime-<regime>-dcacc`
 #   the yardsticks, at their default weights (as docs/results/yardsticks* run them): lqr-cacc, dmpc-cacc
