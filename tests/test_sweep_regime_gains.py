@@ -123,7 +123,14 @@ def test_the_regimes_sweep_runs_path_retuned_where_it_was_and_says_so():
             assert origin["here"], regime  # the tuned file's recipe is the regime's
         else:
             assert algo == quickstart and origin["setting"] == "quickstart" and not origin["here"], regime
-    assert spec.algo_origin("dwoc-tuned", "headway-0.3")["setting"] == "paper"
+    assert spec.algo_origin("dcacc-tuned", "headway-0.3")["setting"] == "paper"
+    # Ploeg and DWOC retuned on the same four regimes, their paper-tuned gains elsewhere
+    for key, method in (("ploeg-cacc-tuned", "ploeg-cacc"), ("dwoc-tuned", "dwoc")):
+        assert {p.stem for p in (REPO / "recipes" / "regimes" / "tuned" / method).glob("*.yaml")} == tuned, method
+        for regime in spec.axes["regime"]:
+            origin = spec.algo_origin(key, regime)
+            assert origin["tuned"] and origin["here"] == (regime in tuned), (key, regime)
+            assert regime in tuned or origin["setting"] == "paper", (key, regime)
     # the yardsticks retuned on the four regimes where the radio weighs most, their default weights elsewhere
     for key, method in (("lqr-cacc-tuned", "lqr-cacc"), ("dmpc-cacc-tuned", "dmpc-cacc")):
         here = {p.stem for p in (REPO / "recipes" / "regimes" / "tuned" / method).glob("*.yaml")}
@@ -159,6 +166,7 @@ def test_the_regime_report_says_where_each_rows_gains_were_tuned(tmp_path):
 def test_an_inline_default_beside_tuned_files_is_labelled_untuned_gains(tmp_path):
     """`default: {name: acc}` (the method at its defaults) beside a file tuned on one regime: the tuned
     regime's row says "tuned on this regime", the default's "untuned gains", and the matrix row marks it ‡."""
+    from dataclasses import replace
     from types import SimpleNamespace
 
     from dct.report.regimes import TUNED_HERE, UNTUNED, RegimeReport, RegimeRow, _gains, _labels, row_label
@@ -179,3 +187,8 @@ def test_an_inline_default_beside_tuned_files_is_labelled_untuned_gains(tmp_path
     report = RegimeReport(sweeps=["s"], regimes=["short", "long"], algos=["acc-tuned"], rows=rows,
                           split="train")
     assert _labels(report) == {"acc-tuned": "ACC, tuned on this regime (‡: untuned gains)"}
+    # a sweep that predates algo_origins says nothing of its cells' gains: the legend does not call them untuned
+    rows[("long", "acc-tuned")] = replace(rows[("long", "acc-tuned")], gains=None)
+    assert _labels(replace(report, rows=rows)) == {
+        "acc-tuned": "ACC, tuned on this regime (‡: gains from another setting)"
+    }

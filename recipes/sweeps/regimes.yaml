@@ -9,14 +9,18 @@
 #                      use); the tables say which ("tuned on this regime" / "quickstart-tuned gains")
 #     acc-tuned        ACC retuned on headway-0.3 and headway-0.5 (recipes/regimes/tuned/acc/), the paper
 #                      setting's gains elsewhere
-#     ploeg-cacc-tuned, dwoc-tuned, dcacc-tuned  the gains tuned in the paper setting (recipes/paper/tuned/;
-#                      "paper-tuned gains" in the tables); retuned per regime they would be
-#                      `dct tune recipes/regimes/<regime>.yaml --set algo=<method> --set name=regime-<regime>-<method>`
+#     ploeg-cacc-tuned, dwoc-tuned  retuned on the regime where `dct tune` has done it (recipes/regimes/tuned/
+#                      ploeg-cacc/, .../dwoc/: the same four regimes and budget as the yardsticks', each study
+#                      command in its file's header), the gains tuned in the paper setting elsewhere
+#                      (recipes/paper/tuned/; "paper-tuned gains" in the tables)
+#     dcacc-tuned      the gains tuned in the paper setting (recipes/paper/tuned/dcacc.yaml); retuned per regime
+#                      it would be `dct tune recipes/regimes/<regime>.yaml --set algo=dcacc --set name=regime-<regime>-dcacc`
 #   the yardsticks, at their default weights (as docs/results/yardsticks* run them): lqr-cacc, dmpc-cacc
 #     lqr-cacc-tuned, dmpc-cacc-tuned  the yardsticks retuned on the regime where `dct tune` has done it
 #                      (recipes/regimes/tuned/lqr-cacc/, .../dmpc-cacc/: the four regimes where the radio weighs
-#                      most, at the reduced budget each file's header states), their default weights elsewhere
-#                      ("untuned gains", ‡ in the matrices)
+#                      most, at the reduced budget each file's header states; lqr-cacc in its kalman degraded
+#                      mode, from LQR-CACC kalman's defaults), their default weights elsewhere ("untuned gains",
+#                      ‡ in the matrices)
 #   the references (not deployable: privileged information), seeds 0-2 like every other method (the seed
 #     draws the lags in lag-0.2-0.8, and the initial gaps where platoon.init_gap_noise_m > 0, so the bound
 #     is taken on the same episodes): oracle-lqr (every vehicle's true state) and oracle-preview (the
@@ -76,8 +80,18 @@ algo_files:
     headway-0.3: ../regimes/tuned/dmpc-cacc/headway-0.3.yaml
     headway-0.5-burst-2s: ../regimes/tuned/dmpc-cacc/headway-0.5-burst-2s.yaml
     burst-2s: ../regimes/tuned/dmpc-cacc/burst-2s.yaml
-  ploeg-cacc-tuned: ../paper/tuned/ploeg-cacc.yaml
-  dwoc-tuned: ../paper/tuned/dwoc.yaml
+  ploeg-cacc-tuned:
+    default: ../paper/tuned/ploeg-cacc.yaml
+    headway-0.3-delay-100-300: ../regimes/tuned/ploeg-cacc/headway-0.3-delay-100-300.yaml
+    headway-0.3: ../regimes/tuned/ploeg-cacc/headway-0.3.yaml
+    headway-0.5-burst-2s: ../regimes/tuned/ploeg-cacc/headway-0.5-burst-2s.yaml
+    burst-2s: ../regimes/tuned/ploeg-cacc/burst-2s.yaml
+  dwoc-tuned:
+    default: ../paper/tuned/dwoc.yaml
+    headway-0.3-delay-100-300: ../regimes/tuned/dwoc/headway-0.3-delay-100-300.yaml
+    headway-0.3: ../regimes/tuned/dwoc/headway-0.3.yaml
+    headway-0.5-burst-2s: ../regimes/tuned/dwoc/headway-0.5-burst-2s.yaml
+    burst-2s: ../regimes/tuned/dwoc/burst-2s.yaml
   dcacc-tuned: ../paper/tuned/dcacc.yaml
   dct-marl-residual: ../quickstart-dct.yaml
   # recipes/quickstart-dct.yaml's algo section with lqr-cacc at its default weights as the base
