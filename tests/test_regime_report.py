@@ -120,6 +120,24 @@ def _row(regime: str, algo: str, method: str, s: float, half: float, kind: str =
     return RegimeRow(regime, algo, algo, method, kind, 3, 42, "test", rec, None)
 
 
+def test_separated_seed_intervals_with_a_paired_difference_that_includes_zero_are_no_win():
+    """Two near-deterministic controllers: their seed-level intervals are narrow and apart, yet over the same
+    episodes one is better on one leader and worse on the other; the paragraph says the episodes do not
+    tell them apart rather than leaving 'the CIs separate' as the last word."""
+    import dataclasses
+
+    from dct.report.regimes import RegimeReport, regime_paragraph
+
+    a, b = _row("r", "x", "lqr-cacc", 0.100, 0.001), _row("r", "y", "dmpc-cacc", 0.103, 0.001)
+    for row, per_episode in ((a, {"e1": 0.05, "e2": 0.15}), (b, {"e1": 0.08, "e2": 0.126})):
+        row.record.splits["test"] = dataclasses.replace(row.figures, episode_s=per_episode)
+    text = regime_paragraph(RegimeReport(["s"], ["r"], ["x", "y"], {("r", "x"): a, ("r", "y"): b}, "test"), "r")
+    assert "the 95 % CIs separate" in text and "which includes zero): the episodes do not tell the two apart" in text
+    b.record.splits["test"] = dataclasses.replace(b.figures, episode_s={"e1": 0.06, "e2": 0.16})
+    text = regime_paragraph(RegimeReport(["s"], ["r"], ["x", "y"], {("r", "x"): a, ("r", "y"): b}, "test"), "r")
+    assert "which excludes zero)" in text and "do not tell" not in text
+
+
 def test_the_verdict_says_where_dct_marl_beats_both_yardsticks_with_separated_cis_or_nowhere():
     from dct.methods import BOUND, METHODS, YARDSTICKS, proposed_method
     from dct.report.regimes import RegimeReport, regime_paragraph, verdict_line

@@ -263,6 +263,10 @@ def _versus(a: RegimeRow, b: RegimeRow) -> str:
             zero = "excludes" if d.hi < 0 or d.lo > 0 else "includes"
             out += (f" (paired difference over the same {fa.episodes} episodes {d.value:+.4f} [{d.lo:+.4f}, "
                     f"{d.hi:+.4f}], which {zero} zero)")  # fmt: skip
+            if zero == "includes" and beats(a, b):
+                # seed-level intervals of two near-deterministic controllers can be narrower than the
+                # episodes' own spread: the pairing is what says whether these episodes tell them apart
+                out += ": the episodes do not tell the two apart"
     return out
 
 
