@@ -157,6 +157,8 @@ def test_regimes_sweep_names_every_regime_recipe_and_labels_the_lower_budgets():
     lqr_residual = next(recipe_from_dict(cell_recipes(spec, base, c)[0]) for c in expand_cells(spec)
                         if c.values["algo"] == "dct-marl-residual-lqr")  # fmt: skip
     assert lqr_residual.algo.residual.base.name == "lqr-cacc" and lqr_residual.is_learning
+    # the recommended DCT-MARL's algo section: the kalman base, the correction bounded to +-0.3 m/s^2
+    assert lqr_residual.algo.residual.base.degraded == "kalman" and lqr_residual.algo.residual.range_mps2 == 0.3
 
 
 def test_sweep_dry_run_lists_cells_and_writes_nothing(tmp_path):

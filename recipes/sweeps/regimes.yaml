@@ -28,8 +28,10 @@
 #     follower with its own lag of the episode, so under lag-0.2-0.8's per-vehicle lags the bound holds
 #   dct-marl-residual  the project's best DCT-MARL recipe (recipes/quickstart-dct.yaml's algo section:
 #                      residual on PATH CACC c1 = 0), 300k steps x seeds 0-2
-#   dct-marl-residual-lqr  the same recipe with lqr-cacc (default weights) as the base it corrects: the
-#                      learner's best chance to beat the yardstick it stands on, 300k steps x seeds 0-2
+#   dct-marl-residual-lqr  the same recipe with lqr-cacc (default weights, kalman degraded mode) as the base
+#                      it corrects and the correction bounded to +-0.3 m/s^2 (the recommended DCT-MARL's
+#                      algo section): the learner's best chance to beat the yardstick it stands on, 300k steps
+#                      x seeds 0-2
 #   dec-marl           300k steps x seeds 0-2
 #   leb-marl-100k, d3pg-100k  100k steps x seed 0 only: they trail everywhere today (a lower budget,
 #                      labelled by the variant name in every run and table)
@@ -94,9 +96,14 @@ algo_files:
     burst-2s: ../regimes/tuned/dwoc/burst-2s.yaml
   dcacc-tuned: ../paper/tuned/dcacc.yaml
   dct-marl-residual: ../quickstart-dct.yaml
-  # recipes/quickstart-dct.yaml's algo section with lqr-cacc at its default weights as the base
-  dct-marl-residual-lqr: {name: dct-marl, gate_fixes: true, residual: {base: {name: lqr-cacc}, range_mps2: 1.0},
-                          own_speed: false, extrapolate_held: true}
+  # the project's best learner recipe (the recommended DCT-MARL's algo section, recipes/sweeps/blackout-lqr-narrow-300k.yaml):
+  # recipes/quickstart-dct.yaml's algo section on lqr-cacc at its default weights in its kalman degraded mode
+  # (dCACC's tuned filter, as recipes/paper/tuned/lqr-cacc-kalman.yaml), its correction bounded to +-0.3 m/s^2
+  # (at +-1.0 it made its base worse, docs/results/blackout)
+  dct-marl-residual-lqr: {name: dct-marl, gate_fixes: true, own_speed: false, extrapolate_held: true,
+                          residual: {range_mps2: 0.3, base: {name: lqr-cacc, degraded: kalman,
+                                     kalman: {jerk_std_mps3: 8.256, maneuver_time_s: 12.82, gap_std_m: 0.0447,
+                                              rel_speed_std_mps: 0.02718}}}}
   leb-marl-100k: {name: leb-marl}
   d3pg-100k: {name: d3pg}
 axes:
