@@ -1,14 +1,17 @@
-# lqr-cacc tuned by `dct tune` (study run 20261224-192357-regime-burst-2s-lqr-cacc-s0-a19a12): trial 7 of 16, seeded TPE (study seed 0).
-# Objective on the TRAINING profiles x 2 random windows each, recipe channel: mean S_i
-#   0.1839 (default 0.1843); no collision; worst CAV RMS jerk 0.201 m/s^3 <= 0.261
+# lqr-cacc tuned by `dct tune` (study run 20261224-215811-regime-burst-2s-lqr-cacc-s0-7b10a4): trial 16 of 48, seeded TPE (study seed 0).
+# Objective on the TRAINING profiles x 4 random windows each, recipe channel: mean S_i
+#   0.1841 (default 0.1851); no collision; worst CAV RMS jerk 0.203 m/s^3 <= 0.257
 #   (1.2 x the default's).
 # Tuned with --set algo=lqr-cacc --set name=regime-burst-2s-lqr-cacc --set algo.degraded=kalman --set algo.kalman.jerk_std_mps3=8.256 --set algo.kalman.maneuver_time_s=12.82 --set algo.kalman.gap_std_m=0.0447 --set algo.kalman.rel_speed_std_mps=0.02718 (applied below: they chose the controller).
 # Tuned fields: algo.q_speed, algo.q_accel, algo.r_input, algo.pred_accel_decay, algo.max_age_ms, algo.kalman.jerk_std_mps3, algo.kalman.maneuver_time_s, algo.kalman.gap_std_m, algo.kalman.rel_speed_std_mps. Everything else is the source recipe's.
-# Budget: reduced (PATH's regime studies ran 16 trials x 4 windows per training profile), numpy backend as the recipe says, one job at a time on a loaded 2-core machine:
+# Budget: 48 trials x 4 windows per training profile (PATH's regime studies ran 16 x 4), numpy backend as the
+#   recipe says, one job at a time on a loaded 2-core machine (10 min). A 16 x 4 study first chose the same trial as
+#   the earlier 16 x 2 one (0.1846 on this objective), so the windows were not what held it back; the 48-trial
+#   study's best is below both on the same objective:
 #   dct tune recipes/regimes/burst-2s.yaml --set algo=lqr-cacc --set name=regime-burst-2s-lqr-cacc \
 #     --set algo.degraded=kalman --set algo.kalman.jerk_std_mps3=8.256 --set algo.kalman.maneuver_time_s=12.82 \
 #     --set algo.kalman.gap_std_m=0.0447 --set algo.kalman.rel_speed_std_mps=0.02718 \
-#     --trials 16 --episodes-per-profile 2 --time-budget 6m -j 1 --out recipes/regimes/tuned/lqr-cacc/burst-2s.yaml
+#     --trials 48 --episodes-per-profile 4 --time-budget 40m -j 1 --out recipes/regimes/tuned/lqr-cacc/burst-2s.yaml
 name: regime-burst-2s-lqr-cacc-tuned
 seed: 0
 platoon: {radar: true}
@@ -28,12 +31,12 @@ channel:
 algo:
   name: lqr-cacc
   degraded: kalman
-  kalman: {jerk_std_mps3: 2.143, maneuver_time_s: 0.8999, gap_std_m: 0.1202, rel_speed_std_mps: 0.1187}
-  q_speed: 2.669
-  q_accel: 0.04646
-  r_input: 0.591
-  pred_accel_decay: 0.6517
-  max_age_ms: 408.5
+  kalman: {jerk_std_mps3: 3.844, maneuver_time_s: 1.915, gap_std_m: 0.2471, rel_speed_std_mps: 0.09163}
+  q_speed: 1.528
+  q_accel: 0.1432
+  r_input: 0.5609
+  pred_accel_decay: 0.9551
+  max_age_ms: 265.4
 train: {total_steps: 100000, gamma: 0.95, warmup_steps: 4000, batch_size: 256, updates_per_step: 1.0, shaping: dct,
   smooth_weight: 0.05}
 eval:
