@@ -45,11 +45,11 @@ def _state_total(arrays: StepArrays) -> float:
 
     Python's float sum of a small step's few numbers costs a fraction of four numpy reductions and their
     error-state guard, and it neither warns nor raises on an overflow or on inf - inf."""
-    states = [getattr(arrays, name) for name in _STATE_FIELDS]
-    if sum(a.size for a in states) <= _SMALL:
-        return sum(sum(a.ravel().tolist()) for a in states)
+    p, v, a, u = arrays.position_m, arrays.speed_mps, arrays.accel_mps2, arrays.command_mps2
+    if p.size + v.size + a.size + u.size <= _SMALL:  # one list, one sum: no generator per array
+        return sum(p.ravel().tolist() + v.ravel().tolist() + a.ravel().tolist() + u.ravel().tolist())
     with np.errstate(over="ignore", invalid="ignore"):
-        return float(sum(a.sum() for a in states))
+        return float(p.sum() + v.sum() + a.sum() + u.sum())
 
 
 def first_nonfinite(arrays: StepArrays) -> str | None:

@@ -88,19 +88,35 @@ def _resample(name: str, t_s: np.ndarray, speed: np.ndarray, accel: np.ndarray |
     return LeaderProfile(name=name, speed_mps=speed_g, accel_mps2=accel_g, dt_s=dt_s)
 
 
+def _profile_rows(reader, cols: list[str]) -> list[tuple[float, float, str | None]]:
+    """(t_s, speed_mps, the accel_mps2 text or None) of each row, read as csv.DictReader reads them (a
+    repeated column's last value, blank lines skipped, a short row's missing cells None) at a fraction
+    of its cost: plain rows, no dict per row."""
+    last = {name: k for k, name in enumerate(cols)}
+    it, iv, ia, width = last["t_s"], last["speed_mps"], last.get("accel_mps2"), len(cols)
+    rows = []
+    for row in reader:
+        if not row:
+            continue
+        if len(row) < width:
+            row = row + [None] * (width - len(row))
+        rows.append((float(row[it]), float(row[iv]), None if ia is None else row[ia]))
+    return rows
+
+
 def load_csv(path: str | Path, dt_s: float = 0.1, name: str | None = None) -> LeaderProfile:
     """A `t_s,speed_mps[,accel_mps2]` CSV, resampled onto the dt_s grid (accel derived when absent)."""
     p = Path(path)
     if not p.is_file():
         raise LeaderProfileError(f"leader profile not found: {p}")
-    reader = csv.DictReader(io.StringIO(read_text(p, "leader profile", error=LeaderProfileError), newline=""))
+    reader = csv.reader(io.StringIO(read_text(p, "leader profile", error=LeaderProfileError), newline=""))
     try:
-        cols = reader.fieldnames or []
+        cols = next(reader, None) or []
         if "t_s" not in cols or "speed_mps" not in cols:
             if "Vehicle_ID" in cols:
                 raise LeaderProfileError(f"{p} is a raw NGSIM file: set leader.ngsim_vehicle_id")
             raise LeaderProfileError(f"{p}: expected columns t_s,speed_mps[,accel_mps2], got {cols}")
-        rows = [(float(r["t_s"]), float(r["speed_mps"]), r.get("accel_mps2")) for r in reader]
+        rows = _profile_rows(reader, cols)
         has_acc = "accel_mps2" in cols and all(r[2] not in (None, "") for r in rows)
         a = np.array([float(r[2]) for r in rows]) if has_acc else None
     except (TypeError, ValueError, csv.Error) as exc:

@@ -9,6 +9,7 @@ import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from operator import attrgetter
 from pathlib import Path
 
 import numpy as np
@@ -67,7 +68,12 @@ class EpisodeAccumulator:
         for begin, members in groups.items():
             rows = steps[begin:]
             safety = rows[-1].safety_delta_mps2 is not None
-            stacked = {name: np.stack([getattr(s, name) for s in rows]) for name in (*_TRACED, *(("safety_delta_mps2",) * safety))}
+            names = (*_TRACED, *(("safety_delta_mps2",) * safety))
+            # one np.concatenate per field, reshaped to (T, ...): np.stack's Python call per step costs
+            # more than the copy at an episode's 600 steps (the same arrays, the same bytes)
+            columns = zip(*map(attrgetter(*names), rows), strict=True)
+            stacked = {name: np.concatenate(parts).reshape(len(parts), *np.shape(parts[0]))
+                       for name, parts in zip(names, columns, strict=True)}
             for e in members:
                 pick = {name: np.ascontiguousarray(a[:, e]) for name, a in stacked.items()}
                 spec = specs[e]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import os
@@ -129,16 +130,22 @@ def cache_root() -> Path:
     return root / "sumo"
 
 
-def cache_key(layout: RoadLayout, traffic: TrafficSpec) -> str:
-    """Hash of the generated inputs and the SUMO version that converts them (a code change invalidates it)."""
+@functools.cache
+def _sumo_version() -> str:
+    """The installed eclipse-sumo's version, looked up once a process: importlib.metadata scans the
+    installed distributions on every call, a few ms each time a SUMO backend starts."""
     from importlib.metadata import PackageNotFoundError, version
 
     try:
-        sumo_version = version("eclipse-sumo")
+        return version("eclipse-sumo")
     except PackageNotFoundError:  # pragma: no cover
-        sumo_version = "unknown"
+        return "unknown"
+
+
+def cache_key(layout: RoadLayout, traffic: TrafficSpec) -> str:
+    """Hash of the generated inputs and the SUMO version that converts them (a code change invalidates it)."""
     parts = [nodes_xml(layout), edges_xml(layout), routes_xml(layout, traffic), " ".join(NETCONVERT_OPTIONS)]
-    text = json.dumps({"inputs": parts, "sumo": sumo_version})
+    text = json.dumps({"inputs": parts, "sumo": _sumo_version()})
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
