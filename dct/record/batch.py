@@ -172,55 +172,68 @@ def stack_steps(steps: list[StepArrays]) -> dict[str, np.ndarray | None]:
 
 
 class StepBlock:
-    """Pre-allocated (capacity, E, ...) buffers that a block's steps are copied into as they come, so the
-    block is stacked by then (what stack_steps makes) and the steps' own arrays are free at once.
+    """A block's steps as they come, stacked at once when the block is written (what stack_steps makes):
+    one np.concatenate per field for the whole block. Copying each step into pre-allocated buffers
+    instead cost one numpy assignment per field and step, more than the stacking at E = 1.
 
-    A step fits when it has the first step's shapes, dtypes and optional fields; `add` says whether it
-    did (a step that does not fit starts a new block once this one is written)."""
+    The block holds the steps' arrays, not copies, until it is cleared: a caller hands it arrays it no
+    longer writes (the env makes new ones every step; train and eval keep the same arrays for the
+    episode's trace). A step fits when it has the first step's optional fields and each field's shape
+    and dtype; `add` says whether it did (a step that does not fit starts a new block once this one is
+    written)."""
 
     def __init__(self, first: StepArrays, capacity: int):
         self.capacity, self.shape = capacity, first.speed_mps.shape
         self._absent = [name for name in _STACKED if getattr(first, name) is None]
-        present = [name for name in _STACKED if getattr(first, name) is not None]
-        self._get = operator.attrgetter(*present)
-        self._buffers = {name: np.empty((capacity, *np.shape(a)), dtype=np.asarray(a).dtype)
-                         for name, a in zip(present, self._get(first), strict=True)}
-        self._dtypes = tuple(b.dtype for b in self._buffers.values())
-        # one view per step and field, made once: copying a step is then one assignment per field
-        self._views = [[buffer[k] for buffer in self._buffers.values()] for k in range(capacity)]
+        self._present = [name for name in _STACKED if getattr(first, name) is not None]
+        self._get = operator.attrgetter(*self._present)
+        firsts = [np.asarray(a) for a in self._get(first)]
+        self._dtypes = tuple(a.dtype for a in firsts)
+        self._shapes = tuple(a.shape for a in firsts)
+        self._steps: list[tuple] = []
         self.actives: list[np.ndarray | None] = []
 
     def __len__(self) -> int:
         return len(self.actives)
 
     def add(self, arrays: StepArrays) -> bool:
-        k = len(self.actives)
-        if k == self.capacity or arrays.speed_mps.shape != self.shape:
+        if len(self.actives) == self.capacity or arrays.speed_mps.shape != self.shape:
             return False
-        if any(getattr(arrays, name) is not None for name in self._absent):
-            return False
+        for name in self._absent:
+            if getattr(arrays, name) is not None:
+                return False
         parts = self._get(arrays)
-        if any(a is None for a in parts):  # an optional field the first step had
-            return False
         try:
-            dtypes = tuple(a.dtype for a in parts)
-        except AttributeError:  # a field given as a list: as numpy reads it
-            parts = [np.asarray(a) for a in parts]
-            dtypes = tuple(a.dtype for a in parts)
-        if dtypes != self._dtypes:  # no silent cast: another dtype is another block
+            dtypes, shapes = tuple(map(_DTYPE, parts)), tuple(map(_SHAPE, parts))
+        except AttributeError:  # an optional field the first step had (None), or a field given as a list
+            if any(a is None for a in parts):
+                return False
+            parts = tuple(np.asarray(a) for a in parts)  # as numpy reads it
+            dtypes, shapes = tuple(map(_DTYPE, parts)), tuple(map(_SHAPE, parts))
+        if dtypes != self._dtypes or shapes != self._shapes:  # no silent cast: another dtype is another block
             return False
-        for dst, src in zip(self._views[k], parts, strict=True):
-            dst[...] = src
+        self._steps.append(parts)
         self.actives.append(arrays.active)
         return True
 
     def stacked(self) -> dict[str, np.ndarray | None]:
-        """The steps added so far as stack_steps stacks them (views of the buffers, valid until clear)."""
-        n = len(self.actives)
-        return {name: None if name in self._absent else self._buffers[name][:n] for name in _STACKED}
+        """The steps added so far as stack_steps stacks them, (S, E, ...) per field."""
+        n = len(self._steps)
+        out: dict[str, np.ndarray | None] = dict.fromkeys(self._absent)
+        columns = zip(*self._steps, strict=True) if n else ([] for _ in self._present)
+        for name, parts, shape, dtype in zip(self._present, columns, self._shapes, self._dtypes, strict=True):
+            if not n or not shape:  # nothing yet, or a 0-d field (np.concatenate takes neither)
+                out[name] = np.array(parts, dtype=dtype).reshape(n, *shape)
+            else:
+                out[name] = np.concatenate(parts).reshape(n, *shape)
+        return {name: out[name] for name in _STACKED}
 
     def clear(self) -> None:
+        self._steps = []
         self.actives = []
+
+
+_DTYPE, _SHAPE = operator.attrgetter("dtype"), operator.attrgetter("shape")
 
 
 def encode_batches(steps: list[StepArrays], lo: int) -> list[bytes | None]:

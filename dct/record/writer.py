@@ -90,6 +90,28 @@ _STATE_SAFETY = _STATE[:-1] + b',"safety_delta_mps2":[%b]}'  # the safety layer'
 _ROWS = _HEAD + b'"rows":%b}'
 _ADJACENCY = _HEAD + b'"rows":%b,"edges":[%b]}'
 _JSON_BOOL = (b"false", b"true")
+def _adjacency_texts(adjacency: np.ndarray) -> tuple[list[bytes], list[bytes]]:
+    """/comm/adjacency's `rows` and `edges` JSON of each (N, N) matrix of a block (R, N, N). A platoon
+    keeps its partners for many steps, so each distinct matrix is written once and its texts repeated:
+    formatting every edge of every row cost more than the rest of the topic."""
+    adjacency = np.ascontiguousarray(adjacency)
+    keys = adjacency.reshape(adjacency.shape[0], -1).view(np.dtype((np.void, adjacency[0].nbytes))).ravel().tolist()
+    index: dict[bytes, int] = {}
+    firsts: list[int] = []
+    for r, key in enumerate(keys):
+        if key not in index:
+            index[key] = len(firsts)
+            firsts.append(r)
+    distinct = np.asarray(adjacency[firsts], dtype=np.int64)
+    row_of_edge, senders, receivers = np.nonzero(distinct)
+    edge_cuts = np.searchsorted(row_of_edge, np.arange(distinct.shape[0] + 1)).tolist()
+    edge_texts = [b'{"sender":%d,"receiver":%d}' % sr for sr in zip(senders.tolist(), receivers.tolist(), strict=True)]
+    edges = [b",".join(edge_texts[lo:hi]) for lo, hi in zip(edge_cuts[:-1], edge_cuts[1:], strict=True)]
+    rows = _rows_by_env({"adjacency": _by_receiver(distinct, np.int64)})
+    which = [index[key] for key in keys]
+    return [rows[k] for k in which], [edges[k] for k in which]
+
+
 def _by_receiver(a: np.ndarray, dtype) -> np.ndarray:
     """(E, sender, receiver) -> C-contiguous (E, receiver, sender): row r of env e is a[e, :, r]
     (orjson serialises C-contiguous arrays only)."""
@@ -173,11 +195,7 @@ def encode_stacked(
         sinr_db[~has_sinr] = 0.0
         drop_fields |= {"sinr_db": sinr_db, "has_sinr": has_sinr}
     delay_rows, drop_rows = _rows_by_env({"delay_ms": delay_ms}), _rows_by_env(drop_fields)
-    adjacency = np.asarray(block["adjacency"], dtype=np.int64)
-    row_of_edge, senders, receivers = np.nonzero(adjacency)
-    edge_cuts = np.searchsorted(row_of_edge, np.arange(adjacency.shape[0] + 1)).tolist()
-    edge_texts = [b'{"sender":%d,"receiver":%d}' % sr for sr in zip(senders.tolist(), receivers.tolist(), strict=True)]
-    adjacency_rows = _rows_by_env({"adjacency": _by_receiver(adjacency, np.int64)})
+    adjacency_rows, edges = _adjacency_texts(block["adjacency"])
     episode = [int(v) for v in block["episode"].tolist()]
     step = [int(v) for v in block["step"].tolist()]
     collided = block["collided"].astype(bool).tolist()
@@ -194,7 +212,6 @@ def encode_stacked(
             [_JSON_BOOL[c] for c in collided], *extra, strict=True,
         )
     ]
-    edges = [b",".join(edge_texts[lo:hi]) for lo, hi in zip(edge_cuts[:-1], edge_cuts[1:], strict=True)]
     rows = range(len(heads))
     if any(active is not None for active in actives):
         rows = np.flatnonzero(np.concatenate([
@@ -353,10 +370,10 @@ class McapRecorder:
     go to the four JSON step topics (encode_steps); the others, in one /platoon/batch message per
     step (batch.encode_block), which costs a fraction of theirs at large E (issue 35).
 
-    Step messages are encoded in blocks of `block_steps` steps: write_step copies the step's arrays
-    into the block's pre-allocated buffers (batch.StepBlock), so the caller may reuse them at once,
-    and every other write, attachment and `close` first writes the pending block, so the file holds
-    the records in the order they were given.
+    Step messages are encoded in blocks of `block_steps` steps: write_step keeps the step's arrays in
+    the block (batch.StepBlock, stacked when it is written), so the caller must not write into them
+    afterwards (the env makes new arrays every step), and every other write, attachment and `close`
+    first writes the pending block, so the file holds the records in the order they were given.
 
     Callers pass simulation times; every record is stamped `time_base_ns` (the run's wall-clock
     start) later, so the viewer's clock reads the date of the run. `chunk_size` (uncompressed bytes)
