@@ -105,6 +105,35 @@ def test_a_block_encodes_to_the_bytes_of_its_steps_one_by_one(tweak: dict) -> No
     assert encode_steps(steps) == [m for arrays in steps for m in encode_step(arrays)]
 
 
+def test_a_block_whose_steps_repeat_their_partners_encodes_each_steps_own_adjacency() -> None:
+    """Each distinct adjacency matrix of a block is written once and repeated: every step still gets
+    its own matrix's rows and edges, as step_messages writes them."""
+    a, b = np.zeros((2, 3, 3), dtype=np.int8), np.zeros((2, 3, 3), dtype=np.int8)
+    a[0, 0, 1] = a[1, 1, 2] = 1
+    b[0, 0, 1] = b[0, 0, 2] = b[1, 2, 1] = 1
+    matrices = [a, b, a, a, np.zeros_like(a), b, a[::-1].copy()]
+    steps = [replace(make_arrays(step=k, seed=k), adjacency=m) for k, m in enumerate(matrices)]
+    expected = [(t, orjson.dumps(m)) for arrays in steps for e in range(2) for t, m in step_messages(arrays, e).items()]
+    assert encode_steps(steps) == expected
+
+
+def test_a_step_of_another_dtype_or_shape_starts_a_new_block_and_the_file_holds_every_step(tmp_path: Path) -> None:
+    steps = [make_arrays(step=k, seed=k) for k in range(6)]
+    steps[2] = replace(steps[2], position_m=steps[2].position_m.astype(np.float32))  # another dtype
+    steps[4] = make_arrays(step=4, seed=4, n_envs=3)  # another shape (three envs)
+    path = tmp_path / "log.mcap"
+    with McapRecorder(path, {"id": "run-1"}, block_steps=4, json_envs=3) as rec:
+        for k, arrays in enumerate(steps):
+            rec.write_step(arrays, k * STEP_NS)
+    expected = [orjson.loads(orjson.dumps(m)) for arrays in steps for e in range(arrays.episode.shape[0])
+                for m in step_messages(arrays, e).values()]
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as fh:
+        got = [orjson.loads(m.data) for _, _, m in make_reader(fh).iter_messages(log_time_order=False)]
+    assert got == expected
+
+
 def test_blocked_packed_writing_makes_the_file_the_per_step_writer_makes(tmp_path: Path, monkeypatch) -> None:
     from types import SimpleNamespace
 
