@@ -47,6 +47,21 @@ def test_csv_errors_are_leader_profile_errors(tmp_path):
         load_csv(FIXTURE)
 
 
+def test_csv_columns_in_any_order_with_extras_and_blank_lines_read_their_values(tmp_path):
+    f = tmp_path / "lead.csv"
+    f.write_text("note,speed_mps,accel_mps2,t_s\nx,5.0,0.5,0.0\n\ny,5.1,0.5,0.2,extra\nz,5.2,0.5,0.4\n")
+    p = load_csv(f, dt_s=0.2)
+    np.testing.assert_array_equal(p.speed_mps, [5.0, 5.1, 5.2])
+    np.testing.assert_array_equal(p.accel_mps2, [0.5, 0.5, 0.5])
+    short = tmp_path / "short.csv"  # a row without its accel cell: the accel is derived instead
+    short.write_text("t_s,speed_mps,accel_mps2\n0.0,5.0,1.0\n0.2,5.2\n")
+    np.testing.assert_allclose(load_csv(short, dt_s=0.2).accel_mps2, 1.0)
+    cut = tmp_path / "cut.csv"  # a row without its speed: an error naming the file
+    cut.write_text("t_s,speed_mps\n0.0,5.0\n0.2\n")
+    with pytest.raises(LeaderProfileError, match="malformed row"):
+        load_csv(cut)
+
+
 def test_raw_ngsim_vehicle_is_extracted_sorted_and_converted_from_feet():
     p = load_ngsim_raw(FIXTURE, vehicle_id=9)
     assert p.steps == 31
