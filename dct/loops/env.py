@@ -199,9 +199,10 @@ class VecPlatoonEnv:
             step, t_s = self.step_in_episode.copy(), self.step_in_episode * cfg.dt_s
             delay_ms = np.where(decided_on.available, decided_on.age_ms, np.nan)
         else:
-            gap, spacing, speed_err, r, self.step_in_episode, step, t_s, terminated, truncated, delay_ms = \
-                self._fast.step_record(position_next, speed_next, accel_prev, accel_next, hit, k, self.T,
-                                       decided_on.available, decided_on.age_ms, *self._consts.reward)
+            errors, counters, t_s, flags, delay_ms = self._fast.step_record(
+                position_next, speed_next, accel_prev, accel_next, hit, k, self.T, decided_on.available,
+                decided_on.age_ms, *self._consts.reward)
+            (gap, spacing, speed_err, r), (self.step_in_episode, step), (terminated, truncated) = errors, counters, flags
         adj = np.zeros((E, N, N), dtype=np.int8) if adjacency is None else adjacency.astype(np.int8)
         arrays = StepArrays(
             episode=self.episode.copy(),
@@ -329,9 +330,10 @@ class VecPlatoonEnv:
             position, speed, accel, command = self.position.copy(), self.speed.copy(), self.accel.copy(), \
                 self.command.copy()
         else:
-            position, speed, accel, command, gap, rel_speed, dropped = self._fast.observe_state(
+            state, dropped = self._fast.observe_state(
                 self.position, self.speed, self.accel, self.command, np.asarray(tx.delivered, dtype=bool),
                 *self._consts.radar)
+            position, speed, accel, command, gap, rel_speed = state  # views of one array, disjoint
         self._obs_drop, self._obs_sinr = dropped, tx.sinr_db
         obs = Observation(
             step=self.step_in_episode.copy(),

@@ -118,10 +118,12 @@ def step_record(position_m, speed_mps, accel_prev_mps2, accel_mps2, hit, step_in
     """What VecPlatoonEnv.step derives after the simulator moved the vehicles: tracking_errors, reward.reward
     (eq. 15-16), the episode counters and the delays the decision was taken on, in one call.
 
-    Returns (gap, spacing error, speed error, reward), each (E, N) with NaN at the leader; the next step in
-    episode (E,) and a copy of it for the record, t_s (E,), terminated (E,) (a collision), truncated (E,)
-    (the window exhausted, not collided), and delay_ms (E, N, N): the decision's sample ages, NaN where
-    nothing was available.
+    Returns errors (4, E, N): gap, spacing error, speed error and reward, NaN at the leader; counters
+    (2, E): the next step in episode and a copy of it for the record; t_s (E,); flags (2, E) bool:
+    terminated (a collision) and truncated (the window exhausted, not collided); and delay_ms (E, N, N):
+    the decision's sample ages, NaN where nothing was available. Arrays of one shape and dtype come
+    stacked (the caller unpacks them as views): each array a compiled call returns costs a Python call
+    of numba's to box it, more than the view.
     """
     gap, spacing, speed_err = radar(position_m, speed_mps, length_m, standstill_m, headway_s)
     n_envs, n = position_m.shape
@@ -135,29 +137,50 @@ def step_record(position_m, speed_mps, accel_prev_mps2, accel_mps2, hit, step_in
             sp, se = spacing[e, i], speed_err[e, i]
             safety = _maximum(d_safe_m - gap[e, i], 0.0)
             r[e, i] = -(w_gap * (sp * sp) + w_speed * (se * se) + w_jerk * (jerk_norm * jerk_norm) + w_safe * safety)
-    step_next = step_in_episode + 1
-    t_s = np.empty(n_envs)
-    terminated = hit.copy()
-    truncated = np.empty(n_envs, dtype=np.bool_)
+    errors = np.empty((4, n_envs, n))
     for e in range(n_envs):
-        t_s[e] = step_next[e] * dt_s
-        truncated[e] = step_next[e] >= window_steps and not hit[e]
+        for i in range(n):
+            errors[0, e, i] = gap[e, i]
+            errors[1, e, i] = spacing[e, i]
+            errors[2, e, i] = speed_err[e, i]
+            errors[3, e, i] = r[e, i]
+    counters = np.empty((2, n_envs), dtype=step_in_episode.dtype)
+    t_s = np.empty(n_envs)
+    flags = np.empty((2, n_envs), dtype=np.bool_)
+    for e in range(n_envs):
+        step_next = step_in_episode[e] + 1
+        counters[0, e] = step_next
+        counters[1, e] = step_next
+        t_s[e] = step_next * dt_s
+        flags[0, e] = hit[e]
+        flags[1, e] = step_next >= window_steps and not hit[e]
     delay_ms = np.where(decided_available, decided_age_ms, np.nan)
-    return gap, spacing, speed_err, r, step_next, step_next.copy(), t_s, terminated, truncated, delay_ms
+    return errors, counters, t_s, flags, delay_ms
 
 
 @numba.njit(**_JIT)
 def observe_state(position_m, speed_mps, accel_mps2, command_mps2, delivered, length_m, standstill_m, headway_s):
     """VecPlatoonEnv._observe's own-state part: copies of the state (the observation must not see later
-    writes), the radar gap and relative speed, and the drops ~delivered off the diagonal."""
+    writes), the radar gap and relative speed, and the drops ~delivered off the diagonal. Returns state
+    (6, E, N): position, speed, acceleration, command, radar gap, relative speed (stacked as step_record's
+    errors, for one boxed array instead of six), and dropped (E, N, N)."""
     gap, _, rel_speed = radar(position_m, speed_mps, length_m, standstill_m, headway_s)
     n_envs, n = position_m.shape
+    state = np.empty((6, n_envs, n))
+    for e in range(n_envs):
+        for i in range(n):
+            state[0, e, i] = position_m[e, i]
+            state[1, e, i] = speed_mps[e, i]
+            state[2, e, i] = accel_mps2[e, i]
+            state[3, e, i] = command_mps2[e, i]
+            state[4, e, i] = gap[e, i]
+            state[5, e, i] = rel_speed[e, i]
     dropped = np.empty((n_envs, n, n), dtype=np.bool_)
     for e in range(n_envs):
         for s in range(n):
             for r in range(n):
                 dropped[e, s, r] = s != r and not delivered[e, s, r]
-    return position_m.copy(), speed_mps.copy(), accel_mps2.copy(), command_mps2.copy(), gap, rel_speed, dropped
+    return state, dropped
 
 
 @numba.njit(**_JIT)
