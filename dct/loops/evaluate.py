@@ -289,7 +289,9 @@ def drive_batch(
                 on_step(arrays)
             acc.add(arrays)
             obs = result.obs
-            if not (result.terminated.any() or result.truncated.any()):  # the usual step: two tests, no arrays
+            # the usual step: two tests on Python lists, no arrays (ndarray.any() costs several times more
+            # for these few envs: numpy's reduction wrapper)
+            if not (any(result.terminated.tolist()) or any(result.truncated.tolist())):
                 continue
             ended = (result.terminated | result.truncated) & running
             if not ended.any():

@@ -472,8 +472,14 @@ class McapRecorder:
 
     def write_step(self, arrays: StepArrays, log_time_ns: int) -> None:
         """The four per-step messages of every active env of one vector-env step (and its 3D scene)."""
+        if self._closed:
+            raise DctError(f"{self.path}: the recorder is closed")
+        last_ns = self._last_ns  # _check_time of each step topic (their channels always exist), inlined
         for topic in STEP_TOPICS:
-            self._check_time(topic, log_time_ns)
+            last = last_ns.get(topic)
+            if last is not None and log_time_ns < last:
+                raise DctError(f"{topic}: log time went backwards ({log_time_ns} ns after {last} ns)")
+            last_ns[topic] = log_time_ns
         stamp_ns, publish_ns = self.time_base_ns + log_time_ns, time.time_ns()
         if self._block is None or not self._block.add(arrays):
             self._flush_steps()  # another vector env (or a full block): the pending steps first
