@@ -6,6 +6,7 @@ Repetitions are interleaved (update, anchor, floor, update, ...) and each figure
 load of a shared machine hits all three alike; the load average is printed with the figures.
 
     python benchmarks/bench_update.py [--algo dct-marl] [--repeats 30] [--recipe recipes/paper/dct-marl.yaml]
+        [--set train.smooth_weight=0.05 ...]
 """
 
 from __future__ import annotations
@@ -71,10 +72,12 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=30, help="interleaved rounds (each: one cycle of updates)")
     ap.add_argument("--reference", action="store_true",
                     help="also time tests/reference_update.py (the update before the performance work)")
+    ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="PATH=VALUE",
+                    help="a recipe override, as dct train's --set (repeatable)")
     args = ap.parse_args()
     set_torch_threads(1)
     torch.manual_seed(0)
-    recipe = bench_recipe(args.recipe, args.algo)
+    recipe = bench_recipe(args.recipe, args.algo, args.overrides)
     learner = filled_learner(recipe)
     f = learner.features
     # one cycle holds the prior-net step once (it runs every prior_every_updates updates)

@@ -70,3 +70,39 @@ def test_the_gate_bias_is_the_prior_nets_log_score_with_and_without_autograd():
     fast.with_gate_inputs(b)
     torch.testing.assert_close(b["gate_bias"], want.detach(), rtol=0, atol=0)
     torch.testing.assert_close(fast.prior(b["own"], b["nbr"]), reference_update.prior_logits(fast.prior, b["own"], b["nbr"]))
+
+
+def _separate_passes(learner) -> None:
+    """The update with every actor pass encoding its observations afresh (no shared Actor.encode)."""
+    learner.with_actor_code = lambda obs, prefix="": None
+
+
+def test_shared_actor_encodings_compute_the_separate_passes_update():
+    """dct's recipe (gate_fixes, CAPS smoothness, shaping dct, residual): the sampled and deterministic actor
+    passes over s and s' share one encoding each. The forward values are the separate passes' bit for bit
+    (update 0's losses precede any actor step); the gradients sum in another order, so later updates agree
+    to float rounding."""
+    algo = {"name": "dct-marl", "hidden": 32, "prior_every_updates": 2, "gate_fixes": True,
+            "residual": {"base": {"name": "path-cacc", "c1": 0.0}, "range_mps2": 0.3}}
+    recipe = make_recipe(algo=algo, train={"batch_size": 64, "smooth_weight": 0.05, "shaping": "dct"},
+                         platoon={"radar": True})
+    fast = make_learner(recipe, 4)
+    env = VecPlatoonEnv(recipe, n_envs=4)
+    obs = env.reset([EpisodeSpec(constant_leader(10.0 + e), 0) for e in range(4)])
+    collect(fast, env, obs, 32)
+    plain = make_learner(recipe, 4)
+    plain.load_state_dict(copy.deepcopy(fast.state_dict()))
+    plain.buffer = copy.deepcopy(fast.buffer)
+    _separate_passes(plain)
+    for k in range(8):  # updates 0, 2, 4, 6 run the prior net's step on the freshly stepped actor
+        got, want = fast.update(), plain.update()
+        assert got.keys() == want.keys(), k
+        if k == 0:
+            assert got["critic"] == want["critic"] and got["actor"] == want["actor"]
+        bad = {n: (got[n], want[n]) for n in got if not _close(got[n], want[n])}
+        assert not bad, f"update {k}: {bad}"
+    assert "actor_code" not in fast.sample(4)
+    for name in ("actor", "critic", "critic_target", "prior"):
+        for (pname, p), q in zip(getattr(fast, name).named_parameters(), getattr(plain, name).parameters(), strict=True):
+            torch.testing.assert_close(p, q, rtol=RTOL, atol=1e-7, msg=f"{name}.{pname}")
+    torch.testing.assert_close(fast.log_alpha, plain.log_alpha, rtol=RTOL, atol=1e-7)

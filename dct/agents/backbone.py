@@ -83,20 +83,44 @@ class LearnerBackbone:
         return fields
 
     # ------------------------------------------------------------------ acting
-    def policy(self, obs: dict[str, torch.Tensor], explore: bool, prefix: str = "") -> ActorOut:
-        """Sample A ~ ρ(A | s) (the gate, or the method's fixed rule) and u_i ~ π_i(· | o_i(s, A))."""
-        own, nbr, mask = obs[prefix + "own"], obs[prefix + "nbr"], obs[prefix + "mask"]
-        if prefix + "gate_bias" in obs or prefix + "gate_selection" in obs:  # with_gate_inputs ran
-            bias, selection = obs.get(prefix + "gate_bias"), obs.get(prefix + "gate_selection")
-        else:
-            bias, selection = self.gate_inputs(own, nbr, mask)
-        out = self.actor(
-            own, nbr, mask, self.hop_weight, explore=explore, tau=self.gumbel_tau, generator=self.generator,
-            gate_bias=bias, selection=selection,
+    def policy(self, obs: dict, explore: bool, prefix: str = "", entropy: bool = True) -> ActorOut:
+        """Sample A ~ ρ(A | s) (the gate, or the method's fixed rule) and u_i ~ π_i(· | o_i(s, A)).
+
+        entropy=False: the actor skips H(ρ) (gate_entropy None), for passes whose loss does not use it."""
+        bias, selection = self._gate_inputs_of(obs, prefix)
+        code = obs.get(prefix + "actor_code")
+        if code is None:
+            code = self.actor.encode(obs[prefix + "own"], obs[prefix + "nbr"], obs[prefix + "mask"], bias,
+                                     gated=selection is None)
+        out = self.actor.decide(
+            code, self.hop_weight, explore=explore, tau=self.gumbel_tau, generator=self.generator,
+            selection=selection, entropy=entropy,
         )
         if self.log_prob_shift and out.log_prob is not None:
             out.log_prob = out.log_prob + self.log_prob_shift
         return out
+
+    def _gate_inputs_of(self, obs: dict, prefix: str) -> tuple[torch.Tensor | None, torch.Tensor | None]:
+        if prefix + "gate_bias" in obs or prefix + "gate_selection" in obs:  # with_gate_inputs ran
+            return obs.get(prefix + "gate_bias"), obs.get(prefix + "gate_selection")
+        return self.gate_inputs(obs[prefix + "own"], obs[prefix + "nbr"], obs[prefix + "mask"])
+
+    def with_actor_code(self, obs: dict, prefix: str = "") -> None:
+        """Store the actor's noise-free encoding of these observations (Actor.encode) as <prefix>actor_code,
+        so that every later `policy` pass over them, sampled or deterministic, reuses it, and the gradient of
+        all of them flows back through one encoder pass. Valid while the actor (and the gate inputs) do not
+        change: within one update, until the actor's step; `drop_actor_codes` ends it. Built with autograd on
+        even under no_grad, so that a no-grad pass (the TD target) and a differentiated one share it."""
+        bias, selection = self._gate_inputs_of(obs, prefix)
+        with torch.enable_grad():
+            obs[prefix + "actor_code"] = self.actor.encode(
+                obs[prefix + "own"], obs[prefix + "nbr"], obs[prefix + "mask"], bias, gated=selection is None
+            )
+
+    @staticmethod
+    def drop_actor_codes(obs: dict) -> None:
+        for prefix in ("", "next_"):
+            obs.pop(prefix + "actor_code", None)
 
     @property
     def gumbel_tau(self) -> float:
@@ -215,8 +239,8 @@ class LearnerBackbone:
         gate, -α·H(ρ) (the topology entropy of eq. 8-9; α is the agent's, detached)."""
         penalty = torch.zeros(())
         if self.train.smooth_weight > 0:
-            now = self.policy(b, explore=False).action
-            nxt = self.policy(b, explore=False, prefix="next_").action
+            now = self.policy(b, explore=False, entropy=False).action
+            nxt = self.policy(b, explore=False, prefix="next_", entropy=False).action
             penalty = penalty + shaping.smoothness_penalty(now, nxt, self.recipe.platoon.dt_s, self.train.smooth_weight)
         if alpha is not None and out.gate_entropy is not None:
             penalty = penalty - (alpha * out.gate_entropy).mean()

@@ -77,10 +77,10 @@ class CausalPrior:
         """Labels (B, A, K) for every agent and candidate, and which of them are real candidates."""
         cfg = self.cfg
         n, s = b["own"].shape[0], cfg.causal_samples
-        base = self.policy(b, explore=True).action  # u_{-ij}: the others' current policies
+        base = self.policy(b, explore=True, entropy=False).action  # u_{-ij}: the others' current policies
         rep = {k: b[k].repeat(s, *([1] * (b[k].dim() - 1)))
                for k in ("own", "nbr", "mask", "gate_bias", "gate_selection") if k in b}
-        samples = self.policy(rep, explore=True).action.reshape(s, n, self.n_agents)  # u_j ~ π_j
+        samples = self.policy(rep, explore=True, entropy=False).action.reshape(s, n, self.n_agents)  # u_j ~ π_j
         grid = torch.linspace(self.u_min, self.u_max, cfg.causal_grid)
         q = self.critic.pairwise(b["critic"], base, samples, grid)  # (S, B, A_i, A_j, G)
         # λ in units of the batch's typical spread of Q over the u_i grid: labels independent of reward scale

@@ -51,15 +51,21 @@ class MaSac(LearnerBackbone):
         stats: dict[str, float] = {}
         gamma, not_done = self.train.gamma, self.bootstrap(b)
 
+        # the actor's encodings of s and s' are shared by its sampled and deterministic passes (the CAPS term
+        # reads both sets again); s' is encoded before the TD target only where the CAPS term reuses it
+        if self.train.smooth_weight > 0:
+            self.with_actor_code(b, "next_")
+
         # line 10: critic, TD loss (eq. 11) with the discounted soft target (eq. 12)
         with torch.no_grad():
-            nxt = self.policy(b, explore=True, prefix="next_")
+            nxt = self.policy(b, explore=True, prefix="next_", entropy=False)
             q_next = self.critic_target(b["next_critic"], nxt.action).min(dim=0).values
             y = self.reward(b) + gamma * not_done * (q_next - self.log_alpha.exp() * nxt.log_prob)
         self.critic_step(b, y, stats)
 
         # line 11: actor (eq. 9-10) with agent i's fresh action, then the entropy coefficient
         self.critic.requires_grad_(False)
+        self.with_actor_code(b)
         out = self.policy(b, explore=True)
         q_pi = self.critic(b["critic"], out.action, b["action"]).min(dim=0).values
         alpha = self.log_alpha.exp().detach()
@@ -67,6 +73,7 @@ class MaSac(LearnerBackbone):
         self.critic.requires_grad_(True)
         stats["actor"] = actor_loss.item()
         stats["grad_actor"] = self._step(self.opt_actor, actor_loss, self.actor.parameters())
+        self.drop_actor_codes(b)  # the actor has changed: the graph step encodes afresh
         log_prob = out.log_prob.detach()
         alpha_loss = -(self.log_alpha * (log_prob + self.target_entropy)).mean()
         self._step(self.opt_alpha, alpha_loss, [self.log_alpha], clip=False)

@@ -153,6 +153,18 @@ class ActorOut:
     gate_entropy: torch.Tensor | None = None  # (B, A) H(ρ) of the keys, nats (actors built with silence)
 
 
+@dataclass
+class ActorCode:
+    """Actor.encode's result, in the actor's group layout (G, M = B·A or B, ...)."""
+
+    b: int
+    a: int
+    h_own: torch.Tensor  # (G, M, H) own encoding
+    msg: torch.Tensor  # (G, M, K, H/2) every candidate's message encoding
+    mask: torch.Tensor  # (G, M, K) bool
+    logits: torch.Tensor | None  # (G, M, keys, K) the gate's, prior bias added; None without the gate
+
+
 class Actor(nn.Module):
     """π(u | c_i, o_i): own encoder, message encoder, optional multi-key gate, distance-weighted message
     aggregate e_i, and a tanh-Gaussian (or deterministic tanh) head scaled to [u_min, u_max].
@@ -185,38 +197,58 @@ class Actor(nn.Module):
     def forward(
         self, own: torch.Tensor, nbr: torch.Tensor, mask: torch.Tensor, hop_weight: torch.Tensor, *,
         explore: bool, tau: float = 1.0, generator: torch.Generator | None = None,
-        gate_bias: torch.Tensor | None = None, selection: torch.Tensor | None = None,
+        gate_bias: torch.Tensor | None = None, selection: torch.Tensor | None = None, entropy: bool = True,
     ) -> ActorOut:
         """own (B, A, Fo), nbr (B, A, K, Fn), mask (B, A, K) bool, hop_weight (A, K).
 
         selection (B, A, K) fixes the partners (no gate); otherwise the gate picks them, with
-        gate_bias (B, A, K) (the prior's log-score) added to every key's logits.
+        gate_bias (B, A, K) (the prior's log-score) added to every key's logits. entropy=False skips H(ρ).
         """
+        code = self.encode(own, nbr, mask, gate_bias, gated=selection is None)
+        return self.decide(code, hop_weight, explore=explore, tau=tau, generator=generator, selection=selection,
+                           entropy=entropy)
+
+    def encode(
+        self, own: torch.Tensor, nbr: torch.Tensor, mask: torch.Tensor, gate_bias: torch.Tensor | None = None,
+        gated: bool = True,
+    ) -> ActorCode:
+        """The part of `forward` that draws no noise: the encodings and (gated) the gate's logits. Every pass
+        over the same inputs and weights, sampled or not, shares it (`decide` on one code)."""
         b, a = own.shape[:2]
         own_g, nbr_g = self._in(own), self._in(nbr)
         h_own = F.relu(self.own_enc(own_g))  # (G, M, H)
         msg = F.relu(self.msg_enc(nbr_g))  # (G, M, K, H/2)
-        entropy = None
-        if selection is None:
+        logits = None
+        if gated:
             logits = self.gate(own_g, nbr_g)
             if gate_bias is not None:
                 logits = logits + self._in(gate_bias).unsqueeze(-2)
-            keys = gumbel_select(logits, self._in(mask), tau, explore, generator, silence=self.silence)
+        return ActorCode(b, a, h_own, msg, self._in(mask), logits)
+
+    def decide(
+        self, code: ActorCode, hop_weight: torch.Tensor, *, explore: bool, tau: float = 1.0,
+        generator: torch.Generator | None = None, selection: torch.Tensor | None = None, entropy: bool = True,
+    ) -> ActorOut:
+        """`forward` from a code of `encode`: the gate's sample (or the fixed selection), e_i and the head."""
+        b, a, logits = code.b, code.a, code.logits
+        gate_h = None
+        if selection is None:
+            keys = gumbel_select(logits, code.mask, tau, explore, generator, silence=self.silence)
             sel = adjacency_from_keys(keys)
-            if self.silence:
-                entropy = self._out(gate_entropy(logits, self._in(mask), silence=True), b, a)
+            if self.silence and entropy:
+                gate_h = self._out(gate_entropy(logits, code.mask, silence=True), b, a)
         else:
             sel = self._in(selection)
         omega = distance_weights(sel, self._in(hop_weight.expand(b, a, -1)))
-        c = F.relu(self.msg_out((omega.unsqueeze(-1) * msg).sum(dim=-2)))
-        out = self.head(F.relu(self.trunk(torch.cat([h_own, c], dim=-1))))
+        c = F.relu(self.msg_out((omega.unsqueeze(-1) * code.msg).sum(dim=-2)))
+        out = self.head(F.relu(self.trunk(torch.cat([code.h_own, c], dim=-1))))
         out = self._out(out, b, a)
         selection_out = self._out(sel, b, a)
         if self.stochastic:
             u, logp = tanh_gaussian(out[..., 0], out[..., 1], self.u_min, self.u_max, explore, generator)
-            return ActorOut(u, logp, selection_out, entropy)
+            return ActorOut(u, logp, selection_out, gate_h)
         mid, half = 0.5 * (self.u_max + self.u_min), 0.5 * (self.u_max - self.u_min)
-        return ActorOut(mid + half * torch.tanh(out[..., 0]), None, selection_out, entropy)
+        return ActorOut(mid + half * torch.tanh(out[..., 0]), None, selection_out, gate_h)
 
 
 # --------------------------------------------------------------------------- prior net
