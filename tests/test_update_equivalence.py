@@ -106,3 +106,25 @@ def test_shared_actor_encodings_compute_the_separate_passes_update():
         for (pname, p), q in zip(getattr(fast, name).named_parameters(), getattr(plain, name).parameters(), strict=True):
             torch.testing.assert_close(p, q, rtol=RTOL, atol=1e-7, msg=f"{name}.{pname}")
     torch.testing.assert_close(fast.log_alpha, plain.log_alpha, rtol=RTOL, atol=1e-7)
+
+
+@pytest.mark.parametrize("groups", [1, 3])
+def test_a_layer_split_by_input_features_is_the_layer_on_their_concatenation(groups):
+    from dct.agents.nets import GroupLinear
+
+    torch.manual_seed(0)
+    layer = GroupLinear(groups, 12, 7)
+    x1, x2 = torch.randn(groups, 5, 4, 8), torch.randn(groups, 5, 4, 4)
+    got = layer.split_in(x2, 8, 12, layer.split_in(x1, 0, 8))
+    torch.testing.assert_close(got, layer(torch.cat([x1, x2], dim=-1)), rtol=1e-6, atol=1e-6)
+
+
+def test_polyak_moves_every_target_parameter_as_the_per_tensor_lerp():
+    from dct.agents.nets import AttentionCritic, polyak
+
+    online, target = AttentionCritic(20, 32, 1.0), AttentionCritic(20, 32, 1.0)
+    pairs = zip(target.parameters(), online.parameters(), strict=True)
+    want = [t.detach().clone().lerp_(o.detach(), 0.005) for t, o in pairs]
+    polyak(target, online, 0.005)
+    for got, w in zip(target.parameters(), want, strict=True):
+        torch.testing.assert_close(got, w, rtol=0, atol=0)

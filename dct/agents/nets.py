@@ -28,17 +28,31 @@ class GroupLinear(nn.Module):
 
     def forward(self, x: torch.Tensor, only: int | None = None) -> torch.Tensor:
         weight = self.weight if only is None else self.weight[only : only + 1]
-        g = weight.shape[0]
-        lead = x.shape[1:-1]
-        flat = x.reshape(x.shape[0], -1, x.shape[-1])
-        if flat.shape[0] != g:
-            flat = flat.expand(g, -1, -1)
-        if self.bias is None:
-            out = torch.bmm(flat, weight)
-        else:
-            bias = self.bias if only is None else self.bias[only : only + 1]
-            out = torch.baddbmm(bias.unsqueeze(1), flat, weight)
-        return out.reshape(g, *lead, weight.shape[-1])
+        bias = None if self.bias is None else self.bias if only is None else self.bias[only : only + 1]
+        return _affine(x, weight, None if bias is None else bias.unsqueeze(1))
+
+    def split_in(self, x: torch.Tensor, lo: int, hi: int, acc: torch.Tensor | None = None) -> torch.Tensor:
+        """The share of input features lo:hi, x (G or 1, ..., hi - lo): x W[lo:hi] + acc, acc the other
+        features' share (G, ..., out); where acc is None, x W[lo:hi] + the bias. forward(cat([x1, x2])) equals
+        split_in(x2, n1, n, split_in(x1, 0, n1)) up to float summation order, and a share that several passes
+        have in common is computed once."""
+        weight = self.weight[:, lo:hi]
+        if acc is not None:
+            acc = acc.reshape(acc.shape[0], -1, acc.shape[-1])
+        elif self.bias is not None:
+            acc = self.bias.unsqueeze(1)
+        return _affine(x, weight, acc)
+
+
+def _affine(x: torch.Tensor, weight: torch.Tensor, acc: torch.Tensor | None) -> torch.Tensor:
+    """x (G or 1, ..., in) @ weight (G, in, out) [+ acc, broadcast to (G, M, out)] -> (G, ..., out)."""
+    g = weight.shape[0]
+    lead = x.shape[1:-1]
+    flat = x.reshape(x.shape[0], -1, x.shape[-1])
+    if flat.shape[0] != g:
+        flat = flat.expand(g, -1, -1)
+    out = torch.bmm(flat, weight) if acc is None else torch.baddbmm(acc, flat, weight)
+    return out.reshape(g, *lead, weight.shape[-1])
 
 
 def small_softmax(x: torch.Tensor) -> torch.Tensor:
@@ -160,6 +174,7 @@ class ActorCode:
     b: int
     a: int
     h_own: torch.Tensor  # (G, M, H) own encoding
+    trunk_own: torch.Tensor  # (G, M, H) the trunk's pre-activation share of h_own, its bias included
     msg: torch.Tensor  # (G, M, K, H/2) every candidate's message encoding
     mask: torch.Tensor  # (G, M, K) bool
     logits: torch.Tensor | None  # (G, M, keys, K) the gate's, prior bias added; None without the gate
@@ -223,7 +238,7 @@ class Actor(nn.Module):
             logits = self.gate(own_g, nbr_g)
             if gate_bias is not None:
                 logits = logits + self._in(gate_bias).unsqueeze(-2)
-        return ActorCode(b, a, h_own, msg, self._in(mask), logits)
+        return ActorCode(b, a, h_own, self.trunk.split_in(h_own, 0, h_own.shape[-1]), msg, self._in(mask), logits)
 
     def decide(
         self, code: ActorCode, hop_weight: torch.Tensor, *, explore: bool, tau: float = 1.0,
@@ -241,7 +256,10 @@ class Actor(nn.Module):
             sel = self._in(selection)
         omega = distance_weights(sel, self._in(hop_weight.expand(b, a, -1)))
         c = F.relu(self.msg_out((omega.unsqueeze(-1) * code.msg).sum(dim=-2)))
-        out = self.head(F.relu(self.trunk(torch.cat([code.h_own, c], dim=-1))))
+        # trunk(cat[h_own, c]) as h_own's share (in the code) + c's: the sampled and deterministic passes over
+        # the same inputs differ in c only
+        hidden = code.h_own.shape[-1]
+        out = self.head(F.relu(self.trunk.split_in(c, hidden, hidden + c.shape[-1], code.trunk_own)))
         out = self._out(out, b, a)
         selection_out = self._out(sel, b, a)
         if self.stochastic:
@@ -395,6 +413,8 @@ class IndependentCritic(nn.Module):
 
 def polyak(target: nn.Module, online: nn.Module, beta: float) -> None:
     """target <- beta * online + (1 - beta) * target, in place."""
+    targets, onlines = list(target.parameters()), list(online.parameters())
+    if len(targets) != len(onlines):
+        raise ValueError("polyak: the target and the online net differ in their parameters")
     with torch.no_grad():
-        for t, o in zip(target.parameters(), online.parameters(), strict=True):
-            t.lerp_(o, beta)
+        torch._foreach_lerp_(targets, onlines, beta)  # one multi-tensor call: the per-tensor lerp_'s numbers
