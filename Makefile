@@ -28,10 +28,17 @@ setup-dev: $(VENV)/.installed-dev
 demo: setup
 	$(VENV)/bin/python -m dct.cli.demo
 
-# PYTEST_ARGS passes options through: `make test PYTEST_ARGS='-m "not slow"'` is the fast subset
+# PYTEST_ARGS passes options through: `make test PYTEST_ARGS='-m "not slow"'` is the fast subset, and
+# `make test PYTEST_ARGS='-n 0'` runs the suite serially in one process (a later -n wins).
+# The suite runs in pytest-xdist workers, one per logical CPU (`logical`, not `auto`: without psutil both
+# count CPUs, but with it `auto` counts physical cores, one on a 2-vCPU CI runner), at most 4: many tests
+# start processes of their own (sweep cells, two at a time; Ray nodes of 2 CPUs), so a worker per core of a
+# big machine would only oversubscribe it, and the longest test (the Ray cluster) bounds the time anyway.
+# --dist loadgroup keeps each xdist_group("ray") on one worker: two Ray clusters at once starve 2 cores.
+TEST_WORKERS ?= -n logical --maxprocesses 4 --dist loadgroup
 PYTEST_ARGS ?=
 test: $(VENV)/.installed-dev
-	$(VENV)/bin/python -m pytest $(PYTEST_ARGS)
+	$(VENV)/bin/python -m pytest $(TEST_WORKERS) $(PYTEST_ARGS)
 
 lint: $(VENV)/.installed-dev
 	$(VENV)/bin/ruff check dct tests benchmarks

@@ -9,6 +9,22 @@ import pytest
 
 from tests.helpers import CACC, SMALL, constant_leader, make_recipe, run_cli  # noqa: F401  (re-exported for older imports)
 
+_TERMINAL = pytest.MonkeyPatch()
+
+
+def pytest_configure(config):
+    """No terminal size in the environment while the tests run: rich fixes a console's width for good when
+    COLUMNS is set as it is made, and dct's console is made when a test module imports the CLI, so a test
+    that sets COLUMNS for one call (`env=` or monkeypatch) would get the import-time width instead. A shell
+    rarely exports COLUMNS, but pytest-xdist's workers inherit COLUMNS=80 and LINES=24 from the controller
+    (its readline sets them), which broke every width-dependent test there and only there."""
+    for name in ("COLUMNS", "LINES"):
+        _TERMINAL.delenv(name, raising=False)
+
+
+def pytest_unconfigure(config):
+    _TERMINAL.undo()
+
 
 @pytest.fixture(autouse=True)
 def no_yardstick_rows(monkeypatch):

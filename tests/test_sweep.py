@@ -226,7 +226,8 @@ def test_dct_recipe_check_checks_a_sweep_file_cell_by_cell(tmp_path):
     _write(tmp_path / "b.yaml", "name: b\nalgo: {name: dct-marl}\n"
            "train: {blackout: {fraction: 0.5, onset_s: [1.0, 8.0]}}\n")  # fmt: skip
     good = _write(tmp_path / "good.yaml", "name: s\nbase: b.yaml\naxes: {seed: [0, 1], leader.window_steps: [100]}\n")
-    result = CliRunner().invoke(app, ["recipe", "check", str(good)])
+    # wide: the line holds the whole tmp path (longer in an xdist worker), which rich would break mid-name
+    result = CliRunner().invoke(app, ["recipe", "check", str(good)], env={"COLUMNS": "400"})
     assert result.exit_code == 0, result.output
     assert f"ok {good} (sweep s: 2 cell(s), 2 training(s))" in " ".join(result.output.split())
     bad = _write(tmp_path / "bad.yaml", "name: s\nbase: b.yaml\naxes: {leader.window_steps: [100, 50]}\n")
