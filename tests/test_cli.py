@@ -108,8 +108,11 @@ def test_channel_command_reports_loss_pdr_delay_and_writes_png(tmp_path):
 @pytest.mark.slow
 def test_sumo_fcd_writes_one_file_per_seed_batch(runs_dir, tmp_path):
     fcd = tmp_path / "fcd.xml"
-    dct("eval", "recipes/paper/path-cacc.yaml", "--set", "eval.profiles=[i80_0400_veh2139]",
+    # one leader and no test split (its 42 leaders in SUMO were most of this test's time): two seeds
+    # are two batches all the same
+    dct("eval", "recipes/paper/path-cacc.yaml", "--set", "eval.profiles=[i80_0400_veh2139]", "--set", "eval.splits=[]",
         "--set", "eval.seeds=[0, 1]", "--set", "leader.window_steps=30", "--sumo-fcd", str(fcd), "-q")
+    assert sorted(p.name for p in tmp_path.glob("fcd*")) == ["fcd.seed0.xml", "fcd.seed1.xml"]
     for seed in (0, 1):
         text = (tmp_path / f"fcd.seed{seed}.xml").read_text()
         assert "<fcd-export" in text and "timestep" in text
