@@ -68,16 +68,18 @@ def test_bootstrap_intervals_agree_with_rliable():
     from rliable import metrics as rlm
 
     x = _matrix(3, runs=5, tasks=6)
+    # rliable's reference at 5,000 reps (a Python call per rep: 7 s per statistic; 25 s at 20,000): its
+    # interval ends then sit within 2.2 % of the width of ours at 20,000, inside the 5 % tolerance
     _, rl_mean = rly.get_interval_estimates(
         {"x": x},
         lambda s: np.array([rlm.aggregate_mean(s)]),
-        reps=20000,
+        reps=5000,
         random_state=np.random.RandomState(0),
     )
     _, rl_iqm = rly.get_interval_estimates(
         {"x": x},
         lambda s: np.array([rlm.aggregate_iqm(s)]),
-        reps=20000,
+        reps=5000,
         random_state=np.random.RandomState(0),
     )
     for mine, theirs in ((st.bootstrap_aggregate(x, st.mean_rows, 20000, 0), rl_mean["x"]),
