@@ -26,6 +26,29 @@ def pytest_unconfigure(config):
     _TERMINAL.undo()
 
 
+@pytest.hookimpl(wrapper=True)
+def pytest_collection_modifyitems(config, items):
+    """xdist_group, made to work. Before the other hooks: the tests of the `tiny` sweep share one group (a
+    session fixture is made once per worker, and the sweep's spawned cells cost more than spreading those
+    tests saves). After them, in a worker under --dist loadgroup: each grouped test's id gets the
+    `@group` suffix the controller schedules by. pytest-xdist 3.8 adds it to `item._nodeid`, which
+    pytest 9.2 no longer reads (the id is `item._id`), so without this every group was ignored and two
+    Ray clusters could start at once."""
+    for item in items:
+        if "tiny" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.xdist_group("tiny"))
+    result = yield
+    if getattr(config.option, "loadgroup", False):  # set in xdist workers only
+        for item in items:
+            groups = sorted({str(m.args[0] if m.args else m.kwargs.get("name", "default"))
+                             for m in item.iter_markers("xdist_group")})  # fmt: skip
+            if groups and "@" not in item.nodeid:
+                from _pytest.nodeid import NodeId  # pytest 9.2's; an older pytest took xdist's suffix
+
+                item._id = NodeId.parse(f"{item.nodeid}@{'_'.join(groups)}")
+    return result
+
+
 @pytest.fixture(autouse=True)
 def no_yardstick_rows(monkeypatch):
     """`dct eval` adds two yardstick evaluations to every table it prints: the suite's many evals are about
