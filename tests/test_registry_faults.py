@@ -213,11 +213,13 @@ def _fabricate(template: Path, runs_dir: Path, n: int) -> None:
 
 
 def _best_of(fn, repeat: int = 3) -> float:
+    """The least CPU time of this process over `repeat` calls: wall time would count whatever else the
+    machine runs meanwhile (another xdist worker), which slows one listing and not the other."""
     best = float("inf")
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         fn()
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, time.process_time() - t0)
     return best
 
 
