@@ -9,6 +9,47 @@ import pytest
 
 from tests.helpers import CACC, SMALL, constant_leader, make_recipe, run_cli  # noqa: F401  (re-exported for older imports)
 
+_TERMINAL = pytest.MonkeyPatch()
+
+
+def pytest_configure(config):
+    """No terminal size in the environment while the tests run: rich fixes a console's width for good when
+    COLUMNS is set as it is made, and dct's console is made when a test module imports the CLI, so a test
+    that sets COLUMNS for one call (`env=` or monkeypatch) would get the import-time width instead. A shell
+    rarely exports COLUMNS, but pytest-xdist's workers inherit COLUMNS=80 and LINES=24 from the controller
+    (its readline sets them), which broke every width-dependent test there and only there."""
+    for name in ("COLUMNS", "LINES"):
+        _TERMINAL.delenv(name, raising=False)
+
+
+def pytest_unconfigure(config):
+    _TERMINAL.undo()
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_collection_modifyitems(config, items):
+    """xdist_group, made to work. Before the other hooks: the tests of the `tiny` sweep share one group (a
+    session fixture is made once per worker, and the sweep's spawned cells cost more than spreading those
+    tests saves). After them, in a worker under --dist loadgroup: each grouped test's id gets the
+    `@group` suffix the controller schedules by. pytest-xdist 3.8 adds it to `item._nodeid`, which
+    pytest 9.2 no longer reads (the id is `item._id`), so without this every group was ignored and two
+    Ray clusters could start at once."""
+    for item in items:
+        if "tiny" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.xdist_group("tiny"))
+    result = yield
+    if getattr(config.option, "loadgroup", False):  # set in xdist workers only
+        for item in items:
+            groups = sorted({str(m.args[0] if m.args else m.kwargs.get("name", "default"))
+                             for m in item.iter_markers("xdist_group")})  # fmt: skip
+            if groups and "@" not in item.nodeid:
+                try:
+                    from _pytest.nodeid import NodeId  # pytest 9.2's; an older pytest took xdist's suffix
+                except ImportError:  # a pytest with neither: the groups are lost, every test still runs
+                    break
+                item._id = NodeId.parse(f"{item.nodeid}@{'_'.join(groups)}")
+    return result
+
 
 @pytest.fixture(autouse=True)
 def no_yardstick_rows(monkeypatch):
