@@ -4,11 +4,14 @@
 #   (1.2 x the default's).
 # Tuned with --set algo=lqr-cacc --set name=regime-headway-0.3-delay-100-300-lqr-cacc --set algo.degraded=kalman --set algo.kalman.jerk_std_mps3=8.256 --set algo.kalman.maneuver_time_s=12.82 --set algo.kalman.gap_std_m=0.0447 --set algo.kalman.rel_speed_std_mps=0.02718 (applied below: they chose the controller).
 # Tuned fields: algo.q_speed, algo.q_accel, algo.r_input, algo.pred_accel_decay, algo.max_age_ms, algo.kalman.jerk_std_mps3, algo.kalman.maneuver_time_s, algo.kalman.gap_std_m, algo.kalman.rel_speed_std_mps. Everything else is the source recipe's.
-# Budget: reduced (PATH's regime studies ran 16 trials x 4 windows per training profile), numpy backend as the recipe says, one job at a time on a loaded 2-core machine:
+# Budget: 48 trials x 4 windows per training profile (PATH's regime studies ran 16 x 4), numpy backend as the
+#   recipe says, one job at a time on a 2-core machine (9 min). A 48 x 4 study (study run
+#   20261224-233958-regime-headway-0.3-delay-100-300-lqr-cacc-s0-f7fa32) chose the same gains, its trial 11:
+#   0.0225 on its objective (default 0.0247); the gains below are the 16 x 2 study's, confirmed by:
 #   dct tune recipes/regimes/headway-0.3-delay-100-300.yaml --set algo=lqr-cacc --set name=regime-headway-0.3-delay-100-300-lqr-cacc \
 #     --set algo.degraded=kalman --set algo.kalman.jerk_std_mps3=8.256 --set algo.kalman.maneuver_time_s=12.82 \
 #     --set algo.kalman.gap_std_m=0.0447 --set algo.kalman.rel_speed_std_mps=0.02718 \
-#     --trials 16 --episodes-per-profile 2 --time-budget 6m -j 1 --out recipes/regimes/tuned/lqr-cacc/headway-0.3-delay-100-300.yaml
+#     --trials 48 --episodes-per-profile 4 --time-budget 22m -j 1 --out recipes/regimes/tuned/lqr-cacc/headway-0.3-delay-100-300.yaml
 name: regime-headway-0.3-delay-100-300-lqr-cacc-tuned
 seed: 0
 platoon: {radar: true, headway_s: 0.3, standstill_m: 2.0}

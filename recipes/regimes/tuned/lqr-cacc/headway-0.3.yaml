@@ -1,14 +1,16 @@
-# lqr-cacc tuned by `dct tune` (study run 20261224-191817-regime-headway-0.3-lqr-cacc-s0-2c1a3b): trial 11 of 16, seeded TPE (study seed 0).
-# Objective on the TRAINING profiles x 2 random windows each, recipe channel: mean S_i
-#   0.0225 (default 0.0232); no collision; worst CAV RMS jerk 0.348 m/s^3 <= 0.523
+# lqr-cacc tuned by `dct tune` (study run 20261224-233958-regime-headway-0.3-lqr-cacc-s0-fc4d9b): trial 47 of 48, seeded TPE (study seed 0).
+# Objective on the TRAINING profiles x 4 random windows each, recipe channel: mean S_i
+#   0.0223 (default 0.0230); no collision; worst CAV RMS jerk 0.347 m/s^3 <= 0.513
 #   (1.2 x the default's).
 # Tuned with --set algo=lqr-cacc --set name=regime-headway-0.3-lqr-cacc --set algo.degraded=kalman --set algo.kalman.jerk_std_mps3=8.256 --set algo.kalman.maneuver_time_s=12.82 --set algo.kalman.gap_std_m=0.0447 --set algo.kalman.rel_speed_std_mps=0.02718 (applied below: they chose the controller).
 # Tuned fields: algo.q_speed, algo.q_accel, algo.r_input, algo.pred_accel_decay, algo.max_age_ms, algo.kalman.jerk_std_mps3, algo.kalman.maneuver_time_s, algo.kalman.gap_std_m, algo.kalman.rel_speed_std_mps. Everything else is the source recipe's.
-# Budget: reduced (PATH's regime studies ran 16 trials x 4 windows per training profile), numpy backend as the recipe says, one job at a time on a loaded 2-core machine:
+# Budget: 48 trials x 4 windows per training profile (PATH's regime studies ran 16 x 4), numpy backend as the
+#   recipe says, one job at a time on a 2-core machine (9 min). The earlier 16 x 2 study's gains are its
+#   trial 11 (0.0224 on this objective); this study's best is below them:
 #   dct tune recipes/regimes/headway-0.3.yaml --set algo=lqr-cacc --set name=regime-headway-0.3-lqr-cacc \
 #     --set algo.degraded=kalman --set algo.kalman.jerk_std_mps3=8.256 --set algo.kalman.maneuver_time_s=12.82 \
 #     --set algo.kalman.gap_std_m=0.0447 --set algo.kalman.rel_speed_std_mps=0.02718 \
-#     --trials 16 --episodes-per-profile 2 --time-budget 6m -j 1 --out recipes/regimes/tuned/lqr-cacc/headway-0.3.yaml
+#     --trials 48 --episodes-per-profile 4 --time-budget 22m -j 1 --out recipes/regimes/tuned/lqr-cacc/headway-0.3.yaml
 name: regime-headway-0.3-lqr-cacc-tuned
 seed: 0
 platoon: {radar: true, headway_s: 0.3, standstill_m: 2.0}
@@ -29,12 +31,12 @@ channel:
 algo:
   name: lqr-cacc
   degraded: kalman
-  kalman: {jerk_std_mps3: 11.79, maneuver_time_s: 9.523, gap_std_m: 0.01062, rel_speed_std_mps: 0.09801}
-  q_speed: 2.581
-  q_accel: 0.1978
-  r_input: 0.01049
-  pred_accel_decay: 0.698
-  max_age_ms: 273.9
+  kalman: {jerk_std_mps3: 15.64, maneuver_time_s: 7.898, gap_std_m: 0.01538, rel_speed_std_mps: 0.1602}
+  q_speed: 4.578
+  q_accel: 0.371
+  r_input: 0.01086
+  pred_accel_decay: 0.6343
+  max_age_ms: 315.0
 train: {total_steps: 100000, gamma: 0.95, warmup_steps: 4000, batch_size: 256, updates_per_step: 1.0, shaping: dct,
   smooth_weight: 0.05}
 eval:
